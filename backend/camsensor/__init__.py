@@ -1,0 +1,13 @@
+"""camsensor: camera calibration plus a range-dependent pixel-noise model R(range)."""
+
+__version__ = "0.1.0"
+
+
+def load_model(path):
+    """Load a sensor-model JSON file written by camsensor (see README, "Sensor model")."""
+    from camsensor.core.sensor_model import load_model as _load
+
+    return _load(path)
+
+
+__all__ = ["__version__", "load_model"]

@@ -1,0 +1,1 @@
+"""The pure numeric core: numpy/scipy (+ OpenCV in detection). No web, no database, no file system."""
