@@ -1,0 +1,5 @@
+"""The HTTP API: one router per resource; routes validate, call one function, return a schema."""
+
+from . import analyses, health, images, projects, results, sessions
+
+ROUTERS = [health.router, projects.router, sessions.router, images.router, analyses.router, results.router]

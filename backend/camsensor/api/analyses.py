@@ -1,0 +1,86 @@
+"""/api/projects/{id}/analyses and /api/analyses/{id}: start, watch (poll or SSE), cancel, re-run."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+from fastapi import APIRouter, Request
+from fastapi.responses import StreamingResponse
+from starlette.concurrency import run_in_threadpool
+
+from ..store import repo
+from .deps import Conn, RunnerDep, StoreDep
+from .schemas import Analysis, AnalysisCreate
+
+router = APIRouter(prefix="/api", tags=["analyses"])
+
+EVENT_POLL_S = 0.5
+KEEPALIVE_S = 15.0
+
+
+@router.post("/projects/{project_id}/analyses", status_code=202, response_model=Analysis)
+def create_analysis(project_id: int, body: AnalysisCreate, conn: Conn, runner: RunnerDep):
+    """Queue an analysis of the project's images as they are now (excluded images stay out).
+    Poll GET /api/analyses/{id} or follow /api/analyses/{id}/events until it ends."""
+    analysis = repo.create_analysis(conn, project_id, body.options(), body.session_ids)
+    runner.submit(analysis["id"])
+    return analysis
+
+
+@router.get("/projects/{project_id}/analyses", response_model=list[Analysis])
+def list_analyses(project_id: int, conn: Conn):
+    """Newest first."""
+    return repo.list_analyses(conn, project_id)
+
+
+@router.get("/analyses/{analysis_id}", response_model=Analysis)
+def get_analysis(analysis_id: int, conn: Conn):
+    return repo.get_analysis(conn, analysis_id)
+
+
+@router.post("/analyses/{analysis_id}/cancel", response_model=Analysis)
+def cancel_analysis(analysis_id: int, conn: Conn):
+    return repo.cancel_analysis(conn, analysis_id)
+
+
+@router.post("/analyses/{analysis_id}/rerun", status_code=202, response_model=Analysis)
+def rerun_analysis(analysis_id: int, conn: Conn, runner: RunnerDep):
+    """A new analysis with the same options and sessions, on the images and exclusions as they are now.
+    Cached corner detections are reused."""
+    old = repo.get_analysis(conn, analysis_id)
+    analysis = repo.create_analysis(conn, old["project_id"], old["options"], old["session_ids"],
+                                    rerun_of=analysis_id)
+    runner.submit(analysis["id"])
+    return analysis
+
+
+@router.get("/analyses/{analysis_id}/events", response_class=StreamingResponse,
+            responses={200: {"content": {"text/event-stream": {}},
+                             "description": "`data: <Analysis JSON>` on every change; ends when the job ends"}})
+async def analysis_events(analysis_id: int, request: Request, store: StoreDep):
+    """Server-Sent Events: the analysis status (same JSON as GET /api/analyses/{id}) whenever it changes."""
+    def read():
+        with store.connect() as conn:
+            return repo.get_analysis(conn, analysis_id)
+
+    first = await run_in_threadpool(read)   # 404 before the stream starts
+
+    async def stream():
+        status, last_text, quiet_s = first, None, 0.0
+        while True:
+            text = json.dumps(status)
+            if text != last_text:
+                yield f"event: progress\ndata: {text}\n\n"
+                last_text, quiet_s = text, 0.0
+            if status["state"] in repo.TERMINAL_STATES or await request.is_disconnected():
+                return
+            await asyncio.sleep(EVENT_POLL_S)
+            quiet_s += EVENT_POLL_S
+            if quiet_s >= KEEPALIVE_S:
+                yield ": keep-alive\n\n"
+                quiet_s = 0.0
+            status = await run_in_threadpool(read)
+
+    return StreamingResponse(stream(), media_type="text/event-stream",
+                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})

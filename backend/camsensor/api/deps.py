@@ -1,0 +1,35 @@
+"""What routes get injected: the settings, the store, a connection, the job runner."""
+
+from __future__ import annotations
+
+import sqlite3
+from typing import Annotated, Iterator
+
+from fastapi import Depends, Request
+
+from ..jobs import JobRunner
+from ..settings import Settings
+from ..store import Store
+
+
+def get_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_store(request: Request) -> Store:
+    return request.app.state.store
+
+
+def get_runner(request: Request) -> JobRunner:
+    return request.app.state.runner
+
+
+def get_conn(request: Request) -> Iterator[sqlite3.Connection]:
+    with request.app.state.store.connect() as conn:
+        yield conn
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+StoreDep = Annotated[Store, Depends(get_store)]
+RunnerDep = Annotated[JobRunner, Depends(get_runner)]
+Conn = Annotated[sqlite3.Connection, Depends(get_conn)]

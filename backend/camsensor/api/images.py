@@ -1,0 +1,76 @@
+"""/api/sessions/{id}/images (upload, list) and /api/images/{id}"""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request, Response
+from fastapi.responses import FileResponse
+
+from ..store import image_format, repo
+from ..store.ingest import UploadLimits, display_name, ingest, upload_item
+from .deps import Conn, RunnerDep, SettingsDep, StoreDep
+from .multipart import receive_files
+from .schemas import Image, ImagePatch, UploadResult
+
+router = APIRouter(prefix="/api", tags=["images"])
+
+_UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
+    "type": "object", "required": ["files"],
+    "properties": {"files": {"type": "array", "items": {"type": "string", "format": "binary"},
+                             "description": "images (PNG, JPEG, TIFF, BMP) or one zip of them"}}}}}}}
+
+
+@router.post("/sessions/{session_id}/images", response_model=UploadResult, openapi_extra=_UPLOAD_BODY)
+async def upload_images(session_id: int, request: Request, store: StoreDep, settings: SettingsDep,
+                        runner: RunnerDep):
+    """Many images in the multipart field `files`, or one zip (folders inside are fine).
+    Answers per file: stored, duplicate (same content already in this session) or rejected with the reason."""
+    with store.connect() as conn:
+        repo.get_session(conn, session_id)   # 404 before reading the body
+    limits = UploadLimits.from_settings(settings)
+
+    def on_file(temp, name):
+        if temp is None:
+            return [upload_item(display_name(name), "rejected",
+                                f"more than {settings.max_files_per_request} files in one request "
+                                "(CAMSENSOR_MAX_FILES_PER_REQUEST); upload the rest in another request")]
+        with store.connect() as conn:
+            return ingest(conn, store.files, session_id, temp, name, limits)
+
+    results = await receive_files(request, new_temp=store.files.new_temp, limit_for_head=limits.for_head,
+                                  on_file=on_file, max_files=settings.max_files_per_request)
+    counts = {s: sum(r["status"] == s for r in results) for s in ("stored", "duplicate", "rejected")}
+    if counts["stored"] and settings.detect_on_upload:
+        runner.detect_session(session_id)
+    return {"results": results, **counts}
+
+
+@router.get("/sessions/{session_id}/images", response_model=list[Image])
+def list_images(session_id: int, conn: Conn):
+    """The session's images with their corner-detection status (pending, found, not_found)."""
+    return repo.list_images(conn, session_id)
+
+
+@router.get("/images/{image_id}", response_model=Image)
+def get_image(image_id: int, conn: Conn):
+    return repo.get_image(conn, image_id)
+
+
+@router.get("/images/{image_id}/file", response_class=FileResponse,
+            responses={200: {"content": {t: {} for t in image_format.CONTENT_TYPES.values()}}})
+def image_file(image_id: int, conn: Conn, store: StoreDep):
+    """The stored image as uploaded, with its sniffed content type."""
+    file_name, fmt = repo.image_file_name(conn, image_id)
+    return FileResponse(store.files.path(file_name), media_type=image_format.CONTENT_TYPES[fmt],
+                        headers={"Cache-Control": "private, max-age=31536000, immutable"})
+
+
+@router.patch("/images/{image_id}", response_model=Image)
+def update_image(image_id: int, body: ImagePatch, conn: Conn):
+    """Exclude an image from (or include it in) the next analyses."""
+    return repo.set_excluded(conn, image_id, body.excluded)
+
+
+@router.delete("/images/{image_id}", status_code=204)
+def delete_image(image_id: int, conn: Conn, store: StoreDep):
+    repo.delete_image(conn, store.files, image_id)
+    return Response(status_code=204)

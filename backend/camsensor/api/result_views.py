@@ -1,0 +1,93 @@
+"""Slices of an analysis result document for the UI, so no view ships everything at once.
+
+Pure functions of the stored document (plus the analysis' input snapshot, which maps
+image names in the result to image ids in the store).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections import OrderedDict
+
+from ..store import NotFound, repo
+
+CORNER_COLUMNS = ("id", "u_px", "v_px", "du_px", "dv_px", "range_m", "outlier")
+_PLOT_KEYS = ("qq", "hist")
+
+_cache: "OrderedDict[tuple[str, int], dict]" = OrderedDict()
+_cache_lock = threading.Lock()
+_CACHE_SIZE = 8
+
+
+def load(conn, db_path, analysis_id: int) -> dict:
+    """The result document with "image_id" on each image row; parsed once, then cached
+    (results never change once written)."""
+    key = (str(db_path), analysis_id)
+    repo_state = repo.get_analysis(conn, analysis_id)   # 404 for unknown ids, even when cached
+    with _cache_lock:
+        if key in _cache and repo_state["state"] == "succeeded":
+            _cache.move_to_end(key)
+            return _cache[key]
+    doc = repo.get_result(conn, analysis_id)            # 409 with the reason if there is none
+    ids = {img["name"]: img["image_id"] for img in repo.analysis_inputs(conn, analysis_id)["images"]}
+    for row in doc.get("images", []):
+        row["image_id"] = ids.get(row["name"])
+    with _cache_lock:
+        _cache[key] = doc
+        while len(_cache) > _CACHE_SIZE:
+            _cache.popitem(last=False)
+    return doc
+
+
+def summary(doc: dict) -> dict:
+    """Everything but the per-corner arrays and the plot data (histograms, Q-Q, range plot)."""
+    out = {k: v for k, v in doc.items() if k not in ("corners", "range_plot")}
+    out["groups"] = [dict({k: v for k, v in g.items() if k not in _PLOT_KEYS}, index=i)
+                     for i, g in enumerate(doc.get("groups", []))]
+    return out
+
+
+def _image_row(doc: dict, image: str, analysis_id: int) -> int:
+    rows = doc.get("images", [])
+    for i, row in enumerate(rows):
+        if row["name"] == image:
+            return i
+    if image.isdigit():
+        for i, row in enumerate(rows):
+            if row.get("image_id") == int(image):
+                return i
+    raise NotFound(f"image {image!r} is not in analysis {analysis_id}")
+
+
+def residuals(doc: dict, analysis_id: int, image: str | None = None) -> dict:
+    """Columnar per-corner residuals: all images (with an `image` index column into `images`),
+    or one image (by its name in the analysis or its image id)."""
+    corners = doc.get("corners", {})
+    images = [{"index": i, "name": r["name"], "image_id": r.get("image_id"), "session": r.get("session"),
+               "used": r.get("used"), "rms_px": r.get("rms_px"), "image_size_px": r.get("image_size_px")}
+              for i, r in enumerate(doc.get("images", []))]
+    if image is None:
+        return {"images": images, "image": corners.get("image", []),
+                **{c: corners.get(c, []) for c in CORNER_COLUMNS}}
+    index = _image_row(doc, image, analysis_id)
+    keep = [k for k, v in enumerate(corners.get("image", [])) if v == index]
+    return {"image": images[index], **{c: [corners[c][k] for k in keep] for c in CORNER_COLUMNS if c in corners}}
+
+
+def group(doc: dict, analysis_id: int, index: int) -> dict:
+    groups = doc.get("groups", [])
+    if not 0 <= index < len(groups):
+        raise NotFound(f"analysis {analysis_id} has no group {index} (it has {len(groups)}: "
+                       f"0..{len(groups) - 1})")
+    return dict(groups[index], index=index)
+
+
+def range_plot(doc: dict) -> dict:
+    """sigma(range): group points with error bars, the fitted line with its 95% band, the
+    alternatives, and the range model itself (formula, validity)."""
+    return {**doc.get("range_plot", {}), "range_model": doc.get("sensor_model", {}).get("range_model", {})}
+
+
+def dumps(value) -> str:
+    return json.dumps(value, separators=(",", ":"))

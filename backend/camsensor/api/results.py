@@ -1,0 +1,91 @@
+"""What the result views and downloads need, each its own request: /api/analyses/{id}/..."""
+
+from __future__ import annotations
+
+import re
+
+from fastapi import APIRouter, Query
+from fastapi.responses import HTMLResponse, Response
+
+from ..core.sensor_model import export_model
+from ..store import InvalidInput, repo
+from . import result_views
+from .deps import Conn, StoreDep
+
+router = APIRouter(prefix="/api/analyses", tags=["results"])
+
+FORMATS = ("json", "ros", "opencv", "orbslam3", "kalibr")
+
+
+def _doc(conn, store, analysis_id: int) -> dict:
+    return result_views.load(conn, store.db_path, analysis_id)
+
+
+def _json(value) -> Response:
+    return Response(result_views.dumps(value), media_type="application/json")
+
+
+@router.get("/{analysis_id}/result")
+def result_summary(analysis_id: int, conn: Conn, store: StoreDep):
+    """The result without the per-corner arrays: options, board, sessions, sensor_model (intrinsics
+    with std, groups with tests, the range model), images table (with image_id), groups (with
+    `index`, without histogram/Q-Q data), warnings. 409 with the reason if the analysis has no result."""
+    return _json(result_views.summary(_doc(conn, store, analysis_id)))
+
+
+@router.get("/{analysis_id}/residuals")
+def residuals(analysis_id: int, conn: Conn, store: StoreDep,
+              image: str | None = Query(None, description="an image name in this analysis, or an image id")):
+    """Columnar per-corner residuals (id, u_px, v_px observed; du_px, dv_px residual; range_m; outlier).
+    Without `image`: every corner, with an `image` column indexing `images`."""
+    return _json(result_views.residuals(_doc(conn, store, analysis_id), analysis_id, image))
+
+
+@router.get("/{analysis_id}/groups/{index}")
+def group(analysis_id: int, index: int, conn: Conn, store: StoreDep):
+    """One range group with its tests and plot data: hist {u, v: {edges, counts}}, qq {u, v}."""
+    return _json(result_views.group(_doc(conn, store, analysis_id), analysis_id, index))
+
+
+@router.get("/{analysis_id}/range-plot")
+def range_plot(analysis_id: int, conn: Conn, store: StoreDep):
+    """sigma(range): points with 95% error bars, the fitted line with its band, the alternatives."""
+    return _json(result_views.range_plot(_doc(conn, store, analysis_id)))
+
+
+def _file_stem(conn, analysis_id: int) -> str:
+    name = repo.analysis_inputs(conn, analysis_id)["project_name"]
+    slug = re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")[:40].strip("-") or "project"
+    return f"camsensor-{slug}-{analysis_id}"
+
+
+def _attachment(text: str, filename: str, media_type: str) -> Response:
+    return Response(text, media_type=media_type,
+                    headers={"Content-Disposition": f'attachment; filename="{filename}"'})
+
+
+@router.get("/{analysis_id}/model")
+def download_model(analysis_id: int, conn: Conn, store: StoreDep,
+                   format: str = Query("json", description="json | ros | opencv | orbslam3 | kalibr")):
+    """The sensor model as a file (camsensor JSON, loadable with camsensor.load_model, or a SLAM
+    system's YAML), e.g. camsensor-<project>-<id>.json or ...-orbslam3.yaml."""
+    if format not in FORMATS:
+        raise InvalidInput(f"unknown model format {format!r}: use one of {', '.join(FORMATS)}")
+    doc = _doc(conn, store, analysis_id)
+    try:
+        suffix, text = export_model(doc["sensor_model"], format)
+    except ValueError as exc:   # e.g. a camera model the format cannot express
+        raise InvalidInput(str(exc)) from None
+    media_type = "application/json" if suffix.endswith(".json") else "application/x-yaml"
+    return _attachment(text, _file_stem(conn, analysis_id) + suffix, media_type)
+
+
+@router.get("/{analysis_id}/report", response_class=HTMLResponse)
+def download_report(analysis_id: int, conn: Conn, store: StoreDep):
+    """One self-contained HTML file with the main plots and tables (opens offline)."""
+    from ..report import render_report_html
+
+    doc = _doc(conn, store, analysis_id)
+    project = repo.analysis_inputs(conn, analysis_id)["project_name"]
+    html = render_report_html(doc, f"camsensor: {project}, analysis {analysis_id}")
+    return _attachment(html, _file_stem(conn, analysis_id) + "-report.html", "text/html; charset=utf-8")

@@ -1,0 +1,111 @@
+"""create_app(settings): the API under /api, OpenAPI at /docs, the dashboard everywhere else."""
+
+from __future__ import annotations
+
+import hmac
+import logging
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+import plotly
+from fastapi import FastAPI, Request
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.middleware.gzip import GZipMiddleware
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from . import __version__
+from .api import ROUTERS, errors
+from .jobs import JobRunner
+from .settings import Settings
+from .store import Store, repo
+
+log = logging.getLogger("camsensor")
+
+PLOTLY_JS = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+PLACEHOLDER_HTML = """<!doctype html><html><head><meta charset="utf-8"><title>camsensor</title></head>
+<body><h1>camsensor</h1><p>The dashboard is not installed here. The API is at <a href="/docs">/docs</a>.</p>
+</body></html>"""
+UNAUTHORIZED = ("missing or wrong API token: send the header 'Authorization: Bearer <token>' "
+                "(the token is the server's CAMSENSOR_API_TOKEN)")
+
+
+def recover(store: Store) -> None:
+    """What a previous server left unfinished: jobs become `interrupted`, temp files go."""
+    store.files.clean_temp()
+    with store.connect() as conn:
+        ids = repo.interrupt_unfinished(conn)
+        orphans = store.files.remove_orphans(repo.all_file_names(conn))
+    if ids:
+        log.warning("marked %d unfinished analyses as interrupted: %s", len(ids), ids)
+    if orphans:
+        log.warning("removed %d image files no database row refers to", orphans)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings.from_env()
+    store = Store(settings.data_dir)
+    store.initialise()
+    runner = JobRunner(store, settings.workers)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        recover(store)
+        if settings.demo:
+            from .server import start_demo_seeding
+
+            start_demo_seeding(store, runner, settings)
+        yield
+        runner.shutdown()
+
+    app = FastAPI(title="camsensor", version=__version__, lifespan=lifespan,
+                  description="Camera calibration plus a range-dependent pixel-noise model R(range) "
+                              "from checkerboard images shot at known distances.")
+    app.state.settings, app.state.store, app.state.runner = settings, store, runner
+    errors.install(app)
+    _install_auth(app, settings)
+    app.add_middleware(GZipMiddleware, minimum_size=1000)
+    if settings.cors_origins:
+        app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
+                           allow_methods=["*"], allow_headers=["*"])
+    for router in ROUTERS:
+        app.include_router(router)
+    _install_frontend(app, settings.frontend_dir)
+    return app
+
+
+def _install_auth(app: FastAPI, settings: Settings) -> None:
+    if not settings.api_token:
+        return
+    expected = settings.api_token.encode()
+
+    @app.middleware("http")
+    async def require_token(request: Request, call_next):
+        path = request.url.path
+        if path.startswith("/api/") and path != "/api/health" and request.method != "OPTIONS":
+            header = request.headers.get("authorization", "")
+            # <img src>, downloads and EventSource cannot send headers: allow ?access_token= too.
+            given = header[7:] if header.lower().startswith("bearer ") else request.query_params.get("access_token", "")
+            if not hmac.compare_digest(given.strip().encode(), expected):
+                return JSONResponse({"detail": UNAUTHORIZED}, status_code=401, headers={"WWW-Authenticate": "Bearer"})
+        return await call_next(request)
+
+
+def _install_frontend(app: FastAPI, frontend_dir: Path) -> None:
+    index = frontend_dir / "index.html"
+
+    @app.get("/static/vendor/plotly.min.js", include_in_schema=False)
+    def plotly_js():
+        return FileResponse(PLOTLY_JS, media_type="text/javascript",
+                            headers={"Cache-Control": "public, max-age=86400"})
+
+    app.mount("/static", StaticFiles(directory=frontend_dir, check_dir=False), name="static")
+
+    @app.get("/{path:path}", include_in_schema=False)
+    def spa(path: str):
+        """Every other GET is a dashboard URL (/projects/3, /analyses/7 ...): reloads and shared links work."""
+        if path == "api" or path.startswith("api/"):
+            return JSONResponse({"detail": f"no such endpoint: GET /{path}"}, status_code=404)
+        if index.is_file():
+            return FileResponse(index, media_type="text/html", headers={"Cache-Control": "no-cache"})
+        return HTMLResponse(PLACEHOLDER_HTML)

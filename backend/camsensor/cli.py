@@ -1,0 +1,326 @@
+"""The `camsensor` command line: analyze, demo, serve, simulate.
+
+Bad input ends with a one-line message on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+
+EXIT_BAD_INPUT = 2
+FORMATS = ("json", "ros", "opencv", "orbslam3", "kalibr")
+
+
+class UserError(ValueError):
+    """A problem with what the user asked for; printed as one line."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, ValueError) as exc:
+        print(f"camsensor: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("camsensor: interrupted", file=sys.stderr)
+        return 130
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="camsensor",
+        description="Camera calibration plus a range-dependent pixel-noise model R(range) for visual SLAM.")
+    parser.add_argument("--version", action="version", version=f"camsensor {__version__}")
+    sub = parser.add_subparsers(title="commands", metavar="COMMAND")
+
+    a = sub.add_parser("analyze", help="calibrate and build the sensor model from images or corner files",
+                       description="Detect the board, calibrate, compute residual statistics per range and "
+                                   "fit sigma(range); write the sensor model.")
+    src = a.add_mutually_exclusive_group(required=True)
+    src.add_argument("--session", action="append", metavar="LABEL=PATH",
+                     help="a session: LABEL is its range tag (60-90cm, 0.6-0.9m) or any name for an untagged "
+                          "session; PATH a folder of images or a glob. Repeat for each session.")
+    src.add_argument("--corners", metavar="FILE", help="pre-detected corners JSON (schema in the README)")
+    a.add_argument("--board", metavar="SPEC",
+                   help="chessboard:COLSxROWS:SQUARE_MM (inner corners, as OpenCV counts them) or "
+                        "charuco:SQUARESXxSQUARESY:SQUARE_MM:MARKER_MM:DICT; not needed with --corners")
+    a.add_argument("--model", default="opencv5", choices=("paper", "opencv5", "rational", "fisheye"),
+                   help="camera model (default opencv5; paper = fx fy cx cy k1, the paper's eq. 4-5)")
+    a.add_argument("--fix-aspect-ratio", action="store_true", help="estimate one focal length (fx = fy)")
+    a.add_argument("--range-bins", default="auto", metavar="auto|N|EDGES",
+                   help="measured-range bins: auto, a count, or comma-separated edges in metres (0.6,0.9,1.2)")
+    a.add_argument("--range-kind", default="euclidean", choices=("euclidean", "depth"),
+                   help="a corner's range: distance from the camera centre (default) or depth z")
+    a.add_argument("--outlier-k", type=float, default=3.0, help="flag corners beyond k robust sigmas (default 3)")
+    a.add_argument("--exclude", action="append", default=[], metavar="NAME", help="leave an image out (repeat)")
+    a.add_argument("--detector", default="auto", choices=("auto", "classic", "sb"),
+                   help="chessboard detector (default auto: the better per image)")
+    a.add_argument("--workers", type=int, default=None, help="detection processes (default: all cores)")
+    a.add_argument("--out", required=True, metavar="FILE", help="where to write the sensor model")
+    a.add_argument("--format", default="json", choices=FORMATS, help="format of --out (default json)")
+    a.add_argument("--result", metavar="FILE", help="also write the full analysis result (JSON, all residuals)")
+    a.add_argument("--report", metavar="FILE", help="also write a self-contained HTML report")
+    a.add_argument("--quiet", action="store_true", help="no progress lines")
+    a.set_defaults(func=cmd_analyze)
+
+    d = sub.add_parser("demo", help="write the built-in synthetic demo sessions (three range bands) to a folder")
+    d.add_argument("outdir", help="folder to create (one sub-folder per session)")
+    d.add_argument("--images-per-session", type=int, default=12)
+    d.add_argument("--seed", type=int, default=0)
+    d.set_defaults(func=cmd_demo)
+
+    s = sub.add_parser("serve", help="start the web service and dashboard")
+    s.add_argument("--host", default=None, help="address to bind (default 127.0.0.1: this machine only)")
+    s.add_argument("--port", type=int, default=None, help="port (default 8000)")
+    s.add_argument("--data-dir", default=None, help="where the database and images live (default ./camsensor-data)")
+    s.add_argument("--no-demo", action="store_true", help="do not create the demo project on a fresh data dir")
+    s.set_defaults(func=cmd_serve)
+
+    try:
+        from . import slam_cli
+    except ImportError:
+        slam_cli = None
+    if slam_cli is not None:
+        slam_cli.add_parser(sub)
+    return parser
+
+
+# ---------------------------------------------------------------- analyze
+
+def cmd_analyze(args) -> int:
+    from .core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
+    from .core.board import BoardSpec
+    from .core.sensor_model import export_model
+
+    log = _Progress(args.quiet)
+    options = AnalysisOptions(model=args.model, fix_aspect_ratio=args.fix_aspect_ratio,
+                              range_bins=_parse_bins(args.range_bins), range_kind=args.range_kind,
+                              outlier_k=args.outlier_k, exclude=tuple(args.exclude))
+    _check_writable(args.out)
+    if args.corners:
+        board, sessions, images = _inputs_from_corners(args.corners)
+        if args.board and BoardSpec.parse(args.board) != board:
+            raise UserError(f"--board {args.board} differs from the corners file's board {board}")
+    else:
+        if not args.board:
+            raise UserError("--board is required with --session (e.g. --board chessboard:9x6:25)")
+        board = BoardSpec.parse(args.board)
+        sessions, images = _inputs_from_images(args.session, board, args.detector, args.workers, log)
+
+    found = sum(1 for img in images if img.detection.found)
+    log.line(f"detected the board in {found} of {len(images)} images")
+    started = time.monotonic()
+    result = run_analysis(board, sessions, images, options, progress=log.stage,
+                          inputs={"board": board.to_dict(),
+                                  "sessions": [{"label": s.label, "range_m": s.range_m} for s in sessions],
+                                  "command": "camsensor analyze"})
+    log.line(f"analysis took {time.monotonic() - started:.1f} s")
+
+    suffix, text = export_model(result["sensor_model"], args.format)
+    _write(args.out, text)
+    if args.result:
+        _write(args.result, json.dumps(result))
+    if args.report:
+        from .report import render_report_html
+        _write(args.report, render_report_html(result, title=f"camsensor report: {Path(args.out).stem}"))
+    print(format_summary(result))
+    written = [args.out] + [p for p in (args.result, args.report) if p]
+    print(f"\nwrote {', '.join(written)}")
+    return 0
+
+
+def _parse_bins(text: str):
+    if text == "auto":
+        return "auto"
+    if text.isdigit():
+        return int(text)
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UserError(f"--range-bins {text!r}: use auto, a count, or edges in metres like 0.6,0.9,1.2") from None
+
+
+def _inputs_from_images(session_args, board, detector, workers, log):
+    from .batch import IMAGE_SUFFIXES, detect_files
+    from .core.analysis import ImageInput, SessionInput
+    from .core.groups import session_range_from_label
+
+    sessions, files = [], []
+    for spec in session_args:
+        label, sep, pattern = spec.partition("=")
+        if not sep or not label.strip() or not pattern.strip():
+            raise UserError(f"--session {spec!r}: write LABEL=PATH, e.g. --session 60-90cm=photos/near")
+        label = label.strip()
+        if any(s.label == label for s in sessions):
+            raise UserError(f"session {label!r} is given twice; merge its paths into one folder or glob")
+        paths = _expand(pattern.strip(), IMAGE_SUFFIXES)
+        if not paths:
+            raise UserError(f"session {label}: no image files at {pattern!r}")
+        sessions.append(SessionInput(label, session_range_from_label(label)))
+        files += [(label, p) for p in paths]
+
+    names = [Path(p).name for _, p in files]
+    clash = len(set(names)) < len(names)
+    log.line(f"detecting {board} in {len(files)} images ({len(sessions)} sessions)")
+
+    def on_image(done, total, det):
+        if not det.found:
+            log.line(f"  {det.name}: {det.reason}")
+        log.fraction("detect", done / total)
+
+    detections = detect_files([p for _, p in files], board, method=detector, workers=workers, progress=on_image)
+    images = []
+    for (label, path), det in zip(files, detections):
+        det.name = f"{label}/{Path(path).name}" if clash else Path(path).name
+        images.append(ImageInput(det.name, label, det))
+    return sessions, images
+
+
+def _expand(pattern: str, suffixes) -> list[str]:
+    path = Path(pattern).expanduser()
+    if path.is_dir():
+        candidates = [str(p) for p in path.iterdir() if p.is_file()]
+    else:
+        candidates = [p for p in glob.glob(str(path)) if os.path.isfile(p)]
+    return sorted(p for p in candidates if p.lower().endswith(suffixes))
+
+
+def _inputs_from_corners(path: str):
+    from .core.analysis import ImageInput, SessionInput
+    from .core.detection import detections_from_corners_json
+    from .core.groups import session_range_from_label
+
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"no corners file at {path}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path} is not valid JSON: {exc}") from None
+    board, _size, entries = detections_from_corners_json(doc)
+    sessions, images = {}, []
+    for name, label, det in entries:
+        label = label or "untagged"
+        if label not in sessions:
+            sessions[label] = SessionInput(label, session_range_from_label(label))
+        images.append(ImageInput(name, label, det))
+    return board, list(sessions.values()), images
+
+
+def _check_writable(path: str):
+    parent = Path(path).expanduser().resolve().parent
+    if not parent.is_dir():
+        raise UserError(f"cannot write {path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UserError(f"cannot write {path}: folder {parent} is not writable")
+
+
+def _write(path: str, text: str):
+    tmp = Path(f"{path}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def format_summary(result: dict) -> str:
+    """The table printed at the end of `analyze`: intrinsics +- std, groups, Geary verdicts, the fit."""
+    model = result["sensor_model"]
+    cam, cal, rm = model["camera"], model["calibration"], model["range_model"]
+    lines = [f"camera model {cam['model']}, {cam['image_size_px'][0]}x{cam['image_size_px'][1]} px, "
+             f"{cal['n_images_used']} images used, {cal['n_images_rejected']} rejected, RMS {cal['rms_px']:.4f} px",
+             "", f"{'parameter':<10}{'value':>14}{'std':>12}"]
+    values = {k: cam[k] for k in ("fx", "fy", "cx", "cy")} | cam["distortion"]
+    for name, value in values.items():
+        lines.append(f"{name:<10}{value:>14.6g}{cam['std'].get(name, 0.0):>12.3g}")
+    lines += ["", f"{'group':<16}{'source':<9}{'range m':>13}{'n':>7}{'sigma_u':>9}{'sigma_v':>9}"
+                  f"{'Geary u':>14}{'Geary v':>14}"]
+    for g in model["groups"]:
+        band = g["range_m"] or [g["min_range_m"], g["max_range_m"]]
+        verdict = lambda axis: _geary_verdict(g["tests"][axis].get("geary", {}))  # noqa: E731
+        lines.append(f"{g['label'][:15]:<16}{g['source']:<9}{band[0]:>6.2f}-{band[1]:<6.2f}{g['n']:>7}"
+                     f"{g['sigma_px'][0]:>9.4f}{g['sigma_px'][1]:>9.4f}{verdict('u'):>14}{verdict('v'):>14}")
+    lines += ["", f"sigma(range) fit ({rm['form']}): {rm.get('formula', '')}".rstrip()]
+    if rm.get("a_px_per_m") is not None and rm.get("a_stderr") is not None:
+        lines.append(f"  a = {rm['a_px_per_m']:.4f} +- {rm['a_stderr']:.4f} px/m, "
+                     f"b = {rm['b_px']:.4f} +- {rm['b_stderr']:.4f} px, valid "
+                     f"{rm['valid_range_m'][0]:.2f}-{rm['valid_range_m'][1]:.2f} m")
+    for w in result.get("warnings", []):
+        lines.append(f"warning: {w}")
+    return "\n".join(lines)
+
+
+def _geary_verdict(geary: dict) -> str:
+    if "reject" not in geary:
+        return "n/a"
+    return ("reject" if geary["reject"] else "normal") + f" p={geary['p']:.2f}"
+
+
+class _Progress:
+    """Progress lines on stderr (stdout stays for the summary)."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self._last = ("", -1.0)
+
+    def line(self, text: str):
+        if not self.quiet:
+            print(text, file=sys.stderr, flush=True)
+
+    def fraction(self, stage: str, fraction: float):
+        # one line per stage change or per 10% step: readable in logs, not a flood
+        last_stage, last_fraction = self._last
+        if stage != last_stage or fraction >= last_fraction + 0.1 or fraction >= 1.0 > last_fraction:
+            self._last = (stage, fraction)
+            self.line(f"[{stage}] {fraction:4.0%}")
+
+    def stage(self, stage: str, fraction: float):
+        self.fraction(stage, fraction)
+
+
+# ---------------------------------------------------------------- demo, serve
+
+def cmd_demo(args) -> int:
+    import numpy as np
+
+    from .core.synthetic import demo_sessions
+
+    out = Path(args.outdir)
+    if out.exists() and any(out.iterdir()):
+        raise UserError(f"{out} exists and is not empty; choose a new folder")
+    if args.images_per_session < 3:
+        raise UserError("--images-per-session must be at least 3")
+    sessions = demo_sessions(np.random.default_rng(args.seed), n_per_session=args.images_per_session)
+    for session in sessions:
+        folder = out / session["label"]
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, data in session["images"]:
+            (folder / name).write_bytes(data)
+    board = sessions[0]["board"] if "board" in sessions[0] else None
+    args_hint = " ".join(f"--session {s['label']}={out / s['label']}" for s in sessions)
+    print(f"wrote {sum(len(s['images']) for s in sessions)} images in {len(sessions)} sessions to {out}")
+    print(f"analyse them with:\n  camsensor analyze --board {board or 'BOARD'} --model paper {args_hint} "
+          f"--out model.json")
+    return 0
+
+
+def cmd_serve(args) -> int:
+    from .server import serve
+
+    overrides = {"demo": False} if args.no_demo else {}
+    serve(host=args.host, port=args.port, data_dir=args.data_dir, **overrides)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,523 @@
+"""Calibration: intrinsics + one board pose per view, by a block-sparse Levenberg-Marquardt.
+
+The unknowns are the free intrinsics theta (<= 12) and one pose per view (6 each). Given
+theta the poses are independent, so J^T J is an "arrow" matrix: a small intrinsics block
+U, one 6x6 block V_v per view and the couplings W_v. Each LM step eliminates the poses
+with the Schur complement S = U - sum_v W_v V_v^-1 W_v^T, solves the small system for
+theta and back-substitutes the poses: the cost of a step is linear in the number of views
+(OpenCV 4's dense solver is cubic). The covariance of the intrinsics is the inverse of
+the same S, Sigma = sigma0^2 S^-1 with sigma0^2 = sum |r|^2 / (2N - n_free) (the formula
+of OpenCV's calibrateCameraExtended), computed without forming S: the intrinsics columns
+of J are projected per view onto the complement of the pose columns (a batched QR), and
+that (2N x n) matrix is inverted by SVD, so its accuracy goes with cond(J), not cond(J)^2.
+
+Pose update: T_cam_board <- (exp(dw) R, t + dt), a left (camera-frame) rotation increment.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from .camera import MODELS, Camera, check_model, project
+
+MAX_ITERATIONS = 300
+_GRAD_COS_TOL = 1e-11     # converged when every column of J is orthogonal to r to this cosine
+_STALL_COS_TOL = 1e-7      # when no step helps any more, still call it converged below this
+_COST_RESOLUTION = 1e-12   # relative cost changes below this are rounding noise
+_EXACT_RMS_PX = 1e-10      # exact (noise-free) corners: the residuals cannot get smaller
+_SAME_POSE_FRACTION = 0.005  # homographies agreeing within 0.5% of the image diagonal = one pose
+_MAX_FOCAL_REL_STD = 0.25  # a focal length known only to +-25% (1 sigma) is not a calibration
+_COND_LIMIT = 1e10         # condition number of the scaled pinhole block of S: beyond it, unobservable
+
+
+@dataclass
+class View:
+    """One used image: board-frame corners and their detections."""
+    name: str
+    object_points_m: np.ndarray  # (N, 3) board frame
+    image_points_px: np.ndarray  # (N, 2)
+    ids: np.ndarray              # (N,)
+
+
+@dataclass
+class CalibrationResult:
+    camera: Camera
+    params_std: dict[str, float]   # 1-sigma of each intrinsic (Table 3), keyed like Camera.param_names
+    params_cov: np.ndarray         # (P, P) over Camera.param_names; fixed params have 0 rows/cols
+    T_cam_board: list[np.ndarray]  # one 4x4 per view, same order as the input views
+    rms_px: float                  # sqrt(mean over all corners of |r|^2)  (OpenCV's definition)
+    per_view_rms_px: np.ndarray    # (V,)
+    sigma0_px: float               # sqrt(sum |r|^2 / (2N - n_free)): the noise the covariance is scaled by
+    iterations: int
+    converged: bool
+    message: str
+    cost: float = field(default=0.0)  # 0.5 * sum |r|^2 over all corners, px^2 (for comparisons)
+
+
+def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspect_ratio: bool = False,
+              fix_principal_point: bool = False,
+              progress: Callable[[float], None] | None = None) -> CalibrationResult:
+    """Calibrate `model` from planar-board views.
+
+    fix_aspect_ratio: fx == fy exactly (one focal parameter; OpenCV's CALIB_FIX_ASPECT_RATIO
+    with a unit initial ratio); params_std then gives the shared focal std for both.
+    fix_principal_point: cx, cy held at ((w-1)/2, (h-1)/2), OpenCV's initial guess; std 0.
+    Raises ValueError for unusable input, degenerate geometry or a diverged solve; a solve
+    that stops before converging is returned with converged=False and the reason in message.
+    """
+    check_model(model)
+    image_size_px = _check_image_size(image_size_px)
+    obj_list, img_list = _check_views(views)
+    H_all = _homographies(obj_list, img_list)
+    _check_distinct_poses(obj_list, H_all, image_size_px)
+
+    M, offset, free_names = _parametrisation(model, fix_aspect_ratio)
+    intrinsics0, R0, t0 = _initial_guess(obj_list, img_list, H_all, image_size_px, model, fix_aspect_ratio)
+    if fix_principal_point:
+        keep = [j for j, name in enumerate(free_names) if name not in ("cx", "cy")]
+        offset = offset + M[:, [free_names.index("cx"), free_names.index("cy")]] @ intrinsics0[2:4]
+        M, free_names = M[:, keep], [free_names[j] for j in keep]
+    theta0 = np.linalg.lstsq(M, intrinsics0 - offset, rcond=None)[0]
+
+    problem = _Problem(model, obj_list, img_list, M, offset)
+    theta, R, t, iterations, converged, message = _levenberg_marquardt(problem, theta0, R0, t0, progress)
+
+    blocks = problem.normal_equations(theta, R, t)
+    r = blocks.residuals
+    n_corners = r.shape[0]
+    sum_sq = float(np.sum(r * r))
+    rms_px = math.sqrt(sum_sq / n_corners)
+    diagonal_px = math.hypot(*image_size_px)
+    if not np.all(np.isfinite(theta)) or not math.isfinite(rms_px) or rms_px > 0.05 * diagonal_px:
+        raise ValueError(
+            f"calibration diverged (rms {rms_px:.3g} px): check the board size (inner corners cols x rows, "
+            "square size) and that the corners of every image are ordered consistently"
+        )
+
+    S = _schur(blocks, lam=0.0)
+    _check_observable(S, free_names)
+    n_free = len(free_names) + 6 * len(views)
+    dof = 2 * n_corners - n_free
+    sigma0_sq = sum_sq / dof if dof > 0 else float("nan")
+    cov_free = sigma0_sq * problem.intrinsics_covariance(theta, R, t)
+    cov_full = M @ cov_free @ M.T
+    camera = Camera.from_params(model, image_size_px, M @ theta + offset)
+    std = np.sqrt(np.clip(np.diag(cov_full), 0.0, None))
+    focal_rel_std = max(std[0] / abs(camera.fx), std[1] / abs(camera.fy))
+    if not focal_rel_std <= _MAX_FOCAL_REL_STD:
+        raise ValueError(
+            f"the board poses do not determine the focal length (fx = {camera.fx:.1f} +- {std[0]:.1f} px); "
+            "tilt the board in different directions between shots (not only parallel to the image)"
+        )
+
+    counts = np.diff(np.append(problem.starts, n_corners))
+    per_view_sq = np.add.reduceat(np.sum(r * r, axis=1), problem.starts)
+    T_cam_board = []
+    for Rv, tv in zip(R, t):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = Rv, tv
+        T_cam_board.append(T)
+    if progress is not None:
+        progress(1.0)
+    return CalibrationResult(
+        camera=camera,
+        params_std=dict(zip(camera.param_names, std.tolist())),
+        params_cov=cov_full,
+        T_cam_board=T_cam_board,
+        rms_px=rms_px,
+        per_view_rms_px=np.sqrt(per_view_sq / counts),
+        sigma0_px=math.sqrt(sigma0_sq),
+        iterations=iterations,
+        converged=converged,
+        message=message,
+        cost=0.5 * sum_sq,
+    )
+
+
+# ---- input checks ----------------------------------------------------------------------------
+
+def _check_image_size(image_size_px) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in image_size_px)
+    except (TypeError, ValueError):
+        raise ValueError(f"image size must be (width, height) in pixels, got {image_size_px!r}") from None
+    if w <= 0 or h <= 0:
+        raise ValueError(f"image size must be positive, got {w} x {h}")
+    return w, h
+
+
+def _check_views(views) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    if len(views) < 3:
+        raise ValueError(
+            f"calibration needs at least 3 images with a detected board, got {len(views)}; "
+            "take more photos of the board at different tilts"
+        )
+    obj_list, img_list = [], []
+    for view in views:
+        obj = np.asarray(view.object_points_m, dtype=float)
+        img = np.asarray(view.image_points_px, dtype=float)
+        if obj.ndim != 2 or obj.shape[1] != 3 or img.ndim != 2 or img.shape[1] != 2 or len(obj) != len(img):
+            raise ValueError(
+                f"image {view.name!r}: need (N, 3) board points and (N, 2) pixels of the same N, "
+                f"got {obj.shape} and {img.shape}"
+            )
+        if len(obj) < 4:
+            raise ValueError(f"image {view.name!r} has {len(obj)} corners; at least 4 are needed per image")
+        if not (np.all(np.isfinite(obj)) and np.all(np.isfinite(img))):
+            raise ValueError(f"image {view.name!r} has non-finite (NaN or infinite) corner coordinates")
+        if np.ptp(obj[:, 2]) > 1e-9 * max(1.0, np.ptp(obj[:, :2])):
+            raise ValueError(f"image {view.name!r}: board points must be planar (z = 0 in the board frame)")
+        obj_list.append(obj)
+        img_list.append(img)
+    return obj_list, img_list
+
+
+def _homographies(obj_list, img_list) -> np.ndarray:
+    """(V, 3, 3) board-plane (x, y in metres) -> pixel homographies, H[2, 2] = 1.
+
+    Normalised DLT (Hartley), batched over views with the same corner count: one small SVD
+    per view, no Python loop over the views.
+    """
+    H_all = np.empty((len(obj_list), 3, 3))
+    sizes = np.array([len(o) for o in obj_list])
+    for n in np.unique(sizes):
+        idx = np.flatnonzero(sizes == n)
+        src = np.stack([obj_list[i][:, :2] for i in idx])       # (G, n, 2)
+        dst = np.stack([img_list[i] for i in idx])
+        T_src, T_dst = _hartley(src), _hartley(dst)
+        s = np.einsum("gij,gnj->gni", T_src[:, :2, :2], src) + T_src[:, None, :2, 2]
+        d = np.einsum("gij,gnj->gni", T_dst[:, :2, :2], dst) + T_dst[:, None, :2, 2]
+        one, zero = np.ones(s.shape[:2]), np.zeros(s.shape[:2])
+        x, y, u, v = s[..., 0], s[..., 1], d[..., 0], d[..., 1]
+        rows_u = np.stack([x, y, one, zero, zero, zero, -u * x, -u * y, -u], axis=2)
+        rows_v = np.stack([zero, zero, zero, x, y, one, -v * x, -v * y, -v], axis=2)
+        A = np.concatenate([rows_u, rows_v], axis=1)              # (G, 2n, 9)
+        h = np.linalg.svd(A)[2][:, -1, :].reshape(-1, 3, 3)
+        H_all[idx] = np.linalg.solve(T_dst, h @ T_src)
+    if not np.all(np.isfinite(H_all)) or np.any(np.abs(H_all[:, 2, 2]) < 1e-12 * np.abs(H_all).max()):
+        raise ValueError("the corners of an image are collinear or repeated; check the detections")
+    return H_all / H_all[:, 2:, 2:]
+
+
+def _hartley(points: np.ndarray) -> np.ndarray:
+    """(G, n, 2) -> (G, 3, 3) similarity moving each set to zero mean, mean distance sqrt(2)."""
+    mean = points.mean(axis=1)
+    dist = np.linalg.norm(points - mean[:, None, :], axis=2).mean(axis=1)
+    scale = np.sqrt(2.0) / np.maximum(dist, 1e-300)
+    T = np.zeros((len(points), 3, 3))
+    T[:, 0, 0] = T[:, 1, 1] = scale
+    T[:, :2, 2] = -scale[:, None] * mean
+    T[:, 2, 2] = 1.0
+    return T
+
+
+def _check_distinct_poses(obj_list, H_all, image_size_px) -> None:
+    """Zhang's method needs the board at different orientations: identical homographies
+    (up to noise) leave the focal length unobservable."""
+    extent = np.concatenate(obj_list)[:, :2]
+    lo, hi = extent.min(axis=0), extent.max(axis=0)
+    probe = np.array([[lo[0], lo[1], 1], [hi[0], lo[1], 1], [hi[0], hi[1], 1], [lo[0], hi[1], 1]])
+    p = np.einsum("vij,kj->vki", H_all, probe)
+    mapped = p[:, :, :2] / p[:, :, 2:]
+    spread_px = np.max(np.linalg.norm(mapped - mapped[0], axis=2))
+    if spread_px < _SAME_POSE_FRACTION * math.hypot(*image_size_px):
+        raise ValueError("all images show the board at the same pose; move or tilt the board between shots")
+
+
+def _check_observable(S: np.ndarray, free_names: list[str]) -> None:
+    """Raise when the pinhole part (focal, principal point) is unobservable.
+
+    Checked on the pinhole block of S (distortion held), scaled to unit diagonal: that is
+    what degenerate geometry (one pose, parallel boards) destroys. A weakly determined
+    distortion model (e.g. rational on a narrow lens) is not an error: its std shows it.
+    """
+    k = sum(name in ("f", "fx", "fy", "cx", "cy") for name in free_names)
+    block = S[:k, :k]
+    d = np.sqrt(np.diag(block))
+    if np.any(~np.isfinite(d)) or np.any(d <= 0):
+        raise ValueError("the images do not constrain the intrinsics; move and tilt the board between shots")
+    eig = np.linalg.eigvalsh(block / np.outer(d, d))
+    if eig[0] <= eig[-1] / _COND_LIMIT:
+        raise ValueError(
+            "the board poses do not determine the focal length and principal point; tilt the board "
+            "in different directions between shots (not only parallel to itself) and cover the image corners"
+        )
+
+
+# ---- parametrisation and initial guess ---------------------------------------------------------
+
+def _parametrisation(model: str, fix_aspect_ratio: bool):
+    """full_params = M @ theta + offset. fix_aspect_ratio ties fx and fy to one focal f."""
+    names = ("fx", "fy", "cx", "cy", *MODELS[model])
+    P = len(names)
+    if fix_aspect_ratio:
+        M = np.zeros((P, P - 1))
+        M[0, 0] = M[1, 0] = 1.0
+        M[2:, 1:] = np.eye(P - 2)
+        free = ["f", "cx", "cy", *MODELS[model]]
+    else:
+        M = np.eye(P)
+        free = list(names)
+    return M, np.zeros(P), free
+
+
+def _initial_guess(obj_list, img_list, H_all, image_size_px, model, fix_aspect_ratio):
+    """Zhang's closed form: principal point at the image centre ((w-1)/2, (h-1)/2, as
+    cv2.initCameraMatrix2D), focal lengths from the homographies, zero distortion, and
+    each pose from its homography.
+
+    For fisheye, the pixels are first unwarped with an undistorted equidistant model
+    (r = tan(theta_d)), so the homographies see a pinhole-like image.
+    """
+    w, h = image_size_px
+    cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+    fx, fy = _focal_from_homographies(H_all, cx, cy, fix_aspect_ratio, image_size_px)
+    if model == "fisheye":
+        unwarped = [_equidistant_unwarp(img, fx, fy, cx, cy) for img in img_list]
+        H_all = _homographies(obj_list, unwarped)
+        fx, fy = _focal_from_homographies(H_all, cx, cy, fix_aspect_ratio, image_size_px)
+    intrinsics = np.zeros(4 + len(MODELS[model]))
+    intrinsics[:4] = fx, fy, cx, cy
+    R, t = _poses_from_homographies(H_all, np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]]))
+    return intrinsics, R, t
+
+
+def _focal_from_homographies(H_all, cx, cy, fix_aspect_ratio, image_size_px):
+    """Least squares on h1' w h2 = 0 and h1' w h1 = h2' w h2 with w = diag(1/fx^2, 1/fy^2, 1)."""
+    T_inv = np.array([[1, 0, -cx], [0, 1, -cy], [0, 0, 1.0]])
+    Hc = T_inv @ H_all
+    Hc = Hc / np.linalg.norm(Hc[:, :, :2], axis=(1, 2))[:, None, None]  # equal weight per view
+    h1, h2 = Hc[:, :, 0], Hc[:, :, 1]
+    rows = np.concatenate([h1[:, :2] * h2[:, :2], h1[:, :2] ** 2 - h2[:, :2] ** 2])
+    rhs = -np.concatenate([h1[:, 2] * h2[:, 2], h1[:, 2] ** 2 - h2[:, 2] ** 2])
+    if fix_aspect_ratio:
+        a = np.linalg.lstsq(rows.sum(axis=1, keepdims=True), rhs, rcond=None)[0]
+        a = np.array([a[0], a[0]])
+    else:
+        a = np.linalg.lstsq(rows, rhs, rcond=None)[0]
+    if np.all(a > 0):
+        fx, fy = 1.0 / np.sqrt(a)
+        if 0.2 < fx / fy < 5.0:
+            return (fx, fx) if fix_aspect_ratio else (fx, fy)
+    f = float(max(image_size_px))  # no usable perspective: a ~53-degree lens; LM takes it from here
+    return f, f
+
+
+def _poses_from_homographies(H_all, K):
+    """H ~ K [r1 r2 t]: scale, orthonormalise (SVD) and put the board in front of the camera."""
+    M = np.linalg.solve(K, H_all)                                 # (V, 3, 3) ~ [r1 r2 t]
+    scale = 2.0 / (np.linalg.norm(M[:, :, 0], axis=1) + np.linalg.norm(M[:, :, 1], axis=1))
+    scale = np.where(M[:, 2, 2] < 0, -scale, scale)               # t_z > 0
+    M = M * scale[:, None, None]
+    r1, r2 = M[:, :, 0], M[:, :, 1]
+    Q = np.stack([r1, r2, np.cross(r1, r2)], axis=2)
+    U, _, Vt = np.linalg.svd(Q)
+    D = np.ones((len(Q), 3))
+    D[:, 2] = np.sign(np.linalg.det(U @ Vt))
+    R = (U * D[:, None, :]) @ Vt
+    return R, M[:, :, 2].copy()
+
+
+def _equidistant_unwarp(img_px, fx, fy, cx, cy):
+    """Pixels of an ideal equidistant lens (k = 0) -> pixels of the pinhole with the same K."""
+    xd = np.c_[(img_px[:, 0] - cx) / fx, (img_px[:, 1] - cy) / fy]
+    theta = np.minimum(np.linalg.norm(xd, axis=1), 1.4)  # keep tan() finite near 90 degrees
+    gain = np.where(theta > 1e-9, np.tan(theta) / np.maximum(theta, 1e-12), 1.0)
+    x = xd * gain[:, None]
+    return np.c_[x[:, 0] * fx + cx, x[:, 1] * fy + cy]
+
+
+# ---- the block-structured least-squares problem -------------------------------------------------
+
+@dataclass
+class _Blocks:
+    residuals: np.ndarray  # (N, 2) projected - observed, px
+    U: np.ndarray          # (n, n)   intrinsics block of J^T J
+    W: np.ndarray          # (V, n, 6) intrinsics-pose couplings
+    V: np.ndarray          # (V, 6, 6) pose blocks
+    g_theta: np.ndarray    # (n,)  J^T r, intrinsics part
+    g_pose: np.ndarray     # (V, 6)
+
+
+class _Problem:
+    """All views' corners stacked (N rows), plus a padded (V, L) layout so the per-view
+    blocks are batched matrix products instead of N small outer products."""
+
+    def __init__(self, model, obj_list, img_list, M, offset):
+        self.model = model
+        self.M, self.offset = M, offset
+        self.points_board_m = np.concatenate(obj_list)
+        self.observed_px = np.concatenate(img_list)
+        sizes = np.array([len(o) for o in obj_list])
+        self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        self.view_of_point = np.repeat(np.arange(len(obj_list)), sizes)
+        self.slot_of_point = np.arange(sizes.sum()) - self.starts[self.view_of_point]
+        self.n_views, self.max_points = len(obj_list), int(sizes.max())
+
+    def points_cam(self, R, t):
+        v = self.view_of_point
+        return np.einsum("nij,nj->ni", R[v], self.points_board_m) + t[v]
+
+    def residuals(self, theta, R, t):
+        uv, _, _ = project(self.model, self.M @ theta + self.offset, self.points_cam(R, t))
+        return uv - self.observed_px
+
+    def intrinsics_covariance(self, theta, R, t) -> np.ndarray:
+        """(J^T J)^-1 of the intrinsics with the poses eliminated, without forming J^T J.
+
+        Per view, the intrinsics columns are projected onto the complement of the pose
+        columns (batched QR); the stacked result A' has A'^T A' = Schur complement, and
+        its SVD inverts that with the condition number of A', not its square. Linear in
+        the number of views, and accurate even for the rational model.
+        """
+        _, A, B = self.jacobians(theta, R, t)
+        Ap, Bp = self._padded(A), self._padded(B)
+        Q = np.linalg.qr(Bp)[0]                                   # (V, 2L, 6)
+        A_proj = (Ap - Q @ (np.transpose(Q, (0, 2, 1)) @ Ap)).reshape(-1, A.shape[2])
+        scale = np.linalg.norm(A_proj, axis=0)
+        _, sv, Vt = np.linalg.svd(A_proj / scale, full_matrices=False)
+        return (Vt.T / sv ** 2) @ Vt / np.outer(scale, scale)
+
+    def _padded(self, X):
+        """(N, 2, k) -> (V, 2L, k) with zero rows for absent corners."""
+        out = np.zeros((self.n_views, self.max_points, 2, X.shape[2]))
+        out[self.view_of_point, self.slot_of_point] = X
+        return out.reshape(self.n_views, 2 * self.max_points, X.shape[2])
+
+    def jacobians(self, theta, R, t):
+        """-> residuals (N, 2), d r / d theta (N, 2, n), d r / d pose (N, 2, 6)."""
+        points_cam_m = self.points_cam(R, t)
+        uv, J_full, J_point = project(self.model, self.M @ theta + self.offset, points_cam_m, jacobians=True)
+        r = uv - self.observed_px
+        A = J_full @ self.M                                   # (N, 2, n)
+        rotated = points_cam_m - t[self.view_of_point]        # R X_board
+        # d(R X)/d(dw) = -[R X]x, and row @ (-[w]x) = w x row.
+        B = np.concatenate([np.cross(rotated[:, None, :], J_point), J_point], axis=2)  # (N, 2, 6)
+        return r, A, B
+
+    def normal_equations(self, theta, R, t) -> _Blocks:
+        r, A, B = self.jacobians(theta, R, t)
+        n = A.shape[2]
+        Ap, Bp = self._padded(A), self._padded(B)
+        rp = self._padded(r[:, :, None])[:, :, 0]
+        A2, r2 = A.reshape(-1, n), r.reshape(-1)
+        Bt = np.transpose(Bp, (0, 2, 1))
+        return _Blocks(
+            residuals=r,
+            U=A2.T @ A2,
+            W=np.transpose(Bt @ Ap, (0, 2, 1)),
+            V=Bt @ Bp,
+            g_theta=A2.T @ r2,
+            g_pose=(Bt @ rp[:, :, None])[:, :, 0],
+        )
+
+
+def _damped(U, V, lam):
+    """Marquardt damping: scale the diagonal by (1 + lam), so each parameter is damped in its own units."""
+    Ud = U + lam * np.diag(np.diag(U))
+    Vd = V + lam * np.einsum("vii->vi", V)[:, :, None] * np.eye(6)
+    return Ud, Vd
+
+
+def _schur(b: _Blocks, lam: float) -> np.ndarray:
+    Ud, Vd = _damped(b.U, b.V, lam)
+    Vinv_Wt = np.linalg.solve(Vd, np.transpose(b.W, (0, 2, 1)))
+    return Ud - np.einsum("vij,vjk->ik", b.W, Vinv_Wt)
+
+
+def _solve_step(b: _Blocks, lam: float):
+    """(J^T J + lam diag) delta = -J^T r with the poses eliminated. -> (d_theta, d_pose (V,6))."""
+    Ud, Vd = _damped(b.U, b.V, lam)
+    Vinv_Wt = np.linalg.solve(Vd, np.transpose(b.W, (0, 2, 1)))           # (V, 6, n)
+    Vinv_g = np.linalg.solve(Vd, b.g_pose[:, :, None])[:, :, 0]            # (V, 6)
+    S = Ud - np.einsum("vij,vjk->ik", b.W, Vinv_Wt)
+    rhs = b.g_theta - np.einsum("vij,vj->i", b.W, Vinv_g)
+    d = 1.0 / np.sqrt(np.diag(S))  # Jacobi scaling: focal (~1e2 px) and k6 (~1e-2) in one system
+    d_theta = -d * np.linalg.solve(S * np.outer(d, d), d * rhs)
+    d_pose = -(Vinv_g + np.einsum("vij,j->vi", Vinv_Wt, d_theta))
+    return d_theta, d_pose
+
+
+def _exp_so3(w: np.ndarray) -> np.ndarray:
+    """(V, 3) rotation vectors -> (V, 3, 3) rotations (Rodrigues' formula, series near 0)."""
+    angle = np.linalg.norm(w, axis=1)
+    small = angle < 1e-8
+    a = np.where(small, 1.0, angle)
+    s = np.where(small, 1.0 - angle ** 2 / 6.0, np.sin(a) / a)
+    c = np.where(small, 0.5 - angle ** 2 / 24.0, (1.0 - np.cos(a)) / (a * a))
+    K = np.zeros((len(w), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    return np.eye(3) + s[:, None, None] * K + c[:, None, None] * (K @ K)
+
+
+def _levenberg_marquardt(problem: _Problem, theta, R, t, progress):
+    """LM with Marquardt (diagonal) damping and Nielsen's lambda update.
+
+    Near the optimum the cost stops resolving steps: pixels ~500 carry ~1e-13 px of rounding,
+    so cost differences below ~1e-12 relative are noise. There a step is judged by the
+    gradient instead (accepted when |J^T r| shrinks), which keeps converging to the
+    stationary point well past the cost's resolution.
+    """
+    blocks = problem.normal_equations(theta, R, t)
+    cost = 0.5 * float(np.sum(blocks.residuals ** 2))
+    if not math.isfinite(cost):
+        raise ValueError(
+            "the initial board poses put corners behind the camera; check the board size and corner order"
+        )
+    n_corners = blocks.residuals.shape[0]
+    grad_cos = _gradient_cosine(blocks)
+    lam, nu = 1e-3, 2.0
+    for iteration in range(1, MAX_ITERATIONS + 1):
+        if progress is not None:
+            progress(min(0.95, iteration / 30.0))
+        if grad_cos < _GRAD_COS_TOL or cost <= 0.5 * n_corners * _EXACT_RMS_PX ** 2:
+            return theta, R, t, iteration - 1, True, "converged"
+        d_theta, d_pose = _solve_step(blocks, lam)
+        theta_new = theta + d_theta
+        R_new = _exp_so3(d_pose[:, :3]) @ R
+        t_new = t + d_pose[:, 3:]
+        cost_new = 0.5 * float(np.sum(problem.residuals(theta_new, R_new, t_new) ** 2))
+        # Predicted decrease of the damped quadratic model (Madsen, Nielsen & Tingleff, eq. 3.9).
+        step_g = d_theta @ blocks.g_theta + np.sum(d_pose * blocks.g_pose)
+        damp = lam * (d_theta @ (np.diag(blocks.U) * d_theta)
+                      + np.sum(np.einsum("vii->vi", blocks.V) * d_pose ** 2))
+        predicted = 0.5 * (damp - step_g)
+        rho = (cost - cost_new) / predicted if predicted > 0 else -1.0
+        accepted = False
+        if math.isfinite(cost_new) and cost_new < cost - _COST_RESOLUTION * cost:
+            accepted, blocks_new = True, problem.normal_equations(theta_new, R_new, t_new)
+        elif math.isfinite(cost_new) and cost_new <= cost + _COST_RESOLUTION * cost:
+            blocks_new = problem.normal_equations(theta_new, R_new, t_new)
+            accepted, rho = _gradient_cosine(blocks_new) < grad_cos, 1.0
+        if accepted:
+            theta, R, t, cost, blocks = theta_new, R_new, t_new, cost_new, blocks_new
+            grad_cos = _gradient_cosine(blocks)
+            lam *= max(0.1, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+        else:
+            lam *= nu
+            nu *= 2.0
+            if lam > 1e16:
+                ok = grad_cos < _STALL_COS_TOL
+                return theta, R, t, iteration, ok, (
+                    "converged (to the precision of the cost)" if ok else "stopped: no step lowers the cost")
+    return theta, R, t, MAX_ITERATIONS, False, f"stopped after {MAX_ITERATIONS} iterations"
+
+
+def _gradient_cosine(b: _Blocks) -> float:
+    """max over parameters of |J_j . r| / (|J_j| |r|): 0 at a stationary point, scale-free."""
+    r_norm = math.sqrt(float(np.sum(b.residuals ** 2)))
+    if r_norm == 0.0:
+        return 0.0
+    col_theta = np.sqrt(np.diag(b.U))
+    col_pose = np.sqrt(np.einsum("vii->vi", b.V))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c_theta = np.abs(b.g_theta) / (col_theta * r_norm)
+        c_pose = np.abs(b.g_pose) / (col_pose * r_norm)
+    return float(np.nanmax(np.concatenate([c_theta, c_pose.ravel()])))

@@ -1,0 +1,720 @@
+"""Image -> board corners: chessboards (OpenCV classic and SB detectors) and ChArUco boards.
+
+Pure: takes bytes or numpy arrays, never touches the file system.
+
+Pipeline for a chessboard image:
+1. Find the grid (OpenCV). Images larger than `LARGE_IMAGE_PX` are searched on a
+   copy reduced to about `FIND_IMAGE_PX`; the corners are then refined at full
+   resolution (issue 6: ~10x faster on 12 MP photos, same corners).
+2. Reject a grid that is part of a larger board (the classic detector happily
+   returns an 8x6 sub-grid of a 9x6 board): the squares beyond the grid are sampled.
+3. Canonical ordering (see `_canonical_grid`).
+4. Sub-pixel refinement by a saddle-point fit (see `_saddle_refine`) in a window
+   chosen from the apparent square size. Measured on OpenCV's 13 left images with
+   cv2.calibrateCamera(FIX_ASPECT_RATIO) as the oracle, residual sigma per axis (u, v):
+   classic corners unrefined 0.247/0.233 px, cornerSubPix with the tutorials' fixed
+   (11, 11) half-window 0.210/0.351 (two corners jump to a neighbouring edge),
+   cornerSubPix with a half-window of 0.3 x square 0.124/0.126, this saddle fit 0.118/0.119.
+
+method "auto": classic first (fast, and its corners refine as well as SB's), SB
+when classic finds nothing or finds a grid that fails the checks. "Better" is thus
+decided by success and the grid checks, not by a race: the refinement step is the
+same for both, so their accuracy after refinement is the same within noise.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from camsensor.core.board import BoardSpec
+
+__all__ = [
+    "Detection", "decode_image", "to_gray8", "image_size_from_header", "detect", "detect_bytes",
+    "detections_from_corners_json", "MAX_PIXELS", "LARGE_IMAGE_PX", "FIND_IMAGE_PX", "METHODS",
+]
+
+MAX_PIXELS = 50_000_000        # decompression-bomb guard: refuse larger images before decoding
+LARGE_IMAGE_PX = 2_500_000     # above this, find the board on a reduced image
+FIND_IMAGE_PX = 1_200_000      # size of that reduced image
+MIN_CHARUCO_CORNERS = 6
+MIN_GIVEN_CORNERS = 4
+METHODS = ("auto", "classic", "sb")
+
+# Window half-size as a fraction of the local corner spacing (Chebyshev distance to the
+# nearest grid neighbour, since OpenCV windows are axis-aligned squares). Measured on
+# the left images (residual sigma u/v): 0.15 -> 0.118/0.119, 0.2 -> 0.118/0.119,
+# 0.25 -> 0.119/0.120, 0.3 -> 0.121/0.121; cornerSubPix breaks down above ~0.35.
+SADDLE_WINDOW_FRACTION = 0.2
+SUBPIX_WINDOW_FRACTION = 0.3   # the cornerSubPix fallback for corners the saddle fit rejects
+
+UNREADABLE = "not a readable image (PNG/JPEG/TIFF/BMP expected)"
+_CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+_SB_FLAGS = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+
+
+@dataclass
+class Detection:
+    name: str
+    found: bool
+    reason: str | None                       # None when found; else a user-facing sentence
+    image_size_px: tuple[int, int] | None    # (w, h)
+    corners_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (N, 2), 0,0 = centre of top-left pixel
+    ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))   # (N,) board corner ids, ascending
+    detector: str | None = None              # "classic" | "sb" | "charuco" | "given"
+    square_px: float | None = None           # smallest neighbouring-corner distance (px)
+
+    def __post_init__(self):
+        self.corners_px = np.asarray(self.corners_px, dtype=np.float64).reshape(-1, 2)
+        self.ids = np.asarray(self.ids, dtype=int).reshape(-1)
+        if self.image_size_px is not None:
+            self.image_size_px = (int(self.image_size_px[0]), int(self.image_size_px[1]))
+
+    @property
+    def n_corners(self) -> int:
+        return int(self.ids.size)
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "found": bool(self.found),
+            "reason": self.reason,
+            "image_size_px": None if self.image_size_px is None else list(self.image_size_px),
+            "corners_px": self.corners_px.tolist(),
+            "ids": [int(i) for i in self.ids],
+            "detector": self.detector,
+            "square_px": None if self.square_px is None else float(self.square_px),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Detection":
+        if not isinstance(d, dict) or "found" not in d:
+            raise ValueError("a cached detection must be an object with at least 'found'")
+        corners = np.asarray(d.get("corners_px") or [], dtype=np.float64).reshape(-1, 2)
+        ids = np.asarray(d.get("ids") or [], dtype=int)
+        if ids.size != len(corners):
+            raise ValueError(f"cached detection has {len(corners)} corners but {ids.size} ids")
+        size = d.get("image_size_px")
+        square = d.get("square_px")
+        return cls(str(d.get("name", "")), bool(d["found"]), d.get("reason"),
+                   None if size is None else (int(size[0]), int(size[1])), corners, ids,
+                   d.get("detector"), None if square is None else float(square))
+
+
+def _failed(name, reason, size=None, detector=None) -> Detection:
+    return Detection(name, False, reason, size, detector=detector)
+
+
+# ---------------------------------------------------------------- decoding
+
+def image_size_from_header(data: bytes) -> tuple[str, int, int] | None:
+    """(format, w, h) read from the file header without decoding, or None if not recognised.
+
+    A JPEG whose data ends before its end-of-image marker gets format "jpeg-truncated".
+    """
+    b = bytes(data[:64]) if len(data) >= 2 else b""
+    try:
+        if b.startswith(b"\x89PNG\r\n\x1a\n") and b[12:16] == b"IHDR":
+            w, h = struct.unpack(">II", b[16:24])
+            return "png", w, h
+        if b.startswith(b"\xff\xd8"):
+            return _jpeg_header(data)
+        if b.startswith(b"BM") and len(b) >= 26:
+            w, h = struct.unpack("<ii", b[18:26])
+            return "bmp", abs(w), abs(h)
+        if b[:4] in (b"II*\x00", b"MM\x00*"):
+            return _tiff_header(data)
+        if b[:2] in (b"P5", b"P6", b"P2", b"P3"):
+            fields = bytes(data[:512]).split(b"\n")
+            tokens = [t for line in fields[:20] for t in line.split(b"#")[0].split()]
+            return "pnm", int(tokens[1]), int(tokens[2])
+    except (struct.error, IndexError, ValueError):
+        return None
+    return None
+
+
+def _jpeg_header(data: bytes):
+    # Walk the marker segments (skipping APPn, so an EXIF thumbnail is not mistaken for
+    # the image) to the frame header (SOFn) and the start of scan.
+    pos, n, size = 2, len(data), None
+    while pos + 4 <= n:
+        if data[pos] != 0xFF:
+            return None
+        marker = data[pos + 1]
+        if marker == 0xFF:                       # fill byte
+            pos += 1
+            continue
+        if marker in (0x01, *range(0xD0, 0xD8)):  # standalone markers
+            pos += 2
+            continue
+        length = struct.unpack(">H", data[pos + 2:pos + 4])[0]
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            h, w = struct.unpack(">HH", data[pos + 5:pos + 9])
+            size = (w, h)
+        if marker == 0xDA:                       # start of scan: entropy-coded data follows
+            if size is None:
+                return None
+            truncated = data.find(b"\xff\xd9", pos + 2 + length) < 0
+            return ("jpeg-truncated" if truncated else "jpeg"), size[0], size[1]
+        pos += 2 + length
+    return ("jpeg-truncated", size[0], size[1]) if size else None
+
+
+def _tiff_header(data: bytes):
+    endian = "<" if data[:2] == b"II" else ">"
+    (ifd,) = struct.unpack(endian + "I", data[4:8])
+    (count,) = struct.unpack(endian + "H", data[ifd:ifd + 2])
+    dims = {}
+    for k in range(count):
+        entry = data[ifd + 2 + 12 * k: ifd + 14 + 12 * k]
+        tag, typ = struct.unpack(endian + "HH", entry[:4])
+        if tag in (256, 257):
+            value = struct.unpack(endian + ("H" if typ == 3 else "I"), entry[8:10] if typ == 3 else entry[8:12])[0]
+            dims[tag] = value
+    return ("tiff", dims[256], dims[257]) if len(dims) == 2 else None
+
+
+def decode_image(data: bytes, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """Bytes of a PNG/JPEG/TIFF/BMP/PGM file -> (h, w) uint8 gray image.
+
+    The size is read from the header and checked against `max_pixels` before any pixel
+    is decoded (decompression bombs). EXIF orientation is deliberately ignored: the
+    sensor's own pixel grid is what gets calibrated. 16-bit, float, colour and alpha
+    images are converted by `to_gray8`. Raises ValueError with a user-facing message.
+    """
+    if not isinstance(data, (bytes, bytearray, memoryview)) or len(data) == 0:
+        raise ValueError(f"{UNREADABLE}: the file is empty" if isinstance(data, (bytes, bytearray, memoryview))
+                         else f"{UNREADABLE}: got {type(data).__name__}, not bytes")
+    header = image_size_from_header(data)
+    if header is None:
+        raise ValueError(UNREADABLE)
+    fmt, w, h = header
+    if fmt == "jpeg-truncated":
+        raise ValueError("truncated JPEG: the file ends before the image data does (re-copy or re-export it)")
+    if w <= 0 or h <= 0:
+        raise ValueError(f"{UNREADABLE}: the header gives a size of {w}x{h} px")
+    if w * h > max_pixels:
+        raise ValueError(f"image of {w}x{h} px ({w * h / 1e6:.1f} MP) exceeds the limit of "
+                         f"{max_pixels / 1e6:g} MP; reduce it before uploading")
+    try:
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error:
+        image = None
+    if image is None:
+        raise ValueError(f"{UNREADABLE}: the {fmt.upper()} data is damaged or truncated")
+    if image.shape[0] * image.shape[1] > max_pixels:   # header lied (or multi-page TIFF)
+        raise ValueError(f"image exceeds the limit of {max_pixels / 1e6:g} MP")
+    return to_gray8(image)
+
+
+def to_gray8(image: np.ndarray) -> np.ndarray:
+    """Any OpenCV-decoded array (gray/BGR/BGRA; uint8/uint16/float) -> (h, w) uint8.
+
+    Alpha: transparent pixels are composited over white (a rendered board on a
+    transparent background would otherwise turn black). Deeper than 8 bits: scaled
+    linearly so that the 99.9th percentile maps to 255 (12-bit data stored in 16 bits
+    stays usable; a few hot pixels do not darken the image).
+    """
+    image = np.asarray(image)
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (2, 3, 4)) or image.size == 0:
+        raise ValueError(f"{UNREADABLE}: unsupported pixel layout {image.shape}")
+    if image.dtype == np.bool_:
+        image = image.astype(np.uint8) * 255
+    alpha = None
+    if image.ndim == 3:
+        channels = image.shape[2]
+        if channels in (2, 4):
+            alpha = image[:, :, -1]
+        color = image[:, :, :1] if channels == 2 else image[:, :, :3]
+        if color.dtype not in (np.uint8, np.uint16, np.float32):
+            color = color.astype(np.float32)
+        gray = color[:, :, 0] if channels == 2 else cv2.cvtColor(np.ascontiguousarray(color), cv2.COLOR_BGR2GRAY)
+    else:
+        gray = image
+    gray8 = _scale_to_8bit(gray)
+    if alpha is not None:
+        a = _scale_to_8bit(alpha) if alpha.dtype != np.uint8 else alpha
+        if a.min() < 255:
+            w = a.astype(np.float32) / 255.0
+            gray8 = np.clip(gray8 * w + 255.0 * (1.0 - w) + 0.5, 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(gray8)
+
+
+def _scale_to_8bit(gray: np.ndarray) -> np.ndarray:
+    if gray.dtype == np.uint8:
+        return gray
+    g = gray.astype(np.float32)
+    finite = np.isfinite(g)
+    if not finite.all():
+        g = np.where(finite, g, 0.0)
+    step = max(1, int(math.sqrt(g.size / 250_000)))            # percentile on a subsample: fast on 12 MP
+    sample = g[::step, ::step]
+    lo = min(0.0, float(sample.min()))
+    hi = float(np.percentile(sample, 99.9))
+    if np.issubdtype(gray.dtype, np.floating) and 0.0 <= sample.min() and sample.max() <= 1.0:
+        lo, hi = 0.0, 1.0                                       # float images in [0, 1]
+    if hi <= lo:
+        hi = lo + 1.0
+    return np.clip((g - lo) * (255.0 / (hi - lo)) + 0.5, 0, 255).astype(np.uint8)
+
+
+# ---------------------------------------------------------------- detection
+
+def detect_bytes(data: bytes, board: BoardSpec, name: str = "", method: str = "auto",
+                 max_pixels: int = MAX_PIXELS) -> Detection:
+    """Like `detect`, from encoded bytes; bad image data gives found=False with a reason."""
+    try:
+        image = decode_image(data, max_pixels=max_pixels)
+    except ValueError as exc:
+        header = image_size_from_header(data) if isinstance(data, (bytes, bytearray, memoryview)) else None
+        size = (header[1], header[2]) if header else None
+        return _failed(name, str(exc), size)
+    return detect(image, board, name=name, method=method)
+
+
+def detect(image: np.ndarray, board: BoardSpec, name: str = "", method: str = "auto") -> Detection:
+    """Find and refine the corners of `board` in one image ((h, w) uint8 gray; other
+    layouts are converted with `to_gray8`).
+
+    Chessboards: method "auto" (classic, then SB if classic fails), "classic" or "sb".
+    ChArUco boards always use cv2.aruco (the method is ignored).
+
+    Canonical ordering (chessboards): ids are row-major over the inner corners and the
+    board frame is right-handed with z pointing into the board (away from the camera).
+    When cols + rows is odd (e.g. 9x6) the colours break the 180-degree symmetry:
+    corner 0 is the corner whose adjacent inner square (between corners 0, 1, cols,
+    cols + 1) is the dark one, which is the same physical corner in every image
+    (OpenCV's classic detector uses this convention; SB's output is rotated to it).
+    When cols + rows is even (e.g. 7x5) the board is 180-degree symmetric, and when
+    cols == rows also 90-degree symmetric: nothing on the board tells its corners
+    apart, so the ordering is chosen from the image: rows run as close to
+    left-to-right as possible (corner 0 is then the top-left one when the board is
+    roughly upright). Such boards must not be rotated past 90 degrees between images.
+    """
+    if not isinstance(board, BoardSpec):
+        raise ValueError("board must be a BoardSpec (e.g. BoardSpec.parse('chessboard:9x6:25'))")
+    if method not in METHODS:
+        raise ValueError(f"unknown detection method {method!r}: use one of {', '.join(METHODS)}")
+    image = np.asarray(image)
+    if image.ndim != 2 or image.dtype != np.uint8:
+        image = to_gray8(image)
+    image = np.ascontiguousarray(image)
+    h, w = image.shape
+    size = (int(w), int(h))
+    if min(h, w) < 16:
+        return _failed(name, f"image of {w}x{h} px is too small to hold a board", size)
+
+    # Search on a reduced copy of large images; corners go back to full resolution
+    # with OpenCV's pixel-centre convention: x_full = (x_small + 0.5) / scale - 0.5.
+    scale = 1.0
+    search = image
+    if w * h > LARGE_IMAGE_PX:
+        scale = math.sqrt(FIND_IMAGE_PX / (w * h))
+        search = cv2.resize(image, (max(1, round(w * scale)), max(1, round(h * scale))),
+                            interpolation=cv2.INTER_AREA)
+        scale = search.shape[1] / w
+
+    if board.type == "charuco":
+        return _detect_charuco(image, search, scale, board, name, size)
+    return _detect_chessboard(image, search, scale, board, name, size, method)
+
+
+def _detect_chessboard(image, search, scale, board, name, size, method) -> Detection:
+    cols, rows = board.cols, board.rows
+    order = {"auto": ("classic", "sb"), "classic": ("classic",), "sb": ("sb",)}[method]
+    problems = []
+    for detector in order:
+        if detector == "classic":
+            ok, corners = cv2.findChessboardCorners(search, (cols, rows), flags=_CLASSIC_FLAGS)
+        else:
+            ok, corners = cv2.findChessboardCornersSB(search, (cols, rows), flags=_SB_FLAGS)
+        if not ok or corners is None:
+            continue
+        grid = corners.reshape(rows, cols, 2).astype(np.float64)
+        extra = _grid_extension(search, grid)
+        if extra is not None:
+            problems.append(
+                f"board found but with a different grid: it has about {cols + extra[0]}x{rows + extra[1]} "
+                f"inner corners, not {cols}x{rows}; check the board size (inner corners, as OpenCV counts them)")
+            continue
+        grid = _canonical_grid(search, grid)
+        grid = (grid + 0.5) / scale - 0.5
+        corners_px, square_px = _refine(image, grid)
+        if corners_px is None:
+            problems.append(f"board found but its corners could not be refined ({detector} detector)")
+            continue
+        return Detection(name, True, None, size, corners_px, np.arange(cols * rows), detector, square_px)
+    if problems:
+        return _failed(name, problems[0], size)
+    return _failed(name, _why_not_found(search, cols, rows), size)
+
+
+def _why_not_found(search, cols, rows) -> str:
+    # Is there a chessboard of another size? SB with CALIB_CB_LARGER reports what it sees.
+    try:
+        ok, _, meta = cv2.findChessboardCornersSBWithMeta(search, (3, 3), flags=cv2.CALIB_CB_LARGER)
+    except cv2.error:
+        ok, meta = False, None
+    if ok and meta is not None:
+        seen = sorted(meta.shape)
+        if seen != sorted((cols, rows)):
+            return (f"no chessboard of {cols}x{rows} inner corners found, but a board of about "
+                    f"{max(seen)}x{min(seen)} inner corners is visible: check the board size "
+                    f"(inner corners, as OpenCV counts them)")
+    return (f"no chessboard of {cols}x{rows} inner corners found (board not fully in view, "
+            f"blurred, too small or too oblique?)")
+
+
+# ---------------------------------------------------------------- grid geometry
+
+def _spacing_linf(grid: np.ndarray) -> np.ndarray:
+    """(rows, cols) Chebyshev distance from each corner to its nearest grid neighbour
+    (4- and 8-neighbours); NaN corners are missing (ChArUco partial views) and give inf."""
+    rows, cols = grid.shape[:2]
+    padded = np.full((rows + 2, cols + 2, 2), np.nan)
+    padded[1:-1, 1:-1] = grid
+    best = np.full((rows, cols), np.inf)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dy or dx:
+                other = padded[1 + dy: rows + 1 + dy, 1 + dx: cols + 1 + dx]
+                d = np.abs(grid - other).max(axis=2)
+                best = np.fmin(best, np.where(np.isnan(d), np.inf, d))
+    return best
+
+
+def _square_px(grid: np.ndarray) -> float:
+    """Smallest Euclidean distance between row/column neighbours."""
+    d = [np.linalg.norm(np.diff(grid, axis=1), axis=2), np.linalg.norm(np.diff(grid, axis=0), axis=2)]
+    values = np.concatenate([x.ravel() for x in d])
+    values = values[np.isfinite(values)]
+    return float(values.min()) if values.size else float("nan")
+
+
+def _sample(image: np.ndarray, points_px: np.ndarray, radius_px: float) -> np.ndarray:
+    """Mean intensity of up to 3x3 bilinear samples within radius_px of each point (those
+    inside the image); NaN where the point itself is outside the image."""
+    offsets = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], np.float64) * radius_px
+    pts = points_px[:, None, :] + offsets[None]
+    h, w = image.shape
+    inside = (pts[..., 0] >= 0) & (pts[..., 0] <= w - 1) & (pts[..., 1] >= 0) & (pts[..., 1] <= h - 1)
+    inside &= np.isfinite(pts).all(axis=2)
+    safe = np.where(inside[..., None], pts, 0.0).astype(np.float32)
+    vals = cv2.remap(image, safe[..., 0], safe[..., 1], cv2.INTER_LINEAR).astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        out = np.where(inside, vals, 0.0).sum(axis=1) / inside.sum(axis=1)
+    out[~inside[:, 4]] = np.nan                      # offset 4 is the centre
+    return out
+
+
+def _canonical_grid(image: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """Reorder a (rows, cols, 2) chessboard grid to the canonical ordering (see `detect`)."""
+    rows, cols = grid.shape[:2]
+    # Right-handed board frame seen from the front: the image of +x (along a row) turned
+    # towards the image of +y (down the columns) is clockwise on screen (y points down).
+    x = grid[0, -1] - grid[0, 0]
+    y = grid[-1, 0] - grid[0, 0]
+    if x[0] * y[1] - x[1] * y[0] < 0:
+        grid = grid[:, ::-1]
+    candidates = [grid, grid[::-1, ::-1]]                   # identity and 180 degrees
+    if (cols + rows) % 2 == 1:
+        # The inner squares next to corner 0 and next to the last corner have opposite
+        # colours; pick the candidate whose first square is the dark one.
+        first = grid[:2, :2].reshape(-1, 2).mean(axis=0)
+        last = grid[-2:, -2:].reshape(-1, 2).mean(axis=0)
+        radius = 0.15 * _square_px(grid)
+        i_first, i_last = _sample(image, np.stack([first, last]), radius)
+        if np.isfinite(i_first) and np.isfinite(i_last):
+            return np.ascontiguousarray(candidates[0] if i_first <= i_last else candidates[1])
+    elif cols == rows:
+        t = grid.transpose(1, 0, 2)                          # 90-degree turns keep handedness
+        candidates += [t[:, ::-1], t[::-1, :]]
+    # Symmetric board: rows closest to running left-to-right in the image.
+    def row_angle(g):
+        v = g[:, -1].mean(axis=0) - g[:, 0].mean(axis=0)
+        return abs(math.atan2(v[1], v[0]))
+    return np.ascontiguousarray(min(candidates, key=row_angle))
+
+
+def _extend_grid(grid: np.ndarray, n: int) -> np.ndarray:
+    """Add n rings of virtual corners around a (rows, cols, 2) grid, one ring at a time
+    by quadratic extrapolation from the outermost three rows/columns (linear with two),
+    which follows lens distortion better than one homography for the whole board."""
+    def grow(g):                                   # one new row above and below
+        if len(g) >= 3:
+            top, bottom = 3 * g[0] - 3 * g[1] + g[2], 3 * g[-1] - 3 * g[-2] + g[-3]
+        else:
+            top, bottom = 2 * g[0] - g[1], 2 * g[-1] - g[-2]
+        return np.concatenate([top[None], g, bottom[None]])
+    for _ in range(n):
+        grid = grow(grow(grid).transpose(1, 0, 2)).transpose(1, 0, 2)
+    return grid
+
+
+def _grid_extension(image: np.ndarray, grid: np.ndarray, max_rings: int = 6) -> tuple[int, int] | None:
+    """If the found grid is part of a larger chessboard, (extra cols, extra rows); else None.
+
+    Beyond the grid's outermost corners lies one ring of border squares, then the
+    board's margin. A second ring of squares that alternate in colour, in opposite
+    phase to the border squares, means the board has more corners than asked for.
+    """
+    rows, cols = grid.shape[:2]
+    n = max_rings + 1
+    ext = _extend_grid(grid, n)                          # corner (i, j) of the grid at ext[j + n, i + n]
+    centres = 0.25 * (ext[:-1, :-1] + ext[1:, :-1] + ext[:-1, 1:] + ext[1:, 1:])  # square (i, j) at [j + n, i + n]
+    radius = 0.15 * _square_px(grid)
+
+    def ring(side, k):
+        # Squares of the k-th ring outside the grid on one side (k = 1: the border squares).
+        ys, xs = slice(n - 1, n + rows), slice(n - 1, n + cols)
+        pts = {"left": centres[ys, n - k], "right": centres[ys, n + cols - 2 + k],
+               "top": centres[n - k, xs], "bottom": centres[n + rows - 2 + k, xs]}[side]
+        return _sample(image, pts, radius)
+
+    extra = {}
+    for side in ("left", "right", "top", "bottom"):
+        inner, count = ring(side, 1), 0
+        for k in range(2, max_rings + 2):
+            outer = ring(side, k)
+            good = np.isfinite(inner) & np.isfinite(outer)
+            if good.sum() < 3:
+                break
+            a, b = outer[good] - outer[good].mean(), inner[good] - inner[good].mean()
+            contrast_outer = np.abs(np.diff(outer[good])).mean()
+            contrast_inner = np.abs(np.diff(inner[good])).mean()
+            # The board goes on: squares alternate with comparable contrast, colours opposite to the ring inside.
+            if (contrast_inner <= 0 or contrast_outer < 0.3 * contrast_inner
+                    or np.dot(a, b) > -0.5 * np.linalg.norm(a) * np.linalg.norm(b)):
+                break
+            count += 1
+            inner = outer
+        extra[side] = count
+    dx, dy = extra["left"] + extra["right"], extra["top"] + extra["bottom"]
+    return (dx, dy) if dx or dy else None
+
+
+# ---------------------------------------------------------------- refinement
+
+_FIT_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _saddle_operator(half: int):
+    """Weighted least-squares operator for z = a x^2 + b xy + c y^2 + d x + e y + f
+    over a (2 half + 1)^2 window, Gaussian-weighted (sigma = half / 1.5)."""
+    if half not in _FIT_CACHE:
+        yy, xx = np.mgrid[-half:half + 1, -half:half + 1]
+        x, y = xx.ravel().astype(np.float64), yy.ravel().astype(np.float64)
+        w = np.exp(-(x * x + y * y) / (2 * (half / 1.5) ** 2))
+        A = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], 1)
+        P = np.linalg.pinv(A * w[:, None]) * w[None, :]      # coefficients = P @ patch
+        _FIT_CACHE[half] = (P[:5].T.copy(), yy.ravel(), xx.ravel())
+    return _FIT_CACHE[half]
+
+
+def _saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterations: int = 5):
+    """Move each corner to the saddle point of a quadratic fitted to the image around it.
+
+    A chessboard corner is a saddle of the intensity surface; the fit uses every pixel
+    of the window (not just the edge gradients cornerSubPix relies on), which averages
+    more noise. Returns (corners (N, 2), ok (N,) bool); a corner is not ok when the fit
+    is not a saddle or the saddle lies outside the window.
+    """
+    P, dy, dx = _saddle_operator(half)
+    h, w = image.shape
+    p = corners_px.astype(np.float64).copy()
+    ok = np.ones(len(p), bool)
+    for _ in range(iterations):
+        c0 = np.rint(p).astype(np.int64)
+        xs = np.clip(c0[:, :1] + dx[None], 0, w - 1)
+        ys = np.clip(c0[:, 1:] + dy[None], 0, h - 1)
+        a, b, c, d, e = (image[ys, xs].astype(np.float64) @ P).T
+        det = 4 * a * c - b * b
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sx = (b * e - 2 * c * d) / det               # solves [[2a, b], [b, 2c]] s = -[d, e]
+            sy = (b * d - 2 * a * e) / det
+        bad = ~(det < 0) | ~(np.abs(sx) <= half) | ~(np.abs(sy) <= half)
+        ok &= ~bad
+        new = np.where(bad[:, None], p, c0 + np.stack([sx, sy], 1))
+        moved = np.abs(new - p).max() if len(p) else 0.0
+        p = new
+        if moved < 1e-3:
+            break
+    inside = (p[:, 0] >= 0) & (p[:, 0] <= w - 1) & (p[:, 1] >= 0) & (p[:, 1] <= h - 1)
+    return p, ok & inside
+
+
+def _refine(image: np.ndarray, grid: np.ndarray, max_fraction: float = 1.0):
+    """Refine a (rows, cols, 2) grid (NaN = missing) at full resolution.
+
+    Returns (corners (N, 2) of the present corners in row-major order, square_px), or
+    (None, None) when fewer than half of the corners refine. `max_fraction` caps the
+    window as a fraction of the spacing (ChArUco: the markers must stay outside it).
+    """
+    present = np.isfinite(grid).all(axis=2).ravel()
+    spacing = _spacing_linf(grid).ravel()[present]
+    spacing = spacing[np.isfinite(spacing)]
+    if spacing.size == 0:
+        return None, None
+    # One window per image from its smallest spacing: a window that reaches a
+    # neighbouring corner biases the fit, a smaller one only averages less noise.
+    min_spacing = float(spacing.min())
+    half = max(2, int(min(SADDLE_WINDOW_FRACTION, max_fraction) * min_spacing))
+    start = grid.reshape(-1, 2)[present]
+    corners, ok = _saddle_refine(image, start, half)
+    if not ok.all():
+        # Fallback for the few corners the fit rejects: OpenCV's gradient method.
+        sub_half = max(2, int(min(SUBPIX_WINDOW_FRACTION, max_fraction) * min_spacing))
+        sub = cv2.cornerSubPix(image, start[~ok].astype(np.float32).reshape(-1, 1, 2), (sub_half, sub_half),
+                               (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-3))
+        corners[~ok] = sub.reshape(-1, 2)
+        if (~ok).sum() > 0.5 * len(ok):
+            return None, None
+    return corners, _square_px(grid)
+
+
+# ---------------------------------------------------------------- ChArUco
+
+def _charuco_detector(board: BoardSpec, legacy: bool):
+    dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, board.dictionary))
+    cv_board = cv2.aruco.CharucoBoard((board.squares_x, board.squares_y), board.square_m,
+                                      board.marker_mm / 1000.0, dictionary)
+    cv_board.setLegacyPattern(legacy)
+    return cv2.aruco.CharucoDetector(cv_board)
+
+
+def _detect_charuco(image, search, scale, board, name, size) -> Detection:
+    # OpenCV >= 4.6 prints boards with a black square at the top-left; older versions
+    # (the "legacy pattern") differ only when squares_y is even. Try both then.
+    best = (None, None, 0)
+    for legacy in ((False, True) if board.squares_y % 2 == 0 else (False,)):
+        corners, ids, _, marker_ids = _charuco_detector(board, legacy).detectBoard(search)
+        n = 0 if ids is None else len(ids)
+        if n > best[2]:
+            best = (corners, ids, n)
+        if marker_ids is not None and n >= 0.9 * board.n_corners:
+            break
+    corners, ids, n = best
+    if n < MIN_CHARUCO_CORNERS:
+        return _failed(name, f"ChArUco board {board} not found: {n} corners identified, at least "
+                             f"{MIN_CHARUCO_CORNERS} needed (check the dictionary, sizes and that the board is in view)",
+                       size)
+    ids = ids.reshape(-1).astype(int)
+    corners = (corners.reshape(-1, 2).astype(np.float64) + 0.5) / scale - 0.5
+    grid = np.full((board.rows, board.cols, 2), np.nan)
+    grid.reshape(-1, 2)[ids] = corners
+    # The window must stay inside the white margin around each marker, or the marker's
+    # edges pull the corner: margin = (square - marker) / 2, as a fraction of a square.
+    margin_fraction = 0.8 * (board.square_mm - board.marker_mm) / (2 * board.square_mm)
+    refined, square_px = _refine(image, grid, max_fraction=margin_fraction)
+    if refined is None:
+        return _failed(name, "ChArUco board found but its corners could not be refined", size, "charuco")
+    order = np.sort(ids)
+    return Detection(name, True, None, size, refined, order, "charuco", square_px)
+
+
+# ---------------------------------------------------------------- pre-detected corners
+
+def detections_from_corners_json(doc: dict) -> tuple[BoardSpec, tuple[int, int], list[tuple[str, str | None, Detection]]]:
+    """Read the pre-detected corner file.
+
+    Schema: {"image_size_px": [w, h],
+             "board": {"type": "chessboard", "cols": C, "rows": R, "square_mm": S},
+             "images": [{"name": str, "session": str (optional), "corners_px": [[u, v], ...],
+                         "ids": [int, ...] (optional when all corners are given row-major)}]}
+    Returns (board, image size, [(name, session label or None, Detection)]). A malformed
+    file raises ValueError naming the image and field; an image with fewer than
+    `MIN_GIVEN_CORNERS` corners becomes found=False with a reason.
+    """
+    if not isinstance(doc, dict):
+        raise ValueError("corners file must be a JSON object with image_size_px, board and images")
+    missing = [k for k in ("image_size_px", "board", "images") if k not in doc]
+    if missing:
+        raise ValueError(f"corners file is missing {', '.join(missing)}")
+    size = doc["image_size_px"]
+    if (not isinstance(size, (list, tuple)) or len(size) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)):
+        raise ValueError(f"image_size_px must be [width, height] in whole pixels > 0, got {size!r}")
+    w, h = int(size[0]), int(size[1])
+    board = BoardSpec.from_dict(doc["board"])
+    images = doc["images"]
+    if not isinstance(images, list) or not images:
+        raise ValueError("images must be a non-empty list of {name, corners_px[, ids, session]}")
+    out, seen_names = [], set()
+    for k, item in enumerate(images):
+        where = f"images[{k}]"
+        if not isinstance(item, dict):
+            raise ValueError(f"{where} must be an object with name and corners_px")
+        name = item.get("name")
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"{where}: name must be a non-empty string")
+        where = f"image {name!r}"
+        if name in seen_names:
+            raise ValueError(f"{where} appears twice in the corners file")
+        seen_names.add(name)
+        session = item.get("session")
+        if session is not None and not isinstance(session, str):
+            raise ValueError(f"{where}: session must be a string such as \"60-90cm\"")
+        corners = _corner_array(item.get("corners_px"), where)
+        if "ids" in item and item["ids"] is not None:
+            ids = _id_array(item["ids"], where, board)
+            if ids.size != len(corners):
+                raise ValueError(f"{where}: {len(corners)} corners_px but {ids.size} ids; they must pair up")
+        elif len(corners) in (board.n_corners, 0):
+            ids = np.arange(len(corners))
+        else:
+            raise ValueError(f"{where}: {len(corners)} corners without ids; give ids, or all "
+                             f"{board.n_corners} corners of the {board.cols}x{board.rows} board in row-major order")
+        outside = (corners[:, 0] < -0.5) | (corners[:, 0] > w - 0.5) | (corners[:, 1] < -0.5) | (corners[:, 1] > h - 0.5)
+        if outside.any():
+            j = int(np.argmax(outside))
+            raise ValueError(f"{where}: corner {j} at ({corners[j, 0]:g}, {corners[j, 1]:g}) px lies outside "
+                             f"the {w}x{h} image")
+        order = np.argsort(ids, kind="stable")
+        ids, corners = ids[order], corners[order]
+        if len(ids) < MIN_GIVEN_CORNERS:
+            det = Detection(name, False, f"only {len(ids)} corners given; at least {MIN_GIVEN_CORNERS} needed",
+                            (w, h), detector="given")
+        else:
+            det = Detection(name, True, None, (w, h), corners, ids, "given", _given_square_px(corners, ids, board))
+        out.append((name, session, det))
+    return board, (w, h), out
+
+
+def _corner_array(value, where) -> np.ndarray:
+    if not isinstance(value, list):
+        raise ValueError(f"{where}: corners_px must be a list of [u, v] pixel pairs")
+    for j, pair in enumerate(value):
+        if (not isinstance(pair, (list, tuple)) or len(pair) != 2
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pair)):
+            raise ValueError(f"{where}: corners_px[{j}] must be [u, v] numbers, got {pair!r}")
+    arr = np.asarray(value, dtype=np.float64).reshape(-1, 2)
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{where}: corners_px contains a non-finite value")
+    return arr
+
+
+def _id_array(value, where, board) -> np.ndarray:
+    if not isinstance(value, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in value):
+        raise ValueError(f"{where}: ids must be a list of whole numbers")
+    ids = np.asarray(value, dtype=int)
+    bad = (ids < 0) | (ids >= board.n_corners)
+    if bad.any():
+        raise ValueError(f"{where}: id {int(ids[bad][0])} is out of range; the {board.cols}x{board.rows} board "
+                         f"has ids 0..{board.n_corners - 1}")
+    uniq, counts = np.unique(ids, return_counts=True)
+    if (counts > 1).any():
+        raise ValueError(f"{where}: id {int(uniq[counts > 1][0])} appears more than once")
+    return ids
+
+
+def _given_square_px(corners, ids, board) -> float | None:
+    grid = np.full((board.rows, board.cols, 2), np.nan)
+    grid.reshape(-1, 2)[ids] = corners
+    value = _square_px(grid)
+    return value if math.isfinite(value) else None

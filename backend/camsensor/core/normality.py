@@ -1,0 +1,411 @@
+"""Normality tests for pixel residuals: Geary (the paper's eq. 7-8), scipy's
+Shapiro-Wilk, D'Agostino K^2 and Anderson-Darling, Mardia and Henze-Zirkler for
+the (u, v) pair, and Q-Q plot data.
+
+Everything returned is plain Python (float, int, bool, str, list, dict, None):
+JSON-safe, and NaN never appears. A test that cannot run says why:
+``{"skipped": "needs n >= 8"}``.
+
+Geary's decision rule is printed backwards in the paper; the rule used here is
+the standard two-sided one: reject normality when |Z| > z_(alpha/2).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+from scipy import stats
+
+# Asymptotic sd of sqrt(n) * (U - 1) under normality: sqrt((pi - 3) / 2) = 0.26607...
+# The paper prints 0.2661; we use the exact value (they agree to 4 digits).
+GEARY_SD = math.sqrt((math.pi - 3.0) / 2.0)
+
+GEARY_METHODS = ("asymptotic", "monte_carlo", "bonett_seier")
+SHAPIRO_MAX_N = 5000          # scipy: p-values may be inaccurate above this
+HZ_MAX_N = 5000               # Henze-Zirkler is O(n^2); larger samples are subsampled
+_SUBSAMPLE_SEED = 0           # fixed: the same input always gives the same result
+_MIN_N = {"geary": 3, "shapiro": 3, "dagostino": 8, "anderson": 8, "moments": 3,
+          "bivariate": 8}
+# Stephens' 5% etc. critical values for A^2 with estimated mean and sd, as in scipy.
+_AD_SIG = np.array([0.15, 0.10, 0.05, 0.025, 0.01])
+_AD_AVALS = np.array([0.561, 0.631, 0.752, 0.873, 1.035])
+
+
+# ----------------------------------------------------------------- helpers
+def _as_1d(x) -> np.ndarray:
+    a = np.asarray(x, dtype=float).ravel()
+    if not np.all(np.isfinite(a)):
+        raise ValueError("residuals contain NaN or infinite values; remove them before testing")
+    return a
+
+
+def _check_alpha(alpha: float) -> float:
+    alpha = float(alpha)
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must be between 0 and 1 (got {alpha})")
+    return alpha
+
+
+def _is_constant(a: np.ndarray) -> bool:
+    # Relative test so that e.g. [1e6, 1e6 + 1e-10] counts as constant (round-off only).
+    return a.size == 0 or float(np.ptp(a)) <= 1e-12 * max(1.0, float(np.max(np.abs(a))))
+
+
+def _skip_reason(a: np.ndarray, need: int) -> str | None:
+    if a.size < need:
+        return f"needs n >= {need} (have {a.size})"
+    if _is_constant(a):
+        return "constant input (sigma = 0): there is no spread to test"
+    return None
+
+
+def _f(v) -> float:
+    """Plain float; callers guarantee finiteness (we never hand out NaN)."""
+    v = float(v)
+    if not math.isfinite(v):
+        raise FloatingPointError("internal: non-finite statistic")
+    return v
+
+
+def _geary_u(a: np.ndarray) -> np.ndarray:
+    """U along the last axis (eq. 7): sqrt(pi/2) * mean|x - xbar| / sqrt(mean (x - xbar)^2)."""
+    d = a - a.mean(axis=-1, keepdims=True)
+    return math.sqrt(math.pi / 2.0) * np.abs(d).mean(axis=-1) / np.sqrt((d * d).mean(axis=-1))
+
+
+# ----------------------------------------------------------------- Geary
+def geary(x, alpha: float = 0.05, *, method: str = "asymptotic",
+          rng: np.random.Generator | None = None, n_mc: int = 5000) -> dict:
+    """Geary's test of normality (paper eq. 7-8) with the correct two-sided rule.
+
+    Returns {"n", "U", "Z", "p", "reject", "z_crit", "method"} or
+    {"n", "skipped"}. Z = (U - 1) / (0.2661 / sqrt(n)) is always the asymptotic Z.
+
+    method:
+      "asymptotic"   p = 2 (1 - Phi(|Z|)), reject = |Z| > z_(alpha/2). The paper's test.
+                     Conservative at small n (size ~3% at n = 10, ~4% at n = 20).
+      "monte_carlo"  p from n_mc simulated normal samples of the same n (U does not
+                     depend on the mean or sd, so this is exact up to Monte Carlo
+                     error); equal-tailed two-sided p; reject = p < alpha.
+                     rng=None uses a fixed seed, so results are reproducible.
+      "bonett_seier" Bonett & Seier (2002): w = 13.29 (ln sqrt(m2) - ln mean|x - xbar|),
+                     z_w = sqrt(n + 2) (w - 3) / 3.54, a transform of U that keeps
+                     its size near alpha at small n; reports "Z_w"; reject = |z_w| > z_(alpha/2).
+    """
+    alpha = _check_alpha(alpha)
+    if method not in GEARY_METHODS:
+        raise ValueError(f"unknown Geary method {method!r}; use one of {', '.join(GEARY_METHODS)}")
+    a = _as_1d(x)
+    n = int(a.size)
+    reason = _skip_reason(a, _MIN_N["geary"])
+    if reason:
+        return {"n": n, "skipped": reason}
+
+    u = float(_geary_u(a))
+    z = (u - 1.0) / (GEARY_SD / math.sqrt(n))
+    z_crit = float(stats.norm.isf(alpha / 2.0))
+    out = {"n": n, "U": _f(u), "Z": _f(z), "z_crit": z_crit, "method": method}
+
+    if method == "asymptotic":
+        out["p"] = _f(2.0 * stats.norm.sf(abs(z)))
+        out["reject"] = bool(abs(z) > z_crit)
+    elif method == "bonett_seier":
+        d = a - a.mean()
+        w = 13.29 * (math.log(math.sqrt(float(np.mean(d * d)))) - math.log(float(np.mean(np.abs(d)))))
+        zw = math.sqrt(n + 2.0) * (w - 3.0) / 3.54
+        out["Z_w"] = _f(zw)
+        out["p"] = _f(2.0 * stats.norm.sf(abs(zw)))
+        out["reject"] = bool(abs(zw) > z_crit)
+    else:  # monte_carlo
+        if n_mc < 100:
+            raise ValueError("n_mc must be at least 100 for a usable Monte Carlo p-value")
+        gen = rng if rng is not None else np.random.default_rng(_SUBSAMPLE_SEED)
+        n_le = n_ge = 0
+        chunk = max(1, 2_000_000 // n)          # bound memory to ~16 MB per chunk
+        done = 0
+        while done < n_mc:
+            k = min(chunk, n_mc - done)
+            u_sim = _geary_u(gen.standard_normal((k, n)))
+            n_le += int(np.sum(u_sim <= u))
+            n_ge += int(np.sum(u_sim >= u))
+            done += k
+        # Equal-tailed p: U's null distribution is skewed at small n, so |Z| is not
+        # a fair two-sided measure there. The +1 keeps p > 0 (valid MC p-value).
+        p = min(1.0, 2.0 * min(n_le + 1, n_ge + 1) / (n_mc + 1))
+        out["p"] = _f(p)
+        out["reject"] = bool(p < alpha)
+        out["n_mc"] = int(n_mc)
+    return out
+
+
+# ----------------------------------------------------------------- scipy tests
+def _shapiro(a: np.ndarray, alpha: float) -> dict:
+    reason = _skip_reason(a, _MIN_N["shapiro"])
+    if reason:
+        return {"skipped": reason}
+    out: dict = {}
+    sample = a
+    if a.size > SHAPIRO_MAX_N:
+        # scipy's p is unreliable above 5000 points: test a fixed random subsample
+        # (fixed seed -> deterministic). A sorted/evenly-spaced subsample would not do:
+        # it is not a sample from the distribution and would inflate W.
+        idx = np.random.default_rng(_SUBSAMPLE_SEED).choice(a.size, SHAPIRO_MAX_N, replace=False)
+        sample = a[np.sort(idx)]
+        out["note"] = (f"tested a fixed random subsample of {SHAPIRO_MAX_N} of {a.size} points "
+                       "(Shapiro-Wilk p-values are unreliable above 5000)")
+    if _is_constant(sample):
+        return {"skipped": "constant input (sigma = 0): there is no spread to test"}
+    res = stats.shapiro(sample)
+    out.update({"W": _f(res.statistic), "p": _f(res.pvalue), "reject": bool(res.pvalue < alpha),
+                "n_used": int(sample.size)})
+    return out
+
+
+def _dagostino(a: np.ndarray, alpha: float) -> dict:
+    reason = _skip_reason(a, _MIN_N["dagostino"])
+    if reason:
+        return {"skipped": reason}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")        # scipy warns for n < 20; we say it in "note"
+        res = stats.normaltest(a)
+    out = {"K2": _f(res.statistic), "p": _f(res.pvalue), "reject": bool(res.pvalue < alpha)}
+    if a.size < 20:
+        out["note"] = "the kurtosis part of K^2 is only approximate for n < 20"
+    return out
+
+
+def _anderson_statistic(a: np.ndarray) -> float:
+    try:  # scipy >= 1.17: opting into a p-value method avoids the FutureWarning
+        return float(stats.anderson(a, dist="norm", method="interpolate").statistic)
+    except TypeError:  # older scipy: no `method` argument
+        return float(stats.anderson(a, dist="norm").statistic)
+
+
+def anderson_critical_values(n: int) -> list[float]:
+    """Stephens' critical values of A^2 (mean and sd estimated) at 15, 10, 5, 2.5, 1%,
+    with the same small-sample adjustment and rounding scipy uses."""
+    return [float(v) for v in np.around(_AD_AVALS / (1.0 + 0.75 / n + 2.25 / n / n), 3)]
+
+
+def _anderson(a: np.ndarray, alpha: float) -> dict:
+    reason = _skip_reason(a, _MIN_N["anderson"])
+    if reason:
+        return {"skipped": reason}
+    a2 = _anderson_statistic(a)
+    crit = np.array(anderson_critical_values(a.size))
+    # p interpolated in Stephens' table exactly as scipy's method="interpolate";
+    # the table only spans 1%..15%, so p is clipped to that range.
+    p = float(np.interp(a2, crit, _AD_SIG))
+    hit = np.isclose(_AD_SIG, alpha)
+    reject = bool(a2 > crit[hit][0]) if hit.any() else bool(p < alpha)
+    return {"A2": _f(a2), "crit_5pct": float(crit[2]), "p": _f(p), "reject": reject,
+            "p_note": "interpolated in Stephens' table; clipped to [0.01, 0.15]"}
+
+
+# ----------------------------------------------------------------- all together
+def _shape_phrase(skew: float, exkurt: float, n: int) -> str:
+    """Describe the departure only where it exceeds ~2 standard errors of the estimate."""
+    parts = []
+    if exkurt > 2.0 * math.sqrt(24.0 / n):
+        parts.append(f"heavy tails (excess kurtosis {exkurt:.2f})")
+    elif exkurt < -2.0 * math.sqrt(24.0 / n):
+        parts.append(f"light tails (excess kurtosis {exkurt:.2f})")
+    if abs(skew) > 2.0 * math.sqrt(6.0 / n):
+        parts.append(f"skewed to the {'right' if skew > 0 else 'left'} (skewness {skew:.2f})")
+    return ", ".join(parts)
+
+
+def normality_tests(x, alpha: float = 0.05, *, geary_method: str = "asymptotic",
+                    rng: np.random.Generator | None = None,
+                    expected_excess_kurtosis: float | None = None) -> dict:
+    """Geary + Shapiro-Wilk + D'Agostino K^2 + Anderson-Darling, skewness, excess kurtosis.
+
+    Returns {"n", "alpha", "geary", "shapiro", "dagostino", "anderson", "skew",
+    "excess_kurtosis", "n_rejected", "n_run", "summary"}. Each test is a dict with its
+    statistic, "p" and "reject", or {"skipped": reason}. skew / excess_kurtosis are the
+    plain moment estimates (scipy's bias=True), None when n < 3 or the input is constant.
+    expected_excess_kurtosis (e.g. from pooled_kurtosis_expected) is quoted in the summary.
+    """
+    alpha = _check_alpha(alpha)
+    a = _as_1d(x)
+    n = int(a.size)
+    out: dict = {"n": n, "alpha": alpha,
+                 "geary": geary(a, alpha, method=geary_method, rng=rng),
+                 "shapiro": _shapiro(a, alpha),
+                 "dagostino": _dagostino(a, alpha),
+                 "anderson": _anderson(a, alpha)}
+    if _skip_reason(a, _MIN_N["moments"]) is None:
+        out["skew"] = _f(stats.skew(a))
+        out["excess_kurtosis"] = _f(stats.kurtosis(a, fisher=True))
+    else:
+        out["skew"] = out["excess_kurtosis"] = None
+
+    names = ("geary", "shapiro", "dagostino", "anderson")
+    ran = [k for k in names if "skipped" not in out[k]]
+    rejected = [k for k in ran if out[k]["reject"]]
+    out["n_run"], out["n_rejected"] = len(ran), len(rejected)
+
+    if _is_constant(a) and n > 0:
+        summary = "constant residuals (sigma = 0): normality cannot be tested"
+    elif not ran:
+        summary = f"too few points to test normality (n = {n})"
+    elif rejected:
+        shape = _shape_phrase(out["skew"], out["excess_kurtosis"], n)
+        summary = f"normality rejected by {len(rejected)} of {len(ran)} tests" + (f": {shape}" if shape else "")
+    else:
+        summary = f"normality not rejected by any of {len(ran)} tests (n = {n}, alpha = {alpha:g})"
+    if expected_excess_kurtosis is not None and out["excess_kurtosis"] is not None:
+        summary += f"; excess kurtosis expected from pooling different sigmas alone: {float(expected_excess_kurtosis):.2f}"
+    if geary_method == "asymptotic" and "skipped" not in out["geary"] and n < 50:
+        summary += "; Geary's asymptotic test is conservative at n < 50"
+    out["summary"] = summary
+    return out
+
+
+# ----------------------------------------------------------------- bivariate
+def _whiten(xy: np.ndarray) -> np.ndarray | None:
+    """Centre and whiten with the ML covariance (divisor n); None if singular."""
+    d = xy - xy.mean(axis=0)
+    s = d.T @ d / xy.shape[0]
+    w, v = np.linalg.eigh(s)
+    if w[0] <= 1e-12 * max(w[-1], 1e-300):
+        return None
+    return d @ v / np.sqrt(w)        # rows y_i with y_i . y_j = d_i^T S^-1 d_j
+
+
+def _henze_zirkler(y: np.ndarray, alpha: float) -> dict:
+    """Henze-Zirkler (1990) with the usual optimal beta and the log-normal approximation
+    of the null distribution (as in R's MVN package, covariance with divisor n).
+    y: whitened (n, p)."""
+    n, p = y.shape
+    note = None
+    if n > HZ_MAX_N:
+        idx = np.random.default_rng(_SUBSAMPLE_SEED).choice(n, HZ_MAX_N, replace=False)
+        y = _whiten(y[np.sort(idx)])
+        note = f"computed on a fixed random subsample of {HZ_MAX_N} of {n} points (the test is O(n^2))"
+        n = HZ_MAX_N
+        if y is None:
+            return {"skipped": "covariance of the subsample is singular"}
+    beta = (1.0 / math.sqrt(2.0)) * ((2 * p + 1) / 4.0) ** (1.0 / (p + 4)) * n ** (1.0 / (p + 4))
+    b2 = beta * beta
+    di = np.sum(y * y, axis=1)                       # Mahalanobis^2 to the mean
+    sq = np.sum(y * y, axis=1)
+    total = 0.0
+    for start in range(0, n, 1000):                  # chunked double sum over pairs
+        blk = y[start:start + 1000]
+        dij = sq[start:start + 1000, None] + sq[None, :] - 2.0 * blk @ y.T
+        total += float(np.exp(-0.5 * b2 * np.maximum(dij, 0.0)).sum())
+    hz = (total / n
+          - 2.0 * (1 + b2) ** (-p / 2) * float(np.exp(-b2 / (2 * (1 + b2)) * di).sum())
+          + n * (1 + 2 * b2) ** (-p / 2))
+    a = 1 + 2 * b2
+    wb = (1 + b2) * (1 + 3 * b2)
+    mu = 1 - a ** (-p / 2) * (1 + p * b2 / a + p * (p + 2) * b2 ** 2 / (2 * a * a))
+    var = (2 * (1 + 4 * b2) ** (-p / 2)
+           + 2 * a ** (-p) * (1 + 2 * p * b2 ** 2 / a ** 2 + 3 * p * (p + 2) * b2 ** 4 / (4 * a ** 4))
+           - 4 * wb ** (-p / 2) * (1 + 3 * p * b2 ** 2 / (2 * wb) + p * (p + 2) * b2 ** 4 / (2 * wb * wb)))
+    log_mu = math.log(math.sqrt(mu ** 4 / (var + mu * mu)))
+    log_sd = math.sqrt(math.log((var + mu * mu) / (mu * mu)))
+    pval = float(stats.lognorm.sf(hz, s=log_sd, scale=math.exp(log_mu)))
+    out = {"statistic": _f(hz), "p": _f(pval), "reject": bool(pval < alpha), "beta": _f(beta),
+           "n_used": int(n)}
+    if note:
+        out["note"] = note
+    return out
+
+
+def bivariate_normality(xy, alpha: float = 0.05) -> dict:
+    """Mardia's multivariate skewness and kurtosis tests and Henze-Zirkler for (n, 2) residuals.
+
+    Returns {"n", "mardia_skew": {"b1", "statistic", "df", "p", "reject"},
+    "mardia_kurtosis": {"b2", "expected", "statistic", "p", "reject"},
+    "henze_zirkler": {"statistic", "p", "reject", "beta", "n_used"}} or {"n", "skipped"}.
+    Mardia (1970), covariance with divisor n:
+      b1 = (1/n^2) sum_ij (d_i' S^-1 d_j)^3, n b1 / 6 ~ chi2 with p(p+1)(p+2)/6 df (4 for p = 2);
+      b2 = (1/n) sum_i (d_i' S^-1 d_i)^2, z = (b2 - p(p+2)) / sqrt(8 p (p+2) / n) ~ N(0,1), two-sided.
+    """
+    alpha = _check_alpha(alpha)
+    a = np.asarray(xy, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"bivariate_normality needs an (n, 2) array of (u, v) residuals; got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("residuals contain NaN or infinite values; remove them before testing")
+    n, p = a.shape
+    if n < _MIN_N["bivariate"]:
+        return {"n": int(n), "skipped": f"needs n >= {_MIN_N['bivariate']} (have {n})"}
+    y = _whiten(a)
+    if y is None:
+        return {"n": int(n), "skipped": "the (u, v) covariance is singular (an axis is constant "
+                                        "or u and v are exactly collinear)"}
+    # sum_ij (y_i . y_j)^3 = n^2 * sum_{abc} (mean_i y_ia y_ib y_ic)^2: O(n) instead of O(n^2).
+    m3 = np.einsum("ia,ib,ic->abc", y, y, y) / n
+    b1 = float(np.sum(m3 * m3))
+    df = p * (p + 1) * (p + 2) // 6
+    skew_stat = n * b1 / 6.0
+    p_skew = float(stats.chi2.sf(skew_stat, df))
+    b2 = float(np.mean(np.sum(y * y, axis=1) ** 2))
+    expected = p * (p + 2.0)
+    zk = (b2 - expected) / math.sqrt(8.0 * p * (p + 2.0) / n)
+    p_kurt = float(2.0 * stats.norm.sf(abs(zk)))
+    return {
+        "n": int(n),
+        "mardia_skew": {"b1": _f(b1), "statistic": _f(skew_stat), "df": int(df), "p": _f(p_skew),
+                        "reject": bool(p_skew < alpha)},
+        "mardia_kurtosis": {"b2": _f(b2), "expected": float(expected), "statistic": _f(zk),
+                            "p": _f(p_kurt), "reject": bool(p_kurt < alpha)},
+        "henze_zirkler": _henze_zirkler(y, alpha),
+    }
+
+
+# ----------------------------------------------------------------- Q-Q and pooling
+def qq_data(x, max_points: int = 200, n_tail: int = 5) -> dict:
+    """Normal Q-Q data: standardized sorted sample vs Blom plotting positions
+    Phi^-1((i - 3/8) / (n + 1/4)), i = 1..n.
+
+    Thinned to at most max_points: the n_tail most extreme points of each tail are
+    always kept (that is where departures show), the middle is thinned evenly.
+    Returns {"n", "theoretical": [...], "sample": [...]} (+ "note" for constant input,
+    whose standardized sample is all zeros).
+    """
+    if max_points < 2:
+        raise ValueError("max_points must be at least 2")
+    a = np.sort(_as_1d(x))
+    n = int(a.size)
+    if n == 0:
+        return {"n": 0, "theoretical": [], "sample": []}
+    theo = stats.norm.ppf((np.arange(1, n + 1) - 0.375) / (n + 0.25))
+    sd = float(a.std(ddof=1)) if n > 1 else 0.0
+    constant = _is_constant(a)
+    z = np.zeros(n) if constant else (a - a.mean()) / sd
+    if n > max_points:
+        k = min(n_tail, (max_points - 2) // 2)
+        middle = np.round(np.linspace(k, n - 1 - k, max_points - 2 * k)).astype(int)
+        idx = np.unique(np.concatenate([np.arange(k), middle, np.arange(n - k, n)]))
+        theo, z = theo[idx], z[idx]
+    out = {"n": n, "theoretical": [float(v) for v in theo], "sample": [float(v) for v in z]}
+    if constant:
+        out["note"] = "constant input (sigma = 0): the standardized sample is shown as 0"
+    return out
+
+
+def pooled_kurtosis_expected(sigmas, weights=None) -> float:
+    """Excess kurtosis of a zero-mean Gaussian scale mixture: 3 E[s^4] / E[s^2]^2 - 3.
+
+    Pooling corners whose sigmas differ (different ranges, blur, image regions) gives
+    heavy-tailed residuals even when every corner is Gaussian; this is the excess
+    kurtosis expected from pooling alone. weights: share of points with each sigma
+    (defaults to equal); they are normalized.
+    """
+    s = np.asarray(sigmas, dtype=float).ravel()
+    w = np.ones_like(s) if weights is None else np.asarray(weights, dtype=float).ravel()
+    if s.size == 0 or s.shape != w.shape:
+        raise ValueError("pooled_kurtosis_expected needs one weight per sigma (and at least one sigma)")
+    if np.any(~np.isfinite(s)) or np.any(s < 0) or np.any(~np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+        raise ValueError("sigmas must be finite and >= 0, weights finite, >= 0 and not all 0")
+    w = w / w.sum()
+    m2 = float(np.sum(w * s ** 2))
+    if m2 <= 0:
+        raise ValueError("all sigmas are 0: the mixture has no spread")
+    return float(3.0 * np.sum(w * s ** 4) / m2 ** 2 - 3.0)

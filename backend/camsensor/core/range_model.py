@@ -1,0 +1,432 @@
+"""sigma(range): how the pixel noise grows or shrinks with the range of a feature.
+
+The paper (sec. 4.4, eq. 20-21) fits sigma(r) = a * r + b over the range groups and
+uses R(r) = diag(sigma^2, sigma^2). Here:
+
+* the fit is weighted least squares with weights 1 / sigma_stderr^2;
+* alternatives (constant, c0 + c1/r, quadratic, linear) are compared by AIC with
+  the same weighted Gaussian likelihood;
+* sigma is never <= 0 where R(r) can be evaluated: outside the observed ranges the
+  range is clamped to the edges ("extrapolation holds the edge value"), and inside,
+  sigma is floored at floor_px (with a warning when the floor is reached; the
+  paper's printed fit reaches 0 px at 1.18 m, inside its own data).
+
+Standard errors (the choice, since with 3 groups a linear fit has 1 dof):
+  "known"  covariance (X' W X)^-1 from the groups' stated errors, normal quantiles.
+           Exact when the stated errors are right.
+  "birge"  (default) the same, inflated by max(1, chi2/dof) (the Birge ratio, as the
+           Particle Data Group does). With ~1000 corners per group the stated errors
+           are tiny (~2%), while sessions at different distances differ in more than
+           range (focus, blur, light); when the groups scatter more than their errors
+           allow, the intervals widen accordingly, and they never shrink below the
+           stated errors on a lucky small chi2. Normal quantiles: the errors are
+           anchored on the stated errors, and a t with 1 dof (12.7) would make the
+           interval useless.
+  "chi2"   covariance scaled by chi2/dof (up or down), t quantile with dof = n_groups -
+           n_params (textbook unknown-scale regression; very wide with 1 dof).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy import stats
+
+DEFAULT_MIN_FLOOR_PX = 0.01
+ERROR_SCALES = ("birge", "known", "chi2")
+
+# form -> (parameter names, basis functions of r, minimum number of groups)
+_FORMS: dict[str, tuple[tuple[str, ...], object, int]] = {
+    "constant": (("c0_px",), lambda r: [np.ones_like(r)], 1),
+    "inverse": (("c0_px", "c1_px_m"), lambda r: [np.ones_like(r), 1.0 / r], 2),
+    "linear": (("a_px_per_m", "b_px"), lambda r: [r, np.ones_like(r)], 2),
+    # Three params through three points leaves nothing to judge the fit by.
+    "quadratic": (("c0_px", "c1_px_per_m", "c2_px_per_m2"), lambda r: [np.ones_like(r), r, r * r], 4),
+}
+FORMS = tuple(_FORMS)
+
+
+def _design(form: str, r: np.ndarray) -> np.ndarray:
+    return np.stack(_FORMS[form][1](np.asarray(r, dtype=float)), axis=-1)
+
+
+def _formula(form: str, p: dict[str, float]) -> str:
+    def term(v: float, s: str) -> str:
+        return f"{'-' if v < 0 else '+'} {abs(v):.4f}{s}"
+    if form == "constant":
+        return f"sigma(r) = {p['c0_px']:.4f}  [px]"
+    if form == "linear":
+        return f"sigma(r) = {p['b_px']:.4f} {term(p['a_px_per_m'], ' r')}  [px, r in m]"
+    if form == "inverse":
+        return f"sigma(r) = {p['c0_px']:.4f} {term(p['c1_px_m'], ' / r')}  [px, r in m]"
+    return (f"sigma(r) = {p['c0_px']:.4f} {term(p['c1_px_per_m'], ' r')} "
+            f"{term(p['c2_px_per_m2'], ' r^2')}  [px, r in m]")
+
+
+def _eval_raw(form: str, params: dict[str, float], r: np.ndarray) -> np.ndarray:
+    coef = np.array([params[k] for k in _FORMS[form][0]], dtype=float)
+    return _design(form, r) @ coef
+
+
+# ----------------------------------------------------------------- groups
+@dataclass
+class GroupSigma:
+    """One range group's noise. sigma_px: the per-axis sigma of the group (u and v
+    pooled, sqrt((sigma_u^2 + sigma_v^2) / 2)); n: number of corners."""
+    label: str
+    range_m: float                       # mean range of the group's corners
+    sigma_px: float
+    sigma_stderr_px: float | None        # None -> Gaussian formula from sigma and n
+    n: int
+    range_lo_m: float | None = None
+    range_hi_m: float | None = None
+    sigma_u_px: float | None = None      # per-axis values (Fig. 10 shows both axes)
+    sigma_v_px: float | None = None
+    sigma_u_stderr_px: float | None = None
+    sigma_v_stderr_px: float | None = None
+
+    @classmethod
+    def from_residuals(cls, label: str, residuals_px, range_m, stderr: str = "gaussian") -> "GroupSigma":
+        """From (n, 2) residuals (u, v) and the (n,) ranges of their corners.
+
+        stderr="gaussian": se(sigma) = sigma / sqrt(2 dof), dof = n - 1 per axis and
+        2(n - 1) for the pooled sigma (u and v treated as independent).
+        stderr="moments": se from the sample kurtosis, sigma/2 * sqrt((m4/m2^2 - (N-3)/(N-1)) / N),
+        which equals the Gaussian formula for Gaussian data and is honest for heavy tails.
+        """
+        res = np.asarray(residuals_px, dtype=float)
+        rng_m = np.asarray(range_m, dtype=float).ravel()
+        if res.ndim != 2 or res.shape[1] != 2 or res.shape[0] != rng_m.size:
+            raise ValueError("from_residuals needs (n, 2) residuals and (n,) ranges of the same n")
+        n = res.shape[0]
+        if n < 2:
+            raise ValueError(f"group {label!r} has {n} corner(s); a sigma needs at least 2")
+        if stderr not in ("gaussian", "moments"):
+            raise ValueError("stderr must be 'gaussian' or 'moments'")
+        d = res - res.mean(axis=0)
+        su, sv = (float(v) for v in d.std(axis=0, ddof=1))
+        sigma = math.sqrt((su * su + sv * sv) / 2.0)
+
+        def se(values: np.ndarray, s: float) -> float:
+            m = values.size
+            if stderr == "gaussian":
+                return s / math.sqrt(2.0 * (m - 1))
+            m2 = float(np.mean(values ** 2))
+            kurt = float(np.mean(values ** 4)) / m2 ** 2 if m2 > 0 else 3.0
+            return 0.5 * s * math.sqrt(max(kurt - (m - 3.0) / (m - 1.0), 0.0) / m)
+
+        if stderr == "gaussian":
+            se_all = sigma / math.sqrt(2.0 * 2.0 * (n - 1))
+        else:
+            se_all = se(d.ravel(), sigma)
+        return cls(label=label, range_m=float(rng_m.mean()), sigma_px=sigma, sigma_stderr_px=se_all, n=n,
+                   range_lo_m=float(rng_m.min()), range_hi_m=float(rng_m.max()),
+                   sigma_u_px=su, sigma_v_px=sv,
+                   sigma_u_stderr_px=se(d[:, 0], su), sigma_v_stderr_px=se(d[:, 1], sv))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "GroupSigma":
+        return cls(**d)
+
+
+def _checked(groups: list[GroupSigma]) -> list[GroupSigma]:
+    if not groups:
+        raise ValueError("no range groups: a range model needs at least one group of residuals")
+    for g in groups:
+        for name in ("range_m", "sigma_px"):
+            v = getattr(g, name)
+            if v is None or not math.isfinite(float(v)) or float(v) <= 0:
+                raise ValueError(f"group {g.label!r}: {name} must be a positive number (got {v}); "
+                                 + ("noise-free corners cannot give a noise model" if name == "sigma_px" else
+                                    "ranges are metres from the camera"))
+        if int(g.n) < 2:
+            raise ValueError(f"group {g.label!r} has n = {g.n}; a sigma needs at least 2 corners")
+        if g.sigma_stderr_px is not None and not (math.isfinite(g.sigma_stderr_px) and g.sigma_stderr_px > 0):
+            raise ValueError(f"group {g.label!r}: sigma_stderr_px must be > 0 (got {g.sigma_stderr_px})")
+    return list(groups)
+
+
+def _stderr(g: GroupSigma, axis: str = "") -> float:
+    s = getattr(g, f"sigma{axis}_px")
+    se = getattr(g, f"sigma{axis}_stderr_px")
+    return float(se) if se is not None else float(s) / math.sqrt(2.0 * (int(g.n) - 1))
+
+
+# ----------------------------------------------------------------- WLS
+def _wls(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, error_scale: str, lo: float, hi: float) -> dict:
+    names = _FORMS[form][0]
+    k = len(names)
+    X = _design(form, r)
+    w = 1.0 / se ** 2
+    xtwx = X.T @ (w[:, None] * X)
+    coef = np.linalg.solve(xtwx, X.T @ (w * s))
+    resid = s - X @ coef
+    chi2 = float(np.sum(w * resid ** 2))
+    dof = len(s) - k
+    cov_known = np.linalg.inv(xtwx)
+    factor, quantile = 1.0, float(stats.norm.ppf(0.975))
+    if dof > 0 and error_scale == "birge":
+        factor = max(1.0, chi2 / dof)
+    elif dof > 0 and error_scale == "chi2":
+        factor, quantile = chi2 / dof, float(stats.t.ppf(0.975, dof))
+    cov = cov_known * factor
+    sd = np.sqrt(np.diag(cov))
+    sbar = float(np.sum(w * s) / np.sum(w))
+    sstot = float(np.sum(w * (s - sbar) ** 2))
+    params = {n: float(c) for n, c in zip(names, coef)}
+    edges = _eval_raw(form, params, np.array([lo, hi]))
+    grid = _eval_raw(form, params, np.linspace(lo, hi, 2001))
+    return {
+        "form": form, "params": params,
+        "stderr": {n: float(v) for n, v in zip(names, sd)},
+        "ci95": {n: [float(c - quantile * v), float(c + quantile * v)] for n, c, v in zip(names, coef, sd)},
+        "cov": cov.tolist(),
+        "chi2": chi2, "dof": int(dof), "scale_factor": float(factor), "ci_quantile": quantile,
+        # -2 ln L up to a constant shared by all forms (the stated errors are known, not
+        # fitted). AIC is then exact for these linear-in-parameter models (Mallows' Cp);
+        # AICc's correction comes from estimating the noise level, which is not done here.
+        "aic": chi2 + 2.0 * k,
+        "r2": (1.0 - chi2 / sstot) if sstot > 0 else None,
+        "formula": _formula(form, params),
+        "sigma_at_valid_range_px": [float(edges[0]), float(edges[1])],
+        "positive_in_valid_range": bool(np.all(grid > 0)),
+    }
+
+
+# ----------------------------------------------------------------- the model
+@dataclass
+class RangeModel:
+    form: str                                   # the form sigma_px evaluates
+    a_px_per_m: float                           # the paper's linear fit, always reported
+    b_px: float
+    a_stderr: float | None                      # None with one range (slope unknown)
+    b_stderr: float | None
+    ci95: dict                                  # {"a": [lo, hi] | None, "b": [lo, hi] | None}
+    r2: float | None                            # weighted R^2 of the linear fit
+    valid_range_m: tuple[float, float]          # observed ranges; outside, the edge value holds
+    params: dict[str, float]                    # of `form`
+    cov: list[list[float]] | None = None        # of `params` (for band95)
+    ci_quantile: float = 1.959963984540054
+    floor_px: float = DEFAULT_MIN_FLOOR_PX
+    alternatives: list[dict] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    fit: dict = field(default_factory=dict)     # chi2, dof, error_scale, criterion, ...
+    groups: list[dict] = field(default_factory=list)
+    per_axis: dict[str, "RangeModel"] | None = None
+
+    def __post_init__(self):
+        if self.form not in _FORMS:
+            raise ValueError(f"unknown range-model form {self.form!r}; use one of {', '.join(FORMS)}")
+        lo, hi = (float(v) for v in self.valid_range_m)
+        if not (0 < lo <= hi and math.isfinite(hi)):
+            raise ValueError(f"valid_range_m must be 0 < lo <= hi metres (got {self.valid_range_m})")
+        missing = set(_FORMS[self.form][0]) - set(self.params or {})
+        if missing:
+            raise ValueError(f"a {self.form} range model needs parameters {', '.join(sorted(missing))}")
+        self.params = {k: float(self.params[k]) for k in _FORMS[self.form][0]}
+        if not (self.floor_px > 0 and math.isfinite(self.floor_px)):
+            raise ValueError(f"floor_px must be a positive number of pixels (got {self.floor_px})")
+        self.valid_range_m = (lo, hi)
+
+    # --- evaluation
+    def _clamped(self, range_m) -> np.ndarray:
+        r = np.asarray(range_m, dtype=float)
+        if not np.all(np.isfinite(r)):
+            raise ValueError("range_m must be finite")
+        return np.clip(r, *self.valid_range_m)
+
+    def sigma_px(self, range_m) -> np.ndarray:
+        """Per-axis sigma in px at range_m (m): > 0 everywhere. Ranges outside
+        valid_range_m are clamped to its edges; values are floored at floor_px."""
+        return np.maximum(_eval_raw(self.form, self.params, self._clamped(range_m)), self.floor_px)
+
+    def R_px2(self, range_m, per_axis: bool = False) -> np.ndarray:
+        """(..., 2, 2) covariance in px^2 (eq. 21): diag(sigma^2, sigma^2); with
+        per_axis=True and per-axis fits available, diag(sigma_u^2, sigma_v^2)."""
+        if per_axis and self.per_axis:
+            su, sv = self.per_axis["u"].sigma_px(range_m), self.per_axis["v"].sigma_px(range_m)
+        else:
+            su = sv = self.sigma_px(range_m)
+        out = np.zeros(np.shape(su) + (2, 2))
+        out[..., 0, 0] = su ** 2
+        out[..., 1, 1] = sv ** 2
+        return out
+
+    def band95(self, range_m) -> tuple[np.ndarray, np.ndarray]:
+        """95% confidence band of the fitted curve (not of single residuals), from the
+        parameter covariance, at range_m clamped like sigma_px. The lower edge is cut
+        at 0 px (sigma cannot be negative); the floor is not applied to the band."""
+        r = self._clamped(range_m)
+        f = _eval_raw(self.form, self.params, r)
+        if self.cov is None:
+            return f.copy(), f.copy()
+        X = _design(self.form, r)
+        var = np.einsum("...i,ij,...j->...", X, np.asarray(self.cov, dtype=float), X)
+        half = self.ci_quantile * np.sqrt(np.maximum(var, 0.0))
+        return np.maximum(f - half, 0.0), f + half
+
+    # --- construction from published or hand-picked parameters
+    @classmethod
+    def from_params(cls, form: str, params: dict[str, float], valid_range_m: tuple[float, float],
+                    floor_px: float = DEFAULT_MIN_FLOOR_PX, cov=None) -> "RangeModel":
+        """A model from given parameters (e.g. the paper's a = -0.31 px/m, b = 0.3671 px),
+        with the same positivity rule and warnings as a fitted one."""
+        if form not in _FORMS:
+            raise ValueError(f"unknown range-model form {form!r}; use one of {', '.join(FORMS)}")
+        missing = set(_FORMS[form][0]) - set(params)
+        if missing:
+            raise ValueError(f"form {form!r} needs parameters {', '.join(sorted(missing))}")
+        params = {k: float(params[k]) for k in _FORMS[form][0]}
+        a, b = (params["a_px_per_m"], params["b_px"]) if form == "linear" else (0.0, 0.0)
+        m = cls(form=form, a_px_per_m=a, b_px=b, a_stderr=None, b_stderr=None,
+                ci95={"a": None, "b": None}, r2=None, valid_range_m=tuple(valid_range_m),
+                params=params, cov=cov, floor_px=float(floor_px))
+        m.warnings = _floor_warnings(m)
+        m.notes.append("parameters given, not fitted")
+        return m
+
+    # --- serialization
+    def to_dict(self) -> dict:
+        d = {k: getattr(self, k) for k in (
+            "form", "a_px_per_m", "b_px", "a_stderr", "b_stderr", "ci95", "r2", "params", "cov",
+            "ci_quantile", "floor_px", "alternatives", "warnings", "notes", "fit", "groups")}
+        d["valid_range_m"] = [float(v) for v in self.valid_range_m]
+        d["formula"] = _formula(self.form, self.params)
+        d["per_axis"] = {k: m.to_dict() for k, m in self.per_axis.items()} if self.per_axis else None
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RangeModel":
+        per_axis = d.get("per_axis")
+        return cls(
+            form=d["form"], a_px_per_m=float(d.get("a_px_per_m", 0.0)), b_px=float(d.get("b_px", 0.0)),
+            a_stderr=d.get("a_stderr"), b_stderr=d.get("b_stderr"),
+            ci95=d.get("ci95", {"a": None, "b": None}), r2=d.get("r2"),
+            valid_range_m=tuple(d["valid_range_m"]),
+            # A file with only the paper's a, b (form linear) still loads.
+            params=d.get("params") or {"a_px_per_m": d.get("a_px_per_m"), "b_px": d.get("b_px")},
+            cov=d.get("cov"), ci_quantile=float(d.get("ci_quantile", 1.959963984540054)),
+            floor_px=float(d.get("floor_px", DEFAULT_MIN_FLOOR_PX)),
+            alternatives=list(d.get("alternatives", [])), warnings=list(d.get("warnings", [])),
+            notes=list(d.get("notes", [])), fit=dict(d.get("fit", {})), groups=list(d.get("groups", [])),
+            per_axis={k: cls.from_dict(v) for k, v in per_axis.items()} if per_axis else None,
+        )
+
+
+def _floor_warnings(m: RangeModel) -> list[str]:
+    lo, hi = m.valid_range_m
+    r = np.linspace(lo, hi, 2001)
+    raw = _eval_raw(m.form, m.params, r)
+    below = raw < m.floor_px
+    if not below.any():
+        return []
+    where = f"for r in [{r[below].min():.2f}, {r[below].max():.2f}] m"
+    if m.form == "linear" and m.params["a_px_per_m"] != 0:
+        r0 = -m.params["b_px"] / m.params["a_px_per_m"]
+        if lo <= r0 <= hi:
+            where = f"reaches 0 px at {r0:.2f} m"
+    return [f"the {m.form} fit {where} inside the data ({lo:.2f}-{hi:.2f} m); "
+            f"sigma is floored at {m.floor_px:.3f} px there"]
+
+
+def fit_range_model(groups: list[GroupSigma], form: str = "linear", *, error_scale: str = "birge",
+                    floor_px: float | None = None, per_axis: bool = True) -> RangeModel:
+    """Weighted least-squares fit of sigma(range) over the groups.
+
+    form: "linear" (the paper's, default), "constant", "inverse", "quadratic", or
+    "auto" (lowest AIC). Whatever the form, a_px_per_m/b_px report the linear fit.
+    floor_px: smallest sigma the model returns; None -> max(0.01, half the smallest
+    group sigma), i.e. never far below what was observed.
+    per_axis: also fit sigma_u and sigma_v (when every group has them).
+    """
+    groups = _checked(groups)
+    if form not in FORMS + ("auto",):
+        raise ValueError(f"unknown range-model form {form!r}; use one of {', '.join(FORMS + ('auto',))}")
+    if error_scale not in ERROR_SCALES:
+        raise ValueError(f"unknown error_scale {error_scale!r}; use one of {', '.join(ERROR_SCALES)}")
+    model = _fit(groups, form, error_scale, floor_px, axis="")
+    if per_axis and all(g.sigma_u_px is not None and g.sigma_v_px is not None for g in groups):
+        model.per_axis = {ax: _fit(groups, model.form, error_scale, floor_px, axis="_" + ax) for ax in ("u", "v")}
+    return model
+
+
+def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float | None, axis: str) -> RangeModel:
+    r = np.array([g.range_m for g in groups], dtype=float)
+    s = np.array([getattr(g, f"sigma{axis}_px") for g in groups], dtype=float)
+    if not np.all(np.isfinite(s) & (s > 0)):
+        raise ValueError(f"every group needs sigma{axis}_px > 0 for the per-axis fit")
+    se = np.array([_stderr(g, axis) for g in groups], dtype=float)
+    lo = min(float(g.range_lo_m if g.range_lo_m is not None else g.range_m) for g in groups)
+    hi = max(float(g.range_hi_m if g.range_hi_m is not None else g.range_m) for g in groups)
+    lo, hi = min(lo, float(r.min())), max(hi, float(r.max()))
+    n_groups, n_ranges = len(groups), len(np.unique(r))
+    floor = float(floor_px) if floor_px is not None else max(DEFAULT_MIN_FLOOR_PX, 0.5 * float(s.min()))
+    notes: list[str] = []
+
+    alternatives = []
+    for f in ("constant", "inverse", "quadratic", "linear"):
+        need = _FORMS[f][2]
+        if n_groups < need or n_ranges < len(_FORMS[f][0]):
+            why = f"needs >= {need} range groups at distinct ranges (have {n_groups} at {n_ranges} ranges)"
+            alternatives.append({"form": f, "skipped": why, "aic": None})
+        else:
+            alternatives.append(_wls(f, r, s, se, error_scale, lo, hi))
+    fitted = sorted((a for a in alternatives if "skipped" not in a), key=lambda a: a["aic"])
+    best = fitted[0]["aic"]
+    total = sum(math.exp(-0.5 * (a["aic"] - best)) for a in fitted)
+    for rank, a in enumerate(fitted, 1):
+        a["rank"], a["delta_aic"] = rank, a["aic"] - best
+        a["akaike_weight"] = math.exp(-0.5 * a["delta_aic"]) / total
+    by_form = {a["form"]: a for a in alternatives}
+
+    chosen = fitted[0]["form"] if form == "auto" else form
+    if n_ranges < 2:
+        if chosen != "constant":
+            notes.append(("one range group" if n_groups == 1 else "all groups at one range")
+                         + ": sigma is constant; add sessions at other distances to fit sigma(range)")
+        chosen = "constant"
+    if "skipped" in by_form[chosen]:
+        raise ValueError(f"the {chosen} form {by_form[chosen]['skipped']}; choose another form")
+    c = by_form[chosen]
+
+    lin = by_form["linear"]
+    if "skipped" in lin:
+        a_, b_ = 0.0, by_form["constant"]["params"]["c0_px"]
+        a_se, b_se = None, by_form["constant"]["stderr"]["c0_px"]
+        ci95 = {"a": None, "b": by_form["constant"]["ci95"]["c0_px"]}
+        r2 = None
+    else:
+        a_, b_ = lin["params"]["a_px_per_m"], lin["params"]["b_px"]
+        a_se, b_se = lin["stderr"]["a_px_per_m"], lin["stderr"]["b_px"]
+        ci95 = {"a": lin["ci95"]["a_px_per_m"], "b": lin["ci95"]["b_px"]}
+        r2 = lin["r2"]
+
+    if c["dof"] == 0 and chosen != "constant":
+        notes.append(f"{n_groups} groups, {len(c['params'])} parameters: the curve passes through the groups; "
+                     "its intervals rest on the groups' stated errors only")
+    if c["scale_factor"] > 1.0 and error_scale == "birge":
+        notes.append(f"the groups scatter about the {chosen} fit more than their stated errors allow "
+                     f"(chi2/dof = {c['chi2'] / c['dof']:.2f}); standard errors are inflated by "
+                     f"{math.sqrt(c['scale_factor']):.2f}")
+    if fitted[0]["form"] != chosen:
+        notes.append(f"AIC prefers the {fitted[0]['form']} form over {chosen} "
+                     f"(delta AIC = {c['delta_aic']:.1f})")
+
+    m = RangeModel(
+        form=chosen, a_px_per_m=a_, b_px=b_, a_stderr=a_se, b_stderr=b_se, ci95=ci95, r2=r2,
+        valid_range_m=(lo, hi), params=dict(c["params"]), cov=c["cov"], ci_quantile=c["ci_quantile"],
+        floor_px=floor, alternatives=alternatives, notes=notes,
+        fit={"chi2": c["chi2"], "dof": c["dof"], "error_scale": error_scale, "scale_factor": c["scale_factor"],
+             "criterion": "AIC with the groups' stated errors as known variances", "n_groups": n_groups,
+             "axis": axis.strip("_") or "pooled"},
+        groups=[{"label": g.label, "range_m": float(g.range_m), "sigma_px": float(sv), "sigma_stderr_px": float(e),
+                 "n": int(g.n)} for g, sv, e in zip(groups, s, se)],
+    )
+    m.warnings = _floor_warnings(m)
+    return m

@@ -1,0 +1,100 @@
+"""Per-corner reprojection residuals (paper eq. 4) and the range of each corner.
+
+residual_px = observed - reprojected, in pixels, u horizontal and v vertical.
+The corner's range is its Euclidean distance from the camera centre by default
+(`range_kind="euclidean"`), or its depth z in the camera frame (`"depth"`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import Camera
+
+RANGE_KINDS = ("euclidean", "depth")
+
+
+@dataclass
+class CornerResiduals:
+    """Columnar per-corner data over all used views (N corners in all)."""
+
+    view_index: np.ndarray      # (N,) int, index into the list of views
+    corner_id: np.ndarray       # (N,) int, board corner id
+    observed_px: np.ndarray     # (N, 2)
+    residual_px: np.ndarray     # (N, 2) observed - reprojected
+    points_cam_m: np.ndarray    # (N, 3) corner in the camera frame
+    range_m: np.ndarray         # (N,) by `range_kind`
+    range_kind: str
+
+    @property
+    def n(self) -> int:
+        return int(self.view_index.size)
+
+
+def transform_points(T_cam_board: np.ndarray, points_board_m: np.ndarray) -> np.ndarray:
+    """Map (N, 3) board-frame points into the camera frame with a 4x4 transform."""
+    return points_board_m @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
+
+
+def corner_range_m(points_cam_m: np.ndarray, range_kind: str = "euclidean") -> np.ndarray:
+    if range_kind == "euclidean":
+        return np.linalg.norm(points_cam_m, axis=1)
+    if range_kind == "depth":
+        return points_cam_m[:, 2].copy()
+    raise ValueError(f"unknown range kind {range_kind!r}: use one of {', '.join(RANGE_KINDS)}")
+
+
+def compute_residuals(camera: Camera, views, T_cam_board: list[np.ndarray],
+                      range_kind: str = "euclidean") -> CornerResiduals:
+    """Residuals of every corner of every view, given the calibrated camera and poses.
+
+    `views` are calibration.View objects (object_points_m, image_points_px, ids).
+    """
+    if range_kind not in RANGE_KINDS:
+        raise ValueError(f"unknown range kind {range_kind!r}: use one of {', '.join(RANGE_KINDS)}")
+    parts = {k: [] for k in ("view", "id", "obs", "res", "pts")}
+    for index, (view, T) in enumerate(zip(views, T_cam_board)):
+        points_cam_m = transform_points(np.asarray(T), view.object_points_m)
+        reprojected_px = camera.project(points_cam_m)
+        parts["view"].append(np.full(len(view.ids), index))
+        parts["id"].append(np.asarray(view.ids, dtype=int))
+        parts["obs"].append(view.image_points_px)
+        parts["res"].append(view.image_points_px - reprojected_px)
+        parts["pts"].append(points_cam_m)
+    if not parts["view"]:
+        raise ValueError("no views to compute residuals from")
+    points_cam_m = np.concatenate(parts["pts"])
+    return CornerResiduals(
+        view_index=np.concatenate(parts["view"]),
+        corner_id=np.concatenate(parts["id"]),
+        observed_px=np.concatenate(parts["obs"]),
+        residual_px=np.concatenate(parts["res"]),
+        points_cam_m=points_cam_m,
+        range_m=corner_range_m(points_cam_m, range_kind),
+        range_kind=range_kind,
+    )
+
+
+def robust_sigma_px(residual_px: np.ndarray) -> np.ndarray:
+    """Per-axis robust sigma: 1.4826 * median absolute deviation (equals sigma for Gaussian data)."""
+    residual_px = np.atleast_2d(residual_px)
+    med = np.median(residual_px, axis=0)
+    return 1.4826 * np.median(np.abs(residual_px - med), axis=0)
+
+
+def flag_outliers(residual_px: np.ndarray, k: float = 3.0) -> np.ndarray:
+    """(N,) bool: corners whose residual lies beyond k robust sigmas on either axis.
+
+    Flagged corners are reported, never dropped: statistics still count them.
+    A robust sigma keeps a few gross outliers from hiding themselves by inflating sigma.
+    """
+    if not np.isfinite(k) or k <= 0:
+        raise ValueError(f"outlier threshold k must be a positive number of sigmas, got {k!r}")
+    if len(residual_px) == 0:
+        return np.zeros(0, dtype=bool)
+    sigma = robust_sigma_px(residual_px)
+    sigma = np.where(sigma > 0, sigma, np.inf)
+    centre = np.median(residual_px, axis=0)
+    return np.any(np.abs(residual_px - centre) > k * sigma, axis=1)

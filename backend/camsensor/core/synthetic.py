@@ -1,0 +1,692 @@
+"""Known-truth test data: cameras, board poses at chosen ranges, exact and noisy corners, rendered images.
+
+Everything here is the *truth* the rest of camsensor is tested against, so it is
+deliberately independent of the project's own camera code: projection is OpenCV's
+(`cv2.projectPoints`, `cv2.fisheye.projectPoints`) and its inverse OpenCV's
+(`cv2.undistortPoints`, `cv2.fisheye.undistortPoints`, iterated to convergence).
+
+Rendering (chessboards; ChArUco with OpenCV's own board image as the texture): each output pixel's ray is intersected with the board plane
+through the lens model, so square edges curve exactly as the distortion says. Pixels
+whose four corners see one colour (and that hold no board corner) are uniform; the others
+are supersampled with 55 samples (a Fibonacci lattice: area coverage to ~1/55 for an edge
+of any direction, where a regular 8 x 8 grid locks axis-aligned edges to 1/8 px). A per-corner
+offset moves each imaged inner corner to exact + offset: the board texture is warped by a
+bilinear displacement field over the square grid, solved so that the preimage of every
+corner lands where the offset says (see `_solve_node_displacements`). Measured with
+OpenCV's detector + cornerSubPix (blur 1 px): RMS 0.02-0.03 px from exact + offset, which is
+cornerSubPix's own error (unchanged with 4x more samples per pixel).
+
+Pure: functions return arrays and PNG bytes; nothing touches the file system.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from camsensor.core.board import BoardSpec
+
+# Distortion names per model, as in docs/core-contracts.md (camera.py's MODELS).
+DISTORTION_NAMES: dict[str, tuple[str, ...]] = {
+    "paper": ("k1",),
+    "opencv5": ("k1", "k2", "p1", "p2", "k3"),
+    "rational": ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"),
+    "fisheye": ("k1", "k2", "k3", "k4"),
+}
+
+# Gray levels of the rendered target: not saturated, so blur and noise stay linear.
+BLACK_GRAY = 30.0
+WHITE_GRAY = 225.0
+DEFAULT_BACKGROUND_GRAY = 110.0
+QUIET_ZONE_SQUARES = 1.0       # white margin around the checker pattern, in squares
+SUPERSAMPLES = 55              # samples per pixel that straddles an edge (a Fibonacci lattice)
+SUPERSAMPLES_JUNCTION = 233    # for the pixels that hold a corner of the pattern
+TEXELS_PER_SQUARE = 120        # ChArUco texture resolution (a 2-px marker bit at 150 cm: ~0.02 px per texel)
+_CHUNK = 32768                 # samples per vectorised step (temporaries stay in cache)
+
+# Iterate the inverse lens model to convergence (the OpenCV default is 5 fixed iterations,
+# visibly wrong at the image corners with k1 = -0.37).
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+
+
+# --------------------------------------------------------------------------- cameras
+
+@dataclass(frozen=True)
+class SyntheticCamera:
+    """A camera with known intrinsics; same fields as camera.Camera (see the contracts)."""
+
+    model: str
+    image_size_px: tuple[int, int]          # (w, h)
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    distortion: dict[str, float] = field(default_factory=dict)   # keys exactly DISTORTION_NAMES[model]
+
+    def __post_init__(self):
+        if self.model not in DISTORTION_NAMES:
+            raise ValueError(f"unknown camera model {self.model!r}: use one of {', '.join(DISTORTION_NAMES)}")
+        names = DISTORTION_NAMES[self.model]
+        if set(self.distortion) != set(names):
+            raise ValueError(f"model {self.model!r} needs distortion {', '.join(names)}; got {', '.join(self.distortion) or 'none'}")
+        w, h = self.image_size_px
+        if w < 16 or h < 16:
+            raise ValueError(f"image size {w}x{h} px is too small")
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return ("fx", "fy", "cx", "cy", *DISTORTION_NAMES[self.model])
+
+    @property
+    def params(self) -> np.ndarray:
+        return np.array([self.fx, self.fy, self.cx, self.cy,
+                         *(self.distortion[n] for n in DISTORTION_NAMES[self.model])], dtype=float)
+
+    def camera_matrix(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def opencv_distortion(self) -> np.ndarray:
+        """Coefficients in OpenCV's order and length (5 for paper/opencv5, 8 rational, 4 fisheye)."""
+        d = self.distortion
+        if self.model == "paper":
+            return np.array([d["k1"], 0.0, 0.0, 0.0, 0.0])
+        if self.model == "fisheye":
+            return np.array([d["k1"], d["k2"], d["k3"], d["k4"]])
+        return np.array([d[n] for n in DISTORTION_NAMES[self.model]], dtype=float)
+
+    def to_dict(self) -> dict:
+        return {"model": self.model, "image_size_px": list(self.image_size_px), "fx": self.fx, "fy": self.fy,
+                "cx": self.cx, "cy": self.cy, "distortion": dict(self.distortion)}
+
+    def _key(self) -> tuple:
+        return (self.model, tuple(self.image_size_px), self.fx, self.fy, self.cx, self.cy,
+                tuple(sorted(self.distortion.items())))
+
+    def project(self, points_cam_m: np.ndarray) -> np.ndarray:
+        """(N, 3) camera-frame points -> (N, 2) px with OpenCV's projection."""
+        pts = np.ascontiguousarray(np.asarray(points_cam_m, dtype=np.float64).reshape(-1, 1, 3))
+        if pts.shape[0] == 0:
+            return np.zeros((0, 2))
+        zero = np.zeros(3)
+        if self.model == "fisheye":
+            uv, _ = cv2.fisheye.projectPoints(pts, zero, zero, self.camera_matrix(), self.opencv_distortion())
+        else:
+            uv, _ = cv2.projectPoints(pts, zero, zero, self.camera_matrix(), self.opencv_distortion())
+        return uv.reshape(-1, 2)
+
+    def normalized_rays(self, uv_px: np.ndarray) -> np.ndarray:
+        """(N, 2) px -> (N, 2) undistorted normalised coordinates (x/z, y/z), OpenCV's inverse model."""
+        uv = np.ascontiguousarray(np.asarray(uv_px, dtype=np.float64).reshape(-1, 1, 2))
+        if uv.shape[0] == 0:
+            return np.zeros((0, 2))
+        if self.model == "fisheye":
+            xy = cv2.fisheye.undistortPoints(uv, self.camera_matrix(), self.opencv_distortion(),
+                                             criteria=_UNDISTORT_CRITERIA)
+        else:
+            xy = cv2.undistortPoints(uv, self.camera_matrix(), self.opencv_distortion(),
+                                     criteria=_UNDISTORT_CRITERIA)
+        return xy.reshape(-1, 2)
+
+
+def default_camera(model: str = "paper") -> SyntheticCamera:
+    """A known camera per model, all 640 x 480.
+
+    paper: the paper's Table 3 camera (Wu and Zhang), pinhole + k1.
+    opencv5: close to OpenCV's left-camera sample (moderate barrel distortion).
+    rational: a wider lens whose 8-term model is barrel overall (numerator/denominator).
+    fisheye: equidistant, ~150 degrees diagonal field of view.
+    """
+    size = (640, 480)
+    if model == "paper":
+        return SyntheticCamera("paper", size, 1211.7870, 1255.5207, 341.5307, 259.2321, {"k1": -0.3664})
+    if model == "opencv5":
+        return SyntheticCamera("opencv5", size, 535.0, 536.5, 322.4, 241.8,
+                               {"k1": -0.27, "k2": 0.06, "p1": 0.0012, "p2": -0.0008, "k3": 0.0})
+    if model == "rational":
+        return SyntheticCamera("rational", size, 500.0, 500.8, 318.7, 239.1,
+                               {"k1": -0.05, "k2": 0.01, "p1": 0.0006, "p2": -0.0004, "k3": 0.0,
+                                "k4": 0.25, "k5": 0.01, "k6": 0.0})
+    if model == "fisheye":
+        return SyntheticCamera("fisheye", size, 265.0, 265.5, 321.3, 238.6,
+                               {"k1": -0.012, "k2": 0.034, "k3": -0.018, "k4": 0.004})
+    raise ValueError(f"unknown camera model {model!r}: use one of {', '.join(DISTORTION_NAMES)}")
+
+
+_RAY_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _pixel_corner_rays(camera: SyntheticCamera) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised rays (x, y), each (h+1, w+1) float32, at the pixel corners (u = i - 0.5, v = j - 0.5).
+
+    Cached per camera (OpenCV's pixel convention: (0, 0) is the centre of the top-left pixel).
+
+    Checked by re-projection: a lens whose model cannot be inverted over the whole image
+    (e.g. distortion that folds back) is refused rather than rendered wrongly.
+    """
+    key = camera._key()
+    rays = _RAY_CACHE.get(key)
+    if rays is None:
+        w, h = camera.image_size_px
+        u, v = np.meshgrid(np.arange(w + 1) - 0.5, np.arange(h + 1) - 0.5)
+        uv = np.stack([u.ravel(), v.ravel()], axis=1)
+        xy = camera.normalized_rays(uv)
+        back = camera.project(np.column_stack([xy, np.ones(len(xy))]))
+        err = np.abs(back - uv).max()
+        if not np.isfinite(err) or err > 1e-4:
+            raise ValueError(f"the lens model of this {camera.model} camera cannot be inverted over the whole "
+                             f"image (re-projection error {err:.2g} px): reduce the distortion")
+        rays = tuple(np.ascontiguousarray(xy[:, k].reshape(h + 1, w + 1), dtype=np.float32) for k in (0, 1))
+        if len(_RAY_CACHE) >= 4:
+            _RAY_CACHE.pop(next(iter(_RAY_CACHE)))
+        _RAY_CACHE[key] = rays
+    return rays
+
+
+# --------------------------------------------------------------------------- poses and corners
+
+def _rotation(axis: np.ndarray, angle_rad: float) -> np.ndarray:
+    return cv2.Rodrigues(np.asarray(axis, dtype=float) * angle_rad)[0]
+
+
+def _quiet_zone_outline_m(board: BoardSpec, per_edge: int = 16) -> np.ndarray:
+    """(M, 3) board-frame points along the outer edge of the white quiet zone."""
+    s, q = board.square_m, QUIET_ZONE_SQUARES
+    x0, x1 = (-1 - q) * s, (board.cols + q) * s
+    y0, y1 = (-1 - q) * s, (board.rows + q) * s
+    t = np.linspace(0.0, 1.0, per_edge, endpoint=False)
+    xs = np.concatenate([x0 + (x1 - x0) * t, np.full_like(t, x1), x1 - (x1 - x0) * t, np.full_like(t, x0)])
+    ys = np.concatenate([np.full_like(t, y0), y0 + (y1 - y0) * t, np.full_like(t, y1), y1 - (y1 - y0) * t])
+    return np.column_stack([xs, ys, np.zeros_like(xs)])
+
+
+def _transform(T_cam_board: np.ndarray, points_board_m: np.ndarray) -> np.ndarray:
+    return points_board_m @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
+
+
+def random_poses(board: BoardSpec, camera: SyntheticCamera, range_m: tuple[float, float], n: int,
+                 rng: np.random.Generator, max_tilt_deg: float = 30.0, max_roll_deg: float = 15.0,
+                 margin_px: float = 8.0, min_in_band: float = 0.9) -> list[np.ndarray]:
+    """`n` board poses (4x4 T_cam_board) seen at ranges inside `range_m` = (lo, hi) metres.
+
+    Every pose keeps the whole board, quiet zone included, at least `margin_px` inside the
+    image; at least `min_in_band` of the inner corners have range (Euclidean distance from the
+    camera centre) within [lo, hi]. Tilts about the board's x and y axes are uniform in
+    +-max_tilt_deg (varied tilt makes the focal length observable), roll in +-max_roll_deg.
+    """
+    lo, hi = (float(r) for r in range_m)
+    if not (0 < lo < hi):
+        raise ValueError(f"range band must be 0 < lo < hi metres, got {range_m!r}")
+    if n < 1:
+        raise ValueError(f"need at least one pose, got n={n}")
+    w, h = camera.image_size_px
+    corners_b = board.object_points_m()
+    outline_b = _quiet_zone_outline_m(board)
+    centre_b = np.array([(board.cols - 1) / 2 * board.square_m, (board.rows - 1) / 2 * board.square_m, 0.0])
+    max_tilt, max_roll = math.radians(max_tilt_deg), math.radians(max_roll_deg)
+    poses: list[np.ndarray] = []
+    attempts, max_attempts = 0, 3000 * n
+    while len(poses) < n:
+        attempts += 1
+        if attempts > max_attempts:
+            raise ValueError(
+                f"could not place {board} fully inside the {w}x{h} image at {lo * 100:g}-{hi * 100:g} cm "
+                f"(found {len(poses)} of {n} poses): use a smaller board, a wider range band or less tilt")
+        R = (_rotation([1, 0, 0], rng.uniform(-max_tilt, max_tilt))
+             @ _rotation([0, 1, 0], rng.uniform(-max_tilt, max_tilt))
+             @ _rotation([0, 0, 1], rng.uniform(-max_roll, max_roll)))
+        # Board centre along the ray of a pixel in the central part of the image, at a range in the band.
+        uv = np.array([[rng.uniform(0.3, 0.7) * w, rng.uniform(0.3, 0.7) * h]])
+        ray = np.append(camera.normalized_rays(uv)[0], 1.0)
+        centre_c = ray / np.linalg.norm(ray) * rng.uniform(lo, hi)
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, centre_c - R @ centre_b
+        outline_c = _transform(T, outline_b)
+        if outline_c[:, 2].min() <= 0.05 or R[2, 2] < math.cos(math.radians(75)):
+            continue
+        outline_px = camera.project(outline_c)
+        if (outline_px.min(axis=0) < margin_px).any() or (outline_px[:, 0] > w - 1 - margin_px).any() \
+                or (outline_px[:, 1] > h - 1 - margin_px).any():
+            continue
+        ranges = np.linalg.norm(_transform(T, corners_b), axis=1)
+        if np.mean((ranges >= lo) & (ranges <= hi)) < min_in_band:
+            continue
+        poses.append(T)
+    return poses
+
+
+def project_corners(camera: SyntheticCamera, board: BoardSpec, T_cam_board: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact image positions of all inner corners: (corners_px (N,2), ids (N,), points_cam_m (N,3))."""
+    T = np.asarray(T_cam_board, dtype=float)
+    if T.shape != (4, 4):
+        raise ValueError(f"T_cam_board must be a 4x4 matrix, got shape {T.shape}")
+    ids = np.arange(board.n_corners)
+    points_cam_m = _transform(T, board.object_points_m(ids))
+    if points_cam_m[:, 2].min() <= 0:
+        raise ValueError("some board corners are behind the camera in this pose")
+    return camera.project(points_cam_m), ids, points_cam_m
+
+
+def exact_views(camera: SyntheticCamera, board: BoardSpec, poses: list[np.ndarray]
+                ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per pose (object_points_m (N,3), corners_px (N,2), ids (N,)): noise-free views for solver tests."""
+    out = []
+    for T in poses:
+        corners_px, ids, _ = project_corners(camera, board, T)
+        out.append((board.object_points_m(ids), corners_px, ids))
+    return out
+
+
+# --------------------------------------------------------------------------- noise of known sigma(range)
+
+@dataclass(frozen=True)
+class SigmaModel:
+    """Known per-axis corner noise sigma(range) in px, never below `floor_px`.
+
+    linear:   sigma = a_px_per_m * range_m + b_px     (the paper's form, sec. 4.4)
+    inverse:  sigma = b_px + c1_px_m / range_m        (what scale-pyramid detectors imply)
+    constant: sigma = b_px
+    """
+
+    form: str
+    b_px: float
+    a_px_per_m: float = 0.0
+    c1_px_m: float = 0.0
+    floor_px: float = 0.01
+
+    def __post_init__(self):
+        if self.form not in ("linear", "inverse", "constant"):
+            raise ValueError(f"unknown sigma form {self.form!r}: use linear, inverse or constant")
+        if not self.floor_px > 0:
+            raise ValueError("sigma floor must be positive")
+
+    @classmethod
+    def linear(cls, a_px_per_m: float, b_px: float, floor_px: float = 0.01) -> "SigmaModel":
+        return cls("linear", float(b_px), a_px_per_m=float(a_px_per_m), floor_px=floor_px)
+
+    @classmethod
+    def inverse(cls, c0_px: float, c1_px_m: float, floor_px: float = 0.01) -> "SigmaModel":
+        return cls("inverse", float(c0_px), c1_px_m=float(c1_px_m), floor_px=floor_px)
+
+    @classmethod
+    def constant(cls, sigma_px: float) -> "SigmaModel":
+        return cls("constant", float(sigma_px), floor_px=min(0.01, float(sigma_px)))
+
+    def sigma_px(self, range_m) -> np.ndarray:
+        r = np.asarray(range_m, dtype=float)
+        if self.form == "linear":
+            s = self.a_px_per_m * r + self.b_px
+        elif self.form == "inverse":
+            s = self.b_px + self.c1_px_m / r
+        else:
+            s = np.full_like(r, self.b_px)
+        return np.maximum(s, self.floor_px)
+
+    __call__ = sigma_px
+
+    @property
+    def formula(self) -> str:
+        if self.form == "linear":
+            return f"sigma_px = max({self.a_px_per_m:g} * range_m + {self.b_px:g}, {self.floor_px:g})"
+        if self.form == "inverse":
+            return f"sigma_px = max({self.b_px:g} + {self.c1_px_m:g} / range_m, {self.floor_px:g})"
+        return f"sigma_px = {self.b_px:g}"
+
+    def to_dict(self) -> dict:
+        return {"form": self.form, "a_px_per_m": self.a_px_per_m, "b_px": self.b_px,
+                "c1_px_m": self.c1_px_m, "floor_px": self.floor_px, "formula": self.formula}
+
+
+def noisy_corners(corners_px: np.ndarray, range_m: np.ndarray,
+                  sigma_of_range: SigmaModel | Callable[[np.ndarray], np.ndarray],
+                  rng: np.random.Generator) -> np.ndarray:
+    """corners_px (N,2) + N(0, sigma(range_i)^2) drawn independently for u and v of each corner."""
+    corners_px = np.asarray(corners_px, dtype=float)
+    range_m = np.asarray(range_m, dtype=float).reshape(-1)
+    if corners_px.ndim != 2 or corners_px.shape[1] != 2 or len(range_m) != len(corners_px):
+        raise ValueError(f"need corners (N, 2) and ranges (N,), got {corners_px.shape} and {range_m.shape}")
+    sigma_px = np.broadcast_to(np.asarray(sigma_of_range(range_m), dtype=float), range_m.shape)
+    if not np.all(np.isfinite(sigma_px)) or (sigma_px < 0).any():
+        raise ValueError("sigma(range) must be finite and >= 0 for every corner")
+    return corners_px + rng.standard_normal(corners_px.shape) * sigma_px[:, None]
+
+
+# --------------------------------------------------------------------------- rendering
+
+def _board_homography_inv(board: BoardSpec, T_cam_board: np.ndarray) -> np.ndarray:
+    """3x3 map from a normalised ray (x, y, 1) to board coordinates in *square units* (X/s, Y/s, 1).
+
+    (x, y, 1) * z = [s r1, s r2, t] (X/s, Y/s, 1), so the third component of the result is
+    1/z: positive exactly where the ray meets the board plane in front of the camera.
+    """
+    R, t = T_cam_board[:3, :3], T_cam_board[:3, 3]
+    M = np.column_stack([R[:, 0] * board.square_m, R[:, 1] * board.square_m, t])
+    return np.linalg.inv(M)
+
+
+def _rays_to_board(Hinv: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rays (x, y) of any shape -> board square coordinates (X, Y) and a mask 'board plane in front'.
+
+    Works in the rays' dtype (float32 for the renderer: ~1e-5 px, and several times faster).
+    """
+    h = [float(v) for v in Hinv.ravel()]     # Python floats keep float32 arrays float32
+    W = h[6] * x + h[7] * y + h[8]
+    front = W > 0
+    W = np.where(front, W, 1.0).astype(x.dtype)
+    return (h[0] * x + h[1] * y + h[2]) / W, (h[3] * x + h[4] * y + h[5]) / W, front
+
+
+def _displacement(nodes: np.ndarray, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bilinear displacement field (dX, dY) at board points (X, Y) in square units.
+
+    nodes (rows+2, cols+2, 2): displacement of the square-grid node at (i-1, j-1) is
+    nodes[j, i]; the outermost nodes (the pattern's edge) stay 0, and the field is 0
+    outside the pattern, so only the checker pattern warps.
+    """
+    ny, nx = nodes.shape[:2]
+    gx, gy = X + 1.0, Y + 1.0
+    inside = (gx >= 0) & (gx <= nx - 1) & (gy >= 0) & (gy <= ny - 1)
+    # Cell indices and in-cell fractions, kept in the input dtype (an int array would promote to float64).
+    i0 = np.floor(np.clip(gx, 0, nx - 2))
+    j0 = np.floor(np.clip(gy, 0, ny - 2))
+    fx = np.minimum(gx - i0, 1.0) * inside          # zero weights outside the pattern
+    fy = np.minimum(gy - j0, 1.0)
+    k = (j0 * nx + i0).astype(np.intp)
+    out = []
+    for axis in (0, 1):
+        n = nodes[..., axis].ravel().astype(X.dtype)
+        n00, n01, n10, n11 = n[k], n[k + 1], n[k + nx], n[k + nx + 1]
+        out.append((1 - fy) * ((inside - fx) * n00 + fx * n01) + fy * ((inside - fx) * n10 + fx * n11))
+    return out[0], out[1]
+
+
+def _solve_node_displacements(board: BoardSpec, target_board_sq: np.ndarray) -> np.ndarray:
+    """Node displacements so that the warped texture puts inner corner k at target_board_sq[k].
+
+    The texture at board point p shows the checker at p - D(p); the imaged corner k is the
+    point p* with p* - D(p*) = c_k. We need p* = c_k + t_k, i.e. D(c_k + t_k) = t_k, which is
+    linear in the node values; D(c_k + t_k) is dominated by node k, so the fixed-point update
+    d_k += t_k - D(c_k + t_k) converges in a few steps for offsets well below a square.
+    """
+    cols, rows = board.cols, board.rows
+    c = np.column_stack([np.arange(board.n_corners) % cols, np.arange(board.n_corners) // cols]).astype(float)
+    t = target_board_sq - c
+    nodes = np.zeros((rows + 2, cols + 2, 2))
+    d = t.copy()
+    for _ in range(100):
+        nodes[1:-1, 1:-1] = d.reshape(rows, cols, 2)
+        resid = t - np.column_stack(_displacement(nodes, c[:, 0] + t[:, 0], c[:, 1] + t[:, 1]))
+        d += resid
+        if np.abs(resid).max() < 1e-12:
+            break
+    nodes[1:-1, 1:-1] = d.reshape(rows, cols, 2)
+    return nodes
+
+
+def _labels(board: BoardSpec, X: np.ndarray, Y: np.ndarray, front: np.ndarray,
+            texture: np.ndarray | None = None) -> np.ndarray:
+    """Labels at texture points (square units): 0 black, 1 white (square, marker bit or quiet zone), 2 off the board.
+
+    Chessboard: analytic squares. ChArUco: `texture` is OpenCV's board image (0/1 per texel,
+    TEXELS_PER_SQUARE per square) covering the squares, i.e. [-1, cols] x [-1, rows].
+    """
+    q = QUIET_ZONE_SQUARES
+    on_board = front & (X >= -1 - q) & (X < board.cols + q) & (Y >= -1 - q) & (Y < board.rows + q)
+    in_pattern = (X >= -1) & (X < board.cols) & (Y >= -1) & (Y < board.rows)
+    labels = np.where(on_board, 1, 2).astype(np.uint8)
+    if texture is None:
+        parity = (np.floor(X).astype(np.int32) + np.floor(Y).astype(np.int32)) & 1
+        labels[in_pattern & (parity == 0)] = 0          # the outer corner squares are black
+    else:
+        ty, tx = texture.shape
+        col = np.clip(((X[in_pattern] + 1) * TEXELS_PER_SQUARE).astype(np.int32), 0, tx - 1)
+        row = np.clip(((Y[in_pattern] + 1) * TEXELS_PER_SQUARE).astype(np.int32), 0, ty - 1)
+        labels[in_pattern] = texture[row, col]
+    return labels
+
+
+_TEXTURE_CACHE: dict[BoardSpec, np.ndarray] = {}
+
+
+def _charuco_texture(board: BoardSpec) -> np.ndarray:
+    """OpenCV's own ChArUco image (so cv2.aruco detects it as it expects), as 0/1 texels."""
+    texture = _TEXTURE_CACHE.get(board)
+    if texture is None:
+        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, board.dictionary))
+        cb = cv2.aruco.CharucoBoard((board.squares_x, board.squares_y), board.square_m,
+                                    board.marker_mm / 1000.0, dictionary)
+        img = cb.generateImage((board.squares_x * TEXELS_PER_SQUARE, board.squares_y * TEXELS_PER_SQUARE),
+                               marginSize=0, borderBits=1)
+        texture = (img > 127).astype(np.uint8)
+        _TEXTURE_CACHE[board] = texture
+    return texture
+
+
+def _subpixel_samples(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(fx, fy) in [0, 1)^2: a Fibonacci lattice when n is a Fibonacci number.
+
+    Unlike a regular k x k grid (whose coverage of an axis-aligned edge moves in 1/k steps,
+    a position error up to 1/(2k) px), its projections on every direction are nearly
+    uniform, so the coverage, and with it the edge position, is resolved to ~1/n.
+    """
+    a, b = 1, 1
+    while b < n:
+        a, b = b, a + b
+    k = np.arange(n)
+    alpha = a / b if b == n else (math.sqrt(5) - 1) / 2
+    return (k + 0.5) / n, np.mod(0.5 / n + k * alpha, 1.0)
+
+
+def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: np.ndarray,
+                       rng: np.random.Generator | None = None, corner_noise_px: np.ndarray | None = None,
+                       blur_px: float = 0.0, image_noise_gray: float = 0.0,
+                       background: float = DEFAULT_BACKGROUND_GRAY) -> np.ndarray:
+    """8-bit gray image (h, w) of a chessboard (or ChArUco board) seen by `camera` in pose T_cam_board.
+
+    corner_noise_px (N, 2), ordered by corner id: the imaged inner corners sit at
+    exact + offset (offsets must stay below a quarter of the apparent square).
+    blur_px: Gaussian sigma in px (symmetric blur leaves the corner saddle points in place).
+    image_noise_gray: sigma of additive Gaussian gray noise (needs `rng`).
+    The board has a white quiet zone of QUIET_ZONE_SQUARES squares around the checker
+    pattern; outside it the image shows `background` gray.
+    """
+    texture = _charuco_texture(board) if board.type == "charuco" else None
+    if image_noise_gray > 0 and rng is None:
+        raise ValueError("image noise needs an rng")
+    T = np.asarray(T_cam_board, dtype=float)
+    w, h = camera.image_size_px
+    rays = _pixel_corner_rays(camera)
+    Hinv = _board_homography_inv(board, T)
+
+    # Texture warp that puts the imaged corners at exact + offset.
+    n = board.n_corners
+    nodes = np.zeros((board.rows + 2, board.cols + 2, 2))
+    offsets = np.zeros((n, 2)) if corner_noise_px is None else np.asarray(corner_noise_px, dtype=float)
+    if offsets.shape != (n, 2):
+        raise ValueError(f"corner_noise_px must be ({n}, 2) for {board}, got {offsets.shape}")
+    exact_px, _, _ = project_corners(camera, board, T)
+    if np.any(offsets != 0):
+        xy = camera.normalized_rays(exact_px + offsets)
+        tx, ty, front_t = _rays_to_board(Hinv, xy[:, 0], xy[:, 1])
+        target_sq = np.column_stack([tx, ty])
+        ids = np.arange(n)
+        grid = np.column_stack([ids % board.cols, ids // board.cols])
+        if not front_t.all() or np.abs(target_sq - grid).max() > 0.25:
+            raise ValueError("corner offsets must stay below a quarter of the apparent square size")
+        nodes = _solve_node_displacements(board, target_sq)
+
+    warped = bool(np.any(nodes != 0))
+
+    def texture_labels(ray_x: np.ndarray, ray_y: np.ndarray) -> np.ndarray:
+        # In chunks that stay in cache: ~3x faster than whole-image temporaries.
+        rx, ry = ray_x.ravel(), ray_y.ravel()
+        labels = np.empty(rx.shape, np.uint8)
+        for a in range(0, rx.size, _CHUNK):
+            X, Y, front = _rays_to_board(Hinv, rx[a:a + _CHUNK], ry[a:a + _CHUNK])
+            if warped:
+                dX, dY = _displacement(nodes, X, Y)
+                X, Y = X - dX, Y - dY
+            labels[a:a + _CHUNK] = _labels(board, X, Y, front, texture)
+        return labels.reshape(ray_x.shape)
+
+    gray_of_label = np.array([BLACK_GRAY, WHITE_GRAY, float(background)])
+    img = np.full((h, w), float(background))
+
+    # Only the pixels around the board's image need work: the bounding box of its outline
+    # (sampled densely enough that curved edges cannot bulge past the padding).
+    outline_px = camera.project(_transform(T, _quiet_zone_outline_m(board, per_edge=64)))
+    u0, v0 = np.maximum(np.floor(outline_px.min(axis=0)).astype(int) - 3, 0)
+    u1, v1 = np.minimum(np.ceil(outline_px.max(axis=0)).astype(int) + 4, (w, h))
+    if u0 >= u1 or v0 >= v1:
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    ray_x, ray_y = rays[0][v0:v1 + 1, u0:u1 + 1], rays[1][v0:v1 + 1, u0:u1 + 1]
+
+    # Pass 1: labels at the pixel corners; a pixel is uniform when its 4 corners agree.
+    corner_lab = texture_labels(ray_x, ray_y)
+    tl, tr, bl, br = corner_lab[:-1, :-1], corner_lab[:-1, 1:], corner_lab[1:, :-1], corner_lab[1:, 1:]
+    mixed = (tl != tr) | (tl != bl) | (tl != br)
+    if texture is not None:
+        # Marker bits are small (~2 px far away): their corners too can hide inside a pixel.
+        mixed = cv2.dilate(mixed.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    # A junction (or a sharp board corner) can hide inside a pixel whose 4 corners agree: also
+    # supersample the pixels within 2 px of every imaged grid node and board corner, and
+    # give the few pixels that hold a junction a denser lattice (two edges cross there, and
+    # a box's coverage is resolved more coarsely than a single edge's).
+    s_, q = board.square_m, QUIET_ZONE_SQUARES
+    gx, gy = np.meshgrid(np.arange(-1, board.cols + 1), np.arange(-1, board.rows + 1))
+    node_b = np.column_stack([gx.ravel() * s_, gy.ravel() * s_, np.zeros(gx.size)])
+    qz = np.array([[-1 - q, -1 - q], [board.cols + q, -1 - q], [-1 - q, board.rows + q],
+                   [board.cols + q, board.rows + q]]) * s_
+    node_px = camera.project(_transform(T, np.vstack([node_b, np.column_stack([qz, np.zeros(4)])])))
+    inner = ((gy >= 0) & (gy < board.rows) & (gx >= 0) & (gx < board.cols)).ravel()
+    node_px[:inner.size][inner] += offsets          # row-major, like the corner ids
+    node_px -= (u0, v0)
+    junction = np.zeros_like(mixed)
+    for radius, mask in ((2, mixed), (1, junction)):
+        for du in range(-radius, radius + 1):
+            for dv in range(-radius, radius + 1):
+                iu, iv = np.rint(node_px[:, 0]).astype(int) + du, np.rint(node_px[:, 1]).astype(int) + dv
+                ok = (iu >= 0) & (iu < mask.shape[1]) & (iv >= 0) & (iv < mask.shape[0])
+                mask[iv[ok], iu[ok]] = True
+    sub = gray_of_label[tl]
+
+    # Pass 2: supersample mixed pixels; rays inside a pixel by bilinear interpolation of its
+    # 4 corner rays (the lens map is smooth: the error is ~1e-4 px for these cameras).
+    for pixels, n_samples in ((mixed & ~junction, SUPERSAMPLES), (junction, SUPERSAMPLES_JUNCTION)):
+        jv_all, iu_all = np.nonzero(pixels)
+        fx, fy = (a.astype(np.float32)[None, :] for a in _subpixel_samples(n_samples))
+        per_chunk = max(1, _CHUNK // n_samples)
+        for a in range(0, jv_all.size, per_chunk):
+            jv, iu = jv_all[a:a + per_chunk], iu_all[a:a + per_chunk]
+
+            def interpolate(r: np.ndarray) -> np.ndarray:
+                r00, r01 = r[jv, iu][:, None], r[jv, iu + 1][:, None]
+                r10, r11 = r[jv + 1, iu][:, None], r[jv + 1, iu + 1][:, None]
+                return (1 - fy) * (r00 + fx * (r01 - r00)) + fy * (r10 + fx * (r11 - r10))
+
+            sub[jv, iu] = gray_of_label[texture_labels(interpolate(ray_x), interpolate(ray_y))].mean(axis=1)
+    img[v0:v1, u0:u1] = sub
+
+    if blur_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), sigmaX=float(blur_px), borderType=cv2.BORDER_REPLICATE)
+    if image_noise_gray > 0:
+        img = img + rng.normal(0.0, float(image_noise_gray), img.shape)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def encode_png(img: np.ndarray) -> bytes:
+    """PNG bytes of an 8-bit image (deterministic: same pixels, same bytes)."""
+    ok, buf = cv2.imencode(".png", np.asarray(img))
+    if not ok:
+        raise ValueError("could not encode the image as PNG")
+    return buf.tobytes()
+
+
+# --------------------------------------------------------------------------- the built-in demo
+
+DEMO_BOARD = BoardSpec.chessboard(9, 6, 20.0)    # 200 x 140 mm pattern, 240 x 180 mm with the quiet zone
+DEMO_SIGMA = SigmaModel.linear(a_px_per_m=-0.45, b_px=0.76, floor_px=0.02)
+DEMO_BANDS: tuple[tuple[str, tuple[float, float]], ...] = (
+    ("60-90cm", (0.60, 0.90)), ("90-120cm", (0.90, 1.20)), ("120-150cm", (1.20, 1.50)))
+DEMO_BLUR_PX = 0.5
+DEMO_IMAGE_NOISE_GRAY = 1.5
+
+
+@dataclass
+class ImageTruth:
+    """What one demo image really shows."""
+
+    name: str
+    session: str
+    T_cam_board: np.ndarray        # 4x4
+    ids: np.ndarray                # (N,)
+    corners_exact_px: np.ndarray   # (N, 2) projection of the board corners
+    corners_px: np.ndarray         # (N, 2) where the corners are drawn: exact + offset
+    range_m: np.ndarray            # (N,) Euclidean distance of each corner from the camera centre
+    sigma_px: np.ndarray           # (N,) per-axis sigma the offset was drawn with
+
+
+@dataclass
+class DemoTruth:
+    camera: SyntheticCamera
+    board: BoardSpec
+    sigma_model: SigmaModel
+    blur_px: float
+    image_noise_gray: float
+    images: dict[str, ImageTruth]  # by image name
+
+    def to_dict(self) -> dict:
+        """JSON-safe summary (no per-corner arrays)."""
+        return {"camera": self.camera.to_dict(), "board": self.board.to_dict(),
+                "sigma_model": self.sigma_model.to_dict(), "blur_px": self.blur_px,
+                "image_noise_gray": self.image_noise_gray, "n_images": len(self.images)}
+
+
+def demo_sessions(rng: np.random.Generator, n_per_session: int = 12, camera: SyntheticCamera | None = None,
+                  board: BoardSpec = DEMO_BOARD, sigma_model: SigmaModel = DEMO_SIGMA,
+                  bands: tuple[tuple[str, tuple[float, float]], ...] = DEMO_BANDS,
+                  blur_px: float = DEMO_BLUR_PX, image_noise_gray: float = DEMO_IMAGE_NOISE_GRAY,
+                  ) -> tuple[list[dict], DemoTruth]:
+    """The built-in demo: three range-tagged sessions of rendered VGA images with a known sigma(range).
+
+    Camera: the paper's Table 3 camera (model "paper"). Board: chessboard 9x6 inner corners,
+    20 mm squares (fits at 60 cm with tilt; squares ~16 px at 150 cm). Each imaged corner is
+    displaced by N(0, sigma(range)^2) per axis with sigma from `sigma_model` (default
+    0.76 - 0.45 * range_m px: ~0.42 px at 75 cm, ~0.29 at 105 cm, ~0.15 at 135 cm, like the
+    paper's data). The images carry blur (0.5 px) and gray noise (1.5 levels), so a detector
+    adds its own small error on top: OpenCV's cornerSubPix, ~0.035 px per axis (measured).
+
+    Returns (sessions, truth); sessions = [{"label", "range_cm": (lo, hi), "board": "chessboard:9x6:20",
+    "images": [(name, png_bytes)],
+    "truth": {"names", "mean_range_m", "rms_sigma_px", "sigma_model"}}], truth = DemoTruth with per-image details.
+    """
+    camera = camera or default_camera("paper")
+    sessions, images = [], {}
+    for label, (lo, hi) in bands:
+        poses = random_poses(board, camera, (lo, hi), n_per_session, rng)
+        entries, ranges, sigmas = [], [], []
+        for i, T in enumerate(poses):
+            name = f"{label}_{i:02d}.png"
+            exact_px, ids, points_cam_m = project_corners(camera, board, T)
+            range_m = np.linalg.norm(points_cam_m, axis=1)
+            sigma_px = sigma_model.sigma_px(range_m)
+            drawn_px = noisy_corners(exact_px, range_m, sigma_model, rng)
+            img = render_board_image(camera, board, T, rng, corner_noise_px=drawn_px - exact_px,
+                                     blur_px=blur_px, image_noise_gray=image_noise_gray)
+            entries.append((name, encode_png(img)))
+            images[name] = ImageTruth(name, label, T, ids, exact_px, drawn_px, range_m, sigma_px)
+            ranges.append(range_m)
+            sigmas.append(sigma_px)
+        sessions.append({"label": label, "range_cm": (round(lo * 100), round(hi * 100)), "board": str(board),
+                         "images": entries,
+                         "truth": {"names": [e[0] for e in entries],
+                                   "mean_range_m": float(np.mean(ranges)),
+                                   # the per-axis sigma a pooled group of this session should show
+                                   "rms_sigma_px": float(np.sqrt(np.mean(np.square(sigmas)))),
+                                   "sigma_model": sigma_model.to_dict()}})
+    truth = DemoTruth(camera, board, sigma_model, blur_px, image_noise_gray, images)
+    return sessions, truth

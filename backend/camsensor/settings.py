@@ -1,0 +1,105 @@
+"""All service settings in one object, read from CAMSENSOR_* environment variables.
+
+`Settings.from_env(**overrides)` reads the environment and then applies keyword
+overrides (what `camsensor serve --port ...` passes), so every knob has one name.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+ENV_PREFIX = "CAMSENSOR_"
+# The source checkout's frontend; an installed wheel has none, so the setting overrides it.
+DEFAULT_FRONTEND_DIR = Path(__file__).resolve().parents[2] / "frontend"
+
+
+def default_workers() -> int:
+    """The cores this process may use (respects CPU affinity, e.g. in containers)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+@dataclass(frozen=True)
+class Settings:
+    data_dir: Path = Path("camsensor-data")       # SQLite file, images, temporary uploads
+    host: str = "127.0.0.1"                        # loopback unless told otherwise
+    port: int = 8000
+    demo: bool = True                              # seed a demo project on a fresh data dir
+    max_upload_mb: float = 50.0                    # one image file
+    max_image_megapixels: float = 50.0             # decoded pixel count (guards against PNG bombs)
+    max_zip_mb: float = 2000.0                     # one zip as uploaded
+    max_zip_unpacked_mb: float = 4000.0            # what one zip may unpack to in total
+    max_zip_members: int = 5000
+    max_files_per_request: int = 2000
+    workers: int = field(default_factory=default_workers)   # analysis / detection processes
+    detect_on_upload: bool = True                  # find corners in the background right after upload
+    api_token: str | None = None                   # when set, /api/* (but /api/health) needs Bearer auth
+    cors_origins: tuple[str, ...] = ()             # empty = CORS off
+    frontend_dir: Path = DEFAULT_FRONTEND_DIR
+    log_level: str = "info"
+
+    def __post_init__(self):
+        # Accept the loose types environment variables and CLI flags arrive in.
+        object.__setattr__(self, "data_dir", Path(self.data_dir).expanduser())
+        object.__setattr__(self, "frontend_dir", Path(self.frontend_dir).expanduser())
+        if isinstance(self.cors_origins, str):
+            object.__setattr__(self, "cors_origins", _split_list(self.cors_origins))
+        object.__setattr__(self, "cors_origins", tuple(self.cors_origins))
+        if self.api_token == "":
+            object.__setattr__(self, "api_token", None)
+        for name in ("max_upload_mb", "max_image_megapixels", "max_zip_mb", "max_zip_unpacked_mb"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{ENV_PREFIX}{name.upper()} must be a positive number, got {getattr(self, name)!r}")
+        for name in ("port", "max_zip_members", "max_files_per_request", "workers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{ENV_PREFIX}{name.upper()} must be at least 1, got {getattr(self, name)!r}")
+
+    @property
+    def db_path(self) -> Path:
+        return self.data_dir / "camsensor.sqlite3"
+
+    @classmethod
+    def from_env(cls, environ: dict[str, str] | None = None, **overrides) -> "Settings":
+        """Defaults <- CAMSENSOR_* variables <- keyword overrides (None values are ignored)."""
+        environ = os.environ if environ is None else environ
+        values = {}
+        for f in fields(cls):
+            raw = environ.get(ENV_PREFIX + f.name.upper())
+            if raw is not None:
+                values[f.name] = _parse(f.name, f.type, raw)
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        unknown = set(values) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown setting(s): {', '.join(sorted(unknown))}")
+        return cls(**values)
+
+    def with_(self, **changes) -> "Settings":
+        return replace(self, **changes)
+
+
+def _parse(name: str, type_text: str, raw: str):
+    var = ENV_PREFIX + name.upper()
+    raw = raw.strip()
+    if type_text == "bool":
+        if raw.lower() in ("1", "true", "yes", "on"):
+            return True
+        if raw.lower() in ("0", "false", "no", "off", ""):
+            return False
+        raise ValueError(f"{var} must be on/off (true/false, 1/0), got {raw!r}")
+    try:
+        if type_text == "int":
+            return int(raw)
+        if type_text == "float":
+            return float(raw)
+    except ValueError:
+        raise ValueError(f"{var} must be a number, got {raw!r}") from None
+    if type_text.startswith("tuple"):
+        return _split_list(raw)
+    return raw
+
+
+def _split_list(text: str) -> tuple[str, ...]:
+    return tuple(part.strip() for part in text.split(",") if part.strip())

@@ -1,0 +1,166 @@
+"""Turning one uploaded file (already streamed to a temporary file) into stored images.
+
+Each upload answers per file: stored / duplicate / rejected with a reason. A zip is
+unpacked member by member (nested folders are fine) under a member-count and an
+unpacked-size limit. The content decides what a file is, never its name; the name is
+kept for display only.
+"""
+
+from __future__ import annotations
+
+import re
+import zipfile
+import zlib
+from dataclasses import dataclass
+from pathlib import PurePosixPath
+
+from . import image_format, repo
+from .files import CHUNK_BYTES, ImageFiles, TempFile
+
+MB = 1024 * 1024
+MAX_NAME_CHARS = 200
+
+
+@dataclass(frozen=True)
+class UploadLimits:
+    max_file_bytes: int
+    max_pixels: int
+    max_zip_bytes: int
+    max_zip_unpacked_bytes: int
+    max_zip_members: int
+
+    @classmethod
+    def from_settings(cls, s) -> "UploadLimits":
+        return cls(int(s.max_upload_mb * MB), int(s.max_image_megapixels * 1e6), int(s.max_zip_mb * MB),
+                   int(s.max_zip_unpacked_mb * MB), int(s.max_zip_members))
+
+    def for_head(self, head: bytes) -> int:
+        """A zip may be larger than one image (it holds many)."""
+        return self.max_zip_bytes if image_format.sniff(head) == "zip" else self.max_file_bytes
+
+
+def upload_item(name: str, status: str, reason: str | None = None, image_id: int | None = None) -> dict:
+    return {"name": name, "status": status, "reason": reason, "image_id": image_id,
+            "message": status if reason is None else f"{status}: {reason}"}
+
+
+def _mb(n_bytes: float) -> str:
+    value = n_bytes / MB
+    return f"{value:.1f} MB" if value < 10 else f"{value:.0f} MB"
+
+
+def _too_big(size_bytes: int, limit_bytes: int, setting: str) -> str:
+    return f"file is {_mb(size_bytes)}, the limit is {limit_bytes / MB:g} MB ({setting})"
+
+
+def display_name(raw: str | None, keep_folders: bool = False) -> str:
+    """A safe display name: no path components, no control characters, at most 200 characters."""
+    parts = [re.sub(r"[\x00-\x1f\x7f]", "", p) for p in re.split(r"[\\/]", raw or "")]
+    parts = [p.strip() for p in parts if p.strip() not in ("", ".", "..")]
+    if not keep_folders:
+        parts = parts[-1:]
+    name = "/".join(parts) or "unnamed"
+    if len(name) > MAX_NAME_CHARS:
+        suffix = PurePosixPath(name).suffix[:16]
+        name = name[:MAX_NAME_CHARS - len(suffix) - 1] + "~" + suffix
+    return name
+
+
+def ingest(conn, files: ImageFiles, session_id: int, temp: TempFile, uploaded_name: str | None,
+           limits: UploadLimits) -> list[dict]:
+    """Results for one uploaded file (several for a zip). Consumes `temp`."""
+    name = display_name(uploaded_name)
+    try:
+        kind = image_format.sniff(temp.head)
+        if temp.size_bytes == 0:
+            return [upload_item(name, "rejected", "empty file")]
+        if kind == "zip":
+            if temp.over_limit:
+                return [upload_item(name, "rejected", _too_big(temp.size_bytes, limits.max_zip_bytes,
+                                                           "CAMSENSOR_MAX_ZIP_MB"))]
+            temp.finish()
+            return _ingest_zip(conn, files, session_id, temp, name, limits)
+        return [_ingest_image(conn, files, session_id, temp, name, limits)]
+    finally:
+        temp.discard()
+
+
+def _ingest_image(conn, files, session_id, temp: TempFile, name: str, limits: UploadLimits) -> dict:
+    if temp.size_bytes == 0:
+        return upload_item(name, "rejected", "empty file")
+    if temp.over_limit:
+        return upload_item(name, "rejected", _too_big(temp.size_bytes, limits.max_file_bytes, "CAMSENSOR_MAX_UPLOAD_MB"))
+    kind = image_format.sniff(temp.head)
+    if kind == "zip":
+        return upload_item(name, "rejected", "a zip inside a zip is not unpacked; upload it on its own")
+    if kind is None:
+        return upload_item(name, "rejected", image_format.NOT_AN_IMAGE)
+    temp.finish()
+    try:
+        with open(temp.path, "rb") as f:
+            width_px, height_px = image_format.image_size_px(f, kind)
+    except ValueError as exc:
+        return upload_item(name, "rejected", str(exc))
+    if width_px * height_px > limits.max_pixels:
+        return upload_item(name, "rejected",
+                       f"image is {width_px} x {height_px} px ({width_px * height_px / 1e6:.1f} megapixels), "
+                       f"the limit is {limits.max_pixels / 1e6:g} megapixels (CAMSENSOR_MAX_IMAGE_MEGAPIXELS)")
+    sha256 = temp.sha256()
+    existing = repo.find_image_by_hash(conn, session_id, sha256)
+    if existing is None:
+        file_name = files.commit(temp, image_format.EXTENSIONS[kind])
+        try:
+            status, image = repo.add_image(conn, session_id, name=name, file_name=file_name, sha256=sha256,
+                                           fmt=kind, width_px=width_px, height_px=height_px,
+                                           size_bytes=temp.size_bytes)
+        except BaseException:
+            files.delete([file_name])
+            raise
+        if status == "stored":
+            return upload_item(image["name"], "stored", None, image["id"])
+        files.delete([file_name])   # a concurrent upload stored the same content first
+        existing = image
+    return upload_item(name, "duplicate", f"same content as {existing['name']!r} (image {existing['id']}) "
+                                      "already in this session", existing["id"])
+
+
+def _ingest_zip(conn, files, session_id, temp: TempFile, zip_name: str, limits: UploadLimits) -> list[dict]:
+    try:
+        archive = zipfile.ZipFile(temp.path)
+    except (zipfile.BadZipFile, OSError):
+        return [upload_item(zip_name, "rejected", "damaged zip file (cannot read its table of contents)")]
+    with archive:
+        members = [m for m in archive.infolist()
+                   if not m.is_dir() and not m.filename.startswith("__MACOSX/")]   # macOS resource forks
+        if len(members) > limits.max_zip_members:
+            return [upload_item(zip_name, "rejected", f"zip has {len(members)} files, the limit is "
+                                                  f"{limits.max_zip_members} (CAMSENSOR_MAX_ZIP_MEMBERS)")]
+        unpacked = sum(m.file_size for m in members)
+        if unpacked > limits.max_zip_unpacked_bytes:
+            return [upload_item(zip_name, "rejected", f"zip unpacks to {_mb(unpacked)}, the limit is "
+                                                  f"{limits.max_zip_unpacked_bytes / MB:g} MB "
+                                                  "(CAMSENSOR_MAX_ZIP_UNPACKED_MB)")]
+        return [_ingest_member(conn, files, session_id, archive, m, limits) for m in members]
+
+
+def _ingest_member(conn, files, session_id, archive: zipfile.ZipFile, member: zipfile.ZipInfo,
+                   limits: UploadLimits) -> dict:
+    name = display_name(member.filename, keep_folders=True)
+    if member.flag_bits & 0x1:
+        return upload_item(name, "rejected", "encrypted zip members are not supported")
+    if member.file_size > limits.max_file_bytes:
+        return upload_item(name, "rejected", _too_big(member.file_size, limits.max_file_bytes, "CAMSENSOR_MAX_UPLOAD_MB"))
+    temp = files.new_temp()
+    temp.limit_bytes = limits.max_file_bytes
+    try:
+        # zipfile stops at the declared size, so the central directory check above bounds the output.
+        with archive.open(member) as src:
+            while chunk := src.read(CHUNK_BYTES):
+                temp.write(chunk)
+                if temp.over_limit:
+                    break
+        return _ingest_image(conn, files, session_id, temp, name, limits)
+    except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as exc:
+        return upload_item(name, "rejected", f"damaged zip member ({exc})")
+    finally:
+        temp.discard()

@@ -1,0 +1,484 @@
+"""Repository functions: every read and write of the database goes through here.
+
+Functions take an open connection (see db.connect) and return plain dicts shaped
+like the API's resources. Unknown ids raise NotFound("project 42 not found").
+Ranges are stored in metres (SI) and shown in cm, as users tag them.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from collections import Counter
+from pathlib import PurePosixPath
+
+from ..core.board import BoardSpec
+from .db import transaction, utc_now
+from .errors import Conflict, InvalidInput, NotFound
+from .files import ImageFiles
+
+DETECTION_METHOD = "auto"
+TERMINAL_STATES = ("succeeded", "failed", "interrupted", "cancelled")
+INTERRUPTED_REASON = "the server stopped while this analysis was running; re-run it"
+MIN_IMAGES = 3
+
+
+def board_key(board: BoardSpec, method: str = DETECTION_METHOD) -> str:
+    """Which detections can be reused: same board spec, same detector choice."""
+    return f"{board}|{method}"
+
+
+def _one(conn, sql: str, args, what: str, ident) -> sqlite3.Row:
+    row = conn.execute(sql, args).fetchone()
+    if row is None:
+        raise NotFound(f"{what} {ident} not found")
+    return row
+
+
+# --- meta ------------------------------------------------------------------------------
+
+def get_meta(conn, key: str) -> str | None:
+    row = conn.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+    return row[0] if row else None
+
+
+def set_meta(conn, key: str, value: str) -> None:
+    with transaction(conn):
+        conn.execute("INSERT INTO meta (key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = ?",
+                     (key, value, value))
+
+
+# --- projects --------------------------------------------------------------------------
+
+def _project_dict(conn, row) -> dict:
+    counts = conn.execute(
+        "SELECT COUNT(DISTINCT s.id), COUNT(i.id) FROM sessions s LEFT JOIN images i ON i.session_id = s.id "
+        "WHERE s.project_id = ?", (row["id"],)).fetchone()
+    latest = conn.execute("SELECT id, state FROM analyses WHERE project_id = ? ORDER BY id DESC LIMIT 1",
+                          (row["id"],)).fetchone()
+    return {"id": row["id"], "name": row["name"], "notes": row["notes"],
+            "created_utc": row["created_utc"], "updated_utc": row["updated_utc"],
+            "n_sessions": counts[0], "n_images": counts[1],
+            "latest_analysis": dict(latest) if latest else None}
+
+
+def create_project(conn, name: str, notes: str = "") -> dict:
+    now = utc_now()
+    with transaction(conn):
+        cur = conn.execute("INSERT INTO projects (name, notes, created_utc, updated_utc) VALUES (?, ?, ?, ?)",
+                           (name, notes, now, now))
+    return get_project(conn, cur.lastrowid)
+
+
+def list_projects(conn) -> list[dict]:
+    return [_project_dict(conn, r) for r in conn.execute("SELECT * FROM projects ORDER BY id")]
+
+
+def get_project(conn, project_id: int) -> dict:
+    return _project_dict(conn, _one(conn, "SELECT * FROM projects WHERE id = ?", (project_id,),
+                                    "project", project_id))
+
+
+def update_project(conn, project_id: int, changes: dict) -> dict:
+    get_project(conn, project_id)
+    fields = {k: v for k, v in changes.items() if k in ("name", "notes")}
+    if fields:
+        with transaction(conn):
+            sets = ", ".join(f"{k} = ?" for k in fields)
+            conn.execute(f"UPDATE projects SET {sets}, updated_utc = ? WHERE id = ?",
+                         (*fields.values(), utc_now(), project_id))
+    return get_project(conn, project_id)
+
+
+def delete_project(conn, files: ImageFiles, project_id: int) -> None:
+    get_project(conn, project_id)
+    with transaction(conn):
+        names = [r[0] for r in conn.execute(
+            "SELECT i.file_name FROM images i JOIN sessions s ON s.id = i.session_id WHERE s.project_id = ?",
+            (project_id,))]
+        conn.execute("DELETE FROM projects WHERE id = ?", (project_id,))   # cascades to everything below
+    files.delete(names)   # after the commit: at worst an orphan file, never a row without its file
+
+
+# --- sessions --------------------------------------------------------------------------
+
+def _session_dict(conn, row) -> dict:
+    counts = conn.execute("SELECT COUNT(*), COALESCE(SUM(excluded), 0) FROM images WHERE session_id = ?",
+                          (row["id"],)).fetchone()
+    board = BoardSpec.from_dict(json.loads(row["board_json"]))
+    range_cm = None
+    if row["range_lo_m"] is not None:
+        range_cm = [round(row["range_lo_m"] * 100, 9), round(row["range_hi_m"] * 100, 9)]
+    return {"id": row["id"], "project_id": row["project_id"], "label": row["label"], "range_cm": range_cm,
+            "board": board.to_dict(), "board_text": str(board), "n_images": counts[0],
+            "n_excluded": counts[1], "created_utc": row["created_utc"]}
+
+
+def _check_label_free(conn, project_id: int, label: str, except_id: int | None = None) -> None:
+    row = conn.execute("SELECT id FROM sessions WHERE project_id = ? AND label = ? AND id IS NOT ?",
+                       (project_id, label, except_id)).fetchone()
+    if row:
+        raise Conflict(f"project {project_id} already has a session labelled {label!r}; labels must be unique")
+
+
+def create_session(conn, project_id: int, label: str, range_cm: tuple[float, float] | None,
+                   board: BoardSpec) -> dict:
+    get_project(conn, project_id)
+    lo_m, hi_m = (None, None) if range_cm is None else (range_cm[0] / 100, range_cm[1] / 100)
+    with transaction(conn):
+        _check_label_free(conn, project_id, label)
+        cur = conn.execute(
+            "INSERT INTO sessions (project_id, label, range_lo_m, range_hi_m, board_json, created_utc) "
+            "VALUES (?, ?, ?, ?, ?, ?)", (project_id, label, lo_m, hi_m, json.dumps(board.to_dict()), utc_now()))
+    return get_session(conn, cur.lastrowid)
+
+
+def list_sessions(conn, project_id: int) -> list[dict]:
+    get_project(conn, project_id)
+    return [_session_dict(conn, r) for r in
+            conn.execute("SELECT * FROM sessions WHERE project_id = ? ORDER BY id", (project_id,))]
+
+
+def get_session(conn, session_id: int) -> dict:
+    return _session_dict(conn, _session_row(conn, session_id))
+
+
+def _session_row(conn, session_id: int) -> sqlite3.Row:
+    return _one(conn, "SELECT * FROM sessions WHERE id = ?", (session_id,), "session", session_id)
+
+
+def session_board(conn, session_id: int) -> BoardSpec:
+    return BoardSpec.from_dict(json.loads(_session_row(conn, session_id)["board_json"]))
+
+
+def update_session(conn, session_id: int, changes: dict) -> dict:
+    """changes: any of label, range_cm ([lo, hi] or None), board (BoardSpec)."""
+    row = _session_row(conn, session_id)
+    with transaction(conn):
+        if "label" in changes:
+            _check_label_free(conn, row["project_id"], changes["label"], except_id=session_id)
+            conn.execute("UPDATE sessions SET label = ? WHERE id = ?", (changes["label"], session_id))
+        if "range_cm" in changes:
+            r = changes["range_cm"]
+            lo_m, hi_m = (None, None) if r is None else (r[0] / 100, r[1] / 100)
+            conn.execute("UPDATE sessions SET range_lo_m = ?, range_hi_m = ? WHERE id = ?", (lo_m, hi_m, session_id))
+        if "board" in changes:
+            # Cached detections are keyed by board, so the old ones simply stop matching.
+            conn.execute("UPDATE sessions SET board_json = ? WHERE id = ?",
+                         (json.dumps(changes["board"].to_dict()), session_id))
+    return get_session(conn, session_id)
+
+
+def delete_session(conn, files: ImageFiles, session_id: int) -> None:
+    _session_row(conn, session_id)
+    with transaction(conn):
+        names = [r[0] for r in conn.execute("SELECT file_name FROM images WHERE session_id = ?", (session_id,))]
+        conn.execute("DELETE FROM sessions WHERE id = ?", (session_id,))
+    files.delete(names)
+
+
+# --- images ----------------------------------------------------------------------------
+
+def _image_dict(row, detection_row=None) -> dict:
+    if detection_row is None:
+        detection = {"status": "pending", "reason": None, "n_corners": 0, "detector": None}
+    else:
+        detection = {"status": "found" if detection_row["found"] else "not_found",
+                     "reason": detection_row["reason"], "n_corners": detection_row["n_corners"],
+                     "detector": detection_row["detector"]}
+    return {"id": row["id"], "session_id": row["session_id"], "name": row["name"], "format": row["format"],
+            "width_px": row["width_px"], "height_px": row["height_px"], "size_bytes": row["size_bytes"],
+            "sha256": row["sha256"], "excluded": bool(row["excluded"]), "created_utc": row["created_utc"],
+            "file_url": f"/api/images/{row['id']}/file", "detection": detection}
+
+
+def _unique_name(conn, session_id: int, name: str) -> str:
+    """`name`, or `stem (2).ext` etc. if another image of the session already has it."""
+    taken = {r[0] for r in conn.execute("SELECT name FROM images WHERE session_id = ?", (session_id,))}
+    if name not in taken:
+        return name
+    path = PurePosixPath(name)
+    stem, suffix = name[:len(name) - len(path.suffix)], path.suffix
+    n = 2
+    while f"{stem} ({n}){suffix}" in taken:
+        n += 1
+    return f"{stem} ({n}){suffix}"
+
+
+def add_image(conn, session_id: int, *, name: str, file_name: str, sha256: str, fmt: str,
+              width_px: int, height_px: int, size_bytes: int) -> tuple[str, dict]:
+    """('stored', image) or ('duplicate', the existing image with this content in the session)."""
+    with transaction(conn):
+        existing = conn.execute("SELECT * FROM images WHERE session_id = ? AND sha256 = ?",
+                                (session_id, sha256)).fetchone()
+        if existing:
+            return "duplicate", _image_dict(existing)
+        cur = conn.execute(
+            "INSERT INTO images (session_id, name, file_name, sha256, format, width_px, height_px, size_bytes, "
+            "created_utc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (session_id, _unique_name(conn, session_id, name), file_name, sha256, fmt, width_px, height_px,
+             size_bytes, utc_now()))
+    return "stored", get_image(conn, cur.lastrowid)
+
+
+def find_image_by_hash(conn, session_id: int, sha256: str) -> dict | None:
+    row = conn.execute("SELECT * FROM images WHERE session_id = ? AND sha256 = ?", (session_id, sha256)).fetchone()
+    return _image_dict(row) if row else None
+
+
+def list_images(conn, session_id: int) -> list[dict]:
+    key = board_key(session_board(conn, session_id))
+    rows = conn.execute(
+        "SELECT i.*, d.found, d.reason, d.n_corners, d.detector, d.image_id AS det_image FROM images i "
+        "LEFT JOIN detections d ON d.image_id = i.id AND d.board_key = ? WHERE i.session_id = ? ORDER BY i.id",
+        (key, session_id))
+    return [_image_dict(r, r if r["det_image"] is not None else None) for r in rows]
+
+
+def _image_row(conn, image_id: int) -> sqlite3.Row:
+    return _one(conn, "SELECT * FROM images WHERE id = ?", (image_id,), "image", image_id)
+
+
+def get_image(conn, image_id: int) -> dict:
+    row = _image_row(conn, image_id)
+    key = board_key(session_board(conn, row["session_id"]))
+    det = conn.execute("SELECT * FROM detections WHERE image_id = ? AND board_key = ?", (image_id, key)).fetchone()
+    return _image_dict(row, det)
+
+
+def image_file_name(conn, image_id: int) -> tuple[str, str]:
+    """(generated file name, format) of an image."""
+    row = _image_row(conn, image_id)
+    return row["file_name"], row["format"]
+
+
+def set_excluded(conn, image_id: int, excluded: bool) -> dict:
+    _image_row(conn, image_id)
+    with transaction(conn):
+        conn.execute("UPDATE images SET excluded = ? WHERE id = ?", (int(excluded), image_id))
+    return get_image(conn, image_id)
+
+
+def delete_image(conn, files: ImageFiles, image_id: int) -> None:
+    row = _image_row(conn, image_id)
+    with transaction(conn):
+        conn.execute("DELETE FROM images WHERE id = ?", (image_id,))
+    files.delete([row["file_name"]])
+
+
+def all_file_names(conn) -> set[str]:
+    return {r[0] for r in conn.execute("SELECT file_name FROM images")}
+
+
+def undetected_images(conn, session_id: int) -> list[tuple[int, str, str]]:
+    """[(image id, file name, display name)] of a session's images without a cached detection."""
+    key = board_key(session_board(conn, session_id))
+    return [tuple(r) for r in conn.execute(
+        "SELECT i.id, i.file_name, i.name FROM images i LEFT JOIN detections d "
+        "ON d.image_id = i.id AND d.board_key = ? WHERE i.session_id = ? AND d.image_id IS NULL ORDER BY i.id",
+        (key, session_id))]
+
+
+# --- detection cache -------------------------------------------------------------------
+
+def cached_detections(conn, image_ids: list[int], key: str) -> dict[int, dict]:
+    """{image id: Detection.to_dict()} for the images that have one for this board key."""
+    out = {}
+    for image_id in image_ids:
+        row = conn.execute("SELECT detection_json FROM detections WHERE image_id = ? AND board_key = ?",
+                           (image_id, key)).fetchone()
+        if row:
+            out[image_id] = json.loads(row[0])
+    return out
+
+
+def detection_times(conn, image_ids: list[int]) -> dict[int, str]:
+    return {r[0]: r[1] for r in conn.execute(
+        f"SELECT image_id, created_utc FROM detections WHERE image_id IN ({','.join('?' * len(image_ids))})",
+        image_ids)}
+
+
+def save_detection(conn, image_id: int, key: str, detection: dict) -> None:
+    with transaction(conn):
+        if conn.execute("SELECT 1 FROM images WHERE id = ?", (image_id,)).fetchone() is None:
+            return   # the image was deleted meanwhile
+        conn.execute(
+            "INSERT OR REPLACE INTO detections (image_id, board_key, found, reason, n_corners, detector, "
+            "detection_json, created_utc) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            (image_id, key, int(bool(detection.get("found"))), detection.get("reason"),
+             len(detection.get("ids") or []) if detection.get("found") else 0, detection.get("detector"),
+             json.dumps(detection), utc_now()))
+
+
+# --- analyses --------------------------------------------------------------------------
+
+def _analysis_dict(row) -> dict:
+    return {"id": row["id"], "project_id": row["project_id"], "state": row["state"],
+            "progress": row["progress"], "stage": row["stage"], "message": row["message"],
+            "options": json.loads(row["options_json"]),
+            "session_ids": json.loads(row["session_ids_json"]) if row["session_ids_json"] else None,
+            "n_images": len(json.loads(row["inputs_json"])["images"]),
+            "rerun_of": row["rerun_of"],
+            "detections": {"computed": row["detections_computed"], "cached": row["detections_cached"]},
+            "created_utc": row["created_utc"], "started_utc": row["started_utc"],
+            "finished_utc": row["finished_utc"]}
+
+
+def _analysis_row(conn, analysis_id: int) -> sqlite3.Row:
+    return _one(conn, "SELECT * FROM analyses WHERE id = ?", (analysis_id,), "analysis", analysis_id)
+
+
+def get_analysis(conn, analysis_id: int) -> dict:
+    return _analysis_dict(_analysis_row(conn, analysis_id))
+
+
+def list_analyses(conn, project_id: int) -> list[dict]:
+    get_project(conn, project_id)
+    return [_analysis_dict(r) for r in
+            conn.execute("SELECT * FROM analyses WHERE project_id = ? ORDER BY id DESC", (project_id,))]
+
+
+def analysis_inputs(conn, analysis_id: int) -> dict:
+    """The snapshot the job analyses: {"board", "sessions": [{id, label, range_m}],
+    "images": [{image_id, file_name, name, session, excluded}]}, plus project name and options."""
+    row = _analysis_row(conn, analysis_id)
+    inputs = json.loads(row["inputs_json"])
+    inputs["options"] = json.loads(row["options_json"])
+    return inputs
+
+
+def _snapshot_inputs(conn, project_id: int, session_ids: list[int] | None) -> dict:
+    """Board, sessions and images as they are now, with names unique within the analysis."""
+    sessions = [dict(r) for r in conn.execute("SELECT * FROM sessions WHERE project_id = ? ORDER BY id",
+                                              (project_id,))]
+    if session_ids is not None:
+        unknown = sorted(set(session_ids) - {s["id"] for s in sessions})
+        if unknown:
+            raise InvalidInput(f"session_ids: session {unknown[0]} is not in project {project_id}")
+        sessions = [s for s in sessions if s["id"] in set(session_ids)]
+    if not sessions:
+        raise Conflict(f"project {project_id} has no sessions to analyse: create a session and upload images first")
+    boards = {s["label"]: BoardSpec.from_dict(json.loads(s["board_json"])) for s in sessions}
+    distinct = sorted({str(b) for b in boards.values()})
+    if len(distinct) > 1:
+        raise Conflict("the sessions use different boards (" + ", ".join(distinct) + "); one analysis needs one "
+                       "board: fix the sessions' boards or choose sessions with session_ids")
+    images = []
+    for s in sessions:
+        for r in conn.execute("SELECT id, file_name, name, excluded FROM images WHERE session_id = ? ORDER BY id",
+                              (s["id"],)):
+            images.append({"image_id": r["id"], "file_name": r["file_name"], "name": r["name"],
+                           "session": s["label"], "excluded": bool(r["excluded"])})
+    # The same file name in two sessions (cameras restart their numbering): prefix the label.
+    counts = Counter(img["name"] for img in images)
+    for img in images:
+        if counts[img["name"]] > 1:
+            img["name"] = f"{img['session']}/{img['name']}"
+    included = sum(not img["excluded"] for img in images)
+    if not images:
+        raise Conflict(f"project {project_id} has no images to analyse: upload images to its sessions first")
+    if included < MIN_IMAGES:
+        raise Conflict(f"only {included} image(s) are included (need at least {MIN_IMAGES}): "
+                       "upload more images or include excluded ones")
+    project = conn.execute("SELECT name FROM projects WHERE id = ?", (project_id,)).fetchone()
+    return {"project_name": project["name"], "board": next(iter(boards.values())).to_dict(),
+            "sessions": [{"id": s["id"], "label": s["label"],
+                          "range_m": None if s["range_lo_m"] is None else [s["range_lo_m"], s["range_hi_m"]]}
+                         for s in sessions],
+            "images": images}
+
+
+def create_analysis(conn, project_id: int, options: dict, session_ids: list[int] | None = None,
+                    rerun_of: int | None = None) -> dict:
+    """A queued analysis of the project's current images (exclusions as they are now)."""
+    get_project(conn, project_id)
+    with transaction(conn):
+        inputs = _snapshot_inputs(conn, project_id, session_ids)
+        cur = conn.execute(
+            "INSERT INTO analyses (project_id, state, options_json, session_ids_json, inputs_json, rerun_of, "
+            "created_utc) VALUES (?, 'queued', ?, ?, ?, ?, ?)",
+            (project_id, json.dumps(options), json.dumps(session_ids) if session_ids is not None else None,
+             json.dumps(inputs), rerun_of, utc_now()))
+    return get_analysis(conn, cur.lastrowid)
+
+
+def start_analysis(conn, analysis_id: int) -> bool:
+    """queued -> running; False if it is no longer queued (cancelled, deleted)."""
+    with transaction(conn):
+        cur = conn.execute("UPDATE analyses SET state = 'running', stage = 'starting', started_utc = ? "
+                           "WHERE id = ? AND state = 'queued'", (utc_now(), analysis_id))
+    return cur.rowcount == 1
+
+
+def set_progress(conn, analysis_id: int, stage: str, progress: float) -> bool:
+    """Record progress of a running analysis; False if it is no longer running (e.g. cancelled)."""
+    with transaction(conn):
+        cur = conn.execute("UPDATE analyses SET stage = ?, progress = ? WHERE id = ? AND state = 'running'",
+                           (stage, min(max(float(progress), 0.0), 1.0), analysis_id))
+    return cur.rowcount == 1
+
+
+def is_running(conn, analysis_id: int) -> bool:
+    row = conn.execute("SELECT state FROM analyses WHERE id = ?", (analysis_id,)).fetchone()
+    return row is not None and row[0] == "running"
+
+
+def count_detections(conn, analysis_id: int, computed: int, cached: int) -> None:
+    with transaction(conn):
+        conn.execute("UPDATE analyses SET detections_computed = ?, detections_cached = ? WHERE id = ?",
+                     (computed, cached, analysis_id))
+
+
+def finish_analysis(conn, analysis_id: int, result: dict, message: str = "") -> bool:
+    """Store the result and mark it succeeded in one transaction, if the job is still running."""
+    with transaction(conn):
+        if not is_running(conn, analysis_id):
+            return False   # cancelled or deleted meanwhile: the result is dropped
+        conn.execute("INSERT OR REPLACE INTO analysis_results (analysis_id, result_json) VALUES (?, ?)",
+                     (analysis_id, json.dumps(result, allow_nan=False)))
+        conn.execute("UPDATE analyses SET state = 'succeeded', progress = 1, stage = 'done', message = ?, "
+                     "finished_utc = ? WHERE id = ?", (message, utc_now(), analysis_id))
+    return True
+
+
+def end_analysis(conn, analysis_id: int, state: str, message: str) -> bool:
+    """Move an unfinished analysis to failed / interrupted / cancelled with its reason."""
+    assert state in ("failed", "interrupted", "cancelled")
+    with transaction(conn):
+        cur = conn.execute("UPDATE analyses SET state = ?, message = ?, finished_utc = ? "
+                           "WHERE id = ? AND state IN ('queued', 'running')",
+                           (state, message, utc_now(), analysis_id))
+    return cur.rowcount == 1
+
+
+def cancel_analysis(conn, analysis_id: int) -> dict:
+    row = _analysis_row(conn, analysis_id)
+    if row["state"] in TERMINAL_STATES:
+        raise Conflict(f"analysis {analysis_id} has already ended ({row['state']}); nothing to cancel")
+    end_analysis(conn, analysis_id, "cancelled", "cancelled by the user")
+    return get_analysis(conn, analysis_id)
+
+
+def interrupt_unfinished(conn) -> list[int]:
+    """On startup: jobs a previous server left queued or running can never finish; say so."""
+    with transaction(conn):
+        ids = [r[0] for r in conn.execute("SELECT id FROM analyses WHERE state IN ('queued', 'running')")]
+        conn.execute("UPDATE analyses SET state = 'interrupted', message = ?, finished_utc = ? "
+                     "WHERE state IN ('queued', 'running')", (INTERRUPTED_REASON, utc_now()))
+    return ids
+
+
+def queued_analyses(conn) -> list[int]:
+    return [r[0] for r in conn.execute("SELECT id FROM analyses WHERE state = 'queued' ORDER BY id")]
+
+
+def get_result(conn, analysis_id: int) -> dict:
+    """The result document of a succeeded analysis; Conflict (409) with the reason otherwise."""
+    row = _analysis_row(conn, analysis_id)
+    if row["state"] != "succeeded":
+        why = {"queued": "it is queued", "running": f"it is still running ({row['progress']:.0%}, {row['stage']})",
+               "failed": f"it failed: {row['message']}", "interrupted": f"it was interrupted: {row['message']}",
+               "cancelled": "it was cancelled"}[row["state"]]
+        raise Conflict(f"analysis {analysis_id} has no result: {why}")
+    res = conn.execute("SELECT result_json FROM analysis_results WHERE analysis_id = ?", (analysis_id,)).fetchone()
+    return json.loads(res[0])

@@ -1,0 +1,106 @@
+"""Jobs: exclusion + re-run reuses cached detections; cancel; a restart finds interrupted jobs;
+an analysis that cannot run ends `failed` with the pipeline's reason."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from api_helpers import create_project, create_session, project_with_demo_images, upload, wait_for
+from camsensor.store import repo
+
+INTERRUPTED = "the server stopped while this analysis was running; re-run it"
+
+
+def test_exclude_and_rerun_reuses_cached_detections(client, demo):
+    project, _sessions, ids = project_with_demo_images(client, demo)
+    first = client.post(f"/api/projects/{project['id']}/analyses", json={"model": "paper"}).json()
+    assert wait_for(client, first["id"])["state"] == "succeeded"
+    store = client.app.state.store
+    with store.connect() as conn:
+        detected_at = repo.detection_times(conn, list(ids.values()))
+    assert len(detected_at) == 12
+
+    name = sorted(ids)[0]
+    r = client.patch(f"/api/images/{ids[name]}", json={"excluded": True})
+    assert r.status_code == 200 and r.json()["excluded"] is True
+    r = client.post(f"/api/analyses/{first['id']}/rerun")
+    assert r.status_code == 202
+    second = r.json()
+    assert second["rerun_of"] == first["id"] and second["options"] == first["options"]
+    done = wait_for(client, second["id"])
+    assert done["state"] == "succeeded", done
+
+    # No re-detection: every detection came from the cache, and the cache rows are untouched.
+    assert done["detections"] == {"computed": 0, "cached": 12}
+    with store.connect() as conn:
+        assert repo.detection_times(conn, list(ids.values())) == detected_at
+    rows = {row["name"]: row for row in client.get(f"/api/analyses/{second['id']}/result").json()["images"]}
+    assert rows[name]["excluded"] is True and rows[name]["used"] is False
+    assert rows[name]["reason"] == "excluded by the user"
+    assert sum(row["used"] for row in rows.values()) == 11
+    # The first result is unchanged (results are immutable).
+    first_rows = client.get(f"/api/analyses/{first['id']}/result").json()["images"]
+    assert sum(row["used"] for row in first_rows) == 12
+
+
+def test_cancel(client, demo):
+    project, _sessions, _ids = project_with_demo_images(client, demo)
+    analysis = client.post(f"/api/projects/{project['id']}/analyses", json={"model": "paper"}).json()
+    r = client.post(f"/api/analyses/{analysis['id']}/cancel")
+    if r.status_code == 409:   # it finished first: that is the only other legal outcome
+        assert r.json()["detail"] == f"analysis {analysis['id']} has already ended (succeeded); nothing to cancel"
+        return
+    assert r.status_code == 200 and r.json()["state"] == "cancelled" and r.json()["message"] == "cancelled by the user"
+    assert wait_for(client, analysis["id"])["state"] == "cancelled"
+    assert client.get(f"/api/analyses/{analysis['id']}/result").json() == {
+        "detail": f"analysis {analysis['id']} has no result: it was cancelled"}
+    # A later analysis still works, so the cancelled job left the pool healthy.
+    again = client.post(f"/api/analyses/{analysis['id']}/rerun").json()
+    assert wait_for(client, again["id"])["state"] == "succeeded"
+    assert client.get(f"/api/analyses/{analysis['id']}").json()["state"] == "cancelled"
+
+
+def test_restart_marks_running_jobs_interrupted_and_rerun_works(make_client, demo):
+    with make_client(detect_on_upload=False) as client:
+        project, _sessions, _ids = project_with_demo_images(client, demo)
+        store = client.app.state.store
+        with store.connect() as conn:   # a job that was running when the server died
+            analysis = repo.create_analysis(conn, project["id"], {"model": "paper"})
+            assert repo.start_analysis(conn, analysis["id"])
+            repo.set_progress(conn, analysis["id"], "calibrate", 0.4)
+        assert client.get(f"/api/analyses/{analysis['id']}").json()["state"] == "running"
+
+    with make_client() as client:   # the next server on the same data dir
+        status = client.get(f"/api/analyses/{analysis['id']}").json()
+        assert status["state"] == "interrupted" and status["message"] == INTERRUPTED
+        assert status["finished_utc"]
+        assert client.get(f"/api/analyses/{analysis['id']}/result").json() == {
+            "detail": f"analysis {analysis['id']} has no result: it was interrupted: {INTERRUPTED}"}
+        r = client.post(f"/api/analyses/{analysis['id']}/rerun")
+        assert r.status_code == 202
+        done = wait_for(client, r.json()["id"])
+        assert done["state"] == "succeeded", done
+        assert done["detections"] == {"computed": 12, "cached": 0}   # detect_on_upload was off
+
+
+def _blank_png(seed: int) -> bytes:
+    gray = np.full((480, 640), 128, np.uint8)
+    gray[seed, seed] = 0   # distinct content, so none is a duplicate
+    return cv2.imencode(".png", gray)[1].tobytes()
+
+
+def test_analysis_without_a_usable_image_fails_with_the_reason(client, demo):
+    _sessions, truth = demo
+    project = create_project(client)
+    session = create_session(client, project["id"], "60-90cm", [60, 90], truth.board.to_dict())
+    assert upload(client, session["id"], [(f"blank{i}.png", _blank_png(i)) for i in range(3)])["stored"] == 3
+    analysis = client.post(f"/api/projects/{project['id']}/analyses", json={}).json()
+    done = wait_for(client, analysis["id"])
+    assert done["state"] == "failed"
+    assert done["message"].startswith("only 0 usable image(s) (need at least 3): 3 x ")
+    assert client.get(f"/api/analyses/{analysis['id']}/result").json() == {
+        "detail": f"analysis {analysis['id']} has no result: it failed: {done['message']}"}
+    images = client.get(f"/api/sessions/{session['id']}/images").json()
+    assert {img["detection"]["status"] for img in images} == {"not_found"}
+    assert all(img["detection"]["reason"] for img in images)

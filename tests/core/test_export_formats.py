@@ -1,0 +1,284 @@
+"""Export formats: each file parses back with the reader its tool uses (cv2.FileStorage for
+OpenCV and ORB-SLAM3, a YAML parser for ROS and Kalibr) and gives back the model's numbers.
+
+Oracle throughout: identity (what we wrote is what the reader returns), 1e-12 relative.
+"""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from camsensor.core.export_formats import FORMATS, _num, export_text
+
+REL = 1e-12
+COEFFS = {
+    "paper": {"k1": -0.2846},
+    "opencv5": {"k1": -0.28340811, "k2": 0.07395907, "p1": 0.00019359, "p2": 1.76187114e-05, "k3": 0.1 / 3},
+    "rational": {"k1": 0.1, "k2": -0.02, "p1": 1e-4, "p2": -2e-4, "k3": 0.003, "k4": 0.05, "k5": -0.01, "k6": 0.002},
+    "fisheye": {"k1": 0.0123, "k2": -0.00456, "k3": 7.89e-06, "k4": -1.0 / 7},
+}
+
+
+def model_doc(model="opencv5", label="60-90cm", **dist):
+    """A sensor-model document by hand, shaped like docs/core-contracts.md."""
+    coeffs = {**COEFFS[model], **dist}
+    names = ["fx", "fy", "cx", "cy", *coeffs]
+    return {
+        "schema": "camsensor.sensor_model/1",
+        "camera": {
+            "model": model, "image_size_px": [640, 480],
+            "fx": 534.0 + 1.0 / 3, "fy": 534.2, "cx": 335.6864320439489, "cy": 240.66183054066337,
+            "distortion": coeffs,
+            "std": {n: 0.01 * (i + 1) for i, n in enumerate(names)},
+            "covariance": {"names": names, "matrix": np.diag([1e-4] * len(names)).tolist()},
+        },
+        "calibration": {"rms_px": 0.1234, "sigma0_px": 0.12, "n_images_used": 12, "n_images_rejected": 1,
+                        "fix_aspect_ratio": False, "images": []},
+        "groups": [{"label": label, "source": "tag", "range_m": [0.6, 0.9], "mean_range_m": 0.75, "n": 540,
+                    "sigma_px": [0.42, 0.41]}],
+        "range_model": {"form": "linear", "a_px_per_m": -0.458, "b_px": 0.764, "a_stderr": 0.05,
+                        "b_stderr": 0.04, "ci95": {"a": [-0.56, -0.36], "b": [0.68, 0.84]}, "r2": 0.98,
+                        "valid_range_m": [0.6, 1.5], "alternatives": []},
+        "range_definition": "euclidean",
+        "provenance": {"software_version": "0.1.0", "created_utc": "2024-01-01T00:00:00Z", "inputs": {}},
+    }
+
+
+def close(a, b):
+    return np.allclose(np.asarray(a, float), np.asarray(b, float), rtol=REL, atol=0)
+
+
+def K_of(doc):
+    c = doc["camera"]
+    return [[c["fx"], 0, c["cx"]], [0, c["fy"], c["cy"]], [0, 0, 1]]
+
+
+def read_cv(text):
+    fs = cv2.FileStorage(text, cv2.FileStorage_READ | cv2.FileStorage_MEMORY)
+    assert fs.isOpened()
+    return fs
+
+
+def test_suffixes_and_unknown_format():
+    assert {f: export_text(model_doc("paper"), f)[0] for f in FORMATS} == {
+        "json": ".json", "ros": "-ros.yaml", "opencv": "-opencv.yaml",
+        "orbslam3": "-orbslam3.yaml", "kalibr": "-kalibr.yaml"}
+    with pytest.raises(ValueError, match="json, ros, opencv, orbslam3, kalibr"):
+        export_text(model_doc(), "matlab")
+
+
+def test_json_is_the_document():
+    doc = model_doc()
+    assert json.loads(export_text(doc, "json")[1]) == doc
+
+
+@pytest.mark.parametrize("x", [1e-05, -1.76187114e-05, 1e20, 1.0 / 3, -0.0, 0.0, 534.2, 1e-300, 123456789.0])
+def test_numbers_read_back_exactly_as_floats(x):
+    # PyYAML needs a '.' to see a float; cv2.FileStorage must see a real (ORB-SLAM3 checks isReal)
+    assert yaml.safe_load(f"x: {_num(x)}")["x"] == x
+    fs = read_cv(f"%YAML:1.0\n---\nx: {_num(x)}\n")  # keep fs alive while its nodes are read
+    node = fs.getNode("x")
+    assert node.isReal() and node.real() == x
+
+
+@pytest.mark.parametrize("model,ros_model,n", [("paper", "plumb_bob", 5), ("opencv5", "plumb_bob", 5),
+                                               ("rational", "rational_polynomial", 8), ("fisheye", "equidistant", 4)])
+def test_ros_camera_info(model, ros_model, n):
+    doc = model_doc(model)
+    y = yaml.safe_load(export_text(doc, "ros")[1])
+    # every key camera_calibration_parsers reads, with its shape
+    assert set(y) == {"image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
+                      "distortion_coefficients", "rectification_matrix", "projection_matrix"}
+    assert (y["image_width"], y["image_height"]) == (640, 480)
+    assert y["distortion_model"] == ros_model
+    for key, rows, cols in [("camera_matrix", 3, 3), ("distortion_coefficients", 1, n),
+                            ("rectification_matrix", 3, 3), ("projection_matrix", 3, 4)]:
+        assert (y[key]["rows"], y[key]["cols"], len(y[key]["data"])) == (rows, cols, rows * cols)
+        assert all(isinstance(v, float) for v in y[key]["data"])
+    assert close(np.reshape(y["camera_matrix"]["data"], (3, 3)), K_of(doc))
+    assert close(np.reshape(y["projection_matrix"]["data"], (3, 4)), np.hstack([K_of(doc), np.zeros((3, 1))]))
+    assert np.reshape(y["rectification_matrix"]["data"], (3, 3)).tolist() == np.eye(3).tolist()
+    expected = list(COEFFS[model].values()) + [0.0] * (n - len(COEFFS[model]))  # paper: [k1, 0, 0, 0, 0]
+    assert close(y["distortion_coefficients"]["data"], expected)
+
+
+def test_ros_camera_name_is_a_valid_ros_name():
+    y = yaml.safe_load(export_text(model_doc(), "ros", camera_name="my cam/1")[1])
+    assert y["camera_name"] == "my_cam_1"
+
+
+@pytest.mark.parametrize("model", ["paper", "opencv5", "rational", "fisheye"])
+def test_opencv_filestorage(model):
+    doc = model_doc(model)
+    fs = read_cv(export_text(doc, "opencv")[1])
+    assert (int(fs.getNode("image_width").real()), int(fs.getNode("image_height").real())) == (640, 480)
+    assert fs.getNode("camera_model").string() == model
+    assert close(fs.getNode("camera_matrix").mat(), K_of(doc))
+    d = fs.getNode("distortion_coefficients").mat().ravel()
+    expected = list(COEFFS[model].values()) + ([0.0] * 4 if model == "paper" else [])
+    assert close(d, expected)
+    names = fs.getNode("intrinsics_std_names").string().split()
+    assert close(fs.getNode("intrinsics_std").mat().ravel(), [doc["camera"]["std"][n] for n in names])
+    assert fs.getNode("noise_model_form").string() == "linear"
+    assert fs.getNode("noise_a_px_per_m").real() == -0.458
+    assert fs.getNode("noise_b_px").real() == 0.764
+    valid = fs.getNode("noise_valid_range_m")
+    assert [valid.at(0).real(), valid.at(1).real()] == [0.6, 1.5]
+    assert fs.getNode("avg_reprojection_error").real() == 0.1234
+
+
+def test_opencv_distortion_works_in_cv2_projection():
+    # the loaded matrices go straight into cv2.projectPoints (identity oracle: same call, same inputs)
+    doc = model_doc("opencv5")
+    fs = read_cv(export_text(doc, "opencv")[1])
+    pts = np.array([[0.1, -0.05, 1.0], [-0.2, 0.1, 0.8]])
+    got, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), fs.getNode("camera_matrix").mat(),
+                               fs.getNode("distortion_coefficients").mat())
+    want, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), np.array(K_of(doc), float),
+                                np.array(list(COEFFS["opencv5"].values())))
+    assert np.array_equal(got, want)
+
+
+ORB_DEFAULTS = {"ORBextractor.nFeatures": 1000, "ORBextractor.nLevels": 8,
+                "ORBextractor.iniThFAST": 20, "ORBextractor.minThFAST": 7}
+VIEWER = ["KeyFrameSize", "KeyFrameLineWidth", "GraphLineWidth", "PointSize", "CameraSize",
+          "CameraLineWidth", "ViewpointX", "ViewpointY", "ViewpointZ", "ViewpointF"]
+
+
+@pytest.mark.parametrize("model,cam_type,keys", [
+    ("paper", "PinHole", ["k1", "k2", "p1", "p2"]),
+    ("opencv5", "PinHole", ["k1", "k2", "p1", "p2", "k3"]),
+    ("fisheye", "KannalaBrandt8", ["k1", "k2", "k3", "k4"]),
+])
+def test_orbslam3_settings(model, cam_type, keys):
+    doc = model_doc(model)
+    text = export_text(doc, "orbslam3")[1]
+    assert text.startswith("%YAML:1.0\n")
+    fs = read_cv(text)
+    # Settings.cc: File.version must be the string "1.0"; floats must be reals, ints must be ints
+    assert fs.getNode("File.version").string() == "1.0"
+    assert fs.getNode("Camera.type").string() == cam_type
+    c = doc["camera"]
+    for n in ("fx", "fy", "cx", "cy"):
+        node = fs.getNode(f"Camera1.{n}")
+        assert node.isReal() and close(node.real(), c[n])
+    expected = {**{k: 0.0 for k in keys}, **COEFFS[model]}
+    for n in keys:
+        node = fs.getNode(f"Camera1.{n}")
+        assert node.isReal() and close(node.real(), expected[n])
+    if model == "paper":  # Settings.cc switches to 5 coefficients when Camera1.k3 exists
+        assert fs.getNode("Camera1.k3").empty()
+    for key in ("Camera.width", "Camera.height", "Camera.fps", "Camera.RGB", *ORB_DEFAULTS):
+        assert fs.getNode(key).isInt(), key
+    assert (fs.getNode("Camera.width").real(), fs.getNode("Camera.height").real()) == (640, 480)
+    assert {k: int(fs.getNode(k).real()) for k in ORB_DEFAULTS} == ORB_DEFAULTS
+    assert fs.getNode("ORBextractor.scaleFactor").real() == 1.2
+    assert all(fs.getNode(f"Viewer.{v}").isReal() for v in VIEWER)
+
+
+def test_orbslam3_rejects_rational():
+    with pytest.raises(ValueError, match=r"ORB-SLAM3 has no rational \(8-coefficient\) model: "
+                                         r"re-run the analysis with --model opencv5 or fisheye"):
+        export_text(model_doc("rational"), "orbslam3")
+
+
+@pytest.mark.parametrize("model,dist_model,coeffs", [
+    ("paper", "radtan", [-0.2846, 0.0, 0.0, 0.0]),
+    ("opencv5", "radtan", [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05]),
+    ("fisheye", "equidistant", list(COEFFS["fisheye"].values())),
+])
+def test_kalibr_camchain(model, dist_model, coeffs):
+    doc = model_doc(model, **({"k3": 1e-9} if model == "opencv5" else {}))  # negligible k3 is dropped
+    y = yaml.safe_load(export_text(doc, "kalibr")[1])
+    cam = y["cam0"]
+    assert set(cam) == {"cam_overlaps", "camera_model", "distortion_coeffs", "distortion_model",
+                        "intrinsics", "resolution", "rostopic"}
+    assert cam["camera_model"] == "pinhole" and cam["distortion_model"] == dist_model
+    assert cam["cam_overlaps"] == [] and cam["resolution"] == [640, 480]
+    c = doc["camera"]
+    assert close(cam["intrinsics"], [c["fx"], c["fy"], c["cx"], c["cy"]])
+    assert close(cam["distortion_coeffs"], coeffs) and len(cam["distortion_coeffs"]) == 4
+
+
+def test_kalibr_rejects_k3_and_rational():
+    with pytest.raises(ValueError, match=r"Kalibr's radtan model has no k3.*re-run the analysis with --model paper"):
+        export_text(model_doc("opencv5"), "kalibr")  # k3 = 1/30 moves VGA corners by pixels
+    with pytest.raises(ValueError, match="Kalibr has no rational"):
+        export_text(model_doc("rational"), "kalibr")
+
+
+@pytest.mark.parametrize("fmt", ["ros", "opencv", "orbslam3", "kalibr"])
+def test_noise_model_header(fmt):
+    text = export_text(model_doc("paper"), fmt)[1]
+    assert ("# camsensor noise model: sigma(r) = 0.764 - 0.458 r px, r in m (euclidean range), "
+            "valid 0.60-1.50 m (clamped outside); R = diag(sigma^2, sigma^2)") in text
+
+
+def test_a_chosen_alternative_form_is_written_with_its_formula():
+    doc = model_doc("paper")
+    doc["range_model"]["form"] = "inverse"
+    doc["range_model"]["alternatives"] = [{"form": "inverse", "params": {"c0": 0.1, "c1": 0.2},
+                                           "aic": -3.0, "formula": 'sigma(r) = 0.1 + 0.2 / r px "x"'}]
+    fs = read_cv(export_text(doc, "opencv")[1])
+    assert fs.getNode("noise_model_form").string() == "inverse"
+    assert fs.getNode("noise_formula").string() == "sigma(r) = 0.1 + 0.2 / r px 'x'"
+
+
+def test_a_label_with_a_newline_cannot_inject_a_key():
+    doc = model_doc("paper", label="x\nimage_width: 1")
+    assert yaml.safe_load(export_text(doc, "ros")[1])["image_width"] == 640
+    assert yaml.safe_load(export_text(doc, "kalibr")[1])["cam0"]["resolution"] == [640, 480]
+    fs = read_cv(export_text(doc, "opencv")[1])
+    assert fs.getNode("image_width").real() == 640
+
+
+def test_no_range_model_still_exports():
+    doc = model_doc("paper")
+    doc["range_model"] = None
+    for fmt in ("ros", "opencv", "orbslam3", "kalibr"):
+        assert "camsensor noise model: none fitted" in export_text(doc, fmt)[1]
+    fs = read_cv(export_text(doc, "opencv")[1])
+    assert fs.getNode("noise_b_px").empty()
+
+
+def test_non_finite_camera_is_refused():
+    doc = model_doc("paper")
+    doc["camera"]["fx"] = float("nan")
+    with pytest.raises(ValueError, match="not finite"):
+        export_text(doc, "ros")
+
+
+def test_every_format_of_a_real_sensor_model_reads_back():
+    """The document from the real pipeline (synthetic corners of the paper camera) exports to
+    every format and the camera numbers read back unchanged (identity)."""
+    from camsensor.core import synthetic as syn
+    from camsensor.core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
+    from camsensor.core.board import BoardSpec
+    from camsensor.core.detection import Detection
+
+    rng = np.random.default_rng(5)
+    board, cam = BoardSpec.parse("chessboard:9x6:20"), syn.default_camera("paper")
+    sigma = syn.SigmaModel.linear(-0.45, 0.76)
+    sessions, images = [], []
+    for label, band in [("60-90cm", (0.6, 0.9)), ("90-120cm", (0.9, 1.2)), ("120-150cm", (1.2, 1.5))]:
+        sessions.append(SessionInput(label, band))
+        for i, T in enumerate(syn.random_poses(board, cam, band, 5, rng)):
+            px, ids, pc = syn.project_corners(cam, board, T)
+            noisy = syn.noisy_corners(px, np.linalg.norm(pc, axis=1), sigma, rng)
+            images.append(ImageInput(f"{label}_{i}", label,
+                                     Detection(f"{label}_{i}", True, None, cam.image_size_px, noisy, ids, "given")))
+    doc = run_analysis(board, sessions, images, AnalysisOptions(model="paper"))["sensor_model"]
+    c = doc["camera"]
+    assert json.loads(export_text(doc, "json")[1]) == doc
+    ros = yaml.safe_load(export_text(doc, "ros")[1])
+    assert close(np.reshape(ros["camera_matrix"]["data"], (3, 3)), K_of(doc))
+    fs = read_cv(export_text(doc, "opencv")[1])
+    assert close(fs.getNode("camera_matrix").mat(), K_of(doc))
+    assert fs.getNode("noise_b_px").real() == doc["range_model"]["b_px"]
+    orb = read_cv(export_text(doc, "orbslam3")[1])
+    assert close(orb.getNode("Camera1.k1").real(), c["distortion"]["k1"])
+    kal = yaml.safe_load(export_text(doc, "kalibr")[1])["cam0"]
+    assert close(kal["intrinsics"], [c["fx"], c["fy"], c["cx"], c["cy"]])
