@@ -57,6 +57,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             start_demo_seeding(store, runner, settings)
         yield
         runner.shutdown()
+        store.close()
 
     app = FastAPI(title="camsensor", version=__version__, lifespan=lifespan,
                   description="Camera calibration plus a range-dependent pixel-noise model R(range) "

@@ -300,16 +300,20 @@ def cmd_demo(args) -> int:
         raise UserError(f"{out} exists and is not empty; choose a new folder")
     if args.images_per_session < 3:
         raise UserError("--images-per-session must be at least 3")
-    sessions = demo_sessions(np.random.default_rng(args.seed), n_per_session=args.images_per_session)
+    log = _Progress(False)
+    log.line(f"rendering {3 * args.images_per_session} demo images ...")
+    sessions, truth = demo_sessions(np.random.default_rng(args.seed), n_per_session=args.images_per_session)
     for session in sessions:
         folder = out / session["label"]
         folder.mkdir(parents=True, exist_ok=True)
         for name, data in session["images"]:
             (folder / name).write_bytes(data)
-    board = sessions[0]["board"] if "board" in sessions[0] else None
+    (out / "truth.json").write_text(json.dumps(truth.to_dict(), indent=2), encoding="utf-8")
     args_hint = " ".join(f"--session {s['label']}={out / s['label']}" for s in sessions)
     print(f"wrote {sum(len(s['images']) for s in sessions)} images in {len(sessions)} sessions to {out}")
-    print(f"analyse them with:\n  camsensor analyze --board {board or 'BOARD'} --model paper {args_hint} "
+    print(f"known truth (camera, board, sigma(range)): {out / 'truth.json'}; "
+          f"sigma(range) truth: {truth.sigma_model.formula}")
+    print(f"analyse them with:\n  camsensor analyze --board {truth.board} --model paper {args_hint} "
           f"--out model.json")
     return 0
 

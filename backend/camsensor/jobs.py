@@ -64,6 +64,11 @@ def detect_task(db_path: str, image_path: str, image_id: int, board_dict: dict, 
     return bool(det.found)
 
 
+def warm_task() -> None:
+    """Import the heavy modules once per worker, so the first analysis does not wait for it."""
+    from .core import analysis, detection  # noqa: F401
+
+
 def _empty(shape, dtype=float):
     import numpy as np
 
@@ -257,6 +262,12 @@ class JobRunner:
         return True
 
     # lifecycle ----------------------------------------------------------------------
+    def warm_up(self) -> None:
+        """Start the worker processes now (in the background) instead of at the first job."""
+        pool = self._get_pool()
+        for _ in range(self.workers):
+            pool.submit(warm_task)
+
     def shutdown(self) -> None:
         """Stop now: running jobs end `interrupted` (and would be marked so at the next start anyway)."""
         with self._lock:

@@ -35,6 +35,7 @@ def serve(host: str | None = None, port: int | None = None, data_dir: str | None
     except (ValueError, RuntimeError) as exc:   # bad setting, unusable data dir: say so, don't crash-loop noisily
         print(f"camsensor serve: error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
+    app.state.runner.warm_up()
     print(f"camsensor {settings.data_dir.resolve()} -> http://{settings.host}:{settings.port}/", file=sys.stderr)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level)
 

@@ -114,7 +114,8 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
                             progress=lambda f: report("calibrate", 0.05 + 0.55 * float(f)))
 
     report("residuals", 0.6)
-    corners = compute_residuals(calibration.camera, views, calibration.T_cam_board, options.range_kind)
+    corners = compute_residuals(calibration.camera, views, calibration.T_cam_board, options.range_kind,
+                                leverage=calibration.leverage)
     outlier = flag_outliers(corners.residual_px, options.outlier_k)
     _fill_image_rows(image_rows, used, calibration, corners, outlier)
 
@@ -124,10 +125,11 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     measured = measured_groups(corners.range_m, bin_edges_m(corners.range_m, options.range_bins))
     all_groups = tagged + measured
     stats, sigmas = [], []
+    noise_px = corners.standardized_px()
     for i, group in enumerate(all_groups):
-        stats.append(group_statistics(group, corners, outlier, options.alpha))
-        sigmas.append(GroupSigma.from_residuals(group.label, corners.residual_px[group.index],
-                                                corners.range_m[group.index]))
+        stats.append(group_statistics(group, corners, outlier, options.alpha, noise_px))
+        # sigma(range) describes the corner noise, so it is fitted to leverage-corrected residuals
+        sigmas.append(GroupSigma.from_residuals(group.label, noise_px[group.index], corners.range_m[group.index]))
         report("statistics", 0.7 + 0.2 * (i + 1) / len(all_groups))
 
     report("range model", 0.92)

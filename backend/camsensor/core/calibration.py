@@ -57,6 +57,7 @@ class CalibrationResult:
     converged: bool
     message: str
     cost: float = field(default=0.0)  # 0.5 * sum |r|^2 over all corners, px^2 (for comparisons)
+    leverage: np.ndarray | None = None  # (N, 2) hat-matrix diagonal per corner and axis, views in order
 
 
 def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspect_ratio: bool = False,
@@ -136,6 +137,7 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         converged=converged,
         message=message,
         cost=0.5 * sum_sq,
+        leverage=problem.leverage(theta, R, t),
     )
 
 
@@ -375,13 +377,29 @@ class _Problem:
         its SVD inverts that with the condition number of A', not its square. Linear in
         the number of views, and accurate even for the rational model.
         """
+        _, _, sv, Vt, scale = self._projected_intrinsics(theta, R, t)
+        return (Vt.T / sv ** 2) @ Vt / np.outer(scale, scale)
+
+    def leverage(self, theta, R, t) -> np.ndarray:
+        """(N, 2) diagonal of the hat matrix J (J^T J)^-1 J^T: the share of each residual the fit absorbs.
+
+        col(J) splits orthogonally into the pose columns of each view (projector Q Q^T) and the
+        projected intrinsics columns A' (projector U U^T from A''s SVD), so the diagonal is the
+        sum of two row norms. E[r_i^2] = sigma_i^2 (1 - h_i): residuals understate the noise.
+        """
+        Q, U, sv, _, _ = self._projected_intrinsics(theta, R, t)
+        keep = sv > sv[0] * 1e-12
+        h = np.sum(Q * Q, axis=2) + np.sum(U[:, keep] ** 2, axis=1).reshape(self.n_views, -1)
+        return h.reshape(self.n_views, self.max_points, 2)[self.view_of_point, self.slot_of_point]
+
+    def _projected_intrinsics(self, theta, R, t):
         _, A, B = self.jacobians(theta, R, t)
         Ap, Bp = self._padded(A), self._padded(B)
         Q = np.linalg.qr(Bp)[0]                                   # (V, 2L, 6)
         A_proj = (Ap - Q @ (np.transpose(Q, (0, 2, 1)) @ Ap)).reshape(-1, A.shape[2])
         scale = np.linalg.norm(A_proj, axis=0)
-        _, sv, Vt = np.linalg.svd(A_proj / scale, full_matrices=False)
-        return (Vt.T / sv ** 2) @ Vt / np.outer(scale, scale)
+        U, sv, Vt = np.linalg.svd(A_proj / scale, full_matrices=False)
+        return Q, U, sv, Vt, scale
 
     def _padded(self, X):
         """(N, 2, k) -> (V, 2L, k) with zero rows for absent corners."""

@@ -20,8 +20,14 @@ def covariance_px2(residual_px: np.ndarray) -> np.ndarray:
     return centred.T @ centred / len(residual_px)
 
 
-def group_statistics(group: Group, corners: CornerResiduals, outlier: np.ndarray, alpha: float = 0.05) -> dict:
-    """Everything the sensor model and the plots need about one group (JSON-safe)."""
+def group_statistics(group: Group, corners: CornerResiduals, outlier: np.ndarray, alpha: float = 0.05,
+                     noise_px: np.ndarray | None = None) -> dict:
+    """Everything the sensor model and the plots need about one group (JSON-safe).
+
+    noise_px: (N, 2) leverage-corrected residuals (CornerResiduals.standardized_px) for
+    `noise_sigma_px`, the estimate of the corner noise itself.
+    """
+    noise_px = corners.standardized_px() if noise_px is None else noise_px
     res = corners.residual_px[group.index]
     ranges = corners.range_m[group.index]
     n = len(res)
@@ -46,6 +52,8 @@ def group_statistics(group: Group, corners: CornerResiduals, outlier: np.ndarray
         "R_px2": R.tolist(),
         "sigma_px": sigma.tolist(),
         "robust_sigma_px": robust_sigma_px(res).tolist(),
+        # the corner noise itself: residuals corrected for what the fitted poses absorbed
+        "noise_sigma_px": np.std(noise_px[group.index], axis=0).tolist(),
         "correlation": corr,
         "tests": {
             "u": normality_tests(res[:, 0], alpha, expected_excess_kurtosis=pooling_kurtosis),

@@ -27,10 +27,21 @@ class CornerResiduals:
     points_cam_m: np.ndarray    # (N, 3) corner in the camera frame
     range_m: np.ndarray         # (N,) by `range_kind`
     range_kind: str
+    leverage: np.ndarray | None = None   # (N, 2) hat-matrix diagonal from the calibration
 
     @property
     def n(self) -> int:
         return int(self.view_index.size)
+
+    def standardized_px(self) -> np.ndarray:
+        """(N, 2) residuals divided by sqrt(1 - leverage): unbiased for the corner noise.
+
+        A fitted pose absorbs part of each image's noise, so raw residuals understate the
+        noise sigma by sqrt(1 - h) (2-10% for 35-150 corners per image); SLAM needs the noise.
+        """
+        if self.leverage is None:
+            return self.residual_px
+        return self.residual_px / np.sqrt(np.clip(1.0 - self.leverage, 1e-6, None))
 
 
 def transform_points(T_cam_board: np.ndarray, points_board_m: np.ndarray) -> np.ndarray:
@@ -47,7 +58,7 @@ def corner_range_m(points_cam_m: np.ndarray, range_kind: str = "euclidean") -> n
 
 
 def compute_residuals(camera: Camera, views, T_cam_board: list[np.ndarray],
-                      range_kind: str = "euclidean") -> CornerResiduals:
+                      range_kind: str = "euclidean", leverage: np.ndarray | None = None) -> CornerResiduals:
     """Residuals of every corner of every view, given the calibrated camera and poses.
 
     `views` are calibration.View objects (object_points_m, image_points_px, ids).
@@ -74,6 +85,7 @@ def compute_residuals(camera: Camera, views, T_cam_board: list[np.ndarray],
         points_cam_m=points_cam_m,
         range_m=corner_range_m(points_cam_m, range_kind),
         range_kind=range_kind,
+        leverage=None if leverage is None else np.asarray(leverage, dtype=float),
     )
 
 

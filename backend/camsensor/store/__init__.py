@@ -27,6 +27,7 @@ class Store:
         except OSError as exc:
             raise RuntimeError(f"cannot use data dir {self.data_dir}: {exc.strerror or exc}") from None
         self.db_path = self.data_dir / "camsensor.sqlite3"
+        self._keeper: sqlite3.Connection | None = None
 
     def initialise(self) -> None:
         """Create or migrate the database (call once per server start, before serving)."""
@@ -34,8 +35,20 @@ class Store:
         try:
             enable_wal(conn)
             migrate(conn)
-        finally:
+        except BaseException:
             conn.close()
+            raise
+        # Kept open for the life of the store: closing the *last* connection of a WAL database
+        # checkpoints and fsyncs (~20 ms), which would otherwise happen after every request.
+        if self._keeper is None:
+            self._keeper = conn
+        else:
+            conn.close()
+
+    def close(self) -> None:
+        if self._keeper is not None:
+            self._keeper.close()
+            self._keeper = None
 
     @contextmanager
     def connect(self) -> Iterator[sqlite3.Connection]:

@@ -8,7 +8,8 @@ import numpy as np
 def normalize_log_weights(log_w: np.ndarray) -> np.ndarray:
     """Shift-and-normalise so that sum(exp(log_w)) == 1 (no under/overflow)."""
     m = np.max(log_w)
-    return log_w - (m + np.log(np.sum(np.exp(log_w - m))))
+    shifted = log_w - m          # subtract first: m + log(sum) would round away bits at large |m|
+    return shifted - np.log(np.sum(np.exp(shifted)))
 
 
 def effective_sample_size(log_w: np.ndarray) -> float:

@@ -1,0 +1,24 @@
+# camsensor web service: one process (uvicorn) plus a pool of analysis worker processes.
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY backend ./backend
+COPY frontend ./frontend
+RUN pip install . \
+ && useradd --create-home --uid 1000 camsensor \
+ && mkdir /data && chown camsensor /data
+
+# Inside a container the service must listen on all interfaces to be reachable through the port
+# mapping; the compose file publishes it on the host's loopback only.
+ENV CAMSENSOR_HOST=0.0.0.0 \
+    CAMSENSOR_PORT=8000 \
+    CAMSENSOR_DATA_DIR=/data \
+    CAMSENSOR_FRONTEND_DIR=/app/frontend
+USER camsensor
+VOLUME /data
+EXPOSE 8000
+HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
+  CMD python -c "import os, urllib.request; urllib.request.urlopen('http://127.0.0.1:%s/api/health' % os.environ.get('CAMSENSOR_PORT', '8000'), timeout=4)"
+CMD ["camsensor", "serve"]

@@ -1,0 +1,127 @@
+// The only module that talks to the server. Errors become ApiError with the server's
+// one-line `detail` message, which the views show as text.
+
+const TOKEN_KEY = "camsensor.apiToken";
+
+export class ApiError extends Error {
+  constructor(status, message) {
+    super(message);
+    this.status = status;
+  }
+}
+
+export function getToken() {
+  try { return localStorage.getItem(TOKEN_KEY) || ""; } catch { return ""; }
+}
+export function setToken(token) {
+  try { token ? localStorage.setItem(TOKEN_KEY, token) : localStorage.removeItem(TOKEN_KEY); } catch { /* private mode */ }
+}
+
+function authHeaders() {
+  const token = getToken();
+  return token ? { Authorization: `Bearer ${token}` } : {};
+}
+
+/** A URL the browser fetches itself (<img>, downloads): the token goes in the query. */
+export function withToken(url) {
+  const token = getToken();
+  if (!token) return url;
+  return url + (url.includes("?") ? "&" : "?") + "access_token=" + encodeURIComponent(token);
+}
+
+function unauthorized() {
+  window.dispatchEvent(new CustomEvent("camsensor:unauthorized"));
+}
+
+async function errorMessage(res) {
+  try {
+    const body = await res.json();
+    if (typeof body.detail === "string") return body.detail;
+    return JSON.stringify(body.detail ?? body);
+  } catch {
+    return `${res.status} ${res.statusText}`;
+  }
+}
+
+async function request(method, path, body) {
+  const init = { method, headers: { ...authHeaders() } };
+  if (body !== undefined) {
+    init.headers["Content-Type"] = "application/json";
+    init.body = JSON.stringify(body);
+  }
+  let res;
+  try {
+    res = await fetch(path, init);
+  } catch {
+    throw new ApiError(0, "the server cannot be reached: is `camsensor serve` running?");
+  }
+  if (res.status === 401) unauthorized();
+  if (!res.ok) throw new ApiError(res.status, await errorMessage(res));
+  return res.status === 204 ? null : res.json();
+}
+
+const get = (p) => request("GET", p);
+const post = (p, b) => request("POST", p, b ?? {});
+const patch = (p, b) => request("PATCH", p, b);
+const del = (p) => request("DELETE", p);
+
+export const api = {
+  health: () => get("/api/health"),
+  // projects
+  projects: () => get("/api/projects"),
+  project: (id) => get(`/api/projects/${id}`),
+  createProject: (name, notes = "") => post("/api/projects", { name, notes }),
+  updateProject: (id, changes) => patch(`/api/projects/${id}`, changes),
+  deleteProject: (id) => del(`/api/projects/${id}`),
+  // sessions
+  sessions: (projectId) => get(`/api/projects/${projectId}/sessions`),
+  session: (id) => get(`/api/sessions/${id}`),
+  createSession: (projectId, body) => post(`/api/projects/${projectId}/sessions`, body),
+  updateSession: (id, changes) => patch(`/api/sessions/${id}`, changes),
+  deleteSession: (id) => del(`/api/sessions/${id}`),
+  // images
+  images: (sessionId) => get(`/api/sessions/${sessionId}/images`),
+  image: (id) => get(`/api/images/${id}`),
+  setExcluded: (id, excluded) => patch(`/api/images/${id}`, { excluded }),
+  deleteImage: (id) => del(`/api/images/${id}`),
+  imageFileUrl: (id) => withToken(`/api/images/${id}/file`),
+  // analyses
+  analyses: (projectId) => get(`/api/projects/${projectId}/analyses`),
+  analysis: (id) => get(`/api/analyses/${id}`),
+  startAnalysis: (projectId, options) => post(`/api/projects/${projectId}/analyses`, options),
+  cancelAnalysis: (id) => post(`/api/analyses/${id}/cancel`),
+  rerunAnalysis: (id) => post(`/api/analyses/${id}/rerun`),
+  // results
+  result: (id) => get(`/api/analyses/${id}/result`),
+  residuals: (id, image) => get(`/api/analyses/${id}/residuals` + (image != null ? `?image=${encodeURIComponent(image)}` : "")),
+  group: (id, index) => get(`/api/analyses/${id}/groups/${index}`),
+  rangePlot: (id) => get(`/api/analyses/${id}/range-plot`),
+  modelUrl: (id, format) => withToken(`/api/analyses/${id}/model?format=${encodeURIComponent(format)}`),
+  reportUrl: (id) => withToken(`/api/analyses/${id}/report`),
+};
+
+/**
+ * Upload one file (an image or a zip) with progress. One request per file gives a
+ * progress bar and a result per file. Resolves to the server's UploadResult.
+ */
+export function uploadFile(sessionId, file, onProgress) {
+  return new Promise((resolve, reject) => {
+    const xhr = new XMLHttpRequest();
+    xhr.open("POST", `/api/sessions/${sessionId}/images`);
+    for (const [k, v] of Object.entries(authHeaders())) xhr.setRequestHeader(k, v);
+    xhr.responseType = "json";
+    xhr.upload.onprogress = (e) => { if (e.lengthComputable && onProgress) onProgress(e.loaded / e.total); };
+    xhr.onload = () => {
+      if (xhr.status === 401) unauthorized();
+      if (xhr.status >= 200 && xhr.status < 300) resolve(xhr.response);
+      else {
+        const detail = xhr.response && typeof xhr.response.detail === "string" ? xhr.response.detail : `${xhr.status} ${xhr.statusText}`;
+        reject(new ApiError(xhr.status, detail));
+      }
+    };
+    xhr.onerror = () => reject(new ApiError(0, "the upload failed: the connection to the server was lost"));
+    const form = new FormData();
+    form.append("files", file, file.name);
+    xhr.send(form);
+  });
+}
