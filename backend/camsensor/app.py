@@ -19,6 +19,7 @@ from .api import ROUTERS, errors
 from .jobs import JobRunner
 from .settings import Settings
 from .store import Store, repo
+from .store.lock import DataDirLock
 
 log = logging.getLogger("camsensor")
 
@@ -47,9 +48,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     store = Store(settings.data_dir)
     store.initialise()
     runner = JobRunner(store, settings.workers)
+    lock = DataDirLock(settings.data_dir)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        lock.acquire()   # before recovery, which must only see jobs of servers that are gone
         recover(store)
         if settings.demo:
             from .server import start_demo_seeding
@@ -57,7 +60,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             start_demo_seeding(store, runner, settings)
         yield
         runner.shutdown()
+        with store.connect() as conn:   # the workers are gone: say so now rather than at the next start
+            repo.interrupt_unfinished(conn)
         store.close()
+        lock.release()
 
     app = FastAPI(title="camsensor", version=__version__, lifespan=lifespan,
                   description="Camera calibration plus a range-dependent pixel-noise model R(range) "

@@ -11,6 +11,7 @@ from .settings import Settings
 from .store import Store, repo
 from .store.db import utc_now
 from .store.ingest import UploadLimits, ingest
+from .store.lock import DataDirLock
 
 log = logging.getLogger("camsensor.server")
 
@@ -32,6 +33,9 @@ def serve(host: str | None = None, port: int | None = None, data_dir: str | None
     try:
         settings = Settings.from_env(host=host, port=port, data_dir=data_dir, **overrides)
         app = create_app(settings)
+        probe = DataDirLock(settings.data_dir)   # fail here with one line, not in uvicorn's startup
+        probe.acquire()
+        probe.release()
     except (ValueError, RuntimeError) as exc:   # bad setting, unusable data dir: say so, don't crash-loop noisily
         print(f"camsensor serve: error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None

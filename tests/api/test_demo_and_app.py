@@ -67,3 +67,18 @@ def test_placeholder_without_a_frontend(make_client, tmp_path):
     with make_client(frontend_dir=tmp_path / "none") as client:
         r = client.get("/analyses/1")
         assert r.status_code == 200 and "/docs" in r.text
+
+
+def test_one_server_per_data_dir(make_client, data_dir):
+    from fastapi.testclient import TestClient
+
+    from camsensor.app import create_app
+    from camsensor.settings import Settings
+
+    with make_client():
+        second = TestClient(create_app(Settings(data_dir=data_dir, demo=False)))
+        try:
+            second.__enter__()
+            raise AssertionError("a second server started on the same data dir")
+        except RuntimeError as exc:
+            assert str(exc).startswith(f"the data dir {data_dir} is in use by another camsensor server (pid ")

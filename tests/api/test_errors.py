@@ -129,6 +129,7 @@ def test_duplicate_session_label(client, world):
     ("POST", "/api/analyses/999/rerun", "analysis 999 not found"),
     ("GET", "/api/analyses/999/model", "analysis 999 not found"),
     ("GET", "/api/nothing-here", "no such endpoint: GET /api/nothing-here"),
+    ("GET", "/api/projects/99999999999999999999999", "project 99999999999999999999999 not found"),
 ])
 def test_unknown_ids(client, world, method, url, detail):
     body = {"json": {"excluded": True}} if url.startswith("/api/images") and method == "PATCH" else \

@@ -29,7 +29,10 @@ def board_key(board: BoardSpec, method: str = DETECTION_METHOD) -> str:
 
 
 def _one(conn, sql: str, args, what: str, ident) -> sqlite3.Row:
-    row = conn.execute(sql, args).fetchone()
+    try:
+        row = conn.execute(sql, args).fetchone()
+    except OverflowError:   # an id beyond SQLite's 64 bits cannot exist
+        row = None
     if row is None:
         raise NotFound(f"{what} {ident} not found")
     return row

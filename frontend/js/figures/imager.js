@@ -1,0 +1,91 @@
+// The whole imager: every corner's residual as a vector, and a regional map of bias / sigma.
+import { axis, baseLayout } from "./common.js";
+import { arrowSegments } from "./images.js";
+
+/** Image size of an analysis (all images share one camera). */
+export const imageSize = (res) => (res.images.find((i) => i.image_size_px) || {}).image_size_px || [640, 480];
+
+/** All residuals as line segments in one WebGL trace (tens of thousands of corners stay fast). */
+export function vectorField(res, { scale = 50 } = {}) {
+  const [w, h] = imageSize(res);
+  const seg = arrowSegments(res.u_px, res.v_px, res.du_px, res.dv_px, scale);
+  const out = res.outlier.map((o, i) => (o ? i : -1)).filter((i) => i >= 0);
+  return {
+    data: [
+      { type: "scattergl", mode: "lines", name: `residual × ${scale}`, x: seg.x, y: seg.y,
+        line: { color: "#2563eb", width: 1 }, hoverinfo: "skip", connectgaps: false },
+      { type: "scattergl", mode: "markers", name: "corner", x: res.u_px, y: res.v_px,
+        marker: { size: 2.5, color: "#111827" }, hoverinfo: "skip" },
+      { type: "scattergl", mode: "markers", name: "outlier corner",
+        x: out.map((i) => res.u_px[i]), y: out.map((i) => res.v_px[i]),
+        marker: { size: 7, symbol: "circle-open", color: "#dc2626", line: { width: 1.5 } }, hoverinfo: "skip" },
+    ],
+    layout: baseLayout("field", `Residual vector field, all images (× ${scale})`, {
+      xaxis: axis("u [px]", { range: [-0.5, w - 0.5], constrain: "domain" }),
+      yaxis: axis("v [px]", { range: [h - 0.5, -0.5], scaleanchor: "x", scaleratio: 1, constrain: "domain" }),
+      legend: { orientation: "h", x: 0, y: 1.0, yanchor: "bottom" },
+      margin: { l: 56, r: 12, t: 64, b: 44 },
+    }),
+  };
+}
+
+export const REGION_STATS = {
+  mean_abs: { label: "mean |r| [px]", colorscale: "Viridis", signed: false },
+  sigma: { label: "σ per axis [px]", colorscale: "Viridis", signed: false },
+  bias_u: { label: "mean du (bias u) [px]", colorscale: "RdBu", signed: true },
+  bias_v: { label: "mean dv (bias v) [px]", colorscale: "RdBu", signed: true },
+  count: { label: "corners per cell", colorscale: "Greys", signed: false },
+};
+
+/** Per-cell statistics over an nx x ny grid of the image: {z[row][col], n[row][col], xs, ys}. */
+export function regionGrid(res, stat = "mean_abs", nx = 8, ny = 6) {
+  const [w, h] = imageSize(res);
+  const cells = Array.from({ length: ny }, () => Array.from({ length: nx }, () => ({ n: 0, su: 0, sv: 0, suu: 0, svv: 0, sabs: 0 })));
+  for (let i = 0; i < res.u_px.length; i++) {
+    const cx = Math.min(nx - 1, Math.max(0, Math.floor(((res.u_px[i] + 0.5) / w) * nx)));
+    const cy = Math.min(ny - 1, Math.max(0, Math.floor(((res.v_px[i] + 0.5) / h) * ny)));
+    const c = cells[cy][cx], du = res.du_px[i], dv = res.dv_px[i];
+    c.n++; c.su += du; c.sv += dv; c.suu += du * du; c.svv += dv * dv; c.sabs += Math.hypot(du, dv);
+  }
+  const value = (c) => {
+    if (!c.n) return null;
+    switch (stat) {
+      case "mean_abs": return c.sabs / c.n;
+      case "sigma": return Math.sqrt((c.suu + c.svv) / (2 * c.n));   // RMS per axis about zero
+      case "bias_u": return c.su / c.n;
+      case "bias_v": return c.sv / c.n;
+      default: return c.n;
+    }
+  };
+  return {
+    z: cells.map((row) => row.map(value)),
+    n: cells.map((row) => row.map((c) => c.n)),
+    xs: Array.from({ length: nx }, (_, i) => ((i + 0.5) * w) / nx - 0.5),
+    ys: Array.from({ length: ny }, (_, j) => ((j + 0.5) * h) / ny - 0.5),
+    size: [w, h],
+  };
+}
+
+export function regionalMap(res, { stat = "mean_abs", nx = 8, ny = 6 } = {}) {
+  const g = regionGrid(res, stat, nx, ny);
+  const spec = REGION_STATS[stat] || REGION_STATS.mean_abs;
+  const flat = g.z.flat().filter((v) => v !== null);
+  const maxAbs = flat.length ? Math.max(...flat.map(Math.abs)) : 1;
+  const [w, h] = g.size;
+  return {
+    data: [{
+      type: "heatmap", x: g.xs, y: g.ys, z: g.z, customdata: g.n,
+      colorscale: spec.colorscale, reversescale: spec.signed,
+      zmin: spec.signed ? -maxAbs : undefined, zmax: spec.signed ? maxAbs : undefined,
+      colorbar: { title: { text: spec.label, side: "right" }, thickness: 14 },
+      hovertemplate: `cell at u≈%{x:.0f}, v≈%{y:.0f}<br>${spec.label}: %{z:.4f}<br>%{customdata} corners<extra></extra>`,
+      texttemplate: "%{z:.3f}", textfont: { size: 10 },
+      xgap: 1, ygap: 1,
+    }],
+    layout: baseLayout("regions", `Regional map (${nx}×${ny} cells): ${spec.label}`, {
+      xaxis: axis("u [px]", { range: [-0.5, w - 0.5], constrain: "domain", showgrid: false }),
+      yaxis: axis("v [px]", { range: [h - 0.5, -0.5], scaleanchor: "x", scaleratio: 1, constrain: "domain", showgrid: false }),
+      margin: { l: 56, r: 12, t: 40, b: 44 },
+    }),
+  };
+}

@@ -1,0 +1,101 @@
+// Per-image figures: the error bar chart and one image with its residual arrows (Fig. 5).
+import { axis, baseLayout, colorFor } from "./common.js";
+
+/** RMS per used image; one trace per session; customdata = [image_id, name]. */
+export function perImageBars(images, { worstFirst = false } = {}) {
+  const rows = images.filter((r) => typeof r.rms_px === "number");
+  const order = worstFirst ? [...rows].sort((a, b) => b.rms_px - a.rms_px) : rows;
+  const sessions = [...new Set(rows.map((r) => r.session))];
+  const color = colorFor(sessions);
+  const data = sessions.map((s) => {
+    const mine = order.filter((r) => r.session === s);
+    return {
+      type: "bar", name: String(s),
+      x: mine.map((r) => r.name), y: mine.map((r) => r.rms_px),
+      customdata: mine.map((r) => [r.image_id, r.name]),
+      marker: { color: color(s) },
+      hovertemplate: "%{x}<br>RMS %{y:.3f} px<extra>%{fullData.name}</extra>",
+    };
+  });
+  const mean = rows.length ? Math.sqrt(rows.reduce((acc, r) => acc + r.rms_px ** 2, 0) / rows.length) : 0;
+  return {
+    data,
+    layout: baseLayout("per-image", worstFirst ? "Reprojection RMS per image (worst first) — click a bar to inspect" : "Reprojection RMS per image — click a bar to inspect", {
+      barmode: "overlay",
+      bargap: 0.15,
+      xaxis: axis("", { type: "category", categoryorder: "array", categoryarray: order.map((r) => r.name), showticklabels: order.length <= 40, tickangle: -60, automargin: true }),
+      yaxis: axis("RMS [px]", { rangemode: "tozero" }),
+      shapes: rows.length ? [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: mean, y1: mean, line: { color: "#374151", dash: "dot", width: 1 } }] : [],
+      annotations: rows.length ? [{ xref: "paper", x: 1, y: mean, xanchor: "right", yanchor: "bottom", text: `overall ${mean.toFixed(3)} px`, showarrow: false, font: { size: 11, color: "#374151" } }] : [],
+      legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", xanchor: "left" },
+      margin: { l: 60, r: 16, t: 64, b: 40 },
+    }),
+  };
+}
+
+/** Line segments [start, end, null, ...] from points plus scaled residuals. */
+export function arrowSegments(u, v, du, dv, scale) {
+  const x = [], y = [];
+  for (let i = 0; i < u.length; i++) {
+    x.push(u[i], u[i] + scale * du[i], null);
+    y.push(v[i], v[i] + scale * dv[i], null);
+  }
+  return { x, y };
+}
+
+/** A scale that makes the median residual about 3% of the image diagonal (readable arrows). */
+export function autoArrowScale(du, dv, imageSizePx) {
+  const mags = du.map((d, i) => Math.hypot(d, dv[i])).filter((m) => m > 0).sort((a, b) => a - b);
+  if (!mags.length) return 50;
+  const median = mags[Math.floor(mags.length / 2)];
+  const [w, h] = imageSizePx || [640, 480];
+  const raw = (0.03 * Math.hypot(w, h)) / median;
+  const nice = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000];
+  return nice.reduce((best, s) => (Math.abs(Math.log(s / raw)) < Math.abs(Math.log(best / raw)) ? s : best), nice[0]);
+}
+
+/**
+ * One image with its residual arrows drawn over it (observed corner -> observed + scale * residual),
+ * outlier corners circled. res = GET /api/analyses/{id}/residuals?image=...
+ */
+export function imageArrows(res, { scale = 50, imageUrl = null } = {}) {
+  const [w, h] = res.image.image_size_px || [640, 480];
+  const seg = arrowSegments(res.u_px, res.v_px, res.du_px, res.dv_px, scale);
+  // Marker only at the arrow tip (every 3rd point is the end), pointing along the segment.
+  const sizes = seg.x.map((_, i) => (i % 3 === 1 ? 9 : 0));
+  const out = res.outlier.map((o, i) => (o ? i : -1)).filter((i) => i >= 0);
+  const data = [
+    {
+      type: "scatter", mode: "lines+markers", name: `residual × ${scale}`,
+      x: seg.x, y: seg.y, hoverinfo: "skip",
+      line: { color: "#facc15", width: 2 },
+      marker: { symbol: "arrow", angleref: "previous", size: sizes, color: "#facc15", line: { width: 0 } },
+    },
+    {
+      type: "scatter", mode: "markers", name: "corner",
+      x: res.u_px, y: res.v_px,
+      customdata: res.du_px.map((d, i) => [d, res.dv_px[i], res.id[i]]),
+      marker: { size: 5, color: "#22d3ee", line: { color: "#0e7490", width: 1 } },
+      hovertemplate: "corner %{customdata[2]}<br>u %{x:.1f}, v %{y:.1f} px<br>residual (%{customdata[0]:.3f}, %{customdata[1]:.3f}) px<extra></extra>",
+    },
+    {
+      type: "scatter", mode: "markers", name: "outlier corner",
+      x: out.map((i) => res.u_px[i]), y: out.map((i) => res.v_px[i]),
+      marker: { size: 16, symbol: "circle-open", color: "#ef4444", line: { width: 2.5 } },
+      hoverinfo: "skip",
+    },
+  ];
+  const layout = baseLayout(`arrows-${res.image.image_id ?? res.image.name}`, `Residuals on ${res.image.name} (arrows × ${scale})`, {
+    xaxis: axis("u [px]", { range: [-0.5, w - 0.5], showgrid: false, constrain: "domain" }),
+    yaxis: axis("v [px]", { range: [h - 0.5, -0.5], showgrid: false, scaleanchor: "x", scaleratio: 1, constrain: "domain" }),
+    plot_bgcolor: "#111827",
+    legend: { orientation: "h", x: 0, y: 1.0, yanchor: "bottom", bgcolor: "rgba(255,255,255,0.8)" },
+    margin: { l: 56, r: 12, t: 64, b: 44 },
+    images: imageUrl ? [{
+      source: imageUrl, xref: "x", yref: "y", x: -0.5, y: -0.5, sizex: w, sizey: h,
+      xanchor: "left", yanchor: "top", sizing: "stretch", layer: "below", opacity: 1,
+    }] : [],
+  });
+  layout.title.y = 0.98;
+  return { data, layout };
+}

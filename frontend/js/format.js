@@ -1,0 +1,106 @@
+// Pure formatting and plain-language hints (no DOM), shared by views and figures.
+
+export function fmt(x, digits = 3) {
+  if (x === null || x === undefined || Number.isNaN(x)) return "—";
+  if (typeof x !== "number") return String(x);
+  if (x !== 0 && (Math.abs(x) >= 1e5 || Math.abs(x) < 10 ** -digits)) return x.toExponential(digits - 1);
+  return x.toFixed(digits);
+}
+
+/** Significant digits, for p-values and test statistics. */
+export function sig(x, digits = 3) {
+  if (x === null || x === undefined || Number.isNaN(x)) return "—";
+  if (typeof x !== "number") return String(x);
+  if (x === 0) return "0";
+  if (Math.abs(x) < 1e-4 || Math.abs(x) >= 1e6) return x.toExponential(digits - 1);
+  return Number(x.toPrecision(digits)).toString();
+}
+
+export const pm = (value, std, digits = 3) => (std === null || std === undefined ? fmt(value, digits) : `${fmt(value, digits)} ± ${fmt(std, digits)}`);
+
+export function rangeCm(range) {
+  if (!range) return "untagged";
+  return `${+range[0].toFixed(1)}–${+range[1].toFixed(1)} cm`;
+}
+export function rangeM(range) {
+  if (!range) return "—";
+  return `${range[0].toFixed(2)}–${range[1].toFixed(2)} m`;
+}
+
+export function when(utc) {
+  if (!utc) return "—";
+  const d = new Date(utc);
+  return Number.isNaN(d.getTime()) ? utc : d.toLocaleString();
+}
+
+export function bytes(n) {
+  if (n < 1024) return `${n} B`;
+  if (n < 1024 ** 2) return `${(n / 1024).toFixed(0)} kB`;
+  return `${(n / 1024 ** 2).toFixed(1)} MB`;
+}
+
+export const STATE_WORDS = {
+  queued: "queued", running: "running", succeeded: "finished", failed: "failed",
+  interrupted: "interrupted (server stopped)", cancelled: "cancelled",
+};
+export const TERMINAL = new Set(["succeeded", "failed", "interrupted", "cancelled"]);
+
+// --- hints -------------------------------------------------------------------------
+
+/** Good corners on VGA (diagonal 800 px) reach ~0.1-0.2 px; scale that by the image diagonal. */
+export function goodSigmaRange(imageSizePx) {
+  const [w, h] = imageSizePx || [640, 480];
+  const scale = Math.hypot(w, h) / 800;
+  return [0.1 * scale, 0.2 * scale];
+}
+
+/** {level: "good"|"fair"|"high", text} for a sigma or RMS in px at this resolution. */
+export function judgeSigma(sigmaPx, imageSizePx) {
+  const [lo, hi] = goodSigmaRange(imageSizePx);
+  const [w, h] = imageSizePx || [640, 480];
+  const ref = `good corners reach about ${lo.toFixed(2)}–${hi.toFixed(2)} px at ${w}×${h} (0.1–0.2 px on VGA, scaled by the image diagonal)`;
+  if (sigmaPx <= hi) return { level: "good", text: `${fmt(sigmaPx)} px is good: ${ref}.` };
+  if (sigmaPx <= 2.5 * hi) return { level: "fair", text: `${fmt(sigmaPx)} px is usable but above the best case: ${ref}. Sharper focus, less motion blur, more light or a flatter board can bring it down.` };
+  return { level: "high", text: `${fmt(sigmaPx)} px is high: ${ref}. Check focus and motion blur, board flatness and printing, and look for images with large errors below (exclude them and re-run).` };
+}
+
+export function sigmaMeaning(sigmaPx) {
+  return `σ = ${fmt(sigmaPx)} px: a detected corner typically lies within ±${fmt(sigmaPx)} px of where the calibrated camera predicts it (about 68% of corners), and within ±${fmt(2 * sigmaPx)} px for 95%. A SLAM filter uses σ² as the measurement noise R of each image point.`;
+}
+
+/** Why normality was rejected, in words, from the tests' own summary plus context. */
+export function normalityHint(axisTests, poolingKurtosis) {
+  if (!axisTests) return "";
+  const parts = [];
+  if (axisTests.summary) parts.push(capitalize(axisTests.summary) + ".");
+  if (axisTests.n_rejected > 0) {
+    const k = axisTests.excess_kurtosis;
+    if (k !== undefined && k > 0.3) parts.push("Heavy tails mean more large errors than a Gaussian predicts: usually a few blurred, low-contrast or edge corners, or images with a worse pose.");
+    else if (Math.abs(axisTests.skew ?? 0) > 0.3) parts.push("The errors are skewed: one side has more large errors, which hints at a systematic effect (distortion the model misses, lighting gradients).");
+    if (poolingKurtosis !== undefined && poolingKurtosis > 0.2) parts.push(`Pooling corners with different σ (near and far) alone adds excess kurtosis ≈ ${fmt(poolingKurtosis, 2)}, so some tail weight is expected.`);
+    if ((axisTests.n ?? 0) > 2000) parts.push("With this many corners the tests detect even tiny departures; the Gaussian can still be an adequate R for a filter.");
+  }
+  return parts.join(" ");
+}
+
+const capitalize = (s) => (s ? s[0].toUpperCase() + s.slice(1) : s);
+
+/** sigma(r) of a fitted form (the range model or an alternative), without clamping. */
+export function evalForm(form, params, r) {
+  const p = params || {};
+  switch (form) {
+    case "linear": return p.b_px + p.a_px_per_m * r;
+    case "constant": return p.c0_px;
+    case "inverse": return p.c0_px + p.c1_px_m / r;
+    case "quadratic": return p.c0_px + p.c1_px_per_m * r + p.c2_px_per_m2 * r * r;
+    default: return NaN;
+  }
+}
+
+/** The range model's sigma at r: within the valid range, with the model's floor. */
+export function rangeModelSigma(rm, r) {
+  const [lo, hi] = rm.valid_range_m || [r, r];
+  const rc = Math.min(Math.max(r, lo), hi);
+  const params = rm.params || { a_px_per_m: rm.a_px_per_m, b_px: rm.b_px };
+  return Math.max(evalForm(rm.form, params, rc), rm.floor_px ?? 0);
+}

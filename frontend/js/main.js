@@ -1,0 +1,101 @@
+// Bootstrap and the router: history API, one view per route, links marked data-link.
+import { api, getToken, setToken } from "./api.js";
+import { clear, h } from "./dom.js";
+import { purgeAll } from "./plots.js";
+import { projectsView } from "./views/projects.js";
+import { projectView } from "./views/project.js";
+import { sessionView } from "./views/session.js";
+import { analysisView } from "./views/analysis.js";
+import { compareView } from "./views/compare.js";
+import { notFoundView } from "./views/common.js";
+
+const ROUTES = [
+  [/^\/$/, projectsView],
+  [/^\/projects\/(\d+)\/?$/, projectView],
+  [/^\/sessions\/(\d+)\/?$/, sessionView],
+  [/^\/analyses\/(\d+)\/?$/, analysisView],
+  [/^\/compare\/?$/, compareView],
+];
+
+const main = document.getElementById("main");
+let current = null;   // the running view's context
+
+/** What a view gets: alive until navigation; cleanup functions run when it ends. */
+function makeContext() {
+  const cleanups = [];
+  return {
+    alive: true,
+    onCleanup: (fn) => cleanups.push(fn),
+    end() {
+      this.alive = false;
+      for (const fn of cleanups.splice(0)) { try { fn(); } catch (e) { console.warn(e); } }
+    },
+    navigate,
+  };
+}
+
+export function navigate(path, { replace = false } = {}) {
+  if (replace) history.replaceState({}, "", path);
+  else history.pushState({}, "", path);
+  route();
+}
+
+async function route() {
+  if (current) current.end();
+  purgeAll();
+  const ctx = (current = makeContext());
+  const url = new URL(location.href);
+  let view = notFoundView, params = [];
+  for (const [re, fn] of ROUTES) {
+    const m = url.pathname.match(re);
+    if (m) { view = fn; params = m.slice(1); break; }
+  }
+  clear(main);
+  window.scrollTo(0, 0);
+  main.dataset.view = view.name;
+  main.dataset.ready = "false";
+  try {
+    await view(main, params, url.searchParams, ctx);
+  } catch (err) {
+    if (!ctx.alive) return;
+    clear(main, h("h1", {}, "Something went wrong"), h("div", { class: "notice error", role: "alert" }, String(err.message || err)),
+      h("p", {}, h("a", { href: "/", "data-link": "" }, "Back to the projects")));
+  }
+  if (ctx.alive) {
+    main.dataset.ready = "true";
+    const h1 = main.querySelector("h1");
+    if (h1) document.title = `${h1.textContent} — camsensor`;
+  }
+}
+
+// Same-origin links marked data-link navigate without a reload (modifier keys still open tabs).
+document.addEventListener("click", (ev) => {
+  const a = ev.target.closest("a[data-link]");
+  if (!a || ev.defaultPrevented || ev.button !== 0 || ev.metaKey || ev.ctrlKey || ev.shiftKey || ev.altKey) return;
+  const url = new URL(a.href, location.href);
+  if (url.origin !== location.origin) return;
+  ev.preventDefault();
+  if (url.pathname + url.search !== location.pathname + location.search) navigate(url.pathname + url.search);
+});
+window.addEventListener("popstate", route);
+
+// The optional API token: asked for once when the server answers 401, kept in localStorage.
+window.addEventListener("camsensor:unauthorized", () => {
+  const box = document.getElementById("auth");
+  if (!box.hidden) return;
+  const input = h("input", { type: "password", id: "token-input", autocomplete: "off", required: true });
+  const form = h("form", { class: "row", onsubmit: (e) => { e.preventDefault(); setToken(input.value.trim()); box.hidden = true; route(); } },
+    h("label", { for: "token-input" }, "This server needs an API token (CAMSENSOR_API_TOKEN):"), input,
+    h("button", { class: "btn primary", type: "submit" }, "Use token"));
+  clear(box, h("div", { class: "notice warn" }, getToken() ? "The saved token was refused. " : "", form));
+  box.hidden = false;
+  input.focus();
+});
+
+api.health().then((hl) => {
+  document.getElementById("server-status").textContent = `server ${hl.version}`;
+}).catch(() => {
+  document.getElementById("server-status").textContent = "server unreachable";
+});
+
+route();

@@ -1,0 +1,47 @@
+// Pieces several views share.
+import { h } from "../dom.js";
+import { STATE_WORDS } from "../format.js";
+
+export function notFoundView(root) {
+  root.append(h("h1", {}, "Page not found"),
+    h("p", {}, "There is nothing at this address. ", h("a", { href: "/", "data-link": "" }, "Go to the projects.")));
+}
+
+/** Breadcrumbs: [[text, href], ..., [text]] — the last one is the current page. */
+export function crumbs(items) {
+  return h("nav", { class: "crumbs", "aria-label": "Breadcrumb" },
+    items.map(([text, href], i) => [i ? h("span", { "aria-hidden": "true" }, " / ") : null,
+      href ? h("a", { href, "data-link": "" }, text) : h("span", { "aria-current": "page" }, text)]));
+}
+
+export function stateBadge(state) {
+  return h("span", { class: `badge state-${state}` }, STATE_WORDS[state] || state);
+}
+
+/** A section with a heading and an optional one-line explanation. */
+export function section(title, intro, ...children) {
+  return h("section", { class: "card" }, h("h2", {}, title), intro ? h("p", { class: "intro" }, intro) : null, children);
+}
+
+/** A plot container with an id (tests look plots up by id) and an accessible name. */
+export function plotDiv(id, label, cls = "plot") {
+  return h("div", { id, class: cls, role: "img", "aria-label": label });
+}
+
+/** Wraps an async handler: disables the button while running, shows errors in `errBox`. */
+export function action(button, errBox, fn) {
+  return async (ev) => {
+    if (ev) ev.preventDefault();
+    button.disabled = true;
+    errBox.replaceChildren();
+    try {
+      await fn();
+    } catch (err) {
+      errBox.replaceChildren(h("div", { class: "notice error", role: "alert" }, err.message || String(err)));
+    } finally {
+      button.disabled = false;
+    }
+  };
+}
+
+export const sleep = (ms) => new Promise((r) => setTimeout(r, ms));

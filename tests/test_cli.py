@@ -1,0 +1,157 @@
+"""The command line, run as a user runs it: real processes, real files, exit codes and messages."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from camsensor import load_model
+
+DATA = Path(__file__).parent / "data" / "opencv_left_right"
+LEFT = sorted(DATA.glob("left*.jpg"))
+
+
+def camsensor(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "camsensor.cli", *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd, timeout=300)
+
+
+def assert_one_line_error(proc, message):
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == f"camsensor: error: {message}"
+
+
+@pytest.fixture(scope="module")
+def left_session(tmp_path_factory):
+    """The 13 OpenCV left images plus a zero-byte file and a text file named .png."""
+    folder = tmp_path_factory.mktemp("left")
+    for p in LEFT:
+        shutil.copy(p, folder / p.name)
+    (folder / "empty.png").write_bytes(b"")
+    (folder / "notes.png").write_text("not an image")
+    return folder
+
+
+def test_analyze_real_images_end_to_end(left_session, tmp_path):
+    out = tmp_path / "model.json"
+    proc = camsensor("analyze", "--board", "chessboard:9x6:25", "--session", f"left={left_session}",
+                     "--fix-aspect-ratio", "--out", out, "--report", tmp_path / "report.html")
+    assert proc.returncode == 0, proc.stderr
+    # progress on stderr, the summary table on stdout
+    assert "[detect]" in proc.stderr and "[calibrate]" in proc.stderr
+    assert "empty.png: " in proc.stderr and "notes.png: " in proc.stderr
+    assert "13 images used, 2 rejected" in proc.stdout
+    assert "sigma(range) fit" in proc.stdout and "Geary u" in proc.stdout
+    model = load_model(out)
+    # oracle: OpenCV's published left_intrinsics.yml (fx = fy = 535.9, cx = 342.3, cy = 235.6);
+    # our corners differ from OpenCV's sample (see README, "Detection"), so a 1% tolerance here;
+    # the 0.5 px reproduction under OpenCV's own corner settings is tests/core/test_calibration.py
+    assert model.camera.fx == pytest.approx(535.9, rel=0.01) and model.camera.fx == model.camera.fy
+    assert model.camera.cx == pytest.approx(342.3, abs=3) and model.camera.cy == pytest.approx(235.6, abs=3)
+    rejected = {i["name"]: i["reason"] for i in model.document["calibration"]["images"] if not i["used"]}
+    assert set(rejected) == {"empty.png", "notes.png"}
+    assert "<html" in (tmp_path / "report.html").read_text()[:500].lower()
+
+
+@pytest.mark.parametrize("fmt, marker", [("ros", "distortion_model: plumb_bob"), ("orbslam3", "Camera.type"),
+                                         ("opencv", "%YAML:1.0"), ("kalibr", "cam0:")])
+def test_analyze_writes_slam_formats(fmt, marker, tmp_path):
+    corners = tmp_path / "corners.json"
+    corners.write_text(json.dumps(_corners_doc()))
+    out = tmp_path / f"model-{fmt}.yaml"
+    proc = camsensor("analyze", "--corners", corners, "--model", "paper", "--format", fmt, "--out", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert marker in out.read_text()
+
+
+def _corners_doc():
+    """A pre-detected corner file (README schema) from the synthetic generator at three ranges."""
+    from camsensor.core.synthetic import DEMO_BOARD, default_camera, noisy_corners, project_corners, random_poses
+
+    rng = np.random.default_rng(5)
+    camera = default_camera("paper")
+    images = []
+    for label, band in (("60-90cm", (0.6, 0.9)), ("90-120cm", (0.9, 1.2)), ("120-150cm", (1.2, 1.5))):
+        for i, T in enumerate(random_poses(DEMO_BOARD, camera, band, 6, rng)):
+            exact, ids, pts = project_corners(camera, DEMO_BOARD, T)
+            noisy = noisy_corners(exact, np.linalg.norm(pts, axis=1), lambda r: 0.76 - 0.45 * r, rng)
+            entry = {"name": f"{label}-{i}.png", "session": label, "corners_px": noisy.tolist()}
+            if i % 2:   # ids may be given or omitted when all corners are present in order
+                entry["ids"] = ids.tolist()
+            images.append(entry)
+    return {"image_size_px": [640, 480], "board": {"type": "chessboard", "cols": 9, "rows": 6, "square_mm": 20},
+            "images": images}
+
+
+def test_analyze_from_corners_file_recovers_three_range_groups(tmp_path):
+    corners = tmp_path / "corners.json"
+    corners.write_text(json.dumps(_corners_doc()))
+    proc = camsensor("analyze", "--corners", corners, "--model", "paper", "--out", tmp_path / "m.json", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((tmp_path / "m.json").read_text())
+    tags = [g for g in doc["groups"] if g["source"] == "tag"]
+    assert [g["label"] for g in tags] == ["60-90cm", "90-120cm", "120-150cm"]
+    assert tags[0]["range_m"] == pytest.approx([0.6, 0.9])
+    # sigma falls with range, as drawn (0.76 - 0.45 r)
+    assert tags[0]["noise_sigma_px"][0] > tags[1]["noise_sigma_px"][0] > tags[2]["noise_sigma_px"][0]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--board", "chessboard:9x6", "--session", "left=X"],
+     "cannot read board 'chessboard:9x6': use chessboard:COLSxROWS:SQUARE_MM (inner corners, e.g. "
+     "chessboard:9x6:25) or charuco:SQUARESXxSQUARESY:SQUARE_MM:MARKER_MM:DICT (e.g. charuco:18x9:20:15:DICT_4X4_250)"),
+    (["--board", "chessboard:1x6:25", "--session", "left=X"],
+     "a board needs at least 2 x 2 inner corners; got 1 x 6"),
+    (["--board", "chessboard:9x6:25", "--session", "left=/nonexistent/folder"],
+     "session left: no image files at '/nonexistent/folder'"),
+    (["--board", "chessboard:9x6:25", "--session", "90-60cm=DATA"],
+     "range '90-60cm': the near limit must be smaller than the far limit"),
+    (["--board", "chessboard:9x6:25", "--session=-10-5cm=DATA"],  # '=' form: argparse sees no option
+     "range tag '-10-5cm' cannot be negative: write it like 60-90cm or 0.6-0.9m"),
+    (["--board", "chessboard:9x6:25", "--session", "left"],
+     "--session 'left': write LABEL=PATH, e.g. --session 60-90cm=photos/near"),
+    (["--session", "left=DATA"], "--board is required with --session (e.g. --board chessboard:9x6:25)"),
+    (["--board", "chessboard:9x6:25", "--session", "left=DATA", "--model", "opencv5", "--range-bins", "a,b"],
+     "--range-bins 'a,b': use auto, a count, or edges in metres like 0.6,0.9,1.2"),
+])
+def test_bad_input_gets_one_line_and_exit_2(args, message, tmp_path):
+    args = [str(DATA) if a == "DATA" else a.replace("DATA", str(DATA)) for a in args]
+    proc = camsensor("analyze", *args, "--out", tmp_path / "m.json")
+    assert_one_line_error(proc, message)
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_wrong_grid_size_explains_every_image(left_session, tmp_path):
+    proc = camsensor("analyze", "--board", "chessboard:8x6:25", "--session", f"left={left_session}",
+                     "--out", tmp_path / "m.json")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    # a 9x6 board asked for as 8x6 must never be taken for a part of itself
+    assert last.startswith("camsensor: error: only 0 usable image(s) (need at least 3): 13 x board found but "
+                           "with a different grid"), last
+
+
+def test_unwritable_output_and_broken_corners_file(tmp_path):
+    proc = camsensor("analyze", "--board", "chessboard:9x6:25", "--session", f"left={DATA}",
+                     "--out", tmp_path / "missing" / "m.json")
+    assert_one_line_error(proc, f"cannot write {tmp_path / 'missing' / 'm.json'}: folder "
+                                f"{tmp_path / 'missing'} does not exist")
+    broken = tmp_path / "c.json"
+    broken.write_text("{not json")
+    proc = camsensor("analyze", "--corners", broken, "--out", tmp_path / "m.json")
+    assert proc.returncode == 2 and proc.stderr.startswith(f"camsensor: error: {broken} is not valid JSON")
+
+
+def test_demo_writes_three_sessions_and_refuses_a_full_folder(tmp_path):
+    out = tmp_path / "demo"
+    proc = camsensor("demo", out, "--images-per-session", "3")
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["120-150cm", "60-90cm", "90-120cm", "truth.json"]
+    assert len(list((out / "60-90cm").glob("*.png"))) == 3
+    assert "camsensor analyze --board chessboard:9x6:20" in proc.stdout
+    assert_one_line_error(camsensor("demo", out), f"{out} exists and is not empty; choose a new folder")
