@@ -210,8 +210,11 @@ class JobRunner:
         with self.store.connect() as conn:
             board = repo.session_board(conn, session_id)
             pending = repo.undetected_images(conn, session_id)
-        for image_id, file_name, name in pending:
-            self._detect(image_id, file_name, name, board)
+        try:
+            for image_id, file_name, name in pending:
+                self._detect(image_id, file_name, name, board)
+        except (RuntimeError, BrokenProcessPool):   # shutting down: the analysis will detect them later
+            log.warning("background detection of session %s not started", session_id)
         return len(pending)
 
     # analyses -----------------------------------------------------------------------

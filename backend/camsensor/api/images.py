@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, HTTPException, Request, Response
 from fastapi.responses import FileResponse
 
 from ..store import image_format, repo
@@ -36,8 +36,12 @@ async def upload_images(session_id: int, request: Request, store: StoreDep, sett
         with store.connect() as conn:
             return ingest(conn, store.files, session_id, temp, name, limits)
 
-    results = await receive_files(request, new_temp=store.files.new_temp, limit_for_head=limits.for_head,
-                                  on_file=on_file, max_files=settings.max_files_per_request)
+    try:
+        results = await receive_files(request, new_temp=store.files.new_temp, limit_for_head=limits.for_head,
+                                      on_file=on_file, max_files=settings.max_files_per_request)
+    except OSError as exc:   # disk full, data dir unwritable: the server's problem, said plainly
+        raise HTTPException(507, f"the server cannot store the upload ({exc.strerror or exc}); "
+                                 "earlier files of this request may be stored: list the session's images to see which") from None
     counts = {s: sum(r["status"] == s for r in results) for s in ("stored", "duplicate", "rejected")}
     if counts["stored"] and settings.detect_on_upload:
         runner.detect_session(session_id)

@@ -44,6 +44,7 @@ FIND_IMAGE_PX = 1_200_000      # size of that reduced image
 MIN_CHARUCO_CORNERS = 6
 MIN_GIVEN_CORNERS = 4
 METHODS = ("auto", "classic", "sb")
+MAX_IRREGULARITY = 0.3         # see _irregularity
 
 # Window half-size as a fraction of the local corner spacing (Chebyshev distance to the
 # nearest grid neighbour, since OpenCV windows are axis-aligned squares). Measured on
@@ -337,6 +338,10 @@ def _detect_chessboard(image, search, scale, board, name, size, method) -> Detec
         if not ok or corners is None:
             continue
         grid = corners.reshape(rows, cols, 2).astype(np.float64)
+        if _irregularity(grid) > MAX_IRREGULARITY:
+            problems.append(f"board found but its {cols}x{rows} grid is irregular ({detector} detector): check "
+                            f"the board size (inner corners, as OpenCV counts them)")
+            continue
         extra = _grid_extension(search, grid)
         if extra is not None:
             problems.append(
@@ -355,18 +360,31 @@ def _detect_chessboard(image, search, scale, board, name, size, method) -> Detec
     return _failed(name, _why_not_found(search, cols, rows), size)
 
 
+def _irregularity(grid: np.ndarray) -> float:
+    """Largest second difference along rows and columns, relative to the local spacing.
+
+    Lens distortion and perspective bend a true grid only a little (<= 0.22 on the
+    strongly distorted OpenCV left/right images); a wrong-size SB result that skips
+    squares scores 0.3 and more.
+    """
+    worst = 0.0
+    for g in (grid, grid.transpose(1, 0, 2)):
+        if g.shape[1] >= 3:
+            second = np.linalg.norm(g[:, :-2] + g[:, 2:] - 2 * g[:, 1:-1], axis=2)
+            spacing = 0.5 * (np.linalg.norm(g[:, 1:-1] - g[:, :-2], axis=2) + np.linalg.norm(g[:, 2:] - g[:, 1:-1], axis=2))
+            worst = max(worst, float((second / np.maximum(spacing, 1e-9)).max()))
+    return worst
+
+
 def _why_not_found(search, cols, rows) -> str:
     # Is there a chessboard of another size? SB with CALIB_CB_LARGER reports what it sees.
     try:
         ok, _, meta = cv2.findChessboardCornersSBWithMeta(search, (3, 3), flags=cv2.CALIB_CB_LARGER)
     except cv2.error:
         ok, meta = False, None
-    if ok and meta is not None:
-        seen = sorted(meta.shape)
-        if seen != sorted((cols, rows)):
-            return (f"no chessboard of {cols}x{rows} inner corners found, but a board of about "
-                    f"{max(seen)}x{min(seen)} inner corners is visible: check the board size "
-                    f"(inner corners, as OpenCV counts them)")
+    if ok and meta is not None and sorted(meta.shape) != sorted((cols, rows)):
+        return (f"no chessboard of {cols}x{rows} inner corners found, though chessboard squares are visible: "
+                f"check the board size (inner corners, as OpenCV counts them) and that the whole board is in view")
     return (f"no chessboard of {cols}x{rows} inner corners found (board not fully in view, "
             f"blurred, too small or too oblique?)")
 

@@ -43,13 +43,13 @@ export function arrowSegments(u, v, du, dv, scale) {
   return { x, y };
 }
 
-/** A scale that makes the median residual about 3% of the image diagonal (readable arrows). */
-export function autoArrowScale(du, dv, imageSizePx) {
+/** A scale that makes the median residual `fraction` of the image diagonal (readable arrows). */
+export function autoArrowScale(du, dv, imageSizePx, fraction = 0.03) {
   const mags = du.map((d, i) => Math.hypot(d, dv[i])).filter((m) => m > 0).sort((a, b) => a - b);
   if (!mags.length) return 50;
   const median = mags[Math.floor(mags.length / 2)];
   const [w, h] = imageSizePx || [640, 480];
-  const raw = (0.03 * Math.hypot(w, h)) / median;
+  const raw = (fraction * Math.hypot(w, h)) / median;
   const nice = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000];
   return nice.reduce((best, s) => (Math.abs(Math.log(s / raw)) < Math.abs(Math.log(best / raw)) ? s : best), nice[0]);
 }

@@ -59,7 +59,7 @@ export function sigmaVsRange(rp) {
     layout: baseLayout("sigma-range", "σ versus range: groups (95% error bars), fit with 95% band, alternatives", {
       xaxis: axis("range [m]"),
       yaxis: axis("σ [px]", { rangemode: "tozero" }),
-      legend: { orientation: "v", x: 1.02, y: 1, xanchor: "left" },
+      legend: { orientation: "v", x: 1.02, y: 1, xanchor: "left", traceorder: "normal" },
       margin: { l: 60, r: 8, t: 40, b: 48 },
     }),
   };
@@ -72,7 +72,7 @@ export function sigmaVsRangeCompare(rpA, rpB, labelA, labelB) {
     layout: baseLayout("compare-range", "σ versus range, both analyses", {
       xaxis: axis("range [m]"),
       yaxis: axis("σ [px]", { rangemode: "tozero" }),
-      legend: { orientation: "v", x: 1.02, y: 1, xanchor: "left" },
+      legend: { orientation: "v", x: 1.02, y: 1, xanchor: "left", traceorder: "normal" },
       margin: { l: 60, r: 8, t: 40, b: 48 },
     }),
   };

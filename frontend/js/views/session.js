@@ -127,5 +127,5 @@ function imageRow(im, err) {
     h("td", { class: "muted" }, `${im.width_px}×${im.height_px}, ${bytes(im.size_bytes)}`),
     h("td", {}, h("span", { class: `badge det-${d.status}` }, DETECTION_WORDS[d.status] || d.status), d.reason ? h("span", { class: "muted" }, ` ${d.reason}`) : null),
     h("td", { class: "num" }, d.status === "found" ? d.n_corners : "—"),
-    h("td", { class: "check" }, toggle, h("label", { for: toggle.id }, "use")));
+    h("td", {}, h("span", { class: "check" }, toggle, h("label", { for: toggle.id }, "use"))));
 }

@@ -1,0 +1,347 @@
+// "/analyses/{id}": progress while it runs, then every result: intrinsics, per-image errors
+// with the residual arrows over each image, the whole imager, the range groups with their
+// tests, sigma(range) with R(range), and the downloads.
+import { api } from "../api.js";
+import { clear, field, h, notice, table } from "../dom.js";
+import * as F from "../figures/index.js";
+import { TERMINAL, fmt, judgeSigma, normalityHint, pm, rangeModelSigma, sig, sigmaMeaning, when } from "../format.js";
+import { onClick, render } from "../plots.js";
+import { action, crumbs, plotDiv, section, sleep, stateBadge } from "./common.js";
+
+const POLL_MS = 600;
+export const FORMATS = [["json", "camsensor JSON"], ["ros", "ROS camera_info"], ["opencv", "OpenCV YAML"], ["orbslam3", "ORB-SLAM3"], ["kalibr", "Kalibr"]];
+
+export async function analysisView(root, [id], _query, ctx) {
+  let a = await api.analysis(id);
+  const project = await api.project(a.project_id);
+  if (!ctx.alive) return;
+  const err = h("div", { "aria-live": "polite" });
+  const status = h("div", { id: "analysis-status" });
+  root.append(crumbs([["Projects", "/"], [project.name, `/projects/${project.id}`], [`Analysis #${a.id}`]]),
+    h("h1", {}, `Analysis #${a.id}: ${project.name}`),
+    h("p", { class: "lead" }, optionsText(a)), err, status);
+
+  while (!TERMINAL.has(a.state)) {
+    showProgress(status, a, err);
+    await sleep(POLL_MS);
+    if (!ctx.alive) return;
+    a = await api.analysis(id);
+  }
+  if (!ctx.alive) return;
+  if (a.state !== "succeeded") { showEnded(status, a, err, ctx); return; }
+  clear(status);
+  await renderResults(root, a, err, ctx);
+}
+
+function optionsText(a) {
+  const o = a.options;
+  const bins = Array.isArray(o.range_bins) ? `edges ${o.range_bins.map((e) => +(e * 100).toFixed(1)).join(", ")} cm` : o.range_bins;
+  return `Model ${o.model}${o.fix_aspect_ratio ? " (fx = fy)" : ""} · range bins ${bins} · ${o.range_kind} range · ` +
+    `${a.n_images} images · started ${when(a.started_utc || a.created_utc)}` + (a.rerun_of ? ` · re-run of #${a.rerun_of}` : "");
+}
+
+function showProgress(box, a, err) {
+  const cancel = h("button", { type: "button", class: "btn danger", id: "cancel-analysis" }, "Cancel");
+  cancel.addEventListener("click", action(cancel, err, () => api.cancelAnalysis(a.id)));
+  const pct = Math.round(a.progress * 100);
+  clear(box, h("div", { class: "card progress-card" },
+    h("h2", {}, "Analysing… ", stateBadge(a.state)),
+    h("label", { for: "analysis-progress" }, `Stage: ${a.stage || "waiting for a worker"} — ${pct}%`),
+    h("progress", { id: "analysis-progress", max: "1", value: String(a.progress) }),
+    a.message ? h("p", { class: "muted" }, a.message) : null,
+    h("p", { class: "muted" }, `Corner detections: ${a.detections.computed} computed, ${a.detections.cached} reused from earlier runs.`),
+    h("div", { class: "row" }, cancel)));
+}
+
+function showEnded(box, a, err, ctx) {
+  const rerun = h("button", { type: "button", class: "btn primary", id: "rerun" }, "Run again");
+  rerun.addEventListener("click", action(rerun, err, async () => ctx.navigate(`/analyses/${(await api.rerunAnalysis(a.id)).id}`)));
+  const words = {
+    failed: "The analysis failed. The reason, in the analysis' own words:",
+    interrupted: "The server stopped while this analysis was running, so it has no result. Run it again:",
+    cancelled: "This analysis was cancelled.",
+  };
+  clear(box, h("div", { class: "card" }, h("h2", {}, "No result ", stateBadge(a.state)),
+    notice(a.state === "cancelled" ? "info" : "error", words[a.state] || "", " ", h("strong", { class: "reason" }, a.message || "(no message)")),
+    h("p", { class: "muted" }, "If images could not be used, open their session, exclude or replace them, and run again."),
+    h("div", { class: "row" }, rerun)));
+}
+
+async function renderResults(root, a, err, ctx) {
+  const [res, residuals, rangePlot] = await Promise.all([api.result(a.id), api.residuals(a.id), api.rangePlot(a.id)]);
+  if (!ctx.alive) return;
+  const cam = res.sensor_model.camera;
+  const sizePx = cam.image_size_px;
+  const rerun = h("button", { type: "button", class: "btn primary", id: "rerun" }, "Re-run analysis");
+  rerun.addEventListener("click", action(rerun, err, async () => ctx.navigate(`/analyses/${(await api.rerunAnalysis(a.id)).id}`)));
+
+  const nav = h("nav", { class: "toc", "aria-label": "Sections" },
+    [["#s-summary", "Summary"], ["#s-images", "Images"], ["#s-imager", "Whole imager"], ["#s-groups", "Range groups"],
+      ["#s-range", "σ(range)"], ["#s-downloads", "Downloads"]].map(([href, t]) => h("a", { href }, t)), rerun);
+  root.append(nav, summarySection(res, a, sizePx), imagesSection(res, a, err, ctx),
+    imagerSection(residuals), groupsSection(res, a, sizePx, ctx), rangeSection(rangePlot, res), downloadsSection(a));
+
+  // Plots are drawn once their divs are in the document (Plotly needs the size).
+  const inspecting = drawImages(res, a, err, ctx);
+  drawImager(residuals);
+  render(document.getElementById("plot-sigma-range"), F.sigmaVsRange(rangePlot));
+  await Promise.all([selectGroup(res, a, 0, ctx), inspecting]);
+}
+
+// --- summary and intrinsics ---------------------------------------------------------
+
+function summarySection(res, a, sizePx) {
+  const cal = res.sensor_model.calibration;
+  const cam = res.sensor_model.camera;
+  const judged = judgeSigma(cal.rms_px, sizePx);
+  const rejected = res.images.filter((r) => !r.used);
+  const stat = (label, value, sub) => h("div", { class: "stat" }, h("div", { class: "stat-label" }, label), h("div", { class: "stat-value" }, value), sub ? h("div", { class: "stat-sub" }, sub) : null);
+  const names = cam.std ? Object.keys(cam.std) : [];
+  const value = (n) => (["fx", "fy", "cx", "cy"].includes(n) ? cam[n] : cam.distortion[n]);
+  const unit = (n) => (["fx", "fy", "cx", "cy"].includes(n) ? "px" : "");
+  const intrinsics = table(["Parameter", "Value", "± std (1σ)", "Unit"],
+    names.map((n) => [h("span", { class: "mono" }, n), fmt(value(n), ["fx", "fy", "cx", "cy"].includes(n) ? 2 : 5), fmt(cam.std[n], ["fx", "fy", "cx", "cy"].includes(n) ? 2 : 5), unit(n)]),
+    { class: "list intrinsics", id: "intrinsics-table" });
+  const warnings = res.warnings || [];
+  return h("section", { class: "card", id: "s-summary" },
+    h("h2", {}, "Summary"),
+    h("div", { class: "stats" },
+      stat("Reprojection RMS", `${fmt(cal.rms_px)} px`, "over all corners"),
+      stat("σ₀ (noise scale)", `${fmt(cal.sigma0_px)} px`, "per axis, after the fit"),
+      stat("Images used", `${cal.n_images_used}`, `${cal.n_images_rejected} not used`),
+      stat("Image size", `${sizePx[0]}×${sizePx[1]}`, `camera model ${cam.model}`)),
+    h("div", { class: `notice ${judged.level === "good" ? "ok" : judged.level === "fair" ? "info" : "warn"}`, id: "rms-hint" }, "RMS: ", judged.text),
+    warnings.length ? h("div", { class: "notice warn" }, h("strong", {}, "Warnings"), h("ul", {}, warnings.map((w) => h("li", {}, w)))) : null,
+    h("div", { class: "grid2" },
+      h("div", {}, h("h3", {}, "Intrinsics (like the paper's Table 3)"), intrinsics,
+        h("p", { class: "help" }, "± is one standard deviation from the calibration's covariance: the camera is known to about this precision.")),
+      h("div", {}, h("h3", {}, `Images not used (${rejected.length})`),
+        rejected.length
+          ? h("div", { class: "scroll short" }, table(["Image", "Session", "Why"], rejected.map((r) => [r.name, r.session, r.excluded ? "excluded by you" : r.reason || "not used"]), { class: "list", id: "rejected-table" }))
+          : h("p", { class: "muted" }, "Every image was usable."))));
+}
+
+// --- per image --------------------------------------------------------------------------
+
+function imagesSection(res, a, err, ctx) {
+  const worst = h("input", { type: "checkbox", id: "sort-worst" });
+  const used = res.images.filter((r) => typeof r.rms_px === "number");
+  const pick = h("select", { id: "inspect-select" }, h("option", { value: "" }, "— choose an image —"),
+    [...used].sort((x, y) => y.rms_px - x.rms_px).map((r) => h("option", { value: String(r.image_id ?? r.name) }, `${r.name} (${fmt(r.rms_px)} px)`)));
+  return h("section", { class: "card", id: "s-images" },
+    h("h2", {}, "Images"),
+    h("p", { class: "intro" }, "Each bar is one image's reprojection RMS. Images far above the others often have motion blur, a bent board or a wrong detection: inspect them, exclude them, and re-run."),
+    h("div", { class: "row" }, h("span", { class: "check" }, worst, h("label", { for: "sort-worst" }, "Worst first"))),
+    plotDiv("plot-per-image", "Reprojection RMS per image", "plot plot-wide"),
+    h("div", { class: "form-row" }, field("Inspect an image", pick)),
+    h("div", { id: "inspector" }));
+}
+
+async function drawImages(res, a, err, ctx) {
+  const el = document.getElementById("plot-per-image");
+  const worst = document.getElementById("sort-worst");
+  const draw = () => render(el, F.perImageBars(res.images, { worstFirst: worst.checked }));
+  draw();
+  worst.addEventListener("change", draw);
+  const pick = document.getElementById("inspect-select");
+  const open = (key) => { pick.value = String(key); openInspector(res, a, key, err, ctx); };
+  onClick(el, (pt) => open(pt.customdata[0] ?? pt.customdata[1]));
+  pick.addEventListener("change", () => pick.value && openInspector(res, a, pick.value, err, ctx));
+  // Start with the worst image, so the arrows plot shows without a click.
+  const worstRow = res.images.filter((r) => typeof r.rms_px === "number").sort((x, y) => y.rms_px - x.rms_px)[0];
+  if (worstRow) return open(worstRow.image_id ?? worstRow.name);
+}
+
+async function openInspector(res, a, key, err, ctx) {
+  const box = document.getElementById("inspector");
+  const data = await api.residuals(a.id, key);
+  if (!ctx.alive) return;
+  const row = res.images.find((r) => r.name === data.image.name) || {};
+  const imageId = data.image.image_id;
+  const current = imageId != null ? await api.image(imageId).catch(() => null) : null;
+  const auto = F.autoArrowScale(data.du_px, data.dv_px, data.image.image_size_px);
+  const scale = h("input", { type: "range", id: "arrow-scale", min: "0", max: "3", step: "0.05", value: String(Math.log10(auto)) });
+  const scaleText = h("output", { for: "arrow-scale", id: "arrow-scale-value" }, `× ${auto}`);
+  const use = h("input", { type: "checkbox", id: "use-image", checked: current ? !current.excluded : true, disabled: !current });
+  const useMsg = h("span", { class: "muted", "aria-live": "polite" });
+  const rerun = h("button", { type: "button", class: "btn primary", id: "inspector-rerun" }, "Re-run analysis");
+  rerun.addEventListener("click", action(rerun, err, async () => ctx.navigate(`/analyses/${(await api.rerunAnalysis(a.id)).id}`)));
+  use.addEventListener("change", action(use, err, async () => {
+    try {
+      await api.setExcluded(imageId, !use.checked);
+      useMsg.textContent = use.checked ? "Included in the next analysis. Re-run to apply." : "Excluded from the next analysis. Re-run to apply.";
+    } catch (e) { use.checked = !use.checked; throw e; }
+  }));
+  const nOut = data.outlier.filter(Boolean).length;
+  const plot = plotDiv("plot-image-arrows", `Residual arrows over ${data.image.name}`, "plot plot-image");
+  clear(box, h("div", { class: "inspector" },
+    h("h3", {}, data.image.name),
+    h("p", { class: "muted" }, `Session ${row.session ?? data.image.session} · RMS ${fmt(row.rms_px)} px · ${data.u_px.length} corners, ${nOut} flagged as outliers (red circles) · mean range ${fmt(row.range_m, 2)} m`),
+    h("div", { class: "form-row" },
+      h("div", { class: "field" }, h("label", { for: "arrow-scale" }, "Arrow scale (residuals are magnified)"), h("div", { class: "row" }, scale, scaleText)),
+      h("div", { class: "field" }, h("span", { class: "check" }, use, h("label", { for: "use-image" }, "Use this image")), useMsg),
+      h("div", { class: "field end" }, rerun)),
+    plot));
+  const draw = () => {
+    const s = Number((10 ** Number(scale.value)).toPrecision(2));
+    scaleText.textContent = `× ${s}`;
+    render(plot, F.imageArrows(data, { scale: s, imageUrl: imageId != null ? api.imageFileUrl(imageId) : null }));
+  };
+  scale.addEventListener("input", draw);
+  draw();
+}
+
+// --- the whole imager ----------------------------------------------------------------------
+
+function imagerSection(residuals) {
+  const size = F.imageSize(residuals);
+  const auto = F.autoArrowScale(residuals.du_px, residuals.dv_px, size, residuals.u_px.length > 500 ? 0.012 : 0.025);
+  const scale = h("input", { type: "range", id: "field-scale", min: "0", max: "3", step: "0.05", value: String(Math.log10(auto)) });
+  const stat = h("select", { id: "region-stat" }, Object.entries(F.REGION_STATS).map(([k, v]) => h("option", { value: k }, v.label)));
+  return h("section", { class: "card", id: "s-imager" },
+    h("h2", {}, "The whole imager"),
+    h("p", { class: "intro" }, "All corners of all used images. A pattern in the arrows (swirls, arrows pointing out at the edges) means the camera model misses some distortion; random directions are pure noise. The map shows where on the sensor the errors are larger or biased."),
+    h("div", { class: "grid2" },
+      h("div", {}, h("div", { class: "form-row" }, h("div", { class: "field" }, h("label", { for: "field-scale" }, "Arrow scale"), h("div", { class: "row" }, scale, h("output", { id: "field-scale-value", for: "field-scale" }, `× ${auto}`)))),
+        plotDiv("plot-field", "Residual vector field over the imager")),
+      h("div", {}, h("div", { class: "form-row" }, field("Map shows", stat)),
+        plotDiv("plot-regions", "Regional map of residual statistics"))));
+}
+
+function drawImager(residuals) {
+  const scale = document.getElementById("field-scale");
+  const out = document.getElementById("field-scale-value");
+  const stat = document.getElementById("region-stat");
+  const drawField = () => {
+    const s = Number((10 ** Number(scale.value)).toPrecision(2));
+    out.textContent = `× ${s}`;
+    render(document.getElementById("plot-field"), F.vectorField(residuals, { scale: s }));
+  };
+  const drawMap = () => render(document.getElementById("plot-regions"), F.regionalMap(residuals, { stat: stat.value }));
+  scale.addEventListener("input", drawField);
+  stat.addEventListener("change", drawMap);
+  drawField();
+  drawMap();
+}
+
+// --- range groups --------------------------------------------------------------------------
+
+function groupsSection(res, a, sizePx, ctx) {
+  const tabs = res.groups.map((g, i) => h("button", {
+    type: "button", role: "tab", id: `group-tab-${i}`, "aria-controls": "group-panel", "aria-selected": "false", tabindex: "-1",
+    class: `tab src-${g.source}`, onclick: () => selectGroup(res, a, i, ctx),
+  }, g.label, h("span", { class: "tab-sub" }, g.source === "tag" ? " session" : " measured")));
+  const list = h("div", { role: "tablist", "aria-label": "Range groups", class: "tabs", id: "group-tabs" }, tabs);
+  // Arrow keys move between tabs (the WAI-ARIA tabs pattern).
+  list.addEventListener("keydown", (e) => {
+    const i = tabs.indexOf(document.activeElement);
+    if (i < 0 || !["ArrowLeft", "ArrowRight", "Home", "End"].includes(e.key)) return;
+    e.preventDefault();
+    const j = e.key === "Home" ? 0 : e.key === "End" ? tabs.length - 1 : (i + (e.key === "ArrowRight" ? 1 : -1) + tabs.length) % tabs.length;
+    tabs[j].focus();
+    selectGroup(res, a, j, ctx);
+  });
+  return h("section", { class: "card", id: "s-groups" },
+    h("h2", {}, "Range groups: the noise R per distance"),
+    h("p", { class: "intro" }, "Session groups are your range-tagged sessions; measured groups bin corners by their measured distance. For each: the residual distributions with the fitted Gaussian (the paper's Figs. 6–8), the u–v scatter with the covariance ellipse, Q-Q plots, the normality tests, and R."),
+    list,
+    h("div", { role: "tabpanel", id: "group-panel", "aria-labelledby": "group-tab-0", tabindex: "0" },
+      h("div", { id: "group-hints" }),
+      h("div", { class: "grid2" },
+        plotDiv("plot-hist-u", "Histogram of u residuals with the fitted Gaussian"),
+        plotDiv("plot-hist-v", "Histogram of v residuals with the fitted Gaussian"),
+        plotDiv("plot-scatter", "u-v residual scatter with covariance ellipses"),
+        plotDiv("plot-qq", "Normal Q-Q plot of u and v")),
+      h("div", { class: "grid2" }, h("div", { id: "group-tests" }), h("div", { id: "group-R" }))));
+}
+
+const groupCache = new Map();
+
+async function selectGroup(res, a, index, ctx) {
+  const key = `${a.id}:${index}`;
+  if (!groupCache.has(key)) groupCache.set(key, api.group(a.id, index));
+  let g;
+  try { g = await groupCache.get(key); } catch (e) { groupCache.delete(key); throw e; }
+  if (!ctx.alive) return;
+  document.querySelectorAll("#group-tabs [role=tab]").forEach((t, i) => {
+    t.setAttribute("aria-selected", String(i === index));
+    t.tabIndex = i === index ? 0 : -1;
+  });
+  document.getElementById("group-panel").setAttribute("aria-labelledby", `group-tab-${index}`);
+  const sizePx = res.sensor_model.camera.image_size_px;
+  const s = Math.sqrt((g.sigma_px[0] ** 2 + g.sigma_px[1] ** 2) / 2);
+  const judged = judgeSigma(s, sizePx);
+  const hints = ["u", "v"].map((ax) => normalityHint(g.tests[ax], g.pooling_excess_kurtosis)).filter(Boolean);
+  clear(document.getElementById("group-hints"),
+    h("p", { class: "group-meta" }, `${g.label}: ${g.source === "tag" ? "session band" : "measured-range bin"} ${fmt(g.range_m[0], 2)}–${fmt(g.range_m[1], 2)} m, mean range ${fmt(g.mean_range_m, 3)} m · ${g.n} corners from ${g.n_images ?? "?"} images · ${g.n_outliers} outliers flagged (kept)`),
+    h("div", { class: "notice info" }, sigmaMeaning(s), " ", judged.text),
+    hints.length ? h("div", { class: `notice ${(g.tests.u?.n_rejected || g.tests.v?.n_rejected) ? "warn" : "ok"}`, id: "normality-hint" },
+      h("strong", {}, "Normality: "), h("span", {}, "u: ", hints[0] ?? ""), h("br"), h("span", {}, "v: ", hints[1] ?? "")) : null);
+  render(document.getElementById("plot-hist-u"), F.histogram(g, "u"));
+  render(document.getElementById("plot-hist-v"), F.histogram(g, "v"));
+  render(document.getElementById("plot-scatter"), F.scatterEllipse(g));
+  render(document.getElementById("plot-qq"), F.qqPlot(g));
+  const rows = F.testRows(g.tests);
+  clear(document.getElementById("group-tests"), h("h3", {}, `Normality tests (α = ${g.tests.u?.alpha ?? 0.05})`),
+    h("table", { class: "list tests", id: "tests-table" },
+      h("thead", {}, h("tr", {}, ["Test", "Axis", "Statistic", "Z", "p", "Verdict"].map((c) => h("th", { scope: "col" }, c)))),
+      h("tbody", {}, rows.map((r) => h("tr", { class: r.reject ? "reject" : "" },
+        h("td", {}, r.test), h("td", {}, r.axis), h("td", { class: "num" }, `${r.statName} = ${sig(r.stat, 4)}`),
+        h("td", { class: "num" }, sig(r.z, 3)), h("td", { class: "num" }, sig(r.p, 3)),
+        h("td", {}, r.verdict, r.note ? h("span", { class: "muted" }, ` (${r.note})`) : null))))),
+    h("p", { class: "help" }, "Geary's test (the paper's choice, eq. 7–8): U = √(π/2) · mean|x − x̄| / sd, which is 1 for a Gaussian; U < 1 means heavier tails, U > 1 lighter ones. Z = (U − 1)/(0.2661/√n); |Z| > 1.96 rejects normality at 5%. Skewness ", sig(g.tests.u?.skew), " / ", sig(g.tests.v?.skew), ", excess kurtosis ", sig(g.tests.u?.excess_kurtosis), " / ", sig(g.tests.v?.excess_kurtosis), " (u / v)."));
+  const R = g.R_px2;
+  clear(document.getElementById("group-R"), h("h3", {}, "R: the measurement noise covariance [px²]"),
+    h("table", { class: "matrix", id: "R-matrix", "aria-label": "R matrix" },
+      h("tbody", {}, R.map((row) => h("tr", {}, row.map((v) => h("td", { class: "num" }, sig(v, 4))))))),
+    h("p", {}, `σ_u = ${fmt(g.sigma_px[0], 4)} px, σ_v = ${fmt(g.sigma_px[1], 4)} px, correlation ${fmt(g.correlation, 3)}; robust σ (from the median absolute deviation) ${fmt(g.robust_sigma_px[0], 4)} / ${fmt(g.robust_sigma_px[1], 4)} px; mean (bias) ${fmt(g.mean_px[0], 4)} / ${fmt(g.mean_px[1], 4)} px.`),
+    h("p", { class: "help" }, "A filter uses R = diag(σ_u², σ_v²) for an image point at this distance. A robust σ much smaller than σ means a few large errors inflate R."));
+}
+
+// --- sigma(range) ----------------------------------------------------------------------------
+
+function rangeSection(rp, res) {
+  const rm = rp.range_model || {};
+  const [lo, hi] = rm.valid_range_m || [NaN, NaN];
+  const samples = [lo, (lo + hi) / 2, hi].filter(Number.isFinite);
+  const ci = rm.ci95 || {};
+  const alts = (rp.alternatives || []).map((alt) => [alt.form + (alt.form === rm.form ? " (chosen)" : ""),
+    alt.skipped ? h("span", { class: "muted" }, alt.skipped) : h("span", { class: "mono" }, alt.formula),
+    alt.skipped ? "—" : sig(alt.delta_aic, 3), alt.skipped ? "—" : sig(alt.akaike_weight, 2), alt.skipped ? "—" : sig(alt.r2, 3)]);
+  const perAxis = rm.per_axis ? ["u", "v"].filter((ax) => rm.per_axis[ax]).map((ax) => h("li", {}, `${ax}: `, h("span", { class: "mono" }, rm.per_axis[ax].formula))) : [];
+  return h("section", { class: "card", id: "s-range" },
+    h("h2", {}, "σ versus range: R(range)"),
+    h("p", { class: "intro" }, "How the pixel noise changes with the distance to the board (the paper's Fig. 10). The fit gives R(range) for the SLAM filter (eq. 21). Error bars and the band are 95% intervals."),
+    h("div", { class: "range-layout" },
+      plotDiv("plot-sigma-range", "sigma versus range with the fitted line", "plot plot-range"),
+      h("div", { class: "formula", id: "range-formula" },
+        h("h3", {}, "The model"),
+        h("p", { class: "mono big" }, rm.formula || "—"),
+        h("p", { class: "mono" }, "R(r) = diag(σ(r)², σ(r)²)  [px²]"),
+        writtenOut(rm) ? h("p", { class: "mono written", id: "R-written" }, writtenOut(rm)) : null,
+        h("p", {}, `valid for r in ${fmt(lo, 2)}–${fmt(hi, 2)} m (${res.sensor_model.range_definition ?? "euclidean"} distance camera–corner); outside, σ is held at the edge values.`),
+        rm.form === "linear" ? h("p", {}, `a = ${fmt(rm.a_px_per_m, 4)} px/m (95% CI ${fmt(ci.a?.[0], 4)} … ${fmt(ci.a?.[1], 4)}), b = ${fmt(rm.b_px, 4)} px (95% CI ${fmt(ci.b?.[0], 4)} … ${fmt(ci.b?.[1], 4)}), r² = ${fmt(rm.r2, 4)}`) : null,
+        table(["r [m]", "σ(r) [px]", "R(r) diagonal [px²]"], samples.map((r) => { const s = rangeModelSigma(rm, r); return [fmt(r, 2), fmt(s, 4), sig(s * s, 4)]; }), { class: "list", id: "range-samples" }),
+        perAxis.length ? h("div", {}, h("p", { class: "help" }, "Per axis:"), h("ul", { class: "mono small" }, perAxis)) : null)),
+    h("h3", {}, "Alternative forms"),
+    table(["Form", "Formula", "ΔAIC", "Akaike weight", "r²"], alts, { class: "list", id: "alternatives-table" }),
+    h("p", { class: "help" }, "ΔAIC compares the fits: below 2 the forms fit about equally well; above 10 the data clearly prefer the lower one."),
+    (rm.notes || []).length || (rm.warnings || []).length ? h("ul", { class: "notes-list" }, [...(rm.warnings || []), ...(rm.notes || [])].map((n) => h("li", {}, n))) : null);
+}
+
+/** "R(r) = (0.6645 - 0.3836 r)² · I₂ px²" from the model's own formula string. */
+function writtenOut(rm) {
+  const m = /^sigma\(r\)\s*=\s*(.*?)\s*\[px.*$/.exec(rm.formula || "");
+  return m ? `R(r) = (${m[1]})² · I₂  [px²], r in m` : "";
+}
+
+// --- downloads ---------------------------------------------------------------------------------
+
+function downloadsSection(a) {
+  return h("section", { class: "card", id: "s-downloads" },
+    h("h2", {}, "Downloads"),
+    h("p", { class: "intro" }, "The sensor model: the calibrated camera plus R(range). The JSON loads with camsensor.load_model; the YAML files are for the SLAM systems named. The report is one HTML file with the main plots and tables that opens offline."),
+    h("div", { class: "row wrap" },
+      FORMATS.map(([f, label]) => h("a", { class: "btn", href: api.modelUrl(a.id, f), download: "", id: `download-${f}` }, `Model: ${label}`)),
+      h("a", { class: "btn", href: api.reportUrl(a.id), download: "", id: "download-report" }, "HTML report")));
+}
