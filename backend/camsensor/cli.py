@@ -128,6 +128,10 @@ def cmd_analyze(args) -> int:
                                   "sessions": [{"label": s.label, "range_m": s.range_m} for s in sessions],
                                   "command": "camsensor analyze"})
     log.line(f"analysis took {time.monotonic() - started:.1f} s")
+    for row in result.get("images", []):   # left out after detection (e.g. another resolution): say why
+        if not row.get("used") and row.get("reason") and any(
+                img.name == row["name"] and img.detection.found for img in images):
+            log.line(f"  {row['name']}: {row['reason']}")
 
     suffix, text = export_model(result["sensor_model"], args.format)
     _write(args.out, text)
@@ -156,6 +160,7 @@ def _parse_bins(text: str):
 def _inputs_from_images(session_args, board, detector, workers, log):
     from .batch import IMAGE_SUFFIXES, detect_files
     from .core.analysis import ImageInput, SessionInput
+    from .core.detection import Detection
     from .core.groups import session_range_from_label
 
     sessions, files = [], []
@@ -174,19 +179,53 @@ def _inputs_from_images(session_args, board, detector, workers, log):
 
     names = [Path(p).name for _, p in files]
     clash = len(set(names)) < len(names)
-    log.line(f"detecting {board} in {len(files)} images ({len(sessions)} sessions)")
+    shown = [f"{label}/{Path(path).name}" if clash else Path(path).name for label, path in files]
+    # The same photo twice (copied into two folders, or under two names) would count twice: keep the first.
+    first_with, duplicate_of = {}, {}
+    for k, (_label, path) in enumerate(files):
+        digest = _sha256(path)
+        if digest is not None and digest in first_with:
+            duplicate_of[k] = first_with[digest]
+        elif digest is not None:
+            first_with[digest] = k
+    unique = [k for k in range(len(files)) if k not in duplicate_of]
+    log.line(f"detecting {board} in {len(unique)} images ({len(sessions)} sessions)")
+    for k, first in duplicate_of.items():
+        log.line(f"  {shown[k]}: {_duplicate_reason(shown[first])}")
 
     def on_image(done, total, det):
         if not det.found:
             log.line(f"  {det.name}: {det.reason}")
         log.fraction("detect", done / total)
 
-    detections = detect_files([p for _, p in files], board, method=detector, workers=workers, progress=on_image)
+    detections = detect_files([files[k][1] for k in unique], board, method=detector, workers=workers,
+                              progress=on_image)
+    by_index = dict(zip(unique, detections))
     images = []
-    for (label, path), det in zip(files, detections):
-        det.name = f"{label}/{Path(path).name}" if clash else Path(path).name
+    for k, (label, _path) in enumerate(files):
+        det = by_index.get(k) or Detection(name=shown[k], found=False, image_size_px=None,
+                                           reason=_duplicate_reason(shown[duplicate_of[k]]))
+        det.name = shown[k]
         images.append(ImageInput(det.name, label, det))
     return sessions, images
+
+
+def _duplicate_reason(first_name: str) -> str:
+    return f"same content as {first_name} (duplicate file)"
+
+
+def _sha256(path: str) -> str | None:
+    """The file's content hash; None if it cannot be read (detection then reports why)."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            while chunk := f.read(1 << 20):
+                digest.update(chunk)
+    except OSError:
+        return None
+    return digest.hexdigest()
 
 
 def _expand(pattern: str, suffixes) -> list[str]:

@@ -192,3 +192,11 @@ def test_rendered_images_through_the_whole_pipeline_recover_the_camera():
     # sigma falls with range as drawn: near > middle > far
     sigmas = [np.mean(g["noise_sigma_px"]) for g in result["groups"] if g["source"] == "tag"]
     assert sigmas[0] > sigmas[1] > sigmas[2]
+
+
+def test_gaussian_corners_are_rarely_flagged(synthetic_result):
+    _, result = synthetic_result
+    rate = np.mean(result["corners"]["outlier"])
+    # oracle: for Gaussian noise, P(|z| > 3 on u or v) = 1 - (1 - 0.0027)^2 = 0.54%; 2430 corners,
+    # so the binomial sd is 0.15%: allow up to 1.2%. (One sigma for all ranges flagged ~13% here.)
+    assert rate < 0.012, rate

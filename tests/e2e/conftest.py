@@ -126,6 +126,19 @@ class Problems:
     def __init__(self):
         self.errors: list[str] = []
         self.dialogs: list[str] = []
+        self.allowed: list[str] = []
+
+    def allow(self, url_part: str):
+        """A 4xx the test provokes on purpose: chromium logs it as a console error; ignore those."""
+        self.allowed.append(url_part)
+
+    def console(self, msg):
+        if msg.type != "error":
+            return
+        url = (msg.location or {}).get("url", "")
+        if msg.text.startswith("Failed to load resource") and any(a in url for a in self.allowed):
+            return
+        self.errors.append(f"console.error: {msg.text} ({url})")
 
     def check(self):
         assert not self.dialogs, f"a dialog fired (user text executed?): {self.dialogs}"
@@ -138,7 +151,7 @@ def page(browser):
     pg = context.new_page()
     pg.set_default_timeout(30_000)
     problems = Problems()
-    pg.on("console", lambda m: problems.errors.append(f"console.error: {m.text} ({m.location})") if m.type == "error" else None)
+    pg.on("console", problems.console)
     pg.on("pageerror", lambda e: problems.errors.append(f"pageerror: {e}"))
 
     def on_dialog(d):

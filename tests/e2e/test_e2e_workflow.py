@@ -71,7 +71,8 @@ def test_full_workflow(page, server, images, tmp_path, shot):
     page.fill("input[name=range_lo]", "90")
     page.fill("input[name=range_hi]", "60")
     page.get_by_role("button", name="Create session").click()
-    expect(page.locator(".notice.error")).to_contain_text("lo must be smaller than hi")
+    expect(page.locator(".notice.error")).to_contain_text("must be greater than 0 and smaller than the end")
+    expect(page.locator("#sessions-table")).to_have_count(0)
 
     # --- three sessions; the first has the HTML label; the third is uploaded as one zip ----
     labels = [XSS, images[1]["label"], images[2]["label"]]

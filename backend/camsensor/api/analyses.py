@@ -11,9 +11,10 @@ from starlette.concurrency import run_in_threadpool
 
 from ..store import repo
 from .deps import Conn, RunnerDep, StoreDep
+from .errors import RESPONSES
 from .schemas import Analysis, AnalysisCreate
 
-router = APIRouter(prefix="/api", tags=["analyses"])
+router = APIRouter(prefix="/api", tags=["analyses"], responses=RESPONSES)
 
 EVENT_POLL_S = 0.5
 KEEPALIVE_S = 15.0

@@ -3,16 +3,29 @@
 from __future__ import annotations
 
 import logging
+import re
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from ..store.errors import Conflict, InvalidInput, NotFound
+from .schemas import Error
 
 log = logging.getLogger("camsensor.api")
 
 _PREFIXES = ("Value error, ", "Assertion failed, ")
+
+# Declared on every API router, so the OpenAPI schema says what errors look like (FastAPI's
+# default 422 schema is a list of pydantic errors; this API answers one line in `detail`).
+RESPONSES = {
+    400: {"model": Error, "description": "a body that cannot be parsed at all (e.g. not UTF-8)"},
+    401: {"model": Error, "description": "missing or wrong API token (only when CAMSENSOR_API_TOKEN is set)"},
+    404: {"model": Error, "description": "an unknown id"},
+    409: {"model": Error, "description": "the current state does not allow it"},
+    422: {"model": Error, "description": "invalid input, with the reason"},
+}
 
 
 def describe_validation_error(exc: RequestValidationError) -> str:
@@ -52,6 +65,24 @@ def install(app: FastAPI) -> None:
     async def _conflict(_request: Request, exc: Conflict):
         return JSONResponse({"detail": str(exc)}, status_code=409)
 
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException):
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:   # Starlette lists only the first matching route's methods
+            headers["Allow"] = ", ".join(sorted(allowed_methods(request)))
+        return JSONResponse({"detail": str(exc.detail)}, status_code=exc.status_code, headers=headers)
+
     @app.exception_handler(InvalidInput)
     async def _invalid(_request: Request, exc: InvalidInput):
         return JSONResponse({"detail": str(exc)}, status_code=422)
+
+
+def allowed_methods(request: Request) -> set[str]:
+    """Every method the API documents at this path (for the Allow header of a 405)."""
+    path = request.scope["path"]
+    methods = set()
+    for template, operations in request.app.openapi()["paths"].items():   # cached after the first call
+        pieces = re.split(r"\{[^}]+\}", template)
+        if re.fullmatch("[^/]+".join(re.escape(p) for p in pieces), path):
+            methods |= {m.upper() for m in operations}
+    return methods

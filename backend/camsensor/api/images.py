@@ -8,10 +8,11 @@ from fastapi.responses import FileResponse
 from ..store import image_format, repo
 from ..store.ingest import UploadLimits, display_name, ingest, upload_item
 from .deps import Conn, RunnerDep, SettingsDep, StoreDep
+from .errors import RESPONSES
 from .multipart import receive_files
-from .schemas import Image, ImagePatch, UploadResult
+from .schemas import Error, Image, ImagePatch, UploadResult
 
-router = APIRouter(prefix="/api", tags=["images"])
+router = APIRouter(prefix="/api", tags=["images"], responses=RESPONSES)
 
 _UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
     "type": "object", "required": ["files"],
@@ -19,7 +20,9 @@ _UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-da
                              "description": "images (PNG, JPEG, TIFF, BMP) or one zip of them"}}}}}}}
 
 
-@router.post("/sessions/{session_id}/images", response_model=UploadResult, openapi_extra=_UPLOAD_BODY)
+@router.post("/sessions/{session_id}/images", response_model=UploadResult, openapi_extra=_UPLOAD_BODY,
+             responses={507: {"model": Error, "description": "the server cannot store files (disk full, data dir "
+                                                              "unwritable); earlier files may be stored"}})
 async def upload_images(session_id: int, request: Request, store: StoreDep, settings: SettingsDep,
                         runner: RunnerDep):
     """Many images in the multipart field `files`, or one zip (folders inside are fine).

@@ -6,9 +6,10 @@ from fastapi import APIRouter, Response
 
 from ..store import repo
 from .deps import Conn, StoreDep
+from .errors import RESPONSES
 from .schemas import Project, ProjectCreate, ProjectPatch
 
-router = APIRouter(prefix="/api/projects", tags=["projects"])
+router = APIRouter(prefix="/api/projects", tags=["projects"], responses=RESPONSES)
 
 
 @router.post("", status_code=201, response_model=Project)

@@ -5,14 +5,15 @@ from __future__ import annotations
 import re
 
 from fastapi import APIRouter, Query
-from fastapi.responses import HTMLResponse, Response
+from fastapi.responses import Response
 
 from ..core.sensor_model import export_model
 from ..store import InvalidInput, repo
 from . import result_views
 from .deps import Conn, StoreDep
+from .errors import RESPONSES
 
-router = APIRouter(prefix="/api/analyses", tags=["results"])
+router = APIRouter(prefix="/api/analyses", tags=["results"], responses=RESPONSES)
 
 FORMATS = ("json", "ros", "opencv", "orbslam3", "kalibr")
 
@@ -64,7 +65,8 @@ def _attachment(text: str, filename: str, media_type: str) -> Response:
                     headers={"Content-Disposition": f'attachment; filename="{filename}"'})
 
 
-@router.get("/{analysis_id}/model")
+@router.get("/{analysis_id}/model", responses={200: {"content": {"application/json": {}, "application/x-yaml": {}},
+                                                       "description": "the model file (JSON or YAML by format)"}})
 def download_model(analysis_id: int, conn: Conn, store: StoreDep,
                    format: str = Query("json", description="json | ros | opencv | orbslam3 | kalibr")):
     """The sensor model as a file (camsensor JSON, loadable with camsensor.load_model, or a SLAM
@@ -80,7 +82,8 @@ def download_model(analysis_id: int, conn: Conn, store: StoreDep,
     return _attachment(text, _file_stem(conn, analysis_id) + suffix, media_type)
 
 
-@router.get("/{analysis_id}/report", response_class=HTMLResponse)
+@router.get("/{analysis_id}/report", responses={200: {"content": {"text/html": {}},
+                                                        "description": "a self-contained HTML report"}})
 def download_report(analysis_id: int, conn: Conn, store: StoreDep):
     """One self-contained HTML file with the main plots and tables (opens offline)."""
     from ..report import render_report_html

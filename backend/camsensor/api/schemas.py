@@ -12,6 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from ..core.board import BoardSpec
 
 MAX_RANGE_CM = 100_000.0
+MIN_RANGE_CM = 0.1   # 1 mm: nearer than any lens focuses (and below it the cm display rounds to 0)
 AnalysisState = Literal["queued", "running", "succeeded", "failed", "interrupted", "cancelled"]
 
 
@@ -38,15 +39,26 @@ def validate_range_cm(value):
     lo, hi = value
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (lo, hi)):
         raise ValueError("must be two numbers [lo, hi] in cm")
+    lo, hi = _as_float(lo), _as_float(hi)
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise ValueError("lo and hi must be finite numbers")
     if lo <= 0:
         raise ValueError("lo must be greater than 0 cm")
+    if lo < MIN_RANGE_CM:
+        raise ValueError(f"lo must be at least {MIN_RANGE_CM:g} cm (1 mm)")
     if lo >= hi:
         raise ValueError("lo must be smaller than hi")
     if hi > MAX_RANGE_CM:
         raise ValueError(f"hi must be at most {MAX_RANGE_CM:g} cm (1 km)")
     return [float(lo), float(hi)]
+
+
+def _as_float(value) -> float:
+    """JSON integers have no size limit; one beyond float range is +-inf (then refused as not finite)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 def validate_board(value) -> BoardSpec:
@@ -233,9 +245,17 @@ class AnalysisCreate(_Strict):
 
     @model_validator(mode="after")
     def _check_options(self):
+        import numpy as np
+
         from ..core.analysis import AnalysisOptions
+        from ..core.groups import bin_edges_m
+        from ..core.range_model import FORMS
 
         AnalysisOptions.from_dict(self.options())   # its ValueError names the bad option
+        # Checked only when the pipeline runs, so a job would fail later; say it now (4xx), in the core's words.
+        if self.range_form not in FORMS + ("auto",):
+            raise ValueError(f"unknown range-model form {self.range_form!r}; use one of {', '.join(FORMS + ('auto',))}")
+        bin_edges_m(np.ones(1), self.range_bins)   # "auto", a count 1..50, or increasing non-negative edges
         return self
 
 
@@ -259,6 +279,11 @@ class Analysis(BaseModel):
     created_utc: str
     started_utc: str | None
     finished_utc: str | None
+
+
+class Error(BaseModel):
+    """Every 4xx/5xx answer of the API: one line a user can act on."""
+    detail: str
 
 
 class Health(BaseModel):

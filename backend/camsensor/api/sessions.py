@@ -6,9 +6,10 @@ from fastapi import APIRouter, Response
 
 from ..store import repo
 from .deps import Conn, StoreDep
+from .errors import RESPONSES
 from .schemas import Session, SessionCreate, SessionPatch
 
-router = APIRouter(prefix="/api", tags=["sessions"])
+router = APIRouter(prefix="/api", tags=["sessions"], responses=RESPONSES)
 
 
 @router.post("/projects/{project_id}/sessions", status_code=201, response_model=Session)

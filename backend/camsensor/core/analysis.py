@@ -22,7 +22,7 @@ from .group_stats import group_statistics
 from .groups import (Group, bin_edges_m, measured_groups, parse_range_tag, tag_groups, tag_warnings,
                      validate_range_m)
 from .range_model import GroupSigma, fit_range_model
-from .residuals import RANGE_KINDS, compute_residuals, flag_outliers
+from .residuals import RANGE_KINDS, compute_residuals, flag_outliers_by_range
 from .sensor_model import build_sensor_model
 
 __all__ = ["SessionInput", "ImageInput", "AnalysisOptions", "run_analysis", "parse_range_tag"]
@@ -116,13 +116,13 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     report("residuals", 0.6)
     corners = compute_residuals(calibration.camera, views, calibration.T_cam_board, options.range_kind,
                                 leverage=calibration.leverage)
-    outlier = flag_outliers(corners.residual_px, options.outlier_k)
+    measured = measured_groups(corners.range_m, bin_edges_m(corners.range_m, options.range_bins))
+    outlier = flag_outliers_by_range(corners.residual_px, [g.index for g in measured], options.outlier_k)
     _fill_image_rows(image_rows, used, calibration, corners, outlier)
 
     report("statistics", 0.7)
     session_of_corner = np.array([session_index[used[v].session] for v in corners.view_index])
     tagged = tag_groups(session_of_corner, sessions)
-    measured = measured_groups(corners.range_m, bin_edges_m(corners.range_m, options.range_bins))
     all_groups = tagged + measured
     stats, sigmas = [], []
     noise_px = corners.standardized_px()

@@ -507,7 +507,7 @@ def _grid_extension(image: np.ndarray, grid: np.ndarray, max_rings: int = 6) -> 
             contrast_outer = np.abs(np.diff(outer[good])).mean()
             contrast_inner = np.abs(np.diff(inner[good])).mean()
             # The board goes on: squares alternate with comparable contrast, colours opposite to the ring inside.
-            if (contrast_inner <= 0 or contrast_outer < 0.3 * contrast_inner
+            if (contrast_inner <= 0 or contrast_outer < 0.4 * contrast_inner
                     or np.dot(a, b) > -0.5 * np.linalg.norm(a) * np.linalg.norm(b)):
                 break
             count += 1
@@ -519,49 +519,62 @@ def _grid_extension(image: np.ndarray, grid: np.ndarray, max_rings: int = 6) -> 
 
 # ---------------------------------------------------------------- refinement
 
-_FIT_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_FIT_CACHE: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
 
 def _saddle_operator(half: int):
-    """Weighted least-squares operator for z = a x^2 + b xy + c y^2 + d x + e y + f
-    over a (2 half + 1)^2 window, Gaussian-weighted (sigma = half / 1.5)."""
+    """(offsets (K, 2), P (5, K)): weighted least squares of
+    z = a x^2 + b xy + c y^2 + d x + e y + f over a (2 half + 1)^2 grid of offsets,
+    Gaussian weights (sigma = half / 1.5); P @ z gives (a, b, c, d, e)."""
     if half not in _FIT_CACHE:
         yy, xx = np.mgrid[-half:half + 1, -half:half + 1]
         x, y = xx.ravel().astype(np.float64), yy.ravel().astype(np.float64)
         w = np.exp(-(x * x + y * y) / (2 * (half / 1.5) ** 2))
         A = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], 1)
-        P = np.linalg.pinv(A * w[:, None]) * w[None, :]      # coefficients = P @ patch
-        _FIT_CACHE[half] = (P[:5].T.copy(), yy.ravel(), xx.ravel())
+        P = np.linalg.pinv(A * w[:, None]) * w[None, :]
+        _FIT_CACHE[half] = (np.stack([x, y], 1), P[:5].copy())
     return _FIT_CACHE[half]
 
 
-def _saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterations: int = 5):
+def _saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterations: int = 10):
     """Move each corner to the saddle point of a quadratic fitted to the image around it.
 
-    A chessboard corner is a saddle of the intensity surface; the fit uses every pixel
-    of the window (not just the edge gradients cornerSubPix relies on), which averages
-    more noise. Returns (corners (N, 2), ok (N,) bool); a corner is not ok when the fit
-    is not a saddle or the saddle lies outside the window.
+    A chessboard corner is a saddle of the intensity surface, and the surface is even
+    about it (opposite quadrants share a colour), so a fit over a window centred on the
+    true corner has no linear term. The window is sampled (bilinearly) centred on the
+    current estimate, which makes that the unique fixed point: the result does not
+    depend on where the iteration started (issue 6: the reduced-image path lands on
+    the same corners). Returns (corners (N, 2), ok (N,)); a corner is not ok when the
+    fit is not a saddle or its saddle leaves the window.
     """
-    P, dy, dx = _saddle_operator(half)
+    offsets, P = _saddle_operator(half)
+    offsets_i = offsets.astype(np.int64)
     h, w = image.shape
     p = corners_px.astype(np.float64).copy()
     ok = np.ones(len(p), bool)
     for _ in range(iterations):
-        c0 = np.rint(p).astype(np.int64)
-        xs = np.clip(c0[:, :1] + dx[None], 0, w - 1)
-        ys = np.clip(c0[:, 1:] + dy[None], 0, h - 1)
-        a, b, c, d, e = (image[ys, xs].astype(np.float64) @ P).T
+        # Bilinear samples at p + integer offsets: the fractional part is the same for
+        # the whole window, so four integer gathers do it (exact, unlike cv2.remap's
+        # 1/32-pixel fixed-point interpolation).
+        base = np.floor(p)
+        fx, fy = (p - base).T
+        x0 = base[:, :1].astype(np.int64) + offsets_i[None, :, 0]
+        y0 = base[:, 1:].astype(np.int64) + offsets_i[None, :, 1]
+        x0c, x1c = np.clip(x0, 0, w - 1), np.clip(x0 + 1, 0, w - 1)
+        y0c, y1c = np.clip(y0, 0, h - 1), np.clip(y0 + 1, 0, h - 1)
+        gx, gy = fx[:, None], fy[:, None]
+        z = ((1 - gy) * ((1 - gx) * image[y0c, x0c] + gx * image[y0c, x1c])
+             + gy * ((1 - gx) * image[y1c, x0c] + gx * image[y1c, x1c]))       # (N, K)
+        a, b, c, d, e = (z @ P.T).T
         det = 4 * a * c - b * b
         with np.errstate(divide="ignore", invalid="ignore"):
             sx = (b * e - 2 * c * d) / det               # solves [[2a, b], [b, 2c]] s = -[d, e]
             sy = (b * d - 2 * a * e) / det
         bad = ~(det < 0) | ~(np.abs(sx) <= half) | ~(np.abs(sy) <= half)
         ok &= ~bad
-        new = np.where(bad[:, None], p, c0 + np.stack([sx, sy], 1))
-        moved = np.abs(new - p).max() if len(p) else 0.0
-        p = new
-        if moved < 1e-3:
+        step = np.where(bad[:, None], 0.0, np.stack([sx, sy], 1))
+        p = p + step
+        if np.abs(step).max(initial=0.0) < 1e-3:
             break
     inside = (p[:, 0] >= 0) & (p[:, 0] <= w - 1) & (p[:, 1] >= 0) & (p[:, 1] <= h - 1)
     return p, ok & inside
@@ -626,10 +639,12 @@ def _detect_charuco(image, search, scale, board, name, size) -> Detection:
     corners = (corners.reshape(-1, 2).astype(np.float64) + 0.5) / scale - 0.5
     grid = np.full((board.rows, board.cols, 2), np.nan)
     grid.reshape(-1, 2)[ids] = corners
-    # The window must stay inside the white margin around each marker, or the marker's
-    # edges pull the corner: margin = (square - marker) / 2, as a fraction of a square.
-    margin_fraction = 0.8 * (board.square_mm - board.marker_mm) / (2 * board.square_mm)
-    refined, square_px = _refine(image, grid, max_fraction=margin_fraction)
+    # Same window rule as chessboards, although it reaches past the white margin around
+    # the markers: measured on the GoPro set (calibrateCamera, rational model), sigma
+    # u/v is 0.238/0.169 px with it, 0.260/0.194 capped inside the margin, and
+    # 0.244/0.177 with OpenCV's own ChArUco corners (the Gaussian weights keep the
+    # marker edges' pull small).
+    refined, square_px = _refine(image, grid)
     if refined is None:
         return _failed(name, "ChArUco board found but its corners could not be refined", size, "charuco")
     order = np.sort(ids)

@@ -110,3 +110,16 @@ def flag_outliers(residual_px: np.ndarray, k: float = 3.0) -> np.ndarray:
     sigma = np.where(sigma > 0, sigma, np.inf)
     centre = np.median(residual_px, axis=0)
     return np.any(np.abs(residual_px - centre) > k * sigma, axis=1)
+
+
+def flag_outliers_by_range(residual_px: np.ndarray, index_groups: list[np.ndarray], k: float = 3.0) -> np.ndarray:
+    """flag_outliers within each range group (index arrays); corners in no group use all corners.
+
+    The noise changes with range, so one sigma for all corners would flag the near, noisier
+    corners wholesale and miss gross errors among the far ones.
+    """
+    outlier = flag_outliers(residual_px, k)
+    for index in index_groups:
+        if len(index) >= 20:   # a MAD of fewer corners is too rough to judge by
+            outlier[index] = flag_outliers(residual_px[index], k)
+    return outlier

@@ -51,4 +51,7 @@ export function ellipsePoints(cov, mean, k, n = 100) {
   return { x, y };
 }
 
+/** User text for plotly: it reads a few HTML-like tags (<b>, <br>) in names and labels; entities keep them literal. */
+export const txt = (s) => String(s ?? "").replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
+
 export const gaussPdf = (x, mu, sigma) => Math.exp(-0.5 * ((x - mu) / sigma) ** 2) / (sigma * Math.sqrt(2 * Math.PI));

@@ -1,6 +1,6 @@
 // Per range group: histograms with the fitted Gaussian (Figs. 6-8), u-v scatter with the
 // covariance ellipse, and Q-Q plots. Input: GET /api/analyses/{id}/groups/{index}.
-import { U_COLOR, V_COLOR, axis, baseLayout, ellipsePoints, gaussPdf, linspace } from "./common.js";
+import { U_COLOR, V_COLOR, axis, baseLayout, ellipsePoints, gaussPdf, linspace, txt } from "./common.js";
 
 /** Histogram of one axis (bars from the server's edges/counts) plus the fitted N(mean, sigma). */
 export function histogram(group, ax = "u") {
@@ -22,7 +22,7 @@ export function histogram(group, ax = "u") {
       { type: "scatter", mode: "lines", name: `N(${mu.toFixed(3)}, ${sigma.toFixed(3)}²)`,
         x: xs, y: xs.map((x) => n * binW * gaussPdf(x, mu, sigma)), line: { color: "#111827", width: 2 } },
     ],
-    layout: baseLayout(`hist-${ax}-${group.index}`, `${ax} residuals, ${group.label} (n = ${group.n})`, {
+    layout: baseLayout(`hist-${ax}-${group.index}`, `${ax} residuals, ${txt(group.label)} (n = ${group.n})`, {
       bargap: 0,
       xaxis: axis(`${ax} residual [px]`),
       yaxis: axis("corners"),
@@ -50,7 +50,7 @@ export function scatterEllipse(group) {
   const lim = 3.6 * Math.max(...group.sigma_px);
   return {
     data,
-    layout: baseLayout(`scatter-${group.index}`, `u–v residuals and covariance ellipse, ${group.label}`, {
+    layout: baseLayout(`scatter-${group.index}`, `u–v residuals and covariance ellipse, ${txt(group.label)}`, {
       xaxis: axis("du [px]", { range: [mean[0] - lim, mean[0] + lim], zeroline: true, zerolinecolor: "#d1d5db" }),
       yaxis: axis("dv [px]", { range: [mean[1] - lim, mean[1] + lim], scaleanchor: "x", scaleratio: 1, zeroline: true, zerolinecolor: "#d1d5db" }),
       legend: { orientation: "h", x: 0, y: 1.0, yanchor: "bottom" },
@@ -70,7 +70,7 @@ export function qqPlot(group) {
       { type: "scatter", mode: "markers", name: "v", x: q.v.theoretical, y: q.v.sample, marker: { size: 5, color: V_COLOR, symbol: "x" } },
       { type: "scatter", mode: "lines", name: "normal", x: [lo, hi], y: [lo, hi], line: { color: "#111827", dash: "dash", width: 1 }, hoverinfo: "skip" },
     ],
-    layout: baseLayout(`qq-${group.index}`, `Normal Q-Q, ${group.label}`, {
+    layout: baseLayout(`qq-${group.index}`, `Normal Q-Q, ${txt(group.label)}`, {
       xaxis: axis("theoretical quantile (standard normal)"),
       yaxis: axis("sample quantile (standardized)"),
       legend: { orientation: "h", x: 0, y: 1.0, yanchor: "bottom" },

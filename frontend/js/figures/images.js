@@ -1,5 +1,5 @@
 // Per-image figures: the error bar chart and one image with its residual arrows (Fig. 5).
-import { axis, baseLayout, colorFor } from "./common.js";
+import { axis, baseLayout, colorFor, txt } from "./common.js";
 
 /** RMS per used image; one trace per session; customdata = [image_id, name]. */
 export function perImageBars(images, { worstFirst = false } = {}) {
@@ -10,8 +10,8 @@ export function perImageBars(images, { worstFirst = false } = {}) {
   const data = sessions.map((s) => {
     const mine = order.filter((r) => r.session === s);
     return {
-      type: "bar", name: String(s),
-      x: mine.map((r) => r.name), y: mine.map((r) => r.rms_px),
+      type: "bar", name: txt(s),
+      x: mine.map((r) => txt(r.name)), y: mine.map((r) => r.rms_px),
       customdata: mine.map((r) => [r.image_id, r.name]),
       marker: { color: color(s) },
       hovertemplate: "%{x}<br>RMS %{y:.3f} px<extra>%{fullData.name}</extra>",
@@ -23,7 +23,7 @@ export function perImageBars(images, { worstFirst = false } = {}) {
     layout: baseLayout("per-image", worstFirst ? "Reprojection RMS per image (worst first) — click a bar to inspect" : "Reprojection RMS per image — click a bar to inspect", {
       barmode: "overlay",
       bargap: 0.15,
-      xaxis: axis("", { type: "category", categoryorder: "array", categoryarray: order.map((r) => r.name), showticklabels: order.length <= 40, tickangle: -60, automargin: true }),
+      xaxis: axis("", { type: "category", categoryorder: "array", categoryarray: order.map((r) => txt(r.name)), showticklabels: order.length <= 40, tickangle: -60, automargin: true }),
       yaxis: axis("RMS [px]", { rangemode: "tozero" }),
       shapes: rows.length ? [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: mean, y1: mean, line: { color: "#374151", dash: "dot", width: 1 } }] : [],
       annotations: rows.length ? [{ xref: "paper", x: 1, y: mean, xanchor: "right", yanchor: "bottom", text: `overall ${mean.toFixed(3)} px`, showarrow: false, font: { size: 11, color: "#374151" } }] : [],
@@ -85,7 +85,7 @@ export function imageArrows(res, { scale = 50, imageUrl = null } = {}) {
       hoverinfo: "skip",
     },
   ];
-  const layout = baseLayout(`arrows-${res.image.image_id ?? res.image.name}`, `Residuals on ${res.image.name} (arrows × ${scale})`, {
+  const layout = baseLayout(`arrows-${res.image.image_id ?? res.image.name}`, `Residuals on ${txt(res.image.name)} (arrows × ${scale})`, {
     xaxis: axis("u [px]", { range: [-0.5, w - 0.5], showgrid: false, constrain: "domain" }),
     yaxis: axis("v [px]", { range: [h - 0.5, -0.5], showgrid: false, scaleanchor: "x", scaleratio: 1, constrain: "domain" }),
     plot_bgcolor: "#111827",

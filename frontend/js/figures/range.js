@@ -1,6 +1,6 @@
 // sigma versus range (Fig. 10, eq. 21): group points with 95% error bars, the fitted line
 // with its 95% band, and the alternative forms. Input: GET /api/analyses/{id}/range-plot.
-import { COLORS, axis, baseLayout } from "./common.js";
+import { COLORS, axis, baseLayout, txt } from "./common.js";
 import { evalForm } from "../format.js";
 
 const ALT_DASH = { constant: "dot", inverse: "dashdot", quadratic: "longdash", linear: "dash" };
@@ -9,7 +9,7 @@ function pointTrace(points, name, color, symbol, extra = {}) {
   return {
     type: "scatter", mode: "markers", name,
     x: points.map((p) => p.range_m), y: points.map((p) => p.sigma_px),
-    text: points.map((p) => p.label),
+    text: points.map((p) => txt(p.label)),
     error_y: { type: "data", symmetric: false, array: points.map((p) => p.sigma_hi - p.sigma_px),
       arrayminus: points.map((p) => p.sigma_px - p.sigma_lo), color, thickness: 1.5, width: 4 },
     marker: { color, size: 9, symbol, line: { color: "#ffffff", width: 1 } },

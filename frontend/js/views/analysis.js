@@ -59,7 +59,7 @@ function showEnded(box, a, err, ctx) {
   const words = {
     failed: "The analysis failed. The reason, in the analysis' own words:",
     interrupted: "The server stopped while this analysis was running, so it has no result. Run it again:",
-    cancelled: "This analysis was cancelled.",
+    cancelled: "This analysis was stopped:",
   };
   clear(box, h("div", { class: "card" }, h("h2", {}, "No result ", stateBadge(a.state)),
     notice(a.state === "cancelled" ? "info" : "error", words[a.state] || "", " ", h("strong", { class: "reason" }, a.message || "(no message)")),
@@ -173,15 +173,23 @@ async function openInspector(res, a, key, err, ctx) {
     } catch (e) { use.checked = !use.checked; throw e; }
   }));
   const nOut = data.outlier.filter(Boolean).length;
+  const rmsAll = res.images.filter((r) => typeof r.rms_px === "number").map((r) => r.rms_px).sort((x, y) => x - y);
+  const median = rmsAll.length ? rmsAll[Math.floor(rmsAll.length / 2)] : null;
+  const ratio = median && row.rms_px ? row.rms_px / median : null;
   const plot = plotDiv("plot-image-arrows", `Residual arrows over ${data.image.name}`, "plot plot-image");
   clear(box, h("div", { class: "inspector" },
-    h("h3", {}, data.image.name),
-    h("p", { class: "muted" }, `Session ${row.session ?? data.image.session} · RMS ${fmt(row.rms_px)} px · ${data.u_px.length} corners, ${nOut} flagged as outliers (red circles) · mean range ${fmt(row.range_m, 2)} m`),
-    h("div", { class: "form-row" },
+    plot,
+    h("div", { class: "inspector-side" },
+      h("h3", {}, data.image.name),
+      h("dl", { class: "facts" },
+        h("dt", {}, "Session"), h("dd", {}, row.session ?? data.image.session ?? "—"),
+        h("dt", {}, "RMS"), h("dd", {}, `${fmt(row.rms_px)} px`, ratio ? h("span", { class: ratio > 1.5 ? "bad" : "muted" }, ` (${fmt(ratio, 2)}× the median image)`) : null),
+        h("dt", {}, "Corners"), h("dd", {}, `${data.u_px.length}, ${nOut} flagged as outliers (red circles; kept in the fit)`),
+        h("dt", {}, "Mean range"), h("dd", {}, `${fmt(row.range_m, 2)} m`)),
       h("div", { class: "field" }, h("label", { for: "arrow-scale" }, "Arrow scale (residuals are magnified)"), h("div", { class: "row" }, scale, scaleText)),
-      h("div", { class: "field" }, h("span", { class: "check" }, use, h("label", { for: "use-image" }, "Use this image")), useMsg),
-      h("div", { class: "field end" }, rerun)),
-    plot));
+      h("div", { class: "field" }, h("span", { class: "check" }, use, h("label", { for: "use-image" }, "Use this image in the next analysis")), useMsg),
+      h("div", { class: "row" }, rerun),
+      h("p", { class: "help" }, "Arrows point from each detected corner along its residual (observed − predicted). Arrows that all lean one way mean the board moved or bent; single long arrows are bad detections."))));
   const draw = () => {
     const s = Number((10 ** Number(scale.value)).toPrecision(2));
     scaleText.textContent = `× ${s}`;

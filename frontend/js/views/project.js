@@ -105,6 +105,9 @@ function newSessionForm(project, sessions, err, ctx) {
     board.el, h("div", { class: "row" }, submit));
   form.addEventListener("submit", action(submit, err, async () => {
     const range = lo.value === "" && hi.value === "" ? null : [Number(lo.value), Number(hi.value)];
+    // Checked here too, so the user gets the words without a round trip (the server checks again).
+    if (range && (lo.value === "" || hi.value === "")) throw new Error("Range: give both ends in cm, or leave both empty for an untagged session.");
+    if (range && !(range[0] > 0 && range[0] < range[1])) throw new Error(`Range: the start (${lo.value} cm) must be greater than 0 and smaller than the end (${hi.value} cm).`);
     const s = await api.createSession(project.id, { label: label.value, range_cm: range, board: board.value() });
     ctx.navigate(`/sessions/${s.id}`);
   }));

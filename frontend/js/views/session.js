@@ -19,14 +19,22 @@ export async function sessionView(root, [id], _query, ctx) {
   const queueTable = h("table", { class: "list", id: "upload-table", hidden: true },
     h("thead", {}, h("tr", {}, ["File", "Size", "Upload", "Result"].map((c) => h("th", { scope: "col" }, c)))), queue);
 
-  let refreshTimer = null;
-  const refreshImages = async () => {
-    const images = await api.images(id);
-    if (!ctx.alive) return;
-    renderImages(imagesBox, images, err);
+  let refreshTimer = null, inFlight = null, again = false;
+  const refreshImages = () => {
+    // One request at a time (a call during one asks for another after it); corner detection
+    // runs in the background after upload, so poll until no image is pending.
+    if (inFlight) { again = true; return inFlight; }
     clearTimeout(refreshTimer);
-    // Corner detection runs in the background after upload: poll until none is pending.
-    if (images.some((im) => im.detection.status === "pending")) refreshTimer = setTimeout(refreshImages, 1200);
+    inFlight = api.images(id).then((images) => {
+      if (!ctx.alive) return;
+      renderImages(imagesBox, images, err);
+      showDetections(images);
+      if (images.some((im) => im.detection.status === "pending")) refreshTimer = setTimeout(refreshImages, 1200);
+    }).catch((e) => err.replaceChildren(notice("error", e.message))).finally(() => {
+      inFlight = null;
+      if (again && ctx.alive) { again = false; refreshImages(); }
+    });
+    return inFlight;
   };
   ctx.onCleanup(() => clearTimeout(refreshTimer));
 
@@ -39,7 +47,7 @@ export async function sessionView(root, [id], _query, ctx) {
   const start = (files) => {
     if (!files.length) return;
     queueTable.hidden = false;
-    uploadAll(id, [...files], queue, summary, ctx).then(refreshImages).catch((e) => err.replaceChildren(notice("error", e.message)));
+    uploadAll(id, [...files], queue, summary, ctx, refreshImages).then(refreshImages).catch((e) => err.replaceChildren(notice("error", e.message)));
   };
   input.addEventListener("change", () => { start(input.files); input.value = ""; });
   drop.addEventListener("keydown", (e) => { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); input.click(); } });
@@ -60,7 +68,7 @@ export async function sessionView(root, [id], _query, ctx) {
   await refreshImages();
 }
 
-async function uploadAll(sessionId, files, queue, summary, ctx) {
+async function uploadAll(sessionId, files, queue, summary, ctx, refresh) {
   const totals = { stored: 0, duplicate: 0, rejected: 0, failed: 0 };
   const items = files.map((file) => {
     const bar = h("progress", { max: "1", value: "0", "aria-label": `upload progress of ${file.name}` });
@@ -70,7 +78,7 @@ async function uploadAll(sessionId, files, queue, summary, ctx) {
     return { file, bar, result, row };
   });
   const show = () => {
-    summary.textContent = `${totals.stored} stored, ${totals.duplicate} duplicate, ${totals.rejected + totals.failed} rejected` +
+    summary.textContent = `This batch: ${totals.stored} stored, ${totals.duplicate} duplicate, ${totals.rejected + totals.failed} rejected` +
       ` — ${items.filter((i) => i.done).length} of ${items.length} files done`;
   };
   let next = 0;
@@ -83,6 +91,7 @@ async function uploadAll(sessionId, files, queue, summary, ctx) {
         item.bar.value = 1;
         // A zip answers with one result per member; a plain image with one.
         clear(item.result, res.results.map((r) => resultLine(r, res.results.length > 1)));
+        for (const r of res.results) if (r.status === "stored" && r.image_id != null) watchDetection(r.image_id, item.result);
         for (const r of res.results) totals[r.status]++;
         item.row.dataset.status = res.results.length === 1 ? res.results[0].status : "zip";
       } catch (e) {
@@ -92,10 +101,31 @@ async function uploadAll(sessionId, files, queue, summary, ctx) {
       }
       item.done = true;
       show();
+      if (items.filter((i) => i.done).length % 8 === 0) refresh();   // show detections as they come
     }
   };
   show();
   await Promise.all(Array.from({ length: PARALLEL_UPLOADS }, worker));
+}
+
+// Upload results learn their detection status when the image list refreshes.
+const detectionCells = new Map();   // image id -> the upload row's result cell
+function watchDetection(imageId, cell) {
+  const badge = h("span", { class: "badge det-pending", dataset: { detection: imageId } }, DETECTION_WORDS.pending);
+  cell.append(" ", badge);
+  detectionCells.set(imageId, badge);
+}
+function showDetections(images) {
+  for (const im of images) {
+    const badge = detectionCells.get(im.id);
+    if (!badge) continue;
+    badge.className = `badge det-${im.detection.status}`;
+    badge.textContent = DETECTION_WORDS[im.detection.status] || im.detection.status;
+    if (im.detection.status !== "pending") {
+      if (im.detection.reason) badge.after(h("span", { class: "muted" }, ` ${im.detection.reason}`));
+      detectionCells.delete(im.id);
+    }
+  }
 }
 
 function resultLine(r, showName) {

@@ -167,14 +167,15 @@ def _observe(P: _Particles, z, ids, cfg: FilterConfig, R, log_p0, known, rng):
 
 def _associate(P: _Particles, z_i, used, R, cfg: FilterConfig) -> np.ndarray:
     """Per particle nearest landmark by NIS (pose uncertainty included); NEW or DISCARD codes."""
-    M, C = P.lm_valid.shape
-    z_hat, H_pose, H_lm = observe_with_jacobians(P.pose[:, None, :], P.lm)
-    S = H_lm @ P.lm_cov @ _tr(H_lm) + H_pose @ P.pose_cov[:, None] @ _tr(H_pose) + R
+    M = len(P.pose)
+    C = max(1, int(P.n_lm.max()))            # slots fill from 0: look only at the used ones
+    z_hat, H_pose, H_lm = observe_with_jacobians(P.pose[:, None, :], P.lm[:, :C])
+    S = H_lm @ P.lm_cov[:, :C] @ _tr(H_lm) + H_pose @ P.pose_cov[:, None] @ _tr(H_pose) + R
     v = z_i - z_hat
     v[..., 1] = wrap_angle(v[..., 1])
     with np.errstate(invalid="ignore", divide="ignore"):
         nis = np.einsum("mci,mcij,mcj->mc", v, solve_2x2(S), v)
-    nis = np.where(P.lm_valid & ~used, nis, np.inf)
+    nis = np.where(P.lm_valid[:, :C] & ~used[:, :C], nis, np.inf)
     best = np.argmin(nis, axis=1)
     best_nis = nis[np.arange(M), best]
     return np.where(best_nis < cfg.gate_associate_nis, best,

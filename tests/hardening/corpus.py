@@ -1,0 +1,272 @@
+"""The bad-input corpus, generated at test time (nothing binary is committed).
+
+`CASES` below is the documentation: every case, what it is, and what camsensor must
+answer through the API and through the CLI. The test modules assert these outcomes
+with the exact messages (test_bad_input_api.py, test_bad_input_cli.py).
+
+Oracles: images are rendered by camsensor.core.synthetic (known board and pose), so
+"good" means a board the detector is known to find; bad files are built byte by byte.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+import zipfile
+import zlib
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from camsensor.core.board import BoardSpec
+from camsensor.core.synthetic import (DEMO_BOARD, default_camera, encode_png, random_poses,
+                                      render_board_image)
+
+BOARD = DEMO_BOARD                       # chessboard 9x6 inner corners, 20 mm squares
+BOARD_DICT = BOARD.to_dict()
+WRONG_BOARD = BoardSpec.chessboard(8, 6, 20.0)
+NOT_AN_IMAGE = "not an image (PNG, JPEG, TIFF or BMP expected)"
+NO_BOARD = ("no chessboard of 9x6 inner corners found (board not fully in view, blurred, too small or too "
+            "oblique?)")
+
+
+@dataclass(frozen=True)
+class Case:
+    id: str
+    what: str
+    api: str        # the expected outcome through the web service
+    cli: str        # the expected outcome through `camsensor analyze`
+
+
+# Where an outcome says "stored, found", the file is a usable image in an unusual encoding.
+CASES = [
+    Case("zero_byte", "a 0-byte file named .jpg",
+         "upload: rejected 'empty file'",
+         "per-image reason 'not a readable image (...): the file is empty'"),
+    Case("text_as_png", "a text file named notes.png",
+         f"upload: rejected '{NOT_AN_IMAGE}' (content sniffed, the name is not trusted)",
+         "per-image reason 'not a readable image (PNG/JPEG/TIFF/BMP expected)'"),
+    Case("html_as_png", "an HTML page with a script, named cat.png",
+         f"upload: rejected '{NOT_AN_IMAGE}' (never served back)", "not applicable (API only)"),
+    Case("jpeg_named_png", "a JPEG named .png",
+         "upload: stored with format 'jpeg', served as image/jpeg", "used (decoded by content)"),
+    Case("truncated_jpeg", "a JPEG cut at 60% of its bytes",
+         "upload: stored (its header is intact); detection not_found 'truncated JPEG: the file ends before "
+         "the image data does (re-copy or re-export it)'", "the same per-image reason"),
+    Case("truncated_png_header", "a PNG cut inside its header",
+         "upload: rejected 'damaged PNG file (cannot read the image size from its header)'",
+         "per-image reason 'not a readable image (PNG/JPEG/TIFF/BMP expected)'"),
+    Case("png_bomb", "an 850 KB PNG declaring 30000 x 30000 px (900 MB of pixels, valid zlib stream)",
+         "upload: rejected 'image is 30000 x 30000 px (900.0 megapixels), the limit is 50 megapixels "
+         "(CAMSENSOR_MAX_IMAGE_MEGAPIXELS)'; nothing is decoded",
+         "per-image reason 'image of 30000x30000 px (900.0 MP) exceeds the limit of 50 MP; reduce it before "
+         "uploading'; nothing is decoded"),
+    Case("png16", "a 16-bit gray PNG of a board", "upload: stored; detection found", "used"),
+    Case("rgba", "an RGBA PNG of a board (transparent background)", "upload: stored; detection found", "used"),
+    Case("exif_rotated", "a JPEG with EXIF Orientation = 6 (rotate 90 degrees)",
+         "upload: stored, 640 x 480 as stored; corners in the stored pixel grid (EXIF orientation is "
+         "ignored on purpose: calibration needs the sensor's pixel grid)", "used, the same policy"),
+    Case("mixed_resolution", "one 800 x 600 image among 640 x 480 ones",
+         "analysis succeeds; the odd image: 'image size 800x600 differs from the other images' 640x480; "
+         "calibrate each camera/resolution separately'", "the same per-image reason"),
+    Case("name_dotdot", "file name ../../etc/passwd.png (a real PNG)",
+         "stored as 'passwd.png' under images/ with a generated name", "not applicable (names come from disk)"),
+    Case("name_nul", "file name with a NUL byte, a\\x00b.png",
+         "stored as 'ab.png' (control characters removed)", "not applicable (no file system allows NUL)"),
+    Case("name_300", "a 300-character file name",
+         "stored under a 200-character name ending in '~.png'", "not applicable (file systems stop at 255)"),
+    Case("name_unicode", "file name 'камера_标定_📷.png'", "stored with that name", "used, named so"),
+    Case("duplicate", "the same bytes twice (in one request and again later)",
+         "upload: the second is 'duplicate: same content as ... already in this session'",
+         "per-image reason 'same content as <first> (duplicate file)'"),
+    Case("no_board", "a gray picture with no board", f"detection not_found '{NO_BOARD}'",
+         "the same per-image reason"),
+    Case("wrong_grid", "9x6 images in a session declared 8x6",
+         "detection not_found 'board found but with a different grid: it has about 9x6 inner corners, not "
+         "8x6; ...'", "the same; the run ends with exit 2 and 'only 0 usable image(s)'"),
+    Case("blurred", "a board blurred with a 12 px Gaussian", f"detection not_found '{NO_BOARD}'",
+         "the same per-image reason"),
+    Case("too_few_usable", "2 usable images and 1 blank one",
+         "analysis failed 'only 2 usable image(s) (need at least 3): ...'", "exit 2, the same message"),
+    Case("too_few_included", "2 images in the project", "POST analyses: 409 'only 2 image(s) are included "
+         "(need at least 3): ...'", "not applicable"),
+    Case("one_pose", "4 images of the board at one pose (different noise)",
+         "analysis failed 'all images show the board at the same pose; move or tilt the board between shots'",
+         "exit 2, the same message"),
+    Case("zip_nested", "a zip with nested folders, a text file, a nested zip, __MACOSX junk",
+         "images stored with their folder path as name; the others rejected with a reason",
+         "not applicable (the CLI reads folders)"),
+    Case("zip_bomb_member", "a 60 KB zip whose member unpacks to 60 MB",
+         "rejected 'file is 60 MB, the limit is 50 MB (CAMSENSOR_MAX_UPLOAD_MB)' without unpacking it",
+         "not applicable"),
+    Case("zip_bomb_total", "a zip of members that together unpack beyond CAMSENSOR_MAX_ZIP_UNPACKED_MB",
+         "rejected 'zip unpacks to ..., the limit is ... (CAMSENSOR_MAX_ZIP_UNPACKED_MB)'", "not applicable"),
+    Case("zip_bomb_lying", "a zip member whose header declares 1 KB but whose data inflates to 30 MB",
+         "rejected 'damaged zip member (...)'; at most the declared size is ever unpacked", "not applicable"),
+    Case("zip_slip", "a zip member named ../../evil.png", "stored as 'evil.png' under a generated file name",
+         "not applicable"),
+    Case("range_negative", "range tag [-10, 60] / label -10-5cm", "422 'range_cm: lo must be greater than 0 cm'",
+         "exit 2 'range tag '-10-5cm' cannot be negative: write it like 60-90cm or 0.6-0.9m'"),
+    Case("range_reversed", "range tag [90, 60] / label 90-60cm", "422 'range_cm: lo must be smaller than hi'",
+         "exit 2 'range '90-60cm': the near limit must be smaller than the far limit'"),
+    Case("range_nan", "range tag [NaN, 90] / label nan-90cm", "422 'range_cm: lo and hi must be finite numbers'",
+         "label not a range tag: an untagged session (no number before the unit)"),
+    Case("range_absurd", "range tag [10, 1e9] cm / label 10-1000000m",
+         "422 'range_cm: hi must be at most 100000 cm (1 km)'",
+         "exit 2 'range '10-1000000m' is beyond 1000 m; check the unit (cm or m)'"),
+    Case("board_one_row", "a board with 1 row of inner corners",
+         "422 'board: a board needs at least 2 x 2 inner corners; got 9 x 1'",
+         "exit 2 'a board needs at least 2 x 2 inner corners; got 9 x 1'"),
+    Case("json_wrong_types", "JSON bodies with wrong types (numbers for strings, strings for lists, ...)",
+         "422 naming the field, e.g. 'name: Input should be a valid string'",
+         "corners file with wrong types: exit 2 with one line"),
+]
+
+
+# --------------------------------------------------------------------------- rendered images
+
+@lru_cache(maxsize=None)
+def good_views(n: int = 6, seed: int = 11, band=(0.6, 0.9)) -> tuple[bytes, ...]:
+    """`n` PNGs (640 x 480) of the 9x6 board at varied poses: the detector finds each."""
+    return tuple(encode_png(g) for g in good_grays(n, seed, band))
+
+
+@lru_cache(maxsize=None)
+def good_grays(n: int = 6, seed: int = 11, band=(0.6, 0.9)) -> tuple[np.ndarray, ...]:
+    rng = np.random.default_rng(seed)
+    camera = default_camera("paper")
+    poses = random_poses(BOARD, camera, band, n, rng)
+    return tuple(render_board_image(camera, BOARD, T, rng, blur_px=0.5, image_noise_gray=1.5) for T in poses)
+
+
+@lru_cache(maxsize=None)
+def one_pose_views(n: int = 4, seed: int = 3) -> tuple[bytes, ...]:
+    """`n` different files of the board at one and the same pose (only the pixel noise differs)."""
+    rng = np.random.default_rng(seed)
+    camera = default_camera("paper")
+    (T,) = random_poses(BOARD, camera, (0.6, 0.9), 1, rng)
+    return tuple(encode_png(render_board_image(camera, BOARD, T, rng, blur_px=0.5, image_noise_gray=1.5))
+                 for _ in range(n))
+
+
+def blank_png(seed: int = 0, size=(640, 480)) -> bytes:
+    gray = np.full((size[1], size[0]), 128, np.uint8)
+    gray[seed % size[1], seed % size[0]] = 0        # distinct content per seed
+    return encode_png(gray)
+
+
+def blurred_png() -> bytes:
+    return encode_png(cv2.GaussianBlur(good_grays()[0], (0, 0), 12))
+
+
+def resized_png(width: int = 800, height: int = 600) -> bytes:
+    return encode_png(cv2.resize(good_grays()[1], (width, height), interpolation=cv2.INTER_AREA))
+
+
+def png16() -> bytes:
+    gray16 = good_grays()[2].astype(np.uint16) * 257
+    return cv2.imencode(".png", gray16)[1].tobytes()
+
+
+def rgba_png() -> bytes:
+    """The board in colour with a transparent background (alpha 0 where the image is background gray)."""
+    gray = good_grays()[3]
+    bgra = cv2.cvtColor(gray, cv2.COLOR_GRAY2BGRA)
+    bgra[:, :, 0] = np.clip(gray.astype(int) * 0.8, 0, 255).astype(np.uint8)   # a tint: really colour
+    return cv2.imencode(".png", bgra)[1].tobytes()
+
+
+def jpeg(gray: np.ndarray, quality: int = 95) -> bytes:
+    return cv2.imencode(".jpg", gray, [cv2.IMWRITE_JPEG_QUALITY, quality])[1].tobytes()
+
+
+def exif_rotated_jpeg(orientation: int = 6) -> bytes:
+    """A JPEG of a board with an APP1 Exif segment whose Orientation tag asks viewers to rotate it."""
+    data = jpeg(good_grays()[4])
+    ifd = struct.pack("<H", 1) + struct.pack("<HHIHH", 0x0112, 3, 1, orientation, 0) + struct.pack("<I", 0)
+    tiff = b"II*\x00" + struct.pack("<I", 8) + ifd
+    payload = b"Exif\x00\x00" + tiff
+    app1 = b"\xff\xe1" + struct.pack(">H", len(payload) + 2) + payload
+    return data[:2] + app1 + data[2:]
+
+
+def truncated_jpeg() -> bytes:
+    data = jpeg(good_grays()[5])
+    return data[:int(len(data) * 0.6)]
+
+
+def _png_chunk(kind: bytes, payload: bytes) -> bytes:
+    return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload))
+
+
+@lru_cache(maxsize=None)
+def png_bomb(width: int = 30000, height: int = 30000) -> bytes:
+    """A real, valid PNG: `height` rows of zeros, 8-bit gray, ~850 KB on disk, width*height px decoded.
+
+    The zlib stream is built from one compressed block of rows repeated after full flushes
+    (each block compresses the same way from an empty history), so it costs milliseconds."""
+    rows_per_block = 100
+    assert height % rows_per_block == 0
+    block_raw = b"\x00" * ((width + 1) * rows_per_block)
+    c = zlib.compressobj(9)
+    first = c.compress(block_raw) + c.flush(zlib.Z_FULL_FLUSH)
+    again = c.compress(block_raw) + c.flush(zlib.Z_FULL_FLUSH)
+    n_raw = (width + 1) * height
+    adler = ((n_raw % 65521) << 16) | 1                  # adler32 of n zero bytes
+    stream = first + again * (height // rows_per_block - 1) + b"\x03\x00" + struct.pack(">I", adler)
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", stream)
+            + _png_chunk(b"IEND", b""))
+
+
+HTML_AS_PNG = b"<!doctype html><html><body><script>alert(document.cookie)</script></body></html>"
+TEXT_AS_PNG = b"this is a text file, not a picture\n"
+TRUNCATED_PNG_HEADER = b"\x89PNG\r\n\x1a\n\x00\x00\x00\x0dIH"
+
+
+# --------------------------------------------------------------------------- zips
+
+def make_zip(members: dict[str, bytes], dirs=(), compression=zipfile.ZIP_DEFLATED) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression) as z:
+        for d in dirs:
+            z.writestr(zipfile.ZipInfo(d), b"")
+        for name, data in members.items():
+            z.writestr(name, data)
+    return buf.getvalue()
+
+
+def zip_bomb_member(mb: int = 60) -> bytes:
+    """One member of `mb` MB of zeros after a PNG header: ~60 KB on the wire."""
+    return make_zip({"bomb.png": b"\x89PNG\r\n\x1a\n" + b"\x00" * (mb * 1024 * 1024)})
+
+
+def zip_bomb_lying(real_mb: int = 30, declared_bytes: int = 1024) -> bytes:
+    """A member whose local and central headers declare `declared_bytes` while its deflate
+    data inflates to `real_mb` MB (the classic trick against unpackers that trust the data)."""
+    raw = b"\x89PNG\r\n\x1a\n" + b"\x00" * (real_mb * 1024 * 1024)
+    data = bytearray(make_zip({"liar.png": raw}))
+    real = struct.pack("<I", len(raw))
+    fake = struct.pack("<I", declared_bytes)
+    # local header: uncompressed size at offset 22; central header: at offset 24 after its signature
+    assert data[22:26] == real
+    data[22:26] = fake
+    central = data.rfind(b"PK\x01\x02")
+    assert data[central + 24:central + 28] == real
+    data[central + 24:central + 28] = fake
+    return bytes(data)
+
+
+# --------------------------------------------------------------------------- multipart by hand
+
+def multipart_body(files: list[tuple[bytes, bytes]], boundary: bytes = b"camsensor-hardening") -> tuple[bytes, str]:
+    """(body, content type) for field `files` with raw filename bytes (so NUL and any UTF-8 go on the
+    wire exactly as a hostile client would send them)."""
+    parts = []
+    for raw_name, data in files:
+        parts.append(b"--" + boundary + b"\r\nContent-Disposition: form-data; name=\"files\"; filename=\""
+                     + raw_name + b"\"\r\nContent-Type: application/octet-stream\r\n\r\n" + data + b"\r\n")
+    body = b"".join(parts) + b"--" + boundary + b"--\r\n"
+    return body, f"multipart/form-data; boundary={boundary.decode()}"
