@@ -282,14 +282,17 @@ def format_summary(result: dict) -> str:
     values = {k: cam[k] for k in ("fx", "fy", "cx", "cy")} | cam["distortion"]
     for name, value in values.items():
         lines.append(f"{name:<10}{value:>14.6g}{cam['std'].get(name, 0.0):>12.3g}")
-    lines += ["", f"{'group':<16}{'source':<9}{'range m':>13}{'n':>7}{'sigma_u':>9}{'sigma_v':>9}"
+    lines += ["", f"{'group':<16}{'source':<9}{'range m':>13}{'n':>7}{'sigma_u':>9}{'sigma_v':>9}{'noise':>8}"
                   f"{'Geary u':>14}{'Geary v':>14}"]
     for g in model["groups"]:
         band = g["range_m"] or [g["min_range_m"], g["max_range_m"]]
         verdict = lambda axis: _geary_verdict(g["tests"][axis].get("geary", {}))  # noqa: E731
         lines.append(f"{g['label'][:15]:<16}{g['source']:<9}{band[0]:>6.2f}-{band[1]:<6.2f}{g['n']:>7}"
-                     f"{g['sigma_px'][0]:>9.4f}{g['sigma_px'][1]:>9.4f}{verdict('u'):>14}{verdict('v'):>14}")
-    lines += ["", f"sigma(range) fit ({rm['form']}): {rm.get('formula', '')}".rstrip()]
+                     f"{g['sigma_px'][0]:>9.4f}{g['sigma_px'][1]:>9.4f}{sum(g['noise_sigma_px']) / 2:>8.4f}"
+                     f"{verdict('u'):>14}{verdict('v'):>14}")
+    lines += ["sigma_u, sigma_v: residual sigma per axis (eq. 9); noise: the corner-noise sigma after the "
+              "leverage correction, which sigma(range) is fitted to", "",
+              f"sigma(range) fit ({rm['form']}): {rm.get('formula', '')}".rstrip()]
     if rm.get("a_px_per_m") is not None and rm.get("a_stderr") is not None:
         lines.append(f"  a = {rm['a_px_per_m']:.4f} +- {rm['a_stderr']:.4f} px/m, "
                      f"b = {rm['b_px']:.4f} +- {rm['b_stderr']:.4f} px, valid "

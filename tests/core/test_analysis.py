@@ -192,6 +192,11 @@ def test_rendered_images_through_the_whole_pipeline_recover_the_camera():
     # sigma falls with range as drawn: near > middle > far
     sigmas = [np.mean(g["noise_sigma_px"]) for g in result["groups"] if g["source"] == "tag"]
     assert sigmas[0] > sigmas[1] > sigmas[2]
+    # oracle: the drawn sigma(range) = 0.76 - 0.45 r; the detector's own ~0.02 px adds in quadrature,
+    # so allow the fit's 95% interval widened by 0.02 px/m and 0.02 px
+    rm = result["sensor_model"]["range_model"]
+    assert rm["ci95"]["a"][0] - 0.02 < -0.45 < rm["ci95"]["a"][1] + 0.02, rm["ci95"]
+    assert rm["ci95"]["b"][0] - 0.02 < 0.76 < rm["ci95"]["b"][1] + 0.02, rm["ci95"]
 
 
 def test_gaussian_corners_are_rarely_flagged(synthetic_result):

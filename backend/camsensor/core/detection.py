@@ -14,7 +14,7 @@ Pipeline for a chessboard image:
    cv2.calibrateCamera(FIX_ASPECT_RATIO) as the oracle, residual sigma per axis (u, v):
    classic corners unrefined 0.247/0.233 px, cornerSubPix with the tutorials' fixed
    (11, 11) half-window 0.210/0.351 (two corners jump to a neighbouring edge),
-   cornerSubPix with a half-window of 0.3 x square 0.124/0.126, this saddle fit 0.118/0.119.
+   cornerSubPix with a half-window of 0.3 x square 0.124/0.126, this saddle fit 0.116/0.117.
 
 method "auto": classic first (fast, and its corners refine as well as SB's), SB
 when classic finds nothing or finds a grid that fails the checks. "Better" is thus
@@ -47,9 +47,10 @@ METHODS = ("auto", "classic", "sb")
 MAX_IRREGULARITY = 0.3         # see _irregularity
 
 # Window half-size as a fraction of the local corner spacing (Chebyshev distance to the
-# nearest grid neighbour, since OpenCV windows are axis-aligned squares). Measured on
-# the left images (residual sigma u/v): 0.15 -> 0.118/0.119, 0.2 -> 0.118/0.119,
-# 0.25 -> 0.119/0.120, 0.3 -> 0.121/0.121; cornerSubPix breaks down above ~0.35.
+# nearest grid neighbour; the windows are axis-aligned squares). Measured on the left
+# images (residual sigma u/v, px): 0.1 -> 0.126/0.125, 0.15 -> 0.118/0.119,
+# 0.2 -> 0.116/0.117, 0.25 -> 0.115/0.116, 0.3 -> 0.116/0.116, 0.35 -> 0.117/0.117;
+# 0.2 keeps a margin from the neighbouring corners (and ChArUco markers).
 SADDLE_WINDOW_FRACTION = 0.2
 SUBPIX_WINDOW_FRACTION = 0.3   # the cornerSubPix fallback for corners the saddle fit rejects
 
@@ -547,24 +548,24 @@ def _saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterati
     the same corners). Returns (corners (N, 2), ok (N,)); a corner is not ok when the
     fit is not a saddle or its saddle leaves the window.
     """
-    offsets, P = _saddle_operator(half)
-    offsets_i = offsets.astype(np.int64)
+    _, P = _saddle_operator(half)
+    span = np.arange(-half, half + 2)
     h, w = image.shape
     p = corners_px.astype(np.float64).copy()
     ok = np.ones(len(p), bool)
     for _ in range(iterations):
-        # Bilinear samples at p + integer offsets: the fractional part is the same for
-        # the whole window, so four integer gathers do it (exact, unlike cv2.remap's
-        # 1/32-pixel fixed-point interpolation).
-        base = np.floor(p)
-        fx, fy = (p - base).T
-        x0 = base[:, :1].astype(np.int64) + offsets_i[None, :, 0]
-        y0 = base[:, 1:].astype(np.int64) + offsets_i[None, :, 1]
-        x0c, x1c = np.clip(x0, 0, w - 1), np.clip(x0 + 1, 0, w - 1)
-        y0c, y1c = np.clip(y0, 0, h - 1), np.clip(y0 + 1, 0, h - 1)
-        gx, gy = fx[:, None], fy[:, None]
-        z = ((1 - gy) * ((1 - gx) * image[y0c, x0c] + gx * image[y0c, x1c])
-             + gy * ((1 - gx) * image[y1c, x0c] + gx * image[y1c, x1c]))       # (N, K)
+        # Bilinear samples at p + integer offsets: the fractional part is the same for the
+        # whole window, so one integer gather of a (2 half + 2)^2 patch and four shifted
+        # slices do it (exact, unlike cv2.remap's 1/32-pixel fixed-point interpolation).
+        base = np.floor(p).astype(np.int64)
+        gx = (p[:, 0] - base[:, 0])[:, None, None]
+        gy = (p[:, 1] - base[:, 1])[:, None, None]
+        ys = np.clip(base[:, 1:] + span[None], 0, h - 1)[:, :, None]
+        xs = np.clip(base[:, :1] + span[None], 0, w - 1)[:, None, :]
+        patch = image[ys, xs].astype(np.float64)                                # (N, 2h+2, 2h+2)
+        top = patch[:, :-1, :-1] + gx * (patch[:, :-1, 1:] - patch[:, :-1, :-1])
+        bottom = patch[:, 1:, :-1] + gx * (patch[:, 1:, 1:] - patch[:, 1:, :-1])
+        z = (top + gy * (bottom - top)).reshape(len(p), -1)                      # (N, K), row-major like offsets
         a, b, c, d, e = (z @ P.T).T
         det = 4 * a * c - b * b
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -38,6 +38,9 @@ DISTORTION_NAMES: dict[str, tuple[str, ...]] = {
     "fisheye": ("k1", "k2", "k3", "k4"),
 }
 
+# Corner offsets move the pattern rigidly within this many squares of each corner (see _plateau).
+DISPLACEMENT_PLATEAU = 0.35
+
 # Gray levels of the rendered target: not saturated, so blur and noise stay linear.
 BLACK_GRAY = 30.0
 WHITE_GRAY = 225.0
@@ -380,12 +383,25 @@ def _rays_to_board(Hinv: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.n
     return (h[0] * x + h[1] * y + h[2]) / W, (h[3] * x + h[4] * y + h[5]) / W, front
 
 
+def _plateau(t: np.ndarray) -> np.ndarray:
+    """0 within DISPLACEMENT_PLATEAU of a node, 1 within it of the next, smoothstep between.
+
+    With plain bilinear weights a corner's neighbourhood would move partly with its
+    neighbours' offsets, and a detector (which looks at a window around the corner) would
+    see a shrunken offset; with the plateau the pattern near each corner moves rigidly.
+    """
+    u = np.clip((t - DISPLACEMENT_PLATEAU) / (1 - 2 * DISPLACEMENT_PLATEAU), 0, 1)
+    return u * u * (3 - 2 * u)
+
+
 def _displacement(nodes: np.ndarray, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear displacement field (dX, dY) at board points (X, Y) in square units.
+    """Displacement field (dX, dY) at board points (X, Y) in square units.
 
     nodes (rows+2, cols+2, 2): displacement of the square-grid node at (i-1, j-1) is
     nodes[j, i]; the outermost nodes (the pattern's edge) stay 0, and the field is 0
-    outside the pattern, so only the checker pattern warps.
+    outside the pattern, so only the checker pattern warps. Weights are bilinear in the
+    plateau-shaped cell fractions (`_plateau`), so the field is a pure translation by
+    the node's value within DISPLACEMENT_PLATEAU squares of each node.
     """
     ny, nx = nodes.shape[:2]
     gx, gy = X + 1.0, Y + 1.0
@@ -393,8 +409,8 @@ def _displacement(nodes: np.ndarray, X: np.ndarray, Y: np.ndarray) -> tuple[np.n
     # Cell indices and in-cell fractions, kept in the input dtype (an int array would promote to float64).
     i0 = np.floor(np.clip(gx, 0, nx - 2))
     j0 = np.floor(np.clip(gy, 0, ny - 2))
-    fx = np.minimum(gx - i0, 1.0) * inside          # zero weights outside the pattern
-    fy = np.minimum(gy - j0, 1.0)
+    fx = _plateau(np.minimum(gx - i0, 1.0)) * inside          # zero weights outside the pattern
+    fy = _plateau(np.minimum(gy - j0, 1.0))
     k = (j0 * nx + i0).astype(np.intp)
     out = []
     for axis in (0, 1):

@@ -1,0 +1,91 @@
+"""Detection speed: camsensor's detect() vs the bare OpenCV calls, in one run.
+
+    python bench/bench_detection.py [--repeat N]
+
+Baseline ("bare OpenCV", what the tutorials do): findChessboardCorners (default flags
+ADAPTIVE_THRESH | NORMALIZE_IMAGE) + cornerSubPix with a fixed (11, 11) half-window.
+Both sides get the same decoded 8-bit gray images; decoding is not timed.
+The 12 MP case: a 1080p photo upscaled (INTER_CUBIC) to 4608x2592, our reduced-image
+path vs findChessboardCornersSB on the full image.
+"""
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from camsensor.core.board import BoardSpec
+from camsensor.core.detection import detect
+
+DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
+CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 1e-4)
+
+
+def bare_opencv(image, board):
+    ok, corners = cv2.findChessboardCorners(image, (board.cols, board.rows),
+                                            flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if ok:
+        corners = cv2.cornerSubPix(image, corners, (11, 11), (-1, -1), CRITERIA)
+    return ok
+
+
+def images_per_s(fn, images, board, repeat):
+    best = float("inf")
+    for _ in range(repeat):                      # best of N: least disturbed by other load
+        t0 = time.perf_counter()
+        for im in images:
+            fn(im, board)
+        best = min(best, time.perf_counter() - t0)
+    return len(images) / best
+
+
+def cpu_model():
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+    cv2.setNumThreads(1)                         # one core per side: comparable, and how a process pool runs it
+    print(f"machine: nproc={os.cpu_count()}, cpu={cpu_model()}, OpenCV {cv2.__version__}, cv2 threads=1")
+    sets = [
+        ("VGA 640x480 (OpenCV left, 9x6)", sorted((DATA / "opencv_left_right").glob("left*.jpg")),
+         BoardSpec.chessboard(9, 6, 25)),
+        ("1080p (pycalib, 10x7)", sorted((DATA / "pycalib_chessboard_1080p").glob("*.jpg"))[:10],
+         BoardSpec.chessboard(10, 7, 160)),
+    ]
+    print(f"{'images':34s} {'n':>3s} {'bare OpenCV img/s':>18s} {'camsensor img/s':>16s} {'overhead':>9s}")
+    for label, paths, board in sets:
+        images = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths]
+        bare = images_per_s(bare_opencv, images, board, args.repeat)
+        ours = images_per_s(lambda im, b: detect(im, b), images, board, args.repeat)
+        print(f"{label:34s} {len(images):3d} {bare:18.1f} {ours:16.1f} {bare / ours - 1:+9.1%}")
+
+    board = BoardSpec.chessboard(10, 7, 160)
+    small = cv2.imread(str(sorted((DATA / "pycalib_chessboard_1080p").glob("*.jpg"))[0]), cv2.IMREAD_GRAYSCALE)
+    big = cv2.resize(small, None, fx=2.4, fy=2.4, interpolation=cv2.INTER_CUBIC)
+    t0 = time.perf_counter()
+    det = detect(big, board)
+    t_ours = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ok, _ = cv2.findChessboardCornersSB(big, (10, 7), flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+    t_sb = time.perf_counter() - t0
+    mp = big.size / 1e6
+    print(f"12 MP ({big.shape[1]}x{big.shape[0]}, {mp:.1f} MP): full-res SB {t_sb:.2f} s (found={ok}), "
+          f"camsensor reduced-image path {t_ours:.3f} s (found={det.found}, {det.detector}); "
+          f"speedup {t_sb / t_ours:.1f}x")
+
+
+if __name__ == "__main__":
+    main()

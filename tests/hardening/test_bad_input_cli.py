@@ -1,0 +1,130 @@
+"""The bad-input corpus (corpus.CASES) through the command line, run as a user runs it:
+`python -m camsensor.cli analyze ...` in a real process.
+
+A folder mixing good and bad files analyses to exit 0 with one reason per bad image (on
+stderr and in the result JSON); a run that cannot work ends with exit 2 and one line,
+never a traceback, and writes no output file.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+import corpus
+
+TIMEOUT_S = 300
+BOARD = "chessboard:9x6:20"
+NO_BOARD = corpus.NO_BOARD
+UNREADABLE = "not a readable image (PNG/JPEG/TIFF/BMP expected)"
+
+
+def cli(*args) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "camsensor.cli", "analyze", *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(proc: subprocess.Popen) -> tuple[int, str, str]:
+    out, err = proc.communicate(timeout=TIMEOUT_S)
+    return proc.returncode, out, err
+
+
+def write(folder, files: dict[str, bytes]):
+    folder.mkdir(parents=True)
+    for name, data in files.items():
+        (folder / name).write_bytes(data)
+    return folder
+
+
+MIXED_BAD = {
+    # file name: (content builder, the reason the analysis gives)
+    "zero.jpg": (lambda: b"", f"{UNREADABLE}: the file is empty"),
+    "notes.png": (lambda: corpus.TEXT_AS_PNG, UNREADABLE),
+    "cut.jpg": (corpus.truncated_jpeg,
+                "truncated JPEG: the file ends before the image data does (re-copy or re-export it)"),
+    "cut.png": (lambda: corpus.TRUNCATED_PNG_HEADER, UNREADABLE),
+    "bomb.png": (corpus.png_bomb,
+                 "image of 30000x30000 px (900.0 MP) exceeds the limit of 50 MP; reduce it before uploading"),
+    "wall.png": (corpus.blank_png, NO_BOARD),
+    "blurred.png": (corpus.blurred_png, NO_BOARD),
+    "big.png": (corpus.resized_png, "image size 800x600 differs from the other images' 640x480; one analysis "
+                                    "calibrates one camera at one resolution"),
+    "z-copy.png": (lambda: corpus.good_views()[0], "same content as a0.png (duplicate file)"),
+}
+MIXED_GOOD = {
+    "a0.png": lambda: corpus.good_views()[0], "a1.png": lambda: corpus.good_views()[1],
+    "a2.png": lambda: corpus.good_views()[2],
+    "deep16.png": corpus.png16, "alpha.png": corpus.rgba_png, "rotated-exif.jpg": corpus.exif_rotated_jpeg,
+    "jpeg-named.png": lambda: corpus.jpeg(corpus.good_grays()[5]),
+    "камера_标定_📷.png": lambda: corpus.good_views()[3],
+}
+
+
+@pytest.mark.slow
+def test_a_folder_of_good_and_bad_files_gives_one_reason_per_bad_image(tmp_path):
+    folder = write(tmp_path / "60-90cm", {**{n: make() for n, (make, _) in MIXED_BAD.items()},
+                                           **{n: make() for n, make in MIXED_GOOD.items()}})
+    code, out, err = finish(cli("--board", BOARD, "--model", "paper", "--session", f"60-90cm={folder}",
+                                "--out", tmp_path / "m.json", "--result", tmp_path / "r.json"))
+    assert code == 0, err
+    assert "Traceback" not in err
+    rows = {r["name"]: r for r in json.loads((tmp_path / "r.json").read_text())["images"]}
+    assert {n: (r["used"], r["reason"]) for n, r in rows.items() if n in MIXED_BAD} == {
+        n: (False, reason) for n, (_, reason) in MIXED_BAD.items()}
+    assert all(rows[n]["used"] for n in MIXED_GOOD), {n: rows[n]["reason"] for n in MIXED_GOOD}
+    for name, (_, reason) in MIXED_BAD.items():   # each said once on stderr as it happens
+        assert err.count(f"  {name}: {reason}\n") == 1, (name, err)
+    assert f"{len(MIXED_GOOD)} images used, {len(MIXED_BAD)} rejected" in out
+
+
+@pytest.mark.slow
+def test_runs_that_cannot_work_end_with_one_line_and_exit_2(tmp_path):
+    g = corpus.good_views()
+    one_pose = write(tmp_path / "one", {f"p{i}.png": d for i, d in enumerate(corpus.one_pose_views())})
+    few = write(tmp_path / "few", {"a.png": g[0], "b.png": g[1], "wall.png": corpus.blank_png()})
+    good = write(tmp_path / "good", {f"g{i}.png": d for i, d in enumerate(g[:4])})
+    zipped = tmp_path / "photos.zip"
+    zipped.write_bytes(corpus.make_zip({"a/b.png": g[0]}))
+    bad_corners = tmp_path / "corners.json"
+    bad_corners.write_text(json.dumps({"board": corpus.BOARD_DICT, "image_size_px": "640x480", "images": []}))
+    runs = {
+        "one_pose": (["--board", BOARD, "--session", f"60-90cm={one_pose}"],
+                     "all images show the board at the same pose; move or tilt the board between shots"),
+        "too_few_usable": (["--board", BOARD, "--session", f"60-90cm={few}"],
+                           f"only 2 usable image(s) (need at least 3): 1 x {NO_BOARD}. Add images that show the "
+                           "whole board from several angles."),
+        "wrong_grid": (["--board", "chessboard:8x6:20", "--session", f"60-90cm={good}"], None),
+        "range_negative": (["--board", BOARD, f"--session=-10-5cm={good}"],
+                           "range tag '-10-5cm' cannot be negative: write it like 60-90cm or 0.6-0.9m"),
+        "range_reversed": (["--board", BOARD, "--session", f"90-60cm={good}"],
+                           "range '90-60cm': the near limit must be smaller than the far limit"),
+        "range_nan": (["--board", BOARD, "--session", f"nan-90cm={good}"],
+                      "cannot read range tag 'nan-90cm': write it like 60-90cm or 0.6-0.9m"),
+        "range_absurd": (["--board", BOARD, "--session", f"10-1000000m={good}"],
+                         "range '10-1000000m' is beyond 1000 m; check the unit (cm or m)"),
+        "board_one_row": (["--board", "chessboard:9x1:20", "--session", f"60-90cm={good}"],
+                          "a board needs at least 2 x 2 inner corners; got 9 x 1"),
+        "zip_as_session": (["--board", BOARD, "--session", f"60-90cm={zipped}"],
+                           f"session 60-90cm: no image files at '{zipped}'"),
+        "corners_wrong_types": (["--corners", bad_corners],
+                                "image_size_px must be [width, height] in whole pixels > 0, got '640x480'"),
+    }
+    with ThreadPoolExecutor(max_workers=2) as pool:   # two at a time: a shared 2-core machine
+        futures = {case: pool.submit(lambda a, c: finish(cli(*a, "--quiet", "--out", tmp_path / f"{c}.json")),
+                                     args, case) for case, (args, _) in runs.items()}
+        results = {case: f.result() for case, f in futures.items()}
+    for case, (code, _out, err) in results.items():
+        assert code == 2 and "Traceback" not in err, (case, err)
+        last = err.strip().splitlines()[-1]
+        expected = runs[case][1]
+        if expected is None:   # wrong grid: the reason per image, summed up
+            assert last.startswith("camsensor: error: only 0 usable image(s) (need at least 3): 4 x no chessboard "
+                                   "of 8x6 inner corners found, though chessboard squares are visible"), last
+        else:
+            assert last == f"camsensor: error: {expected}", case
+        assert len(err.strip().splitlines()) == 1, (case, err)   # --quiet: that one line only
+        assert not (tmp_path / f"{case}.json").exists()
