@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hmac
 import logging
+import sqlite3
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from .api import ROUTERS, errors
 from .jobs import JobRunner
 from .settings import Settings
 from .store import Store, repo
+from .store.db import storage_failure
 from .store.lock import DataDirLock
 
 log = logging.getLogger("camsensor")
@@ -53,7 +55,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         lock.acquire()   # before recovery, which must only see jobs of servers that are gone
-        recover(store)
+        try:
+            recover(store)
+        except (sqlite3.Error, OSError) as exc:   # e.g. a full disk: serve reads (and 507s) rather than crash-loop
+            log.error("could not finish the previous server's work (%s); unfinished analyses stay as they are "
+                      "until a restart with free disk space", storage_failure(exc) or exc)
         if settings.demo:
             from .server import start_demo_seeding
 
@@ -71,6 +77,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings, app.state.store, app.state.runner = settings, store, runner
     errors.install(app)
     _install_auth(app, settings)
+
+    @app.middleware("http")
+    async def no_sniffing(request: Request, call_next):
+        response = await call_next(request)   # browsers must take each content type as sent (images stay images)
+        response.headers.setdefault("X-Content-Type-Options", "nosniff")
+        return response
+
     app.add_middleware(GZipMiddleware, minimum_size=1000)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),

@@ -22,6 +22,7 @@ import logging
 import math
 import multiprocessing
 import os
+import sqlite3
 import threading
 import time
 from concurrent.futures import CancelledError, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
@@ -267,7 +268,11 @@ class JobRunner:
                                       "a worker process died during the analysis (out of memory?); re-run it")
             except Exception as exc:
                 log.exception("analysis %s crashed", analysis_id)
-                repo.end_analysis(conn, analysis_id, "failed", f"the analysis crashed ({type(exc).__name__}: {exc})")
+                try:
+                    repo.end_analysis(conn, analysis_id, "failed",
+                                      f"the analysis crashed ({type(exc).__name__}: {exc})")
+                except sqlite3.Error:   # e.g. the disk is full: the next start marks it interrupted
+                    log.exception("analysis %s: cannot record the failure", analysis_id)
 
     def _detect_all(self, conn, analysis_id: int, missing: list[dict], board: BoardSpec, share: float) -> bool:
         """Detect the missing images, reporting progress; False if the job was cancelled."""

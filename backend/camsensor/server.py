@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 import sys
 import threading
 
@@ -41,7 +42,21 @@ def serve(host: str | None = None, port: int | None = None, data_dir: str | None
         raise SystemExit(2) from None
     app.state.runner.warm_up()
     print(f"camsensor {settings.data_dir.resolve()} -> http://{settings.host}:{settings.port}/", file=sys.stderr)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level)
+    config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level=settings.log_level)
+    logging.getLogger("uvicorn.access").addFilter(RedactToken())   # after Config has set up logging
+    uvicorn.Server(config).run()
+
+
+class RedactToken(logging.Filter):
+    """Keep the API token out of the access log: `?access_token=...` (image and download URLs) -> `***`."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if isinstance(record.args, tuple):
+            record.args = tuple(_TOKEN_IN_URL.sub(r"\1***", a) if isinstance(a, str) else a for a in record.args)
+        return True
+
+
+_TOKEN_IN_URL = re.compile(r"((?:^|[?&])access_token=)[^&\s]*")
 
 
 def start_demo_seeding(store: Store, runner: JobRunner, settings: Settings | None = None,

@@ -270,3 +270,10 @@ def multipart_body(files: list[tuple[bytes, bytes]], boundary: bytes = b"camsens
                      + raw_name + b"\"\r\nContent-Type: application/octet-stream\r\n\r\n" + data + b"\r\n")
     body = b"".join(parts) + b"--" + boundary + b"--\r\n"
     return body, f"multipart/form-data; boundary={boundary.decode()}"
+
+
+def variant(png: bytes, k: int) -> bytes:
+    """The same PNG picture with a tEXt chunk `k` after its header: distinct bytes (no duplicate), same pixels."""
+    assert png[12:16] == b"IHDR"
+    end_of_ihdr = 8 + 8 + 13 + 4
+    return png[:end_of_ihdr] + _png_chunk(b"tEXt", b"camsensor\x00" + str(k).encode()) + png[end_of_ihdr:]

@@ -18,6 +18,7 @@ from camsensor import jobs
 from camsensor.store import repo
 
 NOT_AN_IMAGE = corpus.NOT_AN_IMAGE
+XSS = "<img src=x onerror=alert(1)>"
 
 
 def upload_one(client, session_id, name: bytes, data: bytes) -> dict:
@@ -218,8 +219,8 @@ def analysed(tmp_path_factory):
 
     g = corpus.good_views()
     setups = {
-        "mixed_resolution": ([("big.png", corpus.resized_png())] + [(f"g{i}.png", d) for i, d in enumerate(g[:4])],
-                             corpus.BOARD_DICT),
+        "mixed_resolution": ([("big.png", corpus.resized_png()), (XSS + ".png", g[4])]
+                             + [(f"g{i}.png", d) for i, d in enumerate(g[:4])], corpus.BOARD_DICT),
         "too_few_usable": ([("a.png", g[0]), ("b.png", g[1]), ("wall.png", corpus.blank_png())], corpus.BOARD_DICT),
         "one_pose": ([(f"p{i}.png", d) for i, d in enumerate(corpus.one_pose_views())], corpus.BOARD_DICT),
         "wrong_grid": ([(f"g{i}.png", d) for i, d in enumerate(g[:3])], corpus.WRONG_BOARD.to_dict()),
@@ -229,9 +230,10 @@ def analysed(tmp_path_factory):
     with TestClient(create_app(settings)) as client:
         started = {}
         for case_id, (files, board) in setups.items():
-            project = client.post("/api/projects", json={"name": case_id}).json()
+            name = XSS if case_id == "mixed_resolution" else case_id   # labels are data, shown as text
+            project = client.post("/api/projects", json={"name": name}).json()
             session = client.post(f"/api/projects/{project['id']}/sessions",
-                                  json={"label": "60-90cm", "range_cm": [60, 90], "board": board}).json()
+                                  json={"label": name + " 60-90cm", "range_cm": [60, 90], "board": board}).json()
             answer = client.post(f"/api/sessions/{session['id']}/images",
                                  files=[("files", f) for f in files]).json()
             assert answer["stored"] == len(files), answer
@@ -239,8 +241,24 @@ def analysed(tmp_path_factory):
         done = {case_id: hstate.wait_for(lambda i: client.get(f"/api/analyses/{i}").json(), a["id"])
                 for case_id, a in started.items()}
         results = {case_id: client.get(f"/api/analyses/{a['id']}/result").json() for case_id, a in done.items()}
+        results["report"] = client.get(f"/api/analyses/{done['mixed_resolution']['id']}/report")
+        results["projects"] = client.get("/api/projects").json()
         assert client.get("/api/health").json()["status"] == "ok"
     return done, results
+
+
+def test_html_in_names_comes_back_as_data_and_the_report_escapes_it(analysed):
+    """The API returns names verbatim as JSON data (the dashboard must insert them as text: see
+    tests/e2e); the downloadable HTML report must never contain them as markup."""
+    _done, results = analysed
+    assert results["projects"][0]["name"] == XSS
+    assert XSS + ".png" in {r["name"] for r in results["mixed_resolution"]["images"]}
+    report = results["report"]
+    assert report.headers["content-type"] == "text/html; charset=utf-8"
+    assert report.headers["content-disposition"].startswith("attachment; ")
+    html = report.text
+    assert "<img src=x" not in html and "onerror=alert(1)>" not in html
+    assert "&lt;img src=x onerror=alert(1)&gt;" in html
 
 
 def test_mixed_resolutions_leave_the_odd_image_out_with_its_reason(analysed):
@@ -250,7 +268,7 @@ def test_mixed_resolutions_leave_the_odd_image_out_with_its_reason(analysed):
     assert rows["big.png"]["used"] is False
     assert rows["big.png"]["reason"] == ("image size 800x600 differs from the other images' 640x480; one analysis "
                                          "calibrates one camera at one resolution")
-    assert all(rows[f"g{i}.png"]["used"] for i in range(4))
+    assert all(rows[f"g{i}.png"]["used"] for i in range(4)) and rows[XSS + ".png"]["used"]
 
 
 def test_fewer_than_three_usable_images_fail_with_the_reason(analysed):

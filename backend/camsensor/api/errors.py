@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import logging
 import re
+import sqlite3
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from ..store.db import storage_failure
 from ..store.errors import Conflict, InvalidInput, NotFound
 from .schemas import Error
 
@@ -25,7 +27,10 @@ RESPONSES = {
     404: {"model": Error, "description": "an unknown id"},
     409: {"model": Error, "description": "the current state does not allow it"},
     422: {"model": Error, "description": "invalid input, with the reason"},
+    507: {"model": Error, "description": "the server cannot write to its data dir (disk full, read-only)"},
 }
+STORAGE_FAILED = ("the server cannot write to its data dir ({reason}); nothing was changed: free disk space "
+                  "(or make the data dir writable) and retry")
 
 
 def describe_validation_error(exc: RequestValidationError) -> str:
@@ -71,6 +76,14 @@ def install(app: FastAPI) -> None:
         if exc.status_code == 405:   # Starlette lists only the first matching route's methods
             headers["Allow"] = ", ".join(sorted(allowed_methods(request)))
         return JSONResponse({"detail": str(exc.detail)}, status_code=exc.status_code, headers=headers)
+
+    @app.exception_handler(sqlite3.OperationalError)
+    async def _storage(_request: Request, exc: sqlite3.OperationalError):
+        reason = storage_failure(exc)
+        if reason is None:
+            raise exc   # a bug: a 500, logged
+        log.error("cannot write the database: %s", reason)
+        return JSONResponse({"detail": STORAGE_FAILED.format(reason=reason)}, status_code=507)
 
     @app.exception_handler(InvalidInput)
     async def _invalid(_request: Request, exc: InvalidInput):

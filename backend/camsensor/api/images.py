@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import sqlite3
+
 from fastapi import APIRouter, HTTPException, Request, Response
 from fastapi.responses import FileResponse
 
 from ..store import image_format, repo
+from ..store.db import storage_failure
 from ..store.ingest import UploadLimits, display_name, ingest, upload_item
 from .deps import Conn, RunnerDep, SettingsDep, StoreDep
 from .errors import RESPONSES
 from .multipart import receive_files
-from .schemas import Error, Image, ImagePatch, UploadResult
+from .schemas import Image, ImagePatch, UploadResult
 
 router = APIRouter(prefix="/api", tags=["images"], responses=RESPONSES)
 
@@ -20,9 +23,7 @@ _UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-da
                              "description": "images (PNG, JPEG, TIFF, BMP) or one zip of them"}}}}}}}
 
 
-@router.post("/sessions/{session_id}/images", response_model=UploadResult, openapi_extra=_UPLOAD_BODY,
-             responses={507: {"model": Error, "description": "the server cannot store files (disk full, data dir "
-                                                              "unwritable); earlier files may be stored"}})
+@router.post("/sessions/{session_id}/images", response_model=UploadResult, openapi_extra=_UPLOAD_BODY)
 async def upload_images(session_id: int, request: Request, store: StoreDep, settings: SettingsDep,
                         runner: RunnerDep):
     """Many images in the multipart field `files`, or one zip (folders inside are fine).
@@ -42,9 +43,12 @@ async def upload_images(session_id: int, request: Request, store: StoreDep, sett
     try:
         results = await receive_files(request, new_temp=store.files.new_temp, limit_for_head=limits.for_head,
                                       on_file=on_file, max_files=settings.max_files_per_request)
-    except OSError as exc:   # disk full, data dir unwritable: the server's problem, said plainly
-        raise HTTPException(507, f"the server cannot store the upload ({exc.strerror or exc}); "
-                                 "earlier files of this request may be stored: list the session's images to see which") from None
+    except (OSError, sqlite3.OperationalError) as exc:   # disk full, data dir unwritable: said plainly
+        reason = storage_failure(exc)
+        if reason is None:
+            raise
+        raise HTTPException(507, f"the server cannot store the upload ({reason}); earlier files of this request "
+                                 "may be stored: list the session's images to see which") from None
     counts = {s: sum(r["status"] == s for r in results) for s in ("stored", "duplicate", "rejected")}
     if counts["stored"] and settings.detect_on_upload:
         runner.detect_session(session_id)

@@ -484,36 +484,52 @@ def _grid_extension(image: np.ndarray, grid: np.ndarray, max_rings: int = 6) -> 
     phase to the border squares, means the board has more corners than asked for.
     """
     rows, cols = grid.shape[:2]
-    n = max_rings + 1
-    ext = _extend_grid(grid, n)                          # corner (i, j) of the grid at ext[j + n, i + n]
-    centres = 0.25 * (ext[:-1, :-1] + ext[1:, :-1] + ext[:-1, 1:] + ext[1:, 1:])  # square (i, j) at [j + n, i + n]
     radius = 0.15 * _square_px(grid)
 
-    def ring(side, k):
-        # Squares of the k-th ring outside the grid on one side (k = 1: the border squares).
+    def rings(n):
+        """Square centres of rings 1..n on each side: {side: [(rows or cols) + 1 points] * n}."""
+        ext = _extend_grid(grid, n)                 # grid corner (i, j) at ext[j + n, i + n]
+        centres = 0.25 * (ext[:-1, :-1] + ext[1:, :-1] + ext[:-1, 1:] + ext[1:, 1:])  # square (i, j) at [j + n, i + n]
         ys, xs = slice(n - 1, n + rows), slice(n - 1, n + cols)
-        pts = {"left": centres[ys, n - k], "right": centres[ys, n + cols - 2 + k],
-               "top": centres[n - k, xs], "bottom": centres[n + rows - 2 + k, xs]}[side]
-        return _sample(image, pts, radius)
+        return {"left": [centres[ys, n - k] for k in range(1, n + 1)],
+                "right": [centres[ys, n + cols - 2 + k] for k in range(1, n + 1)],
+                "top": [centres[n - k, xs] for k in range(1, n + 1)],
+                "bottom": [centres[n + rows - 2 + k, xs] for k in range(1, n + 1)]}
 
-    extra = {}
-    for side in ("left", "right", "top", "bottom"):
-        inner, count = ring(side, 1), 0
-        for k in range(2, max_rings + 2):
-            outer = ring(side, k)
-            good = np.isfinite(inner) & np.isfinite(outer)
-            if good.sum() < 3:
-                break
-            a, b = outer[good] - outer[good].mean(), inner[good] - inner[good].mean()
-            contrast_outer = np.abs(np.diff(outer[good])).mean()
-            contrast_inner = np.abs(np.diff(inner[good])).mean()
-            # The board goes on: squares alternate with comparable contrast, colours opposite to the ring inside.
-            if (contrast_inner <= 0 or contrast_outer < 0.4 * contrast_inner
-                    or np.dot(a, b) > -0.5 * np.linalg.norm(a) * np.linalg.norm(b)):
-                break
-            count += 1
-            inner = outer
-        extra[side] = count
+    def continues(inner, outer):
+        # The board goes on: squares alternate with comparable contrast, colours opposite to the ring inside.
+        good = np.isfinite(inner) & np.isfinite(outer)
+        if good.sum() < 3:
+            return False
+        a, b = outer[good] - outer[good].mean(), inner[good] - inner[good].mean()
+        contrast_outer = np.abs(np.diff(outer[good])).mean()
+        contrast_inner = np.abs(np.diff(inner[good])).mean()
+        return bool(contrast_inner > 0 and contrast_outer >= 0.4 * contrast_inner
+                    and np.dot(a, b) <= -0.5 * np.linalg.norm(a) * np.linalg.norm(b))
+
+    # Rings 1 and 2 of all four sides in one sampling call (the common, cheap case).
+    first = rings(2)
+    sides = list(first)
+    pts = np.concatenate([np.concatenate(first[side]) for side in sides])
+    values = _sample(image, pts, radius)
+    extra, offset, deeper = {}, 0, []
+    for side in sides:
+        n = len(first[side][0])
+        inner, outer = values[offset:offset + n], values[offset + n:offset + 2 * n]
+        offset += 2 * n
+        extra[side] = int(continues(inner, outer))
+        if extra[side]:
+            deeper.append(side)
+    if deeper:                                      # rare: follow the board outwards
+        far = rings(max_rings + 1)
+        for side in deeper:
+            inner = _sample(image, far[side][1], radius)
+            for k in range(2, max_rings + 1):
+                outer = _sample(image, far[side][k], radius)
+                if not continues(inner, outer):
+                    break
+                extra[side] += 1
+                inner = outer
     dx, dy = extra["left"] + extra["right"], extra["top"] + extra["bottom"]
     return (dx, dy) if dx or dy else None
 

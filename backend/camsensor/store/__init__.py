@@ -31,10 +31,17 @@ class Store:
 
     def initialise(self) -> None:
         """Create or migrate the database (call once per server start, before serving)."""
-        conn = connect(self.db_path)
+        try:
+            conn = connect(self.db_path)
+        except sqlite3.Error as exc:
+            raise RuntimeError(f"cannot open the database {self.db_path}: {exc} (is the data dir writable?)") from None
         try:
             enable_wal(conn)
             migrate(conn)
+        except sqlite3.Error as exc:
+            conn.close()
+            raise RuntimeError(f"cannot open the database {self.db_path}: {exc} (is the data dir writable and "
+                               "the disk not full?)") from None
         except BaseException:
             conn.close()
             raise

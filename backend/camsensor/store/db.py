@@ -37,10 +37,23 @@ def transaction(conn: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
     conn.execute("BEGIN IMMEDIATE")
     try:
         yield conn
+        conn.execute("COMMIT")   # can fail too (disk full): then roll back, or the connection stays stuck
     except BaseException:
-        conn.execute("ROLLBACK")
+        if conn.in_transaction:
+            conn.execute("ROLLBACK")
         raise
-    conn.execute("COMMIT")
+
+
+_STORAGE_ERRORS = ("disk is full", "readonly", "read-only", "disk i/o error", "unable to open database")
+
+
+def storage_failure(exc: BaseException) -> str | None:
+    """The reason, if `exc` means the data dir cannot be written (disk full, read-only, I/O error), else None."""
+    if isinstance(exc, sqlite3.OperationalError) and any(s in str(exc).lower() for s in _STORAGE_ERRORS):
+        return str(exc)
+    if isinstance(exc, OSError) and not isinstance(exc, (FileNotFoundError, IsADirectoryError)):
+        return exc.strerror or str(exc)
+    return None
 
 
 def utc_now() -> str:

@@ -46,11 +46,16 @@ def upload_item(name: str, status: str, reason: str | None = None, image_id: int
 
 def _mb(n_bytes: float) -> str:
     value = n_bytes / MB
-    return f"{value:.1f} MB" if value < 10 else f"{value:.0f} MB"
+    return f"{value:.2f} MB" if value < 1 else f"{value:.1f} MB" if value < 10 else f"{value:.0f} MB"
+
+
+def _limit_mb(limit_bytes: int) -> str:
+    """The limit as the user set it (0.1, not the 0.0999994 its whole bytes give back)."""
+    return f"{round(limit_bytes / MB, 3):g} MB"
 
 
 def _too_big(size_bytes: int, limit_bytes: int, setting: str) -> str:
-    return f"file is {_mb(size_bytes)}, the limit is {limit_bytes / MB:g} MB ({setting})"
+    return f"file is {_mb(size_bytes)}, the limit is {_limit_mb(limit_bytes)} ({setting})"
 
 
 def display_name(raw: str | None, keep_folders: bool = False) -> str:
@@ -138,7 +143,7 @@ def _ingest_zip(conn, files, session_id, temp: TempFile, zip_name: str, limits: 
         unpacked = sum(m.file_size for m in members)
         if unpacked > limits.max_zip_unpacked_bytes:
             return [upload_item(zip_name, "rejected", f"zip unpacks to {_mb(unpacked)}, the limit is "
-                                                  f"{limits.max_zip_unpacked_bytes / MB:g} MB "
+                                                  f"{_limit_mb(limits.max_zip_unpacked_bytes)} "
                                                   "(CAMSENSOR_MAX_ZIP_UNPACKED_MB)")]
         return [_ingest_member(conn, files, session_id, archive, m, limits) for m in members]
 
