@@ -84,8 +84,9 @@ CASES = [
     Case("no_board", "a gray picture with no board", f"detection not_found '{NO_BOARD}'",
          "the same per-image reason"),
     Case("wrong_grid", "9x6 images in a session declared 8x6",
-         "detection not_found 'board found but with a different grid: it has about 9x6 inner corners, not "
-         "8x6; ...'", "the same; the run ends with exit 2 and 'only 0 usable image(s)'"),
+         "detection not_found 'no chessboard of 8x6 inner corners found, though chessboard squares are visible: "
+         "check the board size (...)'; the analysis fails 'only 0 usable image(s) (need at least 3): ...'",
+         "the same; exit 2"),
     Case("blurred", "a board blurred with a 12 px Gaussian", f"detection not_found '{NO_BOARD}'",
          "the same per-image reason"),
     Case("too_few_usable", "2 usable images and 1 blank one",
@@ -111,10 +112,12 @@ CASES = [
          "exit 2 'range tag '-10-5cm' cannot be negative: write it like 60-90cm or 0.6-0.9m'"),
     Case("range_reversed", "range tag [90, 60] / label 90-60cm", "422 'range_cm: lo must be smaller than hi'",
          "exit 2 'range '90-60cm': the near limit must be smaller than the far limit'"),
-    Case("range_nan", "range tag [NaN, 90] / label nan-90cm", "422 'range_cm: lo and hi must be finite numbers'",
-         "label not a range tag: an untagged session (no number before the unit)"),
-    Case("range_absurd", "range tag [10, 1e9] cm / label 10-1000000m",
-         "422 'range_cm: hi must be at most 100000 cm (1 km)'",
+    Case("range_nan", "range tag [NaN, 90] or [60, Infinity] / label nan-90cm",
+         "422 'range_cm: lo and hi must be finite numbers'",
+         "exit 2 'cannot read range tag 'nan-90cm': write it like 60-90cm or 0.6-0.9m'"),
+    Case("range_absurd", "range tag [10, 1e9] cm, [60, 10**400], [1e-300, 1e-299] / label 10-1000000m",
+         "422 'range_cm: hi must be at most 100000 cm (1 km)' / '...must be finite numbers' (was a 500) / "
+         "'range_cm: lo must be at least 0.1 cm (1 mm)' (was stored, shown as [0.0, 0.0])",
          "exit 2 'range '10-1000000m' is beyond 1000 m; check the unit (cm or m)'"),
     Case("board_one_row", "a board with 1 row of inner corners",
          "422 'board: a board needs at least 2 x 2 inner corners; got 9 x 1'",
@@ -122,6 +125,15 @@ CASES = [
     Case("json_wrong_types", "JSON bodies with wrong types (numbers for strings, strings for lists, ...)",
          "422 naming the field, e.g. 'name: Input should be a valid string'",
          "corners file with wrong types: exit 2 with one line"),
+    Case("analysis_options", "range_bins -3 / [0.9, 0.6] / 'many', range_form 'cubic'",
+         "422 with the core's reason (these were accepted with 202 and failed later inside the job)",
+         "exit 2, the same reason"),
+    Case("name_windows", "file name C:\\Users\\lab\\..\\shot.png", "stored as 'shot.png'", "not applicable"),
+    Case("svg_or_exe", "an SVG with onload=, or random bytes named run.exe",
+         f"upload: rejected '{NOT_AN_IMAGE}'", "not applicable"),
+    Case("disk_full", "the data dir's disk fills up during uploads",
+         "507 'the server cannot store the upload (No space left on device | database or disk is full); ...' "
+         "(the database error was a 500); the server stays up and keeps serving reads", "not applicable"),
 ]
 
 

@@ -86,10 +86,9 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
     theta0 = np.linalg.lstsq(M, intrinsics0 - offset, rcond=None)[0]
 
     problem = _Problem(model, obj_list, img_list, M, offset)
-    theta, R, t, iterations, converged, message = _levenberg_marquardt(problem, theta0, R0, t0, progress)
+    theta, R, t, iterations, converged, message, blocks = _levenberg_marquardt(problem, theta0, R0, t0, progress)
 
-    blocks = problem.normal_equations(theta, R, t)
-    r = blocks.residuals
+    r = blocks.residuals  # the normal equations at the returned optimum (no recomputation)
     n_corners = r.shape[0]
     sum_sq = float(np.sum(r * r))
     rms_px = math.sqrt(sum_sq / n_corners)
@@ -105,7 +104,8 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
     n_free = len(free_names) + 6 * len(views)
     dof = 2 * n_corners - n_free
     sigma0_sq = sum_sq / dof if dof > 0 else float("nan")
-    cov_free = sigma0_sq * problem.intrinsics_covariance(theta, R, t)
+    projected = problem.projected_intrinsics(theta, R, t, blocks)  # one QR and SVD for both uses
+    cov_free = sigma0_sq * problem.intrinsics_covariance(theta, R, t, projected)
     cov_full = M @ cov_free @ M.T
     camera = Camera.from_params(model, image_size_px, M @ theta + offset)
     std = np.sqrt(np.clip(np.diag(cov_full), 0.0, None))
@@ -137,7 +137,7 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         converged=converged,
         message=message,
         cost=0.5 * sum_sq,
-        leverage=problem.leverage(theta, R, t),
+        leverage=problem.leverage(theta, R, t, projected),
     )
 
 
@@ -344,6 +344,8 @@ class _Blocks:
     V: np.ndarray          # (V, 6, 6) pose blocks
     g_theta: np.ndarray    # (n,)  J^T r, intrinsics part
     g_pose: np.ndarray     # (V, 6)
+    A: np.ndarray | None = None  # (N, 2, n) d r / d theta, kept for the covariance and leverage
+    B: np.ndarray | None = None  # (N, 2, 6) d r / d pose
 
 
 class _Problem:
@@ -369,7 +371,7 @@ class _Problem:
         uv, _, _ = project(self.model, self.M @ theta + self.offset, self.points_cam(R, t))
         return uv - self.observed_px
 
-    def intrinsics_covariance(self, theta, R, t) -> np.ndarray:
+    def intrinsics_covariance(self, theta, R, t, projected=None) -> np.ndarray:
         """(J^T J)^-1 of the intrinsics with the poses eliminated, without forming J^T J.
 
         Per view, the intrinsics columns are projected onto the complement of the pose
@@ -377,23 +379,28 @@ class _Problem:
         its SVD inverts that with the condition number of A', not its square. Linear in
         the number of views, and accurate even for the rational model.
         """
-        _, _, sv, Vt, scale = self._projected_intrinsics(theta, R, t)
+        _, _, sv, Vt, scale = projected or self.projected_intrinsics(theta, R, t)
         return (Vt.T / sv ** 2) @ Vt / np.outer(scale, scale)
 
-    def leverage(self, theta, R, t) -> np.ndarray:
+    def leverage(self, theta, R, t, projected=None) -> np.ndarray:
         """(N, 2) diagonal of the hat matrix J (J^T J)^-1 J^T: the share of each residual the fit absorbs.
 
         col(J) splits orthogonally into the pose columns of each view (projector Q Q^T) and the
         projected intrinsics columns A' (projector U U^T from A''s SVD), so the diagonal is the
         sum of two row norms. E[r_i^2] = sigma_i^2 (1 - h_i): residuals understate the noise.
         """
-        Q, U, sv, _, _ = self._projected_intrinsics(theta, R, t)
+        Q, U, sv, _, _ = projected or self.projected_intrinsics(theta, R, t)
         keep = sv > sv[0] * 1e-12
         h = np.sum(Q * Q, axis=2) + np.sum(U[:, keep] ** 2, axis=1).reshape(self.n_views, -1)
         return h.reshape(self.n_views, self.max_points, 2)[self.view_of_point, self.slot_of_point]
 
-    def _projected_intrinsics(self, theta, R, t):
-        _, A, B = self.jacobians(theta, R, t)
+    def projected_intrinsics(self, theta, R, t, blocks: "_Blocks | None" = None):
+        """-> (Q, U, sv, Vt, scale): per-view pose bases Q and the SVD of the projected,
+        column-scaled intrinsics Jacobian; shared by the covariance and the leverage."""
+        if blocks is not None and blocks.A is not None:   # the Jacobians at this same point
+            A, B = blocks.A, blocks.B
+        else:
+            _, A, B = self.jacobians(theta, R, t)
         Ap, Bp = self._padded(A), self._padded(B)
         Q = np.linalg.qr(Bp)[0]                                   # (V, 2L, 6)
         A_proj = (Ap - Q @ (np.transpose(Q, (0, 2, 1)) @ Ap)).reshape(-1, A.shape[2])
@@ -432,6 +439,7 @@ class _Problem:
             V=Bt @ Bp,
             g_theta=A2.T @ r2,
             g_pose=(Bt @ rp[:, :, None])[:, :, 0],
+            A=A, B=B,
         )
 
 
@@ -495,7 +503,7 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress):
         if progress is not None:
             progress(min(0.95, iteration / 30.0))
         if grad_cos < _GRAD_COS_TOL or cost <= 0.5 * n_corners * _EXACT_RMS_PX ** 2:
-            return theta, R, t, iteration - 1, True, "converged"
+            return theta, R, t, iteration - 1, True, "converged", blocks
         d_theta, d_pose = _solve_step(blocks, lam)
         theta_new = theta + d_theta
         R_new = _exp_so3(d_pose[:, :3]) @ R
@@ -524,8 +532,8 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress):
             if lam > 1e16:
                 ok = grad_cos < _STALL_COS_TOL
                 return theta, R, t, iteration, ok, (
-                    "converged (to the precision of the cost)" if ok else "stopped: no step lowers the cost")
-    return theta, R, t, MAX_ITERATIONS, False, f"stopped after {MAX_ITERATIONS} iterations"
+                    "converged (to the precision of the cost)" if ok else "stopped: no step lowers the cost"), blocks
+    return theta, R, t, MAX_ITERATIONS, False, f"stopped after {MAX_ITERATIONS} iterations", blocks
 
 
 def _gradient_cosine(b: _Blocks) -> float:

@@ -156,8 +156,8 @@ def _visual(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dic
     Q = fcfg.Q(world.Q)
     # the constant a user would get by pooling residuals at the ranges this run observes:
     # RMS of sigma(range) over the noise-free route's observations (seed-independent)
-    ref_run = simulate_visual(world, landmarks, dataclasses.replace(model, a_px_per_m=0.0, b_px=1.0),
-                              baseline_m, np.random.default_rng(0))
+    unit_noise = dataclasses.replace(model, form="constant", a_px_per_m=0.0, b_px=1.0, range_model=None)
+    ref_run = simulate_visual(world, landmarks, unit_noise, baseline_m, np.random.default_rng(0))
     ranges = np.concatenate(ref_run.obs_range_m)
     sigma_const = float(np.sqrt(np.mean(model.sigma_px(ranges) ** 2)))
     settings = {

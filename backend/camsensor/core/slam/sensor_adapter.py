@@ -9,9 +9,11 @@ loaded RangeModel can replace it later.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
+
+from ..range_model import RangeModel
 
 SIGMA_FLOOR_PX = 0.01
 # The paper's printed per-band sigmas (sec. 4.3, R1..R3; u and v) at band centres 0.75, 1.05, 1.35 m
@@ -32,9 +34,12 @@ class CameraNoiseModel:
     b_px: float
     valid_range_m: tuple[float, float]
     source: str = "built-in"
+    range_model: RangeModel | None = field(default=None, compare=False, repr=False)
 
     def sigma_px(self, range_m) -> np.ndarray:
         """Pixel noise sd at a range: clamped to the valid range's edges, floored at 0.01 px."""
+        if self.range_model is not None:       # a calibrated model: every fitted form, its own floor
+            return np.asarray(self.range_model.sigma_px(range_m), dtype=float)
         r = np.clip(np.asarray(range_m, dtype=float), *self.valid_range_m)
         a = self.a_px_per_m if self.form == "linear" else 0.0
         return np.maximum(a * r + self.b_px, SIGMA_FLOOR_PX)
@@ -42,6 +47,7 @@ class CameraNoiseModel:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["valid_range_m"] = list(self.valid_range_m)
+        d.pop("range_model", None)
         return d
 
 
@@ -73,20 +79,19 @@ def noise_model_from_sensor_dict(doc: dict) -> CameraNoiseModel:
     try:
         fx, fy, cx, cy = (float(cam[k]) for k in ("fx", "fy", "cx", "cy"))
         w, h = (int(v) for v in cam["image_size_px"])
-        form = str(rm.get("form", "linear"))
-        b = float(rm["b_px"])
-        a = float(rm.get("a_px_per_m", 0.0))
-        lo, hi = (float(v) for v in rm["valid_range_m"])
+        range_model = RangeModel.from_dict(rm)
+        lo, hi = (float(v) for v in range_model.valid_range_m)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"sensor model field missing or not a number: {exc}") from None
-    if form not in ("linear", "constant"):
-        raise ValueError(f"range_model form {form!r} is not supported by the visual experiment; "
-                         "supported: 'linear', 'constant'")
+    form = range_model.form
+    a = float(range_model.a_px_per_m or 0.0) if form == "linear" else 0.0
+    b = float(range_model.b_px or 0.0)
     if not (fx > 0 and fy > 0 and w > 0 and h > 0):
         raise ValueError("camera fx, fy and image_size_px must be positive")
     if not 0 < lo < hi:
         raise ValueError("range_model valid_range_m must be [lo, hi] with 0 < lo < hi")
-    model = CameraNoiseModel(fx, fy, cx, cy, w, h, form, a, b, (lo, hi), source="sensor-model")
-    if np.any(model.sigma_px(np.linspace(lo, hi, 5)) <= SIGMA_FLOOR_PX):
+    model = CameraNoiseModel(fx, fy, cx, cy, w, h, form, a, b, (lo, hi), source="sensor-model",
+                             range_model=range_model)
+    if np.any(model.sigma_px(np.linspace(lo, hi, 5)) < SIGMA_FLOOR_PX):
         raise ValueError("the range model gives sigma <= 0.01 px inside its valid range")
     return model
