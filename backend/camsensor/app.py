@@ -17,9 +17,10 @@ from fastapi.staticfiles import StaticFiles
 
 from . import __version__
 from .api import ROUTERS, errors
+from .api import simulations as simulations_api
 from .jobs import JobRunner
 from .settings import Settings
-from .store import Store, repo
+from .store import Store, repo, simulations
 from .store.db import storage_failure
 from .store.lock import DataDirLock
 
@@ -38,9 +39,12 @@ def recover(store: Store) -> None:
     store.files.clean_temp()
     with store.connect() as conn:
         ids = repo.interrupt_unfinished(conn)
+        sim_ids = simulations.interrupt_unfinished(conn)
         orphans = store.files.remove_orphans(repo.all_file_names(conn))
     if ids:
         log.warning("marked %d unfinished analyses as interrupted: %s", len(ids), ids)
+    if sim_ids:
+        log.warning("marked %d unfinished simulations as interrupted: %s", len(sim_ids), sim_ids)
     if orphans:
         log.warning("removed %d image files no database row refers to", orphans)
 
@@ -68,6 +72,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         runner.shutdown()
         with store.connect() as conn:   # the workers are gone: say so now rather than at the next start
             repo.interrupt_unfinished(conn)
+            simulations.interrupt_unfinished(conn)
         store.close()
         lock.release()
 
@@ -90,6 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                            allow_methods=["*"], allow_headers=["*"])
     for router in ROUTERS:
         app.include_router(router)
+    app.include_router(simulations_api.router)
     _install_frontend(app, settings.frontend_dir)
     return app
 

@@ -94,11 +94,12 @@ def _empty(shape, dtype=float):
 
 
 class _ProgressWriter:
-    """progress(stage, fraction) for run_analysis: persisted, throttled, and the place a
-    cancel is noticed (the row is no longer 'running')."""
+    """progress(stage, fraction) for run_analysis (or a simulation, with its set_progress):
+    persisted, throttled, and the place a cancel is noticed (the row is no longer 'running')."""
 
-    def __init__(self, conn, analysis_id: int, start: float, span: float):
+    def __init__(self, conn, analysis_id: int, start: float, span: float, set_progress=repo.set_progress):
         self.conn, self.analysis_id, self.start, self.span = conn, analysis_id, start, span
+        self._set_progress = set_progress
         self._last_stage, self._last_time = None, 0.0
 
     def __call__(self, stage: str, fraction: float) -> None:
@@ -106,7 +107,7 @@ class _ProgressWriter:
         if stage == self._last_stage and now - self._last_time < PROGRESS_INTERVAL_S:
             return
         self._last_stage, self._last_time = stage, now
-        if not repo.set_progress(self.conn, self.analysis_id, stage, self.start + self.span * float(fraction)):
+        if not self._set_progress(self.conn, self.analysis_id, stage, self.start + self.span * float(fraction)):
             raise _Cancelled
 
 
@@ -257,22 +258,28 @@ class JobRunner:
                     return
                 pool = self._get_pool()
                 pool.submit(analyse_task, str(self.store.db_path), analysis_id, share).result()
-            except (BrokenProcessPool, CancelledError, RuntimeError) as exc:
-                if pool is not None and isinstance(exc, BrokenProcessPool):
-                    self._reset_pool(pool)
-                if self._stopping:
-                    repo.end_analysis(conn, analysis_id, "interrupted", STOPPED_REASON)
-                else:
-                    log.exception("analysis %s: worker lost", analysis_id)
-                    repo.end_analysis(conn, analysis_id, "failed",
-                                      "a worker process died during the analysis (out of memory?); re-run it")
-            except Exception as exc:
-                log.exception("analysis %s crashed", analysis_id)
-                try:
-                    repo.end_analysis(conn, analysis_id, "failed",
-                                      f"the analysis crashed ({type(exc).__name__}: {exc})")
-                except sqlite3.Error:   # e.g. the disk is full: the next start marks it interrupted
-                    log.exception("analysis %s: cannot record the failure", analysis_id)
+            except Exception as exc:   # a lost worker, a shutdown, a bug: see _end_unfinished
+                self._end_unfinished(conn, "analysis", analysis_id, repo.end_analysis, STOPPED_REASON, exc, pool)
+
+    def _end_unfinished(self, conn, what: str, job_id: int, end, stopped_reason: str, exc: BaseException,
+                        pool: ProcessPoolExecutor | None) -> None:
+        """A job whose worker was lost, or whose coordinator crashed, ends with a reason (never stuck
+        'running'): interrupted if the server is stopping, else failed. end(conn, id, state, message)."""
+        if isinstance(exc, (BrokenProcessPool, CancelledError, RuntimeError)):
+            if pool is not None and isinstance(exc, BrokenProcessPool):
+                self._reset_pool(pool)
+            if self._stopping:
+                end(conn, job_id, "interrupted", stopped_reason)
+                return
+            log.error("%s %s: worker lost", what, job_id, exc_info=exc)
+            message = f"a worker process died during the {what} (out of memory?); re-run it"
+        else:
+            log.error("%s %s crashed", what, job_id, exc_info=exc)
+            message = f"the {what} crashed ({type(exc).__name__}: {exc})"
+        try:
+            end(conn, job_id, "failed", message)
+        except sqlite3.Error:   # e.g. the disk is full: the next start marks it interrupted
+            log.exception("%s %s: cannot record the failure", what, job_id)
 
     def _detect_all(self, conn, analysis_id: int, missing: list[dict], board: BoardSpec, share: float) -> bool:
         """Detect the missing images, reporting progress; False if the job was cancelled."""
@@ -286,6 +293,25 @@ class JobRunner:
             if not repo.set_progress(conn, analysis_id, f"detecting corners ({done}/{total})", share * done / total):
                 return False
         return True
+
+    # simulations (the same pool, coordinators and failure handling) ---------------------
+    def submit_simulation(self, simulation_id: int) -> None:
+        self._coordinators.submit(self._run_simulation, simulation_id)
+
+    def _run_simulation(self, simulation_id: int) -> None:
+        from .simulation_jobs import simulate_task
+        from .store import simulations
+
+        pool = None
+        with self.store.connect() as conn:
+            try:
+                if not simulations.start_simulation(conn, simulation_id):
+                    return   # cancelled while queued
+                pool = self._get_pool()
+                pool.submit(simulate_task, str(self.store.db_path), simulation_id).result()
+            except Exception as exc:
+                self._end_unfinished(conn, "simulation", simulation_id, simulations.end_simulation,
+                                     simulations.INTERRUPTED_REASON, exc, pool)
 
     # lifecycle ----------------------------------------------------------------------
     def warm_up(self) -> None:

@@ -127,7 +127,7 @@ CASES = [
          "corners file with wrong types: exit 2 with one line"),
     Case("analysis_options", "range_bins -3 / [0.9, 0.6] / 'many', range_form 'cubic'",
          "422 with the core's reason (these were accepted with 202 and failed later inside the job)",
-         "exit 2, the same reason"),
+         "--range-bins: exit 2 with the core's reason, once the pipeline runs (not tested here)"),
     Case("name_windows", "file name C:\\Users\\lab\\..\\shot.png", "stored as 'shot.png'", "not applicable"),
     Case("svg_or_exe", "an SVG with onload=, or random bytes named run.exe",
          f"upload: rejected '{NOT_AN_IMAGE}'", "not applicable"),

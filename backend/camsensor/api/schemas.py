@@ -245,17 +245,9 @@ class AnalysisCreate(_Strict):
 
     @model_validator(mode="after")
     def _check_options(self):
-        import numpy as np
-
         from ..core.analysis import AnalysisOptions
-        from ..core.groups import bin_edges_m
-        from ..core.range_model import FORMS
 
-        AnalysisOptions.from_dict(self.options())   # its ValueError names the bad option
-        # Checked only when the pipeline runs, so a job would fail later; say it now (4xx), in the core's words.
-        if self.range_form not in FORMS + ("auto",):
-            raise ValueError(f"unknown range-model form {self.range_form!r}; use one of {', '.join(FORMS + ('auto',))}")
-        bin_edges_m(np.ones(1), self.range_bins)   # "auto", a count 1..50, or increasing non-negative edges
+        AnalysisOptions.from_dict(self.options())   # a 4xx now, in the core's words, not a failed job later
         return self
 
 

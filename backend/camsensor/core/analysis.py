@@ -21,7 +21,7 @@ from .detection import Detection
 from .group_stats import group_statistics
 from .groups import (Group, bin_edges_m, measured_groups, parse_range_tag, tag_groups, tag_warnings,
                      validate_range_m)
-from .range_model import GroupSigma, fit_range_model
+from .range_model import FORMS, GroupSigma, fit_range_model
 from .residuals import RANGE_KINDS, compute_residuals, flag_outliers_by_range
 from .sensor_model import build_sensor_model
 
@@ -74,9 +74,12 @@ class AnalysisOptions:
             raise ValueError(f"outlier_k must be a positive number of sigmas, got {self.outlier_k!r}")
         if not (isinstance(self.alpha, float) and 0 < self.alpha < 0.5):
             raise ValueError(f"alpha must be a significance level between 0 and 0.5, got {self.alpha!r}")
+        if self.range_form not in FORMS + ("auto",):
+            raise ValueError(f"unknown range-model form {self.range_form!r}; use one of {', '.join(FORMS + ('auto',))}")
         self.exclude = tuple(self.exclude)
         if isinstance(self.range_bins, list):
             self.range_bins = [float(e) for e in self.range_bins]
+        bin_edges_m(np.ones(1), self.range_bins)   # "auto", a count 1..50, or increasing non-negative edges
 
     def to_dict(self) -> dict:
         out = asdict(self)

@@ -93,7 +93,38 @@ def _v1(conn: sqlite3.Connection) -> None:
             conn.execute(statement)
 
 
-MIGRATIONS = [_v1]   # MIGRATIONS[i] brings the schema from version i to i + 1
+# v2: SLAM simulations, jobs like analyses but of no project (store/simulations.py).
+SCHEMA_V2 = """
+CREATE TABLE simulations (
+    id           INTEGER PRIMARY KEY AUTOINCREMENT,
+    experiment   TEXT NOT NULL,           -- paper-table2 | visual
+    state        TEXT NOT NULL CHECK (state IN
+                   ('queued', 'running', 'succeeded', 'failed', 'interrupted', 'cancelled')),
+    progress     REAL NOT NULL DEFAULT 0,
+    stage        TEXT NOT NULL DEFAULT 'queued',
+    message      TEXT NOT NULL DEFAULT '',
+    request_json TEXT NOT NULL,           -- what was asked (seeds, steps, model source ...), shown back
+    config_json  TEXT NOT NULL,           -- run_experiment's config, with a copy of the sensor model
+    seeds_json   TEXT NOT NULL,
+    created_utc  TEXT NOT NULL,
+    started_utc  TEXT,
+    finished_utc TEXT
+);
+CREATE INDEX simulations_by_state ON simulations(state);
+CREATE TABLE simulation_results (
+    simulation_id INTEGER PRIMARY KEY REFERENCES simulations(id) ON DELETE CASCADE,
+    result_json   TEXT NOT NULL
+);
+"""
+
+
+def _v2(conn: sqlite3.Connection) -> None:
+    for statement in SCHEMA_V2.split(";"):
+        if statement.strip():
+            conn.execute(statement)
+
+
+MIGRATIONS = [_v1, _v2]   # MIGRATIONS[i] brings the schema from version i to i + 1
 
 
 def current_version(conn: sqlite3.Connection) -> int:

@@ -1,0 +1,73 @@
+"""SLAM simulations as jobs: the request -> run_experiment config, and the worker task.
+
+The JobRunner (jobs.py) runs `simulate_task` in its process pool exactly as it runs an
+analysis: progress is written to SQLite as the experiment reports it (throttled, and the
+place a cancel is noticed), the result and the state `succeeded` in one transaction at
+the end; a ValueError from the experiment ends it `failed` with that reason.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from .jobs import _Cancelled, _ProgressWriter, json_safe
+from .store import simulations
+from .store.db import connect
+
+log = logging.getLogger("camsensor.jobs")
+
+DEFAULT_STEPS = 8225        # the paper's run
+BUILTIN_MODELS = ("paper-bands", "increasing")
+REFERENCE = {"paper-table2": "accurate", "visual": "range_aware"}
+
+
+def experiment_config(experiment: str, steps: int, particles: int | None, association: str | None,
+                      sensor_model: dict | str | None) -> dict:
+    """The run_experiment config for a request, as `camsensor simulate` builds it."""
+    config: dict = {"n_steps": int(steps)}
+    if particles is not None:
+        config["n_particles"] = int(particles)
+    if association is not None:
+        config["association"] = association
+    if experiment == "visual" and sensor_model is not None:
+        config["sensor_model"] = sensor_model
+    return config
+
+
+def summary(result: dict) -> str:
+    """One line for the job list: the accumulated path error of each setting."""
+    parts = []
+    for name, setting in result.get("settings", {}).items():
+        mean = (setting.get("metrics", {}).get("path_error_accum_m") or {}).get("mean")
+        if isinstance(mean, (int, float)):
+            parts.append(f"{name} {mean:.3g} m")
+    steps = (result.get("config") or {}).get("n_steps_run")
+    head = f"{len(result.get('seeds', []))} seeds x {steps} steps"
+    return head + ("; accumulated path error " + ", ".join(parts) if parts else "")
+
+
+def simulate_task(db_path: str, simulation_id: int) -> str:
+    """Run one simulation in a worker process; returns the final state."""
+    from .core.slam import run_experiment
+
+    conn = connect(Path(db_path))
+    try:
+        job = simulations.simulation_inputs(conn, simulation_id)
+        writer = _ProgressWriter(conn, simulation_id, 0.0, 1.0, set_progress=simulations.set_progress)
+        result = run_experiment(job["experiment"], job["config"], job["seeds"],
+                                progress=lambda fraction, message: writer(message, fraction))
+        done = simulations.finish_simulation(conn, simulation_id, json_safe(result), summary(result))
+        return "succeeded" if done else "dropped"
+    except _Cancelled:
+        return "cancelled"
+    except ValueError as exc:   # the experiment's "cannot run" with a reason for the user
+        simulations.end_simulation(conn, simulation_id, "failed", str(exc))
+        return "failed"
+    except Exception as exc:    # a bug: still a failed job with words, never a stuck one
+        log.exception("simulation %s crashed", simulation_id)
+        simulations.end_simulation(conn, simulation_id, "failed",
+                                   f"the simulation crashed ({type(exc).__name__}: {exc})")
+        return "failed"
+    finally:
+        conn.close()

@@ -1,0 +1,127 @@
+"""Repository functions of the SLAM simulations (table `simulations`, migration 2).
+
+A simulation is a job like an analysis, with the same states and the same life:
+queued -> running (progress, stage) -> succeeded (with its result) | failed | cancelled,
+and `interrupted` when the server stopped meanwhile. It belongs to no project: the
+sensor model it uses (an analysis' fitted one, or a built-in) is copied into its config
+when it is created, so it stays reproducible whatever happens to the analysis later.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+
+from .db import transaction, utc_now
+from .errors import Conflict
+from .repo import TERMINAL_STATES, _one
+
+INTERRUPTED_REASON = "the server stopped while this simulation was running; start it again"
+
+
+def _dict(row) -> dict:
+    request = json.loads(row["request_json"])
+    return {"id": row["id"], "experiment": row["experiment"], "state": row["state"],
+            "progress": row["progress"], "stage": row["stage"], "message": row["message"],
+            **{k: request.get(k) for k in ("seeds", "steps", "particles", "association", "analysis_id",
+                                           "builtin_model", "model_source")},
+            "created_utc": row["created_utc"], "started_utc": row["started_utc"],
+            "finished_utc": row["finished_utc"]}
+
+
+def _row(conn, simulation_id: int) -> sqlite3.Row:
+    return _one(conn, "SELECT * FROM simulations WHERE id = ?", (simulation_id,), "simulation", simulation_id)
+
+
+def create_simulation(conn, experiment: str, request: dict, config: dict, seeds: list[int]) -> dict:
+    """A queued simulation. request: what the user asked (shown back); config: run_experiment's."""
+    with transaction(conn):
+        cur = conn.execute(
+            "INSERT INTO simulations (experiment, state, request_json, config_json, seeds_json, created_utc) "
+            "VALUES (?, 'queued', ?, ?, ?, ?)",
+            (experiment, json.dumps(request), json.dumps(config), json.dumps(seeds), utc_now()))
+    return get_simulation(conn, cur.lastrowid)
+
+
+def get_simulation(conn, simulation_id: int) -> dict:
+    return _dict(_row(conn, simulation_id))
+
+
+def list_simulations(conn) -> list[dict]:
+    return [_dict(r) for r in conn.execute("SELECT * FROM simulations ORDER BY id DESC")]
+
+
+def simulation_inputs(conn, simulation_id: int) -> dict:
+    """What the worker runs: {"experiment", "config", "seeds"}."""
+    row = _row(conn, simulation_id)
+    return {"experiment": row["experiment"], "config": json.loads(row["config_json"]),
+            "seeds": json.loads(row["seeds_json"])}
+
+
+def start_simulation(conn, simulation_id: int) -> bool:
+    """queued -> running; False if it is no longer queued (cancelled)."""
+    with transaction(conn):
+        cur = conn.execute("UPDATE simulations SET state = 'running', stage = 'starting', started_utc = ? "
+                           "WHERE id = ? AND state = 'queued'", (utc_now(), simulation_id))
+    return cur.rowcount == 1
+
+
+def set_progress(conn, simulation_id: int, stage: str, progress: float) -> bool:
+    """Record progress of a running simulation; False if it is no longer running (e.g. cancelled)."""
+    with transaction(conn):
+        cur = conn.execute("UPDATE simulations SET stage = ?, progress = ? WHERE id = ? AND state = 'running'",
+                           (stage, min(max(float(progress), 0.0), 1.0), simulation_id))
+    return cur.rowcount == 1
+
+
+def finish_simulation(conn, simulation_id: int, result: dict, message: str = "") -> bool:
+    """Store the result and mark it succeeded in one transaction, if the job is still running."""
+    with transaction(conn):
+        row = conn.execute("SELECT state FROM simulations WHERE id = ?", (simulation_id,)).fetchone()
+        if row is None or row[0] != "running":
+            return False   # cancelled meanwhile: the result is dropped
+        conn.execute("INSERT OR REPLACE INTO simulation_results (simulation_id, result_json) VALUES (?, ?)",
+                     (simulation_id, json.dumps(result, allow_nan=False)))
+        conn.execute("UPDATE simulations SET state = 'succeeded', progress = 1, stage = 'done', message = ?, "
+                     "finished_utc = ? WHERE id = ?", (message, utc_now(), simulation_id))
+    return True
+
+
+def end_simulation(conn, simulation_id: int, state: str, message: str) -> bool:
+    """Move an unfinished simulation to failed / interrupted / cancelled with its reason."""
+    assert state in ("failed", "interrupted", "cancelled")
+    with transaction(conn):
+        cur = conn.execute("UPDATE simulations SET state = ?, message = ?, finished_utc = ? "
+                           "WHERE id = ? AND state IN ('queued', 'running')",
+                           (state, message, utc_now(), simulation_id))
+    return cur.rowcount == 1
+
+
+def cancel_simulation(conn, simulation_id: int) -> dict:
+    row = _row(conn, simulation_id)
+    if row["state"] in TERMINAL_STATES:
+        raise Conflict(f"simulation {simulation_id} has already ended ({row['state']}); nothing to cancel")
+    end_simulation(conn, simulation_id, "cancelled", "cancelled by the user")
+    return get_simulation(conn, simulation_id)
+
+
+def interrupt_unfinished(conn) -> list[int]:
+    """On startup and shutdown: simulations left queued or running can never finish; say so."""
+    with transaction(conn):
+        ids = [r[0] for r in conn.execute("SELECT id FROM simulations WHERE state IN ('queued', 'running')")]
+        conn.execute("UPDATE simulations SET state = 'interrupted', message = ?, finished_utc = ? "
+                     "WHERE state IN ('queued', 'running')", (INTERRUPTED_REASON, utc_now()))
+    return ids
+
+
+def result_json(conn, simulation_id: int) -> str:
+    """The stored result document (strict JSON text) of a succeeded simulation; Conflict (409) otherwise."""
+    row = _row(conn, simulation_id)
+    if row["state"] != "succeeded":
+        why = {"queued": "it is queued", "running": f"it is still running ({row['progress']:.0%}, {row['stage']})",
+               "failed": f"it failed: {row['message']}", "interrupted": f"it was interrupted: {row['message']}",
+               "cancelled": "it was cancelled"}[row["state"]]
+        raise Conflict(f"simulation {simulation_id} has no result: {why}")
+    res = conn.execute("SELECT result_json FROM simulation_results WHERE simulation_id = ?",
+                       (simulation_id,)).fetchone()
+    return res[0]
