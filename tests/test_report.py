@@ -116,6 +116,8 @@ def test_one_self_contained_html_file(page):
     assert "<script src=" not in page and '<script src="http' not in page
     assert not re.search(r"<link[^>]+href=[\"']?https?:", page)
     assert get_plotlyjs() in page  # plotly.js inlined from the installed package
+    # no WebGL traces: with a dozen plots the browser would drop the oldest contexts (blank plots)
+    assert page.replace(get_plotlyjs(), "").count('"scattergl"') == 0
 
 
 def test_every_section_and_group(page, result):
@@ -193,7 +195,8 @@ def test_residual_segments_start_at_the_corner_and_scale_the_residual():
 def test_residual_field_covers_every_corner_or_says_it_thinned(result):
     n = len(result["corners"]["u_px"])
     fig = fig_residual_field(result)
-    assert all(t["type"] == "scattergl" for t in fig["data"])
+    # SVG only: browsers keep ~16 WebGL contexts and blank the oldest, and a report has a dozen plots
+    assert all(t["type"] == "scatter" for t in fig["data"])
     segs = [t for t in fig["data"] if t["mode"] == "lines"]
     assert sum(len(t["x"]) for t in segs) == 3 * n
     thin = fig_residual_field(result, max_arrows=100)

@@ -19,7 +19,10 @@ import numpy as np
 from .core.export_formats import noise_formula
 
 AXES = ("u", "v")
-MAX_ARROWS = 20000       # the residual field is thinned beyond this many corners (browser speed)
+MAX_ARROWS = 8000        # the residual field is thinned beyond this many corners (SVG drawing speed)
+# SVG traces only: a report holds a dozen scatter plots, and browsers keep ~16 WebGL contexts,
+# dropping the oldest, so scattergl plots would go blank as the page loads.
+SCATTER = "scatter"
 ELLIPSE_K = 2.0          # the u-v scatter shows the 2-sigma (Mahalanobis distance 2) ellipse
 
 SECTIONS = {             # id -> heading, in page order
@@ -119,7 +122,7 @@ def arrow_scale(du, dv, image_width_px: float) -> float:
 
 
 def fig_residual_field(result: dict, max_arrows: int = MAX_ARROWS) -> dict:
-    """Residual vectors over the whole imager (quiver from line segments, scattergl), outliers in red."""
+    """Residual vectors over the whole imager (quiver from line segments), outliers in red."""
     c = result.get("corners", {})
     n = len(c.get("u_px", []))
     w, h = _image_size(result)
@@ -132,9 +135,9 @@ def fig_residual_field(result: dict, max_arrows: int = MAX_ARROWS) -> dict:
     traces = []
     for name, mask, colour in (("inliers", ~outlier, "#1f77b4"), ("outliers", outlier, "#d62728")):
         xs, ys = residual_segments(u[mask], v[mask], du[mask], dv[mask], scale)
-        traces.append({"type": "scattergl", "mode": "lines", "name": f"{name} ({int(mask.sum())})",
+        traces.append({"type": SCATTER, "mode": "lines", "name": f"{name} ({int(mask.sum())})",
                        "x": xs, "y": ys, "line": {"width": 1, "color": colour}, "hoverinfo": "skip"})
-        traces.append({"type": "scattergl", "mode": "markers", "showlegend": False,
+        traces.append({"type": SCATTER, "mode": "markers", "showlegend": False,
                        "x": np.round(u[mask], 2).tolist(), "y": np.round(v[mask], 2).tolist(),
                        "marker": {"size": 2, "color": colour}, "name": name})
     thinned = f", every {step}th corner" if step > 1 else ""
@@ -208,7 +211,7 @@ def group_residuals(result: dict, group: dict) -> tuple[np.ndarray, np.ndarray]:
     return du[mask], dv[mask]
 
 
-def fig_scatter(result: dict, group: dict, max_points: int = 4000) -> dict:
+def fig_scatter(result: dict, group: dict, max_points: int = 2000) -> dict:
     """u-v scatter of a group's residuals with its 2-sigma covariance ellipse (paper Fig. 7)."""
     if "scatter" in group:  # the producer's thinned scatter
         du, dv = np.asarray(group["scatter"]["du_px"], float), np.asarray(group["scatter"]["dv_px"], float)
@@ -218,7 +221,7 @@ def fig_scatter(result: dict, group: dict, max_points: int = 4000) -> dict:
         du, dv = du[::step], dv[::step]
     ex, ey = covariance_ellipse(group.get("mean_px", [0.0, 0.0]), group.get("R_px2", [[0, 0], [0, 0]]))
     return {"data": [
-        {"type": "scattergl", "mode": "markers", "name": f"residuals ({du.size} shown)",
+        {"type": SCATTER, "mode": "markers", "name": f"residuals ({du.size} shown)",
          "x": np.round(du, 4).tolist(), "y": np.round(dv, 4).tolist(),
          "marker": {"size": 3, "opacity": 0.5, "color": "#1f77b4"}},
         {"type": "scatter", "mode": "lines", "name": f"{ELLIPSE_K:g}-sigma ellipse of R", "x": ex, "y": ey,

@@ -98,6 +98,12 @@ export const api = {
   rangePlot: (id) => get(`/api/analyses/${id}/range-plot`),
   modelUrl: (id, format) => withToken(`/api/analyses/${id}/model?format=${encodeURIComponent(format)}`),
   reportUrl: (id) => withToken(`/api/analyses/${id}/report`),
+  // SLAM simulations
+  simulations: () => get("/api/simulations"),
+  simulation: (id) => get(`/api/simulations/${id}`),
+  startSimulation: (body) => post("/api/simulations", body),
+  cancelSimulation: (id) => post(`/api/simulations/${id}/cancel`),
+  simulationResult: (id) => get(`/api/simulations/${id}/result`),
 };
 
 /**

@@ -7,6 +7,7 @@ import { projectView } from "./views/project.js";
 import { sessionView } from "./views/session.js";
 import { analysisView } from "./views/analysis.js";
 import { compareView } from "./views/compare.js";
+import { simulationView, simulationsView } from "./views/simulations.js";
 import { notFoundView } from "./views/common.js";
 
 const ROUTES = [
@@ -15,6 +16,8 @@ const ROUTES = [
   [/^\/sessions\/(\d+)\/?$/, sessionView],
   [/^\/analyses\/(\d+)\/?$/, analysisView],
   [/^\/compare\/?$/, compareView],
+  [/^\/simulations\/?$/, simulationsView],
+  [/^\/simulations\/(\d+)\/?$/, simulationView],
 ];
 
 const main = document.getElementById("main");

@@ -4,3 +4,4 @@ export { vectorField, regionalMap, regionGrid, REGION_STATS, imageSize } from ".
 export { histogram, scatterEllipse, qqPlot, testRows } from "./groups.js";
 export { sigmaVsRange, sigmaVsRangeCompare, rangeTraces } from "./range.js";
 export { ellipsePoints } from "./common.js";
+export { slamPaths, slamErrorOverTime, slamNeesOverTime, settingColors, settingWords } from "./slam.js";
