@@ -11,7 +11,7 @@ const SETTING_WORDS = {
   constant_mean: "constant R at the mean σ",
 };
 const TRUE_COLOR = "#111827";
-const LANDMARK_COLOR = "#b45309";
+const TRUE_LANDMARK_COLOR = "#374151";   // truth in black and grey, estimates in the setting's color
 
 export const settingWords = (name) => SETTING_WORDS[name] || name.replace(/_/g, " ");
 
@@ -45,7 +45,7 @@ export function slamPaths(result, name) {
     { type: "scatter", mode: "lines", name: "estimated path", x: col(estPath, 0), y: col(estPath, 1),
       line: { color, width: 2 }, hovertemplate: "estimated<br>x %{x:.2f} m<br>y %{y:.2f} m<extra></extra>" },
     { type: "scatter", mode: "markers", name: "true landmarks", x: col(tr.landmarks_true_m, 0), y: col(tr.landmarks_true_m, 1),
-      marker: { symbol: "star", size: 9, color: LANDMARK_COLOR, line: { color: "#ffffff", width: 0.5 } },
+      marker: { symbol: "star", size: 10, color: TRUE_LANDMARK_COLOR, line: { color: "#ffffff", width: 0.5 } },
       hovertemplate: "true landmark<br>x %{x:.2f} m<br>y %{y:.2f} m<extra></extra>" },
     { type: "scatter", mode: "markers", name: "estimated landmarks", x: col(estLm, 0), y: col(estLm, 1),
       marker: { symbol: "circle", size: 6, color },
@@ -56,8 +56,8 @@ export function slamPaths(result, name) {
     layout: baseLayout(`slam-paths-${name}`, `${settingWords(name)}`, {
       xaxis: axis("x [m]", range.x ? { range: range.x } : {}),
       yaxis: axis("y [m]", { scaleanchor: "x", scaleratio: 1, ...(range.y ? { range: range.y } : {}) }),
-      margin: { l: 52, r: 10, t: 34, b: 40 },
-      legend: { orientation: "h", x: 0, y: -0.16, font: { size: 11 } },
+      margin: { l: 52, r: 10, t: 34, b: 96 },
+      legend: { orientation: "h", x: 0, y: -0.2, yanchor: "top", font: { size: 11 } },   // below the x-axis title
       showlegend: true,
     }),
   };
@@ -75,7 +75,8 @@ export function slamErrorOverTime(result) {
     data,
     layout: baseLayout("slam-error-time", `Position error over time (mean over ${result.seeds.length} seeds)`, {
       xaxis: axis("control step"), yaxis: axis("position error [m]", { rangemode: "tozero" }),
-      legend: { orientation: "h", x: 0, y: -0.2 },
+      legend: { orientation: "v", x: 1.02, xanchor: "left", y: 1, traceorder: "normal" },
+      margin: { l: 60, r: 8, t: 40, b: 48 },
     }),
   };
 }
@@ -104,8 +105,9 @@ export function slamNeesOverTime(result) {
   return {
     data,
     layout: baseLayout("slam-nees-time", `Pose NEES over time (mean over ${result.seeds.length} seeds)`, {
-      xaxis: axis("control step"), yaxis: axis("NEES (log scale)", { type: "log" }),
-      legend: { orientation: "h", x: 0, y: -0.2 },
+      xaxis: axis("control step"), yaxis: axis("NEES (log scale)", { type: "log", dtick: 1 }),
+      legend: { orientation: "v", x: 1.02, xanchor: "left", y: 1, traceorder: "normal" },
+      margin: { l: 60, r: 8, t: 40, b: 48 },
     }),
   };
 }

@@ -17,7 +17,7 @@ const EXPERIMENT_WORDS = {
 const REFERENCE = { "paper-table2": "accurate", visual: "range_aware" };
 
 // Metrics of the summary table: key, column header (with unit), how to show a value.
-const PERCENT = (v) => (typeof v === "number" ? `${sig(100 * v, 3)}%` : "—");
+const PERCENT = (v) => (typeof v === "number" ? `${sig(Math.abs(v) < 1e-9 ? 0 : 100 * v, 3)}%` : "—");
 const NUMBER = (v) => sig(v, 3);
 const METRICS = [
   ["path_error_accum_m", "accumulated path error [m]", NUMBER],
@@ -54,7 +54,7 @@ async function succeededAnalyses() {
 async function startForm(ctx, err) {
   const analyses = await succeededAnalyses();
   const experiment = h("select", { id: "sim-experiment", name: "experiment" },
-    Object.entries(EXPERIMENT_WORDS).map(([k, v]) => h("option", { value: k }, v)));
+    h("option", { value: "paper-table2" }, "paper-table2 (FastSLAM 2.0)"), h("option", { value: "visual" }, "visual (camera R(range))"));
   const seeds = h("input", { type: "number", id: "sim-seeds", min: "1", max: "50", step: "1", value: "10", required: true });
   const steps = h("input", { type: "number", id: "sim-steps", min: "1", max: "20000", step: "1", value: String(DEFAULT_STEPS), required: true });
   const particles = h("input", { type: "number", id: "sim-particles", min: "1", max: "1000", step: "1", placeholder: "100" });
@@ -72,19 +72,21 @@ async function startForm(ctx, err) {
     field("Data association", association));
   const visualOnly = h("div", { class: "form-row", id: "sim-visual-options" },
     field("Camera R(range) source", source, analyses.length ? "a built-in model, or the fitted sensor model of a finished analysis" : "finish an analysis to use its fitted model here"));
+  const experimentHelp = h("small", { class: "help" });
   const showOptions = () => {
     paperOnly.hidden = experiment.value !== "paper-table2";
     visualOnly.hidden = experiment.value !== "visual";
+    experimentHelp.textContent = EXPERIMENT_WORDS[experiment.value];
   };
   experiment.addEventListener("change", showOptions);
   showOptions();
   const submit = h("button", { type: "submit", class: "btn primary", id: "sim-run" }, "Run simulation");
-  const form = h("form", { class: "card", "aria-label": "New simulation", id: "sim-form" },
+  const form = h("form", { class: "card sim-form", "aria-label": "New simulation", id: "sim-form" },
     h("h2", {}, "New simulation"),
     h("div", { class: "form-row" },
-      field("Experiment", experiment),
+      h("div", { class: "field" }, h("label", { for: "sim-experiment" }, "Experiment"), experiment, experimentHelp),
       field("Seeds", seeds, "1–50 paired runs"),
-      field("Steps per run", steps, "the paper's run is 8225 steps (one lap); full length takes minutes, 300–1000 steps give a quick look")),
+      field("Steps per run", steps, "the paper's run: 8225 steps; at full length a run takes minutes, 300–1000 steps take seconds")),
     paperOnly, visualOnly,
     h("div", { class: "row" }, submit));
   form.addEventListener("submit", action(submit, err, async () => {
@@ -175,12 +177,19 @@ function showEnded(box, s) {
 
 // --- the result ------------------------------------------------------------------------------
 
-/** "mean [lo, hi]" with a sign for differences. */
-function withCi(m, show, signed = false) {
-  if (!m || typeof m.mean !== "number") return "—";
+/** "mean [lo, hi]" with a sign for differences; a share's interval is cut to 0..100%. */
+function ciText(m, show, signed = false) {
+  if (!m || typeof m.mean !== "number") return ["—", ""];
   const plus = (v) => (signed && typeof v === "number" && v > 0 ? "+" : "");
-  const [lo, hi] = m.ci95 || [null, null];
-  return `${plus(m.mean)}${show(m.mean)} [${show(lo)}, ${show(hi)}]`;
+  let [lo, hi] = m.ci95 || [null, null];
+  if (show === PERCENT && !signed) [lo, hi] = [lo, hi].map((v) => (typeof v === "number" ? Math.min(Math.max(v, 0), 1) : v));
+  return [`${plus(m.mean)}${show(m.mean)}`, `[${show(lo)}, ${show(hi)}]`];
+}
+
+/** A table cell: the mean, and its 95% interval below it. */
+function ciCell(m, show, signed = false) {
+  const [mean, ci] = ciText(m, show, signed);
+  return h("span", { class: signed && m && !includesZero(m) && ci ? "strong" : "" }, mean, " ", h("span", { class: "ci" }, ci));
 }
 
 const includesZero = (m) => m && Array.isArray(m.ci95) && typeof m.ci95[0] === "number" && m.ci95[0] <= 0 && m.ci95[1] >= 0;
@@ -189,16 +198,16 @@ function renderResult(root, s, result) {
   const names = Object.keys(result.settings);
   const metrics = METRICS.filter(([k]) => names.some((n) => result.settings[n].metrics[k]));
   const diffRows = Object.entries(result.paired_differences).map(([key, d]) =>
-    [h("span", { class: "strong" }, `${key.replace("_minus_", " − ").replace(/_/g, " ")} (paired)`),
-      ...metrics.map(([k, , show]) => h("span", { class: includesZero(d[k]) ? "" : "strong" }, k in d ? withCi(d[k], show === PERCENT ? PERCENT : NUMBER, true) : ""))]);
-  const rows = names.map((n) => [h("span", { class: "strong" }, F.settingWords(n)), ...metrics.map(([k, , show]) => withCi(result.settings[n].metrics[k], show))]);
+    [h("span", { class: "strong" }, key.split("_minus_").map(F.settingWords).join(" − ")),
+      ...metrics.map(([k, , show]) => (k in d ? ciCell(d[k], show, true) : "—"))]);
+  const rows = names.map((n) => [h("span", { class: "strong" }, F.settingWords(n)), ...metrics.map(([k, , show]) => ciCell(result.settings[n].metrics[k], show))]);
   const perSetting = names.length === 4 ? "paths-grid four" : "paths-grid";
   root.append(
     section("What this run says", null, h("div", { id: "sim-note" }, resultNote(s, result))),
     h("section", { class: "card", id: "s-table" },
       h("h2", {}, "Summary: mean [95% interval] over the seeds"),
       h("div", { class: "scroll-x" }, table(["R setting", ...metrics.map(([, label]) => label)], [...rows, ...diffRows], { class: "list sim-table", id: "sim-summary-table" })),
-      h("p", { class: "help" }, `Intervals are Student-t over ${result.seeds.length} seeds (${result.seeds.join(", ")}); differences are per seed, so the shared world noise cancels. A difference in bold has an interval that excludes 0. NEES is the time-averaged normalised pose error; a consistent filter gives 3 (x, y, heading).`)),
+      h("p", { class: "help" }, `Intervals are Student-t over ${result.seeds.length} seeds (${result.seeds.join(", ")}); the rows “a − b” are paired differences, per seed, so the world noise both settings share cancels. A difference in bold has an interval that excludes 0. NEES is the time-averaged normalised pose error; a consistent filter gives 3 (x, y, heading).`)),
     h("section", { class: "card", id: "s-paths" },
       h("h2", {}, "True and estimated paths with landmarks"),
       h("p", { class: "intro" }, `Seed ${result.trajectories.seed}, the run with the median error of the ${F.settingWords(REFERENCE[s.experiment] || names[0])} setting (like the paper's Figs. 1–3). Stars are true landmarks, dots the estimated map; double-click a plot to see the whole map.`),

@@ -1,0 +1,254 @@
+"""The dashboard at scale: time from navigation to every plot of /analyses/{id} drawn, in
+headless Chromium, for an analysis of 200 images x 150 corners (30k residuals).
+
+    python bench/bench_page.py [--images 200] [--loads 3] [--keep DIR]
+
+The analysis: exact synthetic corners of a 15x10 chessboard (12 mm squares) seen by the
+paper's camera (640x480, camsensor.core.synthetic) from random poses in three range bands
+(60-90, 90-120, 120-150 cm), plus Gaussian noise sigma(range) = 0.76 - 0.45 r px, run through
+the real pipeline (run_analysis). It is written into a fresh data dir the way a finished job
+writes it (store.repo: project, sessions, images with small PNG files, create_analysis,
+start_analysis, finish_analysis), then the real server (`camsensor serve`, in a subprocess)
+serves it and Playwright drives Debian's /usr/bin/chromium.
+
+Timed: from the start of navigation (performance.timeOrigin) until every plot div of the
+analysis view has plotly's .plot-container and non-empty data (the e2e tests' criterion),
+checked on every animation frame. Load 1 is cold (server parses the result from SQLite,
+browser fetches plotly.min.js); later loads are warm. Printed with each API call's payload:
+decoded (raw) size and bytes on the wire (gzip, from the Resource Timing API).
+Goal (issue 6): under 2 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import os
+import platform
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+PLOTS = ["plot-per-image", "plot-image-arrows", "plot-field", "plot-regions", "plot-hist-u", "plot-hist-v",
+         "plot-scatter", "plot-qq", "plot-sigma-range"]
+BANDS = (("60-90cm", (60, 90)), ("90-120cm", (90, 120)), ("120-150cm", (120, 150)))
+
+# True once every plot is drawn with data; returns the time since navigation start (ms).
+_ALL_DRAWN_JS = """(ids) => {
+  const count = (a) => Array.isArray(a) ? a.flat(Infinity).filter((v) => v !== null && v !== undefined).length
+                                        : (a && a.length) || 0;
+  for (const id of ids) {
+    const el = document.getElementById(id);
+    if (!el || !el.querySelector('.plot-container') || !(el.data || []).length) return false;
+    const t = el.data[0];
+    if (!count(t.type === 'heatmap' ? t.z : (t.y ?? t.x))) return false;
+  }
+  return performance.now();
+}"""
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def build_analysis(n_images: int, seed: int = 0):
+    """-> (board, [(label, range_cm, [(name, Detection)])], result document)."""
+    from camsensor.core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
+    from camsensor.core.board import BoardSpec
+    from camsensor.core.detection import Detection
+    from camsensor.core.synthetic import SigmaModel, default_camera, noisy_corners, project_corners, random_poses
+
+    rng = np.random.default_rng(seed)
+    board = BoardSpec.chessboard(15, 10, 12)
+    camera = default_camera("paper")
+    sigma = SigmaModel.linear(a_px_per_m=-0.45, b_px=0.76)
+    sessions, images, per_session = [], [], []
+    counts = [n_images // 3 + (1 if k < n_images % 3 else 0) for k in range(3)]
+    for (label, band_cm), n in zip(BANDS, counts):
+        band_m = (band_cm[0] / 100, band_cm[1] / 100)
+        sessions.append(SessionInput(label, band_m))
+        mine = []
+        for i, T in enumerate(random_poses(board, camera, band_m, n, rng)):
+            exact_px, ids, points_cam_m = project_corners(camera, board, T)
+            noisy_px = noisy_corners(exact_px, np.linalg.norm(points_cam_m, axis=1), sigma, rng)
+            name = f"{label}_{i:03d}.png"
+            det = Detection(name=name, found=True, reason=None, image_size_px=camera.image_size_px,
+                            corners_px=noisy_px, ids=ids, detector="given", square_px=None)
+            images.append(ImageInput(name, label, det))
+            mine.append((name, det))
+        per_session.append((label, band_cm, mine))
+    result = run_analysis(board, sessions, images, AnalysisOptions(model="paper"),
+                          inputs={"board": board.to_dict(), "command": "bench_page"})
+    return board, per_session, result
+
+
+def write_store(data_dir: Path, board, per_session, result) -> int:
+    """The analysis as a finished job leaves it; returns its id."""
+    import cv2
+
+    from camsensor.jobs import _summary, json_safe
+    from camsensor.store import Store, repo
+
+    store = Store(data_dir)
+    store.initialise()
+    png = cv2.imencode(".png", np.full((480, 640), 128, np.uint8))[1].tobytes()
+    with store.connect() as conn:
+        project = repo.create_project(conn, "Bench: 200 images x 150 corners")
+        for label, band_cm, mine in per_session:
+            session = repo.create_session(conn, project["id"], label, band_cm, board)
+            for k, (name, det) in enumerate(mine):
+                file_name = f"{label.replace('-', '')}{k:04d}".ljust(8, "0") + ".png"
+                path = store.files.path(file_name)
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(png)
+                _, image = repo.add_image(conn, session["id"], name=name, file_name=file_name,
+                                          sha256=f"{label}-{k:04d}".ljust(64, "0"), fmt="png",
+                                          width_px=640, height_px=480, size_bytes=len(png))
+                repo.save_detection(conn, image["id"], repo.board_key(board), det.to_dict())
+        analysis = repo.create_analysis(conn, project["id"], {"model": "paper"})
+        assert repo.start_analysis(conn, analysis["id"])
+        assert repo.finish_analysis(conn, analysis["id"], json_safe(result), _summary(result))
+    store.close()
+    return analysis["id"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(data_dir: Path, log_path: Path):
+    port = free_port()
+    code = ("from camsensor.server import serve; "
+            f"serve(host='127.0.0.1', port={port}, data_dir={str(data_dir)!r}, demo=False, workers=1, "
+            "log_level='warning')")
+    log = open(log_path, "w")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=log, stderr=subprocess.STDOUT, cwd=str(REPO))
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            with urllib.request.urlopen(url + "/api/health", timeout=2) as r:
+                if r.status == 200:
+                    return proc, log, url
+        except OSError:
+            pass
+        if proc.poll() is not None or time.monotonic() > deadline:
+            stop_server(proc, log)
+            raise SystemExit(f"the server did not start; its log:\n{log_path.read_text()}")
+        time.sleep(0.2)
+
+
+def stop_server(proc, log) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    log.close()
+
+
+def payload_sizes(url: str, paths: list[str]) -> list[tuple[str, int, int]]:
+    """(path, raw bytes, gzip bytes as the server sends them) per API path."""
+    out = []
+    for path in paths:
+        req = urllib.request.Request(url + path, headers={"Accept-Encoding": "gzip"})
+        with urllib.request.urlopen(req, timeout=30) as r:
+            body = r.read()
+            gz = r.headers.get("Content-Encoding") == "gzip"
+        raw = gzip.decompress(body) if gz else body
+        out.append((path, len(raw), len(body) if gz else len(gzip.compress(raw))))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--images", type=int, default=200)
+    parser.add_argument("--loads", type=int, default=3, help="page loads (the first is cold)")
+    parser.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for one page")
+    parser.add_argument("--keep", type=Path, help="build the data dir here and keep it")
+    args = parser.parse_args()
+    from playwright.sync_api import sync_playwright
+
+    version = subprocess.run([CHROMIUM, "--version"], capture_output=True, text=True).stdout.strip()
+    print(f"load average {os.getloadavg()[0]:.1f} (other processes share the cores); machine: nproc={os.cpu_count()}, cpu={cpu_model()}, {version}")
+    t0 = time.perf_counter()
+    board, per_session, result = build_analysis(args.images)
+    n_corners = len(result["corners"]["image"])
+    print(f"analysis: {len(result['images'])} images, {n_corners} corners, {len(result['groups'])} groups "
+          f"(built in {time.perf_counter() - t0:.1f} s)")
+    tmp = None
+    if args.keep:
+        data_dir = args.keep
+        shutil.rmtree(data_dir, ignore_errors=True)
+    else:
+        tmp = tempfile.TemporaryDirectory(prefix="camsensor-bench-page-")
+        data_dir = Path(tmp.name) / "data"
+    analysis_id = write_store(data_dir, board, per_session, result)
+    proc, log, url = start_server(data_dir, data_dir.parent / "bench-page-server.log")
+    times, api_calls = [], {}
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            context = browser.new_context(viewport={"width": 1280, "height": 800})
+            page = context.new_page()
+            errors = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            for load in range(args.loads):
+                page.goto("about:blank")
+                page.goto(f"{url}/analyses/{analysis_id}", wait_until="commit")
+                ms = page.wait_for_function(_ALL_DRAWN_JS, arg=PLOTS, polling="raf",
+                                            timeout=args.timeout * 1000).json_value()
+                entries = page.evaluate("""() => performance.getEntriesByType('resource')
+                    .map((e) => ({name: e.name, transfer: e.transferSize, encoded: e.encodedBodySize,
+                                  decoded: e.decodedBodySize, start: e.startTime, end: e.responseEnd}))""")
+                for e in entries:
+                    path = e["name"].removeprefix(url)
+                    if path.startswith("/api/"):
+                        api_calls.setdefault(path, []).append(e)
+                times.append(ms / 1000)
+                print(f"load {load + 1} ({'cold' if load == 0 else 'warm'}): all {len(PLOTS)} plots drawn "
+                      f"{ms / 1000:.2f} s after navigation start", flush=True)
+            browser.close()
+        sizes = payload_sizes(url, sorted(api_calls))
+    finally:
+        stop_server(proc, log)
+        if tmp is not None:
+            tmp.cleanup()
+    if errors:
+        print("page errors:", *errors[:5], sep="\n  ")
+    print(f"\n{'API call (first load)':58s} {'raw KB':>8s} {'gzip KB':>8s} {'fetch ms':>9s}")
+    total_raw = total_gz = 0
+    for path, raw, gz in sizes:
+        first = api_calls[path][0]
+        print(f"{path:58s} {raw / 1024:8.1f} {gz / 1024:8.1f} {first['end'] - first['start']:9.0f}")
+        total_raw, total_gz = total_raw + raw, total_gz + gz
+    print(f"{'total':58s} {total_raw / 1024:8.1f} {total_gz / 1024:8.1f}")
+    warm = times[1:] or times
+    print(f"\nall plots drawn: cold {times[0]:.2f} s, warm median {float(np.median(warm)):.2f} s "
+          f"(goal, issue 6: under 2 s)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,96 @@
+"""The fast paths give the same answers as the slow ones (issue 6). No timing here: the
+benchmarks in bench/ measure speed; these tests pin down that speed changed nothing.
+
+Reduced-image detection vs full-resolution refinement (within 0.05 px) is tested in
+tests/core/test_detection.py::test_large_image_path_matches_full_resolution_refinement.
+"""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from camsensor import batch
+from camsensor.core import calibration
+from camsensor.core.board import BoardSpec
+from camsensor.core.calibration import View, calibrate
+from camsensor.core.synthetic import DEMO_BOARD, SigmaModel, default_camera, noisy_corners, project_corners, random_poses
+
+DATA = Path(__file__).resolve().parent / "data" / "opencv_left_right"
+BOARD = BoardSpec.chessboard(9, 6, 25)
+
+
+def _same_detections(a, b):
+    assert [d.name for d in a] == [d.name for d in b]
+    for x, y in zip(a, b):
+        assert (x.found, x.reason, x.image_size_px, x.detector) == (y.found, y.reason, y.image_size_px, y.detector)
+        # oracle: the serial run; tolerance: none (bit-identical corners)
+        assert np.array_equal(x.corners_px, y.corners_px), x.name
+        assert np.array_equal(x.ids, y.ids), x.name
+
+
+@pytest.fixture(scope="module")
+def image_paths(tmp_path_factory):
+    paths = sorted(DATA.glob("left*.jpg"))[:6]
+    unreadable = tmp_path_factory.mktemp("bad") / "broken.jpg"
+    unreadable.write_bytes(b"\xff\xd8 not really a jpeg")
+    return [str(p) for p in paths] + [str(unreadable)]
+
+
+def test_parallel_detection_equals_serial(image_paths):
+    serial = batch.detect_files(image_paths, BOARD, workers=1)
+    seen = []
+    parallel = batch.detect_files(image_paths, BOARD, workers=2, progress=lambda done, total, det: seen.append(done))
+    assert sum(d.found for d in serial) == len(image_paths) - 1 and not serial[-1].found
+    _same_detections(serial, parallel)
+    assert seen == list(range(1, len(image_paths) + 1))
+
+
+def test_one_opencv_thread_gives_the_same_corners(image_paths):
+    # The pool's workers run cv2 on one thread (batch.worker_init); the serial path uses the default.
+    before = cv2.getNumThreads()
+    try:
+        default = batch.detect_files(image_paths, BOARD, workers=1)
+        cv2.setNumThreads(1)
+        single = batch.detect_files(image_paths, BOARD, workers=1)
+    finally:
+        cv2.setNumThreads(before)
+    _same_detections(default, single)
+
+
+def _views(n_per_band=4, seed=5):
+    rng = np.random.default_rng(seed)
+    camera = default_camera("opencv5")
+    sigma = SigmaModel.linear(a_px_per_m=-0.45, b_px=0.76)
+    views = []
+    for band in ((0.6, 0.9), (0.9, 1.2), (1.2, 1.5)):
+        for T in random_poses(DEMO_BOARD, camera, band, n_per_band, rng):
+            exact_px, ids, points_cam_m = project_corners(camera, DEMO_BOARD, T)
+            noisy = noisy_corners(exact_px, np.linalg.norm(points_cam_m, axis=1), sigma, rng)
+            views.append(View(f"v{len(views)}", DEMO_BOARD.object_points_m(ids), noisy, ids))
+    return camera, views
+
+
+@pytest.mark.parametrize("model", ["paper", "opencv5"])
+def test_covariance_and_leverage_from_the_solvers_last_jacobian_equal_a_fresh_one(model):
+    """calibrate() reuses the Jacobians of the LM's last accepted step for the covariance and
+    the leverage (one QR + SVD instead of two Jacobians, two QRs, two SVDs). Oracle: the
+    same quantities recomputed from scratch at the returned optimum; tolerance: none."""
+    camera, views = _views()
+    result = calibrate(views, camera.image_size_px, model)
+
+    M, offset, _ = calibration._parametrisation(model, False)
+    problem = calibration._Problem(model, [v.object_points_m for v in views], [v.image_points_px for v in views],
+                                   M, offset)
+    theta = np.linalg.lstsq(M, result.camera.params - offset, rcond=None)[0]
+    R = np.stack([T[:3, :3] for T in result.T_cam_board])
+    t = np.stack([T[:3, 3] for T in result.T_cam_board])
+    blocks = problem.normal_equations(theta, R, t)
+    r = blocks.residuals
+    dof = 2 * r.shape[0] - (M.shape[1] + 6 * len(views))
+    fresh_cov = M @ (float(np.sum(r * r)) / dof * problem.intrinsics_covariance(theta, R, t)) @ M.T
+    fresh_leverage = problem.leverage(theta, R, t)
+    np.testing.assert_allclose(result.params_cov, fresh_cov, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(result.leverage, fresh_leverage, rtol=1e-12, atol=1e-15)
+    assert np.isclose(result.cost, 0.5 * float(np.sum(r * r)), rtol=1e-12)
