@@ -281,7 +281,7 @@ async function selectGroup(res, a, index, ctx) {
   const judged = judgeSigma(s, sizePx);
   const hints = ["u", "v"].map((ax) => normalityHint(g.tests[ax], g.pooling_excess_kurtosis)).filter(Boolean);
   clear(document.getElementById("group-hints"),
-    h("p", { class: "group-meta" }, `${g.label}: ${g.source === "tag" ? "session band" : "measured-range bin"} ${fmt(g.range_m[0], 2)}–${fmt(g.range_m[1], 2)} m, mean range ${fmt(g.mean_range_m, 3)} m · ${g.n} corners from ${g.n_images ?? "?"} images · ${g.n_outliers} outliers flagged (kept)`),
+    h("p", { class: "group-meta" }, `${g.label}: ${groupBand(g)}, mean range ${fmt(g.mean_range_m, 3)} m · ${g.n} corners from ${g.n_images ?? "?"} images · ${g.n_outliers} outliers flagged (kept)`),
     h("div", { class: "notice info" }, sigmaMeaning(s), " ", judged.text),
     hints.length ? h("div", { class: `notice ${(g.tests.u?.n_rejected || g.tests.v?.n_rejected) ? "warn" : "ok"}`, id: "normality-hint" },
       h("strong", {}, "Normality: "), h("span", {}, "u: ", hints[0] ?? ""), h("br"), h("span", {}, "v: ", hints[1] ?? "")) : null);
@@ -352,4 +352,10 @@ function downloadsSection(a) {
     h("div", { class: "row wrap" },
       FORMATS.map(([f, label]) => h("a", { class: "btn", href: api.modelUrl(a.id, f), download: "", id: `download-${f}` }, `Model: ${label}`)),
       h("a", { class: "btn", href: api.reportUrl(a.id), download: "", id: "download-report" }, "HTML report")));
+}
+
+// An untagged session has no band of its own: show the ranges its corners were measured at.
+function groupBand(g) {
+  if (g.range_m) return `${g.source === "tag" ? "session band" : "measured-range bin"} ${fmt(g.range_m[0], 2)}–${fmt(g.range_m[1], 2)} m`;
+  return `untagged session, corners measured at ${fmt(g.min_range_m, 2)}–${fmt(g.max_range_m, 2)} m`;
 }
