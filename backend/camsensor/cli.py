@@ -101,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
 # ---------------------------------------------------------------- analyze
 
 def cmd_analyze(args) -> int:
-    from .core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
+    from .core.analysis import AnalysisOptions, run_analysis
     from .core.board import BoardSpec
     from .core.sensor_model import export_model
 

@@ -111,47 +111,62 @@ class _ProgressWriter:
             raise _Cancelled
 
 
+def run_job_body(kind: str, job_id: int, body, end) -> str:
+    """The final state of a worker job: body() -> "succeeded"/"dropped", or cancelled/failed.
+
+    end(state, message) records a failure. A ValueError is the job's "cannot run" with a reason
+    for the user; anything else is a bug, still a failed job with words, never a stuck one.
+    """
+    try:
+        return body()
+    except _Cancelled:
+        return "cancelled"
+    except ValueError as exc:
+        end("failed", str(exc))
+        return "failed"
+    except Exception as exc:
+        log.exception("%s %s crashed", kind, job_id)
+        end("failed", f"the {kind} crashed ({type(exc).__name__}: {exc})")
+        return "failed"
+
+
 def analyse_task(db_path: str, analysis_id: int, progress_start: float = 0.0) -> str:
     """Run the pipeline on the analysis' snapshot of inputs; returns the final state."""
+    conn = connect(Path(db_path))
+    try:
+        return run_job_body("analysis", analysis_id, lambda: _analyse(conn, analysis_id, progress_start),
+                            lambda state, message: repo.end_analysis(conn, analysis_id, state, message))
+    finally:
+        conn.close()
+
+
+def _analyse(conn, analysis_id: int, progress_start: float) -> str:
     from .core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
     from .core.detection import Detection
 
-    conn = connect(Path(db_path))
-    try:
-        inputs = repo.analysis_inputs(conn, analysis_id)
-        board = BoardSpec.from_dict(inputs["board"])
-        cached = repo.cached_detections(conn, [img["image_id"] for img in inputs["images"]], repo.board_key(board))
-        sessions = [SessionInput(s["label"], tuple(s["range_m"]) if s["range_m"] else None)
-                    for s in inputs["sessions"]]
-        images, missing = [], []
-        for img in inputs["images"]:
-            if img["image_id"] not in cached:
-                missing.append(img["name"])   # deleted meanwhile, or its detection failed to save
-                continue
-            images.append(ImageInput(img["name"], img["session"], Detection.from_dict(cached[img["image_id"]])))
-        options = AnalysisOptions.from_dict(
-            {**inputs["options"], "exclude": [img["name"] for img in inputs["images"]
-                                              if img["excluded"] and img["image_id"] in cached]})
-        provenance = {"project": inputs["project_name"], "analysis_id": analysis_id, "board": inputs["board"],
-                      "sessions": [{"label": s["label"], "range_m": s["range_m"]} for s in inputs["sessions"]]}
-        progress = _ProgressWriter(conn, analysis_id, progress_start, 1.0 - progress_start)
-        result = run_analysis(board, sessions, images, options, progress=progress, inputs=provenance)
-        if missing:
-            result.setdefault("warnings", []).append(
-                f"{len(missing)} image(s) had no detection and were left out: {', '.join(missing[:5])}")
-        summary = _summary(result)
-        return "succeeded" if repo.finish_analysis(conn, analysis_id, json_safe(result), summary) else "dropped"
-    except _Cancelled:
-        return "cancelled"
-    except ValueError as exc:   # the pipeline's "cannot run" with a reason for the user
-        repo.end_analysis(conn, analysis_id, "failed", str(exc))
-        return "failed"
-    except Exception as exc:    # a bug: still a failed job with words, never a stuck one
-        log.exception("analysis %s crashed", analysis_id)
-        repo.end_analysis(conn, analysis_id, "failed", f"the analysis crashed ({type(exc).__name__}: {exc})")
-        return "failed"
-    finally:
-        conn.close()
+    inputs = repo.analysis_inputs(conn, analysis_id)
+    board = BoardSpec.from_dict(inputs["board"])
+    cached = repo.cached_detections(conn, [img["image_id"] for img in inputs["images"]], repo.board_key(board))
+    sessions = [SessionInput(s["label"], tuple(s["range_m"]) if s["range_m"] else None)
+                for s in inputs["sessions"]]
+    images, missing = [], []
+    for img in inputs["images"]:
+        if img["image_id"] not in cached:
+            missing.append(img["name"])   # deleted meanwhile, or its detection failed to save
+            continue
+        images.append(ImageInput(img["name"], img["session"], Detection.from_dict(cached[img["image_id"]])))
+    options = AnalysisOptions.from_dict(
+        {**inputs["options"], "exclude": [img["name"] for img in inputs["images"]
+                                          if img["excluded"] and img["image_id"] in cached]})
+    provenance = {"project": inputs["project_name"], "analysis_id": analysis_id, "board": inputs["board"],
+                  "sessions": [{"label": s["label"], "range_m": s["range_m"]} for s in inputs["sessions"]]}
+    progress = _ProgressWriter(conn, analysis_id, progress_start, 1.0 - progress_start)
+    result = run_analysis(board, sessions, images, options, progress=progress, inputs=provenance)
+    if missing:
+        result.setdefault("warnings", []).append(
+            f"{len(missing)} image(s) had no detection and were left out: {', '.join(missing[:5])}")
+    summary = _summary(result)
+    return "succeeded" if repo.finish_analysis(conn, analysis_id, json_safe(result), summary) else "dropped"
 
 
 def _summary(result: dict) -> str:

@@ -8,14 +8,12 @@ the end; a ValueError from the experiment ends it `failed` with that reason.
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
-from .jobs import _Cancelled, _ProgressWriter, json_safe
+from .jobs import _ProgressWriter, json_safe, run_job_body
 from .store import simulations
 from .store.db import connect
 
-log = logging.getLogger("camsensor.jobs")
 
 DEFAULT_STEPS = 8225        # the paper's run
 BUILTIN_MODELS = ("paper-bands", "increasing")
@@ -49,25 +47,20 @@ def summary(result: dict) -> str:
 
 def simulate_task(db_path: str, simulation_id: int) -> str:
     """Run one simulation in a worker process; returns the final state."""
-    from .core.slam import run_experiment
-
     conn = connect(Path(db_path))
     try:
-        job = simulations.simulation_inputs(conn, simulation_id)
-        writer = _ProgressWriter(conn, simulation_id, 0.0, 1.0, set_progress=simulations.set_progress)
-        result = run_experiment(job["experiment"], job["config"], job["seeds"],
-                                progress=lambda fraction, message: writer(message, fraction))
-        done = simulations.finish_simulation(conn, simulation_id, json_safe(result), summary(result))
-        return "succeeded" if done else "dropped"
-    except _Cancelled:
-        return "cancelled"
-    except ValueError as exc:   # the experiment's "cannot run" with a reason for the user
-        simulations.end_simulation(conn, simulation_id, "failed", str(exc))
-        return "failed"
-    except Exception as exc:    # a bug: still a failed job with words, never a stuck one
-        log.exception("simulation %s crashed", simulation_id)
-        simulations.end_simulation(conn, simulation_id, "failed",
-                                   f"the simulation crashed ({type(exc).__name__}: {exc})")
-        return "failed"
+        return run_job_body("simulation", simulation_id, lambda: _simulate(conn, simulation_id),
+                            lambda state, message: simulations.end_simulation(conn, simulation_id, state, message))
     finally:
         conn.close()
+
+
+def _simulate(conn, simulation_id: int) -> str:
+    from .core.slam import run_experiment
+
+    job = simulations.simulation_inputs(conn, simulation_id)
+    writer = _ProgressWriter(conn, simulation_id, 0.0, 1.0, set_progress=simulations.set_progress)
+    result = run_experiment(job["experiment"], job["config"], job["seeds"],
+                            progress=lambda fraction, message: writer(message, fraction))
+    done = simulations.finish_simulation(conn, simulation_id, json_safe(result), summary(result))
+    return "succeeded" if done else "dropped"

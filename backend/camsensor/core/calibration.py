@@ -20,7 +20,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
-import cv2
 import numpy as np
 
 from .camera import MODELS, Camera, check_model, project

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from camsensor.core.slam.range_bearing import observe, visible_mask
-from camsensor.core.slam.vehicle import move, steer_toward_waypoint
+from camsensor.core.slam.vehicle import steer_toward_waypoint
 
 WAYPOINTS_M = np.array([
     (12.649533, -41.588785), (44.736760, -54.984424), (85.546729, -45.015576),
