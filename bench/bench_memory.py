@@ -109,10 +109,10 @@ class TreeSampler(threading.Thread):
         self.root, self.interval_s = root, interval_s
         self.peak_rss = self.peak_pss = self.peak_single = 0
         self.max_processes = self.samples = 0
-        self._stop = threading.Event()
+        self._halt = threading.Event()
 
     def run(self) -> None:
-        while not self._stop.is_set():
+        while not self._halt.is_set():
             pids = _tree(self.root)
             rss = [_kib(f"/proc/{p}/status", "VmRSS:") for p in pids]
             pss = sum(_kib(f"/proc/{p}/smaps_rollup", "Pss:") for p in pids)
@@ -121,10 +121,10 @@ class TreeSampler(threading.Thread):
             self.peak_single = max(self.peak_single, max(rss, default=0) * 1024)
             self.max_processes = max(self.max_processes, sum(1 for r in rss if r > 0))
             self.samples += 1
-            self._stop.wait(self.interval_s)
+            self._halt.wait(self.interval_s)
 
     def stop(self) -> None:
-        self._stop.set()
+        self._halt.set()
         self.join()
 
 

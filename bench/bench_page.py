@@ -22,6 +22,7 @@ Goal (issue 6): under 2 s.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import gzip
 import os
 import platform
@@ -119,7 +120,7 @@ def write_store(data_dir: Path, board, per_session, result) -> int:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 path.write_bytes(png)
                 _, image = repo.add_image(conn, session["id"], name=name, file_name=file_name,
-                                          sha256=f"{label}-{k:04d}".ljust(64, "0"), fmt="png",
+                                          sha256=hashlib.sha256(f"{label}-{k}".encode()).hexdigest(), fmt="png",
                                           width_px=640, height_px=480, size_bytes=len(png))
                 repo.save_detection(conn, image["id"], repo.board_key(board), det.to_dict())
         analysis = repo.create_analysis(conn, project["id"], {"model": "paper"})

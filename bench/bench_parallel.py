@@ -19,6 +19,7 @@ Every run's detections are checked to be identical to the serial ones.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import platform
 import shutil
@@ -107,14 +108,20 @@ def service_run(paths, workers: int, repeat: int):
                         target.parent.mkdir(parents=True, exist_ok=True)
                         shutil.copyfile(path, target)
                         ids.append(repo.add_image(conn, session["id"], name=Path(path).name, file_name=file_name,
-                                                  sha256=f"{_}-{k}".ljust(64, "0"), fmt="jpeg", width_px=640,
+                                                  sha256=hashlib.sha256(f"{_}-{k}".encode()).hexdigest(), fmt="jpeg", width_px=640,
                                                   height_px=480, size_bytes=target.stat().st_size)[1]["id"])
                     t0 = time.perf_counter()
                     runner.detect_session(session["id"])
                     key = repo.board_key(BOARD)
-                    while len(cached := repo.cached_detections(conn, ids, key)) < len(ids):
-                        time.sleep(0.002)
+                    deadline = time.monotonic() + 300
+                    sql = (f"SELECT COUNT(*) FROM detections WHERE board_key = ? AND image_id IN "
+                           f"({','.join('?' * len(ids))})")
+                    while conn.execute(sql, (key, *ids)).fetchone()[0] < len(ids):
+                        if time.monotonic() > deadline:
+                            raise SystemExit("the service path did not finish within 300 s")
+                        time.sleep(0.005)
                     best = min(best, time.perf_counter() - t0)
+                    cached = repo.cached_detections(conn, ids, key)
                     dets = [Detection.from_dict(cached[i]) for i in ids]
         finally:
             runner.shutdown()

@@ -94,3 +94,20 @@ def test_covariance_and_leverage_from_the_solvers_last_jacobian_equal_a_fresh_on
     np.testing.assert_allclose(result.params_cov, fresh_cov, rtol=1e-12, atol=0)
     np.testing.assert_allclose(result.leverage, fresh_leverage, rtol=1e-12, atol=1e-15)
     assert np.isclose(result.cost, 0.5 * float(np.sum(r * r)), rtol=1e-12)
+
+
+def test_summary_leaves_out_only_plot_data_that_the_group_view_serves():
+    """/result drops each group's plot data (hist, qq, scatter: ~60 KB per group); /groups/{i}
+    still serves it. Oracle: the full stored document; tolerance: none (same values)."""
+    from camsensor.api import result_views
+
+    groups = [{"label": f"g{i}", "n": 10 + i, "sigma_px": [0.1, 0.2], "tests": {"u": {"geary": {"U": 1.0}}},
+               "hist": {"u": {"edges": [0, 1], "counts": [3]}}, "qq": {"u": {"theoretical": [0.0]}},
+               "scatter": {"du_px": [0.1, -0.2], "dv_px": [0.3, 0.0], "step": 1}} for i in range(3)]
+    doc = {"sensor_model": {"camera": {}}, "images": [], "corners": {"u_px": [1.0]}, "range_plot": {"points": []},
+           "groups": groups}
+    summary = result_views.summary(doc)
+    assert "corners" not in summary and "range_plot" not in summary
+    for i, (short, full) in enumerate(zip(summary["groups"], groups)):
+        assert short == {**{k: v for k, v in full.items() if k not in ("hist", "qq", "scatter")}, "index": i}
+        assert result_views.group(doc, 1, i) == {**full, "index": i}

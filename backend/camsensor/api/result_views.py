@@ -13,10 +13,11 @@ from collections import OrderedDict
 from ..store import NotFound, repo
 
 CORNER_COLUMNS = ("id", "u_px", "v_px", "du_px", "dv_px", "range_m", "outlier")
-_PLOT_KEYS = ("qq", "hist")
+_PLOT_KEYS = ("qq", "hist", "scatter")   # served by /groups/{index}; ~60 KB per group
 
 _cache: "OrderedDict[tuple[str, int], dict]" = OrderedDict()
 _cache_lock = threading.Lock()
+_loading: "dict[tuple[str, int], threading.Lock]" = {}   # one parse per result at a time
 _CACHE_SIZE = 8
 
 
@@ -29,6 +30,21 @@ def load(conn, db_path, analysis_id: int) -> dict:
         if key in _cache and repo_state["state"] == "succeeded":
             _cache.move_to_end(key)
             return _cache[key]
+        loading = _loading.setdefault(key, threading.Lock())
+    # The page asks for several views of one result at once: parse it once, not once per request.
+    with loading:
+        with _cache_lock:
+            if key in _cache and repo_state["state"] == "succeeded":
+                _cache.move_to_end(key)
+                return _cache[key]
+        try:
+            return _parse(conn, analysis_id, key)
+        finally:
+            with _cache_lock:
+                _loading.pop(key, None)
+
+
+def _parse(conn, analysis_id: int, key) -> dict:
     doc = repo.get_result(conn, analysis_id)            # 409 with the reason if there is none
     ids = {img["name"]: img["image_id"] for img in repo.analysis_inputs(conn, analysis_id)["images"]}
     for row in doc.get("images", []):
@@ -41,7 +57,8 @@ def load(conn, db_path, analysis_id: int) -> dict:
 
 
 def summary(doc: dict) -> dict:
-    """Everything but the per-corner arrays and the plot data (histograms, Q-Q, range plot)."""
+    """Everything but the per-corner arrays and the plot data (histograms, Q-Q, u-v scatter,
+    range plot): each group's plot data comes with /groups/{index} when its tab is shown."""
     out = {k: v for k, v in doc.items() if k not in ("corners", "range_plot")}
     out["groups"] = [dict({k: v for k, v in g.items() if k not in _PLOT_KEYS}, index=i)
                      for i, g in enumerate(doc.get("groups", []))]

@@ -5,14 +5,34 @@ import { arrowSegments } from "./images.js";
 /** Image size of an analysis (all images share one camera). */
 export const imageSize = (res) => (res.images.find((i) => i.image_size_px) || {}).image_size_px || [640, 480];
 
-/** All residuals as line segments in one WebGL trace (tens of thousands of corners stay fast). */
+/**
+ * At most this many arrows are drawn (every k-th corner's, plus every outlier's): WebGL draws
+ * each gap-separated segment on its own, and 30k draws take seconds in a software-rendered
+ * browser. Every corner is still drawn as a point, and the regional map uses every corner.
+ */
+export const FIELD_MAX_ARROWS = 4000;
+
+/** The corners whose arrows are drawn: every `step`-th and every outlier. */
+export function fieldArrowIndices(res, maxArrows = FIELD_MAX_ARROWS) {
+  const n = res.u_px.length;
+  const step = Math.max(1, Math.ceil(n / maxArrows));
+  const idx = [];
+  for (let i = 0; i < n; i++) if (i % step === 0 || res.outlier[i]) idx.push(i);
+  return { idx, step };
+}
+
+/** Residuals as line segments in one WebGL trace, the corners as points in another. */
 export function vectorField(res, { scale = 50 } = {}) {
   const [w, h] = imageSize(res);
-  const seg = arrowSegments(res.u_px, res.v_px, res.du_px, res.dv_px, scale);
+  const { idx, step } = fieldArrowIndices(res);
+  const pick = (a) => (step > 1 ? idx.map((i) => a[i]) : a);
+  const seg = arrowSegments(pick(res.u_px), pick(res.v_px), pick(res.du_px), pick(res.dv_px), scale);
   const out = res.outlier.map((o, i) => (o ? i : -1)).filter((i) => i >= 0);
+  const ordinal = step === 2 ? "2nd" : step === 3 ? "3rd" : `${step}th`;
   return {
     data: [
-      { type: "scattergl", mode: "lines", name: `residual × ${scale}`, x: seg.x, y: seg.y,
+      { type: "scattergl", mode: "lines", name: step > 1 ? `residual × ${scale} (every ${ordinal} corner and all outliers)` : `residual × ${scale}`,
+        x: seg.x, y: seg.y,
         line: { color: "#2563eb", width: 1 }, hoverinfo: "skip", connectgaps: false },
       { type: "scattergl", mode: "markers", name: "corner", x: res.u_px, y: res.v_px,
         marker: { size: 2.5, color: "#111827" }, hoverinfo: "skip" },

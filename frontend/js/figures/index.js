@@ -1,6 +1,6 @@
 // All figure builders in one import.
 export { perImageBars, imageArrows, autoArrowScale, arrowSegments } from "./images.js";
-export { vectorField, regionalMap, regionGrid, REGION_STATS, imageSize } from "./imager.js";
+export { vectorField, fieldArrowIndices, FIELD_MAX_ARROWS, regionalMap, regionGrid, REGION_STATS, imageSize } from "./imager.js";
 export { histogram, scatterEllipse, qqPlot, testRows } from "./groups.js";
 export { sigmaVsRange, sigmaVsRangeCompare, rangeTraces } from "./range.js";
 export { ellipsePoints } from "./common.js";

@@ -68,6 +68,7 @@ function showEnded(box, a, err, ctx) {
 }
 
 async function renderResults(root, a, err, ctx) {
+  prefetchGroup(a.id, 0);   // the first group's plots are drawn too: fetch them alongside the rest
   const [res, residuals, rangePlot] = await Promise.all([api.result(a.id), api.residuals(a.id), api.rangePlot(a.id)]);
   if (!ctx.alive) return;
   const cam = res.sensor_model.camera;
@@ -154,11 +155,14 @@ async function drawImages(res, a, err, ctx) {
 
 async function openInspector(res, a, key, err, ctx) {
   const box = document.getElementById("inspector");
+  // The image's own record (its "excluded" state) is fetched alongside its residuals.
+  const known = res.images.find((r) => r.image_id != null && String(r.image_id) === String(key));
+  const early = known ? api.image(known.image_id).catch(() => null) : null;
   const data = await api.residuals(a.id, key);
   if (!ctx.alive) return;
   const row = res.images.find((r) => r.name === data.image.name) || {};
   const imageId = data.image.image_id;
-  const current = imageId != null ? await api.image(imageId).catch(() => null) : null;
+  const current = imageId != null ? await (known && known.image_id === imageId ? early : api.image(imageId).catch(() => null)) : null;
   const auto = F.autoArrowScale(data.du_px, data.dv_px, data.image.image_size_px);
   const scale = h("input", { type: "range", id: "arrow-scale", min: "0", max: "3", step: "0.05", value: String(Math.log10(auto)) });
   const scaleText = h("output", { for: "arrow-scale", id: "arrow-scale-value" }, `× ${auto}`);
@@ -264,6 +268,14 @@ function groupsSection(res, a, sizePx, ctx) {
 }
 
 const groupCache = new Map();
+
+function prefetchGroup(analysisId, index) {
+  const key = `${analysisId}:${index}`;
+  if (groupCache.has(key)) return;
+  const request = api.group(analysisId, index);
+  request.catch(() => {});   // handled where it is awaited (selectGroup); no unhandled-rejection noise
+  groupCache.set(key, request);
+}
 
 async function selectGroup(res, a, index, ctx) {
   const key = `${a.id}:${index}`;
