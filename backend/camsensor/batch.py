@@ -11,6 +11,8 @@ does not change the corners, nor does which process finds them (tests/test_speed
 from __future__ import annotations
 
 import os
+import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
 from multiprocessing import get_context
 from pathlib import Path
@@ -52,12 +54,27 @@ def _detect_task(args) -> Detection:
     return detect_file(*args)
 
 
-def worker_init() -> None:
-    """Runs once in every pool worker: one OpenCV thread per process (the processes are the
-    parallelism). Importing this module has already imported cv2 and the detection code."""
+PARENT_POLL_S = 1.0   # how often a pool worker checks that the process that started it is still there
+
+
+def worker_init(parent_pid: int | None = None) -> None:
+    """Runs once in every pool worker (CLI and service): one OpenCV thread per process (the
+    processes are the parallelism), and exit as soon as the parent process is gone.
+
+    A parent killed with SIGKILL (OOM killer, `docker kill`, a crash) cannot stop its pool, and
+    a worker never notices on its own: it would keep computing (in the service: writing into a
+    data dir the next server now owns) and then idle forever."""
     import cv2
 
     cv2.setNumThreads(1)
+    if parent_pid is not None:
+        threading.Thread(target=_exit_with_parent, args=(parent_pid,), name="watch-parent", daemon=True).start()
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 def warm_task(_=None) -> None:
@@ -67,7 +84,8 @@ def warm_task(_=None) -> None:
 
 def _spawn_pool(workers: int) -> ProcessPoolExecutor:
     # spawn: a fresh interpreter per worker, safe beside threads (uvicorn, OpenCV's and BLAS' pools)
-    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=worker_init)
+    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=worker_init,
+                               initargs=(os.getpid(),))
 
 
 class DetectionPool:

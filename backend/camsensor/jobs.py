@@ -29,13 +29,13 @@ from concurrent.futures import CancelledError, Future, ProcessPoolExecutor, Thre
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
+from .batch import worker_init
 from .core.board import BoardSpec
 from .store import Store, repo
 from .store.db import connect
 
 log = logging.getLogger("camsensor.jobs")
 
-PARENT_POLL_S = 1.0           # how often a worker checks that the server process is still there
 DETECTION_SHARE = 0.5          # of the progress bar, when every image still needs detection
 PROGRESS_INTERVAL_S = 0.2      # write progress at most this often (plus at every stage change)
 STOPPED_REASON = repo.INTERRUPTED_REASON
@@ -65,21 +65,6 @@ def detect_task(db_path: str, image_path: str, image_id: int, board_dict: dict, 
     finally:
         conn.close()
     return bool(det.found)
-
-
-def worker_init(server_pid: int) -> None:
-    """Runs first in every worker process: exit as soon as the server process is gone.
-
-    A server killed with SIGKILL (OOM killer, `docker kill`, a crash) cannot stop its pool,
-    and a pool worker never notices on its own: it would keep computing and writing into a
-    data dir that the next server now owns, and then idle forever."""
-    threading.Thread(target=_exit_with_parent, args=(server_pid,), name="watch-server", daemon=True).start()
-
-
-def _exit_with_parent(server_pid: int) -> None:
-    while os.getppid() == server_pid:
-        time.sleep(PARENT_POLL_S)
-    os._exit(1)
 
 
 def warm_task() -> None:
