@@ -11,15 +11,14 @@ path vs findChessboardCornersSB on the full image.
 
 import argparse
 import os
-import platform
 import time
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 from camsensor.core.board import BoardSpec
 from camsensor.core.detection import detect
+from machine import cpu_model  # noqa: E402  (bench/ is the script folder)
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 1e-4)
@@ -43,14 +42,6 @@ def images_per_s(fn, images, board, repeat):
     return len(images) / best
 
 
-def cpu_model():
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def main():

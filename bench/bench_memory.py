@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -29,6 +28,7 @@ import time
 from pathlib import Path
 
 import cv2
+from machine import cpu_model  # noqa: E402  (bench/ is the script folder)
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "pycalib_chessboard_1080p"
 SIZE = (4608, 2592)
@@ -36,14 +36,6 @@ CACHE_VERSION = "v1"
 GOAL_BYTES = 2 * 1024 ** 3
 
 
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def make_images(folder: Path, n: int) -> list[Path]:

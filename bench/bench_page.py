@@ -25,7 +25,6 @@ import argparse
 import hashlib
 import gzip
 import os
-import platform
 import shutil
 import socket
 import subprocess
@@ -36,6 +35,7 @@ import urllib.request
 from pathlib import Path
 
 import numpy as np
+from machine import cpu_model  # noqa: E402  (bench/ is the script folder)
 
 REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = "/usr/bin/chromium"
@@ -59,14 +59,6 @@ _ALL_DRAWN_JS = """(ids) => {
 }"""
 
 
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def build_analysis(n_images: int, seed: int = 0):

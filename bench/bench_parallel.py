@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import os
-import platform
 import shutil
 import sys
 import tempfile
@@ -33,19 +32,12 @@ import numpy as np
 
 from camsensor import batch
 from camsensor.core.board import BoardSpec
+from machine import cpu_model  # noqa: E402  (bench/ is the script folder)
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "opencv_left_right"
 BOARD = BoardSpec.chessboard(9, 6, 25)
 
 
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def make_images(folder: Path, n: int) -> list[str]:

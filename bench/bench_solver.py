@@ -43,21 +43,13 @@ import numpy as np
 
 from camsensor.core.calibration import View, calibrate
 from camsensor.core.camera import Camera
+from machine import cpu_model  # noqa: E402  (bench/ is the script folder)
 
 COLS, ROWS, SQUARE_M = 7, 5, 0.030
 TRUE_CAMERA = Camera("opencv5", (640, 480), 520.0, 522.0, 322.0, 241.0,
                      {"k1": -0.25, "k2": 0.08, "p1": 1e-3, "p2": -5e-4, "k3": -0.01})
 
 
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def synthetic_views(n_images: int, rng: np.random.Generator) -> list[View]:
