@@ -87,10 +87,14 @@ CREATE TABLE analysis_results (
 """
 
 
-def _v1(conn: sqlite3.Connection) -> None:
-    for statement in SCHEMA_V1.split(";"):
+def _run_script(conn: sqlite3.Connection, schema: str) -> None:
+    for statement in schema.split(";"):
         if statement.strip():
             conn.execute(statement)
+
+
+def _v1(conn: sqlite3.Connection) -> None:
+    _run_script(conn, SCHEMA_V1)
 
 
 # v2: SLAM simulations, jobs like analyses but of no project (store/simulations.py).
@@ -119,9 +123,7 @@ CREATE TABLE simulation_results (
 
 
 def _v2(conn: sqlite3.Connection) -> None:
-    for statement in SCHEMA_V2.split(";"):
-        if statement.strip():
-            conn.execute(statement)
+    _run_script(conn, SCHEMA_V2)
 
 
 MIGRATIONS = [_v1, _v2]   # MIGRATIONS[i] brings the schema from version i to i + 1

@@ -13,12 +13,13 @@ from collections import Counter
 from pathlib import PurePosixPath
 
 from ..core.board import BoardSpec
+from . import job_state
 from .db import transaction, utc_now
+from .job_state import TERMINAL_STATES
 from .errors import Conflict, InvalidInput, NotFound
 from .files import ImageFiles
 
 DETECTION_METHOD = "auto"
-TERMINAL_STATES = ("succeeded", "failed", "interrupted", "cancelled")
 INTERRUPTED_REASON = "the server stopped while this analysis was running; re-run it"
 MIN_IMAGES = 3
 
@@ -415,15 +416,11 @@ def start_analysis(conn, analysis_id: int) -> bool:
 
 def set_progress(conn, analysis_id: int, stage: str, progress: float) -> bool:
     """Record progress of a running analysis; False if it is no longer running (e.g. cancelled)."""
-    with transaction(conn):
-        cur = conn.execute("UPDATE analyses SET stage = ?, progress = ? WHERE id = ? AND state = 'running'",
-                           (stage, min(max(float(progress), 0.0), 1.0), analysis_id))
-    return cur.rowcount == 1
+    return job_state.set_progress(conn, "analysis", analysis_id, stage, progress)
 
 
 def is_running(conn, analysis_id: int) -> bool:
-    row = conn.execute("SELECT state FROM analyses WHERE id = ?", (analysis_id,)).fetchone()
-    return row is not None and row[0] == "running"
+    return job_state.is_running(conn, "analysis", analysis_id)
 
 
 def count_detections(conn, analysis_id: int, computed: int, cached: int) -> None:
@@ -434,24 +431,12 @@ def count_detections(conn, analysis_id: int, computed: int, cached: int) -> None
 
 def finish_analysis(conn, analysis_id: int, result: dict, message: str = "") -> bool:
     """Store the result and mark it succeeded in one transaction, if the job is still running."""
-    with transaction(conn):
-        if not is_running(conn, analysis_id):
-            return False   # cancelled or deleted meanwhile: the result is dropped
-        conn.execute("INSERT OR REPLACE INTO analysis_results (analysis_id, result_json) VALUES (?, ?)",
-                     (analysis_id, json.dumps(result, allow_nan=False)))
-        conn.execute("UPDATE analyses SET state = 'succeeded', progress = 1, stage = 'done', message = ?, "
-                     "finished_utc = ? WHERE id = ?", (message, utc_now(), analysis_id))
-    return True
+    return job_state.finish(conn, "analysis", analysis_id, result, message)
 
 
 def end_analysis(conn, analysis_id: int, state: str, message: str) -> bool:
     """Move an unfinished analysis to failed / interrupted / cancelled with its reason."""
-    assert state in ("failed", "interrupted", "cancelled")
-    with transaction(conn):
-        cur = conn.execute("UPDATE analyses SET state = ?, message = ?, finished_utc = ? "
-                           "WHERE id = ? AND state IN ('queued', 'running')",
-                           (state, message, utc_now(), analysis_id))
-    return cur.rowcount == 1
+    return job_state.end(conn, "analysis", analysis_id, state, message)
 
 
 def cancel_analysis(conn, analysis_id: int) -> dict:
@@ -464,11 +449,7 @@ def cancel_analysis(conn, analysis_id: int) -> dict:
 
 def interrupt_unfinished(conn) -> list[int]:
     """On startup: jobs a previous server left queued or running can never finish; say so."""
-    with transaction(conn):
-        ids = [r[0] for r in conn.execute("SELECT id FROM analyses WHERE state IN ('queued', 'running')")]
-        conn.execute("UPDATE analyses SET state = 'interrupted', message = ?, finished_utc = ? "
-                     "WHERE state IN ('queued', 'running')", (INTERRUPTED_REASON, utc_now()))
-    return ids
+    return job_state.interrupt_unfinished(conn, "analysis", INTERRUPTED_REASON)
 
 
 def queued_analyses(conn) -> list[int]:

@@ -14,7 +14,9 @@ import sqlite3
 
 from .db import transaction, utc_now
 from .errors import Conflict
-from .repo import TERMINAL_STATES, _one
+from . import job_state
+from .job_state import TERMINAL_STATES
+from .repo import _one
 
 INTERRUPTED_REASON = "the server stopped while this simulation was running; start it again"
 
@@ -68,33 +70,17 @@ def start_simulation(conn, simulation_id: int) -> bool:
 
 def set_progress(conn, simulation_id: int, stage: str, progress: float) -> bool:
     """Record progress of a running simulation; False if it is no longer running (e.g. cancelled)."""
-    with transaction(conn):
-        cur = conn.execute("UPDATE simulations SET stage = ?, progress = ? WHERE id = ? AND state = 'running'",
-                           (stage, min(max(float(progress), 0.0), 1.0), simulation_id))
-    return cur.rowcount == 1
+    return job_state.set_progress(conn, "simulation", simulation_id, stage, progress)
 
 
 def finish_simulation(conn, simulation_id: int, result: dict, message: str = "") -> bool:
     """Store the result and mark it succeeded in one transaction, if the job is still running."""
-    with transaction(conn):
-        row = conn.execute("SELECT state FROM simulations WHERE id = ?", (simulation_id,)).fetchone()
-        if row is None or row[0] != "running":
-            return False   # cancelled meanwhile: the result is dropped
-        conn.execute("INSERT OR REPLACE INTO simulation_results (simulation_id, result_json) VALUES (?, ?)",
-                     (simulation_id, json.dumps(result, allow_nan=False)))
-        conn.execute("UPDATE simulations SET state = 'succeeded', progress = 1, stage = 'done', message = ?, "
-                     "finished_utc = ? WHERE id = ?", (message, utc_now(), simulation_id))
-    return True
+    return job_state.finish(conn, "simulation", simulation_id, result, message)
 
 
 def end_simulation(conn, simulation_id: int, state: str, message: str) -> bool:
     """Move an unfinished simulation to failed / interrupted / cancelled with its reason."""
-    assert state in ("failed", "interrupted", "cancelled")
-    with transaction(conn):
-        cur = conn.execute("UPDATE simulations SET state = ?, message = ?, finished_utc = ? "
-                           "WHERE id = ? AND state IN ('queued', 'running')",
-                           (state, message, utc_now(), simulation_id))
-    return cur.rowcount == 1
+    return job_state.end(conn, "simulation", simulation_id, state, message)
 
 
 def cancel_simulation(conn, simulation_id: int) -> dict:
@@ -107,11 +93,7 @@ def cancel_simulation(conn, simulation_id: int) -> dict:
 
 def interrupt_unfinished(conn) -> list[int]:
     """On startup and shutdown: simulations left queued or running can never finish; say so."""
-    with transaction(conn):
-        ids = [r[0] for r in conn.execute("SELECT id FROM simulations WHERE state IN ('queued', 'running')")]
-        conn.execute("UPDATE simulations SET state = 'interrupted', message = ?, finished_utc = ? "
-                     "WHERE state IN ('queued', 'running')", (INTERRUPTED_REASON, utc_now()))
-    return ids
+    return job_state.interrupt_unfinished(conn, "simulation", INTERRUPTED_REASON)
 
 
 def result_json(conn, simulation_id: int) -> str:

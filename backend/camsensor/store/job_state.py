@@ -1,0 +1,64 @@
+"""The life of a worker job's row, the same for analyses and simulations:
+queued -> running -> succeeded | failed | interrupted | cancelled.
+
+Every change happens in one transaction and only from a state that allows it, so a job
+cancelled meanwhile never gets a result, and a result is never half-written.
+"""
+
+from __future__ import annotations
+
+import json
+
+from .db import transaction, utc_now
+
+TERMINAL_STATES = ("succeeded", "failed", "interrupted", "cancelled")
+
+# kind -> (jobs table, results table, its key column); fixed names, never user input
+_TABLES = {"analysis": ("analyses", "analysis_results", "analysis_id"),
+           "simulation": ("simulations", "simulation_results", "simulation_id")}
+
+
+def set_progress(conn, kind: str, job_id: int, stage: str, progress: float) -> bool:
+    """Record progress of a running job; False if it is no longer running (e.g. cancelled)."""
+    table = _TABLES[kind][0]
+    with transaction(conn):
+        cur = conn.execute(f"UPDATE {table} SET stage = ?, progress = ? WHERE id = ? AND state = 'running'",
+                           (stage, min(max(float(progress), 0.0), 1.0), job_id))
+    return cur.rowcount == 1
+
+
+def is_running(conn, kind: str, job_id: int) -> bool:
+    row = conn.execute(f"SELECT state FROM {_TABLES[kind][0]} WHERE id = ?", (job_id,)).fetchone()
+    return row is not None and row[0] == "running"
+
+
+def finish(conn, kind: str, job_id: int, result: dict, message: str = "") -> bool:
+    """Store the result and mark the job succeeded in one transaction, if it is still running."""
+    table, results, key = _TABLES[kind]
+    with transaction(conn):
+        if not is_running(conn, kind, job_id):
+            return False   # cancelled or deleted meanwhile: the result is dropped
+        conn.execute(f"INSERT OR REPLACE INTO {results} ({key}, result_json) VALUES (?, ?)",
+                     (job_id, json.dumps(result, allow_nan=False)))
+        conn.execute(f"UPDATE {table} SET state = 'succeeded', progress = 1, stage = 'done', message = ?, "
+                     "finished_utc = ? WHERE id = ?", (message, utc_now(), job_id))
+    return True
+
+
+def end(conn, kind: str, job_id: int, state: str, message: str) -> bool:
+    """Move an unfinished job to failed / interrupted / cancelled with its reason."""
+    assert state in ("failed", "interrupted", "cancelled")
+    with transaction(conn):
+        cur = conn.execute(f"UPDATE {_TABLES[kind][0]} SET state = ?, message = ?, finished_utc = ? "
+                           "WHERE id = ? AND state IN ('queued', 'running')", (state, message, utc_now(), job_id))
+    return cur.rowcount == 1
+
+
+def interrupt_unfinished(conn, kind: str, reason: str) -> list[int]:
+    """On startup (and shutdown): jobs left queued or running can never finish; say so."""
+    table = _TABLES[kind][0]
+    with transaction(conn):
+        ids = [r[0] for r in conn.execute(f"SELECT id FROM {table} WHERE state IN ('queued', 'running')")]
+        conn.execute(f"UPDATE {table} SET state = 'interrupted', message = ?, finished_utc = ? "
+                     "WHERE state IN ('queued', 'running')", (reason, utc_now()))
+    return ids
