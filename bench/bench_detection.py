@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from camsensor.core.board import BoardSpec
 from camsensor.core.detection import detect
@@ -29,7 +30,7 @@ def bare_opencv(image, board):
                                             flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
     if ok:
         corners = cv2.cornerSubPix(image, corners, (11, 11), (-1, -1), CRITERIA)
-    return ok
+    return ok, corners
 
 
 def images_per_s(fn, images, board, repeat):
@@ -42,6 +43,27 @@ def images_per_s(fn, images, board, repeat):
     return len(images) / best
 
 
+def residual_sigma_px(corner_sets, board, size):
+    """Per-axis residual sigma of cv2.calibrateCamera (FIX_ASPECT_RATIO), an oracle independent of ours."""
+    obj = [board.object_points_m().astype(np.float32)] * len(corner_sets)
+    img = [np.asarray(c, np.float32).reshape(-1, 1, 2) for c in corner_sets]
+    _, K, dist, rvecs, tvecs = cv2.calibrateCamera(obj, img, size, None, None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
+    res = np.concatenate([i.reshape(-1, 2) - cv2.projectPoints(o, r, t, K, dist)[0].reshape(-1, 2)
+                          for o, i, r, t in zip(obj, img, rvecs, tvecs)])
+    return res.std(axis=0), K[0, 0]
+
+
+def accuracy(paths, board):
+    """The same images through both detectors, calibrated by OpenCV: lower residual sigma = better corners."""
+    images = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths]
+    ours = [detect(im, board) for im in images]
+    bare = [bare_opencv(im, board) for im in images]
+    both = [i for i in range(len(images)) if ours[i].found and bare[i][0]]
+    size = images[0].shape[::-1]
+    (su_b, sv_b), fx_b = residual_sigma_px([bare[i][1] for i in both], board, size)
+    (su_o, sv_o), fx_o = residual_sigma_px([ours[i].corners_px for i in both], board, size)
+    print(f"accuracy on {len(both)} VGA images (cv2.calibrateCamera, FIX_ASPECT_RATIO): residual sigma u/v "
+          f"bare OpenCV {su_b:.3f}/{sv_b:.3f} px (fx {fx_b:.2f}), camsensor {su_o:.3f}/{sv_o:.3f} px (fx {fx_o:.2f})")
 
 
 def main():
@@ -59,9 +81,10 @@ def main():
     print(f"{'images':34s} {'n':>3s} {'bare OpenCV img/s':>18s} {'camsensor img/s':>16s} {'overhead':>9s}")
     for label, paths, board in sets:
         images = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths]
-        bare = images_per_s(bare_opencv, images, board, args.repeat)
+        bare = images_per_s(lambda im, b: bare_opencv(im, b)[0], images, board, args.repeat)
         ours = images_per_s(lambda im, b: detect(im, b), images, board, args.repeat)
         print(f"{label:34s} {len(images):3d} {bare:18.1f} {ours:16.1f} {bare / ours - 1:+9.1%}")
+    accuracy(sets[0][1], sets[0][2])
 
     board = BoardSpec.chessboard(10, 7, 160)
     small = cv2.imread(str(sorted((DATA / "pycalib_chessboard_1080p").glob("*.jpg"))[0]), cv2.IMREAD_GRAYSCALE)

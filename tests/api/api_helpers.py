@@ -31,10 +31,11 @@ def upload(client, session_id, named_bytes) -> dict:
     return r.json()
 
 
-def wait_for(client, analysis_id) -> dict:
+def wait_for(client, job_id, kind: str = "analyses") -> dict:
+    """Poll /api/{kind}/{id} (analyses or simulations) until the job ends or WAIT_S passes."""
     deadline = time.monotonic() + WAIT_S
     while True:
-        status = client.get(f"/api/analyses/{analysis_id}").json()
+        status = client.get(f"/api/{kind}/{job_id}").json()
         if status["state"] in TERMINAL or time.monotonic() > deadline:
             return status
         time.sleep(0.2)

@@ -4,9 +4,7 @@ Runs are short (2 seeds, 300 steps, 20 particles) so the tests stay quick on 2 s
 
 from __future__ import annotations
 
-import time
-
-from api_helpers import TERMINAL, WAIT_S, project_with_demo_images, wait_for
+from api_helpers import project_with_demo_images, wait_for
 from camsensor.store import Store, repo, simulations
 
 SHORT = {"seeds": 2, "steps": 300}
@@ -16,12 +14,7 @@ METRIC_KEYS = {"path_error_accum_m", "path_error_rms_m", "landmark_error_rms_m",
 
 
 def wait_sim(client, simulation_id) -> dict:
-    deadline = time.monotonic() + WAIT_S
-    while True:
-        status = client.get(f"/api/simulations/{simulation_id}").json()
-        if status["state"] in TERMINAL or time.monotonic() > deadline:
-            return status
-        time.sleep(0.2)
+    return wait_for(client, simulation_id, "simulations")
 
 
 def start(client, body) -> dict:

@@ -7,7 +7,6 @@ The document (schema "camsensor.sensor_model/1", README "Sensor model") is JSON-
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -118,11 +117,3 @@ def export_model(doc: dict, fmt: str) -> tuple[str, str]:
 
     return export_text(doc, fmt)
 
-
-def noise_summary(doc: dict) -> str:
-    """One line describing R(range) for people, e.g. in file headers."""
-    rm = doc["range_model"]
-    lo, hi = rm["valid_range_m"]
-    if not all(math.isfinite(v) for v in (lo, hi)):
-        return "noise model: unavailable"
-    return f"R(r) = diag(sigma(r)^2, sigma(r)^2), {rm.get('formula', rm.get('form'))}, valid {lo:.2f}-{hi:.2f} m"

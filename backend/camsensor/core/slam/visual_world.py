@@ -17,7 +17,7 @@ import numpy as np
 
 from camsensor.core.slam.sensor_adapter import CameraNoiseModel
 from camsensor.core.slam.stereo_camera import camera_point, in_view, project
-from camsensor.core.slam.world import LANDMARKS_M, WAYPOINTS_M, WorldConfig, WorldRun, _move_scalar, true_controls
+from camsensor.core.slam.world import LANDMARKS_M, WAYPOINTS_M, WorldConfig, WorldRun, _move_scalar, drive, true_controls
 
 TABLE1_RANGE_M = 30.0
 
@@ -79,15 +79,7 @@ class VisualRun(WorldRun):
 def simulate_visual(world: WorldConfig, landmarks_m: np.ndarray, model: CameraNoiseModel,
                     baseline_m: float, rng: np.random.Generator) -> VisualRun:
     """Truth, odometry and stereo pixel observations with noise sd = sigma_px(true range)."""
-    world.validate()
-    controls = true_controls(world)
-    n = len(controls)
-    true_pose = np.zeros((n + 1, 3))
-    for k in range(n):
-        true_pose[k + 1] = _move_scalar(true_pose[k], controls[k, 0], controls[k, 1], world)
-    odometry = controls + rng.standard_normal((n, 2)) * [world.sigma_speed_mps, world.sigma_steer_rad]
-    every = world.observe_every_steps
-    obs_step = np.arange(every - 1, n, every)
+    true_pose, odometry, obs_step = drive(world, rng)
     obs_ids, obs_z, obs_r = [], [], []
     for k in obs_step:
         p, _, _ = camera_point(true_pose[k + 1], landmarks_m)

@@ -151,10 +151,10 @@ def _move_scalar(pose, speed, steer, cfg: WorldConfig):
     return np.array([pose[0] + d * math.cos(steer + pose[2]), pose[1] + d * math.sin(steer + pose[2]), phi])
 
 
-def simulate_world(cfg: WorldConfig, rng: np.random.Generator) -> WorldRun:
-    """Truth poses, noisy odometry and noisy range-bearing observations from one stream."""
+def drive(cfg: WorldConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The vehicle's run, shared by every sensor: (true_pose (N+1, 3), odometry (N, 2) with its
+    noise drawn from rng, obs_step: the steps after which the sensor observes)."""
     cfg.validate()
-    landmarks = cfg.landmarks()
     controls = true_controls(cfg)
     n = len(controls)
     true_pose = np.zeros((n + 1, 3))
@@ -162,7 +162,13 @@ def simulate_world(cfg: WorldConfig, rng: np.random.Generator) -> WorldRun:
         true_pose[k + 1] = _move_scalar(true_pose[k], controls[k, 0], controls[k, 1], cfg)
     odometry = controls + rng.standard_normal((n, 2)) * [cfg.sigma_speed_mps, cfg.sigma_steer_rad]
     every = cfg.observe_every_steps
-    obs_step = np.arange(every - 1, n, every)       # after steps 7, 15, 23, ... (every 8th step)
+    return true_pose, odometry, np.arange(every - 1, n, every)   # after steps 7, 15, 23, ... (every 8th)
+
+
+def simulate_world(cfg: WorldConfig, rng: np.random.Generator) -> WorldRun:
+    """Truth poses, noisy odometry and noisy range-bearing observations from one stream."""
+    true_pose, odometry, obs_step = drive(cfg, rng)
+    landmarks = cfg.landmarks()
     obs_ids, obs_z = [], []
     sigma_z = np.array([cfg.sigma_range_m, cfg.sigma_bearing_rad])
     for k in obs_step:
