@@ -12,8 +12,9 @@ start_analysis, finish_analysis), then the real server (`camsensor serve`, in a 
 serves it and Playwright drives Debian's /usr/bin/chromium.
 
 Timed: from the start of navigation (performance.timeOrigin) until every plot div of the
-analysis view has plotly's .plot-container and non-empty data (the e2e tests' criterion),
-checked on every animation frame. Load 1 is cold (server parses the result from SQLite,
+analysis view has plotly's .plot-container and non-empty data, or for the plots that draw
+their points on a canvas under the plot (canvas_layer.js), has drawn them (the e2e tests'
+criterion), checked on every animation frame. Load 1 is cold (server parses the result from SQLite,
 browser fetches plotly.min.js); later loads are warm. Printed with each API call's payload:
 decoded (raw) size and bytes on the wire (gzip, from the Resource Timing API).
 Goal (issue 6): under 2 s.
@@ -52,6 +53,7 @@ _ALL_DRAWN_JS = """(ids) => {
   for (const id of ids) {
     const el = document.getElementById(id);
     if (!el || !el.querySelector('.plot-container') || !(el.data || []).length) return false;
+    if (el._canvasMarks) { if (!(Number(el.dataset.marks) > 0)) return false; continue; }   // marks drawn on its canvas
     const t = el.data[0];
     if (!count(t.type === 'heatmap' ? t.z : (t.y ?? t.x))) return false;
   }

@@ -7,7 +7,7 @@ copied under distinct names into a temporary folder until there are --images fil
 Configurations, each timed as a whole call (best of --repeat):
 - serial: workers=1, in this process; with OpenCV's default thread count and with 1 thread.
 - parallel, cold: detect_files(workers=N) as `camsensor analyze` runs it: a fresh pool of
-  N - 1 spawned processes, this process detecting too; start-up included (what a CLI user
+  N processes, forked (spawned where fork is unsafe), start-up included (what a CLI user
   waits for). Its first call is printed too.
 - parallel, warm pool: a started batch.DetectionPool(N) (steady state, start-up excluded).
 - service: the server's JobRunner (jobs.py) with its warmed pool, detecting a session's stored

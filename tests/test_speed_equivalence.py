@@ -38,13 +38,30 @@ def image_paths(tmp_path_factory):
     return [str(p) for p in paths] + [str(unreadable)]
 
 
-def test_parallel_detection_equals_serial(image_paths):
+@pytest.mark.parametrize("start_method", ["fork", "spawn"])
+def test_parallel_detection_equals_serial(image_paths, start_method, monkeypatch):
+    # The CLI's pool forks where that is safe and spawns elsewhere: both must give the serial answers.
+    monkeypatch.setattr(batch, "_one_run_start_method", lambda: start_method)
     serial = batch.detect_files(image_paths, BOARD, workers=1)
     seen = []
     parallel = batch.detect_files(image_paths, BOARD, workers=2, progress=lambda done, total, det: seen.append(done))
     assert sum(d.found for d in serial) == len(image_paths) - 1 and not serial[-1].found
     _same_detections(serial, parallel)
     assert seen == list(range(1, len(image_paths) + 1))
+
+
+def test_the_cli_pool_forks_only_without_other_threads():
+    import threading
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        # another thread could hold a lock (logging, a queue) that a forked child would wait on forever
+        assert batch._one_run_start_method() == "spawn"
+    finally:
+        stop.set()
+        other.join()
 
 
 def test_one_opencv_thread_gives_the_same_corners(image_paths):

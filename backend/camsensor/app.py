@@ -18,6 +18,7 @@ from fastapi.staticfiles import StaticFiles
 from . import __version__
 from .api import ROUTERS, errors
 from .api import simulations as simulations_api
+from .api.precompressed import PrecompressedFile
 from .jobs import JobRunner
 from .settings import Settings
 from .store import Store, repo, simulations
@@ -26,7 +27,7 @@ from .store.lock import DataDirLock
 
 log = logging.getLogger("camsensor")
 
-PLOTLY_JS = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+PLOTLY_JS = PrecompressedFile(Path(plotly.__file__).parent / "package_data" / "plotly.min.js", "text/javascript")
 PLACEHOLDER_HTML = """<!doctype html><html><head><meta charset="utf-8"><title>camsensor</title></head>
 <body><h1>camsensor</h1><p>The dashboard is not installed here. The API is at <a href="/docs">/docs</a>.</p>
 </body></html>"""
@@ -89,7 +90,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         response.headers.setdefault("X-Content-Type-Options", "nosniff")
         return response
 
-    app.add_middleware(GZipMiddleware, minimum_size=1000)
+    # level 5: the 30k-residual payload in 63 ms and 636 KB; level 9 (the default) takes 290 ms for 620 KB
+    app.add_middleware(GZipMiddleware, minimum_size=1000, compresslevel=5)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
                            allow_methods=["*"], allow_headers=["*"])
@@ -120,10 +122,11 @@ def _install_auth(app: FastAPI, settings: Settings) -> None:
 def _install_frontend(app: FastAPI, frontend_dir: Path) -> None:
     index = frontend_dir / "index.html"
 
+    PLOTLY_JS.start()
+
     @app.get("/static/vendor/plotly.min.js", include_in_schema=False)
-    def plotly_js():
-        return FileResponse(PLOTLY_JS, media_type="text/javascript",
-                            headers={"Cache-Control": "public, max-age=86400"})
+    def plotly_js(request: Request):
+        return PLOTLY_JS.response(request)
 
     app.mount("/static", StaticFiles(directory=frontend_dir, check_dir=False), name="static")
 

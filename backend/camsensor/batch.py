@@ -11,10 +11,11 @@ does not change the corners, nor does which process finds them (tests/test_speed
 from __future__ import annotations
 
 import os
+import sys
 import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
-from multiprocessing import get_context
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 from typing import Callable, Iterable
 
@@ -82,10 +83,20 @@ def warm_task(_=None) -> None:
     return None
 
 
-def _spawn_pool(workers: int) -> ProcessPoolExecutor:
-    # spawn: a fresh interpreter per worker, safe beside threads (uvicorn, OpenCV's and BLAS' pools)
-    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=worker_init,
+def _pool(workers: int, start_method: str) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context(start_method), initializer=worker_init,
                                initargs=(os.getpid(),))
+
+
+def _one_run_start_method() -> str:
+    """fork where it is safe, else spawn. A forked worker starts with numpy, OpenCV and camsensor
+    already imported: milliseconds, where a spawned one spends ~0.2-0.3 s importing them, which is
+    a third of the work for 100 VGA images. Safe only on Linux, with no other Python thread that
+    could hold a lock at the fork; OpenCV's threads are stopped by the caller (setNumThreads(1))
+    and OpenBLAS stops its own at a fork."""
+    if sys.platform.startswith("linux") and threading.active_count() == 1 and "fork" in get_all_start_methods():
+        return "fork"
+    return "spawn"
 
 
 class DetectionPool:
@@ -95,7 +106,8 @@ class DetectionPool:
 
     def __init__(self, workers: int | None = None):
         self.workers = max(1, workers or default_workers())
-        self.executor = _spawn_pool(self.workers)
+        # spawn: a fresh interpreter per worker, safe beside threads (uvicorn, OpenCV's and BLAS' pools)
+        self.executor = _pool(self.workers, "spawn")
 
     def warm(self) -> "DetectionPool":
         list(self.executor.map(warm_task, range(self.workers)))
@@ -117,11 +129,10 @@ def detect_files(paths: Iterable[str], board: BoardSpec, method: str = "auto", w
     """Detections in the order of `paths`; `progress(done, total, detection)` after each image
     (in the order they finish).
 
-    workers <= 1 (or fewer than 4 files, without a pool): one by one in this process. Else,
-    without `pool`: `workers` processes in all, this one included: it starts workers - 1
-    spawned processes and detects images itself meanwhile, so the pool's start-up (a fresh
-    interpreter importing numpy and OpenCV, ~0.3 s each) costs no idle time and one
-    process' imports less. With a started `pool`: its workers do all the work.
+    workers <= 1 (or fewer than 4 files, without a pool): one by one in this process. Else, a
+    started `pool` does the work, or without one a pool of `workers` processes made for this
+    call (forked where safe, so it starts in milliseconds). This process only hands out the
+    paths and collects the small results: the images are read by the workers.
     """
     paths = [str(p) for p in paths]
     tasks = [(p, board, method) for p in paths]
@@ -136,9 +147,7 @@ def detect_files(paths: Iterable[str], board: BoardSpec, method: str = "auto", w
             progress(finished, len(tasks), det)
 
     if pool is not None:
-        futures = {pool.executor.submit(_detect_task, task): i for i, task in enumerate(tasks)}
-        for future in as_completed(futures):
-            record(futures[future], future.result())
+        _run_on(pool.executor, tasks, record, pool.workers)
         return results  # type: ignore[return-value]
 
     workers = min(workers or default_workers(), len(tasks))
@@ -150,31 +159,26 @@ def detect_files(paths: Iterable[str], board: BoardSpec, method: str = "auto", w
     import cv2
 
     threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)            # this process is one of the `workers`, like the others
-    executor = _spawn_pool(workers - 1)
+    cv2.setNumThreads(1)            # stops OpenCV's threads here before any fork (see _one_run_start_method)
+    executor = _pool(workers, _one_run_start_method())
     try:
-        _share_work(tasks, executor, workers - 1, record)
+        _run_on(executor, tasks, record, workers)
     finally:
         executor.shutdown(wait=True, cancel_futures=True)
         cv2.setNumThreads(threads)
     return results  # type: ignore[return-value]
 
 
-def _share_work(tasks, executor: ProcessPoolExecutor, n_pool: int, record) -> None:
-    """Feed the pool (at most two tasks per worker queued, so none waits for this process)
-    and do the next task here whenever the pool is fed; collect finished ones in between."""
-    pending: dict = {}
-    next_task = 0
-    while next_task < len(tasks) or pending:
-        while next_task < len(tasks) and len(pending) < 2 * n_pool:
-            pending[executor.submit(_detect_task, tasks[next_task])] = next_task
-            next_task += 1
-        for future in [f for f in pending if f.done()]:
-            record(pending.pop(future), future.result())
-        if next_task < len(tasks):
-            record(next_task, _detect_task(tasks[next_task]))
-            next_task += 1
-        elif pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                record(pending.pop(future), future.result())
+def _run_on(executor: ProcessPoolExecutor, tasks, record, workers: int) -> None:
+    """Tasks go out in chunks of a few images (about 8 chunks per worker, at most 4 images): one
+    round trip to a worker costs ~0.5 ms of this process' time, against ~6 ms to detect a VGA image."""
+    size = max(1, min(4, len(tasks) // (8 * workers)))
+    chunks = [list(range(i, min(i + size, len(tasks)))) for i in range(0, len(tasks), size)]
+    futures = {executor.submit(_detect_chunk, [tasks[i] for i in chunk]): chunk for chunk in chunks}
+    for future in as_completed(futures):
+        for i, det in zip(futures[future], future.result()):
+            record(i, det)
+
+
+def _detect_chunk(tasks) -> list[Detection]:
+    return [detect_file(*task) for task in tasks]

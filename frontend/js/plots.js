@@ -1,6 +1,9 @@
 // The only module that calls Plotly. plotly.js (4.8 MB) loads as an async classic script, so the
 // app's API calls run while the browser evaluates it; every call here waits for it.
-// Plotly.react updates in place; the figures' layout.uirevision keeps zoom and pan.
+// Plotly.react updates in place; the figures' layout.uirevision keeps zoom and pan. A figure's
+// `canvas` marks (canvas_layer.js) are drawn under the plot and redrawn on zoom, pan, resize
+// and legend clicks; its PNG button then saves plot and marks together.
+import { compositePng, drawCanvasLayer, rangesOf } from "./canvas_layer.js";
 
 const CONFIG = { responsive: true, displaylogo: false, scrollZoom: false,
   modeBarButtonsToRemove: ["select2d", "lasso2d"], toImageButtonOptions: { format: "png", scale: 2 } };
@@ -18,9 +21,33 @@ const drawn = new WeakMap();   // element -> promise of its latest Plotly.react
 
 export function render(el, fig) {
   rendered.add(el);
-  const done = plotlyReady.then((Plotly) => Plotly.react(el, fig.data, fig.layout, CONFIG));
+  el._canvasMarks = fig.canvas || null;
+  const done = plotlyReady.then(async (Plotly) => {
+    await Plotly.react(el, fig.data, fig.layout, fig.canvas ? withMarksPng(Plotly) : CONFIG);
+    if (fig.canvas && !el._marksBound) {
+      el._marksBound = true;
+      const redraw = () => drawCanvasLayer(el);
+      for (const ev of ["plotly_afterplot", "plotly_relayout", "plotly_restyle"]) el.on(ev, redraw);
+      el.on("plotly_relayouting", (ev) => drawCanvasLayer(el, rangesOf(ev)));
+    }
+    drawCanvasLayer(el);
+  });
   drawn.set(el, done);
   return done;
+}
+
+/** CONFIG with the PNG button replaced by one that includes the canvas marks. */
+function withMarksPng(Plotly) {
+  const scale = CONFIG.toImageButtonOptions.scale;
+  const save = async (el) => {
+    // at the element's own size: toImage would otherwise lay the figure out at 700 x 450 px
+    const { width, height } = el._fullLayout;
+    const url = await compositePng(el, await Plotly.toImage(el, { format: "png", scale, width, height }), scale);
+    const a = Object.assign(document.createElement("a"), { href: url, download: `${el.id || "plot"}.png` });
+    a.click();
+  };
+  return { ...CONFIG, modeBarButtonsToRemove: [...CONFIG.modeBarButtonsToRemove, "toImage"],
+    modeBarButtonsToAdd: [{ name: "Download plot as a png", icon: Plotly.Icons.camera, click: save }] };
 }
 
 /** Call fn(point) when a data point is clicked (bound once per element, once it is drawn). */
@@ -36,10 +63,12 @@ export function onClick(el, fn) {
 export function purgeAll() {
   for (const el of rendered) {
     try { window.Plotly?.purge(el); } catch { /* already gone */ }
+    el._marksBound = false;
   }
   rendered.clear();
 }
 
 export function purge(el) {
   if (rendered.delete(el)) window.Plotly?.purge(el);
+  el._marksBound = false;
 }

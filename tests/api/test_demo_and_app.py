@@ -63,6 +63,23 @@ def test_spa_routes_serve_index_html(make_client, tmp_path):
         assert js.status_code == 200 and "plotly" in js.text[:2000].lower()
 
 
+def test_plotly_js_is_served_precompressed_and_byte_identical(make_client):
+    from camsensor.app import PLOTLY_JS
+
+    original = PLOTLY_JS.path.read_bytes()
+    with make_client() as client:
+        gz = client.get("/static/vendor/plotly.min.js", headers={"Accept-Encoding": "gzip"})
+        # oracle: the wheel's file itself; httpx decodes the gzip body
+        assert gz.headers["content-encoding"] == "gzip" and gz.content == original
+        assert int(gz.headers["content-length"]) < len(original) / 2
+        assert "max-age" in gz.headers["cache-control"] and gz.headers["vary"] == "Accept-Encoding"
+        again = client.get("/static/vendor/plotly.min.js", headers={"Accept-Encoding": "gzip",
+                                                                     "If-None-Match": gz.headers["etag"]})
+        assert again.status_code == 304 and not again.content
+        plain = client.get("/static/vendor/plotly.min.js", headers={"Accept-Encoding": "identity"})
+        assert "content-encoding" not in plain.headers and plain.content == original
+
+
 def test_placeholder_without_a_frontend(make_client, tmp_path):
     with make_client(frontend_dir=tmp_path / "none") as client:
         r = client.get("/analyses/1")

@@ -18,6 +18,7 @@ _PLOT_JS = """(id) => {
   const count = (a) => Array.isArray(a) ? a.flat(Infinity).filter((v) => v !== null && v !== undefined).length : 0;
   const traces = (el.data || []).map((t) => ({ type: t.type, name: t.name, n: count(t.type === "heatmap" ? t.z : t.y ?? t.x) }));
   return { container: !!el.querySelector(".plot-container"), traces,
+           canvas: !!el._canvasMarks, marks: Number(el.dataset.marks || 0),
            images: ((el.layout || {}).images || []).length, title: ((el.layout || {}).title || {}).text || "" };
 }"""
 
@@ -31,7 +32,10 @@ def assert_plot_has_data(page, plot_id: str, min_points: int = 1) -> dict:
     assert info is not None, f"#{plot_id} is not on the page"
     assert info["container"], f"#{plot_id} was not drawn by plotly (no .plot-container)"
     assert info["traces"], f"#{plot_id} has no traces"
-    assert info["traces"][0]["n"] >= min_points, f"#{plot_id}'s first trace has {info['traces'][0]['n']} points: {info}"
+    if info["canvas"]:   # its points are drawn on a canvas under the plot (frontend/js/canvas_layer.js)
+        assert info["marks"] >= min_points, f"#{plot_id} drew {info['marks']} marks on its canvas: {info}"
+    else:
+        assert info["traces"][0]["n"] >= min_points, f"#{plot_id}'s first trace has {info['traces'][0]['n']} points: {info}"
     return info
 
 

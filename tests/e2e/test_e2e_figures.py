@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 pytestmark = pytest.mark.browser
@@ -20,7 +22,9 @@ CHECKS = """async () => {
   const res = { images: [{ image_size_px: [100, 100] }], u_px: [10, 90, 10, 90], v_px: [10, 10, 90, 90],
                 du_px: [0.1, -0.1, 0.3, 0], dv_px: [0, 0, 0.4, 0.2], outlier: [false, false, true, false] };
   out.grid = F.regionGrid(res, 'mean_abs', 2, 2).z;
-  out.field = F.vectorField(res, { scale: 10 }).data.map((t) => [t.type, t.x.length]);
+  const field = F.vectorField(res, { scale: 10 });
+  out.field = { data: field.data.map((t) => [t.type, t.x.filter((v) => v !== null).length]),
+                canvas: field.canvas.map((m) => [m.kind, m.legend, (m.x0 || m.x).length]), tip: [field.canvas[0].x1[2], field.canvas[0].y1[2]] };
   out.linear = fmt.evalForm('linear', { a_px_per_m: -0.4, b_px: 0.8 }, 1.5);
   out.inverse = fmt.evalForm('inverse', { c0_px: 0.1, c1_px_m: 0.2 }, 2);
   out.vga = fmt.judgeSigma(0.15, [640, 480]).level;
@@ -43,9 +47,75 @@ def test_pure_functions(page, servers):
     assert e["ymax"] == pytest.approx(0, abs=1e-9) and e["ymin"] == pytest.approx(-2, abs=1e-9)
     assert out["rotated"] == pytest.approx(3 ** 0.5, rel=1e-3)
     assert out["grid"] == [[pytest.approx(0.1), pytest.approx(0.1)], [pytest.approx(0.5), pytest.approx(0.2)]]
-    assert out["field"] == [["scattergl", 12], ["scattergl", 4], ["scattergl", 1]]
+    # every corner: an arrow (corner -> corner + 10 x residual) and a point on the canvas; the outlier in SVG
+    assert out["field"]["data"] == [["scatter", 0], ["scatter", 0], ["scatter", 1]]
+    assert out["field"]["canvas"] == [["segments", 0, 4], ["points", 1, 4]]
+    assert out["field"]["tip"] == [pytest.approx(13), pytest.approx(94)]
     assert out["linear"] == pytest.approx(0.2) and out["inverse"] == pytest.approx(0.2)
     assert out["vga"] == "good" and out["high"] == "high"
     assert out["hd"] == [pytest.approx(0.2), pytest.approx(0.4)]
     assert "Heavy tails" in out["hint"] and "Pooling" in out["hint"]
     assert out["sorted"] == ["b", "a"]
+
+
+# A figure with one SVG marker (Plotly's own placement) and the same point as a canvas mark, on a
+# reversed y axis with scaleanchor like the imager plots; then a zoom, a legend click, the PNG.
+CANVAS = """async () => {
+  const { render } = await import('/static/js/plots.js');
+  const F = await import('/static/js/figures/index.js');
+  const el = document.createElement('div');
+  el.id = 'canvas-check';
+  el.style.cssText = 'width: 600px; height: 400px';
+  document.querySelector('main').append(el);
+  const fig = {
+    data: [F.legendProxy('canvas point', { mode: 'markers' }),
+           { type: 'scatter', mode: 'markers', x: [300], y: [120], marker: { size: 16, symbol: 'circle-open', color: '#00ff00', line: { width: 2 } }, showlegend: false }],
+    canvas: [{ kind: 'points', legend: 0, x: [300], y: [120], size: 6, color: '#ff0000' },
+             { kind: 'points', legend: 0, x: [5000], y: [120], size: 6, color: '#ff0000' }],   // outside: clipped
+    layout: { xaxis: { range: [-0.5, 639.5] }, yaxis: { range: [479.5, -0.5], scaleanchor: 'x' },
+              paper_bgcolor: 'rgba(0,0,0,0)', plot_bgcolor: 'rgba(0,0,0,0)', showlegend: true },
+  };
+  await render(el, fig);
+  const marker = el.querySelector('.scatterlayer .trace:nth-child(2) .point').getBoundingClientRect();
+  const canvas = el.querySelector('canvas.marks-layer');
+  const box = canvas.getBoundingClientRect();
+  const dpr = window.devicePixelRatio || 1;
+  const pixel = (x, y) => Array.from(canvas.getContext('2d').getImageData(Math.round(x * dpr), Math.round(y * dpr), 1, 1).data);
+  const svgAt = [marker.left + marker.width / 2 - box.left, marker.top + marker.height / 2 - box.top];
+  const out = { marks: el.dataset.marks, red: pixel(...svgAt), away: pixel(svgAt[0] + 20, svgAt[1] + 20) };
+  await Plotly.relayout(el, { 'xaxis.range': [250, 350], 'yaxis.range': [170, 70] });   // zoom in around the point
+  const m2 = el.querySelector('.scatterlayer .trace:nth-child(2) .point').getBoundingClientRect();
+  out.zoomed = pixel(m2.left + m2.width / 2 - box.left, m2.top + m2.height / 2 - box.top);
+  await Plotly.restyle(el, { visible: 'legendonly' }, [0]);
+  out.hidden = [el.dataset.marks, pixel(m2.left + m2.width / 2 - box.left, m2.top + m2.height / 2 - box.top)];
+  await Plotly.restyle(el, { visible: true }, [0]);
+  return out;
+}"""
+
+
+def test_canvas_marks_sit_where_plotly_puts_the_same_point(page, servers):
+    """Oracle: Plotly's own SVG marker for the same data point; tolerance: the canvas pixel under
+    its centre is the mark's colour (a mark 6 px wide, so within 3 px), before and after a zoom."""
+    server = servers(False)
+    page.goto(server.url + "/")
+    page.wait_for_selector("main[data-ready=true]")
+    out = page.evaluate(CANVAS)
+    assert out["marks"] == "2"                      # both drawn; the one outside the axes is clipped away
+    assert out["red"] == [255, 0, 0, 255]
+    assert out["away"][3] == 0                      # transparent 20 px off
+    assert out["zoomed"] == [255, 0, 0, 255]
+    assert out["hidden"][0] == "0" and out["hidden"][1][3] == 0   # legend entry off: mark gone
+    with page.expect_download() as dl:
+        page.locator("#canvas-check .modebar-btn[data-title='Download plot as a png']").click()
+    png = Path(dl.value.path()).read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    import cv2
+    import numpy as np
+
+    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR).astype(int)
+    # the saved PNG holds the canvas mark too, inside Plotly's ring for the same point (centres within 2 px)
+    b, g, r = img[:, :, 0], img[:, :, 1], img[:, :, 2]
+    red = np.argwhere((r > 200) & (g < 60) & (b < 60))
+    green = np.argwhere((g > 200) & (r < 60) & (b < 60))
+    assert len(red) > 20 and len(green) > 20 and (img[0, 0] == 255).all()
+    assert np.abs(red.mean(axis=0) - green.mean(axis=0)).max() < 2

@@ -195,8 +195,7 @@ def check_analysis_view(page):
         assert_plot_has_data(page, plot_id)
     arrows = plot_info(page, "plot-image-arrows")
     assert arrows["images"] == 1, "the inspected image is drawn under its residual arrows"
-    assert plot_info(page, "plot-scatter")["traces"][0]["type"] == "scattergl"
-    assert plot_info(page, "plot-field")["traces"][0]["type"] == "scattergl"
+    check_canvas_marks(page)
     expect(page.locator("#intrinsics-table tbody tr")).to_have_count(5)
     expect(page.locator("#tests-table")).to_contain_text("Geary")
     expect(page.locator("#tests-table")).to_contain_text("Henze-Zirkler")
@@ -208,3 +207,21 @@ def check_analysis_view(page):
     # The image really loads (not a broken <image> under the arrows).
     src = page.evaluate("() => document.getElementById('plot-image-arrows').layout.images[0].source")
     assert page.request.get(page.url.split("/analyses/")[0] + src).status == 200
+
+
+def check_canvas_marks(page):
+    """The whole-imager field draws an arrow and a point per corner on its canvas, the u-v scatter
+    a point per corner the group sends; the legend entries switch them off and on."""
+    api = "() => location.pathname.replace('/analyses/', '/api/analyses/')"
+    n_corners = page.evaluate(f"async () => (await (await fetch(({api})() + '/residuals')).json()).u_px.length")
+    n_scatter = page.evaluate(f"async () => (await (await fetch(({api})() + '/groups/0')).json()).scatter.du_px.length")
+    assert n_corners > 0 and n_scatter > 0
+    # oracle: the API's own counts (segments + points for the field)
+    assert plot_info(page, "plot-field")["marks"] == 2 * n_corners
+    assert plot_info(page, "plot-scatter")["marks"] == n_scatter
+    assert all(t["type"] != "scattergl" for t in plot_info(page, "plot-field")["traces"] + plot_info(page, "plot-scatter")["traces"])
+    corner_entry = page.locator("#plot-field .legend .traces").nth(1)
+    corner_entry.click()
+    page.wait_for_function("() => document.getElementById('plot-field').dataset.marks === String(%d)" % n_corners)
+    corner_entry.click()
+    page.wait_for_function("() => document.getElementById('plot-field').dataset.marks === String(%d)" % (2 * n_corners))

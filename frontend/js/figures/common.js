@@ -24,11 +24,24 @@ export const axis = (titleText, extra = {}) => ({
   title: { text: titleText }, zeroline: false, gridcolor: "#e5e7eb", linecolor: "#9ca3af", ...extra,
 });
 
+/** A data-less trace: the legend entry (and on/off switch) of a canvas mark. */
+export const legendProxy = (name, style) => ({ type: "scatter", x: [null], y: [null], name, hoverinfo: "skip", ...style });
+
+/** Backgrounds for a figure with 2D-canvas marks (canvas_layer.js) under it: they must be see-through. */
+export const UNDER_CANVAS = { paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "rgba(0,0,0,0)" };
+
 /** A stable color per label (session names, group labels). */
 export function colorFor(labels) {
   const map = new Map();
   for (const l of labels) if (!map.has(l)) map.set(l, COLORS[map.size % COLORS.length]);
   return (l) => map.get(l) || COLORS[0];
+}
+
+/** 2 -> "2nd", 3 -> "3rd", 11 -> "11th", 21 -> "21st". */
+export function ordinal(n) {
+  const tens = n % 100, last = n % 10;
+  const suffix = tens >= 11 && tens <= 13 ? "th" : last === 1 ? "st" : last === 2 ? "nd" : last === 3 ? "rd" : "th";
+  return `${n}${suffix}`;
 }
 
 export const linspace = (a, b, n) => Array.from({ length: n }, (_, i) => a + ((b - a) * i) / (n - 1));

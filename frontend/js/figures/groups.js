@@ -1,6 +1,8 @@
 // Per range group: histograms with the fitted Gaussian (Figs. 6-8), u-v scatter with the
 // covariance ellipse, and Q-Q plots. Input: GET /api/analyses/{id}/groups/{index}.
-import { U_COLOR, V_COLOR, axis, baseLayout, ellipsePoints, gaussPdf, linspace, txt } from "./common.js";
+import { UNDER_CANVAS, U_COLOR, V_COLOR, axis, baseLayout, ellipsePoints, gaussPdf, legendProxy, linspace, ordinal, txt } from "./common.js";
+
+const SCATTER_COLOR = "#4b5563";
 
 /** Histogram of one axis (bars from the server's edges/counts) plus the fitted N(mean, sigma). */
 export function histogram(group, ax = "u") {
@@ -32,16 +34,13 @@ export function histogram(group, ax = "u") {
   };
 }
 
-/** The u-v scatter (WebGL) with the 1, 2, 3 sigma ellipses of R. */
+/** The u-v scatter (2D-canvas points under the plot) with the 1, 2, 3 sigma ellipses of R. */
 export function scatterEllipse(group) {
   const sc = group.scatter || { du_px: [], dv_px: [] };
   const mean = group.mean_px;
   const levels = [[1, "1σ (39%)"], [2, "2σ (86%)"], [3, "3σ (99%)"]];
-  const data = [{
-    type: "scattergl", mode: "markers", name: sc.step > 1 ? `corners (every ${sc.step}th)` : "corners",
-    x: sc.du_px, y: sc.dv_px, marker: { size: 3, color: "#4b5563", opacity: 0.5 },
-    hovertemplate: "(%{x:.3f}, %{y:.3f}) px<extra></extra>",
-  }];
+  const data = [legendProxy(sc.step > 1 ? `corners (every ${ordinal(sc.step)}, ${sc.du_px.length})` : `corners (${sc.du_px.length})`,
+    { mode: "markers", marker: { size: 5, color: SCATTER_COLOR, opacity: 0.6, symbol: "square" } })];
   for (const [k, name] of levels) {
     const e = ellipsePoints(group.R_px2, mean, k);
     data.push({ type: "scatter", mode: "lines", name, x: e.x, y: e.y, hoverinfo: "skip",
@@ -50,7 +49,9 @@ export function scatterEllipse(group) {
   const lim = 3.6 * Math.max(...group.sigma_px);
   return {
     data,
+    canvas: [{ kind: "points", legend: 0, x: sc.du_px, y: sc.dv_px, size: 3, color: SCATTER_COLOR, opacity: 0.5 }],
     layout: baseLayout(`scatter-${group.index}`, `u–v residuals and covariance ellipse, ${txt(group.label)}`, {
+      ...UNDER_CANVAS,
       xaxis: axis("du [px]", { range: [mean[0] - lim, mean[0] + lim], zeroline: true, zerolinecolor: "#d1d5db" }),
       yaxis: axis("dv [px]", { range: [mean[1] - lim, mean[1] + lim], scaleanchor: "x", scaleratio: 1, zeroline: true, zerolinecolor: "#d1d5db" }),
       legend: { orientation: "h", x: 0, y: 1.0, yanchor: "bottom" },

@@ -1,46 +1,33 @@
 // The whole imager: every corner's residual as a vector, and a regional map of bias / sigma.
-import { axis, baseLayout } from "./common.js";
-import { arrowSegments } from "./images.js";
+import { UNDER_CANVAS, axis, baseLayout, legendProxy } from "./common.js";
 
 /** Image size of an analysis (all images share one camera). */
 export const imageSize = (res) => (res.images.find((i) => i.image_size_px) || {}).image_size_px || [640, 480];
 
 /**
- * At most this many arrows are drawn (every k-th corner's, plus every outlier's): WebGL draws
- * each gap-separated segment on its own, and 30k draws take seconds in a software-rendered
- * browser. Every corner is still drawn as a point, and the regional map uses every corner.
+ * Every corner's residual as an arrow and every corner as a point, drawn on a 2D canvas under
+ * the plot (canvas_layer.js: 30k of each in tens of ms); outliers circled in SVG on top.
  */
-export const FIELD_MAX_ARROWS = 4000;
-
-/** The corners whose arrows are drawn: every `step`-th and every outlier. */
-export function fieldArrowIndices(res, maxArrows = FIELD_MAX_ARROWS) {
-  const n = res.u_px.length;
-  const step = Math.max(1, Math.ceil(n / maxArrows));
-  const idx = [];
-  for (let i = 0; i < n; i++) if (i % step === 0 || res.outlier[i]) idx.push(i);
-  return { idx, step };
-}
-
-/** Residuals as line segments in one WebGL trace, the corners as points in another. */
 export function vectorField(res, { scale = 50 } = {}) {
   const [w, h] = imageSize(res);
-  const { idx, step } = fieldArrowIndices(res);
-  const pick = (a) => (step > 1 ? idx.map((i) => a[i]) : a);
-  const seg = arrowSegments(pick(res.u_px), pick(res.v_px), pick(res.du_px), pick(res.dv_px), scale);
+  const n = res.u_px.length;
+  const tipU = new Array(n), tipV = new Array(n);
+  for (let i = 0; i < n; i++) { tipU[i] = res.u_px[i] + scale * res.du_px[i]; tipV[i] = res.v_px[i] + scale * res.dv_px[i]; }
   const out = res.outlier.map((o, i) => (o ? i : -1)).filter((i) => i >= 0);
-  const ordinal = step === 2 ? "2nd" : step === 3 ? "3rd" : `${step}th`;
   return {
     data: [
-      { type: "scattergl", mode: "lines", name: step > 1 ? `residual × ${scale} (every ${ordinal} corner and all outliers)` : `residual × ${scale}`,
-        x: seg.x, y: seg.y,
-        line: { color: "#2563eb", width: 1 }, hoverinfo: "skip", connectgaps: false },
-      { type: "scattergl", mode: "markers", name: "corner", x: res.u_px, y: res.v_px,
-        marker: { size: 2.5, color: "#111827" }, hoverinfo: "skip" },
-      { type: "scattergl", mode: "markers", name: "outlier corner",
+      legendProxy(`residual × ${scale} (${n} corners)`, { mode: "lines", line: { color: ARROW_COLOR, width: 1 } }),
+      legendProxy("corner", { mode: "markers", marker: { size: 4, color: POINT_COLOR, symbol: "square" } }),
+      { type: "scatter", mode: "markers", name: `outlier corner (${out.length})`,
         x: out.map((i) => res.u_px[i]), y: out.map((i) => res.v_px[i]),
         marker: { size: 7, symbol: "circle-open", color: "#dc2626", line: { width: 1.5 } }, hoverinfo: "skip" },
     ],
+    canvas: [
+      { kind: "segments", legend: 0, x0: res.u_px, y0: res.v_px, x1: tipU, y1: tipV, width: 1, color: ARROW_COLOR, opacity: 0.8 },
+      { kind: "points", legend: 1, x: res.u_px, y: res.v_px, size: n > 5000 ? 2 : 3, color: POINT_COLOR },
+    ],
     layout: baseLayout("field", `Residual vector field, all images (× ${scale})`, {
+      ...UNDER_CANVAS,
       xaxis: axis("u [px]", { range: [-0.5, w - 0.5], constrain: "domain" }),
       yaxis: axis("v [px]", { range: [h - 0.5, -0.5], scaleanchor: "x", scaleratio: 1, constrain: "domain" }),
       legend: { orientation: "h", x: 0, y: 1.0, yanchor: "bottom" },
@@ -48,6 +35,9 @@ export function vectorField(res, { scale = 50 } = {}) {
     }),
   };
 }
+
+const ARROW_COLOR = "#2563eb";
+const POINT_COLOR = "#111827";
 
 export const REGION_STATS = {
   mean_abs: { label: "mean |r| [px]", colorscale: "Viridis", signed: false },

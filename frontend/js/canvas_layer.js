@@ -1,0 +1,118 @@
+// Marks (points, line segments) drawn on a 2D canvas under a Plotly plot's SVG, in the data
+// coordinates of its x and y axes. Why: tens of thousands of points are too many for SVG, and
+// WebGL (scattergl) runs in software in most headless, remote and VM browsers: there 30k points
+// took 0.3-0.5 s and every gap-separated arrow was its own draw call. A 2D canvas draws 30k
+// arrows and 30k points in a few tens of milliseconds.
+//
+// A figure lists them as `canvas: [mark, ...]`, each mark one of
+//   { kind: "points",   x, y, size, color, opacity?, legend? }            size: diameter in px
+//   { kind: "segments", x0, y0, x1, y1, width, color, opacity?, legend? }
+// `legend` is the index of a data-less trace that stands for the mark in Plotly's legend: when
+// that trace is hidden (legend click), the mark is not drawn. Axes must be linear.
+
+/** The plot area of a drawn Plotly element and a data -> pixel map for each axis. */
+function frame(el, ranges = {}) {
+  const fl = el._fullLayout;
+  if (!fl || !fl.xaxis || !fl.yaxis) return null;
+  const [xa, ya] = [fl.xaxis, fl.yaxis];
+  const [x0, x1] = (ranges.x || xa.range).map(Number);
+  const [y0, y1] = (ranges.y || ya.range).map(Number);
+  return {
+    width: fl.width, height: fl.height,
+    box: [xa._offset, ya._offset, xa._length, ya._length],
+    px: (v) => xa._offset + ((v - x0) / (x1 - x0)) * xa._length,
+    py: (v) => ya._offset + (1 - (v - y0) / (y1 - y0)) * ya._length,
+  };
+}
+
+/** Draws every visible mark with `ctx` (already scaled to CSS pixels); returns how many were drawn. */
+export function drawMarks(ctx, f, marks, hidden = () => false) {
+  const [bx, by, bw, bh] = f.box;
+  ctx.save();
+  ctx.beginPath();
+  ctx.rect(bx, by, bw, bh);
+  ctx.clip();
+  let n = 0;
+  for (const m of marks) {
+    if (m.legend != null && hidden(m.legend)) continue;
+    ctx.globalAlpha = m.opacity ?? 1;
+    if (m.kind === "segments") {
+      ctx.strokeStyle = m.color;
+      ctx.lineWidth = m.width ?? 1;
+      ctx.beginPath();
+      for (let i = 0; i < m.x0.length; i++) {
+        ctx.moveTo(f.px(m.x0[i]), f.py(m.y0[i]));
+        ctx.lineTo(f.px(m.x1[i]), f.py(m.y1[i]));
+      }
+      ctx.stroke();
+      n += m.x0.length;
+    } else {
+      ctx.fillStyle = m.color;
+      const s = m.size ?? 3, r = s / 2;
+      // squares: at 2-3 px they look like dots, and fillRect is far cheaper than arcs
+      for (let i = 0; i < m.x.length; i++) ctx.fillRect(f.px(m.x[i]) - r, f.py(m.y[i]) - r, s, s);
+      n += m.x.length;
+    }
+  }
+  ctx.restore();
+  return n;
+}
+
+const isHidden = (el) => (i) => (el.data?.[i]?.visible === "legendonly");
+
+/** (Re)draws el._canvasMarks on the element's own canvas, below Plotly's SVG layers. */
+export function drawCanvasLayer(el, ranges) {
+  const marks = el._canvasMarks;
+  const container = el.querySelector(".svg-container");
+  const f = frame(el, ranges);
+  let canvas = container?.querySelector("canvas.marks-layer");
+  if (!marks || !container || !f) {
+    canvas?.remove();
+    delete el.dataset.marks;
+    return;
+  }
+  if (!canvas) {
+    canvas = document.createElement("canvas");
+    canvas.className = "marks-layer";
+    canvas.setAttribute("aria-hidden", "true");
+    canvas.style.cssText = "position:absolute;left:0;top:0;pointer-events:none";
+    container.prepend(canvas);   // first child: painted under the SVG (axes, legend, hover on top)
+  }
+  const dpr = window.devicePixelRatio || 1;
+  const [w, h] = [Math.round(f.width * dpr), Math.round(f.height * dpr)];
+  if (canvas.width !== w || canvas.height !== h) {
+    canvas.width = w;
+    canvas.height = h;
+    canvas.style.width = `${f.width}px`;
+    canvas.style.height = `${f.height}px`;
+  }
+  const ctx = canvas.getContext("2d");
+  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  ctx.clearRect(0, 0, f.width, f.height);
+  el.dataset.marks = String(drawMarks(ctx, f, marks, isHidden(el)));
+}
+
+/** The ranges a pan in progress has reached (plotly_relayouting), for a live redraw. */
+export function rangesOf(ev) {
+  const pick = (ax) => (ev[`${ax}.range[0]`] !== undefined ? [ev[`${ax}.range[0]`], ev[`${ax}.range[1]`]] : ev[`${ax}.range`]);
+  return { x: pick("xaxis"), y: pick("yaxis") };
+}
+
+/** A PNG of the whole figure: `svgPngUrl` (Plotly.toImage at `scale`) over white and the marks. */
+export async function compositePng(el, svgPngUrl, scale) {
+  const img = new Image();
+  img.src = svgPngUrl;
+  await img.decode();
+  const canvas = document.createElement("canvas");
+  canvas.width = img.width;
+  canvas.height = img.height;
+  const ctx = canvas.getContext("2d");
+  ctx.fillStyle = "#ffffff";
+  ctx.fillRect(0, 0, canvas.width, canvas.height);
+  ctx.setTransform(scale, 0, 0, scale, 0, 0);
+  const f = frame(el);
+  if (f && el._canvasMarks) drawMarks(ctx, f, el._canvasMarks, isHidden(el));
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.drawImage(img, 0, 0);
+  return canvas.toDataURL("image/png");
+}
