@@ -10,8 +10,11 @@ Configurations, each timed as a whole call (best of --repeat):
   N processes, forked (spawned where fork is unsafe), start-up included (what a CLI user
   waits for). Its first call is printed too.
 - parallel, warm pool: a started batch.DetectionPool(N) (steady state, start-up excluded).
+- fresh process: one detect_files call in a new interpreter, serial and parallel in turn
+  (--repeat pairs): what a `camsensor analyze` run pays, first-call costs included.
 - service: the server's JobRunner (jobs.py) with its warmed pool, detecting a session's stored
-  images and saving each detection to SQLite (start-up excluded, like a running server).
+  images and saving each detection to SQLite (start-up excluded, like a running server), until
+  every worker's task (detect, then save) is done; then the rows are counted.
 Workers run one OpenCV thread each, so N processes use N cores without oversubscribing them.
 Every run's detections are checked to be identical to the serial ones.
 """
@@ -22,9 +25,11 @@ import argparse
 import hashlib
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import wait as futures_wait
 from pathlib import Path
 
 import cv2
@@ -63,6 +68,24 @@ def timed(paths, workers, repeat):
 def same(a, b) -> bool:
     return all(x.found == y.found and np.array_equal(x.corners_px, y.corners_px) and np.array_equal(x.ids, y.ids)
                for x, y in zip(a, b)) and len(a) == len(b)
+
+
+FRESH_CODE = """import sys, time
+from camsensor import batch
+from camsensor.core.board import BoardSpec
+paths = sys.argv[2:]
+t0 = time.perf_counter()
+batch.detect_files(paths, BoardSpec.chessboard(9, 6, 25), workers=int(sys.argv[1]))
+print(time.perf_counter() - t0)
+"""
+
+
+def fresh_process(paths, workers: int) -> float:
+    """Seconds of one detect_files call in a new interpreter, as a `camsensor analyze` run makes
+    it: nothing warmed up, the pool (if any) made for the call."""
+    out = subprocess.run([sys.executable, "-c", FRESH_CODE, str(workers), *paths], capture_output=True, text=True,
+                         check=True)
+    return float(out.stdout.strip())
 
 
 def pool_startup(workers: int) -> float:
@@ -104,15 +127,16 @@ def service_run(paths, workers: int, repeat: int):
                                                   height_px=480, size_bytes=target.stat().st_size)[1]["id"])
                     t0 = time.perf_counter()
                     runner.detect_session(session["id"])
+                    with runner._lock:   # the detections in flight (each saves itself to SQLite)
+                        inflight = list(runner._inflight.values())
+                    _, not_done = futures_wait(inflight, timeout=300)
+                    elapsed = time.perf_counter() - t0
                     key = repo.board_key(BOARD)
-                    deadline = time.monotonic() + 300
                     sql = (f"SELECT COUNT(*) FROM detections WHERE board_key = ? AND image_id IN "
                            f"({','.join('?' * len(ids))})")
-                    while conn.execute(sql, (key, *ids)).fetchone()[0] < len(ids):
-                        if time.monotonic() > deadline:
-                            raise SystemExit("the service path did not finish within 300 s")
-                        time.sleep(0.005)
-                    best = min(best, time.perf_counter() - t0)
+                    if not_done or conn.execute(sql, (key, *ids)).fetchone()[0] < len(ids):
+                        raise SystemExit("the service path did not store every detection within 300 s")
+                    best = min(best, elapsed)
                     cached = repo.cached_detections(conn, ids, key)
                     dets = [Detection.from_dict(cached[i]) for i in ids]
         finally:
@@ -154,6 +178,7 @@ def main() -> None:
                 warm = batch.detect_files(paths, BOARD, pool=pool)
                 best_warm = min(best_warm, time.perf_counter() - t0)
         t_start = pool_startup(args.workers)
+        fresh = [(fresh_process(paths, 1), fresh_process(paths, args.workers)) for _ in range(args.repeat)]
         rows = [(f"serial, OpenCV threads={default_threads}", t_serial_mt, serial),
                 ("serial, OpenCV threads=1", t_serial_1t, serial_1t),
                 (f"parallel {args.workers}, cold, first call", t_cold_first, first),
@@ -168,6 +193,10 @@ def main() -> None:
         print(f"{'configuration':44s} {'seconds':>8s} {'images/s':>9s} {'vs serial':>10s} {'vs 1-thread':>12s}")
         for label, t, _ in rows:
             print(f"{label:44s} {t:8.2f} {n / t:9.1f} {t_serial_mt / t:9.2f}x {t_serial_1t / t:11.2f}x")
+        print(f"fresh process per call (like `camsensor analyze`), {args.repeat} pairs: serial "
+              + ", ".join(f"{a:.3f}" for a, _ in fresh) + f" s; parallel {args.workers}: "
+              + ", ".join(f"{b:.3f}" for _, b in fresh) + " s; ratios "
+              + ", ".join(f"{a / b:.2f}x" for a, b in fresh))
         print(f"pool start-up alone ({args.workers} spawned workers, imports): {t_start:.2f} s; "
               f"serial work per image: {1000 * t_serial_1t / n:.1f} ms")
         print("goal (issue 6): >= 1.7x on 2 cores")

@@ -83,9 +83,17 @@ def warm_task(_=None) -> None:
     return None
 
 
-def _pool(workers: int, start_method: str) -> ProcessPoolExecutor:
+def process_pool(workers: int, start_method: str = "spawn") -> ProcessPoolExecutor:
+    """A pool whose workers run `worker_init` (one OpenCV thread, exit with this process)."""
     return ProcessPoolExecutor(max_workers=workers, mp_context=get_context(start_method), initializer=worker_init,
                                initargs=(os.getpid(),))
+
+
+def chunk_size(n_tasks: int, workers: int) -> int:
+    """Images per task: about 8 tasks per worker, at most 4 images. One round trip to a worker
+    costs ~0.5 ms of the parent's time, which on 2 cores is taken from the workers, against ~6 ms
+    to detect a VGA image; 4 images per trip measured 9% faster on 100 VGA images than 1."""
+    return max(1, min(4, n_tasks // (8 * max(1, workers))))
 
 
 def _one_run_start_method() -> str:
@@ -107,7 +115,7 @@ class DetectionPool:
     def __init__(self, workers: int | None = None):
         self.workers = max(1, workers or default_workers())
         # spawn: a fresh interpreter per worker, safe beside threads (uvicorn, OpenCV's and BLAS' pools)
-        self.executor = _pool(self.workers, "spawn")
+        self.executor = process_pool(self.workers, "spawn")
 
     def warm(self) -> "DetectionPool":
         list(self.executor.map(warm_task, range(self.workers)))
@@ -160,7 +168,7 @@ def detect_files(paths: Iterable[str], board: BoardSpec, method: str = "auto", w
 
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)            # stops OpenCV's threads here before any fork (see _one_run_start_method)
-    executor = _pool(workers, _one_run_start_method())
+    executor = process_pool(workers, _one_run_start_method())
     try:
         _run_on(executor, tasks, record, workers)
     finally:
@@ -170,9 +178,7 @@ def detect_files(paths: Iterable[str], board: BoardSpec, method: str = "auto", w
 
 
 def _run_on(executor: ProcessPoolExecutor, tasks, record, workers: int) -> None:
-    """Tasks go out in chunks of a few images (about 8 chunks per worker, at most 4 images): one
-    round trip to a worker costs ~0.5 ms of this process' time, against ~6 ms to detect a VGA image."""
-    size = max(1, min(4, len(tasks) // (8 * workers)))
+    size = chunk_size(len(tasks), workers)
     chunks = [list(range(i, min(i + size, len(tasks)))) for i in range(0, len(tasks), size)]
     futures = {executor.submit(_detect_chunk, [tasks[i] for i in chunk]): chunk for chunk in chunks}
     for future in as_completed(futures):

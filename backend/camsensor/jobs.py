@@ -20,16 +20,15 @@ from __future__ import annotations
 
 import logging
 import math
-import multiprocessing
-import os
 import sqlite3
 import threading
 import time
+from collections import Counter
 from concurrent.futures import CancelledError, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-from .batch import worker_init
+from .batch import chunk_size, process_pool
 from .core.board import BoardSpec
 from .store import Store, repo
 from .store.db import connect
@@ -65,6 +64,12 @@ def detect_task(db_path: str, image_path: str, image_id: int, board_dict: dict, 
     finally:
         conn.close()
     return bool(det.found)
+
+
+def detect_chunk_task(db_path: str, board_dict: dict, key: str, items: list[tuple[str, int, str]]) -> list[bool]:
+    """detect_task for a few images, (image_path, image_id, name) each, one after the other:
+    each is saved as soon as it is found, so a failure later in the chunk loses none."""
+    return [detect_task(db_path, image_path, image_id, board_dict, key, name) for image_path, image_id, name in items]
 
 
 def warm_task() -> None:
@@ -195,9 +200,7 @@ class JobRunner:
             if self._pool is not None and getattr(self._pool, "_broken", False):
                 self._pool = None   # a worker died; start a fresh pool rather than failing every job
             if self._pool is None:
-                self._pool = ProcessPoolExecutor(max_workers=self.workers,
-                                                 mp_context=multiprocessing.get_context("spawn"),
-                                                 initializer=worker_init, initargs=(os.getpid(),))
+                self._pool = process_pool(self.workers, "spawn")
             return self._pool
 
     def _reset_pool(self, broken: ProcessPoolExecutor) -> None:
@@ -207,23 +210,32 @@ class JobRunner:
         broken.shutdown(wait=False, cancel_futures=True)
 
     # detection ----------------------------------------------------------------------
-    def _detect(self, image_id: int, file_name: str, name: str, board: BoardSpec) -> Future:
-        key = repo.board_key(board)
+    def _detect(self, images: list[tuple[int, str, str]], board: BoardSpec) -> list[Future]:
+        """Detect these images, (image_id, file_name, name) each, a few per worker task
+        (batch.chunk_size); an image already being detected for this board is not started again.
+        One future per image, in order (the images of a task share theirs)."""
+        key, board_dict = repo.board_key(board), board.to_dict()
         with self._lock:
-            running = self._inflight.get((image_id, key))
-        if running is not None:
-            return running
-        pool = self._get_pool()
-        future = pool.submit(detect_task, str(self.store.db_path), str(self.store.files.path(file_name)),
-                             image_id, board.to_dict(), key, name)
-        with self._lock:
-            self._inflight[(image_id, key)] = future
-        future.add_done_callback(lambda _f: self._forget(image_id, key))
-        return future
+            running = {img[0]: self._inflight[(img[0], key)] for img in images if (img[0], key) in self._inflight}
+        todo = [img for img in images if img[0] not in running]
+        pool = self._get_pool() if todo else None
+        size = chunk_size(len(todo), self.workers)
+        for start in range(0, len(todo), size):
+            chunk = todo[start:start + size]
+            items = [(str(self.store.files.path(file_name)), image_id, name) for image_id, file_name, name in chunk]
+            future = pool.submit(detect_chunk_task, str(self.store.db_path), board_dict, key, items)
+            ids = [image_id for image_id, _, _ in chunk]
+            with self._lock:
+                for image_id in ids:
+                    self._inflight[(image_id, key)] = future
+            future.add_done_callback(lambda _f, ids=ids: self._forget(ids, key))
+            running.update(dict.fromkeys(ids, future))
+        return [running[img[0]] for img in images]
 
-    def _forget(self, image_id: int, key: str) -> None:
+    def _forget(self, image_ids: list[int], key: str) -> None:
         with self._lock:
-            self._inflight.pop((image_id, key), None)
+            for image_id in image_ids:
+                self._inflight.pop((image_id, key), None)
 
     def detect_session(self, session_id: int) -> int:
         """Start corner detection for a session's new images (after an upload); returns how many."""
@@ -231,8 +243,7 @@ class JobRunner:
             board = repo.session_board(conn, session_id)
             pending = repo.undetected_images(conn, session_id)
         try:
-            for image_id, file_name, name in pending:
-                self._detect(image_id, file_name, name, board)
+            self._detect(list(pending), board)
         except (RuntimeError, BrokenProcessPool):   # shutting down: the analysis will detect them later
             log.warning("background detection of session %s not started", session_id)
         return len(pending)
@@ -283,13 +294,13 @@ class JobRunner:
 
     def _detect_all(self, conn, analysis_id: int, missing: list[dict], board: BoardSpec, share: float) -> bool:
         """Detect the missing images, reporting progress; False if the job was cancelled."""
-        futures = {self._detect(img["image_id"], img["file_name"], img["name"], board) for img in missing}
-        total, done = len(futures), 0
+        images_of = Counter(self._detect([(img["image_id"], img["file_name"], img["name"]) for img in missing], board))
+        futures, total, done = set(images_of), len(missing), 0
         while futures:
             finished, futures = wait(futures, timeout=1.0, return_when="FIRST_COMPLETED")
             for f in finished:
                 f.result()   # re-raise a broken pool
-            done += len(finished)
+                done += images_of[f]
             if not repo.set_progress(conn, analysis_id, f"detecting corners ({done}/{total})", share * done / total):
                 return False
         return True

@@ -104,3 +104,59 @@ def test_analysis_without_a_usable_image_fails_with_the_reason(client, demo):
     images = client.get(f"/api/sessions/{session['id']}/images").json()
     assert {img["detection"]["status"] for img in images} == {"not_found"}
     assert all(img["detection"]["reason"] for img in images)
+
+
+def test_detections_go_out_in_chunks_and_every_image_gets_its_own_row(tmp_path):
+    """40 stored images (one of them not an image) on 2 workers: 2 images per worker task
+    (batch.chunk_size). Oracle: detecting each file alone in this process (jobs.detect_task's
+    own path); every image must get its row, the broken one its reason."""
+    import hashlib
+    import shutil
+    from pathlib import Path
+
+    from camsensor.batch import chunk_size
+    from camsensor.core.board import BoardSpec
+    from camsensor.core.detection import Detection, detect_bytes
+    from camsensor.jobs import JobRunner
+    from camsensor.store import Store
+
+    board = BoardSpec.chessboard(9, 6, 25)
+    sources = sorted((Path(__file__).resolve().parents[1] / "data" / "opencv_left_right").glob("*.jpg"))
+    store = Store(tmp_path / "data")
+    store.initialise()
+    runner = JobRunner(store, 2)
+    try:
+        with store.connect() as conn:
+            session = repo.create_session(conn, repo.create_project(conn, "chunks")["id"], "s", None, board)
+            images = []
+            for k in range(40):
+                file_name = f"{k:08d}.jpg"
+                target = store.files.path(file_name)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                if k == 17:
+                    target.write_bytes(b"\xff\xd8 not a jpeg")
+                else:
+                    shutil.copyfile(sources[k % len(sources)], target)
+                image = repo.add_image(conn, session["id"], name=f"img{k}.jpg", file_name=file_name,
+                                       sha256=hashlib.sha256(file_name.encode()).hexdigest(), fmt="jpeg",
+                                       width_px=640, height_px=480, size_bytes=target.stat().st_size)[1]
+                images.append((image["id"], file_name, image["name"]))
+        assert chunk_size(len(images), 2) == 2
+        futures = runner._detect(images, board)
+        assert len(futures) == 40 and len(set(futures)) == 20           # two images per task
+        # still in flight (a fresh pool's workers take ~0.3 s to start): the same futures, nothing new
+        assert runner._detect(images[:3], board)[:2] == futures[:2]
+        for f in futures:
+            f.result(timeout=120)
+        with store.connect() as conn:
+            cached = repo.cached_detections(conn, [i for i, _, _ in images], repo.board_key(board))
+        assert len(cached) == 40
+        for image_id, file_name, name in images:
+            stored = Detection.from_dict(cached[image_id])
+            alone = detect_bytes(store.files.path(file_name).read_bytes(), board, name=name)
+            assert stored.found == alone.found and stored.reason == alone.reason, name
+            assert np.array_equal(stored.corners_px, alone.corners_px), name
+        assert not Detection.from_dict(cached[images[17][0]]).found
+    finally:
+        runner.shutdown()
+        store.close()
