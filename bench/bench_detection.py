@@ -33,14 +33,17 @@ def bare_opencv(image, board):
     return ok, corners
 
 
-def images_per_s(fn, images, board, repeat):
-    best = float("inf")
+def images_per_s(fns, images, board, repeat):
+    """Images per second of each fn, best of `repeat` passes. The passes alternate between the
+    functions (a, b, a, b, ...), so a burst of load from other processes hits both alike."""
+    best = [float("inf")] * len(fns)
     for _ in range(repeat):                      # best of N: least disturbed by other load
-        t0 = time.perf_counter()
-        for im in images:
-            fn(im, board)
-        best = min(best, time.perf_counter() - t0)
-    return len(images) / best
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for im in images:
+                fn(im, board)
+            best[k] = min(best[k], time.perf_counter() - t0)
+    return [len(images) / t for t in best]
 
 
 def residual_sigma_px(corner_sets, board, size):
@@ -66,9 +69,44 @@ def accuracy(paths, board):
           f"bare OpenCV {su_b:.3f}/{sv_b:.3f} px (fx {fx_b:.2f}), camsensor {su_o:.3f}/{sv_o:.3f} px (fx {fx_o:.2f})")
 
 
+def refinement_ms(images, board, repeat):
+    """Per image, on the same findChessboardCorners output: cornerSubPix 11x11 (the baseline's
+    refinement) vs camsensor's saddle-point refinement, and camsensor's grid checks
+    (irregularity, a larger board around the grid, canonical order): best of `repeat` passes."""
+    from camsensor.core import detection as D
+
+    found = []
+    for im in images:
+        ok, c = cv2.findChessboardCorners(im, (board.cols, board.rows), flags=D._CLASSIC_FLAGS)
+        if ok:
+            found.append((im, c, c.reshape(board.rows, board.cols, 2).astype(np.float64)))
+    half = {id(im): max(2, int(D.SADDLE_WINDOW_FRACTION * D._spacing_linf(g).min())) for im, _, g in found}
+
+    def subpix():
+        for im, c, _ in found:
+            cv2.cornerSubPix(im, c.copy(), (11, 11), (-1, -1), CRITERIA)
+
+    def saddle():
+        for im, _, g in found:
+            D._saddle_refine(im, g.reshape(-1, 2), half[id(im)])
+
+    def checks():
+        for im, _, g in found:
+            sq = D._square_px(g)
+            D._irregularity(g), D._grid_extension(im, g, sq), D._canonical_grid(im, g, sq)
+
+    best = {}
+    for _ in range(repeat):
+        for name, fn in (("subpix", subpix), ("saddle", saddle), ("checks", checks)):
+            t0 = time.perf_counter()
+            fn()
+            best[name] = min(best.get(name, float("inf")), (time.perf_counter() - t0) / len(found) * 1000)
+    return best
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--repeat", type=int, default=10)
     args = parser.parse_args()
     cv2.setNumThreads(1)                         # one core per side: comparable, and how a process pool runs it
     print(f"machine: nproc={os.cpu_count()}, cpu={cpu_model()}, OpenCV {cv2.__version__}, cv2 threads=1")
@@ -81,9 +119,13 @@ def main():
     print(f"{'images':34s} {'n':>3s} {'bare OpenCV img/s':>18s} {'camsensor img/s':>16s} {'overhead':>9s}")
     for label, paths, board in sets:
         images = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths]
-        bare = images_per_s(lambda im, b: bare_opencv(im, b)[0], images, board, args.repeat)
-        ours = images_per_s(lambda im, b: detect(im, b), images, board, args.repeat)
+        bare, ours = images_per_s([lambda im, b: bare_opencv(im, b)[0], lambda im, b: detect(im, b)], images, board,
+                                  args.repeat)
         print(f"{label:34s} {len(images):3d} {bare:18.1f} {ours:16.1f} {bare / ours - 1:+9.1%}")
+    vga = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sets[0][1]]
+    ms = refinement_ms(vga, sets[0][2], args.repeat)
+    print(f"per VGA image: cornerSubPix 11x11 {ms['subpix']:.2f} ms; camsensor saddle-point refinement "
+          f"{ms['saddle']:.2f} ms + grid checks {ms['checks']:.2f} ms")
     accuracy(sets[0][1], sets[0][2])
 
     board = BoardSpec.chessboard(10, 7, 160)

@@ -343,13 +343,14 @@ def _detect_chessboard(image, search, scale, board, name, size, method) -> Detec
             problems.append(f"board found but its {cols}x{rows} grid is irregular ({detector} detector): check "
                             f"the board size (inner corners, as OpenCV counts them)")
             continue
-        extra = _grid_extension(search, grid)
+        square_px = _square_px(grid)
+        extra = _grid_extension(search, grid, square_px)
         if extra is not None:
             problems.append(
                 f"board found but with a different grid: it has about {cols + extra[0]}x{rows + extra[1]} "
                 f"inner corners, not {cols}x{rows}; check the board size (inner corners, as OpenCV counts them)")
             continue
-        grid = _canonical_grid(search, grid)
+        grid = _canonical_grid(search, grid, square_px)
         grid = (grid + 0.5) / scale - 0.5
         corners_px, square_px = _refine(image, grid)
         if corners_px is None:
@@ -416,11 +417,13 @@ def _square_px(grid: np.ndarray) -> float:
     return float(values.min()) if values.size else float("nan")
 
 
+_SAMPLE_OFFSETS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], np.float64)   # 3x3, centre at 4
+
+
 def _sample(image: np.ndarray, points_px: np.ndarray, radius_px: float) -> np.ndarray:
     """Mean intensity of up to 3x3 bilinear samples within radius_px of each point (those
     inside the image); NaN where the point itself is outside the image."""
-    offsets = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], np.float64) * radius_px
-    pts = points_px[:, None, :] + offsets[None]
+    pts = points_px[:, None, :] + radius_px * _SAMPLE_OFFSETS[None]
     h, w = image.shape
     inside = (pts[..., 0] >= 0) & (pts[..., 0] <= w - 1) & (pts[..., 1] >= 0) & (pts[..., 1] <= h - 1)
     inside &= np.isfinite(pts).all(axis=2)
@@ -432,8 +435,9 @@ def _sample(image: np.ndarray, points_px: np.ndarray, radius_px: float) -> np.nd
     return out
 
 
-def _canonical_grid(image: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """Reorder a (rows, cols, 2) chessboard grid to the canonical ordering (see `detect`)."""
+def _canonical_grid(image: np.ndarray, grid: np.ndarray, square_px: float) -> np.ndarray:
+    """Reorder a (rows, cols, 2) chessboard grid (`square_px`: its _square_px) to the canonical
+    ordering (see `detect`)."""
     rows, cols = grid.shape[:2]
     # Right-handed board frame seen from the front: the image of +x (along a row) turned
     # towards the image of +y (down the columns) is clockwise on screen (y points down).
@@ -447,7 +451,7 @@ def _canonical_grid(image: np.ndarray, grid: np.ndarray) -> np.ndarray:
         # colours; pick the candidate whose first square is the dark one.
         first = grid[:2, :2].reshape(-1, 2).mean(axis=0)
         last = grid[-2:, -2:].reshape(-1, 2).mean(axis=0)
-        radius = 0.15 * _square_px(grid)
+        radius = 0.15 * square_px
         i_first, i_last = _sample(image, np.stack([first, last]), radius)
         if np.isfinite(i_first) and np.isfinite(i_last):
             return np.ascontiguousarray(candidates[0] if i_first <= i_last else candidates[1])
@@ -476,15 +480,17 @@ def _extend_grid(grid: np.ndarray, n: int) -> np.ndarray:
     return grid
 
 
-def _grid_extension(image: np.ndarray, grid: np.ndarray, max_rings: int = 6) -> tuple[int, int] | None:
-    """If the found grid is part of a larger chessboard, (extra cols, extra rows); else None.
+def _grid_extension(image: np.ndarray, grid: np.ndarray, square_px: float,
+                    max_rings: int = 6) -> tuple[int, int] | None:
+    """If the found grid (`square_px`: its _square_px) is part of a larger chessboard,
+    (extra cols, extra rows); else None.
 
     Beyond the grid's outermost corners lies one ring of border squares, then the
     board's margin. A second ring of squares that alternate in colour, in opposite
     phase to the border squares, means the board has more corners than asked for.
     """
     rows, cols = grid.shape[:2]
-    radius = 0.15 * _square_px(grid)
+    radius = 0.15 * square_px
 
     def rings(n):
         """Square centres of rings 1..n on each side: {side: [(rows or cols) + 1 points] * n}."""
@@ -536,20 +542,28 @@ def _grid_extension(image: np.ndarray, grid: np.ndarray, max_rings: int = 6) -> 
 
 # ---------------------------------------------------------------- refinement
 
-_FIT_CACHE: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+_FIT_CACHE: dict[int, np.ndarray] = {}
 
 
-def _saddle_operator(half: int):
-    """(offsets (K, 2), P (5, K)): weighted least squares of
-    z = a x^2 + b xy + c y^2 + d x + e y + f over a (2 half + 1)^2 grid of offsets,
-    Gaussian weights (sigma = half / 1.5); P @ z gives (a, b, c, d, e)."""
+def _saddle_operator(half: int) -> np.ndarray:
+    """B ((2 half + 2)^2, 4 * 5): the weighted least-squares fit of
+    z = a x^2 + b xy + c y^2 + d x + e y + f over a (2 half + 1)^2 window of offsets
+    (Gaussian weights, sigma = half / 1.5), with the window sampled bilinearly at a
+    fractional position (gx, gy) inside a (2 half + 2)^2 integer patch. Sampling and fit
+    are both linear, so patch @ B gives, for each of the four bilinear weights
+    [(1-gx)(1-gy), gx(1-gy), (1-gx)gy, gx gy], the (a, b, c, d, e) of the patch shifted
+    by (0,0), (0,1), (1,0), (1,1); the weighted sum of the four is the fit."""
     if half not in _FIT_CACHE:
+        n = 2 * half + 1
         yy, xx = np.mgrid[-half:half + 1, -half:half + 1]
         x, y = xx.ravel().astype(np.float64), yy.ravel().astype(np.float64)
         w = np.exp(-(x * x + y * y) / (2 * (half / 1.5) ** 2))
         A = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], 1)
-        P = np.linalg.pinv(A * w[:, None]) * w[None, :]
-        _FIT_CACHE[half] = (np.stack([x, y], 1), P[:5].copy())
+        P = (np.linalg.pinv(A * w[:, None]) * w[None, :])[:5]           # (5, n^2): window -> coefficients
+        B = np.zeros((4, n + 1, n + 1, 5))
+        for k, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+            B[k, dy:dy + n, dx:dx + n] = P.T.reshape(n, n, 5)
+        _FIT_CACHE[half] = np.ascontiguousarray(B.transpose(1, 2, 0, 3).reshape((n + 1) ** 2, 20))
     return _FIT_CACHE[half]
 
 
@@ -564,35 +578,40 @@ def _saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterati
     the same corners). Returns (corners (N, 2), ok (N,)); a corner is not ok when the
     fit is not a saddle or its saddle leaves the window.
     """
-    _, P = _saddle_operator(half)
-    span = np.arange(-half, half + 2)
+    B = _saddle_operator(half)
     h, w = image.shape
+    span = np.arange(-half, half + 2)                                   # the patch's rows/columns around floor(p)
+    flat_offsets = (span[:, None] * w + span[None, :]).ravel()
+    pixels = image.ravel()
     p = corners_px.astype(np.float64).copy()
     ok = np.ones(len(p), bool)
+    active = np.arange(len(p))            # corners still moving; the others are done
     for _ in range(iterations):
-        # Bilinear samples at p + integer offsets: the fractional part is the same for the
-        # whole window, so one integer gather of a (2 half + 2)^2 patch and four shifted
-        # slices do it (exact, unlike cv2.remap's 1/32-pixel fixed-point interpolation).
-        base = np.floor(p).astype(np.int64)
-        gx = (p[:, 0] - base[:, 0])[:, None, None]
-        gy = (p[:, 1] - base[:, 1])[:, None, None]
-        ys = np.clip(base[:, 1:] + span[None], 0, h - 1)[:, :, None]
-        xs = np.clip(base[:, :1] + span[None], 0, w - 1)[:, None, :]
-        patch = image[ys, xs].astype(np.float64)                                # (N, 2h+2, 2h+2)
-        top = patch[:, :-1, :-1] + gx * (patch[:, :-1, 1:] - patch[:, :-1, :-1])
-        bottom = patch[:, 1:, :-1] + gx * (patch[:, 1:, 1:] - patch[:, 1:, :-1])
-        z = (top + gy * (bottom - top)).reshape(len(p), -1)                      # (N, K), row-major like offsets
-        a, b, c, d, e = (z @ P.T).T
+        if active.size == 0:
+            break
+        q = p[active]
+        base = np.floor(q).astype(np.int64)
+        g = q - base                                                    # (gx, gy), the same for the whole window
+        if (base.min() >= half and (base[:, 0] + half + 1).max() < w and (base[:, 1] + half + 1).max() < h):
+            patch = pixels[(base[:, 1] * w + base[:, 0])[:, None] + flat_offsets[None]]
+        else:   # near the border: clamp (the fit then rejects or ignores the repeated pixels)
+            ys = np.clip(base[:, 1:] + span[None], 0, h - 1)[:, :, None]
+            xs = np.clip(base[:, :1] + span[None], 0, w - 1)[:, None, :]
+            patch = image[ys, xs].reshape(len(q), -1)
+        weights = np.stack([(1 - g[:, 0]) * (1 - g[:, 1]), g[:, 0] * (1 - g[:, 1]),
+                            (1 - g[:, 0]) * g[:, 1], g[:, 0] * g[:, 1]], 1)
+        coef = np.einsum("nk,nkc->nc", weights, (patch.astype(np.float64) @ B).reshape(len(q), 4, 5))
+        a, b, c, d, e = coef.T
         det = 4 * a * c - b * b
         with np.errstate(divide="ignore", invalid="ignore"):
             sx = (b * e - 2 * c * d) / det               # solves [[2a, b], [b, 2c]] s = -[d, e]
             sy = (b * d - 2 * a * e) / det
         bad = ~(det < 0) | ~(np.abs(sx) <= half) | ~(np.abs(sy) <= half)
-        ok &= ~bad
-        step = np.where(bad[:, None], 0.0, np.stack([sx, sy], 1))
-        p = p + step
-        if np.abs(step).max(initial=0.0) < 1e-3:
-            break
+        ok[active[bad]] = False                          # not a saddle here: stays where it is, not ok
+        step = np.stack([sx, sy], 1)[~bad]
+        moving = active[~bad]
+        p[moving] += step
+        active = moving[np.abs(step).max(axis=1) >= 1e-3]
     inside = (p[:, 0] >= 0) & (p[:, 0] <= w - 1) & (p[:, 1] >= 0) & (p[:, 1] <= h - 1)
     return p, ok & inside
 

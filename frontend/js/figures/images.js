@@ -23,7 +23,7 @@ export function perImageBars(images, { worstFirst = false } = {}) {
     layout: baseLayout("per-image", worstFirst ? "Reprojection RMS per image (worst first) — click a bar to inspect" : "Reprojection RMS per image — click a bar to inspect", {
       barmode: "overlay",
       bargap: 0.15,
-      xaxis: axis("", { type: "category", categoryorder: "array", categoryarray: order.map((r) => txt(r.name)), showticklabels: order.length <= 40, tickangle: -60, automargin: true }),
+      xaxis: axis("", { type: "category", categoryorder: "array", categoryarray: order.map((r) => txt(r.name)), showticklabels: order.length <= 40, tickangle: -60, automargin: order.length <= 40 }),
       yaxis: axis("RMS [px]", { rangemode: "tozero" }),
       shapes: rows.length ? [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: mean, y1: mean, line: { color: "#374151", dash: "dot", width: 1 } }] : [],
       annotations: rows.length ? [{ xref: "paper", x: 1, y: mean, xanchor: "right", yanchor: "bottom", text: `overall ${mean.toFixed(3)} px`, showarrow: false, font: { size: 11, color: "#374151" } }] : [],
