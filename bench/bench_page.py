@@ -15,7 +15,9 @@ Timed: from the start of navigation (performance.timeOrigin) until every plot di
 analysis view has plotly's .plot-container and non-empty data, or for the plots that draw
 their points on a canvas under the plot (canvas_layer.js), has drawn them (the e2e tests'
 criterion), checked on every animation frame. Load 1 is cold (server parses the result from SQLite,
-browser fetches plotly.min.js); later loads are warm. Printed with each API call's payload:
+browser fetches plotly.min.js); later loads are warm. Then, in a new browser context (empty
+cache), the way a visitor usually arrives: the projects page first, then a link to the analysis
+(no reload: plotly.js is already running), timed from the click, against a restarted server. Printed with each API call's payload:
 decoded (raw) size and bytes on the wire (gzip, from the Resource Timing API).
 Goal (issue 6): under 2 s.
 """
@@ -225,6 +227,22 @@ def main() -> None:
                 times.append(ms / 1000)
                 print(f"load {load + 1} ({'cold' if load == 0 else 'warm'}): all {len(PLOTS)} plots drawn "
                       f"{ms / 1000:.2f} s after navigation start", flush=True)
+            # The usual way in: a new visitor opens the projects page, then follows a link to the
+            # analysis (the dashboard navigates without a reload, plotly.js already running).
+            stop_server(proc, log)         # a fresh server too: the result is not parsed yet
+            proc, log, url = start_server(data_dir, data_dir.parent / "bench-page-server.log")
+            fresh = browser.new_context(viewport={"width": 1280, "height": 800})
+            page = fresh.new_page()
+            page.goto(f"{url}/", wait_until="load")
+            page.wait_for_function("() => window.Plotly && document.querySelector('main[data-ready=true]')",
+                                   timeout=args.timeout * 1000)
+            t0 = page.evaluate("""(href) => { const a = document.createElement('a'); a.href = href;
+                a.setAttribute('data-link', ''); document.body.append(a); const t = performance.now(); a.click(); return t; }""",
+                               f"/analyses/{analysis_id}")
+            in_app = (page.wait_for_function(_ALL_DRAWN_JS, arg=PLOTS, polling="raf",
+                                             timeout=args.timeout * 1000).json_value() - t0) / 1000
+            print(f"in-app link from the projects page (new visitor): all {len(PLOTS)} plots drawn "
+                  f"{in_app:.2f} s after the click", flush=True)
             browser.close()
         sizes = payload_sizes(url, sorted(api_calls))
     finally:
@@ -241,8 +259,8 @@ def main() -> None:
         total_raw, total_gz = total_raw + raw, total_gz + gz
     print(f"{'total':58s} {total_raw / 1024:8.1f} {total_gz / 1024:8.1f}")
     warm = times[1:] or times
-    print(f"\nall plots drawn: cold {times[0]:.2f} s, warm median {float(np.median(warm)):.2f} s "
-          f"(goal, issue 6: under 2 s)")
+    print(f"\nall plots drawn: cold {times[0]:.2f} s, warm median {float(np.median(warm)):.2f} s, "
+          f"in-app link {in_app:.2f} s (goal, issue 6: under 2 s)")
 
 
 if __name__ == "__main__":
