@@ -160,7 +160,7 @@ def _parse_bins(text: str):
 def _inputs_from_images(session_args, board, detector, workers, log):
     from .batch import IMAGE_SUFFIXES, detect_files
     from .core.analysis import ImageInput, SessionInput
-    from .core.detection import Detection
+    from .core.detection import duplicate_detection
     from .core.groups import session_range_from_label
 
     sessions, files = [], []
@@ -191,7 +191,7 @@ def _inputs_from_images(session_args, board, detector, workers, log):
     unique = [k for k in range(len(files)) if k not in duplicate_of]
     log.line(f"detecting {board} in {len(unique)} images ({len(sessions)} sessions)")
     for k, first in duplicate_of.items():
-        log.line(f"  {shown[k]}: {_duplicate_reason(shown[first])}")
+        log.line(f"  {shown[k]}: {duplicate_detection(shown[k], shown[first]).reason}")
 
     def on_image(done, total, det):
         if not det.found:
@@ -203,15 +203,10 @@ def _inputs_from_images(session_args, board, detector, workers, log):
     by_index = dict(zip(unique, detections))
     images = []
     for k, (label, _path) in enumerate(files):
-        det = by_index.get(k) or Detection(name=shown[k], found=False, image_size_px=None,
-                                           reason=_duplicate_reason(shown[duplicate_of[k]]))
+        det = by_index.get(k) or duplicate_detection(shown[k], shown[duplicate_of[k]])
         det.name = shown[k]
         images.append(ImageInput(det.name, label, det))
     return sessions, images
-
-
-def _duplicate_reason(first_name: str) -> str:
-    return f"same content as {first_name} (duplicate file)"
 
 
 def _sha256(path: str) -> str | None:

@@ -132,7 +132,7 @@ def analyse_task(db_path: str, analysis_id: int, progress_start: float = 0.0) ->
 
 def _analyse(conn, analysis_id: int, progress_start: float) -> str:
     from .core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
-    from .core.detection import Detection
+    from .core.detection import Detection, duplicate_detection
 
     inputs = repo.analysis_inputs(conn, analysis_id)
     board = BoardSpec.from_dict(inputs["board"])
@@ -141,6 +141,9 @@ def _analyse(conn, analysis_id: int, progress_start: float) -> str:
                 for s in inputs["sessions"]]
     images, missing = [], []
     for img in inputs["images"]:
+        if "duplicate_of" in img:
+            images.append(ImageInput(img["name"], img["session"], duplicate_detection(img["name"], img["duplicate_of"])))
+            continue
         if img["image_id"] not in cached:
             missing.append(img["name"])   # deleted meanwhile, or its detection failed to save
             continue
@@ -262,7 +265,7 @@ class JobRunner:
                 board = BoardSpec.from_dict(inputs["board"])
                 ids = [img["image_id"] for img in inputs["images"]]
                 cached = set(repo.cached_detections(conn, ids, repo.board_key(board)))
-                missing = [img for img in inputs["images"] if img["image_id"] not in cached]
+                missing = [img for img in inputs["images"] if img["image_id"] not in cached and "duplicate_of" not in img]
                 share = DETECTION_SHARE * len(missing) / max(len(ids), 1)
                 repo.count_detections(conn, analysis_id, computed=len(missing), cached=len(cached))
                 if missing and not self._detect_all(conn, analysis_id, missing, board, share):

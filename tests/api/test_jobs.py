@@ -160,3 +160,22 @@ def test_detections_go_out_in_chunks_and_every_image_gets_its_own_row(tmp_path):
     finally:
         runner.shutdown()
         store.close()
+
+
+def test_the_same_photo_in_two_sessions_counts_once(client, demo):
+    """A photo uploaded to two sessions of a project (a session already refuses its own
+    duplicates) is used once, like the CLI does: the later copy is listed with the reason."""
+    project, sessions, _ids = project_with_demo_images(client, demo)
+    near = demo[0][0]
+    name, data = near["images"][0]
+    answer = upload(client, sessions[-1]["id"], [("copy-of-near.png", data)])
+    assert answer["stored"] == 1
+    analysis = client.post(f"/api/projects/{project['id']}/analyses", json={"model": "paper"}).json()
+    done = wait_for(client, analysis["id"])
+    assert done["state"] == "succeeded", done
+    assert done["detections"]["computed"] + done["detections"]["cached"] == 12   # the copy is not detected
+    rows = {row["name"]: row for row in client.get(f"/api/analyses/{analysis['id']}/result").json()["images"]}
+    assert rows["copy-of-near.png"]["used"] is False
+    assert rows["copy-of-near.png"]["reason"] == f"same content as {name} (duplicate file)"
+    assert rows[name]["used"] is True and rows[name]["session"] == near["label"]
+    assert sum(row["used"] for row in rows.values()) == 12

@@ -111,6 +111,12 @@ def _failed(name, reason, size=None, detector=None) -> Detection:
     return Detection(name, False, reason, size, detector=detector)
 
 
+def duplicate_detection(name: str, first_name: str) -> Detection:
+    """The not-found Detection of an image whose content is the same as `first_name`'s: one
+    photo counted twice would double its corners' weight and shrink every standard error."""
+    return _failed(name, f"same content as {first_name} (duplicate file)")
+
+
 # ---------------------------------------------------------------- decoding
 
 def image_size_from_header(data: bytes) -> tuple[str, int, int] | None:

@@ -369,16 +369,25 @@ def _snapshot_inputs(conn, project_id: int, session_ids: list[int] | None) -> di
                        "board: fix the sessions' boards or choose sessions with session_ids")
     images = []
     for s in sessions:
-        for r in conn.execute("SELECT id, file_name, name, excluded FROM images WHERE session_id = ? ORDER BY id",
-                              (s["id"],)):
+        for r in conn.execute("SELECT id, file_name, name, excluded, sha256 FROM images WHERE session_id = ? "
+                              "ORDER BY id", (s["id"],)):
             images.append({"image_id": r["id"], "file_name": r["file_name"], "name": r["name"],
-                           "session": s["label"], "excluded": bool(r["excluded"])})
+                           "session": s["label"], "excluded": bool(r["excluded"]), "sha256": r["sha256"]})
     # The same file name in two sessions (cameras restart their numbering): prefix the label.
     counts = Counter(img["name"] for img in images)
     for img in images:
         if counts[img["name"]] > 1:
             img["name"] = f"{img['session']}/{img['name']}"
-    included = sum(not img["excluded"] for img in images)
+    # The same photo in two sessions (a session holds each content once): the first included copy
+    # counts, the others are listed with "duplicate_of" and left out (core.detection.duplicate_detection).
+    first_with: dict[str, str] = {}
+    for img in sorted(images, key=lambda i: i["excluded"]):       # stable: included copies first
+        sha = img.pop("sha256")
+        if sha in first_with:
+            img["duplicate_of"] = first_with[sha]
+        else:
+            first_with[sha] = img["name"]
+    included = sum(not img["excluded"] and "duplicate_of" not in img for img in images)
     if not images:
         raise Conflict(f"project {project_id} has no images to analyse: upload images to its sessions first")
     if included < MIN_IMAGES:
