@@ -90,6 +90,7 @@ def test_session_range_nan(client, world):
     ({**BOARD, "rows": 1}, "board: a board needs at least 2 x 2 inner corners; got 9 x 1"),
     ({**BOARD, "cols": 9.5}, "board: board cols must be a whole number, got 9.5"),
     ({"type": "chessboard", "cols": 9}, "board: board is missing rows, square_mm"),
+    ({"type": "charuco", "squares_x": 5, "square_mm": 30, "marker_mm": 22}, "board: board is missing squares_y"),
     ({**BOARD, "square_mm": -5}, "board: square size must be a positive number of millimetres (<= 10000), got -5"),
     ("chessboard:9x6:25", 'board: board must be an object like {"type": "chessboard", "cols": 9, "rows": 6, "square_mm": 25}'),
 ])

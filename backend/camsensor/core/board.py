@@ -107,6 +107,8 @@ class BoardSpec:
             raise ValueError("board must be an object like {\"type\": \"chessboard\", \"cols\": 9, \"rows\": 6, \"square_mm\": 25}")
         kind = data.get("type")
         if kind == "charuco" and "squares_x" in data:
+            if "squares_y" not in data:
+                raise ValueError("board is missing squares_y")
             return cls.charuco(data["squares_x"], data["squares_y"], data.get("square_mm"),
                                data.get("marker_mm"), data.get("dictionary", "DICT_4X4_250"))
         missing = [k for k in ("type", "cols", "rows", "square_mm") if k not in data]
