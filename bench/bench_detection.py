@@ -3,7 +3,7 @@
     python bench/bench_detection.py [--repeat N]
 
 Baseline ("bare OpenCV", what the tutorials do): findChessboardCorners (default flags
-ADAPTIVE_THRESH | NORMALIZE_IMAGE) + cornerSubPix with a fixed (11, 11) half-window.
+ADAPTIVE_THRESH | NORMALIZE_IMAGE) + cornerSubPix with winSize (11, 11): a 23x23 window.
 Both sides get the same decoded 8-bit gray images; decoding is not timed.
 The 12 MP case: a 1080p photo upscaled (INTER_CUBIC) to 4608x2592, our reduced-image
 path vs findChessboardCornersSB on the full image.
@@ -70,7 +70,7 @@ def accuracy(paths, board):
 
 
 def refinement_ms(images, board, repeat):
-    """Per image, on the same findChessboardCorners output: cornerSubPix 11x11 (the baseline's
+    """Per image, on the same findChessboardCorners output: cornerSubPix, winSize (11, 11) (the baseline's
     refinement) vs camsensor's saddle-point refinement, and camsensor's grid checks
     (irregularity, a larger board around the grid, canonical order): best of `repeat` passes."""
     from camsensor.core import detection as D
@@ -109,7 +109,8 @@ def main():
     parser.add_argument("--repeat", type=int, default=10)
     args = parser.parse_args()
     cv2.setNumThreads(1)                         # one core per side: comparable, and how a process pool runs it
-    print(f"machine: nproc={os.cpu_count()}, cpu={cpu_model()}, OpenCV {cv2.__version__}, cv2 threads=1")
+    print(f"load average {os.getloadavg()[0]:.1f} (other processes share the cores); machine: nproc={os.cpu_count()}, "
+          f"cpu={cpu_model()}, OpenCV {cv2.__version__}, cv2 threads=1")
     sets = [
         ("VGA 640x480 (OpenCV left, 9x6)", sorted((DATA / "opencv_left_right").glob("left*.jpg")),
          BoardSpec.chessboard(9, 6, 25)),
@@ -124,7 +125,7 @@ def main():
         print(f"{label:34s} {len(images):3d} {bare:18.1f} {ours:16.1f} {bare / ours - 1:+9.1%}")
     vga = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sets[0][1]]
     ms = refinement_ms(vga, sets[0][2], args.repeat)
-    print(f"per VGA image: cornerSubPix 11x11 {ms['subpix']:.2f} ms; camsensor saddle-point refinement "
+    print(f"per VGA image: cornerSubPix winSize (11, 11) {ms['subpix']:.2f} ms; camsensor saddle-point refinement "
           f"{ms['saddle']:.2f} ms + grid checks {ms['checks']:.2f} ms")
     accuracy(sets[0][1], sets[0][2])
 

@@ -6,7 +6,7 @@ analysis. Printed side by side: the mean fitted a and b and how often the 95% in
 the truth, for the fit to raw residuals (the paper's eq. 9) and to residuals divided by
 sqrt(1 - leverage) (what camsensor fits).
 
-    python bench/bench_noise_recovery.py [--seeds 20] [--images 15] [--corners-per-image 54]
+    python bench/bench_noise_recovery.py [--seeds 20] [--images 15]
 """
 
 from __future__ import annotations

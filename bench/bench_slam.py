@@ -8,6 +8,7 @@ Prints seconds and control steps per second for each filter (world simulation ti
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -17,6 +18,7 @@ from camsensor.core.slam.fastslam2 import run_fastslam2
 from camsensor.core.slam.filter_config import FilterConfig
 from camsensor.core.slam.metrics import pose_errors
 from camsensor.core.slam.world import WorldConfig, simulate_world
+from machine import cpu_model  # noqa: E402  (bench/ is the script folder)
 
 
 def main() -> None:
@@ -25,6 +27,8 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    print(f"load average {os.getloadavg()[0]:.1f} (other processes share the cores); machine: nproc={os.cpu_count()}, "
+          f"cpu={cpu_model()}")
     world = WorldConfig(n_steps=args.steps)
     world_ss, filter_ss = np.random.SeedSequence(args.seed).spawn(2)
     t0 = time.perf_counter()

@@ -1,7 +1,9 @@
 """Detection over many image files, fanned out over a process pool.
 
-Each worker reads one file and returns only its small Detection, so memory stays
-flat however many images there are (no image is kept after its corners are found).
+Each worker reads its files (a few per task, `chunk_size`) and returns only their small
+Detections, so memory stays flat however many images there are (no image is kept after its
+corners are found). OpenCV is imported only where detection runs, not by a server importing
+this module for its pool.
 
 Each worker runs OpenCV on one thread (`worker_init`): the pool already keeps every core
 busy, and OpenCV's own threads on top would only oversubscribe them. The thread count
@@ -17,38 +19,32 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
-from typing import Callable, Iterable
-
-import numpy as np
+from typing import TYPE_CHECKING, Callable, Iterable
 
 from .core.board import BoardSpec
-from .core.detection import Detection, detect_bytes
+from .settings import default_workers
+
+if TYPE_CHECKING:
+    from .core.detection import Detection
 
 MAX_FILE_BYTES = 200 * 1024 * 1024
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
 
 
-def default_workers() -> int:
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
-
-
 def detect_file(path: str, board: BoardSpec, method: str = "auto") -> Detection:
     """Detection of one file; unreadable or oversized files become found=False with the reason."""
+    from .core.detection import Detection, detect_bytes
+
     name = Path(path).name
     try:
         size = os.path.getsize(path)
         if size > MAX_FILE_BYTES:
-            return _failed(name, f"file is {size / 1e6:.0f} MB, over the {MAX_FILE_BYTES / 1e6:.0f} MB limit")
+            return Detection(name, False, f"file is {size / 1e6:.0f} MB, over the {MAX_FILE_BYTES / 1e6:.0f} MB limit", None)
         with open(path, "rb") as f:
             data = f.read()
     except OSError as exc:
-        return _failed(name, f"cannot read the file ({exc.strerror or exc})")
+        return Detection(name, False, f"cannot read the file ({exc.strerror or exc})", None)
     return detect_bytes(data, board, name=name, method=method)
-
-
-def _failed(name: str, reason: str) -> Detection:
-    return Detection(name=name, found=False, reason=reason, image_size_px=None,
-                     corners_px=np.zeros((0, 2)), ids=np.zeros(0, dtype=int), detector=None, square_px=None)
 
 
 def _detect_task(args) -> Detection:

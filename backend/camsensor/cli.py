@@ -14,9 +14,9 @@ import time
 from pathlib import Path
 
 from . import __version__
+from .core.export_formats import FORMATS   # numpy-free: the parser (--help, --version) stays light
 
 EXIT_BAD_INPUT = 2
-FORMATS = ("json", "ros", "opencv", "orbslam3", "kalibr")
 
 
 class UserError(ValueError):
@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     try:
         return int(args.func(args) or 0)
-    except (UserError, ValueError) as exc:
+    except ValueError as exc:   # UserError included
         print(f"camsensor: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
@@ -89,12 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-demo", action="store_true", help="do not create the demo project on a fresh data dir")
     s.set_defaults(func=cmd_serve)
 
-    try:
-        from . import slam_cli
-    except ImportError:
-        slam_cli = None
-    if slam_cli is not None:
-        slam_cli.add_parser(sub)
+    from . import slam_cli
+
+    slam_cli.add_parser(sub)
     return parser
 
 

@@ -9,8 +9,8 @@ per core) does the work, and a few coordinator threads drive each analysis:
   `succeeded`, in one transaction at the end -> succeeded | failed (with the reason).
 
 Cancel sets the state at once; the worker sees it at its next progress report and stops,
-and a late result is dropped. A server that stops leaves unfinished jobs, which the next
-start marks `interrupted` (store.repo.interrupt_unfinished).
+and a late result is dropped. A server that stops marks its unfinished jobs `interrupted`
+(store.repo.interrupt_unfinished), at shutdown or, after a crash, at the next start.
 
 Worker functions are top-level and take only paths and ids, so 'spawn' can pickle them,
 and each opens its own database connection.
@@ -37,7 +37,6 @@ log = logging.getLogger("camsensor.jobs")
 
 DETECTION_SHARE = 0.5          # of the progress bar, when every image still needs detection
 PROGRESS_INTERVAL_S = 0.2      # write progress at most this often (plus at every stage change)
-STOPPED_REASON = repo.INTERRUPTED_REASON
 
 
 class _Cancelled(Exception):
@@ -55,9 +54,7 @@ def detect_task(db_path: str, image_path: str, image_id: int, board_dict: dict, 
         data = Path(image_path).read_bytes()
         det = detect_bytes(data, board, name=name)
     except OSError as exc:
-        det = Detection(name=name, found=False, reason=f"cannot read the stored file ({exc.strerror or exc})",
-                        image_size_px=None, corners_px=_empty((0, 2)), ids=_empty((0,), int), detector=None,
-                        square_px=None)
+        det = Detection(name, False, f"cannot read the stored file ({exc.strerror or exc})", None)
     conn = connect(Path(db_path))
     try:
         repo.save_detection(conn, image_id, key, det.to_dict())
@@ -75,12 +72,6 @@ def detect_chunk_task(db_path: str, board_dict: dict, key: str, items: list[tupl
 def warm_task() -> None:
     """Import the heavy modules once per worker, so the first analysis does not wait for it."""
     from .core import analysis, detection  # noqa: F401
-
-
-def _empty(shape, dtype=float):
-    import numpy as np
-
-    return np.zeros(shape, dtype=dtype)
 
 
 class _ProgressWriter:
@@ -264,7 +255,7 @@ class JobRunner:
                 inputs = repo.analysis_inputs(conn, analysis_id)
                 board = BoardSpec.from_dict(inputs["board"])
                 ids = [img["image_id"] for img in inputs["images"]]
-                cached = set(repo.cached_detections(conn, ids, repo.board_key(board)))
+                cached = repo.detected_ids(conn, ids, repo.board_key(board))
                 missing = [img for img in inputs["images"] if img["image_id"] not in cached and "duplicate_of" not in img]
                 share = DETECTION_SHARE * len(missing) / max(len(ids), 1)
                 repo.count_detections(conn, analysis_id, computed=len(missing), cached=len(cached))
@@ -273,7 +264,7 @@ class JobRunner:
                 pool = self._get_pool()
                 pool.submit(analyse_task, str(self.store.db_path), analysis_id, share).result()
             except Exception as exc:   # a lost worker, a shutdown, a bug: see _end_unfinished
-                self._end_unfinished(conn, "analysis", analysis_id, repo.end_analysis, STOPPED_REASON, exc, pool)
+                self._end_unfinished(conn, "analysis", analysis_id, repo.end_analysis, repo.INTERRUPTED_REASON, exc, pool)
 
     def _end_unfinished(self, conn, what: str, job_id: int, end, stopped_reason: str, exc: BaseException,
                         pool: ProcessPoolExecutor | None) -> None:

@@ -10,6 +10,7 @@ additionally escapes <, > and & so nothing in it can close the <script> element.
 
 from __future__ import annotations
 
+import functools
 import html
 import json
 import math
@@ -467,10 +468,16 @@ small{color:#666;font-weight:normal}section{margin-bottom:2em}
 """
 
 
-def render_report_html(result_doc: dict, title: str) -> str:
-    """The whole report as one HTML string, self-contained (plotly.js inlined, no network needed)."""
+@functools.cache
+def _plotly_js() -> str:
+    """The installed plotly.js (~4.8 MB), read from disk once per process."""
     from plotly.offline import get_plotlyjs
 
+    return get_plotlyjs()
+
+
+def render_report_html(result_doc: dict, title: str) -> str:
+    """The whole report as one HTML string, self-contained (plotly.js inlined, no network needed)."""
     figures: list[dict] = []
     body = {
         "intrinsics": _intrinsics_html(result_doc),
@@ -494,7 +501,7 @@ def render_report_html(result_doc: dict, title: str) -> str:
     return (
         "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
         f"<title>{_e(title)}</title><style>{_CSS}</style>"
-        f"<script>{get_plotlyjs()}</script></head><body>"
+        f"<script>{_plotly_js()}</script></head><body>"
         f"<h1>{_e(title)}</h1>{meta}{sections}"
         f"<script>{plots}</script></body></html>\n"
     )

@@ -11,6 +11,7 @@ from .jobs import JobRunner
 from .settings import Settings
 from .store import Store, repo
 from .store.db import utc_now
+from .store.image_format import SNIFF_BYTES
 from .store.ingest import UploadLimits, ingest
 from .store.lock import DataDirLock
 
@@ -97,7 +98,7 @@ def seed_demo(store: Store, runner: JobRunner, settings: Settings,
             session = repo.create_session(conn, project["id"], s["label"], list(s["range_cm"]), truth.board)
             for name, data in s["images"]:
                 temp = store.files.new_temp()
-                temp.limit_bytes = limits.for_head(data[:16])
+                temp.limit_bytes = limits.for_head(data[:SNIFF_BYTES])
                 temp.write(data)
                 ingest(conn, store.files, session["id"], temp, name, limits)
         analysis = repo.create_analysis(conn, project["id"], AnalysisCreate(model="paper").options())

@@ -7,7 +7,7 @@ overrides (what `camsensor serve --port ...` passes), so every knob has one name
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 ENV_PREFIX = "CAMSENSOR_"
@@ -57,10 +57,6 @@ class Settings:
             if getattr(self, name) < 1:
                 raise ValueError(f"{ENV_PREFIX}{name.upper()} must be at least 1, got {getattr(self, name)!r}")
 
-    @property
-    def db_path(self) -> Path:
-        return self.data_dir / "camsensor.sqlite3"
-
     @classmethod
     def from_env(cls, environ: dict[str, str] | None = None, **overrides) -> "Settings":
         """Defaults <- CAMSENSOR_* variables <- keyword overrides (None values are ignored)."""
@@ -75,9 +71,6 @@ class Settings:
         if unknown:
             raise ValueError(f"unknown setting(s): {', '.join(sorted(unknown))}")
         return cls(**values)
-
-    def with_(self, **changes) -> "Settings":
-        return replace(self, **changes)
 
 
 def _parse(name: str, type_text: str, raw: str):

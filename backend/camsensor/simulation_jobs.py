@@ -22,7 +22,8 @@ REFERENCE = {"paper-table2": "accurate", "visual": "range_aware"}
 
 def experiment_config(experiment: str, steps: int, particles: int | None, association: str | None,
                       sensor_model: dict | str | None) -> dict:
-    """The run_experiment config for a request, as `camsensor simulate` builds it."""
+    """The run_experiment config for an API request: n_steps always, the other options when given
+    (the same keys as `camsensor simulate`'s slam_cli._config, which has more options)."""
     config: dict = {"n_steps": int(steps)}
     if particles is not None:
         config["n_particles"] = int(particles)

@@ -16,15 +16,9 @@ export function sig(x, digits = 3) {
   return Number(x.toPrecision(digits)).toString();
 }
 
-export const pm = (value, std, digits = 3) => (std === null || std === undefined ? fmt(value, digits) : `${fmt(value, digits)} ± ${fmt(std, digits)}`);
-
 export function rangeCm(range) {
   if (!range) return "untagged";
   return `${+range[0].toFixed(1)}–${+range[1].toFixed(1)} cm`;
-}
-export function rangeM(range) {
-  if (!range) return "—";
-  return `${range[0].toFixed(2)}–${range[1].toFixed(2)} m`;
 }
 
 export function when(utc) {

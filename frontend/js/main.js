@@ -1,6 +1,6 @@
 // Bootstrap and the router: history API, one view per route, links marked data-link.
 import { api, getToken, setToken } from "./api.js";
-import { clear, h } from "./dom.js";
+import { clear, h, notice } from "./dom.js";
 import { purgeAll } from "./plots.js";
 import { projectsView } from "./views/projects.js";
 import { projectView } from "./views/project.js";
@@ -61,7 +61,7 @@ async function route() {
     await view(main, params, url.searchParams, ctx);
   } catch (err) {
     if (!ctx.alive) return;
-    clear(main, h("h1", {}, "Something went wrong"), h("div", { class: "notice error", role: "alert" }, String(err.message || err)),
+    clear(main, h("h1", {}, "Something went wrong"), notice("error", String(err.message || err)),
       h("p", {}, h("a", { href: "/", "data-link": "" }, "Back to the projects")));
   }
   if (ctx.alive) {

@@ -23,7 +23,7 @@ export function render(el, fig) {
   rendered.add(el);
   el._canvasMarks = fig.canvas || null;
   const done = plotlyReady.then(async (Plotly) => {
-    await Plotly.react(el, fig.data, fig.layout, fig.canvas ? withMarksPng(Plotly) : CONFIG);
+    await Plotly.react(el, fig.data, fig.layout, fig.canvas ? marksConfig(Plotly) : CONFIG);
     if (fig.canvas && !el._marksBound) {
       el._marksBound = true;
       const redraw = () => drawCanvasLayer(el);
@@ -36,8 +36,11 @@ export function render(el, fig) {
   return done;
 }
 
+let withMarksPng = null;   // built once: Plotly.react redraws from scratch when the config changes
+
 /** CONFIG with the PNG button replaced by one that includes the canvas marks. */
-function withMarksPng(Plotly) {
+function marksConfig(Plotly) {
+  if (withMarksPng) return withMarksPng;
   const scale = CONFIG.toImageButtonOptions.scale;
   const save = async (el) => {
     // at the element's own size: toImage would otherwise lay the figure out at 700 x 450 px
@@ -46,8 +49,9 @@ function withMarksPng(Plotly) {
     const a = Object.assign(document.createElement("a"), { href: url, download: `${el.id || "plot"}.png` });
     a.click();
   };
-  return { ...CONFIG, modeBarButtonsToRemove: [...CONFIG.modeBarButtonsToRemove, "toImage"],
+  withMarksPng = { ...CONFIG, modeBarButtonsToRemove: [...CONFIG.modeBarButtonsToRemove, "toImage"],
     modeBarButtonsToAdd: [{ name: "Download plot as a png", icon: Plotly.Icons.camera, click: save }] };
+  return withMarksPng;
 }
 
 /** Call fn(point) when a data point is clicked (bound once per element, once it is drawn). */

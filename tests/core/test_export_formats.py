@@ -282,3 +282,15 @@ def test_every_format_of_a_real_sensor_model_reads_back():
     assert close(orb.getNode("Camera1.k1").real(), c["distortion"]["k1"])
     kal = yaml.safe_load(export_text(doc, "kalibr")[1])["cam0"]
     assert close(kal["intrinsics"], [c["fx"], c["fy"], c["cx"], c["cy"]])
+
+
+def test_the_distortion_names_are_the_cameras():
+    # export_formats keeps its own copy so that it (and the CLI's parser) load without numpy
+    import subprocess
+    import sys
+
+    from camsensor.core import camera, export_formats
+
+    assert export_formats._MODEL_COEFFS == camera.MODELS
+    probe = "import sys, camsensor.cli; print('numpy' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.strip() == "False"

@@ -18,6 +18,7 @@ from starlette.requests import ClientDisconnect, Request
 
 from ..store.errors import InvalidInput
 from ..store.files import TempFile
+from ..store.image_format import SNIFF_BYTES
 
 FIELD = "files"
 
@@ -78,7 +79,7 @@ class _Reader:
         for kind, (temp, payload) in pending:
             if kind == "data":
                 if temp.limit_bytes is None:
-                    head = (temp.head + payload)[:16]
+                    head = (temp.head + payload)[:SNIFF_BYTES]
                     if len(head) >= 8:
                         temp.limit_bytes = self.limit_for_head(head)
                 temp.write(payload)

@@ -25,16 +25,16 @@ def load(conn, db_path, analysis_id: int) -> dict:
     """The result document with "image_id" on each image row; parsed once, then cached
     (results never change once written)."""
     key = (str(db_path), analysis_id)
-    repo_state = repo.get_analysis(conn, analysis_id)   # 404 for unknown ids, even when cached
+    state = repo.analysis_state(conn, analysis_id)   # 404 for unknown ids, even when cached
     with _cache_lock:
-        if key in _cache and repo_state["state"] == "succeeded":
+        if key in _cache and state == "succeeded":
             _cache.move_to_end(key)
             return _cache[key]
         loading = _loading.setdefault(key, threading.Lock())
     # The page asks for several views of one result at once: parse it once, not once per request.
     with loading:
         with _cache_lock:
-            if key in _cache and repo_state["state"] == "succeeded":
+            if key in _cache and state == "succeeded":
                 _cache.move_to_end(key)
                 return _cache[key]
         try:

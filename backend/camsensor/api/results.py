@@ -7,6 +7,7 @@ import re
 from fastapi import APIRouter, Query
 from fastapi.responses import Response
 
+from ..core.export_formats import FORMATS
 from ..core.sensor_model import export_model
 from ..store import InvalidInput, repo
 from . import result_views
@@ -14,8 +15,6 @@ from .deps import Conn, StoreDep
 from .errors import RESPONSES
 
 router = APIRouter(prefix="/api/analyses", tags=["results"], responses=RESPONSES)
-
-FORMATS = ("json", "ros", "opencv", "orbslam3", "kalibr")
 
 
 def _doc(conn, store, analysis_id: int) -> dict:
@@ -54,9 +53,12 @@ def range_plot(analysis_id: int, conn: Conn, store: StoreDep):
     return _json(result_views.range_plot(_doc(conn, store, analysis_id)))
 
 
-def _file_stem(conn, analysis_id: int) -> str:
-    name = repo.analysis_inputs(conn, analysis_id)["project_name"]
-    slug = re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")[:40].strip("-") or "project"
+def _project_name(conn, analysis_id: int) -> str:
+    return repo.analysis_inputs(conn, analysis_id)["project_name"]
+
+
+def _file_stem(project_name: str, analysis_id: int) -> str:
+    slug = re.sub(r"[^a-z0-9]+", "-", project_name.lower()).strip("-")[:40].strip("-") or "project"
     return f"camsensor-{slug}-{analysis_id}"
 
 
@@ -79,7 +81,7 @@ def download_model(analysis_id: int, conn: Conn, store: StoreDep,
     except ValueError as exc:   # e.g. a camera model the format cannot express
         raise InvalidInput(str(exc)) from None
     media_type = "application/json" if suffix.endswith(".json") else "application/x-yaml"
-    return _attachment(text, _file_stem(conn, analysis_id) + suffix, media_type)
+    return _attachment(text, _file_stem(_project_name(conn, analysis_id), analysis_id) + suffix, media_type)
 
 
 @router.get("/{analysis_id}/report", responses={200: {"content": {"text/html": {}},
@@ -89,6 +91,6 @@ def download_report(analysis_id: int, conn: Conn, store: StoreDep):
     from ..report import render_report_html
 
     doc = _doc(conn, store, analysis_id)
-    project = repo.analysis_inputs(conn, analysis_id)["project_name"]
+    project = _project_name(conn, analysis_id)
     html = render_report_html(doc, f"camsensor: {project}, analysis {analysis_id}")
-    return _attachment(html, _file_stem(conn, analysis_id) + "-report.html", "text/html; charset=utf-8")
+    return _attachment(html, _file_stem(project, analysis_id) + "-report.html", "text/html; charset=utf-8")

@@ -20,7 +20,7 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-def _clean_text(value: str, what: str, max_chars: int, allow_empty: bool = False) -> str:
+def _clean_text(value: str, max_chars: int, allow_empty: bool = False) -> str:
     value = value.strip()
     if not value and not allow_empty:
         raise ValueError("must not be empty")
@@ -76,12 +76,12 @@ class ProjectCreate(_Strict):
     @field_validator("name")
     @classmethod
     def _name(cls, v):
-        return _clean_text(v, "name", 200)
+        return _clean_text(v, 200)
 
     @field_validator("notes")
     @classmethod
     def _notes(cls, v):
-        return _clean_text(v, "notes", 10_000, allow_empty=True)
+        return _clean_text(v, 10_000, allow_empty=True)
 
 
 class ProjectPatch(_Strict):
@@ -93,12 +93,12 @@ class ProjectPatch(_Strict):
     def _name(cls, v):
         if v is None:
             raise ValueError("must be a string (leave it out to keep the current name)")
-        return _clean_text(v, "name", 200)
+        return _clean_text(v, 200)
 
     @field_validator("notes")
     @classmethod
     def _notes(cls, v):
-        return _clean_text(v or "", "notes", 10_000, allow_empty=True)
+        return _clean_text(v or "", 10_000, allow_empty=True)
 
 
 class AnalysisRef(BaseModel):
@@ -133,7 +133,7 @@ class SessionCreate(_Strict):
     @field_validator("label")
     @classmethod
     def _label(cls, v):
-        return _clean_text(v, "label", 100)
+        return _clean_text(v, 100)
 
     @field_validator("range_cm")
     @classmethod
@@ -156,7 +156,7 @@ class SessionPatch(_Strict):
     def _label(cls, v):
         if v is None:
             raise ValueError("must be a string (leave it out to keep the current label)")
-        return _clean_text(v, "label", 100)
+        return _clean_text(v, 100)
 
     @field_validator("range_cm")
     @classmethod

@@ -124,7 +124,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     _fill_image_rows(image_rows, used, calibration, corners, outlier)
 
     report("statistics", 0.7)
-    session_of_corner = np.array([session_index[used[v].session] for v in corners.view_index])
+    session_of_corner = np.array([session_index[img.session] for img in used])[corners.view_index]
     tagged = tag_groups(session_of_corner, sessions)
     all_groups = tagged + measured
     stats, sigmas = [], []
@@ -157,7 +157,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         "corners": _corner_columns(corners, outlier, used, image_rows),
         "groups": stats,
         "fit_source": fit_source,
-        "range_plot": _range_plot(stats, sigmas, fit_source, range_model),
+        "range_plot": _range_plot(stats, sigmas, fit_source, range_model, sensor_model["range_model"]),
         "warnings": warnings,
     }
 
@@ -268,7 +268,8 @@ def _corner_columns(corners, outlier, used, rows) -> dict:
     }
 
 
-def _range_plot(stats, sigmas, fit_source, range_model) -> dict:
+def _range_plot(stats, sigmas, fit_source, range_model, model_dict: dict) -> dict:
+    """model_dict: range_model.to_dict(), as the sensor model already holds it."""
     points = []
     for s, g in zip(stats, sigmas):
         # 95% interval of a Gaussian sigma estimate with 2(n - 1) degrees of freedom (u and v pooled)
@@ -281,7 +282,6 @@ def _range_plot(stats, sigmas, fit_source, range_model) -> dict:
     lo_m, hi_m = range_model.valid_range_m
     grid = np.linspace(lo_m, hi_m, 50) if hi_m > lo_m else np.array([lo_m])
     band_lo, band_hi = range_model.band95(grid)
-    model_dict = range_model.to_dict()
     return {
         "points": points,
         "line": {"range_m": grid.tolist(), "sigma_px": np.asarray(range_model.sigma_px(grid)).tolist(),

@@ -115,7 +115,6 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
             "tilt the board in different directions between shots (not only parallel to the image)"
         )
 
-    counts = np.diff(np.append(problem.starts, n_corners))
     per_view_sq = np.add.reduceat(np.sum(r * r, axis=1), problem.starts)
     T_cam_board = []
     for Rv, tv in zip(R, t):
@@ -130,7 +129,7 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         params_cov=cov_full,
         T_cam_board=T_cam_board,
         rms_px=rms_px,
-        per_view_rms_px=np.sqrt(per_view_sq / counts),
+        per_view_rms_px=np.sqrt(per_view_sq / problem.sizes),
         sigma0_px=math.sqrt(sigma0_sq),
         iterations=iterations,
         converged=converged,
@@ -343,8 +342,8 @@ class _Blocks:
     V: np.ndarray          # (V, 6, 6) pose blocks
     g_theta: np.ndarray    # (n,)  J^T r, intrinsics part
     g_pose: np.ndarray     # (V, 6)
-    A: np.ndarray | None = None  # (N, 2, n) d r / d theta, kept for the covariance and leverage
-    B: np.ndarray | None = None  # (N, 2, 6) d r / d pose
+    A: np.ndarray          # (N, 2, n) d r / d theta, kept for the covariance and leverage
+    B: np.ndarray          # (N, 2, 6) d r / d pose
 
 
 class _Problem:
@@ -356,7 +355,7 @@ class _Problem:
         self.M, self.offset = M, offset
         self.points_board_m = np.concatenate(obj_list)
         self.observed_px = np.concatenate(img_list)
-        sizes = np.array([len(o) for o in obj_list])
+        self.sizes = sizes = np.array([len(o) for o in obj_list])   # corners per view
         self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         self.view_of_point = np.repeat(np.arange(len(obj_list)), sizes)
         self.slot_of_point = np.arange(sizes.sum()) - self.starts[self.view_of_point]
@@ -396,7 +395,7 @@ class _Problem:
     def projected_intrinsics(self, theta, R, t, blocks: "_Blocks | None" = None):
         """-> (Q, U, sv, Vt, scale): per-view pose bases Q and the SVD of the projected,
         column-scaled intrinsics Jacobian; shared by the covariance and the leverage."""
-        if blocks is not None and blocks.A is not None:   # the Jacobians at this same point
+        if blocks is not None:   # the Jacobians at this same point
             A, B = blocks.A, blocks.B
         else:
             _, A, B = self.jacobians(theta, R, t)
@@ -449,18 +448,21 @@ def _damped(U, V, lam):
     return Ud, Vd
 
 
-def _schur(b: _Blocks, lam: float) -> np.ndarray:
+def _eliminate_poses(b: _Blocks, lam: float):
+    """Damp and eliminate the poses -> (Vd, Vd^-1 W^T (V, 6, n), Schur complement S (n, n))."""
     Ud, Vd = _damped(b.U, b.V, lam)
     Vinv_Wt = np.linalg.solve(Vd, np.transpose(b.W, (0, 2, 1)))
-    return Ud - np.einsum("vij,vjk->ik", b.W, Vinv_Wt)
+    return Vd, Vinv_Wt, Ud - np.einsum("vij,vjk->ik", b.W, Vinv_Wt)
+
+
+def _schur(b: _Blocks, lam: float) -> np.ndarray:
+    return _eliminate_poses(b, lam)[2]
 
 
 def _solve_step(b: _Blocks, lam: float):
     """(J^T J + lam diag) delta = -J^T r with the poses eliminated. -> (d_theta, d_pose (V,6))."""
-    Ud, Vd = _damped(b.U, b.V, lam)
-    Vinv_Wt = np.linalg.solve(Vd, np.transpose(b.W, (0, 2, 1)))           # (V, 6, n)
+    Vd, Vinv_Wt, S = _eliminate_poses(b, lam)
     Vinv_g = np.linalg.solve(Vd, b.g_pose[:, :, None])[:, :, 0]            # (V, 6)
-    S = Ud - np.einsum("vij,vjk->ik", b.W, Vinv_Wt)
     rhs = b.g_theta - np.einsum("vij,vj->i", b.W, Vinv_g)
     d = 1.0 / np.sqrt(np.diag(S))  # Jacobi scaling: focal (~1e2 px) and k6 (~1e-2) in one system
     d_theta = -d * np.linalg.solve(S * np.outer(d, d), d * rhs)
@@ -516,13 +518,14 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress):
         rho = (cost - cost_new) / predicted if predicted > 0 else -1.0
         accepted = False
         if math.isfinite(cost_new) and cost_new < cost - _COST_RESOLUTION * cost:
-            accepted, blocks_new = True, problem.normal_equations(theta_new, R_new, t_new)
+            blocks_new = problem.normal_equations(theta_new, R_new, t_new)
+            accepted, grad_cos_new = True, _gradient_cosine(blocks_new)
         elif math.isfinite(cost_new) and cost_new <= cost + _COST_RESOLUTION * cost:
             blocks_new = problem.normal_equations(theta_new, R_new, t_new)
-            accepted, rho = _gradient_cosine(blocks_new) < grad_cos, 1.0
+            grad_cos_new = _gradient_cosine(blocks_new)
+            accepted, rho = grad_cos_new < grad_cos, 1.0
         if accepted:
-            theta, R, t, cost, blocks = theta_new, R_new, t_new, cost_new, blocks_new
-            grad_cos = _gradient_cosine(blocks)
+            theta, R, t, cost, blocks, grad_cos = theta_new, R_new, t_new, cost_new, blocks_new, grad_cos_new
             lam *= max(0.1, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
         else:

@@ -26,7 +26,7 @@ MODELS: dict[str, tuple[str, ...]] = {
     "fisheye": ("k1", "k2", "k3", "k4"),
 }
 
-_PINHOLE_FULL = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
+_PINHOLE_FULL = MODELS["rational"]
 _SMALL_R = 1e-8  # below this normalised radius the fisheye scale is 1 (as cv2.fisheye does)
 
 

@@ -46,11 +46,11 @@ MIN_GIVEN_CORNERS = 4
 METHODS = ("auto", "classic", "sb")
 MAX_IRREGULARITY = 0.3         # see _irregularity
 
-# Window half-size as a fraction of the local corner spacing (Chebyshev distance to the
-# nearest grid neighbour; the windows are axis-aligned squares). Measured on the left
-# images (residual sigma u/v, px): 0.1 -> 0.126/0.125, 0.15 -> 0.118/0.119,
+# Window half-size as a fraction of the image's smallest corner spacing (Chebyshev distance
+# to the nearest grid neighbour; one axis-aligned square window per image, see _refine).
+# Measured on the left images (residual sigma u/v, px): 0.1 -> 0.126/0.125, 0.15 -> 0.118/0.119,
 # 0.2 -> 0.116/0.117, 0.25 -> 0.115/0.116, 0.3 -> 0.116/0.116, 0.35 -> 0.117/0.117;
-# 0.2 keeps a margin from the neighbouring corners (and ChArUco markers).
+# 0.2 keeps a margin from the neighbouring corners.
 SADDLE_WINDOW_FRACTION = 0.2
 SUBPIX_WINDOW_FRACTION = 0.3   # the cornerSubPix fallback for corners the saddle fit rejects
 
@@ -415,6 +415,13 @@ def _spacing_linf(grid: np.ndarray) -> np.ndarray:
     return best
 
 
+def _id_grid(corners: np.ndarray, ids: np.ndarray, board: BoardSpec) -> np.ndarray:
+    """The (rows, cols, 2) grid with each corner at its board id, NaN where none."""
+    grid = np.full((board.rows, board.cols, 2), np.nan)
+    grid.reshape(-1, 2)[ids] = corners
+    return grid
+
+
 def _square_px(grid: np.ndarray) -> float:
     """Smallest Euclidean distance between row/column neighbours."""
     d = [np.linalg.norm(np.diff(grid, axis=1), axis=2), np.linalg.norm(np.diff(grid, axis=0), axis=2)]
@@ -622,12 +629,11 @@ def _saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterati
     return p, ok & inside
 
 
-def _refine(image: np.ndarray, grid: np.ndarray, max_fraction: float = 1.0):
+def _refine(image: np.ndarray, grid: np.ndarray):
     """Refine a (rows, cols, 2) grid (NaN = missing) at full resolution.
 
     Returns (corners (N, 2) of the present corners in row-major order, square_px), or
-    (None, None) when fewer than half of the corners refine. `max_fraction` caps the
-    window as a fraction of the spacing (ChArUco: the markers must stay outside it).
+    (None, None) when fewer than half of the corners refine.
     """
     present = np.isfinite(grid).all(axis=2).ravel()
     spacing = _spacing_linf(grid).ravel()[present]
@@ -637,17 +643,17 @@ def _refine(image: np.ndarray, grid: np.ndarray, max_fraction: float = 1.0):
     # One window per image from its smallest spacing: a window that reaches a
     # neighbouring corner biases the fit, a smaller one only averages less noise.
     min_spacing = float(spacing.min())
-    half = max(2, int(min(SADDLE_WINDOW_FRACTION, max_fraction) * min_spacing))
+    half = max(2, int(SADDLE_WINDOW_FRACTION * min_spacing))
     start = grid.reshape(-1, 2)[present]
     corners, ok = _saddle_refine(image, start, half)
     if not ok.all():
+        if (~ok).sum() > 0.5 * len(ok):
+            return None, None
         # Fallback for the few corners the fit rejects: OpenCV's gradient method.
-        sub_half = max(2, int(min(SUBPIX_WINDOW_FRACTION, max_fraction) * min_spacing))
+        sub_half = max(2, int(SUBPIX_WINDOW_FRACTION * min_spacing))
         sub = cv2.cornerSubPix(image, start[~ok].astype(np.float32).reshape(-1, 1, 2), (sub_half, sub_half),
                                (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-3))
         corners[~ok] = sub.reshape(-1, 2)
-        if (~ok).sum() > 0.5 * len(ok):
-            return None, None
     return corners, _square_px(grid)
 
 
@@ -679,8 +685,7 @@ def _detect_charuco(image, search, scale, board, name, size) -> Detection:
                        size)
     ids = ids.reshape(-1).astype(int)
     corners = (corners.reshape(-1, 2).astype(np.float64) + 0.5) / scale - 0.5
-    grid = np.full((board.rows, board.cols, 2), np.nan)
-    grid.reshape(-1, 2)[ids] = corners
+    grid = _id_grid(corners, ids, board)
     # Same window rule as chessboards, although it reaches past the white margin around
     # the markers: measured on the GoPro set (calibrateCamera, rational model), sigma
     # u/v is 0.238/0.169 px with it, 0.260/0.194 capped inside the margin, and
@@ -789,7 +794,5 @@ def _id_array(value, where, board) -> np.ndarray:
 
 
 def _given_square_px(corners, ids, board) -> float | None:
-    grid = np.full((board.rows, board.cols, 2), np.nan)
-    grid.reshape(-1, 2)[ids] = corners
-    value = _square_px(grid)
+    value = _square_px(_id_grid(corners, ids, board))
     return value if math.isfinite(value) else None

@@ -21,7 +21,9 @@ import json
 import math
 import re
 
-# Distortion names per model, OpenCV order (the same as camera.MODELS).
+# Distortion names per model, OpenCV order: camera.MODELS, written out so that this module (and
+# the CLI, which reads FORMATS from it) loads without numpy; tests/core/test_export_formats.py
+# checks the two are equal.
 _MODEL_COEFFS = {
     "paper": ("k1",),
     "opencv5": ("k1", "k2", "p1", "p2", "k3"),
@@ -86,7 +88,7 @@ def _camera(doc: dict) -> tuple[str, int, int, dict[str, float], dict[str, float
     return model, w, h, k, dist
 
 
-def _pinhole5(model: str, dist: dict[str, float]) -> list[float]:
+def _pinhole5(dist: dict[str, float]) -> list[float]:
     """plumb_bob [k1, k2, p1, p2, k3]; the paper model is k1 with the rest 0."""
     return [dist.get(n, 0.0) for n in ("k1", "k2", "p1", "p2", "k3")]
 
@@ -179,7 +181,7 @@ def ros_camera_info_yaml(doc: dict, camera_name: str = "camera") -> str:
     elif model == "fisheye":
         ros_model, d = "equidistant", [dist[n] for n in _MODEL_COEFFS["fisheye"]]
     else:
-        ros_model, d = "plumb_bob", _pinhole5(model, dist)
+        ros_model, d = "plumb_bob", _pinhole5(dist)
     K = [k["fx"], 0.0, k["cx"], 0.0, k["fy"], k["cy"], 0.0, 0.0, 1.0]
     P = [k["fx"], 0.0, k["cx"], 0.0, 0.0, k["fy"], k["cy"], 0.0, 0.0, 0.0, 1.0, 0.0]
     name = re.sub(r"[^A-Za-z0-9_]", "_", camera_name) or "camera"  # camera_info_manager's name rule
@@ -208,7 +210,7 @@ def opencv_yaml(doc: dict) -> str:
     """OpenCV FileStorage YAML: camera_matrix, distortion_coefficients (OpenCV order and length;
     cv2.fisheye's 4 for fisheye), the std of each parameter, and the noise model as keys."""
     model, w, h, k, dist = _camera(doc)
-    d = _pinhole5(model, dist) if model == "paper" else [dist[n] for n in _MODEL_COEFFS[model]]
+    d = _pinhole5(dist) if model == "paper" else [dist[n] for n in _MODEL_COEFFS[model]]
     K = [k["fx"], 0.0, k["cx"], 0.0, k["fy"], k["cy"], 0.0, 0.0, 1.0]
     names = ("fx", "fy", "cx", "cy", *_MODEL_COEFFS[model])
     std = doc["camera"].get("std", {})
@@ -250,7 +252,7 @@ def orbslam3_yaml(doc: dict, fps: int = 30) -> str:
         lines += [f"Camera1.{n}: {_num(dist[n])}" for n in ("k1", "k2", "k3", "k4")]
     else:
         cam_type = "PinHole"
-        d = _pinhole5(model, dist)
+        d = _pinhole5(dist)
         # Settings.cc reads k1 k2 p1 p2 and k3 only when the key exists: omit it for the paper model
         names = ("k1", "k2", "p1", "p2", "k3") if model == "opencv5" else ("k1", "k2", "p1", "p2")
         lines += [f"Camera1.{n}: {_num(v)}" for n, v in zip(names, d)]
@@ -282,7 +284,7 @@ def kalibr_yaml(doc: dict) -> str:
     if model == "fisheye":
         dist_model, d = "equidistant", [dist[n] for n in _MODEL_COEFFS["fisheye"]]
     else:
-        dist_model, d = "radtan", _pinhole5(model, dist)[:4]
+        dist_model, d = "radtan", _pinhole5(dist)[:4]
         k3 = dist.get("k3", 0.0)
         shift = _k3_shift_px(k3, w, h, k)
         if shift > KALIBR_K3_NEGLIGIBLE_PX:

@@ -81,7 +81,7 @@ def tag_groups(session_of_corner: np.ndarray, sessions) -> list[Group]:
 
 def bin_edges_m(range_m: np.ndarray, bins="auto") -> np.ndarray:
     """Edges of measured-range bins: "auto" (equal-count bins, each >= MIN_CORNERS_PER_BIN corners,
-    2 to 6 of them), an int count (equal-count), or explicit edges in metres (increasing)."""
+    1 to 6 of them), an int count (equal-count), or explicit edges in metres (increasing)."""
     r = np.asarray(range_m, dtype=float)
     if r.size == 0:
         raise ValueError("no corners to bin by range")

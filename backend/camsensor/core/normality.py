@@ -290,15 +290,14 @@ def _henze_zirkler(y: np.ndarray, alpha: float) -> dict:
             return {"skipped": "covariance of the subsample is singular"}
     beta = (1.0 / math.sqrt(2.0)) * ((2 * p + 1) / 4.0) ** (1.0 / (p + 4)) * n ** (1.0 / (p + 4))
     b2 = beta * beta
-    di = np.sum(y * y, axis=1)                       # Mahalanobis^2 to the mean
-    sq = np.sum(y * y, axis=1)
+    sq = np.sum(y * y, axis=1)                       # Mahalanobis^2 to the mean
     total = 0.0
     for start in range(0, n, 1000):                  # chunked double sum over pairs
         blk = y[start:start + 1000]
         dij = sq[start:start + 1000, None] + sq[None, :] - 2.0 * blk @ y.T
         total += float(np.exp(-0.5 * b2 * np.maximum(dij, 0.0)).sum())
     hz = (total / n
-          - 2.0 * (1 + b2) ** (-p / 2) * float(np.exp(-b2 / (2 * (1 + b2)) * di).sum())
+          - 2.0 * (1 + b2) ** (-p / 2) * float(np.exp(-b2 / (2 * (1 + b2)) * sq).sum())
           + n * (1 + 2 * b2) ** (-p / 2))
     a = 1 + 2 * b2
     wb = (1 + b2) * (1 + 3 * b2)

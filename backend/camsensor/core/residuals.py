@@ -49,12 +49,17 @@ def transform_points(T_cam_board: np.ndarray, points_board_m: np.ndarray) -> np.
     return points_board_m @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
 
 
+def _check_range_kind(range_kind: str) -> None:
+    if range_kind not in RANGE_KINDS:
+        raise ValueError(f"unknown range kind {range_kind!r}: use one of {', '.join(RANGE_KINDS)}")
+
+
 def corner_range_m(points_cam_m: np.ndarray, range_kind: str = "euclidean") -> np.ndarray:
+    """Range of (..., 3) camera-frame points by `range_kind`: (...,) distance or depth z."""
+    _check_range_kind(range_kind)
     if range_kind == "euclidean":
-        return np.linalg.norm(points_cam_m, axis=1)
-    if range_kind == "depth":
-        return points_cam_m[:, 2].copy()
-    raise ValueError(f"unknown range kind {range_kind!r}: use one of {', '.join(RANGE_KINDS)}")
+        return np.linalg.norm(points_cam_m, axis=-1)
+    return points_cam_m[..., 2].copy()
 
 
 def compute_residuals(camera: Camera, views, T_cam_board: list[np.ndarray],
@@ -63,8 +68,7 @@ def compute_residuals(camera: Camera, views, T_cam_board: list[np.ndarray],
 
     `views` are calibration.View objects (object_points_m, image_points_px, ids).
     """
-    if range_kind not in RANGE_KINDS:
-        raise ValueError(f"unknown range kind {range_kind!r}: use one of {', '.join(RANGE_KINDS)}")
+    _check_range_kind(range_kind)
     parts = {k: [] for k in ("view", "id", "obs", "res", "pts")}
     for index, (view, T) in enumerate(zip(views, T_cam_board)):
         points_cam_m = transform_points(np.asarray(T), view.object_points_m)
@@ -89,11 +93,15 @@ def compute_residuals(camera: Camera, views, T_cam_board: list[np.ndarray],
     )
 
 
-def robust_sigma_px(residual_px: np.ndarray) -> np.ndarray:
-    """Per-axis robust sigma: 1.4826 * median absolute deviation (equals sigma for Gaussian data)."""
+def _median_and_robust_sigma_px(residual_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     residual_px = np.atleast_2d(residual_px)
     med = np.median(residual_px, axis=0)
-    return 1.4826 * np.median(np.abs(residual_px - med), axis=0)
+    return med, 1.4826 * np.median(np.abs(residual_px - med), axis=0)
+
+
+def robust_sigma_px(residual_px: np.ndarray) -> np.ndarray:
+    """Per-axis robust sigma: 1.4826 * median absolute deviation (equals sigma for Gaussian data)."""
+    return _median_and_robust_sigma_px(residual_px)[1]
 
 
 def flag_outliers(residual_px: np.ndarray, k: float = 3.0) -> np.ndarray:
@@ -106,9 +114,8 @@ def flag_outliers(residual_px: np.ndarray, k: float = 3.0) -> np.ndarray:
         raise ValueError(f"outlier threshold k must be a positive number of sigmas, got {k!r}")
     if len(residual_px) == 0:
         return np.zeros(0, dtype=bool)
-    sigma = robust_sigma_px(residual_px)
+    centre, sigma = _median_and_robust_sigma_px(residual_px)
     sigma = np.where(sigma > 0, sigma, np.inf)
-    centre = np.median(residual_px, axis=0)
     return np.any(np.abs(residual_px - centre) > k * sigma, axis=1)
 
 

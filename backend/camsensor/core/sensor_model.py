@@ -15,6 +15,7 @@ import numpy as np
 
 from .camera import Camera
 from .range_model import RangeModel
+from .residuals import corner_range_m
 
 SCHEMA = "camsensor.sensor_model/1"
 
@@ -76,9 +77,8 @@ class SensorModel:
 
     def R_for_point(self, point_cam_m) -> np.ndarray:
         """R for a 3D point in the camera frame, using this model's range definition."""
-        p = np.asarray(point_cam_m, dtype=float)
-        r = p[..., 2] if self.range_definition == "depth" else np.linalg.norm(p, axis=-1)
-        return self.R(r)
+        kind = "depth" if self.range_definition == "depth" else "euclidean"   # anything else: euclidean
+        return self.R(corner_range_m(np.asarray(point_cam_m, dtype=float), kind))
 
     @property
     def valid_range_m(self) -> tuple[float, float]:

@@ -13,6 +13,8 @@ import tempfile
 import uuid
 from pathlib import Path
 
+from .image_format import SNIFF_BYTES
+
 CHUNK_BYTES = 1024 * 1024
 
 
@@ -83,8 +85,8 @@ class TempFile:
         return self.limit_bytes is not None and self.size_bytes > self.limit_bytes
 
     def write(self, data: bytes) -> None:
-        if len(self.head) < 16:
-            self.head += data[:16 - len(self.head)]
+        if len(self.head) < SNIFF_BYTES:
+            self.head += data[:SNIFF_BYTES - len(self.head)]
         self.size_bytes += len(data)
         if not self.over_limit:
             self._file.write(data)

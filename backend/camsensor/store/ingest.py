@@ -77,8 +77,6 @@ def ingest(conn, files: ImageFiles, session_id: int, temp: TempFile, uploaded_na
     name = display_name(uploaded_name)
     try:
         kind = image_format.sniff(temp.head)
-        if temp.size_bytes == 0:
-            return [upload_item(name, "rejected", "empty file")]
         if kind == "zip":
             if temp.over_limit:
                 return [upload_item(name, "rejected", _too_big(temp.size_bytes, limits.max_zip_bytes,

@@ -10,12 +10,21 @@ from __future__ import annotations
 import json
 
 from .db import transaction, utc_now
+from .errors import Conflict
 
 TERMINAL_STATES = ("succeeded", "failed", "interrupted", "cancelled")
 
 # kind -> (jobs table, results table, its key column); fixed names, never user input
 _TABLES = {"analysis": ("analyses", "analysis_results", "analysis_id"),
            "simulation": ("simulations", "simulation_results", "simulation_id")}
+
+
+def start(conn, kind: str, job_id: int) -> bool:
+    """queued -> running; False if it is no longer queued (cancelled, deleted)."""
+    with transaction(conn):
+        cur = conn.execute(f"UPDATE {_TABLES[kind][0]} SET state = 'running', stage = 'starting', started_utc = ? "
+                           "WHERE id = ? AND state = 'queued'", (utc_now(), job_id))
+    return cur.rowcount == 1
 
 
 def set_progress(conn, kind: str, job_id: int, stage: str, progress: float) -> bool:
@@ -52,6 +61,22 @@ def end(conn, kind: str, job_id: int, state: str, message: str) -> bool:
         cur = conn.execute(f"UPDATE {_TABLES[kind][0]} SET state = ?, message = ?, finished_utc = ? "
                            "WHERE id = ? AND state IN ('queued', 'running')", (state, message, utc_now(), job_id))
     return cur.rowcount == 1
+
+
+def cancel(conn, kind: str, job_id: int, state: str) -> None:
+    """Cancel a job whose current state is `state`; Conflict (409) if it has already ended."""
+    if state in TERMINAL_STATES:
+        raise Conflict(f"{kind} {job_id} has already ended ({state}); nothing to cancel")
+    end(conn, kind, job_id, "cancelled", "cancelled by the user")
+
+
+def check_has_result(kind: str, job_id: int, row) -> None:
+    """Conflict (409) with the reason unless the job (its row) has succeeded."""
+    if row["state"] != "succeeded":
+        why = {"queued": "it is queued", "running": f"it is still running ({row['progress']:.0%}, {row['stage']})",
+               "failed": f"it failed: {row['message']}", "interrupted": f"it was interrupted: {row['message']}",
+               "cancelled": "it was cancelled"}[row["state"]]
+        raise Conflict(f"{kind} {job_id} has no result: {why}")
 
 
 def interrupt_unfinished(conn, kind: str, reason: str) -> list[int]:

@@ -15,7 +15,7 @@ from pathlib import PurePosixPath
 from ..core.board import BoardSpec
 from . import job_state
 from .db import transaction, utc_now
-from .job_state import TERMINAL_STATES
+from .job_state import TERMINAL_STATES  # noqa: F401  (repo.TERMINAL_STATES: used by the API)
 from .errors import Conflict, InvalidInput, NotFound
 from .files import ImageFiles
 
@@ -198,9 +198,9 @@ def _image_dict(row, detection_row=None) -> dict:
 
 def _unique_name(conn, session_id: int, name: str) -> str:
     """`name`, or `stem (2).ext` etc. if another image of the session already has it."""
+    if conn.execute("SELECT 1 FROM images WHERE session_id = ? AND name = ?", (session_id, name)).fetchone() is None:
+        return name   # the usual case: no need to load every name of a big session
     taken = {r[0] for r in conn.execute("SELECT name FROM images WHERE session_id = ?", (session_id,))}
-    if name not in taken:
-        return name
     path = PurePosixPath(name)
     stem, suffix = name[:len(name) - len(path.suffix)], path.suffix
     n = 2
@@ -287,13 +287,17 @@ def undetected_images(conn, session_id: int) -> list[tuple[int, str, str]]:
 
 def cached_detections(conn, image_ids: list[int], key: str) -> dict[int, dict]:
     """{image id: Detection.to_dict()} for the images that have one for this board key."""
-    out = {}
-    for image_id in image_ids:
-        row = conn.execute("SELECT detection_json FROM detections WHERE image_id = ? AND board_key = ?",
-                           (image_id, key)).fetchone()
-        if row:
-            out[image_id] = json.loads(row[0])
-    return out
+    found = dict(conn.execute(
+        "SELECT image_id, detection_json FROM detections WHERE board_key = ? "
+        "AND image_id IN (SELECT value FROM json_each(?))", (key, json.dumps(list(image_ids)))).fetchall())
+    return {image_id: json.loads(found[image_id]) for image_id in dict.fromkeys(image_ids) if image_id in found}
+
+
+def detected_ids(conn, image_ids: list[int], key: str) -> set[int]:
+    """The ids among `image_ids` that have a cached detection for this board key (nothing decoded)."""
+    return {r[0] for r in conn.execute(
+        "SELECT image_id FROM detections WHERE board_key = ? AND image_id IN (SELECT value FROM json_each(?))",
+        (key, json.dumps(list(image_ids))))}
 
 
 def detection_times(conn, image_ids: list[int]) -> dict[int, str]:
@@ -321,11 +325,17 @@ def _analysis_dict(row) -> dict:
             "progress": row["progress"], "stage": row["stage"], "message": row["message"],
             "options": json.loads(row["options_json"]),
             "session_ids": json.loads(row["session_ids_json"]) if row["session_ids_json"] else None,
-            "n_images": len(json.loads(row["inputs_json"])["images"]),
+            "n_images": row["n_images"],
             "rerun_of": row["rerun_of"],
             "detections": {"computed": row["detections_computed"], "cached": row["detections_cached"]},
             "created_utc": row["created_utc"], "started_utc": row["started_utc"],
             "finished_utc": row["finished_utc"]}
+
+
+# What _analysis_dict reads: every column but the (large) inputs snapshot, of which only its length.
+_ANALYSIS_DICT_COLUMNS = ("id, project_id, state, progress, stage, message, options_json, session_ids_json, "
+                          "rerun_of, detections_computed, detections_cached, created_utc, started_utc, "
+                          "finished_utc, json_array_length(inputs_json, '$.images') AS n_images")
 
 
 def _analysis_row(conn, analysis_id: int) -> sqlite3.Row:
@@ -333,13 +343,20 @@ def _analysis_row(conn, analysis_id: int) -> sqlite3.Row:
 
 
 def get_analysis(conn, analysis_id: int) -> dict:
-    return _analysis_dict(_analysis_row(conn, analysis_id))
+    return _analysis_dict(_one(conn, f"SELECT {_ANALYSIS_DICT_COLUMNS} FROM analyses WHERE id = ?", (analysis_id,),
+                               "analysis", analysis_id))
+
+
+def analysis_state(conn, analysis_id: int) -> str:
+    """The state of an analysis (NotFound for unknown ids), without reading the rest of its row."""
+    return _one(conn, "SELECT state FROM analyses WHERE id = ?", (analysis_id,), "analysis", analysis_id)[0]
 
 
 def list_analyses(conn, project_id: int) -> list[dict]:
     get_project(conn, project_id)
     return [_analysis_dict(r) for r in
-            conn.execute("SELECT * FROM analyses WHERE project_id = ? ORDER BY id DESC", (project_id,))]
+            conn.execute(f"SELECT {_ANALYSIS_DICT_COLUMNS} FROM analyses WHERE project_id = ? ORDER BY id DESC",
+                         (project_id,))]
 
 
 def analysis_inputs(conn, analysis_id: int) -> dict:
@@ -417,19 +434,12 @@ def create_analysis(conn, project_id: int, options: dict, session_ids: list[int]
 
 def start_analysis(conn, analysis_id: int) -> bool:
     """queued -> running; False if it is no longer queued (cancelled, deleted)."""
-    with transaction(conn):
-        cur = conn.execute("UPDATE analyses SET state = 'running', stage = 'starting', started_utc = ? "
-                           "WHERE id = ? AND state = 'queued'", (utc_now(), analysis_id))
-    return cur.rowcount == 1
+    return job_state.start(conn, "analysis", analysis_id)
 
 
 def set_progress(conn, analysis_id: int, stage: str, progress: float) -> bool:
     """Record progress of a running analysis; False if it is no longer running (e.g. cancelled)."""
     return job_state.set_progress(conn, "analysis", analysis_id, stage, progress)
-
-
-def is_running(conn, analysis_id: int) -> bool:
-    return job_state.is_running(conn, "analysis", analysis_id)
 
 
 def count_detections(conn, analysis_id: int, computed: int, cached: int) -> None:
@@ -449,29 +459,17 @@ def end_analysis(conn, analysis_id: int, state: str, message: str) -> bool:
 
 
 def cancel_analysis(conn, analysis_id: int) -> dict:
-    row = _analysis_row(conn, analysis_id)
-    if row["state"] in TERMINAL_STATES:
-        raise Conflict(f"analysis {analysis_id} has already ended ({row['state']}); nothing to cancel")
-    end_analysis(conn, analysis_id, "cancelled", "cancelled by the user")
+    job_state.cancel(conn, "analysis", analysis_id, analysis_state(conn, analysis_id))
     return get_analysis(conn, analysis_id)
 
 
 def interrupt_unfinished(conn) -> list[int]:
-    """On startup: jobs a previous server left queued or running can never finish; say so."""
+    """On startup and shutdown: analyses left queued or running can never finish; say so."""
     return job_state.interrupt_unfinished(conn, "analysis", INTERRUPTED_REASON)
-
-
-def queued_analyses(conn) -> list[int]:
-    return [r[0] for r in conn.execute("SELECT id FROM analyses WHERE state = 'queued' ORDER BY id")]
 
 
 def get_result(conn, analysis_id: int) -> dict:
     """The result document of a succeeded analysis; Conflict (409) with the reason otherwise."""
-    row = _analysis_row(conn, analysis_id)
-    if row["state"] != "succeeded":
-        why = {"queued": "it is queued", "running": f"it is still running ({row['progress']:.0%}, {row['stage']})",
-               "failed": f"it failed: {row['message']}", "interrupted": f"it was interrupted: {row['message']}",
-               "cancelled": "it was cancelled"}[row["state"]]
-        raise Conflict(f"analysis {analysis_id} has no result: {why}")
+    job_state.check_has_result("analysis", analysis_id, _analysis_row(conn, analysis_id))
     res = conn.execute("SELECT result_json FROM analysis_results WHERE analysis_id = ?", (analysis_id,)).fetchone()
     return json.loads(res[0])

@@ -13,9 +13,7 @@ import json
 import sqlite3
 
 from .db import transaction, utc_now
-from .errors import Conflict
 from . import job_state
-from .job_state import TERMINAL_STATES
 from .repo import _one
 
 INTERRUPTED_REASON = "the server stopped while this simulation was running; start it again"
@@ -62,10 +60,7 @@ def simulation_inputs(conn, simulation_id: int) -> dict:
 
 def start_simulation(conn, simulation_id: int) -> bool:
     """queued -> running; False if it is no longer queued (cancelled)."""
-    with transaction(conn):
-        cur = conn.execute("UPDATE simulations SET state = 'running', stage = 'starting', started_utc = ? "
-                           "WHERE id = ? AND state = 'queued'", (utc_now(), simulation_id))
-    return cur.rowcount == 1
+    return job_state.start(conn, "simulation", simulation_id)
 
 
 def set_progress(conn, simulation_id: int, stage: str, progress: float) -> bool:
@@ -84,10 +79,7 @@ def end_simulation(conn, simulation_id: int, state: str, message: str) -> bool:
 
 
 def cancel_simulation(conn, simulation_id: int) -> dict:
-    row = _row(conn, simulation_id)
-    if row["state"] in TERMINAL_STATES:
-        raise Conflict(f"simulation {simulation_id} has already ended ({row['state']}); nothing to cancel")
-    end_simulation(conn, simulation_id, "cancelled", "cancelled by the user")
+    job_state.cancel(conn, "simulation", simulation_id, _row(conn, simulation_id)["state"])
     return get_simulation(conn, simulation_id)
 
 
@@ -98,12 +90,7 @@ def interrupt_unfinished(conn) -> list[int]:
 
 def result_json(conn, simulation_id: int) -> str:
     """The stored result document (strict JSON text) of a succeeded simulation; Conflict (409) otherwise."""
-    row = _row(conn, simulation_id)
-    if row["state"] != "succeeded":
-        why = {"queued": "it is queued", "running": f"it is still running ({row['progress']:.0%}, {row['stage']})",
-               "failed": f"it failed: {row['message']}", "interrupted": f"it was interrupted: {row['message']}",
-               "cancelled": "it was cancelled"}[row["state"]]
-        raise Conflict(f"simulation {simulation_id} has no result: {why}")
+    job_state.check_has_result("simulation", simulation_id, _row(conn, simulation_id))
     res = conn.execute("SELECT result_json FROM simulation_results WHERE simulation_id = ?",
                        (simulation_id,)).fetchone()
     return res[0]

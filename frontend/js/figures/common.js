@@ -1,4 +1,5 @@
-// Shared figure pieces. Figures are pure: API JSON in, {data, layout} out; no DOM.
+// Shared figure pieces. Figures are pure: API JSON in, {data, layout} out (plus `canvas`, the marks
+// canvas_layer.js draws under the plot, where a figure has many points); no DOM.
 
 export const COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
   "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];

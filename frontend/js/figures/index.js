@@ -1,7 +1,7 @@
 // All figure builders in one import.
-export { perImageBars, imageArrows, autoArrowScale, arrowSegments } from "./images.js";
+export { perImageBars, imageArrows, autoArrowScale } from "./images.js";
 export { vectorField, regionalMap, regionGrid, REGION_STATS, imageSize } from "./imager.js";
 export { histogram, scatterEllipse, qqPlot, testRows } from "./groups.js";
-export { sigmaVsRange, sigmaVsRangeCompare, rangeTraces } from "./range.js";
+export { sigmaVsRange, sigmaVsRangeCompare } from "./range.js";
 export { ellipsePoints, legendProxy } from "./common.js";
-export { slamPaths, slamErrorOverTime, slamNeesOverTime, settingColors, settingWords } from "./slam.js";
+export { slamPaths, slamErrorOverTime, slamNeesOverTime, settingWords } from "./slam.js";

@@ -4,9 +4,9 @@
 import { api } from "../api.js";
 import { clear, field, h, notice, table } from "../dom.js";
 import * as F from "../figures/index.js";
-import { TERMINAL, fmt, judgeSigma, normalityHint, pm, rangeModelSigma, sig, sigmaMeaning, when } from "../format.js";
-import { onClick, render } from "../plots.js";
-import { action, crumbs, plotDiv, section, sleep, stateBadge } from "./common.js";
+import { TERMINAL, fmt, judgeSigma, normalityHint, rangeModelSigma, sig, sigmaMeaning, when } from "../format.js";
+import { onClick, purge, render } from "../plots.js";
+import { PIXEL_PARAMS, action, crumbs, plotDiv, sleep, stateBadge } from "./common.js";
 
 const POLL_MS = 600;
 export const FORMATS = [["json", "camsensor JSON"], ["ros", "ROS camera_info"], ["opencv", "OpenCV YAML"], ["orbslam3", "ORB-SLAM3"], ["kalibr", "Kalibr"]];
@@ -53,9 +53,15 @@ function showProgress(box, a, err) {
     h("div", { class: "row" }, cancel)));
 }
 
+/** A button that re-runs the analysis and opens the new one. */
+function rerunButton(id, label, a, err, ctx) {
+  const button = h("button", { type: "button", class: "btn primary", id }, label);
+  button.addEventListener("click", action(button, err, async () => ctx.navigate(`/analyses/${(await api.rerunAnalysis(a.id)).id}`)));
+  return button;
+}
+
 function showEnded(box, a, err, ctx) {
-  const rerun = h("button", { type: "button", class: "btn primary", id: "rerun" }, "Run again");
-  rerun.addEventListener("click", action(rerun, err, async () => ctx.navigate(`/analyses/${(await api.rerunAnalysis(a.id)).id}`)));
+  const rerun = rerunButton("rerun", "Run again", a, err, ctx);
   const words = {
     failed: "The analysis failed. The reason, in the analysis' own words:",
     interrupted: "The server stopped while this analysis was running, so it has no result. Run it again:",
@@ -73,14 +79,13 @@ async function renderResults(root, a, err, ctx) {
   if (!ctx.alive) return;
   const cam = res.sensor_model.camera;
   const sizePx = cam.image_size_px;
-  const rerun = h("button", { type: "button", class: "btn primary", id: "rerun" }, "Re-run analysis");
-  rerun.addEventListener("click", action(rerun, err, async () => ctx.navigate(`/analyses/${(await api.rerunAnalysis(a.id)).id}`)));
+  const rerun = rerunButton("rerun", "Re-run analysis", a, err, ctx);
 
   const nav = h("nav", { class: "toc", "aria-label": "Sections" },
     [["#s-summary", "Summary"], ["#s-images", "Images"], ["#s-imager", "Whole imager"], ["#s-groups", "Range groups"],
       ["#s-range", "σ(range)"], ["#s-downloads", "Downloads"]].map(([href, t]) => h("a", { href }, t)), rerun);
-  root.append(nav, summarySection(res, a, sizePx), imagesSection(res, a, err, ctx),
-    imagerSection(residuals), groupsSection(res, a, sizePx, ctx), rangeSection(rangePlot, res), downloadsSection(a));
+  root.append(nav, summarySection(res, sizePx), imagesSection(res),
+    imagerSection(residuals), groupsSection(res, a, ctx), rangeSection(rangePlot, res), downloadsSection(a));
 
   // Plots are drawn once their divs are in the document (Plotly needs the size).
   const inspecting = drawImages(res, a, err, ctx);
@@ -91,17 +96,18 @@ async function renderResults(root, a, err, ctx) {
 
 // --- summary and intrinsics ---------------------------------------------------------
 
-function summarySection(res, a, sizePx) {
+function summarySection(res, sizePx) {
   const cal = res.sensor_model.calibration;
   const cam = res.sensor_model.camera;
   const judged = judgeSigma(cal.rms_px, sizePx);
   const rejected = res.images.filter((r) => !r.used);
   const stat = (label, value, sub) => h("div", { class: "stat" }, h("div", { class: "stat-label" }, label), h("div", { class: "stat-value" }, value), sub ? h("div", { class: "stat-sub" }, sub) : null);
   const names = cam.std ? Object.keys(cam.std) : [];
-  const value = (n) => (["fx", "fy", "cx", "cy"].includes(n) ? cam[n] : cam.distortion[n]);
-  const unit = (n) => (["fx", "fy", "cx", "cy"].includes(n) ? "px" : "");
+  const value = (n) => (PIXEL_PARAMS.has(n) ? cam[n] : cam.distortion[n]);
+  const unit = (n) => (PIXEL_PARAMS.has(n) ? "px" : "");
+  const digits = (n) => (PIXEL_PARAMS.has(n) ? 2 : 5);
   const intrinsics = table(["Parameter", "Value", "± std (1σ)", "Unit"],
-    names.map((n) => [h("span", { class: "mono" }, n), fmt(value(n), ["fx", "fy", "cx", "cy"].includes(n) ? 2 : 5), fmt(cam.std[n], ["fx", "fy", "cx", "cy"].includes(n) ? 2 : 5), unit(n)]),
+    names.map((n) => [h("span", { class: "mono" }, n), fmt(value(n), digits(n)), fmt(cam.std[n], digits(n)), unit(n)]),
     { class: "list intrinsics", id: "intrinsics-table" });
   const warnings = res.warnings || [];
   return h("section", { class: "card", id: "s-summary" },
@@ -124,7 +130,7 @@ function summarySection(res, a, sizePx) {
 
 // --- per image --------------------------------------------------------------------------
 
-function imagesSection(res, a, err, ctx) {
+function imagesSection(res) {
   const worst = h("input", { type: "checkbox", id: "sort-worst" });
   const used = res.images.filter((r) => typeof r.rms_px === "number");
   const pick = h("select", { id: "inspect-select" }, h("option", { value: "" }, "— choose an image —"),
@@ -153,23 +159,27 @@ async function drawImages(res, a, err, ctx) {
   if (worstRow) return open(worstRow.image_id ?? worstRow.name);
 }
 
+let inspectRequest = 0;   // the latest image asked for: a slower reply for an earlier one is dropped
+
 async function openInspector(res, a, key, err, ctx) {
+  const request = ++inspectRequest;
+  const stale = () => !ctx.alive || request !== inspectRequest;
   const box = document.getElementById("inspector");
   // The image's own record (its "excluded" state) is fetched alongside its residuals.
   const known = res.images.find((r) => r.image_id != null && String(r.image_id) === String(key));
   const early = known ? api.image(known.image_id).catch(() => null) : null;
   const data = await api.residuals(a.id, key);
-  if (!ctx.alive) return;
+  if (stale()) return;
   const row = res.images.find((r) => r.name === data.image.name) || {};
   const imageId = data.image.image_id;
   const current = imageId != null ? await (known && known.image_id === imageId ? early : api.image(imageId).catch(() => null)) : null;
+  if (stale()) return;
   const auto = F.autoArrowScale(data.du_px, data.dv_px, data.image.image_size_px);
   const scale = h("input", { type: "range", id: "arrow-scale", min: "0", max: "3", step: "0.05", value: String(Math.log10(auto)) });
   const scaleText = h("output", { for: "arrow-scale", id: "arrow-scale-value" }, `× ${auto}`);
   const use = h("input", { type: "checkbox", id: "use-image", checked: current ? !current.excluded : true, disabled: !current });
   const useMsg = h("span", { class: "muted", "aria-live": "polite" });
-  const rerun = h("button", { type: "button", class: "btn primary", id: "inspector-rerun" }, "Re-run analysis");
-  rerun.addEventListener("click", action(rerun, err, async () => ctx.navigate(`/analyses/${(await api.rerunAnalysis(a.id)).id}`)));
+  const rerun = rerunButton("inspector-rerun", "Re-run analysis", a, err, ctx);
   use.addEventListener("change", action(use, err, async () => {
     try {
       await api.setExcluded(imageId, !use.checked);
@@ -181,6 +191,8 @@ async function openInspector(res, a, key, err, ctx) {
   const median = rmsAll.length ? rmsAll[Math.floor(rmsAll.length / 2)] : null;
   const ratio = median && row.rms_px ? row.rms_px / median : null;
   const plot = plotDiv("plot-image-arrows", `Residual arrows over ${data.image.name}`, "plot plot-image");
+  const previous = box.querySelector("#plot-image-arrows");
+  if (previous) purge(previous);   // free its Plotly state and listeners before it is dropped
   clear(box, h("div", { class: "inspector" },
     plot,
     h("div", { class: "inspector-side" },
@@ -238,7 +250,7 @@ function drawImager(residuals) {
 
 // --- range groups --------------------------------------------------------------------------
 
-function groupsSection(res, a, sizePx, ctx) {
+function groupsSection(res, a, ctx) {
   const tabs = res.groups.map((g, i) => h("button", {
     type: "button", role: "tab", id: `group-tab-${i}`, "aria-controls": "group-panel", "aria-selected": "false", tabindex: "-1",
     class: `tab src-${g.source}`, onclick: () => selectGroup(res, a, i, ctx),
@@ -269,19 +281,22 @@ function groupsSection(res, a, sizePx, ctx) {
 
 const groupCache = new Map();
 
+const groupKey = (analysisId, index) => `${analysisId}:${index}`;
+
+/** The group's request, started once and cached. */
 function prefetchGroup(analysisId, index) {
-  const key = `${analysisId}:${index}`;
-  if (groupCache.has(key)) return;
-  const request = api.group(analysisId, index);
-  request.catch(() => {});   // handled where it is awaited (selectGroup); no unhandled-rejection noise
-  groupCache.set(key, request);
+  const key = groupKey(analysisId, index);
+  if (!groupCache.has(key)) {
+    const request = api.group(analysisId, index);
+    request.catch(() => {});   // handled where it is awaited (selectGroup); no unhandled-rejection noise
+    groupCache.set(key, request);
+  }
+  return groupCache.get(key);
 }
 
 async function selectGroup(res, a, index, ctx) {
-  const key = `${a.id}:${index}`;
-  if (!groupCache.has(key)) groupCache.set(key, api.group(a.id, index));
   let g;
-  try { g = await groupCache.get(key); } catch (e) { groupCache.delete(key); throw e; }
+  try { g = await prefetchGroup(a.id, index); } catch (e) { groupCache.delete(groupKey(a.id, index)); throw e; }
   if (!ctx.alive) return;
   document.querySelectorAll("#group-tabs [role=tab]").forEach((t, i) => {
     t.setAttribute("aria-selected", String(i === index));

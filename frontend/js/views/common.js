@@ -1,5 +1,5 @@
 // Pieces several views share.
-import { h } from "../dom.js";
+import { h, notice } from "../dom.js";
 import { STATE_WORDS } from "../format.js";
 
 export function notFoundView(root) {
@@ -37,11 +37,14 @@ export function action(button, errBox, fn) {
     try {
       await fn();
     } catch (err) {
-      errBox.replaceChildren(h("div", { class: "notice error", role: "alert" }, err.message || String(err)));
+      errBox.replaceChildren(notice("error", err.message || String(err)));
     } finally {
       button.disabled = false;
     }
   };
 }
+
+/** The camera parameters in pixels (the rest are distortion coefficients). */
+export const PIXEL_PARAMS = new Set(["fx", "fy", "cx", "cy"]);
 
 export const sleep = (ms) => new Promise((r) => setTimeout(r, ms));

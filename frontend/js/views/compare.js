@@ -4,7 +4,7 @@ import { h, notice, table } from "../dom.js";
 import { sigmaVsRangeCompare } from "../figures/index.js";
 import { fmt, sig } from "../format.js";
 import { render } from "../plots.js";
-import { crumbs, plotDiv, section } from "./common.js";
+import { PIXEL_PARAMS, crumbs, plotDiv, section } from "./common.js";
 
 export async function compareView(root, _params, query, ctx) {
   const ids = [query.get("a"), query.get("b")];
@@ -32,7 +32,7 @@ export async function compareView(root, _params, query, ctx) {
     const a = val(camA, n), b = val(camB, n), sa = camA.std?.[n], sb = camB.std?.[n];
     const both = typeof a === "number" && typeof b === "number";
     const z = both && sa !== undefined && sb !== undefined && (sa || sb) ? (b - a) / Math.hypot(sa, sb) : null;
-    const digits = ["fx", "fy", "cx", "cy"].includes(n) ? 2 : 5;
+    const digits = PIXEL_PARAMS.has(n) ? 2 : 5;
     return [h("span", { class: "mono" }, n), a === undefined ? "—" : `${fmt(a, digits)} ± ${fmt(sa, digits)}`,
       b === undefined ? "—" : `${fmt(b, digits)} ± ${fmt(sb, digits)}`, both ? fmt(b - a, digits) : "—",
       z === null ? "—" : h("span", { class: Math.abs(z) > 3 ? "bad" : "" }, sig(z, 2))];

@@ -1,7 +1,7 @@
 // "/projects/{id}": sessions (create), the analysis form, the analyses list, compare.
 import { api } from "../api.js";
-import { clear, confirmDialog, field, h, notice } from "../dom.js";
-import { rangeCm, when } from "../format.js";
+import { confirmDialog, field, h, notice } from "../dom.js";
+import { TERMINAL, rangeCm, when } from "../format.js";
 import { action, crumbs, section, stateBadge } from "./common.js";
 
 export const DICTIONARIES = ["DICT_4X4_50", "DICT_4X4_100", "DICT_4X4_250", "DICT_4X4_1000", "DICT_5X5_50", "DICT_5X5_100",
@@ -23,14 +23,14 @@ export async function projectView(root, [id], _query, ctx) {
         analyseForm(project, sessions, err, ctx))),
     section("Analyses", null, analysesTable(analyses), compareForm(analyses, ctx)));
   // Keep running analyses' states fresh without a reload.
-  if (analyses.some((a) => a.state === "queued" || a.state === "running")) {
+  if (analyses.some((a) => !TERMINAL.has(a.state))) {
     const timer = setInterval(async () => {
       try {
         const fresh = await api.analyses(id);
         if (!ctx.alive) return;
         const box = document.getElementById("analyses-table");
         if (box) box.replaceWith(analysesTable(fresh));
-        if (!fresh.some((a) => a.state === "queued" || a.state === "running")) clearInterval(timer);
+        if (!fresh.some((a) => !TERMINAL.has(a.state))) clearInterval(timer);
       } catch { clearInterval(timer); }
     }, 1500);
     ctx.onCleanup(() => clearInterval(timer));

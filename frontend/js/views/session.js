@@ -1,7 +1,7 @@
 // "/sessions/{id}": upload images (drag and drop, picker, zip) with per-file progress and
 // result, and the session's images with their detection status and exclusion toggle.
 import { api, uploadFile } from "../api.js";
-import { clear, field, h, notice } from "../dom.js";
+import { clear, h, notice } from "../dom.js";
 import { bytes, rangeCm } from "../format.js";
 import { action, crumbs, section } from "./common.js";
 

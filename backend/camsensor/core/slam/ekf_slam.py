@@ -73,16 +73,15 @@ class _Ekf:
         self.slot_id.append(landmark_id)
 
     def nis_all(self, zi, R):
-        """NIS of measurement zi against every landmark in the state: (n_landmarks,)."""
-        out = np.empty(len(self.slot_id))
-        for slot in range(len(self.slot_id)):
-            z_hat, H_pose, H_lm, i = self.predict_observation(slot)
-            idx = np.r_[0:3, i:i + 2]
-            H = np.hstack([H_pose, H_lm])
-            S = H @ self.P[np.ix_(idx, idx)] @ H.T + R
-            v = np.array([zi[0] - z_hat[0], wrap_angle(zi[1] - z_hat[1])])
-            out[slot] = v @ np.linalg.solve(S, v)
-        return out
+        """NIS of measurement zi against every landmark in the state: (n_landmarks,), all slots at once."""
+        L = len(self.slot_id)
+        z_hat, H_pose, H_lm = observe_with_jacobians(self.x[:3], self.x[3:3 + 2 * L].reshape(L, 2))
+        H = np.concatenate([H_pose, H_lm], axis=-1)                          # (L, 2, 5) wrt [pose, landmark]
+        idx = np.hstack([np.broadcast_to(np.arange(3), (L, 3)), 3 + 2 * np.arange(L)[:, None] + np.arange(2)])
+        S = H @ self.P[idx[:, :, None], idx[:, None, :]] @ np.swapaxes(H, -1, -2) + R
+        v = zi - z_hat
+        v[:, 1] = wrap_angle(v[:, 1])
+        return (v[:, None, :] @ np.linalg.solve(S, v[:, :, None]))[:, 0, 0]
 
 
 def run_ekf_slam(run: WorldRun, world: WorldConfig, cfg: FilterConfig) -> SlamEstimate:

@@ -36,10 +36,6 @@ _VISUAL_KEYS = {"sensor_model", "visual"}
 Progress = Callable[[float, str], None] | None
 
 
-def default_seeds(n: int = 20) -> list[int]:
-    return list(range(n))
-
-
 def run_experiment(name: str, config: dict | None = None, seeds: Sequence[int] = tuple(range(20)),
                    progress: Progress = None) -> dict:
     """Run an experiment over paired seeds; progress(fraction, message) is called as it goes.

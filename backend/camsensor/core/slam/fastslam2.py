@@ -60,7 +60,7 @@ def run_fastslam2(run: WorldRun, world: WorldConfig, cfg: FilterConfig, rng: np.
     P = _Particles(M, C, cfg.pose_jitter_m2)
     Q, R = cfg.Q(world.Q), cfg.R
     log_p0 = -0.5 * cfg.gate_associate_nis - LOG_2PI - 0.5 * np.log(np.linalg.det(R))
-    out = _Recorder(N, M)
+    out = _Recorder(N)
     out.record(0, P)
     obs_at = {int(k): j for j, k in enumerate(run.obs_step)}
     n_resamples, neff_min = 0, float(M)
@@ -139,6 +139,8 @@ def _observe(P: _Particles, z, ids, cfg: FilterConfig, R, log_p0, known, rng):
         P.log_w = P.log_w + log_p0 * np.sum(assoc < 0, axis=1)
     # 4. resample on low effective sample size
     P.log_w = normalize_log_weights(P.log_w)
+    # Neff inline, not resampling.effective_sample_size: that would normalise the weights again
+    # (a few bits off), and w is needed for the resampling below anyway
     w = np.exp(P.log_w)
     neff = float(1.0 / np.sum(w * w))
     resampled = 0
@@ -185,7 +187,7 @@ def _associate(P: _Particles, z_i, used, R, cfg: FilterConfig) -> np.ndarray:
 class _Recorder:
     """Per-step estimates: weighted mean (circular heading) and best particle, with cloud moments."""
 
-    def __init__(self, N: int, M: int):
+    def __init__(self, N: int):
         self.pose_mean = np.zeros((N + 1, 3))
         self.pose_best = np.zeros((N + 1, 3))
         self.cov_mean = np.zeros((N + 1, 3, 3))

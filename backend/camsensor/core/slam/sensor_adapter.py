@@ -1,10 +1,10 @@
 """The camera sensor model as the visual experiment needs it: intrinsics and sigma(range).
 
-This is a small adapter over the sensor-model JSON dict (keys camera{fx, fy, cx, cy,
-image_size_px} and range_model{form, a_px_per_m, b_px, valid_range_m}) so the
-experiment does not depend on the modules that write it; `sigma_px(range_m)` has the
-same meaning as RangeModel.sigma_px (clamped to the valid range, floored above 0), so a
-loaded RangeModel can replace it later.
+A small adapter over the sensor-model JSON dict (keys camera{fx, fy, cx, cy,
+image_size_px} and range_model, read with RangeModel.from_dict) or a built-in model.
+`sigma_px(range_m)` has the meaning of RangeModel.sigma_px (clamped to the valid range,
+floored above 0): a model read from a sensor-model dict hands off to its RangeModel
+(every fitted form, its own floor_px); the built-ins evaluate their line here.
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ class CameraNoiseModel:
     range_model: RangeModel | None = field(default=None, compare=False, repr=False)
 
     def sigma_px(self, range_m) -> np.ndarray:
-        """Pixel noise sd at a range: clamped to the valid range's edges, floored at 0.01 px."""
+        """Pixel noise sd at a range, clamped to the valid range's edges; floored at the
+        range model's floor_px when there is one, else at SIGMA_FLOOR_PX (0.01 px)."""
         if self.range_model is not None:       # a calibrated model: every fitted form, its own floor
             return np.asarray(self.range_model.sigma_px(range_m), dtype=float)
         r = np.clip(np.asarray(range_m, dtype=float), *self.valid_range_m)

@@ -9,10 +9,6 @@ import numpy as np
 from scipy import stats
 
 
-def _clean(x: float):
-    return None if x is None or not math.isfinite(x) else float(x)
-
-
 def mean_ci95(values) -> dict:
     """{"mean", "ci95": [lo, hi], "sd", "n"}: Student-t interval of the mean (None when undefined)."""
     x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)

@@ -17,7 +17,7 @@ import numpy as np
 
 from camsensor.core.slam.sensor_adapter import CameraNoiseModel
 from camsensor.core.slam.stereo_camera import camera_point, in_view, project
-from camsensor.core.slam.world import LANDMARKS_M, WAYPOINTS_M, WorldConfig, WorldRun, _move_scalar, drive, true_controls
+from camsensor.core.slam.world import LANDMARKS_M, WAYPOINTS_M, WorldConfig, WorldRun, drive, true_path
 
 TABLE1_RANGE_M = 30.0
 
@@ -49,14 +49,7 @@ def landmark_layout(world: WorldConfig, vcfg: VisualConfig) -> np.ndarray:
     """(L, 3) landmarks: the scaled map's 35 plus the route layout; deterministic."""
     rng = np.random.default_rng(vcfg.layout_seed)
     R = world.max_range_m
-    lap = replace(world, n_loops=1, n_steps=None)
-    controls = true_controls(lap)
-    pose = np.zeros(3)
-    path = [pose]
-    for speed, steer in controls:
-        pose = _move_scalar(pose, speed, steer, lap)
-        path.append(pose)
-    path = np.array(path)
+    _, path = true_path(replace(world, n_loops=1, n_steps=None))
     step_m = world.speed_mps * world.dt_control_s
     every = max(1, int(round(vcfg.spacing_fraction * R / step_m)))
     extra = []

@@ -151,15 +151,22 @@ def _move_scalar(pose, speed, steer, cfg: WorldConfig):
     return np.array([pose[0] + d * math.cos(steer + pose[2]), pose[1] + d * math.sin(steer + pose[2]), phi])
 
 
-def drive(cfg: WorldConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The vehicle's run, shared by every sensor: (true_pose (N+1, 3), odometry (N, 2) with its
-    noise drawn from rng, obs_step: the steps after which the sensor observes)."""
-    cfg.validate()
+def true_path(cfg: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free controls (N, 2) and the true poses they drive through (N+1, 3) from (0, 0, 0)."""
     controls = true_controls(cfg)
     n = len(controls)
     true_pose = np.zeros((n + 1, 3))
     for k in range(n):
         true_pose[k + 1] = _move_scalar(true_pose[k], controls[k, 0], controls[k, 1], cfg)
+    return controls, true_pose
+
+
+def drive(cfg: WorldConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The vehicle's run, shared by every sensor: (true_pose (N+1, 3), odometry (N, 2) with its
+    noise drawn from rng, obs_step: the steps after which the sensor observes)."""
+    cfg.validate()
+    controls, true_pose = true_path(cfg)
+    n = len(controls)
     odometry = controls + rng.standard_normal((n, 2)) * [cfg.sigma_speed_mps, cfg.sigma_steer_rad]
     every = cfg.observe_every_steps
     return true_pose, odometry, np.arange(every - 1, n, every)   # after steps 7, 15, 23, ... (every 8th)
