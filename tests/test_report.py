@@ -14,7 +14,7 @@ from plotly.offline import get_plotlyjs
 
 from camsensor.core.normality import bivariate_normality, normality_tests, qq_data
 from camsensor.core.range_model import GroupSigma, fit_range_model
-from camsensor.report import (SECTIONS, _script_json, arrow_scale, covariance_ellipse, fig_histogram, fig_image_rms,
+from camsensor.report import (_script_json, arrow_scale, covariance_ellipse, fig_histogram, fig_image_rms,
                               fig_qq, fig_range_model, fig_residual_field, fig_scatter, gaussian_curve,
                               group_residuals, render_report_html, residual_segments)
 
@@ -120,8 +120,16 @@ def test_one_self_contained_html_file(page):
     assert page.replace(get_plotlyjs(), "").count('"scattergl"') == 0
 
 
+# What a report must show, in page order: written out here, not read from report.py, so a
+# section dropped from the code fails the test.
+HEADINGS = ["Camera intrinsics", "Images", "Per-image RMS", "Residual vector field", "Range groups",
+            "Noise versus range", "R(range)", "Warnings"]
+
+
 def test_every_section_and_group(page, result):
-    for heading in SECTIONS.values():
+    positions = [page.find(f"<h2>{heading}</h2>") for heading in HEADINGS]
+    assert -1 not in positions and positions == sorted(positions), dict(zip(HEADINGS, positions))
+    for heading in HEADINGS:
         assert f"<h2>{heading}</h2>" in page
     assert page.count("<h3>Group ") == len(result["groups"])
     for word in ("Geary", "Shapiro-Wilk", "D'Agostino", "Anderson-Darling", "Mardia skewness",
@@ -274,7 +282,7 @@ def _real_result():
 def test_report_of_a_real_analysis():
     result = _real_result()
     page = render_report_html(result, "real")
-    assert EVIL not in page and all(f"<h2>{h}</h2>" in page for h in SECTIONS.values())
+    assert EVIL not in page and all(f"<h2>{h}</h2>" in page for h in HEADINGS)
     assert len(re.findall(r"Plotly\.newPlot\(", page)) == 2 + 4 * len(result["groups"]) + 1
     # the corner selection per group agrees with the producer's grouping (counts; covariance up to
     # the 1e-6 px rounding of the corner columns)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 
 from api_helpers import create_project, create_session, project_with_demo_images, upload, wait_for
 from camsensor.store import repo
@@ -50,7 +51,7 @@ def test_cancel(client, demo):
     r = client.post(f"/api/analyses/{analysis['id']}/cancel")
     if r.status_code == 409:   # it finished first: that is the only other legal outcome
         assert r.json()["detail"] == f"analysis {analysis['id']} has already ended (succeeded); nothing to cancel"
-        return
+        pytest.skip("the analysis ended before the cancel reached it: the cancel path was not exercised")
     assert r.status_code == 200 and r.json()["state"] == "cancelled" and r.json()["message"] == "cancelled by the user"
     assert wait_for(client, analysis["id"])["state"] == "cancelled"
     assert client.get(f"/api/analyses/{analysis['id']}/result").json() == {

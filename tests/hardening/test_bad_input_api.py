@@ -296,7 +296,7 @@ def test_wrong_grid_size_fails_and_says_why(analysed):
 
 
 def test_fewer_than_three_included_images_is_a_409(client, world, unchanged):
-    sid, pid = world["session"]["id"], world["project"]["id"]
+    pid = world["project"]["id"]
     store = client.app.state.store
     with store.connect() as conn:   # exclude one of the three directly, then compare from here on
         repo.set_excluded(conn, world["image_ids"][0], True)
@@ -307,7 +307,6 @@ def test_fewer_than_three_included_images_is_a_409(client, world, unchanged):
     assert hstate.state(client.app.state.settings.data_dir) == before
     with store.connect() as conn:
         repo.set_excluded(conn, world["image_ids"][0], False)   # back as it was, for `unchanged`
-    assert sid
 
 
 # --------------------------------------------------------------------------- JSON bodies and ranges
@@ -388,3 +387,32 @@ def test_json_bodies_with_wrong_values_or_types(client, world, unchanged, case_i
                   "headers": {"content-type": "application/json"}}
     r = client.request(method, url, **kwargs)
     assert (r.status_code, r.json()) == (status, {"detail": detail})
+
+
+# The cases whose id no test names in a string (the others are parametrised by id): the test
+# that proves each. With the check below, a case cannot lose its test without a failure.
+PROVED_BY_NAME = {
+    "too_few_included": "test_bad_input_api.py::test_fewer_than_three_included_images_is_a_409",
+    "zip_nested": "test_bad_input_api.py::test_zip_with_nested_folders_and_a_zip_slip_name",
+    "zip_slip": "test_bad_input_api.py::test_zip_with_nested_folders_and_a_zip_slip_name",
+    "zip_bomb_total": "test_bad_input_api.py::test_zip_over_the_unpacked_limit",
+    "json_wrong_types": "test_bad_input_api.py::test_json_bodies_with_wrong_values_or_types",
+    "analysis_options": "test_bad_input_api.py::test_json_bodies_with_wrong_values_or_types",
+    "svg_or_exe": "test_security.py::test_content_is_sniffed_not_the_extension",
+    "disk_full": "test_faults.py::test_disk_full_while_streaming_an_upload_in_process",
+}
+
+
+def test_every_corpus_case_has_a_test():
+    import re
+    from pathlib import Path
+
+    here = Path(__file__).parent
+    sources = {f.name: f.read_text() for f in here.glob("test_*.py")}
+    for case in corpus.CASES:
+        if case.id in PROVED_BY_NAME:
+            module, test = PROVED_BY_NAME[case.id].split("::")
+            assert re.search(rf"^def {test}\(", sources[module], re.M), f"{case.id}: {module}::{test} is gone"
+        else:
+            quoted = re.compile(rf"""["']{re.escape(case.id)}["']""")
+            assert any(quoted.search(text) for text in sources.values()), f"no test names corpus case {case.id!r}"

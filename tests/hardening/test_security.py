@@ -8,7 +8,6 @@ from __future__ import annotations
 import http.client
 import logging
 import re
-import socket
 from pathlib import Path
 
 import httpx
@@ -247,11 +246,3 @@ def test_pixel_and_size_limits_are_settings(make_client):
         assert answer["results"][0]["message"] == (
             "rejected: image is 640 x 480 px (0.3 megapixels), the limit is 0.2 megapixels "
             "(CAMSENSOR_MAX_IMAGE_MEGAPIXELS)")
-
-
-def test_free_port_helper_is_loopback():
-    from realserver import free_port
-
-    port = free_port()
-    with socket.socket() as s:   # the port is free again and bindable on loopback
-        s.bind(("127.0.0.1", port))

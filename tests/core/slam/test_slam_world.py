@@ -6,14 +6,6 @@ import pytest
 from camsensor.core.slam.world import WorldConfig, simulate_world, true_controls
 
 
-def test_float_sum_pitfall_is_real():
-    # oracle: IEEE arithmetic; the reason the schedule counts steps with an integer (SLAM.md)
-    dtsum = 0.0
-    for _ in range(8):
-        dtsum += 0.025
-    assert dtsum < 0.2
-
-
 def test_observation_every_8_steps_exactly():
     cfg = WorldConfig(n_steps=1000)
     assert cfg.observe_every_steps == 8
