@@ -1,7 +1,7 @@
 """The dashboard at scale: time from navigation to every plot of /analyses/{id} drawn, in
 headless Chromium, for an analysis of 200 images x 150 corners (30k residuals).
 
-    python bench/bench_page.py [--images 200] [--loads 3] [--keep DIR]
+    python bench/bench_page.py [--images 200] [--loads 3] [--cold-runs 5] [--keep DIR]
 
 The analysis: exact synthetic corners of a 15x10 chessboard (12 mm squares) seen by the
 paper's camera (640x480, camsensor.core.synthetic) from random poses in three range bands
@@ -14,11 +14,14 @@ serves it and Playwright drives Debian's /usr/bin/chromium.
 Timed: from the start of navigation (performance.timeOrigin) until every plot div of the
 analysis view has plotly's .plot-container and non-empty data, or for the plots that draw
 their points on a canvas under the plot (canvas_layer.js), has drawn them (the e2e tests'
-criterion), checked on every animation frame. Load 1 is cold (server parses the result from SQLite,
-browser fetches plotly.min.js); later loads are warm. Then, in a new browser context (empty
-cache), the way a visitor usually arrives: the projects page first, then a link to the analysis
-(no reload: plotly.js is already running), timed from the click, against a restarted server. Printed with each API call's payload:
-decoded (raw) size and bytes on the wire (gzip, from the Resource Timing API).
+criterion), checked on every animation frame; and when plotly.js is ready (window.Plotly
+exists). --cold-runs browser contexts each start with an empty cache (a cold load); the first
+also reloads --loads - 1 times (warm loads) and its first load has the server parse the result
+from SQLite. Then the way a visitor usually arrives, in one more new context: the projects page
+first, then a link to the analysis (no reload: plotly.js is already running), timed from the
+click, against a restarted server. Printed with each API call's payload: decoded (raw) size
+and bytes on the wire (gzip, from the Resource Timing API), and the API's gzip level 5 against
+level 9 on the residuals payload.
 Goal (issue 6): under 2 s.
 """
 
@@ -35,6 +38,7 @@ import sys
 import tempfile
 import time
 import urllib.request
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +67,12 @@ _ALL_DRAWN_JS = """(ids) => {
 }"""
 
 
+
+
+# Records when window.Plotly first exists (ms since navigation start): the script has been
+# fetched, compiled and run.
+_PLOTLY_READY_JS = """window.__plotlyReadyMs = null;
+(function tick() { if (window.Plotly) window.__plotlyReadyMs = performance.now(); else requestAnimationFrame(tick); })();"""
 
 
 def build_analysis(n_images: int, seed: int = 0):
@@ -181,7 +191,8 @@ def payload_sizes(url: str, paths: list[str]) -> list[tuple[str, int, int]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--images", type=int, default=200)
-    parser.add_argument("--loads", type=int, default=3, help="page loads (the first is cold)")
+    parser.add_argument("--loads", type=int, default=3, help="page loads in the first browser context (the first is cold)")
+    parser.add_argument("--cold-runs", type=int, default=5, help="cold loads, each in a new browser context")
     parser.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for one page")
     parser.add_argument("--keep", type=Path, help="build the data dir here and keep it")
     args = parser.parse_args()
@@ -203,30 +214,38 @@ def main() -> None:
         data_dir = Path(tmp.name) / "data"
     analysis_id = write_store(data_dir, board, per_session, result)
     proc, log, url = start_server(data_dir, data_dir.parent / "bench-page-server.log")
-    times, api_calls = [], {}
+    times, api_calls = [], {}     # times: warm loads
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-            context = browser.new_context(viewport={"width": 1280, "height": 800})
-            page = context.new_page()
-            errors = []
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            for load in range(args.loads):
-                page.goto("about:blank")
-                page.goto(f"{url}/analyses/{analysis_id}", wait_until="commit")
-                ms = page.wait_for_function(_ALL_DRAWN_JS, arg=PLOTS, polling="raf",
-                                            timeout=args.timeout * 1000).json_value()
-                entries = page.evaluate("""() => performance.getEntriesByType('resource')
-                    .map((e) => ({name: e.name, transfer: e.transferSize, encoded: e.encodedBodySize,
-                                  decoded: e.decodedBodySize, start: e.startTime, end: e.responseEnd}))""")
-                for e in entries:
-                    path = e["name"].removeprefix(url)
-                    if path.startswith("/api/"):
-                        api_calls.setdefault(path, []).append(e)
-                times.append(ms / 1000)
-                print(f"load {load + 1} ({'cold' if load == 0 else 'warm'}): all {len(PLOTS)} plots drawn "
-                      f"{ms / 1000:.2f} s after navigation start", flush=True)
+            errors, cold, plotly_ready = [], [], []
+            for run in range(args.cold_runs):        # a new context each: an empty browser cache
+                context = browser.new_context(viewport={"width": 1280, "height": 800})
+                context.add_init_script(_PLOTLY_READY_JS)
+                page = context.new_page()
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+                for load in range(args.loads if run == 0 else 1):
+                    page.goto("about:blank")
+                    page.goto(f"{url}/analyses/{analysis_id}", wait_until="commit")
+                    ms = page.wait_for_function(_ALL_DRAWN_JS, arg=PLOTS, polling="raf",
+                                                timeout=args.timeout * 1000).json_value()
+                    ready_ms = page.evaluate("window.__plotlyReadyMs")
+                    if run == 0:
+                        entries = page.evaluate("""() => performance.getEntriesByType('resource')
+                            .map((e) => ({name: e.name, transfer: e.transferSize, encoded: e.encodedBodySize,
+                                          decoded: e.decodedBodySize, start: e.startTime, end: e.responseEnd}))""")
+                        for e in entries:
+                            path = e["name"].removeprefix(url)
+                            if path.startswith("/api/"):
+                                api_calls.setdefault(path, []).append(e)
+                    (cold if load == 0 else times).append(ms / 1000)
+                    if load == 0:
+                        plotly_ready.append(ready_ms / 1000)
+                    kind = "cold" if load == 0 else "warm"
+                    print(f"run {run + 1} load {load + 1} ({kind}): plotly.js ready {ready_ms / 1000:.2f} s, "
+                          f"all {len(PLOTS)} plots drawn {ms / 1000:.2f} s after navigation start", flush=True)
+                context.close()
             # The usual way in: a new visitor opens the projects page, then follows a link to the
             # analysis (the dashboard navigates without a reload, plotly.js already running).
             stop_server(proc, log)         # a fresh server too: the result is not parsed yet
@@ -245,6 +264,8 @@ def main() -> None:
                   f"{in_app:.2f} s after the click", flush=True)
             browser.close()
         sizes = payload_sizes(url, sorted(api_calls))
+        with urllib.request.urlopen(f"{url}/api/analyses/{analysis_id}/residuals", timeout=30) as r:
+            residuals_raw = r.read()
     finally:
         stop_server(proc, log)
         if tmp is not None:
@@ -258,9 +279,17 @@ def main() -> None:
         print(f"{path:58s} {raw / 1024:8.1f} {gz / 1024:8.1f} {first['end'] - first['start']:9.0f}")
         total_raw, total_gz = total_raw + raw, total_gz + gz
     print(f"{'total':58s} {total_raw / 1024:8.1f} {total_gz / 1024:8.1f}")
-    warm = times[1:] or times
-    print(f"\nall plots drawn: cold {times[0]:.2f} s, warm median {float(np.median(warm)):.2f} s, "
-          f"in-app link {in_app:.2f} s (goal, issue 6: under 2 s)")
+    # The API's gzip level (app.py) against the default level 9, on the largest payload
+    for level in (5, 9):
+        t0 = time.perf_counter()
+        packed = zlib.compress(residuals_raw, level)
+        print(f"gzip level {level} of the residuals payload: {1000 * (time.perf_counter() - t0):.0f} ms, "
+              f"{len(packed) / 1024:.0f} KB")
+    print(f"\ncold (direct link, empty browser cache; run 1 also has the server parse the result): "
+          f"{', '.join(f'{t:.2f}' for t in cold)} s, median {float(np.median(cold)):.2f} s; plotly.js ready "
+          f"(fetched, compiled, started) at median {float(np.median(plotly_ready)):.2f} s")
+    print(f"all plots drawn: cold median {float(np.median(cold)):.2f} s, warm median "
+          f"{float(np.median(times or cold)):.2f} s, in-app link {in_app:.2f} s (goal, issue 6: under 2 s)")
 
 
 if __name__ == "__main__":
