@@ -356,12 +356,35 @@ def test_hz_subsample_keeps_the_size(monkeypatch):
 def test_hz_pair_sum_matches_pdist():
     # Oracle: independent implementation, scipy.spatial.distance.pdist (squared Euclidean distances of
     # the whitened rows, each unordered pair once) -> n + 2 sum exp(-b2/2 d2). Tolerance 1e-12 relative
-    # (summation order only). n = 1500 spans several 64-row blocks and a ragged last block.
+    # (summation order only). n = 900 (float64: below HZ_FLOAT32_N) spans several 64-row blocks and
+    # a ragged last block.
     from scipy.spatial.distance import pdist
-    y = nm._whiten(np.random.default_rng(17).standard_t(4, (1500, 2)))
+    assert 900 < nm.HZ_FLOAT32_N
+    y = nm._whiten(np.random.default_rng(17).standard_t(4, (900, 2)))
     b2 = 2.7
-    ref = 1500 + 2.0 * float(np.exp(-0.5 * b2 * pdist(y, "sqeuclidean")).sum())
+    ref = 900 + 2.0 * float(np.exp(-0.5 * b2 * pdist(y, "sqeuclidean")).sum())
     assert nm._hz_pair_sum(y, b2) == pytest.approx(ref, rel=1e-12)
+
+
+def test_hz_float32_kernel_matches_float64():
+    # Oracle: the same sum by pdist in float64 (an independent implementation). From n = HZ_FLOAT32_N
+    # the kernel runs in float32: tolerance 1e-6 relative on the pair sum (each term within 1e-7; the
+    # observed error is ~3e-8), and the statistic and p-value within 5e-6 / 1e-4 relative of the
+    # float64 path (observed 1.5e-6 / 3e-5 at n = 500-2000).
+    from scipy.spatial.distance import pdist
+    n = nm.HZ_MAX_N
+    assert n >= nm.HZ_FLOAT32_N > 50       # the published-value tests (n = 40-50) run in float64
+    y = nm._whiten(np.random.default_rng(19).standard_t(6, (n, 2)))
+    beta = (1.0 / math.sqrt(2.0)) * (5 / 4.0) ** (1.0 / 6) * n ** (1.0 / 6)
+    b2 = beta * beta
+    ref = n + 2.0 * float(np.exp(-0.5 * b2 * pdist(y, "sqeuclidean")).sum())
+    assert nm._hz_pair_sum(y, b2) == pytest.approx(ref, rel=1e-6)
+    r32 = nm._henze_zirkler(y, 0.05)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(nm, "HZ_FLOAT32_N", n + 1)
+        r64 = nm._henze_zirkler(y, 0.05)
+    assert r32["statistic"] == pytest.approx(r64["statistic"], rel=5e-6)
+    assert r32["p"] == pytest.approx(r64["p"], rel=1e-4)
 
 
 # ----------------------------------------------------------------- Q-Q and pooling

@@ -1,7 +1,7 @@
 """The batched pose fits (pose_fit.fit_poses) give what one fit_pose per view gave.
 
 Oracle: the per-view Levenberg-Marquardt as it was before batching (written out below, the
-same algorithm with one view at a time). Tolerances: 1e-9 px on residuals and 1e-9 on leverages
+same algorithm and stopping rules with one view at a time). Tolerances: 1e-9 px on residuals and 1e-9 on leverages
 (the same steps in another order of floating-point sums; both stop within 1e-10 relative cost).
 """
 
@@ -36,8 +36,10 @@ def _reference_fit_pose(camera, points_board_m, observed_px, T_init):
             if done:
                 break
         else:
+            # a rejected step whose model decrease step . (g + lam D step) is within the same 1e-10
+            predicted = float(step @ (J.T @ r.ravel() + lam * np.diag(A) * step))
             lam *= 10
-            if lam > 1e8:
+            if lam > 1e8 or (np.isfinite(cost_new) and predicted <= 1e-10 * cost):
                 break
     return T, r, hat_diagonal(B)
 

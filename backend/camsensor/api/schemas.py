@@ -11,7 +11,7 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fie
 
 from ..core.board import BoardSpec
 from ..core.options import AnalysisOptions
-from ..store import names
+from ..core import names
 
 MAX_RANGE_CM = 100_000.0
 MIN_RANGE_CM = 0.1   # 1 mm: nearer than any lens focuses (and below it the cm display rounds to 0)
@@ -24,7 +24,7 @@ class _Strict(BaseModel):
 
 def _clean_text(value: str, max_chars: int, allow_empty: bool = False, multiline: bool = False) -> str:
     """Names, labels and notes: shown back as typed, so refused (with the character named) when
-    they would not look like what they are; the rules are store/names.py's, shared with the CLI."""
+    they would not look like what they are; the rules are core/names.py's, shared with the CLI."""
     value = value.strip()
     if not value and not allow_empty:
         raise ValueError("must not be empty")

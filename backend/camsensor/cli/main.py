@@ -16,6 +16,7 @@ from pathlib import Path
 from .. import __version__
 from ..core.export_formats import FORMATS   # numpy-free: the parser (--help, --version) stays light
 from ..core.sensor_model_schema import CAMERA_DISTORTION
+from . import forked
 
 EXIT_BAD_INPUT = 2
 
@@ -163,6 +164,8 @@ def cmd_analyze(args) -> int:
     # the per-corner columns are only read by --result and --report: not built for --out alone
     result = run_analysis(board, sessions, images, options, progress=log.stage,
                           corner_columns=bool(args.result or args.report),
+                          # the cross-validation on the other core, beside the statistics
+                          executor=forked.ForkExecutor() if forked.available() else None,
                           inputs={"board": board.to_dict(),
                                   "sessions": [{"label": s.label, "range_m": s.range_m} for s in sessions],
                                   "command": "camsensor analyze"})
@@ -321,8 +324,8 @@ def _inputs_from_corners(path: str):
 
 
 def _check_label(label: str) -> str:
-    """Session labels follow the web service's rules (store/names.py): refused, with the character named."""
-    from ..store.names import check_text, is_blank
+    """Session labels follow the web service's rules (core/names.py): refused, with the character named."""
+    from ..core.names import check_text, is_blank
 
     try:
         label = check_text(label)
@@ -336,7 +339,7 @@ def _check_label(label: str) -> str:
 def _shown_name(file_name: str) -> str:
     """An image's name as printed and stored in the result: control and bidirectional-control
     characters removed (a name "\u202egnp.thgie" would print as "eight.png"), as the service does."""
-    from ..store.names import clean_file_name_part
+    from ..core.names import clean_file_name_part
 
     return clean_file_name_part(file_name) or "unnamed"
 

@@ -27,6 +27,8 @@ from .range_model import GroupSigma, fit_range_model
 from .residuals import compute_residuals, flag_outliers_by_range
 from .sensor_model import build_sensor_model
 from .trust import trust_analysis
+from .validation import METHOD as VALIDATION_METHOD
+from .validation import cross_validate
 
 __all__ = ["SessionInput", "ImageInput", "AnalysisOptions", "run_analysis", "parse_range_tag"]
 
@@ -55,7 +57,7 @@ class ImageInput:
 
 def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[ImageInput],
                  options: AnalysisOptions | None = None, progress: Progress | None = None,
-                 inputs: dict | None = None, corner_columns: bool = True) -> dict:
+                 inputs: dict | None = None, corner_columns: bool = True, executor=None) -> dict:
     """Analyse detected images into the result document: the whole method of the paper.
 
     Calibrate from all used images, compute each corner's residual and range, group the
@@ -79,8 +81,13 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         Provenance recorded in the sensor model (e.g. file names).
     corner_columns : bool, optional
         False leaves out "corners" (every corner's pixel, residual and range as columns:
-        0.25-0.7 s of list building at 20k-70k corners) when no one will read it, e.g. the
-        CLI writing only the sensor model; every other key is the same.
+        0.25-0.7 s of list building at 20k-70k corners) and "systematic_field" (its smooth
+        field per corner) when no one will read them, e.g. the CLI writing only the sensor
+        model; every other key is the same.
+    executor : concurrent.futures.Executor-like, optional
+        Anything with submit(fn) -> an object with result(): the cross-validation is submitted
+        to it and runs while the statistics are computed (the result is the same; the CLI
+        passes a fork of the process). None runs it in line.
 
     Returns
     -------
@@ -149,9 +156,16 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     _fill_image_rows(image_rows, used, calibration, corners, outlier)
 
     report("statistics", 0.7)
-    session_of_corner = np.array([session_index[img.session] for img in used])[corners.view_index]
+    session_of_view = np.array([session_index[img.session] for img in used])
+    session_of_corner = session_of_view[corners.view_index]
     tagged = tag_groups(session_of_corner, sessions)
     all_groups = tagged + measured
+    fit_source = _fit_source(options.fit_groups, sessions, tagged)
+    # the cross-validation refits folds of images and needs nothing computed below: with an
+    # executor it runs beside the statistics (the CLI forks it onto the other core)
+    validation_job = _validation_job(calibration, views, session_of_view, sessions, all_groups, fit_source,
+                                     image_size_px, options)
+    pending = executor.submit(validation_job) if executor is not None and options.validation_folds else None
     stats, sigmas = [], []
     noise_px = corners.standardized_px()
     for i, group in enumerate(all_groups):
@@ -161,7 +175,6 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         report("statistics", 0.7 + 0.2 * (i + 1) / len(all_groups))
 
     report("range model", 0.92)
-    fit_source = _fit_source(options.fit_groups, sessions, tagged)
     fit_input = [g for g, s in zip(sigmas, stats) if s["source"] == fit_source]
     # the image is the unit of replication: per-image sums let the fit and the group
     # intervals resample images within sessions (core/image_bootstrap.py)
@@ -170,28 +183,21 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     group_keys = [f"{g.source}:{g.label}" for g in all_groups]
     image_args = ([g.index for g in all_groups], group_keys, [img.name for img in used], [img.session for img in used])
     noise_sums = ImageSums.from_residuals(noise_px, corners.range_m, corners.view_index, *image_args)
+    # one set of image resamples for the group intervals and the fit
+    boot_weights = resample_counts(noise_sums.stratum, n_boot, boot_rng)
     _add_group_intervals(stats, ImageSums.from_residuals(corners.residual_px, corners.range_m, corners.view_index,
-                                                         *image_args), noise_sums, n_boot, boot_rng)
+                                                         *image_args), noise_sums, boot_weights)
     fit_keys = [k for k, s in zip(group_keys, stats) if s["source"] == fit_source]
-    range_model = fit_range_model(fit_input, form=options.range_form, n_resamples=n_boot, rng=boot_rng,
+    range_model = fit_range_model(fit_input, form=options.range_form, n_resamples=n_boot, weights=boot_weights,
                                   images=noise_sums.select(fit_keys, [g.label for g in fit_input]))
 
     report("trust", 0.94)
-    session_of_view = np.array([session_index[img.session] for img in used])
-    bounds = np.concatenate([[0], np.cumsum([len(v.ids) for v in views])])
-    rows_of_view = {v.name: (i, int(bounds[i]), int(bounds[i + 1])) for i, v in enumerate(views)}
     trust = trust_analysis(
         calibration=calibration, views=views, corners=corners, groups=all_groups, stats=stats,
         image_rows=image_rows, used_names=[img.name for img in used], sessions=sessions,
-        session_of_view=session_of_view, fit_source=fit_source, fit_groups=fit_input, image_size_px=image_size_px,
-        # each fold starts from the all-images solution (2-4 LM iterations instead of 8-11) and
-        # stops at the convergence criterion (1e-4 std; no polishing steps)
-        calibrate_fn=lambda vs: calibrate(vs, image_size_px, model=options.model,
-                                          fix_aspect_ratio=options.fix_aspect_ratio, fix=options.fix,
-                                          initial=_fold_start(calibration, rows_of_view, vs), polish=False),
-        noise_fn=lambda cal, vs, view_index: _noise_model(cal, vs, session_of_view[view_index], sessions,
-                                                          options, fit_source),
-        range_kind=options.range_kind, k=options.validation_folds)
+        session_of_view=session_of_view, fit_groups=fit_input, image_size_px=image_size_px,
+        validation=pending.result() if pending is not None else validation_job(),
+        range_kind=options.range_kind, field_at_corners=corner_columns)
     warnings = trust.warnings + _image_warnings(image_rows) + list(range_model.warnings)
     sensor_model = build_sensor_model(
         calibration=calibration, options=options, images=image_rows,
@@ -219,6 +225,28 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     }
 
 
+def _validation_job(calibration, views, session_of_view, sessions, groups, fit_source, image_size_px,
+                    options: AnalysisOptions) -> Callable[[], dict]:
+    """A call that returns the cross-validation document (validation.py) of this analysis."""
+    k = options.validation_folds
+    if not k:
+        return lambda: {"method": VALIDATION_METHOD, "k": 0, "seed": 0, "skipped": "validation_folds = 0"}
+    bounds = np.concatenate([[0], np.cumsum([len(v.ids) for v in views])])
+    rows_of_view = {v.name: (i, int(bounds[i]), int(bounds[i + 1])) for i, v in enumerate(views)}
+
+    def calibrate_fold(train_views):
+        # each fold starts from the all-images solution (2-4 LM iterations instead of 8-11) and
+        # stops at the convergence criterion (1e-4 std; no polishing steps)
+        return calibrate(train_views, image_size_px, model=options.model, fix_aspect_ratio=options.fix_aspect_ratio,
+                         fix=options.fix, initial=_fold_start(calibration, rows_of_view, train_views), polish=False)
+
+    def noise_model(fold_calibration, train_views, view_index):
+        return _noise_model(fold_calibration, train_views, session_of_view[view_index], sessions, options, fit_source)
+
+    return lambda: cross_validate(views, session_of_view, calibration, calibrate_fold, noise_model,
+                                  range_kind=options.range_kind, groups=groups, k=k)
+
+
 def _fold_start(calibration, rows_of_view: dict, views) -> tuple:
     """calibrate(initial=...) for a fold's views: the all-images intrinsics, these views' poses and
     their rows of its residuals and Jacobians (the fold's first normal equations, not recomputed)."""
@@ -230,10 +258,11 @@ def _fold_start(calibration, rows_of_view: dict, views) -> tuple:
     return calibration.camera.params, poses, tuple(x[rows] for x in calibration.jacobians)
 
 
-def _add_group_intervals(stats: list[dict], raw: ImageSums, noise: ImageSums, n_boot: int, rng) -> None:
+def _add_group_intervals(stats: list[dict], raw: ImageSums, noise: ImageSums, weights: np.ndarray) -> None:
     """Image-bootstrap 95% intervals of each group's sigma_px (per axis, eq. 9, ddof 0) and of
-    its pooled noise sigma (what sigma(range) is fitted to); None for one-image groups."""
-    weights = resample_counts(raw.stratum, n_boot, rng)
+    its pooled noise sigma (what sigma(range) is fitted to); None for one-image groups.
+    weights: (B, M) image-resample counts (resample_counts)."""
+    n_boot = len(weights)
     m_img = raw.images_per_group()
     per_axis = [studentized_group_ci95(raw, weights, ax, ddof=0) for ax in ("_u", "_v")]
     pooled = studentized_group_ci95(noise, weights, "")

@@ -711,10 +711,16 @@ def _id_grid(corners: np.ndarray, ids: np.ndarray, board: BoardSpec) -> np.ndarr
 
 def _square_px(grid: np.ndarray) -> float:
     """Smallest Euclidean distance between row/column neighbours."""
-    d = [np.linalg.norm(np.diff(grid, axis=1), axis=2), np.linalg.norm(np.diff(grid, axis=0), axis=2)]
-    values = np.concatenate([x.ravel() for x in d])
-    values = values[np.isfinite(values)]
-    return float(values.min()) if values.size else float("nan")
+    return float(_squares_px(grid[None])[0])
+
+
+def _squares_px(grids: np.ndarray) -> np.ndarray:
+    """_square_px of each grid (V, rows, cols, 2) -> (V,), NaN where no two neighbours are found."""
+    V = grids.shape[0]
+    d = [np.linalg.norm(np.diff(grids, axis=2), axis=3), np.linalg.norm(np.diff(grids, axis=1), axis=3)]
+    values = np.concatenate([x.reshape(V, -1) for x in d], axis=1)
+    smallest = np.where(np.isfinite(values), values, np.inf).min(axis=1, initial=np.inf)
+    return np.where(np.isfinite(smallest), smallest, np.nan)
 
 
 _SAMPLE_OFFSETS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], np.float64)   # 3x3, centre at 4
@@ -1087,8 +1093,16 @@ def detections_from_corners_json(doc: dict) -> tuple[BoardSpec, tuple[int, int],
             det = Detection(name, False, f"only {len(ids)} corners given; at least {MIN_GIVEN_CORNERS} needed",
                             (w, h), detector="given")
         else:
-            det = Detection(name, True, None, (w, h), corners, ids, "given", _given_square_px(corners, ids, board))
+            det = Detection(name, True, None, (w, h), corners, ids, "given")
         out.append((name, session, det))
+    # each found image's square size, all images in one batch (not ~70 us of numpy calls each)
+    found = [det for _, _, det in out if det.found]
+    if found:
+        grids = np.full((len(found), board.rows * board.cols, 2), np.nan)
+        for g, det in zip(grids, found):
+            g[det.ids] = det.corners_px
+        for det, square in zip(found, _squares_px(grids.reshape(len(found), board.rows, board.cols, 2))):
+            det.square_px = float(square) if math.isfinite(square) else None
     return board, (w, h), out
 
 
@@ -1128,21 +1142,18 @@ def _id_array(value, where, board) -> np.ndarray:
     if not isinstance(value, list) or not (set(map(type, value)) <= {int} or all(
             isinstance(i, int) and not isinstance(i, bool) for i in value)):
         raise ValueError(f"{where}: ids must be a list of whole numbers")
-    if any(not 0 <= i < board.n_corners for i in value):   # checked before numpy, which overflows past 64 bits
+    out_of_range = (f"is out of range; the {board.cols}x{board.rows} board has ids 0..{board.n_corners - 1}")
+    try:
+        ids = np.asarray(value, dtype=np.int64).reshape(-1)
+    except OverflowError:   # a Python int beyond 64 bits: certainly out of range, named as given
         bad = next(i for i in value if not 0 <= i < board.n_corners)
-        raise ValueError(f"{where}: id {bad} is out of range; the {board.cols}x{board.rows} board "
-                         f"has ids 0..{board.n_corners - 1}")
-    ids = np.asarray(value, dtype=int)
+        raise ValueError(f"{where}: id {bad} {out_of_range}") from None
     bad = (ids < 0) | (ids >= board.n_corners)
     if bad.any():
-        raise ValueError(f"{where}: id {int(ids[bad][0])} is out of range; the {board.cols}x{board.rows} board "
-                         f"has ids 0..{board.n_corners - 1}")
+        raise ValueError(f"{where}: id {int(ids[bad][0])} {out_of_range}")
     repeated = np.flatnonzero(np.bincount(ids, minlength=board.n_corners) > 1)
     if repeated.size:
         raise ValueError(f"{where}: id {int(repeated[0])} appears more than once")
     return ids
 
 
-def _given_square_px(corners, ids, board) -> float | None:
-    value = _square_px(_id_grid(corners, ids, board))
-    return value if math.isfinite(value) else None

@@ -94,30 +94,41 @@ class ImageSums:
 
 
 def resample_counts(stratum, n_resamples: int, rng: np.random.Generator) -> np.ndarray:
-    """(B, M) counts: in each resample, each stratum's m images are drawn m times with replacement."""
+    """(B, M) counts: in each resample, each stratum's m images are drawn m times with replacement
+    (m uniform draws counted with one bincount per stratum: the multinomial(m, 1/m) counts, ~7x
+    faster than numpy's per-row multinomial)."""
     stratum = np.asarray(stratum)
     if n_resamples < 1:
         raise ValueError("n_resamples must be at least 1")
     counts = np.zeros((n_resamples, stratum.size))
+    row_offset = np.arange(n_resamples)[:, None]
     for s in dict.fromkeys(stratum.tolist()):
         members = np.flatnonzero(stratum == s)
-        counts[:, members] = rng.multinomial(members.size, np.full(members.size, 1.0 / members.size),
-                                             size=n_resamples)
+        m = members.size
+        draws = rng.integers(0, m, size=(n_resamples, m)) + row_offset * m
+        counts[:, members] = np.bincount(draws.ravel(), minlength=n_resamples * m).reshape(n_resamples, m)
     return counts
 
 
 def group_moments(sums: ImageSums, weights: np.ndarray, ddof: int = 1) -> dict:
     """Group statistics under image weights (..., M): n, mean range, variance per axis
     (about the group mean, with ddof). Empty or single-corner groups give NaN."""
-    w = np.asarray(weights, dtype=float)
-    n = w @ sums.n
+    n, s_r, s_u, ss_u, s_v, ss_v = _weighted(weights, sums.n, sums.s_r, sums.s_u, sums.ss_u, sums.s_v, sums.ss_v)
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = {"n": n, "range_m": (w @ sums.s_r) / n}
-        for ax in ("u", "v"):
-            s1, s2 = w @ getattr(sums, f"s_{ax}"), w @ getattr(sums, f"ss_{ax}")
+        out = {"n": n, "range_m": s_r / n}
+        for ax, s1, s2 in (("u", s_u, ss_u), ("v", s_v, ss_v)):
             var = (s2 - s1 * s1 / n) / (n - ddof)
             out[f"var_{ax}"] = np.where(n > max(ddof, 1), np.maximum(var, 0.0), np.nan)
     return out
+
+
+def _weighted(weights, *columns: np.ndarray) -> list[np.ndarray]:
+    """[weights @ c for c in columns] as one matrix product: (..., M) @ (M, k G) reads the (B, M)
+    weights once (5 ms instead of 27 for six (1281, 9) sums under 999 resamples)."""
+    w = np.asarray(weights, dtype=float)
+    g = columns[0].shape[1]
+    out = w @ np.hstack(columns)
+    return [out[..., i * g:(i + 1) * g] for i in range(len(columns))]
 
 
 def group_sigma_px(sums: ImageSums, weights: np.ndarray, axis: str = "", ddof: int = 1) -> np.ndarray:
@@ -139,14 +150,13 @@ def _log_sigma_se(sums: "ImageSums", weights: np.ndarray, axis: str) -> np.ndarr
     group variance is a ratio V = sum(ss) / sum(n) over images, so var(V) ~ sum w (ss - V n)^2 /
     (sum w n)^2, times m / (m - 1) for m images; se(log sigma) = se(V) / (2 V). Corner means are
     taken as 0 here (residuals are), which only the spread of this error needs."""
-    w = np.asarray(weights, dtype=float)
     ss, k = ((sums.ss_u + sums.ss_v), 2.0) if axis == "" else (getattr(sums, "ss" + axis), 1.0)
     n = k * sums.n
-    sw, nw = w @ ss, w @ n
+    # sum w (ss - V n)^2 expanded, so no (B, M, G) array is formed
+    sw, nw, w_ss2, w_ssn, w_n2 = _weighted(weights, ss, n, ss * ss, ss * n, n * n)
     with np.errstate(invalid="ignore", divide="ignore"):
         V = sw / nw
-        # sum w (ss - V n)^2 expanded, so no (B, M, G) array is formed
-        resid2 = w @ (ss * ss) - 2.0 * V * (w @ (ss * n)) + V * V * (w @ (n * n))
+        resid2 = w_ss2 - 2.0 * V * w_ssn + V * V * w_n2
         m = np.count_nonzero(sums.n > 0, axis=0).astype(float)
         var_V = np.maximum(resid2, 0.0) / (nw * nw) * m / np.maximum(m - 1.0, 1.0)
         return 0.5 * np.sqrt(var_V) / V

@@ -30,7 +30,7 @@ SHAPIRO_MAX_N = 5000          # scipy: p-values may be inaccurate above this
 # Henze-Zirkler is O(n^2): larger samples are tested on a fixed-seed random subsample of
 # HZ_MAX_N points. That is a valid test of the same hypothesis (rows drawn without regard
 # to their values are an iid sample of the same distribution; the subsample is re-whitened
-# and beta uses its size), and it bounds the cost at HZ_MAX_N^2 / 2 kernel terms: 2e6, ~15-35 ms
+# and beta uses its size), and it bounds the cost at HZ_MAX_N^2 / 2 kernel terms: 2e6, ~8-15 ms
 # per group (an analysis runs it on ~9 groups). Why 2000 (5000 before: 12.5e6 terms, 0.1-0.2 s
 # per group, a third of a 400-image analysis): its size is the nominal 5% already (0.0475 over 400
 # seeded normal samples, tests/core/test_normality.py), but its power against subtle departures
@@ -38,6 +38,7 @@ SHAPIRO_MAX_N = 5000          # scipy: p-values may be inaccurate above this
 # n = 2000 against 51% at 5000 (1.2 sigma: 11% / 13%; bench/bench_hz.py). The
 # other tests of a group (Mardia, D'Agostino, Anderson-Darling, Geary) still use every corner.
 HZ_MAX_N = 2000
+HZ_FLOAT32_N = 1000           # from here the pair kernel runs in float32 (_hz_pair_sum)
 _SUBSAMPLE_SEED = 0           # fixed: the same input always gives the same result
 _MIN_N = {"geary": 3, "shapiro": 3, "dagostino": 8, "anderson": 8, "moments": 3,
           "bivariate": 8}
@@ -317,13 +318,18 @@ def _hz_pair_sum(y: np.ndarray, b2: float, block: int = 64) -> float:
     Upper-triangle blocks only (the kernel is symmetric, the diagonal is n), with the
     squared distance built column by column from differences: an (n, p) @ (p, n) matmul
     with p = 2 is slow in BLAS and sq_i + sq_j - 2 y_i.y_j loses digits to cancellation.
-    A 64-row block (64 x n doubles, 1 MB at n = HZ_MAX_N) stays in cache: at n = 2000 it
-    takes 19.5 ms against 28 ms with 256 rows (which was ~7x faster than the dense 1000-row
-    form at n = 5000); the blockings agree within 1e-15 relative.
+    A 64-row block (64 x n doubles, 1 MB at n = HZ_MAX_N) stays in cache.
+    From n = HZ_FLOAT32_N the kernel is evaluated in float32 and summed in float64: numpy's
+    float32 exp is vectorised, 2.6x faster at n = 2000 (7.7 against 20 ms); each term is within
+    1e-7 relative, the statistic within ~1.5e-6 and its p-value within ~3e-5 relative of the
+    float64 sum, far below what any decision at n >= 1000 turns on. Smaller n keeps float64
+    (published values are matched to 1e-6 there).
     """
     n, p = y.shape
+    dtype = np.float32 if n >= HZ_FLOAT32_N else np.float64
+    y = np.asarray(y, dtype=dtype)
     total = float(n)
-    c = -0.5 * b2
+    c = dtype(-0.5 * b2)
     for s in range(0, n, block):
         e = min(s + block, n)
         d = np.subtract.outer(y[s:e, 0], y[s:, 0])
@@ -334,7 +340,7 @@ def _hz_pair_sum(y: np.ndarray, b2: float, block: int = 64) -> float:
             d += t
         d *= c
         np.exp(d, out=d)
-        total += 2.0 * (float(d[:, e - s:].sum()) + float(np.triu(d[:, :e - s], 1).sum()))
+        total += 2.0 * (float(d[:, e - s:].sum(dtype=np.float64)) + float(np.triu(d[:, :e - s], 1).sum(dtype=np.float64)))
     return total
 
 

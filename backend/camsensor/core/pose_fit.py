@@ -137,7 +137,8 @@ def fit_poses(camera: Camera, points_board_m, observed_px, T_init) -> PoseFits:
 
     Each view runs fit_pose's own Levenberg-Marquardt (lambda from 1e-6, /10 on a success,
     x10 on a failure; done when a step is below 1e-12 relative, the cost falls by <= 1e-10
-    relative, or lambda passes 1e8), but the views still running are stepped together.
+    relative, a rejected step could lower it by <= 1e-10 relative, or lambda passes 1e8), but the
+    views still running are stepped together.
     """
     sizes = np.array([len(p) for p in points_board_m])
     V, L = len(sizes), int(sizes.max())
@@ -181,11 +182,17 @@ def fit_poses(camera: Camera, points_board_m, observed_px, T_init) -> PoseFits:
         acc, rej = active[ok], active[~ok]
         small = np.linalg.norm(step[ok], axis=1) < _STEP_TOL * (1.0 + np.linalg.norm(t[acc], axis=1))
         done_acc = small | (cost[acc] - cost_new[ok] <= 1e-10 * np.maximum(cost[acc], 1e-300))
+        # a rejected step the quadratic model says could lower the cost by no more than that
+        # same 1e-10: at the optimum to rounding (else lambda climbs x10 per round to 1e8:
+        # up to 15 more rounds). The model's decrease of sum r^2 is step . (g + lam D step).
+        s_rej = step[~ok]
+        predicted = np.sum(s_rej * (g[~ok] + lam[rej][:, None] * diag[~ok] * s_rej), axis=1)
+        done_rej = np.isfinite(cost_new[~ok]) & (predicted <= 1e-10 * cost[rej])
         R[acc], t[acc], r[acc], B[acc], cam[acc], cost[acc] = R_new[ok], t_new[ok], r_new[ok], B_new[ok], \
             cam_new[ok], cost_new[ok]
         lam[acc] = np.maximum(lam[acc] / 10, 1e-12)
         lam[rej] *= 10
-        done_rej = lam[rej] > 1e8                  # no step lowers the cost: at the optimum to rounding
+        done_rej |= lam[rej] > 1e8                  # no step lowers the cost: at the optimum to rounding
         converged[acc[done_acc]] = True
         converged[rej[done_rej]] = True
         active = np.concatenate([acc[~done_acc], rej[~done_rej]])

@@ -410,7 +410,8 @@ def _floor_warnings(m: RangeModel) -> list[str]:
 
 def fit_range_model(groups: list[GroupSigma], form: str = "linear", *, error_scale: str = "birge",
                     floor_px: float | None = None, per_axis: bool = True, images: ImageSums | None = None,
-                    n_resamples: int = DEFAULT_N_RESAMPLES, rng: np.random.Generator | None = None) -> RangeModel:
+                    n_resamples: int = DEFAULT_N_RESAMPLES, rng: np.random.Generator | None = None,
+                    weights: np.ndarray | None = None) -> RangeModel:
     """Weighted least-squares fit of sigma(range) over the groups (paper sec. 4.4).
 
     Parameters
@@ -438,6 +439,10 @@ def fit_range_model(groups: list[GroupSigma], form: str = "linear", *, error_sca
         Bootstrap resamples (default 999).
     rng : numpy.random.Generator, optional
         The bootstrap's generator; None: default_rng(DEFAULT_SEED), so a fit is reproducible.
+    weights : array (n_resamples, images), optional
+        The image-resample counts to use (`resample_counts` of `images.stratum`) instead of
+        drawing new ones, e.g. those the analysis' group intervals used: one set of resamples
+        for every interval of an analysis.
 
     Returns
     -------
@@ -482,7 +487,11 @@ def fit_range_model(groups: list[GroupSigma], form: str = "linear", *, error_sca
         if int(n_resamples) < 99:
             raise ValueError("an image bootstrap needs at least 99 resamples for a 95% interval")
         rng = rng if rng is not None else np.random.default_rng(DEFAULT_SEED)
-        weights = resample_counts(images.stratum, int(n_resamples), rng)
+        if weights is None:
+            weights = resample_counts(images.stratum, int(n_resamples), rng)
+        elif np.shape(weights) != (int(n_resamples), len(images.stratum)):
+            raise ValueError(f"weights must be ({int(n_resamples)} resamples, {len(images.stratum)} images), "
+                             f"got {np.shape(weights)}")
         boot = {"sums": images, "weights": weights, "moments": group_moments(images, weights)}
         empty = ~np.all(boot["moments"]["n"] >= 2, axis=1)
         if empty.mean() > 0.1 or np.all(images.images_per_group() < 2):

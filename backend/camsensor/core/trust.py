@@ -20,7 +20,6 @@ from .quality_warnings import (
     tag_mismatch_warnings,
 )
 from .systematic import DEFAULT_DEGREE, SYSTEMATIC_THRESHOLD, systematic_split
-from .validation import DEFAULT_K, cross_validate
 
 
 @dataclass
@@ -31,14 +30,15 @@ class TrustResult:
 
 
 def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, used_names, sessions,
-                   session_of_view, fit_source, fit_groups, image_size_px, calibrate_fn, noise_fn,
-                   range_kind="euclidean", k: int = DEFAULT_K, seed: int = 0,
-                   degree: int = DEFAULT_DEGREE) -> TrustResult:
+                   session_of_view, fit_groups, image_size_px, validation: dict, range_kind="euclidean",
+                   degree: int = DEFAULT_DEGREE, field_at_corners: bool = True) -> TrustResult:
     """Adds systematic_fraction / random_sigma_px to `image_rows` (used rows) and `stats` (in place),
     and returns the warnings and the result / model keys.
 
     groups: the Group objects behind `stats` (same order); fit_groups: the GroupSigma list R(range)
-    was fitted to (their ranges are where the projection uncertainty is evaluated).
+    was fitted to (their ranges are where the projection uncertainty is evaluated); validation:
+    cross_validate's document (run by the caller, possibly concurrently); field_at_corners: False
+    leaves out the per-corner smooth field (the dashboard's; ~0.1 s of rounding at 70k corners).
     """
     split = systematic_split(calibration.camera, views, calibration.T_cam_board, corners.residual_px,
                              calibration.leverage, degree)
@@ -56,11 +56,6 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
         s["random_sigma_px"] = split.random_sigma_px(group.index)
     fraction = split.fraction()
 
-    if k:
-        validation = cross_validate(views, session_of_view, calibration, calibrate_fn, noise_fn,
-                                    range_kind=range_kind, groups=groups, k=k, seed=seed)
-    else:
-        validation = {"method": "k-fold by image", "k": 0, "seed": int(seed), "skipped": "validation_folds = 0"}
     summary, full_map = projection_uncertainty(calibration.camera, calibration.params_cov,
                                                [g.range_m for g in fit_groups], range_kind=range_kind)
 
@@ -74,13 +69,14 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
                   "definition": "share of the residual variance explained by a smooth per-image field "
                                 "(polynomial in board coordinates, u and v separately) beyond what it "
                                 "explains on pure noise after the pose fit; ~0 for pure noise"}
-    # the fitted field at each corner, in the order of the result's "corners" columns (the
-    # dashboard draws it over the image beside the residual arrows)
-    r4 = lambda a: [round(float(x), 4) for x in a]  # noqa: E731  -- 0.1 mpx: far below any residual
-    field_at_corners = {"du_px": r4(split.field_px[:, 0]), "dv_px": r4(split.field_px[:, 1])}
+    result_keys = {"systematic": systematic, "validation": validation, "projection_uncertainty": full_map}
+    if field_at_corners:
+        # the fitted field at each corner, in the order of the result's "corners" columns (the
+        # dashboard draws it over the image beside the residual arrows)
+        r4 = lambda a: [round(float(x), 4) for x in a]  # noqa: E731  -- 0.1 mpx: far below any residual
+        result_keys["systematic_field"] = {"du_px": r4(split.field_px[:, 0]), "dv_px": r4(split.field_px[:, 1])}
     return TrustResult(
         warnings=warnings,
-        result_keys={"systematic": systematic, "systematic_field": field_at_corners, "validation": validation,
-                     "projection_uncertainty": full_map},
+        result_keys=result_keys,
         model_keys={"systematic_fraction": fraction, "validation": validation, "projection_uncertainty": summary},
     )

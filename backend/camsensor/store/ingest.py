@@ -14,7 +14,8 @@ import zlib
 from dataclasses import dataclass
 from pathlib import PurePosixPath
 
-from . import image_check, image_format, names, repo
+from ..core import names
+from . import image_check, image_format, repo
 from .files import CHUNK_BYTES, ImageFiles, TempFile
 
 MB = 1024 * 1024
@@ -67,7 +68,7 @@ def _too_big(size_bytes: int, limit_bytes: int, setting: str) -> str:
 
 def display_name(raw: str | None, keep_folders: bool = False) -> str:
     """A safe display name: no path components, no control or bidirectional-control characters
-    (store/names.py: removed, not refused), at most 200 characters."""
+    (core/names.py: removed, not refused), at most 200 characters."""
     parts = [names.clean_file_name_part(p) for p in re.split(r"[\\/]", raw or "")]
     parts = [p for p in parts if p not in ("", ".", "..")]
     if not keep_folders:
