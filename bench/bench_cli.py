@@ -10,12 +10,15 @@ Corners: core/synthetic's known opencv5 camera (640x480, or the same lens at 400
 tagged sessions 50-80, 80-110 and 110-140 cm, plus N(0, 0.2 px) per axis. One corners JSON
 (the CLI's schema) and one mrcal corners.vnl per size.
 
-Sides, each a fresh process timed from start to exit (wall clock), run interleaved: every round
+Sides, each a fresh process timed from start to exit (wall clock; its CPU time, user + system
+of it and its children, is printed beside), run interleaved: every round
 runs every side once in turn, so a burst of load on the shared machine hits all alike; the
 median per side over --rounds rounds is printed, and the load average before every size.
 - camsensor: `python -m camsensor.cli analyze --corners F --out m.json --quiet`: the default
   analysis (calibration with std, residuals, every group's tests, the image bootstrap with 999
-  resamples, 5-fold cross-validation by image, the sensor model).
+  resamples, 5-fold cross-validation by image, the sensor model). It runs the cross-validation
+  in a forked copy of itself beside the statistics (both cores); OpenCV's calibrateCamera also
+  runs on both (its CPU time exceeds its wall time).
 - opencv: `python -c`: import cv2, numpy and json, read the same corners JSON, cv2.calibrateCamera,
   print the RMS.
 - opencv-ext: the same with cv2.calibrateCameraExtended (the intrinsics' std, as camsensor gives);
@@ -31,6 +34,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import shutil
 import statistics
 import subprocess
@@ -99,13 +103,16 @@ def write_corners(n: int, board: BoardSpec, cam: SyntheticCamera, noise_px: floa
     return corners
 
 
-def timed(cmd, env, cwd, timeout_s) -> float:
+def timed(cmd, env, cwd, timeout_s) -> tuple[float, float]:
+    """(wall seconds, CPU seconds: user + system of the process and every child it waited for)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout_s)
     seconds = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"{cmd[0]} {' '.join(cmd[1:4])} ... failed: {(proc.stderr or proc.stdout)[-500:]}")
-    return seconds
+    return seconds, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def main() -> None:
@@ -162,6 +169,7 @@ def main() -> None:
                                   "--object-height-n", str(rows), "--outdir", str(mdir), "img*.png"]
             env = {"camsensor": ours_env, "opencv": py_env, "opencv-ext": py_env, "mrcal": mrcal_env}
             times: dict[str, list[float]] = {k: [] for k in sides}
+            cpu: dict[str, list[float]] = {k: [] for k in sides}
             skipped: dict[str, str] = {}
             print(f"\n{n} images ({n * cols * rows} corners); load average {os.getloadavg()[0]:.2f}", flush=True)
             for r in range(args.rounds):
@@ -170,14 +178,18 @@ def main() -> None:
                         continue
                     timeout = args.ext_timeout if side == "opencv-ext" else 3600
                     try:
-                        times[side].append(timed(cmd, env[side], folder if side != "mrcal" else mdir, timeout))
+                        wall_s, cpu_s = timed(cmd, env[side], folder if side != "mrcal" else mdir, timeout)
+                        times[side].append(wall_s)
+                        cpu[side].append(cpu_s)
                     except subprocess.TimeoutExpired:
                         skipped[side] = f"over {timeout:.0f} s"
                 print(f"  round {r + 1}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in times.items() if v
                                                        and k not in skipped) + f"; load {os.getloadavg()[0]:.2f}",
                       flush=True)
             med = {k: statistics.median(v) for k, v in times.items() if v and k not in skipped}
+            med_cpu = {k: statistics.median(v) for k, v in cpu.items() if v and k not in skipped}
             results.append((n, med, skipped))
+            print("  CPU (user + system, median): " + ", ".join(f"{k} {v:.2f} s" for k, v in med_cpu.items()))
             for side, why in skipped.items():
                 print(f"  {side}: skipped at {n} images ({why} on its first run)")
 

@@ -107,3 +107,17 @@ def test_batched_split_equals_one_fit_per_image():
     assert np.allclose(split.random_px2, (corners.residual_px - field) ** 2 / np.clip(1 - h - p, 0.05, None),
                        rtol=1e-9, atol=1e-14)
     assert np.array_equal(split.field_dof, dofs)
+
+
+def test_the_calibrations_pose_jacobian_gives_the_same_split():
+    # Oracle: the split that projects every corner again for its pose Jacobian (identity: the
+    # calibration's d(pixel)/d(pose) at its optimum is that same Jacobian); tolerance 1e-12 px.
+    views, _, _ = bent_board_views(4, 0.003, SIGMA)
+    cal = calibrate(views, (640, 480), model="paper")
+    corners = compute_residuals(cal.camera, views, cal.T_cam_board, leverage=cal.leverage)
+    own = systematic_split(cal.camera, views, cal.T_cam_board, corners.residual_px, cal.leverage)
+    reused = systematic_split(cal.camera, views, cal.T_cam_board, corners.residual_px, cal.leverage,
+                              pose_jacobian=cal.jacobians[2])
+    assert own.fraction() > 0.3                      # a bent board: there is a field to get wrong
+    np.testing.assert_allclose(reused.field_px, own.field_px, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(reused.random_px2, own.random_px2, rtol=1e-10, atol=1e-15)

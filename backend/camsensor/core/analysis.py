@@ -33,6 +33,7 @@ from .validation import cross_validate
 __all__ = ["SessionInput", "ImageInput", "AnalysisOptions", "run_analysis", "parse_range_tag"]
 
 MIN_IMAGES = 3
+FOLD_STEP_TOL_STD = 1e-2   # the cross-validation folds' convergence (calibrate's step_tol_std)
 RESULT_SCHEMA = "camsensor.analysis/1"
 
 Progress = Callable[[str, float], None]
@@ -235,10 +236,12 @@ def _validation_job(calibration, views, session_of_view, sessions, groups, fit_s
     rows_of_view = {v.name: (i, int(bounds[i]), int(bounds[i + 1])) for i, v in enumerate(views)}
 
     def calibrate_fold(train_views):
-        # each fold starts from the all-images solution (2-4 LM iterations instead of 8-11) and
-        # stops at the convergence criterion (1e-4 std; no polishing steps)
+        # each fold starts from the all-images solution (1-3 LM iterations instead of 8-11) and
+        # stops within 0.01 std of its optimum, no polishing: the fold estimates feed a spread of
+        # about one std and the held-out images' pose fits
         return calibrate(train_views, image_size_px, model=options.model, fix_aspect_ratio=options.fix_aspect_ratio,
-                         fix=options.fix, initial=_fold_start(calibration, rows_of_view, train_views), polish=False)
+                         fix=options.fix, initial=_fold_start(calibration, rows_of_view, train_views), polish=False,
+                         step_tol_std=FOLD_STEP_TOL_STD)
 
     def noise_model(fold_calibration, train_views, view_index):
         return _noise_model(fold_calibration, train_views, session_of_view[view_index], sessions, options, fit_source)

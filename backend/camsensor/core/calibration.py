@@ -160,7 +160,7 @@ def check_fix(model: str, fix) -> tuple[str, ...]:
 def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspect_ratio: bool = False,
               fix_principal_point: bool = False, fix: tuple[str, ...] = (), board_warp: bool = False,
               progress: Callable[[float], None] | None = None, initial=None,
-              polish: bool = True) -> CalibrationResult:
+              polish: bool = True, step_tol_std: float | None = None) -> CalibrationResult:
     """Calibrate `model` from planar-board views (paper sec. 4.1, Table 3).
 
     Zhang's closed-form start, then Levenberg-Marquardt over the intrinsics and every
@@ -205,6 +205,11 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         two more Gauss-Newton steps (to ~1e-9 std). False stops at the criterion: within 1e-4 std
         of the polished answer, at two fewer Jacobians (the cross-validation folds, whose
         estimates only feed a spread over folds, do so).
+    step_tol_std : float, optional
+        Converged when the Gauss-Newton step left is below this many std, in the intrinsics and
+        over all parameters; default STEP_STD_TOL / POSE_STEP_STD_TOL (1e-4 / 1e-3). The
+        cross-validation folds use 1e-2: their estimates feed a spread over folds of about one
+        std, which 0.01 std cannot move, and it saves one or two Jacobians per fold.
 
     Returns
     -------
@@ -272,8 +277,10 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         if r0.shape == problem.observed_px.shape and A0.shape == (len(r0), 2, len(theta0)) and B0.shape == (
                 len(r0), 2, 6):
             blocks0 = problem.blocks_from(r0, A0, B0)   # the same numbers normal_equations would give
+    tol = (STEP_STD_TOL, POSE_STEP_STD_TOL) if step_tol_std is None else (float(step_tol_std),) * 2
     theta, R, t, iterations, converged, message, blocks = _levenberg_marquardt(
-        problem, theta0, R0, t0, progress, lam0=1e-3 if initial is None else 1e-8, polish=polish, blocks=blocks0)
+        problem, theta0, R0, t0, progress, lam0=1e-3 if initial is None else 1e-8, polish=polish, blocks=blocks0,
+        tol=tol)
 
     r = blocks.residuals  # the normal equations at the returned optimum (no recomputation)
     n_corners = r.shape[0]
@@ -754,7 +761,7 @@ def _exp_so3(w: np.ndarray) -> np.ndarray:
 
 
 def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float = 1e-3, polish: bool = True,
-                         blocks: _Blocks | None = None):
+                         blocks: _Blocks | None = None, tol: tuple[float, float] = (STEP_STD_TOL, POSE_STEP_STD_TOL)):
     """LM with Marquardt (diagonal) damping and Nielsen's lambda update.
 
     Each trial point gets its residuals and Jacobians in one projection (a rejected step,
@@ -767,6 +774,7 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
     so cost differences below ~1e-12 relative are noise. There a step is judged by the
     gradient instead (accepted when |J^T r| shrinks).
     polish: finish with _polish's Gauss-Newton steps (False: stop at the STEP_STD_TOL criterion).
+    tol: (intrinsics, all) step-left limits in std (calibrate's step_tol_std).
     lam0: the initial damping; a warm start near the optimum takes nearly Gauss-Newton steps
     (1e-8): Marquardt damping of 1e-3 would slow the weakly determined directions (k2, k3)
     down to a few percent per step.
@@ -787,7 +795,7 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
             progress(min(0.95, iteration / 30.0))
         if grad_cos < _GRAD_COS_TOL or cost <= 0.5 * n_corners * _EXACT_RMS_PX ** 2:
             return theta, R, t, iteration - 1, True, "converged", blocks
-        if gn_std[0] < STEP_STD_TOL and gn_std[1] < POSE_STEP_STD_TOL:
+        if gn_std[0] < tol[0] and gn_std[1] < tol[1]:
             if polish:
                 theta, R, t, blocks, gn_std = _polish(problem, theta, R, t, blocks, cost, gn_std)
             return theta, R, t, iteration - 1, True, (

@@ -84,9 +84,11 @@ class SystematicSplit:
 
 
 def systematic_split(camera: Camera, views, T_cam_board, residual_px: np.ndarray, leverage: np.ndarray | None,
-                     degree: int = DEFAULT_DEGREE) -> SystematicSplit:
+                     degree: int = DEFAULT_DEGREE, pose_jacobian: np.ndarray | None = None) -> SystematicSplit:
     """Fit the smooth field per image. views: calibration.View list; residual_px (N, 2) observed -
-    reprojected over the views in order; leverage (N, 2) the calibration's hat diagonal (None: pose only)."""
+    reprojected over the views in order; leverage (N, 2) the calibration's hat diagonal (None: pose only);
+    pose_jacobian: (N, 2, 6) d(pixel)/d(pose) at these poses, e.g. the calibration's own (its
+    `jacobians[2]`), which saves projecting every corner again; None computes it."""
     residual_px = np.asarray(residual_px, dtype=float)
     field = np.zeros_like(residual_px)
     p_diag = np.zeros_like(residual_px)
@@ -105,7 +107,10 @@ def systematic_split(camera: Camera, views, T_cam_board, residual_px: np.ndarray
         rows = np.where(valid, starts[idx, None] + np.arange(L)[None, :], starts[idx, None])  # pad: a real corner
         obj = _stack_points(views, idx, L, sizes)
         w = valid[:, :, None].astype(float)
-        _, B, _ = pose_jacobians(camera, T[idx, :3, :3], T[idx, :3, 3], obj)
+        if pose_jacobian is None:
+            _, B, _ = pose_jacobians(camera, T[idx, :3, :3], T[idx, :3, 3], obj)
+        else:
+            B = pose_jacobian[rows]
         B = (B * w[:, :, :, None]).reshape(len(idx), 2 * L, 6)
         Q = np.linalg.qr(B)[0]   # (G, 2L, 6); Householder's Q: the field is sensitive to Q's orthogonality
         h_all[rows[valid]] = np.sum(Q * Q, axis=2).reshape(len(idx), L, 2)[valid]

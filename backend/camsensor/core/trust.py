@@ -41,7 +41,8 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
     leaves out the per-corner smooth field (the dashboard's; ~0.1 s of rounding at 70k corners).
     """
     split = systematic_split(calibration.camera, views, calibration.T_cam_board, corners.residual_px,
-                             calibration.leverage, degree)
+                             calibration.leverage, degree,
+                             pose_jacobian=None if calibration.jacobians is None else calibration.jacobians[2])
     by_name = {r["name"]: r for r in image_rows}
     image_range_m = np.zeros(len(views))
     # the corners of view v are one contiguous run (views in order): slices, not a mask per view
