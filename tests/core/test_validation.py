@@ -93,3 +93,31 @@ def test_pose_only_fit_recovers_the_pose_and_absorbs_six_dof():
         noisy = exact_px + rng.normal(0, 0.5, exact_px.shape)
         sq.append(fit_pose(camera, DEMO_BOARD.object_points_m(ids), noisy, T).standardized_px() ** 2)
     assert np.mean(sq) == pytest.approx(0.25, rel=0.03)   # 21600 squares: sd of the mean ~1%
+
+
+def test_the_analysis_quick_folds_give_the_exact_folds_validation(monkeypatch):
+    # The analysis' folds stop within 0.01 std, unpolished, and reuse the all-images leverage
+    # (analysis._validation_job). Oracle: the same cross-validation with every fold calibrated
+    # to the polished optimum with its own leverage. Tolerances: coverage within one corner in
+    # 2000 (0.0005), mean NIS 2e-3 relative, fold spreads 5% (observed at these 15 images: 0, 1e-3,
+    # 0.75%).
+    import camsensor.core.analysis as analysis
+
+    _, sessions, images = synthetic_inputs(seed=3, n_per_band=5)
+    options = AnalysisOptions(model="paper", range_bins=3)
+    quick = run_analysis(DEMO_BOARD, sessions, images, options)["validation"]
+    exact_calibrate = analysis.calibrate
+
+    def exact(views, size, **kw):
+        if kw.get("initial") is not None:                     # a fold: drop every shortcut
+            kw = {k: v for k, v in kw.items() if k not in ("polish", "step_tol_std", "leverage")}
+        return exact_calibrate(views, size, **kw)
+
+    monkeypatch.setattr(analysis, "calibrate", exact)
+    reference = run_analysis(DEMO_BOARD, sessions, images, options)["validation"]
+    assert quick["n"] == reference["n"] == 15 * DEMO_BOARD.n_corners
+    assert abs(quick["coverage95"] - reference["coverage95"]) <= 5e-4
+    assert quick["mean_nis"] == pytest.approx(reference["mean_nis"], rel=2e-3)
+    assert quick["mean_nis"] != reference["mean_nis"]            # the shortcuts are in force
+    for name, s in reference["intrinsics"].items():
+        assert quick["intrinsics"][name]["fold_spread"] == pytest.approx(s["fold_spread"], rel=0.05), name

@@ -238,10 +238,18 @@ def _validation_job(calibration, views, session_of_view, sessions, groups, fit_s
     def calibrate_fold(train_views):
         # each fold starts from the all-images solution (1-3 LM iterations instead of 8-11) and
         # stops within 0.01 std of its optimum, no polishing: the fold estimates feed a spread of
-        # about one std and the held-out images' pose fits
-        return calibrate(train_views, image_size_px, model=options.model, fix_aspect_ratio=options.fix_aspect_ratio,
+        # about one std and the held-out images' pose fits. Its leverage (for the fold's noise
+        # model) is the all-images fit's: the pose share, nearly all of it, is each image's own;
+        # the intrinsics' share (~9 / 2N per residual) grows by a quarter without a fifth of the
+        # images, which moved the held-out mean NIS by 6e-4 relative at 39 images, 5e-5 at 405
+        # (tests/core/test_validation.py; the QR it saves is a fifth of a fold's time)
+        fold = calibrate(train_views, image_size_px, model=options.model, fix_aspect_ratio=options.fix_aspect_ratio,
                          fix=options.fix, initial=_fold_start(calibration, rows_of_view, train_views), polish=False,
-                         step_tol_std=FOLD_STEP_TOL_STD)
+                         step_tol_std=FOLD_STEP_TOL_STD, leverage=False)
+        if fold.leverage is None and calibration.leverage is not None:
+            rows = np.concatenate([np.arange(*rows_of_view[v.name][1:]) for v in train_views])
+            fold.leverage = calibration.leverage[rows]
+        return fold
 
     def noise_model(fold_calibration, train_views, view_index):
         return _noise_model(fold_calibration, train_views, session_of_view[view_index], sessions, options, fit_source)

@@ -160,7 +160,7 @@ def check_fix(model: str, fix) -> tuple[str, ...]:
 def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspect_ratio: bool = False,
               fix_principal_point: bool = False, fix: tuple[str, ...] = (), board_warp: bool = False,
               progress: Callable[[float], None] | None = None, initial=None,
-              polish: bool = True, step_tol_std: float | None = None) -> CalibrationResult:
+              polish: bool = True, step_tol_std: float | None = None, leverage: bool = True) -> CalibrationResult:
     """Calibrate `model` from planar-board views (paper sec. 4.1, Table 3).
 
     Zhang's closed-form start, then Levenberg-Marquardt over the intrinsics and every
@@ -210,6 +210,11 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         over all parameters; default STEP_STD_TOL / POSE_STEP_STD_TOL (1e-4 / 1e-3). The
         cross-validation folds use 1e-2: their estimates feed a spread over folds of about one
         std, which 0.01 std cannot move, and it saves one or two Jacobians per fold.
+    leverage : bool, optional
+        False skips the hat-matrix diagonal (`leverage` is then None) and takes the covariance
+        from the inverse of the Schur complement instead of the batched QR and SVD of the
+        projected Jacobian (the same matrix; its accuracy goes with cond(J)^2 instead of
+        cond(J)): what the cross-validation folds, which use neither, save per fold.
 
     Returns
     -------
@@ -297,8 +302,12 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
     _check_observable(S, free_names)
     dof = problem.dof
     sigma0_sq = sum_sq / dof if dof > 0 else float("nan")
-    projected = problem.projected_intrinsics(theta, R, t, blocks)  # one QR and SVD for both uses
-    cov_free = sigma0_sq * problem.intrinsics_covariance(theta, R, t, projected)
+    if leverage:
+        projected = problem.projected_intrinsics(theta, R, t, blocks)  # one QR and SVD for both uses
+        cov_free = sigma0_sq * problem.intrinsics_covariance(theta, R, t, projected)
+    else:
+        d = 1.0 / np.sqrt(np.diag(S))
+        cov_free = sigma0_sq * d[:, None] * np.linalg.inv(S * np.outer(d, d)) * d[None, :]
     n_intr = M.shape[1]
     cov_full = M @ cov_free[:n_intr, :n_intr] @ M.T
     camera = Camera.from_params(model, image_size_px, problem.camera_params(theta))
@@ -338,7 +347,7 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         converged=converged,
         message=message,
         cost=0.5 * sum_sq,
-        leverage=problem.leverage(theta, R, t, projected),
+        leverage=problem.leverage(theta, R, t, projected) if leverage else None,
         fixed=tuple(n for n, row in zip(camera.param_names, M) if not row.any()),
         board_warp=warp,
         warnings=warnings,
