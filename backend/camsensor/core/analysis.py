@@ -247,8 +247,7 @@ def _validation_job(calibration, views, session_of_view, sessions, groups, fit_s
                          fix=options.fix, initial=_fold_start(calibration, rows_of_view, train_views), polish=False,
                          step_tol_std=FOLD_STEP_TOL_STD, leverage=False)
         if fold.leverage is None and calibration.leverage is not None:
-            rows = np.concatenate([np.arange(*rows_of_view[v.name][1:]) for v in train_views])
-            fold.leverage = calibration.leverage[rows]
+            fold.leverage = calibration.leverage[_corner_rows(rows_of_view, train_views)]
         return fold
 
     def noise_model(fold_calibration, train_views, view_index):
@@ -261,12 +260,16 @@ def _validation_job(calibration, views, session_of_view, sessions, groups, fit_s
 def _fold_start(calibration, rows_of_view: dict, views) -> tuple:
     """calibrate(initial=...) for a fold's views: the all-images intrinsics, these views' poses and
     their rows of its residuals and Jacobians (the fold's first normal equations, not recomputed)."""
-    found = [rows_of_view[v.name] for v in views]
-    poses = [calibration.T_cam_board[i] for i, _, _ in found]
+    poses = [calibration.T_cam_board[rows_of_view[v.name][0]] for v in views]
     if calibration.jacobians is None or calibration.board_warp is not None:   # a warped board: other columns
         return calibration.camera.params, poses
-    rows = np.concatenate([np.arange(a, b) for _, a, b in found])
+    rows = _corner_rows(rows_of_view, views)
     return calibration.camera.params, poses, tuple(x[rows] for x in calibration.jacobians)
+
+
+def _corner_rows(rows_of_view: dict, views) -> np.ndarray:
+    """The all-images calibration's corner rows of these views, in their order."""
+    return np.concatenate([np.arange(a, b) for _, a, b in (rows_of_view[v.name] for v in views)])
 
 
 def _add_group_intervals(stats: list[dict], raw: ImageSums, noise: ImageSums, weights: np.ndarray) -> None:
