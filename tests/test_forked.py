@@ -83,3 +83,29 @@ def test_available_only_without_other_threads(monkeypatch):
     monkeypatch.setattr(threading, "active_count", lambda: 1)
     monkeypatch.setattr(forked, "default_workers", lambda: 1)
     assert forked.available() is False
+
+
+def test_a_failing_analysis_stops_its_forked_validation(monkeypatch):
+    # The statistics fail after the validation was forked: the child is killed and reaped (no
+    # orphan left computing), and the error reaches the caller unchanged.
+    import camsensor.core.analysis as analysis
+
+    _, sessions, images = synthetic_inputs(seed=2, n_per_band=3)
+    calls = []
+
+    class Recording(forked.ForkExecutor):
+        def submit(self, fn):
+            calls.append(super().submit(lambda: (fn(), __import__("time").sleep(30))[0]))
+            return calls[-1]
+
+    def broken(*args, **kwargs):
+        raise ValueError("the range model cannot be fitted")
+
+    monkeypatch.setattr(analysis, "fit_range_model", broken)
+    with pytest.raises(ValueError, match="cannot be fitted"):
+        run_analysis(DEMO_BOARD, sessions, images, AnalysisOptions(model="paper"), executor=Recording())
+    (call,) = calls
+    assert call._reaped
+    with pytest.raises(ChildProcessError):
+        os.waitpid(call._pid, os.WNOHANG)                      # reaped: no child of that pid is left
+    assert call.cancel() is False                              # and a second cancel is a no-op

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import signal
 import sys
 import threading
 from typing import Callable
@@ -42,11 +43,24 @@ class ForkedCall:
             os._exit(0)
         os.close(write_fd)
         self._read_fd = read_fd
+        self._reaped = False
+
+    def cancel(self) -> bool:
+        """Stop the child (the caller failed and will not read its answer) and reap it;
+        False when its answer was already read."""
+        if self._reaped:
+            return False
+        os.kill(self._pid, signal.SIGKILL)   # not yet reaped: the pid is still our child's
+        os.waitpid(self._pid, 0)
+        os.close(self._read_fd)
+        self._reaped = True
+        return True
 
     def result(self):
         with os.fdopen(self._read_fd, "rb") as pipe:
             payload = pipe.read()
         os.waitpid(self._pid, 0)
+        self._reaped = True
         if not payload:   # the child died before answering
             return self._fn()
         ok, value = pickle.loads(payload)

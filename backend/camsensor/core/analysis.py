@@ -167,38 +167,43 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     validation_job = _validation_job(calibration, views, session_of_view, sessions, all_groups, fit_source,
                                      image_size_px, options)
     pending = executor.submit(validation_job) if executor is not None and options.validation_folds else None
-    stats, sigmas = [], []
-    noise_px = corners.standardized_px()
-    for i, group in enumerate(all_groups):
-        stats.append(group_statistics(group, corners, outlier, options.alpha, noise_px))
-        # sigma(range) describes the corner noise, so it is fitted to leverage-corrected residuals
-        sigmas.append(GroupSigma.from_residuals(group.label, noise_px[group.index], corners.range_m[group.index]))
-        report("statistics", 0.7 + 0.2 * (i + 1) / len(all_groups))
+    try:
+        stats, sigmas = [], []
+        noise_px = corners.standardized_px()
+        for i, group in enumerate(all_groups):
+            stats.append(group_statistics(group, corners, outlier, options.alpha, noise_px))
+            # sigma(range) describes the corner noise, so it is fitted to leverage-corrected residuals
+            sigmas.append(GroupSigma.from_residuals(group.label, noise_px[group.index], corners.range_m[group.index]))
+            report("statistics", 0.7 + 0.2 * (i + 1) / len(all_groups))
 
-    report("range model", 0.92)
-    fit_input = [g for g, s in zip(sigmas, stats) if s["source"] == fit_source]
-    # the image is the unit of replication: per-image sums let the fit and the group
-    # intervals resample images within sessions (core/image_bootstrap.py)
-    n_boot = options.bootstrap_resamples
-    boot_rng = np.random.default_rng(options.bootstrap_seed)
-    group_keys = [f"{g.source}:{g.label}" for g in all_groups]
-    image_args = ([g.index for g in all_groups], group_keys, [img.name for img in used], [img.session for img in used])
-    noise_sums = ImageSums.from_residuals(noise_px, corners.range_m, corners.view_index, *image_args)
-    # one set of image resamples for the group intervals and the fit
-    boot_weights = resample_counts(noise_sums.stratum, n_boot, boot_rng)
-    _add_group_intervals(stats, ImageSums.from_residuals(corners.residual_px, corners.range_m, corners.view_index,
-                                                         *image_args), noise_sums, boot_weights)
-    fit_keys = [k for k, s in zip(group_keys, stats) if s["source"] == fit_source]
-    range_model = fit_range_model(fit_input, form=options.range_form, n_resamples=n_boot, weights=boot_weights,
-                                  images=noise_sums.select(fit_keys, [g.label for g in fit_input]))
+        report("range model", 0.92)
+        fit_input = [g for g, s in zip(sigmas, stats) if s["source"] == fit_source]
+        # the image is the unit of replication: per-image sums let the fit and the group
+        # intervals resample images within sessions (core/image_bootstrap.py)
+        n_boot = options.bootstrap_resamples
+        boot_rng = np.random.default_rng(options.bootstrap_seed)
+        group_keys = [f"{g.source}:{g.label}" for g in all_groups]
+        image_args = ([g.index for g in all_groups], group_keys, [img.name for img in used], [img.session for img in used])
+        noise_sums = ImageSums.from_residuals(noise_px, corners.range_m, corners.view_index, *image_args)
+        # one set of image resamples for the group intervals and the fit
+        boot_weights = resample_counts(noise_sums.stratum, n_boot, boot_rng)
+        _add_group_intervals(stats, ImageSums.from_residuals(corners.residual_px, corners.range_m, corners.view_index,
+                                                             *image_args), noise_sums, boot_weights)
+        fit_keys = [k for k, s in zip(group_keys, stats) if s["source"] == fit_source]
+        range_model = fit_range_model(fit_input, form=options.range_form, n_resamples=n_boot, weights=boot_weights,
+                                      images=noise_sums.select(fit_keys, [g.label for g in fit_input]))
 
-    report("trust", 0.94)
-    trust = trust_analysis(
-        calibration=calibration, views=views, corners=corners, groups=all_groups, stats=stats,
-        image_rows=image_rows, used_names=[img.name for img in used], sessions=sessions,
-        session_of_view=session_of_view, fit_groups=fit_input, image_size_px=image_size_px,
-        validation=pending.result() if pending is not None else validation_job(),
-        range_kind=options.range_kind, field_at_corners=corner_columns)
+        report("trust", 0.94)
+        trust = trust_analysis(
+            calibration=calibration, views=views, corners=corners, groups=all_groups, stats=stats,
+            image_rows=image_rows, used_names=[img.name for img in used], sessions=sessions,
+            session_of_view=session_of_view, fit_groups=fit_input, image_size_px=image_size_px,
+            validation=pending.result() if pending is not None else validation_job(),
+            range_kind=options.range_kind, field_at_corners=corner_columns)
+    except BaseException:
+        if pending is not None and hasattr(pending, "cancel"):   # nobody will read it: stop it
+            pending.cancel()
+        raise
     warnings = trust.warnings + _image_warnings(image_rows) + list(range_model.warnings)
     sensor_model = build_sensor_model(
         calibration=calibration, options=options, images=image_rows,
