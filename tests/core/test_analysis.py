@@ -205,3 +205,20 @@ def test_gaussian_corners_are_rarely_flagged(synthetic_result):
     # oracle: for Gaussian noise, P(|z| > 3 on u or v) = 1 - (1 - 0.0027)^2 = 0.54%; 2430 corners,
     # so the binomial sd is 0.15%: allow up to 1.2%. (One sigma for all ranges flagged ~13% here.)
     assert rate < 0.012, rate
+
+
+def test_without_plot_data_the_model_is_the_same():
+    # plot_data=False (the CLI writing only the sensor model) leaves out what only the plots
+    # read; oracle: identity of everything else with the full document.
+    _, sessions, images = synthetic_inputs(seed=4, n_per_band=4)
+    options = AnalysisOptions(model="paper", range_bins=3)
+    full = run_analysis(DEMO_BOARD, sessions, images, options)
+    lean = run_analysis(DEMO_BOARD, sessions, images, options, plot_data=False)
+    assert "corners" in full and "systematic_field" in full and "qq" in full["groups"][0]
+    assert "corners" not in lean and "systematic_field" not in lean
+    assert not {"qq", "hist", "scatter"} & set(lean["groups"][0])
+    for doc in (full, lean):
+        doc["sensor_model"]["provenance"].pop("created_utc")
+    assert lean["sensor_model"] == full["sensor_model"]
+    plot_keys = {"qq", "hist", "scatter"}
+    assert [{k: v for k, v in g.items() if k not in plot_keys} for g in full["groups"]] == lean["groups"]

@@ -161,9 +161,9 @@ def cmd_analyze(args) -> int:
     found = sum(1 for img in images if img.detection.found)
     log.line(f"detected the board in {found} of {len(images)} images")
     started = time.monotonic()
-    # the per-corner columns are only read by --result and --report: not built for --out alone
+    # the plot data (per-corner columns, Q-Q, histograms) is only read by --result and --report
     result = run_analysis(board, sessions, images, options, progress=log.stage,
-                          corner_columns=bool(args.result or args.report),
+                          plot_data=bool(args.result or args.report),
                           # the cross-validation on the other core, beside the statistics
                           executor=forked.ForkExecutor() if forked.available() else None,
                           inputs={"board": board.to_dict(),

@@ -58,7 +58,7 @@ class ImageInput:
 
 def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[ImageInput],
                  options: AnalysisOptions | None = None, progress: Progress | None = None,
-                 inputs: dict | None = None, corner_columns: bool = True, executor=None) -> dict:
+                 inputs: dict | None = None, plot_data: bool = True, executor=None) -> dict:
     """Analyse detected images into the result document: the whole method of the paper.
 
     Calibrate from all used images, compute each corner's residual and range, group the
@@ -80,11 +80,12 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         Called as progress(stage, fraction) with fraction in 0..1.
     inputs : dict, optional
         Provenance recorded in the sensor model (e.g. file names).
-    corner_columns : bool, optional
-        False leaves out "corners" (every corner's pixel, residual and range as columns:
-        0.25-0.7 s of list building at 20k-70k corners) and "systematic_field" (its smooth
-        field per corner) when no one will read them, e.g. the CLI writing only the sensor
-        model; every other key is the same.
+    plot_data : bool, optional
+        False leaves out what only the dashboard and the report draw, when no one will read
+        it (the CLI writing only the sensor model): "corners" (every corner's pixel, residual
+        and range as columns: 0.25-0.7 s of list building at 20k-70k corners),
+        "systematic_field" (the smooth field per corner) and each group's "qq", "hist" and
+        "scatter"; every other key is the same.
     executor : concurrent.futures.Executor-like, optional
         Anything with submit(fn) -> an object with result(): the cross-validation is submitted
         to it and runs while the statistics are computed (the result is the same; the CLI
@@ -171,7 +172,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         stats, sigmas = [], []
         noise_px = corners.standardized_px()
         for i, group in enumerate(all_groups):
-            stats.append(group_statistics(group, corners, outlier, options.alpha, noise_px))
+            stats.append(group_statistics(group, corners, outlier, options.alpha, noise_px, plot_data=plot_data))
             # sigma(range) describes the corner noise, so it is fitted to leverage-corrected residuals
             sigmas.append(GroupSigma.from_residuals(group.label, noise_px[group.index], corners.range_m[group.index]))
             report("statistics", 0.7 + 0.2 * (i + 1) / len(all_groups))
@@ -199,7 +200,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
             image_rows=image_rows, used_names=[img.name for img in used], sessions=sessions,
             session_of_view=session_of_view, fit_groups=fit_input, image_size_px=image_size_px,
             validation=pending.result() if pending is not None else validation_job(),
-            range_kind=options.range_kind, field_at_corners=corner_columns)
+            range_kind=options.range_kind, field_at_corners=plot_data)
     except BaseException:
         if pending is not None and hasattr(pending, "cancel"):   # nobody will read it: stop it
             pending.cancel()
@@ -219,7 +220,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         "sessions": [_session_dict(s) for s in sessions],
         "sensor_model": sensor_model,
         "images": image_rows,
-        **({"corners": _corner_columns(corners, outlier, used, image_rows)} if corner_columns else {}),
+        **({"corners": _corner_columns(corners, outlier, used, image_rows)} if plot_data else {}),
         "groups": stats,
         "fit_source": fit_source,
         "range_plot": _range_plot(stats, sigmas, fit_source, range_model, sensor_model["range_model"]),

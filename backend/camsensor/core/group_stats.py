@@ -21,11 +21,12 @@ def covariance_px2(residual_px: np.ndarray) -> np.ndarray:
 
 
 def group_statistics(group: Group, corners: CornerResiduals, outlier: np.ndarray, alpha: float = 0.05,
-                     noise_px: np.ndarray | None = None) -> dict:
+                     noise_px: np.ndarray | None = None, plot_data: bool = True) -> dict:
     """Everything the sensor model and the plots need about one group (JSON-safe).
 
     noise_px: (N, 2) leverage-corrected residuals (CornerResiduals.standardized_px) for
-    `noise_sigma_px`, the estimate of the corner noise itself.
+    `noise_sigma_px`, the estimate of the corner noise itself; plot_data: False leaves out
+    "qq", "hist" and "scatter" (only the plots read them).
     """
     noise_px = corners.standardized_px() if noise_px is None else noise_px
     res = corners.residual_px[group.index]
@@ -38,7 +39,7 @@ def group_statistics(group: Group, corners: CornerResiduals, outlier: np.ndarray
     # Pooling corners whose sigma differs (per image, per range) makes the pool heavy-tailed
     # even when each corner is Gaussian: this is the excess kurtosis that alone would cause.
     pooling_kurtosis = float(pooled_kurtosis_expected(list(by_view.values()))) if by_view else 0.0
-    return {
+    out = {
         "label": group.label,
         "source": group.source,
         "range_m": list(group.range_m) if group.range_m else None,
@@ -61,10 +62,12 @@ def group_statistics(group: Group, corners: CornerResiduals, outlier: np.ndarray
             "bivariate": bivariate_normality(res, alpha) if n >= 8 else {"skipped": "needs n >= 8"},
         },
         "pooling_excess_kurtosis": pooling_kurtosis,
-        "qq": {"u": qq_data(res[:, 0]), "v": qq_data(res[:, 1])},
-        "hist": {"u": _histogram(res[:, 0]), "v": _histogram(res[:, 1])},
-        "scatter": _thinned_scatter(res),
     }
+    if plot_data:
+        out["qq"] = {"u": qq_data(res[:, 0]), "v": qq_data(res[:, 1])}
+        out["hist"] = {"u": _histogram(res[:, 0]), "v": _histogram(res[:, 1])}
+        out["scatter"] = _thinned_scatter(res)
+    return out
 
 
 def _per_view_sigma(view_index: np.ndarray, res: np.ndarray) -> dict[int, float]:
