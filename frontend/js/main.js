@@ -106,5 +106,17 @@ function labelCells(table) {
     [...tr.children].forEach((td, i) => { if (!td.hasAttribute("data-label")) td.setAttribute("data-label", heads[i] ?? ""); });
   }
 }
-new MutationObserver(() => { for (const t of main.querySelectorAll("table.list")) labelCells(t); })
-  .observe(main, { childList: true, subtree: true });
+// Only the tables that came with the added nodes: the page's other mutations (plotly's SVG, a
+// plot at a time) are many, and walking every table's rows for each of them cost ~25 ms a page.
+new MutationObserver((records) => {
+  const tables = new Set();
+  for (const r of records) {
+    for (const node of r.addedNodes) {
+      if (node.nodeType !== Node.ELEMENT_NODE || node instanceof SVGElement) continue;
+      const within = node.closest("table.list");
+      if (within) tables.add(within);
+      else for (const t of node.querySelectorAll("table.list")) tables.add(t);
+    }
+  }
+  for (const t of tables) labelCells(t);
+}).observe(main, { childList: true, subtree: true });

@@ -30,6 +30,7 @@ let pumping = false;
 
 export function render(el, fig) {
   rendered.add(el);
+  watcher?.observe(el);
   el._canvasMarks = fig.canvas || null;
   let job = queue.get(el);
   if (job) job.fig = fig;
@@ -40,7 +41,13 @@ export function render(el, fig) {
   return done;
 }
 
-const onScreen = (el) => {
+// Which plot divs are on screen, as an IntersectionObserver last saw them: asking each div for
+// its box before every plot made the browser lay the page out again each time.
+const seen = new WeakSet();
+const watcher = typeof IntersectionObserver === "function"
+  ? new IntersectionObserver((entries) => { for (const e of entries) (e.isIntersecting ? seen.add(e.target) : seen.delete(e.target)); })
+  : null;
+const onScreen = watcher ? (el) => seen.has(el) : (el) => {
   const r = el.getBoundingClientRect();
   return r.bottom > 0 && r.top < window.innerHeight && r.width > 0;
 };
@@ -57,7 +64,13 @@ function nextPlot() {
   return best;
 }
 
-const yieldToBrowser = () => (globalThis.scheduler?.yield ? globalThis.scheduler.yield() : new Promise((r) => setTimeout(r, 0)));
+// Between two plots, a task of ordinary priority: the network replies that bring a plot's data
+// (the inspector's image) and input get their turn. Not scheduler.yield(): its continuation
+// runs before every waiting task, so a reply that came in had to wait for all the plots.
+// Not setTimeout either: nested timers wait at least 4 ms each.
+const yieldToBrowser = globalThis.scheduler?.postTask
+  ? () => globalThis.scheduler.postTask(() => {}, { priority: "user-visible" })
+  : () => new Promise((resolve) => { const ch = new MessageChannel(); ch.port1.onmessage = () => resolve(); ch.port2.postMessage(null); });
 
 async function pump() {
   if (pumping) return;
@@ -131,6 +144,7 @@ export function purgeAll() {
   for (const el of rendered) {
     try { window.Plotly?.purge(el); } catch { /* already gone */ }
     el._marksBound = false;
+    watcher?.unobserve(el);
   }
   rendered.clear();
 }
@@ -140,6 +154,7 @@ export function purge(el) {
   queue.delete(el);
   if (rendered.delete(el)) window.Plotly?.purge(el);
   el._marksBound = false;
+  watcher?.unobserve(el);
 }
 
 /** Call fn(shapeIndex, shape) when the user drags an editable shape (e.g. a threshold line). */

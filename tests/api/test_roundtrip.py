@@ -42,6 +42,11 @@ def test_round_trip(client, demo, tmp_path):
     assert all("qq" not in g and "hist" not in g for g in summary["groups"])
     assert [g["index"] for g in summary["groups"]] == list(range(len(summary["groups"])))
     assert "geary" in summary["groups"][0]["tests"]["u"]
+    # encoded once (result_views.encoded): the same bytes again, and plain JSON for a client without gzip
+    again = client.get(f"/api/analyses/{aid}/result", headers={"Accept-Encoding": "gzip"})
+    assert again.headers["content-encoding"] == "gzip" and again.json() == summary
+    plain = client.get(f"/api/analyses/{aid}/result", headers={"Accept-Encoding": "identity"})
+    assert "content-encoding" not in plain.headers and json.loads(plain.content) == summary
 
     # Residuals: all (columnar, for the vector field) and per image, by name and by image id.
     everything = client.get(f"/api/analyses/{aid}/residuals", headers={"Accept-Encoding": "gzip"})

@@ -69,3 +69,19 @@ def test_only_plots_js_calls_plotly_and_only_api_js_fetches():
             assert "Plotly." not in text.replace("window.Plotly", ""), f"{path.name} calls Plotly directly"
         if path.name != "api.js":
             assert "fetch(" not in text and "XMLHttpRequest" not in text, f"{path.name} talks to the server"
+
+
+def test_index_html_preloads_every_module_of_the_app():
+    """index.html fetches main.js's whole import graph at once (modulepreload): a module left out
+    is found only when its importer is parsed, which waits while plotly.js holds the main thread."""
+    preloaded = set(re.findall(r'<link rel="modulepreload" href="/static/(js/[^"]+)">', (FRONTEND / "index.html").read_text()))
+    graph, todo = set(), [FRONTEND / "js" / "main.js"]
+    while todo:
+        path = todo.pop()
+        rel = path.relative_to(FRONTEND).as_posix()
+        if rel in graph:
+            continue
+        graph.add(rel)
+        text = path.read_text()
+        todo += [(path.parent / src).resolve() for _names, src in IMPORT_RE.findall(text) + REEXPORT_RE.findall(text)]
+    assert len(graph) > 10 and not graph - preloaded, f"not preloaded: {sorted(graph - preloaded)}"

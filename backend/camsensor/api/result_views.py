@@ -6,6 +6,7 @@ image names in the result to image ids in the store).
 
 from __future__ import annotations
 
+import gzip
 import json
 import threading
 from collections import OrderedDict
@@ -22,6 +23,11 @@ _cache: "OrderedDict[tuple[str, int], dict]" = OrderedDict()
 _cache_lock = threading.Lock()
 _loading: "dict[tuple[str, int], threading.Lock]" = {}   # one parse per result at a time
 _CACHE_SIZE = 8
+# Views of the cached documents as gzip-compressed JSON, made once: the 30k-corner residuals
+# took ~150 ms of server time to encode and compress on every page load. They go when their
+# document leaves _cache.
+_encoded: "dict[tuple[str, int], tuple[dict, dict[str, bytes]]]" = {}   # key -> (the document, {view: gzip})
+ENCODE_LEVEL = 6
 
 
 def load(conn, db_path, analysis_id: int) -> dict:
@@ -54,9 +60,29 @@ def _parse(conn, analysis_id: int, key) -> dict:
         row["image_id"] = ids.get(row["name"])
     with _cache_lock:
         _cache[key] = doc
+        _encoded.pop(key, None)
         while len(_cache) > _CACHE_SIZE:
-            _cache.popitem(last=False)
+            _encoded.pop(_cache.popitem(last=False)[0], None)
     return doc
+
+
+def encoded(conn, db_path, analysis_id: int, view: str, make) -> bytes:
+    """make(doc) as gzip-compressed JSON; kept while the document is cached (load() caches
+    finished results only: any other is encoded anew each time)."""
+    doc = load(conn, db_path, analysis_id)
+    key = (str(db_path), analysis_id)
+    with _cache_lock:
+        of, views = _encoded.get(key, (None, {}))
+        if of is doc and view in views:
+            return views[view]
+    packed = gzip.compress(dumps(make(doc)).encode(), ENCODE_LEVEL, mtime=0)
+    with _cache_lock:
+        if _cache.get(key) is doc:
+            of, views = _encoded.get(key, (None, {}))
+            if of is not doc:
+                _encoded[key] = (doc, views := {})
+            views[view] = packed
+    return packed
 
 
 def summary(doc: dict) -> dict:

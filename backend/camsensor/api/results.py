@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import gzip
 import re
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 
 from ..core.export_formats import FORMATS
@@ -26,32 +27,42 @@ def _json(value) -> Response:
     return Response(result_views.dumps(value), media_type="application/json")
 
 
+def _view(request: Request, conn, store, analysis_id: int, view: str, make) -> Response:
+    """A view of the result, compressed once (result_views.encoded); plain for a client without gzip."""
+    packed = result_views.encoded(conn, store.db_path, analysis_id, view, make)
+    if "gzip" in request.headers.get("accept-encoding", "").lower():
+        return Response(packed, media_type="application/json", headers={"Content-Encoding": "gzip", "Vary": "Accept-Encoding"})
+    return Response(gzip.decompress(packed), media_type="application/json", headers={"Vary": "Accept-Encoding"})
+
+
 @router.get("/{analysis_id}/result")
-def result_summary(analysis_id: int, conn: Conn, store: StoreDep):
+def result_summary(analysis_id: int, request: Request, conn: Conn, store: StoreDep):
     """The result without the per-corner arrays: options, board, sessions, sensor_model (intrinsics
     with std, groups with tests, the range model), images table (with image_id), groups (with
     `index`, without histogram/Q-Q data), warnings. 409 with the reason if the analysis has no result."""
-    return _json(result_views.summary(_doc(conn, store, analysis_id)))
+    return _view(request, conn, store, analysis_id, "summary", result_views.summary)
 
 
 @router.get("/{analysis_id}/residuals")
-def residuals(analysis_id: int, conn: Conn, store: StoreDep,
+def residuals(analysis_id: int, request: Request, conn: Conn, store: StoreDep,
               image: str | None = Query(None, description="an image name in this analysis, or an image id")):
     """Columnar per-corner residuals (id, u_px, v_px observed; du_px, dv_px residual; range_m; outlier).
     Without `image`: every corner, with an `image` column indexing `images`."""
+    if image is None:
+        return _view(request, conn, store, analysis_id, "residuals", lambda doc: result_views.residuals(doc, analysis_id))
     return _json(result_views.residuals(_doc(conn, store, analysis_id), analysis_id, image))
 
 
 @router.get("/{analysis_id}/groups/{index}")
-def group(analysis_id: int, index: int, conn: Conn, store: StoreDep):
+def group(analysis_id: int, index: int, request: Request, conn: Conn, store: StoreDep):
     """One range group with its tests and plot data: hist {u, v: {edges, counts}}, qq {u, v}."""
-    return _json(result_views.group(_doc(conn, store, analysis_id), analysis_id, index))
+    return _view(request, conn, store, analysis_id, f"group {index}", lambda doc: result_views.group(doc, analysis_id, index))
 
 
 @router.get("/{analysis_id}/range-plot")
-def range_plot(analysis_id: int, conn: Conn, store: StoreDep):
+def range_plot(analysis_id: int, request: Request, conn: Conn, store: StoreDep):
     """sigma(range): points with 95% error bars, the fitted line with its band, the alternatives."""
-    return _json(result_views.range_plot(_doc(conn, store, analysis_id)))
+    return _view(request, conn, store, analysis_id, "range plot", result_views.range_plot)
 
 
 def _project_name(conn, analysis_id: int) -> str:
@@ -88,9 +99,9 @@ def download_model(analysis_id: int, conn: Conn, store: StoreDep,
 
 
 @router.get("/{analysis_id}/export-support")
-def model_export_support(analysis_id: int, conn: Conn, store: StoreDep):
+def model_export_support(analysis_id: int, request: Request, conn: Conn, store: StoreDep):
     """{format: null | reason}: which model formats can express this analysis' camera, and why not."""
-    return export_support(_doc(conn, store, analysis_id)["sensor_model"])
+    return _view(request, conn, store, analysis_id, "export support", lambda doc: export_support(doc["sensor_model"]))
 
 
 @router.get("/{analysis_id}/truth")
