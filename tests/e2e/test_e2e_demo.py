@@ -43,6 +43,11 @@ def test_demo_shows_every_plot(page, server, shot):
         assert_plot_has_data(page, plot_id)
     n_used = page.evaluate("() => document.getElementById('plot-per-image').data.reduce((n, t) => n + t.y.length, 0)")
     assert n_used == 36
+    # the start time in the lead is written once the page is idle; oracle: the browser's own date format
+    page.wait_for_function("() => document.querySelector('p.lead time')?.textContent")
+    started = page.evaluate("""() => { const t = document.querySelector('p.lead time');
+        return [t.textContent, new Date(t.getAttribute('datetime')).toLocaleString(), t.parentNode.textContent]; }""")
+    assert started[0] == started[1] and f"started {started[1]}" in started[2]
     shot(page, "demo-analysis")
 
     # Worst first: the first category is the largest RMS.

@@ -122,3 +122,40 @@ def test_canvas_marks_sit_where_plotly_puts_the_same_point(page, servers):
     green = np.argwhere((g > 200) & (r < 60) & (b < 60))
     assert len(red) > 20 and len(green) > 20 and (img[0, 0] == 255).all()
     assert np.abs(red.mean(axis=0) - green.mean(axis=0)).max() < 2
+
+
+# Points written into pixels (canvas_layer.js blitPoints) against the canvas' own fillRect with the
+# same globalAlpha: whole-pixel squares, so fillRect has no anti-aliasing and is an exact oracle.
+BLIT = """async () => {
+  const { drawMarks } = await import('/static/js/canvas_layer.js');
+  const f = { box: [0, 0, 20, 20], px: (v) => v, py: (v) => v };
+  const pts = { kind: 'points', x: [5, 6, 15, 25, NaN], y: [5, 5, 15, 5, 8], size: 2, color: '#0000ff', opacity: 0.5 };
+  const out = {};
+  for (const scale of [1, 2]) {
+    const [mine, theirs] = [0, 1].map(() => { const c = document.createElement('canvas'); c.width = c.height = 20 * scale; return c; });
+    const ctx = mine.getContext('2d');
+    ctx.setTransform(scale, 0, 0, scale, 0, 0);
+    const n = drawMarks(ctx, f, [pts]);
+    const o = theirs.getContext('2d');
+    o.setTransform(scale, 0, 0, scale, 0, 0);
+    o.fillStyle = pts.color; o.globalAlpha = pts.opacity;
+    for (const [x, y] of [[5, 5], [6, 5], [15, 15]]) o.fillRect(x - 1, y - 1, 2, 2);   // 25 is outside the box
+    const a = mine.getContext('2d').getImageData(0, 0, 20 * scale, 20 * scale).data;
+    const b = o.getImageData(0, 0, 20 * scale, 20 * scale).data;
+    let worst = 0;
+    for (let i = 0; i < a.length; i++) worst = Math.max(worst, Math.abs(a[i] - b[i]));
+    out[scale] = { n, worst, overlap: a[(4 * scale * 20 * scale + 5 * scale) * 4 + 3], single: a[(4 * scale * 20 * scale + 4 * scale) * 4 + 3] };
+  }
+  return out;
+}"""
+
+
+def test_canvas_points_blend_as_the_canvas_would(page, servers):
+    server = servers(False)
+    page.goto(server.url + "/")
+    page.wait_for_selector("main[data-ready=true]")
+    out = page.evaluate(BLIT)
+    for scale in ("1", "2"):
+        assert out[scale]["n"] == 5                          # every point counted, as before
+        assert out[scale]["worst"] <= 1, out                 # same pixels as fillRect (rounding of alpha)
+        assert abs(out[scale]["single"] - 128) <= 1 and abs(out[scale]["overlap"] - 191) <= 1   # 0.5, then 0.75 where two overlap

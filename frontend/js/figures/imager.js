@@ -15,7 +15,7 @@ export const fieldArrowScale = (res) => autoArrowScale(res.du_px, res.dv_px, ima
 export function vectorField(res, { scale = 50 } = {}) {
   const [w, h] = imageSize(res);
   const n = res.u_px.length;
-  const tipU = new Array(n), tipV = new Array(n);
+  const tipU = new Float64Array(n), tipV = new Float64Array(n);
   for (let i = 0; i < n; i++) { tipU[i] = res.u_px[i] + scale * res.du_px[i]; tipV[i] = res.v_px[i] + scale * res.dv_px[i]; }
   const out = res.outlier.map((o, i) => (o ? i : -1)).filter((i) => i >= 0);
   return {
@@ -59,7 +59,7 @@ export function regionGrid(res, stat = "mean_abs", nx = 8, ny = 6) {
     const cx = Math.min(nx - 1, Math.max(0, Math.floor(((res.u_px[i] + 0.5) / w) * nx)));
     const cy = Math.min(ny - 1, Math.max(0, Math.floor(((res.v_px[i] + 0.5) / h) * ny)));
     const c = cells[cy][cx], du = res.du_px[i], dv = res.dv_px[i];
-    c.n++; c.su += du; c.sv += dv; c.suu += du * du; c.svv += dv * dv; c.sabs += Math.hypot(du, dv);
+    c.n++; c.su += du; c.sv += dv; c.suu += du * du; c.svv += dv * dv; c.sabs += Math.sqrt(du * du + dv * dv);
   }
   const value = (c) => {
     if (!c.n) return null;

@@ -59,7 +59,14 @@ export function arrowSegments(u, v, du, dv, scale) {
 
 /** A scale that makes the median residual `fraction` of the image diagonal (readable arrows). */
 export function autoArrowScale(du, dv, imageSizePx, fraction = 0.03) {
-  const mags = Float64Array.from(du, (d, i) => Math.hypot(d, dv[i])).filter((m) => m > 0).sort();   // typed: numeric, 5x faster on 30k
+  // typed and sqrt (not Math.hypot, which is several times slower): 30k residuals in ~1 ms
+  const all = new Float64Array(du.length);
+  let n = 0;
+  for (let i = 0; i < du.length; i++) {
+    const m = Math.sqrt(du[i] * du[i] + dv[i] * dv[i]);
+    if (m > 0) all[n++] = m;
+  }
+  const mags = all.subarray(0, n).sort();
   if (!mags.length) return 50;
   const median = mags[Math.floor(mags.length / 2)];
   const [w, h] = imageSizePx || [640, 480];

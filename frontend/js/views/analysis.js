@@ -4,9 +4,9 @@
 import { api } from "../api.js";
 import { clear, field, h, notice, table } from "../dom.js";
 import * as F from "../figures/index.js";
-import { fmt, judgeSigma, normalityHint, sig, sigmaMeaning, when } from "../format.js";
+import { fmt, judgeSigma, normalityHint, sig, sigmaMeaning } from "../format.js";
 import { onClick, onShapeMoved, purge, render } from "../plots.js";
-import { PIXEL_PARAMS, action, crumbs, executorWords, plotDiv, pollJob, stateBadge } from "./common.js";
+import { PIXEL_PARAMS, action, crumbs, executorWords, idleWhen, plotDiv, pollJob, stateBadge } from "./common.js";
 import { drawPosesView } from "./poses.js";
 
 export const FORMATS = [["json", "camsensor JSON"], ["ros", "ROS camera_info"], ["opencv", "OpenCV YAML"], ["orbslam3", "ORB-SLAM3"], ["kalibr", "Kalibr"], ["mrcal", "mrcal .cameramodel"]];
@@ -31,8 +31,8 @@ export async function analysisView(root, [id], _query, ctx) {
 function optionsText(a) {
   const o = a.options;
   const bins = Array.isArray(o.range_bins) ? `edges ${o.range_bins.map((e) => +(e * 100).toFixed(1)).join(", ")} cm` : o.range_bins;
-  return `Model ${o.model}${o.fix_aspect_ratio ? " (fx = fy)" : ""} · range bins ${bins} · ${o.range_kind} range · ` +
-    `${a.n_images} images · started ${when(a.started_utc || a.created_utc)}` + (a.rerun_of ? ` · re-run of #${a.rerun_of}` : "");
+  return [`Model ${o.model}${o.fix_aspect_ratio ? " (fx = fy)" : ""} · range bins ${bins} · ${o.range_kind} range · ` +
+    `${a.n_images} images · started `, idleWhen(a.started_utc || a.created_utc), a.rerun_of ? ` · re-run of #${a.rerun_of}` : ""];
 }
 
 function showProgress(box, a, err) {

@@ -1,7 +1,7 @@
 // Pieces several views share.
 import { api } from "../api.js";
 import { h, notice } from "../dom.js";
-import { STATE_WORDS, TERMINAL } from "../format.js";
+import { STATE_WORDS, TERMINAL, when } from "../format.js";
 
 export function notFoundView(root) {
   root.append(h("h1", {}, "Page not found"),
@@ -17,6 +17,18 @@ export function crumbs(items) {
 
 export function stateBadge(state) {
   return h("span", { class: `badge state-${state}` }, STATE_WORDS[state] || state);
+}
+
+/**
+ * when(utc) in a <time>, written once the page is idle: the browser's first date format loads
+ * its locale and time-zone data (30-70 ms), which a page drawing its plots should not wait for.
+ */
+export function idleWhen(utc) {
+  const el = h("time", { datetime: utc || "" });
+  const fill = () => { el.textContent = when(utc); };
+  if (typeof requestIdleCallback === "function") requestIdleCallback(fill, { timeout: 3000 });
+  else setTimeout(fill, 0);
+  return el;
 }
 
 /** A section with a heading and an optional one-line explanation. */
