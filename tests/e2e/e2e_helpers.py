@@ -43,6 +43,14 @@ def wait_ready(page, timeout: int = 30_000):
     page.wait_for_selector("main[data-ready=true]", timeout=timeout)
 
 
+def run_on_dashboard(page, servers, script: str):
+    """The result of `script` (an async function) run on the projects page of a fresh server,
+    where the app's modules load from /static as the dashboard loads them."""
+    page.goto(servers(False).url + "/")
+    wait_ready(page)
+    return page.evaluate(script)
+
+
 def wait_for_results(page):
     """On /analyses/{id}: until the result sections are drawn (the analysis may still be running)."""
     page.wait_for_selector("#s-range", timeout=ANALYSIS_TIMEOUT_MS)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from e2e_helpers import run_on_dashboard
 
 pytestmark = pytest.mark.browser
 
@@ -39,10 +40,7 @@ CHECKS = """async () => {
 
 
 def test_pure_functions(page, servers):
-    server = servers(False)
-    page.goto(server.url + "/")
-    page.wait_for_selector("main[data-ready=true]")
-    out = page.evaluate(CHECKS)
+    out = run_on_dashboard(page, servers, CHECKS)
     e = out["ellipse"]
     assert e["xmax"] == pytest.approx(3) and e["xmin"] == pytest.approx(-1)
     assert e["ymax"] == pytest.approx(0, abs=1e-9) and e["ymin"] == pytest.approx(-2, abs=1e-9)
@@ -99,10 +97,7 @@ CANVAS = """async () => {
 def test_canvas_marks_sit_where_plotly_puts_the_same_point(page, servers):
     """Oracle: Plotly's own SVG marker for the same data point; tolerance: the canvas pixel under
     its centre is the mark's colour (a mark 6 px wide, so within 3 px), before and after a zoom."""
-    server = servers(False)
-    page.goto(server.url + "/")
-    page.wait_for_selector("main[data-ready=true]")
-    out = page.evaluate(CANVAS)
+    out = run_on_dashboard(page, servers, CANVAS)
     assert out["marks"] == "2"                      # both drawn; the one outside the axes is clipped away
     assert out["red"] == [255, 0, 0, 255]
     assert out["away"][3] == 0                      # transparent 20 px off
@@ -151,10 +146,7 @@ BLIT = """async () => {
 
 
 def test_canvas_points_blend_as_the_canvas_would(page, servers):
-    server = servers(False)
-    page.goto(server.url + "/")
-    page.wait_for_selector("main[data-ready=true]")
-    out = page.evaluate(BLIT)
+    out = run_on_dashboard(page, servers, BLIT)
     for scale in ("1", "2"):
         assert out[scale]["n"] == 5                          # every point counted, as before
         assert out[scale]["worst"] <= 1, out                 # same pixels as fillRect (rounding of alpha)

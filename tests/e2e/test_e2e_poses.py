@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from e2e_helpers import run_on_dashboard
 
 pytestmark = pytest.mark.browser
 
@@ -37,10 +38,7 @@ CHECKS = """async () => {
 
 
 def test_projection_and_figure(page, servers):
-    server = servers(False)
-    page.goto(server.url + "/")
-    page.wait_for_selector("main[data-ready=true]")
-    out = page.evaluate(CHECKS)
+    out = run_on_dashboard(page, servers, CHECKS)
     r = math.sqrt(0.5)
     # by hand: screen x = cos az X + sin az Y; screen y = -sin el sin az X + sin el cos az Y + cos el Z;
     # depth = cos el sin az X - cos el cos az Y + sin el Z
