@@ -55,3 +55,61 @@ class PrecompressedFile:
                 return Response(status_code=304, headers=headers)
             return Response(self._gzip, media_type=self.media_type, headers={**headers, "Content-Encoding": "gzip"})
         return FileResponse(self.path, media_type=self.media_type, headers=self.headers)
+
+
+class FrontendFiles:
+    """Pure ASGI: the dashboard's own modules and stylesheet (GET or HEAD /static/**.js|.css,
+    vendor/ excepted) from memory, gzip-compressed once per file version (checked with one stat
+    per request). A page asks for ~28 of them at once, each of which took ~2.5 ms of server time
+    through the middleware stack and StaticFiles' thread hops, ahead of the page's data requests
+    on the same server. Anything else goes on to the app (a missing file: StaticFiles' 404)."""
+
+    TYPES = {".js": b"text/javascript; charset=utf-8", ".css": b"text/css; charset=utf-8"}
+
+    def __init__(self, app, root: Path, prefix: str = "/static/"):
+        self.app, self.root, self.prefix = app, Path(root).resolve(), prefix
+        self._files: dict[Path, tuple] = {}   # path -> (stat key, etag, plain bytes, gzip bytes)
+
+    def _lookup(self, path: str):
+        rel = path[len(self.prefix):]
+        kind = self.TYPES.get(Path(rel).suffix)
+        if kind is None or rel.startswith(("vendor/", "/")) or ".." in rel.split("/") or "\\" in rel or "\0" in rel:
+            return None
+        try:
+            file = (self.root / rel).resolve()
+            if not file.is_relative_to(self.root):   # a symlink out of the frontend
+                return None
+            st = file.stat()
+        except (OSError, ValueError):
+            return None
+        key = (st.st_mtime_ns, st.st_size)
+        entry = self._files.get(file)
+        if entry is None or entry[0] != key:
+            try:
+                plain = file.read_bytes()
+            except OSError:
+                return None
+            entry = (key, f'"{st.st_mtime_ns:x}-{st.st_size:x}"'.encode(), plain, gzip.compress(plain, COMPRESS_LEVEL, mtime=0))
+            self._files[file] = entry
+        return kind, entry
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] not in ("GET", "HEAD") or not scope["path"].startswith(self.prefix):
+            return await self.app(scope, receive, send)
+        found = self._lookup(scope["path"])
+        if found is None:
+            return await self.app(scope, receive, send)
+        kind, (_key, etag, plain, packed) = found
+        request = {k.lower(): v for k, v in scope["headers"]}
+        headers = [(b"content-type", kind), (b"etag", etag), (b"vary", b"accept-encoding"), (b"x-content-type-options", b"nosniff")]
+        if request.get(b"if-none-match") == etag:
+            await send({"type": "http.response.start", "status": 304, "headers": headers})
+            await send({"type": "http.response.body", "body": b""})
+            return
+        body = plain
+        if b"gzip" in request.get(b"accept-encoding", b"").lower():
+            body = packed
+            headers.append((b"content-encoding", b"gzip"))
+        headers.append((b"content-length", str(len(body)).encode()))
+        await send({"type": "http.response.start", "status": 200, "headers": headers})
+        await send({"type": "http.response.body", "body": b"" if scope["method"] == "HEAD" else body})

@@ -18,7 +18,7 @@ from .. import __version__
 from ..api import ROUTERS, errors
 from ..api.events import EventHub
 from ..api.middleware import BodyLimit, HeadAsGet
-from ..api.precompressed import PrecompressedFile
+from ..api.precompressed import FrontendFiles, PrecompressedFile
 from ..settings import Settings
 from ..store import Store, repo, simulations
 from ..store.db import storage_failure
@@ -103,6 +103,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # level 5: the 30k-residual payload in 63 ms and 636 KB; level 9 (the default) takes 290 ms for 620 KB
     app.add_middleware(GZipMiddleware, minimum_size=1000, compresslevel=5)
     app.add_middleware(HeadAsGet)   # outside GZip: a HEAD gets the very headers of its GET
+    app.add_middleware(FrontendFiles, root=settings.frontend_dir)   # the page's modules, before all of the above
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
                            allow_methods=["*"], allow_headers=["*"])

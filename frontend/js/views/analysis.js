@@ -13,6 +13,9 @@ export const FORMATS = [["json", "camsensor JSON"], ["ros", "ROS camera_info"], 
 
 export async function analysisView(root, [id], _query, ctx) {
   let a = await api.analysis(id);
+  // a finished analysis: its views are asked for alongside the project, not after it
+  const early = a.state === "succeeded" ? resultViews(a.id) : null;
+  early?.catch(() => {});   // handled where renderResults awaits it
   const project = await api.project(a.project_id);
   if (!ctx.alive) return;
   const err = h("div", { "aria-live": "polite" });
@@ -25,7 +28,14 @@ export async function analysisView(root, [id], _query, ctx) {
   if (!a) return;
   if (a.state !== "succeeded") { showEnded(status, a, err, ctx); return; }
   clear(status);
-  await renderResults(root, a, err, ctx);
+  await renderResults(root, a, err, ctx, early ?? resultViews(a.id));
+}
+
+/** Everything the result sections show, requested at once (the first group's plots are drawn too). */
+function resultViews(analysisId) {
+  prefetchGroup(analysisId, 0);
+  return Promise.all([api.result(analysisId), api.residuals(analysisId), api.rangePlot(analysisId),
+    api.truth(analysisId).catch(() => ({ truth: null })), api.exportSupport(analysisId).catch(() => null)]);
 }
 
 function optionsText(a) {
@@ -68,10 +78,8 @@ function showEnded(box, a, err, ctx) {
     h("div", { class: "row" }, rerun)));
 }
 
-async function renderResults(root, a, err, ctx) {
-  prefetchGroup(a.id, 0);   // the first group's plots are drawn too: fetch them alongside the rest
-  const [res, residuals, rangePlot, truthAnswer, support] = await Promise.all([api.result(a.id), api.residuals(a.id), api.rangePlot(a.id),
-    api.truth(a.id).catch(() => ({ truth: null })), api.exportSupport(a.id).catch(() => null)]);
+async function renderResults(root, a, err, ctx, views) {
+  const [res, residuals, rangePlot, truthAnswer, support] = await views;
   if (!ctx.alive) return;
   const truth = truthAnswer.truth;
   res.truth = truth;   // the group tabs read it (no capture advice on rendered data)
