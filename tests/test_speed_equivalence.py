@@ -179,13 +179,13 @@ def test_a_warm_started_fold_calibration_equals_a_cold_one(model):
     quick = calibrate(train, camera.image_size_px, model, initial=(full.camera.params, poses), polish=False)
     assert quick.converged and np.all(np.abs(quick.camera.params - warm.camera.params) <= 2e-4 * std)
     np.testing.assert_allclose(quick.leverage, warm.leverage, rtol=0, atol=1e-5)   # 1e-5 of sqrt(1 - h)
-    # the folds' own tolerance, 0.01 std (analysis.FOLD_STEP_TOL_STD): within 0.01 std of the
-    # optimum, and it stops no later than the 1e-4 criterion
+    # the folds' own tolerance (analysis.FOLD_STEP_TOL_STD: the step left below 0.05 std in the
+    # intrinsics, 0.1 in all): within 0.05 std of the optimum per intrinsic, in fewer iterations
     from camsensor.core.analysis import FOLD_STEP_TOL_STD
     loose = calibrate(train, camera.image_size_px, model, initial=(full.camera.params, poses), polish=False,
                       step_tol_std=FOLD_STEP_TOL_STD)
-    assert loose.converged and loose.iterations <= quick.iterations
-    assert np.all(np.abs(loose.camera.params - warm.camera.params) <= FOLD_STEP_TOL_STD * std)
+    assert loose.converged and loose.iterations < quick.iterations
+    assert np.all(np.abs(loose.camera.params - warm.camera.params) <= FOLD_STEP_TOL_STD[0] * std)
     # the start's residuals and Jacobians taken from the full calibration's rows: the same numbers
     rows = np.concatenate([np.arange(54 * i, 54 * (i + 1)) for i in range(len(views)) if i % 5 != 2])
     assert all(len(v.ids) == 54 for v in views)

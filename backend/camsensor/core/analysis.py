@@ -33,7 +33,7 @@ from .validation import cross_validate
 __all__ = ["SessionInput", "ImageInput", "AnalysisOptions", "run_analysis", "parse_range_tag"]
 
 MIN_IMAGES = 3
-FOLD_STEP_TOL_STD = 1e-2   # the cross-validation folds' convergence (calibrate's step_tol_std)
+FOLD_STEP_TOL_STD = (0.05, 0.1)   # the cross-validation folds' convergence: calibrate(step_tol_std=...)
 RESULT_SCHEMA = "camsensor.analysis/1"
 
 Progress = Callable[[str, float], None]
@@ -167,6 +167,9 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     # executor it runs beside the statistics (the CLI forks it onto the other core)
     validation_job = _validation_job(calibration, views, session_of_view, sessions, all_groups, fit_source,
                                      image_size_px, options)
+    # the bootstrap's generator made first: numpy.random loads on first use (~20 ms), before the
+    # validation forks, so a forked copy does not load it again
+    boot_rng = np.random.default_rng(options.bootstrap_seed)
     pending = executor.submit(validation_job) if executor is not None and options.validation_folds else None
     try:
         stats, sigmas = [], []
@@ -182,7 +185,6 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         # the image is the unit of replication: per-image sums let the fit and the group
         # intervals resample images within sessions (core/image_bootstrap.py)
         n_boot = options.bootstrap_resamples
-        boot_rng = np.random.default_rng(options.bootstrap_seed)
         group_keys = [f"{g.source}:{g.label}" for g in all_groups]
         image_args = ([g.index for g in all_groups], group_keys, [img.name for img in used], [img.session for img in used])
         noise_sums = ImageSums.from_residuals(noise_px, corners.range_m, corners.view_index, *image_args)
@@ -199,7 +201,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
             calibration=calibration, views=views, corners=corners, groups=all_groups, stats=stats,
             image_rows=image_rows, used_names=[img.name for img in used], sessions=sessions,
             session_of_view=session_of_view, fit_groups=fit_input, image_size_px=image_size_px,
-            validation=pending.result() if pending is not None else validation_job(),
+            validation=pending.result if pending is not None else validation_job,
             range_kind=options.range_kind, field_at_corners=plot_data)
     except BaseException:
         if pending is not None and hasattr(pending, "cancel"):   # nobody will read it: stop it
@@ -242,9 +244,12 @@ def _validation_job(calibration, views, session_of_view, sessions, groups, fit_s
     rows_of_view = {v.name: (i, int(bounds[i]), int(bounds[i + 1])) for i, v in enumerate(views)}
 
     def calibrate_fold(train_views):
-        # each fold starts from the all-images solution (1-3 LM iterations instead of 8-11) and
-        # stops within 0.01 std of its optimum, no polishing: the fold estimates feed a spread of
-        # about one std and the held-out images' pose fits. Its leverage (for the fold's noise
+        # each fold starts from the all-images solution and stops when the step left is below
+        # 0.05 std in the intrinsics (0.1 in all), no polishing: one Gauss-Newton step from ~1 std
+        # away at 405 images (two below ~50), 0.02 std from the fold's optimum at most. The fold
+        # estimates feed a spread of about one std, which comes out at most ~3% low (the last
+        # bit of each fold's move not taken; tests/core/test_validation.py), and the held-out
+        # images' pose fits. Its leverage (for the fold's noise
         # model) is the all-images fit's: the pose share, nearly all of it, is each image's own;
         # the intrinsics' share (~9 / 2N per residual) grows by a quarter without a fifth of the
         # images, which moved the held-out mean NIS by 6e-4 relative at 39 images, 5e-5 at 405

@@ -44,6 +44,7 @@ _COST_RESOLUTION = 1e-12   # relative cost changes below this are rounding noise
 _EXACT_RMS_PX = 1e-10      # exact (noise-free) corners: the residuals cannot get smaller
 _SAME_POSE_FRACTION = 0.005  # homographies agreeing within 0.5% of the image diagonal = one pose
 _MAX_FOCAL_REL_STD = 0.25  # a focal length known only to +-25% (1 sigma) is not a calibration
+_NEARLY_GN_LAM = 1e-6     # damping below which an LM step is as good as Gauss-Newton's
 _COND_LIMIT = 1e10         # condition number of the scaled pinhole block of S: beyond it, unobservable
 
 
@@ -160,7 +161,7 @@ def check_fix(model: str, fix) -> tuple[str, ...]:
 def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspect_ratio: bool = False,
               fix_principal_point: bool = False, fix: tuple[str, ...] = (), board_warp: bool = False,
               progress: Callable[[float], None] | None = None, initial=None,
-              polish: bool = True, step_tol_std: float | None = None, leverage: bool = True) -> CalibrationResult:
+              polish: bool = True, step_tol_std=None, leverage: bool = True) -> CalibrationResult:
     """Calibrate `model` from planar-board views (paper sec. 4.1, Table 3).
 
     Zhang's closed-form start, then Levenberg-Marquardt over the intrinsics and every
@@ -205,11 +206,11 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         two more Gauss-Newton steps (to ~1e-9 std). False stops at the criterion: within 1e-4 std
         of the polished answer, at two fewer Jacobians (the cross-validation folds, whose
         estimates only feed a spread over folds, do so).
-    step_tol_std : float, optional
+    step_tol_std : float or (float, float), optional
         Converged when the Gauss-Newton step left is below this many std, in the intrinsics and
-        over all parameters; default STEP_STD_TOL / POSE_STEP_STD_TOL (1e-4 / 1e-3). The
-        cross-validation folds use 1e-2: their estimates feed a spread over folds of about one
-        std, which 0.01 std cannot move, and it saves one or two Jacobians per fold.
+        over all parameters (one value: both); default STEP_STD_TOL / POSE_STEP_STD_TOL (1e-4 /
+        1e-3). The cross-validation folds stop far earlier (analysis.FOLD_STEP_TOL_STD): their
+        estimates feed a spread over folds of about one std, and it saves Jacobians per fold.
     leverage : bool, optional
         False skips the hat-matrix diagonal (`leverage` is then None) and takes the covariance
         from the inverse of the Schur complement instead of the batched QR and SVD of the
@@ -282,7 +283,8 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         if r0.shape == problem.observed_px.shape and A0.shape == (len(r0), 2, len(theta0)) and B0.shape == (
                 len(r0), 2, 6):
             blocks0 = problem.blocks_from(r0, A0, B0)   # the same numbers normal_equations would give
-    tol = (STEP_STD_TOL, POSE_STEP_STD_TOL) if step_tol_std is None else (float(step_tol_std),) * 2
+    tol = ((STEP_STD_TOL, POSE_STEP_STD_TOL) if step_tol_std is None
+           else tuple(float(v) for v in np.broadcast_to(step_tol_std, 2)))
     theta, R, t, iterations, converged, message, blocks = _levenberg_marquardt(
         problem, theta0, R0, t0, progress, lam0=1e-3 if initial is None else 1e-8, polish=polish, blocks=blocks0,
         tol=tol)
@@ -829,11 +831,13 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
             grad_cos_new = _gradient_cosine(blocks_new)
             accepted, rho = grad_cos_new < grad_cos, 1.0
         if accepted:
-            # the GN step at the new point is computed only once the steps are short (the
-            # damped step's J'J-length is at most the GN step's at the same point)
+            # the GN step at the new point is computed once the steps are short (the damped
+            # step's J'J-length is at most the GN step's at the same point), or after a nearly
+            # undamped step: from a warm start, one Gauss-Newton step of ~1 std leaves ~0.03
             step_std = math.sqrt(max(-step_g - damp, 0.0) * problem.dof / (2.0 * cost)) if cost > 0 else math.inf
             theta, R, t, cost, blocks, grad_cos = theta_new, R_new, t_new, cost_new, blocks_new, grad_cos_new
-            gn_std = _gauss_newton_std(problem, blocks, cost) if step_std < 1.0 else (math.inf, math.inf)
+            gn_std = (_gauss_newton_std(problem, blocks, cost) if step_std < 1.0 or lam <= _NEARLY_GN_LAM
+                      else (math.inf, math.inf))
             lam *= max(0.1, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
         else:

@@ -8,6 +8,7 @@ assembled into the keys run_analysis adds to its result and to the sensor-model 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -30,14 +31,16 @@ class TrustResult:
 
 
 def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, used_names, sessions,
-                   session_of_view, fit_groups, image_size_px, validation: dict, range_kind="euclidean",
+                   session_of_view, fit_groups, image_size_px, validation: Callable[[], dict],
+                   range_kind="euclidean",
                    degree: int = DEFAULT_DEGREE, field_at_corners: bool = True) -> TrustResult:
     """Adds systematic_fraction / random_sigma_px to `image_rows` (used rows) and `stats` (in place),
     and returns the warnings and the result / model keys.
 
     groups: the Group objects behind `stats` (same order); fit_groups: the GroupSigma list R(range)
     was fitted to (their ranges are where the projection uncertainty is evaluated); validation:
-    cross_validate's document (run by the caller, possibly concurrently); field_at_corners: False
+    returns cross_validate's document, called once the rest is computed (a validation running
+    beside this, on an executor, is waited for last); field_at_corners: False
     leaves out the per-corner smooth field (the dashboard's; ~0.1 s of rounding at 70k corners).
     """
     split = systematic_split(calibration.camera, views, calibration.T_cam_board, corners.residual_px,
@@ -70,6 +73,7 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
                   "definition": "share of the residual variance explained by a smooth per-image field "
                                 "(polynomial in board coordinates, u and v separately) beyond what it "
                                 "explains on pure noise after the pose fit; ~0 for pure noise"}
+    validation = validation()
     result_keys = {"systematic": systematic, "validation": validation, "projection_uncertainty": full_map}
     if field_at_corners:
         # the fitted field at each corner, in the order of the result's "corners" columns (the
