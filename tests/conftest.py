@@ -81,3 +81,19 @@ def browser(browser_available):
         b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         yield b
         b.close()
+
+
+TINY_INDEX_HTML = "<!doctype html><title>dash</title>"
+
+
+@pytest.fixture
+def tiny_frontend(tmp_path):
+    """make(app_js) -> a frontend dir holding index.html (TINY_INDEX_HTML) and js/app.js (app_js)."""
+    def make(app_js: str = "export {};"):
+        frontend = tmp_path / "frontend"
+        (frontend / "js").mkdir(parents=True)
+        (frontend / "index.html").write_text(TINY_INDEX_HTML)
+        (frontend / "js" / "app.js").write_text(app_js)
+        return frontend
+    return make
+

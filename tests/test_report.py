@@ -12,6 +12,7 @@ import html
 import json
 import math
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,9 @@ from camsensor.core.normality import bivariate_normality, normality_tests, qq_da
 from camsensor.core.range_model import GroupSigma, fit_range_model
 from camsensor.report import _script_json, module_sources, render_report_html, trust_figures
 from camsensor.vendor import plotly_bundle
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "core"))
+from pipeline_helpers import pipeline_inputs  # noqa: E402
 
 TRUST_FIGURES = {"coverage", "systematic", "projection-uncertainty"}
 
@@ -266,22 +270,9 @@ def test_r_of_range_table_is_the_models_own_sigma(page, result):
 
 def _real_result(bands=BANDS, form="linear"):
     """A result document from the real pipeline: exact synthetic corners + noise of known sigma(range)."""
-    from camsensor.core import synthetic as syn
-    from camsensor.core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
-    from camsensor.core.board import BoardSpec
-    from camsensor.core.detection import Detection
+    from camsensor.core.analysis import AnalysisOptions, run_analysis
 
-    rng = np.random.default_rng(3)
-    board, cam = BoardSpec.parse("chessboard:9x6:20"), syn.default_camera("paper")
-    sigma = syn.SigmaModel.linear(-0.45, 0.76)
-    sessions, images = [], []
-    for label, band in bands:
-        sessions.append(SessionInput(label, band))
-        for i, T in enumerate(syn.random_poses(board, cam, band, 6, rng)):
-            px, ids, pc = syn.project_corners(cam, board, T)
-            noisy = syn.noisy_corners(px, np.linalg.norm(pc, axis=1), sigma, rng)
-            name = f"{label}_{i}"
-            images.append(ImageInput(name, label, Detection(name, True, None, cam.image_size_px, noisy, ids, "given")))
+    board, sessions, images = pipeline_inputs("paper", seed=3, per_band=6, bands=bands)
     return run_analysis(board, sessions, images, AnalysisOptions(model="paper", range_form=form))
 
 

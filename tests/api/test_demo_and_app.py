@@ -50,11 +50,8 @@ def test_health_and_openapi(client):
     assert client.get("/docs").status_code == 200
 
 
-def test_spa_routes_serve_index_html(make_client, tmp_path):
-    frontend = tmp_path / "frontend"
-    (frontend / "js").mkdir(parents=True)
-    (frontend / "index.html").write_text("<!doctype html><title>dash</title>")
-    (frontend / "js" / "app.js").write_text("export const x = 1;")
+def test_spa_routes_serve_index_html(make_client, tiny_frontend):
+    frontend = tiny_frontend("export const x = 1;")
     with make_client(frontend_dir=frontend) as client:
         for path in ("/", "/projects/3", "/analyses/7", "/analyses/7/groups/2"):
             r = client.get(path)

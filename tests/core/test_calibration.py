@@ -266,7 +266,9 @@ def test_fisheye_same_optimum_as_cv2_fisheye_calibrate():
 
 # ---- real photographs ----------------------------------------------------------------------------
 
-def test_opencv_left_images_match_the_published_calibration():
+def opencv_left_views() -> list[View]:
+    """Real corners: OpenCV's 13 left images (9x6 inner corners, 25 mm squares), found and
+    refined by OpenCV itself (findChessboardCorners, cornerSubPix 11x11)."""
     obj = board_points_m(9, 6, 0.025)
     views = []
     for path in sorted(DATA.glob("left*.jpg")):
@@ -277,6 +279,11 @@ def test_opencv_left_images_match_the_published_calibration():
                                    (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
         views.append(View(path.name, obj, corners.reshape(-1, 2).astype(float), np.arange(54)))
     assert len(views) == 13
+    return views
+
+
+def test_opencv_left_images_match_the_published_calibration():
+    views = opencv_left_views()
     res = calibrate(views, SIZE, "opencv5", fix_aspect_ratio=True)
     cam = res.camera
     # oracle: tests/data/opencv_left_right/reference/left_intrinsics.yml (OpenCV's calibration

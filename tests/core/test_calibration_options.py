@@ -16,6 +16,7 @@ from camsensor.core import synthetic as syn
 from camsensor.core.board import BoardSpec
 from camsensor.core.calibration import View, calibrate, check_fix, fixable_names
 from camsensor.core.camera import MODELS
+from test_calibration import opencv_left_views
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "opencv_left_right"
 SIZE = (640, 480)
@@ -25,19 +26,7 @@ TIGHT = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 2000, 1e-16)
 
 @pytest.fixture(scope="module")
 def left_views() -> list[View]:
-    """Real corners: the 13 left images, 9x6 inner corners, 25 mm squares."""
-    k = np.arange(54)
-    obj = np.c_[(k % 9) * 0.025, (k // 9) * 0.025, np.zeros(54)]
-    views = []
-    for path in sorted(DATA.glob("left*.jpg")):
-        gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-        found, corners = cv2.findChessboardCorners(gray, (9, 6))
-        assert found, path.name
-        corners = cv2.cornerSubPix(gray, corners, (11, 11), (-1, -1),
-                                   (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
-        views.append(View(path.name, obj, corners.reshape(-1, 2).astype(float), k))
-    assert len(views) == 13
-    return views
+    return opencv_left_views()
 
 
 def opencv_reference(views, flags):

@@ -389,11 +389,8 @@ def test_event_streams_beyond_the_cap_get_a_429(make_client, data_dir):
 
 # --------------------------------------------------------------------------- item 10: HEAD
 
-def test_head_works_wherever_get_does(make_client, tmp_path):
-    frontend = tmp_path / "frontend"
-    (frontend / "js").mkdir(parents=True)
-    (frontend / "index.html").write_text("<!doctype html><title>dash</title>")
-    (frontend / "js" / "app.js").write_text("export {};")
+def test_head_works_wherever_get_does(make_client, tiny_frontend):
+    frontend = tiny_frontend("export {};")
     with make_client(frontend_dir=frontend) as client:
         _project, session = new_session(client)
         (item,) = upload(client, session["id"], [(b"a.png", corpus.good_views()[0])]).json()["results"]

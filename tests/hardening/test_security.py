@@ -142,11 +142,8 @@ def _every_api_operation(app) -> list[tuple[str, str]]:
     return ops
 
 
-def test_every_api_read_and_write_needs_the_token(make_client, tmp_path):
-    frontend = tmp_path / "frontend"
-    (frontend / "js").mkdir(parents=True)
-    (frontend / "index.html").write_text("<!doctype html><title>dash</title>")
-    (frontend / "js" / "app.js").write_text("export {};")
+def test_every_api_read_and_write_needs_the_token(make_client, tiny_frontend):
+    frontend = tiny_frontend("export {};")
     with make_client(api_token=TOKEN, frontend_dir=frontend) as client:
         auth = {"Authorization": f"Bearer {TOKEN}"}
         project = client.post("/api/projects", json={"name": "p"}, headers=auth).json()

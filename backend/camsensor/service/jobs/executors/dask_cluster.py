@@ -236,28 +236,27 @@ class DaskExecutor(Executor):
             inputs = repo.analysis_inputs(conn, analysis_id)
             cached = repo.cached_detections(conn, [img["image_id"] for img in inputs["images"]],
                                             repo.board_key(BoardSpec.from_dict(inputs["board"])))
-        job = self._job("analysis", analysis_id)
-        future = client.submit(analyse_on_worker, inputs, cached, analysis_id, progress_start, job,
-                               key=job["key"], pure=False)
-        outcome = self._follow(client, future, job, store, "analysis", analysis_id)
-        with store.connect() as conn:
-            if outcome["state"] == "succeeded":
-                repo.finish_analysis(conn, analysis_id, outcome["result"], outcome["summary"])
-            elif outcome["state"] == "failed":
-                repo.end_analysis(conn, analysis_id, "failed", outcome["message"])
+        self._run(client, store, "analysis", analysis_id, analyse_on_worker, (inputs, cached, analysis_id, progress_start),
+                  repo.finish_analysis, repo.end_analysis)
 
     def simulate(self, store, simulation_id) -> None:
         client = self._ready()
         with store.connect() as conn:
             job_inputs = simulations.simulation_inputs(conn, simulation_id)
-        job = self._job("simulation", simulation_id)
-        future = client.submit(simulate_on_worker, job_inputs, simulation_id, job, key=job["key"], pure=False)
-        outcome = self._follow(client, future, job, store, "simulation", simulation_id)
+        self._run(client, store, "simulation", simulation_id, simulate_on_worker, (job_inputs, simulation_id),
+                  simulations.finish_simulation, simulations.end_simulation)
+
+    def _run(self, client, store, kind: str, job_id: int, task, args: tuple, finish, end) -> None:
+        """task(*args, job) on a worker, followed to its end, and its outcome written here:
+        finish(conn, id, result, summary) or end(conn, id, "failed", message)."""
+        job = self._job(kind, job_id)
+        future = client.submit(task, *args, job, key=job["key"], pure=False)
+        outcome = self._follow(client, future, job, store, kind, job_id)
         with store.connect() as conn:
             if outcome["state"] == "succeeded":
-                simulations.finish_simulation(conn, simulation_id, outcome["result"], outcome["summary"])
+                finish(conn, job_id, outcome["result"], outcome["summary"])
             elif outcome["state"] == "failed":
-                simulations.end_simulation(conn, simulation_id, "failed", outcome["message"])
+                end(conn, job_id, "failed", outcome["message"])
 
     def _job(self, kind: str, job_id: int) -> dict:
         token = uuid.uuid4().hex[:12]   # unique per run: servers may share a scheduler, a rerun is a new task
