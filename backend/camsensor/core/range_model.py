@@ -599,13 +599,11 @@ def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float 
             chosen_b[a["form"]] = chi2_b / c_hat + 2.0 * len(names)
         forms_b = list(chosen_b)
         q_b = np.stack([chosen_b[f] for f in forms_b], axis=1)                       # (B, F)
-        k_b = np.array([len(_FORMS[f][0]) for f in forms_b], dtype=float)
-        some = np.isfinite(q_b).any(axis=1)   # resamples where no form could be fitted do not vote
-        q_b = q_b[some]
-        near = q_b <= np.nanmin(q_b, axis=1, keepdims=True) + QAIC_PARSIMONY
-        not_linear = np.array([f != "linear" for f in forms_b], dtype=float)
-        pick = np.argmin(np.where(near, k_b * 1e9 + not_linear * 1e6 + q_b, np.inf), axis=1)
-        freq = {f: float(np.mean(pick == j)) if len(pick) else 0.0 for j, f in enumerate(forms_b)}
+        # each resample's choice by the same rule as the fit's own (_preferred); resamples
+        # where no form could be fitted do not vote
+        picks = [_preferred({f: float(q) for f, q in zip(forms_b, row) if np.isfinite(q)})
+                 for row in q_b if np.isfinite(row).any()]
+        freq = {f: picks.count(f) / len(picks) if picks else 0.0 for f in forms_b}
         for a in fitted:
             a["selection_frequency"] = freq[a["form"]]
         n_b = int(len(boot["weights"]))
