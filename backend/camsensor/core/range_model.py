@@ -261,9 +261,21 @@ def wls_batch(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray) -> tuple[
 def _preferred(qaic: dict[str, float]) -> str:
     """The form with the fewest parameters among those within QAIC_PARSIMONY of the best;
     between two-parameter forms that close, the paper's linear form; else the lower QAIC."""
-    best = min(qaic.values())
-    near = [f for f, q in qaic.items() if q <= best + QAIC_PARSIMONY]
-    return min(near, key=lambda f: (len(_FORMS[f][0]), f != "linear", qaic[f]))
+    forms = list(qaic)
+    return forms[int(_preferred_rows(np.array([[qaic[f] for f in forms]], dtype=float), forms)[0])]
+
+
+def _preferred_rows(qaic: np.ndarray, forms: list[str]) -> np.ndarray:
+    """_preferred for each row of qaic (B, F) over `forms` (NaN: not fitted) -> (B,) column index;
+    every row needs one finite value."""
+    q = np.where(np.isfinite(qaic), qaic, np.inf)
+    k = np.array([len(_FORMS[f][0]) for f in forms], dtype=float)
+    candidate = q <= q.min(axis=1, keepdims=True) + QAIC_PARSIMONY
+    candidate &= k == np.where(candidate, k, np.inf).min(axis=1, keepdims=True)     # fewest parameters
+    is_linear = np.array([f == "linear" for f in forms])
+    linear_there = (candidate & is_linear).any(axis=1, keepdims=True)
+    candidate &= ~linear_there | is_linear                                          # then the linear form
+    return np.argmin(np.where(candidate, q, np.inf), axis=1)                        # then the lower QAIC
 
 
 # ----------------------------------------------------------------- the model
@@ -599,11 +611,10 @@ def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float 
             chosen_b[a["form"]] = chi2_b / c_hat + 2.0 * len(names)
         forms_b = list(chosen_b)
         q_b = np.stack([chosen_b[f] for f in forms_b], axis=1)                       # (B, F)
-        # each resample's choice by the same rule as the fit's own (_preferred); resamples
-        # where no form could be fitted do not vote
-        picks = [_preferred({f: float(q) for f, q in zip(forms_b, row) if np.isfinite(q)})
-                 for row in q_b if np.isfinite(row).any()]
-        freq = {f: picks.count(f) / len(picks) if picks else 0.0 for f in forms_b}
+        # each resample's choice by the fit's own rule; resamples where no form could be fitted
+        # do not vote
+        pick = _preferred_rows(q_b[np.isfinite(q_b).any(axis=1)], forms_b)
+        freq = {f: float(np.mean(pick == j)) if len(pick) else 0.0 for j, f in enumerate(forms_b)}
         for a in fitted:
             a["selection_frequency"] = freq[a["form"]]
         n_b = int(len(boot["weights"]))
