@@ -11,29 +11,45 @@ TARGET=.
 STAMP=.venv/.camsensor-installed${EXTRAS:+-$EXTRAS}
 WANT="$(cat pyproject.toml | sha256sum | cut -d' ' -f1) $("$PYTHON" -c 'import sys; print(sys.version.split()[0])')"
 
-# Best effort: plotly.js's cartesian bundle (1.5 MB) for the dashboard, of the same plotly.js
-# version as the plotly wheel's full bundle (4.8 MB), which the server serves when this is missing
-# (backend/camsensor/vendor.py). Needs npm and the network; without them, one line and on we go.
-fetch_plotly() {
+# Best effort: the dashboard's own plotly.js bundle, built once with npm from the source of the
+# plotly.js version the plotly wheel ships. It holds the only traces the dashboard draws
+# (scatter, bar, heatmap: 1.2 MB) and starts in a third of the time of the official cartesian
+# bundle; without it the server serves the wheel's full bundle (4.8 MB; backend/camsensor/vendor.py).
+# Its first line asks the browser to compile every function while the file downloads
+# (V8's compile hint), not one by one on the page's main thread as each is first called.
+ESBUILD_VERSION=0.28.2
+build_plotly() {
   local version dest tmp
   version=$(.venv/bin/python -c 'from camsensor.vendor import bundle_version, wheel_bundle; print(bundle_version(wheel_bundle()) or "")' 2>/dev/null) || return 0
   [[ -n $version ]] || return 0
-  dest=frontend/vendor/plotly-cartesian-$version.min.js
+  dest=frontend/vendor/$(.venv/bin/python -c "from camsensor.vendor import slim_name; print(slim_name('$version'))")
   [[ -f $dest ]] && return 0
   if ! command -v npm >/dev/null 2>&1; then
-    echo "setup: no npm here, so the dashboard serves the plotly wheel's full plotly.js (4.8 MB; the 1.5 MB cartesian bundle needs npm once)" >&2
+    echo "setup: no npm here, so the dashboard serves the plotly wheel's full plotly.js (4.8 MB; its 1.2 MB bundle needs npm once)" >&2
     return 0
   fi
+  echo "setup: building the dashboard's plotly.js $version bundle with npm (once, about 30 s) ..." >&2
   tmp=$(mktemp -d)
-  if (cd "$tmp" && timeout 120 npm pack --silent --fetch-retries=1 --fetch-timeout=30000 "plotly.js-cartesian-dist-min@$version" >/dev/null 2>&1) \
-     && tar -xzf "$tmp"/plotly.js-cartesian-dist-min-"$version".tgz -C "$tmp" package/plotly-cartesian.min.js package/LICENSE 2>/dev/null \
-     && head -c 300 "$tmp/package/plotly-cartesian.min.js" | grep -q "v$version"; then
+  cat > "$tmp/entry.js" <<'JS'
+var Plotly = require("plotly.js/lib/core");   // scatter is part of the core
+Plotly.register([require("plotly.js/lib/bar"), require("plotly.js/lib/heatmap")]);
+module.exports = Plotly;
+JS
+  if (cd "$tmp" && npm init -y >/dev/null \
+        && timeout 300 npm install --silent --no-audit --no-fund --ignore-scripts --fetch-retries=1 \
+             "plotly.js@$version" "esbuild@$ESBUILD_VERSION" >/dev/null 2>&1 \
+        && timeout 120 node_modules/.bin/esbuild entry.js --bundle --minify --format=iife --global-name=Plotly \
+             --target=es2016 --define:global=window --define:define.amd=false --log-level=error --legal-comments=eof \
+             --banner:js="//# allFunctionsCalledOnLoad
+/** plotly.js (camsensor: scatter, bar, heatmap - minified) v$version; built from the plotly.js package with esbuild $ESBUILD_VERSION by scripts/setup.sh */" \
+             --outfile=plotly.js) \
+     && grep -q "v$version" <(head -c 400 "$tmp/plotly.js"); then
     mkdir -p frontend/vendor
-    mv "$tmp/package/LICENSE" frontend/vendor/LICENSE.plotly.js.txt
-    mv "$tmp/package/plotly-cartesian.min.js" "$dest"
-    echo "setup: fetched plotly.js $version's cartesian bundle (1.5 MB) into $dest" >&2
+    cp "$tmp/node_modules/plotly.js/LICENSE" frontend/vendor/LICENSE.plotly.js.txt
+    mv "$tmp/plotly.js" "$dest"
+    echo "setup: built $dest ($(( $(stat -c %s "$dest") / 1000 )) kB)" >&2
   else
-    echo "setup: could not fetch plotly.js-cartesian-dist-min@$version with npm (offline?), so the dashboard serves the plotly wheel's full plotly.js (4.8 MB)" >&2
+    echo "setup: could not build plotly.js $version's bundle with npm (offline?), so the dashboard serves the plotly wheel's full plotly.js (4.8 MB)" >&2
   fi
   rm -rf "$tmp"
 }
@@ -43,7 +59,7 @@ CANDIDATES=("$STAMP")
 [[ -z $EXTRAS ]] && CANDIDATES=(.venv/.camsensor-installed*)
 for stamp in "${CANDIDATES[@]}"; do
   if [[ -f $stamp && "$(cat "$stamp")" == "$WANT" ]] && .venv/bin/python -c "import camsensor" 2>/dev/null; then
-    fetch_plotly
+    build_plotly
     exit 0
   fi
 done
@@ -55,5 +71,5 @@ echo "setup: installing camsensor${EXTRAS:+ with its $EXTRAS tools} into .venv (
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -e "$TARGET"
 echo "$WANT" > "$STAMP"
-fetch_plotly
+build_plotly
 echo "setup: done" >&2

@@ -143,7 +143,7 @@ def test_one_self_contained_html_file(page):
     assert page.startswith("<!DOCTYPE html>") and page.count("<html") == 1 and page.rstrip().endswith("</html>")
     assert "<script src=" not in page and '<script src="http' not in page
     assert not re.search(r"<link[^>]+href=[\"']?https?:", page)
-    # plotly.js inlined: the bundle the dashboard serves (the cartesian one when setup.sh fetched it)
+    # plotly.js inlined: the bundle the dashboard serves (the slim one when setup.sh built it)
     assert plotly_bundle(REPO / "frontend").path.read_text() in page
     modules = _decoded_modules(page)
     # oracle: the files on disk. Every module the report entry reaches is inlined, and nothing in

@@ -426,8 +426,8 @@ def _read_text(path: Path) -> str:
 
 
 def _plotly_js(frontend_dir: Path) -> str:
-    """The dashboard's plotly.js (camsensor/vendor.py: the 1.5 MB cartesian bundle when setup.sh
-    fetched it, else the plotly wheel's full 4.8 MB one), read from disk once per process."""
+    """The dashboard's plotly.js (camsensor/vendor.py: the 1.2 MB slim bundle when setup.sh
+    built it, else the plotly wheel's full 4.8 MB one), read from disk once per process."""
     from .vendor import plotly_bundle
 
     return _read_text(plotly_bundle(frontend_dir).path)

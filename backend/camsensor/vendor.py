@@ -1,12 +1,12 @@
 """Which plotly.js the dashboard and the offline report use.
 
 The plotly Python wheel ships the full plotly.js bundle (4.8 MB: every trace type, WebGL and
-maps included). The dashboard draws only cartesian traces (scatter, bar, heatmap), which the
-official `plotly.js-cartesian-dist-min` bundle of the same plotly.js version holds in 1.5 MB:
-a third of the bytes for the browser to parse and run before the first plot. scripts/setup.sh
-fetches it (best effort, with npm) to frontend/vendor/plotly-cartesian-<version>.min.js, the
-version read from the wheel's own bundle, so the two always share an API. Where it is missing,
-the wheel's full bundle is used.
+maps included). The dashboard draws three trace types (scatter, bar, heatmap), so
+scripts/setup.sh builds (best effort, with npm and esbuild) a bundle of just those from the
+plotly.js package of the wheel's own version, so the two always share an API:
+frontend/vendor/plotly-slim-<version>.min.js, 1.2 MB. The official cartesian bundle (1.5 MB,
+with box, violin, contour, image and more) took the browser far longer to start, and that
+start-up comes before the first plot. Where it is missing, the wheel's full bundle is used.
 
 CAMSENSOR_PLOTLY_JS=/path/to/plotly.min.js forces a file (any plotly.js bundle; it must exist).
 """
@@ -19,13 +19,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ENV_VAR = "CAMSENSOR_PLOTLY_JS"
-_VERSION_RE = re.compile(rb"plotly\.js(?: \(([a-z0-9-]+)(?: - minified)?\))? v(\d+\.\d+\.\d+)")
+_VERSION_RE = re.compile(rb"plotly\.js(?: \(([a-z0-9:, -]+?)(?: - minified)?\))? v(\d+\.\d+\.\d+)")
 
 
 @dataclass(frozen=True)
 class PlotlyBundle:
     path: Path
-    kind: str            # "cartesian", "full" or "forced"
+    kind: str            # "slim", "full" or "forced"
     version: str | None  # plotly.js version from the file's banner, None if it has none
 
     def describe(self) -> str:
@@ -40,18 +40,18 @@ def wheel_bundle() -> Path:
 
 
 def bundle_version(path: Path) -> str | None:
-    """The plotly.js version in the bundle's banner comment ("plotly.js (cartesian - minified) v4.1.1")."""
+    """The plotly.js version in the bundle's banner comment ("plotly.js (cartesian - minified) v4.1.1", "plotly.js (camsensor: ... - minified) v4.1.1")."""
     with open(path, "rb") as f:
         m = _VERSION_RE.search(f.read(2000))
     return m.group(2).decode() if m else None
 
 
-def cartesian_name(version: str) -> str:
-    return f"plotly-cartesian-{version}.min.js"
+def slim_name(version: str) -> str:
+    return f"plotly-slim-{version}.min.js"
 
 
 def plotly_bundle(frontend_dir: Path | None = None, environ: dict[str, str] | None = None) -> PlotlyBundle:
-    """The bundle to serve: CAMSENSOR_PLOTLY_JS, else the cartesian bundle of the wheel's plotly.js
+    """The bundle to serve: CAMSENSOR_PLOTLY_JS, else setup.sh's slim bundle of the wheel's plotly.js
     version in <frontend_dir>/vendor/, else the wheel's full bundle."""
     environ = os.environ if environ is None else environ
     forced = environ.get(ENV_VAR, "").strip()
@@ -63,7 +63,7 @@ def plotly_bundle(frontend_dir: Path | None = None, environ: dict[str, str] | No
     full = wheel_bundle()
     version = bundle_version(full)
     if frontend_dir is not None and version:
-        small = Path(frontend_dir) / "vendor" / cartesian_name(version)
+        small = Path(frontend_dir) / "vendor" / slim_name(version)
         if small.is_file() and bundle_version(small) == version:
-            return PlotlyBundle(small, "cartesian", version)
+            return PlotlyBundle(small, "slim", version)
     return PlotlyBundle(full, "full", version)

@@ -6,9 +6,12 @@
 //
 // A figure lists them as `canvas: [mark, ...]`, each mark one of
 //   { kind: "points",   x, y, size, color, opacity?, legend? }            size: diameter in px
-//   { kind: "segments", x0, y0, x1, y1, width, color, opacity?, legend? }
-// `legend` is the index of a data-less trace that stands for the mark in Plotly's legend: when
-// that trace is hidden (legend click), the mark is not drawn. Axes must be linear.
+//   { kind: "segments", x0, y0, x1, y1, width, color, opacity?, legend?, head? }
+// `head`: an arrowhead of that length in px at each (x1, y1). `legend` is the index of a
+// data-less trace that stands for the mark in Plotly's legend: when that trace is hidden (legend
+// click), the mark is not drawn. Axes must be linear. The canvas lies under the plot's SVG, or
+// with the figure's `canvasAbove` over its plot layer (over a layout image, under the legend
+// and hover labels).
 
 /** The plot area of a drawn Plotly element and a data -> pixel map for each axis. */
 function frame(el, ranges = {}) {
@@ -45,6 +48,7 @@ export function drawMarks(ctx, f, marks, hidden = () => false) {
         ctx.lineTo(f.px(m.x1[i]), f.py(m.y1[i]));
       }
       ctx.stroke();
+      if (m.head) arrowheads(ctx, f, m);
       n += m.x0.length;
     } else {
       // squares: at 2-3 px they look like dots, and fillRect is far cheaper than arcs
@@ -58,6 +62,24 @@ export function drawMarks(ctx, f, marks, hidden = () => false) {
   }
   ctx.restore();
   return n;
+}
+
+/** A filled arrowhead of m.head px at each segment's end, pointing along the segment. */
+function arrowheads(ctx, f, m) {
+  const len = m.head, half = len * 0.45;
+  ctx.fillStyle = m.color;
+  ctx.beginPath();
+  for (let i = 0; i < m.x0.length; i++) {
+    const ex = f.px(m.x1[i]), ey = f.py(m.y1[i]);
+    const dx = ex - f.px(m.x0[i]), dy = ey - f.py(m.y0[i]), d = Math.sqrt(dx * dx + dy * dy);
+    if (!(d > 0)) continue;
+    const ux = dx / d, uy = dy / d, bx = ex - ux * len, by = ey - uy * len;
+    ctx.moveTo(ex, ey);
+    ctx.lineTo(bx - uy * half, by + ux * half);
+    ctx.lineTo(bx + uy * half, by - ux * half);
+    ctx.closePath();
+  }
+  ctx.fill();
 }
 
 const HEX = /^#([0-9a-f]{6})$/i;
@@ -123,7 +145,9 @@ export function drawCanvasLayer(el, ranges) {
     canvas.className = "marks-layer";
     canvas.setAttribute("aria-hidden", "true");
     canvas.style.cssText = "position:absolute;left:0;top:0;pointer-events:none";
-    container.prepend(canvas);   // first child: painted under the SVG (axes, legend, hover on top)
+    // under the SVG (axes, legend, hover on top), or right after its plot layer (the first SVG)
+    if (el._canvasAbove) container.querySelector(".main-svg")?.after(canvas);
+    else container.prepend(canvas);
   }
   const dpr = window.devicePixelRatio || 1;
   const [w, h] = [Math.round(f.width * dpr), Math.round(f.height * dpr)];
@@ -145,7 +169,8 @@ export function rangesOf(ev) {
   return { x: pick("xaxis"), y: pick("yaxis") };
 }
 
-/** A PNG of the whole figure: `svgPngUrl` (Plotly.toImage at `scale`) over white and the marks. */
+/** A PNG of the whole figure: `svgPngUrl` (Plotly.toImage at `scale`) over white and the marks
+ * (the marks over it for a figure whose canvas lies above its plot layer). */
 export async function compositePng(el, svgPngUrl, scale) {
   const img = new Image();
   img.src = svgPngUrl;
@@ -156,10 +181,14 @@ export async function compositePng(el, svgPngUrl, scale) {
   const ctx = canvas.getContext("2d");
   ctx.fillStyle = "#ffffff";
   ctx.fillRect(0, 0, canvas.width, canvas.height);
-  ctx.setTransform(scale, 0, 0, scale, 0, 0);
-  const f = frame(el);
-  if (f && el._canvasMarks) drawMarks(ctx, f, el._canvasMarks, isHidden(el));
-  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  const marks = () => {
+    const f = frame(el);
+    ctx.setTransform(scale, 0, 0, scale, 0, 0);
+    if (f && el._canvasMarks) drawMarks(ctx, f, el._canvasMarks, isHidden(el));
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+  };
+  if (!el._canvasAbove) marks();
   ctx.drawImage(img, 0, 0);
+  if (el._canvasAbove) marks();
   return canvas.toDataURL("image/png");
 }

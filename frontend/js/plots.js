@@ -1,4 +1,4 @@
-// The only module that calls Plotly. plotly.js (1.5 MB cartesian bundle, or the full 4.8 MB one:
+// The only module that calls Plotly. plotly.js (the 1.2 MB slim bundle, or the full 4.8 MB one:
 // camsensor/vendor.py) loads as an async classic script, so the app's API calls run and its
 // tables are built while the browser evaluates it; every call here waits for it.
 // Plotly.react updates in place; the figures' layout.uirevision keeps zoom and pan. A figure's
@@ -32,6 +32,7 @@ export function render(el, fig) {
   rendered.add(el);
   watcher?.observe(el);
   el._canvasMarks = fig.canvas || null;
+  el._canvasAbove = !!fig.canvasAbove;
   let job = queue.get(el);
   if (job) job.fig = fig;
   else queue.set(el, (job = { fig, waiters: [] }));

@@ -32,7 +32,7 @@ def assert_plot_has_data(page, plot_id: str, min_points: int = 1) -> dict:
     assert info is not None, f"#{plot_id} is not on the page"
     assert info["container"], f"#{plot_id} was not drawn by plotly (no .plot-container)"
     assert info["traces"], f"#{plot_id} has no traces"
-    if info["canvas"]:   # its points are drawn on a canvas under the plot (frontend/js/canvas_layer.js)
+    if info["canvas"]:   # its marks are drawn on a canvas in the plot (frontend/js/canvas_layer.js)
         assert info["marks"] >= min_points, f"#{plot_id} drew {info['marks']} marks on its canvas: {info}"
     else:
         assert info["traces"][0]["n"] >= min_points, f"#{plot_id}'s first trace has {info['traces'][0]['n']} points: {info}"

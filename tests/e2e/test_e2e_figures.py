@@ -35,6 +35,18 @@ CHECKS = """async () => {
   // A name stored before names were checked: the bidi override and the line separator are not shown.
   out.fmt0 = [fmt.fmt(0.4, 0), fmt.fmt(37.6, 0), fmt.fmt(0.0004, 3), fmt.fmt(2e5, 0)];
   out.label = F.perImageBars([{ name: '\u202egnp.thgie\u2028<b>', session: 's', rms_px: 0.1, image_id: 1 }]).data[0].x[0];
+  // the selection against a full sort, on ties and odd and even lengths
+  let seed = 7; const rnd = () => ((seed = (seed * 16807) % 2147483647) / 2147483647);
+  out.nth = [];
+  for (let t = 0; t < 300; t++) {
+    const a = Float64Array.from({ length: 1 + (t % 37) }, () => Math.round(rnd() * (t % 2 ? 5 : 1000)));
+    const k = Math.floor(rnd() * a.length);
+    out.nth.push(F.nthSmallest(Float64Array.from(a), k) === Float64Array.from(a).sort()[k]);
+  }
+  // one image's arrows: on the canvas (corner -> corner + 10 x residual, with heads), the corners in SVG
+  const one = F.imageArrows({ ...res, id: [0, 1, 2, 3], image: { name: 'x', image_size_px: [100, 100] } }, { scale: 10 });
+  out.arrows = { data: one.data.map((t) => [t.name, t.x.filter((v) => v !== null).length]), above: one.canvasAbove,
+                 canvas: one.canvas.map((m) => [m.kind, m.legend, m.x0.length, m.head > 0]), tip: [one.canvas[0].x1[2], one.canvas[0].y1[2]] };
   return out;
 }"""
 
@@ -55,6 +67,10 @@ def test_pure_functions(page, servers):
     assert "Heavy tails" in out["hint"] and "Pooling" in out["hint"]
     assert out["sorted"] == ["b", "a"]
     assert out["label"] == "gnp.thgie&lt;b&gt;"
+    assert len(out["nth"]) == 300 and all(out["nth"])
+    assert out["arrows"]["data"] == [["residual × 10", 0], ["corner", 4], ["outlier corner", 1]]
+    assert out["arrows"]["canvas"] == [["segments", 0, 4, True]] and out["arrows"]["above"] is True
+    assert out["arrows"]["tip"] == [pytest.approx(13), pytest.approx(94)]
     # whole percents of a small share (the trust section's "0% systematic") must not throw
     assert out["fmt0"] == ["0", "38", "4.00e-4", "2e+5"]
 

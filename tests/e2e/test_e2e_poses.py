@@ -54,5 +54,5 @@ def test_projection_and_figure(page, servers):
     assert out["boards"] == [["s1", "rgba(31,119,180,0.35)", "scatter", ["a.png"]],
                              ["s2", "rgba(255,127,14,0.35)", "scatter", ["b.png"]]]
     assert out["first"] == pytest.approx(out["expected"][:2])
-    assert out["types"] == ["scatter"]   # nothing 3-D: the cartesian plotly.js bundle draws it
+    assert out["types"] == ["scatter"]   # nothing 3-D: the slim plotly.js bundle draws it
     assert out["view"] == {"azimuth": 30, "elevation": 45}

@@ -97,8 +97,10 @@ def test_trust_section_draws_the_api_numbers(page, server, shot):
     shot(page, "trust-section")
 
 
-_ARROWS_JS = """() => { const el = document.getElementById('plot-image-arrows'); const t = el.data[0];
-  return { name: t.name, x: t.x.slice(0, 6), y: t.y.slice(0, 6), layer: el.dataset.layer, title: el.layout.title.text }; }"""
+# the arrows are drawn on the plot's canvas (canvas_layer.js): mark 0, its tips (x1, y1); data[0] is their legend entry
+_ARROWS_JS = """() => { const el = document.getElementById('plot-image-arrows'); const m = el._canvasMarks[0];
+  return { name: el.data[0].name, x: Array.from(m.x1.slice(0, 6)), y: Array.from(m.y1.slice(0, 6)), drawn: Number(el.dataset.marks),
+           color: m.color, layer: el.dataset.layer, title: el.layout.title.text }; }"""
 
 
 def test_inspector_toggles_the_smooth_field(page, server, shot):
@@ -117,11 +119,12 @@ def test_inspector_toggles_the_smooth_field(page, server, shot):
     page.wait_for_function("() => document.getElementById('plot-image-arrows').data[0].name.startsWith('smooth field')")
     field = page.evaluate(_ARROWS_JS)
     assert field["layer"] == "field" and field["title"].startswith("Smooth field")
-    assert field["x"] != residual["x"]
+    assert field["x"] != residual["x"] and field["color"] != residual["color"]
+    assert residual["drawn"] == field["drawn"] == len(data["du_px"])   # an arrow per corner on the canvas
     # the first arrow ends at the corner plus the scaled field the API serves (not a recomputed one)
-    assert math.isclose(field["x"][1], data["u_px"][0] + scale * data["field_du_px"][0], abs_tol=1e-6)
-    assert math.isclose(field["y"][1], data["v_px"][0] + scale * data["field_dv_px"][0], abs_tol=1e-6)
-    assert math.isclose(residual["x"][1], data["u_px"][0] + scale * data["du_px"][0], abs_tol=1e-6)
+    assert math.isclose(field["x"][0], data["u_px"][0] + scale * data["field_du_px"][0], abs_tol=1e-6)
+    assert math.isclose(field["y"][0], data["v_px"][0] + scale * data["field_dv_px"][0], abs_tol=1e-6)
+    assert math.isclose(residual["x"][0], data["u_px"][0] + scale * data["du_px"][0], abs_tol=1e-6)
     page.locator("#inspector").scroll_into_view_if_needed()
     shot(page, "trust-inspector-field")
 

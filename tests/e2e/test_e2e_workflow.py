@@ -195,6 +195,17 @@ def check_analysis_view(page):
         assert_plot_has_data(page, plot_id)
     arrows = plot_info(page, "plot-image-arrows")
     assert arrows["images"] == 1, "the inspected image is drawn under its residual arrows"
+    # the arrows' canvas lies over the plot layer (the image), under the legend and hover layer
+    layered = page.evaluate("""() => { const el = document.getElementById('plot-image-arrows');
+      const c = el.querySelector('canvas.marks-layer'), svgs = [...el.querySelectorAll('.svg-container > svg.main-svg')];
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; let painted = 0;
+      for (let i = 3; i < d.length; i += 4) if (d[i]) painted++;
+      const after = (a, b) => !!(a.compareDocumentPosition(b) & Node.DOCUMENT_POSITION_FOLLOWING);   // b after a
+      const layer = (sel) => svgs.find((s) => s.querySelector(sel));
+      return { over: after(layer('.cartesianlayer .scatterlayer'), c), under: after(c, layer('.legend')) && after(c, layer('.hoverlayer')),
+               painted, marks: Number(el.dataset.marks) }; }""")
+    assert layered["over"] and layered["under"], layered
+    assert layered["marks"] == arrows["traces"][1]["n"] and layered["painted"] > 10 * layered["marks"], layered
     check_canvas_marks(page)
     expect(page.locator("#intrinsics-table tbody tr")).to_have_count(5)
     expect(page.locator("#tests-table")).to_contain_text("Geary")

@@ -15,7 +15,7 @@ from pathlib import Path
 from fastapi import Request, Response
 from fastapi.responses import FileResponse
 
-COMPRESS_LEVEL = 6        # 1.47 MB for the full plotly.js (0.49 MB cartesian), within 1% of level 9, at half the time
+COMPRESS_LEVEL = 6        # 1.47 MB for the full plotly.js (0.41 MB slim), within 1% of level 9, at half the time
 WAIT_S = 10.0             # a request that comes before the compression is done waits this long at most
 
 

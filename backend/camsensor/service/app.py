@@ -133,7 +133,7 @@ def _install_auth(app: FastAPI, settings: Settings) -> None:
 def _install_frontend(app: FastAPI, frontend_dir: Path) -> None:
     index = frontend_dir / "index.html"
 
-    # the cartesian bundle when scripts/setup.sh could fetch it, else the wheel's full one (camsensor/vendor.py)
+    # the slim bundle when scripts/setup.sh could build it, else the wheel's full one (camsensor/vendor.py)
     bundle = plotly_bundle(frontend_dir)
     if bundle.path not in _PLOTLY_FILES:
         _PLOTLY_FILES[bundle.path] = PrecompressedFile(bundle.path, "text/javascript", headers={
@@ -141,9 +141,9 @@ def _install_frontend(app: FastAPI, frontend_dir: Path) -> None:
     plotly_file = _PLOTLY_FILES[bundle.path]
     plotly_file.start()
     app.state.plotly_bundle, app.state.plotly_js = bundle, plotly_file
-    if bundle.kind == "full":   # works, only slower: the page waits for 4.8 MB of script instead of 1.5
-        log.warning("dashboard: serving %s (the 1.5 MB cartesian bundle is not in %s/vendor; "
-                    "scripts/setup.sh fetches it with npm)", bundle.describe(), frontend_dir)
+    if bundle.kind == "full":   # works, only slower: the page waits for 4.8 MB of script instead of 1.2
+        log.warning("dashboard: serving %s (the 1.2 MB slim bundle is not in %s/vendor; "
+                    "scripts/setup.sh builds it with npm)", bundle.describe(), frontend_dir)
     else:
         log.info("dashboard: serving %s", bundle.describe())
 

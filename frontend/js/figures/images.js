@@ -1,5 +1,7 @@
 // Per-image figures: the error bar chart and one image with its residual arrows (Fig. 5).
-import { axis, baseLayout, colorFor, txt } from "./common.js";
+import { axis, baseLayout, colorFor, legendProxy, txt } from "./common.js";
+
+const ARROW_COLOR = "#facc15";
 
 /** RMS per used image; one trace per session; customdata = [image_id, name]. `clickable`: the page
  * opens an image on a bar click (the dashboard; the offline report does not). */
@@ -27,7 +29,7 @@ export function perImageBars(images, { worstFirst = false, clickable = true, thr
     layout: baseLayout("per-image", `Reprojection RMS per image${worstFirst ? " (worst first)" : ""}${clickable ? " — click a bar to inspect" : ""}`, {
       barmode: "overlay",
       bargap: 0.15,
-      xaxis: axis("", { type: "category", categoryorder: "array", categoryarray: order.map((r) => txt(r.name)), showticklabels: order.length <= 40, tickangle: -60, automargin: order.length <= 40 }),
+      xaxis: axis("", { type: "category", categoryorder: "array", categoryarray: order.map((r) => txt(r.name)), showgrid: false, showticklabels: order.length <= 40, tickangle: -60, automargin: order.length <= 40 }),
       yaxis: axis("RMS [px]", { rangemode: "tozero" }),
       shapes: rows.length ? [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: mean, y1: mean, line: { color: "#374151", dash: "dot", width: 1 } },
         ...(threshold == null ? [] : [perImageThresholdShape(threshold)])] : [],
@@ -47,16 +49,6 @@ export function perImageThresholdShape(y) {
     line: { color: "#dc2626", width: 3 } };
 }
 
-/** Line segments [start, end, null, ...] from points plus scaled residuals. */
-export function arrowSegments(u, v, du, dv, scale) {
-  const x = [], y = [];
-  for (let i = 0; i < u.length; i++) {
-    x.push(u[i], u[i] + scale * du[i], null);
-    y.push(v[i], v[i] + scale * dv[i], null);
-  }
-  return { x, y };
-}
-
 /** A scale that makes the median residual `fraction` of the image diagonal (readable arrows). */
 export function autoArrowScale(du, dv, imageSizePx, fraction = 0.03) {
   // typed and sqrt (not Math.hypot, which is several times slower): 30k residuals in ~1 ms
@@ -66,13 +58,31 @@ export function autoArrowScale(du, dv, imageSizePx, fraction = 0.03) {
     const m = Math.sqrt(du[i] * du[i] + dv[i] * dv[i]);
     if (m > 0) all[n++] = m;
   }
-  const mags = all.subarray(0, n).sort();
-  if (!mags.length) return 50;
-  const median = mags[Math.floor(mags.length / 2)];
+  if (!n) return 50;
+  const median = nthSmallest(all.subarray(0, n), Math.floor(n / 2));   // what sort()[n / 2] gives
   const [w, h] = imageSizePx || [640, 480];
   const raw = (fraction * Math.hypot(w, h)) / median;
   const nice = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000];
   return nice.reduce((best, s) => (Math.abs(Math.log(s / raw)) < Math.abs(Math.log(best / raw)) ? s : best), nice[0]);
+}
+
+/** The k-th smallest value of `a` (0-based), reordering `a` (Hoare's selection): linear time,
+ * where sorting 30k magnitudes took ~20 ms on a page's first run. */
+export function nthSmallest(a, k) {
+  let lo = 0, hi = a.length - 1;
+  while (lo < hi) {
+    const pivot = a[(lo + hi) >> 1];
+    let i = lo, j = hi;
+    while (i <= j) {
+      while (a[i] < pivot) i++;
+      while (a[j] > pivot) j--;
+      if (i <= j) { const t = a[i]; a[i] = a[j]; a[j] = t; i++; j--; }
+    }
+    if (k <= j) hi = j;
+    else if (k >= i) lo = i;
+    else return a[k];
+  }
+  return a[k];
 }
 
 /**
@@ -81,17 +91,12 @@ export function autoArrowScale(du, dv, imageSizePx, fraction = 0.03) {
  */
 export function imageArrows(res, { scale = 50, imageUrl = null } = {}) {
   const [w, h] = res.image.image_size_px || [640, 480];
-  const seg = arrowSegments(res.u_px, res.v_px, res.du_px, res.dv_px, scale);
-  // Marker only at the arrow tip (every 3rd point is the end), pointing along the segment.
-  const sizes = seg.x.map((_, i) => (i % 3 === 1 ? 9 : 0));
+  const n = res.u_px.length;
+  const tipU = new Float64Array(n), tipV = new Float64Array(n);
+  for (let i = 0; i < n; i++) { tipU[i] = res.u_px[i] + scale * res.du_px[i]; tipV[i] = res.v_px[i] + scale * res.dv_px[i]; }
   const out = res.outlier.map((o, i) => (o ? i : -1)).filter((i) => i >= 0);
   const data = [
-    {
-      type: "scatter", mode: "lines+markers", name: `residual × ${scale}`,
-      x: seg.x, y: seg.y, hoverinfo: "skip",
-      line: { color: "#facc15", width: 2 },
-      marker: { symbol: "arrow", angleref: "previous", size: sizes, color: "#facc15", line: { width: 0 } },
-    },
+    legendProxy(`residual × ${scale}`, { mode: "lines", line: { color: ARROW_COLOR, width: 2 } }),
     {
       type: "scatter", mode: "markers", name: "corner",
       x: res.u_px, y: res.v_px,
@@ -106,6 +111,9 @@ export function imageArrows(res, { scale = 50, imageUrl = null } = {}) {
       hoverinfo: "skip",
     },
   ];
+  // The arrows on a canvas over the image (canvas_layer.js): as SVG markers they were most of
+  // this plot's drawing time.
+  const canvas = [{ kind: "segments", legend: 0, x0: res.u_px, y0: res.v_px, x1: tipU, y1: tipV, width: 2, head: 8, color: ARROW_COLOR }];
   const layout = baseLayout(`arrows-${res.image.image_id ?? res.image.name}`, `Residuals on ${txt(res.image.name)} (arrows × ${scale})`, {
     xaxis: axis("u [px]", { range: [-0.5, w - 0.5], showgrid: false, constrain: "domain" }),
     yaxis: axis("v [px]", { range: [h - 0.5, -0.5], showgrid: false, scaleanchor: "x", scaleratio: 1, constrain: "domain" }),
@@ -118,5 +126,5 @@ export function imageArrows(res, { scale = 50, imageUrl = null } = {}) {
     }] : [],
   });
   layout.title.y = 0.98;
-  return { data, layout };
+  return { data, canvas, canvasAbove: true, layout };
 }

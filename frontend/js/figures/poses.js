@@ -1,7 +1,7 @@
 // Board poses in the camera frame (MATLAB's showExtrinsics, camera-centric), coloured by session:
 // a 3-D view projected here and drawn with plain 2-D scatter traces (filled board quads, the
 // camera's frustum and axes, a floor grid), so it needs neither WebGL nor plotly's 3-D traces,
-// which the dashboard's cartesian plotly.js bundle leaves out. Rotating re-projects and redraws.
+// which the dashboard's slim plotly.js bundle leaves out. Rotating re-projects and redraws.
 // Input: the result summary's images (T_cam_board: 3x4, board frame -> camera frame, metres) and board.
 import { baseLayout, colorFor, txt } from "./common.js";
 

@@ -150,6 +150,8 @@ export function projectionUncertaintyMap(pu, { rangeIndex = 0, imageSizePx = nul
   };
 }
 
+const FIELD_COLOR = "#ff3ec8";
+
 export const FIELD_LAYERS = { residual: "residual", field: "smooth field" };
 
 /** Whether an image's residuals came with the fitted smooth field (results since it was stored). */
@@ -160,8 +162,9 @@ export function imageArrowLayer(res, { layer = "residual", scale = 50, imageUrl 
   if (layer !== "field" || !hasSmoothField(res)) return imageArrows(res, { scale, imageUrl });
   const fig = imageArrows({ ...res, du_px: res.field_du_px, dv_px: res.field_dv_px }, { scale, imageUrl });
   fig.data[0].name = `smooth field × ${scale}`;
-  fig.data[0].line = { color: "#ff3ec8", width: 2.5 };
-  fig.data[0].marker.color = "#ff3ec8";
+  fig.data[0].line = { color: FIELD_COLOR, width: 2.5 };
+  fig.canvas[0].color = FIELD_COLOR;
+  fig.canvas[0].width = 2.5;
   fig.data[1].hovertemplate = fig.data[1].hovertemplate.replace("residual (", "smooth field (");
   fig.layout.title.text = `Smooth field on ${txt(res.image.name)} (arrows × ${scale})`;
   fig.layout.uirevision = `arrows-${res.image.image_id ?? res.image.name}`;

@@ -184,6 +184,9 @@ const IMAGE_COLUMNS = [
   ["used", "Used", (r) => (r.used ? 1 : 0)],
 ];
 
+// one collator for the whole sort: localeCompare with options built one per comparison (~25 ms for 200 rows)
+const NAME_ORDER = new Intl.Collator(undefined, { numeric: true });
+
 /** The per-image table, sortable by any column (click its header; again to reverse). */
 function perImageTable(res, sort, threshold, onSort) {
   const [key, dir] = sort;
@@ -193,7 +196,7 @@ function perImageTable(res, sort, threshold, onSort) {
     if (vx == null && vy == null) return 0;
     if (vx == null) return 1;
     if (vy == null) return -1;
-    return (typeof vx === "string" ? vx.localeCompare(vy, undefined, { numeric: true }) : vx - vy) * dir;
+    return (typeof vx === "string" ? NAME_ORDER.compare(vx, vy) : vx - vy) * dir;
   });
   const head = IMAGE_COLUMNS.map(([k, label]) => h("th", { scope: "col", "aria-sort": k === key ? (dir > 0 ? "ascending" : "descending") : "none", class: ["range_m", "rms_px", "n_outliers"].includes(k) ? "num" : "" },
     h("button", { type: "button", class: "sort", dataset: { sort: k }, onclick: () => onSort(k) }, label, k === key ? (dir > 0 ? " ▲" : " ▼") : "")));
