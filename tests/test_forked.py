@@ -32,8 +32,10 @@ def test_an_analysis_with_the_forked_validation_equals_the_inline_one():
             return super().submit(fn)
 
     forked_run = run_analysis(DEMO_BOARD, sessions, images, options, executor=CountingExecutor())
-    assert len(calls) == 1                                    # the validation went to the executor
+    assert len(calls) == 1        # the validation, and the tagged groups' Henze-Zirkler tests, went to the executor
     assert forked_run["validation"]["k"] == 5 and "coverage95" in forked_run["validation"]
+    tagged = [g for g in forked_run["groups"] if g["source"] == "tag"]
+    assert tagged and all("p" in g["tests"]["bivariate"]["henze_zirkler"] for g in tagged)
     for run in (inline, forked_run):    # the one key that differs by design: when the file was made
         run["sensor_model"]["provenance"].pop("created_utc")
     assert json.dumps(forked_run, sort_keys=True) == json.dumps(inline, sort_keys=True)

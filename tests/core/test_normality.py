@@ -435,3 +435,19 @@ def test_hz_size_at_the_subsample_cap():
     rej = [nm._henze_zirkler(nm._whiten(np.random.default_rng(70_000 + k).standard_normal((n, 2)) @ L.T),
                              0.05)["reject"] for k in range(400)]
     assert 0.017 <= np.mean(rej) <= 0.083, np.mean(rej)
+
+
+def test_henze_zirkler_apart_is_the_bivariate_entry():
+    """normality.henze_zirkler_test (what the CLI runs beside the validation) against
+    bivariate_normality's own entry (oracle: the same function on the same data), and the
+    bivariate answer without it keeps every other key; both skip alike."""
+    rng = np.random.default_rng(3)
+    for n in (40, 1500, 6000):   # float64, float32 and the subsampled kernel
+        xy = rng.standard_t(5, size=(n, 2)) @ np.array([[1.0, 0.3], [0.0, 0.7]])
+        full = nm.bivariate_normality(xy, 0.05)
+        assert nm.henze_zirkler_test(xy, 0.05) == full["henze_zirkler"]
+        without = nm.bivariate_normality(xy, 0.05, henze_zirkler=False)
+        assert without == {k: v for k, v in full.items() if k != "henze_zirkler"}
+    assert nm.henze_zirkler_test(np.ones((30, 2)), 0.05) is None          # singular covariance
+    assert "skipped" in nm.bivariate_normality(np.ones((30, 2)), 0.05)
+    assert nm.henze_zirkler_test(rng.normal(size=(3, 2)), 0.05) is None   # too few points

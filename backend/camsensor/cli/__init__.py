@@ -1,6 +1,7 @@
 """The `camsensor` command line: analyze, demo, serve, simulate."""
 
 import os
+import sys
 
 # Before numpy loads: its OpenBLAS starts one thread per core for larger products, and beside
 # the forked cross-validation (cli/forked.py), the detection workers or a busy machine those
@@ -10,4 +11,20 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from .main import main  # noqa: E402
 
-__all__ = ["main"]
+__all__ = ["main", "run"]
+
+
+def run() -> None:
+    """The `camsensor` command: main(), then exit at once. Every file is written and closed and
+    every worker joined by then; what is left is the interpreter freeing each object of the
+    result and each module one by one, about 30 ms after a 400-image analysis."""
+    code = main()
+    import logging
+
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a closed pipe (camsensor ... | head): nothing more to say
+            pass
+    os._exit(code)

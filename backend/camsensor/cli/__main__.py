@@ -1,7 +1,5 @@
 """`python -m camsensor.cli ...` is the `camsensor` command."""
 
-import sys
+from . import run
 
-from .main import main
-
-sys.exit(main())
+run()

@@ -6,6 +6,7 @@ Bad input ends with a one-line message on stderr and exit code 2, never a traceb
 from __future__ import annotations
 
 import argparse
+import gc
 import glob
 import json
 import os
@@ -161,14 +162,21 @@ def cmd_analyze(args) -> int:
     found = sum(1 for img in images if img.detection.found)
     log.line(f"detected the board in {found} of {len(images)} images")
     started = time.monotonic()
-    # the plot data (per-corner columns, Q-Q, histograms) is only read by --result and --report
-    result = run_analysis(board, sessions, images, options, progress=log.stage,
-                          plot_data=bool(args.result or args.report),
-                          # the cross-validation on the other core, beside the statistics
-                          executor=forked.ForkExecutor() if forked.available() else None,
-                          inputs={"board": board.to_dict(),
-                                  "sessions": [{"label": s.label, "range_m": s.range_m} for s in sessions],
-                                  "command": "camsensor analyze"})
+    # No cyclic garbage collection during the analysis: it makes its objects (numpy arrays,
+    # result rows) without reference cycles, and the collector's ~100 passes over them took
+    # ~10 ms of a 0.7 s run. What cycles there are, are collected after.
+    gc.disable()
+    try:
+        # the plot data (per-corner columns, Q-Q, histograms) is only read by --result and --report
+        result = run_analysis(board, sessions, images, options, progress=log.stage,
+                              plot_data=bool(args.result or args.report),
+                              # the cross-validation on the other core, beside the statistics
+                              executor=forked.ForkExecutor() if forked.available() else None,
+                              inputs={"board": board.to_dict(),
+                                      "sessions": [{"label": s.label, "range_m": s.range_m} for s in sessions],
+                                      "command": "camsensor analyze"})
+    finally:
+        gc.enable()
     log.line(f"analysis took {time.monotonic() - started:.1f} s")
     for row in result.get("images", []):   # left out after detection (e.g. another resolution): say why
         if not row.get("used") and row.get("reason") and any(

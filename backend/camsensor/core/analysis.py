@@ -19,6 +19,7 @@ from .board import BoardSpec
 from .calibration import View, calibrate
 from .detection import Detection
 from .group_stats import group_statistics
+from .normality import henze_zirkler_test
 from .image_bootstrap import GROUP_CI95_KIND, ImageSums, resample_counts, studentized_group_ci95
 from .groups import (Group, bin_edges_m, measured_groups, parse_range_tag, tag_groups,
                      validate_range_m)
@@ -170,12 +171,30 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     # the bootstrap's generator made first: numpy.random loads on first use (~20 ms), before the
     # validation forks, so a forked copy does not load it again
     boot_rng = np.random.default_rng(options.bootstrap_seed)
-    pending = executor.submit(validation_job) if executor is not None and options.validation_folds else None
+    # Beside the validation, the executor also runs the Henze-Zirkler tests (O(n^2)) of the
+    # tagged groups, about half of all the groups' pairs: at 405 images the validation alone was
+    # done ~50 ms before the statistics here, and this evens the two out.
+    offloaded = ([i for i, g in enumerate(all_groups) if g.source == "tag" and len(g.index) >= 8]
+                 if executor is not None and options.validation_folds else [])
+
+    def beside():
+        return validation_job(), [henze_zirkler_test(corners.residual_px[all_groups[i].index], options.alpha)
+                                  for i in offloaded]
+
+    pending = executor.submit(beside) if executor is not None and options.validation_folds else None
+    offloaded_hz: list = []
+
+    def validation():
+        doc, hz = pending.result()
+        offloaded_hz.extend(hz)
+        return doc
+
     try:
         stats, sigmas = [], []
         noise_px = corners.standardized_px()
         for i, group in enumerate(all_groups):
-            stats.append(group_statistics(group, corners, outlier, options.alpha, noise_px, plot_data=plot_data))
+            stats.append(group_statistics(group, corners, outlier, options.alpha, noise_px, plot_data=plot_data,
+                                          henze_zirkler=i not in offloaded))
             # sigma(range) describes the corner noise, so it is fitted to leverage-corrected residuals
             sigmas.append(GroupSigma.from_residuals(group.label, noise_px[group.index], corners.range_m[group.index]))
             report("statistics", 0.7 + 0.2 * (i + 1) / len(all_groups))
@@ -201,12 +220,15 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
             calibration=calibration, views=views, corners=corners, groups=all_groups, stats=stats,
             image_rows=image_rows, used_names=[img.name for img in used], sessions=sessions,
             session_of_view=session_of_view, fit_groups=fit_input, image_size_px=image_size_px,
-            validation=pending.result if pending is not None else validation_job,
+            validation=validation if pending is not None else validation_job,
             range_kind=options.range_kind, field_at_corners=plot_data)
     except BaseException:
         if pending is not None and hasattr(pending, "cancel"):   # nobody will read it: stop it
             pending.cancel()
         raise
+    for i, hz in zip(offloaded, offloaded_hz):   # where group_statistics would have put them
+        if hz is not None and "skipped" not in stats[i]["tests"]["bivariate"]:
+            stats[i]["tests"]["bivariate"]["henze_zirkler"] = hz
     warnings = trust.warnings + _image_warnings(image_rows) + list(range_model.warnings)
     sensor_model = build_sensor_model(
         calibration=calibration, options=options, images=image_rows,

@@ -21,12 +21,13 @@ def covariance_px2(residual_px: np.ndarray) -> np.ndarray:
 
 
 def group_statistics(group: Group, corners: CornerResiduals, outlier: np.ndarray, alpha: float = 0.05,
-                     noise_px: np.ndarray | None = None, plot_data: bool = True) -> dict:
+                     noise_px: np.ndarray | None = None, plot_data: bool = True, henze_zirkler: bool = True) -> dict:
     """Everything the sensor model and the plots need about one group (JSON-safe).
 
     noise_px: (N, 2) leverage-corrected residuals (CornerResiduals.standardized_px) for
     `noise_sigma_px`, the estimate of the corner noise itself; plot_data: False leaves out
-    "qq", "hist" and "scatter" (only the plots read them).
+    "qq", "hist" and "scatter" (only the plots read them); henze_zirkler: False leaves the
+    bivariate test of that name out (normality.henze_zirkler_test computes it apart).
     """
     noise_px = corners.standardized_px() if noise_px is None else noise_px
     res = corners.residual_px[group.index]
@@ -59,7 +60,7 @@ def group_statistics(group: Group, corners: CornerResiduals, outlier: np.ndarray
         "tests": {
             "u": normality_tests(res[:, 0], alpha, expected_excess_kurtosis=pooling_kurtosis),
             "v": normality_tests(res[:, 1], alpha, expected_excess_kurtosis=pooling_kurtosis),
-            "bivariate": bivariate_normality(res, alpha) if n >= 8 else {"skipped": "needs n >= 8"},
+            "bivariate": bivariate_normality(res, alpha, henze_zirkler) if n >= 8 else {"skipped": "needs n >= 8"},
         },
         "pooling_excess_kurtosis": pooling_kurtosis,
     }

@@ -380,7 +380,7 @@ def _henze_zirkler(y: np.ndarray, alpha: float) -> dict:
     return out
 
 
-def bivariate_normality(xy, alpha: float = 0.05) -> dict:
+def bivariate_normality(xy, alpha: float = 0.05, henze_zirkler: bool = True) -> dict:
     """Mardia's multivariate skewness and kurtosis tests and Henze-Zirkler for (n, 2) residuals.
 
     Returns {"n", "mardia_skew": {"b1", "statistic", "df", "p", "reject"},
@@ -389,20 +389,14 @@ def bivariate_normality(xy, alpha: float = 0.05) -> dict:
     Mardia (1970), covariance with divisor n:
       b1 = (1/n^2) sum_ij (d_i' S^-1 d_j)^3, n b1 / 6 ~ chi2 with p(p+1)(p+2)/6 df (4 for p = 2);
       b2 = (1/n) sum_i (d_i' S^-1 d_i)^2, z = (b2 - p(p+2)) / sqrt(8 p (p+2) / n) ~ N(0,1), two-sided.
+    henze_zirkler: False leaves that key out (`henze_zirkler_test` computes it apart, e.g. on
+    another core: it is the O(n^2) one).
     """
     alpha = _check_alpha(alpha)
-    a = np.asarray(xy, dtype=float)
-    if a.ndim != 2 or a.shape[1] != 2:
-        raise ValueError(f"bivariate_normality needs an (n, 2) array of (u, v) residuals; got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError("residuals contain NaN or infinite values; remove them before testing")
-    n, p = a.shape
-    if n < _MIN_N["bivariate"]:
-        return {"n": int(n), "skipped": f"needs n >= {_MIN_N['bivariate']} (have {n})"}
-    y = _whiten(a)
-    if y is None:
-        return {"n": int(n), "skipped": "the (u, v) covariance is singular (an axis is constant "
-                                        "or u and v are exactly collinear)"}
+    y, skipped = _whitened_pairs(xy)
+    if skipped:
+        return skipped
+    n, p = y.shape
     # sum_ij (y_i . y_j)^3 = n^2 * sum_{abc} (mean_i y_ia y_ib y_ic)^2: O(n) instead of O(n^2).
     m3 = np.einsum("ia,ib,ic->abc", y, y, y) / n
     b1 = float(np.sum(m3 * m3))
@@ -419,8 +413,32 @@ def bivariate_normality(xy, alpha: float = 0.05) -> dict:
                         "reject": bool(p_skew < alpha)},
         "mardia_kurtosis": {"b2": _f(b2), "expected": float(expected), "statistic": _f(zk),
                             "p": _f(p_kurt), "reject": bool(p_kurt < alpha)},
-        "henze_zirkler": _henze_zirkler(y, alpha),
+        **({"henze_zirkler": _henze_zirkler(y, alpha)} if henze_zirkler else {}),
     }
+
+
+def henze_zirkler_test(xy, alpha: float = 0.05) -> dict | None:
+    """bivariate_normality's "henze_zirkler" entry on its own; None where it skips the test."""
+    alpha = _check_alpha(alpha)
+    y, skipped = _whitened_pairs(xy)
+    return None if skipped else _henze_zirkler(y, alpha)
+
+
+def _whitened_pairs(xy) -> tuple[np.ndarray | None, dict | None]:
+    """-> (whitened (n, 2) residuals, None), or (None, bivariate_normality's "skipped" answer)."""
+    a = np.asarray(xy, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"bivariate_normality needs an (n, 2) array of (u, v) residuals; got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("residuals contain NaN or infinite values; remove them before testing")
+    n = len(a)
+    if n < _MIN_N["bivariate"]:
+        return None, {"n": int(n), "skipped": f"needs n >= {_MIN_N['bivariate']} (have {n})"}
+    y = _whiten(a)
+    if y is None:
+        return None, {"n": int(n), "skipped": "the (u, v) covariance is singular (an axis is constant "
+                                              "or u and v are exactly collinear)"}
+    return y, None
 
 
 # ----------------------------------------------------------------- Q-Q and pooling

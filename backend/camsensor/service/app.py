@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hmac
 import logging
+import re
 import sqlite3
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -109,7 +110,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                            allow_methods=["*"], allow_headers=["*"])
     for router in ROUTERS:
         app.include_router(router)
-    _install_frontend(app, settings.frontend_dir)
+    _install_frontend(app, settings.frontend_dir, preload_results=not settings.api_token)
     return app
 
 
@@ -130,7 +131,30 @@ def _install_auth(app: FastAPI, settings: Settings) -> None:
         return await call_next(request)
 
 
-def _install_frontend(app: FastAPI, frontend_dir: Path) -> None:
+# Where index.html takes a finished analysis' preload links (see _result_preloads).
+PRELOADS_MARK = "<!-- result preloads -->"
+_ANALYSIS_PAGE = re.compile(r"analyses/(\d+)/?")
+# What the analysis page asks for first (frontend/js/views/analysis.js): with these in the HTML
+# the browser requests them at once, while it compiles plotly.js and loads the app's modules.
+_RESULT_VIEWS = ("", "/result", "/residuals", "/range-plot", "/truth", "/export-support", "/groups/0")
+
+
+def _result_preloads(store: Store, analysis_id: int) -> str:
+    """<link rel=preload> for a succeeded analysis' data and its project; "" for any other id."""
+    try:
+        with store.connect() as conn:
+            analysis = repo.get_analysis(conn, analysis_id)
+    except (repo.NotFound, sqlite3.Error):   # no such analysis, or the store cannot answer: the page asks itself
+        return ""
+    if analysis["state"] != "succeeded":
+        return ""
+    base = f"/api/analyses/{analysis_id}"
+    hrefs = [base + view for view in _RESULT_VIEWS] + [f"/api/projects/{analysis['project_id']}"]
+    return "".join(f'<link rel="preload" as="fetch" crossorigin="anonymous" href="{h}">' for h in hrefs)
+
+
+def _install_frontend(app: FastAPI, frontend_dir: Path, preload_results: bool = True) -> None:
+    """preload_results: False with an API token (a preload cannot send it)."""
     index = frontend_dir / "index.html"
 
     # the slim bundle when scripts/setup.sh could build it, else the wheel's full one (camsensor/vendor.py)
@@ -154,10 +178,15 @@ def _install_frontend(app: FastAPI, frontend_dir: Path) -> None:
     app.mount("/static", StaticFiles(directory=frontend_dir, check_dir=False), name="static")
 
     @app.get("/{path:path}", include_in_schema=False)
-    def spa(path: str):
+    def spa(path: str, request: Request):
         """Every other GET is a dashboard URL (/projects/3, /analyses/7 ...): reloads and shared links work."""
         if path == "api" or path.startswith("api/"):
             return JSONResponse({"detail": f"no such endpoint: GET /{path}"}, status_code=404)
-        if index.is_file():
+        if not index.is_file():
+            return HTMLResponse(PLACEHOLDER_HTML)
+        page = _ANALYSIS_PAGE.fullmatch(path)
+        if not (preload_results and page):
             return FileResponse(index, media_type="text/html", headers={"Cache-Control": "no-cache"})
-        return HTMLResponse(PLACEHOLDER_HTML)
+        html = index.read_text(encoding="utf-8").replace(
+            PRELOADS_MARK, _result_preloads(request.app.state.store, int(page.group(1))), 1)
+        return HTMLResponse(html, headers={"Cache-Control": "no-cache"})
