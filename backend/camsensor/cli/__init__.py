@@ -19,9 +19,8 @@ def run() -> None:
     every worker joined by then; what is left is the interpreter freeing each object of the
     result and each module one by one, about 30 ms after a 400-image analysis."""
     code = main()
-    import logging
-
-    logging.shutdown()
+    if "logging" in sys.modules:   # its handlers flushed and closed, as at a normal exit
+        sys.modules["logging"].shutdown()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()

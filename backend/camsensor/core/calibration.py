@@ -45,6 +45,9 @@ _EXACT_RMS_PX = 1e-10      # exact (noise-free) corners: the residuals cannot ge
 _SAME_POSE_FRACTION = 0.005  # homographies agreeing within 0.5% of the image diagonal = one pose
 _MAX_FOCAL_REL_STD = 0.25  # a focal length known only to +-25% (1 sigma) is not a calibration
 _NEARLY_GN_LAM = 1e-6     # damping below which an LM step is as good as Gauss-Newton's
+# The first damping from the closed-form start: Marquardt-scaled, 1e-4 takes 7 iterations at 39
+# and 405 images where 1e-3 took 8 (Nielsen's update raises it at once should a step fail).
+LAMBDA0 = 1e-4
 _COND_LIMIT = 1e10         # condition number of the scaled pinhole block of S: beyond it, unobservable
 
 
@@ -286,7 +289,7 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
     tol = ((STEP_STD_TOL, POSE_STEP_STD_TOL) if step_tol_std is None
            else tuple(float(v) for v in np.broadcast_to(step_tol_std, 2)))
     theta, R, t, iterations, converged, message, blocks = _levenberg_marquardt(
-        problem, theta0, R0, t0, progress, lam0=1e-3 if initial is None else 1e-8, polish=polish, blocks=blocks0,
+        problem, theta0, R0, t0, progress, lam0=LAMBDA0 if initial is None else 1e-8, polish=polish, blocks=blocks0,
         tol=tol)
 
     r = blocks.residuals  # the normal equations at the returned optimum (no recomputation)
@@ -771,7 +774,7 @@ def _exp_so3(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + s[:, None, None] * K + c[:, None, None] * (K @ K)
 
 
-def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float = 1e-3, polish: bool = True,
+def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float = LAMBDA0, polish: bool = True,
                          blocks: _Blocks | None = None, tol: tuple[float, float] = (STEP_STD_TOL, POSE_STEP_STD_TOL)):
     """LM with Marquardt (diagonal) damping and Nielsen's lambda update.
 
