@@ -50,7 +50,7 @@ sys.path.insert(0, str(ROOT / "backend"))
 
 from camsensor.core.board import BoardSpec  # noqa: E402
 from camsensor.core.synthetic import SyntheticCamera, default_camera, project_corners, random_poses  # noqa: E402
-from machine import cpu_model  # noqa: E402  (bench/ is the script folder)
+from machine import cpu_model, reference_loop_s  # noqa: E402  (bench/ is the script folder)
 
 BANDS_M = ((0.5, 0.8), (0.8, 1.1), (1.1, 1.4))
 SQUARE_MM = 25.0
@@ -136,7 +136,7 @@ def main() -> None:
 
     print(f"machine: {os.cpu_count()} CPUs (nproc), {cpu_model()}, {platform.system()} {platform.release()}; "
           f"Python {platform.python_version()}, numpy {np.__version__}, OpenCV {cv2.__version__}; "
-          f"mrcal: {mrcal or 'not run'}")
+          f"mrcal: {mrcal or 'not run'}; reference loop {reference_loop_s():.2f} s (machine.py: about 0.4 s on a quiet host)")
     print(f"corners: board {cols}x{rows} ({cols * rows} corners), {cam.image_size_px[0]}x{cam.image_size_px[1]} "
           f"opencv5 camera, noise {args.noise_px:g} px per axis, 3 tagged sessions; whole processes, "
           f"{args.rounds} interleaved rounds, medians")
@@ -193,7 +193,7 @@ def main() -> None:
             for side, why in skipped.items():
                 print(f"  {side}: skipped at {n} images ({why} on its first run)")
 
-    print(f"\nmedians (s) and ratios, load average at the end {os.getloadavg()[0]:.2f}")
+    print(f"\nmedians (s) and ratios, load average at the end {os.getloadavg()[0]:.2f}, reference loop {reference_loop_s():.2f} s")
     print(f"{'images':>7} {'camsensor':>10} {'opencv':>8} {'ours/cv':>8} {'cv-ext':>9} {'ext/ours':>9}"
           f" {'mrcal':>8} {'mrcal/ours':>10}")
     for n, med, skipped in results:

@@ -44,7 +44,7 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-from machine import cpu_model  # noqa: E402  (bench/ is the script folder)
+from machine import cpu_model, reference_loop_s  # noqa: E402  (bench/ is the script folder)
 
 REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = "/usr/bin/chromium"
@@ -214,7 +214,8 @@ def main() -> None:
     from playwright.sync_api import sync_playwright
 
     version = subprocess.run([CHROMIUM, "--version"], capture_output=True, text=True).stdout.strip()
-    print(f"load average {os.getloadavg()[0]:.1f} (other processes share the cores); machine: nproc={os.cpu_count()}, cpu={cpu_model()}, {version}")
+    print(f"load average {os.getloadavg()[0]:.1f} (other processes share the cores); machine: nproc={os.cpu_count()}, cpu={cpu_model()}, {version}; "
+          f"reference loop {reference_loop_s():.2f} s (machine.py: about 0.4 s on a quiet host)", flush=True)
     t0 = time.perf_counter()
     board, per_session, result = build_analysis(args.images)
     n_corners = len(result["corners"]["image"])
@@ -321,7 +322,7 @@ def main() -> None:
           + (f"; the first screen's plots at median {float(np.median(first_screen)):.2f} s" if first_screen else ""))
     print(f"all {len(PLOTS)} plots drawn: cold median {float(np.median(cold)):.2f} s, warm median "
           f"{float(np.median(times or cold)):.2f} s, in-app link {in_app:.2f} s (goal: a cold direct link under 1.5 s)")
-    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}; reference loop {reference_loop_s():.2f} s")
 
 
 if __name__ == "__main__":
