@@ -135,6 +135,9 @@ def test_inspector_toggles_the_smooth_field(page, server, shot):
     # a bar of the systematic chart opens that image with its smooth field
     _wait_plot(page, "plot-systematic")
     page.locator("#plot-systematic").scroll_into_view_if_needed()
+    # a section scrolled into view is rendered (and hit-tested) from the next frame on
+    # (content-visibility: auto); plotly's drag layer over the bars needs the forced click
+    page.evaluate("() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)))")
     page.locator("#plot-systematic .bars .point path").last.click(force=True)
     page.wait_for_function(f"() => document.getElementById('plot-image-arrows')?.layout?.title?.text !== {json.dumps(image)}"
                            " && document.getElementById('plot-image-arrows').dataset.layer === 'field'")
