@@ -21,7 +21,7 @@ from scipy import stats
 
 from camsensor.core.normality import bivariate_normality, normality_tests, qq_data
 from camsensor.core.range_model import GroupSigma, fit_range_model
-from camsensor.report import _script_json, module_sources, render_report_html, trust_figures
+from camsensor.report import _fmt, _script_json, module_sources, render_report_html, trust_figures
 from camsensor.vendor import plotly_bundle
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "core"))
@@ -315,6 +315,10 @@ def _check_curves(result):
     assert [c["form"] for c in curves][0] == rm["form"] and curves[0]["chosen"]
     assert {c["form"] for c in curves} == set(alts) and sum(c["chosen"] for c in curves) == 1
     for c in curves:
+        # labelled with the delta the forms are ranked by (QAIC; AIC for a fit without it)
+        delta = alts[c["form"]].get("delta_qaic")
+        if delta is not None:
+            assert c["label"] == f"{c['form']} (ΔQAIC {delta:.1f})" and c["delta_qaic"] == delta
         r = np.asarray(c["range_m"])
         p = alts[c["form"]]["params"]
         # the model's rule: sigma floored at floor_px, never <= 0
@@ -354,6 +358,14 @@ def test_report_of_a_real_analysis(real_result):
     page = render_report_html(real_result, "real")
     assert EVIL not in page and all(f"<h2>{h}</h2>" in page for h in HEADINGS)
     assert set(trust_figures(real_result)) == TRUST_FIGURES   # a result of today has all three
+    # the alternatives ranked as the fit ranks them: by QAIC, each form's own value in its row
+    assert "lower QAIC fits better" in page
+    fitted = [a for a in real_result["sensor_model"]["range_model"]["alternatives"] if a.get("qaic") is not None]
+    assert fitted
+    for alt in fitted:
+        row = re.search(rf"<tr><td>{alt['form']}(?: <b>\(chosen\)</b>)?</td>.*?</tr>", page)
+        assert row, alt["form"]
+        assert f">{_fmt(alt['qaic'])}</td>" in row.group(0), (alt["form"], row.group(0))
     assert len(re.findall(r'data-figure="', page)) == 2 + 4 * len(real_result["groups"]) + 1 + len(TRUST_FIGURES)
 
 

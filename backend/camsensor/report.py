@@ -206,11 +206,13 @@ def _range_model_html(result: dict) -> str:
                 f"fitted over the groups by {_e(result.get('fit_source', 'tag'))}.</p>"
                 + _table(["Parameter", "Value", "Std. error", "95% interval"], rows, "num"))
         alts = rm.get("alternatives", [])
+        # ranked by QAIC (chi2 / c-hat + 2k) since the image bootstrap; plain AIC before it
+        key = "qaic" if any(a.get("qaic") is not None for a in alts) else "aic"
         if alts:
-            out += "<p>Alternative forms (lower AIC fits better):</p>" + _table(
-                ["Form", "Formula", "AIC"],
+            out += f"<p>Alternative forms (lower {key.upper()} fits better):</p>" + _table(
+                ["Form", "Formula", key.upper()],
                 [[_e(a.get("form")) + (" <b>(chosen)</b>" if a.get("form") == rm.get("form") else ""),
-                  _e(a.get("formula") or ("skipped: " + str(a.get("skipped", "")))), _fmt(a.get("aic"))]
+                  _e(a.get("formula") or ("skipped: " + str(a.get("skipped", "")))), _fmt(a.get(key))]
                  for a in alts])
     return out
 

@@ -215,6 +215,14 @@ def check_analysis_view(page):
     expect(page.locator("#R-written")).to_contain_text("R(r) =")
     expect(page.locator("#rms-hint")).not_to_be_empty()
     expect(page.locator("#alternatives-table")).to_contain_text("constant")
+    # ranked as the fit ranks them (QAIC), each form's delta and bootstrap pick rate from the API
+    alts = page.request.get(page.url.replace("/analyses/", "/api/analyses/") + "/range-plot").json()["alternatives"]
+    head = page.locator("#alternatives-table thead").text_content()   # (innerText is empty off screen: content-visibility)
+    assert "ΔQAIC" in head and "QAIC weight" in head and "picked in image resamples" in head, head
+    for alt in (a for a in alts if "skipped" not in a):
+        cells = page.locator("#alternatives-table tbody tr", has_text=alt["formula"]).locator("td").all_text_contents()
+        assert float(cells[2]) == pytest.approx(alt["delta_qaic"], rel=5e-3, abs=5e-4), (alt["form"], cells)
+        assert cells[4] == f"{round(100 * alt['selection_frequency'])}%", (alt["form"], cells)
     # The image really loads (not a broken <image> under the arrows).
     src = page.evaluate("() => document.getElementById('plot-image-arrows').layout.images[0].source")
     assert page.request.get(page.url.split("/analyses/")[0] + src).status == 200

@@ -501,10 +501,12 @@ def _fit_curves(range_model, grid: np.ndarray) -> list[dict]:
             range_model, form=form, params=alt["params"], cov=alt.get("cov"),
             ci_quantile=alt.get("ci_quantile", range_model.ci_quantile), per_axis=None)
         lo, hi = model.band95(grid)
-        delta = alt.get("delta_aic")
+        # labelled by QAIC, by which the forms are ranked (plain AIC where there is no QAIC)
+        delta, name = (alt["delta_qaic"], "ΔQAIC") if alt.get("delta_qaic") is not None else (alt.get("delta_aic"), "ΔAIC")
         curves.append({"form": form, "chosen": form == range_model.form,
-                       "label": form if delta is None else f"{form} (ΔAIC {delta:.1f})",
-                       "formula": alt.get("formula"), "aic": alt.get("aic"), "delta_aic": delta,
+                       "label": form if delta is None else f"{form} ({name} {delta:.1f})",
+                       "formula": alt.get("formula"), "aic": alt.get("aic"), "delta_aic": alt.get("delta_aic"),
+                       "delta_qaic": alt.get("delta_qaic"),
                        "range_m": grid.tolist(), "sigma_px": np.asarray(model.sigma_px(grid)).tolist(),
                        "band95_lo": np.asarray(lo).tolist(), "band95_hi": np.asarray(hi).tolist()})
     return curves

@@ -463,9 +463,15 @@ function rangeSection(rp, res, truth) {
   const rm = rp.range_model || {};
   const [lo, hi] = rm.valid_range_m || [NaN, NaN];
   const ci = rm.ci95 || {};
+  // The forms are ranked by QAIC (chi² over c-hat, the extra scatter the image bootstrap measured,
+  // plus 2k) and the weights come from it; results from before QAIC carry plain AIC only.
+  const qaic = (rp.alternatives || []).some((alt) => typeof alt.delta_qaic === "number");
+  const picked = (rp.alternatives || []).some((alt) => typeof alt.selection_frequency === "number");
   const alts = (rp.alternatives || []).map((alt) => [alt.form + (alt.form === rm.form ? " (chosen)" : ""),
     alt.skipped ? h("span", { class: "muted" }, alt.skipped) : h("span", { class: "mono" }, alt.formula),
-    alt.skipped ? "—" : sig(alt.delta_aic, 3), alt.skipped ? "—" : sig(alt.akaike_weight, 2), alt.skipped ? "—" : sig(alt.r2, 3)]);
+    alt.skipped ? "—" : sig(qaic ? alt.delta_qaic : alt.delta_aic, 3), alt.skipped ? "—" : sig(alt.akaike_weight, 2),
+    ...(picked ? [alt.skipped || typeof alt.selection_frequency !== "number" ? "—" : `${Math.round(100 * alt.selection_frequency)}%`] : []),
+    alt.skipped ? "—" : sig(alt.r2, 3)]);
   const perAxis = rm.per_axis ? ["u", "v"].filter((ax) => rm.per_axis[ax]).map((ax) => h("li", {}, `${ax}: `, h("span", { class: "mono" }, rm.per_axis[ax].formula))) : [];
   return h("section", { class: "card", id: "s-range" },
     h("h2", {}, "σ versus range: R(range)"),
@@ -482,9 +488,12 @@ function rangeSection(rp, res, truth) {
         table(["r [m]", "σ(r) [px]", "R(r) diagonal [px²]"], F.rangeSamples(rp).map((x) => [fmt(x.range_m, 2), fmt(x.sigma_px, 4), sig(x.R_px2_diag, 4)]), { class: "list", id: "range-samples" }),
         perAxis.length ? h("div", {}, h("p", { class: "help" }, "Per axis:"), h("ul", { class: "mono small" }, perAxis)) : null)),
     h("h3", {}, "Alternative forms"),
-    table(["Form", "Formula", "ΔAIC", "Akaike weight", "r²"], alts, { class: "list", id: "alternatives-table" }),
+    table(["Form", "Formula", qaic ? "ΔQAIC" : "ΔAIC", qaic ? "QAIC weight" : "Akaike weight",
+      ...(picked ? ["picked in image resamples"] : []), "r²"], alts, { class: "list", id: "alternatives-table" }),
     F.lacksCurves(rp) ? h("p", { class: "help", id: "rerun-for-curves" }, `This result was computed before the alternatives were sampled on the server: ${F.RERUN_FOR_CURVES}.`) : null,
-    h("p", { class: "help" }, "ΔAIC compares the fits: below 2 the forms fit about equally well; above 10 the data clearly prefer the lower one."),
+    h("p", { class: "help" }, qaic
+      ? "ΔQAIC compares the fits (AIC with χ² divided by c-hat, how much more the group σ vary between image resamples than their corner counts imply): below 2 the forms fit about equally well; above 10 the data clearly prefer the lower one. \"Picked\" is how often each form ranks first when the images are resampled."
+      : "ΔAIC compares the fits: below 2 the forms fit about equally well; above 10 the data clearly prefer the lower one."),
     // Warnings are problems to act on (a floored sigma); notes describe the fit (chi²/dof, QAIC) and are no alarm.
     (rm.warnings || []).length ? h("div", { class: "notice warn", id: "range-warnings" }, h("strong", {}, "Warnings"), h("ul", {}, rm.warnings.map((n) => h("li", {}, n)))) : null,
     (rm.notes || []).length ? h("div", { id: "range-notes" }, h("h3", {}, "Notes on the fit"), h("ul", { class: "notes-list" }, rm.notes.map((n) => h("li", {}, n)))) : null,
