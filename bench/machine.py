@@ -17,8 +17,8 @@ def cpu_model() -> str:
 def reference_loop_s() -> float:
     """Seconds for a fixed pure-Python loop (10 million additions), best of 3: how fast this
     machine's cores run right now. About 0.4 s on this project's 2-core machine when its host
-    is quiet; a busy host made the same loop 2.2 times slower, with nothing else running here
-    and the load average not showing it. Every absolute time a benchmark prints moves with it;
+    is quiet; at a slow spell of its host it took 0.72 s, with nothing else running here and
+    the load average not showing it. Every absolute time a benchmark prints moves with it;
     the ratios measured side by side, interleaved, do not."""
     import time
 

@@ -13,8 +13,8 @@ WANT="$(cat pyproject.toml | sha256sum | cut -d' ' -f1) $("$PYTHON" -c 'import s
 
 # Best effort: the dashboard's own plotly.js bundle, built once with npm from the source of the
 # plotly.js version the plotly wheel ships. It holds the only traces the dashboard draws
-# (scatter, bar, heatmap: 1.2 MB) and starts in a third of the time of the official cartesian
-# bundle; without it the server serves the wheel's full bundle (4.8 MB; backend/camsensor/vendor.py).
+# (scatter, bar, heatmap: 1.2 MB), which the browser starts far sooner than the official
+# cartesian bundle (bench/bench_page.py prints when plotly.js is ready); without it the server serves the wheel's full bundle (4.8 MB; backend/camsensor/vendor.py).
 # Its first line asks the browser to compile every function while the file downloads
 # (V8's compile hint), not one by one on the page's main thread as each is first called.
 ESBUILD_VERSION=0.28.2
@@ -28,7 +28,7 @@ build_plotly() {
     echo "setup: no npm here, so the dashboard serves the plotly wheel's full plotly.js (4.8 MB; its 1.2 MB bundle needs npm once)" >&2
     return 0
   fi
-  echo "setup: building the dashboard's plotly.js $version bundle with npm (once, about 30 s) ..." >&2
+  echo "setup: building the dashboard's plotly.js $version bundle with npm (once, about 20 s) ..." >&2
   tmp=$(mktemp -d)
   cat > "$tmp/entry.js" <<'JS'
 var Plotly = require("plotly.js/lib/core");   // scatter is part of the core

@@ -129,10 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
 # ---------------------------------------------------------------- analyze
 
 def cmd_analyze(args) -> int:
-    # One BLAS thread (unless the user set one): the analysis' matrix products are small or batched,
-    # and OpenBLAS' worker threads spin for work, which on a busy machine costs more CPU than they
-    # save (`analyze --corners` of 405 images: 1.6 s of CPU instead of 2.6). Set before numpy loads.
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # (one OpenBLAS thread: camsensor/cli/__init__.py sets it before numpy loads)
     from ..core.analysis import AnalysisOptions, run_analysis
     from ..core.board import BoardSpec
     from ..core.sensor_model import export_model

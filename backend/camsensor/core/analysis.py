@@ -174,14 +174,15 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     # Beside the validation, the executor also runs the Henze-Zirkler tests (O(n^2)) of the
     # tagged groups, about half of all the groups' pairs: at 405 images the validation alone was
     # done ~50 ms before the statistics here, and this evens the two out.
+    beside_executor = executor if options.validation_folds else None
     offloaded = ([i for i, g in enumerate(all_groups) if g.source == "tag" and len(g.index) >= 8]
-                 if executor is not None and options.validation_folds else [])
+                 if beside_executor is not None else [])
 
     def beside():
         return validation_job(), [henze_zirkler_test(corners.residual_px[all_groups[i].index], options.alpha)
                                   for i in offloaded]
 
-    pending = executor.submit(beside) if executor is not None and options.validation_folds else None
+    pending = beside_executor.submit(beside) if beside_executor is not None else None
     offloaded_hz: list = []
 
     def validation():

@@ -1098,10 +1098,8 @@ def detections_from_corners_json(doc: dict) -> tuple[BoardSpec, tuple[int, int],
     # each found image's square size, all images in one batch (not ~70 us of numpy calls each)
     found = [det for _, _, det in out if det.found]
     if found:
-        grids = np.full((len(found), board.rows * board.cols, 2), np.nan)
-        for g, det in zip(grids, found):
-            g[det.ids] = det.corners_px
-        for det, square in zip(found, _squares_px(grids.reshape(len(found), board.rows, board.cols, 2))):
+        grids = np.stack([_id_grid(det.corners_px, det.ids, board) for det in found])
+        for det, square in zip(found, _squares_px(grids)):
             det.square_px = float(square) if math.isfinite(square) else None
     return board, (w, h), out
 

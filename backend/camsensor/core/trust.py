@@ -73,8 +73,8 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
                   "definition": "share of the residual variance explained by a smooth per-image field "
                                 "(polynomial in board coordinates, u and v separately) beyond what it "
                                 "explains on pure noise after the pose fit; ~0 for pure noise"}
-    validation = validation()
-    result_keys = {"systematic": systematic, "validation": validation, "projection_uncertainty": full_map}
+    validation_doc = validation()
+    result_keys = {"systematic": systematic, "validation": validation_doc, "projection_uncertainty": full_map}
     if field_at_corners:
         # the fitted field at each corner, in the order of the result's "corners" columns (the
         # dashboard draws it over the image beside the residual arrows)
@@ -83,5 +83,5 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
     return TrustResult(
         warnings=warnings,
         result_keys=result_keys,
-        model_keys={"systematic_fraction": fraction, "validation": validation, "projection_uncertainty": summary},
+        model_keys={"systematic_fraction": fraction, "validation": validation_doc, "projection_uncertainty": summary},
     )

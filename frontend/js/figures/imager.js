@@ -1,6 +1,6 @@
 // The whole imager: every corner's residual as a vector, and a regional map of bias / sigma.
 import { UNDER_CANVAS, axis, baseLayout, legendProxy } from "./common.js";
-import { autoArrowScale } from "./images.js";
+import { autoArrowScale, outlierRows, residualArrows } from "./images.js";
 
 /** Image size of an analysis (all images share one camera). */
 export const imageSize = (res) => (res.images.find((i) => i.image_size_px) || {}).image_size_px || [640, 480];
@@ -15,9 +15,7 @@ export const fieldArrowScale = (res) => autoArrowScale(res.du_px, res.dv_px, ima
 export function vectorField(res, { scale = 50 } = {}) {
   const [w, h] = imageSize(res);
   const n = res.u_px.length;
-  const tipU = new Float64Array(n), tipV = new Float64Array(n);
-  for (let i = 0; i < n; i++) { tipU[i] = res.u_px[i] + scale * res.du_px[i]; tipV[i] = res.v_px[i] + scale * res.dv_px[i]; }
-  const out = res.outlier.map((o, i) => (o ? i : -1)).filter((i) => i >= 0);
+  const out = outlierRows(res);
   return {
     data: [
       legendProxy(`residual × ${scale} (${n} corners)`, { mode: "lines", line: { color: ARROW_COLOR, width: 1 } }),
@@ -27,7 +25,7 @@ export function vectorField(res, { scale = 50 } = {}) {
         marker: { size: 7, symbol: "circle-open", color: "#dc2626", line: { width: 1.5 } }, hoverinfo: "skip" },
     ],
     canvas: [
-      { kind: "segments", legend: 0, x0: res.u_px, y0: res.v_px, x1: tipU, y1: tipV, width: 1, color: ARROW_COLOR, opacity: 0.8 },
+      residualArrows(res, scale, { legend: 0, width: 1, color: ARROW_COLOR, opacity: 0.8 }),
       { kind: "points", legend: 1, x: res.u_px, y: res.v_px, size: n > 5000 ? 2 : 3, color: POINT_COLOR },
     ],
     layout: baseLayout("field", `Residual vector field, all images (× ${scale})`, {

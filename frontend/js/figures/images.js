@@ -85,16 +85,24 @@ export function nthSmallest(a, k) {
   return a[k];
 }
 
+/** A canvas "segments" mark (canvas_layer.js): each corner (u, v) to corner + scale * residual. */
+export function residualArrows(res, scale, style) {
+  const n = res.u_px.length;
+  const x1 = new Float64Array(n), y1 = new Float64Array(n);
+  for (let i = 0; i < n; i++) { x1[i] = res.u_px[i] + scale * res.du_px[i]; y1[i] = res.v_px[i] + scale * res.dv_px[i]; }
+  return { kind: "segments", x0: res.u_px, y0: res.v_px, x1, y1, ...style };
+}
+
+/** The rows of res flagged as outliers. */
+export const outlierRows = (res) => res.outlier.map((o, i) => (o ? i : -1)).filter((i) => i >= 0);
+
 /**
  * One image with its residual arrows drawn over it (observed corner -> observed + scale * residual),
  * outlier corners circled. res = GET /api/analyses/{id}/residuals?image=...
  */
 export function imageArrows(res, { scale = 50, imageUrl = null } = {}) {
   const [w, h] = res.image.image_size_px || [640, 480];
-  const n = res.u_px.length;
-  const tipU = new Float64Array(n), tipV = new Float64Array(n);
-  for (let i = 0; i < n; i++) { tipU[i] = res.u_px[i] + scale * res.du_px[i]; tipV[i] = res.v_px[i] + scale * res.dv_px[i]; }
-  const out = res.outlier.map((o, i) => (o ? i : -1)).filter((i) => i >= 0);
+  const out = outlierRows(res);
   const data = [
     legendProxy(`residual × ${scale}`, { mode: "lines", line: { color: ARROW_COLOR, width: 2 } }),
     {
@@ -113,7 +121,7 @@ export function imageArrows(res, { scale = 50, imageUrl = null } = {}) {
   ];
   // The arrows on a canvas over the image (canvas_layer.js): as SVG markers they were most of
   // this plot's drawing time.
-  const canvas = [{ kind: "segments", legend: 0, x0: res.u_px, y0: res.v_px, x1: tipU, y1: tipV, width: 2, head: 8, color: ARROW_COLOR }];
+  const canvas = [residualArrows(res, scale, { legend: 0, width: 2, head: 8, color: ARROW_COLOR })];
   const layout = baseLayout(`arrows-${res.image.image_id ?? res.image.name}`, `Residuals on ${txt(res.image.name)} (arrows × ${scale})`, {
     xaxis: axis("u [px]", { range: [-0.5, w - 0.5], showgrid: false, constrain: "domain" }),
     yaxis: axis("v [px]", { range: [h - 0.5, -0.5], showgrid: false, scaleanchor: "x", scaleratio: 1, constrain: "domain" }),
