@@ -24,20 +24,32 @@ first, then a link to the analysis (no reload: plotly.js is already running), ti
 click, against a restarted server. Printed with each API call's payload: decoded (raw) size
 and bytes on the wire (gzip, from the Resource Timing API), and the API's gzip level 5 against
 level 9 on the residuals payload.
+
+Baseline, interleaved with the cold loads (each in a new context too, the same repeat policy):
+"plotly.js alone", a bare HTML page (served by a plain static server in this process) that
+loads the same plotly.js from the same server and draws the page's own 10 figures (their data
+and layout as the page drew them, taken from the first load) into divs of the same sizes, one
+per task, with nothing else: no app, no API calls, no tables, no canvas marks. Its time is what
+plotly.js needs on this machine at this moment to start and draw these figures; the ratio page /
+plotly.js alone is what the dashboard adds.
 Goal (issue "Speed, second round", item 4): a cold direct link under 1.5 s.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import gzip
+import http.server
+import json
 import os
 import shutil
 import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import urllib.request
 import zlib
@@ -81,6 +93,46 @@ _PER_PLOT_JS = """(ids) => ids.map((id) => {
   const m = performance.getEntriesByName(`plot ${id}`, 'measure')[0];
   return [id, r.top + window.scrollY < window.innerHeight, m ? m.startTime + m.duration : null];
 })"""
+
+
+# The page's figures as plotly.js holds them, with each plot div's size: the baseline's input.
+_FIGURES_JS = """(ids) => ids.map((id) => { const el = document.getElementById(id);
+  return {id, data: el.data, layout: el.layout, width: el.clientWidth, height: el.clientHeight}; })"""
+
+# The baseline's criterion: every plot div drawn by plotly.js with its data.
+_ALONE_DRAWN_JS = """(ids) => ids.every((id) => { const el = document.getElementById(id);
+  return el && el.querySelector('.plot-container') && (el.data || []).length; }) ? performance.now() : false"""
+
+
+def plotly_alone_html(figures: list[dict], plotly_url: str) -> str:
+    """A page that loads plotly.js (async, as the dashboard does) and draws `figures` one per task,
+    with the dashboard's plot config, and nothing else."""
+    divs = "\n".join(f'<div id="{f["id"]}" style="width:{f["width"]}px;height:{f["height"]}px"></div>' for f in figures)
+    figures_json = json.dumps(figures).replace("</", "<\\/")
+    return f"""<!doctype html><html><head><meta charset="utf-8"><title>plotly.js alone</title>
+<link rel="icon" href="data:,"><script async src="{plotly_url}"></script></head><body>
+{divs}
+<script id="figures" type="application/json">{figures_json}</script>
+<script>
+const figures = JSON.parse(document.getElementById("figures").textContent);
+const config = {{responsive: true, displaylogo: false, scrollZoom: false, modeBarButtonsToRemove: ["select2d", "lasso2d"]}};
+const nextTask = () => new Promise((resolve) => {{ const ch = new MessageChannel(); ch.port1.onmessage = () => resolve(); ch.port2.postMessage(null); }});
+(async () => {{
+  while (!window.Plotly) await new Promise((resolve) => setTimeout(resolve, 2));
+  for (const f of figures) {{ Plotly.react(document.getElementById(f.id), f.data, f.layout, config); await nextTask(); }}
+}})();
+</script></body></html>"""
+
+
+def static_server(directory: Path):
+    """A plain HTTP server for the baseline page, in a thread of this process -> (server, url)."""
+    class Quiet(http.server.SimpleHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(Quiet, directory=str(directory)))
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    return server, f"http://127.0.0.1:{server.server_address[1]}"
 
 
 # Records when window.Plotly first exists (ms since navigation start): the script has been
@@ -238,6 +290,8 @@ def main() -> None:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             errors, cold, plotly_ready, tables, first_screen = [], [], [], [], []
+            alone, alone_ready, alone_dir = [], [], Path(tempfile.mkdtemp(prefix="camsensor-bench-alone-"))
+            alone_server, alone_url = static_server(alone_dir)
             for run in range(args.cold_runs):        # a new context each: an empty browser cache
                 context = browser.new_context(viewport={"width": 1280, "height": 800})
                 context.add_init_script(_PLOTLY_READY_JS)
@@ -275,7 +329,25 @@ def main() -> None:
                     print(f"run {run + 1} load {load + 1} ({kind}): tables {tables_ms / 1000:.2f} s, plotly.js ready "
                           f"{ready_ms / 1000:.2f} s, {shown}all {len(PLOTS)} plots drawn {ms / 1000:.2f} s after navigation "
                           f"start (load average {os.getloadavg()[0]:.1f})", flush=True)
+                if run == 0:
+                    figures = page.evaluate(_FIGURES_JS, PLOTS)
+                    (alone_dir / "alone.html").write_text(plotly_alone_html(figures, f"{url}/static/vendor/plotly.min.js"))
                 context.close()
+                # the baseline, right after, in a new context of its own
+                context = browser.new_context(viewport={"width": 1280, "height": 800})
+                context.add_init_script(_PLOTLY_READY_JS)
+                page = context.new_page()
+                page.on("pageerror", lambda e: errors.append(f"plotly.js alone: {e}"))
+                page.goto(f"{alone_url}/alone.html", wait_until="commit")
+                ms = page.wait_for_function(_ALONE_DRAWN_JS, arg=PLOTS, polling="raf", timeout=args.timeout * 1000).json_value()
+                alone.append(ms / 1000)
+                alone_ready.append(page.evaluate("window.__plotlyReadyMs") / 1000)
+                print(f"run {run + 1} plotly.js alone (cold): plotly.js ready {alone_ready[-1]:.2f} s, the same {len(PLOTS)} "
+                      f"figures drawn {ms / 1000:.2f} s after navigation start; the page / plotly.js alone: "
+                      f"{cold[-1] / alone[-1]:.2f}x", flush=True)
+                context.close()
+            alone_server.shutdown()
+            shutil.rmtree(alone_dir, ignore_errors=True)
             # The usual way in: a new visitor opens the projects page, then follows a link to the
             # analysis (the dashboard navigates without a reload, plotly.js already running).
             stop_server(proc, log)         # a fresh server too: the result is not parsed yet
@@ -320,6 +392,10 @@ def main() -> None:
           f"(fetched, compiled, started) at median {float(np.median(plotly_ready)):.2f} s; tables and numbers at "
           f"median {float(np.median(tables)):.2f} s"
           + (f"; the first screen's plots at median {float(np.median(first_screen)):.2f} s" if first_screen else ""))
+    print(f"baseline, plotly.js alone drawing the same {len(PLOTS)} figures (cold, interleaved): "
+          f"{', '.join(f'{t:.2f}' for t in alone)} s, median {float(np.median(alone)):.2f} s; plotly.js ready at median "
+          f"{float(np.median(alone_ready)):.2f} s; the page / plotly.js alone: {float(np.median(cold)) / float(np.median(alone)):.2f}x "
+          f"(medians; per run {', '.join(f'{c / a:.2f}' for c, a in zip(cold, alone))}x)")
     print(f"all {len(PLOTS)} plots drawn: cold median {float(np.median(cold)):.2f} s, warm median "
           f"{float(np.median(times or cold)):.2f} s, in-app link {in_app:.2f} s (goal: a cold direct link under 1.5 s)")
     print(f"load average at the end {os.getloadavg()[0]:.1f}; reference loop {reference_loop_s():.2f} s")

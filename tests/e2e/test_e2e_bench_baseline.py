@@ -1,0 +1,49 @@
+"""bench/bench_page.py's baseline page ("plotly.js alone") draws exactly the figures it is given.
+
+Oracle: the figures themselves. Each div must end up drawn by plotly.js with the given traces
+(names and values) and at the given size, including a trace name that holds "</script>", which
+must not end the page's embedded JSON early.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+import bench_page  # noqa: E402  (bench/ is a script folder)
+
+pytestmark = pytest.mark.browser
+
+HOSTILE = 'u </script><script>window.__injected = 1</script> residuals'
+FIGURES = [
+    {"id": "plot-a", "width": 400, "height": 300,
+     "data": [{"type": "bar", "name": HOSTILE, "x": [1, 2, 3], "y": [5, 7, 2]}],
+     "layout": {"title": {"text": "bars"}}},
+    {"id": "plot-b", "width": 500, "height": 250,
+     "data": [{"type": "scatter", "mode": "lines", "name": "fit", "x": [0, 1], "y": [0.25, 0.75]},
+              {"type": "heatmap", "z": [[1, 2], [3, 4]]}],
+     "layout": {}},
+]
+DRAWN_JS = """(ids) => ids.map((id) => { const el = document.getElementById(id);
+  return {names: el.data.map((t) => t.name ?? null), y: el.data[0].y, z: el.data[1]?.z ?? null,
+          size: [el._fullLayout.width, el._fullLayout.height], injected: window.__injected ?? null}; })"""
+
+
+def test_the_plotly_alone_page_draws_the_given_figures(page, servers, tmp_path):
+    url = servers(False).url
+    (tmp_path / "alone.html").write_text(bench_page.plotly_alone_html(FIGURES, f"{url}/static/vendor/plotly.min.js"))
+    server, alone_url = bench_page.static_server(tmp_path)
+    try:
+        page.goto(f"{alone_url}/alone.html")
+        ids = [f["id"] for f in FIGURES]
+        page.wait_for_function(bench_page._ALONE_DRAWN_JS, arg=ids, polling="raf", timeout=60_000)
+        a, b = page.evaluate(DRAWN_JS, ids)
+    finally:
+        server.shutdown()
+    assert a["names"] == [HOSTILE] and a["y"] == [5, 7, 2] and a["size"] == [400, 300]
+    assert a["injected"] is None
+    assert b["names"] == ["fit", None] and b["y"] == [0.25, 0.75] and b["z"] == [[1, 2], [3, 4]]
+    assert b["size"] == [500, 250]
