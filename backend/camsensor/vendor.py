@@ -2,7 +2,8 @@
 
 The plotly Python wheel ships the full plotly.js bundle (4.8 MB: every trace type, WebGL and
 maps included). The dashboard draws three trace types (scatter, bar, heatmap), so
-scripts/setup.sh builds (best effort, with npm and esbuild) a bundle of just those from the
+scripts/build_plotly.sh (run by scripts/setup.sh and by the Dockerfile's build stage) builds,
+best effort, with npm and esbuild, a bundle of just those from the
 plotly.js package of the wheel's own version, so the two always share an API:
 frontend/vendor/plotly-slim-<version>.min.js, 1.2 MB. The official cartesian bundle (1.5 MB,
 with box, violin, contour, image and more) took the browser far longer to start, and that
@@ -51,7 +52,7 @@ def slim_name(version: str) -> str:
 
 
 def plotly_bundle(frontend_dir: Path | None = None, environ: dict[str, str] | None = None) -> PlotlyBundle:
-    """The bundle to serve: CAMSENSOR_PLOTLY_JS, else setup.sh's slim bundle of the wheel's plotly.js
+    """The bundle to serve: CAMSENSOR_PLOTLY_JS, else build_plotly.sh's slim bundle of the wheel's plotly.js
     version in <frontend_dir>/vendor/, else the wheel's full bundle."""
     environ = os.environ if environ is None else environ
     forced = environ.get(ENV_VAR, "").strip()

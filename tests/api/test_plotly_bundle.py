@@ -1,12 +1,12 @@
 """Which plotly.js the dashboard serves (camsensor/vendor.py): the slim bundle of the wheel's plotly.js
-version when scripts/setup.sh built it, else the wheel's full bundle; CAMSENSOR_PLOTLY_JS forces one."""
+version when scripts/build_plotly.sh built it (setup.sh, the Docker image), else the wheel's full bundle; CAMSENSOR_PLOTLY_JS forces one."""
 
 import pytest
 
 from camsensor.vendor import bundle_version, plotly_bundle, slim_name, wheel_bundle
 
 CARTESIAN_BANNER = "/**\n* plotly.js (cartesian - minified) v{}\n* Copyright 2012-2026, Plotly, Inc.\n*/\nwindow.Plotly={{}};\n"
-# the first lines of the bundle scripts/setup.sh builds
+# the first lines of the bundle scripts/build_plotly.sh builds (tests/house/test_docker_image.py reads them from the script)
 SLIM_BANNER = ("//# allFunctionsCalledOnLoad\n/** plotly.js (camsensor: scatter, bar, heatmap - minified) v{}; built from the "
                "plotly.js package with esbuild 0.28.2 by scripts/setup.sh */\nvar Plotly=(()=>{{}})();\n")
 
