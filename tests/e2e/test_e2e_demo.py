@@ -155,3 +155,28 @@ def test_start_and_cancel(page, server, shot):
         assert server.api(f"/api/analyses/{analysis_id}")["state"] == "succeeded"
         assert_plot_has_data(page, "plot-sigma-range")
         pytest.skip("the analysis succeeded before the cancel reached the server (a race, not a failure)")
+
+
+# Every cell of a row spans the row's full height (its bottom border lines up with the others'),
+# and long notes are cut to two lines inside their cell, with the full text in its tooltip.
+_ROW_BOXES_JS = """() => [...document.querySelectorAll('#projects-table tbody tr')].map((tr) => {
+  const r = tr.getBoundingClientRect(), notes = tr.querySelector('td.notes');
+  return { cells: [...tr.cells].map((td) => { const b = td.getBoundingClientRect(); return [b.top - r.top, b.bottom - r.bottom]; }),
+           display: getComputedStyle(notes).display, clampHeight: notes.firstElementChild.getBoundingClientRect().height,
+           lineHeight: parseFloat(getComputedStyle(notes.firstElementChild).lineHeight), title: notes.firstElementChild.title,
+           text: notes.textContent, columns: document.querySelectorAll('#projects-table thead th').length,
+           numbers: [...tr.querySelectorAll('td.num')].map((td) => td.textContent) };
+})"""
+
+
+def test_project_rows_line_up_with_long_notes(page, server):
+    page.goto(server.url + "/")
+    wait_ready(page)
+    rows = page.evaluate(_ROW_BOXES_JS)
+    demo = next(r for r in rows if len(r["text"]) > 100)   # the demo's notes run to several lines
+    for row in rows:
+        assert len(row["cells"]) == row["columns"] and all(n.isdigit() for n in row["numbers"]) and len(row["numbers"]) == 2, row
+        assert row["display"] == "table-cell"
+        assert all(abs(top) < 1 and abs(bottom) < 1 for top, bottom in row["cells"]), row["cells"]
+    assert demo["clampHeight"] <= 2 * demo["lineHeight"] + 1, demo
+    assert demo["title"] == demo["text"]

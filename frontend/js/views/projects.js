@@ -65,7 +65,8 @@ function projectRow(p, box, err, ctx) {
     await api.deleteProject(p.id);
     await refresh(box, err, ctx);
   }));
+  // the notes are clamped to two lines inside their cell: a clamped td is no longer a table cell
   return h("tr", { dataset: { projectId: p.id } }, nameCell,
-    h("td", { class: "notes" }, p.notes), h("td", { class: "num" }, p.n_sessions), h("td", { class: "num" }, p.n_images),
+    h("td", { class: "notes" }, h("div", { class: "clamp", title: p.notes || "" }, p.notes)), h("td", { class: "num" }, p.n_sessions), h("td", { class: "num" }, p.n_images),
     h("td", {}, latest), h("td", { class: "muted" }, when(p.updated_utc)), h("td", { class: "actions" }, renameBtn, deleteBtn));
 }
