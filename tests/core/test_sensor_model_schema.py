@@ -220,3 +220,16 @@ def test_every_format_is_listed_in_the_documentation():
     text = DOCS.read_text(encoding="utf-8")
     for fmt in FORMATS:
         assert f"`{fmt}`" in text, fmt
+
+
+@pytest.mark.parametrize("fmt", [f for f in FORMATS if f != "json"])
+def test_loading_an_export_says_what_load_model_reads(produced, tmp_path, fmt):
+    doc = produced[next(m for m in PIPELINE_MODELS if export_support(produced[m])[fmt] is None)]
+    path = tmp_path / f"model{export_text(doc, fmt)[0]}"
+    path.write_text(export_text(doc, fmt)[1])
+    with pytest.raises(ValueError, match=r"is not valid JSON .*looks like one of the ROS, OpenCV, ORB-SLAM3, Kalibr or mrcal exports"):
+        load_model(path)
+    plain = tmp_path / "broken.json"
+    plain.write_text('{"schema": ')        # plain broken JSON gets no such hint
+    with pytest.raises(ValueError, match=r"is not valid JSON \(Expecting value at line 1\)$"):
+        load_model(plain)

@@ -123,6 +123,17 @@ class SensorModel:
         return self.document
 
 
+def _export_hint(path: Path) -> str:
+    """For a file that is one of the YAML exports (they all start with a '#' or '%YAML' line): what
+    load_model reads instead."""
+    with open(path, "rb") as f:
+        head = f.read(64).lstrip()
+    if not head.startswith((b"#", b"%YAML")):
+        return ""
+    return ("; it looks like one of the ROS, OpenCV, ORB-SLAM3, Kalibr or mrcal exports: load_model reads "
+            "camsensor's JSON sensor model (`camsensor analyze --out model.json`, or the JSON download)")
+
+
 def load_model(source) -> SensorModel:
     """Load a sensor model: h(x) (`project`) and the noise R(range) (`R`, `sigma_px`).
 
@@ -174,7 +185,7 @@ def load_model(source) -> SensorModel:
         except FileNotFoundError:
             raise ValueError(f"no sensor model file at {path}") from None
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+            raise ValueError(f"{path} is not valid JSON ({exc.msg} at line {exc.lineno}){_export_hint(path)}") from None
     else:
         doc = source
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
