@@ -104,9 +104,13 @@ _ALONE_DRAWN_JS = """(ids) => ids.every((id) => { const el = document.getElement
   return el && el.querySelector('.plot-container') && (el.data || []).length; }) ? performance.now() : false"""
 
 
-def plotly_alone_html(figures: list[dict], plotly_url: str) -> str:
+def plotly_alone_html(figures: list[dict], plotly_url: str, origin: str = "") -> str:
     """A page that loads plotly.js (async, as the dashboard does) and draws `figures` one per task,
-    with the dashboard's plot config, and nothing else."""
+    with the dashboard's plot config, and nothing else. Layout images with a server-relative
+    source (the inspector's photo) are fetched from `origin`, as the page fetches them."""
+    figures = [{**f, "layout": {**f["layout"], "images": [
+        {**im, "source": origin + im["source"]} if str(im.get("source", "")).startswith("/") else im
+        for im in f["layout"]["images"]]}} if f["layout"].get("images") else f for f in figures]
     divs = "\n".join(f'<div id="{f["id"]}" style="width:{f["width"]}px;height:{f["height"]}px"></div>' for f in figures)
     figures_json = json.dumps(figures).replace("</", "<\\/")
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>plotly.js alone</title>
@@ -331,7 +335,7 @@ def main() -> None:
                           f"start (load average {os.getloadavg()[0]:.1f})", flush=True)
                 if run == 0:
                     figures = page.evaluate(_FIGURES_JS, PLOTS)
-                    (alone_dir / "alone.html").write_text(plotly_alone_html(figures, f"{url}/static/vendor/plotly.min.js"))
+                    (alone_dir / "alone.html").write_text(plotly_alone_html(figures, f"{url}/static/vendor/plotly.min.js", url))
                 context.close()
                 # the baseline, right after, in a new context of its own
                 context = browser.new_context(viewport={"width": 1280, "height": 800})
