@@ -24,7 +24,7 @@ build_plotly() {
     echo "setup: no npm here, so the dashboard serves the plotly wheel's full plotly.js (4.8 MB; its 1.2 MB bundle needs npm once)" >&2
     return 0
   fi
-  echo "setup: building the dashboard's plotly.js $version bundle with npm (once, about 20 s) ..." >&2
+  echo "setup: building the dashboard's plotly.js $version bundle with npm (once, 20-30 s) ..." >&2
   if bash scripts/build_plotly.sh "$version" frontend/vendor 2>/dev/null; then
     echo "setup: built $dest ($(( $(stat -c %s "$dest") / 1000 )) kB)" >&2
   else

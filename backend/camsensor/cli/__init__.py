@@ -17,7 +17,7 @@ __all__ = ["main", "run"]
 def run() -> None:
     """The `camsensor` command: main(), then exit at once. Every file is written and closed and
     every worker joined by then; what is left is the interpreter freeing each object of the
-    result and each module one by one, about 30 ms after a 400-image analysis."""
+    result and each module one by one, which serves no one."""
     code = main()
     if "logging" in sys.modules:   # its handlers flushed and closed, as at a normal exit
         sys.modules["logging"].shutdown()

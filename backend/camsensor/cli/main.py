@@ -160,8 +160,8 @@ def cmd_analyze(args) -> int:
     log.line(f"detected the board in {found} of {len(images)} images")
     started = time.monotonic()
     # No cyclic garbage collection during the analysis: it makes its objects (numpy arrays,
-    # result rows) without reference cycles, and the collector's ~100 passes over them took
-    # ~10 ms of a 0.7 s run. What cycles there are, are collected after.
+    # result rows) without reference cycles, so the collector's passes over them find nothing.
+    # What cycles there are, are collected after.
     gc.disable()
     try:
         # the plot data (per-corner columns, Q-Q, histograms) is only read by --result and --report

@@ -172,11 +172,11 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     # validation forks, so a forked copy does not load it again
     boot_rng = np.random.default_rng(options.bootstrap_seed)
     # Beside the validation, the executor also runs the Henze-Zirkler tests (O(n^2)) of the
-    # tagged groups, about half of all the groups' pairs: at 405 images the validation alone was
-    # done ~50 ms before the statistics here, and this evens the two out.
+    # tagged groups, about half of all the groups' pairs: the validation alone was done before
+    # the statistics here, and this evens the two out. (A group too small for the test gets
+    # None from henze_zirkler_test and its "skipped" entry from group_statistics.)
     beside_executor = executor if options.validation_folds else None
-    offloaded = ([i for i, g in enumerate(all_groups) if g.source == "tag" and len(g.index) >= 8]
-                 if beside_executor is not None else [])
+    offloaded = [i for i, g in enumerate(all_groups) if g.source == "tag"] if beside_executor is not None else []
 
     def beside():
         return validation_job(), [henze_zirkler_test(corners.residual_px[all_groups[i].index], options.alpha)
