@@ -4,10 +4,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh dev
-# Debian packages the tests drive: chromium (browser tests), python3-mrcal (the mrcal export's reader)
+# Debian packages the tests drive: chromium (browser tests), python3-mrcal (the mrcal export's reader),
+# mrcal (mrcal-triangulate, the reader of the mrcal export's command line), patch (the VINS patch)
 MISSING=()
 [[ -x /usr/bin/chromium ]] || MISSING+=(chromium)
 /usr/bin/python3 -c "import mrcal" 2>/dev/null || MISSING+=(python3-mrcal)
+command -v mrcal-triangulate >/dev/null || MISSING+=(mrcal)
+command -v patch >/dev/null || MISSING+=(patch)
 if (( ${#MISSING[@]} )); then
   if [[ $(id -u) == 0 ]] && command -v apt-get >/dev/null; then
     echo "test: installing ${MISSING[*]} with apt-get ..." >&2

@@ -71,6 +71,25 @@ def test_analyze_writes_slam_formats(fmt, marker, tmp_path):
     assert marker in out.read_text()
 
 
+def test_analyze_writes_an_estimators_files_into_the_out_folder(tmp_path):
+    corners = tmp_path / "corners.json"
+    corners.write_text(json.dumps(_corners_doc()))
+    out = tmp_path / "openvins"
+    proc = camsensor("analyze", "--corners", corners, "--model", "paper", "--format", "openvins", "--out", out,
+                     "--working-range-m", "1.1", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["estimator_config.yaml", "kalibr_imucam_chain.yaml"]
+    assert "working range 1.1 m" in (out / "estimator_config.yaml").read_text()
+    assert f"wrote {out}/ (estimator_config.yaml, kalibr_imucam_chain.yaml)" in proc.stdout
+    # --out naming an existing file, and a bad working range, are refused before the analysis
+    (tmp_path / "file.txt").write_text("x")
+    proc = camsensor("analyze", "--corners", corners, "--format", "kimera", "--out", tmp_path / "file.txt")
+    assert_one_line_error(proc, f"--format kimera writes several files: --out {tmp_path / 'file.txt'} must be a "
+                                "folder, and it is a file")
+    proc = camsensor("analyze", "--corners", corners, "--format", "vins", "--out", out, "--working-range-m", "-2")
+    assert_one_line_error(proc, "the working range must be a positive distance in metres, got -2.0")
+
+
 def _corners_doc():
     """A pre-detected corner file (README schema) from the synthetic generator at three ranges."""
     from camsensor.core.synthetic import DEMO_BOARD, default_camera, noisy_corners, project_corners, random_poses

@@ -121,7 +121,7 @@ def test_export_support_camera_name_fps_poses_and_truth(client, demo):
     a = client.post(f"/api/projects/{project['id']}/analyses", json={"model": "paper"}).json()
     assert wait_for(client, a["id"])["state"] == "succeeded"
     support = client.get(f"/api/analyses/{a['id']}/export-support").json()
-    assert set(support) == {"json", "ros", "opencv", "orbslam3", "kalibr", "mrcal"}
+    assert set(support) == {"json", "ros", "opencv", "orbslam3", "kalibr", "mrcal", "openvins", "basalt", "kimera", "vins"}
     assert support["json"] is None
     ros = client.get(f"/api/analyses/{a['id']}/model?format=ros&camera_name=left_cam").text
     assert "camera_name: left_cam" in ros

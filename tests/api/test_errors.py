@@ -283,7 +283,8 @@ def test_result_and_download_errors(client, world):
     aid = analysis["id"]
     assert wait_for(client, aid)["state"] == "succeeded"
     expect(client, "GET", f"/api/analyses/{aid}/model?format=matlab", 422,
-           "unknown model format 'matlab': use one of json, ros, opencv, orbslam3, kalibr, mrcal")
+           "unknown model format 'matlab': use one of json, ros, opencv, orbslam3, kalibr, mrcal, openvins, basalt, "
+           "kimera, vins")
     expect(client, "GET", f"/api/analyses/{aid}/residuals?image=nope.png", 404,
            f"image 'nope.png' is not in analysis {aid}")
     n_groups = len(client.get(f"/api/analyses/{aid}/result").json()["groups"])

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 import yaml
 
-from camsensor.core.export_formats import FORMATS, _num, export_support, export_text
+from camsensor.core.export_formats import FORMATS, _num, export_text
+from camsensor.core.exports.estimator_formats import FORMATS as ALL_FORMATS, export_support
 
 REL = 1e-12
 COEFFS = {
@@ -429,14 +430,14 @@ def test_mrcal_refuses_fisheye_with_a_reason():
 # ---------------------------------------------------------------- which format can express which model
 
 def test_export_support_says_which_formats_can_express_the_model():
-    every = dict.fromkeys(FORMATS)
+    every = dict.fromkeys(ALL_FORMATS)
     assert export_support(model_doc("paper")) == every
     assert export_support(model_doc("radtan")) == every
     assert export_support(model_doc("opencv5", k3=1e-9)) == every    # a negligible k3 goes to Kalibr too
     s = export_support(model_doc("opencv5"))                          # k3 = 1/30
-    assert [f for f, why in s.items() if why] == ["kalibr"] and "calibrate with the radtan model" in s["kalibr"]
+    assert [f for f, why in s.items() if why] == ["kalibr", "openvins"] and "calibrate with the radtan model" in s["kalibr"]
     s = export_support(model_doc("rational"))
-    assert [f for f, why in s.items() if why] == ["orbslam3", "kalibr"]
+    assert [f for f, why in s.items() if why] == ["orbslam3", "kalibr", "openvins"]
     s = export_support(model_doc("fisheye"))
     assert [f for f, why in s.items() if why] == ["mrcal"]
     # the reason is the exporter's own message

@@ -13,7 +13,8 @@ import jsonschema
 import numpy as np
 import pytest
 
-from camsensor.core.export_formats import FORMATS, export_support, export_text
+from camsensor.core.export_formats import FORMATS, export_text
+from camsensor.core.exports.estimator_formats import export_files, export_support
 from camsensor.core.range_model import RangeModel
 from camsensor.core.sensor_model import _range_model_section, load_model
 from pipeline_helpers import pipeline_model
@@ -48,10 +49,10 @@ def test_every_produced_model_validates_and_exports(produced, model):
     # every format export_support allows writes; every one it refuses raises with that reason
     for fmt, why in export_support(doc).items():
         if why is None:
-            assert export_text(doc, fmt)[1]
+            assert all(export_files(doc, fmt).values())
         else:
             with pytest.raises(ValueError, match="calibrate with the"):
-                export_text(doc, fmt)
+                export_files(doc, fmt)
 
 
 def _errors(doc) -> list[str]:

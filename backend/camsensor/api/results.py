@@ -8,8 +8,8 @@ import re
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 
-from ..core.export_formats import FORMATS
 from ..core.export_formats import DEFAULT_CAMERA_NAME, DEFAULT_FPS
+from ..core.exports.estimator_formats import FOLDER_FORMATS, FORMATS
 from ..core.sensor_model import export_model, export_support
 from ..store import InvalidInput, repo
 from . import result_views
@@ -74,28 +74,36 @@ def _file_stem(project_name: str, analysis_id: int) -> str:
     return f"camsensor-{slug}-{analysis_id}"
 
 
-def _attachment(text: str, filename: str, media_type: str) -> Response:
-    return Response(text, media_type=media_type,
+def _attachment(content: str | bytes, filename: str, media_type: str) -> Response:
+    return Response(content, media_type=media_type,
                     headers={"Content-Disposition": f'attachment; filename="{filename}"'})
 
 
-@router.get("/{analysis_id}/model", responses={200: {"content": {"application/json": {}, "application/x-yaml": {}},
-                                                       "description": "the model file (JSON or YAML by format)"}})
+@router.get("/{analysis_id}/model", responses={200: {"content": {"application/json": {}, "application/x-yaml": {},
+                                                                   "application/zip": {}},
+                                                       "description": "the model file (JSON, YAML, or a zip of an "
+                                                                      "estimator's files, by format)"}})
 def download_model(analysis_id: int, conn: Conn, store: StoreDep,
-                   format: str = Query("json", description="json | ros | opencv | orbslam3 | kalibr | mrcal"),
+                   format: str = Query("json", description=" | ".join(FORMATS)),
                    camera_name: str = Query(DEFAULT_CAMERA_NAME, max_length=100, description="the ROS camera_name"),
-                   fps: int = Query(DEFAULT_FPS, ge=1, le=1000, description="ORB-SLAM3's Camera.fps")):
+                   fps: int = Query(DEFAULT_FPS, ge=1, le=1000, description="ORB-SLAM3's Camera.fps, Kimera's rate_hz"),
+                   working_range_m: float | None = Query(None, gt=0, le=1e4, description=(
+                       "the range (m) an estimator's constant noise key is evaluated at (default: the largest "
+                       "sigma over the measured ranges)"))):
     """The sensor model as a file (camsensor JSON, loadable with camsensor.load_model, or a SLAM
-    system's YAML), e.g. camsensor-<project>-<id>.json or ...-orbslam3.yaml."""
+    system's YAML), e.g. camsensor-<project>-<id>.json or ...-orbslam3.yaml; for openvins, basalt,
+    kimera and vins a zip of the estimator's files (...-openvins.zip)."""
     if format not in FORMATS:
         raise InvalidInput(f"unknown model format {format!r}: use one of {', '.join(FORMATS)}")
     doc = _doc(conn, store, analysis_id)
     try:
-        suffix, text = export_model(doc["sensor_model"], format, camera_name=camera_name, fps=fps)
+        suffix, content = export_model(doc["sensor_model"], format, camera_name=camera_name, fps=fps,
+                                       working_range_m=working_range_m)
     except ValueError as exc:   # e.g. a camera model the format cannot express
         raise InvalidInput(str(exc)) from None
-    media_type = "application/json" if suffix.endswith(".json") else "application/x-yaml"
-    return _attachment(text, _file_stem(_project_name(conn, analysis_id), analysis_id) + suffix, media_type)
+    media_type = ("application/zip" if format in FOLDER_FORMATS else
+                  "application/json" if suffix.endswith(".json") else "application/x-yaml")
+    return _attachment(content, _file_stem(_project_name(conn, analysis_id), analysis_id) + suffix, media_type)
 
 
 @router.get("/{analysis_id}/export-support")

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from .. import __version__
-from ..core.export_formats import FORMATS   # numpy-free: the parser (--help, --version) stays light
+from ..core.exports.estimator_formats import FOLDER_FORMATS, FORMATS   # numpy-free: the parser stays light
 from ..core.sensor_model_schema import CAMERA_DISTORTION
 from . import forked
 
@@ -90,10 +90,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "their bytes (send); auto (default) reads where a worker sees the file, else sends")
     a.add_argument("--out", metavar="FILE", help="where to write the sensor model (needed unless --result "
                                                   "or --report is given)")
-    a.add_argument("--format", default="json", choices=FORMATS, help="format of --out (default json)")
+    a.add_argument("--format", default="json", choices=FORMATS,
+                   help="format of --out (default json); openvins, basalt, kimera and vins write several files: "
+                        "--out names a folder")
+    a.add_argument("--working-range-m", type=float, default=None, metavar="R",
+                   help="the range (metres) an estimator's constant noise key is evaluated at (default: the "
+                        "largest sigma over the measured ranges)")
     a.add_argument("--camera-name", default="camera", metavar="NAME",
                    help="--format ros: the camera_name (default camera)")
-    a.add_argument("--fps", type=int, default=30, help="--format orbslam3: Camera.fps (default 30)")
+    a.add_argument("--fps", type=int, default=30,
+                   help="--format orbslam3: Camera.fps; kimera: rate_hz (default 30)")
     a.add_argument("--result", metavar="FILE", help="also write the full analysis result (JSON, all residuals)")
     a.add_argument("--report", metavar="FILE", help="also write a self-contained HTML report")
     a.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -132,7 +138,8 @@ def cmd_analyze(args) -> int:
     # (one OpenBLAS thread: camsensor/cli/__init__.py sets it before numpy loads)
     from ..core.analysis import AnalysisOptions, run_analysis
     from ..core.board import BoardSpec
-    from ..core.sensor_model import export_model
+    from ..core.exports.constant_sigma import check_working_range
+    from ..core.exports.estimator_formats import export_files
 
     if not (args.out or args.result or args.report):
         raise UserError("say where to write: --out FILE (the sensor model), --result FILE or --report FILE")
@@ -145,6 +152,10 @@ def cmd_analyze(args) -> int:
     for path in (args.out, args.result, args.report):
         if path:
             _check_writable(path)
+    if args.out and args.format in FOLDER_FORMATS and Path(args.out).exists() and not Path(args.out).is_dir():
+        raise UserError(f"--format {args.format} writes several files: --out {args.out} must be a folder, "
+                        "and it is a file")
+    check_working_range(args.working_range_m)
     if args.corners:
         board, sessions, images = _inputs_from_corners(args.corners)
         if args.board and BoardSpec.parse(args.board) != board:
@@ -181,8 +192,14 @@ def cmd_analyze(args) -> int:
             log.line(f"  {row['name']}: {row['reason']}")
 
     if args.out:
-        _suffix, text = export_model(result["sensor_model"], args.format, camera_name=args.camera_name, fps=args.fps)
-        _write(args.out, text)
+        files = export_files(result["sensor_model"], args.format, camera_name=args.camera_name, fps=args.fps,
+                             working_range_m=args.working_range_m)
+        if args.format in FOLDER_FORMATS:
+            Path(args.out).mkdir(exist_ok=True)
+            for name, text in files.items():
+                _write(str(Path(args.out) / name), text)
+        else:
+            _write(args.out, next(iter(files.values())))
     if args.result:
         _write(args.result, json.dumps(result))
     if args.report:
@@ -191,6 +208,8 @@ def cmd_analyze(args) -> int:
         _write(args.report, render_report_html(result, title=f"camsensor report: {stem}"))
     print(format_summary(result))
     written = [p for p in (args.out, args.result, args.report) if p]
+    if args.out and args.format in FOLDER_FORMATS:
+        written[0] = f"{args.out}{os.sep} ({', '.join(files)})"
     print(f"\nwrote {', '.join(written)}")
     return 0
 

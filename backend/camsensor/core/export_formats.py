@@ -9,9 +9,10 @@ Pure functions from the "camsensor.sensor_model/1" document (a dict) to text:
 - ``mrcal``    mrcal .cameramodel (a Python literal; LENSMODEL_OPENCV4 / OPENCV5 / OPENCV8)
 - ``json``     the document itself
 
-`export_support(doc)` says, for each format, whether it can express the model (None) or why
-not (a reason naming the camera model to calibrate with); the dashboard greys its buttons out
-with that reason. Every string written into a text format passes through `core.text.one_line`.
+The estimator formats (OpenVINS, Basalt, Kimera-VIO, VINS-Fusion: several files each) and the
+registry of every format, with `export_support` (which formats can express a model, and why
+not), are in `core/exports/`. Every string written into a text format passes through
+`core.text.one_line`.
 
 Every YAML file opens with a comment header carrying the fitted noise model R(range),
 so formats with a fixed schema still travel with it (comments are ignored by every reader).
@@ -26,6 +27,8 @@ import json
 import math
 import re
 
+from .detector_noise_model import ORB_LEVELS, ORB_SCALE_FACTOR
+from .exports.command_lines import kalibr_command_comment, mrcal_command_comment, orbslam3_level_comment
 from .sensor_model_schema import CAMERA_DISTORTION
 from .text import one_line, yaml_double_quoted
 
@@ -55,12 +58,14 @@ MRCAL_LENSMODELS = {"paper": ("LENSMODEL_OPENCV4", ("k1", "k2", "p1", "p2")),
 
 
 def export_text(doc: dict, fmt: str, *, camera_name: str = DEFAULT_CAMERA_NAME,
-                fps: int = DEFAULT_FPS) -> tuple[str, str]:
+                fps: int = DEFAULT_FPS, working_range_m: float | None = None) -> tuple[str, str]:
     """(file name suffix, text) of the sensor model `doc` in format `fmt` (one of FORMATS).
 
     `camera_name` goes into the ROS file (sanitised to a valid ROS name); `fps` (a positive whole
-    number, default 30) into ORB-SLAM3's Camera.fps. ValueError for an unknown format, a bad
-    option, or a camera the format cannot express (the message says which model to calibrate with).
+    number, default 30) into ORB-SLAM3's Camera.fps; `working_range_m` picks the range of the
+    constant sigma in Kalibr's and mrcal's command lines (default: the largest sigma over the
+    valid range). ValueError for an unknown format, a bad option, or a camera the format cannot
+    express (the message says which model to calibrate with).
     """
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}: use one of {', '.join(FORMATS)}")
@@ -73,23 +78,10 @@ def export_text(doc: dict, fmt: str, *, camera_name: str = DEFAULT_CAMERA_NAME,
     elif fmt == "orbslam3":
         text = orbslam3_yaml(doc, fps=fps)
     elif fmt == "mrcal":
-        text = mrcal_cameramodel(doc)
+        text = mrcal_cameramodel(doc, working_range_m)
     else:
-        text = kalibr_yaml(doc)
+        text = kalibr_yaml(doc, working_range_m)
     return FORMATS[fmt], text
-
-
-def export_support(doc: dict) -> dict[str, str | None]:
-    """{format: None if `doc` can be written in it, else the reason it cannot} for every format
-    in FORMATS (same reason text as export_text's ValueError, usable in the CLI and the dashboard)."""
-    out: dict[str, str | None] = {}
-    for fmt in FORMATS:
-        try:
-            export_text(doc, fmt)
-            out[fmt] = None
-        except ValueError as exc:
-            out[fmt] = str(exc)
-    return out
 
 
 # ---------------------------------------------------------------- the camera and the noise model
@@ -369,25 +361,34 @@ def orbslam3_yaml(doc: dict, fps: int = DEFAULT_FPS) -> str:
               "ViewpointZ": -1.8, "ViewpointF": 500.0}
     return (
         "%YAML:1.0\n"
-        + _header(doc)
+        + _header(doc) + orbslam3_level_comment(doc)
         + '\nFile.version: "1.0"\n\n'
         + f'Camera.type: "{cam_type}"\n\n'
         + "\n".join(lines) + "\n\n"
         + f"Camera.width: {w}\nCamera.height: {h}\n\n"
         + f"# Camera frames per second (set it to your stream's rate)\nCamera.fps: {int(fps)}\n"
         + "# Color order of the images (0: BGR, 1: RGB; ignored for grayscale)\nCamera.RGB: 1\n\n"
-        + "ORBextractor.nFeatures: 1000\nORBextractor.scaleFactor: 1.2\nORBextractor.nLevels: 8\n"
+        + f"ORBextractor.nFeatures: 1000\nORBextractor.scaleFactor: {ORB_SCALE_FACTOR}\nORBextractor.nLevels: {ORB_LEVELS}\n"
         + "ORBextractor.iniThFAST: 20\nORBextractor.minThFAST: 7\n\n"
         + "".join(f"Viewer.{key}: {_num(v)}\n" for key, v in viewer.items())
     )
 
 
-def kalibr_yaml(doc: dict) -> str:
-    """Kalibr camchain YAML with one camera: pinhole + radtan [k1 k2 p1 p2] or equidistant [k1..k4]."""
+def kalibr_yaml(doc: dict, working_range_m: float | None = None) -> str:
+    """Kalibr camchain YAML with one camera: pinhole + radtan [k1 k2 p1 p2] or equidistant [k1..k4],
+    and kalibr_calibrate_imu_camera's command line with --reprojection-sigma from the model."""
+    note, block = kalibr_camera_block(doc, "Kalibr")
+    return _header(doc) + kalibr_command_comment(doc, working_range_m) + note + "cam0:\n" + block
+
+
+def kalibr_camera_block(doc: dict, consumer: str) -> tuple[str, str]:
+    """(comment, the cam0 keys indented two spaces) of a Kalibr-style camera: pinhole + radtan
+    [k1 k2 p1 p2] or equidistant [k1..k4] (Kalibr's camchain; OpenVINS reads the same keys).
+    `consumer` names the reader in the refusal messages."""
     model, w, h, k, dist = _camera(doc)
     note = ""
     if model == "rational":
-        raise ValueError("Kalibr has no rational (8-coefficient) model: calibrate with the radtan model "
+        raise ValueError(f"{consumer} has no rational (8-coefficient) model: calibrate with the radtan model "
                          "(Kalibr's pinhole-radtan) or the fisheye model (Kalibr's pinhole-equidistant)")
     if model == "fisheye":
         dist_model, d = "equidistant", [dist[n] for n in _MODEL_COEFFS["fisheye"]]
@@ -397,16 +398,14 @@ def kalibr_yaml(doc: dict) -> str:
         shift = _k3_shift_px(k3, w, h, k)
         if shift > KALIBR_K3_NEGLIGIBLE_PX:
             raise ValueError(
-                f"Kalibr's radtan model has no k3, and this calibration's k3 = {k3:.4g} moves the image "
+                f"{consumer}'s radtan model has no k3, and this calibration's k3 = {k3:.4g} moves the image "
                 f"corners by about {shift:.2g} px: calibrate with the radtan model (k1 k2 p1 p2, Kalibr's "
                 f"radtan exactly), or export to ros, opencv, orbslam3 or mrcal instead"
             )
         if k3:
             note = f"# k3 = {_num(k3)} left out (radtan has no k3; it moves the image corners by {shift:.1g} px)\n"
-    return (
-        _header(doc) + note
-        + "cam0:\n"
-        + "  cam_overlaps: []\n"
+    return note, (
+        "  cam_overlaps: []\n"
         + "  camera_model: pinhole\n"
         + f"  distortion_coeffs: {_nums(d)}\n"
         + f"  distortion_model: {dist_model}\n"
@@ -425,12 +424,13 @@ def _k3_shift_px(k3: float, w: int, h: int, k: dict[str, float]) -> float:
     return abs(k3) * r2 ** 3 * math.sqrt(r2) * max(k["fx"], k["fy"])
 
 
-def mrcal_cameramodel(doc: dict) -> str:
+def mrcal_cameramodel(doc: dict, working_range_m: float | None = None) -> str:
     """mrcal .cameramodel (read by mrcal.cameramodel(path), a Python literal with '#' comments):
     paper and radtan as LENSMODEL_OPENCV4 (the paper's k2 = p1 = p2 = 0 exactly), opencv5 as
     LENSMODEL_OPENCV5, rational as LENSMODEL_OPENCV8; extrinsics identity (rt_fromref = 0: the
     camera is the reference frame). mrcal's pixel convention is OpenCV's (integer coordinates at
-    pixel centres), so the numbers carry over unchanged."""
+    pixel centres), so the numbers carry over unchanged. The header adds mrcal-triangulate's
+    command line with --q-observation-stdev from the model."""
     model, w, h, k, dist = _camera(doc)
     if model not in MRCAL_LENSMODELS:
         raise ValueError("mrcal has no equidistant (cv2.fisheye / Kannala-Brandt) lens model: calibrate with "
@@ -439,7 +439,7 @@ def mrcal_cameramodel(doc: dict) -> str:
     lensmodel, names = MRCAL_LENSMODELS[model]
     intrinsics = [k["fx"], k["fy"], k["cx"], k["cy"], *(dist.get(n, 0.0) for n in names)]
     return (
-        _header(doc)
+        _header(doc) + mrcal_command_comment(doc, working_range_m)
         + "{\n"
         + f"    'lensmodel': '{lensmodel}',\n"
         + f"    # intrinsics are fx,fy,cx,cy,{','.join(names)} (camsensor model {model})\n"

@@ -199,20 +199,24 @@ def load_model(source) -> SensorModel:
                        range_definition=doc.get("range_definition", "euclidean"), document=doc)
 
 
-def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int = 30) -> tuple[str, str]:
-    """(file-name suffix, text) of the model in `fmt`: json, ros, opencv, orbslam3, kalibr or mrcal.
+def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int = 30,
+                 working_range_m: float | None = None) -> tuple[str, str | bytes]:
+    """(file-name suffix, content) of the model in `fmt`: the text of json, ros, opencv, orbslam3,
+    kalibr or mrcal; the zip bytes of the estimator formats openvins, basalt, kimera and vins
+    (their files one by one: `camsensor.core.exports.estimator_formats.export_files`).
 
-    camera_name: the ROS camera_name (made a valid ROS name); fps: ORB-SLAM3's Camera.fps.
-    ValueError with a reason when the format cannot express the camera (see `export_support`).
+    camera_name: the ROS camera_name (made a valid ROS name); fps: ORB-SLAM3's Camera.fps and
+    Kimera's rate_hz; working_range_m: where an estimator's constant noise key is evaluated
+    (default: the largest sigma over the valid range). ValueError with a reason when the format
+    cannot express the camera (see `export_support`).
     """
-    from .export_formats import export_text
+    from .exports.estimator_formats import export_download
 
-    return export_text(doc, fmt, camera_name=camera_name, fps=fps)
+    return export_download(doc, fmt, camera_name=camera_name, fps=fps, working_range_m=working_range_m)
 
 
 def export_support(doc: dict) -> dict[str, str | None]:
     """{format: None | reason}: whether each export format can express this model."""
-    from .export_formats import export_support as support
+    from .exports.estimator_formats import export_support as support
 
     return support(doc)
-

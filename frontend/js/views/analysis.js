@@ -9,7 +9,10 @@ import { onClick, onShapeMoved, purge, render } from "../plots.js";
 import { PIXEL_PARAMS, action, crumbs, executorWords, idleWhen, plotDiv, pollJob, stateBadge } from "./common.js";
 import { drawPosesView } from "./poses.js";
 
-export const FORMATS = [["json", "camsensor JSON"], ["ros", "ROS camera_info"], ["opencv", "OpenCV YAML"], ["orbslam3", "ORB-SLAM3"], ["kalibr", "Kalibr"], ["mrcal", "mrcal .cameramodel"]];
+export const FORMATS = [["json", "camsensor JSON"], ["ros", "ROS camera_info"], ["opencv", "OpenCV YAML"], ["orbslam3", "ORB-SLAM3"], ["kalibr", "Kalibr"], ["mrcal", "mrcal .cameramodel"],
+  ["openvins", "OpenVINS (zip)"], ["basalt", "Basalt (zip)"], ["kimera", "Kimera-VIO (zip)"], ["vins", "VINS-Fusion (zip)"]];
+// the formats whose constant noise key (or command line) takes one sigma: the working range picks it
+const NOISE_KEY_FORMATS = new Set(["orbslam3", "kalibr", "mrcal", "openvins", "basalt", "kimera", "vins"]);
 
 export async function analysisView(root, [id], _query, ctx) {
   let a = await api.analysis(id);
@@ -640,18 +643,26 @@ function downloadsSection(a, support) {
     const btn = h("button", { type: "button", class: "btn", id: `download-${f}`, disabled: true, title: reason, "aria-describedby": `why-${f}` }, `Model: ${label}`);
     return h("span", { class: "download disabled" }, btn, h("small", { class: "why", id: `why-${f}` }, reason));
   });
+  const workingRange = h("input", { type: "number", id: "working-range-m", value: "", min: "0.01", step: "0.01", placeholder: "largest sigma" });
+  const paramsOf = (f) => ({
+    ...(f === "ros" ? { camera_name: cameraName.value.trim() } : {}),
+    ...(f === "orbslam3" || f === "kimera" ? { fps: fps.value } : {}),
+    ...(NOISE_KEY_FORMATS.has(f) && workingRange.value.trim() ? { working_range_m: workingRange.value.trim() } : {}),
+  });
   const refresh = () => {
     for (const [f] of FORMATS) {
       const el = document.getElementById(`download-${f}`);
-      if (el && el.tagName === "A") el.href = api.modelUrl(a.id, f, f === "ros" ? { camera_name: cameraName.value.trim() } : f === "orbslam3" ? { fps: fps.value } : {});
+      if (el && el.tagName === "A") el.href = api.modelUrl(a.id, f, paramsOf(f));
     }
   };
   cameraName.addEventListener("input", refresh);
   fps.addEventListener("input", refresh);
+  workingRange.addEventListener("input", refresh);
   return h("section", { class: "card", id: "s-downloads" },
     h("h2", {}, "Downloads"),
-    h("p", { class: "intro" }, "The sensor model: the calibrated camera plus R(range). The JSON loads with camsensor.load_model; the YAML files are for the SLAM systems named; mrcal reads the .cameramodel. The report is one HTML file with the main plots and tables that opens offline."),
-    h("div", { class: "form-row" }, field("ROS camera_name", cameraName, "goes into the ROS file"), field("ORB-SLAM3 Camera.fps", fps, "the image stream's frame rate")),
+    h("p", { class: "intro" }, "The sensor model: the calibrated camera plus R(range). The JSON loads with camsensor.load_model; the YAML files are for the SLAM systems named; mrcal reads the .cameramodel; the zips hold each estimator's own files with the measured pixel noise in its own keys. The report is one HTML file with the main plots and tables that opens offline."),
+    h("div", { class: "form-row" }, field("ROS camera_name", cameraName, "goes into the ROS file"), field("Camera.fps / rate_hz", fps, "the image stream's frame rate (ORB-SLAM3, Kimera)"),
+      field("Working range (m)", workingRange, "where a constant noise key is evaluated; empty: the largest sigma over the measured ranges")),
     support ? null : notice("info", "Which formats fit this camera could not be checked; a download that cannot be written answers with the reason."),
     h("div", { class: "row wrap downloads" }, links,
       h("a", { class: "btn", href: api.reportUrl(a.id), download: "", id: "download-report" }, "HTML report")));
