@@ -71,6 +71,35 @@ def test_analyze_writes_slam_formats(fmt, marker, tmp_path):
     assert marker in out.read_text()
 
 
+def test_detector_noise_on_real_images(left_session, tmp_path):
+    """--detector-noise on OpenCV's left images: the model carries the section (schema-valid), the
+    summary prints it beside the corners, and the estimator exports take KLT's sigma from it."""
+    out = tmp_path / "model.json"
+    proc = camsensor("analyze", "--board", "chessboard:9x6:25", "--session", f"left={left_session}",
+                     "--fix-aspect-ratio", "--folds", "0", "--detector-noise", "klt,orb", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "[detector noise]" in proc.stderr
+    doc = json.loads(out.read_text())
+    validate_sensor_model(doc)
+    section = doc["detector_noise"]
+    assert set(section["detectors"]) == {"orb", "klt"} and section["n_images"] == 13
+    assert [row["level"] for row in section["detectors"]["orb"]["levels"]] == list(range(8))
+    klt = section["detectors"]["klt"]
+    # the bands partition the keypoints; every image but one pair's partner contributes tracks
+    assert sum(b["n"] for b in klt["bands"]) == klt["n"] > 500 and klt["n_images"] >= 12
+    assert "front-end feature noise" in proc.stdout and "checkerboard corners" in proc.stdout
+    from camsensor.core.exports.constant_sigma import constant_sigma
+    assert constant_sigma(doc, detector="klt").sigma_px == max(b["sigma_px"] for b in klt["bands"])
+    # a corners file has no pixels: the section says so, the run goes on
+    corners = tmp_path / "corners.json"
+    corners.write_text(json.dumps(_corners_doc()))
+    proc = camsensor("analyze", "--corners", corners, "--model", "paper", "--detector-noise", "fast",
+                     "--out", tmp_path / "m.json", "--quiet")
+    assert proc.returncode == 0 and "warning: detector noise not measured" in proc.stdout
+    proc = camsensor("analyze", "--corners", corners, "--detector-noise", "surf", "--out", tmp_path / "m.json")
+    assert_one_line_error(proc, "unknown detector 'surf': use one or more of orb, fast, klt, sift (comma-separated)")
+
+
 def test_analyze_writes_an_estimators_files_into_the_out_folder(tmp_path):
     corners = tmp_path / "corners.json"
     corners.write_text(json.dumps(_corners_doc()))

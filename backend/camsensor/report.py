@@ -27,6 +27,7 @@ import numpy as np
 
 from .core.export_formats import noise_formula
 from .core.text import one_line
+from .core.detector_noise_model import GATE_NOTE, sigma_text, summary_table
 from .core.range_model import RangeModel
 from .settings import DEFAULT_FRONTEND_DIR
 
@@ -44,6 +45,7 @@ SECTIONS = {             # id -> heading, in page order
     "groups": "Range groups",
     "range-model": "Noise versus range",
     "r-of-range": "R(range)",
+    "detector-noise": "Front-end feature noise",
     "trust": "Can I trust this R?",
     "warnings": "Warnings",
 }
@@ -235,6 +237,30 @@ def _r_of_range_html(result: dict) -> str:
     rows = [[f"{r * 100:.0f} cm", _fmt(s), _matrix_html(R)]
             for r, s, R in zip(at, model.sigma_px(at), model.R_px2(at).tolist())]
     return out + _table(["Range", "σ (px)", "R (px²)"], rows)
+
+
+def _detector_noise_html(result: dict) -> str:
+    section = result.get("sensor_model", {}).get("detector_noise")
+    if not section:
+        return ("<p>Not measured (camsensor analyze --detector-noise orb,fast,klt,sift measures the noise of the "
+                "features SLAM front ends track on these images).</p>")
+    if section.get("skipped"):
+        return f"<p>Not measured: {_e(section['skipped'])}.</p>"
+    header, rows = summary_table(section)
+    out = ("<p>Per-axis σ (px) of each front end's features against the board's known geometry, by range band, "
+           "beside the checkerboard corners' σ. " + _e(section.get("definition", "")) + ".</p>"
+           + _table(header, [[_e(c) for c in row] for row in rows], "num"))
+    if any(">=" in c for row in rows for c in row):
+        out += f"<p class='help'>{_e(GATE_NOTE)}.</p>"
+    orb = section.get("detectors", {}).get("orb")
+    if orb and orb.get("levels"):
+        out += "<p>ORB per pyramid level (ORB-SLAM3 assumes σ = 1.2^level px):</p>" + _table(
+            ["Level", "Scale", "ORB-SLAM3 σ (px)", "Measured σ (px)", "Mean offset (px)", "Keypoints"],
+            [[str(r["level"]), _fmt(r.get("scale"), 3), _fmt(r.get("scale"), 3), _e(sigma_text(r)),
+              ", ".join(_fmt(m, 2) for m in r.get("mean_px") or []) or "–", str(r["n"])] for r in orb["levels"]], "num")
+        if any(r.get("gate_limited") for r in orb["levels"]):
+            out += f"<p class='help'>{_e(GATE_NOTE)}.</p>"
+    return out
 
 
 def _percent(x) -> str:
@@ -447,6 +473,7 @@ def render_report_html(result_doc: dict, title: str, frontend_dir: Path | None =
         or "<p>No groups.</p>",
         "range-model": _range_model_html(result_doc),
         "r-of-range": _r_of_range_html(result_doc),
+        "detector-noise": _detector_noise_html(result_doc),
         "trust": _trust_html(result_doc),
         "warnings": _warnings_html(result_doc),
     }

@@ -220,6 +220,8 @@ class AnalysisCreate(_Strict):
     validation_folds: int = Field(default=5, description="k of the cross-validation by image (0 skips it)")
     bootstrap_seed: int = Field(default=0, description="seed of the image bootstrap (intervals are reproducible)")
     bootstrap_resamples: int = Field(default=999, description="image-bootstrap resamples (99-20000)")
+    detector_noise: list[str] = Field(default=[], description="front-end features whose pixel noise is measured "
+                                                              "on the images: orb, fast, klt, sift")
     session_ids: list[int] | None = Field(default=None, description="analyse only these sessions (default: all)")
 
     def options(self) -> dict:

@@ -93,6 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--format", default="json", choices=FORMATS,
                    help="format of --out (default json); openvins, basalt, kimera and vins write several files: "
                         "--out names a folder")
+    a.add_argument("--detector-noise", default="", metavar="DETECTORS",
+                   help="also measure the pixel noise of these front-end features on the images: orb, fast, klt, "
+                        "sift (comma-separated; e.g. orb,klt), into the model's detector_noise section")
     a.add_argument("--working-range-m", type=float, default=None, metavar="R",
                    help="the range (metres) an estimator's constant noise key is evaluated at (default: the "
                         "largest sigma over the measured ranges)")
@@ -148,7 +151,8 @@ def cmd_analyze(args) -> int:
                               board_warp=args.board_warp,
                               range_bins=_parse_bins(args.range_bins), range_kind=args.range_kind,
                               outlier_k=args.outlier_k, exclude=tuple(args.exclude),
-                              validation_folds=args.folds, bootstrap_seed=args.bootstrap_seed)
+                              validation_folds=args.folds, bootstrap_seed=args.bootstrap_seed,
+                              detector_noise=args.detector_noise)
     for path in (args.out, args.result, args.report):
         if path:
             _check_writable(path)
@@ -156,6 +160,7 @@ def cmd_analyze(args) -> int:
         raise UserError(f"--format {args.format} writes several files: --out {args.out} must be a folder, "
                         "and it is a file")
     check_working_range(args.working_range_m)
+    paths: dict[str, str] = {}
     if args.corners:
         board, sessions, images = _inputs_from_corners(args.corners)
         if args.board and BoardSpec.parse(args.board) != board:
@@ -164,8 +169,8 @@ def cmd_analyze(args) -> int:
         if not args.board:
             raise UserError("--board is required with --session (e.g. --board chessboard:9x6:25)")
         board = BoardSpec.parse(args.board)
-        sessions, images = _inputs_from_images(args.session, board, args.detector, args.workers, log,
-                                               dask=args.dask, dask_data=args.dask_data)
+        sessions, images, paths = _inputs_from_images(args.session, board, args.detector, args.workers, log,
+                                                      dask=args.dask, dask_data=args.dask_data)
 
     found = sum(1 for img in images if img.detection.found)
     log.line(f"detected the board in {found} of {len(images)} images")
@@ -180,6 +185,7 @@ def cmd_analyze(args) -> int:
                               plot_data=bool(args.result or args.report),
                               # the cross-validation on the other core, beside the statistics
                               executor=forked.ForkExecutor() if forked.available() else None,
+                              pixels=_pixels_of(paths) if paths else None,
                               inputs={"board": board.to_dict(),
                                       "sessions": [{"label": s.label, "range_m": s.range_m} for s in sessions],
                                       "command": "camsensor analyze"})
@@ -277,7 +283,14 @@ def _inputs_from_images(session_args, board, detector, workers, log, dask=None, 
         det = by_index.get(k) or duplicate_detection(shown[k], shown[duplicate_of[k]])
         det.name = shown[k]
         images.append(ImageInput(det.name, label, det))
-    return sessions, images
+    return sessions, images, {shown[k]: path for k, (_label, path) in enumerate(files)}
+
+
+def _pixels_of(paths: dict[str, str]):
+    """name -> the image's gray pixels, read again (for --detector-noise)."""
+    from ..core.detection import decode_image
+
+    return lambda name: decode_image(Path(paths[name]).read_bytes())
 
 
 def _detect_on_dask(address, paths, board, detector, data_mode, on_image, log):
@@ -437,6 +450,16 @@ def format_summary(result: dict) -> str:
                      f"b = {rm['b_px']:.4f} +- {rm['b_stderr']:.4f} px, valid "
                      f"{rm['valid_range_m'][0]:.2f}-{rm['valid_range_m'][1]:.2f} m")
     lines += ["", *trust_lines(result)]
+    noise = model.get("detector_noise")
+    if noise and noise.get("detectors"):
+        from ..core.detector_noise_model import GATE_NOTE, summary_table
+
+        header, rows = summary_table(noise)
+        lines += ["", "front-end feature noise, per-axis sigma (px) by range band (docs: detector noise):",
+                  "".join(f"{h:<22}" if i == 0 else f"{h:>13}" for i, h in enumerate(header))]
+        lines += ["".join(f"{c:<22}" if i == 0 else f"{c:>13}" for i, c in enumerate(row)) for row in rows]
+        if any(">=" in c for row in rows for c in row):
+            lines.append(GATE_NOTE)
     for w in result.get("warnings", []):
         lines.append(f"warning: {w}")
     return "\n".join(lines)

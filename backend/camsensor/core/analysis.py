@@ -59,7 +59,8 @@ class ImageInput:
 
 def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[ImageInput],
                  options: AnalysisOptions | None = None, progress: Progress | None = None,
-                 inputs: dict | None = None, plot_data: bool = True, executor=None) -> dict:
+                 inputs: dict | None = None, plot_data: bool = True, executor=None,
+                 pixels: Callable[[str], np.ndarray] | None = None) -> dict:
     """Analyse detected images into the result document: the whole method of the paper.
 
     Calibrate from all used images, compute each corner's residual and range, group the
@@ -91,6 +92,9 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         Anything with submit(fn) -> an object with result(): the cross-validation is submitted
         to it and runs while the statistics are computed (the result is the same; the CLI
         passes a fork of the process). None runs it in line.
+    pixels : callable, optional
+        pixels(image name) -> (h, w) uint8 gray image: what `options.detector_noise` measures the
+        front-end features on (detector_noise.py); without it that section says it was skipped.
 
     Returns
     -------
@@ -237,6 +241,12 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         inputs=inputs or {"board": board.to_dict(), "sessions": [_session_dict(s) for s in sessions]},
         trust=trust.model_keys,
     )
+    if options.detector_noise:
+        report("detector noise", 0.95)
+        sensor_model["detector_noise"] = _detector_noise(board, calibration, used, corners, stats, options, pixels,
+                                                         lambda f: report("detector noise", 0.95 + 0.05 * f))
+        if "skipped" in sensor_model["detector_noise"]:
+            warnings.append("detector noise not measured: " + sensor_model["detector_noise"]["skipped"])
     report("done", 1.0)
     return {
         "schema": RESULT_SCHEMA,
@@ -255,6 +265,33 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         "image_sums": noise_sums.to_dict(),
         **trust.result_keys,
     }
+
+
+def _detector_noise(board, calibration, used, corners, stats, options: AnalysisOptions, pixels, progress) -> dict:
+    """The detector_noise section: options.detector_noise measured on the used images with the
+    calibration's camera and poses, in the measured-range bins, beside the corners' sigma there."""
+    if pixels is None:
+        return {"skipped": "it needs the images' pixels, which this run did not have (pre-detected corners, or a "
+                           "Dask worker)", "detectors": {}}
+    from .detector_noise import ImageView, measure_detector_noise
+
+    views, missing = [], []
+    for i, img in enumerate(used):
+        try:
+            views.append(ImageView(img.name, img.session, pixels(img.name), calibration.T_cam_board[i]))
+        except (OSError, ValueError):
+            missing.append(img.name)
+    if not views:
+        return {"skipped": "none of the images could be read again", "detectors": {}}
+    edges = bin_edges_m(corners.range_m, options.range_bins)
+    measured = [s for s in stats if s["source"] == "measured"]
+    corner_sigma = [float(np.sqrt(np.mean(np.square(s["noise_sigma_px"])))) for s in measured] \
+        if len(measured) == len(edges) - 1 else None
+    section = measure_detector_noise(calibration.camera, board, views, options.detector_noise, list(edges),
+                                     options.range_kind, corner_sigma, seed=options.bootstrap_seed, progress=progress)
+    if missing:
+        section["images_not_read"] = missing
+    return section
 
 
 def _validation_job(calibration, views, session_of_view, sessions, groups, fit_source, image_size_px,

@@ -84,3 +84,30 @@ class DetectorNoise:
     def R_px2(self, detector: str, range_m: float, level: int | None = None) -> list[list[float]]:
         s = self.sigma_px(detector, range_m, level)
         return [[s * s, 0.0], [0.0, s * s]]
+
+
+def summary_table(section: dict) -> tuple[list[str], list[list[str]]]:
+    """(header, rows) of the section as text: per-axis sigma (px) per range band, the
+    checkerboard corners first (for comparison), then each detector; for the CLI and the report."""
+    edges = section.get("band_edges_m") or []
+    header = ["feature"] + [f"{edges[b]:.2f}-{edges[b + 1]:.2f} m" for b in range(len(edges) - 1)] + ["all", "n"]
+    rows = []
+    corners = section.get("corner_sigma_px")
+    if corners:
+        rows.append(["checkerboard corners", *(sigma_text({"sigma_px": s}) for s in corners), "", ""])
+    for name, entry in section.get("detectors", {}).items():
+        rows.append([name.upper(), *(sigma_text(b) for b in entry.get("bands", [])), sigma_text(entry),
+                     str(entry.get("n", 0))])
+    return header, rows
+
+
+def sigma_text(row: dict) -> str:
+    """A row's sigma_px as text; ">=" when the association gate limits it (a lower bound)."""
+    value = row.get("sigma_px")
+    if value is None:
+        return "-"
+    return (">=" if row.get("gate_limited") else "") + f"{value:.3f}"
+
+
+GATE_NOTE = (">= : the errors reach the association gate (3 robust sigmas beyond it), so the value is a "
+             "lower bound: the board's features are too close together at that scale")

@@ -13,6 +13,7 @@ import numpy as np
 
 from .calibration import check_fix
 from .camera import MODELS
+from .detector_noise_model import parse_detectors
 from .groups import bin_edges_m
 from .image_bootstrap import DEFAULT_N_RESAMPLES, DEFAULT_SEED
 from .range_model import FORMS
@@ -37,6 +38,7 @@ class AnalysisOptions:
     bootstrap_seed: int = DEFAULT_SEED   # image-bootstrap intervals are seeded, so a re-run gives the same file
     bootstrap_resamples: int = DEFAULT_N_RESAMPLES
     validation_folds: int = 5      # k of the cross-validation by image (trust.py); 0 skips it
+    detector_noise: tuple[str, ...] = ()   # front-end features to measure on the images: orb, fast, klt, sift
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -63,6 +65,7 @@ class AnalysisOptions:
             raise ValueError("validation_folds must be 0 (skip the cross-validation) or a fold count from 2 to 20, "
                              f"got {self.validation_folds!r}")
         self.exclude = tuple(self.exclude)
+        self.detector_noise = parse_detectors(self.detector_noise)
         self.fix = check_fix(self.model, self.fix)
         if not isinstance(self.board_warp, bool):
             raise ValueError(f"board_warp must be true or false, got {self.board_warp!r}")
@@ -74,6 +77,7 @@ class AnalysisOptions:
         out = asdict(self)
         out["exclude"] = list(self.exclude)
         out["fix"] = list(self.fix)
+        out["detector_noise"] = list(self.detector_noise)
         return out
 
     @classmethod

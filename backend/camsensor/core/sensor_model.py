@@ -16,6 +16,7 @@ import numpy as np
 
 from .._version import __version__
 from .camera import Camera
+from .detector_noise_model import DetectorNoise
 from .range_model import RangeModel
 from .residuals import corner_range_m
 from .sensor_model_schema import (CAMERA_FRAME, OPENCV_DISTORTION_ORDER, PIXEL_CONVENTION, RANGE_FORM_EXPRESSIONS,
@@ -97,6 +98,7 @@ class SensorModel:
     range_model: RangeModel
     range_definition: str
     document: dict
+    detector_noise: DetectorNoise | None = None   # the front-end features' noise, when measured
 
     def project(self, points_cam_m) -> np.ndarray:
         """(N, 3) points in the camera frame (metres) -> (N, 2) pixels."""
@@ -114,6 +116,13 @@ class SensorModel:
         """R for a 3D point in the camera frame, using this model's range definition."""
         kind = "depth" if self.range_definition == "depth" else "euclidean"   # anything else: euclidean
         return self.R(corner_range_m(np.asarray(point_cam_m, dtype=float), kind))
+
+    def detector_sigma_px(self, detector: str, range_m: float, level: int | None = None) -> float:
+        """Per-axis sigma (px) of a front end's `detector` (orb, fast, klt, sift) at `range_m`, for
+        ORB at a pyramid `level`; ValueError when the model does not carry that detector."""
+        if self.detector_noise is None:
+            raise ValueError("this model carries no detector noise (camsensor analyze --detector-noise orb,klt)")
+        return self.detector_noise.sigma_px(detector, range_m, level)
 
     @property
     def valid_range_m(self) -> tuple[float, float]:
@@ -194,9 +203,11 @@ def load_model(source) -> SensorModel:
     for key in ("camera", "range_model"):
         if key not in doc:
             raise ValueError(f"sensor model is missing its {key!r} section")
+    noise = doc.get("detector_noise")
     return SensorModel(camera=Camera.from_dict(doc["camera"]),
                        range_model=RangeModel.from_dict(doc["range_model"]),
-                       range_definition=doc.get("range_definition", "euclidean"), document=doc)
+                       range_definition=doc.get("range_definition", "euclidean"), document=doc,
+                       detector_noise=DetectorNoise.from_dict(noise) if noise and noise.get("detectors") else None)
 
 
 def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int = 30,

@@ -244,6 +244,36 @@ def _validation() -> dict:
     }, description="optional: cross-validation of R (coverage of 95% ellipses, mean NIS)")
 
 
+def _detector_noise() -> dict:
+    """The noise of a SLAM front end's features (detector_noise.py, detector_noise_model.py)."""
+    stats = {"n": INT, "sigma_px": _t(["number", "null"], "per-axis spread about mean_px, px, after the outlier gate"),
+             "robust_sigma_px": _t(["number", "null"], "1.4826 MAD, px"), "rms_px": NUM_OR_NULL,
+             "mean_px": _t(["array", "null"], "mean error [u, v], px", items=NUM), "outlier_fraction": NUM_OR_NULL}
+    row = _obj(stats, required=("n", "sigma_px"))
+    band = _obj({"range_m": _pair(NUM, "[lo, hi) metres; the outer bands also hold what lies beyond"), **stats},
+                required=("range_m", "n", "sigma_px"))
+    level = _obj({"level": _t("integer", "ORB pyramid level (0: full resolution) or SIFT octave (-1: doubled)"),
+                  "scale": _t("number", "scaleFactor^level"), **stats}, required=("level", "n", "sigma_px"))
+    detector = _obj({
+        "description": STR, **stats, "n_images": INT, "n_landmarks": INT, "n_keypoints_detected": INT,
+        "bands": _t("array", items=band), "levels": _t("array", items=level),
+        "level_bands": _t("object", "level -> one row per band", additionalProperties=_t("array", items=row)),
+        "kinds": _t("object", "x_junction | l_corner | square_centre -> the errors of keypoints on that kind of "
+                              "designed point", additionalProperties=row),
+    }, required=("bands", "levels"))
+    return _obj({
+        "definition": _t("string", "what the error is measured against"),
+        "evaluation": _t("string", "how to evaluate sigma_px(detector, range_m, level) from this section"),
+        "range_definition": STR, "band_edges_m": _t("array", items=NUM), "min_cell_keypoints": INT,
+        "outlier_k": NUM, "gate_squares": NUM, "n_images": INT,
+        "corner_sigma_px": _t(["array", "null"], "the checkerboard corners' sigma in the same bands, px",
+                              items=NUM_OR_NULL),
+        "detectors": _t("object", "orb | fast | klt | sift -> its measured noise", additionalProperties=detector),
+        "skipped": _t("string", "why it was not measured"), "images_not_read": _t("array", items=STR),
+    }, required=("detectors",), description="optional: the localisation noise of the features a SLAM front end "
+                                            "tracks (ORB per pyramid level, FAST, Shi-Tomasi + KLT, SIFT)")
+
+
 def sensor_model_schema() -> dict:
     """JSON Schema (draft 2020-12) of a camsensor.sensor_model/1 document (a fresh copy)."""
     return copy.deepcopy(_SCHEMA)
@@ -271,6 +301,7 @@ _SCHEMA = {
         "validation": _validation(),
         "projection_uncertainty": _t("object", "optional: pixel uncertainty of h(x) from the intrinsics' "
                                                "covariance"),
+        "detector_noise": _detector_noise(),
         "provenance": _obj({
             "software_version": STR, "created_utc": STR,
             "inputs": _obj({
@@ -279,6 +310,7 @@ _SCHEMA = {
                     "model": STR, "fix_aspect_ratio": BOOL, "range_kind": STR, "range_form": STR,
                     "fix": _t("array", "optional: intrinsics held fixed", items=STR),
                     "board_warp": _t("boolean", "optional: the board flatness was fitted"),
+                    "detector_noise": _t("array", "optional: the front-end features measured", items=STR),
                 }),
             }),
         }),

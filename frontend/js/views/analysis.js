@@ -489,7 +489,8 @@ function rangeSection(rp, res, truth) {
         h("p", {}, `valid for r in ${fmt(lo, 2)}–${fmt(hi, 2)} m (${res.sensor_model.range_definition ?? "euclidean"} distance camera–corner); outside, σ is held at the edge values.`),
         rm.form === "linear" ? h("p", {}, `a = ${fmt(rm.a_px_per_m, 4)} px/m (95% CI ${fmt(ci.a?.[0], 4)} … ${fmt(ci.a?.[1], 4)}), b = ${fmt(rm.b_px, 4)} px (95% CI ${fmt(ci.b?.[0], 4)} … ${fmt(ci.b?.[1], 4)}), r² = ${fmt(rm.r2, 4)}`) : null,
         table(["r [m]", "σ(r) [px]", "R(r) diagonal [px²]"], F.rangeSamples(rp).map((x) => [fmt(x.range_m, 2), fmt(x.sigma_px, 4), sig(x.R_px2_diag, 4)]), { class: "list", id: "range-samples" }),
-        perAxis.length ? h("div", {}, h("p", { class: "help" }, "Per axis:"), h("ul", { class: "mono small" }, perAxis)) : null)),
+        perAxis.length ? h("div", {}, h("p", { class: "help" }, "Per axis:"), h("ul", { class: "mono small" }, perAxis)) : null,
+        detectorNoiseTable(res.sensor_model.detector_noise))),
     h("h3", {}, "Alternative forms"),
     table(["Form", "Formula", qaic ? "ΔQAIC" : "ΔAIC", qaic ? "QAIC weight" : "Akaike weight",
       ...(picked ? ["picked in image resamples"] : []), "r²"], alts, { class: "list", id: "alternatives-table" }),
@@ -501,6 +502,27 @@ function rangeSection(rp, res, truth) {
     (rm.warnings || []).length ? h("div", { class: "notice warn", id: "range-warnings" }, h("strong", {}, "Warnings"), h("ul", {}, rm.warnings.map((n) => h("li", {}, n)))) : null,
     (rm.notes || []).length ? h("div", { id: "range-notes" }, h("h3", {}, "Notes on the fit"), h("ul", { class: "notes-list" }, rm.notes.map((n) => h("li", {}, n)))) : null,
     truth?.sigma_curve?.range_m?.length ? h("p", { class: "help", id: "truth-note" }, `Dashed: the truth these images were rendered with, ${truth.sigma_formula}. The measured σ sits a little above it where the detector's own error adds.`) : null);
+}
+
+/** The noise of the features SLAM front ends track, per range band, beside the corners' σ
+ * (sensor_model.detector_noise: `camsensor analyze --detector-noise`, or the analysis form). */
+function detectorNoiseTable(section) {
+  if (!section) return null;
+  if (section.skipped) return h("p", { class: "help", id: "detector-noise" }, `Front-end feature noise not measured: ${section.skipped}.`);
+  const detectors = Object.entries(section.detectors || {});
+  if (!detectors.length) return null;
+  const edges = section.band_edges_m || [];
+  const bands = edges.slice(0, -1).map((lo, b) => `${fmt(lo, 2)}–${fmt(edges[b + 1], 2)} m`);
+  const rows = [];
+  if (section.corner_sigma_px) rows.push(["checkerboard corners", ...section.corner_sigma_px.map((x) => fmt(x, 3)), "", ""]);
+  // ≥: the errors reach the association gate, so the value is a lower bound
+  const px = (row) => (row.gate_limited ? "≥" : "") + fmt(row.sigma_px, 3);
+  for (const [name, d] of detectors) rows.push([name.toUpperCase(), ...(d.bands || []).map(px), px(d), String(d.n)]);
+  return h("div", { id: "detector-noise" },
+    h("h3", {}, "Front-end feature noise"),
+    h("p", { class: "help" }, "Per-axis σ [px] of the features SLAM front ends track (ORB, FAST, Shi-Tomasi + KLT, SIFT), against the board's known geometry in these images, by range band; the corners' σ first. The estimator downloads use the feature their front end tracks."),
+    table(["Feature", ...bands, "all", "n"], rows, { class: "list", id: "detector-noise-table" }),
+    rows.some((r) => r.some((c) => String(c).startsWith("≥"))) ? h("p", { class: "help" }, "≥: the errors reach the gate within which a keypoint is matched to the board's feature, so the value is a lower bound (the board's features are too close together at that scale).") : null);
 }
 
 /** "R(r) = (0.6645 - 0.3836 r)² · I₂ px²" from the model's own formula string. */

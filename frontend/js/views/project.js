@@ -148,6 +148,9 @@ function analyseForm(project, sessions, err, ctx) {
   const FIX = [["k3", "k3"], ["k2", "k2"], ["tangential", "tangential (p1, p2)"], ["principal_point", "principal point"]];
   const fixes = FIX.map(([v]) => h("input", { type: "checkbox", value: v, id: `fix-${v}`, name: "fix" }));
   const boardWarp = h("input", { type: "checkbox", name: "board_warp", id: "board-warp" });
+  // the noise of the features SLAM front ends track, measured on the same images (sent only when ticked)
+  const DETECTORS = [["orb", "ORB (per pyramid level)"], ["fast", "FAST"], ["klt", "Shi-Tomasi + KLT"], ["sift", "SIFT"]];
+  const detectors = DETECTORS.map(([v]) => h("input", { type: "checkbox", value: v, id: `detector-${v}`, name: "detector_noise" }));
   const picks = sessions.map((s) => h("input", { type: "checkbox", checked: true, value: String(s.id), id: `pick-${s.id}` }));
   const submit = h("button", { type: "submit", class: "btn primary", disabled: !sessions.length }, "Start analysis");
   const form = h("form", { "aria-label": "Analysis options" },
@@ -157,6 +160,9 @@ function analyseForm(project, sessions, err, ctx) {
       FIX.map(([v, label], i) => h("span", { class: "check" }, fixes[i], h("label", { for: fixes[i].id }, label))),
       h("small", { class: "help" }, "Fixed coefficients stay at 0; a fixed principal point stays at the image centre. Fewer parameters help with few images.")),
     h("div", { class: "check" }, boardWarp, h("label", { for: "board-warp" }, "Estimate the board's warp (a board that is not quite flat)")),
+    h("fieldset", { class: "picks", id: "detector-noise" }, h("legend", {}, "Also measure the noise of front-end features"),
+      DETECTORS.map(([v, label], i) => h("span", { class: "check" }, detectors[i], h("label", { for: detectors[i].id }, label))),
+      h("small", { class: "help" }, "Each feature's pixel error against the board's known geometry, per range band, beside the corners' σ; the estimator downloads then use it. Takes a few seconds per image.")),
     h("div", { class: "form-row" }, field("Measured-range bins", binMode, "Corners are also grouped by their measured distance."), countField, edgesField),
     h("div", { class: "form-row" }, field("σ(range) is fitted to", fitGroups)),
     sessions.length ? h("fieldset", { class: "picks" }, h("legend", {}, "Sessions"),
@@ -179,6 +185,8 @@ function analyseForm(project, sessions, err, ctx) {
     const fix = fixes.filter((f) => f.checked).map((f) => f.value);
     if (fix.length) body.fix = fix;
     if (boardWarp.checked) body.board_warp = true;
+    const measure = detectors.filter((d) => d.checked).map((d) => d.value);
+    if (measure.length) body.detector_noise = measure;
     const a = await api.startAnalysis(project.id, body);
     ctx.navigate(`/analyses/${a.id}`);
   }));

@@ -7,7 +7,7 @@ Pure Python: these lines go into the ROS/OpenCV-style text exports (export_forma
 
 from __future__ import annotations
 
-from ..detector_noise_model import ORB_LEVELS, ORB_SCALE_FACTOR
+from ..detector_noise_model import GATE_NOTE, ORB_LEVELS, ORB_SCALE_FACTOR, sigma_text
 from .constant_sigma import constant_sigma, corner_sigma_px, detector_bands
 
 
@@ -59,14 +59,16 @@ def orbslam3_level_comment(doc: dict) -> str:
     for level in range(ORB_LEVELS):
         scale = ORB_SCALE_FACTOR ** level
         row = levels.get(level)
-        measured = f"{row['sigma_px']:.3f}" if row else "-"
+        measured = sigma_text(row) if row else "-"
         n = str(row["n"]) if row else "-"
         lines.append(f"  {level:<5}  {scale:<5.3f}  {scale:<20.3f}  {measured:<23}  {n}")
     if not levels:
         lines.append("  measured: not in this model (camsensor analyze --detector-noise orb measures it per level)")
-    elif orb.get("mean_px") is not None:
+    else:
         lines.append("  measured sigma is about each level's mean offset; the mean offsets (px) are in the "
                      "model's detector_noise section")
+        if any(row.get("gate_limited") for row in levels.values()):
+            lines.append("  " + GATE_NOTE)
     rm = doc.get("range_model")
     if rm:
         lo, hi = (float(v) for v in rm["valid_range_m"])

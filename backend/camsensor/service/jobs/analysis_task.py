@@ -51,25 +51,38 @@ def analyse_task(db_path: str, analysis_id: int, progress_start: float = 0.0) ->
     """Run the pipeline on the analysis' snapshot of inputs; returns the final state."""
     conn = connect(Path(db_path))
     try:
-        return run_job_body("analysis", analysis_id, lambda: _analyse(conn, analysis_id, progress_start),
+        return run_job_body("analysis", analysis_id, lambda: _analyse(conn, db_path, analysis_id, progress_start),
                             lambda state, message: repo.end_analysis(conn, analysis_id, state, message))
     finally:
         conn.close()
 
 
-def _analyse(conn, analysis_id: int, progress_start: float) -> str:
+def _stored_pixels(data_dir: Path, inputs: dict):
+    """name -> the stored image's gray pixels (what --detector-noise measures on), read on demand."""
+    from ...core.detection import decode_image
+    from ...store.files import ImageFiles
+
+    files = ImageFiles(data_dir)
+    file_of = {img["name"]: img["file_name"] for img in inputs["images"]}
+    return lambda name: decode_image(files.path(file_of[name]).read_bytes())
+
+
+def _analyse(conn, db_path: str, analysis_id: int, progress_start: float) -> str:
     inputs = repo.analysis_inputs(conn, analysis_id)
     cached = repo.cached_detections(conn, [img["image_id"] for img in inputs["images"]],
                                     repo.board_key(BoardSpec.from_dict(inputs["board"])))
     progress = ProgressWriter(conn, analysis_id, progress_start, 1.0 - progress_start)
-    result = analysis_result(inputs, cached, analysis_id, progress, executor={"kind": "local"})
+    result = analysis_result(inputs, cached, analysis_id, progress, executor={"kind": "local"},
+                             pixels=_stored_pixels(Path(db_path).parent, inputs))
     return "succeeded" if repo.finish_analysis(conn, analysis_id, json_safe(result), summary(result)) else "dropped"
 
 
-def analysis_result(inputs: dict, cached: dict[int, dict], analysis_id: int, progress, executor: dict) -> dict:
+def analysis_result(inputs: dict, cached: dict[int, dict], analysis_id: int, progress, executor: dict,
+                    pixels=None) -> dict:
     """The result document of an analysis from its snapshot (repo.analysis_inputs) and the cached
     detections of its images (repo.cached_detections), with `executor` (where it ran) in its
-    provenance. Pure: progress(stage, fraction) is the only way out before the return."""
+    provenance. Pure: progress(stage, fraction) is the only way out before the return (`pixels`,
+    name -> gray image, reads the stored images for the detector-noise stage)."""
     from ...core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
     from ...core.detection import Detection, duplicate_detection
 
@@ -92,7 +105,7 @@ def analysis_result(inputs: dict, cached: dict[int, dict], analysis_id: int, pro
     provenance = {"project": inputs["project_name"], "analysis_id": analysis_id, "board": inputs["board"],
                   "sessions": [{"label": s["label"], "range_m": s["range_m"]} for s in inputs["sessions"]],
                   "executor": executor}
-    result = run_analysis(board, sessions, images, options, progress=progress, inputs=provenance)
+    result = run_analysis(board, sessions, images, options, progress=progress, inputs=provenance, pixels=pixels)
     if missing:
         result.setdefault("warnings", []).append(
             f"{len(missing)} image(s) had no detection and were left out: {', '.join(missing[:5])}")
