@@ -92,9 +92,11 @@ def real() -> None:
                   f"{g['noise_sigma_px'][1]:.3f}  random_sigma_px {g['random_sigma_px'][0]:.3f}, "
                   f"{g['random_sigma_px'][1]:.3f}  systematic {g['systematic_fraction']:.3f}")
         if "skipped" not in v:
-            print(f"     validation k={v['k']}: coverage95 {v['coverage95']:.3f}, mean_nis {v['mean_nis']:.2f}; "
-                  + ", ".join(f"{k}: spread {s['fold_spread']:.2f} vs std {s['reported_std']:.2f}"
-                              for k, s in v["intrinsics"].items() if k in ("fx", "cx", "cy", "k1")))
+            print(f"     validation k={v['k']}: coverage95 {v['coverage95']:.3f}, mean_nis {v['mean_nis']:.2f}")
+            print("     intrinsics, spread over the folds vs reported std: "
+                  + ", ".join(f"{k} {s['fold_spread']:.3g} vs {s['reported_std']:.3g} "
+                              f"({s['fold_spread'] / s['reported_std']:.1f}x)"
+                              for k, s in v["intrinsics"].items() if s["reported_std"] > 0))
         print(f"     projection uncertainty: median {pu['median_px']:.3f} px, max {pu['max_px']:.3f} px, "
               f"centre {pu['at_center_px']:.3f} px")
         for w in r["warnings"]:

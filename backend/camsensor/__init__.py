@@ -4,7 +4,7 @@ from ._version import __version__
 
 
 def load_model(path):
-    """Load a sensor-model JSON file written by camsensor (see README, "Sensor model")."""
+    """Load a sensor-model JSON file written by camsensor (docs/sensor-model.md)."""
     from camsensor.core.sensor_model import load_model as _load
 
     return _load(path)

@@ -1,4 +1,4 @@
-"""PGM and PPM photos through the web upload, as the README promises: stored, their board found,
+"""PGM and PPM photos through the web upload, as docs/corners.md promises: stored, their board found,
 previewable; a truncated one is rejected in the upload answer.
 
 Oracle: the same rendered board as PNG (corpus of known-good views) and OpenCV's own decoder."""

@@ -56,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--session", action="append", metavar="LABEL=PATH",
                      help="a session: LABEL is its range tag (60-90cm, 0.6-0.9m) or any name for an untagged "
                           "session; PATH a folder of images or a glob. Repeat for each session.")
-    src.add_argument("--corners", metavar="FILE", help="pre-detected corners JSON (schema in the README)")
+    src.add_argument("--corners", metavar="FILE", help="pre-detected corners JSON (format in docs/cli.md)")
     a.add_argument("--board", metavar="SPEC",
                    help="chessboard:COLSxROWS:SQUARE_MM (inner corners, as OpenCV counts them) or "
                         "charuco:SQUARESXxSQUARESY:SQUARE_MM:MARKER_MM:DICT; not needed with --corners")
