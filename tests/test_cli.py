@@ -51,7 +51,7 @@ def test_analyze_real_images_end_to_end(left_session, tmp_path):
     validate_sensor_model(json.loads(out.read_text()))   # the written file honours the published schema
     model = load_model(out)
     # oracle: OpenCV's published left_intrinsics.yml (fx = fy = 535.9, cx = 342.3, cy = 235.6);
-    # our corners differ from OpenCV's sample (see README, "Detection"), so a 1% tolerance here;
+    # our corners differ from OpenCV's sample (docs/corners.md), so a 1% tolerance here;
     # the 0.5 px reproduction under OpenCV's own corner settings is tests/core/test_calibration.py
     assert model.camera.fx == pytest.approx(535.9, rel=0.01) and model.camera.fx == model.camera.fy
     assert model.camera.cx == pytest.approx(342.3, abs=3) and model.camera.cy == pytest.approx(235.6, abs=3)
@@ -72,7 +72,7 @@ def test_analyze_writes_slam_formats(fmt, marker, tmp_path):
 
 
 def _corners_doc():
-    """A pre-detected corner file (README schema) from the synthetic generator at three ranges."""
+    """A pre-detected corner file (docs/cli.md) from the synthetic generator at three ranges."""
     from camsensor.core.synthetic import DEMO_BOARD, default_camera, noisy_corners, project_corners, random_poses
 
     rng = np.random.default_rng(5)
@@ -157,3 +157,38 @@ def test_demo_writes_three_sessions_and_refuses_a_full_folder(tmp_path):
     assert len(list((out / "60-90cm").glob("*.png"))) == 3
     assert "camsensor analyze --board chessboard:9x6:20" in proc.stdout
     assert_one_line_error(camsensor("demo", out), f"{out} exists and is not empty; choose a new folder")
+
+
+def test_python_m_camsensor_is_the_command_and_profiles(tmp_path):
+    """`python -m camsensor` runs the CLI, and under cProfile the command exits the ordinary way,
+    so the profile is printed (the fast os._exit would swallow it). Oracle: cProfile's own
+    report header and the CLI's entry point listed in it."""
+    corners = tmp_path / "corners.json"
+    corners.write_text(json.dumps(_corners_doc()))
+    version = subprocess.run([sys.executable, "-m", "camsensor", "--version"], capture_output=True, text=True)
+    assert version.returncode == 0 and version.stdout.startswith("camsensor "), version
+    proc = subprocess.run([sys.executable, "-m", "cProfile", "-s", "cumulative", "-m", "camsensor", "analyze",
+                           "--corners", str(corners), "--model", "paper", "--out", str(tmp_path / "m.json"),
+                           "--quiet"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "m.json").exists()
+    assert "function calls" in proc.stdout and "cmd_analyze" in proc.stdout, proc.stdout[-2000:]
+
+
+def test_fast_exit_only_when_nothing_watches():
+    from camsensor.cli import observed
+
+    monitoring = getattr(sys, "monitoring", None)
+    if monitoring is not None and any(monitoring.get_tool(tool) is not None for tool in range(6)):
+        pytest.skip("a sys.monitoring tool (coverage, a profiler) watches this test run")
+    previous = sys.gettrace()
+    sys.settrace(None)
+    try:
+        assert not observed()
+        sys.setprofile(lambda *args: None)
+        try:
+            assert observed()
+        finally:
+            sys.setprofile(None)
+    finally:
+        sys.settrace(previous)

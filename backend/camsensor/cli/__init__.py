@@ -14,11 +14,23 @@ from .main import main  # noqa: E402
 __all__ = ["main", "run"]
 
 
+def observed() -> bool:
+    """Is a profiler, tracer or debugger watching this process (cProfile, profile, pdb, coverage)?
+    They report when the interpreter exits normally, so `run` must not cut that short."""
+    if sys.getprofile() is not None or sys.gettrace() is not None:
+        return True
+    monitoring = getattr(sys, "monitoring", None)   # Python >= 3.12: cProfile and others may use it
+    return monitoring is not None and any(monitoring.get_tool(tool) is not None for tool in range(6))
+
+
 def run() -> None:
     """The `camsensor` command: main(), then exit at once. Every file is written and closed and
     every worker joined by then; what is left is the interpreter freeing each object of the
-    result and each module one by one, which serves no one."""
+    result and each module one by one, which serves no one. Under a profiler or tracer the
+    exit is the ordinary one, so it can print its report."""
     code = main()
+    if observed():
+        raise SystemExit(code)
     if "logging" in sys.modules:   # its handlers flushed and closed, as at a normal exit
         sys.modules["logging"].shutdown()
     for stream in (sys.stdout, sys.stderr):
