@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "backend"))
 
-from camsensor.core.detector_noise_model import summary_table  # noqa: E402
+from camsensor.core.detector_noise_model import GATE_NOTE, sigma_text, summary_table  # noqa: E402
 from machine import cpu_model, reference_loop_s  # noqa: E402  (bench/ is the script folder)
 
 DATA = ROOT / "tests" / "data"
@@ -64,7 +64,9 @@ def print_section(section: dict) -> None:
         for row in orb["levels"]:
             if row["sigma_px"] is not None:
                 print(f"                  {row['level']:5d}  {row['scale']:5.3f}  {row['scale']:15.3f}  "
-                      f"{row['sigma_px']:14.3f}  {row['sigma_px'] / row['scale']:16.2f}  {row['n']:9d}")
+                      f"{sigma_text(row):>14}  {row['sigma_px'] / row['scale']:16.2f}  {row['n']:9d}")
+    if ">=" in repr(summary_table(section)) or any(r.get("gate_limited") for r in (orb or {}).get("levels", [])):
+        print("   " + GATE_NOTE)
 
 
 def main() -> None:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from camsensor.core.export_formats import FORMATS, export_text
-from camsensor.core.exports.estimator_formats import export_files, export_support
+from camsensor.core.exports.estimator_formats import FORMATS as ALL_FORMATS, export_files, export_support
 from camsensor.core.range_model import RangeModel
 from camsensor.core.sensor_model import _range_model_section, load_model
 from pipeline_helpers import pipeline_model
@@ -218,8 +218,8 @@ def test_the_documentation_states_each_formula_and_the_rules():
 
 
 def test_every_format_is_listed_in_the_documentation():
-    text = DOCS.read_text(encoding="utf-8")
-    for fmt in FORMATS:
+    text = (DOCS.parent / "exports.md").read_text(encoding="utf-8")    # the formats' own page
+    for fmt in ALL_FORMATS:
         assert f"`{fmt}`" in text, fmt
 
 

@@ -11,16 +11,22 @@ import json
 import sys
 
 SUMMARY_METRICS = ("path_error_accum_m", "path_error_rms_m", "landmark_error_rms_m", "nees", "diverged_fraction")
+FRONT_END_METRICS = ("path_error_accum_m", "path_error_rms_m", "nees", "nees_in_95_fraction", "nis")
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "simulate", help="run the SLAM sensitivity study (paper sec. 2.2, or a camera's R(range))",
         description="Run a SLAM experiment over paired seeds and write the result JSON.")
-    p.add_argument("--experiment", required=True, choices=("paper-table2", "visual"))
+    p.add_argument("--experiment", required=True, choices=("paper-table2", "visual", "front-ends"),
+                   help="front-ends: each SLAM system's default pixel noise against the measured noise of the "
+                        "feature it tracks (needs --model with a detector_noise section)")
     p.add_argument("--seeds", type=int, default=20, help="number of paired seeds (default 20)")
     p.add_argument("--seed-start", type=int, default=0, help="first seed (seeds are consecutive)")
-    p.add_argument("--model", help="visual: sensor-model JSON file, or builtin:paper-bands | builtin:increasing")
+    p.add_argument("--model", help="visual: sensor-model JSON file, or builtin:paper-bands | builtin:increasing; "
+                                   "front-ends: a sensor-model JSON file with detector noise")
+    p.add_argument("--systems", help="front-ends: comma-separated, of orbslam3, vins, openvins, basalt, kimera "
+                                     "(default all)")
     p.add_argument("--steps", default=None,
                    help="control steps per run (default 8225, the paper's); 'laps' runs the two laps (~17,400)")
     p.add_argument("--particles", type=int, help="FastSLAM particles (default 100)")
@@ -54,9 +60,16 @@ def _config(args) -> dict:
             cfg[key] = value
     if args.no_ekf_reference:
         cfg["reference_ekf"] = False
+    if args.experiment == "front-ends" and (args.model is None or args.model.startswith("builtin:")):
+        raise ValueError("--experiment front-ends needs --model model.json, a sensor model with detector noise "
+                         "(camsensor analyze --detector-noise orb,klt --out model.json)")
+    if getattr(args, "systems", None):
+        if args.experiment != "front-ends":
+            raise ValueError("--systems applies to --experiment front-ends only")
+        cfg["systems"] = [x.strip() for x in args.systems.split(",") if x.strip()]
     if args.model is not None:
-        if args.experiment != "visual":
-            raise ValueError("--model applies to --experiment visual only")
+        if args.experiment == "paper-table2":
+            raise ValueError("--model applies to --experiment visual and front-ends only")
         if args.model.startswith("builtin:"):
             cfg["sensor_model"] = args.model.split(":", 1)[1]
         else:
@@ -67,7 +80,7 @@ def _config(args) -> dict:
                 raise ValueError(f"cannot read --model {args.model}: {exc.strerror}") from None
             except json.JSONDecodeError as exc:
                 raise ValueError(f"--model {args.model} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
-    if args.experiment == "visual" and ("landmark_stride" in cfg or "n_particles" in cfg or "association" in cfg):
+    if args.experiment != "paper-table2" and ("landmark_stride" in cfg or "n_particles" in cfg or "association" in cfg):
         raise ValueError("--landmark-stride, --particles and --association apply to paper-table2 only")
     return cfg
 
@@ -83,14 +96,21 @@ def _fmt(summary: dict) -> str:
 def summary_table(result: dict) -> str:
     rows = [f"{result['experiment']} ({result['filter']}, estimate={result['estimate_scored']}, "
             f"{len(result['seeds'])} seeds, {result['config']['n_steps_run']} steps): mean [95% CI]"]
-    header = ["setting"] + list(SUMMARY_METRICS)
-    table = [header] + [[name] + [_fmt(s["metrics"][m]) for m in SUMMARY_METRICS]
-                        for name, s in result["settings"].items()]
-    for name, d in result["paired_differences"].items():
-        table.append([name] + [_fmt(d[m]) if m in d else "" for m in SUMMARY_METRICS])
+    if result["experiment"] == "front-ends":
+        for det, agg in result["detectors"].items():
+            rows += ["", f"truth: the measured {det.upper()} noise; R of the filter:"]
+            rows += _table(agg, FRONT_END_METRICS)
+        return "\n".join(rows)
+    return "\n".join(rows + _table(result, SUMMARY_METRICS))
+
+
+def _table(agg: dict, metrics) -> list[str]:
+    header = ["setting"] + list(metrics)
+    table = [header] + [[name] + [_fmt(s["metrics"][m]) for m in metrics] for name, s in agg["settings"].items()]
+    for name, d in agg["paired_differences"].items():
+        table.append([name] + [_fmt(d[m]) if m in d else "" for m in metrics])
     widths = [max(len(r[i]) for r in table) for i in range(len(header))]
-    rows += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in table]
-    return "\n".join(rows)
+    return ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in table]
 
 
 def run(args) -> int:

@@ -51,7 +51,7 @@ def test_visual_with_model_file(tmp_path):
 @pytest.mark.parametrize("argv,needle", [
     (["--experiment", "paper-table2", "--steps", "abc"], "--steps"),
     (["--experiment", "paper-table2", "--seeds", "0"], "--seeds"),
-    (["--experiment", "paper-table2", "--model", "x.json"], "visual only"),
+    (["--experiment", "paper-table2", "--model", "x.json"], "visual and front-ends only"),
     (["--experiment", "visual", "--model", "/nonexistent/m.json"], "cannot read"),
 ])
 def test_bad_input_is_one_line_and_nonzero(tmp_path, capsys, argv, needle):

@@ -19,19 +19,21 @@ from camsensor.core.slam import statistics as st
 from camsensor.core.slam.ekf_slam import run_ekf_slam
 from camsensor.core.slam.fastslam2 import run_fastslam2
 from camsensor.core.slam.filter_config import FilterConfig
+from camsensor.core.slam.front_ends import SYSTEM_DEFAULTS, MeasuredNoise
 from camsensor.core.slam.metrics import run_metrics
 from camsensor.core.slam.sensor_adapter import CameraNoiseModel, builtin_noise_model, noise_model_from_sensor_dict
 from camsensor.core.slam.visual_ekf import run_visual_ekf
 from camsensor.core.slam.visual_world import VisualConfig, landmark_layout, scaled_world_config, simulate_visual
 from camsensor.core.slam.world import WorldConfig, dead_reckoning, simulate_world
 
-EXPERIMENTS = ("paper-table2", "visual")
+EXPERIMENTS = ("paper-table2", "visual", "front-ends")
 # sigma_range_m, sigma_bearing_deg of the filter's R (the truth is always the accurate one)
 PAPER_SETTINGS = {"accurate": (0.1, 1.0), "under": (0.05, 0.5), "over": (0.6, 6.0)}
 # Table 2 as printed (accumulated path error over 8225 steps); the column order is not labelled
 PAPER_TABLE2_PRINTED_M = [11.141e4, 4.344e4, 9.095e4]
 _EXPERIMENT_KEYS = {"filter", "reference_ekf", "diverge_error_m", "n_series_points", "n_path_points"}
 _VISUAL_KEYS = {"sensor_model", "visual"}
+_FRONT_END_KEYS = _VISUAL_KEYS | {"systems"}
 
 Progress = Callable[[float, str], None] | None
 
@@ -44,7 +46,9 @@ def run_experiment(name: str, config: dict | None = None, seeds: Sequence[int] =
     association, landmark_stride, estimate), plus filter ("fastslam2" | "ekf"),
     reference_ekf (bool), diverge_error_m, n_series_points, n_path_points; for `visual`
     also sensor_model (a sensor-model dict, or "paper-bands" / "increasing") and visual
-    (VisualConfig fields). ValueError on unknown names or bad values.
+    (VisualConfig fields); for `front-ends` sensor_model (a sensor-model dict with a
+    detector_noise section), visual, and systems (default: all of front_ends.SYSTEM_DEFAULTS).
+    ValueError on unknown names or bad values.
     """
     if name not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
@@ -56,7 +60,7 @@ def run_experiment(name: str, config: dict | None = None, seeds: Sequence[int] =
     config = dict(config or {})
     world_fields = {f.name for f in dataclasses.fields(WorldConfig)}
     filter_fields = {f.name for f in dataclasses.fields(FilterConfig)} - {"sigma_range_m", "sigma_bearing_rad"}
-    allowed = world_fields | filter_fields | _EXPERIMENT_KEYS | (_VISUAL_KEYS if name == "visual" else set())
+    allowed = world_fields | filter_fields | _EXPERIMENT_KEYS | {"visual": _VISUAL_KEYS, "front-ends": _FRONT_END_KEYS}.get(name, set())
     unknown = sorted(set(config) - allowed)
     if unknown:
         raise ValueError(f"unknown config key(s) for {name}: {', '.join(unknown)}")
@@ -75,6 +79,8 @@ def run_experiment(name: str, config: dict | None = None, seeds: Sequence[int] =
         raise ValueError("filter must be 'fastslam2' or 'ekf'")
     if name == "paper-table2":
         return _paper_table2(world, fcfg, opts, seeds, progress)
+    if name == "front-ends":
+        return _front_ends(world, fcfg, opts, config, seeds, progress)
     return _visual(world, fcfg, opts, config, seeds, progress)
 
 
@@ -137,8 +143,8 @@ def _paper_table2(world: WorldConfig, fcfg: FilterConfig, opts: dict, seeds, pro
 
 # ---------------------------------------------------------------------------- visual
 
-def _visual(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dict, seeds, progress) -> dict:
-    model = _noise_model(config.get("sensor_model", "paper-bands"))
+def _visual_world(model: CameraNoiseModel, config: dict, world_base: WorldConfig, fcfg: FilterConfig):
+    """(VisualConfig, the scaled world, landmarks, stereo baseline, Q) of a camera experiment."""
     vdict = config.get("visual") or {}
     if not isinstance(vdict, dict):
         raise ValueError("visual must be an object of VisualConfig fields")
@@ -147,9 +153,21 @@ def _visual(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dic
     except TypeError as exc:
         raise ValueError(f"visual: {exc}") from None
     world = scaled_world_config(model, vcfg, world_base)
-    landmarks = landmark_layout(world, vcfg)
-    baseline_m = vcfg.baseline_fraction * world.max_range_m
-    Q = fcfg.Q(world.Q)
+    return vcfg, world, landmark_layout(world, vcfg), vcfg.baseline_fraction * world.max_range_m, fcfg.Q(world.Q)
+
+
+def _camera_head(name: str, seeds) -> dict:
+    return {"experiment": name, "filter": "ekf-stereo-pixels", "estimate_scored": "mean", "seeds": seeds}
+
+
+def _world_keys(world, vcfg, model, baseline_m, landmarks) -> dict:
+    return {"world": _jsonable(dataclasses.asdict(world)), "visual": _jsonable(dataclasses.asdict(vcfg)),
+            "sensor_model": model.to_dict(), "baseline_m": baseline_m, "n_landmarks": len(landmarks)}
+
+
+def _visual(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dict, seeds, progress) -> dict:
+    model = _noise_model(config.get("sensor_model", "paper-bands"))
+    vcfg, world, landmarks, baseline_m, Q = _visual_world(model, config, world_base, fcfg)
     # the constant a user would get by pooling residuals at the ranges this run observes:
     # RMS of sigma(range) over the noise-free route's observations (seed-independent)
     unit_noise = dataclasses.replace(model, form="constant", a_px_per_m=0.0, b_px=1.0, range_model=None)
@@ -190,12 +208,8 @@ def _visual(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dic
         progress(1.0, "done")
     agg = _aggregate(trials, "range_aware", landmarks_true=landmarks, opts=opts)
     return {
-        "experiment": "visual",
-        "filter": "ekf-stereo-pixels",
-        "estimate_scored": "mean",
-        "seeds": seeds,
-        "config": {"world": _jsonable(dataclasses.asdict(world)), "visual": _jsonable(dataclasses.asdict(vcfg)),
-                   "sensor_model": model.to_dict(), "baseline_m": baseline_m, "n_landmarks": len(landmarks),
+        **_camera_head("visual", seeds),
+        "config": {**_world_keys(world, vcfg, model, baseline_m, landmarks),
                    "sigma_constant_mean_px": sigma_const,
                    "settings_R": {k: d for k, (_, d) in settings.items()},
                    # the outer bands hold every range beyond the inner edges, clamped ones included
@@ -205,6 +219,79 @@ def _visual(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dic
                    "observed_range_quantiles_m": np.quantile(ranges, [0, 0.25, 0.5, 0.75, 1]).tolist(),
                    "n_steps_run": int(trials["range_aware"][0]["n_steps"]), "options": opts},
         **agg,
+    }
+
+
+# ---------------------------------------------------------------------------- front-ends
+
+def _front_ends(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dict, seeds, progress) -> dict:
+    """Per front end (front_ends.SYSTEM_DEFAULTS): the truth's pixel noise is the measured noise of
+    the feature it tracks (per range band; ORB per level too, each observation's level drawn
+    from the measured level frequencies of its band); the EKF runs once with that measured R
+    ("measured", the reference) and once with each system's default R, on the same world run."""
+    doc = config.get("sensor_model")
+    if not isinstance(doc, dict) or not (doc.get("detector_noise") or {}).get("detectors"):
+        raise ValueError("front-ends needs a sensor model with a detector_noise section "
+                         "(camsensor analyze --detector-noise orb,klt --out model.json)")
+    measured = MeasuredNoise(doc["detector_noise"])
+    systems = list(config.get("systems") or SYSTEM_DEFAULTS)
+    unknown = [x for x in systems if x not in SYSTEM_DEFAULTS]
+    if unknown:
+        raise ValueError(f"unknown system {unknown[0]!r}: use {', '.join(SYSTEM_DEFAULTS)}")
+    detectors = sorted({SYSTEM_DEFAULTS[x][0] for x in systems})
+    missing = [d for d in detectors if d not in measured.model.detectors]
+    if missing:
+        raise ValueError(f"the sensor model carries no {missing[0]} noise: measure it with "
+                         f"camsensor analyze --detector-noise {','.join(detectors)}")
+    model = noise_model_from_sensor_dict(doc)
+    vcfg, world, landmarks, baseline_m, Q = _visual_world(model, config, world_base, fcfg)
+    groups = {d: ["measured"] + [x for x in systems if SYSTEM_DEFAULTS[x][0] == d] for d in detectors}
+    total, done = len(seeds) * sum(len(g) for g in groups.values()), 0
+    trials = {d: {s: [] for s in g} for d, g in groups.items()}
+    bands = measured.edges
+    for i, seed in enumerate(seeds):
+        world_ss, _ = _streams(seed)
+        for det in detectors:
+            level_rng = np.random.default_rng([seed, 3])       # the observations' ORB levels, per seed
+            levels: list[np.ndarray] = []
+
+            def truth_noise(j, ids, r, det=det, levels=levels, level_rng=level_rng):
+                levels.append(measured.draw_levels(det, r, level_rng))
+                return measured.sigma_px(det, r, levels[-1])
+
+            run = simulate_visual(world, landmarks, model, baseline_m, np.random.default_rng(world_ss), truth_noise)
+            dr = dead_reckoning(run, world)
+            seen = np.unique(np.concatenate(run.obs_ids)) if run.obs_ids else np.array([], int)
+            first_obs = int(run.obs_step[0]) if len(run.obs_step) else run.n_steps
+            for sname in groups[det]:
+                if progress:
+                    progress(done / total, f"seed {i + 1}/{len(seeds)} {det} {sname} {100 * done / total:.0f}%")
+                if sname == "measured":
+                    sigma = lambda j, rows, r, det=det, levels=levels: measured.sigma_px(det, r, levels[j][rows])  # noqa: E731
+                else:
+                    default = SYSTEM_DEFAULTS[sname][2]
+                    sigma = lambda j, rows, r, default=default, levels=levels: default(model.fx, levels[j][rows])  # noqa: E731
+                est, nis, r_hat = run_visual_ekf(run, world, model, baseline_m, None, Q, sigma_px_of_obs=sigma)
+                m, series = run_metrics(run.true_pose, est, "mean", landmarks, seen, first_obs,
+                                        opts["diverge_error_m"] * world.max_range_m / 30.0, dr)
+                m["nis"] = float(np.mean(nis)) if len(nis) else float("nan")
+                which = measured.band(r_hat)
+                for b in range(len(bands) - 1):
+                    sel = which == b
+                    m[f"nis_band{b}"] = float(np.mean(nis[sel])) if sel.any() else float("nan")
+                trials[det][sname].append(_trial(seed, m, series, run, est, "mean", opts))
+                done += 1
+    if progress:
+        progress(1.0, "done")
+    return {
+        **_camera_head("front-ends", seeds),
+        "config": {**_world_keys(world, vcfg, model, baseline_m, landmarks),
+                   "band_edges_m": bands.tolist(), "options": opts,
+                   "n_steps_run": int(next(iter(trials[detectors[0]].values()))[0]["n_steps"]),
+                   "systems": {x: {"detector": SYSTEM_DEFAULTS[x][0], "default_R": SYSTEM_DEFAULTS[x][1]}
+                               for x in systems}},
+        "detectors": {det: _aggregate(trials[det], "measured", landmarks_true=landmarks, opts=opts)
+                      for det in detectors},
     }
 
 

@@ -21,8 +21,14 @@ from camsensor.core.slam.world import WorldConfig, WorldRun
 
 
 def run_visual_ekf(run: WorldRun, world: WorldConfig, cam, baseline_m: float,
-                   sigma_px_of_range: Callable[[np.ndarray], np.ndarray], Q: np.ndarray):
-    """Returns (SlamEstimate, nis (K_meas,), predicted range (K_meas,))."""
+                   sigma_px_of_range: Callable[[np.ndarray], np.ndarray], Q: np.ndarray,
+                   sigma_px_of_obs: Callable[[int, np.ndarray, np.ndarray], np.ndarray] | None = None):
+    """Returns (SlamEstimate, nis (K_meas,), predicted range (K_meas,)).
+
+    sigma_px_of_obs(observation index, rows of that observation, predicted ranges), when given,
+    replaces sigma_px_of_range: a front end's R that also depends on the observation (ORB's level)."""
+    if sigma_px_of_obs is None:
+        sigma_px_of_obs = lambda j, rows, r: sigma_px_of_range(r)   # noqa: E731
     L, N = len(run.landmarks_m), run.n_steps
     n_max = 3 + 3 * L
     x = np.zeros(n_max)
@@ -55,7 +61,7 @@ def run_visual_ekf(run: WorldRun, world: WorldConfig, cam, baseline_m: float,
                 for r in range(kk):
                     H[3 * r:3 * r + 3, :3] = H_pose[r]
                     H[3 * r:3 * r + 3, 3 + 3 * r:6 + 3 * r] = H_lm[r]
-                sig = sigma_px_of_range(r_hat)
+                sig = sigma_px_of_obs(j, np.flatnonzero(old), r_hat)
                 Rm = np.diag(np.repeat(sig ** 2, 3))
                 v = (z[old] - z_hat).ravel()
                 PHt = P[:n, idx] @ H.T                                      # (n, 3k)
@@ -75,7 +81,7 @@ def run_visual_ekf(run: WorldRun, world: WorldConfig, cam, baseline_m: float,
             for r in np.flatnonzero(~old):
                 lm, G_p, G_z = landmark_from_stereo(x[:3], z[r], cam, baseline_m)
                 p_range = np.linalg.norm(lm - np.array([x[0], x[1], 0.0]))
-                s2 = float(sigma_px_of_range(np.array([p_range]))[0]) ** 2
+                s2 = float(sigma_px_of_obs(j, np.array([r]), np.array([p_range]))[0]) ** 2
                 x[n:n + 3] = lm
                 P[n:n + 3, n:n + 3] = G_p @ P[:3, :3] @ G_p.T + s2 * (G_z @ G_z.T)
                 P[n:n + 3, :n] = G_p @ P[:3, :n]

@@ -12,6 +12,7 @@ camera's vertical view.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Callable
 
 import numpy as np
 
@@ -70,8 +71,10 @@ class VisualRun(WorldRun):
 
 
 def simulate_visual(world: WorldConfig, landmarks_m: np.ndarray, model: CameraNoiseModel,
-                    baseline_m: float, rng: np.random.Generator) -> VisualRun:
-    """Truth, odometry and stereo pixel observations with noise sd = sigma_px(true range)."""
+                    baseline_m: float, rng: np.random.Generator,
+                    noise_px: Callable[[int, np.ndarray, np.ndarray], np.ndarray] | None = None) -> VisualRun:
+    """Truth, odometry and stereo pixel observations with noise sd = sigma_px(true range), or
+    noise_px(observation index, landmark ids, true ranges) when given (a front end's noise)."""
     true_pose, odometry, obs_step = drive(world, rng)
     obs_ids, obs_z, obs_r = [], [], []
     for k in obs_step:
@@ -81,7 +84,8 @@ def simulate_visual(world: WorldConfig, landmarks_m: np.ndarray, model: CameraNo
         z[ahead], _ = project(p[ahead], model.fx, model.fy, model.cx, model.cy, baseline_m)
         ids = np.flatnonzero(ahead & in_view(np.nan_to_num(z, nan=-1.0), p, model, world.max_range_m))
         r = np.linalg.norm(p[ids], axis=1)
-        noise = rng.standard_normal((len(ids), 3)) * model.sigma_px(r)[:, None]
+        sigma = model.sigma_px(r) if noise_px is None else noise_px(len(obs_ids), ids, r)
+        noise = rng.standard_normal((len(ids), 3)) * sigma[:, None]
         obs_ids.append(ids)
         obs_z.append(z[ids] + noise)
         obs_r.append(r)
