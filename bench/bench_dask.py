@@ -23,8 +23,6 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "dask"))
 sys.path.insert(0, str(Path(__file__).parent))
 from cluster import LocalDaskCluster  # noqa: E402
 from fastapi.testclient import TestClient  # noqa: E402

@@ -13,16 +13,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "core"))
-from test_analysis import BANDS, TRUTH_SIGMA, synthetic_inputs  # noqa: E402  (the same generator as the tests)
-
-from camsensor.core.analysis import AnalysisOptions, run_analysis  # noqa: E402
-from camsensor.core.range_model import GroupSigma, fit_range_model  # noqa: E402
-from camsensor.core.synthetic import DEMO_BOARD  # noqa: E402
+from camsensor.core.analysis import AnalysisOptions, run_analysis
+from camsensor.core.range_model import GroupSigma, fit_range_model
+from camsensor.core.synthetic import DEMO_BOARD
+from known_truth import BANDS, TRUTH_SIGMA, synthetic_inputs   # the same generator as the tests
 
 
 def raw_fit(result: dict):

@@ -13,14 +13,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "core"))
 from camsensor.core.analysis import (
     AnalysisOptions,
     ImageInput,
@@ -33,8 +30,9 @@ from camsensor.core.detection import detect_bytes
 from camsensor.core.residuals import compute_residuals
 from camsensor.core.synthetic import DEMO_BOARD, SigmaModel
 from camsensor.core.systematic import systematic_split
-from test_analysis import synthetic_inputs
-from trust_helpers import bent_board_views
+from known_truth import bent_board_views, synthetic_inputs
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def coverage(seeds: int) -> None:

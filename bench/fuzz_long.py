@@ -1,4 +1,5 @@
-"""The parser fuzzing of tests/hardening/fuzz_props.py, for longer and randomized:
+"""The parser fuzzing of fuzz_props.py (which tests/hardening/test_fuzz_parsers.py runs bounded), for
+longer and randomized:
 
     python bench/fuzz_long.py --minutes 10 [--only multipart_roundtrip]
 
@@ -15,7 +16,7 @@ import traceback
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT / "backend"), str(ROOT / "tests" / "hardening")]
+sys.path.insert(0, str(ROOT / "backend"))
 
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 

@@ -6,7 +6,6 @@ answer makes result() run the call here)."""
 import json
 import os
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -14,8 +13,7 @@ from camsensor.cli import forked
 from camsensor.core.analysis import AnalysisOptions, run_analysis
 from camsensor.core.synthetic import DEMO_BOARD
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "core"))
-from test_analysis import synthetic_inputs  # noqa: E402
+from known_truth import synthetic_inputs   # bench/known_truth.py
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork is used on Linux only")
 

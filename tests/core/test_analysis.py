@@ -8,30 +8,8 @@ import pytest
 from camsensor import load_model
 from camsensor.core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
 from camsensor.core.detection import Detection, detect_bytes
-from camsensor.core.synthetic import (DEMO_BOARD, SigmaModel, default_camera, demo_sessions, noisy_corners,
-                                      project_corners, random_poses)
-
-BANDS = (("60-90cm", (0.6, 0.9)), ("90-120cm", (0.9, 1.2)), ("120-150cm", (1.2, 1.5)))
-TRUTH_SIGMA = SigmaModel.linear(a_px_per_m=-0.45, b_px=0.76)
-
-
-def _given(name, corners_px, ids, size=(640, 480)):
-    return Detection(name=name, found=True, reason=None, image_size_px=size, corners_px=corners_px,
-                     ids=ids, detector="given", square_px=None)
-
-
-def synthetic_inputs(seed=0, n_per_band=15, sigma=TRUTH_SIGMA, model="paper"):
-    """Exact corners + N(0, sigma(range)^2) at three range bands, as pre-detected corners."""
-    rng = np.random.default_rng(seed)
-    camera = default_camera(model)
-    images, sessions = [], []
-    for label, band in BANDS:
-        sessions.append(SessionInput(label, band))
-        for i, T in enumerate(random_poses(DEMO_BOARD, camera, band, n_per_band, rng)):
-            exact_px, ids, points_cam_m = project_corners(camera, DEMO_BOARD, T)
-            noisy_px = noisy_corners(exact_px, np.linalg.norm(points_cam_m, axis=1), sigma, rng)
-            images.append(ImageInput(f"{label}_{i}", label, _given(f"{label}_{i}", noisy_px, ids)))
-    return camera, sessions, images
+from camsensor.core.synthetic import DEMO_BOARD, demo_sessions
+from known_truth import BANDS, TRUTH_SIGMA, synthetic_inputs   # bench/known_truth.py
 
 
 @pytest.fixture(scope="module")

@@ -9,13 +9,10 @@ smallest corner spacing. Tolerance: camsensor's sigma, per axis, at most 1% abov
 alternative's on that axis.
 """
 
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
-from bench_detection import accuracy_table, real_sets  # noqa: E402
+from bench_detection import accuracy_table, real_sets   # bench/bench_detection.py
 
 TOLERANCE = 1.01
 

@@ -17,7 +17,7 @@ from camsensor.core.projection_uncertainty import (
     worst_axis_sigma_px,
 )
 from camsensor.core.synthetic import SigmaModel
-from trust_helpers import bent_board_views
+from known_truth import bent_board_views   # bench/known_truth.py
 
 
 def _calibration(model):

@@ -17,7 +17,7 @@ from camsensor.core.quality_warnings import (
 )
 from camsensor.core.range_model import GroupSigma, fit_range_model
 from camsensor.core.synthetic import DEMO_BOARD
-from test_analysis import synthetic_inputs
+from known_truth import synthetic_inputs   # bench/known_truth.py
 
 
 def test_convergence_warning_only_when_not_converged():

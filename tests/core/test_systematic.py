@@ -10,7 +10,7 @@ from camsensor.core.calibration import calibrate
 from camsensor.core.residuals import compute_residuals
 from camsensor.core.synthetic import SigmaModel
 from camsensor.core.systematic import board_basis, systematic_split
-from trust_helpers import bent_board_views
+from known_truth import bent_board_views   # bench/known_truth.py
 
 SIGMA = SigmaModel.linear(a_px_per_m=-0.45, b_px=0.76)
 

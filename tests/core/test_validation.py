@@ -21,8 +21,7 @@ from camsensor.core.synthetic import (
     random_poses,
 )
 from camsensor.core.validation import CHI2_2_95, assign_folds, cross_validate
-from test_analysis import synthetic_inputs
-from trust_helpers import bent_board_views
+from known_truth import bent_board_views, synthetic_inputs   # bench/known_truth.py
 
 
 @pytest.fixture(scope="module")

@@ -4,13 +4,10 @@ local executor's results on them: the oracle every Dask result is checked agains
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))
 
 
 @pytest.fixture(scope="session")
@@ -22,7 +19,7 @@ def gate_dir(tmp_path_factory) -> Path:
 def cluster(tmp_path_factory, gate_dir):
     pytest.importorskip("distributed", reason="the Dask executor tests need `distributed` "
                                               "(pip install 'camsensor[dask]'; CI installs it with .[dev])")
-    from cluster import LocalDaskCluster
+    from cluster import LocalDaskCluster   # bench/cluster.py, which bench/bench_dask.py also runs
 
     with LocalDaskCluster(tmp_path_factory.mktemp("dask"), n_workers=2, env={"CAMSENSOR_TEST_GATE_DIR": str(gate_dir)},
                           preload=Path(__file__).parent / "gate_preload.py") as c:

@@ -9,13 +9,10 @@ inspector's photo) is fetched from the given origin: a missing one would be a co
 from __future__ import annotations
 
 import base64
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
-import bench_page  # noqa: E402  (bench/ is a script folder)
+import bench_page   # bench/bench_page.py
 
 pytestmark = pytest.mark.browser
 

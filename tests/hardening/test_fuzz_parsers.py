@@ -1,4 +1,4 @@
-"""Property-based fuzzing of the corners-file reader and the multipart reader (fuzz_props.py),
+"""Property-based fuzzing of the corners-file reader and the multipart reader (bench/fuzz_props.py),
 bounded for CI: MAX_EXAMPLES per property, derandomized (the same cases every run, so a failure
 is reproducible). The long, randomized run: `python bench/fuzz_long.py --minutes 10`.
 Plus the upload route on fuzzed bodies through the app: never a 5xx, never a temp file left."""
@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-import fuzz_props
+import fuzz_props   # bench/fuzz_props.py
 import hstate
 
 MAX_EXAMPLES = 150

@@ -1,4 +1,4 @@
-"""A real Dask cluster on loopback for the tests and bench/bench_dask.py: one `dask scheduler`
+"""A real Dask cluster on loopback for bench/bench_dask.py and the tests (tests/dask): one `dask scheduler`
 and N `dask worker` processes (each a nanny and its worker process, one thread), started with
 the `dask` command exactly as a user would, and stopped by their own pids."""
 
@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-BACKEND = Path(__file__).resolve().parents[2] / "backend"
+BACKEND = Path(__file__).resolve().parents[1] / "backend"
 START_DEADLINE_S = 120   # a deadline on a shared 2-core machine, not a timing assertion
 
 

@@ -1,5 +1,6 @@
 """Property-based fuzzing of two parsers (hypothesis), shared by the bounded CI run
-(test_fuzz_parsers.py: a few seconds a property) and the long run (bench/fuzz_long.py --minutes N).
+(tests/hardening/test_fuzz_parsers.py: a few seconds a property) and the long run
+(bench/fuzz_long.py --minutes N).
 
 Properties:
 - the corners-file reader (core/detection.py detections_from_corners_json, which `camsensor
