@@ -21,6 +21,7 @@ from camsensor.core.sensor_model_schema import (PIXEL_CONVENTION, RANGE_FORM_EXP
                                                 validate_sensor_model)
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "sensor-model.md"
+EXPORT_DOCS = DOCS.with_name("exports.md")
 PIPELINE_MODELS = ("paper", "opencv5", "radtan", "rational", "fisheye")   # every camera model
 
 
@@ -217,7 +218,7 @@ def test_the_documentation_states_each_formula_and_the_rules():
 
 
 def test_every_format_is_listed_in_the_documentation():
-    text = DOCS.read_text(encoding="utf-8")
+    text = EXPORT_DOCS.read_text(encoding="utf-8")
     for fmt in FORMATS:
         assert f"`{fmt}`" in text, fmt
 
