@@ -1,58 +1,73 @@
-"""scipy.special's compiled functions without scipy.special's package import.
+"""The six scipy.special functions the statistics use, without scipy.special's package import.
 
 `import scipy.special` runs its __init__, which sets up the array-API backends (array_api_compat
-clones numpy's namespace, touching numpy.f2py, numpy.testing, ...): 0.3-0.7 s of every
-`camsensor analyze`, for six scalar functions. The functions live in the extension module
-scipy.special._ufuncs, whose initialisation imports its parent package only by name; here the
-parent is a bare placeholder module during that one import (under the import lock, so no other
-thread can see it), then removed. The objects are scipy.special's own ufuncs: a later
-`import scipy.special` (scipy.stats, tests) finds the same module and the same functions, so
-every number is scipy's (tests/core/test_normality_scipy.py compares bit for bit).
-If scipy.special is already imported, or the layout differs, the plain import is used.
+clones numpy's namespace, which imports numpy.f2py, numpy.testing, numpy.ma, ...): 0.3-0.7 s of
+every `camsensor analyze`, for six scalar functions. The functions live in the compiled module
+scipy.special._ufuncs, which needs four sibling extension modules and nothing of the package's
+Python code. So each of them is loaded from its file, the way importlib's documentation shows
+for importing a module directly (find its spec, make the module, register it under its own
+name, run it), siblings first. A later `import scipy.special` (scipy.stats, tests) finds these
+modules registered and uses them: the functions are scipy.special's own objects, and every
+number is scipy's (tests/core/test_normality_scipy.py compares bit for bit).
+
+If scipy.special is already imported, or this scipy's layout differs (a module missing, or
+_ufuncs needing more), the ordinary import is used: slower, the same numbers.
+tests/core/test_special.py checks that the installed scipy takes the fast path.
 """
 
 from __future__ import annotations
 
-import importlib
+import importlib.machinery
+import importlib.util
+import os
 import sys
-import types
+
+# _ufuncs imports these when it is initialised (Cython cimports); they import nothing of scipy.special
+_SIBLINGS = ("_special_ufuncs", "_ufuncs_cxx", "_gufuncs", "_ellip_harm_2")
 
 
-def _load_ufuncs():
-    if "scipy.special" in sys.modules:
-        return sys.modules["scipy.special"]
-    import _imp
-
-    import scipy
-    _imp.acquire_lock()
+def _load_from_file(name: str, folder: str):
+    """scipy.special.<name> from its file in `folder`, registered under its own name."""
+    full = f"scipy.special.{name}"
+    if full in sys.modules:
+        return sys.modules[full]
+    path = next((os.path.join(folder, name + suffix) for suffix in importlib.machinery.EXTENSION_SUFFIXES
+                 if os.path.isfile(os.path.join(folder, name + suffix))), None)
+    if path is None:
+        raise ImportError(f"no compiled {full} in {folder}")
+    spec = importlib.util.spec_from_file_location(full, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[full] = module
     try:
-        if "scipy.special" in sys.modules:
-            return sys.modules["scipy.special"]
-        stub = types.ModuleType("scipy.special")
-        stub.__path__ = [p + "/special" for p in scipy.__path__]
-        sys.modules["scipy.special"] = stub
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[full]   # as the import system does with a module that failed to load
+        raise
+    return module
+
+
+def _ufuncs():
+    if "scipy.special" not in sys.modules:
+        import scipy
+
+        folder = os.path.join(os.path.dirname(scipy.__file__), "special")
         try:
-            return importlib.import_module("scipy.special._ufuncs")
-        except Exception:   # another scipy layout: the ordinary (slow) import below
-            for name in [m for m in sys.modules if m.startswith("scipy.special.")]:
-                del sys.modules[name]
-            return None
-        finally:
-            if sys.modules.get("scipy.special") is stub:
-                del sys.modules["scipy.special"]
-    finally:
-        _imp.release_lock()
+            for name in _SIBLINGS:
+                _load_from_file(name, folder)
+            return _load_from_file("_ufuncs", folder)
+        except ImportError:   # another scipy layout: the ordinary import below
+            pass
+    import scipy.special
+
+    return scipy.special
 
 
-_ufuncs = _load_ufuncs()
-if _ufuncs is None:
-    import scipy.special as _ufuncs
-
-chdtrc = _ufuncs.chdtrc
-gammaincinv = _ufuncs.gammaincinv
-log_ndtr = _ufuncs.log_ndtr
-ndtr = _ufuncs.ndtr
-ndtri = _ufuncs.ndtri
-stdtrit = _ufuncs.stdtrit
+_u = _ufuncs()
+chdtrc = _u.chdtrc
+gammaincinv = _u.gammaincinv
+log_ndtr = _u.log_ndtr
+ndtr = _u.ndtr
+ndtri = _u.ndtri
+stdtrit = _u.stdtrit
 
 __all__ = ["chdtrc", "gammaincinv", "log_ndtr", "ndtr", "ndtri", "stdtrit"]
