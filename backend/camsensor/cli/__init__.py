@@ -24,12 +24,15 @@ def observed() -> bool:
 
 
 def run() -> None:
-    """The `camsensor` command: main(), then exit at once. Every file is written and closed and
-    every worker joined by then; what is left is the interpreter freeing each object of the
-    result and each module one by one, which serves no one. Under a profiler or tracer the
-    exit is the ordinary one, so it can print its report."""
+    """The `camsensor` command. After a successful `analyze` it exits at once: every file is
+    written and closed and every worker joined by then; what is left is the interpreter freeing
+    each object of the result and each module one by one, which serves no one. Everything else
+    exits the ordinary way, `serve` above all: its worker pool's semaphores are released by
+    multiprocessing's exit handler, which an immediate exit skips (the resource tracker then
+    reports them as leaked). So does any command under a profiler or tracer, which prints its
+    report at exit."""
     code = main()
-    if observed():
+    if sys.argv[1:2] != ["analyze"] or code != 0 or observed():
         raise SystemExit(code)
     if "logging" in sys.modules:   # its handlers flushed and closed, as at a normal exit
         sys.modules["logging"].shutdown()

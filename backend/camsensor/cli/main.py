@@ -10,6 +10,7 @@ import gc
 import glob
 import json
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -529,6 +530,15 @@ def cmd_serve(args) -> int:
     overrides = {"demo": False} if args.no_demo else {}
     if args.dask_scheduler:
         overrides["dask_scheduler"] = args.dask_scheduler
+    # uvicorn stops gracefully on SIGTERM, then raises the signal again for its default action,
+    # which ends the process on the spot: without the interpreter's exit, where multiprocessing
+    # releases the worker pool's semaphores (the resource tracker would report them as leaked).
+    # So that SIGTERM, or one before uvicorn listens, ends the process the ordinary way instead.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     serve(host=args.host, port=args.port, data_dir=args.data_dir, **overrides)
     return 0
+
+
+def _exit_on_sigterm(signum, _frame) -> None:
+    raise SystemExit(128 + signum)   # the status a shell reports for a process ended by the signal
 
