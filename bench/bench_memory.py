@@ -13,7 +13,7 @@ workers and multiprocessing's helper) is found through /proc/<pid>/stat and summ
 VmRSS (what top shows; counts shared library pages once per process, so it overstates)
 and Pss from /proc/<pid>/smaps_rollup (shared pages split between the processes that map
 them: the tree's real footprint). The peak of each sum, the largest single process, and
-the wall time are printed. Goal (issue 6): under 2 GB peak.
+the wall time are printed. Goal: under 2 GB peak.
 """
 
 from __future__ import annotations
@@ -166,7 +166,7 @@ def main() -> None:
     print(f"{'peak sum of VmRSS over the process tree':44s} {sampler.peak_rss / gib:8.2f} GB")
     print(f"{'peak sum of Pss over the process tree':44s} {sampler.peak_pss / gib:8.2f} GB")
     print(f"{'peak VmRSS of the largest single process':44s} {sampler.peak_single / gib:8.2f} GB")
-    print(f"goal (issue 6): < 2 GB peak; summed VmRSS {'meets' if sampler.peak_rss < GOAL_BYTES else 'MISSES'} it")
+    print(f"goal: < 2 GB peak; summed VmRSS {'meets' if sampler.peak_rss < GOAL_BYTES else 'MISSES'} it")
 
 
 if __name__ == "__main__":

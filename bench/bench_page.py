@@ -32,7 +32,7 @@ and layout as the page drew them, taken from the first load) into divs of the sa
 per task, with nothing else: no app, no API calls, no tables, no canvas marks. Its time is what
 plotly.js needs on this machine at this moment to start and draw these figures; the ratio page /
 plotly.js alone is what the dashboard adds.
-Goal (issue "Speed, second round", item 4): a cold direct link under 1.5 s.
+Goal: a cold direct link under 1.5 s.
 """
 
 from __future__ import annotations

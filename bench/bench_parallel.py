@@ -1,4 +1,4 @@
-"""Serial vs parallel corner detection of 100 VGA images: batch.detect_files with 1 vs N workers.
+"""Serial vs parallel corner detection of 100 VGA images: service.jobs.pool.detect_files with 1 vs N workers.
 
     python bench/bench_parallel.py [--images 100] [--workers 2] [--repeat 2] [--no-service]
 
@@ -9,10 +9,10 @@ Configurations, each timed as a whole call (best of --repeat):
 - parallel, cold: detect_files(workers=N) as `camsensor analyze` runs it: a fresh pool of
   N processes, forked (spawned where fork is unsafe), start-up included (what a CLI user
   waits for). Its first call is printed too.
-- parallel, warm pool: a started batch.DetectionPool(N) (steady state, start-up excluded).
+- parallel, warm pool: a started pool.DetectionPool(N) (steady state, start-up excluded).
 - fresh process: one detect_files call in a new interpreter, serial and parallel in turn
   (--repeat pairs): what a `camsensor analyze` run pays, first-call costs included.
-- service: the server's JobRunner (jobs.py) with its warmed pool, detecting a session's stored
+- service: the server's JobRunner (service/jobs/runner.py) with its warmed pool, detecting a session's stored
   images and saving each detection to SQLite (start-up excluded, like a running server), until
   every worker's task (detect, then save) is done; then the rows are counted.
 Workers run one OpenCV thread each, so N processes use N cores without oversubscribing them.
@@ -109,9 +109,9 @@ def service_run(paths, workers: int, repeat: int):
         store.initialise()
         runner = JobRunner(store, workers)
         try:
-            runner.warm_up()
-            runner._get_pool().submit(batch.warm_task).result()
-            list(runner._get_pool().map(batch.warm_task, range(4 * workers)))
+            runner.warm_up()   # every worker started and its imports done, as on a running server
+            for _ in range(4 * workers):
+                runner.call(batch.warm_task)
             with store.connect() as conn:
                 project = repo.create_project(conn, "bench")
                 for _ in range(repeat):
@@ -199,7 +199,7 @@ def main() -> None:
               + ", ".join(f"{a / b:.2f}x" for a, b in fresh))
         print(f"pool start-up alone ({args.workers} spawned workers, imports): {t_start:.2f} s; "
               f"serial work per image: {1000 * t_serial_1t / n:.1f} ms")
-        print("goal (issue 6): >= 1.7x on 2 cores")
+        print("goal: >= 1.7x on 2 cores")
         if not ok:
             raise SystemExit("parallel detections differ from the serial ones")
 

@@ -316,9 +316,9 @@ def main() -> None:
     for r in rows:
         print(f"{r['n']:>7} {r['ours']:>8.3f} {r['iters']:>5}" + "".join(cell(r, key) for key, _ in columns))
     print("ratio = baseline seconds / ours (higher: ours faster). Ext = cv2.calibrateCameraExtended, which like "
-          "our calibrate() also gives the intrinsics' std\n(the issue's measured baseline); mrcal = the whole "
+          "our calibrate() also gives the intrinsics' std;\nmrcal = the whole "
           "mrcal-calibrate-cameras process. Goals: >= 2x vs cv2.calibrateCamera at 640 noisy images, not "
-          "much slower at 39;\n>= 50x vs OpenCV 4 and >= 5x vs mrcal at 640 (issue 6).")
+          "much slower at 39;\n>= 50x vs OpenCV 4 and >= 5x vs mrcal at 640.")
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 

@@ -11,7 +11,7 @@ The server is started here, on 127.0.0.1 (loopback only) with a temporary data d
 stopped at the end, whatever happens; every request has a timeout and the whole run a
 deadline, so the script always ends by itself.
 
-    python bench/load.py                        # 20 clients x 40 images (the issue's target)
+    python bench/load.py                        # 20 clients x 40 images
     python bench/load.py --clients 4 --images 10 --json
 Exit code 0 when nothing was lost or duplicated, no 5xx, and every analysis succeeded.
 """
