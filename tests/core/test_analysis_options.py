@@ -65,8 +65,17 @@ def test_pipeline_with_board_warp_reports_residuals_of_the_bent_board():
     # tests/core/test_systematic.py) and the warp is the truth's within 3 std
     cal_flat, cal_bent = flat["sensor_model"]["calibration"], bent["sensor_model"]["calibration"]
     assert cal_flat["systematic_fraction"] > 0.5
-    assert any("systematic" in w for w in flat["warnings"])
     assert abs(cal_bent["systematic_fraction"]) < 0.03
-    assert not any("systematic" in w for w in bent["warnings"])
+    # the model-error parts put the bow on the target (its shape), and only the flat fit warns of it
+    assert flat["model_error"]["shares"]["board_field"] > 0.5
+    assert any("the target's" in w for w in flat["warnings"])
+    assert abs(bent["model_error"]["shares"]["board_field"]) < 0.03
+    assert not any("the target's" in w for w in bent["warnings"])
+    # the cross-validation runs with the warp (each fold estimates its own) and, with the bent
+    # board's residuals, its held-out coverage is that of a right R (within its band)
+    v = bent["validation"]
+    assert "skipped" not in v and not v["folds_failed"] and v["n"] == sum(len(x.ids) for x in views)
+    assert v["coverage95_band"][0] <= v["coverage95"] <= v["coverage95_band"][1], v
+    assert not any("cross-validation" in w for w in bent["warnings"])
     warp = cal_bent["board_warp_mm"]
     assert abs(warp["x"] - 3.0) < 3 * warp["x_std"] and abs(warp["y"] - 1.5) < 3 * warp["y_std"]

@@ -11,10 +11,14 @@ from camsensor.core.quality_warnings import (
     convergence_warnings,
     distortion_effect_px,
     distortion_warnings,
+    few_images_warnings,
+    noise_level,
+    rms_limit_px,
     rms_warnings,
-    systematic_warnings,
     tag_mismatch_warnings,
+    validation_warnings,
 )
+from camsensor.core.verdict import NEXT_STEP_NONE, Finding, verdict
 from camsensor.core.range_model import GroupSigma, fit_range_model
 from camsensor.core.synthetic import DEMO_BOARD
 from test_analysis import synthetic_inputs
@@ -24,7 +28,8 @@ def test_convergence_warning_only_when_not_converged():
     assert convergence_warnings(SimpleNamespace(converged=True)) == []
     assert convergence_warnings(SimpleNamespace()) == []          # results without the field
     w = convergence_warnings(SimpleNamespace(converged=False, iterations=300, message="stopped after 300"))
-    assert len(w) == 1 and "did not converge" in w[0] and "300 iterations" in w[0]
+    assert len(w) == 1 and "did not converge" in w[0].message and "300 iterations" in w[0].message
+    assert w[0].severity == "poor" and w[0].rank == 0
 
 
 def test_rms_rule_scales_with_the_image_diagonal():
@@ -49,9 +54,10 @@ def test_distortion_warning_needs_both_a_loose_value_and_a_large_effect():
     cam = Camera.from_params("opencv5", (640, 480), [500.0, 500.0, 319.5, 239.5, -0.2, 0.05, 0, 0, 0.3])
     assert distortion_warnings(cam, {"k1": 0.002, "k2": 0.001, "p1": 0, "p2": 0, "k3": 0.01}) == []
     w = distortion_warnings(cam, {"k1": 0.002, "k2": 0.001, "p1": 0, "p2": 0, "k3": 0.2}, 3.2)   # k3 +- 0.2
-    assert len(w) == 1 and w[0].startswith("distortion poorly determined: k3 = 0.3 +- 0.2") and "3.2 px" in w[0]
+    assert len(w) == 1 and w[0].message.startswith("distortion poorly determined: k3 = 0.3 +- 0.2")
+    assert "3.2 px" in w[0].message
     w = distortion_warnings(cam, {"k1": 0.1, "k2": 0.001, "p1": 0, "p2": 0, "k3": 0.2})
-    assert len(w) == 1 and "k1 = " in w[0] and "k3 = " in w[0]      # one warning for all of them
+    assert len(w) == 1 and "k1 = " in w[0].message and "k3 = " in w[0].message   # one warning for all of them
     small = Camera.from_params("opencv5", (640, 480), [500.0, 500.0, 319.5, 239.5, -0.2, 0.05, 0, 0, 1e-4])
     assert distortion_warnings(small, {"k3": 1.0}) == []        # loose but moves the corners < 1 px
 
@@ -74,16 +80,63 @@ def test_mistagged_session_is_named():
     assert len(tag) == 1 and tag[0].startswith("session 120-150cm: 4 of 4 images") and "120-150cm_0" in tag[0]
 
 
-def test_a_clean_synthetic_analysis_has_no_warnings():
-    _, sessions, images = synthetic_inputs(n_per_band=6)
+def test_a_clean_synthetic_analysis_has_no_warnings_and_verdict_ok():
+    _, sessions, images = synthetic_inputs(n_per_band=10)
     result = run_analysis(DEMO_BOARD, sessions, images, AnalysisOptions(model="paper"))
     assert result["warnings"] == []
+    trust = result["sensor_model"]["trust"]
+    assert trust["verdict"] == "ok" and trust["next_step"] == NEXT_STEP_NONE and trust["warnings"] == []
 
 
-def test_systematic_warning_says_what_to_do():
-    assert systematic_warnings(0.1) == []
-    w = systematic_warnings(0.45)
-    assert len(w) == 1 and "systematic" in w[0] and "board" in w[0] and "camera model" in w[0] and "focus" in w[0]
+def test_few_images_per_session_warn():
+    _, sessions, images = synthetic_inputs(n_per_band=6)
+    result = run_analysis(DEMO_BOARD, sessions, images, AnalysisOptions(model="paper"))
+    assert [w for w in result["warnings"] if "fewer than 10 images" in w]
+    assert result["trust"]["verdict"] == "caution"
+
+
+def test_high_rms_and_loose_distortion_give_one_consistent_advice():
+    # both fire on a high RMS with a loose k3: neither advises a richer model, neither fewer terms
+    cam = Camera.from_params("opencv5", (640, 480), [520, 520, 320, 240, -0.2, 0.05, 0, 0, 0.3])
+    loose = {"k1": 0.002, "k2": 0.001, "p1": 0, "p2": 0, "k3": 0.2}
+    advice = [f.action for f in rms_warnings(1.5, (640, 480)) + distortion_warnings(cam, loose, rms_ok=False)]
+    assert len(advice) == 2
+    assert not any("richer" in a for a in advice) and not any("fewer distortion terms" in a for a in advice)
+    # a shared lens-model field with the distortion pinned down: then (only) a richer model
+    assert "richer camera model" in rms_warnings(1.5, (640, 480), richer_model_helps=True)[0].action
+    assert "fewer distortion terms" in distortion_warnings(cam, loose, rms_ok=True)[0].action
+
+
+def test_noise_level_is_one_scale_with_the_rms_limit():
+    # 16 MP: good corners reach 0.72-1.44 px, the RMS check warns above 2.6 px: fair in between
+    size = (4608, 3456)
+    assert noise_level(1.0, size)["level"] == "good"
+    assert noise_level(2.0, size)["level"] == "fair"
+    level = noise_level(3.0, size)
+    assert level["level"] == "high" and level["limit_px"] == pytest.approx(rms_limit_px(size))
+    assert level["good_px"] == pytest.approx([0.72, 1.44])
+    assert rms_warnings(2.0, size) == [] and rms_warnings(3.0, size)
+
+
+def test_coverage_below_its_band_is_poor_and_says_by_how_much():
+    doc = {"k": 5, "coverage95": 0.917, "coverage95_expected": 0.949, "coverage95_band": [0.929, 0.969],
+           "mean_nis": 2.6, "mean_nis_expected": 2.0, "images": {}}
+    (f,) = validation_warnings(doc, None, False)
+    assert f.code == "coverage_low" and f.severity == "poor" and "91.7%" in f.message
+    assert "1.14" in f.action                      # sqrt(2.6 / 2.0): the sigma scale that would fix it
+    assert validation_warnings({**doc, "coverage95": 0.95}, None, False) == []
+    skipped = validation_warnings({"k": 5, "skipped": "needs at least 4 images"}, None, False)
+    assert skipped[0].code == "validation_skipped" and skipped[0].severity == "caution"
+    assert validation_warnings({"k": 0, "skipped": "validation_folds = 0"}, None, False)[0].code == "validation_off"
+
+
+def test_verdict_is_the_worst_finding_and_the_next_step_its_most_fundamental():
+    assert verdict([])["verdict"] == "ok"
+    findings = [Finding("a", "caution", "A", "do a", rank=4), Finding("b", "poor", "B", "do b", rank=3),
+                Finding("c", "poor", "C", "do c", rank=1), Finding("d", "note", "D", "do d", rank=0)]
+    v = verdict(findings)
+    assert v["verdict"] == "poor" and v["reasons"] == ["C", "B"] and v["next_step"] == "do c"
+    assert v["warnings"] == ["C; do c", "B; do b", "A; do a"] and v["notes"] == ["D; do d"]
 
 
 def test_chi2_per_dof_near_one_is_not_flagged():

@@ -192,7 +192,8 @@ def test_few_groups_and_bad_input():
     assert any("one range group: sigma is constant" in n for n in one.notes)
     assert one.a_stderr is None and one.ci95["a"] is None and one.r2 is None
     json.dumps(one.to_dict(), allow_nan=False)
-    two = fit_range_model([GroupSigma("a", 0.8, 0.3, 0.01, 500), GroupSigma("b", 1.2, 0.2, 0.01, 500)])
+    two = fit_range_model([GroupSigma("a", 0.8, 0.3, 0.01, 500), GroupSigma("b", 1.2, 0.2, 0.01, 500)],
+                          form="linear")
     assert two.a_px_per_m == pytest.approx(-0.25) and two.fit["dof"] == 0   # exact through 2 points
     with pytest.raises(ValueError, match="quadratic"):
         fit_range_model(_groups(np.random.default_rng(1), _linear), form="quadratic")

@@ -216,7 +216,8 @@ class AnalysisCreate(_Strict):
     outlier_k: float = 3.0
     alpha: float = 0.05
     fit_groups: str = Field(default="auto", description="auto | tag | measured: which groups feed sigma(range)")
-    range_form: str = "linear"
+    range_form: str = Field(default="auto", description="the sigma(range) form: auto (chosen by QAIC, the default) "
+                                                        "or one of constant, inverse, linear, quadratic to force it")
     validation_folds: int = Field(default=5, description="k of the cross-validation by image (0 skips it)")
     bootstrap_seed: int = Field(default=0, description="seed of the image bootstrap (intervals are reproducible)")
     bootstrap_resamples: int = Field(default=999, description="image-bootstrap resamples (99-20000)")

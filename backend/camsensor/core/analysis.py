@@ -131,113 +131,73 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     True
     """
     options = options or AnalysisOptions()
-    report = progress or (lambda stage, fraction: None)
+    progress = progress or _no_progress
     session_index = _check_sessions(sessions, images)
 
-    report("select images", 0.0)
+    progress("select images", 0.0)
     image_rows, used = _select_images(images, options)
     if len(used) < MIN_IMAGES:
         raise ValueError(_too_few_images_message(image_rows, len(used)))
     image_size_px = used[0].detection.image_size_px
-    views = [View(img.name, board.object_points_m(img.detection.ids), img.detection.corners_px,
-                  img.detection.ids) for img in used]
+    flat_views = [View(img.name, board.object_points_m(img.detection.ids), img.detection.corners_px,
+                       img.detection.ids) for img in used]
 
-    report("calibrate", 0.05)
-    calibration = calibrate(views, image_size_px, model=options.model,
+    progress("calibrate", 0.05)
+    calibration = calibrate(flat_views, image_size_px, model=options.model,
                             fix_aspect_ratio=options.fix_aspect_ratio, fix=options.fix,
                             board_warp=options.board_warp,
-                            progress=lambda f: report("calibrate", 0.05 + 0.55 * float(f)))
-    if calibration.board_warp is not None:   # residuals against the board as calibrated (bent)
-        views = [View(v.name, calibration.board_points_m(v.object_points_m), v.image_points_px, v.ids)
-                 for v in views]
+                            progress=lambda f: progress("calibrate", 0.05 + 0.55 * float(f)))
+    views = _as_calibrated(calibration, flat_views)
 
-    report("residuals", 0.6)
+    progress("residuals", 0.6)
     corners = compute_residuals(calibration.camera, views, calibration.T_cam_board, options.range_kind,
                                 leverage=calibration.leverage)
-    measured = measured_groups(corners.range_m, bin_edges_m(corners.range_m, options.range_bins))
+    session_of_view = np.array([session_index[img.session] for img in used])
+    tagged, measured = range_groups(corners, session_of_view, sessions, options.range_bins)
     outlier = flag_outliers_by_range(corners.residual_px, [g.index for g in measured], options.outlier_k)
     _fill_image_rows(image_rows, used, calibration, corners, outlier)
 
-    report("statistics", 0.7)
-    session_of_view = np.array([session_index[img.session] for img in used])
-    session_of_corner = session_of_view[corners.view_index]
-    tagged = tag_groups(session_of_corner, sessions)
+    progress("statistics", 0.7)
     all_groups = tagged + measured
     fit_source = _fit_source(options.fit_groups, sessions, tagged)
     # the cross-validation refits folds of images and needs nothing computed below: with an
     # executor it runs beside the statistics (the CLI forks it onto the other core)
-    validation_job = _validation_job(calibration, views, session_of_view, sessions, all_groups, fit_source,
+    validation_job = _validation_job(calibration, flat_views, session_of_view, sessions, all_groups, fit_source,
                                      image_size_px, options)
     # the bootstrap's generator made first: numpy.random loads on first use (~20 ms), before the
     # validation forks, so a forked copy does not load it again
     boot_rng = np.random.default_rng(options.bootstrap_seed)
-    # Beside the validation, the executor also runs the Henze-Zirkler tests (O(n^2)) of the
-    # tagged groups, about half of all the groups' pairs: the validation alone was done before
-    # the statistics here, and this evens the two out. (A group too small for the test gets
-    # None from henze_zirkler_test and its "skipped" entry from group_statistics.)
-    beside_executor = executor if options.validation_folds else None
-    offloaded = [i for i, g in enumerate(all_groups) if g.source == "tag"] if beside_executor is not None else []
-
-    def beside():
-        return validation_job(), [henze_zirkler_test(corners.residual_px[all_groups[i].index], options.alpha)
-                                  for i in offloaded]
-
-    pending = beside_executor.submit(beside) if beside_executor is not None else None
-    offloaded_hz: list = []
-
-    def validation():
-        doc, hz = pending.result()
-        offloaded_hz.extend(hz)
-        return doc
-
+    beside = _Beside(executor if options.validation_folds else None, validation_job, corners, all_groups,
+                     options.alpha)
     try:
-        stats, sigmas = [], []
-        noise_px = corners.standardized_px()
-        for i, group in enumerate(all_groups):
-            stats.append(group_statistics(group, corners, outlier, options.alpha, noise_px, plot_data=plot_data,
-                                          henze_zirkler=i not in offloaded))
-            # sigma(range) describes the corner noise, so it is fitted to leverage-corrected residuals
-            sigmas.append(GroupSigma.from_residuals(group.label, noise_px[group.index], corners.range_m[group.index]))
-            report("statistics", 0.7 + 0.2 * (i + 1) / len(all_groups))
-
-        report("range model", 0.92)
-        fit_input = [g for g, s in zip(sigmas, stats) if s["source"] == fit_source]
-        # the image is the unit of replication: per-image sums let the fit and the group
-        # intervals resample images within sessions (core/image_bootstrap.py)
-        n_boot = options.bootstrap_resamples
-        group_keys = [f"{g.source}:{g.label}" for g in all_groups]
-        image_args = ([g.index for g in all_groups], group_keys, [img.name for img in used], [img.session for img in used])
-        noise_sums = ImageSums.from_residuals(noise_px, corners.range_m, corners.view_index, *image_args)
-        # one set of image resamples for the group intervals and the fit
-        boot_weights = resample_counts(noise_sums.stratum, n_boot, boot_rng)
+        stats = _group_stats(all_groups, corners, outlier, options.alpha, plot_data, beside.offloaded, progress)
+        progress("range model", 0.92)
+        noise = group_and_fit(corners, all_groups, fit_source, options.range_form,
+                              images=([img.name for img in used], [img.session for img in used]),
+                              n_resamples=options.bootstrap_resamples, rng=boot_rng)
+        # the image is the unit of replication: the group intervals use the fit's image resamples
         _add_group_intervals(stats, ImageSums.from_residuals(corners.residual_px, corners.range_m, corners.view_index,
-                                                             *image_args), noise_sums, boot_weights)
-        fit_keys = [k for k, s in zip(group_keys, stats) if s["source"] == fit_source]
-        range_model = fit_range_model(fit_input, form=options.range_form, n_resamples=n_boot, weights=boot_weights,
-                                      images=noise_sums.select(fit_keys, [g.label for g in fit_input]))
+                                                             *noise.image_args), noise.sums, noise.weights)
 
-        report("trust", 0.94)
+        progress("trust", 0.94)
         trust = trust_analysis(
             calibration=calibration, views=views, corners=corners, groups=all_groups, stats=stats,
             image_rows=image_rows, used_names=[img.name for img in used], sessions=sessions,
-            session_of_view=session_of_view, fit_groups=fit_input, image_size_px=image_size_px,
-            validation=validation if pending is not None else validation_job,
-            range_kind=options.range_kind, field_at_corners=plot_data)
+            session_of_view=session_of_view, fit_groups=noise.fit_input, range_model=noise.range_model,
+            board=board, image_size_px=image_size_px, validation=beside.validation, options=options,
+            field_at_corners=plot_data)
     except BaseException:
-        if pending is not None and hasattr(pending, "cancel"):   # nobody will read it: stop it
-            pending.cancel()
+        beside.cancel()
         raise
-    for i, hz in zip(offloaded, offloaded_hz):   # where group_statistics would have put them
-        if hz is not None and "skipped" not in stats[i]["tests"]["bivariate"]:
-            stats[i]["tests"]["bivariate"]["henze_zirkler"] = hz
-    warnings = trust.warnings + _image_warnings(image_rows) + list(range_model.warnings)
+    beside.merge_henze_zirkler(stats)
+    warnings = trust.warnings
     sensor_model = build_sensor_model(
         calibration=calibration, options=options, images=image_rows,
-        groups=[_strip_plot_data(s) for s in stats], range_model=range_model,
+        groups=[_strip_plot_data(s) for s in stats], range_model=noise.range_model,
         inputs=inputs or {"board": board.to_dict(), "sessions": [_session_dict(s) for s in sessions]},
         trust=trust.model_keys,
     )
-    report("done", 1.0)
+    progress("done", 1.0)
     return {
         "schema": RESULT_SCHEMA,
         "options": options.to_dict(),
@@ -248,18 +208,117 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         **({"corners": _corner_columns(corners, outlier, used, image_rows)} if plot_data else {}),
         "groups": stats,
         "fit_source": fit_source,
-        "range_plot": _range_plot(stats, sigmas, fit_source, range_model, sensor_model["range_model"]),
+        "range_plot": _range_plot(stats, noise.sigmas, fit_source, noise.range_model, sensor_model["range_model"]),
         "warnings": warnings,
         # per-image sums of the leverage-corrected residuals of every group ("tag:<label>",
         # "measured:<label>"): what core/compare.py resamples
-        "image_sums": noise_sums.to_dict(),
+        "image_sums": noise.sums.to_dict(),
         **trust.result_keys,
     }
 
 
+def _no_progress(stage: str, fraction: float) -> None:
+    pass
+
+
+def _as_calibrated(calibration, views: list[View]) -> list[View]:
+    """The views with the board as calibrated: bent by the estimated warp (residuals are taken
+    against it), unchanged without one."""
+    if calibration.board_warp is None:
+        return views
+    return [View(v.name, calibration.board_points_m(v.object_points_m), v.image_points_px, v.ids) for v in views]
+
+
+def range_groups(corners, session_of_view, sessions, range_bins) -> tuple[list[Group], list[Group]]:
+    """-> (one group per tagged session, the measured-range bins) of the corners."""
+    tagged = tag_groups(np.asarray(session_of_view)[corners.view_index], sessions)
+    return tagged, measured_groups(corners.range_m, bin_edges_m(corners.range_m, range_bins))
+
+
+@dataclass
+class NoiseFit:
+    """group_and_fit's result: a GroupSigma per group (None under 2 corners), the fit and, with
+    images, the per-image sums and the image-resample counts every interval of the analysis uses."""
+    sigmas: list
+    fit_input: list
+    range_model: object
+    sums: ImageSums | None = None
+    weights: np.ndarray | None = None
+    image_args: tuple = ()
+
+
+def group_and_fit(corners, groups: list[Group], fit_source: str, form: str, images: tuple | None = None,
+                  n_resamples: int = 999, rng: np.random.Generator | None = None) -> NoiseFit:
+    """sigma(range) from grouped residuals: each group's noise sigma (the leverage-corrected
+    residuals: sigma(range) describes the corner noise) and the range model fitted to the groups
+    of `fit_source`. images: (names, sessions) of the views, in order: the fit's intervals then
+    come from the image bootstrap (resampled within sessions, core/image_bootstrap.py)."""
+    noise_px = corners.standardized_px()
+    sigmas = [GroupSigma.from_residuals(g.label, noise_px[g.index], corners.range_m[g.index])
+              if g.index.size >= 2 else None for g in groups]
+    chosen = [i for i, (g, s) in enumerate(zip(groups, sigmas)) if g.source == fit_source and s is not None]
+    fit_input = [sigmas[i] for i in chosen]
+    if images is None:
+        return NoiseFit(sigmas, fit_input, fit_range_model(fit_input, form=form))
+    keys = [f"{g.source}:{g.label}" for g in groups]
+    image_args = ([g.index for g in groups], keys, *images)
+    sums = ImageSums.from_residuals(noise_px, corners.range_m, corners.view_index, *image_args)
+    weights = resample_counts(sums.stratum, n_resamples, rng if rng is not None else np.random.default_rng(0))
+    model = fit_range_model(fit_input, form=form, n_resamples=n_resamples, weights=weights,
+                            images=sums.select([keys[i] for i in chosen], [groups[i].label for i in chosen]))
+    return NoiseFit(sigmas, fit_input, model, sums, weights, image_args)
+
+
+def _group_stats(groups, corners, outlier, alpha, plot_data, offloaded, progress) -> list[dict]:
+    """group_statistics of every group (the Henze-Zirkler test left out of the `offloaded` ones)."""
+    noise_px = corners.standardized_px()
+    stats = []
+    for i, group in enumerate(groups):
+        stats.append(group_statistics(group, corners, outlier, alpha, noise_px, plot_data=plot_data,
+                                      henze_zirkler=i not in offloaded))
+        progress("statistics", 0.7 + 0.2 * (i + 1) / len(groups))
+    return stats
+
+
+class _Beside:
+    """Work submitted to an executor beside the statistics: the cross-validation and, to even the
+    two out, the Henze-Zirkler tests (O(n^2)) of the tagged groups, about half of all the groups'
+    pairs. Without an executor the validation runs in line when asked for, and nothing is offloaded.
+    (A group too small for the test gets None from henze_zirkler_test and its "skipped" entry from
+    group_statistics.)"""
+
+    def __init__(self, executor, validation_job: Callable[[], dict], corners, groups, alpha: float):
+        self._job, self._hz = validation_job, []
+        self.offloaded = [i for i, g in enumerate(groups) if g.source == "tag"] if executor is not None else []
+        residual = corners.residual_px
+        indices = [groups[i].index for i in self.offloaded]
+
+        def work():
+            return validation_job(), [henze_zirkler_test(residual[index], alpha) for index in indices]
+
+        self._pending = executor.submit(work) if executor is not None else None
+
+    def validation(self) -> dict:
+        if self._pending is None:
+            return self._job()
+        doc, self._hz = self._pending.result()
+        return doc
+
+    def cancel(self) -> None:
+        if self._pending is not None and hasattr(self._pending, "cancel"):   # nobody will read it: stop it
+            self._pending.cancel()
+
+    def merge_henze_zirkler(self, stats: list[dict]) -> None:
+        """The offloaded tests where group_statistics would have put them."""
+        for i, hz in zip(self.offloaded, self._hz):
+            if hz is not None and "skipped" not in stats[i]["tests"]["bivariate"]:
+                stats[i]["tests"]["bivariate"]["henze_zirkler"] = hz
+
+
 def _validation_job(calibration, views, session_of_view, sessions, groups, fit_source, image_size_px,
                     options: AnalysisOptions) -> Callable[[], dict]:
-    """A call that returns the cross-validation document (validation.py) of this analysis."""
+    """A call that returns the cross-validation document (validation.py) of this analysis.
+    views: the flat board's views (with a board warp, each fold estimates its own)."""
     k = options.validation_folds
     if not k:
         return lambda: {"method": VALIDATION_METHOD, "k": 0, "seed": 0, "skipped": "validation_folds = 0"}
@@ -278,14 +337,20 @@ def _validation_job(calibration, views, session_of_view, sessions, groups, fit_s
         # images, which moved the held-out mean NIS by 6e-4 relative at 39 images, 5e-5 at 405
         # (tests/core/test_validation.py; the QR it saves is a fifth of a fold's time)
         fold = calibrate(train_views, image_size_px, model=options.model, fix_aspect_ratio=options.fix_aspect_ratio,
-                         fix=options.fix, initial=_fold_start(calibration, rows_of_view, train_views), polish=False,
+                         fix=options.fix, board_warp=options.board_warp,
+                         initial=_fold_start(calibration, rows_of_view, train_views), polish=False,
                          step_tol_std=FOLD_STEP_TOL_STD, leverage=False)
         if fold.leverage is None and calibration.leverage is not None:
             fold.leverage = calibration.leverage[_corner_rows(rows_of_view, train_views)]
         return fold
 
     def noise_model(fold_calibration, train_views, view_index):
-        return _noise_model(fold_calibration, train_views, session_of_view[view_index], sessions, options, fit_source)
+        corners = compute_residuals(fold_calibration.camera, _as_calibrated(fold_calibration, train_views),
+                                    fold_calibration.T_cam_board, options.range_kind,
+                                    leverage=fold_calibration.leverage)
+        tagged, measured = range_groups(corners, session_of_view[view_index], sessions, options.range_bins)
+        return group_and_fit(corners, tagged if fit_source == "tag" else measured, fit_source,
+                             options.range_form).range_model
 
     return lambda: cross_validate(views, session_of_view, calibration, calibrate_fold, noise_model,
                                   range_kind=options.range_kind, groups=groups, k=k)
@@ -320,21 +385,6 @@ def _add_group_intervals(stats: list[dict], raw: ImageSums, noise: ImageSums, we
         s["sigma_ci95_px"] = [[float(c[0, j]), float(c[1, j])] for c in per_axis] if ok else None
         s["noise_sigma_pooled_ci95_px"] = [float(pooled[0, j]), float(pooled[1, j])] if ok else None
         s["sigma_ci95_method"] = method
-
-
-def _noise_model(calibration, views, session_of_view, sessions, options: AnalysisOptions, fit_source: str):
-    """R(range) from a calibration of `views` alone, grouped and fitted as run_analysis does
-    (for the cross-validation folds)."""
-    corners = compute_residuals(calibration.camera, views, calibration.T_cam_board, options.range_kind,
-                                leverage=calibration.leverage)
-    if fit_source == "tag":
-        groups = tag_groups(np.asarray(session_of_view)[corners.view_index], sessions)
-    else:
-        groups = measured_groups(corners.range_m, bin_edges_m(corners.range_m, options.range_bins))
-    noise_px = corners.standardized_px()
-    sigmas = [GroupSigma.from_residuals(g.label, noise_px[g.index], corners.range_m[g.index])
-              for g in groups if g.index.size >= 2]
-    return fit_range_model(sigmas, form=options.range_form)
 
 
 def _check_sessions(sessions, images) -> dict[str, int]:
@@ -408,16 +458,6 @@ def _fill_image_rows(rows, used, calibration, corners, outlier):
         row["T_cam_board"] = np.round(np.asarray(calibration.T_cam_board[view_index], float)[:3], 6).tolist()
 
 
-def _image_warnings(rows) -> list[str]:
-    rms = np.array([r["rms_px"] for r in rows if r["used"]])
-    if rms.size < 3:
-        return []
-    median = float(np.median(rms))
-    return [f"image {r['name']}: RMS {r['rms_px']:.3f} px is {r['rms_px'] / median:.1f}x the median "
-            f"{median:.3f} px; look at its residual arrows and consider excluding it"
-            for r in rows if r["used"] and r["rms_px"] > 3 * median and r["rms_px"] > 0.2]
-
-
 def _fit_source(choice: str, sessions, tagged: list[Group]) -> str:
     n_tagged = sum(1 for g in tagged if g.range_m is not None)
     if choice == "auto":
@@ -460,6 +500,8 @@ def _range_plot(stats, sigmas, fit_source, range_model, model_dict: dict) -> dic
     draws numbers and never re-implements a form."""
     points = []
     for s, g in zip(stats, sigmas):
+        if g is None:   # a group of one corner: no sigma
+            continue
         # 95% interval of a Gaussian sigma estimate with 2(n - 1) degrees of freedom (u and v pooled)
         dof = max(2 * (g.n - 1), 1)
         boot = s.get("noise_sigma_pooled_ci95_px")   # the image bootstrap, when the group has >= 2 images

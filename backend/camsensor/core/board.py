@@ -168,6 +168,16 @@ class BoardSpec:
         return pts
 
 
+def square_colour_class(ids, cols: int) -> np.ndarray:
+    """(N,) 0 or 1 per inner corner `ids` of a board with `cols` inner corners per row: the colour
+    class of the square to the corner's upper left (board square (row, col) of corner row * cols +
+    col), 0 for the colour of the board's first square. Neighbouring corners alternate, so the
+    two classes see the pattern's two colours on opposite diagonals: a detector biased towards
+    one colour moves the classes apart."""
+    ids = np.asarray(ids, dtype=int)
+    return ((ids // int(cols)) + (ids % int(cols))) % 2
+
+
 def _positive_finite(value) -> bool:
     if not isinstance(value, (int, float, np.floating, np.integer)) or isinstance(value, bool):
         return False

@@ -121,8 +121,12 @@ class CalibrationResult:
     board_warp: BoardWarp | None = None  # when calibrate(..., board_warp=True)
     warnings: list[str] = field(default_factory=list)  # e.g. the solve did not converge
     # (residuals (N, 2), d r / d free intrinsics (N, 2, n), d r / d pose (N, 2, 6)) at the returned
-    # optimum: a warm start of a subset of the views (calibrate(initial=...)) reuses their rows
+    # optimum: a warm start of a subset of the views (calibrate(initial=...)) reuses their rows;
+    # the free intrinsics are followed by the board warp's 2 columns when it is estimated
     jacobians: tuple | None = field(default=None, repr=False, compare=False)
+    # camera params = intrinsics_basis @ free intrinsics + fixed values: (P, n_intrinsics)
+    intrinsics_basis: np.ndarray | None = field(default=None, repr=False, compare=False)
+    corners_per_view: np.ndarray | None = field(default=None, repr=False, compare=False)   # (V,)
 
     @property
     def board_warp_mm(self) -> dict | None:
@@ -357,6 +361,8 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         board_warp=warp,
         warnings=warnings,
         jacobians=(blocks.residuals, blocks.A, blocks.B),
+        intrinsics_basis=M,
+        corners_per_view=problem.sizes.copy(),
     )
 
 

@@ -33,7 +33,7 @@ class AnalysisOptions:
     exclude: tuple[str, ...] = ()
     alpha: float = 0.05
     fit_groups: str = "auto"       # which groups feed sigma(range): tags when >= 2 tagged sessions
-    range_form: str = "linear"     # the form used for R(range); alternatives are always reported
+    range_form: str = "auto"       # the form of R(range): "auto" = QAIC's choice, or one forced; alternatives always reported
     bootstrap_seed: int = DEFAULT_SEED   # image-bootstrap intervals are seeded, so a re-run gives the same file
     bootstrap_resamples: int = DEFAULT_N_RESAMPLES
     validation_folds: int = 5      # k of the cross-validation by image (trust.py); 0 skips it

@@ -1,26 +1,40 @@
-"""How well the calibration knows where a point lands: the intrinsics covariance in pixels.
+"""How well the calibration knows where a point lands: projection uncertainty as mrcal defines it.
 
-Like mrcal's projection uncertainty, with the point held fixed in the camera frame: each pixel
-of a grid over the imager is unprojected with the nominal camera to a point at range r, and the
-(P, P) intrinsics covariance Sigma (poses marginalised: the calibration's Schur-complement
-covariance) is propagated to pixels by the projection's Jacobian J = d(uv)/d(intrinsics):
+A point is fixed in the reference frame of the calibration (the camera at calibration time,
+whose position is known only through the board poses), not in a camera frame that moves with
+every intrinsics error. Following mrcal (`mrcal.projection_uncertainty`, mrcal 2.x; its docs'
+"uncertainty" page, the method later named "mean-pcam"): the query point p, at pixel q and
+range r, is written in each board's frame, X_v = T_board_v_cam p; a perturbed calibration
+(intrinsics theta', poses T'_v) puts it back at the mean p' = 1/V sum_v T'_cam_board_v X_v and
+projects it with theta'. The gradient of that projection over the whole state,
 
-    C = J Sigma J^T (2 x 2),   sigma_px = sqrt(largest eigenvalue of C)  (1 sigma, worst direction).
+    dq/dtheta = d(project)/d(intrinsics),
+    dq/d(pose_v) = 1/V d(project)/dp [-[p - t_v]x, I]    (calibration.py's pose increments),
 
-A fixed camera-frame point projects through its direction only (x/z, y/z), so with this
-definition the map is the same at every range; mrcal's range dependence comes from re-fitting
-the reference frame, which a camera-frame SLAM measurement model does not do. Compare
-sigma_px with sigma(range): when it is a sizeable fraction of the pixel noise the calibration,
-not the detector, limits the model, and a SLAM filter should add C to R.
+is propagated with the calibration's full covariance sigma0^2 (J^T J)^-1, intrinsics-pose
+correlations included (calibration_state.py):
+
+    C = sigma0^2 g^T (J^T J)^-1 g (2 x 2),   sigma_px = sqrt(largest eigenvalue of C)  (worst direction).
+
+At infinity only the rotations move the point: dq/d(pose_v) = 1/V d(project)/dp [-[p]x, 0].
+
+This is the calibration's error of where a point lands, shared by every frame the camera
+takes (a bias of the whole map, not independent per measurement): it does not belong in R,
+which a filter takes as independent noise per measurement and frame. The cross-validation
+(validation.py) already includes it in what the held-out images see.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .calibration_state import CalibrationState
 from .camera import Camera
+from .pose_fit import cross_rows
 
 DEFAULT_GRID = (16, 12)   # (columns, rows) over the image
+METHOD = ("mrcal's: the point fixed in the reference frame, re-fitted as the mean over the board poses "
+          "(mean-pcam), the full covariance of intrinsics and poses")
 
 
 def unproject(camera: Camera, uv_px: np.ndarray, iterations: int = 30) -> np.ndarray:
@@ -54,47 +68,86 @@ def pixel_grid(image_size_px, grid=DEFAULT_GRID) -> tuple[np.ndarray, np.ndarray
     return (np.arange(cols) + 0.5) * w / cols - 0.5, (np.arange(rows) + 0.5) * h / rows - 0.5
 
 
-def projection_covariance(camera: Camera, params_cov: np.ndarray, points_cam_m: np.ndarray) -> np.ndarray:
-    """(N, 2, 2) pixel covariance J Sigma J^T of projecting fixed camera-frame points (N, 3)."""
-    _, J, _ = camera.project_with_jacobians(np.asarray(points_cam_m, dtype=float))
-    return np.einsum("nip,pq,njq->nij", J, np.asarray(params_cov, dtype=float), J)
-
-
 def worst_axis_sigma_px(cov: np.ndarray) -> np.ndarray:
-    """sqrt of the largest eigenvalue of each (..., 2, 2) covariance."""
-    return np.sqrt(np.clip(np.linalg.eigvalsh(cov)[..., -1], 0.0, None))
+    """sqrt of the largest eigenvalue of each (..., 2, 2) covariance (NaN stays NaN)."""
+    a, b, c = cov[..., 0, 0], 0.5 * (cov[..., 0, 1] + cov[..., 1, 0]), cov[..., 1, 1]
+    return np.sqrt(np.clip((a + c) / 2 + np.sqrt((a - c) ** 2 / 4 + b * b), 0.0, None))
 
 
-def projection_uncertainty(camera: Camera, params_cov: np.ndarray, ranges_m, grid=DEFAULT_GRID,
-                           range_kind: str = "euclidean") -> tuple[dict, dict]:
-    """-> (summary for the sensor-model file, full map for the analysis result).
+def reference_projection_cov(calibration, points_ref_m: np.ndarray, at_infinity: bool = False,
+                             state: CalibrationState | None = None) -> np.ndarray:
+    """(N, 2, 2) covariance of projecting points fixed in the calibration's reference frame (the
+    module docstring). points_ref_m (N, 3): metres; with at_infinity, directions (any scale).
+    NaN rows stay NaN."""
+    state = state or CalibrationState(calibration)
+    p = np.asarray(points_ref_m, dtype=float)
+    ok = np.all(np.isfinite(p), axis=1)
+    out = np.full((len(p), 2, 2), np.nan)
+    if not ok.any():
+        return out
+    p = p[ok]
+    _, J_params, J_point = calibration.camera.project_with_jacobians(p)       # (Q, 2, P), (Q, 2, 3)
+    T = np.asarray(calibration.T_cam_board, dtype=float)
+    V = len(T)
+    if at_infinity:   # only the rotations move a point at infinity: R X_v = p for every view
+        rot = np.broadcast_to(cross_rows(p, J_point)[:, None], (len(p), V, 2, 3))
+        trans = np.zeros_like(rot)
+    else:
+        rotated = p[:, None, :] - T[None, :, :3, 3]                          # R_v X_v = p - t_v, (Q, V, 3)
+        Jb = np.broadcast_to(J_point[:, None], (len(p), V, 2, 3))
+        rot, trans = cross_rows(rotated, Jb), Jb
+    g_pose = np.transpose(np.concatenate([rot, trans], axis=3), (0, 2, 1, 3)) / V   # (Q, 2, V, 6)
+    out[ok] = state.covariance(state.free_gradient(J_params), g_pose)
+    return out
 
-    ranges_m: the ranges (m) to evaluate at (e.g. the range groups'); range_kind: "euclidean"
-    (distance from the camera centre) or "depth" (z), as the residuals' ranges.
+
+def _map(calibration, state, rays: np.ndarray, shape, range_m: float | None, range_kind: str) -> np.ndarray:
+    if range_m is None:
+        cov = reference_projection_cov(calibration, rays, at_infinity=True, state=state)
+    else:
+        scale = range_m if range_kind == "depth" else range_m / np.linalg.norm(rays, axis=1, keepdims=True)
+        cov = reference_projection_cov(calibration, rays * scale, state=state)
+    return worst_axis_sigma_px(cov).reshape(shape)
+
+
+def _stats(m: np.ndarray, centre: float) -> dict:
+    finite = m[np.isfinite(m)]
+    return {"median_px": float(np.median(finite)) if finite.size else None,
+            "max_px": float(np.max(finite)) if finite.size else None, "at_center_px": centre}
+
+
+def projection_uncertainty(calibration, ranges_m, grid=DEFAULT_GRID, range_kind: str = "euclidean"
+                           ) -> tuple[dict, dict]:
+    """-> (summary for the sensor-model file, full maps for the analysis result).
+
+    calibration: a CalibrationResult (its Jacobians, poses and sigma0); ranges_m: the ranges (m)
+    to evaluate at (e.g. the range groups'); range_kind: "euclidean" (distance from the camera
+    centre) or "depth" (z), as the residuals' ranges. Every range gets a map, and so does infinity.
     """
+    camera = calibration.camera
+    state = CalibrationState(calibration)
     u, v = pixel_grid(camera.image_size_px, grid)
     uu, vv = np.meshgrid(u, v)                       # (rows, cols)
     rays = unproject(camera, np.c_[uu.ravel(), vv.ravel()])
     centre = unproject(camera, np.array([[(camera.image_size_px[0] - 1) / 2, (camera.image_size_px[1] - 1) / 2]]))
     ranges = sorted({round(float(r), 6) for r in np.atleast_1d(ranges_m) if np.isfinite(r) and r > 0}) or [1.0]
-    maps = []
-    for r in ranges:
-        scale = r if range_kind == "depth" else r / np.linalg.norm(rays, axis=1, keepdims=True)
-        sigma = worst_axis_sigma_px(projection_covariance(camera, params_cov, rays * scale))
-        maps.append(sigma.reshape(uu.shape))
-    c_scale = ranges[0] if range_kind == "depth" else ranges[0] / np.linalg.norm(centre, axis=1, keepdims=True)
-    at_centre = float(worst_axis_sigma_px(projection_covariance(camera, params_cov, centre * c_scale))[0])
+    maps = [_map(calibration, state, rays, uu.shape, r, range_kind) for r in ranges]
+    centres = [float(_map(calibration, state, centre, (1,), r, range_kind)[0]) for r in ranges]
+    at_infinity = _map(calibration, state, rays, uu.shape, None, range_kind)
+    infinity_centre = float(_map(calibration, state, centre, (1,), None, range_kind)[0])
     stack = np.stack(maps)
-    finite = stack[np.isfinite(stack)]
     summary = {
-        "definition": "1-sigma pixel error of projecting a fixed camera-frame point, worst direction: "
-                      "sqrt(max eigenvalue of J Sigma J^T), J = d(pixel)/d(intrinsics); the same at every range",
+        "definition": "1-sigma pixel error of projecting a point fixed in the calibration's reference frame, "
+                      "worst direction: sqrt(max eigenvalue of sigma0^2 g^T (J^T J)^-1 g) over the whole state "
+                      "(intrinsics and board poses); a shared error of the calibration, not per-measurement noise",
+        "method": METHOD,
         "range_m": ranges,
         "grid": list(grid),
-        "median_px": float(np.median(finite)) if finite.size else None,
-        "max_px": float(np.max(finite)) if finite.size else None,
-        "at_center_px": at_centre,
+        **_stats(stack, centres[0]),
+        "per_range": [{"range_m": r, **_stats(m, c)} for r, m, c in zip(ranges, maps, centres)],
+        "at_infinity": _stats(at_infinity, infinity_centre),
     }
-    full = {**summary, "u_px": u.tolist(), "v_px": v.tolist(),
-            "sigma_px": [np.where(np.isfinite(m), np.round(m, 6), None).tolist() for m in maps]}
+    r6 = lambda m: np.where(np.isfinite(m), np.round(m, 6), None).tolist()  # noqa: E731
+    full = {**summary, "u_px": u.tolist(), "v_px": v.tolist(), "sigma_px": [r6(m) for m in maps],
+            "sigma_at_infinity_px": r6(at_infinity)}
     return summary, full

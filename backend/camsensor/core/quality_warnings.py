@@ -1,6 +1,10 @@
-"""Warnings that help: each says what is wrong and what to do, and none fires on a healthy result.
+"""Findings that help: each says what is wrong and what to do, and none fires on a healthy result.
 
-Pure functions of the pipeline's stage outputs; analysis.py collects them into `warnings`.
+Pure functions of the pipeline's stage outputs, each returning a list of verdict.Finding (empty
+when all is well); trust.py collects them into the verdict and the result's `warnings`. Advice
+that could contradict other advice takes what it depends on as an argument (e.g. the RMS check
+advises a richer camera model only when the distortion is pinned down and a shared lens-model
+field is seen), so the findings of one analysis never disagree.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ import numpy as np
 
 from .camera import Camera
 from .projection_uncertainty import unproject
-from .systematic import SYSTEMATIC_THRESHOLD
+from .verdict import Finding
 
 # RMS rule: 1 px for images up to 2 MP (1920 x 1080, diagonal 2203 px), scaled with the image
 # diagonal above. Sharp corners are located to 0.05-0.5 px by subpixel refinement, so a 1 px
@@ -28,30 +32,53 @@ DISTORTION_EFFECT_PX = 1.0
 TAG_TOLERANCE = 0.1   # of the band width, on either side
 
 
-def convergence_warnings(calibration) -> list[str]:
+def convergence_warnings(calibration) -> list[Finding]:
     """The solver stopped before converging (works with results that lack `converged`)."""
     if getattr(calibration, "converged", True):
         return []
     iterations = getattr(calibration, "iterations", None)
     message = getattr(calibration, "message", "") or "stopped early"
-    return [f"the calibration did not converge ({message}"
-            + (f", {iterations} iterations" if iterations is not None else "")
-            + "): its parameters and the noise model are not trustworthy; check the board size and the "
-              "detections, remove bad images, or use a simpler camera model"]
+    return [Finding("not_converged", "poor",
+                    f"the calibration did not converge ({message}"
+                    + (f", {iterations} iterations" if iterations is not None else "")
+                    + "): its parameters and the noise model are not trustworthy",
+                    "check the board size and the detections, remove bad images, or use a simpler camera model",
+                    rank=0)]
 
 
 def rms_limit_px(image_size_px) -> float:
     return RMS_LIMIT_PX * max(1.0, math.hypot(*image_size_px) / RMS_REFERENCE_DIAGONAL_PX)
 
 
-def rms_warnings(rms_px: float, image_size_px) -> list[str]:
+def good_sigma_px(image_size_px) -> tuple[float, float]:
+    """What good corners reach: 0.1-0.2 px at VGA (diagonal 800 px), scaled by the image diagonal."""
+    scale = math.hypot(*image_size_px) / 800.0
+    return 0.1 * scale, 0.2 * scale
+
+
+def noise_level(sigma_px: float, image_size_px) -> dict:
+    """One judgement of a noise sigma (or RMS) at this resolution, on one scale with the RMS check:
+    good up to the top of what good corners reach, fair up to the RMS limit, high above it."""
+    lo, hi = good_sigma_px(image_size_px)
+    limit = max(rms_limit_px(image_size_px), hi)
+    level = "good" if sigma_px <= hi else "fair" if sigma_px <= limit else "high"
+    return {"level": level, "sigma_px": float(sigma_px), "good_px": [lo, hi], "limit_px": limit}
+
+
+def rms_warnings(rms_px: float, image_size_px, richer_model_helps: bool = False) -> list[Finding]:
+    """richer_model_helps: a field shared by all images in image coordinates was seen and the
+    distortion is pinned down (trust.py decides): only then is a richer camera model advised."""
     limit = rms_limit_px(image_size_px)
     if not rms_px > limit:
         return []
     w, h = image_size_px
-    return [f"the calibration RMS {rms_px:.2f} px is high for {w}x{h} images (expect below {limit:.1f} px): "
-            "look for blurred images or misdetected corners (the residual arrows show them), check the board's "
-            "square size and corner count, or try a richer camera model"]
+    action = ("try a richer camera model (e.g. rational): a lens-model error shared by every image is part of it"
+              if richer_model_helps else
+              "look for blurred images or misdetected corners (the residual arrows show them) and check the "
+              "board's square size and corner count")
+    return [Finding("rms_high", "caution",
+                    f"the calibration RMS {rms_px:.2f} px is high for {w}x{h} images (expect below {limit:.1f} px)",
+                    action, rank=1)]
 
 
 def distortion_effect_px(camera: Camera, name: str) -> float:
@@ -68,10 +95,8 @@ def distortion_effect_px(camera: Camera, name: str) -> float:
     return float(np.nanmax(shift))
 
 
-def distortion_warnings(camera: Camera, params_std: dict, corner_uncertainty_px: float | None = None) -> list[str]:
-    """One warning naming every coefficient with std > |value| / 3 whose own effect at the image
-    corners exceeds 1 px; corner_uncertainty_px (e.g. projection_uncertainty's max_px) says what the
-    correlated coefficients together leave uncertain there."""
+def loose_distortion(camera: Camera, params_std: dict) -> list[str]:
+    """The coefficients with std > |value| / 3 whose own effect at the image corners exceeds 1 px."""
     loose = []
     for name, value in camera.distortion.items():
         std = float(params_std.get(name, 0.0))
@@ -80,17 +105,31 @@ def distortion_warnings(camera: Camera, params_std: dict, corner_uncertainty_px:
         effect = distortion_effect_px(camera, name)
         if effect > DISTORTION_EFFECT_PX:
             loose.append(f"{name} = {value:.3g} +- {std:.2g} (moves the image corners by {effect:.1f} px)")
+    return loose
+
+
+def distortion_warnings(camera: Camera, params_std: dict, corner_uncertainty_px: float | None = None,
+                        rms_ok: bool = True) -> list[Finding]:
+    """One finding naming every loosely determined coefficient (loose_distortion);
+    corner_uncertainty_px (e.g. projection_uncertainty's max_px) says what the correlated
+    coefficients together leave uncertain there. The advice is to cover the image corners; fewer
+    distortion terms only when the residuals are fine (rms_ok), since a lens that needs the terms
+    would then fit worse."""
+    loose = loose_distortion(camera, params_std)
     if not loose:
         return []
     where = (f"; together they leave the projection near the image corners uncertain by up to "
              f"{corner_uncertainty_px:.1f} px (1 sigma)" if corner_uncertainty_px else "")
-    return [f"distortion poorly determined: {', '.join(loose)}{where}. The images do not pin the distortion "
-            "down: photograph the board near the image corners and edges, or choose a camera model with fewer "
-            "distortion terms"]
+    action = ("photograph the board near the image corners and edges"
+              + (", or choose a camera model with fewer distortion terms" if rms_ok else
+                 " (the RMS is high too, so first pin the distortion down there, then judge the camera model)"))
+    return [Finding("distortion_loose", "caution",
+                    f"distortion poorly determined: {', '.join(loose)}{where}. The images do not pin the distortion "
+                    "down", action, rank=1)]
 
 
 def tag_mismatch_warnings(sessions, session_of_view: np.ndarray, image_names: list[str],
-                          image_range_m: np.ndarray, tolerance: float = TAG_TOLERANCE) -> list[str]:
+                          image_range_m: np.ndarray, tolerance: float = TAG_TOLERANCE) -> list[Finding]:
     """Per image, by its board distance (median corner range), not per corner: a tilted board
     spans a range of distances, and its far corners leaving the band is no sign of a wrong tag.
 
@@ -113,18 +152,159 @@ def tag_mismatch_warnings(sessions, session_of_view: np.ndarray, image_names: li
             continue
         ro = image_range_m[outside]
         names = ", ".join(image_names[i] for i in outside[:5]) + (" ..." if outside.size > 5 else "")
-        out.append(f"session {session.label}: {outside.size} of {members.size} images have the board at "
-                   f"{ro.min() * 100:.0f}-{ro.max() * 100:.0f} cm (median corner range), outside its tag "
-                   f"{lo * 100:.0f}-{hi * 100:.0f} cm ({names}); check the tag, the board's square size, "
-                   "or move those images to the right session")
+        out.append(Finding("tag_mismatch", "caution",
+                           f"session {session.label}: {outside.size} of {members.size} images have the board at "
+                           f"{ro.min() * 100:.0f}-{ro.max() * 100:.0f} cm (median corner range), outside its tag "
+                           f"{lo * 100:.0f}-{hi * 100:.0f} cm ({names})",
+                           "check the tag, the board's square size, or move those images to the right session",
+                           rank=1))
     return out
 
 
-def systematic_warnings(fraction: float, threshold: float = SYSTEMATIC_THRESHOLD) -> list[str]:
-    if not fraction > threshold:
+def image_rms_warnings(rows) -> list[Finding]:
+    """Images whose RMS is far above the others' (a misdetection, blur, a moved board)."""
+    rms = np.array([r["rms_px"] for r in rows if r["used"]])
+    if rms.size < 3:
         return []
-    inflation = 1.0 / math.sqrt(max(1.0 - fraction, 1e-9))
-    return [f"{fraction:.0%} of the residual variance is systematic (a smooth pattern over the board, not noise): "
-            f"R estimated from these residuals is inflated by {inflation:.2f}x in sigma and its errors are correlated "
-            "over the board. Use a flatter, stiffer board (glass or aluminium), a richer camera model, "
-            "and check the focus; random_sigma_px shows the noise without the pattern"]
+    median = float(np.median(rms))
+    return [Finding("image_rms", "caution",
+                    f"image {r['name']}: RMS {r['rms_px']:.3f} px is {r['rms_px'] / median:.1f}x the median "
+                    f"{median:.3f} px", "look at its residual arrows and consider excluding it", rank=1)
+            for r in rows if r["used"] and r["rms_px"] > 3 * median and r["rms_px"] > 0.2]
+
+
+def model_error_warnings(parts: dict, distortion_loose: bool, threshold: float) -> list[Finding]:
+    """The model-error parts (model_error.py) worth acting on: the target's (R is inflated by them
+    for use), the shared lens-model field (it stays in use)."""
+    shares = parts["shares"]
+    out = []
+    target = parts["target_share"]
+    if target > threshold:
+        colour = shares["square_colour"]
+        out.append(Finding(
+            "target_error", "caution",
+            f"{target:.0%} of the residual variance is the target's (its shape {shares['board_field']:.0%}, the "
+            f"square colours {colour:.0%}): R is inflated by {parts['r_inflation_from_target']:.2f}x in sigma for "
+            "use, where these errors are absent",
+            "use a flatter, stiffer board (or --board-warp for a bow)"
+            + (" and check the corner detector's colour bias" if colour > threshold / 2 else ""), rank=2))
+    if shares["image_field"] > threshold:
+        out.append(Finding(
+            "lens_model_error", "caution",
+            f"{shares['image_field']:.0%} of the residual variance is a field shared by all images in image "
+            "coordinates: an error of the camera model, which stays in use (R includes it, but at a given pixel it "
+            "is the same in every frame, not independent noise)",
+            "photograph the board near the image corners and edges first: the distortion is not pinned down there"
+            if distortion_loose else "try a richer camera model (e.g. rational)", rank=2))
+    return out
+
+
+def validation_warnings(doc: dict, parts: dict | None, distortion_loose: bool) -> list[Finding]:
+    """What the cross-validation (validation.py) says against R, each outside the band it carries
+    (coverage, mean NIS) or beyond the pooled chi2's 0.1% point and an effect size (the images' chi2
+    ratios); and a finding whenever it did not run."""
+    from .validation import CHI2_P, IMAGE_CHI2_RATIO, SMOOTH_CHI2_RATIO
+
+    if doc.get("skipped"):
+        if not doc.get("k"):
+            return [Finding("validation_off", "caution",
+                            "the cross-validation was turned off (0 folds): R is not checked on held-out images",
+                            "run with cross-validation (the default 5 folds)", rank=8)]
+        return [Finding("validation_skipped", "caution",
+                        f"the cross-validation was skipped ({doc['skipped']}): R is not checked on held-out images",
+                        "add images: at least 4 for two folds, 10 or more for a useful check", rank=8)]
+    out = []
+    cov, lo_hi = doc.get("coverage95"), doc.get("coverage95_band")
+    scale = math.sqrt(doc["mean_nis"] / doc["mean_nis_expected"]) if doc.get("mean_nis_expected") else None
+    if cov is not None and lo_hi and cov < lo_hi[0]:
+        out.append(Finding(
+            "coverage_low", "poor",
+            f"held-out corners fall inside their predicted 95% ellipse {cov:.1%} of the time (expected "
+            f"{doc['coverage95_expected']:.1%}, band {lo_hi[0]:.1%}-{lo_hi[1]:.1%}): R is too small, and a filter "
+            "using it is overconfident", f"scale sigma by about {scale:.2f} (R by {scale * scale:.2f}) or find what "
+                                         "the noise model misses (the model-error parts)", rank=3))
+    elif cov is not None and lo_hi and cov > lo_hi[1]:
+        out.append(Finding(
+            "coverage_high", "caution",
+            f"held-out corners fall inside their predicted 95% ellipse {cov:.1%} of the time (expected "
+            f"{doc['coverage95_expected']:.1%}, band {lo_hi[0]:.1%}-{lo_hi[1]:.1%}): R is larger than the held-out "
+            "images need, so a filter using it is conservative",
+            f"sigma could be scaled by about {scale:.2f}; first check the images for outliers", rank=5))
+    images = doc.get("images") or {}
+    ratio, p = images.get("chi2_ratio"), images.get("p_value")
+    if (ratio is not None and p is not None and ratio > IMAGE_CHI2_RATIO and p < CHI2_P
+            and not any(f.code == "coverage_low" for f in out)):
+        out.append(Finding(
+            "image_chi2_high", "caution",
+            f"the held-out images' residuals are {ratio:.2f}x what R and the calibration's own error explain "
+            f"(chi2 per degree of freedom, p = {p:.1g}): some images err more than R says",
+            "look for images with a high chi2 in the cross-validation table and exclude or re-take them", rank=4))
+    s_ratio, s_p = images.get("smooth_chi2_ratio"), images.get("smooth_p_value")
+    if s_ratio is not None and s_p is not None and s_ratio > SMOOTH_CHI2_RATIO and s_p < CHI2_P:
+        shares = (parts or {}).get("shares", {})
+        if parts and parts["target_share"] > 0.1:
+            action = "fix the target first (a flatter board, or --board-warp for a bow)"
+        elif shares.get("image_field", 0.0) > 0.1 and not distortion_loose:
+            action = "try a richer camera model (e.g. rational): the correlated part is shared by all images"
+        else:
+            action = ("a filter that takes an image's corners as independent is overconfident: use fewer corners per "
+                      "image, or inflate R when many are used")
+        out.append(Finding(
+            "correlated_within_image", "caution",
+            f"the held-out images' errors are correlated within each image: their smooth part is {s_ratio:.1f}x what "
+            f"independent corner errors with this R give (p = {s_p:.1g})", action, rank=4))
+    return out
+
+
+def projection_warnings(summary: dict, sigma_at_ranges_px) -> list[Finding]:
+    """The calibration's own error of where a point lands (projection_uncertainty.py) next to the
+    pixel noise at the same ranges: a note above 0.3 of it. Only a note: the point is held fixed in
+    the calibration's frame, while a filter estimates the pose with the same camera, which takes up
+    much of this error (the cross-validation's held-out images include what is left of it)."""
+    per_range = summary.get("per_range") or []
+    ratios = [p["median_px"] / s for p, s in zip(per_range, np.atleast_1d(sigma_at_ranges_px))
+              if p.get("median_px") is not None and s > 0]
+    if not ratios or max(ratios) <= 0.3:
+        return []
+    worst = max(ratios)
+    return [Finding(
+        "projection_uncertainty", "note",
+        f"the calibration's own error of where a point lands (projection uncertainty, median up to "
+        f"{max(p['median_px'] for p in per_range):.2f} px) is {worst:.1f}x the pixel noise at the same ranges; it is "
+        "one error shared by every frame (a bias of the map), not per-measurement noise, so it does not belong in R",
+        "add images that cover the ranges and image areas the camera will be used at", rank=6)]
+
+
+def precision_warnings(precision: dict, ratio: float = 2.0) -> list[Finding]:
+    """A note when the told std of an intrinsic (the image jackknife's, when larger) is well above
+    the per-corner std that mrcal and OpenCV report."""
+    loose = [(name, p["std"] / p["std_per_corner"]) for name, p in precision.items()
+             if p.get("std_per_corner") and p["std"] > ratio * p["std_per_corner"]]
+    if not loose:
+        return []
+    text = ", ".join(f"{n} {r:.1f}x" for n, r in sorted(loose, key=lambda t: -t[1]))
+    return [Finding("per_corner_std_optimistic", "note",
+                    f"the per-corner std (mrcal's and OpenCV's) is optimistic: the intrinsics vary between images more "
+                    f"than it says ({text}); the told std is the image jackknife's",
+                    "read the told std as the precision; the per-corner std assumes independent corner errors",
+                    rank=7)]
+
+
+# Below this many images per session the image bootstrap's 95% intervals hold the truth less often
+# than 93% when the images' sigmas differ (bench/bench_coverage.py, 400 seeds; docs/trust.md).
+INTERVAL_MIN_IMAGES = 10
+INTERVAL_COVERAGE_FEW = "82-90% at 5 images per session"
+
+
+def few_images_warnings(session_of_view, sessions, range_model) -> list[Finding]:
+    """The range model's intervals with too few images per session to be honest."""
+    counts = np.bincount(np.asarray(session_of_view, dtype=int), minlength=len(sessions))
+    few = [(s.label, int(c)) for s, c in zip(sessions, counts) if 0 < c < INTERVAL_MIN_IMAGES]
+    if not few or range_model.bootstrap is None:
+        return []
+    listed = ", ".join(f"{label} ({c})" for label, c in few[:5]) + (" ..." if len(few) > 5 else "")
+    return [Finding("few_images", "caution",
+                    f"{len(few)} session(s) have fewer than {INTERVAL_MIN_IMAGES} images: {listed}. With so few, the "
+                    f"95% intervals of R hold the truth less often than 95% ({INTERVAL_COVERAGE_FEW} when the images' "
+                    "noise differs)",
+                    f"take at least {INTERVAL_MIN_IMAGES} images per session", rank=6)]

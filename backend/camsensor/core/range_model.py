@@ -420,7 +420,7 @@ def _floor_warnings(m: RangeModel) -> list[str]:
             f"sigma is floored at {m.floor_px:.3f} px there"]
 
 
-def fit_range_model(groups: list[GroupSigma], form: str = "linear", *, error_scale: str = "birge",
+def fit_range_model(groups: list[GroupSigma], form: str = "auto", *, error_scale: str = "birge",
                     floor_px: float | None = None, per_axis: bool = True, images: ImageSums | None = None,
                     n_resamples: int = DEFAULT_N_RESAMPLES, rng: np.random.Generator | None = None,
                     weights: np.ndarray | None = None) -> RangeModel:
@@ -431,11 +431,12 @@ def fit_range_model(groups: list[GroupSigma], form: str = "linear", *, error_sca
     groups : list of GroupSigma
         One per range group: its mean range (m), pooled per-axis sigma (px), standard
         error (None: the Gaussian formula from sigma and n) and corner count.
-    form : {"linear", "constant", "inverse", "quadratic", "auto"}, optional
-        The form `sigma_px` evaluates: "linear" (the paper's, sigma = a * range + b,
-        default), "constant", "inverse" (c0 + c1 / range), "quadratic", or "auto" (the
-        QAIC choice, see the module docstring). Whatever the form, `a_px_per_m` / `b_px` report the linear fit, and every
-        form that can be fitted is listed in `alternatives`.
+    form : {"auto", "linear", "constant", "inverse", "quadratic"}, optional
+        The form `sigma_px` evaluates: "auto" (default: the QAIC choice, see the module
+        docstring), or one forced: "linear" (the paper's, sigma = a * range + b), "constant",
+        "inverse" (c0 + c1 / range), "quadratic"; `fit["form_choice"]` says which. Whatever
+        the form, `a_px_per_m` / `b_px` report the linear fit, and every form that can be
+        fitted is listed in `alternatives`.
     error_scale : {"birge", "known", "chi2"}, optional
         How the parameter errors are scaled (see the module docstring); default "birge":
         inflated by max(1, chi2/dof), which allows for overdispersion between groups.
@@ -515,8 +516,8 @@ def fit_range_model(groups: list[GroupSigma], form: str = "linear", *, error_sca
     if images is not None and boot is None:
         model.notes.append(fallback)
     if per_axis and all(g.sigma_u_px is not None and g.sigma_v_px is not None for g in groups):
-        model.per_axis = {ax: _fit(groups, model.form, error_scale, floor_px, axis="_" + ax, boot=boot)
-                          for ax in ("u", "v")}
+        model.per_axis = {ax: _fit(groups, model.form, error_scale, floor_px, axis="_" + ax, boot=boot,
+                                   form_choice="the pooled fit's form") for ax in ("u", "v")}
     return model
 
 
@@ -531,163 +532,239 @@ def _resampled(boot: dict, axis: str, s: np.ndarray, se: np.ndarray, n: np.ndarr
     return s_b, m["range_m"], se_b
 
 
-def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float | None, axis: str,
-         boot: dict | None = None) -> RangeModel:
-    r = np.array([g.range_m for g in groups], dtype=float)
-    s = np.array([getattr(g, f"sigma{axis}_px") for g in groups], dtype=float)
-    if not np.all(np.isfinite(s) & (s > 0)):
-        raise ValueError(f"every group needs sigma{axis}_px > 0 for the per-axis fit")
-    se = np.array([_stderr(g, axis) for g in groups], dtype=float)
-    n = np.array([int(g.n) for g in groups], dtype=float)
-    lo = min(float(g.range_lo_m if g.range_lo_m is not None else g.range_m) for g in groups)
-    hi = max(float(g.range_hi_m if g.range_hi_m is not None else g.range_m) for g in groups)
-    lo, hi = min(lo, float(r.min())), max(hi, float(r.max()))
-    n_groups, n_ranges = len(groups), len(np.unique(r))
-    floor = float(floor_px) if floor_px is not None else max(DEFAULT_MIN_FLOOR_PX, 0.5 * float(s.min()))
-    notes: list[str] = []
+@dataclass
+class _FitData:
+    """One axis' group values, as the fit reads them: ranges r, sigmas s, stated errors se and
+    corner counts n (G,), the observed range [lo, hi] and the floor."""
+    r: np.ndarray
+    s: np.ndarray
+    se: np.ndarray
+    n: np.ndarray
+    lo: float
+    hi: float
+    floor: float
 
-    alternatives = []
+    @classmethod
+    def of(cls, groups: list[GroupSigma], axis: str, floor_px: float | None) -> "_FitData":
+        s = np.array([getattr(g, f"sigma{axis}_px") for g in groups], dtype=float)
+        if not np.all(np.isfinite(s) & (s > 0)):
+            raise ValueError(f"every group needs sigma{axis}_px > 0 for the per-axis fit")
+        r = np.array([g.range_m for g in groups], dtype=float)
+        lo = min(float(g.range_lo_m if g.range_lo_m is not None else g.range_m) for g in groups)
+        hi = max(float(g.range_hi_m if g.range_hi_m is not None else g.range_m) for g in groups)
+        floor = float(floor_px) if floor_px is not None else max(DEFAULT_MIN_FLOOR_PX, 0.5 * float(s.min()))
+        return cls(r=r, s=s, se=np.array([_stderr(g, axis) for g in groups], dtype=float),
+                   n=np.array([int(g.n) for g in groups], dtype=float),
+                   lo=min(lo, float(r.min())), hi=max(hi, float(r.max())), floor=floor)
+
+    @property
+    def n_groups(self) -> int:
+        return len(self.r)
+
+    @property
+    def n_ranges(self) -> int:
+        return len(np.unique(self.r))
+
+
+@dataclass
+class _Overdispersion:
+    """c-hat and, with the image bootstrap, the resampled group values it came from."""
+    c_hat_raw: float
+    source: str
+    resampled: tuple | None = None        # (s_b, r_b, se_b) of the valid resamples, (B', G) each
+    n_valid: int = 0
+    group_ci: np.ndarray | None = None    # (G, 2) studentized group intervals
+    several: np.ndarray | None = None     # (G,) groups of >= 2 images
+    n_img: int = 0
+    n_strata: int = 0
+    param_dof: int = 1
+
+    @property
+    def c_hat(self) -> float:
+        return max(1.0, self.c_hat_raw)
+
+
+def _fit_alternatives(d: _FitData, error_scale: str) -> list[dict]:
+    """Every form fitted by weighted least squares, or skipped with the reason (too few groups)."""
+    out = []
     for f in ("constant", "inverse", "quadratic", "linear"):
         need = _FORMS[f][2]
-        if n_groups < need or n_ranges < len(_FORMS[f][0]):
-            why = f"needs >= {need} range groups at distinct ranges (have {n_groups} at {n_ranges} ranges)"
-            alternatives.append({"form": f, "skipped": why, "aic": None})
+        if d.n_groups < need or d.n_ranges < len(_FORMS[f][0]):
+            why = f"needs >= {need} range groups at distinct ranges (have {d.n_groups} at {d.n_ranges} ranges)"
+            out.append({"form": f, "skipped": why, "aic": None})
         else:
-            alternatives.append(_wls(f, r, s, se, error_scale, lo, hi))
-    fitted = [a for a in alternatives if "skipped" not in a]
-    by_form = {a["form"]: a for a in alternatives}
+            out.append(_wls(f, d.r, d.s, d.se, error_scale, d.lo, d.hi))
+    return out
 
-    # ---- overdispersion: c-hat, from the image bootstrap or from the most general form
-    group_ci = None
-    if boot is not None:
-        s_b, r_b, se_b = _resampled(boot, axis, s, se, n)
-        valid = np.all(np.isfinite(s_b) & np.isfinite(r_b) & np.isfinite(se_b), axis=1)
-        s_b, r_b, se_b = s_b[valid], r_b[valid], se_b[valid]
-        m_img = boot["sums"].images_per_group().astype(float)
-        several = m_img >= 2          # a one-image group has no image-to-image spread to resample
-        ratio = np.var(s_b[:, several], axis=0, ddof=1) * m_img[several] / (m_img[several] - 1.0) / se[several] ** 2
-        c_hat_raw = float(np.mean(ratio))
-        c_hat_source = (f"image bootstrap: mean over groups of var(group sigma) / stated variance "
-                        f"({valid.sum()} resamples)")
-        group_ci = studentized_group_ci95(boot["sums"], boot["weights"][valid], axis, estimate=s).T
+
+def _overdispersion(d: _FitData, fitted: list[dict], boot: dict | None, axis: str) -> _Overdispersion:
+    """c-hat: from the image bootstrap (the groups' resample variance over their stated variance)
+    when given, else chi2/dof of the most general fitted form with dof > 0."""
+    if boot is None:
+        general = max((a for a in fitted if a["dof"] > 0), key=lambda a: len(a["params"]), default=None)
+        if general is None:
+            return _Overdispersion(1.0, "1 (no form with dof > 0)")
+        return _Overdispersion(general["chi2"] / general["dof"],
+                               f"chi2/dof of the {general['form']} fit (the most general with dof > 0)")
+    s_b, r_b, se_b = _resampled(boot, axis, d.s, d.se, d.n)
+    valid = np.all(np.isfinite(s_b) & np.isfinite(r_b) & np.isfinite(se_b), axis=1)
+    s_b, r_b, se_b = s_b[valid], r_b[valid], se_b[valid]
+    m_img = boot["sums"].images_per_group().astype(float)
+    several = m_img >= 2          # a one-image group has no image-to-image spread to resample
+    # the bootstrap variance over m images is (m - 1) / m of the sampling variance: m / (m - 1) undoes it
+    ratio = (np.var(s_b[:, several], axis=0, ddof=1) * m_img[several] / (m_img[several] - 1.0)
+             / d.se[several] ** 2)
+    n_img, n_strata = len(boot["sums"].image), len(set(boot["sums"].stratum))
+    return _Overdispersion(
+        c_hat_raw=float(np.mean(ratio)),
+        source=f"image bootstrap: mean over groups of var(group sigma) / stated variance ({valid.sum()} resamples)",
+        resampled=(s_b, r_b, se_b), n_valid=int(valid.sum()),
+        group_ci=studentized_group_ci95(boot["sums"], boot["weights"][valid], axis, estimate=d.s).T,
+        several=several, n_img=n_img, n_strata=n_strata,
         # the parameters rest on every image: M images in S sessions, M / S per session to
         # resample, M - S degrees of freedom
-        n_img, n_strata = len(boot["sums"].image), len(set(boot["sums"].stratum))
-        param_dof = max(n_img - n_strata, 1)
-    else:
-        general = max((a for a in fitted if a["dof"] > 0), key=lambda a: len(a["params"]), default=None)
-        c_hat_raw = general["chi2"] / general["dof"] if general else 1.0
-        c_hat_source = (f"chi2/dof of the {general['form']} fit (the most general with dof > 0)" if general
-                        else "1 (no form with dof > 0)")
-    c_hat = max(1.0, c_hat_raw)
+        param_dof=max(n_img - n_strata, 1))
 
+
+def _rank_by_qaic(fitted: list[dict], c_hat: float) -> tuple[str, str]:
+    """QAIC = chi2 / c-hat + 2k, its rank, delta and Akaike weight on each fitted form (in place)
+    -> (the preferred form by the parsimony rule, the form plain AIC prefers)."""
     for a in fitted:
-        k = len(a["params"])
-        a["qaic"] = a["chi2"] / c_hat + 2.0 * k
+        a["qaic"] = a["chi2"] / c_hat + 2.0 * len(a["params"])
     qaic = {a["form"]: a["qaic"] for a in fitted}
     best_q, best_a = min(qaic.values()), min(a["aic"] for a in fitted)
     total = sum(math.exp(-0.5 * (q - best_q)) for q in qaic.values())
     for rank, a in enumerate(sorted(fitted, key=lambda a: a["qaic"]), 1):
         a["rank"], a["delta_qaic"], a["delta_aic"] = rank, a["qaic"] - best_q, a["aic"] - best_a
         a["akaike_weight"] = math.exp(-0.5 * a["delta_qaic"]) / total     # QAIC weight
-    preferred = _preferred(qaic)
-    aic_best = min(fitted, key=lambda a: a["aic"])["form"]
+    return _preferred(qaic), min(fitted, key=lambda a: a["aic"])["form"]
 
-    # ---- image bootstrap of every fitted form: intervals, covariance, selection frequency
-    bootstrap = None
-    ci95_method = _CI95_METHODS[error_scale]
-    if boot is not None:
-        chosen_b = {}
-        for a in fitted:
-            names = list(a["params"])
-            coef_b, chi2_b = wls_batch(a["form"], r_b, s_b, se_b)
-            ok = np.all(np.isfinite(coef_b), axis=1)
-            a["ci95_analytic"], a["stderr_analytic"] = a["ci95"], a["stderr"]
-            lo_hi = expanded_percentile_ci95(coef_b[ok], n_img / n_strata, param_dof)
-            a["ci95"] = {nm: [float(lo_hi[0, j]), float(lo_hi[1, j])] for j, nm in enumerate(names)}
-            a["stderr"] = {nm: float(np.std(coef_b[ok, j], ddof=1)) for j, nm in enumerate(names)}
-            a["cov"] = np.atleast_2d(np.cov(coef_b[ok].T)).tolist()
-            a["ci_quantile"] = float(ndtri(0.975))
-            chosen_b[a["form"]] = chi2_b / c_hat + 2.0 * len(names)
-        forms_b = list(chosen_b)
-        q_b = np.stack([chosen_b[f] for f in forms_b], axis=1)                       # (B, F)
-        # each resample's choice by the fit's own rule; resamples where no form could be fitted
-        # do not vote
-        pick = _preferred_rows(q_b[np.isfinite(q_b).any(axis=1)], forms_b)
-        freq = {f: float(np.mean(pick == j)) if len(pick) else 0.0 for j, f in enumerate(forms_b)}
-        for a in fitted:
-            a["selection_frequency"] = freq[a["form"]]
-        n_b = int(len(boot["weights"]))
-        ci95_method = (f"image bootstrap, {n_b} resamples within sessions; parameters: {CI95_KIND} "
-                       f"(Hesterberg 2015; {param_dof} image degrees of freedom); group sigmas: {GROUP_CI95_KIND}")
-        bootstrap = {"n_resamples": n_b, "n_valid": int(valid.sum()), "unit": "image",
-                     "strata": "session", "n_images": int(len(boot["sums"].image)),
-                     "n_strata": int(len(set(boot["sums"].stratum))),
-                     "selection_frequency": freq,
-                     "selection_rule": f"QAIC with the fit's c-hat, simplest form within {QAIC_PARSIMONY:g}"}
 
+def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, n_resamples: int) -> dict:
+    """Refit every form on each image resample (in place: percentile intervals, stderr, cov and
+    how often the fit's own rule picks it) -> the result's `bootstrap` section."""
+    s_b, r_b, se_b = od.resampled
+    qaic_b = {}
+    for a in fitted:
+        names = list(a["params"])
+        coef_b, chi2_b = wls_batch(a["form"], r_b, s_b, se_b)
+        ok = np.all(np.isfinite(coef_b), axis=1)
+        a["ci95_analytic"], a["stderr_analytic"] = a["ci95"], a["stderr"]
+        lo_hi = expanded_percentile_ci95(coef_b[ok], od.n_img / od.n_strata, od.param_dof)
+        a["ci95"] = {nm: [float(lo_hi[0, j]), float(lo_hi[1, j])] for j, nm in enumerate(names)}
+        a["stderr"] = {nm: float(np.std(coef_b[ok, j], ddof=1)) for j, nm in enumerate(names)}
+        a["cov"] = np.atleast_2d(np.cov(coef_b[ok].T)).tolist()
+        a["ci_quantile"] = float(ndtri(0.975))
+        qaic_b[a["form"]] = chi2_b / od.c_hat + 2.0 * len(names)
+    forms_b = list(qaic_b)
+    q_b = np.stack([qaic_b[f] for f in forms_b], axis=1)                       # (B, F)
+    # each resample's choice by the fit's own rule; resamples where no form could be fitted do not vote
+    pick = _preferred_rows(q_b[np.isfinite(q_b).any(axis=1)], forms_b)
+    freq = {f: float(np.mean(pick == j)) if len(pick) else 0.0 for j, f in enumerate(forms_b)}
+    for a in fitted:
+        a["selection_frequency"] = freq[a["form"]]
+    return {"n_resamples": int(n_resamples), "n_valid": od.n_valid, "unit": "image",
+            "strata": "session", "n_images": od.n_img, "n_strata": od.n_strata,
+            "selection_frequency": freq,
+            "selection_rule": f"QAIC with the fit's c-hat, simplest form within {QAIC_PARSIMONY:g}"}
+
+
+def _chosen_form(form: str, preferred: str, d: _FitData, by_form: dict, notes: list[str]) -> str:
+    """The form sigma_px evaluates: QAIC's preference for "auto", else the one asked for;
+    constant when all groups sit at one range."""
     chosen = preferred if form == "auto" else form
-    if n_ranges < 2:
-        if chosen != "constant":
-            notes.append(("one range group" if n_groups == 1 else "all groups at one range")
-                         + ": sigma is constant; add sessions at other distances to fit sigma(range)")
+    if d.n_ranges < 2:
+        notes.append(("one range group" if d.n_groups == 1 else "all groups at one range")
+                     + ": sigma is constant; add sessions at other distances to fit sigma(range)")
         chosen = "constant"
     if "skipped" in by_form[chosen]:
         raise ValueError(f"the {chosen} form {by_form[chosen]['skipped']}; choose another form")
-    c = by_form[chosen]
+    return chosen
 
+
+def _paper_linear(by_form: dict) -> dict:
+    """The paper's a, b with their errors, always reported (a = 0 and b the constant with one range)."""
     lin = by_form["linear"]
     if "skipped" in lin:
-        a_, b_ = 0.0, by_form["constant"]["params"]["c0_px"]
-        a_se, b_se = None, by_form["constant"]["stderr"]["c0_px"]
-        ci95 = {"a": None, "b": by_form["constant"]["ci95"]["c0_px"]}
-        r2 = None
-    else:
-        a_, b_ = lin["params"]["a_px_per_m"], lin["params"]["b_px"]
-        a_se, b_se = lin["stderr"]["a_px_per_m"], lin["stderr"]["b_px"]
-        ci95 = {"a": lin["ci95"]["a_px_per_m"], "b": lin["ci95"]["b_px"]}
-        r2 = lin["r2"]
+        const = by_form["constant"]
+        return {"a_px_per_m": 0.0, "b_px": const["params"]["c0_px"], "a_stderr": None,
+                "b_stderr": const["stderr"]["c0_px"], "ci95": {"a": None, "b": const["ci95"]["c0_px"]}, "r2": None}
+    return {"a_px_per_m": lin["params"]["a_px_per_m"], "b_px": lin["params"]["b_px"],
+            "a_stderr": lin["stderr"]["a_px_per_m"], "b_stderr": lin["stderr"]["b_px"],
+            "ci95": {"a": lin["ci95"]["a_px_per_m"], "b": lin["ci95"]["b_px"]}, "r2": lin["r2"]}
 
+
+def _fit_notes(c: dict, chosen: str, why_form: str, preferred: str, aic_best: str, od: _Overdispersion,
+               d: _FitData, error_scale: str, bootstrapped: bool) -> list[str]:
+    notes = []
     if c["dof"] == 0 and chosen != "constant":
-        notes.append(f"{n_groups} groups, {len(c['params'])} parameters: the curve passes through the groups; "
-                     + ("its intervals come from the image bootstrap" if boot is not None
+        notes.append(f"{d.n_groups} groups, {len(c['params'])} parameters: the curve passes through the groups; "
+                     + ("its intervals come from the image bootstrap" if bootstrapped
                         else "its intervals rest on the groups' stated errors only"))
-    if boot is not None and c_hat_raw > 1.5:
-        notes.append(f"the group sigmas vary between image resamples {c_hat_raw:.1f}x more (in variance) than "
+    if bootstrapped and od.c_hat_raw > 1.5:
+        notes.append(f"the group sigmas vary between image resamples {od.c_hat_raw:.1f}x more (in variance) than "
                      "their corner counts imply: sigma differs from image to image; intervals resample images "
                      "and the form choice divides chi2 by this c-hat (QAIC)")
     # chi2/dof near 1 is the groups agreeing with their errors: say so only when chi2 rejects that (5%)
-    elif (c["scale_factor"] > 1.0 and error_scale == "birge" and boot is None
+    elif (c["scale_factor"] > 1.0 and error_scale == "birge" and not bootstrapped
           and chdtrc(c["dof"], c["chi2"]) < 0.05):
         notes.append(f"the groups scatter about the {chosen} fit more than their stated errors allow "
                      f"(chi2/dof = {c['chi2'] / c['dof']:.2f}); standard errors are inflated by "
                      f"{math.sqrt(c['scale_factor']):.2f}")
     if preferred != chosen:
-        notes.append(f"QAIC prefers the {preferred} form over {chosen} "
-                     f"(delta QAIC = {c['delta_qaic']:.1f}, c-hat = {c_hat:.2f})")
-    if aic_best != preferred and c_hat > 1.0:
+        notes.append(f"the {chosen} form is {why_form}; QAIC prefers the {preferred} form "
+                     f"(delta QAIC = {c['delta_qaic']:.1f}, c-hat = {od.c_hat:.2f})")
+    if aic_best != preferred and od.c_hat > 1.0:
         notes.append(f"plain AIC would prefer the {aic_best} form, but by less than the image-to-image "
-                     f"scatter explains (c-hat = {c_hat:.2f})")
+                     f"scatter explains (c-hat = {od.c_hat:.2f})")
+    return notes
+
+
+def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float | None, axis: str,
+         boot: dict | None = None, form_choice: str | None = None) -> RangeModel:
+    """One axis' fit (axis "", "_u" or "_v"): every form, c-hat, the QAIC ranking, the image
+    bootstrap of every form when `boot` is given, the chosen form and its notes.
+
+    form_choice: why `form` (not "auto") is used, for the file and the notes; default
+    "forced (range_form = <form>)"."""
+    if form_choice is None:
+        form_choice = "QAIC" if form == "auto" else f"forced (range_form = {form})"
+    d = _FitData.of(groups, axis, floor_px)
+    alternatives = _fit_alternatives(d, error_scale)
+    fitted = [a for a in alternatives if "skipped" not in a]
+    by_form = {a["form"]: a for a in alternatives}
+    od = _overdispersion(d, fitted, boot, axis)
+    preferred, aic_best = _rank_by_qaic(fitted, od.c_hat)
+    bootstrap = _bootstrap_forms(fitted, od, len(boot["weights"])) if boot is not None else None
+    ci95_method = _CI95_METHODS[error_scale] if boot is None else (
+        f"image bootstrap, {bootstrap['n_resamples']} resamples within sessions; parameters: {CI95_KIND} "
+        f"(Hesterberg 2015; {od.param_dof} image degrees of freedom); group sigmas: {GROUP_CI95_KIND}")
+    notes: list[str] = []
+    chosen = _chosen_form(form, preferred, d, by_form, notes)
+    c = by_form[chosen]
+    why_form = "the only one with all groups at one range" if d.n_ranges < 2 else form_choice
+    notes += _fit_notes(c, chosen, why_form, preferred, aic_best, od, d, error_scale, boot is not None)
 
     group_dicts = []
-    for j, (g, sv, e) in enumerate(zip(groups, s, se)):
-        d = {"label": g.label, "range_m": float(g.range_m), "sigma_px": float(sv), "sigma_stderr_px": float(e),
-             "n": int(g.n)}
-        if group_ci is not None:
-            d["sigma_ci95_px"] = [float(group_ci[j, 0]), float(group_ci[j, 1])] if several[j] else None
-            d["n_images"] = int(boot["sums"].images_per_group()[j])
-        group_dicts.append(d)
+    for j, (g, sv, e) in enumerate(zip(groups, d.s, d.se)):
+        gd = {"label": g.label, "range_m": float(g.range_m), "sigma_px": float(sv), "sigma_stderr_px": float(e),
+              "n": int(g.n)}
+        if od.group_ci is not None:
+            gd["sigma_ci95_px"] = [float(od.group_ci[j, 0]), float(od.group_ci[j, 1])] if od.several[j] else None
+            gd["n_images"] = int(boot["sums"].images_per_group()[j])
+        group_dicts.append(gd)
     m = RangeModel(
-        form=chosen, a_px_per_m=a_, b_px=b_, a_stderr=a_se, b_stderr=b_se, ci95=ci95, r2=r2,
-        valid_range_m=(lo, hi), params=dict(c["params"]), cov=c["cov"],
+        form=chosen, **_paper_linear(by_form),
+        valid_range_m=(d.lo, d.hi), params=dict(c["params"]), cov=c["cov"],
         ci_quantile=c.get("ci_quantile", 1.959963984540054) if boot is not None else c["ci_quantile"],
-        floor_px=floor, alternatives=alternatives, notes=notes,
+        floor_px=d.floor, alternatives=alternatives, notes=notes,
         fit={"chi2": c["chi2"], "dof": c["dof"], "error_scale": error_scale, "scale_factor": c["scale_factor"],
-             "criterion": f"QAIC = chi2 / c-hat + 2k, c-hat = {c_hat:.3g}; the simplest form within "
+             "criterion": f"QAIC = chi2 / c-hat + 2k, c-hat = {od.c_hat:.3g}; the simplest form within "
                           f"{QAIC_PARSIMONY:g} of the lowest QAIC",
-             "c_hat": c_hat, "c_hat_raw": c_hat_raw, "c_hat_source": c_hat_source,
+             "c_hat": od.c_hat, "c_hat_raw": od.c_hat_raw, "c_hat_source": od.source,
              "preferred_form": preferred, "aic_preferred_form": aic_best,
-             "n_groups": n_groups, "axis": axis.strip("_") or "pooled"},
+             "form_choice": form_choice, "forced": form_choice.startswith("forced"),
+             "n_groups": d.n_groups, "axis": axis.strip("_") or "pooled"},
         groups=group_dicts, ci95_method=ci95_method, bootstrap=bootstrap,
     )
     m.warnings = _floor_warnings(m)

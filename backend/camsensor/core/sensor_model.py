@@ -41,18 +41,28 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
                        range_model: RangeModel, inputs: dict, trust: dict | None = None) -> dict:
     """Assemble the sensor-model document from the pipeline's stage outputs.
 
-    trust: {"systematic_fraction", "validation", "projection_uncertainty"} (trust.py), added as
-    calibration.systematic_fraction and top-level validation / projection_uncertainty."""
+    trust: trust.py's model keys: calibration.systematic_fraction; the told precision (camera.std
+    and camera.covariance, with the per-corner ones beside them); top-level validation,
+    projection_uncertainty, model_error and the verdict `trust`."""
     camera = calibration.camera
     names = list(camera.param_names)
+    trust = trust or {}
+    per_corner_std = {name: float(calibration.params_std[name]) for name in names}
+    precision = trust.get("precision") or {}
+    told_std = {name: float(precision[name]["std"]) if name in precision else per_corner_std[name] for name in names}
+    told_cov = trust.get("told_cov")
     doc = {
         "schema": SCHEMA,
         "pixel_convention": PIXEL_CONVENTION,
         "camera_frame": CAMERA_FRAME,
         "camera": {
             **camera.to_dict(),
-            "std": {name: float(calibration.params_std[name]) for name in names},
-            "covariance": {"names": names, "matrix": np.asarray(calibration.params_cov).tolist()},
+            # the told precision: the per-corner std, or the image jackknife's where that is larger
+            "std": told_std,
+            "std_per_corner": per_corner_std,
+            "covariance": {"names": names, "matrix": np.asarray(
+                calibration.params_cov if told_cov is None else told_cov).tolist()},
+            "covariance_per_corner": {"names": names, "matrix": np.asarray(calibration.params_cov).tolist()},
             "projection": {
                 "function": "cv::fisheye::projectPoints" if camera.model == "fisheye" else "cv::projectPoints",
                 "opencv_distortion_order": list(OPENCV_DISTORTION_ORDER[camera.model]),
@@ -83,7 +93,9 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
     }
     if trust:
         doc["calibration"]["systematic_fraction"] = trust.get("systematic_fraction")
-        for key in ("validation", "projection_uncertainty"):
+        if precision:
+            doc["camera"]["precision"] = precision
+        for key in ("trust", "validation", "projection_uncertainty", "model_error"):
             if key in trust:
                 doc[key] = trust[key]
     return doc
@@ -167,7 +179,7 @@ def load_model(source) -> SensorModel:
     >>> from camsensor.core.sensor_model import SCHEMA, load_model
     >>> cam = Camera("paper", (640, 480), 1211.787, 1255.521, 341.531, 259.232, {"k1": -0.3664})
     >>> rm = fit_range_model([GroupSigma("near", 0.75, 0.42, None, 500),
-    ...                       GroupSigma("far", 1.35, 0.15, None, 500)])
+    ...                       GroupSigma("far", 1.35, 0.15, None, 500)], form="linear")
     >>> model = load_model({"schema": SCHEMA, "camera": cam.to_dict(), "range_model": rm.to_dict()})
     >>> model.project([[0.0, 0.0, 1.0]]).round(1).tolist()   # the optical axis: the principal point
     [[341.5, 259.2]]

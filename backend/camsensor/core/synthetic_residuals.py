@@ -15,6 +15,7 @@ difference, a^2 w^2 / (6 sigma), is below 1e-4 px for the slopes used here).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Callable
 
 import numpy as np
@@ -63,3 +64,71 @@ def overdispersed_residuals(sigma_of_range: Callable[[np.ndarray], np.ndarray], 
         group_index=[np.flatnonzero(group_of_image[image_index] == g) for g in range(G)],
         group_labels=labels, image_names=[f"{prefix}img{i:04d}" for i in range(G * m)],
         image_stratum=[labels[g] for g in group_of_image], sigma_image_px=sig_img, true_group_sigma_px=truth)
+
+
+# ------------------------------------------------------------------ views with known model error
+
+@dataclass
+class ModelErrorSample:
+    """Views of a board with each part of model_error.py injected on its own (known truth)."""
+    views: list                      # calibration.View list: the flat board's points, the corrupted pixels
+    image_size_px: tuple[int, int]
+    board: object                    # BoardSpec
+    parts_px: dict[str, np.ndarray]  # part -> (N, 2) the pixel displacement it put on the corners
+    noise_px: np.ndarray             # (N, 2)
+    session_of_view: np.ndarray      # (V,)
+
+
+def model_error_views(rng: np.random.Generator, *, n_per_band: int = 10, camera_model: str = "opencv5",
+                      board=None, bands=((0.45, 0.6), (0.6, 0.75), (0.75, 0.9)), noise_px: float = 0.2,
+                      image_field_px: float = 0.0, board_bow_mm: float = 0.0, colour_offset_px: float = 0.0,
+                      per_image_field_px: float = 0.0) -> ModelErrorSample:
+    """Noisy corners of a board seen by a known camera, with these parts added:
+
+    image_field_px: a shift that depends on where in the image a corner lands, the same in every
+      image: (du, dv) = A (Re z^3, Im z^3), z = s_u + i s_v the pixel coordinates scaled to [-1, 1]
+      (a trefoil: no radial or tangential distortion term can take it up);
+    board_bow_mm: the target bowed out of its plane (dz = bow ((1 - u^2) + (1 - v^2)) / 2 over the
+      corner grid, calibration.BoardWarp's shape) while the calibration is told it is flat;
+    colour_offset_px: the corners of colour class 1 shifted by this much (along the image diagonal)
+      against those of class 0, half each way (board.square_colour_class);
+    per_image_field_px: each image its own smooth field, degree 2 in board coordinates, random
+      coefficients of this size (a different focus or flex in every shot).
+    Each as a pixel displacement in `parts_px` (the board's: the projection of the bent board less
+    that of the flat one, at the true poses)."""
+    from .board import BoardSpec, square_colour_class
+    from .calibration import View
+    from .synthetic import default_camera, random_poses
+    from .systematic import board_basis
+
+    board = board or BoardSpec.chessboard(10, 7, 30.0)
+    camera = default_camera(camera_model)
+    w, h = camera.image_size_px
+    obj = board.object_points_m()
+    ids = np.arange(len(obj))
+    u_b = 2.0 * obj[:, 0] / obj[:, 0].max() - 1.0
+    v_b = 2.0 * obj[:, 1] / obj[:, 1].max() - 1.0
+    bent = obj.copy()
+    bent[:, 2] += board_bow_mm / 1000.0 * 0.5 * ((1.0 - u_b ** 2) + (1.0 - v_b ** 2))
+    colour = 2.0 * square_colour_class(ids, board.cols) - 1.0
+    phi = board_basis(obj, 2)
+    views, parts, noise, sessions = [], {k: [] for k in ("image_field", "board_field", "square_colour",
+                                                       "per_image")}, [], []
+    for s, band in enumerate(bands):
+        for T in random_poses(board, camera, band, n_per_band, rng):
+            flat_px = camera.project(obj @ T[:3, :3].T + T[:3, 3])
+            bent_px = camera.project(bent @ T[:3, :3].T + T[:3, 3])
+            su, sv = 2.0 * flat_px[:, 0] / (w - 1) - 1.0, 2.0 * flat_px[:, 1] / (h - 1) - 1.0
+            z3 = (su + 1j * sv) ** 3
+            part = {"image_field": image_field_px * np.c_[z3.real, z3.imag],
+                    "board_field": bent_px - flat_px,
+                    "square_colour": 0.5 * colour_offset_px / math.sqrt(2.0) * np.c_[colour, colour],
+                    "per_image": phi @ rng.normal(0.0, per_image_field_px, (phi.shape[1], 2))}
+            e = rng.normal(0.0, noise_px, flat_px.shape)
+            views.append(View(f"s{s}_{len(views):03d}", obj, flat_px + sum(part.values()) + e, ids))
+            for k in parts:
+                parts[k].append(part[k])
+            noise.append(e)
+            sessions.append(s)
+    return ModelErrorSample(views, (w, h), board, {k: np.concatenate(v) for k, v in parts.items()},
+                            np.concatenate(noise), np.array(sessions))

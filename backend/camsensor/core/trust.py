@@ -1,8 +1,11 @@
 """Can the noise model be trusted? The checks run after the main pipeline, in one place.
 
-Systematic vs random residuals (systematic.py), cross-validation by image (validation.py),
-projection uncertainty (projection_uncertainty.py) and the warnings (quality_warnings.py),
-assembled into the keys run_analysis adds to its result and to the sensor-model file.
+Systematic vs random residuals per image (systematic.py), the model error in parts
+(model_error.py), the told precision of the intrinsics (the image jackknife beside the
+per-corner std, calibration_state.py), projection uncertainty (projection_uncertainty.py),
+cross-validation by image (validation.py), and every finding (quality_warnings.py) reconciled
+into one verdict with its reasons and next step (verdict.py), assembled into the keys
+run_analysis adds to its result and to the sensor-model file.
 """
 
 from __future__ import annotations
@@ -12,15 +15,26 @@ from typing import Callable
 
 import numpy as np
 
+from .calibration_state import CalibrationState
+from .model_error import PART_THRESHOLD, model_error
 from .projection_uncertainty import projection_uncertainty
 from .quality_warnings import (
     convergence_warnings,
     distortion_warnings,
+    few_images_warnings,
+    image_rms_warnings,
+    loose_distortion,
+    model_error_warnings,
+    noise_level,
+    precision_warnings,
+    projection_warnings,
+    rms_limit_px,
     rms_warnings,
-    systematic_warnings,
     tag_mismatch_warnings,
+    validation_warnings,
 )
 from .systematic import DEFAULT_DEGREE, SYSTEMATIC_THRESHOLD, systematic_split
+from .verdict import Finding, verdict
 
 
 @dataclass
@@ -30,19 +44,40 @@ class TrustResult:
     model_keys: dict = field(default_factory=dict)    # build_sensor_model(trust=...)
 
 
+def told_precision(calibration, state: CalibrationState) -> tuple[dict, np.ndarray]:
+    """The intrinsics' stds a user is told: the larger of the per-corner std (the least-squares
+    covariance, mrcal's and OpenCV's, which takes corner errors as independent) and the image
+    jackknife's (which rests on how much the images disagree) -> ({name: {"std", "std_per_corner",
+    "std_image_jackknife"}}, the told covariance: the per-corner one with each std scaled to the
+    told one, so its correlations stay)."""
+    per_corner = np.sqrt(np.clip(np.diag(calibration.params_cov), 0.0, None))
+    try:
+        jack = np.sqrt(np.clip(np.diag(state.image_jackknife_cov()), 0.0, None)) if state.n_views >= 4 else None
+    except np.linalg.LinAlgError:
+        jack = None
+    told = per_corner if jack is None else np.maximum(per_corner, jack)
+    scale = np.where(per_corner > 0, told / np.where(per_corner > 0, per_corner, 1.0), 0.0)
+    cov = np.asarray(calibration.params_cov) * np.outer(scale, scale)
+    names = calibration.camera.param_names
+    return ({n: {"std": float(told[i]), "std_per_corner": float(per_corner[i]),
+                 "std_image_jackknife": None if jack is None else float(jack[i])} for i, n in enumerate(names)},
+            cov)
+
+
 def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, used_names, sessions,
-                   session_of_view, fit_groups, image_size_px, validation: Callable[[], dict],
-                   range_kind="euclidean",
-                   degree: int = DEFAULT_DEGREE, field_at_corners: bool = True) -> TrustResult:
+                   session_of_view, fit_groups, range_model, board, image_size_px, validation: Callable[[], dict],
+                   options, degree: int = DEFAULT_DEGREE, field_at_corners: bool = True) -> TrustResult:
     """Adds systematic_fraction / random_sigma_px to `image_rows` (used rows) and `stats` (in place),
     and returns the warnings and the result / model keys.
 
-    groups: the Group objects behind `stats` (same order); fit_groups: the GroupSigma list R(range)
-    was fitted to (their ranges are where the projection uncertainty is evaluated); validation:
-    returns cross_validate's document, called once the rest is computed (a validation running
-    beside this, on an executor, is waited for last); field_at_corners: False
-    leaves out the per-corner smooth field (the dashboard's; ~0.1 s of rounding at 70k corners).
+    views: as calibrated (bent by the warp when one was estimated); groups: the Group objects behind
+    `stats` (same order); fit_groups: the GroupSigma list R(range) was fitted to (their ranges are
+    where the projection uncertainty is evaluated); validation: returns cross_validate's document,
+    called once the rest is computed (a validation running beside this, on an executor, is waited
+    for last); field_at_corners: False leaves out the per-corner smooth field (the dashboard's;
+    ~0.1 s of rounding at 70k corners).
     """
+    state = CalibrationState(calibration)
     split = systematic_split(calibration.camera, views, calibration.T_cam_board, corners.residual_px,
                              calibration.leverage, degree,
                              pose_jacobian=None if calibration.jacobians is None else calibration.jacobians[2])
@@ -59,29 +94,54 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
         s["systematic_fraction"] = split.fraction(group.index)
         s["random_sigma_px"] = split.random_sigma_px(group.index)
     fraction = split.fraction()
+    parts = model_error(calibration, views, corners, board.cols, image_size_px, degree, state=state).to_dict()
+    precision, told_cov = told_precision(calibration, state)
+    fit_ranges = [g.range_m for g in fit_groups]
+    summary, full_map = projection_uncertainty(calibration, fit_ranges, range_kind=options.range_kind)
 
-    summary, full_map = projection_uncertainty(calibration.camera, calibration.params_cov,
-                                               [g.range_m for g in fit_groups], range_kind=range_kind)
-
-    warnings = (convergence_warnings(calibration)
-                + rms_warnings(calibration.rms_px, image_size_px)
-                + distortion_warnings(calibration.camera, calibration.params_std, summary["max_px"])
-                + tag_mismatch_warnings(sessions, session_of_view, list(used_names), image_range_m)
-                + systematic_warnings(fraction))
+    validation_doc = validation()
+    for name, spread in (validation_doc.get("intrinsics") or {}).items():
+        if name in precision:
+            precision[name]["fold_spread"] = spread["fold_spread"]
+    loose = bool(loose_distortion(calibration.camera, precision_std(precision)))
+    rms_high = calibration.rms_px > rms_limit_px(image_size_px)
+    findings: list[Finding] = (
+        convergence_warnings(calibration)
+        + rms_warnings(calibration.rms_px, image_size_px,
+                       richer_model_helps=parts["shares"]["image_field"] > PART_THRESHOLD and not loose)
+        + distortion_warnings(calibration.camera, precision_std(precision), summary["max_px"], rms_ok=not rms_high)
+        + tag_mismatch_warnings(sessions, session_of_view, list(used_names), image_range_m)
+        + image_rms_warnings(image_rows)
+        + model_error_warnings(parts, loose, PART_THRESHOLD)
+        + validation_warnings(validation_doc, parts, loose)
+        + projection_warnings(summary, range_model.sigma_px(np.asarray(summary["range_m"])))
+        + precision_warnings(precision)
+        + few_images_warnings(session_of_view, sessions, range_model)
+        + [Finding("sigma_floor", "caution", w, "choose a form that stays positive there (e.g. inverse or constant)",
+                   rank=5) for w in range_model.warnings])
+    trust = verdict(findings)
+    trust["noise_level"] = noise_level(float(np.mean([g.sigma_px for g in fit_groups])), image_size_px)
     systematic = {"fraction": fraction, "threshold": SYSTEMATIC_THRESHOLD, "degree": int(degree),
                   "random_sigma_px": split.random_sigma_px(),
                   "definition": "share of the residual variance explained by a smooth per-image field "
                                 "(polynomial in board coordinates, u and v separately) beyond what it "
                                 "explains on pure noise after the pose fit; ~0 for pure noise"}
-    validation_doc = validation()
-    result_keys = {"systematic": systematic, "validation": validation_doc, "projection_uncertainty": full_map}
+    result_keys = {"systematic": systematic, "validation": validation_doc, "projection_uncertainty": full_map,
+                   "model_error": parts, "precision": precision, "trust": trust}
     if field_at_corners:
         # the fitted field at each corner, in the order of the result's "corners" columns (the
         # dashboard draws it over the image beside the residual arrows)
         r4 = lambda a: [round(float(x), 4) for x in a]  # noqa: E731  -- 0.1 mpx: far below any residual
         result_keys["systematic_field"] = {"du_px": r4(split.field_px[:, 0]), "dv_px": r4(split.field_px[:, 1])}
+    model_trust = {k: trust[k] for k in ("verdict", "reasons", "next_step", "warnings", "notes")}
     return TrustResult(
-        warnings=warnings,
+        warnings=trust["warnings"],
         result_keys=result_keys,
-        model_keys={"systematic_fraction": fraction, "validation": validation_doc, "projection_uncertainty": summary},
+        model_keys={"systematic_fraction": fraction, "validation": validation_doc, "projection_uncertainty": summary,
+                    "model_error": parts, "precision": precision, "told_cov": told_cov, "trust": model_trust},
     )
+
+
+def precision_std(precision: dict) -> dict[str, float]:
+    """{name: told std} of told_precision's table."""
+    return {n: p["std"] for n, p in precision.items()}

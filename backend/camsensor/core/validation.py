@@ -1,19 +1,22 @@
 """Cross-validation by image: does R(range) predict the noise of images it was not fitted to?
 
 Images (the unit of replication: corners of one image share a pose) are split into k folds,
-each session spread over the folds (seeded). Per fold, the intrinsics and R(range) are fitted
-on the other k-1 folds with the pipeline's own functions; each held-out image then gets only
-its pose fitted with the training intrinsics (pose_fit.py), and its residuals, corrected for
-what that pose fit absorbs (r_i / sqrt(1 - h_ii), h from the pose fit's hat matrix), are judged
-against R(range) at each corner's range:
+each session spread over the folds (seeded). Per fold, the intrinsics (and the board warp, when
+it is estimated) and R(range) are fitted on the other k-1 folds with the pipeline's own
+functions; each held-out image then gets only its pose fitted with the training intrinsics, and
+is judged by held_out.py against R(range) and the fold calibration's own covariance:
 
-    NIS_i = r_i^T R(range_i)^-1 r_i   ~ chi2 with 2 dof if R is right: mean 2, and
-    coverage95 = share of corners with NIS_i <= 5.991 (their predicted 95% ellipse) ~ 0.95.
+* per corner, NIS_i = r_i^T R(range_i)^-1 r_i (r_i corrected for what the pose fit absorbs),
+  and coverage95 = share with NIS_i <= 5.991. Beside each, its expected value: not 2 and 0.95,
+  since the fold calibration's own error adds to every held-out residual (pure noise, an 8x6
+  board and 10 images: ~2.09);
+* per image, the chi2 of all its residuals and the chi2 of their smooth part (held_out.py),
+  each over its degrees of freedom: 1 if right. Errors correlated within an image (a lens,
+  focus or board pattern) raise the smooth ratio even when R was fitted to include them,
+  where a per-corner statistic cannot see them.
 
-Coverage below 0.95 / mean NIS above 2: R is too small (over-confident SLAM); above / below:
-R too large. The fold estimates of each intrinsic also give a grouped-jackknife standard
-deviation, sqrt((k-1)/k * sum_i (theta_i - mean)^2), an independent check of the reported std
-(which rests on the Gaussian model of the least-squares fit).
+The fold estimates of each intrinsic also give a grouped-jackknife standard deviation,
+sqrt((k-1)/k * sum_i (theta_i - mean)^2), an independent check of the reported std.
 """
 
 from __future__ import annotations
@@ -22,14 +25,17 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from .special import gammaincinv   # scipy.special's (not scipy.stats: its import costs seconds)
 
-from .pose_fit import fit_poses
-from .residuals import corner_range_m
+from .held_out import CHI2_2_95, HeldOut, chi2_sf, coverage_expected, judge_images
 
-CHI2_2_95 = float(2.0 * gammaincinv(1.0, 0.95))   # 5.991: chi2.ppf(0.95, 2), as scipy.stats computes it
 DEFAULT_K = 5
 METHOD = "k-fold by image"
+# Bands outside which the checks warn (quality_warnings.validation_warnings), and why:
+COVERAGE_BAND_MIN = 0.02     # +-0.02 around the expected coverage at least (the 0.93-0.97 of a right R)
+BAND_SE = 3.0                # ... or 3 image-level standard errors when wider (few images)
+CHI2_P = 0.001               # a pooled chi2 beyond its 0.1% point ...
+IMAGE_CHI2_RATIO = 1.2       # ... that is also 20% above its dof (sigma 10% too small) for the image chi2
+SMOOTH_CHI2_RATIO = 1.5      # ... or 50% above its dof for the smooth part (~10% of the variance a field)
 
 
 def assign_folds(session_of_view: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -47,11 +53,12 @@ def cross_validate(views, session_of_view, full_calibration, calibrate_fn: Calla
                    range_kind: str = "euclidean", groups=(), k: int = DEFAULT_K, seed: int = 0) -> dict:
     """k-fold cross-validation by image (see the module docstring).
 
-    views: calibration.View list (the analysis' used images, in corner order); session_of_view (V,);
-    full_calibration: the all-images CalibrationResult (its poses start the held-out pose fits);
-    calibrate_fn(train_views) -> CalibrationResult; noise_fn(calibration, train_views, train_view_index)
-    -> RangeModel; groups: objects with label, source and index (into the corner arrays of all views).
-    Returns the JSON-safe `validation` document.
+    views: calibration.View list with the flat board's points (the analysis' used images, in corner
+    order); session_of_view (V,); full_calibration: the all-images CalibrationResult (its poses
+    start the held-out pose fits); calibrate_fn(train_views) -> CalibrationResult (with a warp, its
+    board_points_m bends the held-out boards too); noise_fn(calibration, train_views,
+    train_view_index) -> RangeModel; groups: objects with label, source and index (into the corner
+    arrays of all views). Returns the JSON-safe `validation` document.
     """
     n_views = len(views)
     k = int(min(k, n_views))
@@ -60,8 +67,8 @@ def cross_validate(views, session_of_view, full_calibration, calibrate_fn: Calla
         return {**out, "skipped": f"needs at least 4 images for 2 folds (have {n_views})"}
     fold = assign_folds(session_of_view, k, np.random.default_rng(seed))
     sizes = np.array([len(v.ids) for v in views])
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    nis = np.full(int(sizes.sum()), np.nan)
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    judged: list[tuple[np.ndarray, HeldOut]] = []
     estimates, failed = [], []
     for f in range(k):
         train = np.flatnonzero(fold != f)
@@ -76,30 +83,99 @@ def cross_validate(views, session_of_view, full_calibration, calibrate_fn: Calla
         estimates.append(dict(zip(calibration.camera.param_names, calibration.camera.params.tolist())))
         if test.size == 0:
             continue
-        # every held-out image's pose at once (pose_fit.fit_poses: one batch of 6x6 fits)
-        fits = fit_poses(calibration.camera, [views[i].object_points_m for i in test],
-                         [views[i].image_points_px for i in test], [full_calibration.T_cam_board[i] for i in test])
-        r = fits.standardized_px()
-        R = range_model.R_px2(corner_range_m(fits.points_cam_m, range_kind))
-        rows = np.concatenate([np.arange(starts[i], starts[i] + sizes[i]) for i in test])
-        nis[rows] = np.einsum("ni,nij,nj->n", r, np.linalg.inv(R), r)
+        held = judge_images(calibration.camera, calibration.params_cov,
+                            [calibration.board_points_m(views[i].object_points_m) for i in test],
+                            [views[i].image_points_px for i in test],
+                            [full_calibration.T_cam_board[i] for i in test], range_model, range_kind)
+        judged.append((test, held))
     out["folds_failed"] = failed
-    done = np.isfinite(nis)
-    if not done.any():
+    if not judged:
         return {**out, "skipped": "no fold could be calibrated"}
-    out.update(_summary(nis[done]))
+    views_judged, held = _in_view_order(judged)
+    out.update(held_out_summary(held))
+    # rows of `held` by the views' own numbering: corner rows and image rows
+    corner_rows = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in views_judged])
+    row_of_corner = np.full(int(sizes.sum()), -1)
+    row_of_corner[corner_rows] = np.arange(corner_rows.size)
+    row_of_view = np.full(n_views, -1)
+    row_of_view[views_judged] = np.arange(views_judged.size)
+    view_of_corner = np.repeat(np.arange(n_views), sizes)
     out["groups"] = []
     for g in groups:
-        values = nis[np.asarray(g.index)]
-        values = values[np.isfinite(values)]
-        if values.size:
-            out["groups"].append({"label": g.label, "source": g.source, **_summary(values)})
+        index = np.asarray(g.index)
+        rows = row_of_corner[index]
+        rows = rows[rows >= 0]
+        images = row_of_view[_images_of(index, view_of_corner, sizes)]
+        if rows.size:
+            out["groups"].append({"label": g.label, "source": g.source,
+                                  **held_out_summary(held, corners=rows, images=images[images >= 0])})
     out["intrinsics"] = _intrinsics_spread(estimates, full_calibration)
+    out["images_judged"] = [{"name": views[i].name, "fold": int(fold[i]),
+                             "chi2": float(held.image_chi2[j]), "dof": float(held.image_dof[j]),
+                             "smooth_chi2": float(held.smooth_chi2[j]), "smooth_dof": float(held.smooth_dof[j])}
+                            for j, i in enumerate(views_judged)]
     return out
 
 
-def _summary(nis: np.ndarray) -> dict:
-    return {"n": int(nis.size), "coverage95": float(np.mean(nis <= CHI2_2_95)), "mean_nis": float(np.mean(nis))}
+def _in_view_order(judged) -> tuple[np.ndarray, HeldOut]:
+    """The folds' judgements stacked in the order of the views -> (the views judged, sorted; their
+    HeldOut). Views of failed folds are left out."""
+    order = np.concatenate([test for test, _ in judged])
+    parts = [h for _, h in judged]
+    offset = np.cumsum([0] + [len(h.image_chi2) for h in parts])
+    stacked = HeldOut(
+        fits=None, nis=np.concatenate([h.nis for h in parts]),
+        nis_expected=np.concatenate([h.nis_expected for h in parts]),
+        image_chi2=np.concatenate([h.image_chi2 for h in parts]),
+        image_dof=np.concatenate([h.image_dof for h in parts]),
+        smooth_chi2=np.concatenate([h.smooth_chi2 for h in parts]),
+        smooth_dof=np.concatenate([h.smooth_dof for h in parts]),
+        image_of_corner=np.concatenate([h.image_of_corner + o for h, o in zip(parts, offset)]))
+    sort = np.argsort(order, kind="stable")
+    return order[sort], stacked.select(sort)
+
+
+def _images_of(index: np.ndarray, view_of_corner: np.ndarray, sizes: np.ndarray) -> list[int]:
+    """The images at least half of whose corners are in the group (its images, for a measured bin)."""
+    counts = np.bincount(view_of_corner[index], minlength=len(sizes))
+    return [int(i) for i in np.flatnonzero(counts * 2 >= sizes) if counts[i] > 0]
+
+
+def held_out_summary(held: HeldOut, corners: np.ndarray | None = None, images: np.ndarray | None = None) -> dict:
+    """The JSON-safe figures of judged images (all, or some corners and images): per corner the
+    coverage and mean NIS with their expected values and bands, per image the pooled chi2 ratios
+    with their p-values."""
+    nis = held.nis if corners is None else held.nis[corners]
+    expected = held.nis_expected if corners is None else held.nis_expected[corners]
+    img = np.arange(len(held.image_chi2)) if images is None else images
+    corner_image = held.image_of_corner if corners is None else held.image_of_corner[corners]
+    inside = nis <= CHI2_2_95
+    cov_exp = coverage_expected(expected)
+    out = {"n": int(nis.size), "coverage95": float(np.mean(inside)), "coverage95_expected": float(np.mean(cov_exp)),
+           "mean_nis": float(np.mean(nis)), "mean_nis_expected": float(np.mean(expected))}
+    # bands: the image is the unit of replication, so the standard errors come from per-image means
+    per_image = [(float(np.mean(inside[corner_image == i] - cov_exp[corner_image == i])),
+                  float(np.mean(nis[corner_image == i] / np.maximum(expected[corner_image == i], 1e-12))))
+                 for i in np.unique(corner_image)]
+    m = len(per_image)
+    se_cov = float(np.std([p[0] for p in per_image], ddof=1) / math.sqrt(m)) if m >= 2 else float("inf")
+    se_nis = float(np.std([p[1] for p in per_image], ddof=1) / math.sqrt(m)) if m >= 2 else float("inf")
+    half = max(COVERAGE_BAND_MIN, BAND_SE * se_cov)
+    out["coverage95_band"] = [max(0.0, out["coverage95_expected"] - half), min(1.0, out["coverage95_expected"] + half)]
+    half_nis = max(0.05, BAND_SE * se_nis) * out["mean_nis_expected"]
+    out["mean_nis_band"] = [out["mean_nis_expected"] - half_nis, out["mean_nis_expected"] + half_nis]
+    chi2, dof = float(np.sum(held.image_chi2[img])), float(np.sum(held.image_dof[img]))
+    s_chi2, s_dof = float(np.sum(held.smooth_chi2[img])), float(np.sum(held.smooth_dof[img]))
+    out["images"] = {
+        "n": int(len(img)),
+        "chi2_ratio": chi2 / dof if dof > 0 else None, "dof": dof, "p_value": chi2_sf(chi2, dof),
+        "share_beyond_95": float(np.mean([chi2_sf(c, d) < 0.05 for c, d in zip(held.image_chi2[img],
+                                                                               held.image_dof[img])]))
+        if len(img) else None,
+        "smooth_chi2_ratio": s_chi2 / s_dof if s_dof > 0 else None, "smooth_dof": s_dof,
+        "smooth_p_value": chi2_sf(s_chi2, s_dof),
+    }
+    return out
 
 
 def _intrinsics_spread(estimates: list[dict], full_calibration) -> dict:

@@ -1,0 +1,100 @@
+"""The calibration's whole state at its optimum, as one least-squares problem to solve with.
+
+The state is the free intrinsics theta (with the board warp's 2 parameters when it is
+estimated) and one pose per view; J^T J is block-arrow,
+
+    J^T J = [[U, W], [W^T, diag(V_v)]],   U (n, n), W_v (n, 6), V_v (6, 6),
+
+so solves eliminate the poses with the Schur complement S = U - sum_v W_v V_v^-1 W_v^T
+(calibration.py's solver does the same). Built from the residuals and Jacobians a calibration
+returns (`CalibrationResult.jacobians`), nothing is projected again. Used for:
+
+* the variance of any function q of the state, sigma0^2 g^T (J^T J)^-1 g for its gradient
+  g = dq/d(state) (projection_uncertainty.py): with y = g_theta - sum_v W_v V_v^-1 g_v,
+  g^T (J^T J)^-1 g = y^T S^-1 y + sum_v g_v^T V_v^-1 g_v;
+* the part of a residual pattern the calibration cannot absorb, (I - J (J^T J)^-1 J^T) X
+  (model_error.py);
+* the image jackknife of the intrinsics (the told precision, `image_jackknife_cov`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class CalibrationState:
+    """J^T J of a CalibrationResult, factored for solves (see the module docstring)."""
+
+    def __init__(self, calibration):
+        if calibration.jacobians is None or calibration.corners_per_view is None:
+            raise ValueError("the calibration carries no Jacobians to propagate its uncertainty with")
+        r, A, B = (np.asarray(a, dtype=float) for a in calibration.jacobians)
+        self.residual_px, self.A, self.B = r, A, B
+        self.sizes = np.asarray(calibration.corners_per_view, dtype=int)
+        self.starts = np.concatenate([[0], np.cumsum(self.sizes)[:-1]])
+        self.view_of_corner = np.repeat(np.arange(len(self.sizes)), self.sizes)
+        self.sigma0_px = float(calibration.sigma0_px)
+        self.basis = np.asarray(calibration.intrinsics_basis, dtype=float)   # (P, n_intrinsics)
+        self.n = A.shape[2]
+        self.U_v = self._per_view(np.einsum("nki,nkj->nij", A, A))           # (V, n, n)
+        self.W = self._per_view(np.einsum("nki,nkj->nij", A, B))             # (V, n, 6)
+        self.V = self._per_view(np.einsum("nki,nkj->nij", B, B))             # (V, 6, 6)
+        self.V_inv = np.linalg.inv(self.V)
+        # each view's share of the Schur complement, S = sum_v S_v
+        self.S_v = self.U_v - self.W @ self.V_inv @ np.transpose(self.W, (0, 2, 1))
+        self.S_inv = _scaled_inverse(self.S_v.sum(axis=0))
+
+    @property
+    def n_views(self) -> int:
+        return len(self.sizes)
+
+    def _per_view(self, per_corner: np.ndarray) -> np.ndarray:
+        return np.add.reduceat(per_corner, self.starts, axis=0)
+
+    def free_gradient(self, g_params: np.ndarray) -> np.ndarray:
+        """(..., P) gradients over the camera parameters -> (..., n) over the free state columns
+        (the fixed parameters drop out, a shared focal sums fx and fy, the warp columns are 0)."""
+        g = np.asarray(g_params, dtype=float) @ self.basis
+        pad = self.n - g.shape[-1]
+        return np.concatenate([g, np.zeros(g.shape[:-1] + (pad,))], axis=-1) if pad else g
+
+    def covariance(self, g_theta: np.ndarray, g_pose: np.ndarray) -> np.ndarray:
+        """sigma0^2 g^T (J^T J)^-1 g for K-vectors q of the state: g_theta (..., K, n) over the free
+        columns, g_pose (..., K, V, 6) over the poses -> (..., K, K)."""
+        h = np.einsum("vij,...kvj->...kvi", self.V_inv, g_pose)            # V_v^-1 g_v
+        y = g_theta - np.einsum("vij,...kvj->...ki", self.W, h)
+        quad = np.einsum("...ki,ij,...lj->...kl", y, self.S_inv, y) + np.einsum("...kvi,...lvi->...kl", g_pose, h)
+        return self.sigma0_px ** 2 * quad
+
+    def absorbed(self, X: np.ndarray) -> np.ndarray:
+        """J (J^T J)^-1 J^T X: the part of residual patterns X (N, 2, k) the calibration's own
+        parameters take up (so X - absorbed(X) is what is left in its residuals)."""
+        b_theta = np.einsum("nci,nck->ik", self.A, X)
+        b_pose = self._per_view(np.einsum("nci,nck->nik", self.B, X))      # (V, 6, k)
+        h = self.V_inv @ b_pose
+        z_theta = self.S_inv @ (b_theta - np.einsum("vij,vjk->ik", self.W, h))
+        z_pose = h - self.V_inv @ np.einsum("vji,jk->vik", self.W, z_theta)
+        return (np.einsum("nci,ik->nck", self.A, z_theta)
+                + np.einsum("nci,nik->nck", self.B, z_pose[self.view_of_corner]))
+
+    def image_jackknife_cov(self) -> np.ndarray:
+        """(P, P) delete-one-image jackknife covariance of the camera parameters, linearised at the
+        optimum: leaving view v out moves the free state by (S - S_v)^-1 A_v^T r_v (its pose
+        gradient is 0 there), and var = (V - 1) / V sum_v (d_v - mean)(d_v - mean)^T (Efron &
+        Tibshirani 1993, ch. 11). It rests on the spread between images, not on the corners being
+        independent: close to the per-corner covariance for independent corner noise, larger when
+        the errors of one image are correlated."""
+        V = self.n_views
+        scores = self._per_view(np.einsum("nci,nc->ni", self.A, self.residual_px))   # (V, n)
+        S = self.S_v.sum(axis=0)
+        moves = np.linalg.solve(S[None] - self.S_v, scores[:, :, None])[:, :, 0]
+        d = moves - moves.mean(axis=0)
+        cov_free = (V - 1) / V * d.T @ d
+        k = self.basis.shape[1]
+        return self.basis @ cov_free[:k, :k] @ self.basis.T
+
+
+def _scaled_inverse(S: np.ndarray) -> np.ndarray:
+    """S^-1 with Jacobi scaling (focal ~1e2 px and k6 ~1e-2 in one matrix)."""
+    d = 1.0 / np.sqrt(np.diag(S))
+    return d[:, None] * np.linalg.inv(S * np.outer(d, d)) * d[None, :]
