@@ -121,3 +121,36 @@ def test_bad_image_sums_and_fallbacks():
     m = fit_range_model(groups, form="auto")
     assert "quadratic" in m.fit["c_hat_source"] and m.fit["criterion"].startswith("QAIC")
     assert GroupSigma.from_dict(groups[0].to_dict()) == groups[0]
+
+
+def test_bootstrap_t_interval_takes_the_upper_t_quantile_for_its_lower_end():
+    # Oracle: the bootstrap-t's definition (Efron & Tibshirani 1993, eq. 12.20), on the log scale:
+    # [s exp(-t_97.5 se), s exp(-t_2.5 se)]. Hand-made resamples: 150 of 200 are the sample itself
+    # (t = 0), 50 weight the one noisy image up (t > 0), so t_2.5 = 0 and t_97.5 > 0: the interval
+    # reaches below the estimate and ends exactly at it. Swapped quantiles end above it instead.
+    from camsensor.core.image_bootstrap import studentized_group_ci95
+
+    m = 12
+    var = np.r_[np.full(m - 1, 0.09), 0.36]                  # image 11 is noisier
+    sums = ImageSums([f"i{k}" for k in range(m)], ["s"] * m, ["g"], n=np.full((m, 1), 50.0),
+                     s_u=np.zeros((m, 1)), s_v=np.zeros((m, 1)), ss_u=50 * var[:, None], ss_v=50 * var[:, None],
+                     s_r=np.full((m, 1), 50.0))
+    weights = np.ones((200, m))
+    weights[150:, -1], weights[150:, 0], weights[150:, 1] = 3.0, 0.0, 0.0   # same image count, one image x3
+    lo, hi = studentized_group_ci95(sums, weights)[:, 0]
+    estimate = group_sigma_px(sums, np.ones(m))[0]
+    assert hi == pytest.approx(estimate, rel=1e-12) and lo < 0.97 * estimate
+
+
+def test_c_hat_is_one_without_overdispersion_even_with_three_images():
+    # Oracle: known truth, no image-to-image spread: c-hat's raw value is 1 in expectation. The
+    # bootstrap variance over m images is (m - 1) / m of the sampling variance, which c-hat undoes
+    # (m = 3: without it the mean would be 0.67). 60 seeds x 4 groups: the mean's sd is ~0.065
+    # (each group's bootstrap variance from 3 images has ~2 dof), so [0.82, 1.2] is ~2.8 sd.
+    raw = []
+    for seed in range(60):
+        smp = overdispersed_residuals(CONST, CENTRES, np.random.default_rng(seed), images_per_group=3, spread=0.0)
+        m = fit_range_model(smp.group_sigmas(), form="constant", images=smp.image_sums(), per_axis=False,
+                            rng=np.random.default_rng(500 + seed), n_resamples=199)
+        raw.append(m.fit["c_hat_raw"])
+    assert 0.82 < np.mean(raw) < 1.2, np.mean(raw)

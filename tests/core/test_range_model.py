@@ -230,3 +230,21 @@ def test_paper_printed_covariances_do_not_give_the_printed_fit():
     assert not (m.ci95["a"][0] <= -0.31 <= m.ci95["a"][1])
     assert np.all(m.sigma_px(np.linspace(0.6, 1.5, 91)) > 0) and not m.warnings
     assert m.per_axis["u"].a_px_per_m < m.per_axis["v"].a_px_per_m < 0   # u falls faster (Fig. 10)
+
+
+def test_qaic_penalises_two_per_parameter():
+    # Oracle: QAIC = chi2 / c-hat + 2k (Burnham & Anderson 2002, eq. 6.1 with c-hat = 1 here: the
+    # most general form fits exactly). Exactly linear groups whose constant fit costs chi2 ~3.5:
+    # with 2 per parameter the constant is 1.5 QAIC above the linear, inside the parsimony window
+    # of 2, so it is preferred; a penalty of 1 per parameter would put it 2.5 above and pick linear.
+    r = np.array([0.6, 0.8, 1.0, 1.2, 1.4])
+    slope = np.sqrt(3.5e-4 / np.sum((r - r.mean()) ** 2))
+    groups = [GroupSigma(f"g{i}", float(x), float(0.3 + slope * (x - 1.0)), 0.01, 1000) for i, x in enumerate(r)]
+    m = fit_range_model(groups, form="auto", per_axis=False)
+    alt = {a["form"]: a for a in m.alternatives}
+    assert m.fit["c_hat"] == 1.0 and alt["linear"]["rank"] == 1
+    assert 3.0 < alt["constant"]["chi2"] < 4.0
+    assert alt["constant"]["delta_qaic"] == pytest.approx(alt["constant"]["chi2"] - alt["linear"]["chi2"] - 2.0)
+    assert m.form == "constant" and m.fit["form_choice"] == "QAIC" and not m.fit["forced"]
+    forced = fit_range_model(groups, form="linear", per_axis=False)
+    assert forced.form == "linear" and forced.fit["forced"] and any("forced" in n for n in forced.notes)

@@ -14,7 +14,7 @@ returns (`CalibrationResult.jacobians`), nothing is projected again. Used for:
   g^T (J^T J)^-1 g = y^T S^-1 y + sum_v g_v^T V_v^-1 g_v;
 * the part of a residual pattern the calibration cannot absorb, (I - J (J^T J)^-1 J^T) X
   (model_error.py);
-* the image jackknife of the intrinsics (the told precision, `image_jackknife_cov`).
+* the image-clustered covariance of the intrinsics (the told precision, `image_clustered_cov`).
 """
 
 from __future__ import annotations
@@ -77,19 +77,25 @@ class CalibrationState:
         return (np.einsum("nci,ik->nck", self.A, z_theta)
                 + np.einsum("nci,nik->nck", self.B, z_pose[self.view_of_corner]))
 
-    def image_jackknife_cov(self) -> np.ndarray:
-        """(P, P) delete-one-image jackknife covariance of the camera parameters, linearised at the
-        optimum: leaving view v out moves the free state by (S - S_v)^-1 A_v^T r_v (its pose
-        gradient is 0 there), and var = (V - 1) / V sum_v (d_v - mean)(d_v - mean)^T (Efron &
-        Tibshirani 1993, ch. 11). It rests on the spread between images, not on the corners being
-        independent: close to the per-corner covariance for independent corner noise, larger when
-        the errors of one image are correlated."""
-        V = self.n_views
+    def image_clustered_cov(self) -> np.ndarray:
+        """(P, P) covariance of the camera parameters with the images as clusters: the sandwich
+        S^-1 (sum_v g_v g_v^T) S^-1 of the images' scores g_v = A_v^T r_v (their pose gradients are
+        0 at the optimum), each taken as CR2 does (Bell & McCaffrey 2002): g_v = S^1/2 (I - M_v)^-1/2
+        S^-1/2 A_v^T r_v, M_v = S^-1/2 S_v S^-1/2 the image's own share of S, so that with
+        independent corner errors of equal variance it is unbiased for the per-corner covariance.
+        It rests on how much the images disagree, not on the corners being independent: larger
+        than the per-corner covariance when the errors of one image are correlated."""
         scores = self._per_view(np.einsum("nci,nc->ni", self.A, self.residual_px))   # (V, n)
         S = self.S_v.sum(axis=0)
-        moves = np.linalg.solve(S[None] - self.S_v, scores[:, :, None])[:, :, 0]
-        d = moves - moves.mean(axis=0)
-        cov_free = (V - 1) / V * d.T @ d
+        w, Q = np.linalg.eigh(S)
+        half, inv_half = (Q * np.sqrt(w)) @ Q.T, (Q / np.sqrt(w)) @ Q.T
+        M = inv_half @ self.S_v @ inv_half                                            # (V, n, n)
+        lam, E = np.linalg.eigh(M)
+        shrink = 1.0 / np.sqrt(np.clip(1.0 - lam, 1e-6, None))                        # (I - M_v)^-1/2
+        adj = np.einsum("vij,vj,vkj,vk->vi", E, shrink, E, scores @ inv_half)          # (V, n)
+        g = adj @ half                                                                # S^1/2 (...)
+        S_inv = self.S_inv
+        cov_free = S_inv @ (g.T @ g) @ S_inv
         k = self.basis.shape[1]
         return self.basis @ cov_free[:k, :k] @ self.basis.T
 

@@ -276,7 +276,7 @@ def projection_warnings(summary: dict, sigma_at_ranges_px) -> list[Finding]:
 
 
 def precision_warnings(precision: dict, ratio: float = 2.0) -> list[Finding]:
-    """A note when the told std of an intrinsic (the image jackknife's, when larger) is well above
+    """A note when the told std of an intrinsic (the image-clustered one, where significantly larger) is well above
     the per-corner std that mrcal and OpenCV report."""
     loose = [(name, p["std"] / p["std_per_corner"]) for name, p in precision.items()
              if p.get("std_per_corner") and p["std"] > ratio * p["std_per_corner"]]
@@ -285,7 +285,7 @@ def precision_warnings(precision: dict, ratio: float = 2.0) -> list[Finding]:
     text = ", ".join(f"{n} {r:.1f}x" for n, r in sorted(loose, key=lambda t: -t[1]))
     return [Finding("per_corner_std_optimistic", "note",
                     f"the per-corner std (mrcal's and OpenCV's) is optimistic: the intrinsics vary between images more "
-                    f"than it says ({text}); the told std is the image jackknife's",
+                    f"than it says ({text}); the told std is the image-clustered one",
                     "read the told std as the precision; the per-corner std assumes independent corner errors",
                     rank=7)]
 

@@ -57,7 +57,7 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
         "camera_frame": CAMERA_FRAME,
         "camera": {
             **camera.to_dict(),
-            # the told precision: the per-corner std, or the image jackknife's where that is larger
+            # the told precision: the per-corner std, or the image-clustered one where that is significantly larger
             "std": told_std,
             "std_per_corner": per_corner_std,
             "covariance": {"names": names, "matrix": np.asarray(

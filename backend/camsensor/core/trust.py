@@ -1,7 +1,7 @@
 """Can the noise model be trusted? The checks run after the main pipeline, in one place.
 
 Systematic vs random residuals per image (systematic.py), the model error in parts
-(model_error.py), the told precision of the intrinsics (the image jackknife beside the
+(model_error.py), the told precision of the intrinsics (the image-clustered covariance beside the
 per-corner std, calibration_state.py), projection uncertainty (projection_uncertainty.py),
 cross-validation by image (validation.py), and every finding (quality_warnings.py) reconciled
 into one verdict with its reasons and next step (verdict.py), assembled into the keys
@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+
+from .special import gammaincinv   # chi2.ppf(q, d) = 2 gammaincinv(d / 2, q), as scipy.stats
 
 from .calibration_state import CalibrationState
 from .model_error import PART_THRESHOLD, model_error
@@ -45,23 +47,31 @@ class TrustResult:
 
 
 def told_precision(calibration, state: CalibrationState) -> tuple[dict, np.ndarray]:
-    """The intrinsics' stds a user is told: the larger of the per-corner std (the least-squares
-    covariance, mrcal's and OpenCV's, which takes corner errors as independent) and the image
-    jackknife's (which rests on how much the images disagree) -> ({name: {"std", "std_per_corner",
-    "std_image_jackknife"}}, the told covariance: the per-corner one with each std scaled to the
-    told one, so its correlations stay)."""
+    """The intrinsics' stds a user is told: the per-corner std (the least-squares covariance,
+    mrcal's and OpenCV's, which takes corner errors as independent), or the image-clustered one
+    (calibration_state.py: it rests on how much the images disagree) where that is significantly
+    larger. With independent corner errors the clustered variance over V images scatters about the
+    per-corner one like chi2(V - 1) / (V - 1), so it is taken beyond that distribution's 95% point
+    (1.88x in variance at 10 images, 1.39x at 40).
+
+    -> ({name: {"std", "std_per_corner", "std_image_clustered"}}, the told covariance: the
+    per-corner one with each std scaled to the told one, so its correlations stay)."""
     per_corner = np.sqrt(np.clip(np.diag(calibration.params_cov), 0.0, None))
     try:
-        jack = np.sqrt(np.clip(np.diag(state.image_jackknife_cov()), 0.0, None)) if state.n_views >= 4 else None
+        clustered = np.sqrt(np.clip(np.diag(state.image_clustered_cov()), 0.0, None)) if state.n_views >= 4 else None
     except np.linalg.LinAlgError:
-        jack = None
-    told = per_corner if jack is None else np.maximum(per_corner, jack)
+        clustered = None
+    told = per_corner
+    if clustered is not None:
+        dof = state.n_views - 1
+        beyond = clustered ** 2 > per_corner ** 2 * float(2.0 * gammaincinv(dof / 2.0, 0.95)) / dof
+        told = np.where(beyond, clustered, per_corner)
     scale = np.where(per_corner > 0, told / np.where(per_corner > 0, per_corner, 1.0), 0.0)
     cov = np.asarray(calibration.params_cov) * np.outer(scale, scale)
     names = calibration.camera.param_names
     return ({n: {"std": float(told[i]), "std_per_corner": float(per_corner[i]),
-                 "std_image_jackknife": None if jack is None else float(jack[i])} for i, n in enumerate(names)},
-            cov)
+                 "std_image_clustered": None if clustered is None else float(clustered[i])}
+             for i, n in enumerate(names)}, cov)
 
 
 def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, used_names, sessions,

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from camsensor.core.slam.statistics import mean_ci95, paired_difference, proportion_ci95
+from camsensor.core.slam.statistics import mean_ci95, paired_difference, paired_metric_difference, proportion_ci95
 
 
 def test_mean_ci95_hand_value():
@@ -103,3 +103,32 @@ def test_paired_divergence_difference_newcombe():
         assert -1.0 <= lo <= hi <= 1.0
         hits += lo <= 0.3 - p_b <= hi
     assert 0.91 <= hits / 400 <= 0.99, hits
+
+
+def test_wilson_bound_of_none_and_all_is_exact():
+    # identity: 0 of n has lower bound exactly 0, n of n upper bound exactly 1 (not 2.8e-17 or 0.99999...)
+    for n in (1, 6, 29, 400):
+        assert proportion_ci95(0, n)["ci95"][0] == 0.0
+        assert proportion_ci95(n, n)["ci95"][1] == 1.0
+
+
+def test_paired_fraction_difference_stays_inside_minus_one_one_and_covers():
+    # the t interval of these paired differences left [-1, 1] ([-1.385, -0.381] kind); the hybrid
+    # score interval cannot: each fraction's Wilson interval is inside [0, 1]
+    a, b = [0.05, 0.0, 0.1], [0.9, 1.0, 0.4]
+    t = paired_difference(a, b)["ci95"]
+    assert t[0] < -1.0
+    d = paired_metric_difference("nees_in_95_fraction", a, b)
+    assert -1.0 <= d["ci95"][0] <= d["mean"] <= d["ci95"][1] <= 1.0 and "hybrid score" in d["ci95_method"]
+    # Oracle: known truth, Monte Carlo: per-seed fractions a ~ Beta(18, 2) (mean 0.9) and b its
+    # correlated partner Beta-mixed down to mean 0.8, 10 seeds, 400 repetitions; nominal 95%
+    # (binomial sd 1.1%), accepted window [0.90, 0.995] as for one fraction
+    rng = np.random.default_rng(21)
+    hits = 0
+    for _ in range(400):
+        x = rng.beta(18, 2, 10)
+        y = np.clip(0.8 / 0.9 * x + rng.normal(0, 0.03, 10), 0, 1)
+        lo, hi = paired_metric_difference("nees_in_95_fraction", x, y)["ci95"]
+        assert -1.0 <= lo <= hi <= 1.0
+        hits += lo <= 0.9 - 0.8 <= hi
+    assert 0.90 <= hits / 400 <= 0.995, hits

@@ -9,6 +9,9 @@
   design-effect sample size n_eff = p(1 - p) / (sd^2 / n) (at least n), with t_(n-1) for z;
 * 0/1 outcomes (diverged): Wilson; paired differences of 0/1 outcomes: Newcombe's hybrid
   score interval for paired proportions (Newcombe 1998, Stat. Med. 17: 2635, method 10);
+* paired differences of per-seed fractions: the same hybrid score construction (MOVER, Zou &
+  Donner 2008, Stat. Med. 27: 1693) on each fraction's Wilson interval at its design-effect n_eff,
+  with the seeds' Pearson correlation for phi: inside [-1, 1] like the fractions' own range;
 * paired differences of the other metrics under common random numbers: t interval.
 Each summary names its method in `ci95_method`."""
 
@@ -91,7 +94,17 @@ def _wilson(p: float, n: float, z: float) -> list[float]:
     denom = 1 + z * z / n
     center = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(max(p * (1 - p), 0.0) / n + z * z / (4 * n * n)) / denom
-    return [max(0.0, center - half), min(1.0, center + half)]
+    # at p = 0 (p = 1) the bound is exactly 0 (1): centre - half is that only up to rounding
+    return [0.0 if p <= 0 else max(0.0, center - half), 1.0 if p >= 1 else min(1.0, center + half)]
+
+
+def _hybrid_score(p1: float, l1: float, u1: float, p2: float, l2: float, u2: float, phi: float) -> list[float]:
+    """Newcombe's hybrid score interval of p1 - p2 from each one's interval and their correlation
+    (method 10; MOVER in general): inside [-1, 1] whenever both intervals are inside [0, 1]."""
+    d = p1 - p2
+    lo = d - math.sqrt(max((p1 - l1) ** 2 - 2 * phi * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2, 0.0))
+    hi = d + math.sqrt(max((u1 - p1) ** 2 - 2 * phi * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2, 0.0))
+    return [max(-1.0, lo), min(1.0, hi)]
 
 
 def fraction_mean_ci95(values) -> dict:
@@ -137,15 +150,29 @@ def paired_proportion_difference(a, b) -> dict:
     g = int(np.sum((a == 0) & (b == 1)))
     h = n - e - f - g
     p1, p2 = (e + f) / n, (e + g) / n
-    l1, u1 = _wilson(p1, n, Z95)
-    l2, u2 = _wilson(p2, n, Z95)
     denom = (e + f) * (g + h) * (e + g) * (f + h)
     phi = (e * h - f * g) / math.sqrt(denom) if denom > 0 else 0.0
-    d = p1 - p2
-    lo = d - math.sqrt(max((p1 - l1) ** 2 - 2 * phi * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2, 0.0))
-    hi = d + math.sqrt(max((u1 - p1) ** 2 - 2 * phi * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2, 0.0))
-    return {"mean": d, "ci95": [max(-1.0, lo), min(1.0, hi)], "n": n, "fraction_positive": f / n,
+    ci = _hybrid_score(p1, *_wilson(p1, n, Z95), p2, *_wilson(p2, n, Z95), phi)
+    return {"mean": p1 - p2, "ci95": ci, "n": n, "fraction_positive": f / n,
             "discordant": [f, g], "ci95_method": "Newcombe paired (method 10)"}
+
+
+def paired_fraction_difference(a, b) -> dict:
+    """Paired per-seed fractions a, b in [0, 1]: the mean difference with the hybrid score interval
+    (module doc) on each mean's Wilson interval at its design-effect n_eff, inside [-1, 1]."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    ok = np.isfinite(a) & np.isfinite(b)
+    a, b = a[ok], b[ok]
+    out = paired_difference(a, b)
+    method = "hybrid score (Newcombe method 10 / MOVER) on the fractions' Wilson intervals"
+    if len(a) < 2:
+        return {**out, "ci95_method": "none: fewer than 2 seeds"}
+    fa, fb = fraction_mean_ci95(a), fraction_mean_ci95(b)
+    sa, sb = float(a.std()), float(b.std())
+    phi = float(np.corrcoef(a, b)[0, 1]) if sa > 0 and sb > 0 else 0.0
+    out["ci95"] = _hybrid_score(fa["mean"], *fa["ci95"], fb["mean"], *fb["ci95"], phi)
+    out["ci95_method"] = method
+    return out
 
 
 def paired_difference(a, b) -> dict:
@@ -160,9 +187,13 @@ def paired_difference(a, b) -> dict:
 
 
 def paired_metric_difference(name: str, a, b) -> dict:
-    """Paired difference a - b of one metric: Newcombe for 0/1 outcomes, else the t interval."""
-    if metric_kind(name) == "proportion":
+    """Paired difference a - b of one metric: Newcombe for 0/1 outcomes, the hybrid score for
+    per-seed fractions (both inside [-1, 1]), else the t interval."""
+    kind = metric_kind(name)
+    if kind == "proportion":
         return paired_proportion_difference(a, b)
+    if kind == "fraction":
+        return paired_fraction_difference(a, b)
     return paired_difference(a, b)
 
 
