@@ -157,3 +157,44 @@ def test_demo_writes_three_sessions_and_refuses_a_full_folder(tmp_path):
     assert len(list((out / "60-90cm").glob("*.png"))) == 3
     assert "camsensor analyze --board chessboard:9x6:20" in proc.stdout
     assert_one_line_error(camsensor("demo", out), f"{out} exists and is not empty; choose a new folder")
+
+
+def test_summary_opens_with_the_verdict_and_a_forced_form_says_so(tmp_path):
+    corners = tmp_path / "corners.json"
+    corners.write_text(json.dumps(_corners_doc()))
+    proc = camsensor("analyze", "--corners", corners, "--model", "paper", "--out", tmp_path / "m.json", "--quiet",
+                     "--range-form", "constant")
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    doc = json.loads((tmp_path / "m.json").read_text())
+    assert lines[0] == f"verdict: {doc['trust']['verdict'].upper()}"
+    assert any(line.startswith("next step: ") for line in lines[:6])
+    # the forced form is the file's form, and every place says it was forced
+    assert doc["range_model"]["form"] == "constant" and doc["range_model"]["fit"]["forced"]
+    assert "sigma(range) fit (constant, forced)" in proc.stdout
+    auto = camsensor("analyze", "--corners", corners, "--model", "paper", "--out", tmp_path / "a.json", "--quiet")
+    chosen = json.loads((tmp_path / "a.json").read_text())["range_model"]
+    assert chosen["form"] == chosen["fit"]["preferred_form"] and chosen["fit"]["form_choice"] == "QAIC"
+    assert f"sigma(range) fit ({chosen['form']}, chosen by QAIC)" in auto.stdout
+    # std: the told one, the per-corner std beside it
+    assert "per-corner" in proc.stdout and doc["camera"]["std_per_corner"]
+
+
+def test_check_passes_the_same_camera_and_fails_another(left_session, tmp_path):
+    out = tmp_path / "left.json"
+    proc = camsensor("analyze", "--board", "chessboard:9x6:25", "--session", f"left={left_session}",
+                     "--model", "radtan", "--out", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    same = camsensor("check", "--model", out, "--session", left_session, "--quiet", "--out", tmp_path / "c.json")
+    assert same.returncode == 0, same.stdout + same.stderr
+    assert same.stdout.splitlines()[0].startswith("verdict: ") and "POOR" not in same.stdout.splitlines()[0]
+    assert json.loads((tmp_path / "c.json").read_text())["schema"] == "camsensor.check/1"
+    right = tmp_path / "right"
+    right.mkdir()
+    for p in sorted(LEFT[0].parent.glob("right*.jpg")):
+        shutil.copy(p, right / p.name)
+    other = camsensor("check", "--model", out, "--session", right, "--quiet")   # the board from the model
+    assert other.returncode == 1 and other.stdout.startswith("verdict: POOR"), other.stdout + other.stderr
+    assert "next step: " in other.stdout and "intrinsics' drift: chi2" in other.stdout
+    missing = camsensor("check", "--model", out, "--session", tmp_path / "nothing-here")
+    assert_one_line_error(missing, f"no image files at {str(tmp_path / 'nothing-here')!r}")

@@ -89,10 +89,16 @@ def test_a_clean_synthetic_analysis_has_no_warnings_and_verdict_ok():
 
 
 def test_few_images_per_session_warn():
+    # Oracle: bench/bench_coverage.py's 400-seed rates: below 10 images per session (25 when the
+    # images' sigmas differ) the intervals hold the truth less than 93% of the time
     _, sessions, images = synthetic_inputs(n_per_band=6)
     result = run_analysis(DEMO_BOARD, sessions, images, AnalysisOptions(model="paper"))
+    assert result["sensor_model"]["range_model"]["fit"]["c_hat"] < 10       # the 10-image rule applies
     assert [w for w in result["warnings"] if "fewer than 10 images" in w]
     assert result["trust"]["verdict"] == "caution"
+    spread = SimpleNamespace(bootstrap={}, fit={"c_hat": 30.0})
+    (f,) = few_images_warnings(np.zeros(12, dtype=int), sessions[:1], spread)
+    assert "fewer than 25 images" in f.message and "92%" in f.message
 
 
 def test_high_rms_and_loose_distortion_give_one_consistent_advice():

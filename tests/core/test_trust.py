@@ -127,3 +127,26 @@ def test_told_std_is_the_per_corner_std_on_pure_noise():
     # the per-corner one but where the clustered one passes its 95% point by chance (~5% of the 27)
     ratios = np.array(ratios)
     assert np.mean(ratios > 1.0) <= 0.15 and np.mean(ratios) < 1.1, ratios
+
+
+def test_the_model_file_carries_its_verdict_and_load_model_warns_when_poor():
+    import copy
+    import warnings
+
+    from camsensor.core.sensor_model import SensorModelWarning, load_model
+    from camsensor.core.sensor_model_schema import validate_sensor_model
+
+    doc = _analysis(_toolbox_like(0))["sensor_model"]
+    validate_sensor_model(doc)
+    assert set(doc["trust"]) >= {"verdict", "reasons", "next_step", "warnings", "notes"}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                      # a verdict that is not poor: silent
+        assert load_model(doc).trust["verdict"] == doc["trust"]["verdict"] != "poor"
+    poor = copy.deepcopy(doc)
+    poor["trust"] = {"verdict": "poor", "reasons": ["held-out corners fall inside ... 61% of the time"],
+                     "next_step": "scale sigma by about 2", "warnings": [], "notes": []}
+    with pytest.warns(SensorModelWarning, match="verdict poor: held-out corners.*Next step: scale sigma by about 2"):
+        model = load_model(poor)
+    assert model.trust["verdict"] == "poor"
+    old = {k: v for k, v in doc.items() if k != "trust"}   # a file from before the verdict: loads, trust None
+    assert load_model(old).trust is None

@@ -16,8 +16,10 @@ from pathlib import Path
 
 from .. import __version__
 from ..core.export_formats import FORMATS   # numpy-free: the parser (--help, --version) stays light
-from ..core.sensor_model_schema import CAMERA_DISTORTION
+from ..core.sensor_model_schema import CAMERA_DISTORTION, RANGE_FORM_EXPRESSIONS
 from . import forked
+
+RANGE_FORMS = tuple(RANGE_FORM_EXPRESSIONS)
 
 EXIT_BAD_INPUT = 2
 
@@ -75,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a corner's range: distance from the camera centre (default) or depth z")
     a.add_argument("--outlier-k", type=float, default=3.0, help="flag corners beyond k robust sigmas (default 3)")
     a.add_argument("--exclude", action="append", default=[], metavar="NAME", help="leave an image out (repeat)")
+    a.add_argument("--range-form", default="auto", choices=("auto", *RANGE_FORMS),
+                   help="the sigma(range) form: auto (default: the one QAIC chooses) or one to force; the others "
+                        "are reported as alternatives either way")
     a.add_argument("--folds", type=int, default=5, metavar="K",
                    help="cross-validation by image: K folds (default 5; 0 skips it, saving K calibrations)")
     a.add_argument("--bootstrap-seed", type=int, default=0, metavar="SEED",
@@ -123,6 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import simulate
 
     simulate.add_parser(sub)
+    from . import check
+
+    check.add_parser(sub)
     return parser
 
 
@@ -141,7 +149,8 @@ def cmd_analyze(args) -> int:
                               board_warp=args.board_warp,
                               range_bins=_parse_bins(args.range_bins), range_kind=args.range_kind,
                               outlier_k=args.outlier_k, exclude=tuple(args.exclude),
-                              validation_folds=args.folds, bootstrap_seed=args.bootstrap_seed)
+                              validation_folds=args.folds, bootstrap_seed=args.bootstrap_seed,
+                              range_form=args.range_form)
     for path in (args.out, args.result, args.report):
         if path:
             _check_writable(path)
@@ -380,22 +389,41 @@ def _write(path: str, text: str):
     os.replace(tmp, path)
 
 
+def verdict_lines(trust: dict | None) -> list[str]:
+    """The verdict first: ok / caution / poor, its reasons and the one next step."""
+    if not trust:
+        return []
+    out = [f"verdict: {trust['verdict'].upper()}"]
+    out += [f"  {reason}" for reason in trust.get("reasons", [])[:3]]
+    if len(trust.get("reasons", [])) > 3:
+        out.append(f"  (and {len(trust['reasons']) - 3} more below)")
+    out.append(f"next step: {trust.get('next_step', '')}")
+    return out + [""]
+
+
 def format_summary(result: dict) -> str:
-    """The table printed at the end of `analyze`: intrinsics +- std, groups, Geary verdicts, the fit."""
+    """The table printed at the end of `analyze`: the verdict, intrinsics +- std, groups, Geary
+    verdicts, the fit."""
     model = result["sensor_model"]
     cam, cal, rm = model["camera"], model["calibration"], model["range_model"]
-    lines = [f"camera model {cam['model']}, {cam['image_size_px'][0]}x{cam['image_size_px'][1]} px, "
-             f"{cal['n_images_used']} images used, {cal['n_images_rejected']} rejected, RMS {cal['rms_px']:.4f} px"]
+    lines = verdict_lines(model.get("trust"))
+    lines += [f"camera model {cam['model']}, {cam['image_size_px'][0]}x{cam['image_size_px'][1]} px, "
+              f"{cal['n_images_used']} images used, {cal['n_images_rejected']} rejected, RMS {cal['rms_px']:.4f} px"]
     if "converged" in cal:
         lines.append(f"solver: {cal.get('stop_reason') or 'converged'}, {cal['iterations']} iterations"
                      if cal["converged"] else
                      f"solver: DID NOT CONVERGE ({cal.get('stop_reason', '')}), {cal['iterations']} iterations")
-    lines += ["", f"{'parameter':<10}{'value':>14}{'std':>12}"]
+    lines += ["", f"{'parameter':<10}{'value':>14}{'std':>12}{'per-corner':>12}"]
     values = {k: cam[k] for k in ("fx", "fy", "cx", "cy")} | cam["distortion"]
     fixed = set(cal.get("fixed", ()))
+    per_corner = cam.get("std_per_corner") or cam["std"]
     for name, value in values.items():
-        std = "fixed" if cam["std"].get(name, 0.0) == 0.0 and fixed else f"{cam['std'].get(name, 0.0):.3g}"
-        lines.append(f"{name:<10}{value:>14.6g}{std:>12}")
+        if cam["std"].get(name, 0.0) == 0.0 and fixed:
+            lines.append(f"{name:<10}{value:>14.6g}{'fixed':>12}{'':>12}")
+            continue
+        lines.append(f"{name:<10}{value:>14.6g}{cam['std'].get(name, 0.0):>12.3g}{per_corner.get(name, 0.0):>12.3g}")
+    lines.append("std: what holds on images the calibration was not fitted to (the per-corner std of mrcal and "
+                 "OpenCV, or the image-clustered one where that is significantly larger)")
     if cal.get("board_warp_mm"):
         w = cal["board_warp_mm"]
         lines.append(f"board warp: x {w['x']:+.3f} +- {w['x_std']:.3f} mm, y {w['y']:+.3f} +- {w['y_std']:.3f} mm "
@@ -412,39 +440,59 @@ def format_summary(result: dict) -> str:
     lines += ["sigma_u, sigma_v: residual sigma per axis (eq. 9); noise: the corner-noise sigma after the "
               "leverage correction, which sigma(range) is fitted to; random: noise with each image's smooth "
               "field removed; syst: that field's share of the variance", "",
-              f"sigma(range) fit ({rm['form']}): {rm.get('formula', '')}".rstrip()]
-    if rm.get("a_px_per_m") is not None and rm.get("a_stderr") is not None:
+              f"sigma(range) fit ({rm['form']}, {_form_choice(rm)}): {rm.get('formula', '')}".rstrip()]
+    if rm["form"] == "linear" and rm.get("a_stderr") is not None:
         lines.append(f"  a = {rm['a_px_per_m']:.4f} +- {rm['a_stderr']:.4f} px/m, "
                      f"b = {rm['b_px']:.4f} +- {rm['b_stderr']:.4f} px, valid "
                      f"{rm['valid_range_m'][0]:.2f}-{rm['valid_range_m'][1]:.2f} m")
+    others = [a for a in rm.get("alternatives", []) if "skipped" not in a and a["form"] != rm["form"]]
+    if others:
+        lines.append("  alternatives: " + ", ".join(f"{a['form']} (dQAIC {a['delta_qaic']:.1f})"
+                                                    if a.get("delta_qaic") is not None else a["form"] for a in others))
     lines += ["", *trust_lines(result)]
     for w in result.get("warnings", []):
         lines.append(f"warning: {w}")
+    for note in (model.get("trust") or {}).get("notes", []):
+        lines.append(f"note: {note}")
     return "\n".join(lines)
 
 
+def _form_choice(rm: dict) -> str:
+    fit = rm.get("fit") or {}
+    return "forced" if fit.get("forced") else "chosen by QAIC" if fit.get("form_choice") == "QAIC" else "given"
+
+
 def trust_lines(result: dict) -> list[str]:
-    """"Can I trust this R?" in a few lines: systematic share, cross-validation, intervals, projection."""
+    """"Can I trust this R?" in a few lines: model error, cross-validation, intervals, projection."""
     model = result["sensor_model"]
     rm, out = model["range_model"], ["can I trust this R?"]
-    systematic = result.get("systematic") or {}
-    if systematic.get("fraction") is not None:
-        ru, rv = systematic.get("random_sigma_px") or (float("nan"), float("nan"))
-        out.append(f"  systematic: {systematic['fraction']:.0%} of the residual variance is a smooth per-image field "
-                   f"(warning above {systematic['threshold']:.0%}); random-only sigma u/v {ru:.3f}/{rv:.3f} px")
+    parts = model.get("model_error") or {}
+    if parts.get("shares"):
+        sh = parts["shares"]
+        out.append(f"  model error: lens-model field {sh['image_field']:.0%}, target shape {sh['board_field']:.0%}, "
+                   f"square colours {sh['square_colour']:.0%}, per image {sh['per_image']:.0%}, noise {sh['noise']:.0%} "
+                   f"of the residual variance; the target's parts inflate sigma by "
+                   f"{parts['r_inflation_from_target']:.2f}x for use")
     val = model.get("validation") or {}
     if val.get("coverage95") is not None:
+        images = val.get("images") or {}
         out.append(f"  cross-validation ({val['k']}-fold by image): {val['coverage95']:.1%} of held-out corners inside "
-                   f"their predicted 95% ellipse (95% if R is right), mean NIS {val['mean_nis']:.2f} (2 if right)")
+                   f"their predicted 95% ellipse (expected {val['coverage95_expected']:.1%}), mean NIS "
+                   f"{val['mean_nis']:.2f} (expected {val['mean_nis_expected']:.2f})")
+        if images.get("chi2_ratio") is not None:
+            out.append(f"  held-out images: chi2 / dof {images['chi2_ratio']:.2f}, smooth part "
+                       f"{images['smooth_chi2_ratio']:.2f} (1 if R is right and the errors of one image independent)")
     elif val.get("skipped"):
         out.append(f"  cross-validation: skipped ({val['skipped']})")
     if rm.get("ci95_method"):
         c_hat = (rm.get("fit") or {}).get("c_hat")
-        out.append(f"  intervals: {rm['ci95_method']}" + (f"; form chosen by QAIC, c-hat {c_hat:.2f}" if c_hat else ""))
+        out.append(f"  intervals: {rm['ci95_method']}" + (f"; c-hat {c_hat:.2f}" if c_hat else ""))
     pu = model.get("projection_uncertainty") or {}
     if pu.get("median_px") is not None:
-        out.append(f"  projection uncertainty from the intrinsics: median {pu['median_px']:.2f} px, "
-                   f"max {pu['max_px']:.2f} px, centre {pu['at_center_px']:.2f} px")
+        inf = pu.get("at_infinity") or {}
+        out.append(f"  projection uncertainty (mrcal's definition, the calibration's own error, not part of R): "
+                   f"median {pu['median_px']:.3f} px at the groups' ranges"
+                   + (f", {inf['median_px']:.3f} px at infinity" if inf.get("median_px") is not None else ""))
     return out
 
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from .camera import MODELS, Camera, check_model, project
 from .pose_fit import cross_rows, orthonormal_columns
+from .projection_uncertainty import unproject
 
 MAX_ITERATIONS = 300       # the rational model can need ~100 in its curved valley; past 300 the result says so
 STEP_STD_TOL = 1e-4        # converged when the Gauss-Newton step left is < 1e-4 std in the intrinsics
@@ -364,6 +365,27 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         intrinsics_basis=M,
         corners_per_view=problem.sizes.copy(),
     )
+
+
+def initial_poses(camera: Camera, views: list[View]) -> list[np.ndarray]:
+    """A 4x4 T_cam_board per view from its homography with `camera` held (the start of a pose fit
+    on images the camera was not calibrated from): the corners unprojected to the z = 1 plane,
+    then Zhang's decomposition with K = I. ValueError names a view whose corners cannot give one."""
+    obj_list = [np.asarray(v.object_points_m, dtype=float) for v in views]
+    img_list = [np.asarray(v.image_points_px, dtype=float) for v in views]
+    normalized = []
+    for view, img in zip(views, img_list):
+        rays = unproject(camera, img)
+        if not np.all(np.isfinite(rays)):
+            raise ValueError(f"image {view.name!r}: some corners lie where this camera model does not unproject")
+        normalized.append(rays[:, :2])
+    R, t = _poses_from_homographies(_homographies(obj_list, normalized), np.eye(3))
+    out = []
+    for Rv, tv in zip(R, t):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = Rv, tv
+        out.append(T)
+    return out
 
 
 # ---- input checks ----------------------------------------------------------------------------

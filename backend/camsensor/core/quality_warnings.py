@@ -290,21 +290,32 @@ def precision_warnings(precision: dict, ratio: float = 2.0) -> list[Finding]:
                     rank=7)]
 
 
-# Below this many images per session the image bootstrap's 95% intervals hold the truth less often
-# than 93% when the images' sigmas differ (bench/bench_coverage.py, 400 seeds; docs/trust.md).
+# Where the image bootstrap's 95% intervals of R hold the truth 93-97% of the time
+# (bench/bench_coverage.py, 400 seeds per configuration, docs/trust.md): from 10 images per session
+# when the images share one sigma (c-hat ~1), from 25 when their sigmas differ (lognormal spread
+# 0.4, c-hat ~30). Below, the measured rates:
 INTERVAL_MIN_IMAGES = 10
-INTERVAL_COVERAGE_FEW = "82-90% at 5 images per session"
+INTERVAL_MIN_IMAGES_SPREAD = 25
+SPREAD_C_HAT = 10.0      # c-hat above this: the images' sigmas differ (measured: ~1 without a spread, 26-36 at 0.4)
+INTERVAL_COVERAGE_FEW = {False: "91% for the group sigmas at 5 images per session",
+                         True: "83-90% at 5 images per session, 92% for the group sigmas at 10"}
 
 
 def few_images_warnings(session_of_view, sessions, range_model) -> list[Finding]:
-    """The range model's intervals with too few images per session to be honest."""
+    """The range model's intervals with too few images per session to be honest (the module's
+    INTERVAL_* figures)."""
+    if range_model.bootstrap is None:
+        return []
+    spread = float((range_model.fit or {}).get("c_hat", 1.0)) > SPREAD_C_HAT
+    need = INTERVAL_MIN_IMAGES_SPREAD if spread else INTERVAL_MIN_IMAGES
     counts = np.bincount(np.asarray(session_of_view, dtype=int), minlength=len(sessions))
-    few = [(s.label, int(c)) for s, c in zip(sessions, counts) if 0 < c < INTERVAL_MIN_IMAGES]
-    if not few or range_model.bootstrap is None:
+    few = [(s.label, int(c)) for s, c in zip(sessions, counts) if 0 < c < need]
+    if not few:
         return []
     listed = ", ".join(f"{label} ({c})" for label, c in few[:5]) + (" ..." if len(few) > 5 else "")
+    why = " and the images' noise differs (c-hat above 10)" if spread else ""
     return [Finding("few_images", "caution",
-                    f"{len(few)} session(s) have fewer than {INTERVAL_MIN_IMAGES} images: {listed}. With so few, the "
-                    f"95% intervals of R hold the truth less often than 95% ({INTERVAL_COVERAGE_FEW} when the images' "
-                    "noise differs)",
-                    f"take at least {INTERVAL_MIN_IMAGES} images per session", rank=6)]
+                    f"{len(few)} session(s) have fewer than {need} images{why}: {listed}. With so few the 95% "
+                    f"intervals of R hold the truth less often than 93% ({INTERVAL_COVERAGE_FEW[spread]}, "
+                    "bench/bench_coverage.py)",
+                    f"take at least {need} images per session", rank=6)]

@@ -49,9 +49,11 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from .special import chdtrc, ndtri, stdtrit   # scipy.special's functions (not scipy.stats: its import costs seconds)
 
-from .image_bootstrap import (CI95_KIND, DEFAULT_N_RESAMPLES, DEFAULT_SEED, GROUP_CI95_KIND, ImageSums,
-                              expanded_percentile_ci95, studentized_group_ci95,
-                              group_moments, resample_counts)
+from .image_bootstrap import (CI95_KIND, DEFAULT_N_RESAMPLES, DEFAULT_SEED, GROUP_CI95_KIND,
+                              STUDENTIZED_MIN_IMAGES, ImageSums, _log_sigma_se, expanded_percentile_ci95,
+                              group_moments, resample_counts, studentized_group_ci95)
+
+PARAM_STUDENTIZED_KIND = "bootstrap-t (studentized by each resample's image-level error)"
 
 DEFAULT_MIN_FLOOR_PX = 0.01
 ERROR_SCALES = ("birge", "known", "chi2")
@@ -573,6 +575,7 @@ class _Overdispersion:
     source: str
     resampled: tuple | None = None        # (s_b, r_b, se_b) of the valid resamples, (B', G) each
     n_valid: int = 0
+    valid: np.ndarray | None = None       # (B,) which resamples those are
     group_ci: np.ndarray | None = None    # (G, 2) studentized group intervals
     several: np.ndarray | None = None     # (G,) groups of >= 2 images
     n_img: int = 0
@@ -618,7 +621,7 @@ def _overdispersion(d: _FitData, fitted: list[dict], boot: dict | None, axis: st
     return _Overdispersion(
         c_hat_raw=float(np.mean(ratio)),
         source=f"image bootstrap: mean over groups of var(group sigma) / stated variance ({valid.sum()} resamples)",
-        resampled=(s_b, r_b, se_b), n_valid=int(valid.sum()),
+        resampled=(s_b, r_b, se_b), n_valid=int(valid.sum()), valid=valid,
         group_ci=studentized_group_ci95(boot["sums"], boot["weights"][valid], axis, estimate=d.s).T,
         several=several, n_img=n_img, n_strata=n_strata,
         # the parameters rest on every image: M images in S sessions, M / S per session to
@@ -640,9 +643,48 @@ def _rank_by_qaic(fitted: list[dict], c_hat: float) -> tuple[str, str]:
     return _preferred(qaic), min(fitted, key=lambda a: a["aic"])["form"]
 
 
-def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, n_resamples: int) -> dict:
-    """Refit every form on each image resample (in place: percentile intervals, stderr, cov and
-    how often the fit's own rule picks it) -> the result's `bootstrap` section."""
+def _image_se(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, sd_group: np.ndarray) -> np.ndarray:
+    """(B, k) standard errors of the WLS coefficients when each group sigma varies by sd_group
+    (B, G) between image samples: the sandwich (X'WX)^-1 X'W diag(sd^2) W X (X'WX)^-1, W = 1/se^2."""
+    X = _design(form, r)                                               # (B, G, k)
+    w = 1.0 / se ** 2
+    bread = np.linalg.inv(np.einsum("bgi,bg,bgj->bij", X, w, X))
+    meat = np.einsum("bgi,bg,bgj->bij", X, w * w * sd_group ** 2, X)
+    return np.sqrt(np.clip(np.einsum("bii->bi", bread @ meat @ bread), 0.0, None))
+
+
+def _studentized_ci95(a: dict, coef_b: np.ndarray, ok: np.ndarray, d: "_FitData", boot: dict,
+                      od: "_Overdispersion", axis: str) -> np.ndarray | None:
+    """(2, k) bootstrap-t intervals of a form's coefficients (Efron & Tibshirani 1993, ch. 12):
+    each resample's coefficients studentized by its own image-level standard error (_image_se of
+    the groups' delta-method errors, image_bootstrap._log_sigma_se), the t quantiles widened by
+    sqrt(m / (m - 1)) for m images per session. A group sigma's spread grows with the sigma, so a
+    low estimate comes with a narrow resample spread and percentile intervals miss the truth
+    above them; studentizing corrects that. None below STUDENTIZED_MIN_IMAGES images per session
+    (their own errors are then too noisy to studentize by)."""
+    m = od.n_img / od.n_strata
+    if m < STUDENTIZED_MIN_IMAGES:
+        return None
+    sums, weights = boot["sums"], boot["weights"][od.valid]
+    s_b, r_b, se_b = od.resampled
+    sd_b = s_b * _log_sigma_se(sums, weights, axis)
+    sd_hat = d.s * _log_sigma_se(sums, np.ones((1, len(sums.image))), axis)[0]
+    coef_hat = np.array(list(a["params"].values()))
+    se_hat = _image_se(a["form"], d.r[None], d.s[None], d.se[None], sd_hat[None])[0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (coef_b[ok] - coef_hat) / _image_se(a["form"], r_b[ok], s_b[ok], se_b[ok], sd_b[ok])
+    t = t[np.all(np.isfinite(t), axis=1)]
+    if len(t) < 0.9 * len(coef_b) or not np.all(np.isfinite(se_hat)):
+        return None
+    q_lo, q_hi = np.percentile(t, [2.5, 97.5], axis=0)
+    widen = math.sqrt(m / (m - 1.0))
+    return np.stack([coef_hat - widen * q_hi * se_hat, coef_hat - widen * q_lo * se_hat])
+
+
+def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, boot: dict, d: "_FitData", axis: str) -> dict:
+    """Refit every form on each image resample (in place: bootstrap-t intervals, or expanded
+    percentile ones with few images, stderr, cov and how often the fit's own rule picks it) -> the
+    result's `bootstrap` section."""
     s_b, r_b, se_b = od.resampled
     qaic_b = {}
     for a in fitted:
@@ -650,7 +692,10 @@ def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, n_resamples: int) 
         coef_b, chi2_b = wls_batch(a["form"], r_b, s_b, se_b)
         ok = np.all(np.isfinite(coef_b), axis=1)
         a["ci95_analytic"], a["stderr_analytic"] = a["ci95"], a["stderr"]
-        lo_hi = expanded_percentile_ci95(coef_b[ok], od.n_img / od.n_strata, od.param_dof)
+        lo_hi = _studentized_ci95(a, coef_b, ok, d, boot, od, axis)
+        a["ci95_kind"] = CI95_KIND if lo_hi is None else PARAM_STUDENTIZED_KIND
+        if lo_hi is None:
+            lo_hi = expanded_percentile_ci95(coef_b[ok], od.n_img / od.n_strata, od.param_dof)
         a["ci95"] = {nm: [float(lo_hi[0, j]), float(lo_hi[1, j])] for j, nm in enumerate(names)}
         a["stderr"] = {nm: float(np.std(coef_b[ok, j], ddof=1)) for j, nm in enumerate(names)}
         a["cov"] = np.atleast_2d(np.cov(coef_b[ok].T)).tolist()
@@ -663,7 +708,7 @@ def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, n_resamples: int) 
     freq = {f: float(np.mean(pick == j)) if len(pick) else 0.0 for j, f in enumerate(forms_b)}
     for a in fitted:
         a["selection_frequency"] = freq[a["form"]]
-    return {"n_resamples": int(n_resamples), "n_valid": od.n_valid, "unit": "image",
+    return {"n_resamples": int(len(boot["weights"])), "n_valid": od.n_valid, "unit": "image",
             "strata": "session", "n_images": od.n_img, "n_strata": od.n_strata,
             "selection_frequency": freq,
             "selection_rule": f"QAIC with the fit's c-hat, simplest form within {QAIC_PARSIMONY:g}"}
@@ -735,10 +780,12 @@ def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float 
     by_form = {a["form"]: a for a in alternatives}
     od = _overdispersion(d, fitted, boot, axis)
     preferred, aic_best = _rank_by_qaic(fitted, od.c_hat)
-    bootstrap = _bootstrap_forms(fitted, od, len(boot["weights"])) if boot is not None else None
+    bootstrap = _bootstrap_forms(fitted, od, boot, d, axis) if boot is not None else None
+    kind = next((a.get("ci95_kind") for a in fitted if a["form"] == (preferred if form == "auto" else form)), CI95_KIND)
     ci95_method = _CI95_METHODS[error_scale] if boot is None else (
-        f"image bootstrap, {bootstrap['n_resamples']} resamples within sessions; parameters: {CI95_KIND} "
-        f"(Hesterberg 2015; {od.param_dof} image degrees of freedom); group sigmas: {GROUP_CI95_KIND}")
+        f"image bootstrap, {bootstrap['n_resamples']} resamples within sessions; parameters: {kind}"
+        + (f" (Hesterberg 2015; {od.param_dof} image degrees of freedom)" if kind == CI95_KIND else "")
+        + f"; group sigmas: {GROUP_CI95_KIND}")
     notes: list[str] = []
     chosen = _chosen_form(form, preferred, d, by_form, notes)
     c = by_form[chosen]

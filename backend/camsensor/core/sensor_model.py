@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import json
+import warnings
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -101,9 +102,14 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
     return doc
 
 
+class SensorModelWarning(UserWarning):
+    """A sensor model whose own verdict is "poor": R misleads a filter until it is fixed."""
+
+
 @dataclass
 class SensorModel:
-    """A loaded sensor model: `project` is h(x) (eq. 4), `R` the noise covariance (eq. 21)."""
+    """A loaded sensor model: `project` is h(x) (eq. 4), `R` the noise covariance (eq. 21), and
+    `trust` the verdict the file carries."""
 
     camera: Camera
     range_model: RangeModel
@@ -130,6 +136,12 @@ class SensorModel:
     @property
     def valid_range_m(self) -> tuple[float, float]:
         return tuple(self.range_model.valid_range_m)
+
+    @property
+    def trust(self) -> dict | None:
+        """The verdict the file carries: {"verdict": "ok" | "caution" | "poor", "reasons", "next_step",
+        "warnings", "notes"}; None for files written before it existed."""
+        return self.document.get("trust")
 
     def to_dict(self) -> dict:
         return self.document
@@ -160,7 +172,13 @@ def load_model(source) -> SensorModel:
     SensorModel
         `camera`, `range_model`, `range_definition` ("euclidean" or "depth") and the
         `document`; `project(points_cam_m)` (N, 3) -> (N, 2) px, `sigma_px(range_m)`,
-        `R(range_m)` = diag(sigma^2, sigma^2) px^2 and `R_for_point(point_cam_m)`.
+        `R(range_m)` = diag(sigma^2, sigma^2) px^2, `R_for_point(point_cam_m)` and `trust`,
+        the file's verdict ({"verdict": "ok" | "caution" | "poor", "reasons", "next_step", ...}).
+
+    Warns
+    -----
+    SensorModelWarning
+        When the file's verdict is "poor", with its reasons and next step.
 
     Raises
     ------
@@ -206,9 +224,14 @@ def load_model(source) -> SensorModel:
     for key in ("camera", "range_model"):
         if key not in doc:
             raise ValueError(f"sensor model is missing its {key!r} section")
-    return SensorModel(camera=Camera.from_dict(doc["camera"]),
-                       range_model=RangeModel.from_dict(doc["range_model"]),
-                       range_definition=doc.get("range_definition", "euclidean"), document=doc)
+    model = SensorModel(camera=Camera.from_dict(doc["camera"]), range_model=RangeModel.from_dict(doc["range_model"]),
+                        range_definition=doc.get("range_definition", "euclidean"), document=doc)
+    trust = model.trust or {}
+    if trust.get("verdict") == "poor":
+        where = f" {source}" if isinstance(source, (str, Path)) else ""
+        warnings.warn(f"sensor model{where}: verdict poor: {'; '.join(trust.get('reasons') or [])}. Next step: "
+                      f"{trust.get('next_step', '')}", SensorModelWarning, stacklevel=2)
+    return model
 
 
 def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int = 30) -> tuple[str, str]:

@@ -128,11 +128,21 @@ def _camera() -> dict:
         "cy": _t("number", "principal point v, px (pixel_convention)"),
         "distortion": _t("object", "coefficient name -> value (unitless), OpenCV's definitions",
                          additionalProperties=NUM),
-        "std": _t("object", "1-sigma standard deviation of each intrinsic (same units as the value)",
-                  additionalProperties=NUM),
+        "std": _t("object", "1-sigma standard deviation of each intrinsic (same units as the value), as told: "
+                            "the per-corner std, or the image-clustered one where that is significantly larger "
+                            "(what holds on images the calibration was not fitted to)", additionalProperties=NUM),
+        "std_per_corner": _t("object", "optional: the per-corner std (the least-squares covariance scaled by the "
+                                       "residual variance, as mrcal and OpenCV report it; it takes corner errors as "
+                                       "independent)", additionalProperties=NUM),
         "covariance": _obj({"names": _t("array", items=STR), "matrix": SQUARE_MATRIX},
                            required=("names", "matrix"),
-                           description="covariance of the intrinsics in the order of names"),
+                           description="covariance of the intrinsics in the order of names, as told: the "
+                                       "per-corner one with each std scaled to `std`"),
+        "covariance_per_corner": _obj({"names": _t("array", items=STR), "matrix": SQUARE_MATRIX},
+                                      required=("names", "matrix"),
+                                      description="optional: the per-corner covariance (mrcal's, OpenCV's)"),
+        "precision": _t("object", "optional: per intrinsic {std, std_per_corner, std_image_clustered, "
+                                  "fold_spread}", additionalProperties=_t("object")),
         "projection": _obj({
             "function": _t("string", "the OpenCV function that projects with these numbers",
                            enum=["cv::projectPoints", "cv::fisheye::projectPoints"]),
@@ -235,13 +245,37 @@ def _range_model(nested: bool = True) -> dict:
 
 
 def _validation() -> dict:
-    group = _obj({"label": STR, "n": INT, "coverage95": NUM_OR_NULL, "mean_nis": NUM_OR_NULL})
+    images = _obj({
+        "n": INT, "chi2_ratio": NUM_OR_NULL, "dof": NUM, "p_value": NUM_OR_NULL, "share_beyond_95": NUM_OR_NULL,
+        "smooth_chi2_ratio": NUM_OR_NULL, "smooth_dof": NUM, "smooth_p_value": NUM_OR_NULL,
+    }, description="per held-out image: the chi2 of its residuals with R plus the fold calibration's own error "
+                   "(ratio to its dof, 1 if right) and of their smooth part (errors correlated within the image)")
+    figures = {"n": INT, "coverage95": NUM_OR_NULL, "coverage95_expected": NUM_OR_NULL,
+               "coverage95_band": _pair(NUM, "[lo, hi]: outside it the check warns"),
+               "mean_nis": NUM_OR_NULL, "mean_nis_expected": NUM_OR_NULL, "mean_nis_band": _pair(NUM),
+               "images": images}
+    group = _obj({"label": STR, "source": STR, **figures})
     return _obj({
-        "method": STR, "k": INT, "seed": INT_OR_NULL, "coverage95": NUM_OR_NULL, "mean_nis": NUM_OR_NULL,
+        "method": STR, "k": INT, "seed": INT_OR_NULL, **figures, "skipped": STR,
         "groups": _t("array", items=group),
         "intrinsics": _t("object", "name -> {fold_spread, reported_std}",
                          additionalProperties=_obj({"fold_spread": NUM_OR_NULL, "reported_std": NUM_OR_NULL})),
-    }, description="optional: cross-validation of R (coverage of 95% ellipses, mean NIS)")
+    }, description="optional: cross-validation of R by image: per held-out corner the coverage of the predicted "
+                   "95% ellipse and the mean NIS, each beside its expected value (the fold calibration's own error "
+                   "included) and band; per held-out image the chi2 ratios")
+
+
+def _trust() -> dict:
+    return _obj({
+        "verdict": _t("string", "ok: every check passed; caution: usable with the care the reasons say; poor: a "
+                                "filter using this model is misled (e.g. held-out corners fall outside R's ellipses)",
+                      enum=["ok", "caution", "poor"]),
+        "reasons": _t("array", "why the verdict is what it is, most fundamental first", items=STR),
+        "next_step": _t("string", "the single best next step"),
+        "warnings": _t("array", "every caution and poor finding with its action", items=STR),
+        "notes": _t("array", "findings worth knowing that do not change the verdict", items=STR),
+    }, required=("verdict", "reasons", "warnings"),
+        description="what a consumer must know before trusting R: load_model exposes it and warns when poor")
 
 
 def sensor_model_schema() -> dict:
@@ -257,7 +291,7 @@ _SCHEMA = {
                     "R(range) for visual SLAM. Ranges in metres, pixels per pixel_convention. R(r): "
                     + RANGE_CLAMPING + "; " + SIGMA_FLOOR + "; " + R_FROM_SIGMA + "."),
     "type": "object",
-    "required": ["schema", "camera", "calibration", "groups", "range_model", "range_definition"],
+    "required": ["schema", "camera", "calibration", "groups", "range_model", "range_definition", "trust"],
     "properties": {
         "schema": {"const": SCHEMA_ID},
         "pixel_convention": _t("string", "the pixel coordinate convention of every pixel value in the file"),
@@ -268,9 +302,16 @@ _SCHEMA = {
         "range_model": _range_model(),
         "range_definition": _t("string", "euclidean: r = |p| of the camera-frame point; depth: r = z",
                                enum=["euclidean", "depth"]),
+        "trust": _trust(),
         "validation": _validation(),
-        "projection_uncertainty": _t("object", "optional: pixel uncertainty of h(x) from the intrinsics' "
-                                               "covariance"),
+        "projection_uncertainty": _t("object", "optional: the calibration's own error of where a point lands, as "
+                                               "mrcal defines it (the point fixed in the calibration's reference "
+                                               "frame, the covariance of intrinsics and board poses propagated), "
+                                               "px, worst direction, per range and at infinity: a bias shared by "
+                                               "every frame, not per-measurement noise, so not to be added to R"),
+        "model_error": _t("object", "optional: the residual variance in parts: shares of a lens-model field "
+                                    "(stays in use), the target's shape and square colours (absent in use), each "
+                                    "image's own field, and noise"),
         "provenance": _obj({
             "software_version": STR, "created_utc": STR,
             "inputs": _obj({
