@@ -105,7 +105,7 @@ def main() -> int:
                     r = run(pool, truth, n, spread, args.seeds, args.resamples)
                     pars = "  ".join(f"{k} {v:.3f} ({r['analytic'][k]:.3f})" for k, v in r["params"].items())
                     share = ", ".join(f"{k} {v / args.seeds:.2f}" for k, v in r["qaic"].most_common())
-                    print(f"{n:>6} {spread:>6.1f}  {truth:<9} {r['group']:>11.3f}  {pars:<44}{share}   "
+                    print(f"{n:>6} {spread:>6.2f}  {truth:<9} {r['group']:>11.3f}  {pars:<44}{share}   "
                           f"(c-hat {r['c_hat']:.1f}, {time.perf_counter() - t0:.1f} s)", flush=True)
     print(f"\nruntime {time.perf_counter() - started:.1f} s on {args.workers} workers")
     return 0

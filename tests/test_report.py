@@ -356,6 +356,14 @@ def test_the_quadratic_alternative_is_sampled_like_the_others():
 
 def test_report_of_a_real_analysis(real_result):
     page = render_report_html(real_result, "real")
+    # the report opens with the verdict and the one next step, as the file carries them
+    trust = real_result["sensor_model"]["trust"]
+    first = page[page.index("<section"):page.index("</section>")]
+    assert first.startswith('<section id="verdict"><h2>Verdict</h2>') and f"<b>{trust['verdict'].upper()}</b>" in first
+    assert f"<b>Next step:</b> {html.escape(trust['next_step'])}" in first
+    # the forced form says so where the forms are compared, and the chosen one's row is marked
+    rm = real_result["sensor_model"]["range_model"]
+    assert (f"<td>{rm['form']} <b>(forced)</b></td>" if rm["fit"]["forced"] else f"<td>{rm['form']} <b>(chosen)</b></td>") in page
     assert EVIL not in page and all(f"<h2>{h}</h2>" in page for h in HEADINGS)
     assert set(trust_figures(real_result)) == TRUST_FIGURES   # a result of today has all three
     # the alternatives ranked as the fit ranks them: by QAIC, each form's own value in its row
@@ -363,7 +371,7 @@ def test_report_of_a_real_analysis(real_result):
     fitted = [a for a in real_result["sensor_model"]["range_model"]["alternatives"] if a.get("qaic") is not None]
     assert fitted
     for alt in fitted:
-        row = re.search(rf"<tr><td>{alt['form']}(?: <b>\(chosen\)</b>)?</td>.*?</tr>", page)
+        row = re.search(rf"<tr><td>{alt['form']}(?: <b>\((?:chosen|forced)\)</b>)?</td>.*?</tr>", page)
         assert row, alt["form"]
         assert f">{_fmt(alt['qaic'])}</td>" in row.group(0), (alt["form"], row.group(0))
     assert len(re.findall(r'data-figure="', page)) == 2 + 4 * len(real_result["groups"]) + 1 + len(TRUST_FIGURES)

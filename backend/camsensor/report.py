@@ -37,6 +37,7 @@ GROUP_FIGURES = ("hist-u", "hist-v", "scatter", "qq")   # per range group, in pa
 CORNER_COLUMNS = ("u_px", "v_px", "du_px", "dv_px", "outlier")   # what the residual field draws
 
 SECTIONS = {             # id -> heading, in page order
+    "verdict": "Verdict",
     "intrinsics": "Camera intrinsics",
     "images": "Images",
     "per-image-rms": "Per-image RMS",
@@ -106,13 +107,18 @@ def _intrinsics_html(result: dict) -> str:
     sm = result.get("sensor_model", {})
     cam, calib = sm.get("camera", {}), sm.get("calibration", {})
     std = cam.get("std", {})
+    per_corner = cam.get("std_per_corner") or std
     values = {n: cam.get(n) for n in ("fx", "fy", "cx", "cy")} | dict(cam.get("distortion", {}))
-    rows = [[_e(n), _fmt(v, 8), "± " + _fmt(std.get(n), 3)] for n, v in values.items()]
+    rows = [[_e(n), _fmt(v, 8), "± " + _fmt(std.get(n), 3), "± " + _fmt(per_corner.get(n), 3)]
+            for n, v in values.items()]
     w, h = _image_size(result)
     summary = (f"<p>Model <b>{_e(cam.get('model'))}</b>, image {w:.0f} x {h:.0f} px. "
                f"RMS reprojection error {_fmt(calib.get('rms_px'))} px; "
-               f"sigma0 {_fmt(calib.get('sigma0_px'))} px (the noise the standard deviations are scaled by).</p>")
-    return summary + _table(["Parameter", "Value", "Std. dev."], rows, "num")
+               f"sigma0 {_fmt(calib.get('sigma0_px'))} px (the noise the per-corner standard deviations are scaled "
+               "by). The std is what holds on images the calibration was not fitted to: the per-corner std (mrcal's "
+               "and OpenCV's, which takes corner errors as independent), or the image-clustered one where that is "
+               "significantly larger.</p>")
+    return summary + _table(["Parameter", "Value", "Std. dev.", "Per-corner std"], rows, "num")
 
 
 def _images_html(result: dict) -> str:
@@ -193,27 +199,50 @@ def _group_html(group: dict, index: int) -> str:
     return head + f"<div class='grid'>{plots}</div>" + _normality_html(group)
 
 
+def _verdict_html(result: dict) -> str:
+    """The verdict first: ok / caution / poor, its reasons and the one best next step."""
+    trust = result.get("sensor_model", {}).get("trust") or result.get("trust")
+    if not trust:
+        return "<p>This result predates the verdict (re-run the analysis).</p>"
+    level = trust["verdict"]
+    css = {"ok": "good", "caution": "fair", "poor": "bad"}.get(level, "")
+    reasons = "".join(f"<li>{_e(r)}</li>" for r in trust.get("reasons", []))
+    return (f"<p class='verdict {css}'><b>{_e(level.upper())}</b></p><ul>{reasons}</ul>"
+            f"<p><b>Next step:</b> {_e(trust.get('next_step', ''))}</p>")
+
+
+def _form_words(rm: dict) -> str:
+    fit = rm.get("fit") or {}
+    if fit.get("forced"):
+        return f"forced ({_e(fit.get('form_choice', ''))}); QAIC prefers {_e(fit.get('preferred_form', ''))}"
+    return "chosen by QAIC" if fit.get("form_choice") == "QAIC" else "the file's form"
+
+
 def _range_model_html(result: dict) -> str:
     rm = result.get("sensor_model", {}).get("range_model") or {}
     out = _plot_div("sigma-range")
     if rm:
+        out += (f"<p>R(range) uses the <b>{_e(rm.get('form'))}</b> form ({_form_words(rm)}): "
+                f"{_e(rm.get('formula', ''))}.</p>")
         ci = rm.get("ci95") or {}
         rows = [["a (px/m)", _fmt(rm.get("a_px_per_m")), _fmt(rm.get("a_stderr"), 3),
                  " – ".join(_fmt(x) for x in ci.get("a") or []) or "–"],
                 ["b (px)", _fmt(rm.get("b_px")), _fmt(rm.get("b_stderr"), 3),
                  " – ".join(_fmt(x) for x in ci.get("b") or []) or "–"]]
-        out += (f"<p>Linear fit sigma = a · range + b (the paper's form), R² = {_fmt(rm.get('r2'), 3)}; "
-                f"fitted over the groups by {_e(result.get('fit_source', 'tag'))}.</p>"
+        out += (f"<p>The paper's linear fit sigma = a · range + b, R² = {_fmt(rm.get('r2'), 3)}"
+                + ("" if rm.get("form") == "linear" else ", reported beside the chosen form")
+                + f"; fitted over the groups by {_e(result.get('fit_source', 'tag'))}.</p>"
                 + _table(["Parameter", "Value", "Std. error", "95% interval"], rows, "num"))
         alts = rm.get("alternatives", [])
         # ranked by QAIC (chi2 / c-hat + 2k) since the image bootstrap; plain AIC before it
         key = "qaic" if any(a.get("qaic") is not None for a in alts) else "aic"
         if alts:
-            out += f"<p>Alternative forms (lower {key.upper()} fits better):</p>" + _table(
+            mark = " <b>(forced)</b>" if (rm.get("fit") or {}).get("forced") else " <b>(chosen)</b>"
+            out += f"<p>The forms compared (lower {key.upper()} fits better):</p>" + _table(
                 ["Form", "Formula", key.upper()],
-                [[_e(a.get("form")) + (" <b>(chosen)</b>" if a.get("form") == rm.get("form") else ""),
+                [[_e(a.get("form")) + (mark if a.get("form") == rm.get("form") else ""),
                   _e(a.get("formula") or ("skipped: " + str(a.get("skipped", "")))), _fmt(a.get(key))]
-                 for a in alts])
+                 for a in sorted(alts, key=lambda a: (a.get(key) is None, a.get(key) or 0.0))])
     return out
 
 
@@ -264,25 +293,36 @@ def _trust_html(result: dict) -> str:
                  _percent(g.get("systematic_fraction"))] for g in groups]
         parts.append(_table(["Group", "Source", "Noise sigma (px)", "95% interval (image bootstrap)",
                              "Random-only sigma (px)", "Systematic share"], rows, "num"))
+    parts.append(_model_error_html(model.get("model_error") or {}))
     validation = model.get("validation") or {}
     if validation.get("coverage95") is not None:
         rows = [[_e(g.get("label")), _e(g.get("source")), _e(g.get("n")), _percent(g.get("coverage95")),
-                 _fmt(g.get("mean_nis"), 3)] for g in validation.get("groups", [])]
+                 _percent(g.get("coverage95_expected")), _fmt(g.get("mean_nis"), 3), _fmt(g.get("mean_nis_expected"), 3),
+                 _fmt((g.get("images") or {}).get("smooth_chi2_ratio"), 3)] for g in validation.get("groups", [])]
+        images = validation.get("images") or {}
         parts.append(
             f"<h3>Does R(range) predict images it never saw?</h3><p>{_e(validation.get('k'))}-fold cross-validation "
             f"by image: <b>{_percent(validation['coverage95'])}</b> of held-out corners fall inside their predicted "
-            f"95% ellipse (95% if R is right), mean normalised squared residual "
-            f"<b>{_fmt(validation.get('mean_nis'), 3)}</b> (2 if right).</p>"
+            f"95% ellipse (expected {_percent(validation.get('coverage95_expected'))} with the fold calibration's own "
+            f"error, band {_interval(validation.get('coverage95_band'))}), mean normalised squared residual "
+            f"<b>{_fmt(validation.get('mean_nis'), 3)}</b> (expected {_fmt(validation.get('mean_nis_expected'), 3)}). "
+            f"Per held-out image, chi2 over its degrees of freedom <b>{_fmt(images.get('chi2_ratio'), 3)}</b> and of "
+            f"its smooth part <b>{_fmt(images.get('smooth_chi2_ratio'), 3)}</b> (1 if R is right and the errors of one "
+            "image are independent; the smooth part rises when they are correlated within the image).</p>"
             + (_plot_div("coverage") if "coverage" in trust_figures(result) else "")
-            + _table(["Group", "Source", "Corners", "Coverage of 95%", "Mean NIS"], rows, "num"))
-        intr = validation.get("intrinsics") or {}
-        if intr:
-            rows = [[_e(name), _fmt(v.get("reported_std")), _fmt(v.get("fold_spread")),
-                     _fmt(v["fold_spread"] / v["reported_std"], 3) if v.get("reported_std") else "–"]
-                    for name, v in intr.items()]
-            parts.append("<p>Are the reported standard deviations honest? Spread over the folds (grouped "
-                         "jackknife) against the reported std; a ratio well above 1 means the std is optimistic.</p>"
-                         + _table(["Parameter", "Reported std", "Spread over folds", "Ratio"], rows, "num"))
+            + _table(["Group", "Source", "Corners", "Coverage of 95%", "Expected", "Mean NIS", "Expected",
+                      "Smooth chi2 / dof"], rows, "num"))
+        precision = model.get("camera", {}).get("precision") or {}
+        if precision:
+            rows = [[_e(name), _fmt(p.get("std_per_corner")), _fmt(p.get("std_image_clustered")), _fmt(p.get("std")),
+                     _fmt(p.get("fold_spread")),
+                     _fmt(p["fold_spread"] / p["std"], 3) if p.get("fold_spread") is not None and p.get("std") else "–"]
+                    for name, p in precision.items()]
+            parts.append("<p>Are the standard deviations honest? The per-corner std, the image-clustered one, the "
+                         "std told (the larger where significantly so), and the spread of the fold calibrations "
+                         "(grouped jackknife, ~k - 1 degrees of freedom) over the std told: about 1 when it holds.</p>"
+                         + _table(["Parameter", "Per-corner std", "Image-clustered std", "Std told",
+                                   "Spread over folds", "Spread / told"], rows, "num"))
     elif validation.get("skipped"):
         parts.append(f"<p>Cross-validation skipped: {_e(validation['skipped'])}.</p>")
     rm = model.get("range_model") or {}
@@ -293,6 +333,22 @@ def _trust_html(result: dict) -> str:
     if "projection-uncertainty" in trust_figures(result):
         parts.append(_plot_div("projection-uncertainty"))
     return "".join(parts) or "<p>Not computed for this result (re-run the analysis).</p>"
+
+
+def _model_error_html(parts: dict) -> str:
+    shares = parts.get("shares")
+    if not shares:
+        return ""
+    names = {"image_field": "lens-model field (shared by all images, in image coordinates): stays in use",
+             "board_field": "the target's shape (in board coordinates): absent in use",
+             "square_colour": "square colours (a detector's colour bias): absent in use",
+             "per_image": "each image's own smooth field", "noise": "noise"}
+    rows = [[_e(names[k]), _percent(v)] for k, v in shares.items() if k in names]
+    offset = parts.get("colour_offset_px") or [None, None]
+    return ("<h3>Model error in parts</h3><p>Shares of the residual variance (each beyond what as many fitted "
+            f"columns explain on pure noise). The target's parts inflate R for use by "
+            f"<b>{_fmt(parts.get('r_inflation_from_target'), 3)}x</b> in sigma; the colour classes sit "
+            f"({_fmt(offset[0], 3)}, {_fmt(offset[1], 3)}) px apart.</p>" + _table(["Part", "Share"], rows, "num"))
 
 
 def trust_figures(result: dict) -> list[str]:
@@ -318,9 +374,15 @@ def _projection_html(pu: dict) -> str:
     """The projection-uncertainty map as a shaded table (rows: v, columns: u), one per first range."""
     if pu.get("median_px") is None:
         return ""
-    head = (f"<h3>How well is the camera known?</h3><p>1-sigma pixel error of projecting a point, from the "
-            f"intrinsics' covariance (worst direction): median {_fmt(pu['median_px'], 3)} px, max "
-            f"{_fmt(pu['max_px'], 3)} px, at the centre {_fmt(pu.get('at_center_px'), 3)} px.</p>")
+    inf = pu.get("at_infinity") or {}
+    per_range = ", ".join(f"{_fmt(p['median_px'], 3)} px at {_fmt(p['range_m'], 3)} m" for p in pu.get("per_range", []))
+    head = (f"<h3>How well is the camera known?</h3><p>The calibration's own error of where a point lands, as mrcal "
+            f"defines it (the point fixed in the calibration's reference frame; the covariance of the intrinsics and "
+            f"the board poses propagated; 1 sigma, worst direction): median {per_range or _fmt(pu['median_px'], 3)}"
+            + (f", {_fmt(inf.get('median_px'), 3)} px at infinity" if inf.get("median_px") is not None else "")
+            + f"; max {_fmt(pu['max_px'], 3)} px. It is one error shared by every frame (a bias of the map), not "
+              "independent noise per measurement: it does not belong in R (the cross-validation's held-out images "
+              "already see what is left of it after their own pose fit).</p>")
     maps, u, v = pu.get("sigma_px") or [], pu.get("u_px") or [], pu.get("v_px") or []
     if not (maps and u and v):
         return head
@@ -419,6 +481,9 @@ table.matrix td{border:none;border-left:1px solid #888;border-right:1px solid #8
 .bad{color:#b00;font-weight:bold}.formula{font-size:1.1em;background:#f7f7f7;padding:.6em}
 small{color:#666;font-weight:normal}section{margin-bottom:2em}
 table.heat td{font-size:.7em;padding:2px 3px}
+.verdict{font-size:1.4em;padding:.3em .6em;display:inline-block;border-radius:4px}
+.verdict.good{background:#dcfce7;color:#166534}.verdict.fair{background:#fef3c7;color:#92400e}
+.verdict.bad{background:#fee2e2}
 """
 
 
@@ -439,6 +504,7 @@ def render_report_html(result_doc: dict, title: str, frontend_dir: Path | None =
     """The whole report as one HTML string, self-contained (plotly.js and the figure modules
     inlined, no network needed). frontend_dir: where frontend/js is (the source checkout's)."""
     body = {
+        "verdict": _verdict_html(result_doc),
         "intrinsics": _intrinsics_html(result_doc),
         "images": _images_html(result_doc),
         "per-image-rms": _plot_div("per-image"),

@@ -104,6 +104,8 @@ export const api = {
   group: (id, index) => get(`/api/analyses/${id}/groups/${index}`),
   rangePlot: (id) => get(`/api/analyses/${id}/range-plot`),
   compare: (a, b) => get(`/api/compare?a=${encodeURIComponent(a)}&b=${encodeURIComponent(b)}`),
+  /** "Check a camera": a session's photos judged against this analysis' sensor model (409 while detecting). */
+  check: (id, sessionId) => get(`/api/analyses/${id}/check?session=${encodeURIComponent(sessionId)}`),
   modelUrl: (id, format, params = {}) => withToken(`/api/analyses/${id}/model?format=${encodeURIComponent(format)}` +
     Object.entries(params).filter(([, v]) => v !== "" && v != null).map(([k, v]) => `&${k}=${encodeURIComponent(v)}`).join("")),
   exportSupport: (id) => get(`/api/analyses/${id}/export-support`),

@@ -6,6 +6,7 @@ import { projectsView } from "./views/projects.js";
 import { projectView } from "./views/project.js";
 import { sessionView } from "./views/session.js";
 import { analysisView } from "./views/analysis.js";
+import { checkView } from "./views/check.js";
 import { compareView } from "./views/compare.js";
 import { simulationView, simulationsView } from "./views/simulations.js";
 import { notFoundView, showServerStatus } from "./views/common.js";
@@ -15,6 +16,7 @@ const ROUTES = [
   [/^\/projects\/(\d+)\/?$/, projectView],
   [/^\/sessions\/(\d+)\/?$/, sessionView],
   [/^\/analyses\/(\d+)\/?$/, analysisView],
+  [/^\/analyses\/(\d+)\/check\/?$/, checkView],
   [/^\/compare\/?$/, compareView],
   [/^\/simulations\/?$/, simulationsView],
   [/^\/simulations\/(\d+)\/?$/, simulationView],

@@ -61,12 +61,24 @@ def test_trust_section_draws_the_api_numbers(page, server, shot):
     assert sorted(round(y, 9) for _x, y, _n in bars) == sorted(round(g["coverage95"], 9) for g in groups)
     labels = {x for x, _y, _n in bars}
     assert labels == {g["label"] for g in groups}   # one bar per group, named by its label
+    # the expected coverage (the fold calibration's own error included) and its band, as the API has them
+    v = res["validation"]
     shapes = page.evaluate("document.getElementById('plot-coverage').layout.shapes")
-    assert any(s["type"] == "line" and s["y0"] == 0.95 == s["y1"] for s in shapes)
-    assert any(s["type"] == "rect" and (s["y0"], s["y1"]) == (0.93, 0.97) for s in shapes)
-    expect(page.locator("#cv-coverage .stat-value")).to_have_text(f"{res['validation']['coverage95']:.3f}")
-    # the intrinsics: reported std against the spread over the folds, one row each
-    expect(page.locator("#cv-intrinsics-table tbody tr")).to_have_count(len(res["validation"]["intrinsics"]))
+    assert any(s["type"] == "line" and s["y0"] == round(v["coverage95_expected"], 4) == s["y1"] for s in shapes)
+    assert any(s["type"] == "rect" and (s["y0"], s["y1"]) == tuple(round(x, 3) for x in v["coverage95_band"])
+               for s in shapes)
+    expect(page.locator("#cv-coverage .stat-value")).to_have_text(f"{v['coverage95']:.3f}")
+    expect(page.locator("#cv-coverage .stat-sub")).to_have_text(f"expected {v['coverage95_expected']:.3f}")
+    expect(page.locator("#cv-smooth .stat-value")).to_have_text(f"{v['images']['smooth_chi2_ratio']:.2f}")
+    # the intrinsics: the std told against the spread over the folds, one row each
+    expect(page.locator("#cv-intrinsics-table tbody tr")).to_have_count(len(v["intrinsics"]))
+    # the verdict opens the summary and the trust section, with the one next step
+    trust = res["sensor_model"]["trust"]
+    for where in ("#verdict", "#trust-verdict"):
+        expect(page.locator(where)).to_have_attribute("data-verdict", trust["verdict"])
+        expect(page.locator(f"{where} .next-step")).to_have_text(f"Next step: {trust['next_step']}")
+    assert page.evaluate("document.querySelector('#s-summary h2').nextElementSibling.id") == "verdict"
+    expect(page.locator("#model-error-table tbody tr")).to_have_count(5)
 
     # the systematic share: one bar per used image, the API's values, the threshold line
     used = [r for r in res["images"] if r["used"]]
@@ -144,6 +156,28 @@ def test_inspector_toggles_the_smooth_field(page, server, shot):
     expect(page.locator("#arrow-layer-field")).to_be_checked()
 
 
+def test_check_a_camera_view(page, server, shot):
+    """The demo's own photos checked against its analysis: the page shows the API's verdict first."""
+    aid = _analysis_id(server)
+    project = server.api("/api/projects")[0]
+    session = server.api(f"/api/projects/{project['id']}/sessions")[0]
+    doc = server.api(f"/api/analyses/{aid}/check?session={session['id']}")
+    page.goto(f"{server.url}/analyses/{aid}")
+    wait_for_results(page)
+    page.locator("#check-link").click()
+    page.wait_for_url(f"**/analyses/{aid}/check")
+    page.select_option("#check-session", str(session["id"]))
+    page.get_by_role("button", name="Check").click()
+    expect(page.locator("#check-verdict")).to_have_attribute("data-verdict", doc["verdict"])
+    expect(page.locator("#check-verdict .next-step")).to_have_text(f"Next step: {doc['next_step']}")
+    expect(page.locator("#check-coverage .stat-value")).to_have_text(f"{doc['held_out']['coverage95']:.3f}")
+    expect(page.locator("#check-images-table tbody tr")).to_have_count(len(doc["images"]))
+    assert page.url.endswith(f"/analyses/{aid}/check?session={session['id']}")
+    if "chi2" in doc["drift"]:
+        expect(page.locator("#check-drift-table tbody tr")).to_have_count(len(doc["drift"]["parameters"]))
+    shot(page, "check-a-camera")
+
+
 def test_header_shows_the_executor_on_every_page(page, server):
     aid = _analysis_id(server)
     health = server.api("/api/health")
@@ -171,7 +205,7 @@ def test_an_older_result_asks_for_a_rerun(page, server, shot):
 
     def strip_result(route):
         body = route.fetch().json()
-        for key in ("validation", "systematic", "projection_uncertainty"):
+        for key in ("validation", "systematic", "projection_uncertainty", "model_error", "trust", "precision"):
             body.pop(key, None)
             body["sensor_model"].pop(key, None)
         rm = body["sensor_model"]["range_model"]

@@ -292,11 +292,11 @@ def precision_warnings(precision: dict, ratio: float = 2.0) -> list[Finding]:
 
 # Where the image bootstrap's 95% intervals of R hold the truth 93-97% of the time
 # (bench/bench_coverage.py, 400 seeds per configuration, docs/trust.md): from 10 images per session
-# when the images share one sigma (c-hat ~1), from 25 when their sigmas differ (lognormal spread
-# 0.4, c-hat ~30). Below, the measured rates:
+# when the images' sigmas differ little (c-hat up to ~13: 0.95-0.96 at lognormal spreads 0.15 and
+# 0.25, 200 seeds), from 25 when they differ much (spread 0.4, c-hat 26-36). Below, the measured rates:
 INTERVAL_MIN_IMAGES = 10
 INTERVAL_MIN_IMAGES_SPREAD = 25
-SPREAD_C_HAT = 10.0      # c-hat above this: the images' sigmas differ (measured: ~1 without a spread, 26-36 at 0.4)
+SPREAD_C_HAT = 20.0      # c-hat above this: the images' sigmas differ (measured: 10 images hold at c-hat 13, not at 26-36)
 INTERVAL_COVERAGE_FEW = {False: "91% for the group sigmas at 5 images per session",
                          True: "83-90% at 5 images per session, 92% for the group sigmas at 10"}
 
@@ -313,7 +313,7 @@ def few_images_warnings(session_of_view, sessions, range_model) -> list[Finding]
     if not few:
         return []
     listed = ", ".join(f"{label} ({c})" for label, c in few[:5]) + (" ..." if len(few) > 5 else "")
-    why = " and the images' noise differs (c-hat above 10)" if spread else ""
+    why = " and the images' noise differs (c-hat above 20)" if spread else ""
     return [Finding("few_images", "caution",
                     f"{len(few)} session(s) have fewer than {need} images{why}: {listed}. With so few the 95% "
                     f"intervals of R hold the truth less often than 93% ({INTERVAL_COVERAGE_FEW[spread]}, "

@@ -8,5 +8,5 @@ export { slamPaths, slamErrorOverTime, slamNeesOverTime, settingWords } from "./
 export { occupancyMap } from "./coverage.js";
 export { DEFAULT_VIEW, extrinsicsView, normaliseView, poseQuads, project, toWorld, viewMatrix } from "./poses.js";
 export { perImageThresholdShape } from "./images.js";
-export { trustParts, coverageBars, intrinsicsSpreadRows, systematicBars, projectionUncertaintyMap, uncertaintyVaries, imageArrowLayer, hasSmoothField,
-  FIELD_LAYERS, COVERAGE_TARGET, COVERAGE_BAND } from "./trust.js";
+export { trustParts, coverageBars, intrinsicsSpreadRows, systematicBars, projectionUncertaintyMap, uncertaintyVaries, uncertaintyMaps,
+  imageArrowLayer, hasSmoothField, verdictOf, formChoice, FIELD_LAYERS, COVERAGE_TARGET, COVERAGE_BAND } from "./trust.js";

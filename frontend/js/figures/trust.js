@@ -6,8 +6,23 @@ import { axis, baseLayout, colorFor, txt } from "./common.js";
 import { imageArrows } from "./images.js";
 
 export const COVERAGE_TARGET = 0.95;
-// where a right R lands on Gaussian truth (README "Can I trust this R?": every group within 0.93-0.97)
+// where a right R lands on Gaussian truth (docs/trust.md: every group within 0.93-0.97); results
+// since the expected coverage was stored carry their own expected value and band
 export const COVERAGE_BAND = [0.93, 0.97];
+
+/** The verdict a result or a check carries: {level, reasons, nextStep}, or null for older results. */
+export function verdictOf(doc) {
+  const t = doc?.sensor_model?.trust || doc?.trust || (doc?.verdict ? doc : null);
+  if (!t || !t.verdict) return null;
+  return { level: t.verdict, reasons: t.reasons || [], nextStep: t.next_step || "", warnings: t.warnings || [], notes: t.notes || [] };
+}
+
+/** How the σ(range) form was decided, in words: "chosen by QAIC" or "forced (…); QAIC prefers …". */
+export function formChoice(rm) {
+  const fit = rm?.fit || {};
+  if (fit.forced) return `forced${fit.preferred_form && fit.preferred_form !== rm.form ? `; QAIC prefers ${fit.preferred_form}` : ""}`;
+  return fit.form_choice === "QAIC" ? "chosen by QAIC" : "chosen";
+}
 
 const SOURCE_WORDS = { tag: "session groups", measured: "measured-range groups" };
 const SOURCE_COLORS = { tag: "#2563eb", measured: "#9ca3af" };
@@ -48,7 +63,9 @@ export function coverageBars(validation, { fitSource = null } = {}) {
   });
   const values = groups.map((g) => g.coverage95).filter((v) => typeof v === "number");
   const lo = Math.min(0.85, ...values.map((v) => v - 0.03));
-  const [b0, b1] = COVERAGE_BAND;
+  const own = Array.isArray(validation.coverage95_band) && typeof validation.coverage95_expected === "number";
+  const [b0, b1] = own ? validation.coverage95_band.map((x) => Number(x.toFixed(3))) : COVERAGE_BAND;
+  const target = own ? Number(validation.coverage95_expected.toFixed(4)) : COVERAGE_TARGET;
   return {
     data,
     layout: withTopLegend(baseLayout("coverage", `Held-out coverage, 95% ellipse (all ${fmtN(validation.coverage95)})`, {
@@ -58,10 +75,10 @@ export function coverageBars(validation, { fitSource = null } = {}) {
       yaxis: axis("coverage", { range: [Math.max(0, lo), 1.0], tickformat: ".2f" }),
       shapes: [
         { type: "rect", xref: "paper", x0: 0, x1: 1, y0: b0, y1: b1, fillcolor: "rgba(16,185,129,0.13)", line: { width: 0 }, layer: "below" },
-        { type: "line", xref: "paper", x0: 0, x1: 1, y0: COVERAGE_TARGET, y1: COVERAGE_TARGET, line: { color: "#047857", width: 2, dash: "dash" } },
+        { type: "line", xref: "paper", x0: 0, x1: 1, y0: target, y1: target, line: { color: "#047857", width: 2, dash: "dash" } },
       ],
-      annotations: [{ xref: "paper", x: 1, y: b1, xanchor: "right", yanchor: "bottom", showarrow: false,
-        text: `target 0.95 (band ${b0}–${b1})`, font: { size: 11, color: "#047857" }, bgcolor: "rgba(255,255,255,0.8)" }],
+      annotations: [{ xref: "paper", x: 1, y: Math.min(b1, 1), xanchor: "right", yanchor: "bottom", showarrow: false,
+        text: `${own ? "expected" : "target"} ${target.toFixed(3)} (band ${b0.toFixed(3)}–${b1.toFixed(3)})`, font: { size: 11, color: "#047857" }, bgcolor: "rgba(255,255,255,0.8)" }],
       margin: { l: 56, r: 16, t: 64, b: 40 },
     })),
   };
@@ -75,12 +92,17 @@ function withTopLegend(layout) {
   return layout;
 }
 
-/** Rows of the intrinsics check: reported std, spread over the folds, their ratio (>1: the std is optimistic). */
-export function intrinsicsSpreadRows(validation) {
-  return Object.entries(validation?.intrinsics || {}).map(([name, v]) => ({
-    name, reported_std: v.reported_std, fold_spread: v.fold_spread,
-    ratio: v.reported_std > 0 && typeof v.fold_spread === "number" ? v.fold_spread / v.reported_std : null,
-  }));
+/** Rows of the intrinsics check: the std told, the per-corner and image-clustered ones, the spread over
+ * the folds and its ratio to the std told (about 1 when the std holds). Older results: the reported std. */
+export function intrinsicsSpreadRows(validation, precision = null) {
+  return Object.entries(validation?.intrinsics || {}).map(([name, v]) => {
+    const p = precision?.[name] || {};
+    const told = typeof p.std === "number" ? p.std : v.reported_std;
+    return {
+      name, reported_std: told, per_corner_std: p.std_per_corner ?? v.reported_std, clustered_std: p.std_image_clustered ?? null,
+      fold_spread: v.fold_spread, ratio: told > 0 && typeof v.fold_spread === "number" ? v.fold_spread / told : null,
+    };
+  });
 }
 
 /** Per used image: the share of its residual variance that is a smooth field, with the warning threshold. */
@@ -122,17 +144,27 @@ export function systematicBars(images, systematic, { clickable = false } = {}) {
   };
 }
 
-/** Whether the projection-uncertainty map differs between the fitted ranges (a pinhole-type model: it does not). */
+/** Whether the projection-uncertainty map differs between the fitted ranges (older results held the
+ * point in the camera frame: the same map at every range). */
 export const uncertaintyVaries = (pu) => pu.sigma_px.some((m) => JSON.stringify(m) !== JSON.stringify(pu.sigma_px[0]));
 
-/** The 1-sigma projection error over the imager (16 x 12 cells) at one of the fitted ranges, in px. */
+/** The maps a result has: one per fitted range, then infinity when it was computed. */
+export function uncertaintyMaps(pu) {
+  const maps = pu.sigma_px.map((z, i) => ({ z, label: `${(pu.range_m?.[i] ?? NaN).toFixed(2)} m`, range_m: pu.range_m?.[i] }));
+  if (Array.isArray(pu.sigma_at_infinity_px)) maps.push({ z: pu.sigma_at_infinity_px, label: "infinity", range_m: Infinity });
+  return maps;
+}
+
+/** The 1-sigma projection error over the imager (16 x 12 cells) at one of the fitted ranges (or, after
+ * them, at infinity), in px: mrcal's definition, the point fixed in the calibration's reference frame. */
 export function projectionUncertaintyMap(pu, { rangeIndex = 0, imageSizePx = null } = {}) {
-  const i = Math.min(Math.max(0, rangeIndex), pu.sigma_px.length - 1);
-  const z = pu.sigma_px[i];
+  const maps = uncertaintyMaps(pu);
+  const i = Math.min(Math.max(0, rangeIndex), maps.length - 1);
+  const z = maps[i].z;
   const du = pu.u_px.length > 1 ? pu.u_px[1] - pu.u_px[0] : 1;
   const dv = pu.v_px.length > 1 ? pu.v_px[1] - pu.v_px[0] : 1;
   const [w, h] = imageSizePx || [pu.u_px[pu.u_px.length - 1] + du / 2, pu.v_px[pu.v_px.length - 1] + dv / 2];
-  const r = uncertaintyVaries(pu) ? pu.range_m?.[i] : null;
+  const r = maps[i].range_m === Infinity ? "infinity" : uncertaintyVaries(pu) || pu.sigma_at_infinity_px ? maps[i].range_m : null;
   const flat = z.flat().filter((x) => typeof x === "number");
   const span = flat.length ? `colours span ${Math.min(...flat).toFixed(3)}–${Math.max(...flat).toFixed(3)} px` : "";
   return {
@@ -142,7 +174,7 @@ export function projectionUncertaintyMap(pu, { rangeIndex = 0, imageSizePx = nul
       hovertemplate: "u≈%{x:.0f}, v≈%{y:.0f} px<br>1σ projection error %{z:.3f} px<extra></extra>",
       xgap: 1, ygap: 1,
     }],
-    layout: baseLayout("projection-uncertainty", `1σ projection error${typeof r === "number" ? ` at ${r.toFixed(2)} m` : ""}<br><span style="font-size:11px">from the intrinsics, worst direction${span ? `; ${span}` : ""}</span>`, {
+    layout: baseLayout("projection-uncertainty", `1σ projection error${typeof r === "number" ? ` at ${r.toFixed(2)} m` : r ? ` at ${r}` : ""}<br><span style="font-size:11px">${pu.method ? "intrinsics and board poses (mrcal's definition)" : "from the intrinsics"}, worst direction${span ? `; ${span}` : ""}</span>`, {
       xaxis: axis("u [px]", { range: [-0.5, w - 0.5], constrain: "domain", showgrid: false }),
       yaxis: axis("v [px]", { range: [h - 0.5, -0.5], scaleanchor: "x", scaleratio: 1, constrain: "domain", showgrid: false }),
       margin: { l: 56, r: 12, t: 56, b: 44 },

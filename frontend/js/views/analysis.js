@@ -83,6 +83,7 @@ async function renderResults(root, a, err, ctx, views) {
   if (!ctx.alive) return;
   const truth = truthAnswer.truth;
   res.truth = truth;   // the group tabs read it (no capture advice on rendered data)
+  res.analysis_id = a.id;   // the trust section links to "Check a camera" with this model
   const cam = res.sensor_model.camera;
   const sizePx = cam.image_size_px;
   const rerun = rerunButton("rerun", "Re-run analysis", a, err, ctx);
@@ -104,22 +105,45 @@ async function renderResults(root, a, err, ctx, views) {
 
 // --- summary and intrinsics ---------------------------------------------------------
 
+/** The verdict first: ok / caution / poor, its reasons and the one next step (a result or a check). */
+export function verdictBlock(doc, id = "verdict") {
+  const v = F.verdictOf(doc);
+  if (!v) return null;
+  const css = { ok: "ok", caution: "info", poor: "warn" }[v.level] || "info";
+  return h("div", { class: `notice ${css} verdict verdict-${v.level}`, id, "data-verdict": v.level },
+    h("strong", {}, `Verdict: ${v.level.toUpperCase()}`),
+    v.reasons.length && v.level !== "ok" ? h("ul", {}, v.reasons.map((r) => h("li", {}, r))) : h("span", {}, ` — ${v.reasons[0] || ""}`),
+    h("p", { class: "next-step" }, h("strong", {}, "Next step: "), v.nextStep));
+}
+
+/** The RMS on the one scale the checks use (trust.noise_level: good, fair up to the RMS limit, high). */
+function rmsHint(cal, res, sizePx, truth) {
+  const level = res.trust?.noise_level;
+  if (!level || truth?.rendered) return judgeSigma(cal.rms_px, sizePx, { rendered: !!truth?.rendered });
+  const [lo, hi] = level.good_px;
+  const words = { good: "is good", fair: "is usable, above what good corners reach", high: "is high" }[level.level];
+  return { level: level.level, text: `${fmt(cal.rms_px)} px ${words}: good corners reach about ${lo.toFixed(2)}–${hi.toFixed(2)} px at ${sizePx[0]}×${sizePx[1]}, and the checks warn above ${level.limit_px.toFixed(2)} px.` };
+}
+
 function summarySection(res, sizePx, truth) {
   const cal = res.sensor_model.calibration;
   const cam = res.sensor_model.camera;
-  const judged = judgeSigma(cal.rms_px, sizePx, { rendered: !!truth?.rendered });
+  const judged = rmsHint(cal, res, sizePx, truth);
   const rejected = res.images.filter((r) => !r.used);
   const stat = (label, value, sub) => h("div", { class: "stat" }, h("div", { class: "stat-label" }, label), h("div", { class: "stat-value" }, value), sub ? h("div", { class: "stat-sub" }, sub) : null);
   const names = cam.std ? Object.keys(cam.std) : [];
   const value = (n) => (PIXEL_PARAMS.has(n) ? cam[n] : cam.distortion[n]);
   const unit = (n) => (PIXEL_PARAMS.has(n) ? "px" : "");
   const digits = (n) => (PIXEL_PARAMS.has(n) ? 2 : 5);
-  const intrinsics = table(["Parameter", "Value", "± std (1σ)", "Unit"],
-    names.map((n) => [h("span", { class: "mono" }, n), fmt(value(n), digits(n)), fmt(cam.std[n], digits(n)), unit(n)]),
+  const perCorner = cam.std_per_corner || cam.std;
+  const intrinsics = table(["Parameter", "Value", "± std (1σ)", "per-corner std", "Unit"],
+    names.map((n) => [h("span", { class: "mono" }, n), fmt(value(n), digits(n)), fmt(cam.std[n], digits(n)),
+      h("span", { class: perCorner[n] && cam.std[n] > 1.5 * perCorner[n] ? "muted bad" : "muted" }, fmt(perCorner[n], digits(n))), unit(n)]),
     { class: "list intrinsics", id: "intrinsics-table" });
   const warnings = res.warnings || [];
   return h("section", { class: "card", id: "s-summary" },
     h("h2", {}, "Summary"),
+    verdictBlock(res),
     h("div", { class: "stats" },
       stat("Reprojection RMS", `${fmt(cal.rms_px)} px`, "over all corners"),
       stat("σ₀ (noise scale)", `${fmt(cal.sigma0_px)} px`, "per axis, after the fit"),
@@ -133,7 +157,7 @@ function summarySection(res, sizePx, truth) {
       "The dashed curve on σ(range) is that truth; the detector adds its own small error on top. Capture advice (blur, lighting, focus) does not apply.") : null,
     h("div", { class: "grid2" },
       h("div", {}, h("h3", {}, "Intrinsics (like the paper's Table 3)"), intrinsics,
-        h("p", { class: "help" }, "± is one standard deviation from the calibration's covariance: the camera is known to about this precision.")),
+        h("p", { class: "help" }, "± is what holds on images the calibration was not fitted to: the per-corner std (mrcal's and OpenCV's, which takes the corners' errors as independent), or the image-clustered one where that is significantly larger. The per-corner column is kept beside it.")),
       h("div", {}, h("h3", {}, `Images not used (${rejected.length})`),
         rejected.length
           ? h("div", { class: "scroll short" }, table(["Image", "Session", "Why"], rejected.map((r) => [r.name, r.session, r.excluded ? "excluded by you" : r.reason || "not used"]), { class: "list", id: "rejected-table" }))
@@ -467,7 +491,8 @@ function rangeSection(rp, res, truth) {
   // plus 2k) and the weights come from it; results from before QAIC carry plain AIC only.
   const qaic = (rp.alternatives || []).some((alt) => typeof alt.delta_qaic === "number");
   const picked = (rp.alternatives || []).some((alt) => typeof alt.selection_frequency === "number");
-  const alts = (rp.alternatives || []).map((alt) => [alt.form + (alt.form === rm.form ? " (chosen)" : ""),
+  const mark = rm.fit?.forced ? " (forced)" : " (chosen by QAIC)";
+  const alts = (rp.alternatives || []).map((alt) => [alt.form + (alt.form === rm.form ? mark : ""),
     alt.skipped ? h("span", { class: "muted" }, alt.skipped) : h("span", { class: "mono" }, alt.formula),
     alt.skipped ? "—" : sig(qaic ? alt.delta_qaic : alt.delta_aic, 3), alt.skipped ? "—" : sig(alt.akaike_weight, 2),
     ...(picked ? [alt.skipped || typeof alt.selection_frequency !== "number" ? "—" : `${Math.round(100 * alt.selection_frequency)}%`] : []),
@@ -481,6 +506,7 @@ function rangeSection(rp, res, truth) {
       h("div", { class: "formula", id: "range-formula" },
         h("h3", {}, "The model"),
         h("p", { class: "mono big" }, rm.formula || "—"),
+        h("p", { id: "range-form-choice" }, `Form: ${rm.form}, ${F.formChoice(rm)}.`),
         h("p", { class: "mono" }, "R(r) = diag(σ(r)², σ(r)²)  [px²]"),
         writtenOut(rm) ? h("p", { class: "mono written", id: "R-written" }, writtenOut(rm)) : null,
         h("p", {}, `valid for r in ${fmt(lo, 2)}–${fmt(hi, 2)} m (${res.sensor_model.range_definition ?? "euclidean"} distance camera–corner); outside, σ is held at the edge values.`),
@@ -532,59 +558,80 @@ function trustSection(res) {
   const sys = parts.systematic;
   const pu = parts.uncertainty;
   const puSummary = parts.uncertaintySummary;
+  const images = cv?.images || {};
+  const expected = (x, digits) => (typeof x === "number" ? `expected ${fmt(x, digits)}` : null);
   const cvBlock = cv ? [
     h("div", { class: "stats" },
-      stat("Coverage of the 95% ellipse", fmt(cv.coverage95, 3), "held-out corners; 0.95 if R is right", "cv-coverage"),
-      stat("Mean NIS", fmt(cv.mean_nis, 2), "normalised squared residual; 2 if right", "cv-nis"),
-      stat("Folds", `${cv.k}`, `by image, seed ${cv.seed}${cv.folds_failed?.length ? `, ${cv.folds_failed.length} failed` : ""}`),
-      stat("Held-out corners", `${cv.n ?? "—"}`, "each judged by a model that never saw its image")),
+      stat("Coverage of the 95% ellipse", fmt(cv.coverage95, 3), expected(cv.coverage95_expected, 3) || "held-out corners; 0.95 if R is right", "cv-coverage"),
+      stat("Mean NIS", fmt(cv.mean_nis, 2), expected(cv.mean_nis_expected, 2) || "normalised squared residual; 2 if right", "cv-nis"),
+      typeof images.chi2_ratio === "number" ? stat("Per image: χ² / dof", fmt(images.chi2_ratio, 2), "1 if R and the calibration's own error explain it", "cv-image-chi2") : null,
+      typeof images.smooth_chi2_ratio === "number" ? stat("Smooth part: χ² / dof", fmt(images.smooth_chi2_ratio, 2), "1 if an image's corner errors are independent", "cv-smooth") : null,
+      stat("Folds", `${cv.k}`, `by image, seed ${cv.seed}${cv.folds_failed?.length ? `, ${cv.folds_failed.length} failed` : ""}; ${cv.n ?? "—"} held-out corners`)),
     h("div", { class: "grid2" },
       plotDiv("plot-coverage", "Cross-validation coverage per range group", "plot"),
-      h("div", {}, h("h3", {}, "Intrinsics: reported std against the spread over the folds"),
-        table(["Parameter", "Reported std", "Spread over folds", "Spread / std"], F.intrinsicsSpreadRows(cv).map((r) => [
-          h("span", { class: "mono" }, r.name), sig(r.reported_std, 3), sig(r.fold_spread, 3),
-          h("span", { class: r.ratio > 2 ? "bad" : "" }, r.ratio == null ? "—" : `${fmt(r.ratio, 2)}×`)]),
+      h("div", {}, h("h3", {}, "Intrinsics: the std told against the spread over the folds"),
+        table(["Parameter", "Per-corner std", "Image-clustered std", "Std told", "Spread over folds", "Spread / told"],
+          F.intrinsicsSpreadRows(cv, sm.camera?.precision).map((r) => [
+            h("span", { class: "mono" }, r.name), sig(r.per_corner_std, 3), r.clustered_std == null ? "—" : sig(r.clustered_std, 3),
+            sig(r.reported_std, 3), sig(r.fold_spread, 3),
+            h("span", { class: r.ratio > 2 ? "bad" : "" }, r.ratio == null ? "—" : `${fmt(r.ratio, 2)}×`)]),
         { class: "list", id: "cv-intrinsics-table" }),
-        h("p", { class: "help" }, "The spread is a grouped jackknife over the folds. Well above 1× the reported std is optimistic (correlated residuals break its independence assumption); near or below 1× it is honest."))),
-    h("p", { class: "help" }, "k-fold cross-validation by image: intrinsics and R(range) are fitted without the fold's images; each held-out image gets only its pose fitted, and its leverage-corrected residuals are judged against R at each corner's range. On known Gaussian truth every group lands within 0.93–0.97 (the green band); an R whose σ is 0.7× too small gives about 0.77."),
-  ] : parts.validationSkipped ? [h("p", { class: "notice info" }, `Cross-validation was not run: ${parts.validationSkipped}.`)] : [missing("the cross-validation results")];
+        h("p", { class: "help" }, "The per-corner std (mrcal's and OpenCV's) takes the corners' errors as independent; the image-clustered one rests on how much the images disagree. The std told is the larger where significantly so. The spread over the folds is a grouped jackknife (about k − 1 degrees of freedom): near 1× the std told, the std holds."))),
+    h("p", { class: "help" }, "k-fold cross-validation by image: intrinsics and R(range) are fitted without the fold's images; each held-out image gets only its pose fitted. Per corner, coverage and NIS are judged against R, beside the value expected with the fold calibration's own error (not quite 0.95 and 2). Per image, the χ² of all its residuals and of their smooth part: errors correlated within an image raise the smooth part even where R was fitted to include them."),
+  ] : parts.validationSkipped ? [h("p", { class: "notice warn" }, `Cross-validation was not run: ${parts.validationSkipped}. R is not checked on held-out images.`)] : [missing("the cross-validation results")];
+  const me = res.model_error || sm.model_error;
+  const PART_WORDS = [["image_field", "Lens-model field (image coordinates, shared): stays in use"],
+    ["board_field", "Target shape (board coordinates): absent in use"], ["square_colour", "Square colours (detector bias): absent in use"],
+    ["per_image", "Each image's own smooth field"], ["noise", "Noise"]];
+  const meBlock = me?.shares ? [
+    table(["Part", "Share of the residual variance"], PART_WORDS.map(([k, w]) => [w, fmt(me.shares[k], 3)]), { class: "list", id: "model-error-table" }),
+    h("p", { class: "help" }, `Only the target's parts inflate R for use: by ${fmt(me.r_inflation_from_target, 3)}× in σ here. The square-colour classes sit (${fmt(me.colour_offset_px?.[0], 3)}, ${fmt(me.colour_offset_px?.[1], 3)}) px apart. Shares are beyond what as many fitted columns explain on pure noise (about 0 then).`),
+  ] : [];
   const fraction = sys?.fraction;
   const sysBlock = sys ? [
     h("div", { class: "stats" },
-      stat("Systematic share", fmt(fraction, 3), `all images; warning above ${sys.threshold}`, "sys-fraction"),
+      stat("Smooth per-image share", fmt(fraction, 3), "all images, before the shared parts are taken out", "sys-fraction"),
       stat("Random-only σ", `${fmt(sys.random_sigma_px?.[0], 3)} / ${fmt(sys.random_sigma_px?.[1], 3)} px`, "u / v, with the smooth field removed"),
       stat("Field degree", `${sys.degree}`, "polynomial in board coordinates, u and v apart")),
-    h("div", { class: `notice ${fraction > sys.threshold ? "warn" : "ok"}`, id: "sys-verdict" }, fraction > sys.threshold
-      ? `${fmt(100 * fraction, 0)}% of what looks like noise is a smooth error across the board, so R is inflated and its errors are correlated. A flatter, stiffer board, a richer camera model (or the board-warp option) or a better focus help.`
-      : `The residuals are mostly noise: the smooth field explains ${fmt(100 * Math.max(fraction, 0), 0)}% of their variance beyond what it explains on pure noise (${sys.threshold} would be a warning).`),
+    h("div", { class: `notice ${fraction > sys.threshold ? "info" : "ok"}`, id: "sys-verdict" }, fraction > sys.threshold
+      ? `${fmt(100 * fraction, 0)}% of what looks like noise is a smooth error across each image. The model-error parts above say how much of it is the lens model's (it stays in use), the target's (R is inflated by it) or each image's own.`
+      : `The residuals are mostly noise: a smooth field explains ${fmt(100 * Math.max(fraction, 0), 0)}% of their variance beyond what it explains on pure noise.`),
     plotDiv("plot-systematic", "Systematic share per image", "plot plot-wide"),
     h("p", { class: "help" }, "Definition: ", sys.definition || "", ". Click a bar to open that image in the inspector above with its smooth field."),
     h("h3", {}, "Per range group"),
-    table(["Group", "Source", "Systematic share", "Random-only σ u / v [px]"], res.groups.filter((g) => typeof g.systematic_fraction === "number").map((g) => [
+    table(["Group", "Source", "Smooth share", "Random-only σ u / v [px]"], res.groups.filter((g) => typeof g.systematic_fraction === "number").map((g) => [
       g.label, g.source === "tag" ? "session" : "measured", fmt(g.systematic_fraction, 3),
       `${fmt(g.random_sigma_px?.[0], 3)} / ${fmt(g.random_sigma_px?.[1], 3)}`]), { class: "list", id: "sys-groups-table" }),
   ] : [missing("the systematic share")];
-  const ranges = pu?.range_m || [];
-  const puPick = pu && pu.sigma_px.length > 1 && F.uncertaintyVaries(pu)
-    ? h("select", { id: "pu-range" }, ranges.map((r, i) => h("option", { value: String(i) }, `${fmt(r, 2)} m`))) : null;
+  const maps = pu ? F.uncertaintyMaps(pu) : [];
+  const puPick = maps.length > 1 && (F.uncertaintyVaries(pu) || pu.sigma_at_infinity_px)
+    ? h("select", { id: "pu-range" }, maps.map((m, i) => h("option", { value: String(i) }, m.label))) : null;
+  const atInf = pu?.at_infinity;
   const puBlock = pu ? [h("div", { class: "grid2" },
     plotDiv("plot-projection-uncertainty", "Projection uncertainty over the imager", "plot plot-uncertainty"),
     h("div", {},
       h("div", { class: "stats three" },
-        stat("Median", `${fmt(pu.median_px, 3)} px`, "over the imager", "pu-median"),
+        stat("Median", `${fmt(pu.median_px, 3)} px`, "over the imager, at the fitted ranges", "pu-median"),
         stat("Max", `${fmt(pu.max_px, 3)} px`, "worst cell"),
-        stat("At the centre", `${fmt(pu.at_center_px, 3)} px`, "")),
-      puPick ? h("div", { class: "form-row" }, field("At the range", puPick, "the ranges R(range) was fitted at")) : null,
-      h("p", { class: "help" }, "The 1σ error, in its worst direction, of projecting a point anywhere in the image, from the intrinsics' covariance",
-        pu.sigma_px.length > 1 && !puPick ? " (the same at every fitted range)" : "", ". Where it is comparable to σ(range), usually the image corners the board never reached, add it to R or take more photos there. It holds the point fixed in the camera frame, so it counts a principal-point shift that a SLAM pose would absorb."),
+        atInf ? stat("At infinity", `${fmt(atInf.median_px, 3)} px`, "median", "pu-infinity") : stat("At the centre", `${fmt(pu.at_center_px, 3)} px`, "")),
+      puPick ? h("div", { class: "form-row" }, field("At the range", puPick, "the ranges R(range) was fitted at, and infinity")) : null,
+      h("p", { class: "help", id: "pu-meaning" }, pu.method
+        ? "The calibration's own error of where a point lands, as mrcal defines it: the point is fixed in the calibration's reference frame and the covariance of the intrinsics and every board pose is propagated (1σ, worst direction). It is one error shared by every frame, a bias of the map, not independent noise per measurement, so it does not belong in R; the cross-validation's held-out images already include what is left of it after their own pose fit. Where it is large (the image corners the board never reached), more photos there shrink it."
+        : "The 1σ error of projecting a point from the intrinsics' covariance, with the point fixed in the camera frame (an older definition: re-run the analysis for mrcal's)."),
       pu.definition ? h("p", { class: "help mono small" }, pu.definition) : null))] : puSummary && typeof puSummary.median_px === "number"
     ? [h("p", {}, `Median ${fmt(puSummary.median_px, 3)} px, max ${fmt(puSummary.max_px, 3)} px, at the centre ${fmt(puSummary.at_center_px, 3)} px.`), missing("the full map")]
     : [missing("the projection uncertainty")];
+  const v = F.verdictOf(res);
   return h("section", { class: "card", id: "s-trust" },
     h("h2", {}, "Can I trust this R?"),
-    h("p", { class: "intro" }, "Three checks of whether R(range) predicts the errors of corners a SLAM filter will see: is it noise or model error, does it predict images the fit never saw, and how well the camera itself is known."),
+    verdictBlock(res, "trust-verdict"),
+    v && (v.warnings.length || v.notes.length) ? h("div", { id: "trust-findings" },
+      v.warnings.length ? h("ul", { class: "notes-list warn" }, v.warnings.map((w) => h("li", {}, w))) : null,
+      v.notes.length ? h("ul", { class: "notes-list" }, v.notes.map((n) => h("li", { class: "muted" }, n))) : null) : null,
+    h("p", { class: "intro" }, "Whether R(range) predicts the errors of corners a SLAM filter will see: does it predict images the fit never saw, is it noise or model error, and how well the camera itself is known. ",
+      res.analysis_id != null ? h("a", { href: `/analyses/${res.analysis_id}/check`, "data-link": "", id: "check-link" }, "Check a camera against this model.") : null),
     h("h3", {}, "Does R(range) predict images the fit never saw?"), cvBlock,
-    h("h3", {}, "Is it noise, or model error?"), sysBlock,
+    h("h3", {}, "Is it noise, or model error?"), meBlock, sysBlock,
     h("h3", {}, "How well is the camera itself known?"), puBlock,
     h("h3", {}, "The intervals"), methodLine(rm, fit));
 }
@@ -593,7 +640,7 @@ function trustSection(res) {
 function methodLine(rm, fit) {
   const items = [
     rm.ci95_method ? h("li", {}, h("strong", {}, "95% intervals: "), rm.ci95_method) : null,
-    fit.criterion ? h("li", {}, h("strong", {}, "Form chosen by: "), fit.criterion) : null,
+    fit.criterion ? h("li", {}, h("strong", {}, fit.forced ? "Form forced; QAIC ranks them by: " : "Form chosen by: "), fit.criterion) : null,
     typeof fit.c_hat === "number" ? h("li", {}, h("strong", {}, "c-hat: "), `${fmt(fit.c_hat, 2)}`,
       h("span", { class: "muted" }, ` (how much more the photos differ than their corner counts imply${fit.c_hat_source ? `; ${fit.c_hat_source}` : ""})`)) : null,
   ].filter(Boolean);

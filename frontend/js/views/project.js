@@ -144,6 +144,10 @@ function analyseForm(project, sessions, err, ctx) {
   const syncBins = () => { countField.hidden = binMode.value !== "count"; edgesField.hidden = binMode.value !== "edges"; };
   binMode.addEventListener("change", syncBins);
   syncBins();
+  // the σ(range) form: QAIC's choice by default, or one forced (the result says it was forced)
+  const rangeForm = h("select", { name: "range_form", id: "range-form" },
+    h("option", { value: "auto" }, "chosen by QAIC (default)"),
+    ...["constant", "inverse", "linear", "quadratic"].map((f) => h("option", { value: f }, `${f} (forced)`)));
   // Parameters held fixed (sent only when one is ticked, so the form works with servers without the option).
   const FIX = [["k3", "k3"], ["k2", "k2"], ["tangential", "tangential (p1, p2)"], ["principal_point", "principal point"]];
   const fixes = FIX.map(([v]) => h("input", { type: "checkbox", value: v, id: `fix-${v}`, name: "fix" }));
@@ -158,7 +162,8 @@ function analyseForm(project, sessions, err, ctx) {
       h("small", { class: "help" }, "Fixed coefficients stay at 0; a fixed principal point stays at the image centre. Fewer parameters help with few images.")),
     h("div", { class: "check" }, boardWarp, h("label", { for: "board-warp" }, "Estimate the board's warp (a board that is not quite flat)")),
     h("div", { class: "form-row" }, field("Measured-range bins", binMode, "Corners are also grouped by their measured distance."), countField, edgesField),
-    h("div", { class: "form-row" }, field("σ(range) is fitted to", fitGroups)),
+    h("div", { class: "form-row" }, field("σ(range) is fitted to", fitGroups),
+      field("σ(range) form", rangeForm, "The others are reported as alternatives either way.")),
     sessions.length ? h("fieldset", { class: "picks" }, h("legend", {}, "Sessions"),
       sessions.map((s, i) => h("span", { class: "check" }, picks[i], h("label", { for: picks[i].id }, `${s.label} (${s.n_images})`)))) : null,
     h("div", { class: "row" }, submit));
@@ -179,6 +184,7 @@ function analyseForm(project, sessions, err, ctx) {
     const fix = fixes.filter((f) => f.checked).map((f) => f.value);
     if (fix.length) body.fix = fix;
     if (boardWarp.checked) body.board_warp = true;
+    if (rangeForm.value !== "auto") body.range_form = rangeForm.value;
     const a = await api.startAnalysis(project.id, body);
     ctx.navigate(`/analyses/${a.id}`);
   }));
