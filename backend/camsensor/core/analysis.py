@@ -322,10 +322,22 @@ def _validation_job(calibration, views, session_of_view, sessions, groups, fit_s
     k = options.validation_folds
     if not k:
         return lambda: {"method": VALIDATION_METHOD, "k": 0, "seed": 0, "skipped": "validation_folds = 0"}
-    bounds = np.concatenate([[0], np.cumsum([len(v.ids) for v in views])])
-    rows_of_view = {v.name: (i, int(bounds[i]), int(bounds[i + 1])) for i, v in enumerate(views)}
+    folds = _Folds(calibration, views, session_of_view, sessions, fit_source, image_size_px, options)
+    return lambda: cross_validate(views, session_of_view, calibration, folds.calibrate, folds.noise_model,
+                                  range_kind=options.range_kind, groups=groups, k=k)
 
-    def calibrate_fold(train_views):
+
+class _Folds:
+    """How the cross-validation fits a fold: the pipeline's own calibration and noise model on
+    the fold's images, started from the all-images solution."""
+
+    def __init__(self, calibration, views, session_of_view, sessions, fit_source, image_size_px, options):
+        self.full, self.sessions, self.fit_source = calibration, sessions, fit_source
+        self.session_of_view, self.image_size_px, self.options = session_of_view, image_size_px, options
+        bounds = np.concatenate([[0], np.cumsum([len(v.ids) for v in views])])
+        self.rows_of_view = {v.name: (i, int(bounds[i]), int(bounds[i + 1])) for i, v in enumerate(views)}
+
+    def calibrate(self, train_views):
         # each fold starts from the all-images solution and stops when the step left is below
         # 0.05 std in the intrinsics (0.1 in all), no polishing: one Gauss-Newton step from ~1 std
         # away at 405 images (two below ~50), 0.02 std from the fold's optimum at most. The fold
@@ -336,24 +348,24 @@ def _validation_job(calibration, views, session_of_view, sessions, groups, fit_s
         # the intrinsics' share (~9 / 2N per residual) grows by a quarter without a fifth of the
         # images, which moved the held-out mean NIS by 6e-4 relative at 39 images, 5e-5 at 405
         # (tests/core/test_validation.py; the QR it saves is a fifth of a fold's time)
-        fold = calibrate(train_views, image_size_px, model=options.model, fix_aspect_ratio=options.fix_aspect_ratio,
-                         fix=options.fix, board_warp=options.board_warp,
-                         initial=_fold_start(calibration, rows_of_view, train_views), polish=False,
+        o = self.options
+        fold = calibrate(train_views, self.image_size_px, model=o.model, fix_aspect_ratio=o.fix_aspect_ratio,
+                         fix=o.fix, board_warp=o.board_warp,
+                         initial=_fold_start(self.full, self.rows_of_view, train_views), polish=False,
                          step_tol_std=FOLD_STEP_TOL_STD, leverage=False)
-        if fold.leverage is None and calibration.leverage is not None:
-            fold.leverage = calibration.leverage[_corner_rows(rows_of_view, train_views)]
+        if fold.leverage is None and self.full.leverage is not None:
+            fold.leverage = self.full.leverage[_corner_rows(self.rows_of_view, train_views)]
         return fold
 
-    def noise_model(fold_calibration, train_views, view_index):
+    def noise_model(self, fold_calibration, train_views, view_index):
+        """R(range) of the fold: its residuals grouped and fitted as run_analysis does."""
         corners = compute_residuals(fold_calibration.camera, _as_calibrated(fold_calibration, train_views),
-                                    fold_calibration.T_cam_board, options.range_kind,
+                                    fold_calibration.T_cam_board, self.options.range_kind,
                                     leverage=fold_calibration.leverage)
-        tagged, measured = range_groups(corners, session_of_view[view_index], sessions, options.range_bins)
-        return group_and_fit(corners, tagged if fit_source == "tag" else measured, fit_source,
-                             options.range_form).range_model
-
-    return lambda: cross_validate(views, session_of_view, calibration, calibrate_fold, noise_model,
-                                  range_kind=options.range_kind, groups=groups, k=k)
+        tagged, measured = range_groups(corners, self.session_of_view[view_index], self.sessions,
+                                        self.options.range_bins)
+        return group_and_fit(corners, tagged if self.fit_source == "tag" else measured, self.fit_source,
+                             self.options.range_form).range_model
 
 
 def _fold_start(calibration, rows_of_view: dict, views) -> tuple:
