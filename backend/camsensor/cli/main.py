@@ -445,7 +445,8 @@ def format_summary(result: dict) -> str:
         lines.append(f"  a = {rm['a_px_per_m']:.4f} +- {rm['a_stderr']:.4f} px/m, "
                      f"b = {rm['b_px']:.4f} +- {rm['b_stderr']:.4f} px, valid "
                      f"{rm['valid_range_m'][0]:.2f}-{rm['valid_range_m'][1]:.2f} m")
-    others = [a for a in rm.get("alternatives", []) if "skipped" not in a and a["form"] != rm["form"]]
+    others = sorted((a for a in rm.get("alternatives", []) if "skipped" not in a and a["form"] != rm["form"]),
+                    key=lambda a: a.get("delta_qaic") if a.get("delta_qaic") is not None else float("inf"))
     if others:
         lines.append("  alternatives: " + ", ".join(f"{a['form']} (dQAIC {a['delta_qaic']:.1f})"
                                                     if a.get("delta_qaic") is not None else a["form"] for a in others))
