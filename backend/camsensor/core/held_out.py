@@ -34,7 +34,7 @@ from .residuals import corner_range_m
 from .systematic import DEFAULT_DEGREE, _degree_for, board_basis
 from .special import chdtrc
 
-CHI2_2_95 = 5.991464547107979   # chi2.ppf(0.95, 2)
+CHI2_2_95 = 5.991464547107979   # chi2.ppf(0.95, 2) = -2 ln 0.05
 
 
 @dataclass

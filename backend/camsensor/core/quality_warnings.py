@@ -15,6 +15,7 @@ import numpy as np
 
 from .camera import Camera
 from .projection_uncertainty import unproject
+from .validation import CHI2_P, IMAGE_CHI2_RATIO, SMOOTH_CHI2_RATIO
 from .verdict import Finding
 
 # RMS rule: 1 px for images up to 2 MP (1920 x 1080, diagonal 2203 px), scaled with the image
@@ -203,8 +204,6 @@ def validation_warnings(doc: dict, parts: dict | None, distortion_loose: bool) -
     """What the cross-validation (validation.py) says against R, each outside the band it carries
     (coverage, mean NIS) or beyond the pooled chi2's 0.1% point and an effect size (the images' chi2
     ratios); and a finding whenever it did not run."""
-    from .validation import CHI2_P, IMAGE_CHI2_RATIO, SMOOTH_CHI2_RATIO
-
     if doc.get("skipped"):
         if not doc.get("k"):
             return [Finding("validation_off", "caution",
