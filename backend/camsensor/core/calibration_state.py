@@ -36,9 +36,9 @@ class CalibrationState:
         self.sigma0_px = float(calibration.sigma0_px)
         self.basis = np.asarray(calibration.intrinsics_basis, dtype=float)   # (P, n_intrinsics)
         self.n = A.shape[2]
-        self.U_v = self._per_view(np.einsum("nki,nkj->nij", A, A))           # (V, n, n)
-        self.W = self._per_view(np.einsum("nki,nkj->nij", A, B))             # (V, n, 6)
-        self.V = self._per_view(np.einsum("nki,nkj->nij", B, B))             # (V, 6, 6)
+        self.U_v = self._per_view_gram(A, A)                                  # (V, n, n)
+        self.W = self._per_view_gram(A, B)                                    # (V, n, 6)
+        self.V = self._per_view_gram(B, B)                                    # (V, 6, 6)
         self.V_inv = np.linalg.inv(self.V)
         # each view's share of the Schur complement, S = sum_v S_v
         self.S_v = self.U_v - self.W @ self.V_inv @ np.transpose(self.W, (0, 2, 1))
@@ -51,6 +51,29 @@ class CalibrationState:
     def _per_view(self, per_corner: np.ndarray) -> np.ndarray:
         return np.add.reduceat(per_corner, self.starts, axis=0)
 
+    def _by_size(self):
+        """(views, their corner rows (flat)) for each corner count: the views of one count are one batch."""
+        for size in np.unique(self.sizes):
+            views = np.flatnonzero(self.sizes == size)
+            yield size, views, (self.starts[views, None] + np.arange(size)[None, :]).ravel()
+
+    def _per_view_gram(self, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """(V, a, b): sum over each view's corners and axes of P^T Q, P (N, 2, a), Q (N, 2, b)."""
+        out = np.empty((self.n_views, P.shape[2], Q.shape[2]))
+        for size, views, rows in self._by_size():
+            p = P[rows].reshape(len(views), 2 * size, -1)
+            q = Q[rows].reshape(len(views), 2 * size, -1)
+            out[views] = np.transpose(p, (0, 2, 1)) @ q
+        return out
+
+    def _per_view_apply(self, P: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """(N, 2, k): each corner's P (N, 2, a) times its view's Z (V, a, k)."""
+        out = np.empty((P.shape[0], 2, Z.shape[2]))
+        for size, views, rows in self._by_size():
+            p = P[rows].reshape(len(views), 2 * size, -1)
+            out[rows] = (p @ Z[views]).reshape(-1, 2, Z.shape[2])
+        return out
+
     def free_gradient(self, g_params: np.ndarray) -> np.ndarray:
         """(..., P) gradients over the camera parameters -> (..., n) over the free state columns
         (the fixed parameters drop out, a shared focal sums fx and fy, the warp columns are 0)."""
@@ -61,21 +84,29 @@ class CalibrationState:
     def covariance(self, g_theta: np.ndarray, g_pose: np.ndarray) -> np.ndarray:
         """sigma0^2 g^T (J^T J)^-1 g for K-vectors q of the state: g_theta (..., K, n) over the free
         columns, g_pose (..., K, V, 6) over the poses -> (..., K, K)."""
-        h = np.einsum("vij,...kvj->...kvi", self.V_inv, g_pose)            # V_v^-1 g_v
-        y = g_theta - np.einsum("vij,...kvj->...ki", self.W, h)
-        quad = np.einsum("...ki,ij,...lj->...kl", y, self.S_inv, y) + np.einsum("...kvi,...lvi->...kl", g_pose, h)
-        return self.sigma0_px ** 2 * quad
+        lead, K, V = g_pose.shape[:-3], g_pose.shape[-3], g_pose.shape[-2]
+        # batched matrix products over the views (einsum's own loops were ~10x slower here)
+        g = np.moveaxis(g_pose.reshape(-1, V, 6), 1, 0)                     # (V, M K, 6)
+        h = g @ np.transpose(self.V_inv, (0, 2, 1))                         # V_v^-1 g_v, (V, M K, 6)
+        y = g_theta.reshape(-1, self.n) - np.moveaxis(h, 0, 1).reshape(-1, V * 6) @ \
+            np.transpose(self.W, (0, 2, 1)).reshape(V * 6, self.n)          # g_theta - sum_v W_v h_v
+        y = y.reshape(-1, K, self.n)
+        gf = np.moveaxis(g, 0, 1).reshape(-1, K, V * 6)
+        hf = np.moveaxis(h, 0, 1).reshape(-1, K, V * 6)
+        quad = y @ self.S_inv @ np.transpose(y, (0, 2, 1)) + gf @ np.transpose(hf, (0, 2, 1))
+        return (self.sigma0_px ** 2 * quad).reshape(*lead, K, K)
 
     def absorbed(self, X: np.ndarray) -> np.ndarray:
         """J (J^T J)^-1 J^T X: the part of residual patterns X (N, 2, k) the calibration's own
         parameters take up (so X - absorbed(X) is what is left in its residuals)."""
-        b_theta = np.einsum("nci,nck->ik", self.A, X)
-        b_pose = self._per_view(np.einsum("nci,nck->nik", self.B, X))      # (V, 6, k)
+        N, k = X.shape[0], X.shape[2]
+        A2, X2 = self.A.reshape(2 * N, self.n), X.reshape(2 * N, k)
+        b_theta = A2.T @ X2
+        b_pose = self._per_view_gram(self.B, X)                              # (V, 6, k)
         h = self.V_inv @ b_pose
-        z_theta = self.S_inv @ (b_theta - np.einsum("vij,vjk->ik", self.W, h))
-        z_pose = h - self.V_inv @ np.einsum("vji,jk->vik", self.W, z_theta)
-        return (np.einsum("nci,ik->nck", self.A, z_theta)
-                + np.einsum("nci,nik->nck", self.B, z_pose[self.view_of_corner]))
+        z_theta = self.S_inv @ (b_theta - (self.W @ h).sum(axis=0))
+        z_pose = h - self.V_inv @ (np.transpose(self.W, (0, 2, 1)) @ z_theta)
+        return (A2 @ z_theta).reshape(N, 2, k) + self._per_view_apply(self.B, z_pose)
 
     def image_clustered_cov(self) -> np.ndarray:
         """(P, P) covariance of the camera parameters with the images as clusters: the sandwich
@@ -85,7 +116,7 @@ class CalibrationState:
         independent corner errors of equal variance it is unbiased for the per-corner covariance.
         It rests on how much the images disagree, not on the corners being independent: larger
         than the per-corner covariance when the errors of one image are correlated."""
-        scores = self._per_view(np.einsum("nci,nc->ni", self.A, self.residual_px))   # (V, n)
+        scores = self._per_view_gram(self.A, self.residual_px[:, :, None])[:, :, 0]   # (V, n): A_v^T r_v
         S = self.S_v.sum(axis=0)
         w, Q = np.linalg.eigh(S)
         half, inv_half = (Q * np.sqrt(w)) @ Q.T, (Q / np.sqrt(w)) @ Q.T

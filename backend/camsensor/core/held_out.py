@@ -120,7 +120,7 @@ def _judge_batch(camera, Sigma, obj_list, fits: PoseFits, idx, starts, R_diag, d
 
     r_p = perp(rw)
     k_r = cov_pinv(r_p)
-    image_chi2 = np.einsum("gri,gri->g", r_p, k_r)
+    image_chi2 = np.sum(r_p * k_r, axis=(1, 2))
     out = {"image_chi2": image_chi2, "image_dof": 2.0 * sizes - 6.0}
     if degree >= 0:
         basis = board_basis(obj, degree) * w                                            # (G, L, p)
@@ -131,10 +131,12 @@ def _judge_batch(camera, Sigma, obj_list, fits: PoseFits, idx, starts, R_diag, d
         k_X = cov_pinv(X_p)
         A = np.transpose(X_p, (0, 2, 1)) @ k_X                                          # X'^T Cov^+ X'
         b = np.transpose(X_p, (0, 2, 1)) @ k_r                                          # X'^T Cov^+ r'
-        out["smooth_chi2"] = np.array([float(bb[:, 0] @ np.linalg.pinv(a, rcond=1e-9, hermitian=True) @ bb[:, 0])
-                                       for a, bb in zip(A, b)])
-        out["smooth_dof"] = np.array([float(np.linalg.matrix_rank(a, tol=1e-9 * max(np.abs(a).max(), 1e-300),
-                                                                  hermitian=True)) for a in A])
+        # per image b^T A^+ b and rank A from one batched eigendecomposition of the symmetric A
+        lam, E = np.linalg.eigh(A)
+        keep = lam > 1e-9 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
+        proj = np.transpose(E, (0, 2, 1)) @ b                                            # (G, 2p, 1)
+        out["smooth_chi2"] = np.sum(np.where(keep, proj[:, :, 0] ** 2 / np.where(keep, lam, 1.0), 0.0), axis=1)
+        out["smooth_dof"] = keep.sum(axis=1).astype(float)
     else:
         out["smooth_chi2"], out["smooth_dof"] = np.zeros(G_), np.zeros(G_)
     # E[NIS] per corner under the same model, with the pose fit the one done (OLS, unweighted):
@@ -142,11 +144,11 @@ def _judge_batch(camera, Sigma, obj_list, fits: PoseFits, idx, starts, R_diag, d
     Q0 = orthonormal_columns(flat(B * w[..., None]))
     h = np.sum(Q0 * Q0, axis=2)                                                         # (G, 2L)
     Rf = flat((s * s * w)[..., None])[..., 0]                                           # (G, 2L) sigma^2
-    M6 = np.einsum("gri,gr,grj->gij", Q0, Rf, Q0)
-    noise = Rf * (1.0 - 2.0 * h) + np.einsum("gri,gij,grj->gr", Q0, M6, Q0)
+    M6 = np.transpose(Q0 * Rf[..., None], (0, 2, 1)) @ Q0
+    noise = Rf * (1.0 - 2.0 * h) + np.sum((Q0 @ M6) * Q0, axis=2)
     JI = flat(J * w[..., None])
     JI = JI - Q0 @ (np.transpose(Q0, (0, 2, 1)) @ JI)                                   # (I - H) J
-    calib = np.einsum("grp,pq,grq->gr", JI, Sigma, JI)
+    calib = np.sum((JI @ Sigma) * JI, axis=2)
     with np.errstate(divide="ignore", invalid="ignore"):
         e = np.where(np.repeat(valid, 2, axis=1), (noise + calib) / (np.clip(1.0 - h, 1e-6, None) * np.where(Rf > 0, Rf, 1.0)),
                      0.0)

@@ -67,7 +67,7 @@ def shared_columns(camera, T_cam_board, views, corners, board_cols: int, image_s
     _, _, J_point = camera.project_with_jacobians(corners.points_cam_m)
     T = np.asarray(T_cam_board, dtype=float)
     # d(pixel)/d(board point) = J_point R_v: (N, 2, 3)
-    J_board = np.einsum("nij,njk->nik", J_point, T[corners.view_index, :3, :3])
+    J_board = J_point @ T[corners.view_index, :3, :3]
     phi = board_basis(board_pts, BOARD_DEGREE)                                       # (N, q)
     X_board = (J_board[:, :, :, None] * phi[:, None, None, :]).reshape(n, 2, -1)      # (N, 2, 3q)
     c = 2.0 * square_colour_class(corners.corner_id, board_cols) - 1.0                # +-1
@@ -137,8 +137,11 @@ def model_error(calibration, views, corners, board_cols: int, image_size_px, deg
     for k, lo, hi in zip(names, offsets[:-1], offsets[1:]):
         part = flat[:, lo:hi]
         part = part - basis_so_far @ (basis_so_far.T @ part)
-        U, sv, _ = np.linalg.svd(part, full_matrices=False)
-        U = U[:, sv > 1e-9 * max(sv.max(initial=0.0), 1e-300) * max(1.0, np.sqrt(len(sv)))] if sv.size else U
+        # an orthonormal basis of the part's columns from its small Gram matrix (k x k: the tall
+        # SVD cost 0.25 s at 20k corners); directions below 1e-5 of the largest singular value drop
+        w, E = np.linalg.eigh(part.T @ part)
+        keep = w > 1e-10 * max(w.max(initial=0.0), 1e-300)
+        U = (part @ E[:, keep]) / np.sqrt(w[keep])
         fields[k] = (U @ (U.T @ r.ravel())).reshape(r.shape)
         dof[k] = int(U.shape[1])
         basis_so_far = np.concatenate([basis_so_far, U], axis=1)

@@ -131,10 +131,13 @@ def projection_uncertainty(calibration, ranges_m, grid=DEFAULT_GRID, range_kind:
     rays = unproject(camera, np.c_[uu.ravel(), vv.ravel()])
     centre = unproject(camera, np.array([[(camera.image_size_px[0] - 1) / 2, (camera.image_size_px[1] - 1) / 2]]))
     ranges = sorted({round(float(r), 6) for r in np.atleast_1d(ranges_m) if np.isfinite(r) and r > 0}) or [1.0]
-    maps = [_map(calibration, state, rays, uu.shape, r, range_kind) for r in ranges]
-    centres = [float(_map(calibration, state, centre, (1,), r, range_kind)[0]) for r in ranges]
-    at_infinity = _map(calibration, state, rays, uu.shape, None, range_kind)
-    infinity_centre = float(_map(calibration, state, centre, (1,), None, range_kind)[0])
+    # the grid and the image centre in one propagation per range (its last row is the centre)
+    both = np.concatenate([rays, centre])
+    n = uu.size
+    per = [_map(calibration, state, both, (n + 1,), r, range_kind) for r in ranges]
+    maps, centres = [m[:n].reshape(uu.shape) for m in per], [float(m[n]) for m in per]
+    inf = _map(calibration, state, both, (n + 1,), None, range_kind)
+    at_infinity, infinity_centre = inf[:n].reshape(uu.shape), float(inf[n])
     stack = np.stack(maps)
     summary = {
         "definition": "1-sigma pixel error of projecting a point fixed in the calibration's reference frame, "
