@@ -41,6 +41,13 @@ def default_decode_mb(workers: int) -> float:
     return float(max(16, min(MAX_DECODE_MB_DEFAULT, int(total / 2 / (DECODE_PEAK_FACTOR * workers)))))
 
 
+def default_worker_memory_mb(workers: int) -> float:
+    """A worker's memory beyond its size at start (worker_limits.py): half the machine's memory
+    shared by the workers, at least 1 GB each (4 GB where the memory cannot be read)."""
+    total = total_memory_mb()
+    return 4096.0 if total is None else float(max(1024, int(total / 2 / max(1, workers))))
+
+
 def default_workers() -> int:
     """The cores this process may use (respects CPU affinity, e.g. in containers)."""
     if hasattr(os, "sched_getaffinity"):
@@ -62,6 +69,7 @@ class Settings:
     max_files_per_request: int = 2000
     max_zip_ratio: float = 100.0                   # a zip member may unpack to at most this x its packed size
     max_decode_mb: float | None = None             # decoded bytes of one image (None: default_decode_mb)
+    worker_memory_mb: float | None = None          # a worker's memory cap beyond its start (None: default_worker_memory_mb)
     project_quota_mb: float = 20000.0              # stored image bytes per project
     max_json_mb: float = 1.0                       # any request body but an image upload
     max_event_streams: int = 100                   # open /events streams, in total
@@ -102,8 +110,10 @@ class Settings:
                 raise ValueError(f"{ENV_PREFIX}{name.upper()} must be at least 1, got {getattr(self, name)!r}")
         if self.max_decode_mb is None:
             object.__setattr__(self, "max_decode_mb", default_decode_mb(self.workers))
+        if self.worker_memory_mb is None:
+            object.__setattr__(self, "worker_memory_mb", default_worker_memory_mb(self.workers))
         for name in ("max_upload_mb", "max_image_megapixels", "max_zip_mb", "max_zip_unpacked_mb", "max_zip_ratio",
-                     "max_decode_mb", "project_quota_mb", "max_json_mb"):
+                     "max_decode_mb", "worker_memory_mb", "project_quota_mb", "max_json_mb"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{ENV_PREFIX}{name.upper()} must be a positive number, got {getattr(self, name)!r}")
 

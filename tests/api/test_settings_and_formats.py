@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import cv2
@@ -10,7 +9,7 @@ import numpy as np
 import pytest
 
 from camsensor.settings import Settings
-from camsensor.store import image_format
+from camsensor.core import image_probe
 
 
 def test_settings_from_env_then_overrides(tmp_path):
@@ -40,13 +39,13 @@ def test_bad_settings(env, message):
 def test_sniff_and_size(ext, kind, channels):
     img = np.zeros((37, 53, channels) if channels > 1 else (37, 53), np.uint8)
     data = cv2.imencode(ext, img)[1].tobytes()
-    assert image_format.sniff(data[:16]) == kind
-    assert image_format.image_size_px(io.BytesIO(data), kind) == (53, 37)
+    assert image_probe.sniff(data[:16]) == kind
+    assert image_probe.size_px(data) == (53, 37)
 
 
 def test_jpeg_with_exif_and_real_photo():
     data = (Path(__file__).parents[1] / "data" / "opencv_left_right" / "left01.jpg").read_bytes()
-    assert image_format.image_size_px(io.BytesIO(data), "jpeg") == (640, 480)
-    assert image_format.sniff(b"GIF89a" + b"\x00" * 10) is None
+    assert image_probe.size_px(data) == (640, 480)
+    assert image_probe.sniff(b"GIF89a" + b"\x00" * 10) is None
     with pytest.raises(ValueError, match="damaged JPEG file"):
-        image_format.image_size_px(io.BytesIO(data[:20]), "jpeg")   # cut before the frame header
+        image_probe.probe(data[:20])   # cut before the frame header

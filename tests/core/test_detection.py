@@ -4,6 +4,7 @@ Every numeric assertion names its oracle and tolerance.
 """
 
 import json
+import zlib
 from pathlib import Path
 
 import cv2
@@ -293,7 +294,7 @@ def test_unreadable_inputs_give_reasons():
         b"": "not a readable image",
         b"hello, this is text": "not a readable image (PNG/JPEG/TIFF/BMP expected)",
         data[: len(data) // 2]: "truncated JPEG",
-        b"\x89PNG\r\n\x1a\n" + b"\x00" * 40: "not a readable image",
+        b"\x89PNG\r\n\x1a\n" + b"\x00" * 40: "damaged PNG file (cannot read the image size from its header)",
     }
     for blob, reason in cases.items():
         det = detect_bytes(blob, BOARD_9x6, name="x")
@@ -304,11 +305,12 @@ def test_unreadable_inputs_give_reasons():
 
 def test_decompression_bomb_refused_before_decoding():
     # A PNG header claiming 20000 x 20000 px followed by no pixel data: refused from the header.
-    header = b"\x89PNG\r\n\x1a\n" + b"\x00\x00\x00\x0dIHDR" + (20000).to_bytes(4, "big") * 2 + b"\x08\x00\x00\x00\x00"
+    ihdr = b"IHDR" + (20000).to_bytes(4, "big") * 2 + b"\x08\x00\x00\x00\x00"
+    header = b"\x89PNG\r\n\x1a\n\x00\x00\x00\x0d" + ihdr + zlib.crc32(ihdr).to_bytes(4, "big")
     det = detect_bytes(header + b"\x00" * 100, BOARD_9x6)
-    assert not det.found and "exceeds the limit of 50 MP" in det.reason
+    assert not det.found and "(400.0 megapixels), the limit is 50 megapixels" in det.reason
     assert det.image_size_px == (20000, 20000)
-    with pytest.raises(ValueError, match="exceeds the limit"):
+    with pytest.raises(ValueError, match="the limit is 0.005 megapixels"):
         decode_image(_png(np.zeros((100, 100), np.uint8)), max_pixels=5000)
 
 

@@ -13,13 +13,13 @@ from __future__ import annotations
 import io
 import struct
 import zipfile
-import zlib
 from dataclasses import dataclass
 from functools import lru_cache
 
 import cv2
 import numpy as np
 
+from camsensor import handmade_images
 from camsensor.core.board import BoardSpec
 from camsensor.core.synthetic import (DEMO_BOARD, default_camera, encode_png, random_poses,
                                       render_board_image)
@@ -58,12 +58,11 @@ CASES = [
          "(was stored, and only the later detection said so)", "the same per-image reason"),
     Case("truncated_png_header", "a PNG cut inside its header",
          "upload: rejected 'damaged PNG file (cannot read the image size from its header)'",
-         "per-image reason 'not a readable image (PNG/JPEG/TIFF/BMP expected)'"),
+         "the same per-image reason (one header parser for both, core/image_probe.py)"),
     Case("png_bomb", "an 850 KB PNG declaring 30000 x 30000 px (900 MB of pixels, valid zlib stream)",
          "upload: rejected 'image is 30000 x 30000 px (900.0 megapixels), the limit is 50 megapixels "
          "(CAMSENSOR_MAX_IMAGE_MEGAPIXELS)'; nothing is decoded",
-         "per-image reason 'image of 30000x30000 px (900.0 MP) exceeds the limit of 50 MP; reduce it before "
-         "uploading'; nothing is decoded"),
+         "the same per-image reason; nothing is decoded"),
     Case("png16", "a 16-bit gray PNG of a board", "upload: stored; detection found", "used"),
     Case("rgba", "an RGBA PNG of a board (transparent background)", "upload: stored; detection found", "used"),
     Case("exif_rotated", "a JPEG with EXIF Orientation = 6 (rotate 90 degrees)",
@@ -147,8 +146,8 @@ CASES = [
     Case("decode_memory_bomb", "a 7000 x 7000 16-bit RGBA PNG (49 MP, under the pixel limit; 392 MB decoded)",
          "upload: rejected 'image is 7000 x 7000 px 16-bit RGBA: 374 MB decoded, the limit is 256 MB "
          "(CAMSENSOR_MAX_DECODE_MB); ...' from its header, nothing inflated (a worker peaked at 1.48 GB)",
-         "per-image reason 'image is 7000 x 7000 px 16-bit RGBA: 374 MB decoded, over the 256 MB a decode may "
-         "use on this machine; ...' from its header, before OpenCV decodes it"),
+         "the same per-image reason (the limit is this machine's default) from its header, before OpenCV "
+         "decodes it"),
     Case("project_quota", "uploads beyond CAMSENSOR_PROJECT_QUOTA_MB",
          "upload: the file over it rejected 'project N would hold ... MB of images, the quota is ... MB "
          "(CAMSENSOR_PROJECT_QUOTA_MB); ...'; every answer says used_bytes and quota_bytes", "not applicable"),
@@ -266,28 +265,8 @@ def truncated_jpeg() -> bytes:
     return data[:int(len(data) * 0.6)]
 
 
-def _png_chunk(kind: bytes, payload: bytes) -> bytes:
-    return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload))
-
-
-@lru_cache(maxsize=None)
-def png_bomb(width: int = 30000, height: int = 30000) -> bytes:
-    """A real, valid PNG: `height` rows of zeros, 8-bit gray, ~850 KB on disk, width*height px decoded.
-
-    The zlib stream is built from one compressed block of rows repeated after full flushes
-    (each block compresses the same way from an empty history), so it costs milliseconds."""
-    rows_per_block = 100
-    assert height % rows_per_block == 0
-    block_raw = b"\x00" * ((width + 1) * rows_per_block)
-    c = zlib.compressobj(9)
-    first = c.compress(block_raw) + c.flush(zlib.Z_FULL_FLUSH)
-    again = c.compress(block_raw) + c.flush(zlib.Z_FULL_FLUSH)
-    n_raw = (width + 1) * height
-    adler = ((n_raw % 65521) << 16) | 1                  # adler32 of n zero bytes
-    stream = first + again * (height // rows_per_block - 1) + b"\x03\x00" + struct.pack(">I", adler)
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", stream)
-            + _png_chunk(b"IEND", b""))
+png_chunk = handmade_images.png_chunk
+png_bomb = lru_cache(maxsize=None)(handmade_images.png_bomb)   # 30000 x 30000 px from ~850 KB
 
 
 def png_zero_padded(mb: float = 5) -> bytes:
@@ -303,21 +282,7 @@ def truncated_png(n_bytes: int = 300) -> bytes:
     return good_views()[0][:n_bytes]
 
 
-@lru_cache(maxsize=None)
-def deep_rgba_png(width: int = 7000, height: int = 7000) -> bytes:
-    """A valid 16-bit RGBA PNG of zeros: 49 MP (under the pixel limit), 392 MB decoded, ~400 KB on disk."""
-    row = 1 + width * 8
-    rows_per_block = 100
-    assert height % rows_per_block == 0
-    block_raw = b"\x00" * (row * rows_per_block)
-    c = zlib.compressobj(9)
-    first = c.compress(block_raw) + c.flush(zlib.Z_FULL_FLUSH)
-    again = c.compress(block_raw) + c.flush(zlib.Z_FULL_FLUSH)
-    adler = (((row * height) % 65521) << 16) | 1
-    stream = first + again * (height // rows_per_block - 1) + b"\x03\x00" + struct.pack(">I", adler)
-    ihdr = struct.pack(">IIBBBBB", width, height, 16, 6, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", stream)
-            + _png_chunk(b"IEND", b""))
+deep_rgba_png = lru_cache(maxsize=None)(handmade_images.deep_rgba_png)   # 49 MP, 392 MB decoded, ~400 KB
 
 
 HTML_AS_PNG = b"<!doctype html><html><body><script>alert(document.cookie)</script></body></html>"
@@ -382,4 +347,4 @@ def variant(png: bytes, k: int) -> bytes:
     """The same PNG picture with a tEXt chunk `k` after its header: distinct bytes (no duplicate), same pixels."""
     assert png[12:16] == b"IHDR"
     end_of_ihdr = 8 + 8 + 13 + 4
-    return png[:end_of_ihdr] + _png_chunk(b"tEXt", b"camsensor\x00" + str(k).encode()) + png[end_of_ihdr:]
+    return png[:end_of_ihdr] + png_chunk(b"tEXt", b"camsensor\x00" + str(k).encode()) + png[end_of_ihdr:]

@@ -46,12 +46,12 @@ MIXED_BAD = {
     "notes.png": (lambda: corpus.TEXT_AS_PNG, UNREADABLE),
     "cut.jpg": (corpus.truncated_jpeg,
                 "truncated JPEG: the file ends before the image data does (re-copy or re-export it)"),
-    "cut.png": (lambda: corpus.TRUNCATED_PNG_HEADER, UNREADABLE),
-    "bomb.png": (corpus.png_bomb,
-                 "image of 30000x30000 px (900.0 MP) exceeds the limit of 50 MP; reduce it before uploading"),
-    "deep.png": (corpus.deep_rgba_png, "image is 7000 x 7000 px 16-bit RGBA: 374 MB decoded, over the 256 MB a "
-                                       "decode may use on this machine; reduce it (8-bit gray is enough for "
-                                       "calibration)"),
+    "cut.png": (lambda: corpus.TRUNCATED_PNG_HEADER, "damaged PNG file (cannot read the image size from its header)"),
+    "bomb.png": (corpus.png_bomb, "image is 30000 x 30000 px (900.0 megapixels), the limit is 50 megapixels "
+                                  "(CAMSENSOR_MAX_IMAGE_MEGAPIXELS)"),
+    "deep.png": (corpus.deep_rgba_png, "image is 7000 x 7000 px 16-bit RGBA: 374 MB decoded, the limit is 256 MB "
+                                       "(CAMSENSOR_MAX_DECODE_MB); reduce it (8-bit gray is enough for calibration) "
+                                       "or raise the limit"),
     "wall.png": (corpus.blank_png, NO_BOARD),
     "blurred.png": (corpus.blurred_png, NO_BOARD),
     "big.png": (corpus.resized_png, "image size 800x600 differs from the other images' 640x480; one analysis "

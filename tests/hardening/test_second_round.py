@@ -111,11 +111,11 @@ def test_the_check_inflates_in_pieces_never_the_whole_image(tmp_path):
     bomb = corpus.png_bomb(7000, 7000)
     path.write_bytes(bomb)
     code = textwrap.dedent(f"""
-        import resource, sys
-        from camsensor.store import image_check
+        import mmap, resource, sys
+        from camsensor.core import image_probe
         base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        with open({str(path)!r}, "rb") as f:
-            info = image_check.check(f, "png", {len(bomb)})
+        with open({str(path)!r}, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            info = image_probe.verify(data)
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         print(info.decoded_bytes, (peak - base) * 1024)
     """)

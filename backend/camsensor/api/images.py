@@ -7,7 +7,8 @@ import sqlite3
 from fastapi import APIRouter, HTTPException, Request, Response
 from fastapi.responses import FileResponse
 
-from ..store import image_format, organize, repo
+from ..core.image_probe import CONTENT_TYPES
+from ..store import organize, repo
 from ..store.db import storage_failure
 from ..store.ingest import UploadLimits, display_name, ingest, limit_mb, upload_item
 from .deps import Conn, RunnerDep, SettingsDep, StoreDep
@@ -89,11 +90,11 @@ def get_image(image_id: int, conn: Conn):
 
 
 @router.get("/images/{image_id}/file", response_class=FileResponse,
-            responses={200: {"content": {t: {} for t in image_format.CONTENT_TYPES.values()}}})
+            responses={200: {"content": {t: {} for t in CONTENT_TYPES.values()}}})
 def image_file(image_id: int, conn: Conn, store: StoreDep):
     """The stored image as uploaded, with its sniffed content type."""
     file_name, fmt = repo.image_file_name(conn, image_id)
-    return FileResponse(store.files.path(file_name), media_type=image_format.CONTENT_TYPES[fmt],
+    return FileResponse(store.files.path(file_name), media_type=CONTENT_TYPES[fmt],
                         headers={"Cache-Control": "private, max-age=31536000, immutable"})
 
 

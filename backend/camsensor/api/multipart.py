@@ -18,9 +18,9 @@ from python_multipart.multipart import MultipartParser, parse_options_header
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import ClientDisconnect, Request
 
+from ..core.image_probe import SNIFF_BYTES
 from ..store.errors import InvalidInput
 from ..store.files import TempFile
-from ..store.image_format import SNIFF_BYTES
 
 FIELD = "files"
 MAX_PART_HEADER_BYTES = 16 * 1024      # one part's headers (python-multipart hands them over unbounded)

@@ -33,36 +33,19 @@ from __future__ import annotations
 
 import itertools
 import math
-import struct
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from camsensor.core.board import BoardSpec
-
-
-class _LazyOpenCV:
-    """`cv2`, imported on first use: reading a corners file (detections_from_corners_json) and the
-    Detection type need no OpenCV, and its import costs 0.06-0.1 s of every `analyze --corners`."""
-
-    _module = None
-
-    def __getattr__(self, name):
-        module = _LazyOpenCV._module
-        if module is None:
-            import cv2 as module
-            _LazyOpenCV._module = module
-        return getattr(module, name)
-
-
-cv2 = _LazyOpenCV()
+from camsensor.core.decode import MAX_PIXELS, decode_image, image_size_px, to_gray8
+from camsensor.core.opencv import cv2
 
 __all__ = [
-    "Detection", "decode_image", "to_gray8", "image_size_from_header", "detect", "detect_bytes",
+    "Detection", "decode_image", "to_gray8", "detect", "detect_bytes",
     "detections_from_corners_json", "MAX_PIXELS", "LARGE_IMAGE_PX", "FIND_IMAGE_PX", "METHODS",
 ]
 
-MAX_PIXELS = 50_000_000        # decompression-bomb guard: refuse larger images before decoding
 LARGE_IMAGE_PX = 2_500_000     # above this, find the board on a reduced image
 FIND_IMAGE_PX = 1_200_000      # size of that reduced image
 MIN_CHARUCO_CORNERS = 6
@@ -78,8 +61,6 @@ MAX_IRREGULARITY = 0.3         # see _irregularity
 SADDLE_WINDOW_FRACTION = 0.2
 SUBPIX_WINDOW_FRACTION = 0.3   # the cornerSubPix restart for corners the saddle fit rejects
 REFINE_AGREE_PX = 1.0          # saddle fit vs that cornerSubPix restart: further apart, keep cornerSubPix
-
-UNREADABLE = "not a readable image (PNG/JPEG/TIFF/BMP expected)"
 
 
 def _classic_flags() -> int:   # functions, not constants: cv2 is imported on first use
@@ -148,165 +129,10 @@ def duplicate_detection(name: str, first_name: str) -> Detection:
     return _failed(name, f"same content as {first_name} (duplicate file)")
 
 
-# ---------------------------------------------------------------- decoding
-
-def image_size_from_header(data: bytes) -> tuple[str, int, int] | None:
-    """(format, w, h) read from the file header without decoding, or None if not recognised.
-
-    A JPEG whose data ends before its end-of-image marker gets format "jpeg-truncated".
-    """
-    b = bytes(data[:64]) if len(data) >= 2 else b""
-    try:
-        if b.startswith(b"\x89PNG\r\n\x1a\n") and b[12:16] == b"IHDR":
-            w, h = struct.unpack(">II", b[16:24])
-            return "png", w, h
-        if b.startswith(b"\xff\xd8"):
-            return _jpeg_header(data)
-        if b.startswith(b"BM") and len(b) >= 26:
-            w, h = struct.unpack("<ii", b[18:26])
-            return "bmp", abs(w), abs(h)
-        if b[:4] in (b"II*\x00", b"MM\x00*"):
-            return _tiff_header(data)
-        if b[:2] in (b"P5", b"P6", b"P2", b"P3"):
-            fields = bytes(data[:512]).split(b"\n")
-            tokens = [t for line in fields[:20] for t in line.split(b"#")[0].split()]
-            return "pnm", int(tokens[1]), int(tokens[2])
-    except (struct.error, IndexError, ValueError):
-        return None
-    return None
-
-
-def _jpeg_header(data: bytes):
-    # Walk the marker segments (skipping APPn, so an EXIF thumbnail is not mistaken for
-    # the image) to the frame header (SOFn) and the start of scan.
-    pos, n, size = 2, len(data), None
-    while pos + 4 <= n:
-        if data[pos] != 0xFF:
-            return None
-        marker = data[pos + 1]
-        if marker == 0xFF:                       # fill byte
-            pos += 1
-            continue
-        if marker in (0x01, *range(0xD0, 0xD8)):  # standalone markers
-            pos += 2
-            continue
-        length = struct.unpack(">H", data[pos + 2:pos + 4])[0]
-        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
-            h, w = struct.unpack(">HH", data[pos + 5:pos + 9])
-            size = (w, h)
-        if marker == 0xDA:                       # start of scan: entropy-coded data follows
-            if size is None:
-                return None
-            truncated = data.find(b"\xff\xd9", pos + 2 + length) < 0
-            return ("jpeg-truncated" if truncated else "jpeg"), size[0], size[1]
-        pos += 2 + length
-    return ("jpeg-truncated", size[0], size[1]) if size else None
-
-
-def _tiff_header(data: bytes):
-    endian = "<" if data[:2] == b"II" else ">"
-    (ifd,) = struct.unpack(endian + "I", data[4:8])
-    (count,) = struct.unpack(endian + "H", data[ifd:ifd + 2])
-    dims = {}
-    for k in range(count):
-        entry = data[ifd + 2 + 12 * k: ifd + 14 + 12 * k]
-        tag, typ = struct.unpack(endian + "HH", entry[:4])
-        if tag in (256, 257):
-            value = struct.unpack(endian + ("H" if typ == 3 else "I"), entry[8:10] if typ == 3 else entry[8:12])[0]
-            dims[tag] = value
-    return ("tiff", dims[256], dims[257]) if len(dims) == 2 else None
-
-
-def decode_image(data: bytes, max_pixels: int = MAX_PIXELS) -> np.ndarray:
-    """Bytes of a PNG/JPEG/TIFF/BMP/PGM file -> (h, w) uint8 gray image.
-
-    The size is read from the header and checked against `max_pixels` before any pixel
-    is decoded (decompression bombs). EXIF orientation is deliberately ignored: the
-    sensor's own pixel grid is what gets calibrated. 16-bit, float, colour and alpha
-    images are converted by `to_gray8`. Raises ValueError with a user-facing message.
-    """
-    if not isinstance(data, (bytes, bytearray, memoryview)) or len(data) == 0:
-        raise ValueError(f"{UNREADABLE}: the file is empty" if isinstance(data, (bytes, bytearray, memoryview))
-                         else f"{UNREADABLE}: got {type(data).__name__}, not bytes")
-    header = image_size_from_header(data)
-    if header is None:
-        raise ValueError(UNREADABLE)
-    fmt, w, h = header
-    if fmt == "jpeg-truncated":
-        raise ValueError("truncated JPEG: the file ends before the image data does (re-copy or re-export it)")
-    if w <= 0 or h <= 0:
-        raise ValueError(f"{UNREADABLE}: the header gives a size of {w}x{h} px")
-    if w * h > max_pixels:
-        raise ValueError(f"image of {w}x{h} px ({w * h / 1e6:.1f} MP) exceeds the limit of "
-                         f"{max_pixels / 1e6:g} MP; reduce it before uploading")
-    try:
-        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-    except cv2.error:
-        image = None
-    if image is None:
-        raise ValueError(f"{UNREADABLE}: the {fmt.upper()} data is damaged or truncated")
-    if image.shape[0] * image.shape[1] > max_pixels:   # header lied (or multi-page TIFF)
-        raise ValueError(f"image exceeds the limit of {max_pixels / 1e6:g} MP")
-    return to_gray8(image)
-
-
-def to_gray8(image: np.ndarray) -> np.ndarray:
-    """Any OpenCV-decoded array (gray/BGR/BGRA; uint8/uint16/float) -> (h, w) uint8.
-
-    Alpha: transparent pixels are composited over white (a rendered board on a
-    transparent background would otherwise turn black). Deeper than 8 bits: scaled
-    linearly so that the 99.9th percentile maps to 255 (12-bit data stored in 16 bits
-    stays usable; a few hot pixels do not darken the image).
-    """
-    image = np.asarray(image)
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[:, :, 0]
-    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (2, 3, 4)) or image.size == 0:
-        raise ValueError(f"{UNREADABLE}: unsupported pixel layout {image.shape}")
-    if image.dtype == np.bool_:
-        image = image.astype(np.uint8) * 255
-    alpha = None
-    if image.ndim == 3:
-        channels = image.shape[2]
-        if channels in (2, 4):
-            alpha = image[:, :, -1]
-        color = image[:, :, :1] if channels == 2 else image[:, :, :3]
-        if color.dtype not in (np.uint8, np.uint16, np.float32):
-            color = color.astype(np.float32)
-        gray = color[:, :, 0] if channels == 2 else cv2.cvtColor(np.ascontiguousarray(color), cv2.COLOR_BGR2GRAY)
-    else:
-        gray = image
-    gray8 = _scale_to_8bit(gray)
-    if alpha is not None:
-        a = _scale_to_8bit(alpha) if alpha.dtype != np.uint8 else alpha
-        if a.min() < 255:
-            w = a.astype(np.float32) / 255.0
-            gray8 = np.clip(gray8 * w + 255.0 * (1.0 - w) + 0.5, 0, 255).astype(np.uint8)
-    return np.ascontiguousarray(gray8)
-
-
-def _scale_to_8bit(gray: np.ndarray) -> np.ndarray:
-    if gray.dtype == np.uint8:
-        return gray
-    g = gray.astype(np.float32)
-    finite = np.isfinite(g)
-    if not finite.all():
-        g = np.where(finite, g, 0.0)
-    step = max(1, int(math.sqrt(g.size / 250_000)))            # percentile on a subsample: fast on 12 MP
-    sample = g[::step, ::step]
-    lo = min(0.0, float(sample.min()))
-    hi = float(np.percentile(sample, 99.9))
-    if np.issubdtype(gray.dtype, np.floating) and 0.0 <= sample.min() and sample.max() <= 1.0:
-        lo, hi = 0.0, 1.0                                       # float images in [0, 1]
-    if hi <= lo:
-        hi = lo + 1.0
-    return np.clip((g - lo) * (255.0 / (hi - lo)) + 0.5, 0, 255).astype(np.uint8)
-
-
 # ---------------------------------------------------------------- detection
 
 def detect_bytes(data: bytes, board: BoardSpec, name: str = "", method: str = "auto",
-                 max_pixels: int = MAX_PIXELS) -> Detection:
+                 max_pixels: int | None = None) -> Detection:
     """Find the corners of `board` in an encoded image (PNG, JPEG, TIFF, BMP or PGM/PPM bytes).
 
     Like `detect`, after decoding; see `detect` for the methods and the corner ordering.
@@ -359,9 +185,7 @@ def detect_bytes(data: bytes, board: BoardSpec, name: str = "", method: str = "a
     try:
         image = decode_image(data, max_pixels=max_pixels)
     except ValueError as exc:
-        header = image_size_from_header(data) if isinstance(data, (bytes, bytearray, memoryview)) else None
-        size = (header[1], header[2]) if header else None
-        return _failed(name, str(exc), size)
+        return _failed(name, str(exc), image_size_px(data))
     return detect(image, board, name=name, method=method)
 
 

@@ -14,7 +14,7 @@ from ..api.schemas import AnalysisCreate
 from ..settings import Settings
 from ..store import Store, repo
 from ..store.db import utc_now
-from ..store.image_format import SNIFF_BYTES
+from ..core.image_probe import SNIFF_BYTES
 from ..store.ingest import UploadLimits, ingest
 from .jobs import JobRunner
 from ..store import organize

@@ -13,7 +13,7 @@ import tempfile
 import uuid
 from pathlib import Path
 
-from .image_format import SNIFF_BYTES
+from ..core.image_probe import SNIFF_BYTES
 
 CHUNK_BYTES = 1024 * 1024
 

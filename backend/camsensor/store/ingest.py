@@ -8,14 +8,16 @@ kept for display only.
 
 from __future__ import annotations
 
+import mmap
 import re
 import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import PurePosixPath
 
-from ..core import names
-from . import image_check, image_format, repo
+from ..core import image_probe, names
+from ..core.image_probe import limit_mb, mb_text
+from . import repo
 from .files import CHUNK_BYTES, ImageFiles, TempFile
 
 MB = 1024 * 1024
@@ -40,11 +42,16 @@ class UploadLimits:
                    int(s.max_decode_mb * MB), int(s.project_quota_mb * MB))
 
     def setting_for_head(self, head: bytes) -> str:
-        return "CAMSENSOR_MAX_ZIP_MB" if image_format.sniff(head) == "zip" else "CAMSENSOR_MAX_UPLOAD_MB"
+        return "CAMSENSOR_MAX_ZIP_MB" if image_probe.sniff(head) == "zip" else "CAMSENSOR_MAX_UPLOAD_MB"
 
     def for_head(self, head: bytes) -> int:
         """A zip may be larger than one image (it holds many)."""
-        return self.max_zip_bytes if image_format.sniff(head) == "zip" else self.max_file_bytes
+        return self.max_zip_bytes if image_probe.sniff(head) == "zip" else self.max_file_bytes
+
+    def decode(self) -> image_probe.Limits:
+        """What decoding one stored image may cost (the messages name the settings)."""
+        return image_probe.Limits(max_pixels=self.max_pixels, max_decoded_bytes=self.max_decode_bytes,
+                                  name_settings=True)
 
 
 def upload_item(name: str, status: str, reason: str | None = None, image_id: int | None = None) -> dict:
@@ -52,18 +59,8 @@ def upload_item(name: str, status: str, reason: str | None = None, image_id: int
             "message": status if reason is None else f"{status}: {reason}"}
 
 
-def _mb(n_bytes: float) -> str:
-    value = n_bytes / MB
-    return f"{value:.2f} MB" if value < 1 else f"{value:.1f} MB" if value < 10 else f"{value:.0f} MB"
-
-
-def limit_mb(limit_bytes: int) -> str:
-    """The limit as the user set it (0.1, not the 0.0999994 its whole bytes give back)."""
-    return f"{round(limit_bytes / MB, 3):g} MB"
-
-
 def _too_big(size_bytes: int, limit_bytes: int, setting: str) -> str:
-    return f"file is {_mb(size_bytes)}, the limit is {limit_mb(limit_bytes)} ({setting})"
+    return f"file is {mb_text(size_bytes)}, the limit is {limit_mb(limit_bytes)} ({setting})"
 
 
 def display_name(raw: str | None, keep_folders: bool = False) -> str:
@@ -85,7 +82,7 @@ def ingest(conn, files: ImageFiles, session_id: int, temp: TempFile, uploaded_na
     """Results for one uploaded file (several for a zip). Consumes `temp`."""
     name = display_name(uploaded_name)
     try:
-        kind = image_format.sniff(temp.head)
+        kind = image_probe.sniff(temp.head)
         if kind == "zip":
             if temp.over_limit:
                 return [upload_item(name, "rejected", _too_big(temp.size_bytes, limits.max_zip_bytes,
@@ -102,27 +99,21 @@ def _ingest_image(conn, files, session_id, temp: TempFile, name: str, limits: Up
         return upload_item(name, "rejected", "empty file")
     if temp.over_limit:
         return upload_item(name, "rejected", _too_big(temp.size_bytes, limits.max_file_bytes, "CAMSENSOR_MAX_UPLOAD_MB"))
-    kind = image_format.sniff(temp.head)
+    kind = image_probe.sniff(temp.head)
     if kind == "zip":
         return upload_item(name, "rejected", "a zip inside a zip is not unpacked; upload it on its own")
     if kind is None:
-        return upload_item(name, "rejected", image_format.NOT_AN_IMAGE)
+        return upload_item(name, "rejected", image_probe.NOT_AN_IMAGE)
     temp.finish()
-    try:
-        with open(temp.path, "rb") as f:
-            width_px, height_px = image_format.image_size_px(f, kind)
-            if width_px * height_px > limits.max_pixels:
-                return upload_item(name, "rejected",
-                                   f"image is {width_px} x {height_px} px ({width_px * height_px / 1e6:.1f} "
-                                   f"megapixels), the limit is {limits.max_pixels / 1e6:g} megapixels "
-                                   "(CAMSENSOR_MAX_IMAGE_MEGAPIXELS)")
-            image_check.check(f, kind, temp.size_bytes, accept=lambda info: _acceptable(info, temp.size_bytes, limits))
-    except ValueError as exc:
-        return upload_item(name, "rejected", str(exc))
+    with open(temp.path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+        info, problem = _checked(data, temp.size_bytes, limits)
+    if problem:
+        return upload_item(name, "rejected", problem)
+    width_px, height_px = info.width_px, info.height_px
     sha256 = temp.sha256()
     existing = repo.find_image_by_hash(conn, session_id, sha256)
     if existing is None:
-        file_name = files.commit(temp, image_format.EXTENSIONS[kind])
+        file_name = files.commit(temp, image_probe.EXTENSIONS[kind])
         try:
             status, image = repo.add_image(conn, session_id, name=name, file_name=file_name, sha256=sha256,
                                            fmt=kind, width_px=width_px, height_px=height_px,
@@ -141,18 +132,26 @@ def _ingest_image(conn, files, session_id, temp: TempFile, name: str, limits: Up
                                       "already in this session", existing["id"])
 
 
-def _acceptable(info: image_check.ImageInfo, size_bytes: int, limits: UploadLimits) -> None:
-    """From the header, before the pixel data is verified (so a bomb is never inflated):
-    - the decode's memory: refused here, no worker ever decodes it. Pixels alone do not bound it
-      (16-bit RGBA is 8 bytes a pixel, and the gray conversion needs float planes on top);
-    - the file's size: far more bytes than the pixels can need is padding, stored for nothing."""
-    if info.decoded_bytes > limits.max_decode_bytes:
-        raise ValueError(f"image is {info.width_px} x {info.height_px} px {info.what}: {_mb(info.decoded_bytes)} "
-                         f"decoded, the limit is {limit_mb(limits.max_decode_bytes)} (CAMSENSOR_MAX_DECODE_MB); "
-                         "reduce it (8-bit gray is enough for calibration) or raise the limit")
-    if size_bytes > info.max_file_bytes:
-        raise ValueError(f"file is {_mb(size_bytes)}, more than a {info.width_px} x {info.height_px} px image needs "
-                         f"({_mb(info.max_file_bytes)} at most): it carries padding or other data; re-export it")
+def _checked(data, size_bytes: int, limits: UploadLimits) -> tuple[image_probe.ImageInfo | None, str | None]:
+    """(what the file is, why it is refused or None). From the header first, before the pixel data
+    is verified, so a bomb is never inflated:
+    - what a decode would cost (pixels, memory, a JPEG's scans, a TIFF's tiles): refused here, no
+      worker ever decodes it (and the worker checks again: core/decode.py);
+    - the file's size: far more bytes than the pixels can need is padding, stored for nothing.
+    Returns rather than raises: the caller's mmap must not outlive a traceback holding views of it."""
+    try:
+        info = image_probe.probe(data)
+        refused = image_probe.refusal(info, limits.decode())
+        if refused:
+            return info, refused
+        if size_bytes > info.max_file_bytes:
+            return info, (f"file is {mb_text(size_bytes)}, more than a {info.width_px} x {info.height_px} px image "
+                          f"needs ({mb_text(info.max_file_bytes)} at most): it carries padding or other data; "
+                          "re-export it")
+        image_probe.verify(data)
+        return info, None
+    except image_probe.Damaged as exc:
+        return None, str(exc)
 
 
 def _ingest_zip(conn, files, session_id, temp: TempFile, zip_name: str, limits: UploadLimits) -> list[dict]:
@@ -173,7 +172,7 @@ def _ingest_zip(conn, files, session_id, temp: TempFile, zip_name: str, limits: 
                                                   f"{limits.max_zip_members} (CAMSENSOR_MAX_ZIP_MEMBERS)")]
         unpacked = sum(m.file_size for m in members)
         if unpacked > limits.max_zip_unpacked_bytes:
-            return [upload_item(zip_name, "rejected", f"zip unpacks to {_mb(unpacked)}, the limit is "
+            return [upload_item(zip_name, "rejected", f"zip unpacks to {mb_text(unpacked)}, the limit is "
                                                   f"{limit_mb(limits.max_zip_unpacked_bytes)} "
                                                   "(CAMSENSOR_MAX_ZIP_UNPACKED_MB)")]
         return [_ingest_member(conn, files, session_id, archive, m, limits) for m in members]
@@ -189,7 +188,7 @@ def _ingest_member(conn, files, session_id, archive: zipfile.ZipFile, member: zi
     ratio = member.file_size / max(1, member.compress_size)
     if member.file_size > MB and ratio > limits.max_zip_ratio:   # photos hardly compress; padding does
         return upload_item(name, "rejected",
-                           f"zip member unpacks to {_mb(member.file_size)} from {_mb(member.compress_size)} "
+                           f"zip member unpacks to {mb_text(member.file_size)} from {mb_text(member.compress_size)} "
                            f"({ratio:.0f} x), the limit is {limits.max_zip_ratio:g} x (CAMSENSOR_MAX_ZIP_RATIO): "
                            "image data does not compress like that")
     temp = files.new_temp()

@@ -12,8 +12,6 @@ does not change the corners, nor does which process finds them (tests/test_speed
 
 from __future__ import annotations
 
-import functools
-import io
 import os
 import sys
 import threading
@@ -47,41 +45,7 @@ def detect_file(path: str, board: BoardSpec, method: str = "auto") -> Detection:
             data = f.read()
     except OSError as exc:
         return Detection(name, False, f"cannot read the file ({exc.strerror or exc})", None)
-    too_big = _over_decode_budget(data)
-    if too_big:
-        return Detection(name, False, too_big, None)
     return detect_bytes(data, board, name=name, method=method)
-
-
-@functools.cache
-def _decode_budget_mb() -> float:
-    """The service's default budget (settings.default_decode_mb): read the memory and cores once."""
-    from ...settings import default_decode_mb
-
-    return default_decode_mb(default_workers())
-
-
-def _over_decode_budget(data: bytes) -> str | None:
-    """The service's decode budget (settings.default_decode_mb) for the CLI too: a small file can
-    decode to gigabytes (a 381 KB 49 MP 16-bit RGBA PNG), so the header decides before OpenCV does."""
-    from ...core.detection import MAX_PIXELS
-    from ...store import image_check, image_format
-
-    kind = image_format.sniff(data[:image_format.SNIFF_BYTES])
-    if kind not in ("png", "jpeg", "tiff", "bmp", "pnm"):
-        return None   # not an image: the decoder says so in its own words
-    try:
-        info = image_check.header_info(io.BytesIO(data), kind, len(data))
-    except ValueError:
-        return None   # damaged: the decoder says so in its own words
-    if info.width_px * info.height_px > MAX_PIXELS:
-        return None   # the decoder's pixel limit says it first, in its words
-    budget_mb = _decode_budget_mb()
-    if info.decoded_bytes > budget_mb * MB:
-        return (f"image is {info.width_px} x {info.height_px} px {info.what}: {info.decoded_bytes / MB:.0f} MB "
-                f"decoded, over the {budget_mb:.0f} MB a decode may use on this machine; reduce it (8-bit gray "
-                f"is enough for calibration)")
-    return None
 
 
 def _detect_task(args) -> Detection:
@@ -100,7 +64,10 @@ def worker_init(parent_pid: int | None = None) -> None:
     data dir the next server now owns) and then idle forever."""
     import cv2
 
+    from ...worker_limits import apply_worker_limits
+
     cv2.setNumThreads(1)
+    apply_worker_limits()   # decode limits and a memory cap (RLIMIT_AS), after the imports it holds
     if parent_pid is not None:
         threading.Thread(target=_exit_with_parent, args=(parent_pid,), name="watch-parent", daemon=True).start()
 
