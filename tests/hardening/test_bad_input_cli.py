@@ -131,3 +131,69 @@ def test_runs_that_cannot_work_end_with_one_line_and_exit_2(tmp_path):
             assert last == f"camsensor: error: {expected}", case
         assert len(err.strip().splitlines()) == 1, (case, err)   # --quiet: that one line only
         assert not (tmp_path / f"{case}.json").exists()
+
+
+# --------------------------------------------------------------------------- third round: the outputs
+
+def _run_quick(*args) -> tuple[int, str]:
+    proc = subprocess.run([sys.executable, "-m", "camsensor.cli", "analyze", *map(str, args)],
+                          capture_output=True, text=True, timeout=TIMEOUT_S)
+    return proc.returncode, proc.stderr
+
+
+def test_every_output_problem_is_one_line_before_the_work(tmp_path):
+    """Each is refused before detection starts (no progress line precedes it), the inputs are
+    unchanged, and nothing is left behind (no .tmp)."""
+    images = write(tmp_path / "near", {f"g{i}.png": d for i, d in enumerate(corpus.good_views()[:3])})
+    corners = tmp_path / "corners.json"
+    corners.write_text(json.dumps({"board": corpus.BOARD_DICT, "image_size_px": [640, 480], "images": []}))
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "a-file").write_text("x")
+    session = ["--board", BOARD, "--session", f"60-90cm={images}"]
+    long_name = tmp_path / ("n" * 300 + ".json")
+    cases = {
+        "cli_out_folder": (session + ["--out", tmp_path / "folder"],
+                           f"cannot write {tmp_path / 'folder'}: it is a folder; give a file name in it"),
+        "cli_report_folder": (session + ["--out", tmp_path / "m.json", "--report", tmp_path / "folder"],
+                              f"cannot write {tmp_path / 'folder'}: it is a folder; give a file name in it"),
+        "cli_out_unwritable": (session + ["--out", long_name], f"cannot write {long_name}: File name too long"),
+        "cli_out_under_a_file": (session + ["--result", tmp_path / "a-file" / "r.json"],
+                                 f"cannot write {tmp_path / 'a-file' / 'r.json'}: {tmp_path / 'a-file'} is a file, "
+                                 "not a folder"),
+        "cli_out_is_input": (["--corners", corners, "--out", corners],
+                             f"--out {corners} is the corners file this run reads; write to another file"),
+        "cli_out_is_an_image": (session + ["--report", images / "g1.png"],
+                                f"--report {images / 'g1.png'} is the image this run reads; write to another file"),
+        "cli_out_twice": (session + ["--out", tmp_path / "m.json", "--result", tmp_path / "m.json"],
+                          f"--out and --result both name {tmp_path / 'm.json'}; give each its own file"),
+    }
+    before = {p: p.read_bytes() for p in (corners, *images.iterdir())}
+    for case, (args, message) in cases.items():
+        code, err = _run_quick(*args)
+        assert (code, err) == (2, f"camsensor: error: {message}\n"), case
+    assert {p: p.read_bytes() for p in before} == before
+    assert not list(tmp_path.rglob("*.tmp")) and sorted(p.name for p in (tmp_path / "folder").iterdir()) == []
+
+
+def test_a_corners_file_nested_100000_deep_is_one_line(tmp_path):
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    code, err = _run_quick("--corners", deep, "--out", tmp_path / "m.json")
+    assert (code, err) == (2, f"camsensor: error: {deep} nests its JSON arrays or objects too deeply to read (a "
+                              "corners file is a few levels deep: see the format in docs/cli.md)\n")   # cli_corners_deep
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_a_write_that_fails_late_leaves_the_old_file_and_no_temporary_file(tmp_path):
+    """The check passed, then the target became a folder before the write (a race, a full disk ...)."""
+    from camsensor.cli.output import OutputError, write_text
+
+    target = tmp_path / "m.json"
+    target.mkdir()
+    with pytest.raises(OutputError, match=f"cannot write {target}: Is a directory"):
+        write_text(str(target), "{}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json"] and target.is_dir()
+    kept = tmp_path / "kept.json"
+    kept.write_text("old")
+    write_text(str(kept), "new")
+    assert kept.read_text() == "new" and sorted(p.name for p in tmp_path.iterdir()) == ["kept.json", "m.json"]

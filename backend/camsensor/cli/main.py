@@ -18,6 +18,7 @@ from .. import __version__
 from ..core.export_formats import FORMATS   # numpy-free: the parser (--help, --version) stays light
 from ..core.sensor_model_schema import CAMERA_DISTORTION
 from . import forked
+from .output import check_outputs, write_text
 
 EXIT_BAD_INPUT = 2
 
@@ -142,9 +143,7 @@ def cmd_analyze(args) -> int:
                               range_bins=_parse_bins(args.range_bins), range_kind=args.range_kind,
                               outlier_k=args.outlier_k, exclude=tuple(args.exclude),
                               validation_folds=args.folds, bootstrap_seed=args.bootstrap_seed)
-    for path in (args.out, args.result, args.report):
-        if path:
-            _check_writable(path)
+    check_outputs({"--out": args.out, "--result": args.result, "--report": args.report}, _input_files(args))
     if args.corners:
         board, sessions, images = _inputs_from_corners(args.corners)
         if args.board and BoardSpec.parse(args.board) != board:
@@ -182,17 +181,27 @@ def cmd_analyze(args) -> int:
 
     if args.out:
         _suffix, text = export_model(result["sensor_model"], args.format, camera_name=args.camera_name, fps=args.fps)
-        _write(args.out, text)
+        write_text(args.out, text)
     if args.result:
-        _write(args.result, json.dumps(result))
+        write_text(args.result, json.dumps(result))
     if args.report:
         from ..report import render_report_html
         stem = Path(args.out or args.report).stem
-        _write(args.report, render_report_html(result, title=f"camsensor report: {stem}"))
+        write_text(args.report, render_report_html(result, title=f"camsensor report: {stem}"))
     print(format_summary(result))
     written = [p for p in (args.out, args.result, args.report) if p]
     print(f"\nwrote {', '.join(written)}")
     return 0
+
+
+def _input_files(args) -> dict[str, list[str]]:
+    """What the run reads, so that no output overwrites it: the corners file, or the images."""
+    if args.corners:
+        return {"corners file": [args.corners]}
+    from ..service.jobs.pool import IMAGE_SUFFIXES
+
+    patterns = [spec.partition("=")[2].strip() for spec in args.session or ()]
+    return {"image": [p for pattern in patterns if pattern for p in _expand(pattern, IMAGE_SUFFIXES)]}
 
 
 def _parse_bins(text: str):
@@ -211,7 +220,9 @@ def _inputs_from_images(session_args, board, detector, workers, log, dask=None, 
     from ..core.detection import duplicate_detection
     from ..core.groups import session_range_from_label
     from ..service.jobs.pool import IMAGE_SUFFIXES, detect_files
+    from ..worker_limits import apply_decode_limits
 
+    apply_decode_limits()   # the service's decode limits here too (the pool's workers set their own)
     sessions, files = [], []
     for spec in session_args:
         label, sep, pattern = spec.partition("=")
@@ -298,10 +309,13 @@ def _sha256(path: str) -> str | None:
 
 def _expand(pattern: str, suffixes) -> list[str]:
     path = Path(pattern).expanduser()
-    if path.is_dir():
-        candidates = [str(p) for p in path.iterdir() if p.is_file()]
-    else:
-        candidates = [p for p in glob.glob(str(path)) if os.path.isfile(p)]
+    try:
+        if path.is_dir():
+            candidates = [str(p) for p in path.iterdir() if p.is_file()]
+        else:
+            candidates = [p for p in glob.glob(str(path)) if os.path.isfile(p)]
+    except OSError as exc:
+        raise UserError(f"cannot read {pattern}: {exc.strerror or exc}") from None
     return sorted(p for p in candidates if p.lower().endswith(suffixes))
 
 
@@ -314,8 +328,13 @@ def _inputs_from_corners(path: str):
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise UserError(f"no corners file at {path}") from None
+    except OSError as exc:   # a folder, no permission ...
+        raise UserError(f"cannot read the corners file {path}: {exc.strerror or exc}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise UserError(f"{path} is not valid JSON: {exc}") from None
+    except RecursionError:   # the decoder recurses once per nested array or object
+        raise UserError(f"{path} nests its JSON arrays or objects too deeply to read (a corners file is a "
+                        "few levels deep: see the format in docs/cli.md)") from None
     board, _size, entries = detections_from_corners_json(doc)
     sessions, images = {}, []
     shown = _unique([_shown_name(name) for name, _label, _det in entries])
@@ -364,20 +383,6 @@ def _unique(names: list[str]) -> list[str]:
             name = candidate
         out.append(name)
     return out
-
-
-def _check_writable(path: str):
-    parent = Path(path).expanduser().resolve().parent
-    if not parent.is_dir():
-        raise UserError(f"cannot write {path}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise UserError(f"cannot write {path}: folder {parent} is not writable")
-
-
-def _write(path: str, text: str):
-    tmp = Path(f"{path}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def format_summary(result: dict) -> str:

@@ -10,6 +10,8 @@ import argparse
 import json
 import sys
 
+from .output import check_outputs, write_text
+
 SUMMARY_METRICS = ("path_error_accum_m", "path_error_rms_m", "landmark_error_rms_m", "nees", "diverged_fraction")
 
 
@@ -99,17 +101,15 @@ def run(args) -> int:
     try:
         if args.seeds < 1:
             raise ValueError("--seeds must be >= 1")
+        model = [args.model] if args.model and not args.model.startswith("builtin:") else []
+        check_outputs({"--out": args.out}, {"sensor model": model})
         cfg = _config(args)
         seeds = list(range(args.seed_start, args.seed_start + args.seeds))
         progress = None if args.quiet else (lambda f, msg: print(msg, file=sys.stderr, flush=True))
         result = run_experiment(args.experiment, cfg, seeds, progress=progress)
-        with open(args.out, "w", encoding="utf-8") as fh:
-            json.dump(result, fh, allow_nan=False)
+        write_text(args.out, json.dumps(result, allow_nan=False))
     except ValueError as exc:
-        print(f"camsensor simulate: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"camsensor simulate: error: cannot write {args.out}: {exc.strerror}", file=sys.stderr)
+        print(f"camsensor: error: {exc}", file=sys.stderr)
         return 2
     print(summary_table(result))
     return 0
