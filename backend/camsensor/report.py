@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .core.export_formats import noise_formula
-from .core.text import one_line
+from .core.text_policy import one_line
 from .core.range_model import RangeModel
 from .settings import DEFAULT_FRONTEND_DIR
 

@@ -506,9 +506,10 @@ def test_quoted_strings_read_back_in_both_yaml_readers():
 def test_one_line_removes_every_separator_and_control():
     import unicodedata
 
-    from camsensor.core.text import one_line
+    from camsensor.core.text_policy import one_line
 
-    assert one_line("a\u2028b\u2029c\x85d\r\ne\u202ef\u2066g  h") == "a b c d e f g h"
+    # breaks become a space, invisible characters (U+202E, U+2066) go
+    assert one_line("a\u2028b\u2029c\x85d\r\ne\u202ef\u2066g  h") == "a b c d efg h"
     # exhaustively: no character of a removed category survives
     removed = [chr(i) for i in range(0x110000) if unicodedata.category(chr(i)) in ("Cc", "Cf", "Zl", "Zp")]
     out = one_line("x".join(removed))

@@ -87,8 +87,8 @@ def _interlaced_png(gray) -> bytes:
         if sub.size:
             raw += b"".join(b"\x00" + row.tobytes() for row in sub)
     ihdr = corpus.struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 1)
-    return (b"\x89PNG\r\n\x1a\n" + corpus._png_chunk(b"IHDR", ihdr) + corpus._png_chunk(b"IDAT", zlib.compress(raw))
-            + corpus._png_chunk(b"IEND", b""))
+    return (b"\x89PNG\r\n\x1a\n" + corpus.png_chunk(b"IHDR", ihdr) + corpus.png_chunk(b"IDAT", zlib.compress(raw))
+            + corpus.png_chunk(b"IEND", b""))
 
 
 def test_a_damaged_png_chunk_is_rejected(client, world, unchanged):
@@ -226,7 +226,9 @@ def test_cli_applies_the_same_name_rules(tmp_path, capsys):
     (folder / "a.png").write_bytes(corpus.good_views()[0])
     for label, reason in [("\udcff60-90cm", "is not valid Unicode text: it holds a lone surrogate U+DCFF at "
                                             "position 1 (check how the text was encoded)"),
-                          ("\u200b", "shows nothing (only spaces and zero-width characters)")]:
+                          ("\u200b", "shows nothing: it holds only spaces and invisible (zero-width) characters"),
+                          ("near\u200b", "must not contain an invisible character: U+200B (zero-width space) at "
+                                          "position 5 (names are one line of plain text)")]:
         assert cli.main(["analyze", "--board", "chessboard:9x6:20", "--session", f"{label}={folder}",
                          "--out", str(tmp_path / "m.json")]) == 2
         assert capsys.readouterr().err == f"camsensor: error: session label {label!r} {reason}\n"

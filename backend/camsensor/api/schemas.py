@@ -11,7 +11,7 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fie
 
 from ..core.board import BoardSpec
 from ..core.options import AnalysisOptions
-from ..core import names
+from ..core import text_policy
 
 MAX_RANGE_CM = 100_000.0
 MIN_RANGE_CM = 0.1   # 1 mm: nearer than any lens focuses (and below it the cm display rounds to 0)
@@ -24,7 +24,7 @@ class _Strict(BaseModel):
 
 def _clean_text(value: str, max_chars: int, allow_empty: bool = False, multiline: bool = False) -> str:
     """Names, labels and notes: shown back as typed, so refused (with the character named) when
-    they would not look like what they are; the rules are core/names.py's, shared with the CLI."""
+    they would not look like what they are; the rules are core/text_policy.py's, shared with the CLI."""
     value = value.strip()
     if not value and not allow_empty:
         raise ValueError("must not be empty")
@@ -32,10 +32,7 @@ def _clean_text(value: str, max_chars: int, allow_empty: bool = False, multiline
         raise ValueError(f"{len(value)} characters is too long, the limit is {max_chars}")
     if "\x00" in value:
         raise ValueError("must not contain NUL characters")
-    value = names.check_text(value, multiline=multiline)
-    if value and names.is_blank(value):
-        raise ValueError("shows nothing: it holds only spaces and invisible (zero-width) characters")
-    return value
+    return text_policy.check_text(value, multiline=multiline)
 
 
 def validate_range_cm(value):

@@ -219,6 +219,7 @@ def _inputs_from_images(session_args, board, detector, workers, log, dask=None, 
     from ..core.analysis import ImageInput, SessionInput
     from ..core.detection import duplicate_detection
     from ..core.groups import session_range_from_label
+    from ..core.text_policy import name_key
     from ..service.jobs.pool import IMAGE_SUFFIXES, detect_files
     from ..worker_limits import apply_decode_limits
 
@@ -229,8 +230,10 @@ def _inputs_from_images(session_args, board, detector, workers, log, dask=None, 
         if not sep or not label.strip() or not pattern.strip():
             raise UserError(f"--session {spec!r}: write LABEL=PATH, e.g. --session 60-90cm=photos/near")
         label = _check_label(label.strip())
-        if any(s.label == label for s in sessions):
-            raise UserError(f"session {label!r} is given twice; merge its paths into one folder or glob")
+        twin = next((s.label for s in sessions if name_key(s.label) == name_key(label)), None)
+        if twin is not None:
+            alike = "" if twin == label else f" (as {twin!r}, which looks the same)"
+            raise UserError(f"session {label!r} is given twice{alike}; merge its paths into one folder or glob")
         paths = _expand(pattern.strip(), IMAGE_SUFFIXES)
         if not paths:
             raise UserError(f"session {label}: no image files at {pattern!r}")
@@ -323,6 +326,7 @@ def _inputs_from_corners(path: str):
     from ..core.analysis import ImageInput, SessionInput
     from ..core.detection import detections_from_corners_json
     from ..core.groups import session_range_from_label
+    from ..core.text_policy import name_key
 
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
@@ -338,9 +342,14 @@ def _inputs_from_corners(path: str):
     board, _size, entries = detections_from_corners_json(doc)
     sessions, images = {}, []
     shown = _unique([_shown_name(name) for name, _label, _det in entries])
+    labels_by_key: dict[str, str] = {}
     for (_name, label, det), name in zip(entries, shown):
         label = _check_label(label) if label else "untagged"
         det.name = name
+        first = labels_by_key.setdefault(name_key(label), label)
+        if first != label:
+            raise UserError(f"session labels {first!r} and {label!r} look the same; give them one label or two "
+                            "that differ")
         if label not in sessions:
             sessions[label] = SessionInput(label, session_range_from_label(label))
         images.append(ImageInput(name, label, det))
@@ -348,22 +357,19 @@ def _inputs_from_corners(path: str):
 
 
 def _check_label(label: str) -> str:
-    """Session labels follow the web service's rules (core/names.py): refused, with the character named."""
-    from ..core.names import check_text, is_blank
+    """Session labels follow the web service's rules (core/text_policy.py): refused, with the character named."""
+    from ..core.text_policy import check_text
 
     try:
-        label = check_text(label)
+        return check_text(label)
     except ValueError as exc:
         raise UserError(f"session label {label!r} {exc}") from None
-    if is_blank(label):
-        raise UserError(f"session label {label!r} shows nothing (only spaces and zero-width characters)")
-    return label
 
 
 def _shown_name(file_name: str) -> str:
     """An image's name as printed and stored in the result: control and bidirectional-control
     characters removed (a name "\u202egnp.thgie" would print as "eight.png"), as the service does."""
-    from ..core.names import clean_file_name_part
+    from ..core.text_policy import clean_file_name_part
 
     return clean_file_name_part(file_name) or "unnamed"
 

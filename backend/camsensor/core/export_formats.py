@@ -11,7 +11,7 @@ Pure functions from the "camsensor.sensor_model/1" document (a dict) to text:
 
 `export_support(doc)` says, for each format, whether it can express the model (None) or why
 not (a reason naming the camera model to calibrate with); the dashboard greys its buttons out
-with that reason. Every string written into a text format passes through `core.text.one_line`.
+with that reason. Every string written into a text format passes through `core.text_policy.one_line`.
 
 Every YAML file opens with a comment header carrying the fitted noise model R(range),
 so formats with a fixed schema still travel with it (comments are ignored by every reader).
@@ -27,7 +27,7 @@ import math
 import re
 
 from .sensor_model_schema import CAMERA_DISTORTION
-from .text import one_line, yaml_double_quoted
+from .text_policy import one_line, yaml_double_quoted
 
 # Distortion names per model, OpenCV order (numpy-free, like this module: the CLI reads FORMATS).
 _MODEL_COEFFS = CAMERA_DISTORTION

@@ -15,7 +15,7 @@ import zlib
 from dataclasses import dataclass
 from pathlib import PurePosixPath
 
-from ..core import image_probe, names
+from ..core import image_probe, text_policy
 from ..core.image_probe import limit_mb, mb_text
 from . import repo
 from .files import CHUNK_BYTES, ImageFiles, TempFile
@@ -65,8 +65,8 @@ def _too_big(size_bytes: int, limit_bytes: int, setting: str) -> str:
 
 def display_name(raw: str | None, keep_folders: bool = False) -> str:
     """A safe display name: no path components, no control or bidirectional-control characters
-    (core/names.py: removed, not refused), at most 200 characters."""
-    parts = [names.clean_file_name_part(p) for p in re.split(r"[\\/]", raw or "")]
+    (core/text_policy.py: removed, not refused), at most 200 characters."""
+    parts = [text_policy.clean_file_name_part(p) for p in re.split(r"[\\/]", raw or "")]
     parts = [p for p in parts if p not in ("", ".", "..")]
     if not keep_folders:
         parts = parts[-1:]

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 
 from ..core.board import BoardSpec
+from ..core.text_policy import name_key
 from .db import transaction, utc_now
 from .errors import Conflict, InvalidInput
 from .repo import _check_label_free, board_key, get_project, get_session, list_sessions
@@ -94,7 +95,7 @@ def split_session(conn, session_id: int, groups: list[dict]) -> list[dict]:
     source session keeps the images no group takes. One transaction: all or nothing."""
     source = get_session(conn, session_id)
     project_id = source["project_id"]
-    labels = [g["label"] for g in groups]
+    labels = [name_key(g["label"]) for g in groups]
     if len(set(labels)) != len(labels):
         raise InvalidInput("the new sessions need distinct labels")
     mine = {r[0] for r in conn.execute("SELECT id FROM images WHERE session_id = ?", (session_id,))}

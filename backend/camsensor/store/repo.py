@@ -13,6 +13,7 @@ from collections import Counter
 from pathlib import PurePosixPath
 
 from ..core.board import BoardSpec
+from ..core.text_policy import name_key
 from . import job_state
 from .db import transaction, utc_now
 from .job_state import TERMINAL_STATES  # noqa: F401  (repo.TERMINAL_STATES: used by the API)
@@ -119,10 +120,14 @@ def _session_dict(conn, row) -> dict:
 
 
 def _check_label_free(conn, project_id: int, label: str, except_id: int | None = None) -> None:
-    row = conn.execute("SELECT id FROM sessions WHERE project_id = ? AND label = ? AND id IS NOT ?",
-                       (project_id, label, except_id)).fetchone()
-    if row:
-        raise Conflict(f"project {project_id} already has a session labelled {label!r}; labels must be unique")
+    """Labels must differ as shown: compared by text_policy.name_key (NFKC, invisible characters dropped)."""
+    key = name_key(label)
+    for (other,) in conn.execute("SELECT label FROM sessions WHERE project_id = ? AND id IS NOT ?",
+                                 (project_id, except_id)):
+        if name_key(other) == key:
+            alike = "" if other == label else f", which {label!r} looks the same as"
+            raise Conflict(f"project {project_id} already has a session labelled {other!r}{alike}; labels must be "
+                           "unique")
 
 
 def create_session(conn, project_id: int, label: str, range_cm: tuple[float, float] | None,

@@ -65,10 +65,14 @@ export function ellipsePoints(cov, mean, k, n = 100) {
   return { x, y };
 }
 
+// User text in plots follows backend/camsensor/core/text_policy.py's one_line: breaks (controls, line
+// and paragraph separators) become one space; invisible characters go (bidirectional controls: U+202E
+// makes "gnp.thgie" read "eight.png"; zero-width characters, private use ...); runs of spaces become one.
+// The two classes are text_policy.py's BREAK_RANGES and INVISIBLE_RANGES (tests/core/test_text_policy.py).
+const BREAKS = /[\u0000-\u001f\u007f-\u009f\u2028-\u2029]/gu;
+const INVISIBLE = /[\u00ad\u034f\u0600-\u0605\u061c\u06dd\u070f\u0890-\u0891\u08e2\u115f-\u1160\u17b4-\u17b5\u180e\u200b-\u200f\u202a-\u202e\u2060-\u2064\u2066-\u206f\u3164\ud800-\udfff\ue000-\uf8ff\ufdd0-\ufdef\ufeff\uffa0\ufff0-\ufffb\ufffe-\uffff\u{110bd}\u{110cd}\u{13430}-\u{1343f}\u{1bca0}-\u{1bca3}\u{1d173}-\u{1d17a}\u{e0000}-\u{e00ff}\u{e01f0}-\u{e0fff}\u{f0000}-\u{10ffff}\u{1fffe}-\u{1ffff}\u{2fffe}-\u{2ffff}\u{3fffe}-\u{3ffff}\u{4fffe}-\u{4ffff}\u{5fffe}-\u{5ffff}\u{6fffe}-\u{6ffff}\u{7fffe}-\u{7ffff}\u{8fffe}-\u{8ffff}\u{9fffe}-\u{9ffff}\u{afffe}-\u{affff}\u{bfffe}-\u{bffff}\u{cfffe}-\u{cffff}\u{dfffe}-\u{dffff}\u{efffe}-\u{effff}]/gu;
+export const oneLine = (s) => String(s ?? "").replace(BREAKS, " ").replace(INVISIBLE, "").replace(/\s+/g, " ").trim();
 /** User text for plotly: it reads a few HTML-like tags (<b>, <br>) in names and labels; entities keep them literal. */
-// Plot labels are user text: controls, bidi overrides (U+202E makes "gnp.thgie" read "eight.png")
-// and line separators are dropped, as store/names.py drops them from new names; then escaped for Plotly.
-const UNSHOWN = /[\u0000-\u001f\u007f-\u009f\u061c\u200e\u200f\u202a-\u202e\u2066-\u2069\u2028\u2029]/g;
-export const txt = (s) => String(s ?? "").replace(UNSHOWN, "").replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
+export const txt = (s) => oneLine(s).replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
 
 export const gaussPdf = (x, mu, sigma) => Math.exp(-0.5 * ((x - mu) / sigma) ** 2) / (sigma * Math.sqrt(2 * Math.PI));
