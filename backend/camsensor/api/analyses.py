@@ -12,7 +12,7 @@ from ..store import repo
 from .deps import Conn, RunnerDep, StoreDep
 from .errors import RESPONSES
 from .events import EventHub, TooManyStreams
-from .schemas import Analysis, AnalysisCreate, Error
+from .bodies import Analysis, AnalysisCreate, Error
 
 router = APIRouter(prefix="/api", tags=["analyses"], responses=RESPONSES)
 

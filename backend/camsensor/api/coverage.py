@@ -6,10 +6,10 @@ photos across sessions and a rendered project's known truth:
 from __future__ import annotations
 
 from fastapi import APIRouter
-from pydantic import BaseModel, Field
 
 from ..core.coverage import band_cm, coverage_report, split_by_edges
 from ..store import InvalidInput, organize, repo
+from .bodies import SplitBody, check_session_label
 from .deps import Conn
 from .errors import RESPONSES
 
@@ -37,12 +37,6 @@ def session_coverage(session_id: int, conn: Conn):
     return {"distance_basis": report["distance_basis"], **(report["sessions"][0] if report["sessions"] else {})}
 
 
-class SplitBody(BaseModel):
-    edges_cm: list[float] | None = Field(None, description="split at these distances (cm); null: at the gaps "
-                                                              "between the measured distances")
-    label_prefix: str | None = Field(None, max_length=80, description="default: the session's label")
-
-
 @router.post("/sessions/{session_id}/split", status_code=201)
 def split_session(session_id: int, body: SplitBody, conn: Conn):
     """Split an untagged session into range-tagged sessions by each image's measured distance. Images
@@ -67,7 +61,12 @@ def split_session(session_id: int, body: SplitBody, conn: Conn):
     planned = []
     for g in groups:
         lo, hi = band_cm(g["lo_m"], g["hi_m"])
-        planned.append({"label": f"{prefix} {lo:g}-{hi:g}cm", "range_cm": [lo, hi],
+        label = f"{prefix} {lo:g}-{hi:g}cm"
+        try:   # the rule of every label, also for a prefix taken from a label stored before it
+            check_session_label(label)
+        except ValueError as exc:
+            raise InvalidInput(f"label {label!r}: {exc}") from None
+        planned.append({"label": label, "range_cm": [lo, hi],
                         "image_ids": [rows[i]["image_id"] for i in g["indices"]]})
     return {"sessions": organize.split_session(conn, session_id, planned), "kept": len(report["sessions"][0]["images"])
             - sum(len(p["image_ids"]) for p in planned)}

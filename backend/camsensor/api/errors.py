@@ -13,7 +13,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from ..store.db import storage_failure
 from ..store.errors import Conflict, InvalidInput, NotFound
-from .schemas import Error
+from .bodies import Error
 
 log = logging.getLogger("camsensor.api")
 

@@ -10,7 +10,7 @@ from fastapi.responses import JSONResponse
 
 from .. import __version__
 from .deps import RunnerDep, StoreDep
-from .schemas import Health
+from .bodies import Health
 
 router = APIRouter(prefix="/api", tags=["health"])
 

@@ -14,7 +14,7 @@ from ..store.ingest import UploadLimits, display_name, ingest, limit_mb, upload_
 from .deps import Conn, RunnerDep, SettingsDep, StoreDep
 from .errors import RESPONSES
 from .multipart import FileTooLarge, receive_files
-from .schemas import Image, ImagePatch, UploadResult
+from .bodies import Image, ImagePatch, UploadResult
 
 router = APIRouter(prefix="/api", tags=["images"], responses=RESPONSES)
 

@@ -7,7 +7,7 @@ from fastapi import APIRouter, Response
 from ..store import repo
 from .deps import Conn, StoreDep
 from .errors import RESPONSES
-from .schemas import Project, ProjectCreate, ProjectPatch
+from .bodies import Project, ProjectCreate, ProjectPatch
 
 router = APIRouter(prefix="/api/projects", tags=["projects"], responses=RESPONSES)
 

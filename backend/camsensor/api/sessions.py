@@ -7,7 +7,7 @@ from fastapi import APIRouter, Response
 from ..store import repo
 from .deps import Conn, StoreDep
 from .errors import RESPONSES
-from .schemas import Session, SessionCreate, SessionPatch
+from .bodies import Session, SessionCreate, SessionPatch
 
 router = APIRouter(prefix="/api", tags=["sessions"], responses=RESPONSES)
 

@@ -14,7 +14,7 @@ from fastapi.responses import Response
 from ..store import Conflict, InvalidInput, NotFound, repo, simulations
 from .deps import Conn, RunnerDep
 from .errors import RESPONSES
-from .schemas import DEFAULT_STEPS, Simulation, SimulationCreate
+from .bodies import DEFAULT_STEPS, Simulation, SimulationCreate
 
 router = APIRouter(prefix="/api/simulations", tags=["simulations"], responses=RESPONSES)
 

@@ -10,7 +10,7 @@ import logging
 import threading
 
 from ..core.board import BoardSpec
-from ..api.schemas import AnalysisCreate
+from ..api.bodies import AnalysisCreate
 from ..settings import Settings
 from ..store import Store, repo
 from ..store.db import utc_now

@@ -125,7 +125,7 @@ def _check_label_free(conn, project_id: int, label: str, except_id: int | None =
     for (other,) in conn.execute("SELECT label FROM sessions WHERE project_id = ? AND id IS NOT ?",
                                  (project_id, except_id)):
         if name_key(other) == key:
-            alike = "" if other == label else f", which {label!r} looks the same as"
+            alike = "" if other == label else f" ({label!r} looks the same: labels are compared as shown)"
             raise Conflict(f"project {project_id} already has a session labelled {other!r}{alike}; labels must be "
                            "unique")
 

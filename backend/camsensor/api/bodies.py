@@ -1,6 +1,7 @@
 """Request and response bodies (pydantic). Validators raise ValueError with the words the
 user sees; errors.py turns them into one-line 422 messages like "range_cm: lo must be
-smaller than hi"."""
+smaller than hi". Every request body is `_Strict`: an unknown key is a 422, never ignored
+(a misspelt {"edges": [100]} must not split at the automatic gaps)."""
 
 from __future__ import annotations
 
@@ -83,9 +84,17 @@ def _refuse_null(hint: str) -> BeforeValidator:
     return BeforeValidator(check)
 
 
+MAX_LABEL_CHARS = 100
+
+
+def check_session_label(value: str) -> str:
+    """The one rule for a session label, wherever one is made (create, rename, split)."""
+    return _clean_text(value, MAX_LABEL_CHARS)
+
+
 ProjectName = Annotated[str, AfterValidator(lambda v: _clean_text(v, 200))]
 Notes = Annotated[str, AfterValidator(lambda v: _clean_text(v, 10_000, allow_empty=True, multiline=True))]
-SessionLabel = Annotated[str, AfterValidator(lambda v: _clean_text(v, 100))]
+SessionLabel = Annotated[str, AfterValidator(check_session_label)]
 RangeCm = Annotated[Any, AfterValidator(validate_range_cm)]
 Board = Annotated[Any, AfterValidator(validate_board)]
 
@@ -136,6 +145,13 @@ class SessionPatch(_Strict):
     label: Annotated[SessionLabel | None, _refuse_null("must be a string (leave it out to keep the current label)")] = None
     range_cm: RangeCm = None
     board: Annotated[Board, _refuse_null("must be an object like " + str(BOARD_EXAMPLE).replace("'", '"'))] = None
+
+
+class SplitBody(_Strict):
+    edges_cm: list[float] | None = Field(None, description="split at these distances (cm); null: at the gaps "
+                                                              "between the measured distances")
+    label_prefix: Annotated[str | None, AfterValidator(lambda v: None if v is None else _clean_text(v, 80))] = Field(
+        None, description="the new sessions' labels start with it (default: the session's label)")
 
 
 class Session(BaseModel):
