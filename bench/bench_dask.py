@@ -78,7 +78,7 @@ def _worker_cpu_s() -> float:
 
 def timed_run(settings: Settings, sessions, truth, n_analyses: int, cluster=None) -> tuple[float, list[dict], dict]:
     """Wall time of the analyses, their cameras, and the CPU seconds each part spent meanwhile."""
-    with TestClient(create_app(settings)) as client:
+    with TestClient(create_app(settings), base_url="http://127.0.0.1") as client:
         projects = load_projects(client, sessions, truth, n_analyses)
         dask = cluster.client() if cluster else None
         before = {"server": cpu_s(), "scheduler": cpu_s(cluster.scheduler.pid) if cluster else 0.0,

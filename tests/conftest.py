@@ -38,7 +38,7 @@ def make_client(data_dir, client_settings):
     @contextmanager
     def make(**overrides):
         settings = Settings(**{"data_dir": data_dir, "demo": False, **client_settings, **overrides})
-        with TestClient(create_app(settings)) as client:
+        with TestClient(create_app(settings), base_url="http://127.0.0.1") as client:
             yield client
     return make
 

@@ -78,6 +78,7 @@ class Settings:
     detect_on_upload: bool = True                  # find corners in the background right after upload
     api_token: str | None = None                   # when set, /api/* (but /api/health) needs Bearer auth
     cors_origins: tuple[str, ...] = ()             # empty = CORS off
+    allowed_hosts: tuple[str, ...] = ()            # host names served besides addresses and localhost ("*": any)
     frontend_dir: Path = DEFAULT_FRONTEND_DIR
     log_level: str = "info"
     # Run detection, analyses and simulations on a Dask cluster (docs/scaling.md); None = the local pool.
@@ -90,9 +91,10 @@ class Settings:
         # Accept the loose types environment variables and CLI flags arrive in.
         object.__setattr__(self, "data_dir", Path(self.data_dir).expanduser())
         object.__setattr__(self, "frontend_dir", Path(self.frontend_dir).expanduser())
-        if isinstance(self.cors_origins, str):
-            object.__setattr__(self, "cors_origins", _split_list(self.cors_origins))
-        object.__setattr__(self, "cors_origins", tuple(self.cors_origins))
+        for name in ("cors_origins", "allowed_hosts"):
+            if isinstance(getattr(self, name), str):
+                object.__setattr__(self, name, _split_list(getattr(self, name)))
+            object.__setattr__(self, name, tuple(getattr(self, name)))
         if self.api_token == "":
             object.__setattr__(self, "api_token", None)
         for name in ("dask_scheduler", "dask_data_dir"):

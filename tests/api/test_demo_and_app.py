@@ -90,7 +90,8 @@ def test_one_server_per_data_dir(make_client, data_dir):
     from camsensor.settings import Settings
 
     with make_client():
-        second = TestClient(create_app(Settings(data_dir=data_dir, demo=False)))
+        second = TestClient(create_app(Settings(data_dir=data_dir, demo=False)),
+                            base_url="http://127.0.0.1")
         try:
             second.__enter__()
             raise AssertionError("a second server started on the same data dir")

@@ -36,7 +36,8 @@ OPTIONS = {"model": "opencv5"}
 
 
 def app_client(data_dir: Path, **settings) -> TestClient:
-    return TestClient(create_app(Settings(data_dir=data_dir, demo=False, detect_on_upload=False, **settings)))
+    return TestClient(create_app(Settings(data_dir=data_dir, demo=False, detect_on_upload=False, **settings)),
+                      base_url="http://127.0.0.1")
 
 
 def deadline_wait(predicate, what: str, timeout: float = DEADLINE_S):
@@ -170,7 +171,7 @@ def test_shared_images_at_a_wrong_mount_fail_with_what_to_do(cluster, demo, tmp_
 
 def test_detection_after_upload_runs_on_the_cluster_and_the_analysis_reuses_it(cluster, demo, local_oracle, tmp_path):
     settings = Settings(data_dir=tmp_path / "data", demo=False, detect_on_upload=True, dask_scheduler=cluster.address)
-    with TestClient(create_app(settings)) as client:
+    with TestClient(create_app(settings), base_url="http://127.0.0.1") as client:
         project, _sessions, ids = project_with_demo_images(client, demo, "local")
         store = client.app.state.store
         key = repo.board_key(demo[1].board)

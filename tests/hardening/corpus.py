@@ -190,6 +190,54 @@ CASES = [
     Case("disk_full", "the data dir's disk fills up during uploads",
          "507 'the server cannot store the upload (No space left on device | database or disk is full); ...' "
          "(the database error was a 500); the server stays up and keeps serving reads", "not applicable"),
+
+    # --- third round ---------------------------------------------------------------
+    Case("os2_bmp", "an OS/2 1.x BMP of a board (12-byte header: 16-bit width and height)",
+         "upload: stored as 640 x 480 (one header parser for upload and decode; the worker read 1966120 x 1572865 "
+         "px and refused it); detection found", "used (read by the same parser)"),
+    Case("jpeg_scan_bomb", "a 0.67 MB progressive 4000 x 4000 JPEG of 20,000 end-of-band scans",
+         "upload: rejected 'progressive JPEG with more than 100 scans (...): re-save it as a baseline JPEG', counted "
+         "from its markers (was stored; each decode took 34.6 s and queued every preview behind it)",
+         "the same per-image reason, before OpenCV decodes it"),
+    Case("tiff_tile_bomb", "a 250 KB TIFF declaring 1024 x 1024 px in one deflated 16000 x 16000 tile",
+         "upload: rejected 'TIFF tile of 16000 x 16000 px in a 1024 x 1024 px image: decoding it would allocate "
+         "977 MB ...' (was stored; each decode peaked at 1.1 GB)", "the same per-image reason, before OpenCV decodes it"),
+    Case("pgm_comment_bomb", "a PGM whose header holds a 45 MB comment",
+         "upload: rejected 'damaged PGM/PPM file (its header gives no width, height and maximum value within its "
+         "first 64 KB)' at once (the byte-by-byte reader spent 127 s of the web process)", "the same per-image reason"),
+    Case("decode_time_scan_bomb", "the JPEG scan bomb already in the data dir (stored before these checks)",
+         "detection not_found with the same reason: the worker's decode reads the header first", "not applicable"),
+    Case("decode_time_tile_bomb", "the TIFF tile bomb already in the data dir",
+         "detection not_found with the same reason", "not applicable"),
+    Case("worker_memory_cap", "a decode that needs more memory than a worker may have",
+         "pool workers run under RLIMIT_AS (their size at start + CAMSENSOR_WORKER_MEMORY_MB); the decode's reason "
+         "'decoding it needs more memory than this process may use (...)', the worker lives on",
+         "the same in the CLI's pool workers"),
+    Case("cross_site_origin", "with no token, an upload, rerun, cancel, exclude or delete sent with Origin: "
+                              "http://evil.example (also Origin: null, another local port, Sec-Fetch-Site: "
+                              "cross-site or same-site)",
+         "403 'refused: a page of http://evil.example may not change data here (...)'; nothing changes (the upload "
+         "was stored and the rerun and cancel ran); reads, the dashboard itself, scripts without browser headers "
+         "and CAMSENSOR_CORS_ORIGINS pass", "not applicable"),
+    Case("dns_rebinding", "any request with Host: evil.example (a name re-resolved to 127.0.0.1)",
+         "400 'this server does not answer to the host name 'evil.example' (...): open it as http://127.0.0.1:PORT/ "
+         "or add the name to CAMSENSOR_ALLOWED_HOSTS' (every Host was served); IP addresses, localhost, *.localhost "
+         "and the configured names pass", "not applicable"),
+    Case("split_label_rules", "split with label_prefix holding a newline, U+202E or NUL; or a misspelt "
+                              "{\"edges\": [100]}",
+         "422 naming the character, as POST and PATCH do (was: sessions made with them); 'edges: is not a known "
+         "field' (was ignored: an automatic split); every request body refuses unknown keys", "not applicable"),
+    Case("names_lookalike", "session labels 'near' and 'near' + U+200B / U+00AD / U+E000, or 'ｎｅａｒ' (NFKC)",
+         "invisible characters: 422 naming them; 'ｎｅａｒ' beside 'near': 409 'project N already has a session "
+         "labelled 'near' ('ｎｅａｒ' looks the same: labels are compared as shown) ...' (both were accepted and every "
+         "export wrote both as 'near')", "the same: exit 2 with the reason"),
+    Case("cli_outputs", "--out or --report naming a folder, under a file, a name too long to create, the same "
+                        "file twice, or the --corners file / an input image",
+         "not applicable", "one 'camsensor: error:' line and exit 2 before detection starts; the input unchanged; no "
+                           ".tmp (was IsADirectoryError after the whole run, a 5.4 MB .tmp left, the corners file "
+                           "overwritten)"),
+    Case("cli_corners_deep", "a corners JSON nested 100,000 deep", "not applicable",
+         "exit 2 'FILE nests its JSON arrays or objects too deeply to read (...)' (was a RecursionError, exit 1)"),
 ]
 
 
@@ -283,6 +331,11 @@ def truncated_png(n_bytes: int = 300) -> bytes:
 
 
 deep_rgba_png = lru_cache(maxsize=None)(handmade_images.deep_rgba_png)   # 49 MP, 392 MB decoded, ~400 KB
+
+
+jpeg_scan_bomb = lru_cache(maxsize=None)(handmade_images.progressive_jpeg_bomb)   # 4000 x 4000, 20,000 scans
+tiff_tile_bomb = lru_cache(maxsize=None)(handmade_images.tiff_tile_bomb)         # 1024 x 1024, one 16000 px tile
+pgm_comment_bomb = lru_cache(maxsize=None)(handmade_images.pgm_comment_bomb)     # a 45 MB comment
 
 
 HTML_AS_PNG = b"<!doctype html><html><body><script>alert(document.cookie)</script></body></html>"

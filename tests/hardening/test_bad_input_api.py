@@ -243,7 +243,7 @@ def analysed(tmp_path_factory):
     }
     settings = Settings(data_dir=tmp_path_factory.mktemp("analyses") / "data", demo=False, workers=1,
                         detect_on_upload=False)
-    with TestClient(create_app(settings)) as client:
+    with TestClient(create_app(settings), base_url="http://127.0.0.1") as client:
         started = {}
         for case_id, (files, board) in setups.items():
             name = XSS if case_id == "mixed_resolution" else case_id   # labels are data, shown as text
@@ -424,6 +424,31 @@ JSON_CASES = [
      {"board": {**BOARD, "size": 3, "Rows": 6}}, 422,
      "board: unknown keys 'size', 'Rows'; a board has type, cols, rows, square_mm, marker_mm, dictionary, "
      "squares_x, squares_y"),
+    # third round: one label rule on every path (split included), unknown keys refused, look-alike labels
+    ("split_prefix_newline", "POST", "/api/sessions/{sid}/split", {"label_prefix": "near\nfar"}, 422,
+     "label_prefix: must not contain a control character: U+000A (line feed) at position 5 (names are one line of "
+     "plain text)"),
+    ("split_prefix_bidi", "POST", "/api/sessions/{sid}/split", {"label_prefix": "near\u202e"}, 422,
+     "label_prefix: must not contain a bidirectional control: U+202E (right-to-left override) at position 5 (names "
+     "are one line of plain text)"),
+    ("split_prefix_nul", "POST", "/api/sessions/{sid}/split", {"label_prefix": "ne\x00ar"}, 422,
+     "label_prefix: must not contain NUL characters"),
+    ("split_unknown_key", "POST", "/api/sessions/{sid}/split", {"edges": [100]}, 422, "edges: is not a known field"),
+    ("body_unknown_key", "PATCH", "/api/images/{iid}", {"excluded": True, "exclude": False}, 422,
+     "exclude: is not a known field"),
+    ("names_lookalike_invisible", "POST", "/api/projects/{pid}/sessions",
+     {"label": "near\u200b", "range_cm": None, "board": BOARD}, 422,
+     "label: must not contain an invisible character: U+200B (zero-width space) at position 5 (names are one line of "
+     "plain text)"),
+    ("names_lookalike_soft_hyphen", "PATCH", "/api/sessions/{sid}", {"label": "ne\u00adar"}, 422,
+     "label: must not contain an invisible character: U+00AD (soft hyphen) at position 3 (names are one line of "
+     "plain text)"),
+    ("names_lookalike_private_use", "PATCH", "/api/projects/{pid}", {"name": "Lab\ue000"}, 422,
+     "name: must not contain a private-use character: U+E000 at position 4 (names are one line of plain text)"),
+    ("names_lookalike_fullwidth", "POST", "/api/projects/{pid}/sessions",
+     {"label": "ｎｅａｒ", "range_cm": None, "board": BOARD}, 409,
+     "project {pid} already has a session labelled 'near' ('ｎｅａｒ' looks the same: labels are compared as shown); "
+     "labels must be unique"),
     ("id_not_a_number", "GET", "/api/analyses/abc", None, 422,
      "analysis_id: Input should be a valid integer, unable to parse string as an integer"),
     ("id_beyond_64_bits", "GET", "/api/projects/99999999999999999999999", None, 404,
@@ -439,7 +464,7 @@ def test_json_bodies_with_wrong_values_or_types(client, world, unchanged, case_i
         kwargs = {"content": body if isinstance(body, str) else json.dumps(body),
                   "headers": {"content-type": "application/json"}}
     r = client.request(method, url, **kwargs)
-    assert (r.status_code, r.json()) == (status, {"detail": detail})
+    assert (r.status_code, r.json()) == (status, {"detail": detail.replace("{pid}", str(world["project"]["id"]))})
 
 
 # The cases whose id no test names in a string (the others are parametrised by id): the test
@@ -453,6 +478,13 @@ PROVED_BY_NAME = {
     "analysis_options": "test_bad_input_api.py::test_json_bodies_with_wrong_values_or_types",
     "svg_or_exe": "test_security.py::test_content_is_sniffed_not_the_extension",
     "disk_full": "test_faults.py::test_disk_full_while_streaming_an_upload_in_process",
+    "os2_bmp": "test_third_round.py::test_an_os2_bitmap_is_stored_at_its_size_and_its_board_found",
+    "worker_memory_cap": "test_third_round.py::test_pool_workers_run_under_a_memory_cap",
+    "dns_rebinding": "test_third_round.py::test_only_addresses_localhost_and_configured_names_are_served",
+    "split_label_rules": "test_bad_input_api.py::test_json_bodies_with_wrong_values_or_types",
+    "names_lookalike": "test_bad_input_api.py::test_json_bodies_with_wrong_values_or_types",
+    "cli_outputs": "test_bad_input_cli.py::test_every_output_problem_is_one_line_before_the_work",
+    "cli_corners_deep": "test_bad_input_cli.py::test_a_corners_file_nested_100000_deep_is_one_line",
 }
 # second-round cases are named in test_second_round.py (or above, by id)
 

@@ -13,9 +13,11 @@ import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 
+import numpy as np
 import pytest
 
 import corpus
+from camsensor import handmade_images
 
 TIMEOUT_S = 300
 BOARD = "chessboard:9x6:20"
@@ -57,6 +59,14 @@ MIXED_BAD = {
     "big.png": (corpus.resized_png, "image size 800x600 differs from the other images' 640x480; one analysis "
                                     "calibrates one camera at one resolution"),
     "z-copy.png": (lambda: corpus.good_views()[0], "same content as a0.png (duplicate file)"),
+    # third round: refused from bounded reads before OpenCV decodes (jpeg_scan_bomb, tiff_tile_bomb, pgm_comment_bomb)
+    "scans.jpg": (corpus.jpeg_scan_bomb, "progressive JPEG with more than 100 scans (a normal one has about 10, and "
+                                         "each scan decodes the whole image again): re-save it as a baseline JPEG"),
+    "tile.tif": (corpus.tiff_tile_bomb, "TIFF tile of 16000 x 16000 px in a 1024 x 1024 px image: decoding it would "
+                                        "allocate 977 MB for pixels the image does not have; re-save it with smaller "
+                                        "tiles or as strips"),
+    "comment.pgm": (corpus.pgm_comment_bomb, "damaged PGM/PPM file (its header gives no width, height and maximum "
+                                             "value within its first 64 KB)"),
 }
 MIXED_GOOD = {
     "a0.png": lambda: corpus.good_views()[0], "a1.png": lambda: corpus.good_views()[1],
@@ -64,6 +74,7 @@ MIXED_GOOD = {
     "deep16.png": corpus.png16, "alpha.png": corpus.rgba_png, "rotated-exif.jpg": corpus.exif_rotated_jpeg,
     "jpeg-named.png": lambda: corpus.jpeg(corpus.good_grays()[5]),
     "камера_标定_📷.png": lambda: corpus.good_views()[3],
+    "os2.bmp": lambda: handmade_images.bmp(np.dstack([corpus.good_grays()[2]] * 3), 24, header_bytes=12),
 }
 
 

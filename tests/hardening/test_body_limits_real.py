@@ -53,7 +53,7 @@ def server(tmp_path_factory):
 def test_a_200_mb_json_body_is_refused_unread(server):
     srv, _sid = server
     before = rss_mb(srv.proc.pid)
-    head = (b"POST /api/projects HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+    head = (b"POST /api/projects HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
             b"Content-Length: " + str(200 * MB).encode() + b"\r\n\r\n")
     answer = send_then_read(srv.port, head, b'{"name": "' + b"x" * MB)
     assert answer.startswith(b"HTTP/1.1 413 "), answer[:200]
@@ -68,7 +68,7 @@ def test_an_oversized_file_ends_the_upload_without_reading_the_rest(server):
     part = (b"--limit\r\nContent-Disposition: form-data; name=\"files\"; filename=\"huge.png\"\r\n"
             b"Content-Type: image/png\r\n\r\n\x89PNG\r\n\x1a\n")
     declared = len(part) + 748 * MB                         # what the client says is coming
-    head = (f"POST /api/sessions/{sid}/images HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; "
+    head = (f"POST /api/sessions/{sid}/images HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: multipart/form-data; "
             f"boundary={boundary.decode()}\r\nContent-Length: {declared}\r\n\r\n").encode()
     # 5 MB + 64 KB of the 748 MB: past the limit, and all of it read by the server (a clean close)
     answer = send_then_read(srv.port, head, part + b"\x00" * (5 * MB + 65536))

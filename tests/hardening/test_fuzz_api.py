@@ -35,7 +35,8 @@ def seeded(tmp_path_factory):
     settings_ = Settings(data_dir=tmp_path_factory.mktemp("fuzz") / "data", demo=False, workers=1,
                          detect_on_upload=False)
     app = create_app(settings_)
-    with TestClient(app) as client:   # lifespan: lock, recovery, and the job runner's shutdown at the end
+    # lifespan: lock, recovery, and the job runner's shutdown at the end
+    with TestClient(app, base_url="http://127.0.0.1") as client:
         project = client.post("/api/projects", json={"name": "Fuzzed"}).json()
         session = client.post(f"/api/projects/{project['id']}/sessions",
                               json={"label": "60-90cm", "range_cm": [60, 90], "board": corpus.BOARD_DICT}).json()
@@ -61,7 +62,9 @@ def fuzz_schema(seeded):
                 await send({"type": "lifespan.startup.complete"})
             await send({"type": "lifespan.shutdown.complete"})
             return
-        await app(scope, receive, send)
+        # schemathesis' ASGI client sends Host: testserver, a name the server does not answer to
+        headers = [(k, b"127.0.0.1") if k == b"host" else (k, v) for k, v in scope.get("headers", [])]
+        await app({**scope, "headers": headers}, receive, send)
 
     return schemathesis.openapi.from_asgi("/openapi.json", without_lifespan)
 

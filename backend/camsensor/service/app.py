@@ -18,7 +18,7 @@ from fastapi.staticfiles import StaticFiles
 from .. import __version__
 from ..api import ROUTERS, errors
 from ..api.events import EventHub
-from ..api.middleware import BodyLimit, HeadAsGet
+from ..api.middleware import BodyLimit, HeadAsGet, SameOrigin, warn_if_exposed
 from ..api.precompressed import FrontendFiles, PrecompressedFile
 from ..settings import Settings
 from ..store import Store, repo, simulations
@@ -108,6 +108,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
                            allow_methods=["*"], allow_headers=["*"])
+    # outermost: a foreign Host or a cross-site change is refused before anything else runs
+    app.add_middleware(SameOrigin, allowed_hosts=settings.allowed_hosts, cors_origins=settings.cors_origins)
+    warn_if_exposed(settings.host, settings.api_token)
     for router in ROUTERS:
         app.include_router(router)
     _install_frontend(app, settings.frontend_dir, preload_results=not settings.api_token)
