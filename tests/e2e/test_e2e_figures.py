@@ -66,7 +66,7 @@ def test_pure_functions(page, servers):
     assert out["hd"] == [pytest.approx(0.2), pytest.approx(0.4)]
     assert "Heavy tails" in out["hint"] and "Pooling" in out["hint"]
     assert out["sorted"] == ["b", "a"]
-    assert out["label"] == "gnp.thgie&lt;b&gt;"
+    assert out["label"] == "gnp.thgie &lt;b&gt;"   # U+202E goes, U+2028 is a break: one space
     assert len(out["nth"]) == 300 and all(out["nth"])
     assert out["arrows"]["data"] == [["residual × 10", 0], ["corner", 4], ["outlier corner", 1]]
     assert out["arrows"]["canvas"] == [["segments", 0, 4, True]] and out["arrows"]["above"] is True
