@@ -281,8 +281,8 @@ def _entropy_bytes(bits: str) -> bytes:
 
 def progressive_jpeg_bomb(width: int = 4000, height: int = 4000, n_scans: int = 20_000) -> bytes:
     """A gray progressive JPEG: one DC scan, then `n_scans` AC scans each of a few end-of-band runs
-    that cover every block (~27 bytes a scan). Each scan makes the decoder visit all the blocks
-    again; 20,000 scans of 4000 x 4000 px took OpenCV 34.6 s (a normal progressive file: 0.08 s)."""
+    that cover every block (~27 bytes a scan; 0.67 MB for 20,000). Each scan makes the decoder
+    visit all the blocks again (bench/bench_decode_bombs.py --raw: what OpenCV makes of it)."""
     blocks = -(-width // 8) * -(-height // 8)
     dqt = _segment(0xDB, b"\x00" + b"\x01" * 64)
     sof = _segment(0xC2, struct.pack(">BHHB", 8, height, width, 1) + b"\x01\x11\x00")

@@ -12,11 +12,12 @@ step per byte.
 `probe(data)` reads the header and the facts a decode's cost depends on:
 - PNG: IHDR (with its checksum), and tRNS before the first IDAT (transparency adds a channel);
 - JPEG: the frame header, then every scan up to the end-of-image marker: each scan of a
-  progressive file decodes every block again (a 0.57 MB 4000 x 4000 file of 20,000 scans
-  took over 30 s where a normal one takes 0.1 s), and a file without the marker is cut short;
+  progressive file decodes every block again (OpenCV was still decoding a 0.67 MB 4000 x 4000
+  file of 20,000 scans after 60 s: bench/bench_decode_bombs.py --raw), and a file without the
+  marker is cut short;
 - TIFF: the first IFD: size, samples, bits, and the tile or strip decoded at once (OpenCV
   decodes an 8-bit TIFF a block at a time into an RGBA buffer of the block's size, so one
-  16000 x 16000 tile in a 1024 x 1024 image allocates 1 GB);
+  16000 x 16000 tile in a 1024 x 1024 image takes it to 1 GB);
 - BMP: every header OpenCV reads (OS/2 1.x's 12 bytes, 40 to 124 bytes for the Windows and
   OS/2 2.x ones), and the palette, which decides gray or colour;
 - PGM/PPM (binary P5/P6, ASCII P2/P3): the header's tokens, within its first 64 KB.
