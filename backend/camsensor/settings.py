@@ -69,7 +69,7 @@ class Settings:
     max_files_per_request: int = 2000
     max_zip_ratio: float = 100.0                   # a zip member may unpack to at most this x its packed size
     max_decode_mb: float | None = None             # decoded bytes of one image (None: default_decode_mb)
-    worker_memory_mb: float | None = None          # a worker's memory cap beyond its start (None: default_worker_memory_mb)
+    worker_memory_mb: float | None = None          # a worker's cap beyond its start size (None: the default above)
     project_quota_mb: float = 20000.0              # stored image bytes per project
     max_json_mb: float = 1.0                       # any request body but an image upload
     max_event_streams: int = 100                   # open /events streams, in total

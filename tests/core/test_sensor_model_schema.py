@@ -217,7 +217,7 @@ def test_the_documentation_states_each_formula_and_the_rules():
 
 
 def test_every_format_is_listed_in_the_documentation():
-    text = DOCS.read_text(encoding="utf-8")
+    text = (DOCS.parent / "exports.md").read_text(encoding="utf-8")   # the export formats' page
     for fmt in FORMATS:
         assert f"`{fmt}`" in text, fmt
 

@@ -23,19 +23,6 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-def _clean_text(value: str, max_chars: int, allow_empty: bool = False, multiline: bool = False) -> str:
-    """Names, labels and notes: shown back as typed, so refused (with the character named) when
-    they would not look like what they are; the rules are core/text_policy.py's, shared with the CLI."""
-    value = value.strip()
-    if not value and not allow_empty:
-        raise ValueError("must not be empty")
-    if len(value) > max_chars:
-        raise ValueError(f"{len(value)} characters is too long, the limit is {max_chars}")
-    if "\x00" in value:
-        raise ValueError("must not contain NUL characters")
-    return text_policy.check_text(value, multiline=multiline)
-
-
 def validate_range_cm(value):
     if value is None:
         return None
@@ -84,16 +71,9 @@ def _refuse_null(hint: str) -> BeforeValidator:
     return BeforeValidator(check)
 
 
-MAX_LABEL_CHARS = 100
-
-
-def check_session_label(value: str) -> str:
-    """The one rule for a session label, wherever one is made (create, rename, split)."""
-    return _clean_text(value, MAX_LABEL_CHARS)
-
-
-ProjectName = Annotated[str, AfterValidator(lambda v: _clean_text(v, 200))]
-Notes = Annotated[str, AfterValidator(lambda v: _clean_text(v, 10_000, allow_empty=True, multiline=True))]
+check_session_label = text_policy.check_label   # the one rule for a label: create, rename, split, the CLI
+ProjectName = Annotated[str, AfterValidator(lambda v: text_policy.check_name(v, 200))]
+Notes = Annotated[str, AfterValidator(lambda v: text_policy.check_name(v, 10_000, allow_empty=True, multiline=True))]
 SessionLabel = Annotated[str, AfterValidator(check_session_label)]
 RangeCm = Annotated[Any, AfterValidator(validate_range_cm)]
 Board = Annotated[Any, AfterValidator(validate_board)]
@@ -150,8 +130,8 @@ class SessionPatch(_Strict):
 class SplitBody(_Strict):
     edges_cm: list[float] | None = Field(None, description="split at these distances (cm); null: at the gaps "
                                                               "between the measured distances")
-    label_prefix: Annotated[str | None, AfterValidator(lambda v: None if v is None else _clean_text(v, 80))] = Field(
-        None, description="the new sessions' labels start with it (default: the session's label)")
+    label_prefix: Annotated[str | None, AfterValidator(lambda v: None if v is None else text_policy.check_name(v, 80))] \
+        = Field(None, description="the new sessions' labels start with it (default: the session's label)")
 
 
 class Session(BaseModel):

@@ -204,6 +204,7 @@ async def _refuse(send, status: int, detail: str) -> None:
 
 def warn_if_exposed(host: str, api_token: str | None) -> None:
     """Beyond loopback without a token, anyone who reaches the port reads and changes everything."""
-    if api_token is None and not (host == "localhost" or (_is_address(host) and ipaddress.ip_address(host).is_loopback)):
+    loopback = host == "localhost" or (_is_address(host) and ipaddress.ip_address(host).is_loopback)
+    if api_token is None and not loopback:
         log.warning("serving on %s without CAMSENSOR_API_TOKEN: anyone who can reach this port can read, change "
                     "and delete every project; set a token (docs/security.md)", host)

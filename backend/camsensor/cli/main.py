@@ -357,11 +357,11 @@ def _inputs_from_corners(path: str):
 
 
 def _check_label(label: str) -> str:
-    """Session labels follow the web service's rules (core/text_policy.py): refused, with the character named."""
-    from ..core.text_policy import check_text
+    """Session labels follow the web service's rule (core/text_policy.py): refused, with the reason."""
+    from ..core.text_policy import check_label
 
     try:
-        return check_text(label)
+        return check_label(label)
     except ValueError as exc:
         raise UserError(f"session label {label!r} {exc}") from None
 

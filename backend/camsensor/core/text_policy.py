@@ -45,6 +45,7 @@ INVISIBLE_RANGES = (
     *((plane << 16 | 0xFFFE, plane << 16 | 0xFFFF) for plane in range(1, 15)),   # noncharacters
 )
 REMOVED_RANGES = BREAK_RANGES + INVISIBLE_RANGES
+MAX_LABEL_CHARS = 100
 
 _NAMES = {"\x00": "NUL", "\x07": "BEL", "\x08": "backspace", "\t": "tab", "\n": "line feed",
           "\r": "carriage return", "\x1b": "ESC", "\x7f": "DEL", "\u2028": "line separator",
@@ -112,6 +113,24 @@ def check_text(text: str, *, multiline: bool = False) -> str:
         raise ValueError(f"must not contain {_kind(ch)}: {char_name(ch)} at position {found.start() + 1}"
                          + ("" if multiline else " (names are one line of plain text)"))
     return text
+
+
+def check_name(text: str, max_chars: int, *, allow_empty: bool = False, multiline: bool = False) -> str:
+    """A typed name, label or note, stripped, or ValueError with the reason: empty, too long, or
+    a character `check_text` refuses. The service's bodies and the CLI's labels both use it."""
+    text = text.strip()
+    if not text and not allow_empty:
+        raise ValueError("must not be empty")
+    if len(text) > max_chars:
+        raise ValueError(f"{len(text)} characters is too long, the limit is {max_chars}")
+    if "\x00" in text:
+        raise ValueError("must not contain NUL characters")
+    return check_text(text, multiline=multiline)
+
+
+def check_label(text: str) -> str:
+    """The one rule for a session label, wherever one is made (created, renamed, split, the CLI's)."""
+    return check_name(text, MAX_LABEL_CHARS)
 
 
 def clean_file_name_part(text: str) -> str:
