@@ -1,6 +1,7 @@
 """Request and response bodies (pydantic). Validators raise ValueError with the words the
 user sees; errors.py turns them into one-line 422 messages like "range_cm: lo must be
-smaller than hi"."""
+smaller than hi". Every request body is `_Strict`: an unknown key is a 422, never ignored
+(a misspelt {"edges": [100]} must not split at the automatic gaps)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fie
 
 from ..core.board import BoardSpec
 from ..core.options import AnalysisOptions
-from ..core import names
+from ..core import text_policy
 
 MAX_RANGE_CM = 100_000.0
 MIN_RANGE_CM = 0.1   # 1 mm: nearer than any lens focuses (and below it the cm display rounds to 0)
@@ -20,22 +21,6 @@ AnalysisState = Literal["queued", "running", "succeeded", "failed", "interrupted
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
-
-
-def _clean_text(value: str, max_chars: int, allow_empty: bool = False, multiline: bool = False) -> str:
-    """Names, labels and notes: shown back as typed, so refused (with the character named) when
-    they would not look like what they are; the rules are core/names.py's, shared with the CLI."""
-    value = value.strip()
-    if not value and not allow_empty:
-        raise ValueError("must not be empty")
-    if len(value) > max_chars:
-        raise ValueError(f"{len(value)} characters is too long, the limit is {max_chars}")
-    if "\x00" in value:
-        raise ValueError("must not contain NUL characters")
-    value = names.check_text(value, multiline=multiline)
-    if value and names.is_blank(value):
-        raise ValueError("shows nothing: it holds only spaces and invisible (zero-width) characters")
-    return value
 
 
 def validate_range_cm(value):
@@ -86,9 +71,10 @@ def _refuse_null(hint: str) -> BeforeValidator:
     return BeforeValidator(check)
 
 
-ProjectName = Annotated[str, AfterValidator(lambda v: _clean_text(v, 200))]
-Notes = Annotated[str, AfterValidator(lambda v: _clean_text(v, 10_000, allow_empty=True, multiline=True))]
-SessionLabel = Annotated[str, AfterValidator(lambda v: _clean_text(v, 100))]
+check_session_label = text_policy.check_label   # the one rule for a label: create, rename, split, the CLI
+ProjectName = Annotated[str, AfterValidator(lambda v: text_policy.check_name(v, 200))]
+Notes = Annotated[str, AfterValidator(lambda v: text_policy.check_name(v, 10_000, allow_empty=True, multiline=True))]
+SessionLabel = Annotated[str, AfterValidator(check_session_label)]
 RangeCm = Annotated[Any, AfterValidator(validate_range_cm)]
 Board = Annotated[Any, AfterValidator(validate_board)]
 
@@ -139,6 +125,13 @@ class SessionPatch(_Strict):
     label: Annotated[SessionLabel | None, _refuse_null("must be a string (leave it out to keep the current label)")] = None
     range_cm: RangeCm = None
     board: Annotated[Board, _refuse_null("must be an object like " + str(BOARD_EXAMPLE).replace("'", '"'))] = None
+
+
+class SplitBody(_Strict):
+    edges_cm: list[float] | None = Field(None, description="split at these distances (cm); null: at the gaps "
+                                                              "between the measured distances")
+    label_prefix: Annotated[str | None, AfterValidator(lambda v: None if v is None else text_policy.check_name(v, 80))] \
+        = Field(None, description="the new sessions' labels start with it (default: the session's label)")
 
 
 class Session(BaseModel):
