@@ -12,7 +12,7 @@ Pure functions from the "camsensor.sensor_model/1" document (a dict) to text:
 The estimator formats (OpenVINS, Basalt, Kimera-VIO, VINS-Fusion: several files each) and the
 registry of every format, with `export_support` (which formats can express a model, and why
 not), are in `core/exports/`. Every string written into a text format passes through
-`core.text.one_line`.
+`core.text_policy.one_line`.
 
 Every YAML file opens with a comment header carrying the fitted noise model R(range),
 so formats with a fixed schema still travel with it (comments are ignored by every reader).
@@ -30,7 +30,7 @@ import re
 from .detector_noise_model import ORB_LEVELS, ORB_SCALE_FACTOR
 from .exports.command_lines import kalibr_command_comment, mrcal_command_comment, orbslam3_level_comment
 from .sensor_model_schema import CAMERA_DISTORTION
-from .text import one_line, yaml_double_quoted
+from .text_policy import one_line, yaml_double_quoted
 
 # Distortion names per model, OpenCV order (numpy-free, like this module: the CLI reads FORMATS).
 _MODEL_COEFFS = CAMERA_DISTORTION

@@ -41,6 +41,12 @@ def export_files(doc: dict, fmt: str, *, camera_name: str = DEFAULT_CAMERA_NAME,
     return {"model" + suffix: text}
 
 
+def folder_probe_name(fmt: str) -> str:
+    """A file the estimator format `fmt` always writes (the CLI checks --out's folder with it)."""
+    return {"openvins": openvins.FILES[0], "basalt": basalt.FILES[0], "kimera": kimera.FILES[1],
+            "vins": vins.PATCH_FILE}[fmt]
+
+
 def zip_bytes(files: dict[str, str]) -> bytes:
     """A zip of {name: text} (UTF-8), deterministic: fixed dates, the given order."""
     buf = io.BytesIO()
