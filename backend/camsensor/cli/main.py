@@ -497,6 +497,7 @@ def format_summary(result: dict) -> str:
     if others:
         lines.append("  alternatives: " + ", ".join(f"{a['form']} (dQAIC {a['delta_qaic']:.1f})"
                                                     if a.get("delta_qaic") is not None else a["form"] for a in others))
+    lines += terms_lines(rm)
     lines += ["", *trust_lines(result)]
     noise = model.get("detector_noise")
     if noise and noise.get("detectors"):
@@ -513,6 +514,28 @@ def format_summary(result: dict) -> str:
     for note in (model.get("trust") or {}).get("notes", []):
         lines.append(f"note: {note}")
     return "\n".join(lines)
+
+
+def terms_lines(rm: dict) -> list[str]:
+    """R per observation: each tilt and image-radius term, kept or not, and by how much QAIC prefers it."""
+    terms = rm.get("terms") or {}
+    out = []
+    for name in ("tilt", "radius"):
+        term = terms.get(name)
+        if not term:
+            continue
+        if "params" not in term:
+            out.append(f"  {name} term: left out ({term.get('reason', '')})")
+            continue
+        ci = term.get("ci95") or {}
+        a_ci = ci.get("a") or [float("nan")] * 2
+        out.append(f"  {name} term: {'KEPT' if term['kept'] else 'left out'}, m = {term['params']['a']:.3f} x "
+                   f"{term['params']['b']:+.3f} (a in [{a_ci[0]:.3f}, {a_ci[1]:.3f}]), x in "
+                   f"{term['valid_x'][0]:.3f}-{term['valid_x'][1]:.3f}, QAIC gain {term['qaic_gain']:.1f}")
+    if out:
+        out.insert(0, "R per observation, sigma = sigma(r) * m_tilt * m_radius (tilt: x = 1/cos(tilt); radius: "
+                      "x = 1 + (radius/f)^2; a term is kept when QAIC prefers it by more than 4):")
+    return out
 
 
 def _form_choice(rm: dict) -> str:

@@ -20,6 +20,7 @@ from .calibration import View, calibrate
 from .detection import Detection
 from .group_stats import group_statistics
 from .normality import henze_zirkler_test
+from .observation_model import Residuals, fit_terms, radius_x, tilt_x
 from .image_bootstrap import GROUP_CI95_KIND, ImageSums, resample_counts, studentized_group_ci95
 from .groups import (Group, bin_edges_m, measured_groups, parse_range_tag, tag_groups,
                      validate_range_m)
@@ -182,6 +183,8 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         # the image is the unit of replication: the group intervals use the fit's image resamples
         _add_group_intervals(stats, ImageSums.from_residuals(corners.residual_px, corners.range_m, corners.view_index,
                                                              *noise.image_args), noise.sums, noise.weights)
+        # R per observation: tilt and image radius, each kept only where QAIC prefers it over range alone
+        terms = _observation_terms(calibration, corners, all_groups, fit_source, used, options, boot_rng)
 
         progress("trust", 0.94)
         trust = trust_analysis(
@@ -201,6 +204,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         inputs=inputs or {"board": board.to_dict(), "sessions": [_session_dict(s) for s in sessions]},
         trust=trust.model_keys,
     )
+    sensor_model["range_model"]["terms"] = terms
     if options.detector_noise:
         progress("detector noise", 0.95)
         sensor_model["detector_noise"] = _detector_noise(board, calibration, used, corners, stats, options, pixels,
@@ -256,6 +260,23 @@ def _detector_noise(board, calibration, used, corners, stats, options: AnalysisO
     if missing:
         section["images_not_read"] = missing
     return section
+
+
+def _observation_terms(calibration, corners, groups, fit_source, used, options: AnalysisOptions, rng) -> dict:
+    """observation_model.fit_terms on the corners: tilt from each view's board normal, image radius
+    from the principal point, sigma(range) refitted as the analysis fits it (its groups and form)."""
+    cam = calibration.camera
+    T = np.asarray(calibration.T_cam_board, float)
+    variables = {"tilt": tilt_x(corners.points_cam_m, T[corners.view_index, :3, 2]),
+                 "radius": radius_x(corners.observed_px, cam.cx, cam.cy, math.sqrt(cam.fx * cam.fy))}
+
+    def range_fit(scaled_px):
+        return group_and_fit(Residuals(scaled_px, corners.range_m, corners.view_index), groups, fit_source,
+                             options.range_form).range_model
+
+    return fit_terms(corners.standardized_px(), corners.range_m, variables, corners.view_index,
+                     ([img.name for img in used], [img.session for img in used]), range_fit, group_and_fit,
+                     options.bootstrap_resamples, rng)
 
 
 def _as_calibrated(calibration, views: list[View]) -> list[View]:

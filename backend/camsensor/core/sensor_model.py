@@ -18,6 +18,7 @@ import numpy as np
 from .._version import __version__
 from .camera import Camera
 from .detector_noise_model import DetectorNoise
+from .observation_model import terms_multiplier
 from .range_model import RangeModel
 from .residuals import corner_range_m
 from .sensor_model_schema import (CAMERA_FRAME, OPENCV_DISTORTION_ORDER, PIXEL_CONVENTION, RANGE_FORM_EXPRESSIONS,
@@ -122,13 +123,30 @@ class SensorModel:
         """(N, 3) points in the camera frame (metres) -> (N, 2) pixels."""
         return self.camera.project(np.atleast_2d(np.asarray(points_cam_m, dtype=float)))
 
-    def sigma_px(self, range_m):
-        """Pixel noise sigma at `range_m` (metres, as `range_definition` says: euclidean or depth)."""
-        return self.range_model.sigma_px(range_m)
+    def sigma_px(self, range_m, tilt_rad=None, radius_px=None):
+        """Pixel noise sigma at `range_m` (metres, as `range_definition` says: euclidean or depth);
+        with `tilt_rad` (the angle between the ray and the surface normal) and `radius_px` (the
+        point's distance from the principal point), R per observation: the file's kept tilt and
+        radius terms with their own sigma(r) (range_model.terms, observation_model.py); a term
+        left out, or whose variable is not given, counts as 1."""
+        terms = self.document.get("range_model", {}).get("terms") or {}
+        if (tilt_rad is None and radius_px is None) or not terms.get("range_model"):
+            return self.range_model.sigma_px(range_m)
+        joint = RangeModel.from_dict(terms["range_model"])
+        cam = self.camera
+        m = terms_multiplier(terms, tilt_rad=tilt_rad, radius_px=radius_px, cx=cam.cx, cy=cam.cy,
+                             f_px=float(np.sqrt(cam.fx * cam.fy)))
+        return np.maximum(joint.sigma_px(range_m) * m, joint.floor_px)
 
-    def R(self, range_m) -> np.ndarray:
-        """Measurement-noise covariance in px^2: (2, 2) for a scalar range, (..., 2, 2) for an array."""
-        return self.range_model.R_px2(range_m)
+    def R(self, range_m, tilt_rad=None, radius_px=None) -> np.ndarray:
+        """Measurement-noise covariance in px^2: (2, 2) for a scalar range, (..., 2, 2) for arrays;
+        `tilt_rad` and `radius_px` as in `sigma_px` (R per observation)."""
+        if tilt_rad is None and radius_px is None:
+            return self.range_model.R_px2(range_m)
+        s = np.asarray(self.sigma_px(range_m, tilt_rad, radius_px), dtype=float)
+        out = np.zeros(s.shape + (2, 2))
+        out[..., 0, 0] = out[..., 1, 1] = s * s
+        return out
 
     def R_for_point(self, point_cam_m) -> np.ndarray:
         """R for a 3D point in the camera frame, using this model's range definition."""

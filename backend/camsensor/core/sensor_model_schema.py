@@ -237,11 +237,41 @@ def _range_model(nested: bool = True) -> dict:
         "selection": _t("string", "optional: the criterion that chose form (e.g. AIC)"),
     }
     if nested:
+        props["terms"] = _terms()
         props["per_axis"] = _t(["object", "null"], "per-axis fits {u: range model, v: range model} "
                                                    "for R = diag(sigma_u^2, sigma_v^2)",
                                additionalProperties={"$ref": "#/$defs/range_model_axis"})
     return _obj(props, required=("form", "params", "valid_range_m"), allOf=form_rules,
                 description="sigma(range) and R(range) (eq. 20-21)")
+
+
+TERM_EVALUATION = ("m = 1 for a term with kept false (or whose variable is not known); else m = max(params.a * "
+                   "min(max(x, valid_x[0]), valid_x[1]) + params.b, floor); sigma_px = max(sigma_c(r) * m_tilt * "
+                   "m_radius, sigma_c's floor_px), sigma_c = terms.range_model evaluated as the range model is; "
+                   "without tilt and radius, or no term kept: the range model alone")
+
+
+def _terms() -> dict:
+    """R per observation: the tilt and image-radius multipliers (observation_model.py)."""
+    term = _obj({
+        "variable": _t("string", "what x is: tilt: x = 1 / cos(tilt_rad); radius: x = 1 + (radius_px / f_px)^2, "
+                                 "f_px = sqrt(fx * fy)"),
+        "kept": _t("boolean", "true: QAIC prefers the term over range alone; false: m = 1"),
+        "form": _t("string", "the multiplier's form", enum=["linear"]),
+        "params": _obj({"a": NUM, "b": NUM}, required=("a", "b"), description="m(x) = a * x + b, unitless"),
+        "ci95": _t("object", "95% intervals of a and b (image bootstrap)", additionalProperties=_pair(NUM, nullable=True)),
+        "valid_x": _pair(NUM, "[lo, hi] of x over the calibration's corners; x is clamped into it"),
+        "floor": _t("number", "smallest m"),
+        "qaic_gain": _t("number", "QAIC(constant) - QAIC(linear); kept when above 4"),
+        "c_hat": NUM, "criterion": STR, "reason": _t("string", "why it could not be fitted"),
+    }, required=("variable", "kept"))
+    return _obj({"tilt": term, "radius": term,
+                 "range_model": {"$ref": "#/$defs/range_model_axis",
+                                 "description": "sigma_c(r): the range law fitted jointly with the kept terms "
+                                                "(present when a term is kept)"},
+                 "evaluation": _t("string", "how to evaluate sigma per observation, as text")},
+                description="optional: R per observation, sigma(r, tilt, radius) = sigma_c(r) * m_tilt * m_radius: "
+                            + TERM_EVALUATION)
 
 
 def _validation() -> dict:

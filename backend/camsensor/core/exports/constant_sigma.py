@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 from ..sensor_model_schema import RANGE_FORM_EXPRESSIONS
 
+TERMS = ("tilt", "radius")     # range_model.terms' multipliers (observation_model.TERMS; numpy-free here)
+
 DEFAULT_FLOOR_PX = 0.01        # range_model.DEFAULT_MIN_FLOOR_PX, for files written without floor_px
 _GRID = 2001                   # ranges the largest sigma is searched over (endpoints included)
 
@@ -99,6 +101,18 @@ def detector_bands(doc: dict, detector: str) -> list[dict] | None:
     return bands or None
 
 
+def terms_largest(terms: dict | None) -> float:
+    """The largest product of the kept tilt and radius multipliers (range_model.terms) over their
+    valid x: each is linear there, so at one of the ends."""
+    out = 1.0
+    for name in TERMS:
+        term = (terms or {}).get(name) or {}
+        if term.get("kept"):
+            a, b = term["params"]["a"], term["params"]["b"]
+            out *= max(max(a * x + b for x in term["valid_x"]), term["floor"])
+    return out
+
+
 def _band_at(bands: list[dict], range_m: float) -> dict:
     for band in bands:
         lo, hi = band["range_m"]
@@ -156,6 +170,14 @@ def constant_sigma(doc: dict, *, working_range_m: float | None = None, detector:
             sigma, at = values[k], grid[k]
         what = "the checkerboard corners' sigma(range)"
         span = (lo, hi)
+        terms = rm.get("terms") or {}
+        if working is None and terms.get("range_model") and terms_largest(terms) > 1.0:
+            # R per observation: the worst tilt and radius with the range law fitted beside them
+            joint = [corner_sigma_px(terms["range_model"], r) * terms_largest(terms) for r in grid]
+            k = max(range(_GRID), key=joint.__getitem__)
+            if joint[k] > sigma:
+                sigma, at = joint[k], grid[k]
+                what += " at its largest tilt and radius terms"
     if working is not None:
         rule = "working range"
         lines = [f"{key} = {sigma:.4g} px: {what} at the working range {working:.3g} m"]
