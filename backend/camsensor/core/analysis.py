@@ -272,7 +272,7 @@ def _observation_terms(calibration, corners, groups, fit_source, used, options: 
 
     def range_fit(scaled_px):
         return group_and_fit(Residuals(scaled_px, corners.range_m, corners.view_index), groups, fit_source,
-                             options.range_form).range_model
+                             options.range_form, per_axis=False).range_model
 
     return fit_terms(corners.standardized_px(), corners.range_m, variables, corners.view_index,
                      ([img.name for img in used], [img.session for img in used]), range_fit, group_and_fit,
@@ -306,23 +306,24 @@ class NoiseFit:
 
 
 def group_and_fit(corners, groups: list[Group], fit_source: str, form: str, images: tuple | None = None,
-                  n_resamples: int = 999, rng: np.random.Generator | None = None) -> NoiseFit:
+                  n_resamples: int = 999, rng: np.random.Generator | None = None, per_axis: bool = True) -> NoiseFit:
     """sigma(range) from grouped residuals: each group's noise sigma (the leverage-corrected
     residuals: sigma(range) describes the corner noise) and the range model fitted to the groups
     of `fit_source`. images: (names, sessions) of the views, in order: the fit's intervals then
-    come from the image bootstrap (resampled within sessions, core/image_bootstrap.py)."""
+    come from the image bootstrap (resampled within sessions, core/image_bootstrap.py); per_axis:
+    also fit sigma_u and sigma_v."""
     noise_px = corners.standardized_px()
     sigmas = [GroupSigma.from_residuals(g.label, noise_px[g.index], corners.range_m[g.index])
               if g.index.size >= 2 else None for g in groups]
     chosen = [i for i, (g, s) in enumerate(zip(groups, sigmas)) if g.source == fit_source and s is not None]
     fit_input = [sigmas[i] for i in chosen]
     if images is None:
-        return NoiseFit(sigmas, fit_input, fit_range_model(fit_input, form=form))
+        return NoiseFit(sigmas, fit_input, fit_range_model(fit_input, form=form, per_axis=per_axis))
     keys = [f"{g.source}:{g.label}" for g in groups]
     image_args = ([g.index for g in groups], keys, *images)
     sums = ImageSums.from_residuals(noise_px, corners.range_m, corners.view_index, *image_args)
     weights = resample_counts(sums.stratum, n_resamples, rng if rng is not None else np.random.default_rng(0))
-    model = fit_range_model(fit_input, form=form, n_resamples=n_resamples, weights=weights,
+    model = fit_range_model(fit_input, form=form, n_resamples=n_resamples, weights=weights, per_axis=per_axis,
                             images=sums.select([keys[i] for i in chosen], [groups[i].label for i in chosen]))
     return NoiseFit(sigmas, fit_input, model, sums, weights, image_args)
 

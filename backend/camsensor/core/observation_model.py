@@ -86,7 +86,7 @@ def _linear(name: str, x: np.ndarray, scaled_px: np.ndarray, view_index: np.ndar
     if len(groups) < 3 or np.ptp(x) <= 1e-9:
         return None
     return group_and_fit(Residuals(scaled_px, x, view_index), groups, "measured", "linear", images=images,
-                         n_resamples=n_resamples, rng=rng).range_model
+                         n_resamples=n_resamples, rng=rng, per_axis=False).range_model   # a multiplier of both axes
 
 
 def _normalised(fit, x: np.ndarray) -> tuple[float, float, float]:
@@ -106,7 +106,7 @@ def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np
     fits sigma(range) to scaled noise residuals as the analysis does (its groups and form);
     `variables` = {"tilt": x_t, "radius": x_r} per corner; `images` = (names, sessions)."""
     names = [n for n in TERMS if n in variables]
-    active = list(names)
+    active, dropped_entries = list(names), {}
     for _round in range(len(names) + 1):
         m = {n: np.ones(len(range_m)) for n in names}
         linear = {}
@@ -122,10 +122,11 @@ def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np
                 a, b, _s = _normalised(fit, variables[n])
                 m[n] = np.maximum(a * np.clip(variables[n], *fit.valid_range_m) + b, fit.floor_px / _s)
         terms = {}
-        for n in names:
-            terms[n] = _decide(n, active, variables[n], noise_px, sigma, m, names, view_index, images, group_and_fit,
-                               n_resamples, rng)
+        for n in names:    # a term dropped in an earlier round keeps the entry that dropped it
+            terms[n] = dropped_entries.get(n) or _decide(n, variables[n], noise_px, sigma, m, names, view_index,
+                                                         images, group_and_fit, n_resamples, rng)
         dropped = [n for n in active if not terms[n]["kept"]]
+        dropped_entries.update({n: terms[n] for n in dropped})
         if not dropped:
             break
         active = [n for n in active if n not in dropped]
@@ -135,12 +136,10 @@ def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np
     return terms
 
 
-def _decide(name, active, x, noise_px, sigma, m, names, view_index, images, group_and_fit, n_resamples, rng) -> dict:
+def _decide(name, x, noise_px, sigma, m, names, view_index, images, group_and_fit, n_resamples, rng) -> dict:
     """A term's entry: its bootstrap fit given sigma_c and the other terms, scaled to RMS 1, and
     whether QAIC keeps the linear multiplier over the constant one."""
     entry = {"variable": VARIABLES[name], "kept": False, "form": "linear"}
-    if name not in active:
-        return {**entry, "reason": "QAIC preferred range alone (the constant multiplier)"}
     others = np.prod([m[o] for o in names if o != name], axis=0)
     fit = _linear(name, x, noise_px / (sigma * others)[:, None], view_index, group_and_fit, images, n_resamples, rng)
     if fit is None:
