@@ -69,6 +69,7 @@ BENCHES = (
     Bench("Trust", "bench_trust.py", quick=True, minutes=0.3),
     Bench("Interval coverage", "bench_coverage.py", minutes=1),
     Bench("SLAM", "bench_slam.py", quick=True, minutes=0.3),
+    Bench("R per observation", "bench_observation_terms.py", quick=True, minutes=0.5),
     Bench("Front-end feature noise", "bench_detector_noise.py", minutes=4),
     Bench("Estimator defaults in SLAM", "bench_front_ends.py", ("--seeds", "20", "--steps", "8225"), minutes=15,
           timeout_s=5400),
