@@ -47,6 +47,16 @@ def test_detector_noise_table_and_estimator_downloads(page, servers, shot):
         entry = section["detectors"][row[0].lower()]
         bands = [("≥" if b.get("gate_limited") else "") + f"{b['sigma_px']:.3f}" for b in entry["bands"]]
         assert row[1:-2] == bands and row[-1] == str(entry["n"])
+    # R per observation: the terms as the model file holds them
+    terms = server.api(f"/api/analyses/{aid}/result")["sensor_model"]["range_model"]["terms"]
+    cells = page.evaluate("""() => [...document.querySelectorAll('#observation-terms-table tbody tr')]
+      .map((tr) => [...tr.querySelectorAll('td')].map((td) => td.textContent))""")
+    assert [c[0] for c in cells] == ["tilt", "radius"]
+    for c in cells:
+        t = terms[c[0]]
+        assert c[1] == ("yes" if t["kept"] else "no")
+        if "params" in t:
+            assert c[2].startswith(f"{t['params']['a']:.3f} x") and c[5] == f"{t['qaic_gain']:.1f}"
     page.locator("#detector-noise").scroll_into_view_if_needed()
     shot(page, "detector-noise-table")
 

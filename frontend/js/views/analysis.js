@@ -516,6 +516,7 @@ function rangeSection(rp, res, truth) {
         rm.form === "linear" ? h("p", {}, `a = ${fmt(rm.a_px_per_m, 4)} px/m (95% CI ${fmt(ci.a?.[0], 4)} … ${fmt(ci.a?.[1], 4)}), b = ${fmt(rm.b_px, 4)} px (95% CI ${fmt(ci.b?.[0], 4)} … ${fmt(ci.b?.[1], 4)}), r² = ${fmt(rm.r2, 4)}`) : null,
         table(["r [m]", "σ(r) [px]", "R(r) diagonal [px²]"], F.rangeSamples(rp).map((x) => [fmt(x.range_m, 2), fmt(x.sigma_px, 4), sig(x.R_px2_diag, 4)]), { class: "list", id: "range-samples" }),
         perAxis.length ? h("div", {}, h("p", { class: "help" }, "Per axis:"), h("ul", { class: "mono small" }, perAxis)) : null,
+        observationTermsTable(rm.terms),
         detectorNoiseTable(res.sensor_model.detector_noise))),
     h("h3", {}, "Alternative forms"),
     table(["Form", "Formula", qaic ? "ΔQAIC" : "ΔAIC", qaic ? "QAIC weight" : "Akaike weight",
@@ -528,6 +529,24 @@ function rangeSection(rp, res, truth) {
     (rm.warnings || []).length ? h("div", { class: "notice warn", id: "range-warnings" }, h("strong", {}, "Warnings"), h("ul", {}, rm.warnings.map((n) => h("li", {}, n)))) : null,
     (rm.notes || []).length ? h("div", { id: "range-notes" }, h("h3", {}, "Notes on the fit"), h("ul", { class: "notes-list" }, rm.notes.map((n) => h("li", {}, n)))) : null,
     truth?.sigma_curve?.range_m?.length ? h("p", { class: "help", id: "truth-note" }, `Dashed: the truth these images were rendered with, ${truth.sigma_formula}. The measured σ sits a little above it where the detector's own error adds.`) : null);
+}
+
+/** R per observation (range_model.terms): the tilt and image-radius multipliers of σ, each kept
+ * only where QAIC prefers it over range alone (docs/sensor-model.md). */
+function observationTermsTable(terms) {
+  if (!terms) return null;
+  const rows = ["tilt", "radius"].filter((n) => terms[n]).map((n) => {
+    const t = terms[n];
+    if (!t.params) return [n, "no", h("span", { class: "muted" }, t.reason || "not fitted"), "", "", ""];
+    const ci = t.ci95?.a || [];
+    return [n, t.kept ? "yes" : "no", `${fmt(t.params.a, 3)} x ${t.params.b < 0 ? "−" : "+"} ${fmt(Math.abs(t.params.b), 3)}`,
+      `${fmt(ci[0], 3)} … ${fmt(ci[1], 3)}`, `${fmt(t.valid_x[0], 3)}–${fmt(t.valid_x[1], 3)}`, fmt(t.qaic_gain, 1)];
+  });
+  if (!rows.length) return null;
+  return h("div", { id: "observation-terms" },
+    h("h3", {}, "R per observation: tilt and image radius"),
+    h("p", { class: "help" }, "σ(r, tilt, radius) = σ_c(r) · m_tilt · m_radius, m = a x + b with x = 1/cos(tilt) (the ray against the board normal) or x = 1 + (radius/f)² (distance from the principal point); a term is kept when QAIC prefers it over range alone by more than 4. load_model(...).R(r, tilt_rad=..., radius_px=...) evaluates it."),
+    table(["Term", "Kept", "m(x)", "a 95% CI", "x range", "QAIC gain"], rows, { class: "list", id: "observation-terms-table" }));
 }
 
 /** The noise of the features SLAM front ends track, per range band, beside the corners' σ
