@@ -525,3 +525,16 @@ def test_names_with_bidi_and_line_separators_are_shown_as_one_plain_line(result)
     for ch in ("\u202e", "\u2028", "\x1b"):
         assert ch not in page
     assert "gnp.thgie injected" in page
+
+
+def test_r_of_range_section_lists_the_observation_terms(real_result):
+    # oracle: the model file's own terms entries, as the report formats them (kept, QAIC gain)
+    page = render_report_html(real_result, "terms")
+    terms = real_result["sensor_model"]["range_model"]["terms"]
+    section = page[page.index('<section id="r-of-range">'):page.index('<section id="warnings">')]
+    for name in ("tilt", "radius"):
+        t = terms[name]
+        kept = "yes" if t["kept"] else "no"
+        assert f"<td>{name}</td><td>{kept}</td>" in section
+        if "params" in t:
+            assert f"<td>{t['qaic_gain']:.1f}</td>" in section

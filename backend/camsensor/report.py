@@ -265,7 +265,28 @@ def _r_of_range_html(result: dict) -> str:
     at = np.array(sorted({lo, (lo + hi) / 2, hi}))
     rows = [[f"{r * 100:.0f} cm", _fmt(s), _matrix_html(R)]
             for r, s, R in zip(at, model.sigma_px(at), model.R_px2(at).tolist())]
-    return out + _table(["Range", "σ (px)", "R (px²)"], rows)
+    return out + _table(["Range", "σ (px)", "R (px²)"], rows) + _terms_html(rm.get("terms"))
+
+
+def _terms_html(terms: dict | None) -> str:
+    """R per observation: the tilt and image-radius multipliers, kept or not (docs/sensor-model.md)."""
+    rows = []
+    for name in ("tilt", "radius"):
+        t = (terms or {}).get(name)
+        if not t:
+            continue
+        if "params" not in t:
+            rows.append([name, "no", _e(t.get("reason", "not fitted")), "–", "–", "–"])
+            continue
+        ci = (t.get("ci95") or {}).get("a") or [None, None]
+        rows.append([name, "yes" if t["kept"] else "no", f"{_fmt(t['params']['a'], 3)} x + ({_fmt(t['params']['b'], 3)})",
+                     f"{_fmt(ci[0], 3)} … {_fmt(ci[1], 3)}", f"{_fmt(t['valid_x'][0], 4)}–{_fmt(t['valid_x'][1], 4)}",
+                     f"{t['qaic_gain']:.1f}"])
+    if not rows:
+        return ""
+    return ("<p>R per observation: σ(r, tilt, radius) = σ_c(r) · m_tilt · m_radius, m = a x + b with x = 1/cos(tilt) "
+            "or x = 1 + (radius/f)²; a term is kept when QAIC prefers it over range alone by more than 4.</p>"
+            + _table(["Term", "Kept", "m(x)", "a 95% CI", "x range", "QAIC gain"], rows, "num"))
 
 
 def _detector_noise_html(result: dict) -> str:
