@@ -30,7 +30,7 @@ from cluster import LocalDaskCluster  # noqa: E402
 from fastapi.testclient import TestClient  # noqa: E402
 from machine import cpu_model  # noqa: E402
 
-from camsensor.service.app import create_app  # noqa: E402
+from camsensor.api.app import create_app  # noqa: E402
 from camsensor.settings import Settings  # noqa: E402
 
 TERMINAL = ("succeeded", "failed", "interrupted", "cancelled")

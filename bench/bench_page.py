@@ -215,7 +215,7 @@ def free_port() -> int:
 
 def start_server(data_dir: Path, log_path: Path):
     port = free_port()
-    code = ("from camsensor.service.run import serve; "
+    code = ("from camsensor.api.serve import serve; "
             f"serve(host='127.0.0.1', port={port}, data_dir={str(data_dir)!r}, demo=False, workers=1, "
             "log_level='warning')")
     log = open(log_path, "w")

@@ -13,7 +13,7 @@ from contextlib import contextmanager
 import pytest
 from fastapi.testclient import TestClient
 
-from camsensor.service.app import create_app
+from camsensor.api.app import create_app
 from camsensor.settings import Settings
 
 CHROMIUM = "/usr/bin/chromium"

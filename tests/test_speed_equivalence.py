@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from camsensor.service.jobs import pool as batch
+from camsensor.service.jobs import file_detection
 from camsensor.core import calibration
 from camsensor.core.board import BoardSpec
 from camsensor.core.calibration import View, calibrate
@@ -41,10 +41,10 @@ def image_paths(tmp_path_factory):
 @pytest.mark.parametrize("start_method", ["fork", "spawn"])
 def test_parallel_detection_equals_serial(image_paths, start_method, monkeypatch):
     # The CLI's pool forks where that is safe and spawns elsewhere: both must give the serial answers.
-    monkeypatch.setattr(batch, "_one_run_start_method", lambda: start_method)
-    serial = batch.detect_files(image_paths, BOARD, workers=1)
+    monkeypatch.setattr(file_detection, "_one_run_start_method", lambda: start_method)
+    serial = file_detection.detect_files(image_paths, BOARD, workers=1)
     seen = []
-    parallel = batch.detect_files(image_paths, BOARD, workers=2, progress=lambda done, total, det: seen.append(done))
+    parallel = file_detection.detect_files(image_paths, BOARD, workers=2, progress=lambda done, total, det: seen.append(done))
     assert sum(d.found for d in serial) == len(image_paths) - 1 and not serial[-1].found
     _same_detections(serial, parallel)
     assert seen == list(range(1, len(image_paths) + 1))
@@ -58,19 +58,19 @@ def test_the_cli_pool_forks_only_without_other_threads():
     other.start()
     try:
         # another thread could hold a lock (logging, a queue) that a forked child would wait on forever
-        assert batch._one_run_start_method() == "spawn"
+        assert file_detection._one_run_start_method() == "spawn"
     finally:
         stop.set()
         other.join()
 
 
 def test_one_opencv_thread_gives_the_same_corners(image_paths):
-    # The pool's workers run cv2 on one thread (batch.worker_init); the serial path uses the default.
+    # The pool's workers run cv2 on one thread (pool.worker_init); the serial path uses the default.
     before = cv2.getNumThreads()
     try:
-        default = batch.detect_files(image_paths, BOARD, workers=1)
+        default = file_detection.detect_files(image_paths, BOARD, workers=1)
         cv2.setNumThreads(1)
-        single = batch.detect_files(image_paths, BOARD, workers=1)
+        single = file_detection.detect_files(image_paths, BOARD, workers=1)
     finally:
         cv2.setNumThreads(before)
     _same_detections(default, single)
@@ -117,18 +117,18 @@ def test_covariance_and_leverage_from_the_solvers_last_jacobian_equal_a_fresh_on
 def test_summary_leaves_out_only_plot_data_that_the_group_view_serves():
     """/result drops each group's plot data (hist, qq, scatter: ~60 KB per group); /groups/{i}
     still serves it. Oracle: the full stored document; tolerance: none (same values)."""
-    from camsensor.api import result_views
+    from camsensor.api import result_slices
 
     groups = [{"label": f"g{i}", "n": 10 + i, "sigma_px": [0.1, 0.2], "tests": {"u": {"geary": {"U": 1.0}}},
                "hist": {"u": {"edges": [0, 1], "counts": [3]}}, "qq": {"u": {"theoretical": [0.0]}},
                "scatter": {"du_px": [0.1, -0.2], "dv_px": [0.3, 0.0], "step": 1}} for i in range(3)]
     doc = {"sensor_model": {"camera": {}}, "images": [], "corners": {"u_px": [1.0]}, "range_plot": {"points": []},
            "groups": groups}
-    summary = result_views.summary(doc)
+    summary = result_slices.summary(doc)
     assert "corners" not in summary and "range_plot" not in summary
     for i, (short, full) in enumerate(zip(summary["groups"], groups)):
         assert short == {**{k: v for k, v in full.items() if k not in ("hist", "qq", "scatter")}, "index": i}
-        assert result_views.group(doc, 1, i) == {**full, "index": i}
+        assert result_slices.group(doc, 1, i) == {**full, "index": i}
 
 
 @pytest.mark.parametrize("model, rtol", [("paper", 1e-12), ("opencv5", 1e-12), ("rational", 1e-7)])

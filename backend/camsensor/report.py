@@ -355,7 +355,7 @@ def _plot_div(figure: str, group: int | None = None) -> str:
 
 def plot_views(result: dict) -> dict:
     """The slices of the result the figure builders take, shaped as the API serves them to the
-    dashboard (api/result_views.py: groups with their index, the range plot with the range model)."""
+    dashboard (api/result_slices.py: groups with their index, the range plot with the range model)."""
     corners = result.get("corners", {})
     return {
         "images": result.get("images", []),

@@ -67,6 +67,9 @@ class Settings:
     max_event_streams: int = 100                   # open /events streams, in total
     max_event_streams_per_client: int = 10         # ... and per client address
     workers: int = field(default_factory=default_workers)   # analysis / detection processes
+    preview_workers: int = 1                       # processes for previews and comparisons (a user waits for them)
+    detect_time_limit_s: float = 120.0             # a detection finishing no image for this long has its worker replaced
+    preview_time_limit_s: float = 20.0             # ... a preview or a comparison taking longer
     detect_on_upload: bool = True                  # find corners in the background right after upload
     api_token: str | None = None                   # when set, /api/* (but /api/health) needs Bearer auth
     cors_origins: tuple[str, ...] = ()             # empty = CORS off
@@ -77,6 +80,11 @@ class Settings:
     dask_data: str = "auto"                        # images to workers: auto (read if visible, else send) | shared | send
     dask_data_dir: Path | None = None              # the data dir as the workers see it (default: the same path)
     dask_wait_s: float = 10.0                      # how long a job waits for the scheduler and for a worker
+    # The scheduler is a trust boundary (docs/security.md): off loopback, tls:// with these files (mutual TLS) ...
+    dask_tls_ca_file: Path | None = None           # the CA that signed the scheduler's and the workers' certificates
+    dask_tls_cert: Path | None = None              # this server's certificate (signed by that CA) ...
+    dask_tls_key: Path | None = None               # ... and its key
+    dask_private_network: bool = False             # ... or plain tcp:// on a network only trusted machines reach
 
     def __post_init__(self):
         # Accept the loose types environment variables and CLI flags arrive in.
@@ -87,23 +95,23 @@ class Settings:
         object.__setattr__(self, "cors_origins", tuple(self.cors_origins))
         if self.api_token == "":
             object.__setattr__(self, "api_token", None)
-        for name in ("dask_scheduler", "dask_data_dir"):
+        for name in ("dask_scheduler", "dask_data_dir", "dask_tls_ca_file", "dask_tls_cert", "dask_tls_key"):
             if getattr(self, name) == "":
                 object.__setattr__(self, name, None)
-        if self.dask_data_dir is not None:
-            object.__setattr__(self, "dask_data_dir", Path(self.dask_data_dir))
+            elif name != "dask_scheduler" and getattr(self, name) is not None:
+                object.__setattr__(self, name, Path(getattr(self, name)).expanduser())
         if self.dask_data not in ("auto", "shared", "send"):
             raise ValueError(f"{ENV_PREFIX}DASK_DATA must be auto, shared or send, got {self.dask_data!r}")
         if not self.dask_wait_s >= 0:
             raise ValueError(f"{ENV_PREFIX}DASK_WAIT_S must be a number of seconds >= 0, got {self.dask_wait_s!r}")
-        for name in ("port", "max_zip_members", "max_files_per_request", "workers", "max_event_streams",
-                     "max_event_streams_per_client"):
+        for name in ("port", "max_zip_members", "max_files_per_request", "workers", "preview_workers",
+                     "max_event_streams", "max_event_streams_per_client"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{ENV_PREFIX}{name.upper()} must be at least 1, got {getattr(self, name)!r}")
         if self.max_decode_mb is None:
             object.__setattr__(self, "max_decode_mb", default_decode_mb(self.workers))
         for name in ("max_upload_mb", "max_image_megapixels", "max_zip_mb", "max_zip_unpacked_mb", "max_zip_ratio",
-                     "max_decode_mb", "project_quota_mb", "max_json_mb"):
+                     "max_decode_mb", "project_quota_mb", "max_json_mb", "detect_time_limit_s", "preview_time_limit_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{ENV_PREFIX}{name.upper()} must be a positive number, got {getattr(self, name)!r}")
 

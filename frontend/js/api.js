@@ -67,6 +67,7 @@ const del = (p) => request("DELETE", p);
 
 export const api = {
   health: () => get("/api/health"),
+  executor: () => get("/api/executor"),
   // projects
   projects: () => get("/api/projects"),
   project: (id) => get(`/api/projects/${id}`),
@@ -83,6 +84,7 @@ export const api = {
   images: (sessionId) => get(`/api/sessions/${sessionId}/images`),
   image: (id) => get(`/api/images/${id}`),
   setExcluded: (id, excluded) => patch(`/api/images/${id}`, { excluded }),
+  setExcludedMany: (projectId, imageIds, excluded) => patch(`/api/projects/${projectId}/images`, { image_ids: imageIds, excluded }),
   deleteImage: (id) => del(`/api/images/${id}`),
   imageFileUrl: (id) => withToken(`/api/images/${id}/file`),
   /** A JPEG any browser shows (TIFF, 16-bit, PGM, alpha too); size 0 = native; corners drawn if asked. */

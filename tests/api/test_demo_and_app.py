@@ -86,7 +86,7 @@ def test_placeholder_without_a_frontend(make_client, tmp_path):
 def test_one_server_per_data_dir(make_client, data_dir):
     from fastapi.testclient import TestClient
 
-    from camsensor.service.app import create_app
+    from camsensor.api.app import create_app
     from camsensor.settings import Settings
 
     with make_client():

@@ -109,13 +109,13 @@ def test_analysis_without_a_usable_image_fails_with_the_reason(client, demo):
 
 def test_detections_go_out_in_chunks_and_every_image_gets_its_own_row(tmp_path):
     """40 stored images (one of them not an image) on 2 workers: 2 images per worker task
-    (batch.chunk_size). Oracle: detecting each file alone in this process (jobs.detect_task's
+    (file_detection.chunk_size). Oracle: detecting each file alone in this process (detect_image's
     own path); every image must get its row, the broken one its reason."""
     import hashlib
     import shutil
     from pathlib import Path
 
-    from camsensor.service.jobs.pool import chunk_size
+    from camsensor.service.jobs.file_detection import chunk_size
     from camsensor.core.board import BoardSpec
     from camsensor.core.detection import Detection, detect_bytes
     from camsensor.service.jobs import JobRunner

@@ -1,5 +1,5 @@
 """A direct link to a finished analysis comes with its data's preload links in the HTML
-(service/app.py `_result_preloads`), so the browser asks for them before any script runs; any
+(api/app.py `_result_preloads`), so the browser asks for them before any script runs; any
 other page, or any analysis without a result, gets none."""
 
 from __future__ import annotations

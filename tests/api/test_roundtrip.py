@@ -42,7 +42,7 @@ def test_round_trip(client, demo, tmp_path):
     assert all("qq" not in g and "hist" not in g for g in summary["groups"])
     assert [g["index"] for g in summary["groups"]] == list(range(len(summary["groups"])))
     assert "geary" in summary["groups"][0]["tests"]["u"]
-    # encoded once (result_views.encoded): the same bytes again, and plain JSON for a client without gzip
+    # encoded once (result_cache.encoded): the same bytes again, and plain JSON for a client without gzip
     again = client.get(f"/api/analyses/{aid}/result", headers={"Accept-Encoding": "gzip"})
     assert again.headers["content-encoding"] == "gzip" and again.json() == summary
     plain = client.get(f"/api/analyses/{aid}/result", headers={"Accept-Encoding": "identity"})

@@ -12,10 +12,10 @@ import os
 import time
 from pathlib import Path
 
-from camsensor.service.jobs.executors import dask_tasks
+from camsensor.service.jobs import analysis_task
 
 # setdefault: a worker may run the preload more than once; wrap the original only
-_analysis_result = dask_tasks.__dict__.setdefault("_ungated_analysis_result", dask_tasks.analysis_result)
+_analysis_result = analysis_task.__dict__.setdefault("_ungated_analysis_result", analysis_task.analysis_result)
 
 
 def _gated_analysis_result(inputs, cached, analysis_id, progress, executor):
@@ -33,4 +33,4 @@ def _gated_analysis_result(inputs, cached, analysis_id, progress, executor):
     return _analysis_result(inputs, cached, analysis_id, progress, executor)
 
 
-dask_tasks.analysis_result = _gated_analysis_result
+analysis_task.analysis_result = _gated_analysis_result

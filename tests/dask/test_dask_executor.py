@@ -27,7 +27,7 @@ from api_helpers import project_with_demo_images, wait_for  # noqa: E402
 from fastapi.testclient import TestClient  # noqa: E402
 
 from camsensor.core.board import BoardSpec  # noqa: E402
-from camsensor.service.app import create_app  # noqa: E402
+from camsensor.api.app import create_app  # noqa: E402
 from camsensor.settings import Settings  # noqa: E402
 from camsensor.store import repo  # noqa: E402
 
@@ -127,12 +127,16 @@ def gate(gate_dir):
 
 # ------------------------------------------------------------------------------------ results
 
-def test_health_reports_the_dask_executor_and_its_workers(cluster, tmp_path):
-    with app_client(tmp_path / "data", dask_scheduler=cluster.address) as client:
+def test_health_reports_the_dask_executor_and_its_workers_but_not_its_address(cluster, tmp_path):
+    with app_client(tmp_path / "data", dask_scheduler=cluster.address, api_token="t0ken") as client:
         health = deadline_wait(lambda: (h := client.get("/api/health").json())["executor"]["workers"] == 2 and h,
                                "health reports both workers")
+        assert client.get("/api/executor").status_code == 401   # the address is behind the token
+        full = client.get("/api/executor", headers={"Authorization": "Bearer t0ken"}).json()
     assert health["status"] == "ok"
-    assert health["executor"] == {"kind": "dask", "workers": 2, "scheduler": cluster.address, "message": None}
+    assert health["executor"] == {"kind": "dask", "workers": 2, "scheduler": None, "message": None}
+    assert cluster.address.split("://")[1] not in str(health)
+    assert full == {"kind": "dask", "workers": 2, "scheduler": cluster.address, "message": None}
 
 
 @pytest.mark.parametrize("data_mode, mount", [
@@ -249,7 +253,11 @@ def test_an_unreachable_scheduler_fails_jobs_with_the_reason_and_the_server_keep
         health = client.get("/api/health")
         assert health.status_code == 200 and health.json()["status"] == "ok"
         executor = health.json()["executor"]
-        assert (executor["kind"], executor["workers"], executor["scheduler"]) == ("dask", 0, address)
+        assert (executor["kind"], executor["workers"], executor["scheduler"]) == ("dask", 0, None)
+        assert executor["message"].startswith("cannot reach the Dask scheduler at (its address: GET /api/executor)")
+        assert address not in health.text   # no address without the token (health needs none)
+        full = client.get("/api/executor").json()   # this server has no token: every route is open
+        assert full["scheduler"] == address and full["message"].startswith(f"cannot reach the Dask scheduler at {address}")
 
 
 # ------------------------------------------------------------------------------------ simulations and the CLI

@@ -37,7 +37,7 @@ class Server:
         self.port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.log_path = data_dir.parent / f"server-{self.port}.log"
-        code = ("from camsensor.service.run import serve; "
+        code = ("from camsensor.api.serve import serve; "
                 f"serve(host='127.0.0.1', port={self.port}, data_dir={str(data_dir)!r}, demo={demo!r}, "
                 "workers=2, log_level='warning')")
         self.log = open(self.log_path, "w")

@@ -39,13 +39,14 @@ def assert_only_added(before: dict, after: dict) -> None:
 
 
 def detect_now(client, session_id: int) -> dict[str, dict]:
-    """Run the worker's detection (jobs.detect_task) in-process; {image name: detection status}."""
+    """Run the worker's detection (jobs.detect_image) in-process and store it as the runner does;
+    {image name: detection status}."""
     store = client.app.state.store
     with store.connect() as conn:
         board = repo.session_board(conn, session_id)
         for image_id, file_name, name in repo.undetected_images(conn, session_id):
-            jobs.detect_task(str(store.db_path), str(store.files.path(file_name)), image_id, board.to_dict(),
-                             repo.board_key(board), name)
+            repo.save_detection(conn, image_id, repo.board_key(board),
+                                jobs.detect_image(str(store.files.path(file_name)), board, name))
     return {img["name"]: img for img in client.get(f"/api/sessions/{session_id}/images").json()}
 
 
@@ -230,7 +231,7 @@ def analysed(tmp_path_factory):
     """One app, several projects, one analysis each (one worker pool for all: keeps the run short)."""
     from fastapi.testclient import TestClient
 
-    from camsensor.service.app import create_app
+    from camsensor.api.app import create_app
     from camsensor.settings import Settings
 
     g = corpus.good_views()

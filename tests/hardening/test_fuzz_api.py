@@ -24,7 +24,7 @@ from schemathesis.checks import positive_data_acceptance
 
 import corpus
 import hstate
-from camsensor.service.app import create_app
+from camsensor.api.app import create_app
 from camsensor.settings import Settings
 
 MAX_EXAMPLES = 10

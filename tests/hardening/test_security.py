@@ -124,7 +124,7 @@ def test_token_never_reaches_the_access_log(token_server):
 
 
 def test_redaction_filter_keeps_other_parameters():
-    from camsensor.service.run import RedactToken
+    from camsensor.api.serve import RedactToken
 
     record = logging.LogRecord("uvicorn.access", logging.INFO, __file__, 1, '%s - "%s %s HTTP/%s" %d',
                                ("127.0.0.1:5", "GET", "/api/x?format=ros&access_token=abc&y=1", "1.1", 200), None)

@@ -70,9 +70,77 @@ def test_the_cycle_finder_finds_a_cycle():
 def test_the_graph_sees_imports_inside_functions():
     graph = import_graph()
     # service.run imports the app inside serve(), so uvicorn loads only when serving
-    assert "camsensor.service.app" in graph["camsensor.service.run"]
+    assert "camsensor.api.app" in graph["camsensor.api.serve"]
 
 
 def test_no_import_cycles():
     cycle = find_cycle(import_graph())
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+# --- packages point one way: cli -> api -> service -> store -> core ------------------------------
+# A package may import any package below it, never one above it or beside it. The top-level
+# modules take their place in the same order: report.py sits beside service (the API and the CLI
+# use it; it uses the core), settings, vendor and _version below everything but the core's purity
+# rules (core/ imports only _version: tests/core/test_purity.py), and the package root (load_model)
+# just above the core.
+LAYERS = {"cli": 6, "api": 5, "service": 4, "report": 4, "store": 3, "camsensor": 2.5, "core": 2,
+          "settings": 1, "vendor": 1, "_version": 0}
+
+
+def layer_of(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "camsensor"
+
+
+def direction_violations(graph: dict[str, set[str]]) -> list[str]:
+    bad = []
+    for module, targets in graph.items():
+        for target in targets:
+            a, b = layer_of(module), layer_of(target)
+            if a != b and LAYERS[b] >= LAYERS[a]:
+                bad.append(f"{module} ({a}) imports {target} ({b})")
+    return sorted(bad)
+
+
+def test_every_module_has_a_layer():
+    assert {layer_of(m) for m in import_graph()} <= set(LAYERS)
+
+
+def test_the_direction_check_sees_an_upward_import():
+    assert direction_violations({"camsensor.service.x": {"camsensor.api.y"},
+                                 "camsensor.api.y": {"camsensor.service.x"}}) == [
+        "camsensor.service.x (service) imports camsensor.api.y (api)"]
+    assert direction_violations({"camsensor.service.x": {"camsensor.report"}}) != []   # beside it, not below
+
+
+def test_packages_point_one_way():
+    bad = direction_violations(import_graph())
+    assert not bad, "imports against the direction cli -> api -> service -> store -> core:\n" + "\n".join(bad)
+
+
+# --- one writer: what runs in a worker never touches the store ------------------------------------
+WORKER_SIDE = ("camsensor.service.jobs.analysis_task", "camsensor.service.jobs.simulation_task",
+               "camsensor.service.jobs.preview_task", "camsensor.service.jobs.compare_task",
+               "camsensor.service.jobs.demo_task", "camsensor.service.jobs.channel", "camsensor.service.jobs.pool",
+               "camsensor.service.jobs.outcome", "camsensor.service.jobs.executors.dask_tasks")
+
+
+def reachable(graph: dict[str, set[str]], start: str) -> set[str]:
+    seen, todo = set(), [start]
+    while todo:
+        module = todo.pop()
+        if module not in seen:
+            seen.add(module)
+            todo.extend(graph[module])
+    return seen
+
+
+def test_the_worker_side_never_imports_the_store():
+    """Workers return results and report progress as events; only the web process writes SQLite
+    (service/jobs/runner.py). Oracle: everything a worker task's module can import, transitively."""
+    graph = import_graph()
+    for module in WORKER_SIDE:
+        store = sorted(m for m in reachable(graph, module) if m.startswith("camsensor.store"))
+        assert not store, f"{module} reaches {store}"
+    assert "camsensor.store.repo" in reachable(graph, "camsensor.service.jobs.runner")   # control: the writer does

@@ -1,23 +1,36 @@
-"""The worker's cancel path: progress is where a cancel is noticed, and a cancelled job ends
-`cancelled`, without a result and without being marked failed.
+"""The worker side and the single writer: tasks report through a channel and return plain data; the
+runner, in the web process, checks and stores it; cancel is its own signal; the watchdog fails only
+the image it stopped.
 
-Oracle: the job's own row in a real SQLite store, read back after each step."""
+Oracles: the job's own row in a real SQLite store read back after each step; the detector run in
+this process on the same files; known stand-ins for hostile input (a FIFO in place of a stored
+image: a read that never ends, as a decode bomb looks to the watchdog)."""
 
 from __future__ import annotations
 
 import hashlib
+import json
+import os
+import threading
+import time
+from concurrent.futures import Future
 
 import numpy as np
 import pytest
 
 from camsensor.core.board import BoardSpec
 from camsensor.core.detection import Detection
-from camsensor.core.synthetic import default_camera, exact_views, random_poses
-from camsensor.service.jobs.analysis_task import analyse_task
-from camsensor.service.jobs.worker import Cancelled, ProgressWriter, run_job_body
-from camsensor.store import Store, repo
+from camsensor.core.synthetic import DEMO_BOARD, default_camera, encode_png, exact_views, random_poses, render_board_image
+from camsensor.service.jobs import JobRunner
+from camsensor.service.jobs.analysis_task import analyse, detect_image
+from camsensor.service.jobs.channel import Cancelled, Channel, progress_event
+from camsensor.service.jobs.executors.base import Executor, RunningJob
+from camsensor.service.jobs.executors.local import LocalExecutor
+from camsensor.service.jobs.outcome import BadOutcome, read_analysis_result, read_detections, read_document
+from camsensor.store import Store, job_state, repo
 
 BOARD = BoardSpec.chessboard(9, 6, 20)
+DEADLINE_S = 120
 
 
 @pytest.fixture
@@ -44,58 +57,189 @@ def _project_with_detections(conn, n_images: int = 6) -> int:
     return project["id"]
 
 
-def test_progress_writer_raises_cancelled_once_the_row_is_no_longer_running(store):
+class Recorder(Channel):
+    def __init__(self, cancel_after: int | None = None):
+        super().__init__()
+        self.events, self.cancel_after = [], cancel_after
+
+    def send(self, event):
+        self.events.append(event)
+
+    def cancelled(self):
+        return self.cancel_after is not None and len(self.events) >= self.cancel_after
+
+
+# --------------------------------------------------------------------------- the channel and the checks
+
+def test_progress_is_throttled_and_is_where_a_cancel_is_noticed():
+    channel = Recorder()
+    for k in range(50):
+        channel.progress("calibrating", k / 50)        # the same stage, at once: one event
+    channel.progress("residuals", 0.5)                 # a new stage: always sent
+    assert [e[1] for e in channel.events] == ["calibrating", "residuals"]
+    channel.scaled(0.5, 0.5).progress("fit", 0.5)
+    assert channel.events[-1] == ("progress", "fit", 0.75)
+    channel.cancel_after = 0
+    with pytest.raises(Cancelled):
+        channel.progress("validation", 0.9)
+
+
+def test_progress_events_from_a_worker_are_checked():
+    assert progress_event(("progress", "calibrating", 0.5)) == ("calibrating", 0.5)
+    assert progress_event(("progress", "x", 7.0)) == ("x", 1.0) and progress_event(("progress", "x", -3)) == ("x", 0.0)
+    assert progress_event(("progress", "s" * 5_000_000, 0.5)) == ("s" * 120, 0.5)   # a 5 MB stage is cut
+    for bad in (("progress", "x", float("nan")), ("progress", "x", float("inf")), ("progress", 3, 0.5),
+                ("progress", "x", True), ("progress", "x", "0.5"), ("item", 0, {}), "progress", None):
+        assert progress_event(bad) is None, bad
+
+
+def test_the_store_itself_refuses_nan_progress_and_long_stages(store):
+    """The single writer's own guard (job_state.set_progress), whatever its caller checked."""
     with store.connect() as conn:
-        project_id = _project_with_detections(conn)
-        analysis = repo.create_analysis(conn, project_id, {"model": "paper"})
+        analysis = repo.create_analysis(conn, _project_with_detections(conn), {"model": "paper"})
         assert repo.start_analysis(conn, analysis["id"])
-        writer = ProgressWriter(conn, analysis["id"], 0.5, 0.5)
-        writer("calibrating", 0.5)
+        assert job_state.set_progress(conn, "analysis", analysis["id"], "detecting", 0.25)
+        assert job_state.set_progress(conn, "analysis", analysis["id"], "x" * 5_000_000, float("nan"))
         row = repo.get_analysis(conn, analysis["id"])
-        assert (row["stage"], row["progress"]) == ("calibrating", pytest.approx(0.75))
-        repo.cancel_analysis(conn, analysis["id"])
-        with pytest.raises(Cancelled):
-            writer("residuals", 0.6)
+    assert row["progress"] == 0.25 and row["stage"] == "x" * 120
 
 
-def test_run_job_body_maps_cancel_failure_and_crash():
-    ended = []
-    end = lambda state, message: ended.append((state, message))  # noqa: E731
+def test_what_a_worker_sends_is_parsed_as_json_and_checked():
+    import pickle
 
-    def cancelled():
-        raise Cancelled
+    det = detect_image(board_pngs(1)[0], DEMO_BOARD, "a.png")
+    assert det["found"]
+    assert read_detections(json.dumps([det, None]).encode(), ["a.png", "b.png"]) == [det, None]
+    for payload, why in ((pickle.dumps(os.system), "not valid JSON"), (b"[NaN]", "not JSON"),
+                         (json.dumps([det]).encode(), "1 detections for 2 images"),
+                         (json.dumps([{**det, "corners_px": [[1, "x"]] * len(det["ids"])}, None]).encode(),
+                          "not pairs of numbers"),
+                         (json.dumps([{**det, "ids": det["ids"][:-1]}, None]).encode(), "do not match")):
+        with pytest.raises(BadOutcome, match=why):
+            read_detections(payload, ["a.png", "b.png"])
+    with pytest.raises(BadOutcome, match="not bytes"):
+        read_document({"a": 1})
+    with pytest.raises(BadOutcome, match="without its 'sensor_model'"):
+        read_analysis_result(b'{"images": []}')
 
-    def bad_input():
-        raise ValueError("too few images")
 
-    def bug():
-        raise KeyError("x")
-
-    assert run_job_body("analysis", 1, cancelled, end) == "cancelled" and ended == []
-    assert run_job_body("analysis", 1, bad_input, end) == "failed" and ended[-1] == ("failed", "too few images")
-    assert run_job_body("analysis", 1, bug, end) == "failed" and "crashed (KeyError" in ended[-1][1]
+def board_pngs(n: int) -> list[bytes]:
+    """Rendered VGA views of the demo board the detector finds (core.synthetic)."""
+    camera = default_camera("paper")
+    poses = random_poses(DEMO_BOARD, camera, (0.5, 0.8), n, np.random.default_rng(1))
+    return [encode_png(render_board_image(camera, DEMO_BOARD, pose)) for pose in poses]
 
 
-def test_a_cancelled_analysis_stops_at_its_first_progress_and_keeps_no_result(store):
+def test_the_analysis_task_returns_its_result_as_json_and_stops_at_a_cancel(store):
     with store.connect() as conn:
         project_id = _project_with_detections(conn)
         analysis = repo.create_analysis(conn, project_id, {"model": "paper"})
-        assert repo.start_analysis(conn, analysis["id"])
-        repo.cancel_analysis(conn, analysis["id"])   # the user's click, after the worker took the job
-    assert analyse_task(str(store.db_path), analysis["id"]) == "cancelled"
-    with store.connect() as conn:
-        row = repo.get_analysis(conn, analysis["id"])
-        assert row["state"] == "cancelled"
-        with pytest.raises(Exception, match="cancel"):
-            repo.get_result(conn, analysis["id"])
+        inputs = repo.analysis_inputs(conn, analysis["id"])
+        cached = repo.cached_detections(conn, [i["image_id"] for i in inputs["images"]], repo.board_key(BOARD))
+    channel = Recorder()
+    result = read_analysis_result(analyse(channel, inputs, cached, analysis["id"], 0.5, {"kind": "local"}))
+    assert sum(r["used"] for r in result["images"]) == 6
+    assert result["sensor_model"]["provenance"]["inputs"]["executor"] == {"kind": "local"}
+    fractions = [e[2] for e in channel.events]
+    assert fractions and min(fractions) >= 0.5 and all(e[0] == "progress" for e in channel.events)
+    with pytest.raises(Cancelled):
+        analyse(Recorder(cancel_after=0), inputs, cached, analysis["id"], 0.0, {"kind": "local"})
 
 
-def test_the_same_analysis_not_cancelled_succeeds(store):
-    """Control for the test above: the same inputs run to the end when nobody cancels."""
-    with store.connect() as conn:
-        project_id = _project_with_detections(conn)
-        analysis = repo.create_analysis(conn, project_id, {"model": "paper"})
-        assert repo.start_analysis(conn, analysis["id"])
-    assert analyse_task(str(store.db_path), analysis["id"]) == "succeeded"
-    with store.connect() as conn:
-        assert repo.get_result(conn, analysis["id"])["images"]
+# --------------------------------------------------------------------------- the runner: cancel is its own signal
+
+class StubJob(RunningJob):
+    """A job that never reports progress and ends only when cancelled."""
+
+    def __init__(self):
+        self.cancelled = threading.Event()
+
+    def wait(self, timeout_s):
+        return self.cancelled.wait(timeout_s) and False
+
+    def result(self):
+        raise AssertionError("a cancelled job's result is never read")
+
+    def progress(self):
+        return None
+
+    def cancel(self):
+        self.cancelled.set()
+
+
+class StubExecutor(Executor):
+    kind, max_jobs = "stub", 2
+
+    def __init__(self):
+        self.jobs: list[StubJob] = []
+
+    def parallelism(self):
+        return 1
+
+    def start(self, fn, *args, name="job"):
+        self.jobs.append(StubJob())
+        return self.jobs[-1]
+
+    def lost_work(self, exc, what):
+        return None
+
+    def describe(self):
+        return {"kind": "stub", "workers": 1, "scheduler": None, "message": None}
+
+
+def test_a_cancel_reaches_the_running_task_without_any_progress_write(store):
+    executor = StubExecutor()
+    runner = JobRunner(store, executor=executor)
+    try:
+        with store.connect() as conn:
+            analysis = repo.create_analysis(conn, _project_with_detections(conn), {"model": "paper"})
+        runner.submit(analysis["id"])
+        deadline = time.monotonic() + DEADLINE_S
+        while not executor.jobs and time.monotonic() < deadline:
+            time.sleep(0.01)
+        (job,) = executor.jobs
+        with store.connect() as conn:
+            repo.cancel_analysis(conn, analysis["id"])   # what the API route does, then:
+        runner.cancel("analysis", analysis["id"])
+        assert job.cancelled.wait(DEADLINE_S)
+        with store.connect() as conn:
+            row = repo.get_analysis(conn, analysis["id"])
+        assert row["state"] == "cancelled" and row["progress"] == 0.0   # no progress was ever written
+    finally:
+        runner.shutdown()
+
+
+# --------------------------------------------------------------------------- the watchdog on detections
+
+def test_a_detection_that_never_ends_fails_that_image_only(store, tmp_path):
+    """Four images in one task; the third is a FIFO nobody writes (reading it never ends). The two
+    before it are kept as the worker handed them over, the third fails with the time limit's reason,
+    the fourth is detected by a fresh worker."""
+    pngs = iter(board_pngs(3))
+    files = []
+    for k, name in enumerate(("a.png", "b.png", "hang.png", "c.png")):
+        file_name = f"{k:02d}" + hashlib.sha1(name.encode()).hexdigest() + ".png"
+        path = store.files.path(file_name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if name == "hang.png":
+            os.mkfifo(path)
+        else:
+            path.write_bytes(next(pngs))
+        files.append((k, file_name, name))
+    executor = LocalExecutor(1, detect_time_limit_s=3.0)
+    try:
+        future: Future = executor.detect(store, DEMO_BOARD.to_dict(), files)
+        dets = future.result(DEADLINE_S)
+        hung_workers = executor._pool("jobs").replaced
+    finally:
+        executor.shutdown()
+    assert [d["name"] for d in dets] == ["a.png", "b.png", "hang.png", "c.png"]
+    assert [d["found"] for d in dets] == [True, True, False, True]
+    assert dets[2]["reason"].startswith("its detection was stopped after 3 s: decoding or searching this image "
+                                        "takes too long; re-encode it")
+    assert "CAMSENSOR_DETECT_TIME_LIMIT_S" in dets[2]["reason"]
+    assert hung_workers == 1
+    for det, (_k, file_name, name) in zip(dets, files):
+        if name != "hang.png":   # the oracle: the same file detected in this process
+            alone = detect_image(str(store.files.path(file_name)), DEMO_BOARD, name)
+            assert det == alone, name

@@ -40,8 +40,12 @@ def get_analysis(analysis_id: int, conn: Conn):
 
 
 @router.post("/analyses/{analysis_id}/cancel", response_model=Analysis)
-def cancel_analysis(analysis_id: int, conn: Conn):
-    return repo.cancel_analysis(conn, analysis_id)
+def cancel_analysis(analysis_id: int, conn: Conn, runner: RunnerDep):
+    """Cancel a queued or running analysis: its row says so at once, and its task stops at its next
+    progress point. 409 if it has already ended."""
+    analysis = repo.cancel_analysis(conn, analysis_id)
+    runner.cancel("analysis", analysis_id)
+    return analysis
 
 
 @router.post("/analyses/{analysis_id}/rerun", status_code=202, response_model=Analysis)

@@ -1,4 +1,4 @@
-"""What routes get injected: the settings, the store, a connection, the job runner."""
+"""What routes get injected: the settings, the store, a connection, the job runner, the previews."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from typing import Annotated, Iterator
 from fastapi import Depends, Request
 
 from ..service.jobs import JobRunner
+from ..service.previews import Previews
 from ..settings import Settings
 from ..store import Store
 
@@ -24,6 +25,10 @@ def get_runner(request: Request) -> JobRunner:
     return request.app.state.runner
 
 
+def get_previews(request: Request) -> Previews:
+    return request.app.state.previews
+
+
 def get_conn(request: Request) -> Iterator[sqlite3.Connection]:
     with request.app.state.store.connect() as conn:
         yield conn
@@ -32,4 +37,5 @@ def get_conn(request: Request) -> Iterator[sqlite3.Connection]:
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[Store, Depends(get_store)]
 RunnerDep = Annotated[JobRunner, Depends(get_runner)]
+PreviewsDep = Annotated[Previews, Depends(get_previews)]
 Conn = Annotated[sqlite3.Connection, Depends(get_conn)]

@@ -1,4 +1,4 @@
-"""/api/sessions/{id}/images (upload, list) and /api/images/{id}"""
+"""/api/sessions/{id}/images (upload, list), /api/images/{id}, and /api/projects/{id}/images (exclude many)"""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from ..store.ingest import UploadLimits, display_name, ingest, limit_mb, upload_
 from .deps import Conn, RunnerDep, SettingsDep, StoreDep
 from .errors import RESPONSES
 from .multipart import FileTooLarge, receive_files
-from .schemas import Image, ImagePatch, UploadResult
+from .schemas import Image, ImagePatch, ImagesPatch, UploadResult
 
 router = APIRouter(prefix="/api", tags=["images"], responses=RESPONSES)
 
@@ -101,6 +101,13 @@ def image_file(image_id: int, conn: Conn, store: StoreDep):
 def update_image(image_id: int, body: ImagePatch, conn: Conn):
     """Exclude an image from (or include it in) the next analyses."""
     return repo.set_excluded(conn, image_id, body.excluded)
+
+
+@router.patch("/projects/{project_id}/images", response_model=list[Image])
+def update_images(project_id: int, body: ImagesPatch, conn: Conn):
+    """Exclude (or include) several images of a project at once, in one transaction: all of them or,
+    if one id is not an image of this project (422), none. Answers the images as they are now."""
+    return repo.set_excluded_many(conn, project_id, body.image_ids, body.excluded)
 
 
 @router.delete("/images/{image_id}", status_code=204)

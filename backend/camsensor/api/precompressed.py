@@ -15,6 +15,8 @@ from pathlib import Path
 from fastapi import Request, Response
 from fastapi.responses import FileResponse
 
+from .etags import none_match
+
 COMPRESS_LEVEL = 6        # 1.47 MB for the full plotly.js (0.41 MB slim), within 1% of level 9, at half the time
 WAIT_S = 10.0             # a request that comes before the compression is done waits this long at most
 
@@ -51,7 +53,7 @@ class PrecompressedFile:
         self.start()
         if "gzip" in request.headers.get("accept-encoding", "").lower() and self._done.wait(WAIT_S) and self._gzip:
             headers = {**self.headers, "ETag": self._etag}
-            if request.headers.get("if-none-match") == self._etag:
+            if none_match(request.headers.get("if-none-match"), self._etag):
                 return Response(status_code=304, headers=headers)
             return Response(self._gzip, media_type=self.media_type, headers={**headers, "Content-Encoding": "gzip"})
         return FileResponse(self.path, media_type=self.media_type, headers=self.headers)
@@ -102,7 +104,7 @@ class FrontendFiles:
         kind, (_key, etag, plain, packed) = found
         request = {k.lower(): v for k, v in scope["headers"]}
         headers = [(b"content-type", kind), (b"etag", etag), (b"vary", b"accept-encoding"), (b"x-content-type-options", b"nosniff")]
-        if request.get(b"if-none-match") == etag:
+        if none_match((request.get(b"if-none-match") or b"").decode("latin-1"), etag.decode("latin-1")):
             await send({"type": "http.response.start", "status": 304, "headers": headers})
             await send({"type": "http.response.body", "body": b""})
             return

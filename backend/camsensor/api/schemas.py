@@ -181,6 +181,11 @@ class ImagePatch(_Strict):
     excluded: bool
 
 
+class ImagesPatch(_Strict):
+    image_ids: list[int] = Field(min_length=1, max_length=10_000, description="images of this project")
+    excluded: bool
+
+
 class UploadItem(BaseModel):
     name: str
     status: Literal["stored", "duplicate", "rejected"]

@@ -86,8 +86,11 @@ def get_simulation(simulation_id: int, conn: Conn):
 
 
 @router.post("/{simulation_id}/cancel", response_model=Simulation)
-def cancel_simulation(simulation_id: int, conn: Conn):
-    return simulations.cancel_simulation(conn, simulation_id)
+def cancel_simulation(simulation_id: int, conn: Conn, runner: RunnerDep):
+    """Cancel a queued or running simulation (its task stops at its next progress point); 409 if it has ended."""
+    simulation = simulations.cancel_simulation(conn, simulation_id)
+    runner.cancel("simulation", simulation_id)
+    return simulation
 
 
 @router.get("/{simulation_id}/result", responses={200: {"content": {"application/json": {}},

@@ -210,7 +210,7 @@ def _inputs_from_images(session_args, board, detector, workers, log, dask=None, 
     from ..core.analysis import ImageInput, SessionInput
     from ..core.detection import duplicate_detection
     from ..core.groups import session_range_from_label
-    from ..service.jobs.pool import IMAGE_SUFFIXES, detect_files
+    from ..service.jobs.file_detection import IMAGE_SUFFIXES, detect_files
 
     sessions, files = [], []
     for spec in session_args:
@@ -524,7 +524,7 @@ def cmd_schema(_args) -> int:
 
 
 def cmd_serve(args) -> int:
-    from ..service.run import serve
+    from ..api.serve import serve
 
     overrides = {"demo": False} if args.no_demo else {}
     if args.dask_scheduler:

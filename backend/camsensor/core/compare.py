@@ -1,25 +1,26 @@
 """Compare two analyses: how far apart are their group sigmas and sigma(range) parameters?
 
-Two analyses often share images (the same photos re-analysed with another camera model,
+Two analyses often share photos (the same photos re-analysed with another camera model,
 another outlier threshold, an image excluded). Their estimates are then correlated and
 the usual sqrt(sd_a^2 + sd_b^2) overstates the noise of the difference. Here both are
-resampled together, over images: each image gets a Bayesian-bootstrap weight w ~ Exp(1)
-(Rubin 1981), the same weight in both analyses when it is shared (paired), independent
-weights for the images only one analysis has. Each resample recomputes every matched
-group's sigma and refits sigma(range) of both analyses (from the per-image sums each
-result keeps under "image_sums"); delta = B - A, its sd and 95% percentile interval over
-resamples, and delta / sd.
+resampled together with the analysis' own image bootstrap (image_bootstrap.resample_counts:
+each session's photos drawn with replacement, as many as it has): a photo both analyses used
+(the same content, whatever its name in each) gets the same count in both (paired), the others
+their own. Each resample recomputes every matched group's sigma and refits sigma(range) of both
+analyses (from the per-image sums each result keeps under "image_sums"); delta = B - A, its sd
+and 95% percentile interval over resamples, and delta / sd.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .image_bootstrap import DEFAULT_N_RESAMPLES, DEFAULT_SEED, ImageSums, group_moments, group_sigma_px
+from .image_bootstrap import (DEFAULT_N_RESAMPLES, DEFAULT_SEED, ImageSums, group_moments, group_sigma_px,
+                              resample_counts)
 from .range_model import _FORMS, wls_batch
 
-METHOD = ("paired Bayesian bootstrap over images (Exp(1) weights, shared images weighted alike in both "
-          "analyses), {n} resamples; interval: percentile")
+METHOD = ("paired image bootstrap: each session's photos resampled with replacement, a photo both analyses "
+          "used (paired by {pairing}) drawn alike in both, {n} resamples; interval: percentile")
 
 
 def _sums(result: dict, which: str) -> ImageSums:
@@ -54,11 +55,29 @@ def _summary(a: np.ndarray, b: np.ndarray, a_b: np.ndarray, b_b: np.ndarray) -> 
             "ci95_delta": [float(np.percentile(d, 2.5)), float(np.percentile(d, 97.5))] if d.size > 1 else None}
 
 
+def _pairing_keys(sums: ImageSums, photo: dict | None, which: str) -> list[str]:
+    """The key each image of an analysis is paired by: its photo's content hash when `photo` (image name
+    -> sha256) knows it, else a key of its own (never paired). A hash seen twice counts once."""
+    keys, seen = [], set()
+    for name in sums.image:
+        key = f"sha256:{photo[name]}" if photo and photo.get(name) else f"{which}:{name}"
+        if key in seen:
+            key = f"{which}:{name}"
+        seen.add(key)
+        keys.append(key)
+    return keys
+
+
 def compare_analyses(result_a: dict, result_b: dict, n_resamples: int = DEFAULT_N_RESAMPLES,
-                     rng: np.random.Generator | None = None) -> dict:
+                     rng: np.random.Generator | None = None, photo_a: dict | None = None,
+                     photo_b: dict | None = None) -> dict:
     """JSON-safe comparison of two analysis results (run_analysis documents). See the module doc.
 
-    Returns {"shared_images", "n_shared", "n_only_a", "n_only_b", "method",
+    photo_a, photo_b: image name -> the photo's sha256, for each analysis; photos are paired by it
+    (the same photo renamed is shared, two photos of the same name are not). Without them photos
+    are paired by name.
+
+    Returns {"shared_images" (A's names), "n_shared", "n_only_a", "n_only_b", "method", "pairing",
     "groups": [{"key", "label", "source", "sigma_px": {a, b, delta, sd_delta, z, ci95_delta}}],
     "range_model": {"linear": {"a_px_per_m": {...}, "b_px": {...}}, <common form>: {...}}}.
     Groups are matched by source and label; the range models compare their linear fits
@@ -68,12 +87,21 @@ def compare_analyses(result_a: dict, result_b: dict, n_resamples: int = DEFAULT_
     if int(n_resamples) < 99:
         raise ValueError("a bootstrap comparison needs at least 99 resamples")
     rng = rng if rng is not None else np.random.default_rng(DEFAULT_SEED)
-    union = list(dict.fromkeys(A.image + B.image))
-    col = {name: j for j, name in enumerate(union)}
-    w = rng.exponential(1.0, (int(n_resamples), len(union)))
-    wA, wB = w[:, [col[x] for x in A.image]], w[:, [col[x] for x in B.image]]
+    by_content = photo_a is not None and photo_b is not None
+    keysA = _pairing_keys(A, photo_a, "a") if by_content else [f"name:{x}" for x in A.image]
+    keysB = _pairing_keys(B, photo_b, "b") if by_content else [f"name:{x}" for x in B.image]
+    union = list(dict.fromkeys(keysA + keysB))
+    col = {key: j for j, key in enumerate(union)}
+    # strata: a photo's session in A and in B (shared photos, and each analysis' own, apart)
+    stratum_of = {key: ["", ""] for key in union}
+    for side, keys, sums in ((0, keysA, A), (1, keysB, B)):
+        for key, stratum in zip(keys, sums.stratum):
+            stratum_of[key][side] = stratum
+    counts = resample_counts(["\x1f".join(stratum_of[key]) for key in union], int(n_resamples), rng)
+    wA, wB = counts[:, [col[k] for k in keysA]], counts[:, [col[k] for k in keysB]]
     oneA, oneB = np.ones(len(A.image)), np.ones(len(B.image))
-    shared = sorted(set(A.image) & set(B.image))
+    shared_keys = set(keysA) & set(keysB)
+    shared = sorted(name for name, key in zip(A.image, keysA) if key in shared_keys)
 
     groups = []
     sA, sB = group_sigma_px(A, oneA), group_sigma_px(B, oneB)      # (G,), once for every group
@@ -84,7 +112,7 @@ def compare_analyses(result_a: dict, result_b: dict, n_resamples: int = DEFAULT_
         groups.append({"key": key, "label": label, "source": source,
                        "sigma_px": _summary(sA[ja], sB[jb], bA[:, ja], bB[:, jb])})
 
-    keysA, keysB = _fit_keys(result_a), _fit_keys(result_b)
+    fitA, fitB = _fit_keys(result_a), _fit_keys(result_b)
     forms = ["linear"]
     fa = (result_a.get("sensor_model") or {}).get("range_model", {}).get("form")
     fb = (result_b.get("sensor_model") or {}).get("range_model", {}).get("form")
@@ -93,12 +121,13 @@ def compare_analyses(result_a: dict, result_b: dict, n_resamples: int = DEFAULT_
     range_model = {}
     for form in forms:
         k = len(_FORMS[form][0])
-        if len(keysA) < max(k, 2) or len(keysB) < max(k, 2):
+        if len(fitA) < max(k, 2) or len(fitB) < max(k, 2):
             continue
-        pa, pb = _range_fit(A, oneA[None], keysA, form)[0], _range_fit(B, oneB[None], keysB, form)[0]
-        ba, bb = _range_fit(A, wA, keysA, form), _range_fit(B, wB, keysB, form)
+        pa, pb = _range_fit(A, oneA[None], fitA, form)[0], _range_fit(B, oneB[None], fitB, form)[0]
+        ba, bb = _range_fit(A, wA, fitA, form), _range_fit(B, wB, fitB, form)
         range_model[form] = {name: _summary(pa[j], pb[j], ba[:, j], bb[:, j])
                              for j, name in enumerate(_FORMS[form][0])}
+    pairing = "photo content (sha256)" if by_content else "image name"
     return {"shared_images": shared, "n_shared": len(shared), "n_only_a": len(A.image) - len(shared),
-            "n_only_b": len(B.image) - len(shared), "method": METHOD.format(n=int(n_resamples)),
-            "groups": groups, "range_model": range_model}
+            "n_only_b": len(B.image) - len(shared), "pairing": pairing,
+            "method": METHOD.format(n=int(n_resamples), pairing=pairing), "groups": groups, "range_model": range_model}

@@ -6,19 +6,20 @@ loads), then stored through the same functions as uploads, and analysed like any
 
 from __future__ import annotations
 
+import base64
 import logging
 import threading
 
 from ..core.board import BoardSpec
-from ..api.schemas import AnalysisCreate
+from ..core.options import AnalysisOptions
 from ..settings import Settings
-from ..store import Store, repo
+from ..store import Store, organize, repo
 from ..store.db import utc_now
 from ..store.image_format import SNIFF_BYTES
 from ..store.ingest import UploadLimits, ingest
 from .jobs import JobRunner
-from ..store import organize
 from .jobs.demo_task import demo_truth_task, render_demo_task
+from .jobs.outcome import read_document
 
 log = logging.getLogger("camsensor.demo")
 
@@ -58,8 +59,9 @@ def seed_demo(store: Store, runner: JobRunner, settings: Settings,
               images_per_session: int = DEMO_IMAGES_PER_SESSION) -> int:
     """Create the demo project through the same store functions as uploads; returns the analysis id."""
     limits = UploadLimits.from_settings(settings)
-    sessions, board = runner.call(render_demo_task, images_per_session, DEMO_SEED)   # OpenCV stays in the worker
-    truth = runner.call(demo_truth_task)
+    rendered = read_document(runner.call(render_demo_task, images_per_session, DEMO_SEED), "demo")   # OpenCV stays there
+    sessions, board = rendered["sessions"], rendered["board"]
+    truth = read_document(runner.call(demo_truth_task), "demo truth")
     with store.connect() as conn:
         project = repo.create_project(conn, DEMO_PROJECT, DEMO_NOTES)
         repo.set_meta(conn, DEMO_SEEDED_KEY, utc_now())   # never again, even if the user deletes it
@@ -67,12 +69,14 @@ def seed_demo(store: Store, runner: JobRunner, settings: Settings,
         for s in sessions:
             session = repo.create_session(conn, project["id"], s["label"], list(s["range_cm"]),
                                           BoardSpec.from_dict(board))
-            for name, data in s["images"]:
+            for name, png_base64 in s["images"]:
+                data = base64.b64decode(png_base64)
                 temp = store.files.new_temp()
                 temp.limit_bytes = limits.for_head(data[:SNIFF_BYTES])
                 temp.write(data)
                 ingest(conn, store.files, session["id"], temp, name, limits)
-        analysis = repo.create_analysis(conn, project["id"], AnalysisCreate(model="paper").options())
+        options = {k: v for k, v in AnalysisOptions(model="paper").to_dict().items() if k != "exclude"}
+        analysis = repo.create_analysis(conn, project["id"], options)
     runner.submit(analysis["id"])
     log.info("demo project %s created; analysis %s queued", project["id"], analysis["id"])
     return analysis["id"]

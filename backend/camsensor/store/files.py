@@ -1,6 +1,7 @@
 """Image files on disk, under generated names (never the uploaded name).
 
-Layout: DATA_DIR/images/ab/<uuid>.<ext>, with temporary files in DATA_DIR/tmp/.
+Layout: DATA_DIR/images/ab/<uuid>.<ext>, with temporary files in DATA_DIR/tmp/ and the
+previews made from them in DATA_DIR/previews/ (previews.py), which go with their image.
 A file becomes visible only by `os.replace` of a complete, fsynced temporary file,
 so a crash never leaves a half-written image under a real name.
 """
@@ -14,6 +15,7 @@ import uuid
 from pathlib import Path
 
 from .image_format import SNIFF_BYTES
+from .previews import PreviewCache
 
 CHUNK_BYTES = 1024 * 1024
 
@@ -24,6 +26,7 @@ class ImageFiles:
         self.tmp_dir = Path(data_dir) / "tmp"
         self.root.mkdir(parents=True, exist_ok=True)
         self.tmp_dir.mkdir(parents=True, exist_ok=True)
+        self.previews = PreviewCache(data_dir, self.tmp_dir)
 
     def path(self, file_name: str) -> Path:
         return self.root / file_name[:2] / file_name
@@ -42,11 +45,14 @@ class ImageFiles:
         return file_name
 
     def delete(self, file_names) -> None:
+        """Delete these images' files and every preview made from them."""
+        file_names = list(file_names)
         for name in file_names:
             try:
                 self.path(name).unlink()
             except FileNotFoundError:
                 pass
+        self.previews.delete_of(file_names)
 
     def clean_temp(self) -> None:
         """Remove temporary files a crash left behind (they were never visible as images)."""

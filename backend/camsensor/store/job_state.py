@@ -8,11 +8,13 @@ cancelled meanwhile never gets a result, and a result is never half-written.
 from __future__ import annotations
 
 import json
+import math
 
 from .db import transaction, utc_now
 from .errors import Conflict
 
 TERMINAL_STATES = ("succeeded", "failed", "interrupted", "cancelled")
+MAX_STAGE_CHARS = 120   # a stage is a short phrase; every poll of the job carries it
 
 # kind -> (jobs table, results table, its key column); fixed names, never user input
 _TABLES = {"analysis": ("analyses", "analysis_results", "analysis_id"),
@@ -28,11 +30,18 @@ def start(conn, kind: str, job_id: int) -> bool:
 
 
 def set_progress(conn, kind: str, job_id: int, stage: str, progress: float) -> bool:
-    """Record progress of a running job; False if it is no longer running (e.g. cancelled)."""
+    """Record progress of a running job (the stage cut to MAX_STAGE_CHARS, the progress clamped to
+    [0, 1]; a progress that is not a finite number leaves the last one); False if the job is no
+    longer running (e.g. cancelled)."""
     table = _TABLES[kind][0]
+    fraction = float(progress)
     with transaction(conn):
-        cur = conn.execute(f"UPDATE {table} SET stage = ?, progress = ? WHERE id = ? AND state = 'running'",
-                           (stage, min(max(float(progress), 0.0), 1.0), job_id))
+        if math.isfinite(fraction):
+            cur = conn.execute(f"UPDATE {table} SET stage = ?, progress = ? WHERE id = ? AND state = 'running'",
+                               (str(stage)[:MAX_STAGE_CHARS], min(max(fraction, 0.0), 1.0), job_id))
+        else:
+            cur = conn.execute(f"UPDATE {table} SET stage = ? WHERE id = ? AND state = 'running'",
+                               (str(stage)[:MAX_STAGE_CHARS], job_id))
     return cur.rowcount == 1
 
 

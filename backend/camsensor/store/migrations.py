@@ -126,7 +126,25 @@ def _v2(conn: sqlite3.Connection) -> None:
     _run_script(conn, SCHEMA_V2)
 
 
-MIGRATIONS = [_v1, _v2]   # MIGRATIONS[i] brings the schema from version i to i + 1
+# v3: the previews cached on disk (store/previews.py), one row per file: they count in the project's
+# quota, and go with their image.
+SCHEMA_V3 = """
+CREATE TABLE previews (
+    image_id    INTEGER NOT NULL REFERENCES images(id) ON DELETE CASCADE,
+    variant     TEXT NOT NULL,            -- size and what is drawn, e.g. 320-plain
+    file_name   TEXT NOT NULL UNIQUE,     -- under previews/
+    size_bytes  INTEGER NOT NULL,
+    created_utc TEXT NOT NULL,
+    PRIMARY KEY (image_id, variant)
+);
+"""
+
+
+def _v3(conn: sqlite3.Connection) -> None:
+    _run_script(conn, SCHEMA_V3)
+
+
+MIGRATIONS = [_v1, _v2, _v3]   # MIGRATIONS[i] brings the schema from version i to i + 1
 
 
 def current_version(conn: sqlite3.Connection) -> int:

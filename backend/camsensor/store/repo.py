@@ -210,9 +210,19 @@ def _unique_name(conn, session_id: int, name: str) -> str:
 
 
 def project_usage_bytes(conn, project_id: int) -> int:
-    """Bytes of the image files stored in the project's sessions."""
-    return conn.execute("SELECT COALESCE(SUM(i.size_bytes), 0) FROM images i JOIN sessions s ON s.id = i.session_id "
-                        "WHERE s.project_id = ?", (project_id,)).fetchone()[0]
+    """Bytes of the image files stored in the project's sessions and of the previews made from them."""
+    return conn.execute(
+        "SELECT COALESCE(SUM(i.size_bytes), 0) + COALESCE((SELECT SUM(p.size_bytes) FROM previews p JOIN images j "
+        "ON j.id = p.image_id JOIN sessions t ON t.id = j.session_id WHERE t.project_id = ?), 0) "
+        "FROM images i JOIN sessions s ON s.id = i.session_id WHERE s.project_id = ?",
+        (project_id, project_id)).fetchone()[0]
+
+
+def image_project_usage(conn, image_id: int) -> int:
+    """project_usage_bytes of the project an image belongs to."""
+    row = conn.execute("SELECT s.project_id FROM images i JOIN sessions s ON s.id = i.session_id WHERE i.id = ?",
+                       (image_id,)).fetchone()
+    return 0 if row is None else project_usage_bytes(conn, row[0])
 
 
 def session_usage(conn, session_id: int) -> tuple[int, int]:
@@ -289,11 +299,35 @@ def set_excluded(conn, image_id: int, excluded: bool) -> dict:
     return get_image(conn, image_id)
 
 
+def set_excluded_many(conn, project_id: int, image_ids: list[int], excluded: bool) -> list[dict]:
+    """Exclude (or include) several images of a project in one transaction: all or none. NotFound for
+    an unknown project; InvalidInput naming the first id that is not an image of this project."""
+    get_project(conn, project_id)
+    ids = list(dict.fromkeys(image_ids))
+    with transaction(conn):
+        mine = {r[0] for r in conn.execute(
+            "SELECT i.id FROM images i JOIN sessions s ON s.id = i.session_id WHERE s.project_id = ? "
+            "AND i.id IN (SELECT value FROM json_each(?))", (project_id, json.dumps(ids)))}
+        stray = [i for i in ids if i not in mine]
+        if stray:
+            raise InvalidInput(f"image_ids: image {stray[0]} is not an image of project {project_id}; nothing was "
+                               "changed")
+        conn.execute("UPDATE images SET excluded = ? WHERE id IN (SELECT value FROM json_each(?))",
+                     (int(excluded), json.dumps(ids)))
+    return [get_image(conn, image_id) for image_id in ids]
+
+
 def delete_image(conn, files: ImageFiles, image_id: int) -> None:
     row = _image_row(conn, image_id)
     with transaction(conn):
         conn.execute("DELETE FROM images WHERE id = ?", (image_id,))
     files.delete([row["file_name"]])
+
+
+def image_hashes(conn, image_ids: list[int]) -> dict[int, str]:
+    """{image id: sha256 of its content} for those of `image_ids` that still exist."""
+    return dict(conn.execute("SELECT id, sha256 FROM images WHERE id IN (SELECT value FROM json_each(?))",
+                             (json.dumps(list(image_ids)),)).fetchall())
 
 
 def all_file_names(conn) -> set[str]:
@@ -333,15 +367,22 @@ def detection_times(conn, image_ids: list[int]) -> dict[int, str]:
 
 
 def save_detection(conn, image_id: int, key: str, detection: dict) -> None:
+    save_detections(conn, key, [(image_id, detection)])
+
+
+def save_detections(conn, key: str, detections: list[tuple[int, dict]]) -> None:
+    """Cache these (image id, Detection.to_dict()) for a board key, in one transaction; an image
+    deleted meanwhile is skipped."""
     with transaction(conn):
-        if conn.execute("SELECT 1 FROM images WHERE id = ?", (image_id,)).fetchone() is None:
-            return   # the image was deleted meanwhile
-        conn.execute(
-            "INSERT OR REPLACE INTO detections (image_id, board_key, found, reason, n_corners, detector, "
-            "detection_json, created_utc) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-            (image_id, key, int(bool(detection.get("found"))), detection.get("reason"),
-             len(detection.get("ids") or []) if detection.get("found") else 0, detection.get("detector"),
-             json.dumps(detection), utc_now()))
+        for image_id, detection in detections:
+            if conn.execute("SELECT 1 FROM images WHERE id = ?", (image_id,)).fetchone() is None:
+                continue
+            conn.execute(
+                "INSERT OR REPLACE INTO detections (image_id, board_key, found, reason, n_corners, detector, "
+                "detection_json, created_utc) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (image_id, key, int(bool(detection.get("found"))), detection.get("reason"),
+                 len(detection.get("ids") or []) if detection.get("found") else 0, detection.get("detector"),
+                 json.dumps(detection, allow_nan=False), utc_now()))
 
 
 # --- analyses --------------------------------------------------------------------------
@@ -394,7 +435,8 @@ def list_analyses(conn, project_id: int) -> list[dict]:
 
 def analysis_inputs(conn, analysis_id: int) -> dict:
     """The snapshot the job analyses: {"board", "sessions": [{id, label, range_m}],
-    "images": [{image_id, file_name, name, session, excluded}]}, plus project name and options."""
+    "images": [{image_id, file_name, name, session, excluded, sha256}]}, plus project name and options
+    (snapshots from before sha256 was kept have none)."""
     row = _analysis_row(conn, analysis_id)
     inputs = json.loads(row["inputs_json"])
     inputs["options"] = json.loads(row["options_json"])
@@ -432,7 +474,7 @@ def _snapshot_inputs(conn, project_id: int, session_ids: list[int] | None) -> di
     # counts, the others are listed with "duplicate_of" and left out (core.detection.duplicate_detection).
     first_with: dict[str, str] = {}
     for img in sorted(images, key=lambda i: i["excluded"]):       # stable: included copies first
-        sha = img.pop("sha256")
+        sha = img["sha256"]   # kept: a comparison pairs two analyses' photos by content
         if sha in first_with:
             img["duplicate_of"] = first_with[sha]
         else:

@@ -242,7 +242,7 @@ async function drawImages(res, a, err, ctx) {
   const msg = document.getElementById("bulk-message");
   exclude.addEventListener("click", action(exclude, err, async () => {
     const rows = above().filter((r) => r.image_id != null);
-    for (const r of rows) await api.setExcluded(r.image_id, true);
+    await api.setExcludedMany(a.project_id, rows.map((r) => r.image_id), true);   // one request: all or none
     msg.replaceChildren(h("span", { class: "ok-text" }, `${rows.length} image${rows.length === 1 ? "" : "s"} excluded from the next analysis (${rows.map((r) => r.name).join(", ")}). Re-run to apply.`));
   }));
   const pick = document.getElementById("inspect-select");

@@ -76,8 +76,8 @@ export async function pollJob(job, fetchJob, showProgress, ctx) {
   return ctx.alive ? job : null;
 }
 
-/** Where jobs run, in words: "local pool, 2 workers", "Dask tcp://host:8786, 4 workers" (/api/health's
- *  executor), or where one analysis ran: "Dask tcp://host:8786, worker tcp://…" (its provenance). */
+/** Where jobs run, in words: "local pool, 2 workers", "Dask tcp://host:8786, 4 workers" (/api/executor),
+ *  or where one analysis ran: "Dask tcp://host:8786, worker tcp://…" (its provenance). */
 export function executorWords(ex) {
   if (!ex?.kind) return "";
   const where = ex.kind === "dask" ? `Dask ${ex.scheduler || "(scheduler unknown)"}` : ex.kind === "local" ? "local pool" : ex.kind;
@@ -90,8 +90,9 @@ const HEALTH_EVERY_MS = 30_000;   // a Dask cluster's workers come and go
 /** The header's server line: version, executor and worker count (with the reason when there are
  *  none), refreshed while the page is open. */
 export function showServerStatus(el) {
-  const update = () => api.health().then((hl) => {
-    const ex = hl.executor;
+  // /api/executor (behind the token) names the scheduler; /api/health does not
+  const update = () => Promise.all([api.health(), api.executor().catch(() => null)]).then(([hl, full]) => {
+    const ex = full || hl.executor;
     const badge = ex ? h("span", { id: "executor-status", class: `executor ${ex.workers ? "" : "none"}`,
       dataset: { kind: ex.kind, workers: String(ex.workers) }, title: ex.message || "" },
     executorWords(ex), !ex.workers && ex.message ? `: ${ex.message}` : "") : null;

@@ -1,25 +1,22 @@
-"""The analysis worker tasks: detect the corners of stored images, run the pipeline on a snapshot.
+"""The analysis tasks a worker runs: detect the corners of stored images, run the pipeline on a snapshot.
 
-Each detection is saved to SQLite as soon as it is found; the pipeline writes progress as it
-goes and the result, with the state `succeeded`, in one transaction at the end.
-
-The compute parts, `detect_image` and `analysis_result`, are pure (no SQLite): the Dask
-executor (executors/dask_tasks.py) runs them on other machines and the web process stores
-what they return, so the store keeps a single writer.
+Pure (no SQLite): they take what the web process read from the store and return JSON bytes
+(outcome.py), which the web process checks and stores; it is the store's single writer. The
+same functions run in the local pool and on Dask workers.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from ...core.board import BoardSpec
-from ...store import repo
-from ...store.db import connect
-from .worker import ProgressWriter, json_safe, run_job_body
+from . import outcome
+from .channel import Channel
 
 
 def detect_image(image: str | bytes, board: BoardSpec, name: str, method: str = "auto") -> dict:
-    """Detection.to_dict() of one stored image, given its path or its bytes (pure: no SQLite)."""
+    """Detection.to_dict() of one stored image, given its path or its bytes."""
     from ...core.detection import Detection, detect_bytes
 
     try:
@@ -30,40 +27,44 @@ def detect_image(image: str | bytes, board: BoardSpec, name: str, method: str = 
     return det.to_dict()
 
 
-def detect_task(db_path: str, image_path: str, image_id: int, board_dict: dict, key: str, name: str) -> bool:
-    """Find the corners of one stored image and cache them; returns whether a board was found."""
-    det = detect_image(image_path, BoardSpec.from_dict(board_dict), name)
-    conn = connect(Path(db_path))
-    try:
-        repo.save_detection(conn, image_id, key, det)
-    finally:
-        conn.close()
-    return bool(det["found"])
+def failed_detection(name: str, reason: str) -> dict:
+    """Detection.to_dict() of an image that could not be read (without importing numpy or OpenCV)."""
+    return {"name": name, "found": False, "reason": reason, "image_size_px": None, "corners_px": [], "ids": [],
+            "detector": None, "square_px": None}
 
 
-def detect_chunk_task(db_path: str, board_dict: dict, key: str, items: list[tuple[str, int, str]]) -> list[bool]:
-    """detect_task for a few images, (image_path, image_id, name) each, one after the other:
-    each is saved as soon as it is found, so a failure later in the chunk loses none."""
-    return [detect_task(db_path, image_path, image_id, board_dict, key, name) for image_path, image_id, name in items]
+DASK_DATA_HELP = ("mount the server's data dir there (CAMSENSOR_DASK_DATA_DIR) or let the server send the images "
+                  "(CAMSENSOR_DASK_DATA=send)")
 
 
-def analyse_task(db_path: str, analysis_id: int, progress_start: float = 0.0) -> str:
-    """Run the pipeline on the analysis' snapshot of inputs; returns the final state."""
-    conn = connect(Path(db_path))
-    try:
-        return run_job_body("analysis", analysis_id, lambda: _analyse(conn, analysis_id, progress_start),
-                            lambda state, message: repo.end_analysis(conn, analysis_id, state, message))
-    finally:
-        conn.close()
+def detect_images(channel: Channel, board_dict: dict, items: list[tuple[str, str | None, bytes | None]],
+                  if_unseen: str = "read", method: str = "auto") -> bytes:
+    """The detections of a few images, (name, path, bytes or None) each, as JSON bytes: a list in
+    their order. Each is also handed over as it is found (channel.item), so a task stopped by the
+    watchdog loses none of those before it.
+
+    An image without bytes whose path this worker cannot see: if_unseen "read" tries anyway (the
+    reason says why it failed), "skip" puts None in the list (the server then sends the bytes),
+    "fail" gives a failed detection saying how to share the data dir (a Dask worker)."""
+    board = BoardSpec.from_dict(board_dict)
+    out: list[dict | None] = []
+    for index, (name, path, data) in enumerate(items):
+        if data is None and if_unseen != "read" and not os.path.isfile(path or ""):
+            det = None if if_unseen == "skip" else failed_detection(
+                name, f"the Dask worker cannot read {path}: {DASK_DATA_HELP}")
+        else:
+            det = detect_image(data if data is not None else path, board, name, method)
+        channel.item(index, det)
+        out.append(det)
+    return outcome.encode(out)
 
 
-def _analyse(conn, analysis_id: int, progress_start: float) -> str:
-    inputs = repo.analysis_inputs(conn, analysis_id)
-    cached = repo.cached_detections(conn, [img["image_id"] for img in inputs["images"]],
-                                    repo.board_key(BoardSpec.from_dict(inputs["board"])))
-    progress = ProgressWriter(conn, analysis_id, progress_start, 1.0 - progress_start)
-    result = analysis_result(inputs, cached, analysis_id, progress, executor={"kind": "local"})
-    return "succeeded" if repo.finish_analysis(conn, analysis_id, json_safe(result), summary(result)) else "dropped"
+def analyse(channel: Channel, inputs: dict, cached: dict, analysis_id: int, progress_start: float,
+            executor: dict) -> bytes:
+    """The pipeline on an analysis' snapshot (repo.analysis_inputs) and its images' cached
+    detections; the result document as JSON bytes. Progress runs from progress_start to 1."""
+    progress = channel.scaled(progress_start, 1.0 - progress_start).progress
+    return outcome.encode(analysis_result(inputs, cached, analysis_id, progress, {**executor, **channel.where}))
 
 
 def analysis_result(inputs: dict, cached: dict[int, dict], analysis_id: int, progress, executor: dict) -> dict:
@@ -100,12 +101,11 @@ def analysis_result(inputs: dict, cached: dict[int, dict], analysis_id: int, pro
 
 
 def summary(result: dict) -> str:
+    """One line for the job list: images used and the RMS."""
     images = result.get("images", [])
-    used = sum(1 for r in images if r.get("used"))
-    rms = (result.get("sensor_model", {}).get("calibration", {}) or {}).get("rms_px")
+    used = sum(1 for r in images if isinstance(r, dict) and r.get("used"))
+    rms = ((result.get("sensor_model") or {}).get("calibration") or {}).get("rms_px")
     text = f"{used} of {len(images)} images used"
     if isinstance(rms, (int, float)):
         text += f", RMS {rms:.3f} px"
     return text
-
-

@@ -1,108 +1,109 @@
-"""Detection over many image files, fanned out over a process pool.
+"""A supervised pool of worker processes, each running one task at a time, watched from this process.
 
-Each worker reads its files (a few per task, `chunk_size`) and returns only their small
-Detections, so memory stays flat however many images there are (no image is kept after its
-corners are found). OpenCV is imported only where detection runs, not by a server importing
-this module for its pool.
+concurrent.futures.ProcessPoolExecutor cannot stop one task: a decode that runs for minutes (a
+hostile progressive JPEG) holds its worker for as long, and killing that worker breaks the whole
+pool and every task in it. Here each worker has its own pipe, and one supervisor thread
 
-Each worker runs OpenCV on one thread (`worker_init`): the pool already keeps every core
-busy, and OpenCV's own threads on top would only oversubscribe them. The thread count
-does not change the corners, nor does which process finds them (tests/test_speed_equivalence.py).
+- hands queued tasks to idle workers, lowest `priority` first, then in the order submitted;
+- passes each task's events (progress, per-image results) to its `on_event` as they come;
+- replaces a worker whose task has sent nothing for its `quiet_limit_s` (the watchdog), or that
+  died, and fails only that task (TimeLimitExceeded, WorkerLost);
+- cancels a running task on request: its worker sees the request at its next progress point.
+
+Tasks are top-level functions `fn(channel, *args)` (spawn pickles them by reference) that return
+plain data; a ValueError is the task's "cannot do it" with a message for the user (TaskFailed).
+Nothing here touches SQLite: results and events go back to the caller, who stores them.
 """
 
 from __future__ import annotations
 
-import functools
-import io
+import heapq
+import itertools
+import logging
 import os
-import sys
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_all_start_methods, get_context
-from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Iterable
+import traceback
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from multiprocessing import connection, get_context
+from typing import Any, Callable
 
-from ...core.board import BoardSpec
-from ...settings import default_workers
+from .channel import Cancelled, Channel
 
-if TYPE_CHECKING:
-    from ...core.detection import Detection
+log = logging.getLogger("camsensor.jobs")
 
-MB = 1024 * 1024
-MAX_FILE_BYTES = 200 * MB
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
+PARENT_POLL_S = 1.0   # how often a worker checks that the process that started it is still there
+STOP_WAIT_S = 2.0     # how long a stopping worker may take to exit before it is killed
 
 
-def detect_file(path: str, board: BoardSpec, method: str = "auto") -> Detection:
-    """Detection of one file; unreadable or oversized files become found=False with the reason."""
-    from ...core.detection import Detection, detect_bytes
-
-    name = Path(path).name
-    try:
-        size = os.path.getsize(path)
-        if size > MAX_FILE_BYTES:
-            return Detection(name, False, f"file is {size / 1e6:.0f} MB, over the {MAX_FILE_BYTES / 1e6:.0f} MB limit", None)
-        with open(path, "rb") as f:
-            data = f.read()
-    except OSError as exc:
-        return Detection(name, False, f"cannot read the file ({exc.strerror or exc})", None)
-    too_big = _over_decode_budget(data)
-    if too_big:
-        return Detection(name, False, too_big, None)
-    return detect_bytes(data, board, name=name, method=method)
+class PoolClosed(RuntimeError):
+    """The pool is shutting down (the server stops)."""
 
 
-@functools.cache
-def _decode_budget_mb() -> float:
-    """The service's default budget (settings.default_decode_mb): read the memory and cores once."""
-    from ...settings import default_decode_mb
-
-    return default_decode_mb(default_workers())
+class PoolFull(RuntimeError):
+    """More tasks are queued than the pool accepts (`max_queued`); retry later."""
 
 
-def _over_decode_budget(data: bytes) -> str | None:
-    """The service's decode budget (settings.default_decode_mb) for the CLI too: a small file can
-    decode to gigabytes (a 381 KB 49 MP 16-bit RGBA PNG), so the header decides before OpenCV does."""
-    from ...core.detection import MAX_PIXELS
-    from ...store import image_check, image_format
-
-    kind = image_format.sniff(data[:image_format.SNIFF_BYTES])
-    if kind not in ("png", "jpeg", "tiff", "bmp", "pnm"):
-        return None   # not an image: the decoder says so in its own words
-    try:
-        info = image_check.header_info(io.BytesIO(data), kind, len(data))
-    except ValueError:
-        return None   # damaged: the decoder says so in its own words
-    if info.width_px * info.height_px > MAX_PIXELS:
-        return None   # the decoder's pixel limit says it first, in its words
-    budget_mb = _decode_budget_mb()
-    if info.decoded_bytes > budget_mb * MB:
-        return (f"image is {info.width_px} x {info.height_px} px {info.what}: {info.decoded_bytes / MB:.0f} MB "
-                f"decoded, over the {budget_mb:.0f} MB a decode may use on this machine; reduce it (8-bit gray "
-                f"is enough for calibration)")
-    return None
+class WorkerLost(RuntimeError):
+    """The worker process running the task died (out of memory, killed)."""
 
 
-def _detect_task(args) -> Detection:
-    return detect_file(*args)
+class TimeLimitExceeded(RuntimeError):
+    """The task sent nothing for its quiet_limit_s: its worker was replaced."""
 
 
-PARENT_POLL_S = 1.0   # how often a pool worker checks that the process that started it is still there
+class TaskFailed(Exception):
+    """The task raised: kind "invalid" (a ValueError: `message` is for the user) or "crash" (a bug)."""
 
+    def __init__(self, kind: str, message: str):
+        super().__init__(message)
+        self.kind, self.message = kind, message
+
+
+class TaskCancelled(Exception):
+    """The task stopped at a progress point after `WorkerPool.cancel`."""
+
+
+# --- the worker side ------------------------------------------------------------------------
 
 def worker_init(parent_pid: int | None = None) -> None:
-    """Runs once in every pool worker (CLI and service): one OpenCV thread per process (the
-    processes are the parallelism), and exit as soon as the parent process is gone.
+    """Runs once in every worker process (service and CLI pools): one OpenCV thread per process
+    (the processes are the parallelism), the decode limits' per-process caps when the image
+    decoding code provides them (apply_worker_limits), and exit as soon as the parent is gone.
 
-    A parent killed with SIGKILL (OOM killer, `docker kill`, a crash) cannot stop its pool, and
-    a worker never notices on its own: it would keep computing (in the service: writing into a
-    data dir the next server now owns) and then idle forever."""
+    A parent killed with SIGKILL (OOM killer, `docker kill`) cannot stop its workers, and a worker
+    never notices on its own: it would keep computing and then idle forever."""
     import cv2
 
     cv2.setNumThreads(1)
+    apply_worker_limits()
     if parent_pid is not None:
         threading.Thread(target=_exit_with_parent, args=(parent_pid,), name="watch-parent", daemon=True).start()
+
+
+# Where the image-decoding code keeps its per-process caps (e.g. RLIMIT_AS): the first of these
+# modules that defines `apply_worker_limits()` is called in every worker, once, before any task.
+WORKER_LIMITS_MODULES = ("camsensor.core.decode_limits", "camsensor.store.image_check", "camsensor.core.detection")
+
+
+def apply_worker_limits() -> str | None:
+    """Call the decode limits' apply_worker_limits() if a module of WORKER_LIMITS_MODULES has one;
+    returns that module's name (None: no caps defined, the worker runs without them)."""
+    import importlib
+    import importlib.util
+
+    for name in WORKER_LIMITS_MODULES:
+        try:
+            if importlib.util.find_spec(name) is None:
+                continue
+        except ImportError:
+            continue
+        apply = getattr(importlib.import_module(name), "apply_worker_limits", None)
+        if callable(apply):
+            apply()
+            return name
+    return None
 
 
 def _exit_with_parent(parent_pid: int) -> None:
@@ -111,113 +112,259 @@ def _exit_with_parent(parent_pid: int) -> None:
     os._exit(1)
 
 
-def warm_task(_=None) -> None:
-    """A no-op task: waiting for it on every worker waits for the pool to be up."""
-    return None
+class PipeChannel(Channel):
+    """A task's channel in a pool worker: events go up the worker's pipe; a cancel is the parent
+    writing this task's id into the worker's shared `cancel` slot."""
+
+    def __init__(self, conn, task_id: int, cancel):
+        super().__init__()
+        self._conn, self._task_id, self._cancel = conn, task_id, cancel
+
+    def cancelled(self) -> bool:
+        return self._cancel.value == self._task_id
+
+    def send(self, event: tuple) -> None:
+        self._conn.send(("event", self._task_id, event))
 
 
-def process_pool(workers: int, start_method: str = "spawn") -> ProcessPoolExecutor:
-    """A pool whose workers run `worker_init` (one OpenCV thread, exit with this process)."""
-    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context(start_method), initializer=worker_init,
-                               initargs=(os.getpid(),))
+def _worker_main(conn, cancel, parent_pid: int, initializer) -> None:
+    if initializer is not None:
+        initializer(parent_pid)
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return
+        if message[0] == "stop":
+            return
+        _, task_id, fn, args = message
+        conn.send(("event", task_id, ("started",)))
+        try:
+            reply = ("done", task_id, fn(PipeChannel(conn, task_id, cancel), *args))
+        except Cancelled:
+            reply = ("failed", task_id, "cancelled", "")
+        except ValueError as exc:
+            reply = ("failed", task_id, "invalid", str(exc))
+        except BaseException as exc:   # a bug: said in words, the worker carries on
+            traceback.print_exc()
+            reply = ("failed", task_id, "crash", f"{type(exc).__name__}: {exc}")
+        try:
+            conn.send(reply)
+        except (OSError, ValueError):   # the parent is gone
+            return
 
 
-def chunk_size(n_tasks: int, workers: int) -> int:
-    """Images per task: about 8 tasks per worker, at most 4 images. One round trip to a worker
-    costs ~0.5 ms of the parent's time, which on 2 cores is taken from the workers, against ~6 ms
-    to detect a VGA image; 4 images per trip measured 9% faster on 100 VGA images than 1."""
-    return max(1, min(4, n_tasks // (8 * max(1, workers))))
+# --- the parent side ------------------------------------------------------------------------
+
+@dataclass(order=True)
+class _Task:
+    priority: int
+    seq: int
+    fn: Callable = field(compare=False)
+    args: tuple = field(compare=False)
+    future: Future = field(compare=False)
+    on_event: Callable[[tuple], None] | None = field(compare=False, default=None)
+    quiet_limit_s: float | None = field(compare=False, default=None)
+    last_heard: float = field(compare=False, default=0.0)
 
 
-def _one_run_start_method() -> str:
-    """fork where it is safe, else spawn. A forked worker starts with numpy, OpenCV and camsensor
-    already imported: milliseconds, where a spawned one spends ~0.2-0.3 s importing them, which is
-    a third of the work for 100 VGA images. Safe only on Linux, with no other Python thread that
-    could hold a lock at the fork; OpenCV's threads are stopped by the caller (setNumThreads(1))
-    and OpenBLAS stops its own at a fork."""
-    if sys.platform.startswith("linux") and threading.active_count() == 1 and "fork" in get_all_start_methods():
-        return "fork"
-    return "spawn"
+class _Worker:
+    def __init__(self, ctx, initializer):
+        self.conn, child_conn = ctx.Pipe(duplex=True)
+        self.cancel = ctx.Value("q", 0, lock=False)
+        self.process = ctx.Process(target=_worker_main, args=(child_conn, self.cancel, os.getpid(), initializer),
+                                   daemon=True, name="camsensor-worker")
+        self.process.start()
+        child_conn.close()
+        self.task: _Task | None = None
+
+    def stop(self, wait_s: float = STOP_WAIT_S) -> None:
+        try:
+            self.conn.send(("stop",))
+        except (OSError, ValueError):
+            pass
+        self.process.join(wait_s)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(wait_s)
+        self.conn.close()
+
+    def kill(self) -> None:
+        self.process.kill()
+        self.process.join(STOP_WAIT_S)
+        self.conn.close()
 
 
-class DetectionPool:
-    """A reusable pool of `workers` detection processes, started once (for callers that detect
-    several batches, like a server): `with DetectionPool(2) as pool: detect_files(..., pool=pool)`.
-    `warm()` waits until every worker is up."""
+class WorkerPool:
+    """`workers` processes (started at once, 'spawn': safe beside the server's threads) fed from a
+    priority queue; see the module doc. submit() returns a concurrent.futures.Future."""
 
-    def __init__(self, workers: int | None = None):
-        self.workers = max(1, workers or default_workers())
-        # spawn: a fresh interpreter per worker, safe beside threads (uvicorn, OpenCV's and BLAS' pools)
-        self.executor = process_pool(self.workers, "spawn")
+    def __init__(self, workers: int, name: str = "pool", max_queued: int | None = None,
+                 initializer: Callable[[int | None], None] | None = worker_init, start_method: str = "spawn"):
+        self.workers, self.name, self.max_queued = max(1, workers), name, max_queued
+        self._ctx, self._initializer = get_context(start_method), initializer
+        self._lock = threading.Lock()
+        self._queue: list[_Task] = []
+        self._seq = itertools.count(1)
+        self._closed = False
+        self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
+        self._workers = [_Worker(self._ctx, initializer) for _ in range(self.workers)]
+        self.replaced = 0   # workers replaced after a death or the watchdog (tests and /api/health read it)
+        self._supervisor = threading.Thread(target=self._supervise, name=f"{name}-supervisor", daemon=True)
+        self._supervisor.start()
 
-    def warm(self) -> "DetectionPool":
-        list(self.executor.map(warm_task, range(self.workers)))
-        return self
+    # the caller's side -------------------------------------------------------------------------
+    def submit(self, fn: Callable, *args: Any, priority: int = 0, quiet_limit_s: float | None = None,
+               on_event: Callable[[tuple], None] | None = None) -> Future:
+        """Run fn(channel, *args) in a worker. on_event(event) gets the task's events (in the
+        supervisor thread: keep it short). quiet_limit_s: the watchdog's limit on silence."""
+        future: Future = Future()
+        with self._lock:
+            if self._closed:
+                raise PoolClosed(f"the {self.name} is shutting down")
+            if self.max_queued is not None and len(self._queue) >= self.max_queued:
+                raise PoolFull(f"the {self.name} has {len(self._queue)} tasks waiting, its limit")
+            heapq.heappush(self._queue, _Task(priority, next(self._seq), fn, args, future, on_event, quiet_limit_s))
+        self._wake()
+        return future
 
-    def close(self) -> None:
-        self.executor.shutdown(wait=True, cancel_futures=True)
+    def cancel(self, future: Future) -> None:
+        """Stop the task of `future`: dropped if still queued, asked to stop if running."""
+        if future.cancel():
+            return
+        with self._lock:
+            for worker in self._workers:
+                if worker.task is not None and worker.task.future is future:
+                    worker.cancel.value = worker.task.seq
 
-    def __enter__(self) -> "DetectionPool":
-        return self
+    def queued(self) -> int:
+        with self._lock:
+            return len(self._queue)
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def shutdown(self) -> None:
+        """Stop every worker now; queued and running tasks fail with PoolClosed."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            queued, self._queue = self._queue, []
+        self._wake()
+        self._supervisor.join(STOP_WAIT_S + 1)
+        for task in queued:
+            _fail(task.future, PoolClosed(f"the {self.name} stopped"))
+        for worker in self._workers:
+            if worker.task is not None:
+                _fail(worker.task.future, PoolClosed(f"the {self.name} stopped"))
+            worker.kill() if worker.task is not None else worker.stop()
+        self._wake_r.close()
+        self._wake_w.close()
+
+    def _wake(self) -> None:
+        try:
+            self._wake_w.send_bytes(b"!")
+        except (OSError, ValueError):
+            pass
+
+    # the supervisor ----------------------------------------------------------------------------
+    def _supervise(self) -> None:
+        while True:
+            with self._lock:
+                if self._closed:
+                    return
+            self._dispatch()
+            waitables = [self._wake_r] + [w.conn for w in self._workers] + [w.process.sentinel for w in self._workers]
+            try:
+                ready = connection.wait(waitables, timeout=self._next_deadline_s())
+            except OSError:   # a pipe closed under us at shutdown
+                continue
+            if self._wake_r in ready:
+                while self._wake_r.poll():
+                    self._wake_r.recv_bytes()
+            for worker in list(self._workers):
+                if worker.conn in ready:
+                    self._read(worker)
+                if worker.process.sentinel in ready and not worker.process.is_alive():
+                    self._replace(worker, WorkerLost(f"a {self.name} process died (exit code "
+                                                     f"{worker.process.exitcode}; out of memory?)"))
+            self._watchdog()
+
+    def _dispatch(self) -> None:
+        for worker in self._workers:
+            if worker.task is not None:
+                continue
+            task = self._next_task()
+            if task is None:
+                return
+            task.last_heard = time.monotonic()
+            worker.task = task
+            try:
+                worker.conn.send(("task", task.seq, task.fn, task.args))
+            except (OSError, ValueError) as exc:   # the worker died: the sentinel says so next
+                log.debug("could not hand a task to a worker: %s", exc)
+
+    def _next_task(self) -> _Task | None:
+        """The first queued task not cancelled meanwhile, marked running; None if there is none."""
+        while True:
+            with self._lock:
+                task = heapq.heappop(self._queue) if self._queue else None
+            if task is None or task.future.set_running_or_notify_cancel():
+                return task
+
+    def _read(self, worker: _Worker) -> None:
+        try:
+            while worker.conn.poll():
+                message = worker.conn.recv()
+                task = worker.task
+                if task is None or message[1] != task.seq:
+                    continue   # a late message of a task already given up
+                task.last_heard = time.monotonic()
+                if message[0] == "event":
+                    if task.on_event is not None and message[2][0] != "started":
+                        try:
+                            task.on_event(message[2])
+                        except Exception:
+                            log.exception("the event handler of a %s task failed", self.name)
+                    continue
+                worker.task = None
+                if message[0] == "done":
+                    task.future.set_result(message[2])
+                elif message[2] == "cancelled":
+                    task.future.set_exception(TaskCancelled())
+                else:
+                    task.future.set_exception(TaskFailed(message[2], message[3]))
+        except (EOFError, OSError):
+            pass   # it died: its sentinel is ready too
+
+    def _next_deadline_s(self) -> float | None:
+        limits = [w.task.last_heard + w.task.quiet_limit_s - time.monotonic() for w in self._workers
+                  if w.task is not None and w.task.quiet_limit_s is not None]
+        return max(0.0, min(limits)) + 0.01 if limits else None
+
+    def _watchdog(self) -> None:
+        now = time.monotonic()
+        for worker in list(self._workers):
+            task = worker.task
+            if task is not None and task.quiet_limit_s is not None and now - task.last_heard > task.quiet_limit_s:
+                log.warning("%s: a task sent nothing for %.0f s, its limit: replacing its worker process",
+                            self.name, now - task.last_heard)
+                worker.process.kill()
+                self._replace(worker, TimeLimitExceeded(f"the task sent nothing for {task.quiet_limit_s:g} s"))
+
+    def _replace(self, worker: _Worker, why: Exception) -> None:
+        task, worker.task = worker.task, None
+        worker.kill()
+        self.replaced += 1
+        with self._lock:
+            closed = self._closed
+        if not closed:
+            self._workers[self._workers.index(worker)] = _Worker(self._ctx, self._initializer)
+        if task is not None:
+            _fail(task.future, why)
 
 
-def detect_files(paths: Iterable[str], board: BoardSpec, method: str = "auto", workers: int | None = None,
-                 progress: Callable[[int, int, Detection], None] | None = None,
-                 pool: DetectionPool | None = None) -> list[Detection]:
-    """Detections in the order of `paths`; `progress(done, total, detection)` after each image
-    (in the order they finish).
-
-    workers <= 1 (or fewer than 4 files, without a pool): one by one in this process. Else, a
-    started `pool` does the work, or without one a pool of `workers` processes made for this
-    call (forked where safe, so it starts in milliseconds). This process only hands out the
-    paths and collects the small results: the images are read by the workers.
-    """
-    paths = [str(p) for p in paths]
-    tasks = [(p, board, method) for p in paths]
-    results: list[Detection | None] = [None] * len(tasks)
-    finished = 0
-
-    def record(i: int, det: Detection) -> None:
-        nonlocal finished
-        results[i] = det
-        finished += 1
-        if progress:
-            progress(finished, len(tasks), det)
-
-    if pool is not None:
-        _run_on(pool.executor, tasks, record, pool.workers)
-        return results  # type: ignore[return-value]
-
-    workers = min(workers or default_workers(), len(tasks))
-    if workers <= 1 or len(tasks) < 4:
-        for i, task in enumerate(tasks):
-            record(i, _detect_task(task))
-        return results  # type: ignore[return-value]
-
-    import cv2
-
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)            # stops OpenCV's threads here before any fork (see _one_run_start_method)
-    executor = process_pool(workers, _one_run_start_method())
-    try:
-        _run_on(executor, tasks, record, workers)
-    finally:
-        executor.shutdown(wait=True, cancel_futures=True)
-        cv2.setNumThreads(threads)
-    return results  # type: ignore[return-value]
-
-
-def _run_on(executor: ProcessPoolExecutor, tasks, record, workers: int) -> None:
-    size = chunk_size(len(tasks), workers)
-    chunks = [list(range(i, min(i + size, len(tasks)))) for i in range(0, len(tasks), size)]
-    futures = {executor.submit(_detect_chunk, [tasks[i] for i in chunk]): chunk for chunk in chunks}
-    for future in as_completed(futures):
-        for i, det in zip(futures[future], future.result()):
-            record(i, det)
-
-
-def _detect_chunk(tasks) -> list[Detection]:
-    return [detect_file(*task) for task in tasks]
+def _fail(future: Future, exc: BaseException) -> None:
+    if not future.done():
+        try:
+            future.set_exception(exc)
+        except Exception:   # InvalidStateError: it finished meanwhile
+            pass

@@ -9,19 +9,25 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .channel import Channel
+
 JPEG_QUALITY = 88
 
 
-def render_preview_task(image_path: str, max_side: int, corners_px: list | None, found: bool | None) -> bytes:
-    """JPEG bytes of the stored image: gray, fitted in max_side x max_side (0 = native size).
-    corners_px: the detected corners to draw (green dots and the first corner ringed), or None;
-    found=False draws nothing (the caller shows why no board was found)."""
+def render_preview(_channel: Channel, image: str | bytes, max_side: int, corners_px: list | None) -> bytes:
+    """JPEG bytes of a stored image, given its path or its bytes (a Dask worker without the data
+    dir gets the bytes): gray, fitted in max_side x max_side (0 = native size). corners_px: the
+    detected corners to draw (green dots and the first corner ringed), or None."""
     import cv2
     import numpy as np
 
     from ...core.detection import decode_image
 
-    gray = decode_image(Path(image_path).read_bytes())
+    try:
+        data = image if isinstance(image, bytes) else Path(image).read_bytes()
+    except OSError as exc:
+        raise ValueError(f"cannot read the stored file ({exc.strerror or exc})") from None
+    gray = decode_image(data)
     h, w = gray.shape
     scale = 1.0
     if max_side and max(w, h) > max_side:

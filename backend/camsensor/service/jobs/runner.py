@@ -1,20 +1,19 @@
-"""Analyses and corner detection outside the request, in a pool of worker processes.
+"""Analyses, simulations and corner detection outside the request; the store's single writer.
 
-The server process keeps one `JobRunner`: a ProcessPoolExecutor ('spawn', one process
-per core) does the work, and a few coordinator threads drive each analysis:
+The server process keeps one `JobRunner`. Work runs on an executor (executors/: supervised
+processes on this machine, or a Dask cluster), whose tasks never touch SQLite: they return
+plain data and report progress as events. A few coordinator threads here drive each job and
+write everything to the store:
 
-  queued -> running: detect the corners of images without a cached detection (fanned
-  out over the pool, each worker saves its Detection to SQLite) -> run the pipeline in
-  a worker, which writes progress to SQLite as it goes and the result, with the state
-  `succeeded`, in one transaction at the end -> succeeded | failed (with the reason).
+  queued -> running: detect the corners of images without a cached detection (fanned out in
+  chunks; each chunk's detections are checked and saved here as it comes back) -> run the
+  pipeline as a task, moving its progress to the job's row -> check the result and store it,
+  with the state `succeeded`, in one transaction -> succeeded | failed (with the reason).
 
-Cancel sets the state at once; the worker sees it at its next progress report and stops,
-and a late result is dropped. A server that stops marks its unfinished jobs `interrupted`
-(store.repo.interrupt_unfinished), at shutdown or, after a crash, at the next start.
-
-The worker side lives in worker.py, analysis_task.py and simulation_task.py. Where the work
-runs is the executor's business (executors/): the local process pool by default, or a Dask
-cluster (CAMSENSOR_DASK_SCHEDULER), whose tasks return their results for this process to store.
+Cancel is its own signal: the API marks the row cancelled and calls `cancel()`, which reaches
+the task at once (it stops at its next progress point); a late result is dropped. A server that
+stops marks its unfinished jobs `interrupted` (store.job_state.interrupt_unfinished), at shutdown
+or, after a crash, at the next start.
 """
 
 from __future__ import annotations
@@ -22,39 +21,46 @@ from __future__ import annotations
 import logging
 import sqlite3
 import threading
+import time
 from collections import Counter
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 
 from ...core.board import BoardSpec
-from ...store import Store, repo, simulations
+from ...store import Store, job_state, repo, simulations
+from .analysis_task import analyse, summary
 from .executors.base import Executor
 from .executors.local import LocalExecutor
-from .pool import chunk_size
+from .file_detection import chunk_size
+from .outcome import BadOutcome, read_analysis_result, read_simulation_result
+from .pool import TaskCancelled, TaskFailed
+from .simulation_task import simulate
+from .simulation_task import summary as simulation_summary
 
 log = logging.getLogger("camsensor.jobs")
 
-DETECTION_SHARE = 0.5          # of the progress bar, when every image still needs detection
+DETECTION_SHARE = 0.5   # of the progress bar, when every image still needs detection
+POLL_S = 0.25           # how often a coordinator moves progress to the row and looks for a cancel
+STATE_CHECK_S = 1.0     # how often it also reads the row (a job deleted with its project stops too)
 
-
-# --- the server-side runner ------------------------------------------------------------
 
 class JobRunner:
-    def __init__(self, store: Store, workers: int, executor: Executor | None = None):
+    def __init__(self, store: Store, workers: int = 1, executor: Executor | None = None):
         self.store = store
-        self.workers = workers
         self.executor = executor or LocalExecutor(workers)
         self._lock = threading.Lock()
         self._inflight: dict[tuple[int, str], Future] = {}   # one detection per image and board at a time
+        self._cancels: dict[tuple[str, int], threading.Event] = {}
         # one coordinator per job that may run at once: the local pool's size, or the cluster's (max_jobs)
-        coordinators = max(1, workers, getattr(self.executor, "max_jobs", 0))
-        self._coordinators = ThreadPoolExecutor(max_workers=coordinators, thread_name_prefix="analysis")
+        self._coordinators = ThreadPoolExecutor(max_workers=max(1, self.executor.max_jobs),
+                                                thread_name_prefix="job")
+        self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="store-writer")   # saves detections
         self._stopping = False
 
     # detection ----------------------------------------------------------------------
     def _detect(self, images: list[tuple[int, str, str]], board: BoardSpec) -> list[Future]:
-        """Detect these images, (image_id, file_name, name) each, a few per worker task
-        (batch.chunk_size); an image already being detected for this board is not started again.
-        One future per image, in order (the images of a task share theirs)."""
+        """Detect these images, (image_id, file_name, name) each, a few per task (chunk_size); an image
+        already being detected for this board is not started again. One future per image, in order
+        (the images of a task share theirs), resolved once their detections are saved."""
         key, board_dict = repo.board_key(board), board.to_dict()
         with self._lock:
             running = {img[0]: self._inflight[(img[0], key)] for img in images if (img[0], key) in self._inflight}
@@ -64,14 +70,35 @@ class JobRunner:
         size = chunk_size(len(todo), self.executor.parallelism())
         for start in range(0, len(todo), size):
             chunk = todo[start:start + size]
-            future = self.executor.submit_detection(self.store, board_dict, key, chunk)
+            saved: Future = Future()
             ids = [image_id for image_id, _, _ in chunk]
             with self._lock:
                 for image_id in ids:
-                    self._inflight[(image_id, key)] = future
-            future.add_done_callback(lambda _f, ids=ids: self._forget(ids, key))
-            running.update(dict.fromkeys(ids, future))
+                    self._inflight[(image_id, key)] = saved
+            saved.add_done_callback(lambda _f, ids=ids: self._forget(ids, key))
+            try:
+                detected = self.executor.detect(self.store, board_dict, chunk)
+            except BaseException as exc:
+                saved.set_exception(exc)
+                raise
+            detected.add_done_callback(lambda f, chunk=chunk, saved=saved: self._save_later(f, key, chunk, saved))
+            running.update(dict.fromkeys(ids, saved))
         return [running[img[0]] for img in images]
+
+    def _save_later(self, detected: Future, key: str, chunk, saved: Future) -> None:
+        try:
+            self._writer.submit(self._save, detected, key, chunk, saved)
+        except RuntimeError as exc:   # the writer stopped: the server is shutting down
+            saved.set_exception(exc)
+
+    def _save(self, detected: Future, key: str, chunk, saved: Future) -> None:
+        try:
+            detections = detected.result()
+            with self.store.connect() as conn:
+                repo.save_detections(conn, key, [(image_id, det) for (image_id, _, _), det in zip(chunk, detections)])
+            saved.set_result([bool(det["found"]) for det in detections])
+        except BaseException as exc:   # a lost worker, a full disk: the coordinator says which
+            saved.set_exception(exc)
 
     def _forget(self, image_ids: list[int], key: str) -> None:
         with self._lock:
@@ -89,82 +116,161 @@ class JobRunner:
             log.warning("background detection of session %s not started (%s)", session_id, exc)
         return len(pending)
 
+    # cancel ---------------------------------------------------------------------------
+    def cancel(self, kind: str, job_id: int) -> None:
+        """Stop a job's work now (after its row was marked cancelled): the running task stops at its
+        next progress point, a queued one never starts."""
+        with self._lock:
+            signal = self._cancels.get((kind, job_id))
+        if signal is not None:
+            signal.set()
+
+    def _signal(self, kind: str, job_id: int) -> threading.Event:
+        with self._lock:
+            return self._cancels.setdefault((kind, job_id), threading.Event())
+
+    def _drop_signal(self, kind: str, job_id: int) -> None:
+        with self._lock:
+            self._cancels.pop((kind, job_id), None)
+
     # analyses -----------------------------------------------------------------------
     def submit(self, analysis_id: int) -> None:
         self._coordinators.submit(self._run, analysis_id)
 
     def _run(self, analysis_id: int) -> None:
-        with self.store.connect() as conn:
-            try:
-                if not repo.start_analysis(conn, analysis_id):
-                    return   # cancelled (or deleted) while queued
-                inputs = repo.analysis_inputs(conn, analysis_id)
-                board = BoardSpec.from_dict(inputs["board"])
-                counted = [img for img in inputs["images"] if "duplicate_of" not in img]   # a copy is never detected
-                ids = [img["image_id"] for img in counted]
-                cached = repo.detected_ids(conn, ids, repo.board_key(board))
-                missing = [img for img in counted if img["image_id"] not in cached]
-                share = DETECTION_SHARE * len(missing) / max(len(ids), 1)
-                repo.count_detections(conn, analysis_id, computed=len(missing), cached=len(cached))
-                if missing and not self._detect_all(conn, analysis_id, missing, board, share):
-                    return
-                self.executor.analyse(self.store, analysis_id, share)
-            except Exception as exc:   # a lost worker, a shutdown, a bug: see _end_unfinished
-                self._end_unfinished(conn, "analysis", analysis_id, repo.end_analysis, repo.INTERRUPTED_REASON, exc)
+        self._coordinate("analysis", analysis_id, self._analyse, repo.INTERRUPTED_REASON)
 
-    def _end_unfinished(self, conn, what: str, job_id: int, end, stopped_reason: str, exc: BaseException) -> None:
-        """A job whose worker was lost, or whose coordinator crashed, ends with a reason (never stuck
-        'running'): interrupted if the server is stopping, else failed. end(conn, id, state, message)."""
-        lost = self.executor.lost_work(exc, what)
-        if lost is not None:
-            if self._stopping:
-                end(conn, job_id, "interrupted", stopped_reason)
-                return
-            log.error("%s %s: %s", what, job_id, lost, exc_info=exc)
-            message = lost
-        else:
-            log.error("%s %s crashed", what, job_id, exc_info=exc)
-            message = f"the {what} crashed ({type(exc).__name__}: {exc})"
+    def _analyse(self, conn, analysis_id: int, cancel: threading.Event) -> None:
+        inputs = repo.analysis_inputs(conn, analysis_id)
+        board = BoardSpec.from_dict(inputs["board"])
+        key = repo.board_key(board)
+        counted = [img for img in inputs["images"] if "duplicate_of" not in img]   # a copy is never detected
+        ids = [img["image_id"] for img in counted]
+        done_ids = repo.detected_ids(conn, ids, key)
+        missing = [img for img in counted if img["image_id"] not in done_ids]
+        share = DETECTION_SHARE * len(missing) / max(len(ids), 1)
+        repo.count_detections(conn, analysis_id, computed=len(missing), cached=len(done_ids))
+        if missing and not self._detect_all(conn, analysis_id, missing, board, share, cancel):
+            return
+        cached = repo.cached_detections(conn, [img["image_id"] for img in inputs["images"]], key)
+        job = self.executor.start(analyse, inputs, cached, analysis_id, share, self.executor.provenance(),
+                                  name=f"analysis-{analysis_id}")
+        data = self._follow(conn, job, "analysis", analysis_id, cancel)
+        if data is not None:
+            result = read_analysis_result(data)
+            repo.finish_analysis(conn, analysis_id, result, summary(result))
+
+    def _coordinate(self, kind: str, job_id: int, body, stopped_reason: str) -> None:
+        """A job's life in its coordinator thread: queued -> running, body(conn, job_id, cancel signal),
+        and a reason for whatever ended it otherwise (_end)."""
+        with self.store.connect() as conn:
+            cancel = self._signal(kind, job_id)
+            try:
+                if job_state.start(conn, kind, job_id):   # False: cancelled (or deleted) while queued
+                    body(conn, job_id, cancel)
+            except Exception as exc:
+                self._end(conn, kind, job_id, stopped_reason, exc)
+            finally:
+                self._drop_signal(kind, job_id)
+
+    def _follow(self, conn, job, kind: str, job_id: int, cancel: threading.Event) -> bytes | None:
+        """Wait for the job's task, moving its progress to the row; None if it was cancelled."""
+        last, next_check = None, time.monotonic() + STATE_CHECK_S
+        while not job.wait(POLL_S):
+            latest = job.progress()
+            if latest is not None and latest != last:
+                job_state.set_progress(conn, kind, job_id, *latest)
+                last = latest
+            if time.monotonic() > next_check:
+                next_check = time.monotonic() + STATE_CHECK_S
+                if not job_state.is_running(conn, kind, job_id):
+                    cancel.set()   # cancelled elsewhere, or deleted with its project
+                job.check()
+            if cancel.is_set():
+                job.cancel()
+                return None
         try:
-            end(conn, job_id, "failed", message)
+            return job.result()
+        except TaskCancelled:
+            return None
+
+    def _end(self, conn, what: str, job_id: int, stopped_reason: str, exc: BaseException) -> None:
+        """A job that did not succeed ends with a reason (never stuck 'running'): failed with the task's
+        own words (a ValueError in it, a result that fails its checks), interrupted if the server is
+        stopping, failed with the reason when its worker or the cluster was lost, or as a crash."""
+        if isinstance(exc, TaskCancelled):
+            return
+        if isinstance(exc, TaskFailed) and exc.kind == "invalid":
+            message = exc.message
+        elif isinstance(exc, (BadOutcome, ValueError)) and not isinstance(exc, TaskFailed):
+            log.error("%s %s: %s", what, job_id, exc)
+            message = str(exc)
+        else:
+            lost = self.executor.lost_work(exc, what)
+            if lost is not None and self._stopping:
+                job_state.end(conn, what, job_id, "interrupted", stopped_reason)
+                return
+            if lost is not None:
+                log.error("%s %s: %s", what, job_id, lost)
+                message = lost
+            else:
+                detail = exc.message if isinstance(exc, TaskFailed) else f"{type(exc).__name__}: {exc}"
+                log.error("%s %s crashed: %s", what, job_id, detail, exc_info=not isinstance(exc, TaskFailed))
+                message = f"the {what} crashed ({detail})"
+        try:
+            job_state.end(conn, what, job_id, "failed", message)
         except sqlite3.Error:   # e.g. the disk is full: the next start marks it interrupted
             log.exception("%s %s: cannot record the failure", what, job_id)
 
-    def _detect_all(self, conn, analysis_id: int, missing: list[dict], board: BoardSpec, share: float) -> bool:
-        """Detect the missing images, reporting progress; False if the job was cancelled."""
+    def _detect_all(self, conn, analysis_id: int, missing: list[dict], board: BoardSpec, share: float,
+                    cancel: threading.Event) -> bool:
+        """Detect (and save) the missing images, reporting progress; False if the job was cancelled."""
         images_of = Counter(self._detect([(img["image_id"], img["file_name"], img["name"]) for img in missing], board))
         futures, total, done = set(images_of), len(missing), 0
+        next_check = time.monotonic() + STATE_CHECK_S
         while futures:
-            finished, futures = wait(futures, timeout=1.0, return_when="FIRST_COMPLETED")
+            finished, futures = wait(futures, timeout=POLL_S, return_when="FIRST_COMPLETED")
             for f in finished:
-                f.result()   # re-raise a broken pool
+                f.result()   # re-raise a lost worker or cluster
                 done += images_of[f]
-            if not repo.set_progress(conn, analysis_id, f"detecting corners ({done}/{total})", share * done / total):
+            if finished:
+                job_state.set_progress(conn, "analysis", analysis_id, f"detecting corners ({done}/{total})",
+                                       share * done / total)
+            if time.monotonic() > next_check:
+                next_check = time.monotonic() + STATE_CHECK_S
+                if not job_state.is_running(conn, "analysis", analysis_id):
+                    cancel.set()
+            if cancel.is_set():
                 return False
         return True
 
-    # simulations (the same pool, coordinators and failure handling) ---------------------
+    # simulations (the same executor, coordinators and failure handling) ---------------------
     def submit_simulation(self, simulation_id: int) -> None:
         self._coordinators.submit(self._run_simulation, simulation_id)
 
     def _run_simulation(self, simulation_id: int) -> None:
-        with self.store.connect() as conn:
-            try:
-                if not simulations.start_simulation(conn, simulation_id):
-                    return   # cancelled while queued
-                self.executor.simulate(self.store, simulation_id)
-            except Exception as exc:
-                self._end_unfinished(conn, "simulation", simulation_id, simulations.end_simulation,
-                                     simulations.INTERRUPTED_REASON, exc)
+        self._coordinate("simulation", simulation_id, self._simulate, simulations.INTERRUPTED_REASON)
+
+    def _simulate(self, conn, simulation_id: int, cancel: threading.Event) -> None:
+        job = self.executor.start(simulate, simulations.simulation_inputs(conn, simulation_id),
+                                  name=f"simulation-{simulation_id}")
+        data = self._follow(conn, job, "simulation", simulation_id, cancel)
+        if data is not None:
+            result = read_simulation_result(data)
+            simulations.finish_simulation(conn, simulation_id, result, simulation_summary(result))
 
     @property
     def stopping(self) -> bool:
         return self._stopping
 
     # one-off work ------------------------------------------------------------------
-    def call(self, fn, *args):
-        """Run fn(*args) in a worker process and wait for its result (e.g. rendering, which needs OpenCV)."""
+    def call(self, fn, *args) -> bytes:
+        """fn(channel, *args) in a worker process, waiting for what it returns (e.g. rendering, which needs OpenCV)."""
         return self.executor.call(fn, *args)
+
+    def interactive(self, fn, *args, priority: int = 0) -> Future:
+        """fn(channel, *args) on the executor's small pool for what a user waits for (previews, comparisons)."""
+        return self.executor.interactive(fn, *args, priority=priority)
 
     # lifecycle ----------------------------------------------------------------------
     def warm_up(self) -> None:
@@ -177,3 +283,4 @@ class JobRunner:
             self._stopping = True
         self.executor.shutdown()   # analyses are not resumable; don't make shutdown wait for them
         self._coordinators.shutdown(wait=False, cancel_futures=True)
+        self._writer.shutdown(wait=False, cancel_futures=True)

@@ -1,19 +1,19 @@
 """Where the job runner's work runs: one small interface, two implementations.
 
-- `local` (LocalExecutor, the default): a process pool on this machine; the worker tasks read
-  and write the SQLite store themselves (analysis_task.py, simulation_task.py).
+- `local` (LocalExecutor, the default): supervised worker processes on this machine (pool.py).
 - `dask` (DaskExecutor): a `distributed.Client` connected to a Dask scheduler
-  (CAMSENSOR_DASK_SCHEDULER, `camsensor serve --dask-scheduler ADDR`). The tasks are pure
-  (dask_tasks.py): they return detections and results, and this process, the store's single
-  writer, saves them; progress and cancel travel through the scheduler.
+  (CAMSENSOR_DASK_SCHEDULER, `camsensor serve --dask-scheduler ADDR`).
 
-The runner (runner.py) keeps what is the same for both: the job states, which images need
-detection, the coordinator threads, progress of the detection phase and the failure reasons.
+Both run the same tasks (analysis_task.py, simulation_task.py, preview_task.py, ...), which
+return plain data and report progress as events; neither touches SQLite. The runner
+(runner.py), in the web process, checks what comes back and stores it: the store's single
+writer. It also keeps what is the same for both: the job states, which images need detection,
+the coordinator threads, progress of the detection phase, cancels and the failure reasons.
 """
 
 from __future__ import annotations
 
-from .base import Executor
+from .base import Executor, RunningJob
 
 
 def make_executor(settings, workers: int | None = None) -> Executor:
@@ -24,7 +24,8 @@ def make_executor(settings, workers: int | None = None) -> Executor:
         return DaskExecutor(settings)
     from .local import LocalExecutor
 
-    return LocalExecutor(workers or settings.workers)
+    return LocalExecutor(workers or settings.workers, settings.preview_workers, settings.detect_time_limit_s,
+                         settings.preview_time_limit_s)
 
 
-__all__ = ["Executor", "make_executor"]
+__all__ = ["Executor", "RunningJob", "make_executor"]

@@ -1,9 +1,16 @@
-"""The tasks a Dask worker runs for the DaskExecutor (dask_cluster.py).
+"""What a Dask worker runs for the DaskExecutor (dask_cluster.py): any task under `run_on_dask`.
 
-They never touch SQLite: they return detections and results, which the web process stores
-(it is the store's single writer; SQLite over a network file system is not safe to share).
-Progress goes to the scheduler as worker events on PROGRESS_TOPIC, which the web process
-subscribes to; a cancel is a `distributed.Event` the task checks at its progress points.
+The tasks are the local pool's own (analysis_task, simulation_task, preview_task, ...): they never
+touch SQLite and return bytes. `run_on_dask` gives them a DaskChannel and returns an envelope of
+plain data, {"ok": true, "value": <bytes>} or {"ok": false, "kind", "message"}, which the web
+process reads with msgpack only (never pickle) and checks (outcome.py) before it stores anything.
+
+- Progress goes to the scheduler as worker events on PROGRESS_TOPIC, which the web process
+  subscribes to and checks (finite, in [0, 1], a short stage).
+- A cancel is a `distributed.Event` the task checks at its progress points.
+- The watchdog: a task with a time limit that is still running at the limit ends its worker
+  process (os._exit); the worker's nanny starts a fresh one, so a hostile decode never holds a
+  worker for longer.
 
 Workers need camsensor installed (same version as the server): Dask pickles these functions
 by reference.
@@ -11,17 +18,35 @@ by reference.
 
 from __future__ import annotations
 
+import logging
 import os
+import threading
 
-from ....core.board import BoardSpec
-from ..analysis_task import analysis_result, detect_image, summary
-from ..simulation_task import simulation_result
-from ..simulation_task import summary as simulation_summary
-from ..worker import ProgressWriter, json_safe, run_job_body
+from ..channel import Cancelled, Channel
 
 PROGRESS_TOPIC = "camsensor-progress"
-DATA_HELP = ("mount the server's data dir there (CAMSENSOR_DASK_DATA_DIR) or let the server send the images "
-             "(CAMSENSOR_DASK_DATA=send)")
+WATCHDOG_EXIT_CODE = 70
+log = logging.getLogger("camsensor.jobs")
+
+
+class DaskChannel(Channel):
+    """Progress as worker events; `item` sends nothing (a task's result comes back whole); a cancel is
+    the job's distributed.Event (asked at most every channel.PROGRESS_INTERVAL_S: it is a round trip)."""
+
+    def __init__(self, job: dict):
+        from distributed import Event, get_worker
+
+        super().__init__()
+        self._worker, self._key = get_worker(), job["key"]
+        self._cancel = Event(job["cancel"]) if job.get("cancel") else None
+        self.where = {"worker": self._worker.address}
+
+    def cancelled(self) -> bool:
+        return self._cancel is not None and self._cancel.is_set()
+
+    def send(self, event: tuple) -> None:
+        if event[0] == "progress":
+            self._worker.log_event(PROGRESS_TOPIC, {"job": self._key, "stage": event[1], "progress": event[2]})
 
 
 def _one_opencv_thread() -> None:
@@ -33,78 +58,36 @@ def _one_opencv_thread() -> None:
         cv2.setNumThreads(1)
 
 
-def detect_on_worker(board_dict: dict, items: list[tuple[int, str, str | None, bytes | None]],
-                     data_mode: str, method: str = "auto") -> list[dict | None]:
-    """Detection.to_dict() per image, (image_id, name, path_on_worker, bytes_or_None) each.
+def _end_this_worker(seconds: float) -> None:
+    log.error("a camsensor task ran for more than its %g s limit: ending this worker process (its nanny "
+              "starts a fresh one)", seconds)
+    os._exit(WATCHDOG_EXIT_CODE)
 
-    With bytes, those are detected. Else the worker reads the path: in `auto` mode an image this
-    worker cannot see is None (the server then sends its bytes); in `shared` mode it is a
-    detection that failed, with the reason and what to do."""
+
+def run_on_dask(fn, job: dict, *args) -> dict:
+    """fn(DaskChannel(job), *args) as an envelope of plain data (see the module doc)."""
     _one_opencv_thread()
-    board = BoardSpec.from_dict(board_dict)
-    out: list[dict | None] = []
-    for _image_id, name, path, data in items:
-        if data is None and not os.path.isfile(path):
-            if data_mode == "auto":
-                out.append(None)
-                continue
-            out.append(failed_detection(name, f"the Dask worker cannot read {path}: {DATA_HELP}"))
-            continue
-        out.append(detect_image(data if data is not None else path, board, name, method))
-    return out
+    limit = job.get("time_limit_s")
+    watchdog = threading.Timer(limit, _end_this_worker, (limit,)) if limit else None
+    if watchdog is not None:
+        watchdog.daemon = True
+        watchdog.start()
+    try:
+        channel = DaskChannel(job)
+        value = fn(channel, *args)
+        if not isinstance(value, bytes):
+            raise TypeError(f"{fn.__name__} returned {type(value).__name__}, not bytes")
+        return {"ok": True, "value": value, "worker": channel.where["worker"]}
+    except Cancelled:
+        return {"ok": False, "kind": "cancelled", "message": ""}
+    except ValueError as exc:
+        return {"ok": False, "kind": "invalid", "message": str(exc)}
+    except Exception as exc:   # a bug: said in words, as in the local pool
+        log.exception("camsensor task %s crashed", fn.__name__)
+        return {"ok": False, "kind": "crash", "message": f"{type(exc).__name__}: {exc}"}
+    finally:
+        if watchdog is not None:
+            watchdog.cancel()
 
 
-def failed_detection(name: str, reason: str) -> dict:
-    """Detection.to_dict() of an image that could not be read (without importing numpy or OpenCV)."""
-    return {"name": name, "found": False, "reason": reason, "image_size_px": None, "corners_px": [], "ids": [],
-            "detector": None, "square_px": None}
-
-
-def _progress(job: dict, start: float, span: float) -> ProgressWriter:
-    """A ProgressWriter (throttled, the cancel point) that reports to the scheduler instead of SQLite."""
-    from distributed import Event, get_worker
-
-    worker, cancel = get_worker(), Event(job["cancel"])
-
-    def report(_conn, _job_id, stage: str, progress: float) -> bool:
-        if cancel.is_set():
-            return False
-        worker.log_event(PROGRESS_TOPIC, {"job": job["key"], "stage": stage, "progress": progress})
-        return True
-
-    return ProgressWriter(None, 0, start, span, set_progress=report)
-
-
-def _outcome(kind: str, job_id: int, compute) -> dict:
-    """{"state": succeeded | cancelled | failed, "result", "summary" | "message", "worker"}."""
-    from distributed import get_worker
-
-    outcome: dict = {"worker": get_worker().address}
-
-    def body() -> str:
-        result = compute()
-        outcome.update(result=json_safe(result), summary=summary_of[kind](result))
-        return "succeeded"
-
-    outcome["state"] = run_job_body(kind, job_id, body, lambda _state, message: outcome.update(message=message))
-    return outcome
-
-
-def analyse_on_worker(inputs: dict, cached: dict, analysis_id: int, progress_start: float, job: dict) -> dict:
-    """The pipeline on a snapshot of an analysis (analysis_task.analysis_result)."""
-    from distributed import get_worker
-
-    progress = _progress(job, progress_start, 1.0 - progress_start)
-    executor = {"kind": "dask", "scheduler": job["scheduler"], "worker": get_worker().address}
-    return _outcome("analysis", analysis_id, lambda: analysis_result(inputs, cached, analysis_id, progress, executor))
-
-
-def simulate_on_worker(job_inputs: dict, simulation_id: int, job: dict) -> dict:
-    """A SLAM simulation (simulation_task.simulation_result)."""
-    progress = _progress(job, 0.0, 1.0)
-    return _outcome("simulation", simulation_id, lambda: simulation_result(job_inputs, progress))
-
-
-summary_of = {"analysis": summary, "simulation": simulation_summary}
-
-__all__ = ["PROGRESS_TOPIC", "analyse_on_worker", "detect_on_worker", "simulate_on_worker"]
+__all__ = ["PROGRESS_TOPIC", "DaskChannel", "run_on_dask"]

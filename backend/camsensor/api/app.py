@@ -1,4 +1,7 @@
-"""create_app(settings): the API under /api, OpenAPI at /docs, the dashboard everywhere else."""
+"""create_app(settings): the API under /api, OpenAPI at /docs, the dashboard everywhere else.
+
+The web process' composition root: it wires the store, the job runner (service/) and the routers,
+so it sits at the top of the packages (api -> service -> store -> core)."""
 
 from __future__ import annotations
 
@@ -15,19 +18,21 @@ from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
-from .. import __version__
-from ..api import ROUTERS, errors
-from ..api.events import EventHub
-from ..api.middleware import BodyLimit, HeadAsGet
-from ..api.precompressed import FrontendFiles, PrecompressedFile
+from .._version import __version__
+from ..service.demo import start_demo_seeding
+from ..service.jobs import JobRunner
+from ..service.jobs.executors import make_executor
+from ..service.previews import Previews
 from ..settings import Settings
 from ..store import Store, repo, simulations
 from ..store.db import storage_failure
 from ..store.lock import DataDirLock
+from ..store.recovery import recover
 from ..vendor import plotly_bundle
-from .demo import start_demo_seeding
-from .jobs import JobRunner
-from .jobs.executors import make_executor
+from . import ROUTERS, errors
+from .events import EventHub
+from .middleware import BodyLimit, HeadAsGet
+from .precompressed import FrontendFiles, PrecompressedFile
 
 log = logging.getLogger("camsensor")
 
@@ -39,26 +44,12 @@ UNAUTHORIZED = ("missing or wrong API token: send the header 'Authorization: Bea
                 "(the token is the server's CAMSENSOR_API_TOKEN)")
 
 
-def recover(store: Store) -> None:
-    """What a previous server left unfinished: jobs become `interrupted`, temp files go."""
-    store.files.clean_temp()
-    with store.connect() as conn:
-        ids = repo.interrupt_unfinished(conn)
-        sim_ids = simulations.interrupt_unfinished(conn)
-        orphans = store.files.remove_orphans(repo.all_file_names(conn))
-    if ids:
-        log.warning("marked %d unfinished analyses as interrupted: %s", len(ids), ids)
-    if sim_ids:
-        log.warning("marked %d unfinished simulations as interrupted: %s", len(sim_ids), sim_ids)
-    if orphans:
-        log.warning("removed %d image files no database row refers to", orphans)
-
-
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings.from_env()
     store = Store(settings.data_dir)
     store.initialise()
     runner = JobRunner(store, settings.workers, make_executor(settings))
+    previews = Previews(store, runner, int(settings.project_quota_mb * 1024 * 1024), settings.preview_time_limit_s)
     lock = DataDirLock(settings.data_dir)
 
     @asynccontextmanager
@@ -83,7 +74,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="camsensor", version=__version__, lifespan=lifespan,
                   description="Camera calibration plus a range-dependent pixel-noise model R(range) "
                               "from checkerboard images shot at known distances.")
-    app.state.settings, app.state.store, app.state.runner = settings, store, runner
+    app.state.settings, app.state.store, app.state.runner, app.state.previews = settings, store, runner, previews
 
     def read_analyses(ids):
         with store.connect() as conn:

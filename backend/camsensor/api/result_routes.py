@@ -1,4 +1,7 @@
-"""What the result views and downloads need, each its own request: /api/analyses/{id}/..."""
+"""The routes of a finished analysis' views and downloads, each its own request: /api/analyses/{id}/...
+
+The views are slices of the result document (result_slices.py), parsed and compressed once
+(result_cache.py)."""
 
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from ..core.export_formats import FORMATS
 from ..core.export_formats import DEFAULT_CAMERA_NAME, DEFAULT_FPS
 from ..core.sensor_model import export_model, export_support
 from ..store import InvalidInput, repo
-from . import result_views
+from . import result_cache, result_slices
 from .deps import Conn, StoreDep
 from .errors import RESPONSES
 
@@ -20,16 +23,16 @@ router = APIRouter(prefix="/api/analyses", tags=["results"], responses=RESPONSES
 
 
 def _doc(conn, store, analysis_id: int) -> dict:
-    return result_views.load(conn, store.db_path, analysis_id)
+    return result_cache.load(conn, store.db_path, analysis_id)
 
 
 def _json(value) -> Response:
-    return Response(result_views.dumps(value), media_type="application/json")
+    return Response(result_cache.dumps(value), media_type="application/json")
 
 
 def _view(request: Request, conn, store, analysis_id: int, view: str, make) -> Response:
-    """A view of the result, compressed once (result_views.encoded); plain for a client without gzip."""
-    packed = result_views.encoded(conn, store.db_path, analysis_id, view, make)
+    """A view of the result, compressed once (result_cache.encoded); plain for a client without gzip."""
+    packed = result_cache.encoded(conn, store.db_path, analysis_id, view, make)
     if "gzip" in request.headers.get("accept-encoding", "").lower():
         return Response(packed, media_type="application/json", headers={"Content-Encoding": "gzip", "Vary": "Accept-Encoding"})
     return Response(gzip.decompress(packed), media_type="application/json", headers={"Vary": "Accept-Encoding"})
@@ -40,7 +43,7 @@ def result_summary(analysis_id: int, request: Request, conn: Conn, store: StoreD
     """The result without the per-corner arrays: options, board, sessions, sensor_model (intrinsics
     with std, groups with tests, the range model), images table (with image_id), groups (with
     `index`, without histogram/Q-Q data), warnings. 409 with the reason if the analysis has no result."""
-    return _view(request, conn, store, analysis_id, "summary", result_views.summary)
+    return _view(request, conn, store, analysis_id, "summary", result_slices.summary)
 
 
 @router.get("/{analysis_id}/residuals")
@@ -49,20 +52,20 @@ def residuals(analysis_id: int, request: Request, conn: Conn, store: StoreDep,
     """Columnar per-corner residuals (id, u_px, v_px observed; du_px, dv_px residual; range_m; outlier).
     Without `image`: every corner, with an `image` column indexing `images`."""
     if image is None:
-        return _view(request, conn, store, analysis_id, "residuals", lambda doc: result_views.residuals(doc, analysis_id))
-    return _json(result_views.residuals(_doc(conn, store, analysis_id), analysis_id, image))
+        return _view(request, conn, store, analysis_id, "residuals", lambda doc: result_slices.residuals(doc, analysis_id))
+    return _json(result_slices.residuals(_doc(conn, store, analysis_id), analysis_id, image))
 
 
 @router.get("/{analysis_id}/groups/{index}")
 def group(analysis_id: int, index: int, request: Request, conn: Conn, store: StoreDep):
     """One range group with its tests and plot data: hist {u, v: {edges, counts}}, qq {u, v}."""
-    return _view(request, conn, store, analysis_id, f"group {index}", lambda doc: result_views.group(doc, analysis_id, index))
+    return _view(request, conn, store, analysis_id, f"group {index}", lambda doc: result_slices.group(doc, analysis_id, index))
 
 
 @router.get("/{analysis_id}/range-plot")
 def range_plot(analysis_id: int, request: Request, conn: Conn, store: StoreDep):
     """sigma(range): points with 95% error bars, the fitted line with its band, the alternatives."""
-    return _view(request, conn, store, analysis_id, "range plot", result_views.range_plot)
+    return _view(request, conn, store, analysis_id, "range plot", result_slices.range_plot)
 
 
 def _project_name(conn, analysis_id: int) -> str:
@@ -111,7 +114,7 @@ def known_truth(analysis_id: int, conn: Conn, store: StoreDep):
     from ..store import organize
 
     project_id = repo.get_analysis(conn, analysis_id)["project_id"]
-    return result_views.truth_view(organize.project_truth(conn, project_id), _doc(conn, store, analysis_id))
+    return result_slices.truth_view(organize.project_truth(conn, project_id), _doc(conn, store, analysis_id))
 
 
 @router.get("/{analysis_id}/report", responses={200: {"content": {"text/html": {}},
