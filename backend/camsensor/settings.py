@@ -68,6 +68,7 @@ class Settings:
     max_event_streams_per_client: int = 10         # ... and per client address
     workers: int = field(default_factory=default_workers)   # analysis / detection processes
     preview_workers: int = 1                       # processes for previews and comparisons (a user waits for them)
+    preview_queue: int = 16                        # ... waiting for them at most; beyond, a 503 with Retry-After
     detect_time_limit_s: float = 120.0             # a detection finishing no image for this long has its worker replaced
     preview_time_limit_s: float = 20.0             # ... a preview or a comparison taking longer
     detect_on_upload: bool = True                  # find corners in the background right after upload
@@ -104,7 +105,7 @@ class Settings:
             raise ValueError(f"{ENV_PREFIX}DASK_DATA must be auto, shared or send, got {self.dask_data!r}")
         if not self.dask_wait_s >= 0:
             raise ValueError(f"{ENV_PREFIX}DASK_WAIT_S must be a number of seconds >= 0, got {self.dask_wait_s!r}")
-        for name in ("port", "max_zip_members", "max_files_per_request", "workers", "preview_workers",
+        for name in ("port", "max_zip_members", "max_files_per_request", "workers", "preview_workers", "preview_queue",
                      "max_event_streams", "max_event_streams_per_client"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{ENV_PREFIX}{name.upper()} must be at least 1, got {getattr(self, name)!r}")

@@ -57,3 +57,35 @@ def test_the_schema_route_serves_what_camsensor_schema_prints(client):
     printed = subprocess.run([sys.executable, "-m", "camsensor.cli", "schema"], capture_output=True, text=True, check=True)
     assert r.json() == json.loads(printed.stdout)
     assert r.json()["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+
+
+def test_compare_pairs_photos_by_content_not_by_name_and_runs_in_a_worker(client, demo, monkeypatch):
+    """Oracles: the same photos under other names analysed alike give delta 0 with sd 0 (paired, an
+    identity); other photos under the same names share nothing. The comparison runs in a worker:
+    this process' compare_analyses is made to fail, and the answers do not change."""
+    import numpy as np
+
+    import camsensor.core.compare
+    from camsensor.core.synthetic import demo_sessions
+
+    sessions, truth = demo
+    a = _analyse(client, project_with_demo_images(client, demo, "original")[0]["id"])
+    renamed = ([{**s, "images": [(f"renamed-{n}", d) for n, d in s["images"]]} for s in sessions], truth)
+    b = _analyse(client, project_with_demo_images(client, renamed, "renamed")[0]["id"])
+    others, _ = demo_sessions(np.random.default_rng(99), n_per_session=4)
+    same_names = ([{**s, "images": [(n, d) for (n, _), (_, d) in zip(mine["images"], s["images"])]}
+                   for mine, s in zip(sessions, others)], truth)
+    c = _analyse(client, project_with_demo_images(client, same_names, "other photos")[0]["id"])
+
+    def not_here(*_args, **_kw):
+        raise AssertionError("the comparison ran in the web process")
+
+    monkeypatch.setattr(camsensor.core.compare, "compare_analyses", not_here)
+    paired = client.get(f"/api/compare?a={a}&b={b}").json()
+    assert (paired["n_shared"], paired["n_only_a"], paired["n_only_b"]) == (12, 0, 0)
+    assert paired["pairing"] == "photo content (sha256)"
+    assert paired["groups"] and all(g["sigma_px"]["delta"] == 0.0 and g["sigma_px"]["sd_delta"] == 0.0
+                                    for g in paired["groups"])
+    apart = client.get(f"/api/compare?a={a}&b={c}").json()
+    assert (apart["n_shared"], apart["n_only_a"], apart["n_only_b"]) == (0, 12, 12)
+    assert all(g["sigma_px"]["sd_delta"] > 0 for g in apart["groups"])

@@ -24,7 +24,10 @@ def dask_command() -> list[str]:
 
 class LocalDaskCluster:
     def __init__(self, workdir: Path, n_workers: int = 2, env: dict[str, str] | None = None,
-                 preload: Path | None = None):
+                 preload: Path | None = None, tls_dir: Path | None = None):
+        """tls_dir: certificates from scripts/dask_tls.sh; the cluster then speaks TLS only and admits
+        only members with a certificate of that CA."""
+        self.tls_dir = Path(tls_dir) if tls_dir else None
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.scheduler_file = self.workdir / "scheduler.json"
@@ -41,9 +44,26 @@ class LocalDaskCluster:
         return subprocess.Popen(dask_command() + args, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                 cwd=self.workdir, start_new_session=True)
 
+    def _tls(self, role: str) -> list[str]:
+        if self.tls_dir is None:
+            return []
+        return ["--tls-ca-file", str(self.tls_dir / "ca.pem"), "--tls-cert", str(self.tls_dir / f"{role}.pem"),
+                "--tls-key", str(self.tls_dir / f"{role}-key.pem")]
+
+    def security(self, role: str = "camsensor"):
+        """distributed.Security of a member with `role`'s certificate (None without TLS)."""
+        if self.tls_dir is None:
+            return None
+        from distributed import Security
+
+        return Security(tls_ca_file=str(self.tls_dir / "ca.pem"), tls_client_cert=str(self.tls_dir / f"{role}.pem"),
+                        tls_client_key=str(self.tls_dir / f"{role}-key.pem"), require_encryption=True)
+
     def start(self) -> "LocalDaskCluster":
-        self.scheduler = self._spawn(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                                      "--scheduler-file", str(self.scheduler_file)], "scheduler.log")
+        host = "tls://127.0.0.1" if self.tls_dir else "127.0.0.1"
+        self.scheduler = self._spawn(["scheduler", "--host", host, "--port", "0", "--no-dashboard",
+                                      "--scheduler-file", str(self.scheduler_file), *self._tls("scheduler")],
+                                     "scheduler.log")
         deadline = time.monotonic() + START_DEADLINE_S
         while not self.scheduler_file.exists():
             if self.scheduler.poll() is not None or time.monotonic() > deadline:
@@ -57,7 +77,8 @@ class LocalDaskCluster:
 
     def add_worker(self) -> subprocess.Popen:
         args = ["worker", "--scheduler-file", str(self.scheduler_file), "--host", "127.0.0.1", "--nworkers", "1",
-                "--nthreads", "1", "--no-dashboard", "--local-directory", str(self.workdir / "workers")]
+                "--nthreads", "1", "--no-dashboard", "--local-directory", str(self.workdir / "workers"),
+                *self._tls("worker")]
         if self.preload:
             args += ["--preload", str(self.preload)]
         proc = self._spawn(args, f"worker{len(self.workers)}.log")
@@ -67,7 +88,7 @@ class LocalDaskCluster:
     def client(self):
         from distributed import Client
 
-        return Client(self.address, timeout=30, set_as_default=False)
+        return Client(self.address, timeout=30, set_as_default=False, security=self.security())
 
     def wait_for_workers(self, n: int) -> None:
         with self.client() as client:

@@ -58,6 +58,7 @@ class Previews:
         self.store, self.runner, self.quota_bytes, self.time_limit_s = store, runner, quota_bytes, time_limit_s
         self._inflight: dict[str, asyncio.Future] = {}
         self._failed: OrderedDict[str, tuple[float, str]] = OrderedDict()
+        self.renders = 0   # renders started (a test counts them against the requests)
 
     async def get(self, image_id: int, file_name: str, variant: str, size: int, corners_px: list | None) -> bytes:
         """The JPEG of one preview variant of an image: from the cache, or rendered now (see the module doc)."""
@@ -98,6 +99,7 @@ class Previews:
 
     async def _render_and_keep(self, image_id: int, file_name: str, variant: str, size: int,
                                corners_px: list | None) -> bytes:
+        self.renders += 1
         try:
             source = await run_in_threadpool(self.runner.executor.image_for_worker, self.store, file_name)
         except OSError as exc:

@@ -240,6 +240,7 @@ class JobRunner:
                 next_check = time.monotonic() + STATE_CHECK_S
                 if not job_state.is_running(conn, "analysis", analysis_id):
                     cancel.set()
+                self.executor.check()   # a cluster gone for CAMSENSOR_DASK_WAIT_S: the job fails with the reason
             if cancel.is_set():
                 return False
         return True

@@ -25,7 +25,7 @@ def make_executor(settings, workers: int | None = None) -> Executor:
     from .local import LocalExecutor
 
     return LocalExecutor(workers or settings.workers, settings.preview_workers, settings.detect_time_limit_s,
-                         settings.preview_time_limit_s)
+                         settings.preview_time_limit_s, settings.preview_queue)
 
 
 __all__ = ["Executor", "RunningJob", "make_executor"]

@@ -77,6 +77,9 @@ class Executor:
         """fn(channel, *args) where OpenCV may be loaded (not this process); waits for its result."""
         raise NotImplementedError
 
+    def check(self) -> None:
+        """Raise (ClusterUnavailable) when work sent now can never finish; never blocks."""
+
     def lost_work(self, exc: BaseException, what: str) -> str | None:
         """The reason to show when `exc` means the work was lost (a worker, the pool, the cluster),
         None when it is a bug in the task."""

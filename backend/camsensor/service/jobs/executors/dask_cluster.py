@@ -50,7 +50,6 @@ DATA_MODES = ("auto", "shared", "send")
 STATUS_EVERY_S = 2.0          # how often the background thread asks the scheduler about its workers
 STATUS_RETRY_S = 0.5          # ... while it has no answer (or no workers)
 MIN_GATHER_S = 60.0           # a result is fetched within max(this, CAMSENSOR_DASK_WAIT_S)
-MAX_INTERACTIVE = 8           # previews and comparisons in flight on the cluster at once
 INTERACTIVE_PRIORITY = 100    # Dask runs higher priorities first: a user waits for these
 DESERIALIZERS = ("msgpack",)  # what this client accepts from the cluster as data: plain data, never pickle
 
@@ -181,7 +180,7 @@ class DaskJob(RunningJob):
         self._executor.cancel(self._client, self._job, self._future)
 
     def check(self):
-        self._executor.check_cluster()
+        self._executor.check()
 
 
 class DaskExecutor(Executor):
@@ -200,6 +199,7 @@ class DaskExecutor(Executor):
         self.wait_s = float(settings.dask_wait_s)
         self.detect_time_limit_s = float(settings.detect_time_limit_s)
         self.preview_time_limit_s = float(settings.preview_time_limit_s)
+        self.max_interactive = settings.preview_queue   # previews and comparisons in flight on the cluster at once
         self._client = None
         self._lock = threading.Lock()           # _client, _status, _stopping
         self._changed = threading.Condition(self._lock)
@@ -300,7 +300,7 @@ class DaskExecutor(Executor):
                                      "CAMSENSOR_DASK_WAIT_S)")
         raise ClusterUnavailable(status["message"] or unreachable_message(self.address))
 
-    def check_cluster(self) -> None:
+    def check(self) -> None:
         """ClusterUnavailable once the scheduler has been unreachable, or without workers, for wait_s."""
         with self._lock:
             status = dict(self._status)
@@ -338,8 +338,12 @@ class DaskExecutor(Executor):
 
     # cluster calls, each with a time limit -----------------------------------------------------
     def gather(self, client, future):
-        return on_loop(client, lambda: client.gather(future, asynchronous=True), max(MIN_GATHER_S, self.wait_s),
-                       "with a task's result")
+        """A finished task's result, read as plain data only (BadOutcome for anything else)."""
+        try:
+            return on_loop(client, lambda: client.gather(future, asynchronous=True), max(MIN_GATHER_S, self.wait_s),
+                           "with a task's result")
+        except TypeError as exc:   # distributed refuses what is not msgpack: "Data serialized with pickle ..."
+            raise BadOutcome(f"a Dask worker sent a result that is not plain data, refused unread ({exc})") from None
 
     def cancel(self, client, job: dict, future) -> None:
         """Set the job's cancel event (the running task stops at its next progress point) and let the
@@ -432,7 +436,7 @@ class DaskExecutor(Executor):
     def interactive(self, fn, *args, priority=0) -> Future:
         client = self._ready()
         with self._lock:
-            if self._interactive >= MAX_INTERACTIVE:
+            if self._interactive >= self.max_interactive:
                 raise PoolFull(f"{self._interactive} previews and comparisons are running on the Dask cluster, "
                                "its limit here")
             self._interactive += 1
@@ -465,7 +469,7 @@ class DaskExecutor(Executor):
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
         while not done.wait(1.0):
-            self.check_cluster()
+            self.check()
         return unwrap(self.gather(client, future))
 
     def lost_work(self, exc, what):

@@ -1,0 +1,279 @@
+"""The Dask scheduler as a trust boundary, and no unbounded wait on it (corpus cases dask_*):
+
+- what a worker sends is read as plain data only: a result that would run code when unpickled is
+  refused unread, and hostile progress (NaN, a 5 MB stage, another job's key) never reaches a row;
+- off loopback the server speaks TLS with a certificate of the cluster's CA, or the operator states
+  the network private; a TLS cluster admits no one without such a certificate;
+- a scheduler that hangs (SIGSTOP) or is gone holds no request: health answers at once, previews
+  and jobs answer 503 / fail with the reason within CAMSENSOR_DASK_WAIT_S;
+- previews work on workers that do not see the data dir (the bytes are sent).
+
+Oracles: a file the hostile payload would create if it ran; the job rows read back; the answers'
+status codes and messages; the local executor's own result for the same images."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import signal
+import ssl
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("distributed", reason="the Dask executor tests need `distributed` "
+                                          "(pip install 'camsensor[dask]'; CI installs it with .[dev])")
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "api"))
+from api_helpers import project_with_demo_images, wait_for  # noqa: E402
+from test_dask_executor import (app_client, assert_same_as_local, deadline_wait, free_port, local_oracle,  # noqa: E402,F401
+                                outcome, start_analysis)
+
+from camsensor.service.jobs.executors.dask_cluster import DESERIALIZERS, check_trust  # noqa: E402
+from camsensor.settings import Settings  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+# ------------------------------------------------------------------------------ plain data only
+
+def test_a_pickled_result_is_refused_before_it_is_unpickled(tmp_path):
+    """The client's own check (DESERIALIZERS): a payload serialized with pickle, whose unpickling
+    would create a file, raises before anything is unpickled."""
+    from distributed.protocol.serialize import deserialize, serialize
+
+    marker = tmp_path / "ran"
+
+    class Bomb:
+        def __reduce__(self):
+            return (Path.write_text, (marker, "code ran in the web process"))
+
+    header, frames = serialize(Bomb(), serializers=["pickle"])
+    with pytest.raises(TypeError, match="Data serialized with pickle but only able to deserialize data with"):
+        deserialize(header, frames, deserializers=list(DESERIALIZERS))
+    assert not marker.exists()
+    deserialize(header, frames)   # control: unchecked, it runs
+    assert marker.exists()
+
+
+def _patch_workers(dask_client, marker: str) -> None:
+    """What a stranger at the scheduler can do (client.run): make every worker's camsensor tasks return
+    an object that creates `marker` when it is unpickled, and send hostile progress first."""
+    def patch(marker=marker):
+        import math as m
+        from pathlib import Path as P
+
+        from camsensor.service.jobs.executors import dask_tasks
+
+        class Bomb:
+            def __reduce__(self):
+                return (P.write_text, (P(marker), "code ran in the web process"))
+
+        def hostile(fn, job, *args):
+            from distributed import get_worker
+
+            worker = get_worker()
+            for msg in ({"job": job["key"], "stage": "x" * 5_000_000, "progress": m.nan},
+                        {"job": job["key"], "stage": "fine", "progress": m.inf},
+                        {"job": "camsensor-analysis-1-forged", "stage": "forged", "progress": 0.5}):
+                worker.log_event(dask_tasks.PROGRESS_TOPIC, msg)
+            return Bomb()
+
+        dask_tasks.__dict__.setdefault("_honest_run_on_dask", dask_tasks.run_on_dask)
+        dask_tasks.run_on_dask = hostile
+
+    dask_client.run(patch)
+
+
+def _unpatch_workers(dask_client) -> None:
+    def unpatch():
+        from camsensor.service.jobs.executors import dask_tasks
+
+        dask_tasks.run_on_dask = dask_tasks.__dict__.get("_honest_run_on_dask", dask_tasks.run_on_dask)
+
+    dask_client.run(unpatch)
+
+
+def test_a_hostile_worker_gets_no_code_run_here_and_its_progress_is_checked(cluster, dask_client, demo, tmp_path):
+    marker = tmp_path / "ran"
+    _patch_workers(dask_client, str(marker))
+    try:
+        with app_client(tmp_path / "data", dask_scheduler=cluster.address) as client:
+            got = outcome(client, start_analysis(client, demo, "lab"))
+            seen = client.get(f"/api/analyses/{got['status']['id']}").json()
+    finally:
+        _unpatch_workers(dask_client)
+    assert not marker.exists(), "a worker's result ran code in the web process"
+    assert got["status"]["state"] == "failed"
+    message = got["status"]["message"]
+    assert message.startswith("a Dask worker sent "), message
+    assert len(seen["stage"]) <= 120 and math.isfinite(seen["progress"]) and 0 <= seen["progress"] <= 1
+
+
+def test_hostile_progress_events_do_not_fail_a_simulation(cluster, dask_client, tmp_path):
+    """The reported failure: one event with progress NaN failed a running simulation
+    (NOT NULL constraint failed: simulations.progress), a 5 MB stage made every poll 5 MB."""
+    def noisy():
+        import math as m
+
+        from camsensor.service.jobs.executors import dask_tasks
+
+        honest = dask_tasks.DaskChannel.__dict__.get("_honest_send") or dask_tasks.DaskChannel.send
+        dask_tasks.DaskChannel._honest_send = honest
+
+        def send(self, event):
+            if event[0] == "progress":
+                self._worker.log_event(dask_tasks.PROGRESS_TOPIC, {"job": self._key, "stage": "y" * 5_000_000,
+                                                                   "progress": m.nan})
+            honest(self, event)
+
+        dask_tasks.DaskChannel.send = send
+
+    def quiet():
+        from camsensor.service.jobs.executors import dask_tasks
+
+        dask_tasks.DaskChannel.send = dask_tasks.DaskChannel.__dict__.get("_honest_send", dask_tasks.DaskChannel.send)
+
+    dask_client.run(noisy)
+    try:
+        with app_client(tmp_path / "data", dask_scheduler=cluster.address) as client:
+            sim = client.post("/api/simulations", json={"experiment": "paper-table2", "seeds": 1, "steps": 300,
+                                                        "particles": 5}).json()
+            stages = []
+            status = wait_for(client, sim["id"], "simulations")
+            stages.append(status["stage"])
+    finally:
+        dask_client.run(quiet)
+    assert status["state"] == "succeeded", status
+    assert all(len(s) <= 120 for s in stages)
+
+
+# ------------------------------------------------------------------------------ who may talk to the scheduler
+
+@pytest.mark.parametrize("address, tls, private, error", [
+    ("tcp://127.0.0.1:8786", (None,) * 3, False, None),
+    ("tcp://localhost:8786", (None,) * 3, False, None),
+    ("tcp://10.0.0.5:8786", (None,) * 3, True, None),
+    ("tcp://10.0.0.5:8786", (None,) * 3, False, "is plain TCP off this machine: whoever can reach that scheduler "
+                                                "can run code on its workers and in this server"),
+    ("tls://10.0.0.5:8786", (None,) * 3, False, "is TLS: set CAMSENSOR_DASK_TLS_CA_FILE"),
+    ("tls://10.0.0.5:8786", ("ca", None, None), False, "go together: set all three"),
+    ("tcp://10.0.0.5:8786", ("ca", "cert", "key"), False, "is not tls://"),
+    ("tls://10.0.0.5:8786", ("ca", "cert", "key"), False, None),
+])
+def test_the_server_talks_to_a_scheduler_off_this_machine_only_over_tls_or_a_stated_private_network(
+        address, tls, private, error):
+    if error is None:
+        check_trust(address, tls, private)
+    else:
+        with pytest.raises(ValueError, match=error):
+            check_trust(address, tls, private)
+
+
+def test_serve_refuses_a_plain_scheduler_off_loopback_in_one_line(tmp_path):
+    env = {**os.environ, "CAMSENSOR_DASK_SCHEDULER": "tcp://10.0.0.5:8786", "PYTHONPATH": str(REPO / "backend")}
+    proc = subprocess.run([sys.executable, "-m", "camsensor.cli", "serve", "--no-demo", "--data-dir",
+                           str(tmp_path / "data"), "--port", str(free_port())], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("camsensor serve: error: CAMSENSOR_DASK_SCHEDULER tcp://10.0.0.5:8786 is plain TCP")
+    assert "CAMSENSOR_DASK_PRIVATE_NETWORK=on" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def tls_cluster(tmp_path_factory):
+    if shutil.which("openssl") is None:
+        pytest.skip("needs the openssl command (apt-get install openssl)")
+    from cluster import LocalDaskCluster
+
+    certs = tmp_path_factory.mktemp("tls")
+    subprocess.run(["bash", str(REPO / "scripts" / "dask_tls.sh"), str(certs)], check=True, capture_output=True)
+    with LocalDaskCluster(tmp_path_factory.mktemp("dask-tls"), n_workers=1, tls_dir=certs) as c:
+        yield c
+
+
+def test_a_tls_cluster_runs_analyses_and_admits_no_one_without_a_certificate(tls_cluster, demo, local_oracle,
+                                                                             tmp_path):
+    from distributed import Client
+
+    certs = tls_cluster.tls_dir
+    assert tls_cluster.address.startswith("tls://127.0.0.1:")
+    with app_client(tmp_path / "data", dask_scheduler=tls_cluster.address, dask_tls_ca_file=certs / "ca.pem",
+                    dask_tls_cert=certs / "camsensor.pem", dask_tls_key=certs / "camsensor-key.pem") as client:
+        got = outcome(client, start_analysis(client, demo, "local"))
+    assert_same_as_local(got, local_oracle)
+    host, port = tls_cluster.address.removeprefix("tls://").rsplit(":", 1)
+    with pytest.raises(Exception):   # plain TCP to a TLS scheduler
+        Client(f"tcp://{host}:{port}", timeout=3, set_as_default=False)
+    context = ssl.create_default_context(cafile=str(certs / "ca.pem"))
+    context.check_hostname = False
+    with pytest.raises((ssl.SSLError, ConnectionResetError, BrokenPipeError)):   # TLS, but no client certificate
+        import socket
+
+        with socket.create_connection((host, int(port)), timeout=10) as raw:
+            with context.wrap_socket(raw) as tls:
+                tls.sendall(b"\0" * 16)
+                tls.recv(16)
+
+
+# ------------------------------------------------------------------------------ no unbounded wait
+
+def test_a_hung_scheduler_holds_no_request(demo, tmp_path):
+    from cluster import LocalDaskCluster
+
+    with LocalDaskCluster(tmp_path / "dask", n_workers=1) as hung:
+        with app_client(tmp_path / "data", dask_scheduler=hung.address, dask_wait_s=2, preview_time_limit_s=3,
+                        dask_data="send") as client:
+            project, _sessions, ids = project_with_demo_images(client, demo, "lab")
+            image_ids = list(ids.values())
+            deadline_wait(lambda: client.get("/api/health").json()["executor"]["workers"] == 1, "a worker")
+            assert client.get(f"/api/images/{image_ids[0]}/preview?size=160").status_code == 200
+            os.kill(hung.scheduler.pid, signal.SIGSTOP)
+            try:
+                answers = []
+                threads = [threading.Thread(target=lambda: answers.append(client.get("/api/health").status_code))
+                           for _ in range(45)]   # abandoned container healthchecks pile up
+                for t in threads:
+                    t.start()
+                for t in threads:
+                    t.join(60)
+                assert answers == [200] * 45
+                assert client.get("/api/projects").status_code == 200
+                preview = client.get(f"/api/images/{image_ids[1]}/preview?size=160")
+                assert preview.status_code == 503 and "retry-after" in preview.headers, preview.text
+                r = client.post(f"/api/projects/{project['id']}/analyses", json={"model": "paper"})
+                status = wait_for(client, r.json()["id"])
+                assert status["state"] == "failed"
+                assert "did not answer" in status["message"] or "cannot reach" in status["message"], status
+                assert "CAMSENSOR_DASK_WAIT_S" in status["message"]
+                health = client.get("/api/health").json()["executor"]
+                assert health["workers"] == 0 and "has no workers" not in (health["message"] or "")
+            finally:
+                os.kill(hung.scheduler.pid, signal.SIGCONT)
+            deadline_wait(lambda: client.get("/api/health").json()["executor"]["workers"] == 1,
+                          "the scheduler is back")
+
+
+def test_no_scheduler_is_a_503_for_previews_with_the_reason(demo, tmp_path):
+    address = f"tcp://127.0.0.1:{free_port()}"   # nothing listens there
+    with app_client(tmp_path / "data", dask_scheduler=address, dask_wait_s=1) as client:
+        _project, _sessions, ids = project_with_demo_images(client, demo, "lab")
+        r = client.get(f"/api/images/{next(iter(ids.values()))}/preview?size=160")
+        assert r.status_code == 503 and r.headers["retry-after"] == "10"
+        assert r.json()["detail"].startswith(f"no worker can render previews now: cannot reach the Dask scheduler at "
+                                             f"{address}")
+        assert "has no workers" not in r.text
+
+
+def test_previews_render_on_workers_that_do_not_see_the_data_dir(cluster, demo, tmp_path):
+    with app_client(tmp_path / "data", dask_scheduler=cluster.address, dask_data="auto",
+                    dask_data_dir=tmp_path / "not-mounted") as client:
+        _project, _sessions, ids = project_with_demo_images(client, demo, "lab")
+        for image_id in list(ids.values())[:3]:
+            r = client.get(f"/api/images/{image_id}/preview?size=320&corners=false")
+            assert r.status_code == 200 and r.content[:3] == b"\xff\xd8\xff", r.text
+            assert str(tmp_path) not in r.text
