@@ -1,4 +1,4 @@
-"""Serial vs parallel corner detection of 100 VGA images: batch.detect_files with 1 vs N workers.
+"""Serial vs parallel corner detection of 100 VGA images: file_detection.detect_files with 1 vs N workers.
 
     python bench/bench_parallel.py [--images 100] [--workers 2] [--repeat 2] [--no-service]
 
@@ -9,12 +9,12 @@ Configurations, each timed as a whole call (best of --repeat):
 - parallel, cold: detect_files(workers=N) as `camsensor analyze` runs it: a fresh pool of
   N processes, forked (spawned where fork is unsafe), start-up included (what a CLI user
   waits for). Its first call is printed too.
-- parallel, warm pool: a started batch.DetectionPool(N) (steady state, start-up excluded).
+- parallel, warm pool: a started file_detection.DetectionPool(N) (steady state, start-up excluded).
 - fresh process: one detect_files call in a new interpreter, serial and parallel in turn
   (--repeat pairs): what a `camsensor analyze` run pays, first-call costs included.
-- service: the server's JobRunner (jobs.py) with its warmed pool, detecting a session's stored
-  images and saving each detection to SQLite (start-up excluded, like a running server), until
-  every worker's task (detect, then save) is done; then the rows are counted.
+- service: the server's JobRunner (service/jobs/runner.py) with its warmed worker pool, detecting a
+  session's stored images, the web process saving each chunk's detections to SQLite (start-up
+  excluded, like a running server), until every chunk is saved; then the rows are counted.
 Workers run one OpenCV thread each, so N processes use N cores without oversubscribing them.
 Every run's detections are checked to be identical to the serial ones.
 """
@@ -35,7 +35,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from camsensor.service.jobs import pool as batch
+from camsensor.service.jobs import file_detection
 from camsensor.core.board import BoardSpec
 from machine import cpu_model  # noqa: E402  (bench/ is the script folder)
 
@@ -60,7 +60,7 @@ def timed(paths, workers, repeat):
     best, dets = float("inf"), None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        dets = batch.detect_files(paths, BOARD, workers=workers)
+        dets = file_detection.detect_files(paths, BOARD, workers=workers)
         best = min(best, time.perf_counter() - t0)
     return best, dets
 
@@ -71,11 +71,11 @@ def same(a, b) -> bool:
 
 
 FRESH_CODE = """import sys, time
-from camsensor.service.jobs import pool as batch
+from camsensor.service.jobs import file_detection
 from camsensor.core.board import BoardSpec
 paths = sys.argv[2:]
 t0 = time.perf_counter()
-batch.detect_files(paths, BoardSpec.chessboard(9, 6, 25), workers=int(sys.argv[1]))
+file_detection.detect_files(paths, BoardSpec.chessboard(9, 6, 25), workers=int(sys.argv[1]))
 print(time.perf_counter() - t0)
 """
 
@@ -91,7 +91,7 @@ def fresh_process(paths, workers: int) -> float:
 def pool_startup(workers: int) -> float:
     """Seconds to start `workers` spawned processes and import the detection stack in each."""
     t0 = time.perf_counter()
-    with batch.DetectionPool(workers) as pool:
+    with file_detection.DetectionPool(workers) as pool:
         pool.warm()
         return time.perf_counter() - t0
 
@@ -109,9 +109,11 @@ def service_run(paths, workers: int, repeat: int):
         store.initialise()
         runner = JobRunner(store, workers)
         try:
+            from camsensor.service.jobs.channel import preload_task
+
             runner.warm_up()
-            runner._get_pool().submit(batch.warm_task).result()
-            list(runner._get_pool().map(batch.warm_task, range(4 * workers)))
+            jobs = runner.executor._pool("jobs")
+            futures_wait([jobs.submit(preload_task) for _ in range(4 * workers)])
             with store.connect() as conn:
                 project = repo.create_project(conn, "bench")
                 for _ in range(repeat):
@@ -127,7 +129,7 @@ def service_run(paths, workers: int, repeat: int):
                                                   height_px=480, size_bytes=target.stat().st_size)[1]["id"])
                     t0 = time.perf_counter()
                     runner.detect_session(session["id"])
-                    with runner._lock:   # the detections in flight (each saves itself to SQLite)
+                    with runner._lock:   # the detections in flight (each resolves once saved)
                         inflight = list(runner._inflight.values())
                     _, not_done = futures_wait(inflight, timeout=300)
                     elapsed = time.perf_counter() - t0
@@ -153,13 +155,13 @@ def main() -> None:
     parser.add_argument("--no-service", action="store_true", help="skip the JobRunner (server) path")
     args = parser.parse_args()
     print(f"load average {os.getloadavg()[0]:.1f} (other processes share the cores); machine: nproc={os.cpu_count()}, "
-          f"usable cores={batch.default_workers()}, cpu={cpu_model()}, "
+          f"usable cores={file_detection.default_workers()}, cpu={cpu_model()}, "
           f"OpenCV {cv2.__version__} (default threads {cv2.getNumThreads()}), Python {sys.version.split()[0]}")
     with tempfile.TemporaryDirectory(prefix="camsensor-bench-parallel-") as tmp:
         paths = make_images(Path(tmp), args.images)
         n = len(paths)
         print(f"{n} VGA images (OpenCV left/right, 9x6), best of {args.repeat}")
-        batch.detect_files(paths[:3], BOARD, workers=1)          # warm-up: imports, first-call costs
+        file_detection.detect_files(paths[:3], BOARD, workers=1)          # warm-up: imports, first-call costs
 
         default_threads = cv2.getNumThreads()
         t_serial_mt, serial = timed(paths, 1, args.repeat)
@@ -167,15 +169,15 @@ def main() -> None:
         t_serial_1t, serial_1t = timed(paths, 1, args.repeat)
         cv2.setNumThreads(default_threads)
         t0 = time.perf_counter()
-        first = batch.detect_files(paths, BOARD, workers=args.workers)
+        first = file_detection.detect_files(paths, BOARD, workers=args.workers)
         t_cold_first = time.perf_counter() - t0
         t_cold, cold = timed(paths, args.workers, args.repeat)
-        with batch.DetectionPool(args.workers) as pool:
+        with file_detection.DetectionPool(args.workers) as pool:
             pool.warm()
             best_warm, warm = float("inf"), None
             for _ in range(args.repeat):
                 t0 = time.perf_counter()
-                warm = batch.detect_files(paths, BOARD, pool=pool)
+                warm = file_detection.detect_files(paths, BOARD, pool=pool)
                 best_warm = min(best_warm, time.perf_counter() - t0)
         t_start = pool_startup(args.workers)
         fresh = [(fresh_process(paths, 1), fresh_process(paths, args.workers)) for _ in range(args.repeat)]

@@ -137,3 +137,34 @@ def test_export_support_camera_name_fps_poses_and_truth(client, demo):
     assert client.get(f"/api/analyses/{a['id']}/truth").json() == {"truth": None}
     cov = client.get(f"/api/projects/{project['id']}/coverage").json()
     assert cov["distance_basis"]["source"] == "calibration" and cov["distance_basis"]["analysis_id"] == a["id"]
+
+
+def test_exclude_many_images_of_a_project_in_one_request_all_or_none(client, demo):
+    """PATCH /api/projects/{id}/images: what "Exclude the images above" sends. Oracle: the images and
+    sessions read back one by one."""
+    from api_helpers import project_with_demo_images
+
+    project, sessions, ids = project_with_demo_images(client, demo, "bulk")
+    other, _, other_ids = project_with_demo_images(client, demo, "other")
+    chosen = sorted(ids.values())[:5]
+    r = client.patch(f"/api/projects/{project['id']}/images", json={"image_ids": chosen + chosen[:1], "excluded": True})
+    assert r.status_code == 200, r.text
+    assert [im["id"] for im in r.json()] == chosen and all(im["excluded"] for im in r.json())
+    assert {i for i in ids.values() if client.get(f"/api/images/{i}").json()["excluded"]} == set(chosen)
+    assert sum(client.get(f"/api/sessions/{s['id']}").json()["n_excluded"] for s in sessions) == 5
+
+    stray = next(iter(other_ids.values()))   # an image of another project: nothing at all changes
+    r = client.patch(f"/api/projects/{project['id']}/images", json={"image_ids": [chosen[0], stray], "excluded": False})
+    assert r.status_code == 422
+    assert r.json()["detail"] == (f"image_ids: image {stray} is not an image of project {project['id']}; nothing "
+                                  "was changed")
+    assert client.get(f"/api/images/{chosen[0]}").json()["excluded"] is True
+    for body, code, words in (({"image_ids": [], "excluded": True}, 422, "image_ids"),
+                              ({"image_ids": chosen, "excluded": True, "exclude": 1}, 422, "is not a known field"),
+                              ({"image_ids": chosen}, 422, "excluded: is required")):
+        r = client.patch(f"/api/projects/{project['id']}/images", json=body)
+        assert r.status_code == code and words in r.json()["detail"], (body, r.text)
+    assert client.patch("/api/projects/999999/images", json={"image_ids": chosen, "excluded": True}).status_code == 404
+    r = client.patch(f"/api/projects/{project['id']}/images", json={"image_ids": chosen, "excluded": False})
+    assert r.status_code == 200 and not any(im["excluded"] for im in r.json())
+    assert other["id"] != project["id"]

@@ -98,6 +98,28 @@ def _unpatch_workers(dask_client) -> None:
     dask_client.run(unpatch)
 
 
+def cli_analyze(demo, tmp_path, *extra) -> tuple[int, str]:
+    """`camsensor analyze` on the demo sessions written to folders: (exit code, stderr)."""
+    import contextlib
+    import io
+
+    from camsensor.cli.main import main
+
+    sessions, truth = demo
+    args = []
+    for s in sessions:
+        folder = tmp_path / "images" / s["label"]
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, data in s["images"]:
+            (folder / name).write_bytes(data)
+        args += ["--session", f"{s['label']}={folder}"]
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code = main(["analyze", *args, "--board", str(truth.board), "--model", "opencv5", "--quiet",
+                     "--result", str(tmp_path / "result.json"), *extra])
+    return code, err.getvalue()
+
+
 def test_a_hostile_worker_gets_no_code_run_here_and_its_progress_is_checked(cluster, dask_client, demo, tmp_path):
     marker = tmp_path / "ran"
     _patch_workers(dask_client, str(marker))
@@ -105,8 +127,11 @@ def test_a_hostile_worker_gets_no_code_run_here_and_its_progress_is_checked(clus
         with app_client(tmp_path / "data", dask_scheduler=cluster.address) as client:
             got = outcome(client, start_analysis(client, demo, "lab"))
             seen = client.get(f"/api/analyses/{got['status']['id']}").json()
+        code, err = cli_analyze(demo, tmp_path, "--dask", cluster.address)
     finally:
         _unpatch_workers(dask_client)
+    assert code == 2 and "a Dask worker sent a result that is not plain data, refused unread" in err, err
+    assert err.startswith("camsensor: error:") or "error:" in err.splitlines()[0], err
     assert not marker.exists(), "a worker's result ran code in the web process"
     assert got["status"]["state"] == "failed"
     message = got["status"]["message"]
@@ -172,6 +197,12 @@ def test_the_server_talks_to_a_scheduler_off_this_machine_only_over_tls_or_a_sta
     else:
         with pytest.raises(ValueError, match=error):
             check_trust(address, tls, private)
+
+
+def test_analyze_refuses_a_plain_scheduler_off_loopback(demo, tmp_path):
+    code, err = cli_analyze(demo, tmp_path, "--dask", "tcp://10.0.0.5:8786")
+    assert code == 2 and "--dask tcp://10.0.0.5:8786 is plain TCP off this machine" in err, err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_serve_refuses_a_plain_scheduler_off_loopback_in_one_line(tmp_path):
@@ -277,3 +308,34 @@ def test_previews_render_on_workers_that_do_not_see_the_data_dir(cluster, demo, 
             r = client.get(f"/api/images/{image_id}/preview?size=320&corners=false")
             assert r.status_code == 200 and r.content[:3] == b"\xff\xd8\xff", r.text
             assert str(tmp_path) not in r.text
+
+
+def test_the_compose_recipe_runs_its_cluster_over_mutual_tls():
+    """docker-compose.yml's cluster profile: every Dask address is tls://, each member presents the
+    certificate scripts/dask_tls.sh makes for its role, and the server checks it (no Docker engine
+    runs here, so this reads the files)."""
+    import re
+
+    import yaml
+
+    compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())["services"]
+    script = (REPO / "scripts" / "dask_tls.sh").read_text()
+    roles = re.search(r"^for role in (.+); do$", script, re.M).group(1).split()
+    assert roles == ["scheduler", "worker", "camsensor"]
+
+    def files(command: list[str]) -> dict[str, str]:
+        return {flag: command[command.index(flag) + 1] for flag in ("--tls-ca-file", "--tls-cert", "--tls-key")}
+
+    assert files(compose["dask-scheduler"]["command"]) == {"--tls-ca-file": "/tls/ca.pem", "--tls-cert": "/tls/scheduler.pem",
+                                                           "--tls-key": "/tls/scheduler-key.pem"}
+    assert compose["dask-scheduler"]["command"][compose["dask-scheduler"]["command"].index("--host") + 1] == "tls://0.0.0.0"
+    worker = compose["dask-worker"]["command"]
+    assert worker[2] == "tls://dask-scheduler:8786" and files(worker)["--tls-cert"] == "/tls/worker.pem"
+    env = compose["camsensor-cluster"]["environment"]
+    assert env["CAMSENSOR_DASK_SCHEDULER"] == "tls://dask-scheduler:8786"
+    assert (env["CAMSENSOR_DASK_TLS_CA_FILE"], env["CAMSENSOR_DASK_TLS_CERT"], env["CAMSENSOR_DASK_TLS_KEY"]) == (
+        "/tls/ca.pem", "/tls/camsensor.pem", "/tls/camsensor-key.pem")
+    assert "8786" not in str(compose["dask-scheduler"].get("ports"))   # the scheduler's port is not published
+    for name in ("camsensor-cluster", "dask-scheduler", "dask-worker"):
+        assert "./dask-tls:/tls:ro" in compose[name]["volumes"], name
+    check_trust(env["CAMSENSOR_DASK_SCHEDULER"], ("ca", "cert", "key"), False)   # what the server accepts

@@ -114,11 +114,19 @@ class Problems:
         assert not self.errors, "browser console errors:\n" + "\n".join(self.errors)
 
 
+# Every wait is on a DOM condition or the server's answer; these are only deadlines for them (a
+# loaded 2-core machine can take seconds per step), never fixed pauses.
+WAIT_MS = 60_000
+
+
 @pytest.fixture
 def page(browser):
+    from playwright.sync_api import expect
+
+    expect.set_options(timeout=WAIT_MS)   # expect(...) waits for its condition up to this (Playwright's default: 5 s)
     context = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
     pg = context.new_page()
-    pg.set_default_timeout(30_000)
+    pg.set_default_timeout(WAIT_MS)
     problems = Problems()
     pg.on("console", problems.console)
     pg.on("pageerror", lambda e: problems.errors.append(f"pageerror: {e}"))
@@ -134,13 +142,16 @@ def page(browser):
     problems.check()
 
 
+FRAMES_DRAWN_JS = "() => new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
+
+
 @pytest.fixture(scope="session")
 def shot():
     """shot(page, name): a full-page screenshot in test-artifacts/screenshots/<name>.png."""
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
 
     def take(pg, name: str):
-        pg.wait_for_timeout(300)   # let plotly finish its transitions
+        pg.evaluate(FRAMES_DRAWN_JS)   # the frames already asked for are painted (plotly's last draw included)
         pg.screenshot(path=str(SCREENSHOTS / f"{name}.png"), full_page=True)
 
     return take

@@ -9,6 +9,7 @@ import time
 
 import pytest
 from e2e_helpers import assert_plot_has_data, wait_for_results, wait_ready
+from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
 from playwright.sync_api import expect
 
 pytestmark = pytest.mark.browser
@@ -62,7 +63,10 @@ def test_every_route_fits_390_px(browser, server, shot):
             wait_ready(page, 120_000)
             if name == "analysis":
                 wait_for_results(page)
-            page.wait_for_timeout(800)   # plots resize after their first draw
+            try:   # plots resize after their first draw: wait until the page fits (or the deadline)
+                page.wait_for_function("() => document.scrollingElement.scrollWidth <= 391", timeout=30_000)
+            except PlaywrightTimeoutError:
+                pass   # the assertion below says by how much
             width = page.evaluate("document.scrollingElement.scrollWidth")
             assert width <= 391, f"{path} scrolls sideways at 390 px: scrollWidth {width}"
             # table cells never wrap one letter per line: every visible cell is at least 3 rem wide
@@ -124,7 +128,7 @@ def test_per_image_table_threshold_drag_exclude_and_rerun(page, server, shot):
     box = line.bounding_box()
     x, y = box["x"] + box["width"] * 0.5, box["y"] + box["height"] / 2
     page.mouse.click(x, y)   # a click activates the editable line, then it drags
-    page.wait_for_timeout(300)
+    page.wait_for_function("() => document.getElementById('plot-per-image')._fullLayout._activeShapeIndex === 1")
     page.mouse.move(x, y)
     page.mouse.down()
     page.mouse.move(x, y + 40, steps=5)
@@ -137,19 +141,22 @@ def test_per_image_table_threshold_drag_exclude_and_rerun(page, server, shot):
     expect(page.locator("#threshold-count")).to_contain_text(f"{n_above} of 36 images above")
     expect(page.locator("#per-image-table tbody tr.above")).to_have_count(n_above)
     shot(page, "per-image-threshold")
-    page.click("#exclude-above")
+    with page.expect_response(lambda r: r.request.method == "PATCH" and r.url.endswith("/images")) as answer:
+        page.click("#exclude-above")   # one request for all of them (PATCH /api/projects/{id}/images)
+    assert answer.value.ok, answer.value.text()
+    excluded = [im["id"] for im in answer.value.json()]
+    assert len(excluded) == n_above and all(im["excluded"] for im in answer.value.json())
     expect(page.locator("#bulk-message")).to_contain_text(f"{n_above} image")
     page.click("#bulk-rerun")
     page.wait_for_url(lambda url: f"/analyses/{analysis_id}" not in url, timeout=30_000)
     wait_for_results(page)
     used = page.evaluate("() => document.getElementById('plot-per-image').data.reduce((n, t) => n + t.y.length, 0)")
     assert used == 36 - n_above
-    # put them back for the other tests
-    new_id = int(page.url.rstrip("/").rsplit("/", 1)[1])
-    res = page.evaluate(f"() => fetch('/api/analyses/{new_id}/result').then((r) => r.json())")
-    for row in res["images"]:
-        if row["excluded"]:
-            page.evaluate(f"() => fetch('/api/images/{row['image_id']}', {{method: 'PATCH', headers: {{'Content-Type': 'application/json'}}, body: JSON.stringify({{excluded: false}})}})")
+    # put them back for the other tests (one request; evaluate waits for its answer)
+    status = page.evaluate(f"""() => fetch('/api/projects/{_project_id}/images', {{method: 'PATCH',
+        headers: {{'Content-Type': 'application/json'}}, body: JSON.stringify({{image_ids: {excluded}, excluded: false}})}})
+        .then((r) => r.status)""")
+    assert status == 200
 
 
 def test_poses_truth_honest_axes_downloads(page, server, shot):
@@ -226,8 +233,8 @@ def test_project_form_options_and_coverage(page, server, shot):
     expect(page.locator(".notice.error")).to_contain_text("stubbed")
     page.check("#fix-k3")
     page.check("#board-warp")
-    page.click("form[aria-label='Analysis options'] button[type=submit]")
-    page.wait_for_timeout(300)
+    with page.expect_request(lambda r: r.method == "POST" and r.url.endswith("/analyses")):
+        page.click("form[aria-label='Analysis options'] button[type=submit]")
     assert "fix" not in sent[0] and "board_warp" not in sent[0]
     assert sent[1]["fix"] == ["k3"] and sent[1]["board_warp"] is True
     # coverage: three sessions with four bars each and a suggestion list or an all-good line

@@ -140,9 +140,13 @@ def test_start_and_cancel(page, server, shot):
     page.fill("input[name=range_bins_count]", "4")
     page.get_by_role("button", name="Start analysis").click()
     page.wait_for_url("**/analyses/*")
+    page.wait_for_selector("#cancel-analysis, #s-range")   # running (with its cancel button), or done already
     cancel = page.locator("#cancel-analysis")
     try:
-        cancel.click(timeout=5_000)
+        if not cancel.count():
+            raise PlaywrightTimeoutError("done")
+        with page.expect_response(lambda r: r.request.method == "POST" and r.url.endswith("/cancel")):
+            cancel.click()
     except PlaywrightTimeoutError:
         pytest.skip("the analysis ended before its cancel button could be clicked (a race, not a failure)")
     page.wait_for_selector("#s-range, .state-cancelled", timeout=120_000)

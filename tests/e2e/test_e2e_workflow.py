@@ -115,11 +115,9 @@ def test_full_workflow(page, server, images, tmp_path, shot):
     page.get_by_role("button", name="Start analysis").click()
     page.wait_for_url(re.compile(r"/analyses/\d+$"))
     first_url = page.url
-    try:   # the progress view is short-lived; take it if we catch it
-        page.wait_for_selector("#analysis-progress", timeout=3_000)
+    page.wait_for_selector("#analysis-progress, #s-range")   # the progress view is short-lived: shot if it shows
+    if page.locator("#analysis-progress").count():
         shot(page, "analysis-progress")
-    except Exception:
-        pass
     wait_for_results(page)
     check_analysis_view(page)
     expect(page.locator("#group-tabs")).to_contain_text(XSS)

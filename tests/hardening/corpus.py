@@ -191,6 +191,69 @@ CASES = [
     Case("disk_full", "the data dir's disk fills up during uploads",
          "507 'the server cannot store the upload (No space left on device | database or disk is full); ...' "
          "(the database error was a 500); the server stays up and keeps serving reads", "not applicable"),
+    # --- third round: the job service (the Dask scheduler, waits, derived files) ------------------
+    # Tests: SERVICE_CASE_TESTS in test_service_cases.py names the test of each.
+    Case("dask_pickled_result", "a Dask worker patched through the scheduler (client.run) returns an object that "
+         "runs code when it is unpickled",
+         "refused unread (the server reads results as msgpack, never pickle): the analysis fails 'a Dask worker sent "
+         "a result that is not plain data, refused unread (...)'; no code runs in the server (it ran in `camsensor "
+         "serve`)", "`analyze --dask`: the same refusal in one error line, exit 2"),
+    Case("dask_hostile_progress", "progress events with progress NaN or inf, a 5 MB stage, another job's key",
+         "ignored or clamped: the row's progress stays finite in [0, 1], its stage is at most 120 characters; the "
+         "simulation succeeds (NaN failed it: 'NOT NULL constraint failed: simulations.progress'; every poll was 5 MB)",
+         "not applicable"),
+    Case("dask_plain_tcp", "CAMSENSOR_DASK_SCHEDULER=tcp://10.0.0.5:8786: plain TCP to a scheduler off this machine",
+         "`serve` refuses to start, one line, exit 2: '... is plain TCP off this machine: whoever can reach that "
+         "scheduler can run code on its workers and in this server. Use tls:// with CAMSENSOR_DASK_TLS_CA_FILE/_CERT/"
+         "_KEY (...), or, if only machines you control can reach it, state so with CAMSENSOR_DASK_PRIVATE_NETWORK=on'",
+         "`analyze --dask tcp://10.0.0.5:8786`: the same message, exit 2"),
+    Case("dask_tls_no_certificate", "a client at a TLS scheduler without a certificate of the cluster's CA, or over "
+         "plain TCP", "refused (mutual TLS: scripts/dask_tls.sh, CAMSENSOR_DASK_TLS_*); the server with its "
+         "certificate runs analyses there, equal to the local executor's", "not applicable"),
+    Case("health_scheduler_address", "GET /api/health without the token, on a server with CAMSENSOR_API_TOKEN",
+         "names no scheduler: executor.scheduler is null and the address is cut from the message; GET "
+         "/api/executor (behind the token) has it (health showed it to anyone)", "not applicable"),
+    Case("dask_scheduler_hung", "the scheduler SIGSTOPped under a running server, 45 health probes at once",
+         "every probe answers 200 (the cluster's status is kept in the background); an uncached preview is a 503 "
+         "with Retry-After; a new analysis fails within CAMSENSOR_DASK_WAIT_S: 'the Dask scheduler did not answer "
+         "... (CAMSENSOR_DASK_WAIT_S)', never 'has no workers' (health blocked 280 s, previews past 60 s, then the "
+         "whole server)", "not applicable"),
+    Case("dask_no_scheduler_preview", "a preview while no scheduler listens",
+         "503 'no worker can render previews now: cannot reach the Dask scheduler at ...' with Retry-After (was a "
+         "500 after 10 s)", "not applicable"),
+    Case("dask_previews_without_data_dir", "previews on Dask workers that do not see the data dir (auto, send)",
+         "200: the image's bytes travel with the task (was a 422 with the server's file path)", "not applicable"),
+    Case("decode_never_ends", "a stored image whose read never ends (a FIFO in place of its file: what a decode "
+         "bomb is to the watchdog, with no machine-dependent time)",
+         "its detection not_found 'its detection was stopped after N s: decoding or searching this image takes too "
+         "long; re-encode it (...); the limit is CAMSENSOR_DETECT_TIME_LIMIT_S'; its worker replaced, the images "
+         "its task had finished kept, the analysis goes on",
+         "not covered: the CLI's own pool has no watchdog (it reads the user's own files)"),
+    Case("preview_never_renders", "a preview whose render never ends (the same FIFO)",
+         "422 'image N cannot be shown: rendering it took longer than T s (CAMSENSOR_PREVIEW_TIME_LIMIT_S); ...' at "
+         "the limit, its worker replaced, the answer remembered (no worker taken again); /api/health and "
+         "/api/projects answer meanwhile (previews queued behind detections, and a waiting one held a thread)",
+         "not applicable"),
+    Case("previews_flood", "more uncached previews at once than the preview pool queues (CAMSENSOR_PREVIEW_QUEUE)",
+         "503 'too many previews are being rendered (...); retry shortly' with Retry-After: 2", "not applicable"),
+    Case("previews_concurrent", "30 requests at once for one uncached preview",
+         "one render and 30 identical answers; nothing kept in memory after (a lock per preview stayed forever)",
+         "not applicable"),
+    Case("preview_orphans", "deleting an image, a session or a project that has previews",
+         "their previews go too (46 JPEGs stayed, some at full resolution)", "not applicable"),
+    Case("preview_leftovers", "preview files no row refers to, temp files, after a crash",
+         "swept at the next start (*.tmp files survived restarts)", "not applicable"),
+    Case("preview_quota", "previews of a project at its quota",
+         "previews count in CAMSENSOR_PROJECT_QUOTA_MB (the upload answers' used_bytes include them); one that "
+         "would pass the quota is shown, not kept (previews were outside the quota)", "not applicable"),
+    Case("preview_disk_full", "a preview while the disk is full",
+         "507 'the server cannot store the preview (No space left on device); free disk space and retry', no temp "
+         "file left (was a 500, leaving *.tmp files)", "not applicable"),
+    Case("if_none_match_forms", "If-None-Match with W/\"...\", a list of tags, or *",
+         "304 (was a 200: only the exact tag matched)", "not applicable"),
+    Case("compare_same_names", "comparing analyses of different photos that have the same names, and of the same "
+         "photos renamed", "photos paired by content (sha256): nothing shared, all shared (paired by file name, "
+         "the intervals were off by up to 19%)", "not applicable"),
 ]
 
 

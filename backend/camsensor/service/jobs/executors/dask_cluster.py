@@ -74,24 +74,25 @@ def is_loopback(address: str) -> bool:
         return False
 
 
-def check_trust(address: str, tls_files: tuple, private_network: bool) -> None:
+def check_trust(address: str, tls_files: tuple, private_network: bool, name: str = "CAMSENSOR_DASK_SCHEDULER") -> None:
     """ValueError unless talking to this scheduler cannot hand the server to a stranger: tls://
-    with the server's certificate files, loopback, or a network the operator states is private."""
+    with the server's certificate files, loopback, or a network the operator states is private.
+    `name`: what the user set the address with (the setting, or the CLI's --dask)."""
     scheme = address.split("://", 1)[0] if "://" in address else "tcp"
     if any(tls_files) and not all(tls_files):
         raise ValueError("CAMSENSOR_DASK_TLS_CA_FILE, CAMSENSOR_DASK_TLS_CERT and CAMSENSOR_DASK_TLS_KEY go "
                          "together: set all three (docs/scaling.md, TLS)")
     if scheme == "tls":
         if not all(tls_files):
-            raise ValueError(f"CAMSENSOR_DASK_SCHEDULER {address} is TLS: set CAMSENSOR_DASK_TLS_CA_FILE, "
+            raise ValueError(f"{name} {address} is TLS: set CAMSENSOR_DASK_TLS_CA_FILE, "
                              "CAMSENSOR_DASK_TLS_CERT and CAMSENSOR_DASK_TLS_KEY (docs/scaling.md, TLS)")
         return
     if all(tls_files):
-        raise ValueError(f"CAMSENSOR_DASK_TLS_* are set but CAMSENSOR_DASK_SCHEDULER {address} is not "
+        raise ValueError(f"CAMSENSOR_DASK_TLS_* are set but {name} {address} is not "
                          "tls://: write it as tls://host:port")
     if not is_loopback(address) and not private_network:
         raise ValueError(
-            f"CAMSENSOR_DASK_SCHEDULER {address} is plain TCP off this machine: whoever can reach that "
+            f"{name} {address} is plain TCP off this machine: whoever can reach that "
             "scheduler can run code on its workers and in this server. Use tls:// with "
             "CAMSENSOR_DASK_TLS_CA_FILE/_CERT/_KEY (docs/scaling.md, TLS), or, if only machines you control "
             "can reach it, state so with CAMSENSOR_DASK_PRIVATE_NETWORK=on")
@@ -537,7 +538,7 @@ def detect_files_on_dask(address: str, paths: list[str], board: BoardSpec, metho
     settings = settings or Settings.from_env()
     tls_files = (settings.dask_tls_ca_file, settings.dask_tls_cert, settings.dask_tls_key)
     try:
-        check_trust(address, tls_files, settings.dask_private_network)
+        check_trust(address, tls_files, settings.dask_private_network, name="--dask")
     except ValueError as exc:
         raise ClusterUnavailable(str(exc)) from None
     client = open_client(address, wait_s, security_for(tls_files))
@@ -566,10 +567,18 @@ def detect_files_on_dask(address: str, paths: list[str], board: BoardSpec, metho
 
         size = chunk_size(len(paths), threads)
         pending = as_completed([submit(list(range(k, min(k + size, len(paths)))), data_mode)
-                                for k in range(0, len(paths), size)], loop=client.loop, with_results=True)
-        for future, envelope in pending:
+                                for k in range(0, len(paths), size)], loop=client.loop)
+        for future in pending:
             indices = indices_of.pop(future.key)
-            detections = read_detections(unwrap(envelope), [Path(paths[i]).name for i in indices])
+            try:
+                envelope = on_loop(client, lambda f=future: client.gather(f, asynchronous=True),
+                                   max(MIN_GATHER_S, wait_s), "with a task's result")
+                detections = read_detections(unwrap(envelope), [Path(paths[i]).name for i in indices])
+            except TypeError as exc:   # not msgpack: refused unread
+                raise ClusterUnavailable(f"a Dask worker sent a result that is not plain data, refused unread ({exc})") \
+                    from None
+            except BadOutcome as exc:
+                raise ClusterUnavailable(str(exc)) from None
             resend = []
             for i, det in zip(indices, detections):
                 if det is None:
@@ -584,3 +593,4 @@ def detect_files_on_dask(address: str, paths: list[str], board: BoardSpec, metho
         return results  # type: ignore[return-value]
     finally:
         client.close()
+
