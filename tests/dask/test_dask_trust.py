@@ -29,6 +29,7 @@ pytest.importorskip("distributed", reason="the Dask executor tests need `distrib
                                           "(pip install 'camsensor[dask]'; CI installs it with .[dev])")
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "api"))
+sys.path.insert(0, str(Path(__file__).parents[1] / "hardening"))   # hstate
 from api_helpers import project_with_demo_images, wait_for  # noqa: E402
 from test_dask_executor import (app_client, assert_same_as_local, deadline_wait, free_port, local_oracle,  # noqa: E402,F401
                                 outcome, start_analysis)
@@ -339,3 +340,68 @@ def test_the_compose_recipe_runs_its_cluster_over_mutual_tls():
     for name in ("camsensor-cluster", "dask-scheduler", "dask-worker"):
         assert "./dask-tls:/tls:ro" in compose[name]["volumes"], name
     check_trust(env["CAMSENSOR_DASK_SCHEDULER"], ("ca", "cert", "key"), False)   # what the server accepts
+
+
+@pytest.fixture(scope="module")
+def fragile_cluster(tmp_path_factory):
+    """One worker that dies detecting any image named die-* (die_preload.py); the scheduler gives up on
+    a task at its second worker death (allowed-failures 1, the default is 3), to keep the tests short.
+    (With 0, a task handed to a worker the instant it dies may fail with it, through no fault of its own.)"""
+    from cluster import LocalDaskCluster
+
+    with LocalDaskCluster(tmp_path_factory.mktemp("dask-fragile"), n_workers=1,
+                          env={"DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "1"},
+                          preload=Path(__file__).parent / "die_preload.py") as c:
+        yield c
+
+
+def _worker_pid(cluster) -> int:
+    cluster.wait_for_workers(1)
+    with cluster.client() as c:
+        return next(iter(c.run(os.getpid).values()))
+
+
+def test_the_watchdog_ends_a_dask_worker_whose_render_never_ends(fragile_cluster, demo, tmp_path):
+    """A FIFO in place of a stored image (reading it never ends), on workers that read the data dir:
+    the worker rendering its preview ends itself at the time limit and its nanny starts a fresh one."""
+    import hstate
+
+    before = _worker_pid(fragile_cluster)
+    data_dir = tmp_path / "data"
+    with app_client(data_dir, dask_scheduler=fragile_cluster.address, dask_data="shared",
+                    preview_time_limit_s=3) as client:
+        _project, _sessions, ids = project_with_demo_images(client, demo, "lab")
+        victim, other = sorted(ids.values())[:2]
+        row = next(r for r in hstate.stored_images(data_dir) if r["id"] == victim)
+        path = data_dir / "images" / row["file_name"][:2] / row["file_name"]
+        path.unlink()
+        os.mkfifo(path)
+        r = client.get(f"/api/images/{victim}/preview?size=160")
+        assert r.status_code == 422, r.text
+        assert r.json()["detail"].startswith(f"image {victim} cannot be shown: every worker that rendered it died doing "
+                                             "it (out of memory, or past 3 s, CAMSENSOR_PREVIEW_TIME_LIMIT_S)")
+        assert _worker_pid(fragile_cluster) != before   # ended by its watchdog, started afresh by its nanny
+        fine = client.get(f"/api/images/{other}/preview?size=160")
+        assert fine.status_code == 200 and fine.content[:3] == b"\xff\xd8\xff"
+
+
+def test_an_image_that_kills_its_dask_worker_fails_alone(fragile_cluster, demo, tmp_path):
+    """Its chunk's task dies with the worker; the images are tried again one per task, so only that
+    image fails (with the reason), and the analysis goes on."""
+    sessions, truth = demo
+    first = sessions[0]
+    doomed = ([{**first, "images": [("die-" + first["images"][0][0], first["images"][0][1]), *first["images"][1:]]},
+               *sessions[1:]], truth)
+    with app_client(tmp_path / "data", dask_scheduler=fragile_cluster.address, dask_data="send",
+                    detect_time_limit_s=30) as client:
+        project, _sessions, ids = project_with_demo_images(client, doomed, "lab")
+        r = client.post(f"/api/projects/{project['id']}/analyses", json={"model": "opencv5"})
+        status = wait_for(client, r.json()["id"])
+        assert status["state"] == "succeeded", status
+        images = {name: client.get(f"/api/images/{i}").json()["detection"] for name, i in ids.items()}
+    dead = images.pop("die-" + first["images"][0][0])
+    assert dead["status"] == "not_found"
+    assert dead["reason"].startswith("every Dask worker that detected this image died doing it (out of memory, or "
+                                     "its detection ran past 30 s)")
+    assert {d["status"] for d in images.values()} == {"found"} and len(images) == 11, \
+        {n: d["reason"] for n, d in images.items() if d["status"] != "found"}

@@ -229,6 +229,12 @@ CASES = [
          "long; re-encode it (...); the limit is CAMSENSOR_DETECT_TIME_LIMIT_S'; its worker replaced, the images "
          "its task had finished kept, the analysis goes on",
          "not covered: the CLI's own pool has no watchdog (it reads the user's own files)"),
+    Case("dask_render_never_ends", "the same FIFO previewed on Dask workers that read the data dir",
+         "the worker ends itself at CAMSENSOR_PREVIEW_TIME_LIMIT_S and its nanny starts a fresh one; 422 'image N "
+         "cannot be shown: every worker that rendered it died doing it (...)'", "not applicable"),
+    Case("dask_image_kills_worker", "an image whose detection ends its Dask worker (as running out of memory does)",
+         "its chunk is tried again one image at a time, each alone, so only that image fails: 'every Dask worker "
+         "that detected this image died doing it (...)'; the analysis goes on", "not applicable"),
     Case("preview_never_renders", "a preview whose render never ends (the same FIFO)",
          "422 'image N cannot be shown: rendering it took longer than T s (CAMSENSOR_PREVIEW_TIME_LIMIT_S); ...' at "
          "the limit, its worker replaced, the answer remembered (no worker taken again); /api/health and "

@@ -23,6 +23,8 @@ SERVICE_CASE_TESTS = {
                                        "test_previews_render_on_workers_that_do_not_see_the_data_dir"),
     "decode_never_ends": ("hardening/test_waits.py",
                           "test_a_detection_that_never_ends_fails_that_image_and_the_analysis_goes_on"),
+    "dask_render_never_ends": ("dask/test_dask_trust.py", "test_the_watchdog_ends_a_dask_worker_whose_render_never_ends"),
+    "dask_image_kills_worker": ("dask/test_dask_trust.py", "test_an_image_that_kills_its_dask_worker_fails_alone"),
     "preview_never_renders": ("hardening/test_waits.py",
                               "test_a_preview_that_never_renders_is_a_422_at_its_limit_and_the_server_answers_meanwhile"),
     "previews_flood": ("hardening/test_waits.py", "test_previews_beyond_the_preview_queue_get_a_503_with_retry_after"),

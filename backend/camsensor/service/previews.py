@@ -130,6 +130,10 @@ class Previews:
         except (ClusterUnavailable, PoolClosed, OSError) as exc:
             raise PreviewUnavailable(f"no worker can render previews now: {exc}") from None
         except Exception as exc:   # a Dask worker lost mid-render (KilledWorker, CancelledError ...)
+            if self.runner.executor.killed_by_its_task(exc):
+                raise PreviewFailed(f"image {image_id} cannot be shown: every worker that rendered it died doing it "
+                                    f"(out of memory, or past {self.time_limit_s:g} s, CAMSENSOR_PREVIEW_TIME_LIMIT_S); "
+                                    "re-encode it (e.g. as PNG or a baseline JPEG) or reduce it") from None
             lost = self.runner.executor.lost_work(exc, "preview")
             if lost is None:
                 raise

@@ -82,28 +82,16 @@ def worker_init(parent_pid: int | None = None) -> None:
         threading.Thread(target=_exit_with_parent, args=(parent_pid,), name="watch-parent", daemon=True).start()
 
 
-# Where the image-decoding code keeps its per-process caps (e.g. RLIMIT_AS): the first of these
-# modules that defines `apply_worker_limits()` is called in every worker, once, before any task.
-WORKER_LIMITS_MODULES = ("camsensor.core.decode_limits", "camsensor.store.image_check", "camsensor.core.detection")
-
-
-def apply_worker_limits() -> str | None:
-    """Call the decode limits' apply_worker_limits() if a module of WORKER_LIMITS_MODULES has one;
-    returns that module's name (None: no caps defined, the worker runs without them)."""
-    import importlib
-    import importlib.util
-
-    for name in WORKER_LIMITS_MODULES:
-        try:
-            if importlib.util.find_spec(name) is None:
-                continue
-        except ImportError:
-            continue
-        apply = getattr(importlib.import_module(name), "apply_worker_limits", None)
-        if callable(apply):
-            apply()
-            return name
-    return None
+def apply_worker_limits() -> bool:
+    """The image-decoding code's per-process caps (the decode limits, a memory cap with RLIMIT_AS),
+    camsensor.worker_limits.apply_worker_limits(), once per worker before any task; False where that
+    module is not installed (no caps)."""
+    try:
+        from ...worker_limits import apply_worker_limits as apply
+    except ImportError:
+        return False
+    apply()
+    return True
 
 
 def _exit_with_parent(parent_pid: int) -> None:

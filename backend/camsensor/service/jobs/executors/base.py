@@ -80,6 +80,10 @@ class Executor:
     def check(self) -> None:
         """Raise (ClusterUnavailable) when work sent now can never finish; never blocks."""
 
+    def killed_by_its_task(self, exc: BaseException) -> bool:
+        """Whether `exc` says the task's own work ended its worker (out of memory, the watchdog)."""
+        return False
+
     def lost_work(self, exc: BaseException, what: str) -> str | None:
         """The reason to show when `exc` means the work was lost (a worker, the pool, the cluster),
         None when it is a bug in the task."""

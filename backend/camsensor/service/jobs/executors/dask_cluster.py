@@ -41,7 +41,7 @@ from ..analysis_task import detect_images, failed_detection
 from ..channel import progress_event
 from ..outcome import BadOutcome, read_detections
 from ..pool import PoolFull, TaskCancelled, TaskFailed
-from .base import ClusterUnavailable, Executor, RunningJob
+from .base import DETECT_HELP, ClusterUnavailable, Executor, RunningJob
 from .dask_tasks import PROGRESS_TOPIC, run_on_dask
 
 log = logging.getLogger("camsensor.jobs")
@@ -380,16 +380,51 @@ class DaskExecutor(Executor):
         return DaskJob(self, client, future, job)
 
     def detect(self, store, board_dict, images) -> Future:
+        """Detections in chunks as given. A chunk whose workers all died running it (KilledWorker: out of
+        memory, or ended by the watchdog) is tried again one image at a time, each alone on the
+        cluster, so only the image that kills its worker fails, with the reason, as in the local pool."""
         client = self._ready()
         done: Future = Future()
         found: dict[int, dict] = {}
         order = [image_id for image_id, _, _ in images]
+        rounds = [0]   # rounds in flight
+        lock = threading.Lock()
+        alone: dict = {"queue": [], "running": False}   # images retried one at a time, in one queue per call
 
-        def finish() -> None:
-            if not done.done():
+        def started() -> None:
+            with lock:
+                rounds[0] += 1
+
+        def ended(exc: BaseException | None = None) -> None:
+            with lock:
+                rounds[0] -= 1
+                last = rounds[0] == 0
+            if exc is not None:
+                if not done.done():
+                    done.set_exception(exc)
+            elif last and not done.done():
                 done.set_result([found[image_id] for image_id in order])
 
-        self._detect_round(client, store, board_dict, images, self.data_mode, found, finish, done)
+        def retry_alone(more: list) -> None:
+            """Detect these images again, each alone on the cluster, after any already waiting."""
+            with lock:
+                alone["queue"].extend(more)
+                if alone["running"]:
+                    return
+                alone["running"] = True
+            next_alone()
+
+        def next_alone() -> None:
+            with lock:
+                if not alone["queue"]:
+                    alone["running"] = False
+                    return
+                image = alone["queue"].pop(0)
+            self._detect_round(client, store, board_dict, [image], self.data_mode, found, started, ended,
+                               then=next_alone, retry_alone=retry_alone)
+
+        self._detect_round(client, store, board_dict, images, self.data_mode, found, started, ended,
+                           retry_alone=retry_alone)
         return done
 
     def _worker_path(self, store, file_name: str) -> str:
@@ -398,7 +433,11 @@ class DaskExecutor(Executor):
             return str(path)
         return str(Path(self.worker_data_dir) / path.relative_to(Path(store.data_dir).resolve()))
 
-    def _detect_round(self, client, store, board_dict, images, mode, found, finish, done) -> None:
+    def _detect_round(self, client, store, board_dict, images, mode, found, started, ended, then=None,
+                      retry_alone=None) -> None:
+        """One task detecting `images`; then() once they all have a detection (the next image retried
+        alone); retry_alone(images) when the task's workers all died running it."""
+        started()
         items, ids = [], []
         for image_id, file_name, name in images:
             data = None
@@ -411,7 +450,9 @@ class DaskExecutor(Executor):
             items.append((name, self._worker_path(store, file_name), data))
             ids.append(image_id)
         if not items:
-            finish()
+            if then is not None:
+                then()
+            ended()
             return
         by_id = {image_id: (image_id, file_name, name) for image_id, file_name, name in images}
         job = self._job("detect", self.detect_time_limit_s * len(items))
@@ -420,19 +461,35 @@ class DaskExecutor(Executor):
                                pure=False)
 
         def detected(f) -> None:   # runs in a thread of the client's: check, or send what the worker could not see
+            from distributed.scheduler import KilledWorker
+
             try:
-                dets = read_detections(unwrap(self.gather(client, f)), [name for name, _, _ in items])
+                try:
+                    dets = read_detections(unwrap(self.gather(client, f)), [name for name, _, _ in items])
+                except KilledWorker:
+                    if then is not None:   # it ran alone, and its worker died: this image is why
+                        found[ids[0]] = failed_detection(items[0][0], self._killed_reason())
+                        then()
+                    else:   # which image kills its worker? each alone, one after the other
+                        retry_alone([by_id[image_id] for image_id in ids])
+                    ended()
+                    return
                 found.update({image_id: det for image_id, det in zip(ids, dets) if det is not None})
                 resend = [by_id[image_id] for image_id, det in zip(ids, dets) if det is None]
                 if resend:
-                    self._detect_round(client, store, board_dict, resend, "send", found, finish, done)
-                else:
-                    finish()
-            except BaseException as exc:   # a lost worker or scheduler: the coordinator says which
-                if not done.done():
-                    done.set_exception(exc)
+                    self._detect_round(client, store, board_dict, resend, "send", found, started, ended, then,
+                                       retry_alone)
+                elif then is not None:
+                    then()
+                ended()
+            except BaseException as exc:   # a lost scheduler, a bad answer: the coordinator says which
+                ended(exc)
 
         future.add_done_callback(detected)
+
+    def _killed_reason(self) -> str:
+        return (f"every Dask worker that detected this image died doing it (out of memory, or its detection ran "
+                f"past {self.detect_time_limit_s:g} s); {DETECT_HELP}")
 
     def interactive(self, fn, *args, priority=0) -> Future:
         client = self._ready()
@@ -487,6 +544,11 @@ class DaskExecutor(Executor):
         if isinstance(exc, RuntimeError):
             return f"the {what} was stopped ({exc}); re-run it"
         return None
+
+    def killed_by_its_task(self, exc):
+        from distributed.scheduler import KilledWorker
+
+        return isinstance(exc, KilledWorker)   # every worker that ran it died: the watchdog, or its memory
 
     def describe(self) -> dict:
         self._watch()   # health is often the first to ask

@@ -138,6 +138,9 @@ class LocalExecutor(Executor):
             return None
         return None
 
+    def killed_by_its_task(self, exc):
+        return isinstance(exc, (WorkerLost, TimeLimitExceeded))
+
     def describe(self) -> dict:
         return {"kind": self.kind, "workers": self.workers, "scheduler": None, "message": None}
 
