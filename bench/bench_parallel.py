@@ -201,7 +201,7 @@ def main() -> None:
               + ", ".join(f"{a / b:.2f}x" for a, b in fresh))
         print(f"pool start-up alone ({args.workers} spawned workers, imports): {t_start:.2f} s; "
               f"serial work per image: {1000 * t_serial_1t / n:.1f} ms")
-        print("goal (issue 6): >= 1.7x on 2 cores")
+        print("goal: >= 1.7x on 2 cores")
         if not ok:
             raise SystemExit("parallel detections differ from the serial ones")
 
