@@ -152,9 +152,11 @@ def test_hostile_progress_events_do_not_fail_a_simulation(cluster, dask_client, 
         dask_tasks.DaskChannel._honest_send = honest
 
         def send(self, event):
-            if event[0] == "progress":
+            sent = getattr(self, "_hostile_sent", 0)
+            if event[0] == "progress" and sent < 3:   # the first few: a 5 MB stage, NaN, inf
+                self._hostile_sent = sent + 1
                 self._worker.log_event(dask_tasks.PROGRESS_TOPIC, {"job": self._key, "stage": "y" * 5_000_000,
-                                                                   "progress": m.nan})
+                                                                   "progress": (m.nan, m.inf, -m.inf)[sent]})
             honest(self, event)
 
         dask_tasks.DaskChannel.send = send
@@ -167,15 +169,13 @@ def test_hostile_progress_events_do_not_fail_a_simulation(cluster, dask_client, 
     dask_client.run(noisy)
     try:
         with app_client(tmp_path / "data", dask_scheduler=cluster.address) as client:
-            sim = client.post("/api/simulations", json={"experiment": "paper-table2", "seeds": 1, "steps": 300,
+            sim = client.post("/api/simulations", json={"experiment": "paper-table2", "seeds": 1, "steps": 60,
                                                         "particles": 5}).json()
-            stages = []
             status = wait_for(client, sim["id"], "simulations")
-            stages.append(status["stage"])
     finally:
         dask_client.run(quiet)
     assert status["state"] == "succeeded", status
-    assert all(len(s) <= 120 for s in stages)
+    assert len(status["stage"]) <= 120 and status["progress"] == 1.0
 
 
 # ------------------------------------------------------------------------------ who may talk to the scheduler

@@ -44,7 +44,7 @@ async def compare_results(store: StoreDep, runner: RunnerDep, a: int = Query(des
     has no result, or its result predates the per-image sums (re-run it)."""
     (doc_a, photo_a), (doc_b, photo_b) = [await run_in_threadpool(_inputs, store, i) for i in (a, b)]
     try:
-        future = runner.interactive(compare, doc_a, doc_b, photo_a, photo_b, priority=1)
+        future = await run_in_threadpool(runner.interactive, compare, doc_a, doc_b, photo_a, photo_b, priority=1)
         out = read_document(await asyncio.wrap_future(future), "comparison")
     except TaskFailed as exc:   # e.g. a result stored before per-image sums existed
         if exc.kind != "invalid":

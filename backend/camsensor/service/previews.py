@@ -105,8 +105,8 @@ class Previews:
         except OSError as exc:
             raise PreviewFailed(f"image {image_id} cannot be shown: cannot read the stored file "
                                 f"({exc.strerror or exc})") from None
-        try:
-            future = self.runner.interactive(render_preview, source, size, corners_px,
+        try:   # in a thread: on Dask it may wait a moment for a worker, never on the event loop
+            future = await run_in_threadpool(self.runner.interactive, render_preview, source, size, corners_px,
                                              priority=PRIORITY_BY_SIZE.get(size, 4))
         except PoolFull as exc:
             raise PreviewBusy(f"too many previews are being rendered ({exc}); retry shortly") from None

@@ -241,9 +241,11 @@ class WorkerPool:
         for task in queued:
             _fail(task.future, PoolClosed(f"the {self.name} stopped"))
         for worker in self._workers:
-            if worker.task is not None:
+            if worker.task is None:
+                worker.stop()
+            else:   # analyses are not resumable: stopped, not waited for
                 _fail(worker.task.future, PoolClosed(f"the {self.name} stopped"))
-            worker.kill() if worker.task is not None else worker.stop()
+                worker.kill()
         self._wake_r.close()
         self._wake_w.close()
 

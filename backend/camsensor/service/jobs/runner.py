@@ -54,6 +54,7 @@ class JobRunner:
         self._coordinators = ThreadPoolExecutor(max_workers=max(1, self.executor.max_jobs),
                                                 thread_name_prefix="job")
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="store-writer")   # saves detections
+        self._starter = ThreadPoolExecutor(max_workers=1, thread_name_prefix="detect-start")  # off the upload's request
         self._stopping = False
 
     # detection ----------------------------------------------------------------------
@@ -106,15 +107,23 @@ class JobRunner:
                 self._inflight.pop((image_id, key), None)
 
     def detect_session(self, session_id: int) -> int:
-        """Start corner detection for a session's new images (after an upload); returns how many."""
+        """Start corner detection for a session's new images (after an upload), in the background (a
+        cluster may take CAMSENSOR_DASK_WAIT_S to say it has no worker); returns how many."""
         with self.store.connect() as conn:
             board = repo.session_board(conn, session_id)
             pending = repo.undetected_images(conn, session_id)
+        if pending:
+            try:
+                self._starter.submit(self._detect_logged, session_id, list(pending), board)
+            except RuntimeError:   # shutting down: the analysis will detect them
+                pass
+        return len(pending)
+
+    def _detect_logged(self, session_id: int, pending, board: BoardSpec) -> None:
         try:
-            self._detect(list(pending), board)
+            self._detect(pending, board)
         except Exception as exc:   # shutting down, no cluster: the analysis will detect them (or say why)
             log.warning("background detection of session %s not started (%s)", session_id, exc)
-        return len(pending)
 
     # cancel ---------------------------------------------------------------------------
     def cancel(self, kind: str, job_id: int) -> None:
@@ -283,5 +292,5 @@ class JobRunner:
         with self._lock:
             self._stopping = True
         self.executor.shutdown()   # analyses are not resumable; don't make shutdown wait for them
-        self._coordinators.shutdown(wait=False, cancel_futures=True)
-        self._writer.shutdown(wait=False, cancel_futures=True)
+        for pool in (self._coordinators, self._starter, self._writer):
+            pool.shutdown(wait=False, cancel_futures=True)

@@ -51,6 +51,7 @@ STATUS_EVERY_S = 2.0          # how often the background thread asks the schedul
 STATUS_RETRY_S = 0.5          # ... while it has no answer (or no workers)
 MIN_GATHER_S = 60.0           # a result is fetched within max(this, CAMSENSOR_DASK_WAIT_S)
 INTERACTIVE_PRIORITY = 100    # Dask runs higher priorities first: a user waits for these
+INTERACTIVE_PATIENCE_S = 2.0  # how long a preview or a comparison waits for the cluster to have a worker
 DESERIALIZERS = ("msgpack",)  # what this client accepts from the cluster as data: plain data, never pickle
 
 
@@ -276,12 +277,13 @@ class DaskExecutor(Executor):
         log.info("connected to the Dask scheduler at %s", self.address)
         return client
 
-    def _ready(self):
-        """The client, once the scheduler has a worker; waits up to CAMSENSOR_DASK_WAIT_S for that."""
+    def _ready(self, patience_s: float | None = None):
+        """The client, once the scheduler has a worker; waits up to patience_s for that (default
+        CAMSENSOR_DASK_WAIT_S; a first connection attempt, itself bounded by wait_s twice, may end first)."""
         self._watch()
-        # wait_s for a worker; a first connection attempt (itself bounded by wait_s, twice) may finish first
-        deadline = time.monotonic() + self.wait_s
-        first_answer = time.monotonic() + 2 * self.wait_s + 1.0
+        wait_s = self.wait_s if patience_s is None else min(patience_s, self.wait_s)
+        deadline = time.monotonic() + wait_s
+        first_answer = time.monotonic() + (2 * self.wait_s + 1.0 if patience_s is None else wait_s)
         with self._lock:
             while not (self._status["reachable"] and self._status["workers"] > 0 and self._client is not None):
                 now = time.monotonic()
@@ -492,7 +494,7 @@ class DaskExecutor(Executor):
                 f"past {self.detect_time_limit_s:g} s); {DETECT_HELP}")
 
     def interactive(self, fn, *args, priority=0) -> Future:
-        client = self._ready()
+        client = self._ready(INTERACTIVE_PATIENCE_S)   # a user waits: say at once when the cluster is gone
         with self._lock:
             if self._interactive >= self.max_interactive:
                 raise PoolFull(f"{self._interactive} previews and comparisons are running on the Dask cluster, "
