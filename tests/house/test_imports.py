@@ -82,11 +82,12 @@ def test_no_import_cycles():
 # A package may import any package below it, never one above it or beside it. The top-level
 # modules take their place in the same order: report.py sits beside service (the API and the CLI
 # use it; it uses the core), worker_limits (a worker's decode caps) between service and store,
-# settings, vendor and _version below everything but the core's purity
+# handmade_images (image bytes for tests and benches; imports only numpy) beside them, settings,
+# vendor and _version below everything but the core's purity
 # rules (core/ imports only _version: tests/core/test_purity.py), the package root (load_model) just
 # above the core, and `python -m camsensor` (__main__) on top.
 LAYERS = {"__main__": 7, "cli": 6, "api": 5, "service": 4, "report": 4, "worker_limits": 3.5, "store": 3,
-          "camsensor": 2.5, "core": 2, "settings": 1, "vendor": 1, "_version": 0}
+          "camsensor": 2.5, "core": 2, "handmade_images": 1, "settings": 1, "vendor": 1, "_version": 0}
 
 
 def layer_of(module: str) -> str:
