@@ -83,7 +83,7 @@ def test_pool_workers_run_under_a_memory_cap():
     CAMSENSOR_WORKER_MEMORY_MB); a decode beyond it is an image's reason, not a dead worker."""
     import resource
 
-    from camsensor.service.jobs.pool import DetectionPool
+    from camsensor.service.jobs.file_detection import DetectionPool
 
     with DetectionPool(1) as pool:
         soft, _hard = pool.executor.submit(resource.getrlimit, resource.RLIMIT_AS).result(timeout=120)

@@ -39,7 +39,7 @@ def run(args) -> int:
     from ..core.board import BoardSpec
     from ..core.health_check import check_camera
     from ..core.sensor_model import load_model
-    from ..service.jobs.pool import IMAGE_SUFFIXES, detect_files
+    from ..service.jobs.file_detection import IMAGE_SUFFIXES, detect_files
 
     model = load_model(args.model)
     doc = model.document

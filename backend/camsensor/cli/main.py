@@ -208,7 +208,7 @@ def _input_files(args) -> dict[str, list[str]]:
     """What the run reads, so that no output overwrites it: the corners file, or the images."""
     if args.corners:
         return {"corners file": [args.corners]}
-    from ..service.jobs.pool import IMAGE_SUFFIXES
+    from ..service.jobs.file_detection import IMAGE_SUFFIXES
 
     patterns = [spec.partition("=")[2].strip() for spec in args.session or ()]
     return {"image": [p for pattern in patterns if pattern for p in _expand(pattern, IMAGE_SUFFIXES)]}
