@@ -131,7 +131,8 @@ def test_a_preview_on_a_full_disk_is_a_507_and_leaves_nothing_behind(tmp_path, m
     small = tmp_path / "small"
     mount(small, "-t", "tmpfs", "-o", "size=4m", "tmpfs")
     data_dir = small / "data"
-    with TestClient(create_app(Settings(data_dir=data_dir, demo=False, workers=1, detect_on_upload=False))) as client:
+    with TestClient(create_app(Settings(data_dir=data_dir, demo=False, workers=1, detect_on_upload=False)),
+                    base_url="http://127.0.0.1") as client:
         project = client.post("/api/projects", json={"name": "p"}).json()
         session = client.post(f"/api/projects/{project['id']}/sessions",
                               json={"label": "s", "range_cm": [60, 90], "board": corpus.BOARD_DICT}).json()
@@ -158,7 +159,7 @@ def test_a_preview_on_a_full_disk_is_a_507_and_leaves_nothing_behind(tmp_path, m
 def test_thirty_requests_for_one_preview_render_it_once(client, world):
     async def ask_all():
         transport = httpx.ASGITransport(app=client.app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://test") as http:
+        async with httpx.AsyncClient(transport=transport, base_url="http://127.0.0.1") as http:
             return await asyncio.gather(*[http.get(f"/api/images/{world['image_ids'][1]}/preview?size=640")
                                           for _ in range(30)])
 
