@@ -29,7 +29,7 @@ def fifo_in_place_of(data_dir, image_id: int) -> None:
 
 
 def asgi(client):
-    return httpx.AsyncClient(transport=httpx.ASGITransport(app=client.app), base_url="http://test", timeout=120)
+    return httpx.AsyncClient(transport=httpx.ASGITransport(app=client.app), base_url="http://127.0.0.1", timeout=120)
 
 
 def new_world(client, n: int = 3) -> tuple[int, list[int]]:
