@@ -203,7 +203,8 @@ def checks(real_dets) -> None:
         out = check_camera(model, board, fresh)
         d = out["drift"]
         print(f"   {tag:<34} verdict {out['verdict']:<8} coverage {out['held_out']['coverage95']:.3f}, drift chi2 "
-              f"{d['chi2']:.1f} on {d['dof']} dof, p {d['p_value']:.2g}, fx z {d['parameters']['fx']['z']:+.1f}")
+              f"{d['chi2']:.1f} on {d['dof']} dof (p {d['p_value_chi2']:.2g}), focal z {d['focal_scale']['z']:+.1f}, "
+              f"p {d['p_value']:.2g}; flags a focal change of {100 * d['focal_scale']['smallest_focal_change']:.2f}%")
     board = REAL["opencv_left"][1]
     left = analyse(board, real_dets["opencv_left"], "radtan")["sensor_model"]
     right = detections("opencv_left_right/right*.jpg", board)
@@ -224,8 +225,8 @@ def checks(real_dets) -> None:
                             ("synthetic: the same, focal +0.5%", dets(fresh, 1.005, c))):
         out = check_camera(model, b, fresh_dets)
         d = out["drift"]
-        print(f"   {tag:<34} verdict {out['verdict']:<8} drift chi2 {d['chi2']:.1f} on {d['dof']} dof, "
-              f"p {d['p_value']:.2g}, fx z {d['parameters']['fx']['z']:+.1f}")
+        print(f"   {tag:<34} verdict {out['verdict']:<8} drift chi2 {d['chi2']:.1f} on {d['dof']} dof "
+              f"(p {d['p_value_chi2']:.2g}), focal z {d['focal_scale']['z']:+.1f}, p {d['p_value']:.2g}")
 
 
 def main() -> int:

@@ -195,7 +195,7 @@ def test_check_passes_the_same_camera_and_fails_another(left_session, tmp_path):
         shutil.copy(p, right / p.name)
     other = camsensor("check", "--model", out, "--session", right, "--quiet")   # the board from the model
     assert other.returncode == 1 and other.stdout.startswith("verdict: POOR"), other.stdout + other.stderr
-    assert "next step: " in other.stdout and "intrinsics' drift: chi2" in other.stdout
+    assert "next step: " in other.stdout and "intrinsics' drift from 13 images: chi2" in other.stdout and "  focal length: " in other.stdout
     missing = camsensor("check", "--model", out, "--session", tmp_path / "nothing-here")
     assert_one_line_error(missing, f"no image files at {str(tmp_path / 'nothing-here')!r}")
 

@@ -68,6 +68,16 @@ def test_real_unseen_images_pass_and_another_camera_fails():
     studio = _model(board, detections[:20], "opencv5")
     same = check_camera(studio, board, detections[20:])
     assert same["verdict"] != "poor" and same["drift"]["p_value"] > 0.01, same["reasons"]
+    # the same 9 photos with a 0.5% longer focal length (exact: pixels scaled about the principal
+    # point): the omnibus chi2 on 9 dof alone gives p 0.04, the focal test z 3.5 flags it
+    c = np.array([studio["camera"]["cx"], studio["camera"]["cy"]])
+    longer = [Detection(d.name, True, None, d.image_size_px, (d.corners_px - c) * 1.005 + c, d.ids)
+              for d in detections[20:]]
+    moved = check_camera(studio, board, longer)
+    focal = moved["drift"]["focal_scale"]
+    assert moved["verdict"] != "ok" and "intrinsics_drift" in {f["code"] for f in moved["findings"]}
+    assert focal["z"] > 2.807 and focal["change"] - same["drift"]["focal_scale"]["change"] == pytest.approx(0.005, abs=0.001)
+    assert 0.003 < focal["smallest_focal_change"] < 0.01   # what 9 photos of this camera can see
     board, left = real_detections("opencv_left")
     right = [detect_bytes(p.read_bytes(), board, name=p.name) for p in sorted((DATA / "opencv_left_right").glob("right*.jpg"))]
     other = check_camera(_model(board, left, "radtan"), board, right)

@@ -89,8 +89,12 @@ def format_check(result: dict, model_path: str = "") -> str:
     lines.append(f"per image: chi2 / dof {im['chi2_ratio']:.2f} (p = {im['p_value']:.2g}), smooth part "
                  f"{im['smooth_chi2_ratio']:.2f} (1 if R is right and an image's corner errors independent)")
     if "chi2" in d:
-        lines.append(f"intrinsics' drift: chi2 {d['chi2']:.1f} on {d['dof']} dof (p = {d['p_value']:.2g}) from "
-                     f"{d['n_images']} images")
+        lines.append(f"intrinsics' drift from {d['n_images']} images: chi2 {d['chi2']:.1f} on {d['dof']} dof "
+                     f"(p = {d['p_value_chi2']:.2g}); p = {d['p_value']:.2g} with the focal test")
+        f = d["focal_scale"]
+        if f["z"] is not None:
+            lines.append(f"  focal length: {100 * f['change']:+.2f}% +- {100 * f['std']:.2f}% (z {f['z']:+.1f}); "
+                         f"these images flag a change of {100 * f['smallest_focal_change']:.2f}% or more")
         lines.append(f"  {'parameter':<10}{'stored':>14}{'fresh':>14}{'change':>12}{'z':>8}")
         for name, v in d["parameters"].items():
             z = f"{v['z']:+.1f}" if v["z"] is not None else "-"

@@ -11,9 +11,15 @@ Three questions, each with the stored model's own numbers:
    them alone (same model and fixed parameters, started from the stored camera) and the change
    is a chi2 against the stored and the fresh told covariances,
        chi2 = d^T (Sigma_stored + Sigma_fresh)^+ d,  dof = rank,
-   which is chi2(dof) when nothing moved.
+   which is chi2(dof) when nothing moved. The commonest change, the focal length (a focus or
+   zoom change, a knock, heat), is also tested on its own: the scale s with d ~ s (fx, fy, 0 ...)
+   by generalised least squares against the same covariance, z = s / std(s). A 1-dof test sees
+   a focal change the omnibus chi2 spreads over all its dof (a 0.5% change of 9 photos of
+   tests/data/studio_1080p: p 0.04 in the chi2 on 9 dof, z 3.5 on its own); the two p-values are
+   combined by Bonferroni (twice the smaller), and `smallest_focal_change` is the change the
+   check would flag (z at the caution point), so a user knows what it can see.
 3. The verdict (verdict.py): poor when held-out corners fall outside R's band or the intrinsics
-   moved beyond the chi2's 0.1% point; caution at its 1% point or on the images' chi2 ratios.
+   moved beyond the 0.1% point; caution at the 1% point or on the images' chi2 ratios.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from .verdict import Finding, verdict
 
 DRIFT_POOR_P = 0.001
 DRIFT_CAUTION_P = 0.01
+FOCAL_Z_CAUTION = 2.807   # two-sided z at p = 0.005: the focal test's share of DRIFT_CAUTION_P (Bonferroni)
 MIN_CORNERS = 6
 
 
@@ -126,12 +133,32 @@ def _drift(doc: dict, camera, stored_cov: np.ndarray, views: list[View]) -> dict
     chi2, dof = float(z @ z), int(keep.sum())
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     names = camera.param_names
-    return {"chi2": chi2, "dof": dof, "p_value": chi2_sf(chi2, dof), "n_images": len(views),
+    focal = _focal_scale(camera.params, d, U[:, keep], w[keep])
+    p_chi2 = chi2_sf(chi2, dof)
+    return {"chi2": chi2, "dof": dof, "p_value": min(1.0, 2.0 * min(p_chi2, focal["p_value"])),
+            "p_value_chi2": p_chi2, "focal_scale": focal, "n_images": len(views),
             "parameters": {n: {"stored": float(camera.params[i]), "fresh": float(fresh.camera.params[i]),
                                "change": float(d[i]), "z": float(d[i] / std[i]) if std[i] > 0 else None}
                            for i, n in enumerate(names)},
             "definition": "chi2 = d^T (Sigma_stored + Sigma_fresh)^+ d over the camera parameters, d the fresh "
-                          "calibration less the stored one, each Sigma the told covariance; chi2(dof) if nothing moved"}
+                          "calibration less the stored one, each Sigma the told covariance; chi2(dof) if nothing moved. "
+                          "focal_scale: d ~ s (fx, fy, 0, ...) fitted by GLS, z = s / std(s). p_value: twice the "
+                          "smaller of the two (Bonferroni)"}
+
+
+def _focal_scale(params: np.ndarray, d: np.ndarray, U: np.ndarray, w: np.ndarray) -> dict:
+    """The relative focal change s (d ~ s v, v = (fx, fy, 0 ...)) by GLS against the covariance
+    U diag(w) U^T (its kept eigenpairs), its std, z, two-sided p and the change z = 2.81 flags."""
+    v = np.zeros_like(params)
+    v[:2] = params[:2]
+    a, b = (U.T @ v) / np.sqrt(w), (U.T @ d) / np.sqrt(w)
+    info = float(a @ a)
+    if info <= 0:
+        return {"change": None, "std": None, "z": None, "p_value": 1.0, "smallest_focal_change": None}
+    scale, sd = float(a @ b) / info, 1.0 / np.sqrt(info)
+    z = scale / sd
+    return {"change": scale, "std": sd, "z": z, "p_value": chi2_sf(z * z, 1),
+            "smallest_focal_change": FOCAL_Z_CAUTION * sd}
 
 
 def _relative_to_model(f: Finding, summary: dict, doc: dict) -> Finding:
@@ -159,10 +186,14 @@ def _drift_findings(drift: dict) -> list[Finding]:
     moved = sorted(((n, v) for n, v in drift["parameters"].items() if v["z"] is not None),
                    key=lambda t: -abs(t[1]["z"]))[:3]
     text = ", ".join(f"{n} {v['change']:+.3g} ({v['z']:+.1f} std)" for n, v in moved)
+    focal = drift["focal_scale"]
+    if focal["z"] is not None and abs(focal["z"]) >= FOCAL_Z_CAUTION:
+        text = (f"the focal length {100 * focal['change']:+.2f}% +- {100 * focal['std']:.2f}% "
+                f"({focal['z']:+.1f} std); {text}")
     severity = "poor" if p < DRIFT_POOR_P else "caution"
     return [Finding("intrinsics_drift", severity,
                     f"the intrinsics have moved since the model was made: chi2 {drift['chi2']:.1f} on {drift['dof']} "
-                    f"dof (p = {p:.1g}); most: {text}",
+                    f"dof{'' if focal['z'] is None else f', the focal test z {focal[chr(122)]:+.1f}'} (p = {p:.1g}); most: {text}",
                     "recalibrate (a knock, a focus or zoom change, or another camera)" if severity == "poor"
                     else "take more check images to confirm, then recalibrate if it persists", rank=1)]
 

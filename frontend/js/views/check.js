@@ -54,7 +54,10 @@ export function checkResult(doc) {
   const stat = (label, value, sub, id) => h("div", { class: "stat", id }, h("div", { class: "stat-label" }, label), h("div", { class: "stat-value" }, value), sub ? h("div", { class: "stat-sub" }, sub) : null);
   const drift = d.chi2 != null
     ? [h("h3", {}, "Have the intrinsics moved?"),
-      h("p", {}, `χ² ${fmt(d.chi2, 1)} on ${d.dof} degrees of freedom (p = ${sig(d.p_value, 2)}), from ${d.n_images} photos recalibrated on their own; z is the change over the combined std.`),
+      h("p", {}, `χ² ${fmt(d.chi2, 1)} on ${d.dof} degrees of freedom (p = ${sig(d.p_value_chi2 ?? d.p_value, 2)}), from ${d.n_images} photos recalibrated on their own; z is the change over the combined std.`),
+      d.focal_scale && d.focal_scale.z != null
+        ? h("p", { id: "check-focal" }, `Focal length: ${fmt(100 * d.focal_scale.change, 2)}% ± ${fmt(100 * d.focal_scale.std, 2)}% (z ${fmt(d.focal_scale.z, 1)}; p = ${sig(d.p_value, 2)} with the χ² above). These photos show a focal change of ${fmt(100 * d.focal_scale.smallest_focal_change, 2)}% or more.`)
+        : null,
       table(["Parameter", "Stored", "Fresh", "Change", "z"], Object.entries(d.parameters).map(([n, v]) => [h("span", { class: "mono" }, n),
         sig(v.stored, 6), sig(v.fresh, 6), sig(v.change, 3), h("span", { class: Math.abs(v.z ?? 0) > 3 ? "bad" : "" }, v.z == null ? "—" : fmt(v.z, 1))]),
       { class: "list", id: "check-drift-table" })]
