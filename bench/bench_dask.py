@@ -28,7 +28,7 @@ from cluster import LocalDaskCluster  # noqa: E402
 from fastapi.testclient import TestClient  # noqa: E402
 from machine import cpu_model  # noqa: E402
 
-from camsensor.service.app import create_app  # noqa: E402
+from camsensor.api.app import create_app  # noqa: E402
 from camsensor.settings import Settings  # noqa: E402
 
 TERMINAL = ("succeeded", "failed", "interrupted", "cancelled")
@@ -132,10 +132,10 @@ def main() -> None:
                 elapsed, cameras, cpu = timed_run(settings, sessions, truth, args.analyses)
             else:
                 with LocalDaskCluster(Path(tmp) / f"cluster{n_workers}", n_workers=n_workers) as cluster:
-                    from camsensor.service.jobs.worker import preload_task
+                    from camsensor.service.jobs.channel import preload_task
 
                     with cluster.client() as client:
-                        client.run(preload_task)   # imports done before the clock starts, as on a running cluster
+                        client.run(preload_task, None)   # imports done before the clock starts, as on a running cluster
                     settings = Settings(data_dir=data_dir, demo=False, detect_on_upload=False,
                                         dask_scheduler=cluster.address, dask_data=args.data)
                     elapsed, cameras, cpu = timed_run(settings, sessions, truth, args.analyses, cluster)
