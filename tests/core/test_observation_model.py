@@ -1,12 +1,12 @@
 """R per observation (core/observation_model.py): the tilt and image-radius terms of sigma.
 
-Oracles: known truth from the synthetic generator. Corners are drawn (exact projection plus
-Gaussian noise) with sigma(r, tilt, radius) = sigma_r(r) * (b + a x) of a known law, over tilts
-of 0-60 degrees and the whole image: the fitted multiplier's a and b hold the law's (normalised
-to mean-square 1 over the corners, as the fit to range-normalised residuals is) inside their 95%
-intervals in at least 8 of 10 seeds; with a purely range-dependent truth both terms stay out in
-at least 90% of 20 seeds. Corners, not rendered images: a rendered image adds the detector's own
-tilt dependence, and the law would no longer be known.
+Oracles: known truth from the synthetic generator. Corner offsets are drawn with
+sigma(r, tilt, radius) = sigma_r(r) * (b + a x) of a known law, over tilts of 0-60 degrees and
+the whole image, either added to the exact projections or drawn into rendered images that the
+detector then finds (its own error on a clean rendering, ~0.01 px, is small beside the offsets):
+the fitted multiplier's a and b hold the law's (normalised to mean-square 1 over the corners, as
+the fit to range-normalised residuals is) inside their 95% intervals in at least 8 of 10 seeds;
+with a purely range-dependent truth both terms stay out in at least 90% of 20 seeds.
 """
 
 import json
@@ -18,11 +18,11 @@ import pytest
 from camsensor import load_model
 from camsensor.core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
 from camsensor.core.board import BoardSpec
-from camsensor.core.detection import Detection
+from camsensor.core.detection import Detection, detect
 from camsensor.core.observation_model import multiplier, radius_x, terms_multiplier, tilt_x
 from camsensor.core.exports.constant_sigma import constant_sigma, corner_sigma_px
 from camsensor.core.sensor_model_schema import validate_sensor_model
-from camsensor.core.synthetic import DEMO_BOARD, default_camera, project_corners, random_poses
+from camsensor.core.synthetic import DEMO_BOARD, default_camera, project_corners, random_poses, render_board_image
 
 BANDS = (("60-90cm", (0.6, 0.9)), ("90-120cm", (0.9, 1.2)), ("120-150cm", (1.2, 1.5)))
 OPTIONS = AnalysisOptions(model="opencv5", validation_folds=0, bootstrap_resamples=299)
@@ -31,6 +31,7 @@ OPTIONS = AnalysisOptions(model="opencv5", validation_folds=0, bootstrap_resampl
 # came out 15% off and cx 30 px, the radius variable with them, and the slope a third low
 SPREAD_BOARD = BoardSpec.chessboard(8, 5, 30.0)
 SPREAD_TILT_DEG = 45.0
+RENDER_BOARD = BoardSpec.chessboard(9, 6, 30.0)   # larger squares: room for the drawn offsets at a slant
 
 
 def sigma_range(r):
@@ -55,9 +56,16 @@ def spread_poses(board, cam, band, n, rng, max_tilt_deg=30.0):
     return out
 
 
-def simulate(seed: int, law=None, n_per_band: int = 8, max_tilt_deg: float = 60.0, board=DEMO_BOARD, spread=False):
+def rendered_sigma_range(r):
+    """Smaller than sigma_range: a rendered corner's offset must stay below a quarter of its square."""
+    return 0.15 - 0.05 * r
+
+
+def simulate(seed: int, law=None, n_per_band: int = 8, max_tilt_deg: float = 60.0, board=DEMO_BOARD, spread=False,
+             render: bool = False):
     """Sessions and detections of corners with sigma = sigma_range(r) * law(x_tilt, x_radius);
-    also the law's value at every corner (for the normalisation)."""
+    also the law's value at every corner (for the normalisation). render: the offsets are drawn
+    into rendered images (clipped at 3 sigma; rendered_sigma_range) and the detector finds them."""
     cam = default_camera("opencv5")
     rng = np.random.default_rng(seed)
     sessions, images, m_all = [], [], []
@@ -71,8 +79,14 @@ def simulate(seed: int, law=None, n_per_band: int = 8, max_tilt_deg: float = 60.
             xt = tilt_x(p, np.tile(T[:3, 2], (len(p), 1)))
             xr = radius_x(uv, cam.cx, cam.cy, f)
             m = law(xt, xr) if law else np.ones(len(p))
-            sig = sigma_range(np.linalg.norm(p, axis=1)) * m
-            det = Detection(f"{label}-{i}", True, None, cam.image_size_px, uv + rng.normal(0, 1, uv.shape) * sig[:, None], ids)
+            name = f"{label}-{i}"
+            if render:
+                sig = rendered_sigma_range(np.linalg.norm(p, axis=1)) * m
+                offsets = np.clip(rng.normal(0, 1, uv.shape), -3.0, 3.0) * sig[:, None]
+                det = detect(render_board_image(cam, board, T, rng, corner_noise_px=offsets), board, name=name)
+            else:
+                sig = sigma_range(np.linalg.norm(p, axis=1)) * m
+                det = Detection(name, True, None, cam.image_size_px, uv + rng.normal(0, 1, uv.shape) * sig[:, None], ids)
             images.append(ImageInput(det.name, label, det))
             m_all.append(m)
     result = run_analysis(board, sessions, images, OPTIONS, plot_data=False)
@@ -108,6 +122,26 @@ def _sweep(name, a, b):
 @pytest.mark.parametrize("name,a,b", [("tilt", 0.6, 0.4), ("radius", 1.5, -0.5)])
 def test_a_known_tilt_or_radius_law_is_recovered_within_its_intervals(name, a, b):
     kept, inside, _ = _sweep(name, a, b)
+    assert kept >= 9 and inside >= 8
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,a,b", [("tilt", 0.6, 0.4), ("radius", 1.5, -0.5)])
+def test_rendered_sweeps_recover_the_law_within_its_intervals(name, a, b):
+    """The same laws drawn into rendered images (tilts up to 45 degrees about each board axis,
+    about 60 combined; for radius the board anywhere in the image) and found by the detector, whose
+    own error on a clean rendering (~0.01 px) is small beside the 0.04-0.2 px drawn."""
+    law = (lambda xt, xr: b + a * xt) if name == "tilt" else (lambda xt, xr: b + a * xr)
+    kept, inside = 0, 0
+    for seed in range(10):
+        result, m = (simulate(seed, law, n_per_band=6, max_tilt_deg=45.0, board=RENDER_BOARD, render=True)
+                     if name == "tilt" else
+                     simulate(seed, law, n_per_band=10, board=SPREAD_BOARD, spread=True, render=True))
+        term = result["sensor_model"]["range_model"]["terms"][name]
+        rms = float(np.sqrt(np.mean(m ** 2)))
+        kept += term["kept"]
+        inside += _inside(term, a / rms, b / rms)
+    print(f"rendered {name}: kept in {kept}/10 seeds, the law inside the 95% intervals in {inside}/10")
     assert kept >= 9 and inside >= 8
 
 
