@@ -109,7 +109,6 @@ def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np
     active, dropped_entries = list(names), {}
     for _round in range(len(names) + 1):
         m = {n: np.ones(len(range_m)) for n in names}
-        linear = {}
         for _ in range(ITERATIONS):
             cond = range_fit(noise_px / np.prod([m[n] for n in names], axis=0)[:, None])
             sigma = np.asarray(cond.sigma_px(range_m), float)
@@ -118,7 +117,6 @@ def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np
                 fit = _linear(n, variables[n], noise_px / (sigma * others)[:, None], view_index, group_and_fit)
                 if fit is None:
                     continue
-                linear[n] = fit
                 a, b, _s = _normalised(fit, variables[n])
                 m[n] = np.maximum(a * np.clip(variables[n], *fit.valid_range_m) + b, fit.floor_px / _s)
         terms = {}
