@@ -18,7 +18,7 @@ from camsensor.service.jobs import analysis_task
 _analysis_result = analysis_task.__dict__.setdefault("_ungated_analysis_result", analysis_task.analysis_result)
 
 
-def _gated_analysis_result(inputs, cached, analysis_id, progress, executor):
+def _gated_analysis_result(inputs, cached, analysis_id, progress, executor, **more):
     gate = os.environ.get("CAMSENSOR_TEST_GATE_DIR")
     if gate and str(inputs.get("project_name", "")).startswith("gated"):
         gate_dir = Path(gate)
@@ -30,7 +30,7 @@ def _gated_analysis_result(inputs, cached, analysis_id, progress, executor):
         except BaseException:
             (gate_dir / f"cancelled-{os.getpid()}").write_text(str(analysis_id))
             raise
-    return _analysis_result(inputs, cached, analysis_id, progress, executor)
+    return _analysis_result(inputs, cached, analysis_id, progress, executor, **more)
 
 
 analysis_task.analysis_result = _gated_analysis_result
