@@ -183,6 +183,7 @@ def test_the_decode_limits_refuse_before_opencv_runs(monkeypatch):
         raise AssertionError("OpenCV was asked to decode a refused file")
 
     monkeypatch.setattr(decode.cv2, "imdecode", no_decoding)
+    monkeypatch.setattr(decode, "_limits", limits)   # the defaults, whatever an earlier test in this process set
     for name, (data, message) in cases.items():
         assert image_probe.refusal(image_probe.probe(data), limits) == message, name
         with pytest.raises(ValueError) as err:
