@@ -21,6 +21,7 @@ import ssl
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -361,6 +362,17 @@ def _worker_pid(cluster) -> int:
         return next(iter(c.run(os.getpid).values()))
 
 
+def _final_answer(client, url: str, give_up_s: float = 300.0):
+    """GET `url` as a client does: again while the answer is 503 "still rendering ... retry shortly"
+    (on a loaded machine the worker's end, its restart and the retry outlast one request's patience)."""
+    deadline = time.monotonic() + give_up_s
+    while True:
+        r = client.get(url)
+        if r.status_code != 503 or time.monotonic() > deadline:
+            return r
+        time.sleep(float(r.headers.get("retry-after", 1)))
+
+
 def test_the_watchdog_ends_a_dask_worker_whose_render_never_ends(fragile_cluster, demo, tmp_path):
     """A FIFO in place of a stored image (reading it never ends), on workers that read the data dir:
     the worker rendering its preview ends itself at the time limit and its nanny starts a fresh one."""
@@ -376,7 +388,7 @@ def test_the_watchdog_ends_a_dask_worker_whose_render_never_ends(fragile_cluster
         path = data_dir / "images" / row["file_name"][:2] / row["file_name"]
         path.unlink()
         os.mkfifo(path)
-        r = client.get(f"/api/images/{victim}/preview?size=160")
+        r = _final_answer(client, f"/api/images/{victim}/preview?size=160")
         assert r.status_code == 422, r.text
         assert r.json()["detail"].startswith(f"image {victim} cannot be shown: every worker that rendered it died doing "
                                              "it (out of memory, or past 3 s, CAMSENSOR_PREVIEW_TIME_LIMIT_S)")
