@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .core.export_formats import noise_formula
+from .core.detector_noise_model import GATE_NOTE, sigma_text, summary_table
 from .core.text_policy import one_line
 from .core.range_model import RangeModel
 from .settings import DEFAULT_FRONTEND_DIR
@@ -45,6 +46,7 @@ SECTIONS = {             # id -> heading, in page order
     "groups": "Range groups",
     "range-model": "Noise versus range",
     "r-of-range": "R(range)",
+    "detector-noise": "Front-end feature noise",
     "trust": "Can I trust this R?",
     "warnings": "Warnings",
 }
@@ -263,7 +265,52 @@ def _r_of_range_html(result: dict) -> str:
     at = np.array(sorted({lo, (lo + hi) / 2, hi}))
     rows = [[f"{r * 100:.0f} cm", _fmt(s), _matrix_html(R)]
             for r, s, R in zip(at, model.sigma_px(at), model.R_px2(at).tolist())]
-    return out + _table(["Range", "σ (px)", "R (px²)"], rows)
+    return out + _table(["Range", "σ (px)", "R (px²)"], rows) + _terms_html(rm.get("terms"))
+
+
+def _terms_html(terms: dict | None) -> str:
+    """R per observation: the tilt and image-radius multipliers, kept or not (docs/sensor-model.md)."""
+    rows = []
+    for name in ("tilt", "radius"):
+        t = (terms or {}).get(name)
+        if not t:
+            continue
+        if "params" not in t:
+            rows.append([name, "no", _e(t.get("reason", "not fitted")), "–", "–", "–"])
+            continue
+        ci = (t.get("ci95") or {}).get("a") or [None, None]
+        rows.append([name, "yes" if t["kept"] else "no", f"{_fmt(t['params']['a'], 3)} x + ({_fmt(t['params']['b'], 3)})",
+                     f"{_fmt(ci[0], 3)} … {_fmt(ci[1], 3)}", f"{_fmt(t['valid_x'][0], 4)}–{_fmt(t['valid_x'][1], 4)}",
+                     f"{t['qaic_gain']:.1f}"])
+    if not rows:
+        return ""
+    return ("<p>R per observation: σ(r, tilt, radius) = σ_c(r) · m_tilt · m_radius, m = a x + b with x = 1/cos(tilt) "
+            "or x = 1 + (radius/f)²; a term is kept when QAIC prefers it over range alone by more than 4.</p>"
+            + _table(["Term", "Kept", "m(x)", "a 95% CI", "x range", "QAIC gain"], rows, "num"))
+
+
+def _detector_noise_html(result: dict) -> str:
+    section = result.get("sensor_model", {}).get("detector_noise")
+    if not section:
+        return ("<p>Not measured (camsensor analyze --detector-noise orb,fast,klt,sift measures the noise of the "
+                "features SLAM front ends track on these images).</p>")
+    if section.get("skipped"):
+        return f"<p>Not measured: {_e(section['skipped'])}.</p>"
+    header, rows = summary_table(section)
+    out = ("<p>Per-axis σ (px) of each front end's features against the board's known geometry, by range band, "
+           "beside the checkerboard corners' σ. " + _e(section.get("definition", "")) + ".</p>"
+           + _table(header, [[_e(c) for c in row] for row in rows], "num"))
+    if any(">=" in c for row in rows for c in row):
+        out += f"<p class='help'>{_e(GATE_NOTE)}.</p>"
+    orb = section.get("detectors", {}).get("orb")
+    if orb and orb.get("levels"):
+        out += "<p>ORB per pyramid level (ORB-SLAM3 assumes σ = 1.2^level px):</p>" + _table(
+            ["Level", "Scale", "ORB-SLAM3 σ (px)", "Measured σ (px)", "Mean offset (px)", "Keypoints"],
+            [[str(r["level"]), _fmt(r.get("scale"), 3), _fmt(r.get("scale"), 3), _e(sigma_text(r)),
+              ", ".join(_fmt(m, 2) for m in r.get("mean_px") or []) or "–", str(r["n"])] for r in orb["levels"]], "num")
+        if any(r.get("gate_limited") for r in orb["levels"]):
+            out += f"<p class='help'>{_e(GATE_NOTE)}.</p>"
+    return out
 
 
 def _percent(x) -> str:
@@ -513,6 +560,7 @@ def render_report_html(result_doc: dict, title: str, frontend_dir: Path | None =
         or "<p>No groups.</p>",
         "range-model": _range_model_html(result_doc),
         "r-of-range": _r_of_range_html(result_doc),
+        "detector-noise": _detector_noise_html(result_doc),
         "trust": _trust_html(result_doc),
         "warnings": _warnings_html(result_doc),
     }

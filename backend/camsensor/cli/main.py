@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from .. import __version__
-from ..core.export_formats import FORMATS   # numpy-free: the parser (--help, --version) stays light
+from ..core.exports.estimator_formats import FOLDER_FORMATS, FORMATS   # numpy-free: the parser stays light
 from ..core.sensor_model_schema import CAMERA_DISTORTION, RANGE_FORM_EXPRESSIONS
 from . import forked
 from .output import check_outputs, write_text
@@ -97,10 +97,19 @@ def build_parser() -> argparse.ArgumentParser:
                         "their bytes (send); auto (default) reads where a worker sees the file, else sends")
     a.add_argument("--out", metavar="FILE", help="where to write the sensor model (needed unless --result "
                                                   "or --report is given)")
-    a.add_argument("--format", default="json", choices=FORMATS, help="format of --out (default json)")
+    a.add_argument("--format", default="json", choices=FORMATS,
+                   help="format of --out (default json); openvins, basalt, kimera and vins write several files: "
+                        "--out names a folder")
+    a.add_argument("--detector-noise", default="", metavar="DETECTORS",
+                   help="also measure the pixel noise of these front-end features on the images: orb, fast, klt, "
+                        "sift (comma-separated; e.g. orb,klt), into the model's detector_noise section")
+    a.add_argument("--working-range-m", type=float, default=None, metavar="R",
+                   help="the range (metres) an estimator's constant noise key is evaluated at (default: the "
+                        "largest sigma over the measured ranges)")
     a.add_argument("--camera-name", default="camera", metavar="NAME",
                    help="--format ros: the camera_name (default camera)")
-    a.add_argument("--fps", type=int, default=30, help="--format orbslam3: Camera.fps (default 30)")
+    a.add_argument("--fps", type=int, default=30,
+                   help="--format orbslam3: Camera.fps; kimera: rate_hz (default 30)")
     a.add_argument("--result", metavar="FILE", help="also write the full analysis result (JSON, all residuals)")
     a.add_argument("--report", metavar="FILE", help="also write a self-contained HTML report")
     a.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -142,7 +151,8 @@ def cmd_analyze(args) -> int:
     # (one OpenBLAS thread: camsensor/cli/__init__.py sets it before numpy loads)
     from ..core.analysis import AnalysisOptions, run_analysis
     from ..core.board import BoardSpec
-    from ..core.sensor_model import export_model
+    from ..core.exports.constant_sigma import check_working_range
+    from ..core.exports.estimator_formats import export_files, folder_probe_name
 
     if not (args.out or args.result or args.report):
         raise UserError("say where to write: --out FILE (the sensor model), --result FILE or --report FILE")
@@ -152,8 +162,18 @@ def cmd_analyze(args) -> int:
                               range_bins=_parse_bins(args.range_bins), range_kind=args.range_kind,
                               outlier_k=args.outlier_k, exclude=tuple(args.exclude),
                               validation_folds=args.folds, bootstrap_seed=args.bootstrap_seed,
-                              range_form=args.range_form)
-    check_outputs({"--out": args.out, "--result": args.result, "--report": args.report}, _input_files(args))
+                              range_form=args.range_form, detector_noise=args.detector_noise)
+    check_working_range(args.working_range_m)
+    out = args.out
+    if args.out and args.format in FOLDER_FORMATS:   # a folder: checked by a file it will always hold
+        if Path(args.out).exists() and not Path(args.out).is_dir():
+            raise UserError(f"--format {args.format} writes several files: --out {args.out} must be a folder, "
+                            "and it is a file")
+        if Path(args.out).parent.is_dir():
+            Path(args.out).mkdir(exist_ok=True)
+        out = str(Path(args.out) / folder_probe_name(args.format))
+    check_outputs({"--out": out, "--result": args.result, "--report": args.report}, _input_files(args))
+    paths: dict[str, str] = {}
     if args.corners:
         board, sessions, images = _inputs_from_corners(args.corners)
         if args.board and BoardSpec.parse(args.board) != board:
@@ -162,8 +182,8 @@ def cmd_analyze(args) -> int:
         if not args.board:
             raise UserError("--board is required with --session (e.g. --board chessboard:9x6:25)")
         board = BoardSpec.parse(args.board)
-        sessions, images = _inputs_from_images(args.session, board, args.detector, args.workers, log,
-                                               dask=args.dask, dask_data=args.dask_data)
+        sessions, images, paths = _inputs_from_images(args.session, board, args.detector, args.workers, log,
+                                                      dask=args.dask, dask_data=args.dask_data)
 
     found = sum(1 for img in images if img.detection.found)
     log.line(f"detected the board in {found} of {len(images)} images")
@@ -178,6 +198,7 @@ def cmd_analyze(args) -> int:
                               plot_data=bool(args.result or args.report),
                               # the cross-validation on the other core, beside the statistics
                               executor=forked.ForkExecutor() if forked.available() else None,
+                              pixels=_pixels_of(paths) if paths else None,
                               inputs={"board": board.to_dict(),
                                       "sessions": [{"label": s.label, "range_m": s.range_m} for s in sessions],
                                       "command": "camsensor analyze"})
@@ -190,8 +211,13 @@ def cmd_analyze(args) -> int:
             log.line(f"  {row['name']}: {row['reason']}")
 
     if args.out:
-        _suffix, text = export_model(result["sensor_model"], args.format, camera_name=args.camera_name, fps=args.fps)
-        write_text(args.out, text)
+        files = export_files(result["sensor_model"], args.format, camera_name=args.camera_name, fps=args.fps,
+                             working_range_m=args.working_range_m)
+        if args.format in FOLDER_FORMATS:
+            for name, text in files.items():
+                write_text(str(Path(args.out) / name), text)
+        else:
+            write_text(args.out, next(iter(files.values())))
     if args.result:
         write_text(args.result, json.dumps(result))
     if args.report:
@@ -200,6 +226,8 @@ def cmd_analyze(args) -> int:
         write_text(args.report, render_report_html(result, title=f"camsensor report: {stem}"))
     print(format_summary(result))
     written = [p for p in (args.out, args.result, args.report) if p]
+    if args.out and args.format in FOLDER_FORMATS:
+        written[0] = f"{args.out}{os.sep} ({', '.join(files)})"
     print(f"\nwrote {', '.join(written)}")
     return 0
 
@@ -282,7 +310,14 @@ def _inputs_from_images(session_args, board, detector, workers, log, dask=None, 
         det = by_index.get(k) or duplicate_detection(shown[k], shown[duplicate_of[k]])
         det.name = shown[k]
         images.append(ImageInput(det.name, label, det))
-    return sessions, images
+    return sessions, images, {shown[k]: path for k, (_label, path) in enumerate(files)}
+
+
+def _pixels_of(paths: dict[str, str]):
+    """name -> the image's gray pixels, read again (for --detector-noise)."""
+    from ..core.detection import decode_image
+
+    return lambda name: decode_image(Path(paths[name]).read_bytes())
 
 
 def _detect_on_dask(address, paths, board, detector, data_mode, on_image, log):
@@ -462,12 +497,45 @@ def format_summary(result: dict) -> str:
     if others:
         lines.append("  alternatives: " + ", ".join(f"{a['form']} (dQAIC {a['delta_qaic']:.1f})"
                                                     if a.get("delta_qaic") is not None else a["form"] for a in others))
+    lines += terms_lines(rm)
     lines += ["", *trust_lines(result)]
+    noise = model.get("detector_noise")
+    if noise and noise.get("detectors"):
+        from ..core.detector_noise_model import GATE_NOTE, summary_table
+
+        header, rows = summary_table(noise)
+        lines += ["", "front-end feature noise, per-axis sigma (px) by range band (docs: detector noise):",
+                  "".join(f"{h:<22}" if i == 0 else f"{h:>13}" for i, h in enumerate(header))]
+        lines += ["".join(f"{c:<22}" if i == 0 else f"{c:>13}" for i, c in enumerate(row)) for row in rows]
+        if any(">=" in c for row in rows for c in row):
+            lines.append(GATE_NOTE)
     for w in result.get("warnings", []):
         lines.append(f"warning: {w}")
     for note in (model.get("trust") or {}).get("notes", []):
         lines.append(f"note: {note}")
     return "\n".join(lines)
+
+
+def terms_lines(rm: dict) -> list[str]:
+    """R per observation: each tilt and image-radius term, kept or not, and by how much QAIC prefers it."""
+    terms = rm.get("terms") or {}
+    out = []
+    for name in ("tilt", "radius"):
+        term = terms.get(name)
+        if not term:
+            continue
+        if "params" not in term:
+            out.append(f"  {name} term: left out ({term.get('reason', '')})")
+            continue
+        ci = term.get("ci95") or {}
+        a_ci = ci.get("a") or [float("nan")] * 2
+        out.append(f"  {name} term: {'KEPT' if term['kept'] else 'left out'}, m = {term['params']['a']:.3f} x "
+                   f"{term['params']['b']:+.3f} (a in [{a_ci[0]:.3f}, {a_ci[1]:.3f}]), x in "
+                   f"{term['valid_x'][0]:.3f}-{term['valid_x'][1]:.3f}, QAIC gain {term['qaic_gain']:.1f}")
+    if out:
+        out.insert(0, "R per observation, sigma = sigma(r) * m_tilt * m_radius (tilt: x = 1/cos(tilt); radius: "
+                      "x = 1 + (radius/f)^2; a term is kept when QAIC prefers it by more than 4):")
+    return out
 
 
 def _form_choice(rm: dict) -> str:

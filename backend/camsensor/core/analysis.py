@@ -20,6 +20,7 @@ from .calibration import View, calibrate
 from .detection import Detection
 from .group_stats import group_statistics
 from .normality import henze_zirkler_test
+from .observation_model import Residuals, fit_terms, radius_x, tilt_x
 from .image_bootstrap import GROUP_CI95_KIND, ImageSums, resample_counts, studentized_group_ci95
 from .groups import (Group, bin_edges_m, measured_groups, parse_range_tag, tag_groups,
                      validate_range_m)
@@ -59,7 +60,8 @@ class ImageInput:
 
 def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[ImageInput],
                  options: AnalysisOptions | None = None, progress: Progress | None = None,
-                 inputs: dict | None = None, plot_data: bool = True, executor=None) -> dict:
+                 inputs: dict | None = None, plot_data: bool = True, executor=None,
+                 pixels: Callable[[str], np.ndarray] | None = None) -> dict:
     """Analyse detected images into the result document: the whole method of the paper.
 
     Calibrate from all used images, compute each corner's residual and range, group the
@@ -91,6 +93,9 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         Anything with submit(fn) -> an object with result(): the cross-validation is submitted
         to it and runs while the statistics are computed (the result is the same; the CLI
         passes a fork of the process). None runs it in line.
+    pixels : callable, optional
+        pixels(image name) -> (h, w) uint8 gray image: what `options.detector_noise` measures the
+        front-end features on (detector_noise.py); without it that section says it was skipped.
 
     Returns
     -------
@@ -178,6 +183,8 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         # the image is the unit of replication: the group intervals use the fit's image resamples
         _add_group_intervals(stats, ImageSums.from_residuals(corners.residual_px, corners.range_m, corners.view_index,
                                                              *noise.image_args), noise.sums, noise.weights)
+        # R per observation: tilt and image radius, each kept only where QAIC prefers it over range alone
+        terms = _observation_terms(calibration, corners, all_groups, fit_source, used, options, boot_rng)
 
         progress("trust", 0.94)
         trust = trust_analysis(
@@ -197,6 +204,13 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         inputs=inputs or {"board": board.to_dict(), "sessions": [_session_dict(s) for s in sessions]},
         trust=trust.model_keys,
     )
+    sensor_model["range_model"]["terms"] = terms
+    if options.detector_noise:
+        progress("detector noise", 0.95)
+        sensor_model["detector_noise"] = _detector_noise(board, calibration, used, corners, stats, options, pixels,
+                                                         lambda f: progress("detector noise", 0.95 + 0.05 * f))
+        if "skipped" in sensor_model["detector_noise"]:   # a new list: trust's own stays as it was
+            warnings = warnings + ["detector noise not measured: " + sensor_model["detector_noise"]["skipped"]]
     progress("done", 1.0)
     return {
         "schema": RESULT_SCHEMA,
@@ -219,6 +233,50 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
 
 def _no_progress(stage: str, fraction: float) -> None:
     pass
+
+
+def _detector_noise(board, calibration, used, corners, stats, options: AnalysisOptions, pixels, progress) -> dict:
+    """The detector_noise section: options.detector_noise measured on the used images with the
+    calibration's camera and poses, in the measured-range bins, beside the corners' sigma there."""
+    if pixels is None:
+        return {"skipped": "it needs the images' pixels, which this run did not have (pre-detected corners, or a "
+                           "Dask worker)", "detectors": {}}
+    from .detector_noise import ImageView, measure_detector_noise
+
+    views, missing = [], []
+    for i, img in enumerate(used):
+        try:
+            views.append(ImageView(img.name, img.session, pixels(img.name), calibration.T_cam_board[i]))
+        except (OSError, ValueError):
+            missing.append(img.name)
+    if not views:
+        return {"skipped": "none of the images could be read again", "detectors": {}}
+    edges = bin_edges_m(corners.range_m, options.range_bins)
+    measured = [s for s in stats if s["source"] == "measured"]
+    corner_sigma = [float(np.sqrt(np.mean(np.square(s["noise_sigma_px"])))) for s in measured] \
+        if len(measured) == len(edges) - 1 else None
+    section = measure_detector_noise(calibration.camera, board, views, options.detector_noise, list(edges),
+                                     options.range_kind, corner_sigma, seed=options.bootstrap_seed, progress=progress)
+    if missing:
+        section["images_not_read"] = missing
+    return section
+
+
+def _observation_terms(calibration, corners, groups, fit_source, used, options: AnalysisOptions, rng) -> dict:
+    """observation_model.fit_terms on the corners: tilt from each view's board normal, image radius
+    from the principal point, sigma(range) refitted as the analysis fits it (its groups and form)."""
+    cam = calibration.camera
+    T = np.asarray(calibration.T_cam_board, float)
+    variables = {"tilt": tilt_x(corners.points_cam_m, T[corners.view_index, :3, 2]),
+                 "radius": radius_x(corners.observed_px, cam.cx, cam.cy, math.sqrt(cam.fx * cam.fy))}
+
+    def range_fit(scaled_px):
+        return group_and_fit(Residuals(scaled_px, corners.range_m, corners.view_index), groups, fit_source,
+                             options.range_form, per_axis=False).range_model
+
+    return fit_terms(corners.standardized_px(), corners.range_m, variables, corners.view_index,
+                     ([img.name for img in used], [img.session for img in used]), range_fit, group_and_fit,
+                     options.bootstrap_resamples, rng)
 
 
 def _as_calibrated(calibration, views: list[View]) -> list[View]:
@@ -248,23 +306,24 @@ class NoiseFit:
 
 
 def group_and_fit(corners, groups: list[Group], fit_source: str, form: str, images: tuple | None = None,
-                  n_resamples: int = 999, rng: np.random.Generator | None = None) -> NoiseFit:
+                  n_resamples: int = 999, rng: np.random.Generator | None = None, per_axis: bool = True) -> NoiseFit:
     """sigma(range) from grouped residuals: each group's noise sigma (the leverage-corrected
     residuals: sigma(range) describes the corner noise) and the range model fitted to the groups
     of `fit_source`. images: (names, sessions) of the views, in order: the fit's intervals then
-    come from the image bootstrap (resampled within sessions, core/image_bootstrap.py)."""
+    come from the image bootstrap (resampled within sessions, core/image_bootstrap.py); per_axis:
+    also fit sigma_u and sigma_v."""
     noise_px = corners.standardized_px()
     sigmas = [GroupSigma.from_residuals(g.label, noise_px[g.index], corners.range_m[g.index])
               if g.index.size >= 2 else None for g in groups]
     chosen = [i for i, (g, s) in enumerate(zip(groups, sigmas)) if g.source == fit_source and s is not None]
     fit_input = [sigmas[i] for i in chosen]
     if images is None:
-        return NoiseFit(sigmas, fit_input, fit_range_model(fit_input, form=form))
+        return NoiseFit(sigmas, fit_input, fit_range_model(fit_input, form=form, per_axis=per_axis))
     keys = [f"{g.source}:{g.label}" for g in groups]
     image_args = ([g.index for g in groups], keys, *images)
     sums = ImageSums.from_residuals(noise_px, corners.range_m, corners.view_index, *image_args)
     weights = resample_counts(sums.stratum, n_resamples, rng if rng is not None else np.random.default_rng(0))
-    model = fit_range_model(fit_input, form=form, n_resamples=n_resamples, weights=weights,
+    model = fit_range_model(fit_input, form=form, n_resamples=n_resamples, weights=weights, per_axis=per_axis,
                             images=sums.select([keys[i] for i in chosen], [groups[i].label for i in chosen]))
     return NoiseFit(sigmas, fit_input, model, sums, weights, image_args)
 

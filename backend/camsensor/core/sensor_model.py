@@ -17,6 +17,8 @@ import numpy as np
 
 from .._version import __version__
 from .camera import Camera
+from .detector_noise_model import DetectorNoise
+from .observation_model import terms_multiplier
 from .range_model import RangeModel
 from .residuals import corner_range_m
 from .sensor_model_schema import (CAMERA_FRAME, OPENCV_DISTORTION_ORDER, PIXEL_CONVENTION, RANGE_FORM_EXPRESSIONS,
@@ -115,23 +117,48 @@ class SensorModel:
     range_model: RangeModel
     range_definition: str
     document: dict
+    detector_noise: DetectorNoise | None = None   # the front-end features' noise, when measured
 
     def project(self, points_cam_m) -> np.ndarray:
         """(N, 3) points in the camera frame (metres) -> (N, 2) pixels."""
         return self.camera.project(np.atleast_2d(np.asarray(points_cam_m, dtype=float)))
 
-    def sigma_px(self, range_m):
-        """Pixel noise sigma at `range_m` (metres, as `range_definition` says: euclidean or depth)."""
-        return self.range_model.sigma_px(range_m)
+    def sigma_px(self, range_m, tilt_rad=None, radius_px=None):
+        """Pixel noise sigma at `range_m` (metres, as `range_definition` says: euclidean or depth);
+        with `tilt_rad` (the angle between the ray and the surface normal) and `radius_px` (the
+        point's distance from the principal point), R per observation: the file's kept tilt and
+        radius terms with their own sigma(r) (range_model.terms, observation_model.py); a term
+        left out, or whose variable is not given, counts as 1."""
+        terms = self.document.get("range_model", {}).get("terms") or {}
+        if (tilt_rad is None and radius_px is None) or not terms.get("range_model"):
+            return self.range_model.sigma_px(range_m)
+        joint = RangeModel.from_dict(terms["range_model"])
+        cam = self.camera
+        m = terms_multiplier(terms, tilt_rad=tilt_rad, radius_px=radius_px, cx=cam.cx, cy=cam.cy,
+                             f_px=float(np.sqrt(cam.fx * cam.fy)))
+        return np.maximum(joint.sigma_px(range_m) * m, joint.floor_px)
 
-    def R(self, range_m) -> np.ndarray:
-        """Measurement-noise covariance in px^2: (2, 2) for a scalar range, (..., 2, 2) for an array."""
-        return self.range_model.R_px2(range_m)
+    def R(self, range_m, tilt_rad=None, radius_px=None) -> np.ndarray:
+        """Measurement-noise covariance in px^2: (2, 2) for a scalar range, (..., 2, 2) for arrays;
+        `tilt_rad` and `radius_px` as in `sigma_px` (R per observation)."""
+        if tilt_rad is None and radius_px is None:
+            return self.range_model.R_px2(range_m)
+        s = np.asarray(self.sigma_px(range_m, tilt_rad, radius_px), dtype=float)
+        out = np.zeros(s.shape + (2, 2))
+        out[..., 0, 0] = out[..., 1, 1] = s * s
+        return out
 
     def R_for_point(self, point_cam_m) -> np.ndarray:
         """R for a 3D point in the camera frame, using this model's range definition."""
         kind = "depth" if self.range_definition == "depth" else "euclidean"   # anything else: euclidean
         return self.R(corner_range_m(np.asarray(point_cam_m, dtype=float), kind))
+
+    def detector_sigma_px(self, detector: str, range_m: float, level: int | None = None) -> float:
+        """Per-axis sigma (px) of a front end's `detector` (orb, fast, klt, sift) at `range_m`, for
+        ORB at a pyramid `level`; ValueError when the model does not carry that detector."""
+        if self.detector_noise is None:
+            raise ValueError("this model carries no detector noise (camsensor analyze --detector-noise orb,klt)")
+        return self.detector_noise.sigma_px(detector, range_m, level)
 
     @property
     def valid_range_m(self) -> tuple[float, float]:
@@ -224,8 +251,10 @@ def load_model(source) -> SensorModel:
     for key in ("camera", "range_model"):
         if key not in doc:
             raise ValueError(f"sensor model is missing its {key!r} section")
+    noise = doc.get("detector_noise")
     model = SensorModel(camera=Camera.from_dict(doc["camera"]), range_model=RangeModel.from_dict(doc["range_model"]),
-                        range_definition=doc.get("range_definition", "euclidean"), document=doc)
+                        range_definition=doc.get("range_definition", "euclidean"), document=doc,
+                        detector_noise=DetectorNoise.from_dict(noise) if noise and noise.get("detectors") else None)
     trust = model.trust or {}
     if trust.get("verdict") == "poor":
         where = f" {source}" if isinstance(source, (str, Path)) else ""
@@ -234,20 +263,24 @@ def load_model(source) -> SensorModel:
     return model
 
 
-def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int = 30) -> tuple[str, str]:
-    """(file-name suffix, text) of the model in `fmt`: json, ros, opencv, orbslam3, kalibr or mrcal.
+def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int = 30,
+                 working_range_m: float | None = None) -> tuple[str, str | bytes]:
+    """(file-name suffix, content) of the model in `fmt`: the text of json, ros, opencv, orbslam3,
+    kalibr or mrcal; the zip bytes of the estimator formats openvins, basalt, kimera and vins
+    (their files one by one: `camsensor.core.exports.estimator_formats.export_files`).
 
-    camera_name: the ROS camera_name (made a valid ROS name); fps: ORB-SLAM3's Camera.fps.
-    ValueError with a reason when the format cannot express the camera (see `export_support`).
+    camera_name: the ROS camera_name (made a valid ROS name); fps: ORB-SLAM3's Camera.fps and
+    Kimera's rate_hz; working_range_m: where an estimator's constant noise key is evaluated
+    (default: the largest sigma over the valid range). ValueError with a reason when the format
+    cannot express the camera (see `export_support`).
     """
-    from .export_formats import export_text
+    from .exports.estimator_formats import export_download
 
-    return export_text(doc, fmt, camera_name=camera_name, fps=fps)
+    return export_download(doc, fmt, camera_name=camera_name, fps=fps, working_range_m=working_range_m)
 
 
 def export_support(doc: dict) -> dict[str, str | None]:
     """{format: None | reason}: whether each export format can express this model."""
-    from .export_formats import export_support as support
+    from .exports.estimator_formats import export_support as support
 
     return support(doc)
-

@@ -237,11 +237,41 @@ def _range_model(nested: bool = True) -> dict:
         "selection": _t("string", "optional: the criterion that chose form (e.g. AIC)"),
     }
     if nested:
+        props["terms"] = _terms()
         props["per_axis"] = _t(["object", "null"], "per-axis fits {u: range model, v: range model} "
                                                    "for R = diag(sigma_u^2, sigma_v^2)",
                                additionalProperties={"$ref": "#/$defs/range_model_axis"})
     return _obj(props, required=("form", "params", "valid_range_m"), allOf=form_rules,
                 description="sigma(range) and R(range) (eq. 20-21)")
+
+
+TERM_EVALUATION = ("m = 1 for a term with kept false (or whose variable is not known); else m = max(params.a * "
+                   "min(max(x, valid_x[0]), valid_x[1]) + params.b, floor); sigma_px = max(sigma_c(r) * m_tilt * "
+                   "m_radius, sigma_c's floor_px), sigma_c = terms.range_model evaluated as the range model is; "
+                   "without tilt and radius, or no term kept: the range model alone")
+
+
+def _terms() -> dict:
+    """R per observation: the tilt and image-radius multipliers (observation_model.py)."""
+    term = _obj({
+        "variable": _t("string", "what x is: tilt: x = 1 / cos(tilt_rad); radius: x = 1 + (radius_px / f_px)^2, "
+                                 "f_px = sqrt(fx * fy)"),
+        "kept": _t("boolean", "true: QAIC prefers the term over range alone; false: m = 1"),
+        "form": _t("string", "the multiplier's form", enum=["linear"]),
+        "params": _obj({"a": NUM, "b": NUM}, required=("a", "b"), description="m(x) = a * x + b, unitless"),
+        "ci95": _t("object", "95% intervals of a and b (image bootstrap)", additionalProperties=_pair(NUM, nullable=True)),
+        "valid_x": _pair(NUM, "[lo, hi] of x over the calibration's corners; x is clamped into it"),
+        "floor": _t("number", "smallest m"),
+        "qaic_gain": _t("number", "QAIC(constant) - QAIC(linear); kept when above 4"),
+        "c_hat": NUM, "criterion": STR, "reason": _t("string", "why it could not be fitted"),
+    }, required=("variable", "kept"))
+    return _obj({"tilt": term, "radius": term,
+                 "range_model": {"$ref": "#/$defs/range_model_axis",
+                                 "description": "sigma_c(r): the range law fitted jointly with the kept terms "
+                                                "(present when a term is kept)"},
+                 "evaluation": _t("string", "how to evaluate sigma per observation, as text")},
+                description="optional: R per observation, sigma(r, tilt, radius) = sigma_c(r) * m_tilt * m_radius: "
+                            + TERM_EVALUATION)
 
 
 def _validation() -> dict:
@@ -278,6 +308,36 @@ def _trust() -> dict:
         description="what a consumer must know before trusting R: load_model exposes it and warns when poor")
 
 
+def _detector_noise() -> dict:
+    """The noise of a SLAM front end's features (detector_noise.py, detector_noise_model.py)."""
+    stats = {"n": INT, "sigma_px": _t(["number", "null"], "per-axis spread about mean_px, px, after the outlier gate"),
+             "robust_sigma_px": _t(["number", "null"], "1.4826 MAD, px"), "rms_px": NUM_OR_NULL,
+             "mean_px": _t(["array", "null"], "mean error [u, v], px", items=NUM), "outlier_fraction": NUM_OR_NULL}
+    row = _obj(stats, required=("n", "sigma_px"))
+    band = _obj({"range_m": _pair(NUM, "[lo, hi) metres; the outer bands also hold what lies beyond"), **stats},
+                required=("range_m", "n", "sigma_px"))
+    level = _obj({"level": _t("integer", "ORB pyramid level (0: full resolution) or SIFT octave (-1: doubled)"),
+                  "scale": _t("number", "scaleFactor^level"), **stats}, required=("level", "n", "sigma_px"))
+    detector = _obj({
+        "description": STR, **stats, "n_images": INT, "n_landmarks": INT, "n_keypoints_detected": INT,
+        "bands": _t("array", items=band), "levels": _t("array", items=level),
+        "level_bands": _t("object", "level -> one row per band", additionalProperties=_t("array", items=row)),
+        "kinds": _t("object", "x_junction | l_corner | square_centre -> the errors of keypoints on that kind of "
+                              "designed point", additionalProperties=row),
+    }, required=("bands", "levels"))
+    return _obj({
+        "definition": _t("string", "what the error is measured against"),
+        "evaluation": _t("string", "how to evaluate sigma_px(detector, range_m, level) from this section"),
+        "range_definition": STR, "band_edges_m": _t("array", items=NUM), "min_cell_keypoints": INT,
+        "outlier_k": NUM, "gate_squares": NUM, "n_images": INT,
+        "corner_sigma_px": _t(["array", "null"], "the checkerboard corners' sigma in the same bands, px",
+                              items=NUM_OR_NULL),
+        "detectors": _t("object", "orb | fast | klt | sift -> its measured noise", additionalProperties=detector),
+        "skipped": _t("string", "why it was not measured"), "images_not_read": _t("array", items=STR),
+    }, required=("detectors",), description="optional: the localisation noise of the features a SLAM front end "
+                                            "tracks (ORB per pyramid level, FAST, Shi-Tomasi + KLT, SIFT)")
+
+
 def sensor_model_schema() -> dict:
     """JSON Schema (draft 2020-12) of a camsensor.sensor_model/1 document (a fresh copy)."""
     return copy.deepcopy(_SCHEMA)
@@ -312,6 +372,7 @@ _SCHEMA = {
         "model_error": _t("object", "optional: the residual variance in parts: shares of a lens-model field "
                                     "(stays in use), the target's shape and square colours (absent in use), each "
                                     "image's own field, and noise"),
+        "detector_noise": _detector_noise(),
         "provenance": _obj({
             "software_version": STR, "created_utc": STR,
             "inputs": _obj({
@@ -320,6 +381,7 @@ _SCHEMA = {
                     "model": STR, "fix_aspect_ratio": BOOL, "range_kind": STR, "range_form": STR,
                     "fix": _t("array", "optional: intrinsics held fixed", items=STR),
                     "board_warp": _t("boolean", "optional: the board flatness was fitted"),
+                    "detector_noise": _t("array", "optional: the front-end features measured", items=STR),
                 }),
             }),
         }),

@@ -9,7 +9,10 @@ import { onClick, onShapeMoved, purge, render } from "../plots.js";
 import { PIXEL_PARAMS, action, crumbs, executorWords, idleWhen, plotDiv, pollJob, stateBadge } from "./common.js";
 import { drawPosesView } from "./poses.js";
 
-export const FORMATS = [["json", "camsensor JSON"], ["ros", "ROS camera_info"], ["opencv", "OpenCV YAML"], ["orbslam3", "ORB-SLAM3"], ["kalibr", "Kalibr"], ["mrcal", "mrcal .cameramodel"]];
+export const FORMATS = [["json", "camsensor JSON"], ["ros", "ROS camera_info"], ["opencv", "OpenCV YAML"], ["orbslam3", "ORB-SLAM3"], ["kalibr", "Kalibr"], ["mrcal", "mrcal .cameramodel"],
+  ["openvins", "OpenVINS (zip)"], ["basalt", "Basalt (zip)"], ["kimera", "Kimera-VIO (zip)"], ["vins", "VINS-Fusion (zip)"]];
+// the formats whose constant noise key (or command line) takes one sigma: the working range picks it
+const NOISE_KEY_FORMATS = new Set(["orbslam3", "kalibr", "mrcal", "openvins", "basalt", "kimera", "vins"]);
 
 export async function analysisView(root, [id], _query, ctx) {
   let a = await api.analysis(id);
@@ -512,7 +515,9 @@ function rangeSection(rp, res, truth) {
         h("p", {}, `valid for r in ${fmt(lo, 2)}–${fmt(hi, 2)} m (${res.sensor_model.range_definition ?? "euclidean"} distance camera–corner); outside, σ is held at the edge values.`),
         rm.form === "linear" ? h("p", {}, `a = ${fmt(rm.a_px_per_m, 4)} px/m (95% CI ${fmt(ci.a?.[0], 4)} … ${fmt(ci.a?.[1], 4)}), b = ${fmt(rm.b_px, 4)} px (95% CI ${fmt(ci.b?.[0], 4)} … ${fmt(ci.b?.[1], 4)}), r² = ${fmt(rm.r2, 4)}`) : null,
         table(["r [m]", "σ(r) [px]", "R(r) diagonal [px²]"], F.rangeSamples(rp).map((x) => [fmt(x.range_m, 2), fmt(x.sigma_px, 4), sig(x.R_px2_diag, 4)]), { class: "list", id: "range-samples" }),
-        perAxis.length ? h("div", {}, h("p", { class: "help" }, "Per axis:"), h("ul", { class: "mono small" }, perAxis)) : null)),
+        perAxis.length ? h("div", {}, h("p", { class: "help" }, "Per axis:"), h("ul", { class: "mono small" }, perAxis)) : null,
+        observationTermsTable(rm.terms),
+        detectorNoiseTable(res.sensor_model.detector_noise))),
     h("h3", {}, "Alternative forms"),
     table(["Form", "Formula", qaic ? "ΔQAIC" : "ΔAIC", qaic ? "QAIC weight" : "Akaike weight",
       ...(picked ? ["picked in image resamples"] : []), "r²"], alts, { class: "list", id: "alternatives-table" }),
@@ -524,6 +529,45 @@ function rangeSection(rp, res, truth) {
     (rm.warnings || []).length ? h("div", { class: "notice warn", id: "range-warnings" }, h("strong", {}, "Warnings"), h("ul", {}, rm.warnings.map((n) => h("li", {}, n)))) : null,
     (rm.notes || []).length ? h("div", { id: "range-notes" }, h("h3", {}, "Notes on the fit"), h("ul", { class: "notes-list" }, rm.notes.map((n) => h("li", {}, n)))) : null,
     truth?.sigma_curve?.range_m?.length ? h("p", { class: "help", id: "truth-note" }, `Dashed: the truth these images were rendered with, ${truth.sigma_formula}. The measured σ sits a little above it where the detector's own error adds.`) : null);
+}
+
+/** R per observation (range_model.terms): the tilt and image-radius multipliers of σ, each kept
+ * only where QAIC prefers it over range alone (docs/sensor-model.md). */
+function observationTermsTable(terms) {
+  if (!terms) return null;
+  const rows = ["tilt", "radius"].filter((n) => terms[n]).map((n) => {
+    const t = terms[n];
+    if (!t.params) return [n, "no", h("span", { class: "muted" }, t.reason || "not fitted"), "", "", ""];
+    const ci = t.ci95?.a || [];
+    return [n, t.kept ? "yes" : "no", `${fmt(t.params.a, 3)} x ${t.params.b < 0 ? "−" : "+"} ${fmt(Math.abs(t.params.b), 3)}`,
+      `${fmt(ci[0], 3)} … ${fmt(ci[1], 3)}`, `${fmt(t.valid_x[0], 3)}–${fmt(t.valid_x[1], 3)}`, fmt(t.qaic_gain, 1)];
+  });
+  if (!rows.length) return null;
+  return h("div", { id: "observation-terms" },
+    h("h3", {}, "R per observation: tilt and image radius"),
+    h("p", { class: "help" }, "σ(r, tilt, radius) = σ_c(r) · m_tilt · m_radius, m = a x + b with x = 1/cos(tilt) (the ray against the board normal) or x = 1 + (radius/f)² (distance from the principal point); a term is kept when QAIC prefers it over range alone by more than 4. load_model(...).R(r, tilt_rad=..., radius_px=...) evaluates it."),
+    table(["Term", "Kept", "m(x)", "a 95% CI", "x range", "QAIC gain"], rows, { class: "list", id: "observation-terms-table" }));
+}
+
+/** The noise of the features SLAM front ends track, per range band, beside the corners' σ
+ * (sensor_model.detector_noise: `camsensor analyze --detector-noise`, or the analysis form). */
+function detectorNoiseTable(section) {
+  if (!section) return null;
+  if (section.skipped) return h("p", { class: "help", id: "detector-noise" }, `Front-end feature noise not measured: ${section.skipped}.`);
+  const detectors = Object.entries(section.detectors || {});
+  if (!detectors.length) return null;
+  const edges = section.band_edges_m || [];
+  const bands = edges.slice(0, -1).map((lo, b) => `${fmt(lo, 2)}–${fmt(edges[b + 1], 2)} m`);
+  const rows = [];
+  if (section.corner_sigma_px) rows.push(["checkerboard corners", ...section.corner_sigma_px.map((x) => fmt(x, 3)), "", ""]);
+  // ≥: the errors reach the association gate, so the value is a lower bound
+  const px = (row) => (row.gate_limited ? "≥" : "") + fmt(row.sigma_px, 3);
+  for (const [name, d] of detectors) rows.push([name.toUpperCase(), ...(d.bands || []).map(px), px(d), String(d.n)]);
+  return h("div", { id: "detector-noise" },
+    h("h3", {}, "Front-end feature noise"),
+    h("p", { class: "help" }, "Per-axis σ [px] of the features SLAM front ends track (ORB, FAST, Shi-Tomasi + KLT, SIFT), against the board's known geometry in these images, by range band; the corners' σ first. The estimator downloads use the feature their front end tracks."),
+    table(["Feature", ...bands, "all", "n"], rows, { class: "list", id: "detector-noise-table" }),
+    rows.some((r) => r.some((c) => String(c).startsWith("≥"))) ? h("p", { class: "help" }, "≥: the errors reach the gate within which a keypoint is matched to the board's feature, so the value is a lower bound (the board's features are too close together at that scale).") : null);
 }
 
 /** "R(r) = (0.6645 - 0.3836 r)² · I₂ px²" from the model's own formula string. */
@@ -687,18 +731,26 @@ function downloadsSection(a, support) {
     const btn = h("button", { type: "button", class: "btn", id: `download-${f}`, disabled: true, title: reason, "aria-describedby": `why-${f}` }, `Model: ${label}`);
     return h("span", { class: "download disabled" }, btn, h("small", { class: "why", id: `why-${f}` }, reason));
   });
+  const workingRange = h("input", { type: "number", id: "working-range-m", value: "", min: "0.01", step: "0.01", placeholder: "largest sigma" });
+  const paramsOf = (f) => ({
+    ...(f === "ros" ? { camera_name: cameraName.value.trim() } : {}),
+    ...(f === "orbslam3" || f === "kimera" ? { fps: fps.value } : {}),
+    ...(NOISE_KEY_FORMATS.has(f) && workingRange.value.trim() ? { working_range_m: workingRange.value.trim() } : {}),
+  });
   const refresh = () => {
     for (const [f] of FORMATS) {
       const el = document.getElementById(`download-${f}`);
-      if (el && el.tagName === "A") el.href = api.modelUrl(a.id, f, f === "ros" ? { camera_name: cameraName.value.trim() } : f === "orbslam3" ? { fps: fps.value } : {});
+      if (el && el.tagName === "A") el.href = api.modelUrl(a.id, f, paramsOf(f));
     }
   };
   cameraName.addEventListener("input", refresh);
   fps.addEventListener("input", refresh);
+  workingRange.addEventListener("input", refresh);
   return h("section", { class: "card", id: "s-downloads" },
     h("h2", {}, "Downloads"),
-    h("p", { class: "intro" }, "The sensor model: the calibrated camera plus R(range). The JSON loads with camsensor.load_model; the YAML files are for the SLAM systems named; mrcal reads the .cameramodel. The report is one HTML file with the main plots and tables that opens offline."),
-    h("div", { class: "form-row" }, field("ROS camera_name", cameraName, "goes into the ROS file"), field("ORB-SLAM3 Camera.fps", fps, "the image stream's frame rate")),
+    h("p", { class: "intro" }, "The sensor model: the calibrated camera plus R(range). The JSON loads with camsensor.load_model; the YAML files are for the SLAM systems named; mrcal reads the .cameramodel; the zips hold each estimator's own files with the measured pixel noise in its own keys. The report is one HTML file with the main plots and tables that opens offline."),
+    h("div", { class: "form-row" }, field("ROS camera_name", cameraName, "goes into the ROS file"), field("Camera.fps / rate_hz", fps, "the image stream's frame rate (ORB-SLAM3, Kimera)"),
+      field("Working range (m)", workingRange, "where a constant noise key is evaluated; empty: the largest sigma over the measured ranges")),
     support ? null : notice("info", "Which formats fit this camera could not be checked; a download that cannot be written answers with the reason."),
     h("div", { class: "row wrap downloads" }, links,
       h("a", { class: "btn", href: api.reportUrl(a.id), download: "", id: "download-report" }, "HTML report")));

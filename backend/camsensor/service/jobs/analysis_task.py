@@ -60,17 +60,29 @@ def detect_images(channel: Channel, board_dict: dict, items: list[tuple[str, str
 
 
 def analyse(channel: Channel, inputs: dict, cached: dict, analysis_id: int, progress_start: float,
-            executor: dict) -> bytes:
+            executor: dict, image_paths: dict[str, str] | None = None) -> bytes:
     """The pipeline on an analysis' snapshot (repo.analysis_inputs) and its images' cached
-    detections; the result document as JSON bytes. Progress runs from progress_start to 1."""
+    detections; the result document as JSON bytes. Progress runs from progress_start to 1.
+    image_paths (name -> stored file), given when the options ask for the detector noise: its
+    stage reads the pixels again (an image this worker cannot read is listed as not read)."""
     progress = channel.scaled(progress_start, 1.0 - progress_start).progress
-    return outcome.encode(analysis_result(inputs, cached, analysis_id, progress, {**executor, **channel.where}))
+    return outcome.encode(analysis_result(inputs, cached, analysis_id, progress, {**executor, **channel.where},
+                                          pixels=_file_pixels(image_paths) if image_paths else None))
 
 
-def analysis_result(inputs: dict, cached: dict[int, dict], analysis_id: int, progress, executor: dict) -> dict:
+def _file_pixels(image_paths: dict[str, str]):
+    """name -> the stored image's gray pixels (what --detector-noise measures on), read on demand."""
+    from ...core.detection import decode_image
+
+    return lambda name: decode_image(Path(image_paths[name]).read_bytes())
+
+
+def analysis_result(inputs: dict, cached: dict[int, dict], analysis_id: int, progress, executor: dict,
+                    pixels=None) -> dict:
     """The result document of an analysis from its snapshot (repo.analysis_inputs) and the cached
     detections of its images (repo.cached_detections), with `executor` (where it ran) in its
-    provenance. Pure: progress(stage, fraction) is the only way out before the return."""
+    provenance. Pure: progress(stage, fraction) is the only way out before the return (`pixels`,
+    name -> gray image, reads the stored images for the detector-noise stage)."""
     from ...core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
     from ...core.detection import Detection, duplicate_detection
 
@@ -93,7 +105,7 @@ def analysis_result(inputs: dict, cached: dict[int, dict], analysis_id: int, pro
     provenance = {"project": inputs["project_name"], "analysis_id": analysis_id, "board": inputs["board"],
                   "sessions": [{"label": s["label"], "range_m": s["range_m"]} for s in inputs["sessions"]],
                   "executor": executor}
-    result = run_analysis(board, sessions, images, options, progress=progress, inputs=provenance)
+    result = run_analysis(board, sessions, images, options, progress=progress, inputs=provenance, pixels=pixels)
     if missing:
         result.setdefault("warnings", []).append(
             f"{len(missing)} image(s) had no detection and were left out: {', '.join(missing[:5])}")

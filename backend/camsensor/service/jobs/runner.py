@@ -162,7 +162,10 @@ class JobRunner:
         if missing and not self._detect_all(conn, analysis_id, missing, board, share, cancel):
             return
         cached = repo.cached_detections(conn, [img["image_id"] for img in inputs["images"]], key)
-        job = self.executor.start(analyse, inputs, cached, analysis_id, share, self.executor.provenance(),
+        # the detector-noise stage reads the images' pixels again, from the stored files
+        paths = ({img["name"]: str(self.store.files.path(img["file_name"])) for img in inputs["images"]
+                  if "file_name" in img} if (inputs.get("options") or {}).get("detector_noise") else None)
+        job = self.executor.start(analyse, inputs, cached, analysis_id, share, self.executor.provenance(), paths,
                                   name=f"analysis-{analysis_id}")
         data = self._follow(conn, job, "analysis", analysis_id, cancel)
         if data is not None:
