@@ -180,7 +180,7 @@ def test_a_warm_started_fold_calibration_equals_a_cold_one(model):
     assert quick.converged and np.all(np.abs(quick.camera.params - warm.camera.params) <= 2e-4 * std)
     np.testing.assert_allclose(quick.leverage, warm.leverage, rtol=0, atol=1e-5)   # 1e-5 of sqrt(1 - h)
     # the folds' own tolerance (analysis.FOLD_STEP_TOL_STD: the step left below 0.05 std in the
-    # intrinsics, 0.1 in all): within 0.05 std of the optimum per intrinsic, in fewer iterations
+    # intrinsics, 0.1 in every pose): within 0.05 std of the optimum per intrinsic, in fewer iterations
     from camsensor.core.analysis import FOLD_STEP_TOL_STD
     loose = calibrate(train, camera.image_size_px, model, initial=(full.camera.params, poses), polish=False,
                       step_tol_std=FOLD_STEP_TOL_STD)

@@ -362,3 +362,43 @@ def test_progress_is_reported():
     calibrate(_views(6), SIZE, progress=seen.append)
     assert seen and seen[-1] == 1.0 and all(0.0 <= f <= 1.0 for f in seen)
     assert seen == sorted(seen)
+
+
+def test_a_pose_left_off_its_optimum_keeps_the_solve_going():
+    # The stopping rule judges every pose on its own (its step left in its own std), so one pose
+    # far from its optimum cannot hide behind intrinsics and other poses that are at theirs.
+    # Oracle: the calibration solved from Zhang's start; the same views are then started at its
+    # optimum with one small, distant board (nearly flat pose directions) moved 3 std along its
+    # flattest direction. Tolerance: the rule's 1e-3 std per pose, twice (both solves stop there).
+    from camsensor.core.pose_fit import _exp_so3, pose_jacobian
+
+    cam = TRUTH["opencv5"][0]
+    rng = np.random.default_rng(0)
+    views, _ = synthetic_views(cam, rng, 30, (0.6, 1.5), 0.2)
+    X = board_points_m(9, 6, 0.01)                       # 10 mm squares at 1.4 m, off-centre
+    R = cv2.Rodrigues(np.array([0.05, -0.04, 0.02]))[0]
+    tvec = np.r_[-0.15, -0.12, 1.4] - R @ X.mean(axis=0)
+    uv = cv2.projectPoints(X, cv2.Rodrigues(R)[0], tvec, cam.camera_matrix(), cam.opencv_distortion())[0][:, 0]
+    views.append(View("small-far", X, uv + rng.normal(0.0, 0.2, uv.shape), np.arange(len(X))))
+    ref = calibrate(views, SIZE)
+    assert ref.converged
+    slow = len(views) - 1
+    T_ref = ref.T_cam_board[slow]
+    _, B = pose_jacobian(ref.camera, T_ref, X)
+    info = B.reshape(-1, 6).T @ B.reshape(-1, 6) / ref.sigma0_px ** 2      # the pose's own information
+    w, E = np.linalg.eigh(info)
+    assert w[0] < 1e-3 * w[-1]                                              # nearly flat directions
+    d = 3.0 * E[:, 0] / np.sqrt(w[0])                                       # 3 std along the flattest
+    T_start = T_ref.copy()
+    T_start[:3, :3] = _exp_so3(d[None, :3])[0] @ T_ref[:3, :3]
+    T_start[:3, 3] += d[3:]
+    poses = list(ref.T_cam_board)
+    poses[slow] = T_start
+    res = calibrate(views, SIZE, initial=(ref.camera.params, poses))
+    assert res.converged and res.iterations >= 1
+    T = res.T_cam_board[slow]
+    off = np.r_[cv2.Rodrigues(T[:3, :3] @ T_ref[:3, :3].T)[0][:, 0], T[:3, 3] - T_ref[:3, 3]]
+    assert np.sqrt(off @ info @ off) < 2e-3
+    for name, std in ref.params_std.items():
+        value = dict(zip(res.camera.param_names, res.camera.params))[name]
+        assert abs(value - dict(zip(ref.camera.param_names, ref.camera.params))[name]) < 2e-3 * std

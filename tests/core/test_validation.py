@@ -95,7 +95,7 @@ def test_pose_only_fit_recovers_the_pose_and_absorbs_six_dof():
 
 
 def test_the_analysis_quick_folds_give_the_exact_folds_validation(monkeypatch):
-    # The analysis' folds stop when the step left is below 0.05 std (0.1 in all), unpolished, and
+    # The analysis' folds stop when the step left is below 0.05 std (0.1 in every pose), unpolished, and
     # reuse the all-images leverage (analysis._Folds). Oracle: the same cross-validation
     # with every fold calibrated to the polished optimum with its own leverage. Tolerances:
     # coverage within one corner in 2000 (0.0005), mean NIS 2e-3 relative, fold spreads 5%

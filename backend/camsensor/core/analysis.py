@@ -339,7 +339,7 @@ class _Folds:
 
     def calibrate(self, train_views):
         # each fold starts from the all-images solution and stops when the step left is below
-        # 0.05 std in the intrinsics (0.1 in all), no polishing: one Gauss-Newton step from ~1 std
+        # 0.05 std in the intrinsics (0.1 in every pose), no polishing: one Gauss-Newton step from ~1 std
         # away at 405 images (two below ~50), 0.02 std from the fold's optimum at most. The fold
         # estimates feed a spread of about one std, which comes out at most ~3% low (the last
         # bit of each fold's move not taken; tests/core/test_validation.py), and the held-out

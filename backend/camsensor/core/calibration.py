@@ -14,9 +14,22 @@ that (2N x n) matrix is inverted by SVD, so its accuracy goes with cond(J), not 
 Pose update: T_cam_board <- (exp(dw) R, t + dt), a left (camera-frame) rotation increment.
 
 Stopping: converged when the Gauss-Newton step left to take is below STEP_STD_TOL standard
-deviations (its Mahalanobis length under the covariance above, a bound on every parameter's
-step in its own std), or the gradient is orthogonal to every Jacobian column, or the
-residuals are exact. Otherwise the result says converged=False with the reason, and a warning.
+deviations in the intrinsics (its Mahalanobis length under their covariance above) and below
+POSE_STEP_STD_TOL in every pose, each pose judged on its own (its step's length under its own
+6x6 block V_v, which bounds each of its parameters' step in that parameter's std); or the
+gradient is orthogonal to every Jacobian column, or the residuals are exact. A pose is never
+judged by a total over all poses: that total grows with the square root of the number of views,
+so a fixed limit on it would ask more of each pose the more images there are. Otherwise the
+result says converged=False with the reason, and a warning.
+
+A pose whose own least-squares problem is far from linear (a small, distant board: nearly flat
+directions of V_v, along which Gauss-Newton, which leaves out the residuals' curvature,
+converges only linearly, ~0.7 per step) would hold the whole solve back for tens of iterations
+once everything else has converged. A pose whose step left shrank by less than half in the last
+step (where Gauss-Newton converges quadratically) is stepped with its full Hessian block instead
+(Newton's step for that pose; the Hessian from its own corners, 12 projections of a few dozen
+points). The stopping rule is unchanged by it: it always judges the Gauss-Newton step left of
+the whole state, which is 0 at the same optimum.
 
 Fixed parameters (`fix`, OpenCV's CALIB_FIX_* meaning) and the board warp (mrcal's
 calobject_warp) are columns removed from / added to the same block-sparse problem.
@@ -31,12 +44,12 @@ from typing import Callable
 import numpy as np
 
 from .camera import MODELS, Camera, check_model, project
-from .pose_fit import cross_rows, orthonormal_columns
+from .pose_fit import cross_rows, orthonormal_columns, pose_jacobians
 from .projection_uncertainty import unproject
 
 MAX_ITERATIONS = 300       # the rational model can need ~100 in its curved valley; past 300 the result says so
 STEP_STD_TOL = 1e-4        # converged when the Gauss-Newton step left is < 1e-4 std in the intrinsics
-POSE_STEP_STD_TOL = 1e-3   # ... and < 1e-3 std over all parameters (poses included); in float64 the cost
+POSE_STEP_STD_TOL = 1e-3   # ... and < 1e-3 std in every pose (each in its own std); in float64 the cost
                            # often cannot resolve steps much below ~1e-5 std, so tighter limits only crawl
 _GRAD_COS_TOL = 1e-11     # converged when every column of J is orthogonal to r to this cosine
 _STALL_COS_TOL = 1e-7      # when no step helps any more, still call it converged below this
@@ -46,6 +59,7 @@ _EXACT_RMS_PX = 1e-10      # exact (noise-free) corners: the residuals cannot ge
 _SAME_POSE_FRACTION = 0.005  # homographies agreeing within 0.5% of the image diagonal = one pose
 _MAX_FOCAL_REL_STD = 0.25  # a focal length known only to +-25% (1 sigma) is not a calibration
 _NEARLY_GN_LAM = 1e-6     # damping below which an LM step is as good as Gauss-Newton's
+_MAX_CURVED_POSES = 20     # lagging poses stepped with their full Hessian per iteration (12 projections each)
 # The first damping from the closed-form start: Marquardt-scaled, 1e-4 takes 7 iterations at 39
 # and 405 images where 1e-3 took 8 (Nielsen's update raises it at once should a step fail).
 LAMBDA0 = 1e-4
@@ -210,13 +224,13 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         jacobians: these views' rows of that calibration's `jacobians` (same model and fixed
         parameters), the residuals and Jacobians at this very start, so they are not recomputed.
     polish : bool, optional
-        After converging (the step left < 1e-4 std in the intrinsics, 1e-3 in all), take up to
+        After converging (the step left < 1e-4 std in the intrinsics, 1e-3 in every pose), take up to
         two more Gauss-Newton steps (to ~1e-9 std). False stops at the criterion: within 1e-4 std
         of the polished answer, at two fewer Jacobians (the cross-validation folds, whose
         estimates only feed a spread over folds, do so).
     step_tol_std : float or (float, float), optional
         Converged when the Gauss-Newton step left is below this many std, in the intrinsics and
-        over all parameters (one value: both); default STEP_STD_TOL / POSE_STEP_STD_TOL (1e-4 /
+        in every pose (one value: both); default STEP_STD_TOL / POSE_STEP_STD_TOL (1e-4 /
         1e-3). The cross-validation folds stop far earlier (analysis.FOLD_STEP_TOL_STD): their
         estimates feed a spread over folds of about one std, and it saves Jacobians per fold.
     leverage : bool, optional
@@ -832,6 +846,7 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
     grad_cos = _gradient_cosine(blocks)
     lam, nu = lam0, 2.0
     gn_std = _gauss_newton_std(problem, blocks, cost)
+    lagging = np.zeros(0, dtype=int)
     for iteration in range(1, MAX_ITERATIONS + 1):
         if progress is not None:
             progress(min(0.95, iteration / 30.0))
@@ -841,8 +856,19 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
             if polish:
                 theta, R, t, blocks, gn_std = _polish(problem, theta, R, t, blocks, cost, gn_std)
             return theta, R, t, iteration - 1, True, (
-                f"converged (remaining step {gn_std[0]:.1g} std in the intrinsics, {gn_std[1]:.1g} in all)"), blocks
-        d_theta, d_pose = _solve_step(blocks, lam)
+                f"converged (remaining step {gn_std[0]:.1g} std in the intrinsics, {gn_std[1]:.1g} in the "
+                "farthest pose)"), blocks
+        # poses Gauss-Newton moves only linearly: their step from their full Hessian block (the
+        # Gauss-Newton step where that leaves the intrinsics' Schur complement indefinite)
+        d_theta = None
+        if lagging.size:
+            try:
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    d_theta, d_pose = _solve_step(_with_pose_curvature(problem, theta, R, t, blocks, lagging), lam)
+            except np.linalg.LinAlgError:
+                d_theta = None
+        if d_theta is None or not (np.all(np.isfinite(d_theta)) and np.all(np.isfinite(d_pose))):
+            d_theta, d_pose = _solve_step(blocks, lam)
         theta_new = theta + d_theta
         R_new = _exp_so3(d_pose[:, :3]) @ R
         t_new = t + d_pose[:, 3:]
@@ -867,8 +893,10 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
             # undamped step: from a warm start, one Gauss-Newton step of ~1 std leaves ~0.03
             step_std = math.sqrt(max(-step_g - damp, 0.0) * problem.dof / (2.0 * cost)) if cost > 0 else math.inf
             theta, R, t, cost, blocks, grad_cos = theta_new, R_new, t_new, cost_new, blocks_new, grad_cos_new
+            before = gn_std[2]
             gn_std = (_gauss_newton_std(problem, blocks, cost) if step_std < 1.0 or lam <= _NEARLY_GN_LAM
-                      else (math.inf, math.inf))
+                      else (math.inf, math.inf, None))
+            lagging = _lagging_poses(before, gn_std[2], tol[1])
             lam *= max(0.1, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
         else:
@@ -904,24 +932,78 @@ def _polish(problem: _Problem, theta, R, t, blocks: _Blocks, cost: float, gn_std
     return theta, R, t, blocks, gn_std
 
 
-def _gauss_newton_std(problem: _Problem, b: _Blocks, cost: float) -> tuple[float, float]:
-    """Length of the undamped step in standard deviations -> (intrinsics part, whole step).
+def _gauss_newton_std(problem: _Problem, b: _Blocks, cost: float) -> tuple[float, float, np.ndarray]:
+    """Length of the undamped step in standard deviations -> (intrinsics part, the farthest pose's,
+    each pose's (V,)).
 
-    Whole step: sqrt(d' J'J d / sigma0^2) (-g.d = d' J'J d). Intrinsics part: sqrt(d_theta' S
-    d_theta / sigma0^2), the Mahalanobis length under their marginal covariance sigma0^2 S^-1.
+    Intrinsics part: sqrt(d_theta' S d_theta / sigma0^2), the Mahalanobis length under their
+    marginal covariance sigma0^2 S^-1. Pose v: sqrt(d_v' V_v d_v / sigma0^2), under its own block
+    V_v: its conditional covariance is sigma0^2 V_v^-1, no larger than its marginal one, so the
+    length bounds each of its six parameters' step in that parameter's (marginal) std.
     """
+    none = (math.inf, math.inf, np.full(problem.n_views, math.inf))
     if problem.dof <= 0 or cost <= 0:
-        return math.inf, math.inf
+        return none
     try:
         d_theta, d_pose, S = _solve_step(b, 0.0, with_schur=True)
     except np.linalg.LinAlgError:
-        return math.inf, math.inf
-    quad = -(d_theta @ b.g_theta + np.sum(d_pose * b.g_pose))
+        return none
+    quad_pose = np.einsum("vi,vi->v", d_pose, (b.V @ d_pose[:, :, None])[:, :, 0])
     quad_theta = d_theta @ S @ d_theta
     sigma0_sq = 2.0 * cost / problem.dof
-    if not (math.isfinite(quad) and math.isfinite(quad_theta)):
-        return math.inf, math.inf
-    return math.sqrt(max(quad_theta, 0.0) / sigma0_sq), math.sqrt(max(quad, 0.0) / sigma0_sq)
+    if not (np.all(np.isfinite(quad_pose)) and math.isfinite(quad_theta)):
+        return none
+    per_pose = np.sqrt(np.clip(quad_pose, 0.0, None) / sigma0_sq)
+    return math.sqrt(max(quad_theta, 0.0) / sigma0_sq), float(per_pose.max(initial=0.0)), per_pose
+
+
+def _lagging_poses(before, after, tol: float) -> np.ndarray:
+    """The poses whose step left is above tol and shrank by less than half in the last step, where
+    Gauss-Newton converges quadratically."""
+    if before is None or after is None or not (np.all(np.isfinite(before)) and np.all(np.isfinite(after))):
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero((after >= tol) & (after > 0.5 * before))
+
+
+class _HeldCamera:
+    """The camera at fixed intrinsics, as pose_fit projects with it."""
+
+    def __init__(self, model: str, params: np.ndarray):
+        self.model, self.params = model, params
+
+    def project_with_jacobians(self, points_cam_m):
+        return project(self.model, self.params, points_cam_m, jacobians=True)
+
+
+def _with_pose_curvature(problem: _Problem, theta, R, t, b: _Blocks, views: np.ndarray) -> _Blocks:
+    """b with the pose blocks V_v of `views` (the farthest _MAX_CURVED_POSES of them) replaced by
+    their full Hessian, J_v^T J_v + sum_i r_i d^2 r_i / d pose^2, where that is positive definite.
+
+    Gauss-Newton leaves the second term out; along a nearly flat direction of V_v (a small, distant
+    board) it is not negligible, and Gauss-Newton then converges only linearly (~0.7 per step)
+    where Newton's step converges quadratically. The Hessian is the central difference of the
+    view's gradient J_v^T r_v over its six pose parameters (12 projections of its corners)."""
+    if views.size == 0:
+        return b
+    views = views[:_MAX_CURVED_POSES]
+    board = problem._board(theta)
+    camera = _HeldCamera(problem.model, problem.camera_params(theta))
+    V = b.V.copy()
+    for v in views:
+        rows = slice(problem.starts[v], problem.starts[v] + problem.sizes[v])
+        h = 1e-4 / np.sqrt(np.diag(b.V[v]))        # a move of ~1e-4 px rms per parameter
+        steps = np.concatenate([np.diag(h), -np.diag(h)])                 # (12, 6)
+        Rk = _exp_so3(steps[:, :3]) @ R[v]
+        tk = t[v] + steps[:, 3:]
+        pts = np.broadcast_to(board[rows], (12,) + board[rows].shape)
+        uv, B, _ = pose_jacobians(camera, Rk, tk, np.ascontiguousarray(pts))
+        r = uv - problem.observed_px[rows]
+        g = np.einsum("klij,kli->kj", B, r)                               # (12, 6) J^T r
+        H = (g[:6] - g[6:]).T / (2.0 * h)                                 # columns: d g / d p_k
+        H = 0.5 * (H + H.T)
+        if np.all(np.isfinite(H)) and np.linalg.eigvalsh(H)[0] > 0:
+            V[v] = H
+    return _Blocks(b.residuals, b.U, b.W, V, b.g_theta, b.g_pose, b.A, b.B)
 
 
 def _gradient_cosine(b: _Blocks) -> float:

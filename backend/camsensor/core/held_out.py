@@ -165,3 +165,9 @@ def coverage_expected(nis_expected: np.ndarray) -> np.ndarray:
 def chi2_sf(x: float, dof: float) -> float:
     """P(chi2_dof > x)."""
     return float(chdtrc(dof, x)) if dof > 0 else 1.0
+
+
+def chi2_sf_each(x: np.ndarray, dof: np.ndarray) -> np.ndarray:
+    """chi2_sf of each pair, in one call."""
+    x, dof = np.asarray(x, dtype=float), np.asarray(dof, dtype=float)
+    return np.where(dof > 0, chdtrc(np.where(dof > 0, dof, 1.0), x), 1.0)

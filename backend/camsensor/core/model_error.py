@@ -33,7 +33,7 @@ import numpy as np
 
 from .board import square_colour_class
 from .calibration_state import CalibrationState
-from .systematic import DEFAULT_DEGREE, board_basis, systematic_split
+from .systematic import DEFAULT_DEGREE, SystematicBasis, board_basis
 
 IMAGE_DEGREE = 3
 BOARD_DEGREE = 2
@@ -112,9 +112,10 @@ class ModelError:
 
 
 def model_error(calibration, views, corners, board_cols: int, image_size_px, degree: int = DEFAULT_DEGREE,
-                state: CalibrationState | None = None) -> ModelError:
+                state: CalibrationState | None = None, systematic: SystematicBasis | None = None) -> ModelError:
     """The decomposition of the module docstring. calibration: the CalibrationResult whose residuals
-    `corners` (CornerResiduals, views in order) are; views: as calibrated."""
+    `corners` (CornerResiduals, views in order) are; views: as calibrated; systematic: these views'
+    SystematicBasis at `degree`, when the caller has it."""
     state = state or CalibrationState(calibration)
     r = np.asarray(corners.residual_px, dtype=float)
     total = float(np.sum(r * r))
@@ -146,8 +147,10 @@ def model_error(calibration, views, corners, board_cols: int, image_size_px, deg
         dof[k] = int(U.shape[1])
         basis_so_far = np.concatenate([basis_so_far, U], axis=1)
     remainder = r - sum(fields.values())
-    split = systematic_split(calibration.camera, views, calibration.T_cam_board, remainder, None, degree,
-                             pose_jacobian=None if calibration.jacobians is None else calibration.jacobians[2])
+    if systematic is None:
+        systematic = SystematicBasis(calibration.camera, views, calibration.T_cam_board, degree,
+                                     pose_jacobian=None if calibration.jacobians is None else calibration.jacobians[2])
+    split = systematic.split(remainder)
     fields["per_image"] = split.field_px
     dof["per_image"] = int(split.field_dof.sum())
     noise = remainder - split.field_px

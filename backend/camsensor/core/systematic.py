@@ -89,50 +89,68 @@ def systematic_split(camera: Camera, views, T_cam_board, residual_px: np.ndarray
     reprojected over the views in order; leverage (N, 2) the calibration's hat diagonal (None: pose only);
     pose_jacobian: (N, 2, 6) d(pixel)/d(pose) at these poses, e.g. the calibration's own (its
     `jacobians[2]`), which saves projecting every corner again; None computes it."""
-    residual_px = np.asarray(residual_px, dtype=float)
-    field = np.zeros_like(residual_px)
-    p_diag = np.zeros_like(residual_px)
-    h_all = np.zeros_like(residual_px)
-    sizes = np.array([len(v.ids) for v in views])
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    degrees = np.array([_degree_for(int(n), degree) for n in sizes])
-    dofs = np.zeros(len(views), dtype=int)
-    T = np.asarray(T_cam_board, dtype=float).reshape(len(views), 4, 4)
-    # the views of one field degree in one batch, padded to their largest corner count with
-    # zero rows (which change neither a QR's column space nor an SVD's non-zero part)
-    for d in np.unique(degrees):
-        idx = np.flatnonzero(degrees == d)
-        L = int(sizes[idx].max())
-        valid = np.arange(L)[None, :] < sizes[idx, None]                     # (G, L)
-        rows = np.where(valid, starts[idx, None] + np.arange(L)[None, :], starts[idx, None])  # pad: a real corner
-        obj = _stack_points(views, idx, L, sizes)
-        w = valid[:, :, None].astype(float)
-        if pose_jacobian is None:
-            _, B, _ = pose_jacobians(camera, T[idx, :3, :3], T[idx, :3, 3], obj)
-        else:
-            B = pose_jacobian[rows]
-        B = (B * w[:, :, :, None]).reshape(len(idx), 2 * L, 6)
-        Q = np.linalg.qr(B)[0]   # (G, 2L, 6); Householder's Q: the field is sensitive to Q's orthogonality
-        h_all[rows[valid]] = np.sum(Q * Q, axis=2).reshape(len(idx), L, 2)[valid]
-        if d < 0:
-            continue
-        basis = board_basis(obj, int(d)) * w                                  # (G, L, p)
-        p = basis.shape[2]
-        X = np.zeros((len(idx), L, 2, 2 * p))        # rows interleaved (u0, v0, u1, v1, ...) like B
-        X[:, :, 0, :p], X[:, :, 1, p:] = basis, basis
-        X = X.reshape(len(idx), 2 * L, 2 * p)
-        Xp = X - Q @ (np.transpose(Q, (0, 2, 1)) @ X)
-        U, sv, _ = np.linalg.svd(Xp, full_matrices=False)
-        keep = sv > sv[:, :1] * 1e-9
-        U = U * keep[:, None, :]
-        dofs[idx] = keep.sum(axis=1)
-        r = (residual_px[rows] * w).reshape(len(idx), 2 * L, 1)
-        f = (U @ (np.transpose(U, (0, 2, 1)) @ r)).reshape(len(idx), L, 2)
-        field[rows[valid]] = f[valid]
-        p_diag[rows[valid]] = np.sum(U * U, axis=2).reshape(len(idx), L, 2)[valid]
-    total = residual_px ** 2 / np.clip(1.0 - h_all, _MIN_FREE, None)
-    random = (residual_px - field) ** 2 / np.clip(1.0 - h_all - p_diag, _MIN_FREE, None)
-    return SystematicSplit(field, total, random, degrees, dofs)
+    return SystematicBasis(camera, views, T_cam_board, degree, pose_jacobian).split(residual_px)
+
+
+class SystematicBasis:
+    """The per-image geometry of systematic_split, which does not depend on the residuals: each
+    image's pose-fit leverage and an orthonormal basis of its field after the pose. Built once, it
+    splits any residuals of the same views (the analysis splits its residuals, and model_error.py
+    what the shared fields leave of them)."""
+
+    def __init__(self, camera: Camera, views, T_cam_board, degree: int = DEFAULT_DEGREE,
+                 pose_jacobian: np.ndarray | None = None):
+        sizes = np.array([len(v.ids) for v in views])
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        self.n_corners = int(sizes.sum())
+        self.degrees = np.array([_degree_for(int(n), degree) for n in sizes])
+        self.dofs = np.zeros(len(views), dtype=int)
+        self.h = np.zeros((self.n_corners, 2))
+        self.p_diag = np.zeros((self.n_corners, 2))
+        self.batches = []   # (rows (G, L), valid (G, L), U (G, 2L, 2p)) per field degree
+        T = np.asarray(T_cam_board, dtype=float).reshape(len(views), 4, 4)
+        # the views of one field degree in one batch, padded to their largest corner count with
+        # zero rows (which change neither a QR's column space nor an SVD's non-zero part)
+        for d in np.unique(self.degrees):
+            idx = np.flatnonzero(self.degrees == d)
+            L = int(sizes[idx].max())
+            valid = np.arange(L)[None, :] < sizes[idx, None]                     # (G, L)
+            rows = np.where(valid, starts[idx, None] + np.arange(L)[None, :], starts[idx, None])  # pad: a real corner
+            obj = _stack_points(views, idx, L, sizes)
+            w = valid[:, :, None].astype(float)
+            if pose_jacobian is None:
+                _, B, _ = pose_jacobians(camera, T[idx, :3, :3], T[idx, :3, 3], obj)
+            else:
+                B = pose_jacobian[rows]
+            B = (B * w[:, :, :, None]).reshape(len(idx), 2 * L, 6)
+            Q = np.linalg.qr(B)[0]   # (G, 2L, 6); Householder's Q: the field is sensitive to Q's orthogonality
+            self.h[rows[valid]] = np.sum(Q * Q, axis=2).reshape(len(idx), L, 2)[valid]
+            if d < 0:
+                continue
+            basis = board_basis(obj, int(d)) * w                                  # (G, L, p)
+            p = basis.shape[2]
+            X = np.zeros((len(idx), L, 2, 2 * p))        # rows interleaved (u0, v0, u1, v1, ...) like B
+            X[:, :, 0, :p], X[:, :, 1, p:] = basis, basis
+            X = X.reshape(len(idx), 2 * L, 2 * p)
+            Xp = X - Q @ (np.transpose(Q, (0, 2, 1)) @ X)
+            U, sv, _ = np.linalg.svd(Xp, full_matrices=False)
+            keep = sv > sv[:, :1] * 1e-9
+            U = U * keep[:, None, :]
+            self.dofs[idx] = keep.sum(axis=1)
+            self.p_diag[rows[valid]] = np.sum(U * U, axis=2).reshape(len(idx), L, 2)[valid]
+            self.batches.append((rows, valid, U))
+
+    def split(self, residual_px: np.ndarray) -> SystematicSplit:
+        """The smooth field of these residuals (N, 2) and the totals of the module docstring."""
+        residual_px = np.asarray(residual_px, dtype=float)
+        field = np.zeros_like(residual_px)
+        for rows, valid, U in self.batches:
+            r = (residual_px[rows] * valid[:, :, None]).reshape(len(rows), -1, 1)
+            f = (U @ (np.transpose(U, (0, 2, 1)) @ r)).reshape(len(rows), -1, 2)
+            field[rows[valid]] = f[valid]
+        total = residual_px ** 2 / np.clip(1.0 - self.h, _MIN_FREE, None)
+        random = (residual_px - field) ** 2 / np.clip(1.0 - self.h - self.p_diag, _MIN_FREE, None)
+        return SystematicSplit(field, total, random, self.degrees, self.dofs.copy())
 
 
 def _stack_points(views, idx, L, sizes) -> np.ndarray:

@@ -35,7 +35,7 @@ from .quality_warnings import (
     tag_mismatch_warnings,
     validation_warnings,
 )
-from .systematic import DEFAULT_DEGREE, SYSTEMATIC_THRESHOLD, systematic_split
+from .systematic import DEFAULT_DEGREE, SYSTEMATIC_THRESHOLD, SystematicBasis
 from .verdict import Finding, verdict
 
 
@@ -88,9 +88,10 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
     ~0.1 s of rounding at 70k corners).
     """
     state = CalibrationState(calibration)
-    split = systematic_split(calibration.camera, views, calibration.T_cam_board, corners.residual_px,
-                             calibration.leverage, degree,
-                             pose_jacobian=None if calibration.jacobians is None else calibration.jacobians[2])
+    # the per-image field's geometry, once for the residuals here and model_error's remainder
+    systematic = SystematicBasis(calibration.camera, views, calibration.T_cam_board, degree,
+                                 pose_jacobian=None if calibration.jacobians is None else calibration.jacobians[2])
+    split = systematic.split(corners.residual_px)
     by_name = {r["name"]: r for r in image_rows}
     image_range_m = np.zeros(len(views))
     # the corners of view v are one contiguous run (views in order): slices, not a mask per view
@@ -104,7 +105,8 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
         s["systematic_fraction"] = split.fraction(group.index)
         s["random_sigma_px"] = split.random_sigma_px(group.index)
     fraction = split.fraction()
-    parts = model_error(calibration, views, corners, board.cols, image_size_px, degree, state=state).to_dict()
+    parts = model_error(calibration, views, corners, board.cols, image_size_px, degree, state=state,
+                        systematic=systematic).to_dict()
     precision, told_cov = told_precision(calibration, state)
     fit_ranges = [g.range_m for g in fit_groups]
     summary, full_map = projection_uncertainty(calibration, fit_ranges, range_kind=options.range_kind)

@@ -26,7 +26,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .held_out import CHI2_2_95, HeldOut, chi2_sf, coverage_expected, judge_images
+from .held_out import CHI2_2_95, HeldOut, chi2_sf, chi2_sf_each, coverage_expected, judge_images
 
 DEFAULT_K = 5
 METHOD = "k-fold by image"
@@ -154,12 +154,14 @@ def held_out_summary(held: HeldOut, corners: np.ndarray | None = None, images: n
     out = {"n": int(nis.size), "coverage95": float(np.mean(inside)), "coverage95_expected": float(np.mean(cov_exp)),
            "mean_nis": float(np.mean(nis)), "mean_nis_expected": float(np.mean(expected))}
     # bands: the image is the unit of replication, so the standard errors come from per-image means
-    per_image = [(float(np.mean(inside[corner_image == i] - cov_exp[corner_image == i])),
-                  float(np.mean(nis[corner_image == i] / np.maximum(expected[corner_image == i], 1e-12))))
-                 for i in np.unique(corner_image)]
-    m = len(per_image)
-    se_cov = float(np.std([p[0] for p in per_image], ddof=1) / math.sqrt(m)) if m >= 2 else float("inf")
-    se_nis = float(np.std([p[1] for p in per_image], ddof=1) / math.sqrt(m)) if m >= 2 else float("inf")
+    # (one bincount per figure over the images present, not one mask over all corners per image)
+    present, image_row = np.unique(corner_image, return_inverse=True)
+    m = present.size
+    count = np.bincount(image_row, minlength=m)
+    cov_mean = np.bincount(image_row, weights=inside - cov_exp, minlength=m) / np.maximum(count, 1)
+    nis_mean = np.bincount(image_row, weights=nis / np.maximum(expected, 1e-12), minlength=m) / np.maximum(count, 1)
+    se_cov = float(np.std(cov_mean, ddof=1) / math.sqrt(m)) if m >= 2 else float("inf")
+    se_nis = float(np.std(nis_mean, ddof=1) / math.sqrt(m)) if m >= 2 else float("inf")
     half = max(COVERAGE_BAND_MIN, BAND_SE * se_cov)
     out["coverage95_band"] = [max(0.0, out["coverage95_expected"] - half), min(1.0, out["coverage95_expected"] + half)]
     half_nis = max(0.05, BAND_SE * se_nis) * out["mean_nis_expected"]
@@ -169,8 +171,7 @@ def held_out_summary(held: HeldOut, corners: np.ndarray | None = None, images: n
     out["images"] = {
         "n": int(len(img)),
         "chi2_ratio": chi2 / dof if dof > 0 else None, "dof": dof, "p_value": chi2_sf(chi2, dof),
-        "share_beyond_95": float(np.mean([chi2_sf(c, d) < 0.05 for c, d in zip(held.image_chi2[img],
-                                                                               held.image_dof[img])]))
+        "share_beyond_95": float(np.mean(chi2_sf_each(held.image_chi2[img], held.image_dof[img]) < 0.05))
         if len(img) else None,
         "smooth_chi2_ratio": s_chi2 / s_dof if s_dof > 0 else None, "smooth_dof": s_dof,
         "smooth_p_value": chi2_sf(s_chi2, s_dof),
