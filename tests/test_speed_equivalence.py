@@ -195,3 +195,33 @@ def test_a_warm_started_fold_calibration_equals_a_cold_one(model):
     assert reused.iterations == quick.iterations
     with pytest.raises(ValueError, match="initial must be"):
         calibrate(train, camera.image_size_px, model, initial=(full.camera.params, poses[:-1]))
+
+
+@pytest.mark.parametrize("at_infinity", [False, True])
+def test_projection_uncertainty_from_the_view_sums_equals_the_full_pose_gradient(at_infinity):
+    """reference_projection_cov sums the views once (CalibrationState.mean_pose_covariance, O(V + Q))
+    instead of building every query's gradient over every pose (O(V Q)). Oracle: that full gradient,
+    g_v = 1/V J [-[p - t_v]x, I] (at infinity [-[p]x, 0]), through CalibrationState.covariance;
+    tolerance: rounding (1e-10 relative)."""
+    from camsensor.core.calibration_state import CalibrationState
+    from camsensor.core.pose_fit import cross_rows
+    from camsensor.core.projection_uncertainty import reference_projection_cov
+
+    camera, views = _views()
+    result = calibrate(views, camera.image_size_px, "opencv5")
+    state = CalibrationState(result)
+    rng = np.random.default_rng(1)
+    p = np.c_[rng.uniform(-0.4, 0.4, (30, 2)), np.ones(30)] * rng.uniform(0.5, 2.0, (30, 1))
+    _, J_params, J_point = result.camera.project_with_jacobians(p)
+    T = np.asarray(result.T_cam_board)
+    V = len(T)
+    if at_infinity:
+        rot = np.broadcast_to(cross_rows(p, J_point)[:, None], (len(p), V, 2, 3))
+        trans = np.zeros_like(rot)
+    else:
+        Jb = np.broadcast_to(J_point[:, None], (len(p), V, 2, 3))
+        rot, trans = cross_rows(p[:, None, :] - T[None, :, :3, 3], Jb), Jb
+    g_pose = np.transpose(np.concatenate([rot, trans], axis=3), (0, 2, 1, 3)) / V
+    full = state.covariance(state.free_gradient(J_params), g_pose)
+    fast = reference_projection_cov(result, p, at_infinity=at_infinity, state=state)
+    np.testing.assert_allclose(fast, full, rtol=1e-10, atol=1e-10 * np.abs(full).max())

@@ -34,7 +34,7 @@ from .validation import cross_validate
 __all__ = ["SessionInput", "ImageInput", "AnalysisOptions", "run_analysis", "parse_range_tag"]
 
 MIN_IMAGES = 3
-FOLD_STEP_TOL_STD = (0.05, 0.1)   # the cross-validation folds' convergence: calibrate(step_tol_std=...)
+FOLD_STEP_TOL_STD = (0.05, 0.3)   # the cross-validation folds' convergence: calibrate(step_tol_std=...)
 RESULT_SCHEMA = "camsensor.analysis/1"
 
 Progress = Callable[[str, float], None]
@@ -339,7 +339,7 @@ class _Folds:
 
     def calibrate(self, train_views):
         # each fold starts from the all-images solution and stops when the step left is below
-        # 0.05 std in the intrinsics (0.1 in every pose), no polishing: one Gauss-Newton step from ~1 std
+        # 0.05 std in the intrinsics (0.3 in every pose), no polishing: one Gauss-Newton step from ~1 std
         # away at 405 images (two below ~50), 0.02 std from the fold's optimum at most. The fold
         # estimates feed a spread of about one std, which comes out at most ~3% low (the last
         # bit of each fold's move not taken; tests/core/test_validation.py), and the held-out

@@ -96,6 +96,31 @@ class CalibrationState:
         quad = y @ self.S_inv @ np.transpose(y, (0, 2, 1)) + gf @ np.transpose(hf, (0, 2, 1))
         return (self.sigma0_px ** 2 * quad).reshape(*lead, K, K)
 
+    def mean_pose_covariance(self, g_theta: np.ndarray, J_point: np.ndarray, lever: np.ndarray,
+                             t_views_m: np.ndarray | None) -> np.ndarray:
+        """covariance() for gradients whose pose part is the same map of every view but for its
+        translation: g_v = 1/V J (lever - [-[t_v]x, 0]) (t_views_m (V, 3) given) or g_v = 1/V J lever
+        (None), with J (Q, 2, 3) and lever (Q, 3, 6) per query: a point fixed in the reference frame
+        (projection_uncertainty.py). The sums over the views are taken once, so Q queries cost
+        O(V + Q), not O(V Q). g_theta (Q, 2, n) -> (Q, 2, 2)."""
+        V = self.n_views
+        WK = self.W @ self.V_inv                                             # W_v V_v^-1, (V, n, 6)
+        A1, K = WK.sum(axis=0), self.V_inv.sum(axis=0)                      # (n, 6), (6, 6)
+        Lt = lever @ np.transpose(A1)                                        # (Q, 3, n)
+        mid = lever @ K @ np.transpose(lever, (0, 2, 1))                     # (Q, 3, 3)
+        if t_views_m is not None:
+            T = _rotation_lever(np.asarray(t_views_m, dtype=float))          # [-[t_v]x, 0], (V, 3, 6)
+            Tt = np.transpose(T, (0, 2, 1))
+            A2 = (WK @ Tt).sum(axis=0)                                       # (n, 3)
+            E = (self.V_inv @ Tt).sum(axis=0)                                # (6, 3)
+            F = (T @ self.V_inv @ Tt).sum(axis=0)                            # (3, 3)
+            Lt = Lt - A2.T
+            LE = lever @ E
+            mid = mid - LE - np.transpose(LE, (0, 2, 1)) + F
+        y = g_theta - J_point @ Lt / V                                       # g_theta - sum_v W_v V_v^-1 g_v
+        quad = y @ self.S_inv @ np.transpose(y, (0, 2, 1)) + J_point @ mid @ np.transpose(J_point, (0, 2, 1)) / V ** 2
+        return self.sigma0_px ** 2 * quad
+
     def absorbed(self, X: np.ndarray) -> np.ndarray:
         """J (J^T J)^-1 J^T X: the part of residual patterns X (N, 2, k) the calibration's own
         parameters take up (so X - absorbed(X) is what is left in its residuals)."""
@@ -129,6 +154,15 @@ class CalibrationState:
         cov_free = S_inv @ (g.T @ g) @ S_inv
         k = self.basis.shape[1]
         return self.basis @ cov_free[:k, :k] @ self.basis.T
+
+
+def _rotation_lever(a: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (..., 3, 6) [-[a]x, 0]: how a rotation increment (calibration.py's, on the
+    left) moves the point a, and a translation does not."""
+    out = np.zeros(a.shape[:-1] + (3, 6))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = a[..., 2], -a[..., 1], a[..., 0]
+    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = -a[..., 2], a[..., 1], -a[..., 0]
+    return out
 
 
 def _scaled_inverse(S: np.ndarray) -> np.ndarray:

@@ -124,10 +124,6 @@ def model_error(calibration, views, corners, board_cols: int, image_size_px, deg
     X = np.concatenate([cols[k] for k in names], axis=2)
     Xp = X - state.absorbed(X)
     flat = Xp.reshape(-1, Xp.shape[2])
-    scale = np.sqrt(np.sum(flat * flat, axis=0))
-    keep = scale > 1e-9 * max(scale.max(), 1e-300)
-    beta = np.zeros(flat.shape[1])
-    beta[keep] = np.linalg.lstsq(flat[:, keep] / scale[keep], r.ravel(), rcond=1e-9)[0] / scale[keep]
     offsets = np.cumsum([0] + [cols[k].shape[2] for k in names])
     # each part's share in turn (sequential sums of squares, the parts in PARTS' order): the part's
     # columns less what the parts before it span, so the shares add up to the joint fit's and each
@@ -146,6 +142,14 @@ def model_error(calibration, views, corners, board_cols: int, image_size_px, deg
         fields[k] = (U @ (U.T @ r.ravel())).reshape(r.shape)
         dof[k] = int(U.shape[1])
         basis_so_far = np.concatenate([basis_so_far, U], axis=1)
+    # the joint fit's coefficients (the colour offset and the board displacement), by least
+    # squares within the orthonormal basis just built, flat = basis (basis^T flat): a (q x k)
+    # problem instead of the tall (2N x k) one (the same solution; ~0.25 s at 70k corners)
+    scale = np.sqrt(np.sum(flat * flat, axis=0))
+    keep = scale > 1e-9 * max(scale.max(), 1e-300)
+    beta = np.zeros(flat.shape[1])
+    coef = basis_so_far.T @ (flat[:, keep] / scale[keep])
+    beta[keep] = np.linalg.lstsq(coef, basis_so_far.T @ r.ravel(), rcond=1e-9)[0] / scale[keep]
     remainder = r - sum(fields.values())
     if systematic is None:
         systematic = SystematicBasis(calibration.camera, views, calibration.T_cam_board, degree,

@@ -28,9 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .calibration_state import CalibrationState
+from .calibration_state import CalibrationState, _rotation_lever
 from .camera import Camera
-from .pose_fit import cross_rows
 
 DEFAULT_GRID = (16, 12)   # (columns, rows) over the image
 METHOD = ("mrcal's: the point fixed in the reference frame, re-fitted as the mean over the board poses "
@@ -88,16 +87,13 @@ def reference_projection_cov(calibration, points_ref_m: np.ndarray, at_infinity:
     p = p[ok]
     _, J_params, J_point = calibration.camera.project_with_jacobians(p)       # (Q, 2, P), (Q, 2, 3)
     T = np.asarray(calibration.T_cam_board, dtype=float)
-    V = len(T)
-    if at_infinity:   # only the rotations move a point at infinity: R X_v = p for every view
-        rot = np.broadcast_to(cross_rows(p, J_point)[:, None], (len(p), V, 2, 3))
-        trans = np.zeros_like(rot)
-    else:
-        rotated = p[:, None, :] - T[None, :, :3, 3]                          # R_v X_v = p - t_v, (Q, V, 3)
-        Jb = np.broadcast_to(J_point[:, None], (len(p), V, 2, 3))
-        rot, trans = cross_rows(rotated, Jb), Jb
-    g_pose = np.transpose(np.concatenate([rot, trans], axis=3), (0, 2, 1, 3)) / V   # (Q, 2, V, 6)
-    out[ok] = state.covariance(state.free_gradient(J_params), g_pose)
+    # d(R_v X_v)/d(pose_v) = [-[R_v X_v]x, I] with R_v X_v = p - t_v; only the rotations move a
+    # point at infinity (R_v X_v = p for every view): [-[p]x, 0]
+    lever = _rotation_lever(p)
+    if not at_infinity:
+        lever[:, :, 3:] = np.eye(3)
+    out[ok] = state.mean_pose_covariance(state.free_gradient(J_params), J_point, lever,
+                                         None if at_infinity else T[:, :3, 3])
     return out
 
 
@@ -116,16 +112,17 @@ def _stats(m: np.ndarray, centre: float) -> dict:
             "max_px": float(np.max(finite)) if finite.size else None, "at_center_px": centre}
 
 
-def projection_uncertainty(calibration, ranges_m, grid=DEFAULT_GRID, range_kind: str = "euclidean"
-                           ) -> tuple[dict, dict]:
+def projection_uncertainty(calibration, ranges_m, grid=DEFAULT_GRID, range_kind: str = "euclidean",
+                           state: CalibrationState | None = None) -> tuple[dict, dict]:
     """-> (summary for the sensor-model file, full maps for the analysis result).
 
     calibration: a CalibrationResult (its Jacobians, poses and sigma0); ranges_m: the ranges (m)
     to evaluate at (e.g. the range groups'); range_kind: "euclidean" (distance from the camera
     centre) or "depth" (z), as the residuals' ranges. Every range gets a map, and so does infinity.
+    state: the calibration's CalibrationState, when the caller has it.
     """
     camera = calibration.camera
-    state = CalibrationState(calibration)
+    state = state or CalibrationState(calibration)
     u, v = pixel_grid(camera.image_size_px, grid)
     uu, vv = np.meshgrid(u, v)                       # (rows, cols)
     rays = unproject(camera, np.c_[uu.ravel(), vv.ravel()])

@@ -109,7 +109,7 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
                         systematic=systematic).to_dict()
     precision, told_cov = told_precision(calibration, state)
     fit_ranges = [g.range_m for g in fit_groups]
-    summary, full_map = projection_uncertainty(calibration, fit_ranges, range_kind=options.range_kind)
+    summary, full_map = projection_uncertainty(calibration, fit_ranges, range_kind=options.range_kind, state=state)
 
     validation_doc = validation()
     for name, spread in (validation_doc.get("intrinsics") or {}).items():
