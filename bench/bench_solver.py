@@ -3,6 +3,7 @@ in-process, OpenCV 4.x in a side venv) and mrcal-calibrate-cameras, on the same 
 
     python bench/bench_solver.py [--sizes 39,160,640] [--noise-px 0.2] [--repeats 5] [--seed 0]
                                  [--cv4 auto|off|PYTHON] [--mrcal-sizes 640] [--timeout 900]
+                                 [--iteration-images 5000] [--iteration-seeds 5]
 
 Synthetic corners of a 7x5 chessboard (35 corners, 30 mm squares) seen by a known 640x480
 opencv5 camera from random tilted poses at 0.4-1.2 m, plus N(0, noise_px^2) per axis (0.2 px
@@ -13,6 +14,15 @@ In-process timings (ours, cv2.calibrateCamera, cv2.calibrateCameraExtended) use 
 load on the shared machine hits all sides alike), and the median per side; the load average
 is printed before and after. The slow baselines (OpenCV 4, mrcal) run once. The final cost
 (0.5 * sum |r|^2, px^2) of ours and OpenCV's is printed to show they reach the same optimum.
+
+Iterations at scale (--iteration-images, --iteration-seeds; 0 seeds skips it): the CLI
+benchmark's corners (bench_cli.py: a 9x6 board in three tagged sessions at 0.5-1.4 m, 0.2 px
+noise) at 5000 images for each of 5 seeds, calibrated with the defaults; printed per seed: the
+LM iterations, the stopping message, the CPU time, and the distance to the optimum: the largest
+|intrinsic - oracle| in the oracle's std and the cost above the oracle's, the oracle being the
+same views solved again from that result to 1e-8 std in the intrinsics and 1e-7 in every pose.
+The stopping rule: converged when the step left is below 1e-4 std in the intrinsics and below
+1e-3 std in every pose, each pose in its own std (calibration.py's docstring).
 
 Baselines, all from the same run and the same corners (saved to a .npz / corners.vnl):
 - OpenCV 5 (the installed cv2): calibrateCamera, timed in this process. OpenCV 5's solver
@@ -221,6 +231,8 @@ def main() -> None:
                         help="image counts to time cv2.calibrateCameraExtended at (~70 s per run at 640 images)")
     parser.add_argument("--mrcal-sizes", default="640", help="image counts to run mrcal at ('' = none)")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds per baseline run")
+    parser.add_argument("--iteration-images", type=int, default=5000, help="images per seed for the iteration count")
+    parser.add_argument("--iteration-seeds", type=int, default=5, help="seeds for the iteration count (0: skip)")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     mrcal_sizes = {int(s) for s in args.mrcal_sizes.split(",") if s.strip()}
@@ -319,7 +331,35 @@ def main() -> None:
           "our calibrate() also gives the intrinsics' std;\nmrcal = the whole "
           "mrcal-calibrate-cameras process. Goals: >= 2x vs cv2.calibrateCamera at 640 noisy images, not "
           "much slower at 39;\n>= 50x vs OpenCV 4 and >= 5x vs mrcal at 640.")
+    if args.iteration_seeds:
+        iterations_at_scale(args.iteration_images, args.iteration_seeds, args.noise_px)
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
+
+
+def iterations_at_scale(n_images: int, n_seeds: int, noise_px: float) -> None:
+    """LM iterations and the distance to the optimum per seed (the module docstring)."""
+    from bench_cli import camera_for, noisy_images
+    from camsensor.core.board import BoardSpec
+
+    board, cam = BoardSpec.chessboard(9, 6, 25.0), camera_for("vga")
+    print(f"\niterations at {n_images} images (bench_cli.py's corners, {noise_px:g} px noise), {n_seeds} seeds; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    counts = []
+    for seed in range(n_seeds):
+        images = noisy_images(n_images, board, cam, noise_px, np.random.default_rng(seed + n_images))
+        views = [View(im["name"], board.object_points_m(im["ids"]), im["uv"], im["ids"]) for im in images]
+        t0 = time.process_time()
+        res = calibrate(views, cam.image_size_px)
+        cpu_s = time.process_time() - t0
+        oracle = calibrate(views, cam.image_size_px, initial=(res.camera.params, res.T_cam_board),
+                           step_tol_std=(1e-8, 1e-7))
+        std = np.sqrt(np.diag(oracle.params_cov))
+        off_std = float(np.max(np.abs(res.camera.params - oracle.camera.params)[std > 0] / std[std > 0]))
+        counts.append(res.iterations)
+        print(f"  seed {seed}: {res.iterations} iterations, CPU {cpu_s:.2f} s, {res.message}; "
+              f"max |intrinsic - oracle| {off_std:.1e} std, cost - oracle's {res.cost - oracle.cost:.1e} px^2 "
+              f"({(res.cost - oracle.cost) / oracle.cost:.1e} relative)", flush=True)
+    print(f"  most iterations over the seeds: {max(counts)} (goal: <= 15 on every seed)")
 
 
 if __name__ == "__main__":

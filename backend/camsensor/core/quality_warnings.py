@@ -110,13 +110,13 @@ def loose_distortion(camera: Camera, params_std: dict) -> list[str]:
 
 
 def distortion_warnings(camera: Camera, params_std: dict, corner_uncertainty_px: float | None = None,
-                        rms_ok: bool = True) -> list[Finding]:
+                        rms_ok: bool = True, loose: list[str] | None = None) -> list[Finding]:
     """One finding naming every loosely determined coefficient (loose_distortion);
     corner_uncertainty_px (e.g. projection_uncertainty's max_px) says what the correlated
     coefficients together leave uncertain there. The advice is to cover the image corners; fewer
     distortion terms only when the residuals are fine (rms_ok), since a lens that needs the terms
-    would then fit worse."""
-    loose = loose_distortion(camera, params_std)
+    would then fit worse. loose: loose_distortion(camera, params_std), when the caller has it."""
+    loose = loose_distortion(camera, params_std) if loose is None else loose
     if not loose:
         return []
     where = (f"; together they leave the projection near the image corners uncertain by up to "

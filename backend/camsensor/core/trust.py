@@ -115,13 +115,15 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
     for name, spread in (validation_doc.get("intrinsics") or {}).items():
         if name in precision:
             precision[name]["fold_spread"] = spread["fold_spread"]
-    loose = bool(loose_distortion(calibration.camera, precision_std(precision)))
+    loose_terms = loose_distortion(calibration.camera, precision_std(precision))
+    loose = bool(loose_terms)
     rms_high = calibration.rms_px > rms_limit_px(image_size_px)
     findings: list[Finding] = (
         convergence_warnings(calibration)
         + rms_warnings(calibration.rms_px, image_size_px,
                        richer_model_helps=parts["shares"]["image_field"] > PART_THRESHOLD and not loose)
-        + distortion_warnings(calibration.camera, precision_std(precision), summary["max_px"], rms_ok=not rms_high)
+        + distortion_warnings(calibration.camera, precision_std(precision), summary["max_px"], rms_ok=not rms_high,
+                              loose=loose_terms)
         + tag_mismatch_warnings(sessions, session_of_view, list(used_names), image_range_m)
         + image_rms_warnings(image_rows)
         + model_error_warnings(parts, loose, PART_THRESHOLD)
