@@ -225,3 +225,37 @@ def test_projection_uncertainty_from_the_view_sums_equals_the_full_pose_gradient
     full = state.covariance(state.free_gradient(J_params), g_pose)
     fast = reference_projection_cov(result, p, at_infinity=at_infinity, state=state)
     np.testing.assert_allclose(fast, full, rtol=1e-10, atol=1e-10 * np.abs(full).max())
+
+
+def test_the_streamed_model_error_equals_the_one_from_the_whole_projected_matrix():
+    """model_error never holds the projected (N, 2, 42) regressors: their Gram matrix and X'^T r
+    are summed over runs of views and every part is fitted in those terms. Oracle: the same
+    sequential fits on the whole projected matrix, X' = X - CalibrationState.absorbed(X), with
+    explicit orthonormal bases (the former computation); tolerance: each part's fitted field within
+    1e-9 of the largest residual at every corner (rounding of the Gram form), the same ranks."""
+    from camsensor.core import model_error as ME
+    from camsensor.core.calibration_state import CalibrationState
+    from camsensor.core.residuals import compute_residuals
+
+    camera, views = _views(n_per_band=6)
+    result = calibrate(views, camera.image_size_px, "opencv5")
+    corners = compute_residuals(result.camera, views, result.T_cam_board, "euclidean", leverage=result.leverage)
+    state = CalibrationState(result)
+    fast = ME.model_error(result, views, corners, DEMO_BOARD.cols, camera.image_size_px, state=state)
+
+    r = corners.residual_px
+    cols = ME.shared_columns(result.camera, result.T_cam_board, views, corners, DEMO_BOARD.cols, camera.image_size_px)
+    X = np.concatenate(list(cols.values()), axis=2)
+    flat = (X - state.absorbed(X)).reshape(-1, X.shape[2])
+    basis, lo = np.zeros((flat.shape[0], 0)), 0
+    for name, part in cols.items():
+        P = flat[:, lo:lo + part.shape[2]]
+        lo += part.shape[2]
+        P = P - basis @ (basis.T @ P)
+        w, E = np.linalg.eigh(P.T @ P)
+        keep = w > 1e-10 * w.max()
+        U = (P @ E[:, keep]) / np.sqrt(w[keep])
+        assert fast.dof[name] == U.shape[1]
+        field = (U @ (U.T @ r.ravel())).reshape(r.shape)
+        np.testing.assert_allclose(fast.fields_px[name], field, atol=1e-9 * np.abs(r).max())
+        basis = np.concatenate([basis, U], axis=1)

@@ -124,14 +124,42 @@ class CalibrationState:
     def absorbed(self, X: np.ndarray) -> np.ndarray:
         """J (J^T J)^-1 J^T X: the part of residual patterns X (N, 2, k) the calibration's own
         parameters take up (so X - absorbed(X) is what is left in its residuals)."""
-        N, k = X.shape[0], X.shape[2]
-        A2, X2 = self.A.reshape(2 * N, self.n), X.reshape(2 * N, k)
-        b_theta = A2.T @ X2
-        b_pose = self._per_view_gram(self.B, X)                              # (V, 6, k)
+        z = self.absorbed_coefficients([(0, self.n_views, X)])
+        return self.absorbed_rows(z, 0, self.n_views)
+
+    def stop(self, v: int) -> int:
+        """The row after view v's last corner."""
+        return int(self.starts[v] + self.sizes[v])
+
+    def absorbed_coefficients(self, runs) -> tuple[np.ndarray, np.ndarray]:
+        """(J^T J)^-1 J^T X -> (z_theta (n, k), z_pose (V, 6, k)), X given as runs of whole views:
+        (first view, last view + 1, X of their corners (rows, 2, k)), covering every view in order."""
+        b_theta, b_pose = 0.0, np.zeros((self.n_views, 6, 0))
+        for lo, hi, X in runs:
+            a, b = int(self.starts[lo]), self.stop(hi - 1)
+            k = X.shape[2]
+            if b_pose.shape[2] != k:
+                b_pose = np.zeros((self.n_views, 6, k))
+            b_theta = b_theta + self.A[a:b].reshape(-1, self.n).T @ X.reshape(-1, k)
+            b_pose[lo:hi] = _gram_by_view(self.B[a:b], X, self.sizes[lo:hi])
         h = self.V_inv @ b_pose
         z_theta = self.S_inv @ (b_theta - (self.W @ h).sum(axis=0))
-        z_pose = h - self.V_inv @ (np.transpose(self.W, (0, 2, 1)) @ z_theta)
-        return (A2 @ z_theta).reshape(N, 2, k) + self._per_view_apply(self.B, z_pose)
+        return z_theta, h - self.V_inv @ (np.transpose(self.W, (0, 2, 1)) @ z_theta)
+
+    def absorbed_rows(self, z, lo: int, hi: int) -> np.ndarray:
+        """J z at the corners of views lo..hi-1: (rows, 2, k) for absorbed_coefficients' z."""
+        z_theta, z_pose = z
+        a, b = int(self.starts[lo]), self.stop(hi - 1)
+        k = z_theta.shape[1]
+        out = (self.A[a:b].reshape(-1, self.n) @ z_theta).reshape(b - a, 2, k)
+        sizes = self.sizes[lo:hi]
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        for size in np.unique(sizes):
+            views = np.flatnonzero(sizes == size)
+            rows = (starts[views, None] + np.arange(size)[None, :]).ravel()
+            p = self.B[a:b][rows].reshape(len(views), 2 * size, 6)
+            out[rows] += (p @ z_pose[lo + views]).reshape(-1, 2, k)
+        return out
 
     def image_clustered_cov(self) -> np.ndarray:
         """(P, P) covariance of the camera parameters with the images as clusters: the sandwich
@@ -154,6 +182,21 @@ class CalibrationState:
         cov_free = S_inv @ (g.T @ g) @ S_inv
         k = self.basis.shape[1]
         return self.basis @ cov_free[:k, :k] @ self.basis.T
+
+
+def _gram_by_view(P: np.ndarray, Q: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """(V, a, b): each view's sum over its corners and axes of P^T Q, for the views of `sizes` whose
+    corners are the rows of P (rows, 2, a) and Q (rows, 2, b), in order; the views of one corner
+    count are one batch."""
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    out = np.empty((len(sizes), P.shape[2], Q.shape[2]))
+    for size in np.unique(sizes):
+        views = np.flatnonzero(sizes == size)
+        rows = (starts[views, None] + np.arange(size)[None, :]).ravel()
+        p = P[rows].reshape(len(views), 2 * size, -1)
+        q = Q[rows].reshape(len(views), 2 * size, -1)
+        out[views] = np.transpose(p, (0, 2, 1)) @ q
+    return out
 
 
 def _rotation_lever(a: np.ndarray) -> np.ndarray:

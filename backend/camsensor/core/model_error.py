@@ -42,6 +42,14 @@ TARGET_PARTS = ("board_field", "square_colour")
 # a part worth a warning: above this share of the residual variance (the systematic threshold's
 # 1.20x inflation of sigma at 0.3 in all; a single part at 0.1 inflates sigma by 5%)
 PART_THRESHOLD = 0.10
+_CHUNK_CORNERS = 20000   # corners per run of views the model error streams over (~13 MB of regressors)
+
+
+def _view_runs(state: CalibrationState, corners_per_run: int) -> list[tuple[int, int]]:
+    """(first view, last view + 1) runs of whole views of about corners_per_run corners each."""
+    ends = np.searchsorted(np.cumsum(state.sizes), np.arange(corners_per_run, state.sizes.sum(), corners_per_run))
+    bounds = np.unique(np.r_[0, ends + 1, state.n_views].clip(0, state.n_views))
+    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
 
 
 def image_basis(uv_px: np.ndarray, image_size_px, degree: int = IMAGE_DEGREE) -> np.ndarray:
@@ -55,26 +63,45 @@ def shared_columns(camera, T_cam_board, views, corners, board_cols: int, image_s
     """The shared fields' regressors, (N, 2, k) each, at the corners (views in order).
 
     views: the views as calibrated (their board points, bent by a warp if one was estimated)."""
-    # where the calibrated camera puts each corner (the observed pixel would carry the residual
-    # into the regressors, and a linear term would then fit the noise itself)
-    uv = corners.observed_px - corners.residual_px
-    n = len(uv)
-    basis = image_basis(uv, image_size_px)
-    p = basis.shape[1]
-    X_img = np.zeros((n, 2, 2 * p))
-    X_img[:, 0, :p], X_img[:, 1, p:] = basis, basis
-    board_pts = np.concatenate([np.asarray(v.object_points_m, dtype=float) for v in views])
-    _, _, J_point = camera.project_with_jacobians(corners.points_cam_m)
-    T = np.asarray(T_cam_board, dtype=float)
-    # d(pixel)/d(board point) = J_point R_v: (N, 2, 3)
-    J_board = J_point @ T[corners.view_index, :3, :3]
-    phi = board_basis(board_pts, BOARD_DEGREE)                                       # (N, q)
-    X_board = (J_board[:, :, :, None] * phi[:, None, None, :]).reshape(n, 2, -1)      # (N, 2, 3q)
-    c = 2.0 * square_colour_class(corners.corner_id, board_cols) - 1.0                # +-1
-    X_col = np.zeros((n, 2, 4))
-    X_col[:, 0, 0], X_col[:, 1, 1] = c, c
-    X_col[:, :, 2:] = c[:, None, None] * J_board[:, :, :2]
-    return {"image_field": X_img, "board_field": X_board, "square_colour": X_col}
+    regressors = _Regressors(camera, T_cam_board, views, corners, board_cols, image_size_px)
+    X = regressors.rows(0, regressors.n)
+    return {k: X[:, :, lo:hi] for k, lo, hi in zip(PARTS[:3], regressors.offsets[:-1], regressors.offsets[1:])}
+
+
+class _Regressors:
+    """shared_columns' matrix, made for any run of corner rows: the model error streams over the
+    views instead of holding the (N, 2, 42) matrix and its projection (~180 MB each at 270k corners)."""
+
+    def __init__(self, camera, T_cam_board, views, corners, board_cols: int, image_size_px):
+        self.camera, self.image_size_px = camera, image_size_px
+        # where the calibrated camera puts each corner (the observed pixel would carry the residual
+        # into the regressors, and a linear term would then fit the noise itself)
+        self.uv = corners.observed_px - corners.residual_px
+        self.n = len(self.uv)
+        self.points_cam_m, self.view_index = corners.points_cam_m, corners.view_index
+        self.R = np.asarray(T_cam_board, dtype=float)[:, :3, :3]
+        board_pts = np.concatenate([np.asarray(v.object_points_m, dtype=float) for v in views])
+        self.phi = board_basis(board_pts, BOARD_DEGREE)                               # (N, q), over all points
+        self.colour = 2.0 * square_colour_class(corners.corner_id, board_cols) - 1.0  # +-1
+        p, q = (IMAGE_DEGREE + 1) * (IMAGE_DEGREE + 2) // 2, self.phi.shape[1]
+        self.offsets = np.cumsum([0, 2 * p, 3 * q, 4])
+
+    def rows(self, lo: int, hi: int) -> np.ndarray:
+        """(hi - lo, 2, k) regressors of corners lo..hi-1."""
+        n = hi - lo
+        basis = image_basis(self.uv[lo:hi], self.image_size_px)
+        p = basis.shape[1]
+        X = np.zeros((n, 2, self.offsets[-1]))
+        X[:, 0, :p], X[:, 1, p:2 * p] = basis, basis
+        _, _, J_point = self.camera.project_with_jacobians(self.points_cam_m[lo:hi])
+        # d(pixel)/d(board point) = J_point R_v: (n, 2, 3)
+        J_board = J_point @ self.R[self.view_index[lo:hi]]
+        a, b = self.offsets[1], self.offsets[2]
+        X[:, :, a:b] = (J_board[:, :, :, None] * self.phi[lo:hi, None, None, :]).reshape(n, 2, -1)
+        c = self.colour[lo:hi]
+        X[:, 0, b], X[:, 1, b + 1] = c, c
+        X[:, :, b + 2:] = c[:, None, None] * J_board[:, :, :2]
+        return X
 
 
 @dataclass
@@ -119,37 +146,50 @@ def model_error(calibration, views, corners, board_cols: int, image_size_px, deg
     state = state or CalibrationState(calibration)
     r = np.asarray(corners.residual_px, dtype=float)
     total = float(np.sum(r * r))
-    cols = shared_columns(calibration.camera, calibration.T_cam_board, views, corners, board_cols, image_size_px)
-    names = list(cols)
-    X = np.concatenate([cols[k] for k in names], axis=2)
-    Xp = X - state.absorbed(X)
-    flat = Xp.reshape(-1, Xp.shape[2])
-    offsets = np.cumsum([0] + [cols[k].shape[2] for k in names])
+    regressors = _Regressors(calibration.camera, calibration.T_cam_board, views, corners, board_cols, image_size_px)
+    names, offsets = list(PARTS[:3]), regressors.offsets
+    # X' = (I - J (J^T J)^-1 J^T) X, never held whole: its Gram matrix and X'^T r from the views in
+    # runs, then every part's fit in those terms (each basis vector a combination of X' columns)
+    chunks = _view_runs(state, _CHUNK_CORNERS)
+    z = state.absorbed_coefficients([(lo, hi, regressors.rows(state.starts[lo], state.stop(hi - 1)))
+                                     for lo, hi in chunks])
+    k_all = offsets[-1]
+    G, c = np.zeros((k_all, k_all)), np.zeros(k_all)
+    for lo, hi in chunks:
+        a, b = state.starts[lo], state.stop(hi - 1)
+        Xp = (regressors.rows(a, b) - state.absorbed_rows(z, lo, hi)).reshape(-1, k_all)
+        G += Xp.T @ Xp
+        c += Xp.T @ r[a:b].ravel()
     # each part's share in turn (sequential sums of squares, the parts in PARTS' order): the part's
     # columns less what the parts before it span, so the shares add up to the joint fit's and each
     # is chi2 with its rank increment on pure noise. A pattern that two parts could both describe
     # goes to the earlier one: the camera model's field first, so the target is blamed (and R called
     # inflated) only for what the camera model cannot describe.
-    fields, dof, basis_so_far = {}, {}, np.zeros((flat.shape[0], 0))
+    coefs, dof, C_basis = {}, {}, np.zeros((k_all, 0))   # basis vectors = X' @ columns of C_basis
     for k, lo, hi in zip(names, offsets[:-1], offsets[1:]):
-        part = flat[:, lo:hi]
-        part = part - basis_so_far @ (basis_so_far.T @ part)
-        # an orthonormal basis of the part's columns from its small Gram matrix (k x k: the tall
-        # SVD cost 0.25 s at 20k corners); directions below 1e-5 of the largest singular value drop
-        w, E = np.linalg.eigh(part.T @ part)
+        P = np.eye(k_all)[:, lo:hi]
+        P = P - C_basis @ (C_basis.T @ (G @ P))            # the part less the span so far
+        # an orthonormal basis of the part's columns from its small Gram matrix; directions below
+        # 1e-5 of the largest singular value drop
+        w, E = np.linalg.eigh(P.T @ G @ P)
         keep = w > 1e-10 * max(w.max(initial=0.0), 1e-300)
-        U = (part @ E[:, keep]) / np.sqrt(w[keep])
-        fields[k] = (U @ (U.T @ r.ravel())).reshape(r.shape)
-        dof[k] = int(U.shape[1])
-        basis_so_far = np.concatenate([basis_so_far, U], axis=1)
+        C_part = (P @ E[:, keep]) / np.sqrt(w[keep])
+        coefs[k] = C_part @ (C_part.T @ c)                  # the part's field = X' @ coefs[k]
+        dof[k] = int(C_part.shape[1])
+        C_basis = np.concatenate([C_basis, C_part], axis=1)
+    fields = {k: np.empty_like(r) for k in names}
+    for lo, hi in chunks:
+        a, b = state.starts[lo], state.stop(hi - 1)
+        Xp = regressors.rows(a, b) - state.absorbed_rows(z, lo, hi)
+        for k in names:
+            fields[k][a:b] = Xp @ coefs[k]
     # the joint fit's coefficients (the colour offset and the board displacement), by least
-    # squares within the orthonormal basis just built, flat = basis (basis^T flat): a (q x k)
-    # problem instead of the tall (2N x k) one (the same solution; ~0.25 s at 70k corners)
-    scale = np.sqrt(np.sum(flat * flat, axis=0))
+    # squares within that orthonormal basis, X' = basis (basis^T X'): a (q x k) problem
+    scale = np.sqrt(np.clip(np.diag(G), 0.0, None))
     keep = scale > 1e-9 * max(scale.max(), 1e-300)
-    beta = np.zeros(flat.shape[1])
-    coef = basis_so_far.T @ (flat[:, keep] / scale[keep])
-    beta[keep] = np.linalg.lstsq(coef, basis_so_far.T @ r.ravel(), rcond=1e-9)[0] / scale[keep]
+    beta = np.zeros(k_all)
+    coef = (C_basis.T @ G[:, keep]) / scale[keep]
+    beta[keep] = np.linalg.lstsq(coef, C_basis.T @ c, rcond=1e-9)[0] / scale[keep]
     remainder = r - sum(fields.values())
     if systematic is None:
         systematic = SystematicBasis(calibration.camera, views, calibration.T_cam_board, degree,
@@ -166,8 +206,7 @@ def model_error(calibration, views, corners, board_cols: int, image_size_px, deg
     shares["noise"] = 1.0 - sum(shares.values())
     a = offsets[names.index("square_colour")]
     board_a, board_b = offsets[names.index("board_field")], offsets[names.index("board_field") + 1]
-    phi = board_basis(np.concatenate([np.asarray(v.object_points_m, dtype=float) for v in views]), BOARD_DEGREE)
-    disp = phi @ beta[board_a:board_b].reshape(3, -1).T                               # (N, 3) m
+    disp = regressors.phi @ beta[board_a:board_b].reshape(3, -1).T                    # (N, 3) m
     return ModelError(shares=shares, dof=dof, colour_offset_px=[2.0 * beta[a], 2.0 * beta[a + 1]],
                       board_displacement_mm=float(1e3 * np.max(np.linalg.norm(disp, axis=1))) if len(disp) else 0.0,
                       fields_px=fields, noise_sigma_px=math.sqrt(sigma2) if sigma2 > 0 else 0.0)
