@@ -133,7 +133,8 @@ class CalibrationState:
 
     def absorbed_coefficients(self, runs) -> tuple[np.ndarray, np.ndarray]:
         """(J^T J)^-1 J^T X -> (z_theta (n, k), z_pose (V, 6, k)), X given as runs of whole views:
-        (first view, last view + 1, X of their corners (rows, 2, k)), covering every view in order."""
+        (first view, last view + 1, X of their corners (rows, 2, k)), covering every view in order
+        (an iterable: one run at a time need be held)."""
         b_theta, b_pose = 0.0, np.zeros((self.n_views, 6, 0))
         for lo, hi, X in runs:
             a, b = int(self.starts[lo]), self.stop(hi - 1)

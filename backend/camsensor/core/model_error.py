@@ -42,7 +42,7 @@ TARGET_PARTS = ("board_field", "square_colour")
 # a part worth a warning: above this share of the residual variance (the systematic threshold's
 # 1.20x inflation of sigma at 0.3 in all; a single part at 0.1 inflates sigma by 5%)
 PART_THRESHOLD = 0.10
-_CHUNK_CORNERS = 20000   # corners per run of views the model error streams over (~13 MB of regressors)
+_CHUNK_CORNERS = 8000   # corners per run of views the model error streams over (~5 MB of regressors)
 
 
 def _view_runs(state: CalibrationState, corners_per_run: int) -> list[tuple[int, int]]:
@@ -151,8 +151,8 @@ def model_error(calibration, views, corners, board_cols: int, image_size_px, deg
     # X' = (I - J (J^T J)^-1 J^T) X, never held whole: its Gram matrix and X'^T r from the views in
     # runs, then every part's fit in those terms (each basis vector a combination of X' columns)
     chunks = _view_runs(state, _CHUNK_CORNERS)
-    z = state.absorbed_coefficients([(lo, hi, regressors.rows(state.starts[lo], state.stop(hi - 1)))
-                                     for lo, hi in chunks])
+    z = state.absorbed_coefficients((lo, hi, regressors.rows(state.starts[lo], state.stop(hi - 1)))
+                                    for lo, hi in chunks)
     k_all = offsets[-1]
     G, c = np.zeros((k_all, k_all)), np.zeros(k_all)
     for lo, hi in chunks:

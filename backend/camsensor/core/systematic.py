@@ -35,6 +35,7 @@ from .camera import Camera
 from .pose_fit import pose_jacobians
 
 DEFAULT_DEGREE = 3
+_BATCH_VIEWS = 256   # views per batched QR and SVD
 _MIN_FREE = 0.05   # 1 - leverage below this: a corner the fits pin down; do not blow its residual up
 # Above this share of the residual variance being systematic, R estimated from the residuals
 # is inflated by more than 1/sqrt(1 - 0.3) = 1.20 in sigma (20%), and the "noise" is
@@ -109,10 +110,12 @@ class SystematicBasis:
         self.p_diag = np.zeros((self.n_corners, 2))
         self.batches = []   # (rows (G, L), valid (G, L), U (G, 2L, 2p)) per field degree
         T = np.asarray(T_cam_board, dtype=float).reshape(len(views), 4, 4)
-        # the views of one field degree in one batch, padded to their largest corner count with
-        # zero rows (which change neither a QR's column space nor an SVD's non-zero part)
-        for d in np.unique(self.degrees):
-            idx = np.flatnonzero(self.degrees == d)
+        # the views of one field degree in batches of up to _BATCH_VIEWS (the QR's and SVD's
+        # workspace stays small), each padded to its largest corner count with zero rows (which
+        # change neither a QR's column space nor an SVD's non-zero part)
+        batches = [(d, idx[i:i + _BATCH_VIEWS]) for d in np.unique(self.degrees)
+                   for idx in [np.flatnonzero(self.degrees == d)] for i in range(0, idx.size, _BATCH_VIEWS)]
+        for d, idx in batches:
             L = int(sizes[idx].max())
             valid = np.arange(L)[None, :] < sizes[idx, None]                     # (G, L)
             rows = np.where(valid, starts[idx, None] + np.arange(L)[None, :], starts[idx, None])  # pad: a real corner
