@@ -380,7 +380,10 @@ def _fold_start(calibration, rows_of_view: dict, views) -> tuple:
 
 def _corner_rows(rows_of_view: dict, views) -> np.ndarray:
     """The all-images calibration's corner rows of these views, in their order."""
-    return np.concatenate([np.arange(a, b) for _, a, b in (rows_of_view[v.name] for v in views)])
+    bounds = np.array([rows_of_view[v.name][1:] for v in views]).reshape(-1, 2)
+    sizes = bounds[:, 1] - bounds[:, 0]
+    # each view's first row repeated over its corners, plus the corner's place within the view
+    return np.repeat(bounds[:, 0] - np.concatenate([[0], np.cumsum(sizes)[:-1]]), sizes) + np.arange(sizes.sum())
 
 
 def _add_group_intervals(stats: list[dict], raw: ImageSums, noise: ImageSums, weights: np.ndarray) -> None:

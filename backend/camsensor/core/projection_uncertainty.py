@@ -40,21 +40,28 @@ def unproject(camera: Camera, uv_px: np.ndarray, iterations: int = 30) -> np.nda
     """(N, 2) pixels -> (N, 3) unit-depth points (x, y, 1) that project onto them (Gauss-Newton
     from the undistorted pinhole guess). NaN rows where it does not converge to 1e-6 px."""
     uv = np.asarray(uv_px, dtype=float)
-    xy = np.c_[(uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy]
-    for _ in range(iterations):
-        P = np.c_[xy, np.ones(len(xy))]
+    xy = np.empty((len(uv), 2))
+    xy[:, 0], xy[:, 1] = (uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy
+    active = np.arange(len(uv))   # the points still moving: one that never converges (where the lens
+    for _ in range(iterations):   # model folds over) does not keep the others iterating
+        P = np.ones((active.size, 3))
+        P[:, :2] = xy[active]
         proj, _, J_point = camera.project_with_jacobians(P)
-        err = uv - proj
+        err = uv[active] - proj
+        done = np.all(np.abs(err) < 1e-9, axis=1)
         # 2x2 solve by hand: where the lens model folds over (|det| ~ 0, strong distortion at the
         # image corners) the point stays put and is marked NaN below, instead of a singular error
         a, b, c, d = J_point[:, 0, 0], J_point[:, 0, 1], J_point[:, 1, 0], J_point[:, 1, 1]
         det = a * d - b * c
         ok = np.abs(det) > 1e-12
         inv_det = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        xy = xy + np.c_[(d * err[:, 0] - b * err[:, 1]) * inv_det, (a * err[:, 1] - c * err[:, 0]) * inv_det]
-        if np.all(np.abs(err) < 1e-9):
+        xy[active, 0] += (d * err[:, 0] - b * err[:, 1]) * inv_det
+        xy[active, 1] += (a * err[:, 1] - c * err[:, 0]) * inv_det
+        active = active[~done]
+        if active.size == 0:
             break
-    P = np.c_[xy, np.ones(len(xy))]
+    P = np.ones((len(uv), 3))
+    P[:, :2] = xy
     bad = ~np.all(np.abs(camera.project(P) - uv) < 1e-6, axis=1)
     P[bad] = np.nan
     return P
