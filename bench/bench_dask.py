@@ -160,7 +160,7 @@ def main() -> None:
                     dask.run(preload_task)   # imports done, as on a running cluster
                 settings = Settings(data_dir=data_dir, demo=False, detect_on_upload=False,
                                     dask_scheduler=cluster.address, dask_data=args.data)
-            client = stack.enter_context(TestClient(create_app(settings)))
+            client = stack.enter_context(TestClient(create_app(settings), base_url="http://127.0.0.1"))
             projects = load_projects(client, sessions, truth, args.analyses)
             t = time.perf_counter()
             _, cameras, _ = timed_batch(client, projects[:1], cluster)   # the warm-up: untimed

@@ -13,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from .output import check_outputs, write_text
+
 EXIT_POOR = 1
 
 
@@ -51,10 +53,7 @@ def run(args) -> int:
     paths = _image_paths(args.session, IMAGE_SUFFIXES)
     if not paths:
         raise ValueError(f"no image files at {args.session!r}")
-    if args.out:
-        parent = Path(args.out).expanduser().resolve().parent
-        if not parent.is_dir():
-            raise ValueError(f"cannot write {args.out}: folder {parent} does not exist")
+    check_outputs({"--out": args.out}, {"model file": [args.model], "image": paths})
     say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
     say(f"detecting {board} in {len(paths)} images ...")
     detections = detect_files(paths, board, workers=args.workers)
@@ -62,9 +61,7 @@ def run(args) -> int:
         det.name = Path(path).name
     result = check_camera(doc, board, detections)
     if args.out:
-        tmp = Path(f"{args.out}.tmp")
-        tmp.write_text(json.dumps(result, indent=1), encoding="utf-8")
-        tmp.replace(args.out)
+        write_text(args.out, json.dumps(result, indent=1))
     print(format_check(result, args.model))
     if args.out:
         print(f"\nwrote {args.out}")
