@@ -59,6 +59,7 @@ _EXACT_RMS_PX = 1e-10      # exact (noise-free) corners: the residuals cannot ge
 _SAME_POSE_FRACTION = 0.005  # homographies agreeing within 0.5% of the image diagonal = one pose
 _MAX_FOCAL_REL_STD = 0.25  # a focal length known only to +-25% (1 sigma) is not a calibration
 _NEARLY_GN_LAM = 1e-6     # damping below which an LM step is as good as Gauss-Newton's
+_GRAM_VIEWS = 512          # views per run of the normal equations' batched Gram matrices
 _MAX_CURVED_POSES = 20     # lagging poses stepped with their full Hessian per iteration (12 projections each)
 # The first damping from the closed-form start: Marquardt-scaled, 1e-4 takes 7 iterations at 39
 # and 405 images where 1e-3 took 8 (Nielsen's update raises it at once should a step fail).
@@ -727,13 +728,16 @@ class _Problem:
             U = (A_s.reshape(-1, n) @ Vt.T) / sv
         return Q, U, sv, Vt, scale
 
-    def _padded(self, X):
-        """(N, 2, k) -> (V, 2L, k) with zero rows for absent corners."""
+    def _padded(self, X, v0: int = 0, v1: int | None = None):
+        """(N, 2, k) -> (V, 2L, k) with zero rows for absent corners; with v0, v1 X holds the
+        corners of views v0..v1-1 only, and so does the result."""
+        v1 = self.n_views if v1 is None else v1
         if self.uniform:
-            return X.reshape(self.n_views, 2 * self.max_points, X.shape[2])
-        out = np.zeros((self.n_views, self.max_points, 2, X.shape[2]))
-        out[self.view_of_point, self.slot_of_point] = X
-        return out.reshape(self.n_views, 2 * self.max_points, X.shape[2])
+            return X.reshape(v1 - v0, 2 * self.max_points, X.shape[2])
+        a = self.starts[v0]
+        out = np.zeros((v1 - v0, self.max_points, 2, X.shape[2]))
+        out[self.view_of_point[a:a + len(X)] - v0, self.slot_of_point[a:a + len(X)]] = X
+        return out.reshape(v1 - v0, 2 * self.max_points, X.shape[2])
 
     def jacobians(self, theta, R, t):
         """-> residuals (N, 2), d r / d theta (N, 2, n), d r / d pose (N, 2, 6)."""
@@ -758,9 +762,14 @@ class _Problem:
         """The normal-equation blocks of residuals r (N, 2) and Jacobians A (N, 2, n), B (N, 2, 6)."""
         n = A.shape[2]
         # every block from one batched Gram matrix per view of [A | B | r] (V, 2L, n + 7):
-        # ~2x faster than five separate products (one pass over the Jacobians, contiguous operands)
-        C = self._padded(np.concatenate([A, B, r[:, :, None]], axis=2))
-        G = np.transpose(C, (0, 2, 1)) @ C                     # (V, n + 7, n + 7)
+        # ~2x faster than five separate products (one pass over the Jacobians, contiguous operands),
+        # taken over runs of _GRAM_VIEWS views so that the side-by-side copy stays small
+        G = np.empty((self.n_views, n + 7, n + 7))
+        for v0 in range(0, self.n_views, _GRAM_VIEWS):
+            v1 = min(self.n_views, v0 + _GRAM_VIEWS)
+            a, b = self.starts[v0], (self.starts[v1] if v1 < self.n_views else len(r))
+            C = self._padded(np.concatenate([A[a:b], B[a:b], r[a:b, :, None]], axis=2), v0, v1)
+            G[v0:v1] = np.transpose(C, (0, 2, 1)) @ C          # (views, n + 7, n + 7)
         return _Blocks(
             residuals=r,
             U=G[:, :n, :n].sum(axis=0),
@@ -900,6 +909,7 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
             lam *= max(0.1, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
         else:
+            blocks_new = None   # the rejected point's Jacobians: not held through the next evaluation
             lam *= nu
             nu *= 2.0
             if lam > 1e16:
