@@ -17,7 +17,8 @@ before any clock starts. Then the timed batches interleave: every round runs eve
 configuration once in turn (the order rotating by one each round), so a burst of load on the
 shared machine hits all alike; the median over --rounds rounds is printed, with each round's
 time and the load average around it. Every run's intrinsics are checked to equal the first
-run's (to 1e-9).
+run's (to 1e-9). CPU beside wall: per batch, the web process's, the scheduler's and the
+workers' (the local pool's worker processes for the local side), and their sum.
 """
 
 from __future__ import annotations
@@ -84,12 +85,32 @@ def _worker_cpu_s() -> float:
     return cpu_s()
 
 
+CLUSTER_PIDS: set[int] = set()   # every Dask scheduler and worker this bench started
+
+
+def pool_cpu_s() -> float:
+    """User + system CPU seconds of this process's child processes outside the Dask clusters:
+    the local pool's workers (psutil counts a live child's own time)."""
+    import psutil
+
+    total = 0.0
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if child.pid in CLUSTER_PIDS or any(p.pid in CLUSTER_PIDS for p in child.parents()):
+                continue
+            t = child.cpu_times()
+            total += t.user + t.system
+        except psutil.NoSuchProcess:   # a pool worker replaced meanwhile
+            pass
+    return total
+
+
 def timed_batch(client, projects: list[int], cluster=None) -> tuple[float, list[dict], dict]:
     """Wall time of one analysis per project, run at once, their cameras, and the CPU seconds each
     part spent meanwhile."""
     dask = cluster.client() if cluster else None
     before = {"server": cpu_s(), "scheduler": cpu_s(cluster.scheduler.pid) if cluster else 0.0,
-              "workers": sum(dask.run(_worker_cpu_s).values()) if dask else 0.0}
+              "workers": sum(dask.run(_worker_cpu_s).values()) if dask else pool_cpu_s()}
     started = time.perf_counter()
     jobs = [client.post(f"/api/projects/{p}/analyses", json={"model": "opencv5"}).json()["id"] for p in projects]
     while True:
@@ -99,7 +120,7 @@ def timed_batch(client, projects: list[int], cluster=None) -> tuple[float, list[
         time.sleep(0.5)   # light polling: the server CPU printed is the jobs', not the poll's
     elapsed = time.perf_counter() - started
     after = {"server": cpu_s(), "scheduler": cpu_s(cluster.scheduler.pid) if cluster else 0.0,
-             "workers": sum(dask.run(_worker_cpu_s).values()) if dask else 0.0}
+             "workers": sum(dask.run(_worker_cpu_s).values()) if dask else pool_cpu_s()}
     if dask:
         dask.close()
     bad = [s for s in states if s["state"] != "succeeded"]
@@ -154,6 +175,7 @@ def main() -> None:
                 settings = Settings(data_dir=data_dir, demo=False, detect_on_upload=False, workers=local_workers)
             else:
                 cluster = stack.enter_context(LocalDaskCluster(Path(tmp) / f"cluster{n_workers}", n_workers=n_workers))
+                CLUSTER_PIDS.update(p.pid for p in [cluster.scheduler, *cluster.workers])
                 from camsensor.service.jobs.worker import preload_task
 
                 with cluster.client() as dask:
@@ -182,19 +204,24 @@ def main() -> None:
 
     print(f"\nmedians over {args.rounds} interleaved rounds, every side warm:")
     med = {label: statistics.median(v) for label, v in times.items()}
+    total_cpu: dict[str, float] = {}
     for label, _, _ in configs:
         cpu = {k: statistics.median(c[k] for c in cpus[label]) for k in cpus[label][0]}
-        local = label.startswith("local")
+        total_cpu[label] = sum(cpu.values())
         print(f"{label:<26} {med[label]:7.2f} s  {args.analyses / med[label] * 60:6.1f} analyses/min  "
               f"{args.analyses * args.images / med[label]:6.1f} images/s;  CPU s: server {cpu['server']:.1f}"
-              + (" (the pool's processes are not counted)" if local else
-                 f", scheduler {cpu['scheduler']:.1f}, workers {cpu['workers']:.1f}"))
+              + (f", pool processes {cpu['workers']:.1f}" if label.startswith("local") else
+                 f", scheduler {cpu['scheduler']:.1f}, workers {cpu['workers']:.1f}")
+              + f", all {total_cpu[label]:.1f}")
     one, two = med["dask, 1 worker"], med["dask, 2 workers"]
     print(f"\nthroughput ratio, 2 workers / 1 worker: {one / two:.2f}x "
           f"(ideal 2.00x on 2 idle cores; this machine's cores are shared: see the load averages)")
     if not args.no_local:
         local = med["local pool, 2 processes"]
         print(f"throughput ratio, local pool / 1 worker: {one / local:.2f}x; local pool / 2 workers: {two / local:.2f}x")
+        print("CPU per batch, all parts: " + ", ".join(
+            f"{label} {total_cpu[label] / total_cpu['local pool, 2 processes']:.2f}x the local pool's" for label in med
+            if not label.startswith("local")))
     print(f"every analysis' intrinsics equal the first run's to 1e-9; load average at the end "
           f"{os.getloadavg()[0]:.2f}, reference loop {reference_loop_s():.2f} s")
 

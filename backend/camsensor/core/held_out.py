@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import Camera
-from .pose_fit import PoseFits, fit_poses, orthonormal_columns, pose_jacobians
+from .pose_fit import PoseFits, fit_poses, orthonormal_columns
 from .residuals import corner_range_m
 from .systematic import DEFAULT_DEGREE, _degree_for, board_basis
 from .special import chdtrc
@@ -82,7 +82,7 @@ def judge_images(camera: Camera, params_cov: np.ndarray, points_board_m: list, o
     nis_expected = np.zeros(len(nis))
     for d in np.unique([_degree_for(int(n), degree) for n in sizes]):
         idx = np.flatnonzero(np.array([_degree_for(int(n), degree) for n in sizes]) == d)
-        part = _judge_batch(camera, Sigma, [points_board_m[i] for i in idx], fits, idx, starts, R_diag, int(d))
+        part = _judge_batch(Sigma, [points_board_m[i] for i in idx], fits, idx, starts, R_diag, int(d))
         for k in out:
             out[k][idx] = part[k]
         for j, i in enumerate(idx):
@@ -90,7 +90,7 @@ def judge_images(camera: Camera, params_cov: np.ndarray, points_board_m: list, o
     return HeldOut(fits, nis, nis_expected, image_of_corner=np.repeat(np.arange(M), sizes), **out)
 
 
-def _judge_batch(camera, Sigma, obj_list, fits: PoseFits, idx, starts, R_diag, degree: int) -> dict:
+def _judge_batch(Sigma, obj_list, fits: PoseFits, idx, starts, R_diag, degree: int) -> dict:
     """The image statistics of images idx, padded to their largest corner count (zero rows
     change none of the products)."""
     sizes = np.array([len(o) for o in obj_list])
@@ -101,10 +101,7 @@ def _judge_batch(camera, Sigma, obj_list, fits: PoseFits, idx, starts, R_diag, d
     obj = np.empty((G_, L, 3))
     for g, o in enumerate(obj_list):
         obj[g, :len(o)], obj[g, len(o):] = o, o[0]
-    T = fits.T_cam_board[idx]
-    _, B, cam = pose_jacobians(camera, T[:, :3, :3], T[:, :3, 3], obj)                  # (G, L, 2, 6)
-    _, J, _ = camera.project_with_jacobians(cam.reshape(-1, 3))
-    J = J.reshape(G_, L, 2, -1)                                                         # (G, L, 2, P)
+    B, J = fits.pose_jacobian[idx, :L], fits.intrinsics_jacobian[idx, :L]               # (G, L, 2, 6 | P)
     s = np.sqrt(R_diag[rows]) * w + (1.0 - w)                                           # sigma per row, 1 on pads
     r = fits.residual_px[rows] * w                                                      # (G, L, 2)
     flat = lambda X: X.reshape(G_, 2 * L, -1)  # noqa: E731

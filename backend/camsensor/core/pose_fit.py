@@ -39,17 +39,20 @@ def pose_jacobian(camera: Camera, T_cam_board: np.ndarray, points_board_m: np.nd
     return uv, np.concatenate([cross_rows(rotated, J_point), J_point], axis=2)
 
 
-def pose_jacobians(camera: Camera, R: np.ndarray, t: np.ndarray, points_board_m: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pose_jacobians(camera: Camera, R: np.ndarray, t: np.ndarray, points_board_m: np.ndarray,
+                   with_intrinsics: bool = False) -> tuple[np.ndarray, ...]:
     """Batched pose_jacobian: R (V, 3, 3), t (V, 3), points (V, L, 3) -> uv (V, L, 2),
-    d(projected)/d(dw, dt) (V, L, 2, 6) and the camera-frame points (V, L, 3); one projection."""
+    d(projected)/d(dw, dt) (V, L, 2, 6) and the camera-frame points (V, L, 3); one projection.
+    with_intrinsics: also d(projected)/d(camera parameters) (V, L, 2, P), which that projection
+    gives as well."""
     V, L = points_board_m.shape[:2]
     rotated = points_board_m @ np.transpose(R, (0, 2, 1))
     cam = rotated + t[:, None, :]
-    uv, _, J_point = camera.project_with_jacobians(cam.reshape(-1, 3))
+    uv, J_params, J_point = camera.project_with_jacobians(cam.reshape(-1, 3))
     rotated = rotated.reshape(-1, 3)
     B = np.concatenate([cross_rows(rotated, J_point), J_point], axis=2)
-    return uv.reshape(V, L, 2), B.reshape(V, L, 2, 6), cam
+    out = uv.reshape(V, L, 2), B.reshape(V, L, 2, 6), cam
+    return (*out, J_params.reshape(V, L, 2, -1)) if with_intrinsics else out
 
 
 def _exp_so3(w: np.ndarray) -> np.ndarray:
@@ -116,6 +119,10 @@ class PoseFits:
     points_cam_m: np.ndarray     # (N, 3)
     iterations: np.ndarray       # (V,)
     converged: np.ndarray        # (V,) bool
+    # at the fitted poses, padded to the largest view (zero rows for absent corners): d r / d pose
+    # (V, L, 2, 6) and d r / d camera parameters (V, L, 2, P), so that a caller does not project again
+    pose_jacobian: np.ndarray | None = None
+    intrinsics_jacobian: np.ndarray | None = None
 
     def standardized_px(self) -> np.ndarray:
         return self.residual_px / np.sqrt(np.clip(1.0 - self.leverage, 1e-6, None))
@@ -154,12 +161,12 @@ def fit_poses(camera: Camera, points_board_m, observed_px, T_init) -> PoseFits:
     R, t = T0[:, :3, :3].copy(), T0[:, :3, 3].copy()
 
     def evaluate(idx, R_, t_):
-        uv, B, cam = pose_jacobians(camera, R_, t_, pts[idx])
+        uv, B, cam, J = pose_jacobians(camera, R_, t_, pts[idx], with_intrinsics=True)
         r = (obs[idx] - uv) * w[idx]
         B = B * w[idx][:, :, :, None]
-        return r, B, cam, np.sum(r * r, axis=(1, 2))
+        return r, (B, J * w[idx][:, :, :, None]), cam, np.sum(r * r, axis=(1, 2))
 
-    r, B, cam, cost = evaluate(np.arange(V), R, t)
+    r, (B, J_params), cam, cost = evaluate(np.arange(V), R, t)
     lam = np.full(V, 1e-6)
     iterations = np.zeros(V, dtype=int)
     converged = np.zeros(V, dtype=bool)
@@ -177,7 +184,7 @@ def fit_poses(camera: Camera, points_board_m, observed_px, T_init) -> PoseFits:
         R_new = _exp_so3(step[:, :3]) @ R[active]
         t_new = t[active] + step[:, 3:]
         with np.errstate(invalid="ignore", over="ignore"):
-            r_new, B_new, cam_new, cost_new = evaluate(active, R_new, t_new)
+            r_new, (B_new, J_new), cam_new, cost_new = evaluate(active, R_new, t_new)
         ok = np.isfinite(cost_new) & (cost_new <= cost[active])
         acc, rej = active[ok], active[~ok]
         small = np.linalg.norm(step[ok], axis=1) < _STEP_TOL * (1.0 + np.linalg.norm(t[acc], axis=1))
@@ -190,6 +197,7 @@ def fit_poses(camera: Camera, points_board_m, observed_px, T_init) -> PoseFits:
         done_rej = np.isfinite(cost_new[~ok]) & (predicted <= 1e-10 * cost[rej])
         R[acc], t[acc], r[acc], B[acc], cam[acc], cost[acc] = R_new[ok], t_new[ok], r_new[ok], B_new[ok], \
             cam_new[ok], cost_new[ok]
+        J_params[acc] = J_new[ok]
         lam[acc] = np.maximum(lam[acc] / 10, 1e-12)
         lam[rej] *= 10
         done_rej |= lam[rej] > 1e8                  # no step lowers the cost: at the optimum to rounding
@@ -201,4 +209,4 @@ def fit_poses(camera: Camera, points_board_m, observed_px, T_init) -> PoseFits:
     T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, t, 1.0
     points_cam_m = pts @ np.transpose(R, (0, 2, 1)) + t[:, None, :]
     h = hat_diagonals(B)
-    return PoseFits(T, r[valid], h[valid], points_cam_m[valid], iterations, converged)
+    return PoseFits(T, r[valid], h[valid], points_cam_m[valid], iterations, converged, B, J_params)
