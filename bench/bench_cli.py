@@ -1,7 +1,7 @@
 """Whole process against whole process: `camsensor analyze --corners` (full statistics) vs a plain
 OpenCV script, cv2.calibrateCameraExtended and mrcal-calibrate-cameras on the same corners.
 
-    python bench/bench_cli.py [--sizes 39,405,1281] [--rounds 3] [--board 9x6|10x7]
+    python bench/bench_cli.py [--sizes 39,405,1281] [--rounds 3] [--big-rounds N] [--board 9x6|10x7]
                               [--image vga|12mp] [--noise-px 0.2] [--ext-timeout 60]
                               [--ext-sizes 39,159,405] [--mrcal-sizes 39,159,405,1281]
                               [--no-folds0] [--no-mrcal]
@@ -16,7 +16,8 @@ Sides, each a fresh process timed from start to exit (wall clock; its CPU time, 
 of it and its children, and the peak RSS of the largest of them, from wait4, are printed
 beside), run interleaved: every round
 runs every side once in turn, so a burst of load on the shared machine hits all alike; the
-median per side over --rounds rounds is printed, and the load average before every size.
+median per side over --rounds rounds is printed (--big-rounds at 1281 images and more: the big
+sizes once each, say), and the load average before every size.
 - camsensor: `python -m camsensor.cli analyze --corners F --out m.json --quiet`: the default
   analysis (calibration with std, residuals, every group's tests, the image bootstrap with 999
   resamples, 5-fold cross-validation by image, the sensor model). It runs the cross-validation
@@ -145,6 +146,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", default="39,405,1281")
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds; medians are printed")
+    parser.add_argument("--big-rounds", type=int, default=0,
+                        help="rounds at 1281 images and more (default: --rounds); every side still runs as often")
     parser.add_argument("--board", default="9x6", choices=("9x6", "10x7"))
     parser.add_argument("--image", default="vga", choices=("vga", "12mp"))
     parser.add_argument("--noise-px", type=float, default=0.2)
@@ -171,7 +174,7 @@ def main() -> None:
           f"mrcal: {mrcal or 'not run'}; reference loop {reference_loop_s():.2f} s (machine.py: about 0.4 s on a quiet host)")
     print(f"corners: board {cols}x{rows} ({cols * rows} corners), {cam.image_size_px[0]}x{cam.image_size_px[1]} "
           f"opencv5 camera, noise {args.noise_px:g} px per axis, 3 tagged sessions; whole processes, "
-          f"{args.rounds} interleaved rounds, medians")
+          f"{args.rounds} interleaved rounds (at 1281 images and more {args.big_rounds or args.rounds}), medians")
     py_env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}
     ours_env = dict(py_env, PYTHONPATH=str(ROOT / "backend"))
     mrcal_env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
@@ -206,8 +209,10 @@ def main() -> None:
             cpu: dict[str, list[float]] = {k: [] for k in sides}
             rss: dict[str, list[float]] = {k: [] for k in sides}
             skipped: dict[str, str] = {}
-            print(f"\n{n} images ({n * cols * rows} corners); load average {os.getloadavg()[0]:.2f}", flush=True)
-            for r in range(args.rounds):
+            rounds = args.big_rounds if n >= 1281 and args.big_rounds > 0 else args.rounds
+            print(f"\n{n} images ({n * cols * rows} corners), {rounds} rounds; load average {os.getloadavg()[0]:.2f}",
+                  flush=True)
+            for r in range(rounds):
                 for side, cmd in sides.items():
                     if side in skipped:
                         continue

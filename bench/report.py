@@ -55,13 +55,13 @@ class Bench:
 
 
 BENCHES = (
-    Bench("CLI", "bench_cli.py", ("--sizes", "39,405,1281,5000", "--rounds", "3"), minutes=25),
+    Bench("CLI", "bench_cli.py", ("--sizes", "39,405,1281,5000", "--rounds", "3", "--big-rounds", "1"), minutes=10),
     Bench("Solver", "bench_solver.py", ("--cv4", "off"), minutes=4),
     Bench("Start-up", "bench_startup.py", ("--runs", "5"), quick=True, minutes=0.3),
     Bench("Dashboard", "bench_page.py", ("--loads", "2", "--cold-runs", "5"), minutes=4),
     Bench("Detection", "bench_detection.py", ("--repeat", "3"), minutes=5),
     Bench("Parallel detection", "bench_parallel.py", minutes=1),
-    Bench("Dask", "bench_dask.py", minutes=10),
+    Bench("Dask", "bench_dask.py", ("--images", "40", "--analyses", "4", "--rounds", "3"), minutes=8),
     Bench("Memory", "bench_memory.py", minutes=20, timeout_s=2400),
     Bench("Load", "load.py", minutes=5),
     Bench("Noise recovery", "bench_noise_recovery.py", quick=True, minutes=0.3),
