@@ -39,7 +39,7 @@ from cluster import LocalDaskCluster  # noqa: E402
 from fastapi.testclient import TestClient  # noqa: E402
 from machine import cpu_model, reference_loop_s  # noqa: E402
 
-from camsensor.service.app import create_app  # noqa: E402
+from camsensor.api.app import create_app  # noqa: E402
 from camsensor.settings import Settings  # noqa: E402
 
 TERMINAL = ("succeeded", "failed", "interrupted", "cancelled")
@@ -176,10 +176,10 @@ def main() -> None:
             else:
                 cluster = stack.enter_context(LocalDaskCluster(Path(tmp) / f"cluster{n_workers}", n_workers=n_workers))
                 CLUSTER_PIDS.update(p.pid for p in [cluster.scheduler, *cluster.workers])
-                from camsensor.service.jobs.worker import preload_task
+                from camsensor.service.jobs.channel import preload_task
 
                 with cluster.client() as dask:
-                    dask.run(preload_task)   # imports done, as on a running cluster
+                    dask.run(preload_task, None)   # imports done, as on a running cluster
                 settings = Settings(data_dir=data_dir, demo=False, detect_on_upload=False,
                                     dask_scheduler=cluster.address, dask_data=args.data)
             client = stack.enter_context(TestClient(create_app(settings), base_url="http://127.0.0.1"))

@@ -8,7 +8,7 @@ from fastapi.responses import Response
 
 from ..core.board import BoardSpec
 from ..store import Conflict, repo
-from . import result_views
+from . import result_cache
 from .deps import Conn, StoreDep
 from .errors import RESPONSES
 
@@ -25,7 +25,7 @@ def check(analysis_id: int, conn: Conn, store: StoreDep,
     from ..core.detection import Detection
     from ..core.health_check import check_camera
 
-    model = result_views.load(conn, store.db_path, analysis_id)["sensor_model"]
+    model = result_cache.load(conn, store.db_path, analysis_id)["sensor_model"]
     session_row = repo.get_session(conn, session)
     board = BoardSpec.from_dict(session_row["board"])
     images = repo.list_images(conn, session)
@@ -46,4 +46,4 @@ def check(analysis_id: int, conn: Conn, store: StoreDep,
     except ValueError as exc:
         raise Conflict(f"cannot check session {session_row['label']} against analysis {analysis_id}: {exc}") from None
     out["analysis_id"], out["session"] = analysis_id, {"id": session, "label": session_row["label"]}
-    return Response(result_views.dumps(out), media_type="application/json")
+    return Response(result_cache.dumps(out), media_type="application/json")
