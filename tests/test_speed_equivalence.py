@@ -180,7 +180,7 @@ def test_a_warm_started_fold_calibration_equals_a_cold_one(model):
     assert quick.converged and np.all(np.abs(quick.camera.params - warm.camera.params) <= 2e-4 * std)
     np.testing.assert_allclose(quick.leverage, warm.leverage, rtol=0, atol=1e-5)   # 1e-5 of sqrt(1 - h)
     # the folds' own tolerance (analysis.FOLD_STEP_TOL_STD: the step left below 0.05 std in the
-    # intrinsics, 0.1 in all): within 0.05 std of the optimum per intrinsic, in fewer iterations
+    # intrinsics, 0.1 in every pose): within 0.05 std of the optimum per intrinsic, in fewer iterations
     from camsensor.core.analysis import FOLD_STEP_TOL_STD
     loose = calibrate(train, camera.image_size_px, model, initial=(full.camera.params, poses), polish=False,
                       step_tol_std=FOLD_STEP_TOL_STD)
@@ -195,3 +195,67 @@ def test_a_warm_started_fold_calibration_equals_a_cold_one(model):
     assert reused.iterations == quick.iterations
     with pytest.raises(ValueError, match="initial must be"):
         calibrate(train, camera.image_size_px, model, initial=(full.camera.params, poses[:-1]))
+
+
+@pytest.mark.parametrize("at_infinity", [False, True])
+def test_projection_uncertainty_from_the_view_sums_equals_the_full_pose_gradient(at_infinity):
+    """reference_projection_cov sums the views once (CalibrationState.mean_pose_covariance, O(V + Q))
+    instead of building every query's gradient over every pose (O(V Q)). Oracle: that full gradient,
+    g_v = 1/V J [-[p - t_v]x, I] (at infinity [-[p]x, 0]), through CalibrationState.covariance;
+    tolerance: rounding (1e-10 relative)."""
+    from camsensor.core.calibration_state import CalibrationState
+    from camsensor.core.pose_fit import cross_rows
+    from camsensor.core.projection_uncertainty import reference_projection_cov
+
+    camera, views = _views()
+    result = calibrate(views, camera.image_size_px, "opencv5")
+    state = CalibrationState(result)
+    rng = np.random.default_rng(1)
+    p = np.c_[rng.uniform(-0.4, 0.4, (30, 2)), np.ones(30)] * rng.uniform(0.5, 2.0, (30, 1))
+    _, J_params, J_point = result.camera.project_with_jacobians(p)
+    T = np.asarray(result.T_cam_board)
+    V = len(T)
+    if at_infinity:
+        rot = np.broadcast_to(cross_rows(p, J_point)[:, None], (len(p), V, 2, 3))
+        trans = np.zeros_like(rot)
+    else:
+        Jb = np.broadcast_to(J_point[:, None], (len(p), V, 2, 3))
+        rot, trans = cross_rows(p[:, None, :] - T[None, :, :3, 3], Jb), Jb
+    g_pose = np.transpose(np.concatenate([rot, trans], axis=3), (0, 2, 1, 3)) / V
+    full = state.covariance(state.free_gradient(J_params), g_pose)
+    fast = reference_projection_cov(result, p, at_infinity=at_infinity, state=state)
+    np.testing.assert_allclose(fast, full, rtol=1e-10, atol=1e-10 * np.abs(full).max())
+
+
+def test_the_streamed_model_error_equals_the_one_from_the_whole_projected_matrix():
+    """model_error never holds the projected (N, 2, 42) regressors: their Gram matrix and X'^T r
+    are summed over runs of views and every part is fitted in those terms. Oracle: the same
+    sequential fits on the whole projected matrix, X' = X - CalibrationState.absorbed(X), with
+    explicit orthonormal bases (the former computation); tolerance: each part's fitted field within
+    1e-9 of the largest residual at every corner (rounding of the Gram form), the same ranks."""
+    from camsensor.core import model_error as ME
+    from camsensor.core.calibration_state import CalibrationState
+    from camsensor.core.residuals import compute_residuals
+
+    camera, views = _views(n_per_band=6)
+    result = calibrate(views, camera.image_size_px, "opencv5")
+    corners = compute_residuals(result.camera, views, result.T_cam_board, "euclidean", leverage=result.leverage)
+    state = CalibrationState(result)
+    fast = ME.model_error(result, views, corners, DEMO_BOARD.cols, camera.image_size_px, state=state)
+
+    r = corners.residual_px
+    cols = ME.shared_columns(result.camera, result.T_cam_board, views, corners, DEMO_BOARD.cols, camera.image_size_px)
+    X = np.concatenate(list(cols.values()), axis=2)
+    flat = (X - state.absorbed(X)).reshape(-1, X.shape[2])
+    basis, lo = np.zeros((flat.shape[0], 0)), 0
+    for name, part in cols.items():
+        P = flat[:, lo:lo + part.shape[2]]
+        lo += part.shape[2]
+        P = P - basis @ (basis.T @ P)
+        w, E = np.linalg.eigh(P.T @ P)
+        keep = w > 1e-10 * w.max()
+        U = (P @ E[:, keep]) / np.sqrt(w[keep])
+        assert fast.dof[name] == U.shape[1]
+        field = (U @ (U.T @ r.ravel())).reshape(r.shape)
+        np.testing.assert_allclose(fast.fields_px[name], field, atol=1e-9 * np.abs(r).max())
+        basis = np.concatenate([basis, U], axis=1)

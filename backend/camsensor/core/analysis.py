@@ -35,7 +35,7 @@ from .validation import cross_validate
 __all__ = ["SessionInput", "ImageInput", "AnalysisOptions", "run_analysis", "parse_range_tag"]
 
 MIN_IMAGES = 3
-FOLD_STEP_TOL_STD = (0.05, 0.1)   # the cross-validation folds' convergence: calibrate(step_tol_std=...)
+FOLD_STEP_TOL_STD = (0.05, 0.3)   # the cross-validation folds' convergence: calibrate(step_tol_std=...)
 RESULT_SCHEMA = "camsensor.analysis/1"
 
 Progress = Callable[[str, float], None]
@@ -398,7 +398,7 @@ class _Folds:
 
     def calibrate(self, train_views):
         # each fold starts from the all-images solution and stops when the step left is below
-        # 0.05 std in the intrinsics (0.1 in all), no polishing: one Gauss-Newton step from ~1 std
+        # 0.05 std in the intrinsics (0.3 in every pose), no polishing: one Gauss-Newton step from ~1 std
         # away at 405 images (two below ~50), 0.02 std from the fold's optimum at most. The fold
         # estimates feed a spread of about one std, which comes out at most ~3% low (the last
         # bit of each fold's move not taken; tests/core/test_validation.py), and the held-out
@@ -439,7 +439,10 @@ def _fold_start(calibration, rows_of_view: dict, views) -> tuple:
 
 def _corner_rows(rows_of_view: dict, views) -> np.ndarray:
     """The all-images calibration's corner rows of these views, in their order."""
-    return np.concatenate([np.arange(a, b) for _, a, b in (rows_of_view[v.name] for v in views)])
+    bounds = np.array([rows_of_view[v.name][1:] for v in views]).reshape(-1, 2)
+    sizes = bounds[:, 1] - bounds[:, 0]
+    # each view's first row repeated over its corners, plus the corner's place within the view
+    return np.repeat(bounds[:, 0] - np.concatenate([[0], np.cumsum(sizes)[:-1]]), sizes) + np.arange(sizes.sum())
 
 
 def _add_group_intervals(stats: list[dict], raw: ImageSums, noise: ImageSums, weights: np.ndarray) -> None:

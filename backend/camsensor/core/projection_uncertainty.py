@@ -28,9 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .calibration_state import CalibrationState
+from .calibration_state import CalibrationState, _rotation_lever
 from .camera import Camera
-from .pose_fit import cross_rows
 
 DEFAULT_GRID = (16, 12)   # (columns, rows) over the image
 METHOD = ("mrcal's: the point fixed in the reference frame, re-fitted as the mean over the board poses "
@@ -41,21 +40,28 @@ def unproject(camera: Camera, uv_px: np.ndarray, iterations: int = 30) -> np.nda
     """(N, 2) pixels -> (N, 3) unit-depth points (x, y, 1) that project onto them (Gauss-Newton
     from the undistorted pinhole guess). NaN rows where it does not converge to 1e-6 px."""
     uv = np.asarray(uv_px, dtype=float)
-    xy = np.c_[(uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy]
-    for _ in range(iterations):
-        P = np.c_[xy, np.ones(len(xy))]
+    xy = np.empty((len(uv), 2))
+    xy[:, 0], xy[:, 1] = (uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy
+    active = np.arange(len(uv))   # the points still moving: one that never converges (where the lens
+    for _ in range(iterations):   # model folds over) does not keep the others iterating
+        P = np.ones((active.size, 3))
+        P[:, :2] = xy[active]
         proj, _, J_point = camera.project_with_jacobians(P)
-        err = uv - proj
+        err = uv[active] - proj
+        done = np.all(np.abs(err) < 1e-9, axis=1)
         # 2x2 solve by hand: where the lens model folds over (|det| ~ 0, strong distortion at the
         # image corners) the point stays put and is marked NaN below, instead of a singular error
         a, b, c, d = J_point[:, 0, 0], J_point[:, 0, 1], J_point[:, 1, 0], J_point[:, 1, 1]
         det = a * d - b * c
         ok = np.abs(det) > 1e-12
         inv_det = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        xy = xy + np.c_[(d * err[:, 0] - b * err[:, 1]) * inv_det, (a * err[:, 1] - c * err[:, 0]) * inv_det]
-        if np.all(np.abs(err) < 1e-9):
+        xy[active, 0] += (d * err[:, 0] - b * err[:, 1]) * inv_det
+        xy[active, 1] += (a * err[:, 1] - c * err[:, 0]) * inv_det
+        active = active[~done]
+        if active.size == 0:
             break
-    P = np.c_[xy, np.ones(len(xy))]
+    P = np.ones((len(uv), 3))
+    P[:, :2] = xy
     bad = ~np.all(np.abs(camera.project(P) - uv) < 1e-6, axis=1)
     P[bad] = np.nan
     return P
@@ -88,16 +94,13 @@ def reference_projection_cov(calibration, points_ref_m: np.ndarray, at_infinity:
     p = p[ok]
     _, J_params, J_point = calibration.camera.project_with_jacobians(p)       # (Q, 2, P), (Q, 2, 3)
     T = np.asarray(calibration.T_cam_board, dtype=float)
-    V = len(T)
-    if at_infinity:   # only the rotations move a point at infinity: R X_v = p for every view
-        rot = np.broadcast_to(cross_rows(p, J_point)[:, None], (len(p), V, 2, 3))
-        trans = np.zeros_like(rot)
-    else:
-        rotated = p[:, None, :] - T[None, :, :3, 3]                          # R_v X_v = p - t_v, (Q, V, 3)
-        Jb = np.broadcast_to(J_point[:, None], (len(p), V, 2, 3))
-        rot, trans = cross_rows(rotated, Jb), Jb
-    g_pose = np.transpose(np.concatenate([rot, trans], axis=3), (0, 2, 1, 3)) / V   # (Q, 2, V, 6)
-    out[ok] = state.covariance(state.free_gradient(J_params), g_pose)
+    # d(R_v X_v)/d(pose_v) = [-[R_v X_v]x, I] with R_v X_v = p - t_v; only the rotations move a
+    # point at infinity (R_v X_v = p for every view): [-[p]x, 0]
+    lever = _rotation_lever(p)
+    if not at_infinity:
+        lever[:, :, 3:] = np.eye(3)
+    out[ok] = state.mean_pose_covariance(state.free_gradient(J_params), J_point, lever,
+                                         None if at_infinity else T[:, :3, 3])
     return out
 
 
@@ -116,16 +119,17 @@ def _stats(m: np.ndarray, centre: float) -> dict:
             "max_px": float(np.max(finite)) if finite.size else None, "at_center_px": centre}
 
 
-def projection_uncertainty(calibration, ranges_m, grid=DEFAULT_GRID, range_kind: str = "euclidean"
-                           ) -> tuple[dict, dict]:
+def projection_uncertainty(calibration, ranges_m, grid=DEFAULT_GRID, range_kind: str = "euclidean",
+                           state: CalibrationState | None = None) -> tuple[dict, dict]:
     """-> (summary for the sensor-model file, full maps for the analysis result).
 
     calibration: a CalibrationResult (its Jacobians, poses and sigma0); ranges_m: the ranges (m)
     to evaluate at (e.g. the range groups'); range_kind: "euclidean" (distance from the camera
     centre) or "depth" (z), as the residuals' ranges. Every range gets a map, and so does infinity.
+    state: the calibration's CalibrationState, when the caller has it.
     """
     camera = calibration.camera
-    state = CalibrationState(calibration)
+    state = state or CalibrationState(calibration)
     u, v = pixel_grid(camera.image_size_px, grid)
     uu, vv = np.meshgrid(u, v)                       # (rows, cols)
     rays = unproject(camera, np.c_[uu.ravel(), vv.ravel()])
