@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from camsensor.core.board import BoardSpec
+from camsensor.core import charuco, chessboard_search, corner_grid, corner_refinement, grid_checks
 from camsensor.core.detection import detect
 from camsensor.core.synthetic import SyntheticCamera, default_camera, random_poses, render_board_image
 from machine import cpu_model  # noqa: E402  (bench/ is the script folder)
@@ -74,19 +75,17 @@ def start_corners(image, board):
     """The unrefined corners every refinement starts from, with their ids: camsensor's located
     grid (classic, else SB; canonical order) for chessboards, OpenCV's ChArUco corners for
     ChArUco. None when not found."""
-    from camsensor.core import detection as D
-
     if board.type == "charuco":
         best = None
         for legacy in (False, True):
-            c, ids, _, _ = D._charuco_detector(board, legacy).detectBoard(image)
+            c, ids, _, _ = charuco.charuco_detector(board, legacy).detectBoard(image)
             if ids is not None and (best is None or len(ids) > len(best[1])):
                 best = (c.reshape(-1, 2).astype(np.float64), ids.ravel().astype(int))
         if best is None:
             return None
         order = np.argsort(best[1])
         return best[0][order], best[1][order]
-    for grid, _ in D._find_chessboards(image, 1.0, board, "auto", []):
+    for grid, _ in chessboard_search.find_chessboards(image, 1.0, board, "auto", []):
         return grid.reshape(-1, 2), np.arange(board.n_corners)
     return None
 
@@ -96,8 +95,6 @@ def refinements(images, board, halves=SUBPIX_HALVES, fractions=SADDLE_FRACTIONS,
 
     "saddle f": the bare saddle fit (no restart) in one window per image of half-size
     f x the smallest spacing; "SB own": findChessboardCornersSB(EXHAUSTIVE | ACCURACY)'s corners."""
-    from camsensor.core import detection as D
-
     starts = [start_corners(im, board) for im in images]
     out = {"camsensor": [], "unrefined": starts}
     for im in images:
@@ -105,22 +102,22 @@ def refinements(images, board, halves=SUBPIX_HALVES, fractions=SADDLE_FRACTIONS,
         out["camsensor"].append((det.corners_px, det.ids))
     for h in halves:
         out[f"cornerSubPix {2 * h + 1}x{2 * h + 1}"] = [
-            (D._subpix_windows(im, c, np.full(len(c), h)), i) for im, (c, i) in zip(images, starts)]
+            (corner_refinement.subpix_windows(im, c, np.full(len(c), h)), i) for im, (c, i) in zip(images, starts)]
     for f in fractions:
         rows = []
         for im, (c, i) in zip(images, starts):
-            spacing = D._spacing_linf(D._id_grid(c, i, board)).ravel()[i]
-            rows.append((D._saddle_refine(im, c, max(2, int(f * spacing[np.isfinite(spacing)].min())))[0], i))
+            spacing = corner_grid.spacing_linf(corner_grid.id_grid(c, i, board)).ravel()[i]
+            rows.append((corner_refinement.saddle_refine(im, c, max(2, int(f * spacing[np.isfinite(spacing)].min())))[0], i))
         out[f"saddle {f:g}"] = rows
     if with_sb and board.type == "chessboard":
         rows = []
         for im in images:
-            ok, c = cv2.findChessboardCornersSB(im, (board.cols, board.rows), flags=D._sb_flags())
+            ok, c = cv2.findChessboardCornersSB(im, (board.cols, board.rows), flags=chessboard_search.sb_flags())
             if not ok:
                 rows = None
                 break
             g = c.reshape(board.rows, board.cols, 2).astype(np.float64)
-            rows.append((D._canonical_grid(im, g, D._square_px(g)).reshape(-1, 2), np.arange(board.n_corners)))
+            rows.append((grid_checks.canonical_grid(im, g, corner_grid.grid_square_px(g)).reshape(-1, 2), np.arange(board.n_corners)))
         if rows:
             out["SB own"] = rows
     return out
@@ -164,14 +161,12 @@ def refinement_ms(images, board, repeat):
     """Per image, on the same findChessboardCorners output: cornerSubPix, winSize (11, 11) (the baseline's
     refinement) vs camsensor's saddle-point refinement, and camsensor's grid checks
     (irregularity, a larger board around the grid, canonical order): best of `repeat` passes."""
-    from camsensor.core import detection as D
-
     found = []
     for im in images:
-        ok, c = cv2.findChessboardCorners(im, (board.cols, board.rows), flags=D._classic_flags())
+        ok, c = cv2.findChessboardCorners(im, (board.cols, board.rows), flags=chessboard_search.classic_flags())
         if ok:
             found.append((im, c, c.reshape(board.rows, board.cols, 2).astype(np.float64)))
-    half = {id(im): max(2, int(D.SADDLE_WINDOW_FRACTION * D._spacing_linf(g).min())) for im, _, g in found}
+    half = {id(im): max(2, int(corner_refinement.SADDLE_WINDOW_FRACTION * corner_grid.spacing_linf(g).min())) for im, _, g in found}
 
     def subpix():
         for im, c, _ in found:
@@ -179,12 +174,12 @@ def refinement_ms(images, board, repeat):
 
     def saddle():
         for im, _, g in found:
-            D._saddle_refine(im, g.reshape(-1, 2), half[id(im)])
+            corner_refinement.saddle_refine(im, g.reshape(-1, 2), half[id(im)])
 
     def checks():
         for im, _, g in found:
-            sq = D._square_px(g)
-            D._irregularity(g), D._grid_extension(im, g, sq), D._canonical_grid(im, g, sq)
+            sq = corner_grid.grid_square_px(g)
+            grid_checks.irregularity(g), grid_checks.grid_extension(im, g, sq), grid_checks.canonical_grid(im, g, sq)
 
     best = {}
     for _ in range(repeat):

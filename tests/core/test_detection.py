@@ -12,8 +12,9 @@ import pytest
 
 import camsensor.core.detection as detection
 from camsensor.core.board import BoardSpec
-from camsensor.core.detection import (Detection, decode_image, detect, detect_bytes,
-                                      detections_from_corners_json)
+from camsensor.core.corner_refinement import refine
+from camsensor.core.corners_file import detections_from_corners_json
+from camsensor.core.detection import Detection, decode_image, detect, detect_bytes
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 LEFT = sorted((DATA / "opencv_left_right").glob("left*.jpg"))
@@ -274,7 +275,7 @@ def test_large_image_path_matches_full_resolution_refinement():
     # (an independent start, no reduced image involved); tolerance 0.05 px (issue 6).
     small = detect(image, board)
     start = ((small.corners_px + 0.5) * scale - 0.5).reshape(7, 10, 2)
-    reference, _ = detection._refine(big, start)
+    reference, _ = refine(big, start)
     assert np.abs(det.corners_px - reference).max() < 0.05
     assert np.abs(det.corners_px - start.reshape(-1, 2)).max() < 1.0   # and it is the same board
 

@@ -346,7 +346,7 @@ def test_the_distortion_names_are_the_cameras():
 
     from camsensor.core import camera, export_formats
 
-    assert export_formats._MODEL_COEFFS == camera.MODELS
+    assert export_formats._MODEL_COEFFS is camera.MODELS   # one table (camera_models.py), not a copy
     probe = "import sys, camsensor.cli; print('numpy' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.strip() == "False"
 

@@ -129,7 +129,7 @@ def test_per_image_and_per_group_optional_keys(produced):
 def test_the_schema_data_agrees_with_the_code():
     from camsensor.core import camera, range_model, sensor_model_schema as sms
 
-    assert sms.CAMERA_DISTORTION == camera.MODELS
+    assert sms.CAMERA_DISTORTION is camera.MODELS   # one table (camera_models.py), not a copy
     assert set(RANGE_FORM_EXPRESSIONS) == set(range_model.FORMS)
     for form, (_, units) in RANGE_FORM_EXPRESSIONS.items():
         assert tuple(units) == range_model._FORMS[form][0]

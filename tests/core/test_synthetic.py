@@ -14,6 +14,7 @@ import pytest
 from scipy import stats
 
 from camsensor.core import synthetic as syn
+from camsensor.core.camera_models import MODELS as MODELS_TABLE
 from camsensor.core.board import BoardSpec
 
 MODELS = ("paper", "opencv5", "rational", "fisheye")
@@ -47,9 +48,9 @@ def _detect(img: np.ndarray, board: BoardSpec, truth_px: np.ndarray, win: int = 
 def test_default_cameras_have_the_contract_distortion_names():
     for model in MODELS:
         cam = syn.default_camera(model)
-        assert tuple(cam.distortion) == syn.DISTORTION_NAMES[model]
+        assert tuple(cam.distortion) == MODELS_TABLE[model]
         assert cam.image_size_px == (640, 480)
-        assert cam.param_names == ("fx", "fy", "cx", "cy", *syn.DISTORTION_NAMES[model])
+        assert cam.param_names == ("fx", "fy", "cx", "cy", *MODELS_TABLE[model])
 
 
 def test_paper_camera_is_table_3():
@@ -61,7 +62,7 @@ def test_paper_camera_is_table_3():
 def test_bad_cameras_are_refused():
     with pytest.raises(ValueError, match="unknown camera model"):
         syn.default_camera("pinhole9")
-    with pytest.raises(ValueError, match="needs distortion"):
+    with pytest.raises(ValueError, match="takes distortion"):
         syn.SyntheticCamera("opencv5", (640, 480), 500, 500, 320, 240, {"k1": 0.1})
     # A lens that folds back inside the image cannot be rendered: refused, not drawn wrongly.
     folding = syn.SyntheticCamera("paper", (640, 480), 300, 300, 320, 240, {"k1": -1.5})

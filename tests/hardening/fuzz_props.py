@@ -2,7 +2,7 @@
 (test_fuzz_parsers.py: a few seconds a property) and the long run (bench/fuzz_long.py --minutes N).
 
 Properties:
-- the corners-file reader (core/detection.py detections_from_corners_json, which `camsensor
+- the corners-file reader (core/corners_file.py detections_from_corners_json, which `camsensor
   analyze --corners` calls) never raises anything but ValueError, and its message is one
   non-empty line; a valid document, mutated anywhere, keeps to that;
 - the multipart reader (api/multipart.py) gives back exactly the parts that were encoded
@@ -83,7 +83,7 @@ def mutated_corner_docs(draw):
 
 
 def check_corners_reader(doc) -> None:
-    from camsensor.core.detection import detections_from_corners_json
+    from camsensor.core.corners_file import detections_from_corners_json
 
     text = json.dumps(doc)            # what the CLI reads: the document through JSON and back
     try:

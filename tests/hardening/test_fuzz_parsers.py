@@ -38,7 +38,7 @@ def test_corners_reader_known_cases(where, value, words):
         doc["image_size_px"] = value
     fuzz_props.check_corners_reader(doc)   # only ValueError, with a message
     if words:
-        from camsensor.core.detection import detections_from_corners_json
+        from camsensor.core.corners_file import detections_from_corners_json
 
         with pytest.raises(ValueError, match=words):
             detections_from_corners_json(doc)
@@ -46,7 +46,7 @@ def test_corners_reader_known_cases(where, value, words):
 
 def test_corners_file_board_with_an_unknown_key_is_refused():
     """As in the API: a typo in the board ("colls") names the key instead of being dropped."""
-    from camsensor.core.detection import detections_from_corners_json
+    from camsensor.core.corners_file import detections_from_corners_json
 
     doc = fuzz_props._valid_doc(1, with_ids=True)
     doc["board"]["colls"] = 9

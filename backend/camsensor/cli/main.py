@@ -307,7 +307,7 @@ def _expand(pattern: str, suffixes) -> list[str]:
 
 def _inputs_from_corners(path: str):
     from ..core.analysis import ImageInput, SessionInput
-    from ..core.detection import detections_from_corners_json
+    from ..core.corners_file import detections_from_corners_json
     from ..core.groups import session_range_from_label
 
     try:

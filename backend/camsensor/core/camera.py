@@ -21,21 +21,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-MODELS: dict[str, tuple[str, ...]] = {
-    "paper": ("k1",),
-    "radtan": ("k1", "k2", "p1", "p2"),
-    "opencv5": ("k1", "k2", "p1", "p2", "k3"),
-    "rational": ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"),
-    "fisheye": ("k1", "k2", "k3", "k4"),
-}
+from .camera_models import MODELS, OPENCV_DISTORTION_ORDER, check_model
 
 _PINHOLE_FULL = MODELS["rational"]
 _SMALL_R = 1e-8  # below this normalised radius the fisheye scale is 1 (as cv2.fisheye does)
-
-
-def check_model(model: str) -> None:
-    if model not in MODELS:
-        raise ValueError(f"unknown camera model {model!r}: use one of {', '.join(MODELS)}")
 
 
 @dataclass
@@ -89,13 +78,7 @@ class Camera:
     def opencv_distortion(self) -> np.ndarray:
         """Coefficients in OpenCV's order: 5 for paper/opencv5, 4 for radtan (k1 k2 p1 p2, a length
         cv2 accepts), 8 for rational, 4 for fisheye (cv2.fisheye's)."""
-        d = self.distortion
-        if self.model == "fisheye":
-            return np.array([d["k1"], d["k2"], d["k3"], d["k4"]])
-        if self.model == "radtan":
-            return np.array([d["k1"], d["k2"], d["p1"], d["p2"]])
-        names = _PINHOLE_FULL if self.model == "rational" else _PINHOLE_FULL[:5]
-        return np.array([d.get(n, 0.0) for n in names])
+        return np.array([self.distortion.get(n, 0.0) for n in OPENCV_DISTORTION_ORDER[self.model]])
 
     def to_dict(self) -> dict:
         return {"model": self.model, "image_size_px": list(self.image_size_px),

@@ -18,6 +18,9 @@ from __future__ import annotations
 
 import copy
 
+# the camera models and OpenCV's distortion vector of each (camera_models.py: one table, no numpy)
+from .camera_models import MODELS as CAMERA_DISTORTION, OPENCV_DISTORTION_ORDER
+
 SCHEMA_ID = "camsensor.sensor_model/1"
 SCHEMA_URI = "https://camsensor.invalid/schema/sensor_model/1"   # a name, not a download location
 
@@ -41,24 +44,6 @@ RANGE_CLAMPING = ("r = min(max(range_m, valid_range_m[0]), valid_range_m[1]): th
                   "a range that is not a finite number is an error")
 SIGMA_FLOOR = "sigma_px = max(expression(r), floor_px), also inside valid_range_m"
 R_FROM_SIGMA = "R_px2 = [[sigma_px^2, 0], [0, sigma_px^2]] (eq. 21): u and v independent, equal variance"
-
-# Camera models (camera.MODELS, written out so this module loads without numpy; a test checks
-# they are equal) and OpenCV's distortion vector for each (names absent from camera.distortion are 0).
-CAMERA_DISTORTION = {
-    "paper": ("k1",),
-    "radtan": ("k1", "k2", "p1", "p2"),
-    "opencv5": ("k1", "k2", "p1", "p2", "k3"),
-    "rational": ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"),
-    "fisheye": ("k1", "k2", "k3", "k4"),
-}
-OPENCV_DISTORTION_ORDER = {
-    "paper": ("k1", "k2", "p1", "p2", "k3"),
-    "opencv5": ("k1", "k2", "p1", "p2", "k3"),
-    "radtan": ("k1", "k2", "p1", "p2"),
-    "rational": ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"),
-    "fisheye": ("k1", "k2", "k3", "k4"),
-}
-
 
 def range_form_evaluation(form: str) -> dict:
     """How to evaluate sigma(r) and R(r) of a range model of `form`, as data (the file's

@@ -1,7 +1,8 @@
 """Known-truth test data: cameras, board poses at chosen ranges, exact and noisy corners, rendered images.
 
-Everything here is the *truth* the rest of camsensor is tested against, so it is
-deliberately independent of the project's own camera code: projection is OpenCV's
+Everything here is the *truth* the rest of camsensor is tested against, so its geometry is
+deliberately independent of the project's own projection code (the cameras share camera.Camera's
+fields and checks only): projection is OpenCV's
 (`cv2.projectPoints`, `cv2.fisheye.projectPoints`) and its inverse OpenCV's
 (`cv2.undistortPoints`, `cv2.fisheye.undistortPoints`, iterated to convergence).
 
@@ -29,15 +30,8 @@ import cv2
 import numpy as np
 
 from camsensor.core.board import BoardSpec
-
-# Distortion names per model, as in docs/core-contracts.md (camera.py's MODELS).
-DISTORTION_NAMES: dict[str, tuple[str, ...]] = {
-    "paper": ("k1",),
-    "radtan": ("k1", "k2", "p1", "p2"),
-    "opencv5": ("k1", "k2", "p1", "p2", "k3"),
-    "rational": ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"),
-    "fisheye": ("k1", "k2", "k3", "k4"),
-}
+from camsensor.core.camera import Camera
+from camsensor.core.camera_models import MODELS
 
 # Corner offsets move the pattern rigidly within this many squares of each corner (see _plateau).
 DISPLACEMENT_PLATEAU = 0.35
@@ -59,52 +53,17 @@ _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-
 
 # --------------------------------------------------------------------------- cameras
 
-@dataclass(frozen=True)
-class SyntheticCamera:
-    """A camera with known intrinsics; same fields as camera.Camera (see the contracts)."""
-
-    model: str
-    image_size_px: tuple[int, int]          # (w, h)
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    distortion: dict[str, float] = field(default_factory=dict)   # keys exactly DISTORTION_NAMES[model]
+@dataclass
+class SyntheticCamera(Camera):
+    """A camera with known intrinsics: camera.Camera's fields, parameter vector and checks, with
+    OpenCV's projection and its inverse, so the truth does not depend on camsensor's own
+    projection code (camera.project is what the tests check against it)."""
 
     def __post_init__(self):
-        if self.model not in DISTORTION_NAMES:
-            raise ValueError(f"unknown camera model {self.model!r}: use one of {', '.join(DISTORTION_NAMES)}")
-        names = DISTORTION_NAMES[self.model]
-        if set(self.distortion) != set(names):
-            raise ValueError(f"model {self.model!r} needs distortion {', '.join(names)}; got {', '.join(self.distortion) or 'none'}")
+        super().__post_init__()
         w, h = self.image_size_px
         if w < 16 or h < 16:
             raise ValueError(f"image size {w}x{h} px is too small")
-
-    @property
-    def param_names(self) -> tuple[str, ...]:
-        return ("fx", "fy", "cx", "cy", *DISTORTION_NAMES[self.model])
-
-    @property
-    def params(self) -> np.ndarray:
-        return np.array([self.fx, self.fy, self.cx, self.cy,
-                         *(self.distortion[n] for n in DISTORTION_NAMES[self.model])], dtype=float)
-
-    def camera_matrix(self) -> np.ndarray:
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-    def opencv_distortion(self) -> np.ndarray:
-        """Coefficients in OpenCV's order and length (5 for paper/opencv5, 4 radtan, 8 rational, 4 fisheye)."""
-        d = self.distortion
-        if self.model == "paper":
-            return np.array([d["k1"], 0.0, 0.0, 0.0, 0.0])
-        if self.model == "fisheye":
-            return np.array([d["k1"], d["k2"], d["k3"], d["k4"]])
-        return np.array([d[n] for n in DISTORTION_NAMES[self.model]], dtype=float)
-
-    def to_dict(self) -> dict:
-        return {"model": self.model, "image_size_px": list(self.image_size_px), "fx": self.fx, "fy": self.fy,
-                "cx": self.cx, "cy": self.cy, "distortion": dict(self.distortion)}
 
     def _key(self) -> tuple:
         return (self.model, tuple(self.image_size_px), self.fx, self.fy, self.cx, self.cy,
@@ -161,7 +120,7 @@ def default_camera(model: str = "paper") -> SyntheticCamera:
     if model == "fisheye":
         return SyntheticCamera("fisheye", size, 265.0, 265.5, 321.3, 238.6,
                                {"k1": -0.012, "k2": 0.034, "k3": -0.018, "k4": 0.004})
-    raise ValueError(f"unknown camera model {model!r}: use one of {', '.join(DISTORTION_NAMES)}")
+    raise ValueError(f"unknown camera model {model!r}: use one of {', '.join(MODELS)}")
 
 
 _RAY_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
@@ -529,7 +488,7 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
                        rng: np.random.Generator | None = None, corner_noise_px: np.ndarray | None = None,
                        blur_px: float = 0.0, image_noise_gray: float = 0.0,
                        background: float = DEFAULT_BACKGROUND_GRAY,
-                       bend_mm: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+                       bend_mm: tuple[float, float] = (0.0, 0.0), gamma: float = 1.0) -> np.ndarray:
     """8-bit gray image (h, w) of a chessboard (or ChArUco board) seen by `camera` in pose T_cam_board.
 
     corner_noise_px (N, 2), ordered by corner id: the imaged inner corners sit at
@@ -540,18 +499,39 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
     board puts them (exact, through the same texture warp as corner_noise_px; between corners
     the pattern follows that warp, not the exact bent surface). The bow's image shift must stay
     below a quarter square, like the offsets.
+    gamma: the camera's encoding, stored = 255 (linear / 255)^(1 / gamma) (2.2: a typical
+    camera): pixel area and blur average linear light, and BLACK_GRAY, WHITE_GRAY and
+    `background` are the stored gray levels; 1 (default) renders in the stored levels directly.
     The board has a white quiet zone of QUIET_ZONE_SQUARES squares around the checker
     pattern; outside it the image shows `background` gray.
     """
-    texture = _charuco_texture(board) if board.type == "charuco" else None
     if image_noise_gray > 0 and rng is None:
         raise ValueError("image noise needs an rng")
+    if not (math.isfinite(gamma) and 0.2 <= gamma <= 5.0):
+        raise ValueError(f"gamma must be a number from 0.2 to 5, got {gamma!r}")
     T = np.asarray(T_cam_board, dtype=float)
     w, h = camera.image_size_px
-    rays = _pixel_corner_rays(camera)
-    Hinv = _board_homography_inv(board, T)
+    rays = _pixel_corner_rays(camera)                # first: refuses a lens that cannot be inverted
+    labels = _TextureLabels(board, T, _corner_warp(camera, board, T, corner_noise_px, bend_mm))
+    # the stored gray levels in linear light, where pixel area and blur average
+    linear_of_label = _to_linear(np.array([BLACK_GRAY, WHITE_GRAY, float(background)]), gamma)
+    img = np.full((h, w), linear_of_label[2])
+    box = _board_box_px(camera, board, T)
+    if box is not None:
+        u0, v0, u1, v1 = box
+        ray_x, ray_y = rays[0][v0:v1 + 1, u0:u1 + 1], rays[1][v0:v1 + 1, u0:u1 + 1]
+        # Pass 1: labels at the pixel corners; a pixel is uniform when its 4 corners agree.
+        corner_lab = labels(ray_x, ray_y)
+        mixed, junction = _edge_pixels(camera, board, T, labels.offsets_px, corner_lab, (u0, v0))
+        sub = linear_of_label[corner_lab[:-1, :-1]]
+        _supersample(sub, ray_x, ray_y, labels, linear_of_label, mixed, junction)
+        img[v0:v1, u0:u1] = sub
+    return _expose(img, blur_px, gamma, image_noise_gray, rng)
 
-    # Texture warp that puts the imaged corners at exact + offset.
+
+def _corner_warp(camera: SyntheticCamera, board: BoardSpec, T: np.ndarray, corner_noise_px, bend_mm):
+    """(node displacements (rows + 2, cols + 2, 2) in square units, offsets (N, 2) px) of the
+    texture warp that puts each imaged inner corner at exact + offset (+ the bow's shift)."""
     n = board.n_corners
     nodes = np.zeros((board.rows + 2, board.cols + 2, 2))
     offsets = np.zeros((n, 2)) if corner_noise_px is None else np.asarray(corner_noise_px, dtype=float)
@@ -562,51 +542,61 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
         offsets = offsets + (project_corners(camera, board, T, bend_mm)[0] - exact_px)
     if np.any(offsets != 0):
         xy = camera.normalized_rays(exact_px + offsets)
-        tx, ty, front_t = _rays_to_board(Hinv, xy[:, 0], xy[:, 1])
+        tx, ty, front_t = _rays_to_board(_board_homography_inv(board, T), xy[:, 0], xy[:, 1])
         target_sq = np.column_stack([tx, ty])
         ids = np.arange(n)
         grid = np.column_stack([ids % board.cols, ids // board.cols])
         if not front_t.all() or np.abs(target_sq - grid).max() > 0.25:
             raise ValueError("corner offsets must stay below a quarter of the apparent square size")
         nodes = _solve_node_displacements(board, target_sq)
+    return nodes, offsets
 
-    warped = bool(np.any(nodes != 0))
 
-    def texture_labels(ray_x: np.ndarray, ray_y: np.ndarray) -> np.ndarray:
+class _TextureLabels:
+    """labels(ray_x, ray_y): the board's label (see `_labels`) seen along each ray, through the
+    texture warp; `offsets_px` (N, 2): the warp's corner offsets."""
+
+    def __init__(self, board: BoardSpec, T: np.ndarray, warp):
+        self.board, (self.nodes, self.offsets_px) = board, warp
+        self.Hinv = _board_homography_inv(board, T)
+        self.warped = bool(np.any(self.nodes != 0))
+        self.texture = _charuco_texture(board) if board.type == "charuco" else None
+
+    def __call__(self, ray_x: np.ndarray, ray_y: np.ndarray) -> np.ndarray:
         # In chunks that stay in cache: ~3x faster than whole-image temporaries.
         rx, ry = ray_x.ravel(), ray_y.ravel()
         labels = np.empty(rx.shape, np.uint8)
         for a in range(0, rx.size, _CHUNK):
-            X, Y, front = _rays_to_board(Hinv, rx[a:a + _CHUNK], ry[a:a + _CHUNK])
-            if warped:
-                dX, dY = _displacement(nodes, X, Y)
+            X, Y, front = _rays_to_board(self.Hinv, rx[a:a + _CHUNK], ry[a:a + _CHUNK])
+            if self.warped:
+                dX, dY = _displacement(self.nodes, X, Y)
                 X, Y = X - dX, Y - dY
-            labels[a:a + _CHUNK] = _labels(board, X, Y, front, texture)
+            labels[a:a + _CHUNK] = _labels(self.board, X, Y, front, self.texture)
         return labels.reshape(ray_x.shape)
 
-    gray_of_label = np.array([BLACK_GRAY, WHITE_GRAY, float(background)])
-    img = np.full((h, w), float(background))
 
-    # Only the pixels around the board's image need work: the bounding box of its outline
-    # (sampled densely enough that curved edges cannot bulge past the padding).
+def _board_box_px(camera: SyntheticCamera, board: BoardSpec, T: np.ndarray) -> tuple[int, int, int, int] | None:
+    """(u0, v0, u1, v1): the pixels that show the board, the bounding box of its outline (sampled
+    densely enough that curved edges cannot bulge past the padding); None when it is out of view."""
+    w, h = camera.image_size_px
     outline_px = camera.project(_transform(T, _quiet_zone_outline_m(board, per_edge=64)))
     u0, v0 = np.maximum(np.floor(outline_px.min(axis=0)).astype(int) - 3, 0)
     u1, v1 = np.minimum(np.ceil(outline_px.max(axis=0)).astype(int) + 4, (w, h))
-    if u0 >= u1 or v0 >= v1:
-        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
-    ray_x, ray_y = rays[0][v0:v1 + 1, u0:u1 + 1], rays[1][v0:v1 + 1, u0:u1 + 1]
+    return None if u0 >= u1 or v0 >= v1 else (int(u0), int(v0), int(u1), int(v1))
 
-    # Pass 1: labels at the pixel corners; a pixel is uniform when its 4 corners agree.
-    corner_lab = texture_labels(ray_x, ray_y)
+
+def _edge_pixels(camera: SyntheticCamera, board: BoardSpec, T: np.ndarray, offsets_px: np.ndarray,
+                 corner_lab: np.ndarray, origin: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(mixed, junction) masks of the box's pixels to supersample: `mixed` where the labels at a
+    pixel's 4 corners differ or a grid node or board corner lies within 2 px, `junction` (a
+    denser lattice) within 1 px of a node. A junction (or a sharp board corner) can hide inside
+    a pixel whose 4 corners agree, and where two edges cross a box's coverage is resolved more
+    coarsely than a single edge's."""
     tl, tr, bl, br = corner_lab[:-1, :-1], corner_lab[:-1, 1:], corner_lab[1:, :-1], corner_lab[1:, 1:]
     mixed = (tl != tr) | (tl != bl) | (tl != br)
-    if texture is not None:
+    if board.type == "charuco":
         # Marker bits are small (~2 px far away): their corners too can hide inside a pixel.
         mixed = cv2.dilate(mixed.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    # A junction (or a sharp board corner) can hide inside a pixel whose 4 corners agree: also
-    # supersample the pixels within 2 px of every imaged grid node and board corner, and
-    # give the few pixels that hold a junction a denser lattice (two edges cross there, and
-    # a box's coverage is resolved more coarsely than a single edge's).
     s_, q = board.square_m, QUIET_ZONE_SQUARES
     gx, gy = np.meshgrid(np.arange(-1, board.cols + 1), np.arange(-1, board.rows + 1))
     node_b = np.column_stack([gx.ravel() * s_, gy.ravel() * s_, np.zeros(gx.size)])
@@ -614,8 +604,8 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
                    [board.cols + q, board.rows + q]]) * s_
     node_px = camera.project(_transform(T, np.vstack([node_b, np.column_stack([qz, np.zeros(4)])])))
     inner = ((gy >= 0) & (gy < board.rows) & (gx >= 0) & (gx < board.cols)).ravel()
-    node_px[:inner.size][inner] += offsets          # row-major, like the corner ids
-    node_px -= (u0, v0)
+    node_px[:inner.size][inner] += offsets_px          # row-major, like the corner ids
+    node_px -= origin
     junction = np.zeros_like(mixed)
     for radius, mask in ((2, mixed), (1, junction)):
         for du in range(-radius, radius + 1):
@@ -623,10 +613,14 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
                 iu, iv = np.rint(node_px[:, 0]).astype(int) + du, np.rint(node_px[:, 1]).astype(int) + dv
                 ok = (iu >= 0) & (iu < mask.shape[1]) & (iv >= 0) & (iv < mask.shape[0])
                 mask[iv[ok], iu[ok]] = True
-    sub = gray_of_label[tl]
+    return mixed, junction
 
-    # Pass 2: supersample mixed pixels; rays inside a pixel by bilinear interpolation of its
-    # 4 corner rays (the lens map is smooth: the error is ~1e-4 px for these cameras).
+
+def _supersample(sub: np.ndarray, ray_x: np.ndarray, ray_y: np.ndarray, labels: _TextureLabels,
+                 value_of_label: np.ndarray, mixed: np.ndarray, junction: np.ndarray) -> None:
+    """Pass 2: each mixed pixel of `sub` (in place) becomes the mean value over its subpixel
+    samples; rays inside a pixel by bilinear interpolation of its 4 corner rays (the lens map is
+    smooth: the error is ~1e-4 px for these cameras)."""
     for pixels, n_samples in ((mixed & ~junction, SUPERSAMPLES), (junction, SUPERSAMPLES_JUNCTION)):
         jv_all, iu_all = np.nonzero(pixels)
         fx, fy = (a.astype(np.float32)[None, :] for a in _subpixel_samples(n_samples))
@@ -639,11 +633,21 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
                 r10, r11 = r[jv + 1, iu][:, None], r[jv + 1, iu + 1][:, None]
                 return (1 - fy) * (r00 + fx * (r01 - r00)) + fy * (r10 + fx * (r11 - r10))
 
-            sub[jv, iu] = gray_of_label[texture_labels(interpolate(ray_x), interpolate(ray_y))].mean(axis=1)
-    img[v0:v1, u0:u1] = sub
+            sub[jv, iu] = value_of_label[labels(interpolate(ray_x), interpolate(ray_y))].mean(axis=1)
 
+
+def _to_linear(gray: np.ndarray, gamma: float) -> np.ndarray:
+    return gray if gamma == 1.0 else 255.0 * (np.asarray(gray, float) / 255.0) ** gamma
+
+
+def _expose(linear: np.ndarray, blur_px: float, gamma: float, image_noise_gray: float,
+            rng: np.random.Generator | None) -> np.ndarray:
+    """The camera's side: blur (on linear light), the gamma encoding, gray noise, 8-bit rounding."""
+    img = linear
     if blur_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), sigmaX=float(blur_px), borderType=cv2.BORDER_REPLICATE)
+    if gamma != 1.0:
+        img = 255.0 * (np.maximum(img, 0.0) / 255.0) ** (1.0 / gamma)
     if image_noise_gray > 0:
         img = img + rng.normal(0.0, float(image_noise_gray), img.shape)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)

@@ -1,0 +1,189 @@
+"""Chessboards cut by the image border: the search on a padded copy, corners kept only where the
+refinement window fits inside the image, and a board partly out of frame placed on the board
+(its visible grid given ids) when exactly one placement fits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .board import BoardSpec
+from .chessboard_search import sb_flags, why_not_found, wrong_size_message
+from .corner_grid import extend_grid, grid_square_px, id_grid, spacing_linf
+from .corner_refinement import SADDLE_WINDOW_FRACTION, refine
+from .grid_checks import sample_mean
+from .opencv import cv2
+
+MIN_BORDER_CORNERS = 4
+
+
+def padded_for_search(search: np.ndarray, scale: float) -> tuple[np.ndarray, float]:
+    """(copy of `search` padded with the board's light colour, the padding in full-resolution
+    pixels): OpenCV's detectors need the outer squares closed, and a board whose outer squares
+    the image border cuts is closed again by the padding."""
+    pad = max(8, round(0.04 * max(search.shape)))
+    light = int(np.percentile(search[::4, ::4], 99))
+    return cv2.copyMakeBorder(search, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=light), pad / scale
+
+
+def refine_near_border(image, corners_px, ids, board):
+    """`refine` for corners of `board` (`ids`), keeping only those whose refinement window
+    (at least 2 px half-size) fits inside the image. Returns (corners, ids, square_px) or
+    (None, None, None)."""
+    h, w = image.shape
+    grid = id_grid(corners_px, ids, board)
+    spacing = spacing_linf(grid)
+    finite = np.isfinite(spacing)
+    if not finite.any():
+        return None, None, None
+    half = max(2, int(SADDLE_WINDOW_FRACTION * spacing[finite].min()))
+    margin = np.minimum(np.minimum(grid[..., 0], w - 1 - grid[..., 0]), np.minimum(grid[..., 1], h - 1 - grid[..., 1]))
+    with np.errstate(invalid="ignore"):
+        grid[~(margin >= half + 1)] = np.nan                    # the window must not reach past the border
+    keep = np.isfinite(grid).all(axis=2).ravel()
+    if keep.sum() < MIN_BORDER_CORNERS:
+        return None, None, None
+    refined, square_px = refine(image, grid)
+    if refined is None:
+        return None, None, None
+    return refined, np.flatnonzero(keep), square_px
+
+
+def cut_sides(image_shape, grid: np.ndarray, margin_px: float) -> dict:
+    """{side: bool} for a (rows, cols, 2) grid in image order: True where the next row or
+    column of corners beyond that side (extrapolated) would lie outside the image or
+    within `margin_px` of its border (for most of that row), i.e. the board may continue
+    out of view there."""
+    h, w = image_shape
+    ext = extend_grid(grid, 1)
+    rings = {"top": ext[0, 1:-1], "bottom": ext[-1, 1:-1], "left": ext[1:-1, 0], "right": ext[1:-1, -1]}
+    # Most of the ring, not any point of it: the ends of the ring beside a cut side are out
+    # of view too when the board is turned.
+    return {side: bool(((p[:, 0] < margin_px) | (p[:, 0] > w - 1 - margin_px) | (p[:, 1] < margin_px)
+                        | (p[:, 1] > h - 1 - margin_px)).mean() > 0.5) for side, p in rings.items()}
+
+
+def image_border_sides(image_shape, corners_px: np.ndarray, square_px: float) -> list[str]:
+    """Which image borders ("top", "bottom", "left", "right") the board reaches: a corner
+    within one square of that border."""
+    h, w = image_shape
+    c = corners_px[np.isfinite(corners_px).all(axis=1)]
+    out = []
+    for side, near in (("top", c[:, 1] < square_px), ("bottom", c[:, 1] > h - 1 - square_px),
+                       ("left", c[:, 0] < square_px), ("right", c[:, 0] > w - 1 - square_px)):
+        if near.any():
+            out.append(side)
+    return out
+
+
+def border_message(image, corners_px, board, n_visible) -> str:
+    corners_px = np.asarray(corners_px, np.float64).reshape(-1, 2)
+    square = grid_square_px(id_grid(corners_px[:board.n_corners], np.arange(len(corners_px[:board.n_corners])), board)) \
+        if len(corners_px) == board.n_corners else float("nan")
+    if not math.isfinite(square):
+        d = np.linalg.norm(corners_px[:, None] - corners_px[None], axis=2)
+        d[d == 0] = np.inf
+        square = float(np.median(d.min(axis=1)))
+    sides = image_border_sides(image.shape, corners_px, square) or ["edge"]
+    verb = "leaves" if n_visible < board.n_corners else "touches"
+    return (f"board {verb} the image border at the {' and '.join(sides)}; {n_visible} of {board.n_corners} "
+            f"corners visible")
+
+
+def partial_chessboard(image, padded, scale, offset, board):
+    """A chessboard partly out of frame: findChessboardCornersSB(CALIB_CB_LARGER) returns the
+    visible grid; it is placed on the board when exactly one placement fits (see
+    `place_partial_grid`). Returns (corners (N, 2), ids (N,), square_px), or the reason why not
+    (a sentence)."""
+    cols, rows = board.cols, board.rows
+    try:
+        ok, corners, meta = cv2.findChessboardCornersSBWithMeta(
+            padded, (3, 3), flags=cv2.CALIB_CB_LARGER | sb_flags())
+    except cv2.error:
+        ok, meta = False, None
+    if not ok or meta is None or corners is None:
+        return why_not_found(padded, cols, rows)
+    r, c = meta.shape
+    grid = corners.reshape(r, c, 2).astype(np.float64)
+    grid = (grid + 0.5) / scale - 0.5 - offset
+    if not (max(r, c) <= max(rows, cols) and min(r, c) <= min(rows, cols)):
+        return wrong_size_message(cols, rows)
+    square_px = grid_square_px(grid)
+    n_visible = r * c
+    where = border_message(image, grid.reshape(-1, 2), board, n_visible)
+    if (r, c) in ((rows, cols), (cols, rows)):
+        return (f"board of {cols}x{rows} found by the partial-board search only; its corners are "
+                f"too close to the image border to refine")
+    placed = place_partial_grid(image, grid, square_px, board)
+    if placed == 0:   # no cut of this board by the border looks like that: not a partial view at all
+        return why_not_found(padded, cols, rows)
+    if isinstance(placed, int):
+        symmetric = " (a board with columns + rows even looks the same turned by 180 degrees)"
+        return (f"{where}; which corners these are cannot be told from the visible part"
+                f"{symmetric if (cols + rows) % 2 == 0 else ''}: keep the whole board in view")
+    flat, ids = placed
+    order = np.argsort(ids)
+    corners_px, ids_kept, square_px = refine_near_border(image, flat[order], ids[order], board)
+    if corners_px is None:
+        return f"{where}; its corners could not be refined"
+    return corners_px, ids_kept, square_px
+
+
+def place_partial_grid(image, grid, square_px, board):
+    """(corners (r * c, 2), board ids (r * c,)) of a visible (r, c, 2) grid (image order) of a
+    board partly out of frame when exactly one placement fits, else the number that fit
+    (0: the grid is no border-cut view of this board; 2 or more: ambiguous).
+
+    A placement is an orientation (turns that keep the board frame right-handed) and an
+    offset of the grid on the board. It fits when (1) every grid side that is inside the
+    image, with room for another row of corners, is an edge of the board, and every grid
+    side the board continues beyond is cut by the image border; and (2) the colours agree
+    with the board's: canonically the inner square next to corner 0 is dark, so square
+    (i, j) (between corners (i, j) and (i + 1, j + 1)) is dark when i + j is even. (2) is
+    only meaningful when cols + rows is odd; even boards are 180-degree symmetric and a
+    partial view of one is accepted only when (1) alone leaves one placement.
+    """
+    cols, rows = board.cols, board.rows
+    x = grid[0, -1] - grid[0, 0]
+    y = grid[-1, 0] - grid[0, 0]
+    if x[0] * y[1] - x[1] * y[0] < 0:
+        grid = grid[:, ::-1]
+    t = grid.transpose(1, 0, 2)
+    r0, c0 = grid.shape[:2]
+    ids_img = np.arange(r0 * c0).reshape(r0, c0)                  # ids in the (right-handed) image grid
+    orientations = [(grid, ids_img), (grid[::-1, ::-1], ids_img[::-1, ::-1]),
+                    (t[:, ::-1], ids_img.T[:, ::-1]), (t[::-1, :], ids_img.T[::-1, :])]
+    dark_square = None
+    if (cols + rows) % 2 == 1 and r0 >= 2 and c0 >= 2:
+        centres = 0.25 * (grid[:-1, :-1] + grid[1:, :-1] + grid[:-1, 1:] + grid[1:, 1:])
+        vals = sample_mean(image, centres.reshape(-1, 2), 0.15 * square_px).reshape(r0 - 1, c0 - 1)
+        parity = (np.add.outer(np.arange(r0 - 1), np.arange(c0 - 1)) % 2) == 0
+        a, b = np.nanmean(vals[parity]), np.nanmean(vals[~parity])
+        if np.isfinite(a) and np.isfinite(b) and abs(a - b) > 10:
+            dark_square = bool(a < b)                              # is the image grid's square (0, 0) dark?
+    fits = []
+    for g, ids in orientations:
+        r, c = g.shape[:2]
+        if r > rows or c > cols:
+            continue
+        cut = cut_sides(image.shape, g, 0.3 * square_px)
+        for oj in range(rows - r + 1):
+            for oi in range(cols - c + 1):
+                more = {"top": oj > 0, "bottom": oj + r < rows, "left": oi > 0, "right": oi + c < cols}
+                if any(more[s] != cut[s] for s in more):
+                    continue
+                if dark_square is not None:
+                    # g's square (0, 0) is the image grid square between image ids g[0, 0] and g[1, 1]
+                    (ja, ia), (jb, ib) = divmod(int(ids[0, 0]), c0), divmod(int(ids[1, 1]), c0)
+                    same_colour = (min(ja, jb) + min(ia, ib)) % 2 == 0       # as image square (0, 0)
+                    if (dark_square == same_colour) != ((oi + oj) % 2 == 0):
+                        continue
+                board_ids = (oj + np.arange(r))[:, None] * cols + (oi + np.arange(c))[None, :]
+                out = np.empty(r0 * c0, int)
+                out[ids.ravel()] = board_ids.ravel()
+                fits.append(out)
+    if len(fits) != 1:
+        return len(fits)
+    return grid.reshape(-1, 2), fits[0]

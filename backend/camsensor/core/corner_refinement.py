@@ -1,0 +1,164 @@
+"""Sub-pixel refinement of located corners: a saddle-point fit in a window chosen from the
+apparent square size, restarted from cv2.cornerSubPix where the start was too far off.
+
+Measured on OpenCV's 13 left images with cv2.calibrateCamera(FIX_ASPECT_RATIO) as the oracle,
+residual sigma per axis (u, v): classic corners unrefined 0.247/0.233 px, cornerSubPix with the
+tutorials' fixed (11, 11) half-window 0.210/0.351 (two corners jump to a neighbouring edge),
+cornerSubPix with a half-window of 0.3 x square 0.124/0.126, this saddle fit 0.116/0.117.
+On every real set in tests/data the result is at most 1% above the best of cornerSubPix over full
+windows 3x3..31x31 (winSize (1, 1)..(15, 15)) and of the bare saddle fit over window fractions
+0.1..0.4 (bench/bench_detection.py prints the table; tests/core/test_detection_accuracy.py checks
+it). A corner whose start is further off than the window (classic's corner 50 of right12.jpg
+starts 4.3 px away) is restarted from cornerSubPix in a larger window, see `refine`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .corner_grid import grid_square_px, spacing_linf
+from .opencv import cv2
+
+
+# Window half-size as a fraction of the image's smallest corner spacing (Chebyshev distance
+# to the nearest grid neighbour; one axis-aligned square window per image, see refine).
+# Measured on the left images (residual sigma u/v, px): 0.1 -> 0.126/0.125, 0.15 -> 0.118/0.119,
+# 0.2 -> 0.116/0.117, 0.25 -> 0.115/0.116, 0.3 -> 0.116/0.116, 0.35 -> 0.117/0.117;
+# 0.2 keeps a margin from the neighbouring corners.
+SADDLE_WINDOW_FRACTION = 0.2
+SUBPIX_WINDOW_FRACTION = 0.3   # the cornerSubPix restart for corners the saddle fit rejects
+REFINE_AGREE_PX = 1.0          # saddle fit vs that cornerSubPix restart: further apart, keep cornerSubPix
+
+_FIT_CACHE: dict[int, np.ndarray] = {}
+
+
+def saddle_operator(half: int) -> np.ndarray:
+    """B ((2 half + 2)^2, 4 * 5): the weighted least-squares fit of
+    z = a x^2 + b xy + c y^2 + d x + e y + f over a (2 half + 1)^2 window of offsets
+    (Gaussian weights, sigma = half / 1.5), with the window sampled bilinearly at a
+    fractional position (gx, gy) inside a (2 half + 2)^2 integer patch. Sampling and fit
+    are both linear, so patch @ B gives, for each of the four bilinear weights
+    [(1-gx)(1-gy), gx(1-gy), (1-gx)gy, gx gy], the (a, b, c, d, e) of the patch shifted
+    by (0,0), (0,1), (1,0), (1,1); the weighted sum of the four is the fit."""
+    if half not in _FIT_CACHE:
+        n = 2 * half + 1
+        yy, xx = np.mgrid[-half:half + 1, -half:half + 1]
+        x, y = xx.ravel().astype(np.float64), yy.ravel().astype(np.float64)
+        w = np.exp(-(x * x + y * y) / (2 * (half / 1.5) ** 2))
+        A = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], 1)
+        P = (np.linalg.pinv(A * w[:, None]) * w[None, :])[:5]           # (5, n^2): window -> coefficients
+        B = np.zeros((4, n + 1, n + 1, 5))
+        for k, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+            B[k, dy:dy + n, dx:dx + n] = P.T.reshape(n, n, 5)
+        _FIT_CACHE[half] = np.ascontiguousarray(B.transpose(1, 2, 0, 3).reshape((n + 1) ** 2, 20))
+    return _FIT_CACHE[half]
+
+
+def saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterations: int = 10):
+    """Move each corner to the saddle point of a quadratic fitted to the image around it.
+
+    A chessboard corner is a saddle of the intensity surface, and the surface is even
+    about it (opposite quadrants share a colour), so a fit over a window centred on the
+    true corner has no linear term. The window is sampled (bilinearly) centred on the
+    current estimate, which makes that the unique fixed point: the result does not
+    depend on where the iteration started (issue 6: the reduced-image path lands on
+    the same corners). Returns (corners (N, 2), ok (N,)); a corner is not ok when the
+    fit is not a saddle or its saddle leaves the window.
+    """
+    B = saddle_operator(half)
+    h, w = image.shape
+    span = np.arange(-half, half + 2)                                   # the patch's rows/columns around floor(p)
+    flat_offsets = (span[:, None] * w + span[None, :]).ravel()
+    pixels = image.ravel()
+    p = corners_px.astype(np.float64).copy()
+    ok = np.ones(len(p), bool)
+    active = np.arange(len(p))            # corners still moving; the others are done
+    for _ in range(iterations):
+        if active.size == 0:
+            break
+        q = p[active]
+        base = np.floor(q).astype(np.int64)
+        g = q - base                                                    # (gx, gy), the same for the whole window
+        if (base.min() >= half and (base[:, 0] + half + 1).max() < w and (base[:, 1] + half + 1).max() < h):
+            patch = pixels[(base[:, 1] * w + base[:, 0])[:, None] + flat_offsets[None]]
+        else:   # near the border: clamp (the fit then rejects or ignores the repeated pixels)
+            ys = np.clip(base[:, 1:] + span[None], 0, h - 1)[:, :, None]
+            xs = np.clip(base[:, :1] + span[None], 0, w - 1)[:, None, :]
+            patch = image[ys, xs].reshape(len(q), -1)
+        weights = np.stack([(1 - g[:, 0]) * (1 - g[:, 1]), g[:, 0] * (1 - g[:, 1]),
+                            (1 - g[:, 0]) * g[:, 1], g[:, 0] * g[:, 1]], 1)
+        coef = np.einsum("nk,nkc->nc", weights, (patch.astype(np.float64) @ B).reshape(len(q), 4, 5))
+        a, b, c, d, e = coef.T
+        det = 4 * a * c - b * b
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sx = (b * e - 2 * c * d) / det               # solves [[2a, b], [b, 2c]] s = -[d, e]
+            sy = (b * d - 2 * a * e) / det
+        bad = ~(det < 0) | ~(np.abs(sx) <= half) | ~(np.abs(sy) <= half)
+        ok[active[bad]] = False                          # not a saddle here: stays where it is, not ok
+        step = np.stack([sx, sy], 1)[~bad]
+        moving = active[~bad]
+        p[moving] += step
+        active = moving[np.abs(step).max(axis=1) >= 1e-3]
+    inside = (p[:, 0] >= 0) & (p[:, 0] <= w - 1) & (p[:, 1] >= 0) & (p[:, 1] <= h - 1)
+    return p, ok & inside
+
+
+def saddle_refine_windows(image: np.ndarray, corners_px: np.ndarray, halves: np.ndarray):
+    """`saddle_refine` with one window half-size per corner (`halves` (N,) ints): one call
+    per distinct size (a few per image)."""
+    out, ok = corners_px.astype(np.float64).copy(), np.zeros(len(corners_px), bool)
+    for half in np.unique(halves):
+        m = halves == half
+        out[m], ok[m] = saddle_refine(image, corners_px[m], int(half))
+    return out, ok
+
+
+def subpix_windows(image: np.ndarray, corners_px: np.ndarray, halves: np.ndarray) -> np.ndarray:
+    """cv2.cornerSubPix with winSize (half, half), i.e. a (2 half + 1)^2 window, per corner."""
+    out = corners_px.astype(np.float64).copy()
+    for half in np.unique(halves):
+        m = halves == half
+        sub = cv2.cornerSubPix(image, corners_px[m].astype(np.float32).reshape(-1, 1, 2), (int(half), int(half)),
+                               (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-3))
+        out[m] = sub.reshape(-1, 2)
+    return out
+
+
+def refine(image: np.ndarray, grid: np.ndarray):
+    """Refine a (rows, cols, 2) grid (NaN = missing) at full resolution.
+
+    Each corner gets a saddle-point fit (`saddle_refine`) in a window whose half-size is
+    `SADDLE_WINDOW_FRACTION` of the image's smallest spacing (Chebyshev distance from a
+    corner to its nearest grid neighbour), so no window reaches a neighbouring corner.
+    A corner the fit rejects, or moves by more than its half-window (the start lay
+    outside the window around the true corner, so the fit may have walked to another
+    point), is started again from cv2.cornerSubPix in a larger window
+    (`SUBPIX_WINDOW_FRACTION` of the spacing) and fitted again; if the two still
+    disagree by more than `REFINE_AGREE_PX` the cornerSubPix value is kept.
+
+    Returns (corners (N, 2) of the present corners in row-major order, square_px), or
+    (None, None) when fewer than half of the corners refine.
+    """
+    present = np.isfinite(grid).all(axis=2).ravel()
+    spacing = spacing_linf(grid).ravel()[present]
+    finite = np.isfinite(spacing)
+    if not finite.any():
+        return None, None
+    # One window per image from its smallest spacing (a window that reaches a neighbouring
+    # corner or a ChArUco marker biases the fit, a smaller one only averages less noise).
+    # Measured against per-corner windows (0.2 x each corner's own spacing): left 0.115/0.116
+    # vs 0.115/0.116, studio 0.297/0.198 vs 0.297/0.197, GoPro 0.238/0.169 vs 0.242/0.174 px.
+    spacing = np.full(len(spacing), spacing[finite].min())
+    halves = np.maximum(2, (SADDLE_WINDOW_FRACTION * spacing).astype(int))
+    start = grid.reshape(-1, 2)[present]
+    corners, ok = saddle_refine_windows(image, start, halves)
+    redo = ~ok | (np.abs(corners - start).max(axis=1) > halves)
+    if redo.any():
+        if redo.sum() > 0.5 * len(redo):
+            return None, None
+        sub_halves = np.maximum(2, (SUBPIX_WINDOW_FRACTION * spacing[redo]).astype(int))
+        coarse = subpix_windows(image, start[redo], sub_halves)
+        fine, ok_fine = saddle_refine_windows(image, coarse, halves[redo])
+        agree = ok_fine & (np.abs(fine - coarse).max(axis=1) <= REFINE_AGREE_PX)
+        corners[redo] = np.where(agree[:, None], fine, coarse)
+    return corners, grid_square_px(grid)
