@@ -133,9 +133,9 @@ def test_wrong_grid_size_explains_every_image(left_session, tmp_path):
                      "--out", tmp_path / "m.json")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     last = proc.stderr.strip().splitlines()[-1]
-    # a 9x6 board asked for as 8x6 must never be taken for a part of itself
-    assert last.startswith("camsensor: error: only 0 usable image(s) (need at least 3): 11 x board found but "
-                           "with a different grid: it has about 9x6 inner corners, not 8x6"), last
+    # a 9x6 board asked for as 8x6 must never be taken for a part of itself, and the board's real
+    # size is measured in every image (oracle: the set's documented 9x6, tests/data/README.md)
+    assert last.startswith("camsensor: error: the board has about 9x6 inner corners, not 8x6: 13 of "), last
 
 
 def test_unwritable_output_and_broken_corners_file(tmp_path):

@@ -12,6 +12,7 @@ import pytest
 
 import camsensor.core.detection as detection
 from camsensor.core.board import BoardSpec
+from camsensor.core.colour_offset import remove_colour_offset
 from camsensor.core.corner_refinement import refine
 from camsensor.core.corners_file import detections_from_corners_json
 from camsensor.core.detection import Detection, decode_image, detect, detect_bytes
@@ -275,7 +276,8 @@ def test_large_image_path_matches_full_resolution_refinement():
     # (an independent start, no reduced image involved); tolerance 0.05 px (issue 6).
     small = detect(image, board)
     start = ((small.corners_px + 0.5) * scale - 0.5).reshape(7, 10, 2)
-    reference, _ = refine(big, start)
+    reference, _, _ = refine(big, start)
+    reference, _ = remove_colour_offset(reference, np.arange(70), board)   # as detect does
     assert np.abs(det.corners_px - reference).max() < 0.05
     assert np.abs(det.corners_px - start.reshape(-1, 2)).max() < 1.0   # and it is the same board
 

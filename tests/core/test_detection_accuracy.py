@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
-from bench_detection import accuracy_table, real_sets  # noqa: E402
+from bench_corner_accuracy import accuracy_table, real_sets  # noqa: E402
 
 TOLERANCE = 1.01
 
@@ -28,7 +28,7 @@ def table():
 @pytest.mark.slow
 @pytest.mark.parametrize("label", [s[0] for s in real_sets()])
 def test_camsensor_corners_at_least_as_accurate_as_the_best_alternative(table, label):
-    rows = {name: (su, sv) for lab, name, su, sv, _, _ in table if lab == label}
+    rows = {name: (su, sv) for lab, name, su, sv, *_ in table if lab == label}
     ours = rows.pop("camsensor")
     rows.pop("unrefined")
     assert len(rows) == 7 + 4

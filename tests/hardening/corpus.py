@@ -85,8 +85,8 @@ CASES = [
     Case("no_board", "a gray picture with no board", f"detection not_found '{NO_BOARD}'",
          "the same per-image reason"),
     Case("wrong_grid", "9x6 images in a session declared 8x6",
-         "detection not_found 'no chessboard of 8x6 inner corners found, though chessboard squares are visible: "
-         "check the board size (...)'; the analysis fails 'only 0 usable image(s) (need at least 3): ...'",
+         "detection not_found 'board found but with a different grid: it has about 9x6 inner corners, not 8x6; "
+         "check the board size (...)'; the analysis fails 'the board has about 9x6 inner corners, not 8x6: ...'",
          "the same; exit 2"),
     Case("blurred", "a board blurred with a 12 px Gaussian", f"detection not_found '{NO_BOARD}'",
          "the same per-image reason"),

@@ -307,8 +307,8 @@ def test_wrong_grid_size_fails_and_says_why(analysed):
     done, _ = analysed
     status = done["wrong_grid"]
     assert status["state"] == "failed"
-    assert status["message"].startswith("only 0 usable image(s) (need at least 3): 3 x no chessboard of 8x6 inner "
-                                        "corners found, though chessboard squares are visible"), status["message"]
+    # the board's size measured in the images (the corpus renders 9x6 boards)
+    assert status["message"].startswith("the board has about 9x6 inner corners, not 8x6: "), status["message"]
 
 
 def test_fewer_than_three_included_images_is_a_409(client, world, unchanged):

@@ -124,9 +124,8 @@ def test_runs_that_cannot_work_end_with_one_line_and_exit_2(tmp_path):
         assert code == 2 and "Traceback" not in err, (case, err)
         last = err.strip().splitlines()[-1]
         expected = runs[case][1]
-        if expected is None:   # wrong grid: the reason per image, summed up
-            assert last.startswith("camsensor: error: only 0 usable image(s) (need at least 3): 4 x no chessboard "
-                                   "of 8x6 inner corners found, though chessboard squares are visible"), last
+        if expected is None:   # wrong grid: the board's size measured in the images (the corpus renders 9x6)
+            assert last.startswith("camsensor: error: the board has about 9x6 inner corners, not 8x6: "), last
         else:
             assert last == f"camsensor: error: {expected}", case
         assert len(err.strip().splitlines()) == 1, (case, err)   # --quiet: that one line only

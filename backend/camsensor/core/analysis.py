@@ -16,7 +16,9 @@ from .special import gammaincinv   # chi2.ppf(q, dof) = 2 gammaincinv(dof / 2, q
                                       # computes it; not scipy.stats: its import costs seconds
 
 from .board import BoardSpec
+from .board_size import check_board_size, check_plausible_camera
 from .calibration import View, calibrate
+from .colour_offset import colour_offset_figure
 from .detection import Detection
 from .group_stats import group_statistics
 from .normality import henze_zirkler_test
@@ -135,6 +137,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     session_index = _check_sessions(sessions, images)
 
     report("select images", 0.0)
+    check_board_size(board, [img.detection for img in images])   # a wrong board size is refused
     image_rows, used = _select_images(images, options)
     if len(used) < MIN_IMAGES:
         raise ValueError(_too_few_images_message(image_rows, len(used)))
@@ -147,6 +150,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
                             fix_aspect_ratio=options.fix_aspect_ratio, fix=options.fix,
                             board_warp=options.board_warp,
                             progress=lambda f: report("calibrate", 0.05 + 0.55 * float(f)))
+    check_plausible_camera(calibration.camera, board, [img.detection for img in images], options.fix_aspect_ratio)
     if calibration.board_warp is not None:   # residuals against the board as calibrated (bent)
         views = [View(v.name, calibration.board_points_m(v.object_points_m), v.image_points_px, v.ids)
                  for v in views]
@@ -156,6 +160,8 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
                                 leverage=calibration.leverage)
     measured = measured_groups(corners.range_m, bin_edges_m(corners.range_m, options.range_bins))
     outlier = flag_outliers_by_range(corners.residual_px, [g.index for g in measured], options.outlier_k)
+    colour = colour_offset_figure(corners.residual_px, corners.corner_id, corners.view_index, board,
+                                  [img.detection.colour_offset_px for img in used])
     _fill_image_rows(image_rows, used, calibration, corners, outlier)
 
     report("statistics", 0.7)
@@ -235,7 +241,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         calibration=calibration, options=options, images=image_rows,
         groups=[_strip_plot_data(s) for s in stats], range_model=range_model,
         inputs=inputs or {"board": board.to_dict(), "sessions": [_session_dict(s) for s in sessions]},
-        trust=trust.model_keys,
+        trust={**trust.model_keys, "colour_offset": colour},
     )
     report("done", 1.0)
     return {
@@ -250,6 +256,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         "fit_source": fit_source,
         "range_plot": _range_plot(stats, sigmas, fit_source, range_model, sensor_model["range_model"]),
         "warnings": warnings,
+        "colour_offset": colour,   # the corners' colour-class offset (core/colour_offset.py)
         # per-image sums of the leverage-corrected residuals of every group ("tag:<label>",
         # "measured:<label>"): what core/compare.py resamples
         "image_sums": noise_sums.to_dict(),

@@ -10,10 +10,10 @@ import math
 import numpy as np
 
 from .board import BoardSpec
-from .chessboard_search import sb_flags, why_not_found, wrong_size_message
+from .chessboard_search import NotFound, sb_flags, why_not_found, wrong_size_message
 from .corner_grid import extend_grid, grid_square_px, id_grid, spacing_linf
 from .corner_refinement import SADDLE_WINDOW_FRACTION, refine
-from .grid_checks import sample_mean
+from .grid_checks import measured_board_size, sample_mean
 from .opencv import cv2
 
 MIN_BORDER_CORNERS = 4
@@ -30,25 +30,25 @@ def padded_for_search(search: np.ndarray, scale: float) -> tuple[np.ndarray, flo
 
 def refine_near_border(image, corners_px, ids, board):
     """`refine` for corners of `board` (`ids`), keeping only those whose refinement window
-    (at least 2 px half-size) fits inside the image. Returns (corners, ids, square_px) or
-    (None, None, None)."""
+    (at least 2 px half-size) fits inside the image. Returns (corners, ids, square_px, window half-size px) or
+    (None, None, None, None)."""
     h, w = image.shape
     grid = id_grid(corners_px, ids, board)
     spacing = spacing_linf(grid)
     finite = np.isfinite(spacing)
     if not finite.any():
-        return None, None, None
+        return None, None, None, None
     half = max(2, int(SADDLE_WINDOW_FRACTION * spacing[finite].min()))
     margin = np.minimum(np.minimum(grid[..., 0], w - 1 - grid[..., 0]), np.minimum(grid[..., 1], h - 1 - grid[..., 1]))
     with np.errstate(invalid="ignore"):
         grid[~(margin >= half + 1)] = np.nan                    # the window must not reach past the border
     keep = np.isfinite(grid).all(axis=2).ravel()
     if keep.sum() < MIN_BORDER_CORNERS:
-        return None, None, None
-    refined, square_px = refine(image, grid)
+        return None, None, None, None
+    refined, square_px, half = refine(image, grid)
     if refined is None:
-        return None, None, None
-    return refined, np.flatnonzero(keep), square_px
+        return None, None, None, None
+    return refined, np.flatnonzero(keep), square_px, half
 
 
 def cut_sides(image_shape, grid: np.ndarray, margin_px: float) -> dict:
@@ -92,43 +92,65 @@ def border_message(image, corners_px, board, n_visible) -> str:
             f"corners visible")
 
 
-def partial_chessboard(image, padded, scale, offset, board):
-    """A chessboard partly out of frame: findChessboardCornersSB(CALIB_CB_LARGER) returns the
-    visible grid; it is placed on the board when exactly one placement fits (see
-    `place_partial_grid`). Returns (corners (N, 2), ids (N,), square_px), or the reason why not
-    (a sentence)."""
-    cols, rows = board.cols, board.rows
+def visible_grid(padded: np.ndarray, scale: float, offset: float) -> np.ndarray | None:
+    """The chessboard grid (r, c, 2) findChessboardCornersSB(CALIB_CB_LARGER) sees in `padded`
+    (`padded_for_search`'s copy, `offset` its padding), at full resolution: the largest grid of
+    any size it finds, part of the board when the board leaves the image; None when none."""
     try:
-        ok, corners, meta = cv2.findChessboardCornersSBWithMeta(
-            padded, (3, 3), flags=cv2.CALIB_CB_LARGER | sb_flags())
+        ok, corners, meta = cv2.findChessboardCornersSBWithMeta(padded, (3, 3), flags=cv2.CALIB_CB_LARGER | sb_flags())
     except cv2.error:
-        ok, meta = False, None
+        return None
     if not ok or meta is None or corners is None:
-        return why_not_found(padded, cols, rows)
+        return None
     r, c = meta.shape
-    grid = corners.reshape(r, c, 2).astype(np.float64)
-    grid = (grid + 0.5) / scale - 0.5 - offset
-    if not (max(r, c) <= max(rows, cols) and min(r, c) <= min(rows, cols)):
-        return wrong_size_message(cols, rows)
+    return (corners.reshape(r, c, 2).astype(np.float64) + 0.5) / scale - 0.5 - offset
+
+
+def larger_than_board(grid: np.ndarray | None, board: BoardSpec) -> bool:
+    """Is the visible grid (`visible_grid`) larger than the board in either direction?"""
+    if grid is None:
+        return False
+    r, c = grid.shape[:2]
+    return not (max(r, c) <= max(board.rows, board.cols) and min(r, c) <= min(board.rows, board.cols))
+
+
+def partial_chessboard(image: np.ndarray, grid: np.ndarray | None, padded: np.ndarray, board: BoardSpec):
+    """A chessboard partly out of frame, from its visible grid (`visible_grid`): placed on the
+    board when exactly one placement fits (see `place_partial_grid`). Returns (corners (N, 2),
+    ids (N,), square_px, window half-size px), or NotFound (with the whole pattern's size when the visible grid is
+    larger than the board)."""
+    cols, rows = board.cols, board.rows
+    if grid is None:
+        return NotFound(why_not_found(padded, cols, rows))
+    if larger_than_board(grid, board):
+        return NotFound(wrong_size_message(cols, rows), measured_board_size(image, grid, board))
+    r, c = grid.shape[:2]
     square_px = grid_square_px(grid)
     n_visible = r * c
     where = border_message(image, grid.reshape(-1, 2), board, n_visible)
     if (r, c) in ((rows, cols), (cols, rows)):
-        return (f"board of {cols}x{rows} found by the partial-board search only; its corners are "
-                f"too close to the image border to refine")
+        if measured_board_size(image, grid, board) is None:            # not a clean checkerboard grid
+            return NotFound(why_not_found(padded, cols, rows))
+        return NotFound(f"board of {cols}x{rows} found by the partial-board search only; its corners are "
+                        f"too close to the image border to refine")
     placed = place_partial_grid(image, grid, square_px, board)
-    if placed == 0:   # no cut of this board by the border looks like that: not a partial view at all
-        return why_not_found(padded, cols, rows)
+    if placed == 0:
+        # no cut of this board by the border looks like that: not a partial view of it. A clean
+        # checkerboard of another size, measured whole, is then what the image shows.
+        seen = measured_board_size(image, grid, board)
+        if seen is not None and sorted(seen) != sorted((cols, rows)):
+            return NotFound(wrong_size_message(cols, rows), seen)
+        return NotFound(why_not_found(padded, cols, rows))
     if isinstance(placed, int):
         symmetric = " (a board with columns + rows even looks the same turned by 180 degrees)"
-        return (f"{where}; which corners these are cannot be told from the visible part"
-                f"{symmetric if (cols + rows) % 2 == 0 else ''}: keep the whole board in view")
+        return NotFound(f"{where}; which corners these are cannot be told from the visible part"
+                        f"{symmetric if (cols + rows) % 2 == 0 else ''}: keep the whole board in view")
     flat, ids = placed
     order = np.argsort(ids)
-    corners_px, ids_kept, square_px = refine_near_border(image, flat[order], ids[order], board)
+    corners_px, ids_kept, square_px, half = refine_near_border(image, flat[order], ids[order], board)
     if corners_px is None:
-        return f"{where}; its corners could not be refined"
-    return corners_px, ids_kept, square_px
+        return NotFound(f"{where}; its corners could not be refined")
+    return corners_px, ids_kept, square_px, half
 
 
 def place_partial_grid(image, grid, square_px, board):

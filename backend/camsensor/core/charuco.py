@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .board import BoardSpec
+from .chessboard_search import NotFound
 from .corner_grid import id_grid
 from .corner_refinement import refine
 from .opencv import cv2
@@ -22,7 +23,7 @@ def charuco_detector(board: BoardSpec, legacy: bool):
 
 def find_charuco(image, search, scale, board):
     """The refined corners of a ChArUco `board` found in `search` (`image` reduced by `scale`):
-    (corners (N, 2), ids (N,) ascending, square_px), or the reason why not (a sentence)."""
+    (corners (N, 2), ids (N,) ascending, square_px, window half-size px), or NotFound."""
     # OpenCV >= 4.6 prints boards with a black square at the top-left; older versions
     # (the "legacy pattern") differ only when squares_y is even. Try both then.
     best = (None, None, 0)
@@ -35,8 +36,8 @@ def find_charuco(image, search, scale, board):
             break
     corners, ids, n = best
     if n < MIN_CHARUCO_CORNERS:
-        return (f"ChArUco board {board} not found: {n} corners identified, at least "
-                f"{MIN_CHARUCO_CORNERS} needed (check the dictionary, sizes and that the board is in view)")
+        return NotFound(f"ChArUco board {board} not found: {n} corners identified, at least "
+                        f"{MIN_CHARUCO_CORNERS} needed (check the dictionary, sizes and that the board is in view)")
     ids = ids.reshape(-1).astype(int)
     corners = (corners.reshape(-1, 2).astype(np.float64) + 0.5) / scale - 0.5
     grid = id_grid(corners, ids, board)
@@ -45,8 +46,8 @@ def find_charuco(image, search, scale, board):
     # u/v is 0.238/0.169 px with it, 0.260/0.194 capped inside the margin, and
     # 0.244/0.177 with OpenCV's own ChArUco corners (the Gaussian weights keep the
     # marker edges' pull small).
-    refined, square_px = refine(image, grid)
+    refined, square_px, half = refine(image, grid)
     if refined is None:
-        return "ChArUco board found but its corners could not be refined"
+        return NotFound("ChArUco board found but its corners could not be refined")
     order = np.sort(ids)
-    return refined, order, square_px
+    return refined, order, square_px, half

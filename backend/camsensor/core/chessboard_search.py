@@ -4,11 +4,25 @@ findChessboardCornersSB), and saying why when none is found.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .corner_grid import grid_square_px
-from .grid_checks import MAX_IRREGULARITY, canonical_grid, grid_extension, irregularity
+from .grid_checks import canonical_grid
 from .opencv import cv2
+
+
+@dataclass(frozen=True)
+class NotFound:
+    """Why a search found no board: `reason` a sentence for the user; `board_seen` (cols, rows)
+    when a checker pattern of another size was measured in the image."""
+
+    reason: str
+    board_seen: tuple[int, int] | None = None
+
+
+DETECTORS = {"auto": ("classic", "sb"), "classic": ("classic",), "sb": ("sb",)}
 
 
 def classic_flags() -> int:   # functions, not constants: cv2 is imported on first use
@@ -19,13 +33,12 @@ def sb_flags() -> int:
     return cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
 
 
-def find_chessboards(search, scale, board, method, problems):
-    """Yield (grid (rows, cols, 2) at full resolution in canonical order, unrefined; detector name)
-    for each detector of `method` that finds a grid passing the checks; append a sentence to
-    `problems` for each grid that fails them."""
+def locate_grids(search: np.ndarray, scale: float, board, method: str):
+    """Yield (detector name, grid (rows, cols, 2) at full resolution in canonical order,
+    unrefined) for each of `method`'s detectors that finds a grid of the board's size in
+    `search` (the image reduced by `scale`); the checks are the caller's."""
     cols, rows = board.cols, board.rows
-    order = {"auto": ("classic", "sb"), "classic": ("classic",), "sb": ("sb",)}[method]
-    for detector in order:
+    for detector in DETECTORS[method]:
         if detector == "classic":
             ok, corners = cv2.findChessboardCorners(search, (cols, rows), flags=classic_flags())
         else:
@@ -33,19 +46,8 @@ def find_chessboards(search, scale, board, method, problems):
         if not ok or corners is None:
             continue
         grid = corners.reshape(rows, cols, 2).astype(np.float64)
-        if irregularity(grid) > MAX_IRREGULARITY:
-            problems.append(f"board found but its {cols}x{rows} grid is irregular ({detector} detector): check "
-                            f"the board size (inner corners, as OpenCV counts them: columns x rows)")
-            continue
-        square_px = grid_square_px(grid)
-        extra = grid_extension(search, grid, square_px)
-        if extra is not None:
-            problems.append(
-                f"board found but with a different grid: it has about {cols + extra[0]}x{rows + extra[1]} "
-                f"inner corners, not {cols}x{rows}; check the board size (inner corners, as OpenCV counts them: columns x rows)")
-            continue
-        grid = canonical_grid(search, grid, square_px)
-        yield (grid + 0.5) / scale - 0.5, detector
+        grid = canonical_grid(search, grid, grid_square_px(grid))
+        yield detector, (grid + 0.5) / scale - 0.5
 
 
 def wrong_size_message(cols, rows) -> str:

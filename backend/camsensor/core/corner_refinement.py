@@ -26,7 +26,8 @@ from .opencv import cv2
 # 0.2 -> 0.116/0.117, 0.25 -> 0.115/0.116, 0.3 -> 0.116/0.116, 0.35 -> 0.117/0.117;
 # 0.2 keeps a margin from the neighbouring corners.
 SADDLE_WINDOW_FRACTION = 0.2
-SUBPIX_WINDOW_FRACTION = 0.3   # the cornerSubPix restart for corners the saddle fit rejects
+SADDLE_COARSE_FRACTION = 0.4   # the first restart of a corner the fit rejects or moves past its window
+SUBPIX_WINDOW_FRACTION = 0.3   # the cornerSubPix restart for corners the saddle fit still rejects
 REFINE_AGREE_PX = 1.0          # saddle fit vs that cornerSubPix restart: further apart, keep cornerSubPix
 
 _FIT_CACHE: dict[int, np.ndarray] = {}
@@ -54,6 +55,50 @@ def saddle_operator(half: int) -> np.ndarray:
     return _FIT_CACHE[half]
 
 
+def window_fit(image: np.ndarray, points_px: np.ndarray, half: int, derivatives: bool = False):
+    """(N, 5) coefficients (a, b, c, d, e) of the quadratic fitted (`saddle_operator`) to the
+    (2 half + 1)^2 window sampled bilinearly around each point (N, 2); offsets from the point.
+    derivatives: also their change per pixel of window shift in u and in v ((N, 5) each), the
+    bilinear sampling's own slope (the window moved across one pixel)."""
+    B = saddle_operator(half)
+    h, w = image.shape
+    span = np.arange(-half, half + 2)                                   # the patch's rows/columns around floor(p)
+    base = np.floor(points_px).astype(np.int64)
+    g = points_px - base                                                # (gx, gy), the same for the whole window
+    if (base.min() >= half and (base[:, 0] + half + 1).max() < w and (base[:, 1] + half + 1).max() < h):
+        flat_offsets = (span[:, None] * w + span[None, :]).ravel()
+        patch = image.ravel()[(base[:, 1] * w + base[:, 0])[:, None] + flat_offsets[None]]
+    else:   # near the border: clamp (the fit then rejects or ignores the repeated pixels)
+        ys = np.clip(base[:, 1:] + span[None], 0, h - 1)[:, :, None]
+        xs = np.clip(base[:, :1] + span[None], 0, w - 1)[:, None, :]
+        patch = image[ys, xs].reshape(len(points_px), -1)
+    shifted = _product(patch.astype(np.float64), B).reshape(len(points_px), 4, 5)
+    coef = np.einsum("nk,nkc->nc", bilinear_weights(g), shifted)
+    if not derivatives:
+        return coef
+    gx, gy = g[:, 0], g[:, 1]
+    dw_du = np.stack([-(1 - gy), 1 - gy, -gy, gy], 1)
+    dw_dv = np.stack([-(1 - gx), -gx, 1 - gx, gx], 1)
+    return coef, np.einsum("nk,nkc->nc", dw_du, shifted), np.einsum("nk,nkc->nc", dw_dv, shifted)
+
+
+def _product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b in blocks of rows small enough that OpenBLAS runs each on this thread: above about
+    0.5 M multiply-adds it starts its own threads, which on a busy machine wait for a core (0.12 ms
+    became 26 ms for 156 corners in a 15x15 window at load 10)."""
+    rows = max(1, 250_000 // max(1, b.shape[0] * b.shape[1]))
+    if len(a) <= rows:
+        return a @ b
+    return np.concatenate([a[i:i + rows] @ b for i in range(0, len(a), rows)])
+
+
+def bilinear_weights(g: np.ndarray) -> np.ndarray:
+    """(N, 4) weights of the integer patch shifted by (0,0), (0,1), (1,0), (1,1) for fractional
+    positions g (N, 2) = (gx, gy): `saddle_operator`'s order."""
+    return np.stack([(1 - g[:, 0]) * (1 - g[:, 1]), g[:, 0] * (1 - g[:, 1]),
+                     (1 - g[:, 0]) * g[:, 1], g[:, 0] * g[:, 1]], 1)
+
+
 def saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterations: int = 10):
     """Move each corner to the saddle point of a quadratic fitted to the image around it.
 
@@ -65,29 +110,14 @@ def saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iteratio
     the same corners). Returns (corners (N, 2), ok (N,)); a corner is not ok when the
     fit is not a saddle or its saddle leaves the window.
     """
-    B = saddle_operator(half)
     h, w = image.shape
-    span = np.arange(-half, half + 2)                                   # the patch's rows/columns around floor(p)
-    flat_offsets = (span[:, None] * w + span[None, :]).ravel()
-    pixels = image.ravel()
     p = corners_px.astype(np.float64).copy()
     ok = np.ones(len(p), bool)
     active = np.arange(len(p))            # corners still moving; the others are done
     for _ in range(iterations):
         if active.size == 0:
             break
-        q = p[active]
-        base = np.floor(q).astype(np.int64)
-        g = q - base                                                    # (gx, gy), the same for the whole window
-        if (base.min() >= half and (base[:, 0] + half + 1).max() < w and (base[:, 1] + half + 1).max() < h):
-            patch = pixels[(base[:, 1] * w + base[:, 0])[:, None] + flat_offsets[None]]
-        else:   # near the border: clamp (the fit then rejects or ignores the repeated pixels)
-            ys = np.clip(base[:, 1:] + span[None], 0, h - 1)[:, :, None]
-            xs = np.clip(base[:, :1] + span[None], 0, w - 1)[:, None, :]
-            patch = image[ys, xs].reshape(len(q), -1)
-        weights = np.stack([(1 - g[:, 0]) * (1 - g[:, 1]), g[:, 0] * (1 - g[:, 1]),
-                            (1 - g[:, 0]) * g[:, 1], g[:, 0] * g[:, 1]], 1)
-        coef = np.einsum("nk,nkc->nc", weights, (patch.astype(np.float64) @ B).reshape(len(q), 4, 5))
+        coef = window_fit(image, p[active], half)
         a, b, c, d, e = coef.T
         det = 4 * a * c - b * b
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -132,18 +162,19 @@ def refine(image: np.ndarray, grid: np.ndarray):
     corner to its nearest grid neighbour), so no window reaches a neighbouring corner.
     A corner the fit rejects, or moves by more than its half-window (the start lay
     outside the window around the true corner, so the fit may have walked to another
-    point), is started again from cv2.cornerSubPix in a larger window
-    (`SUBPIX_WINDOW_FRACTION` of the spacing) and fitted again; if the two still
-    disagree by more than `REFINE_AGREE_PX` the cornerSubPix value is kept.
+    point), is fitted again in a window of `SADDLE_COARSE_FRACTION` of the spacing and then
+    in the normal one; one that still does not settle is started from cv2.cornerSubPix in a
+    larger window (`SUBPIX_WINDOW_FRACTION` of the spacing) and fitted again; if the two
+    still disagree by more than `REFINE_AGREE_PX` the cornerSubPix value is kept.
 
-    Returns (corners (N, 2) of the present corners in row-major order, square_px), or
-    (None, None) when fewer than half of the corners refine.
+    Returns (corners (N, 2) of the present corners in row-major order, square_px, the window
+    half-size in px), or (None, None, None) when fewer than half of the corners refine.
     """
     present = np.isfinite(grid).all(axis=2).ravel()
     spacing = spacing_linf(grid).ravel()[present]
     finite = np.isfinite(spacing)
     if not finite.any():
-        return None, None
+        return None, None, None
     # One window per image from its smallest spacing (a window that reaches a neighbouring
     # corner or a ChArUco marker biases the fit, a smaller one only averages less noise).
     # Measured against per-corner windows (0.2 x each corner's own spacing): left 0.115/0.116
@@ -155,10 +186,22 @@ def refine(image: np.ndarray, grid: np.ndarray):
     redo = ~ok | (np.abs(corners - start).max(axis=1) > halves)
     if redo.any():
         if redo.sum() > 0.5 * len(redo):
-            return None, None
+            return None, None, None
+        # First a saddle fit in a window twice as large (it reaches a start up to ~0.4 of the
+        # spacing off: the classic detector's corners are 2-3 px off on blurred 14 px squares,
+        # where cornerSubPix is pulled further off), then the fit in the normal window.
+        wide_halves = np.maximum(2, (SADDLE_COARSE_FRACTION * spacing[redo]).astype(int))
+        wide, ok_wide = saddle_refine_windows(image, start[redo], wide_halves)
+        fine, ok_fine = saddle_refine_windows(image, wide, halves[redo])
+        settled = ok_wide & ok_fine & (np.abs(fine - wide).max(axis=1) <= halves[redo])
+        corners[np.flatnonzero(redo)[settled]] = fine[settled]
+        redo[np.flatnonzero(redo)[settled]] = False
+    if redo.any():
+        # Still not: cornerSubPix in a larger window, then the fit; if the two disagree the
+        # cornerSubPix value is kept.
         sub_halves = np.maximum(2, (SUBPIX_WINDOW_FRACTION * spacing[redo]).astype(int))
         coarse = subpix_windows(image, start[redo], sub_halves)
         fine, ok_fine = saddle_refine_windows(image, coarse, halves[redo])
         agree = ok_fine & (np.abs(fine - coarse).max(axis=1) <= REFINE_AGREE_PX)
         corners[redo] = np.where(agree[:, None], fine, coarse)
-    return corners, grid_square_px(grid)
+    return corners, grid_square_px(grid), int(halves[0])

@@ -29,10 +29,14 @@ import numpy as np
 
 from camsensor.core.board import BoardSpec
 
-from .board_border import padded_for_search, partial_chessboard, refine_near_border
+from .board_border import larger_than_board, padded_for_search, partial_chessboard, refine_near_border, visible_grid
 from .charuco import find_charuco
-from .chessboard_search import find_chessboards
+from .chessboard_search import NotFound, locate_grids
+from .colour_offset import remove_colour_offset
+from .corner_grid import id_grid
 from .corner_refinement import refine
+from .corner_uncertainty import corner_covariances, corner_noise_gray2, widest_consistent_window
+from .grid_checks import MAX_IRREGULARITY, chessboard_grid_problem, irregularity
 from .opencv import cv2
 
 __all__ = [
@@ -57,10 +61,25 @@ class Detection:
     ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))   # (N,) board corner ids, ascending
     detector: str | None = None              # "classic" | "sb" | "charuco" | "given"
     square_px: float | None = None           # smallest neighbouring-corner distance (px)
+    # (cols, rows) inner corners of the checker pattern measured around a grid that is part of a
+    # larger board (a wrong board size); None when not measured
+    board_seen: tuple[int, int] | None = None
+    # (u, v) px the detector subtracted: the offset between the two colour classes of corners
+    # (colour_offset.py); None when not estimated (given corners, too few corners)
+    colour_offset_px: tuple[float, float] | None = None
+    # (N, 3) [var_u, cov_uv, var_v] px^2 of each corner from the image noise (corner_uncertainty.py);
+    # None when not estimated (given corners, no measurable noise)
+    corner_cov_px2: np.ndarray | None = None
 
     def __post_init__(self):
         self.corners_px = np.asarray(self.corners_px, dtype=np.float64).reshape(-1, 2)
         self.ids = np.asarray(self.ids, dtype=int).reshape(-1)
+        if self.board_seen is not None:
+            self.board_seen = (int(self.board_seen[0]), int(self.board_seen[1]))
+        if self.corner_cov_px2 is not None:
+            self.corner_cov_px2 = np.asarray(self.corner_cov_px2, dtype=np.float64).reshape(-1, 3)
+            if len(self.corner_cov_px2) != len(self.ids):
+                raise ValueError(f"{len(self.corner_cov_px2)} corner covariances for {len(self.ids)} corners")
         if self.image_size_px is not None:
             self.image_size_px = (int(self.image_size_px[0]), int(self.image_size_px[1]))
 
@@ -78,6 +97,11 @@ class Detection:
             "ids": [int(i) for i in self.ids],
             "detector": self.detector,
             "square_px": None if self.square_px is None else float(self.square_px),
+            "board_seen": None if self.board_seen is None else list(self.board_seen),
+            "colour_offset_px": None if self.colour_offset_px is None else [float(v) for v in self.colour_offset_px],
+            # 4 significant digits: a variance's own sampling error is far larger
+            "corner_cov_px2": None if self.corner_cov_px2 is None else
+            [[float(f"{v:.4g}") for v in row] for row in self.corner_cov_px2],
         }
 
     @classmethod
@@ -90,13 +114,31 @@ class Detection:
             raise ValueError(f"cached detection has {len(corners)} corners but {ids.size} ids")
         size = d.get("image_size_px")
         square = d.get("square_px")
+        seen, colour, cov = d.get("board_seen"), d.get("colour_offset_px"), d.get("corner_cov_px2")
         return cls(str(d.get("name", "")), bool(d["found"]), d.get("reason"),
                    None if size is None else (int(size[0]), int(size[1])), corners, ids,
-                   d.get("detector"), None if square is None else float(square))
+                   d.get("detector"), None if square is None else float(square),
+                   None if seen is None else (int(seen[0]), int(seen[1])),
+                   None if colour is None else (float(colour[0]), float(colour[1])),
+                   None if cov is None else np.asarray(cov, dtype=np.float64).reshape(-1, 3))
 
 
-def _failed(name, reason, size=None, detector=None) -> Detection:
-    return Detection(name, False, reason, size, detector=detector)
+def _found(image, name, size, board, refined, detector) -> Detection:
+    """The Detection of refined corners (corners, ids, square_px, window half-size), with the
+    colour-class offset removed (colour_offset.py), each corner's covariance and the widest window
+    the noise allows (corner_uncertainty.py)."""
+    corners_px, ids, square_px, half = refined
+    cov_px2, noise_gray2 = None, corner_noise_gray2(image, corners_px, ids, board, square_px)
+    if noise_gray2 is not None:
+        cov_px2 = corner_covariances(image, corners_px, half, noise_gray2)
+        corners_px, cov_px2, half = widest_consistent_window(image, corners_px, ids, board, half, cov_px2, noise_gray2)
+    corners_px, colour_offset_px = remove_colour_offset(corners_px, ids, board)
+    return Detection(name, True, None, size, corners_px, ids, detector, square_px,
+                     colour_offset_px=colour_offset_px, corner_cov_px2=cov_px2)
+
+
+def _failed(name, reason, size=None, detector=None, board_seen=None) -> Detection:
+    return Detection(name, False, reason, size, detector=detector, board_seen=board_seen)
 
 
 def duplicate_detection(name: str, first_name: str) -> Detection:
@@ -384,35 +426,90 @@ def detect(image: np.ndarray, board: BoardSpec, name: str = "", method: str = "a
 
     if board.type == "charuco":
         found = find_charuco(image, search, scale, board)
-        if isinstance(found, str):
-            return _failed(name, found, size)
-        return Detection(name, True, None, size, *found[:2], "charuco", found[2])
+        if isinstance(found, NotFound):
+            return _failed(name, found.reason, size)
+        return _found(image, name, size, board, found, "charuco")
     return _detect_chessboard(image, search, scale, board, name, size, method)
 
 def _detect_chessboard(image, search, scale, board, name, size, method) -> Detection:
-    problems = []
-    for grid, detector in find_chessboards(search, scale, board, method, problems):
-        corners_px, square_px = refine(image, grid)
-        if corners_px is None:
-            problems.append(f"board found but its corners could not be refined ({detector} detector)")
-            continue
-        return Detection(name, True, None, size, corners_px, np.arange(board.n_corners), detector, square_px)
-    if problems:
-        return _failed(name, problems[0], size)
-    # Not found: perhaps the board's outer squares are cut by the image border (OpenCV's
-    # detectors need the outer squares closed). Search again on a copy padded with the
-    # board's light colour; the corners come back to the image's own pixel frame.
-    padded, offset = padded_for_search(search, scale)
-    for grid, detector in find_chessboards(padded, scale, board, method, problems):
-        corners_px, ids, square_px = refine_near_border(image, (grid - offset).reshape(-1, 2),
-                                                        np.arange(board.n_corners), board)
-        if corners_px is None:
-            break
-        # All corners located, with canonical ids; those too close to the border for a
-        # refinement window are left out (the detection is then partial, like a ChArUco one).
-        return Detection(name, True, None, size, corners_px, ids, detector, square_px)
-    # Still not found: a board partly out of frame.
-    found = partial_chessboard(image, padded, scale, offset, board)
-    if isinstance(found, str):
-        return _failed(name, found, size)
-    return Detection(name, True, None, size, *found[:2], "sb-partial", found[2])
+    """Each of `method`'s detectors on the image, then on a copy padded with the board's light
+    colour (outer squares cut by the image border close again), then the partial-board search:
+    the first grid that refines and passes the checks on its refined corners wins. A grid that
+    fails them does not end the search (the classic detector's unrefined corners can be more
+    than a pixel off on a board whose outer squares touch the border, while the board is fine);
+    only a measured larger board does, and the reason then names its size."""
+    tried = _Tried(board)
+    padded, offset, visible = None, 0.0, None
+    for stage in ("image", "padded"):
+        if stage == "padded":
+            padded, offset = padded_for_search(search, scale)
+            if tried.failures:
+                # a grid was found and failed its checks: first see whether the image shows a
+                # larger board (then nothing else can succeed, and the reason names its size)
+                visible = visible_grid(padded, scale, offset)
+                if larger_than_board(visible, board):
+                    break
+        for detector, grid in locate_grids(search if stage == "image" else padded, scale, board, method):
+            found = _checked(image, grid - offset, board, near_border=stage == "padded")
+            if not isinstance(found, str):
+                return _found(image, name, size, board, found, detector)
+            tried.failed(detector, stage, found)
+            if tried.board_seen:                     # the pattern goes on beyond the grid: wrong size
+                return _failed(name, tried.reason(), size, board_seen=tried.board_seen)
+    if visible is None:
+        visible = visible_grid(padded, scale, offset)
+    found = partial_chessboard(image, visible, padded, board)
+    if isinstance(found, NotFound):
+        return _failed(name, tried.reason(found.reason, found.board_seen), size, board_seen=found.board_seen)
+    return _found(image, name, size, board, found, "sb-partial")
+
+
+def _checked(image, grid, board, near_border: bool):
+    """Refine a located grid (rows, cols, 2) and check it on its refined corners: (corners,
+    ids, square_px, window half-size px), or what is wrong with it (a phrase; "larger AxB" for a board that continues
+    beyond the grid). near_border: keep only the corners whose refinement window fits inside
+    the image (`refine_near_border`)."""
+    if near_border:
+        corners, ids, square_px, half = refine_near_border(image, grid.reshape(-1, 2), np.arange(board.n_corners),
+                                                           board)
+    else:
+        (corners, square_px, half), ids = refine(image, grid), np.arange(board.n_corners)
+    if corners is None:
+        return "its corners could not be refined"
+    refined = id_grid(corners, ids, board)
+    irregular = irregularity(refined)
+    if irregular > MAX_IRREGULARITY:
+        return f"its {board.cols}x{board.rows} grid is irregular even after refinement ({irregular:.2f})"
+    problem, extra = chessboard_grid_problem(image, refined, square_px)
+    if problem is not None:
+        return problem
+    if extra is not None:
+        return f"larger {board.cols + extra[0]}x{board.rows + extra[1]}"
+    return corners, ids, square_px, half
+
+
+class _Tried:
+    """What the chessboard search tried and why each grid failed, for the reason of a board not found."""
+
+    def __init__(self, board: BoardSpec):
+        self.board, self.failures, self.board_seen = board, [], None
+
+    def failed(self, detector: str, stage: str, problem: str) -> None:
+        if problem.startswith("larger "):
+            self.board_seen = tuple(int(v) for v in problem.split()[1].split("x"))
+        where = " on a padded copy" if stage == "padded" else ""
+        self.failures.append(f"{problem} ({detector} detector{where})")
+
+    def reason(self, last: str = "", board_seen: tuple[int, int] | None = None) -> str:
+        cols, rows = self.board.cols, self.board.rows
+        size_hint = "check the board size (inner corners, as OpenCV counts them: columns x rows)"
+        seen = self.board_seen or board_seen
+        if seen:
+            return (f"board found but with a different grid: it has about {seen[0]}x{seen[1]} "
+                    f"inner corners, not {cols}x{rows}; {size_hint}")
+        if not self.failures or "check the board size" in last:
+            return last           # nothing found at all, or a visible grid of another size
+        # a board was found and failed its checks: the size was not at fault, say what was tried
+        return (f"board found but {self.failures[0]}; also tried: "
+                f"{'; '.join(self.failures[1:] + ['the partial-board search (nothing placed)'])}. The corners "
+                f"do not form a clean checkerboard grid (blur, glare, a bent or partly hidden board?)")

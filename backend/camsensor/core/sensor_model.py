@@ -42,7 +42,8 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
     """Assemble the sensor-model document from the pipeline's stage outputs.
 
     trust: {"systematic_fraction", "validation", "projection_uncertainty"} (trust.py), added as
-    calibration.systematic_fraction and top-level validation / projection_uncertainty."""
+    calibration.systematic_fraction and top-level validation / projection_uncertainty, and
+    "colour_offset" (colour_offset.py), added as calibration.colour_offset."""
     camera = calibration.camera
     names = list(camera.param_names)
     doc = {
@@ -83,6 +84,8 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
     }
     if trust:
         doc["calibration"]["systematic_fraction"] = trust.get("systematic_fraction")
+        if "colour_offset" in trust:
+            doc["calibration"]["colour_offset"] = trust["colour_offset"]
         for key in ("validation", "projection_uncertainty"):
             if key in trust:
                 doc[key] = trust[key]

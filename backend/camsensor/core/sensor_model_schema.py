@@ -148,6 +148,9 @@ def _calibration() -> dict:
                               description="optional: fitted board flatness deviation, mm"),
         "systematic_fraction": _t(["number", "null"], "optional: share of the residual variance that is "
                                                       "systematic (0-1)"),
+        "colour_offset": _t("object", "optional: offset between the corners' two colour classes left in the "
+                                      "residuals (offset_px, se_px, variance_share [u, v]) and removed by the "
+                                      "detector (removed_px); see its definition"),
     }, required=("rms_px", "n_images_used", "n_images_rejected", "images"))
 
 

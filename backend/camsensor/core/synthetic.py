@@ -225,6 +225,44 @@ def random_poses(board: BoardSpec, camera: SyntheticCamera, range_m: tuple[float
     return poses
 
 
+def pose_at_border(camera: SyntheticCamera, board: BoardSpec, T_cam_board: np.ndarray, sides: tuple[str, ...],
+                   edge_px: float) -> np.ndarray:
+    """T_cam_board moved parallel to the image plane so that the checker pattern's outer edge (the
+    outer squares' far side) reaches `edge_px` inside each image border in `sides` ("top",
+    "bottom", "left", "right"; two of them for a corner): 0 touches the border, negative cuts the
+    board (-1.5 squares' worth of pixels puts a row of inner corners out of view)."""
+    w, h = camera.image_size_px
+    s = board.square_m
+    t = np.linspace(-1.0, 1.0, 64)
+    x0, x1, y0, y1 = -1.0, board.cols * 1.0, -1.0, board.rows * 1.0
+    outline = np.concatenate([np.column_stack([x0 + (x1 - x0) * (t + 1) / 2, np.full_like(t, y0)]),
+                              np.column_stack([x0 + (x1 - x0) * (t + 1) / 2, np.full_like(t, y1)]),
+                              np.column_stack([np.full_like(t, x0), y0 + (y1 - y0) * (t + 1) / 2]),
+                              np.column_stack([np.full_like(t, x1), y0 + (y1 - y0) * (t + 1) / 2])]) * s
+    outline_b = np.column_stack([outline, np.zeros(len(outline))])
+    T = np.asarray(T_cam_board, dtype=float).copy()
+    for side in sides:
+        axis, sign = {"left": (0, -1), "right": (0, 1), "top": (1, -1), "bottom": (1, 1)}[side]
+
+        def gap(shift: float) -> float:                # pixels between the pattern's edge and the border
+            moved = T.copy()
+            moved[axis, 3] += shift
+            px = camera.project(_transform(moved, outline_b))[:, axis]
+            return float(px.min()) if sign < 0 else float((w, h)[axis] - 1 - px.max())
+
+        # step towards the border until the gap is small enough, then bisect (a wide bracket would
+        # reach rays beyond the lens model's fold, where the projection turns back)
+        step, a = 0.02 * T[2, 3] * sign, 0.0
+        while gap(a + step) > edge_px:
+            a += step
+        lo, hi = a, a + step
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if gap(mid) > edge_px else (lo, mid)
+        T[axis, 3] += 0.5 * (lo + hi)
+    return T
+
+
 def bent_board_points_m(board: BoardSpec, ids: np.ndarray, bend_mm: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
     """(N, 3) board-frame corners of a board bowed by bend_mm = (bx, by) millimetres.
 
@@ -488,7 +526,8 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
                        rng: np.random.Generator | None = None, corner_noise_px: np.ndarray | None = None,
                        blur_px: float = 0.0, image_noise_gray: float = 0.0,
                        background: float = DEFAULT_BACKGROUND_GRAY,
-                       bend_mm: tuple[float, float] = (0.0, 0.0), gamma: float = 1.0) -> np.ndarray:
+                       bend_mm: tuple[float, float] = (0.0, 0.0), gamma: float = 1.0,
+                       psf: np.ndarray | None = None) -> np.ndarray:
     """8-bit gray image (h, w) of a chessboard (or ChArUco board) seen by `camera` in pose T_cam_board.
 
     corner_noise_px (N, 2), ordered by corner id: the imaged inner corners sit at
@@ -502,6 +541,9 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
     gamma: the camera's encoding, stored = 255 (linear / 255)^(1 / gamma) (2.2: a typical
     camera): pixel area and blur average linear light, and BLACK_GRAY, WHITE_GRAY and
     `background` are the stored gray levels; 1 (default) renders in the stored levels directly.
+    psf: a further point spread function on linear light after the Gaussian blur (a 2D kernel
+    summing to 1, applied by cv2.filter2D: out(p) = sum k(q) in(p + q - anchor)), e.g. a
+    one-sided smear that no symmetric blur is.
     The board has a white quiet zone of QUIET_ZONE_SQUARES squares around the checker
     pattern; outside it the image shows `background` gray.
     """
@@ -509,6 +551,10 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
         raise ValueError("image noise needs an rng")
     if not (math.isfinite(gamma) and 0.2 <= gamma <= 5.0):
         raise ValueError(f"gamma must be a number from 0.2 to 5, got {gamma!r}")
+    if psf is not None:
+        psf = np.asarray(psf, dtype=np.float64)
+        if psf.ndim != 2 or not np.isfinite(psf).all() or abs(psf.sum() - 1.0) > 1e-6:
+            raise ValueError("psf must be a finite 2D kernel that sums to 1")
     T = np.asarray(T_cam_board, dtype=float)
     w, h = camera.image_size_px
     rays = _pixel_corner_rays(camera)                # first: refuses a lens that cannot be inverted
@@ -526,7 +572,7 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
         sub = linear_of_label[corner_lab[:-1, :-1]]
         _supersample(sub, ray_x, ray_y, labels, linear_of_label, mixed, junction)
         img[v0:v1, u0:u1] = sub
-    return _expose(img, blur_px, gamma, image_noise_gray, rng)
+    return _expose(img, blur_px, gamma, image_noise_gray, rng, psf)
 
 
 def _corner_warp(camera: SyntheticCamera, board: BoardSpec, T: np.ndarray, corner_noise_px, bend_mm):
@@ -641,16 +687,29 @@ def _to_linear(gray: np.ndarray, gamma: float) -> np.ndarray:
 
 
 def _expose(linear: np.ndarray, blur_px: float, gamma: float, image_noise_gray: float,
-            rng: np.random.Generator | None) -> np.ndarray:
-    """The camera's side: blur (on linear light), the gamma encoding, gray noise, 8-bit rounding."""
+            rng: np.random.Generator | None, psf: np.ndarray | None = None) -> np.ndarray:
+    """The camera's side: blur and psf (on linear light), the gamma encoding, gray noise, 8-bit rounding."""
     img = linear
     if blur_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), sigmaX=float(blur_px), borderType=cv2.BORDER_REPLICATE)
+    if psf is not None:
+        img = cv2.filter2D(img, -1, psf, borderType=cv2.BORDER_REPLICATE)
     if gamma != 1.0:
         img = 255.0 * (np.maximum(img, 0.0) / 255.0) ** (1.0 / gamma)
     if image_noise_gray > 0:
         img = img + rng.normal(0.0, float(image_noise_gray), img.shape)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def one_sided_smear(tail_px: float, axis: int = 1) -> np.ndarray:
+    """A point spread function that is not point-symmetric: an exponential tail of `tail_px`
+    along image axis `axis` (0 = u, 1 = v), on one side only (as an analogue camera's line filter
+    or a lens's coma smears). For render_board_image(psf=...)."""
+    x = np.arange(int(math.ceil(8 * tail_px)) + 1)
+    k = np.exp(-x / tail_px)
+    kernel = np.zeros((1, 2 * len(x) - 1))
+    kernel[0, len(x) - 1:] = k / k.sum()
+    return kernel if axis == 0 else kernel.T
 
 
 def encode_png(img: np.ndarray) -> bytes:
