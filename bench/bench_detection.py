@@ -166,8 +166,8 @@ def large_table(n_per_size: int = 2):
         med = {s: float(np.median(v)) for s, v in t.items()}
         print(f"  {size[0]}x{size[1]} ({size[0] * size[1] / 1e6:.1f} MP): "
               + ", ".join(f"{s} {med[s]:.2f} s ({found[s]}/{len(images)})" for s in SIDES)
-              + f"; camsensor is {med['classic + cornerSubPix'] / med['camsensor']:.1f}x faster than classic + "
-                f"cornerSubPix, {med['SB'] / med['camsensor']:.0f}x faster than SB")
+              + f"; time of classic + cornerSubPix / camsensor {med['classic + cornerSubPix'] / med['camsensor']:.2f}, "
+                f"of SB / camsensor {med['SB'] / med['camsensor']:.0f}")
 
 
 def main():

@@ -58,6 +58,9 @@ def test_round_trip(client, demo, tmp_path):
     name = summary["images"][0]["name"]
     one = client.get(f"/api/analyses/{aid}/residuals", params={"image": name}).json()
     assert one["image"]["name"] == name and len(one["du_px"]) == summary["images"][0]["n_corners"]
+    # each corner's covariance from the image noise comes with it (the inspector's tooltip): positive variances
+    assert len(one["cov_uu_px2"]) == len(one["cov_uv_px2"]) == len(one["cov_vv_px2"]) == len(one["du_px"])
+    assert all(v > 0 for v in one["cov_uu_px2"] + one["cov_vv_px2"])
     assert client.get(f"/api/analyses/{aid}/residuals", params={"image": str(image_ids[name])}).json() == one
 
     group = client.get(f"/api/analyses/{aid}/groups/0").json()

@@ -47,6 +47,11 @@ CHECKS = """async () => {
   const one = F.imageArrows({ ...res, id: [0, 1, 2, 3], image: { name: 'x', image_size_px: [100, 100] } }, { scale: 10 });
   out.arrows = { data: one.data.map((t) => [t.name, t.x.filter((v) => v !== null).length]), above: one.canvasAbove,
                  canvas: one.canvas.map((m) => [m.kind, m.legend, m.x0.length, m.head > 0]), tip: [one.canvas[0].x1[2], one.canvas[0].y1[2]] };
+  // each corner's 1-sigma axes from its covariance: [[4, 0], [0, 1]] -> 2 x 1; [[2, 1], [1, 2]] -> sqrt 3 x 1
+  const cov = { ...res, id: [0, 1, 2, 3], image: { name: 'x', image_size_px: [100, 100] },
+                cov_uu_px2: [4, 2, null, 1], cov_uv_px2: [0, 1, 0, 0], cov_vv_px2: [1, 2, 1, 1] };
+  const tip = F.imageArrows(cov, { scale: 10 }).data[1];
+  out.sigmas = { axes: F.cornerSigmas(cov), none: F.cornerSigmas(res), tip: tip.hovertemplate, row: tip.customdata[1] };
   return out;
 }"""
 
@@ -71,6 +76,12 @@ def test_pure_functions(page, servers):
     assert out["arrows"]["data"] == [["residual × 10", 0], ["corner", 4], ["outlier corner", 1]]
     assert out["arrows"]["canvas"] == [["segments", 0, 4, True]] and out["arrows"]["above"] is True
     assert out["arrows"]["tip"] == [pytest.approx(13), pytest.approx(94)]
+    # the corner tooltip's 1-sigma axes (oracle: the eigenvalues of the 2x2 covariances given)
+    axes = out["sigmas"]["axes"]
+    assert axes[0] == [pytest.approx(2), pytest.approx(1)] and axes[1] == [pytest.approx(3 ** 0.5), pytest.approx(1)]
+    assert axes[2] == [None, None] and out["sigmas"]["none"] is None
+    assert "σ from image noise %{customdata[3]:.4f} × %{customdata[4]:.4f} px" in out["sigmas"]["tip"]
+    assert out["sigmas"]["row"][3:] == [pytest.approx(3 ** 0.5), pytest.approx(1)]
     # whole percents of a small share (the trust section's "0% systematic") must not throw
     assert out["fmt0"] == ["0", "38", "4.00e-4", "2e+5"]
 

@@ -11,9 +11,11 @@ import json
 import threading
 from collections import OrderedDict
 
+from ..core.detection_format import COVARIANCE_COLUMNS
 from ..store import NotFound, repo
 
 CORNER_COLUMNS = ("id", "u_px", "v_px", "du_px", "dv_px", "range_m", "outlier")
+# and each corner's covariance from the image noise, COVARIANCE_COLUMNS (absent in older results)
 # the smooth per-image field fitted to the residuals (core/systematic.py), sampled at each corner:
 # result["systematic_field"] {du_px, dv_px}, served beside the residuals as field_du_px, field_dv_px
 FIELD_COLUMNS = {"field_du_px": "du_px", "field_dv_px": "dv_px"}
@@ -121,8 +123,8 @@ def residuals(doc: dict, analysis_id: int, image: str | None = None) -> dict:
                 **{c: corners.get(c, []) for c in CORNER_COLUMNS}}
     index = _image_row(doc, image, analysis_id)
     keep = [k for k, v in enumerate(corners.get("image", [])) if v == index]
-    return {"image": images[index], **{c: [corners[c][k] for k in keep] for c in (*CORNER_COLUMNS, *FIELD_COLUMNS)
-                                       if c in corners}}
+    return {"image": images[index], **{c: [corners[c][k] for k in keep]
+                                       for c in (*CORNER_COLUMNS, *FIELD_COLUMNS, *COVARIANCE_COLUMNS) if c in corners}}
 
 
 def group(doc: dict, analysis_id: int, index: int) -> dict:

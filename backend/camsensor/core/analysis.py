@@ -19,6 +19,7 @@ from .board import BoardSpec
 from .board_size import check_board_size, check_plausible_camera
 from .calibration import View, calibrate
 from .colour_offset import colour_offset_figure
+from .corner_uncertainty import covariance_columns
 from .detection import Detection
 from .group_stats import group_statistics
 from .normality import henze_zirkler_test
@@ -453,6 +454,7 @@ def _corner_columns(corners, outlier, used, rows) -> dict:
         "x_m": r6(corners.points_cam_m[:, 0]), "y_m": r6(corners.points_cam_m[:, 1]),
         "z_m": r6(corners.points_cam_m[:, 2]), "range_m": r6(corners.range_m),
         "outlier": [bool(x) for x in outlier],
+        **covariance_columns([img.detection for img in used]),   # each corner's 2x2 covariance, px^2
     }
 
 

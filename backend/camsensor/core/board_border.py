@@ -13,7 +13,7 @@ from .board import BoardSpec
 from .chessboard_search import NotFound, sb_flags, why_not_found, wrong_size_message
 from .corner_grid import extend_grid, grid_square_px, id_grid, spacing_linf
 from .corner_refinement import SADDLE_WINDOW_FRACTION, refine
-from .grid_checks import measured_board_size, sample_mean
+from .grid_checks import measured_board_size, pattern_beyond, sample_mean
 from .opencv import cv2
 
 MIN_BORDER_CORNERS = 4
@@ -49,20 +49,6 @@ def refine_near_border(image, corners_px, ids, board):
     if refined is None:
         return None, None, None, None
     return refined, np.flatnonzero(keep), square_px, half
-
-
-def cut_sides(image_shape, grid: np.ndarray, margin_px: float) -> dict:
-    """{side: bool} for a (rows, cols, 2) grid in image order: True where the next row or
-    column of corners beyond that side (extrapolated) would lie outside the image or
-    within `margin_px` of its border (for most of that row), i.e. the board may continue
-    out of view there."""
-    h, w = image_shape
-    ext = extend_grid(grid, 1)
-    rings = {"top": ext[0, 1:-1], "bottom": ext[-1, 1:-1], "left": ext[1:-1, 0], "right": ext[1:-1, -1]}
-    # Most of the ring, not any point of it: the ends of the ring beside a cut side are out
-    # of view too when the board is turned.
-    return {side: bool(((p[:, 0] < margin_px) | (p[:, 0] > w - 1 - margin_px) | (p[:, 1] < margin_px)
-                        | (p[:, 1] > h - 1 - margin_px)).mean() > 0.5) for side, p in rings.items()}
 
 
 def image_border_sides(image_shape, corners_px: np.ndarray, square_px: float) -> list[str]:
@@ -114,6 +100,13 @@ def larger_than_board(grid: np.ndarray | None, board: BoardSpec) -> bool:
     return not (max(r, c) <= max(board.rows, board.cols) and min(r, c) <= min(board.rows, board.cols))
 
 
+def measured_other_size(image: np.ndarray, grid: np.ndarray | None, board: BoardSpec) -> tuple[int, int] | None:
+    """The size of the whole checker pattern around the visible grid when that grid is larger
+    than the board and refines into a clean checkerboard grid (then the board size is wrong),
+    else None."""
+    return measured_board_size(image, grid, board) if larger_than_board(grid, board) else None
+
+
 def partial_chessboard(image: np.ndarray, grid: np.ndarray | None, padded: np.ndarray, board: BoardSpec):
     """A chessboard partly out of frame, from its visible grid (`visible_grid`): placed on the
     board when exactly one placement fits (see `place_partial_grid`). Returns (corners (N, 2),
@@ -123,7 +116,7 @@ def partial_chessboard(image: np.ndarray, grid: np.ndarray | None, padded: np.nd
     if grid is None:
         return NotFound(why_not_found(padded, cols, rows))
     if larger_than_board(grid, board):
-        return NotFound(wrong_size_message(cols, rows), measured_board_size(image, grid, board))
+        return NotFound(wrong_size_message(cols, rows), measured_other_size(image, grid, board))
     r, c = grid.shape[:2]
     square_px = grid_square_px(grid)
     n_visible = r * c
@@ -159,9 +152,10 @@ def place_partial_grid(image, grid, square_px, board):
     (0: the grid is no border-cut view of this board; 2 or more: ambiguous).
 
     A placement is an orientation (turns that keep the board frame right-handed) and an
-    offset of the grid on the board. It fits when (1) every grid side that is inside the
-    image, with room for another row of corners, is an edge of the board, and every grid
-    side the board continues beyond is cut by the image border; and (2) the colours agree
+    offset of the grid on the board. It fits when (1) the board continues beyond each grid side
+    where the image shows the checker pattern going on, and ends where the image shows its outer
+    squares and then the margin (`pattern_beyond`; a side mostly out of view says nothing: a
+    turned board can show part of its next row); and (2) the colours agree
     with the board's: canonically the inner square next to corner 0 is dark, so square
     (i, j) (between corners (i, j) and (i + 1, j + 1)) is dark when i + j is even. (2) is
     only meaningful when cols + rows is odd; even boards are 180-degree symmetric and a
@@ -190,11 +184,11 @@ def place_partial_grid(image, grid, square_px, board):
         r, c = g.shape[:2]
         if r > rows or c > cols:
             continue
-        cut = cut_sides(image.shape, g, 0.3 * square_px)
+        beyond = pattern_beyond(image, g, square_px)
         for oj in range(rows - r + 1):
             for oi in range(cols - c + 1):
                 more = {"top": oj > 0, "bottom": oj + r < rows, "left": oi > 0, "right": oi + c < cols}
-                if any(more[s] != cut[s] for s in more):
+                if any(beyond[s] is not None and beyond[s] != more[s] for s in more):
                     continue
                 if dark_square is not None:
                     # g's square (0, 0) is the image grid square between image ids g[0, 0] and g[1, 1]

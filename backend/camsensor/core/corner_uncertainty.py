@@ -25,8 +25,10 @@ import numpy as np
 from .board import BoardSpec
 from .corner_grid import id_grid, spacing_linf
 from .corner_refinement import bilinear_weights, saddle_operator, window_fit
+from .detection_format import COVARIANCE_COLUMNS
 
-__all__ = ["corner_covariances", "corner_noise_gray2", "square_noise_gray2", "widest_consistent_window"]
+__all__ = ["corner_covariances", "corner_noise_gray2", "square_noise_gray2", "widest_consistent_window",
+           "covariance_columns"]
 
 # The wider window tried, as a fraction of the smallest corner spacing (corner_refinement's is
 # 0.2), and how far beyond the image noise its corners may move before it is refused (see
@@ -34,6 +36,8 @@ __all__ = ["corner_covariances", "corner_noise_gray2", "square_noise_gray2", "wi
 WIDER_FRACTIONS = (0.4,)
 CONSISTENT_RATIO = 12.0
 MAX_NOISE_CELLS = 48     # squares whose middle the image noise is measured in
+MAX_NOISE_PATCH_HALF = 6  # px: a 13x13 patch in each holds plenty of samples
+MAX_WIDENED_HALF = 12     # px: a base window this large already averages the noise (12-16 MP images)
 _GRAM_CACHE: dict[int, np.ndarray] = {}
 
 
@@ -90,13 +94,16 @@ def widest_consistent_window(image: np.ndarray, corners_px: np.ndarray, ids: np.
     variance minus the wider one's). At 0.4 of the spacing rendered boards (pure noise) score a
     median 4.7, and most take it; every image of every real set in tests/data scores 154 or more
     (medians 570-51000) and keeps the base window: its corners are limited by the image's
-    departures from a clean corner, not by its noise.
+    departures from a clean corner, not by its noise. A base window of MAX_WIDENED_HALF px or
+    more (large images) averages hundreds of pixels already and is kept as it is.
     """
     spacing = spacing_linf(id_grid(corners_px, ids, board))
     finite = np.isfinite(spacing)
     if not finite.any():
         return corners_px, cov_px2, half
     smallest = float(spacing[finite].min())
+    if half >= MAX_WIDENED_HALF:
+        return corners_px, cov_px2, half
     for fraction in WIDER_FRACTIONS:
         wider = max(2, int(fraction * smallest))
         if wider <= half:
@@ -104,14 +111,23 @@ def widest_consistent_window(image: np.ndarray, corners_px: np.ndarray, ids: np.
         # Two steps of the wider fit from the narrower corners (they start within the noise of
         # its fixed point, so two suffice), each with the wider window's covariance from the same
         # window fit; most real images fail after the first.
-        moved, moved_cov = corners_px, None
+        # corners whose wider window would leave the image keep the narrower one (a window cut by
+        # the border biases the fit)
+        h, w = image.shape
+        margin = np.minimum(np.minimum(corners_px[:, 0], w - 1 - corners_px[:, 0]),
+                            np.minimum(corners_px[:, 1], h - 1 - corners_px[:, 1]))
+        inside = margin >= wider + 1
+        if inside.mean() < 0.5:
+            break
+        moved, moved_cov = corners_px[inside], None
         for _ in range(2):
             coef, d_du, d_dv = window_fit(image, moved, wider, derivatives=True)
             moved_cov = _covariances(np.stack([d_du[:, 3:5], d_dv[:, 3:5]], axis=2), moved, wider, noise_gray2)
             moved = moved + _saddle_step(coef)
-            if not _consistent(moved - corners_px, cov_px2, moved_cov):
+            if not _consistent(moved - corners_px[inside], cov_px2[inside], moved_cov):
                 return corners_px, cov_px2, half
-        corners_px, cov_px2, half = moved, moved_cov, wider
+        corners_px, cov_px2 = corners_px.copy(), cov_px2.copy()
+        corners_px[inside], cov_px2[inside], half = moved, moved_cov, wider
     return corners_px, cov_px2, half
 
 
@@ -140,13 +156,12 @@ def _consistent(moved: np.ndarray, cov: np.ndarray, wider_cov: np.ndarray) -> bo
 _PLANE_CACHE: dict[int, np.ndarray] = {}
 
 
-def _plane_residual(r: int) -> np.ndarray:
-    """((2r+1)^2, (2r+1)^2): a patch (flattened) -> what is left after a least-squares plane."""
+def _plane_basis(r: int) -> np.ndarray:
+    """((2r+1)^2, 3): an orthonormal basis of the planes over a flattened (2r+1)^2 patch."""
     if r not in _PLANE_CACHE:
         offs = np.arange(-r, r + 1)
         yy, xx = np.meshgrid(offs, offs, indexing="ij")
-        A = np.column_stack([np.ones(xx.size), xx.ravel(), yy.ravel()])
-        _PLANE_CACHE[r] = np.eye(len(A)) - A @ np.linalg.pinv(A)
+        _PLANE_CACHE[r] = np.linalg.qr(np.column_stack([np.ones(xx.size), xx.ravel(), yy.ravel()]))[0]
     return _PLANE_CACHE[r]
 
 
@@ -159,7 +174,7 @@ def square_noise_gray2(image: np.ndarray, grid: np.ndarray, square_px: float, li
     cells = 0.25 * (grid[:-1, :-1] + grid[1:, :-1] + grid[:-1, 1:] + grid[1:, 1:])
     parity = (np.add.outer(np.arange(cells.shape[0]), np.arange(cells.shape[1])) % 2).ravel()
     centres = cells.reshape(-1, 2)
-    r = int(0.15 * square_px)
+    r = min(int(0.15 * square_px), MAX_NOISE_PATCH_HALF)
     h, w = image.shape
     with np.errstate(invalid="ignore"):
         usable = (np.isfinite(centres).all(axis=1) & (centres[:, 0] >= r) & (centres[:, 0] < w - r - 1)
@@ -173,7 +188,8 @@ def square_noise_gray2(image: np.ndarray, grid: np.ndarray, square_px: float, li
     offs = np.arange(-r, r + 1)
     patches = image[c[:, 1, None, None] + offs[None, :, None], c[:, 0, None, None] + offs[None, None, :]]
     patches = patches.reshape(len(c), -1).astype(float)
-    var = ((patches @ _plane_residual(r)) ** 2).sum(axis=1) / ((2 * r + 1) ** 2 - 3)
+    Q = _plane_basis(r)                                   # what a plane fit keeps: |p|^2 - |Q^T p|^2 is left
+    var = ((patches ** 2).sum(axis=1) - ((patches @ Q) ** 2).sum(axis=1)) / ((2 * r + 1) ** 2 - 3)
     mean = patches.mean(axis=1)
     classes = [var[parity == k] for k in (0, 1) if (parity == k).any()]
     if len(classes) < 2:
@@ -183,3 +199,14 @@ def square_noise_gray2(image: np.ndarray, grid: np.ndarray, square_px: float, li
     if not light_plain:
         return float(np.median(dark))
     return float(0.5 * (np.median(dark) + np.median(light)))
+
+
+def covariance_columns(detections) -> dict:
+    """{"cov_uu_px2", "cov_uv_px2", "cov_vv_px2": [per corner]} over the detections' corners in
+    order (an analysis' corner columns), None for corners without one; {} when none has any."""
+    if not any(d.corner_cov_px2 is not None for d in detections):
+        return {}
+    cov = np.concatenate([d.corner_cov_px2 if d.corner_cov_px2 is not None else np.full((d.n_corners, 3), np.nan)
+                          for d in detections])
+    return {name: [float(f"{v:.4g}") if np.isfinite(v) else None for v in cov[:, k]]
+            for k, name in enumerate(COVARIANCE_COLUMNS)}

@@ -29,12 +29,11 @@ import numpy as np
 
 from camsensor.core.board import BoardSpec
 
-from .board_border import larger_than_board, padded_for_search, partial_chessboard, refine_near_border, visible_grid
+from .board_border import measured_other_size, padded_for_search, partial_chessboard, refine_near_border, visible_grid
 from .charuco import find_charuco
 from .chessboard_search import NotFound, locate_grids
 from .colour_offset import remove_colour_offset
 from .corner_grid import id_grid
-from .corner_refinement import refine
 from .corner_uncertainty import corner_covariances, corner_noise_gray2, widest_consistent_window
 from .grid_checks import MAX_IRREGULARITY, chessboard_grid_problem, irregularity
 from .opencv import cv2
@@ -371,6 +370,16 @@ def detect(image: np.ndarray, board: BoardSpec, name: str = "", method: str = "a
     Chessboards: method "auto" (classic, then SB if classic fails), "classic" or "sb".
     ChArUco boards always use cv2.aruco (the method is ignored).
 
+    A located grid is refined, then checked on its refined corners (`_detect_chessboard`):
+    regular, its squares alternating in colour, the outer squares around it and nothing of
+    the pattern beyond them (grid_checks.py). A grid that fails does not end the search: the
+    other detector, a padded copy and the partial-board search are tried, and the reason says
+    what was tried. A grid that is part of a larger board ends it: the pattern is followed
+    outwards and its size measured (Detection.board_seen, named in the reason).
+    The found corners have the offset between the two colour classes of corners removed
+    (colour_offset.py; Detection.colour_offset_px) and carry each a 2x2 covariance from the
+    image noise (corner_uncertainty.py; Detection.corner_cov_px2).
+
     Board size convention: `board.cols` x `board.rows` inner corners, as OpenCV counts them;
     cols is the number of corners along a row (ids 0..cols-1 form the first row and run
     along the board frame's x axis). Swapping the two (a 12x13 board given as 13x12) finds
@@ -383,8 +392,8 @@ def detect(image: np.ndarray, board: BoardSpec, name: str = "", method: str = "a
     repeated on a copy padded with the board's light colour (outer squares cut by the
     border close again), and then by findChessboardCornersSB(CALIB_CB_LARGER) for a board
     partly out of frame, whose visible grid is given ids only when exactly one placement
-    on the board fits (see `_place_partial_grid`; detector "sb-partial"). Corners closer
-    to the border than the refinement window are left out, so such a detection may hold
+    on the board fits (see `board_border.place_partial_grid`; detector "sb-partial"). Corners
+    closer to the border than the refinement window are left out, so a detection may hold
     fewer than cols x rows corners. When the placement is ambiguous (e.g. any partial view
     of a board with cols + rows even, which is 180-degree symmetric) the reason says that
     the board leaves the image border and how many corners are visible.
@@ -445,12 +454,12 @@ def _detect_chessboard(image, search, scale, board, name, size, method) -> Detec
             padded, offset = padded_for_search(search, scale)
             if tried.failures:
                 # a grid was found and failed its checks: first see whether the image shows a
-                # larger board (then nothing else can succeed, and the reason names its size)
+                # larger board, measured (then nothing else can succeed, and the reason names its size)
                 visible = visible_grid(padded, scale, offset)
-                if larger_than_board(visible, board):
+                if measured_other_size(image, visible, board) is not None:
                     break
         for detector, grid in locate_grids(search if stage == "image" else padded, scale, board, method):
-            found = _checked(image, grid - offset, board, near_border=stage == "padded")
+            found = _checked(image, grid - offset, board)
             if not isinstance(found, str):
                 return _found(image, name, size, board, found, detector)
             tried.failed(detector, stage, found)
@@ -464,16 +473,13 @@ def _detect_chessboard(image, search, scale, board, name, size, method) -> Detec
     return _found(image, name, size, board, found, "sb-partial")
 
 
-def _checked(image, grid, board, near_border: bool):
+def _checked(image, grid, board):
     """Refine a located grid (rows, cols, 2) and check it on its refined corners: (corners,
-    ids, square_px, window half-size px), or what is wrong with it (a phrase; "larger AxB" for a board that continues
-    beyond the grid). near_border: keep only the corners whose refinement window fits inside
-    the image (`refine_near_border`)."""
-    if near_border:
-        corners, ids, square_px, half = refine_near_border(image, grid.reshape(-1, 2), np.arange(board.n_corners),
-                                                           board)
-    else:
-        (corners, square_px, half), ids = refine(image, grid), np.arange(board.n_corners)
+    ids, square_px, window half-size px), or what is wrong with it (a phrase; "larger AxB" for
+    a board that continues beyond the grid)."""
+    # corners too close to the border for a refinement window are left out (the detection is
+    # then partial, like a ChArUco one): a window cut by the border biases the fit
+    corners, ids, square_px, half = refine_near_border(image, grid.reshape(-1, 2), np.arange(board.n_corners), board)
     if corners is None:
         return "its corners could not be refined"
     refined = id_grid(corners, ids, board)
@@ -507,9 +513,10 @@ class _Tried:
         if seen:
             return (f"board found but with a different grid: it has about {seen[0]}x{seen[1]} "
                     f"inner corners, not {cols}x{rows}; {size_hint}")
-        if not self.failures or "check the board size" in last:
-            return last           # nothing found at all, or a visible grid of another size
-        # a board was found and failed its checks: the size was not at fault, say what was tried
+        if not self.failures:
+            return last           # nothing of the board's size found: the last search's reason
+        # A grid of the board's size was found and failed its checks: say what was tried and
+        # why each failed; the board size is blamed only by the check that points at it.
         return (f"board found but {self.failures[0]}; also tried: "
                 f"{'; '.join(self.failures[1:] + ['the partial-board search (nothing placed)'])}. The corners "
                 f"do not form a clean checkerboard grid (blur, glare, a bent or partly hidden board?)")

@@ -106,7 +106,8 @@ def chessboard_grid_problem(image: np.ndarray, grid: np.ndarray, square_px: floa
     values = sample_mean(image, pts, radius)
     cell_values, offset = values[:r * c].reshape(r, c), r * c
     if not _cells_alternate(cell_values, _contrast_under(image, grid)):
-        return f"its {grid.shape[1]}x{grid.shape[0]} grid's squares do not alternate in colour", None
+        return (f"its {grid.shape[1]}x{grid.shape[0]} grid's squares do not alternate in colour (a grid skipping "
+                f"squares: check the board size)"), None
     sides_continue = []
     for side in _SIDES:
         n = len(rings[side][0])
@@ -114,7 +115,8 @@ def chessboard_grid_problem(image: np.ndarray, grid: np.ndarray, square_px: floa
         offset += 2 * n
         last = _as_bottom(cell_values, side)[-1]                    # the cells along that side
         if np.isfinite(ring1[1:-1]).sum() >= max(3, 0.6 * len(last)) and not _continues(last, ring1[1:-1]):
-            return f"its {grid.shape[1]}x{grid.shape[0]} grid ends on the board's edge, not at its outer squares", None
+            return (f"its {grid.shape[1]}x{grid.shape[0]} grid ends on the board's edge, not at its outer squares "
+                    f"(a row or column too many: check the board size)"), None
         if _continues(ring1, ring2):
             sides_continue.append(side)
     if not sides_continue:
@@ -189,6 +191,27 @@ def grid_extension(image: np.ndarray, grid: np.ndarray, square_px: float, sides=
     return (dx, dy) if dx or dy else None
 
 
+def pattern_beyond(image: np.ndarray, grid: np.ndarray, square_px: float) -> dict[str, bool | None]:
+    """{side ("top", "bottom", "left", "right" of the grid's rows and columns): True where the
+    checker pattern goes on beyond that side (a second ring of squares alternating in opposite
+    phase, on the part in view), False where it ends (the outer squares, then the margin, in
+    view), None where too much of it is out of the image to tell}."""
+    ext = extend_grid(grid, 2)
+    rings = {side: _rings_of(ext, side) for side in _SIDES}
+    values = sample_mean(image, np.concatenate([np.concatenate(rings[side]) for side in _SIDES]),
+                         RING_SAMPLE_RADIUS * square_px)
+    out, offset = {}, 0
+    for side in _SIDES:
+        n = len(rings[side][0])
+        ring1, ring2 = values[offset:offset + n], values[offset + n:offset + 2 * n]
+        offset += 2 * n
+        if _continues(ring1, ring2):
+            out[side] = True
+        else:
+            out[side] = False if np.isfinite(ring2).mean() >= 0.6 else None
+    return out
+
+
 def measured_board_size(image: np.ndarray, grid: np.ndarray, board) -> tuple[int, int] | None:
     """(cols, rows) inner corners of the whole checker pattern around a grid (rows, cols, 2) of
     real corners that is larger than `board` (e.g. findChessboardCornersSB(CALIB_CB_LARGER)'s),
@@ -206,7 +229,7 @@ def measured_board_size(image: np.ndarray, grid: np.ndarray, board) -> tuple[int
     if irregularity(refined) > MAX_IRREGULARITY:
         return None
     problem, extra = chessboard_grid_problem(image, refined, square_px)
-    if problem is not None and "alternate" in problem:
+    if problem is not None:
         return None
     extra = extra or (0, 0)
     seen = sorted((grid.shape[1] + extra[0], grid.shape[0] + extra[1]))

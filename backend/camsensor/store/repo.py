@@ -13,6 +13,7 @@ from collections import Counter
 from pathlib import PurePosixPath
 
 from ..core.board import BoardSpec
+from ..core.detection_format import DETECTOR_VERSION
 from . import job_state
 from .db import transaction, utc_now
 from .job_state import TERMINAL_STATES  # noqa: F401  (repo.TERMINAL_STATES: used by the API)
@@ -25,8 +26,9 @@ MIN_IMAGES = 3
 
 
 def board_key(board: BoardSpec, method: str = DETECTION_METHOD) -> str:
-    """Which detections can be reused: same board spec, same detector choice."""
-    return f"{board}|{method}"
+    """Which detections can be reused: same board spec, same detector choice, same detector
+    version (an older detector's corners are found again, not reused)."""
+    return f"{board}|{method}|{DETECTOR_VERSION}"
 
 
 def _one(conn, sql: str, args, what: str, ident) -> sqlite3.Row:

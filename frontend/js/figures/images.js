@@ -93,6 +93,19 @@ export function residualArrows(res, scale, style) {
   return { kind: "segments", x0: res.u_px, y0: res.v_px, x1, y1, ...style };
 }
 
+/** Each corner's 1-sigma axes [major, minor] px of its covariance from the image noise
+ * (res.cov_uu_px2, cov_uv_px2, cov_vv_px2: the detector's, core/corner_uncertainty.py), or null
+ * when the result has none (older results, given corners). */
+export function cornerSigmas(res) {
+  if (!res.cov_uu_px2) return null;
+  return res.cov_uu_px2.map((uu, i) => {
+    const uv = res.cov_uv_px2[i], vv = res.cov_vv_px2[i];
+    if (uu == null || uv == null || vv == null) return [null, null];
+    const mid = (uu + vv) / 2, r = Math.hypot((uu - vv) / 2, uv);
+    return [Math.sqrt(mid + r), Math.sqrt(Math.max(mid - r, 0))];
+  });
+}
+
 /** The rows of res flagged as outliers. */
 export const outlierRows = (res) => res.outlier.map((o, i) => (o ? i : -1)).filter((i) => i >= 0);
 
@@ -103,14 +116,16 @@ export const outlierRows = (res) => res.outlier.map((o, i) => (o ? i : -1)).filt
 export function imageArrows(res, { scale = 50, imageUrl = null } = {}) {
   const [w, h] = res.image.image_size_px || [640, 480];
   const out = outlierRows(res);
+  const sigma = cornerSigmas(res);
   const data = [
     legendProxy(`residual × ${scale}`, { mode: "lines", line: { color: ARROW_COLOR, width: 2 } }),
     {
       type: "scatter", mode: "markers", name: "corner",
       x: res.u_px, y: res.v_px,
-      customdata: res.du_px.map((d, i) => [d, res.dv_px[i], res.id[i]]),
+      customdata: res.du_px.map((d, i) => [d, res.dv_px[i], res.id[i], ...(sigma ? sigma[i] : [])]),
       marker: { size: 5, color: "#22d3ee", line: { color: "#0e7490", width: 1 } },
-      hovertemplate: "corner %{customdata[2]}<br>u %{x:.1f}, v %{y:.1f} px<br>residual (%{customdata[0]:.3f}, %{customdata[1]:.3f}) px<extra></extra>",
+      hovertemplate: "corner %{customdata[2]}<br>u %{x:.1f}, v %{y:.1f} px<br>residual (%{customdata[0]:.3f}, %{customdata[1]:.3f}) px"
+        + (sigma ? "<br>σ from image noise %{customdata[3]:.4f} × %{customdata[4]:.4f} px" : "") + "<extra></extra>",
     },
     {
       type: "scatter", mode: "markers", name: "outlier corner",

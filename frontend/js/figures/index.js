@@ -1,5 +1,5 @@
 // All figure builders in one import.
-export { perImageBars, imageArrows, autoArrowScale, nthSmallest } from "./images.js";
+export { perImageBars, imageArrows, autoArrowScale, nthSmallest, cornerSigmas } from "./images.js";
 export { vectorField, regionalMap, regionGrid, REGION_STATS, imageSize, fieldArrowScale } from "./imager.js";
 export { histogram, scatterEllipse, qqPlot, testRows } from "./groups.js";
 export { sigmaVsRange, sigmaVsRangeCompare, rangeSamples, lacksCurves, RERUN_FOR_CURVES } from "./range.js";

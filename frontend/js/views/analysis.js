@@ -327,7 +327,7 @@ async function openInspector(res, a, key, err, ctx) {
       layers,
       h("div", { class: "field" }, h("span", { class: "check" }, use, h("label", { for: "use-image" }, "Use this image in the next analysis")), useMsg),
       h("div", { class: "row" }, rerun),
-      h("p", { class: "help" }, "Arrows point from each detected corner along its residual (observed − predicted). Arrows that all lean one way mean the board moved or bent; single long arrows are bad detections."))));
+      h("p", { class: "help" }, "Arrows point from each detected corner along its residual (observed − predicted). Arrows that all lean one way mean the board moved or bent; single long arrows are bad detections. Hover a corner for its residual and its 1σ axes from the image noise (what the noise alone moves the detected corner by; a residual far beyond it is more than noise)."))));
   const draw = () => {
     const s = Number((10 ** Number(scale.value)).toPrecision(2));
     scaleText.textContent = `× ${s}`;
