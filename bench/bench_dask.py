@@ -23,8 +23,6 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "dask"))
 sys.path.insert(0, str(Path(__file__).parent))
 from cluster import LocalDaskCluster  # noqa: E402
 from fastapi.testclient import TestClient  # noqa: E402
@@ -78,7 +76,7 @@ def _worker_cpu_s() -> float:
 
 def timed_run(settings: Settings, sessions, truth, n_analyses: int, cluster=None) -> tuple[float, list[dict], dict]:
     """Wall time of the analyses, their cameras, and the CPU seconds each part spent meanwhile."""
-    with TestClient(create_app(settings)) as client:
+    with TestClient(create_app(settings), base_url="http://127.0.0.1") as client:
         projects = load_projects(client, sessions, truth, n_analyses)
         dask = cluster.client() if cluster else None
         before = {"server": cpu_s(), "scheduler": cpu_s(cluster.scheduler.pid) if cluster else 0.0,

@@ -51,7 +51,7 @@ def test_analyze_real_images_end_to_end(left_session, tmp_path):
     validate_sensor_model(json.loads(out.read_text()))   # the written file honours the published schema
     model = load_model(out)
     # oracle: OpenCV's published left_intrinsics.yml (fx = fy = 535.9, cx = 342.3, cy = 235.6);
-    # our corners differ from OpenCV's sample (see README, "Detection"), so a 1% tolerance here;
+    # our corners differ from OpenCV's sample (docs/corners.md), so a 1% tolerance here;
     # the 0.5 px reproduction under OpenCV's own corner settings is tests/core/test_calibration.py
     assert model.camera.fx == pytest.approx(535.9, rel=0.01) and model.camera.fx == model.camera.fy
     assert model.camera.cx == pytest.approx(342.3, abs=3) and model.camera.cy == pytest.approx(235.6, abs=3)
@@ -72,7 +72,7 @@ def test_analyze_writes_slam_formats(fmt, marker, tmp_path):
 
 
 def _corners_doc():
-    """A pre-detected corner file (README schema) from the synthetic generator at three ranges."""
+    """A pre-detected corner file (docs/cli.md) from the synthetic generator at three ranges."""
     from camsensor.core.synthetic import DEMO_BOARD, default_camera, noisy_corners, project_corners, random_poses
 
     rng = np.random.default_rng(5)
@@ -157,3 +157,79 @@ def test_demo_writes_three_sessions_and_refuses_a_full_folder(tmp_path):
     assert len(list((out / "60-90cm").glob("*.png"))) == 3
     assert "camsensor analyze --board chessboard:9x6:20" in proc.stdout
     assert_one_line_error(camsensor("demo", out), f"{out} exists and is not empty; choose a new folder")
+
+
+def test_summary_opens_with_the_verdict_and_a_forced_form_says_so(tmp_path):
+    corners = tmp_path / "corners.json"
+    corners.write_text(json.dumps(_corners_doc()))
+    proc = camsensor("analyze", "--corners", corners, "--model", "paper", "--out", tmp_path / "m.json", "--quiet",
+                     "--range-form", "constant")
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    doc = json.loads((tmp_path / "m.json").read_text())
+    assert lines[0] == f"verdict: {doc['trust']['verdict'].upper()}"
+    assert any(line.startswith("next step: ") for line in lines[:6])
+    # the forced form is the file's form, and every place says it was forced
+    assert doc["range_model"]["form"] == "constant" and doc["range_model"]["fit"]["forced"]
+    assert "sigma(range) fit (constant, forced)" in proc.stdout
+    auto = camsensor("analyze", "--corners", corners, "--model", "paper", "--out", tmp_path / "a.json", "--quiet")
+    chosen = json.loads((tmp_path / "a.json").read_text())["range_model"]
+    assert chosen["form"] == chosen["fit"]["preferred_form"] and chosen["fit"]["form_choice"] == "QAIC"
+    assert f"sigma(range) fit ({chosen['form']}, chosen by QAIC)" in auto.stdout
+    # std: the told one, the per-corner std beside it
+    assert "per-corner" in proc.stdout and doc["camera"]["std_per_corner"]
+
+
+def test_check_passes_the_same_camera_and_fails_another(left_session, tmp_path):
+    out = tmp_path / "left.json"
+    proc = camsensor("analyze", "--board", "chessboard:9x6:25", "--session", f"left={left_session}",
+                     "--model", "radtan", "--out", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    same = camsensor("check", "--model", out, "--session", left_session, "--quiet", "--out", tmp_path / "c.json")
+    assert same.returncode == 0, same.stdout + same.stderr
+    assert same.stdout.splitlines()[0].startswith("verdict: ") and "POOR" not in same.stdout.splitlines()[0]
+    assert json.loads((tmp_path / "c.json").read_text())["schema"] == "camsensor.check/1"
+    right = tmp_path / "right"
+    right.mkdir()
+    for p in sorted(LEFT[0].parent.glob("right*.jpg")):
+        shutil.copy(p, right / p.name)
+    other = camsensor("check", "--model", out, "--session", right, "--quiet")   # the board from the model
+    assert other.returncode == 1 and other.stdout.startswith("verdict: POOR"), other.stdout + other.stderr
+    assert "next step: " in other.stdout and "intrinsics' drift: chi2" in other.stdout
+    missing = camsensor("check", "--model", out, "--session", tmp_path / "nothing-here")
+    assert_one_line_error(missing, f"no image files at {str(tmp_path / 'nothing-here')!r}")
+
+
+def test_python_m_camsensor_is_the_command_and_profiles(tmp_path):
+    """`python -m camsensor` runs the CLI, and under cProfile the command exits the ordinary way,
+    so the profile is printed (the fast os._exit would swallow it). Oracle: cProfile's own
+    report header and the CLI's entry point listed in it."""
+    corners = tmp_path / "corners.json"
+    corners.write_text(json.dumps(_corners_doc()))
+    version = subprocess.run([sys.executable, "-m", "camsensor", "--version"], capture_output=True, text=True)
+    assert version.returncode == 0 and version.stdout.startswith("camsensor "), version
+    proc = subprocess.run([sys.executable, "-m", "cProfile", "-s", "cumulative", "-m", "camsensor", "analyze",
+                           "--corners", str(corners), "--model", "paper", "--out", str(tmp_path / "m.json"),
+                           "--quiet"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "m.json").exists()
+    assert "function calls" in proc.stdout and "cmd_analyze" in proc.stdout, proc.stdout[-2000:]
+
+
+def test_fast_exit_only_when_nothing_watches():
+    from camsensor.cli import observed
+
+    monitoring = getattr(sys, "monitoring", None)
+    if monitoring is not None and any(monitoring.get_tool(tool) is not None for tool in range(6)):
+        pytest.skip("a sys.monitoring tool (coverage, a profiler) watches this test run")
+    previous = sys.gettrace()
+    sys.settrace(None)
+    try:
+        assert not observed()
+        sys.setprofile(lambda *args: None)
+        try:
+            assert observed()
+        finally:
+            sys.setprofile(None)
+    finally:
+        sys.settrace(previous)

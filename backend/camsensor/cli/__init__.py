@@ -14,11 +14,26 @@ from .main import main  # noqa: E402
 __all__ = ["main", "run"]
 
 
+def observed() -> bool:
+    """Is a profiler, tracer or debugger watching this process (cProfile, profile, pdb, coverage)?
+    They report when the interpreter exits normally, so `run` must not cut that short."""
+    if sys.getprofile() is not None or sys.gettrace() is not None:
+        return True
+    monitoring = getattr(sys, "monitoring", None)   # Python >= 3.12: cProfile and others may use it
+    return monitoring is not None and any(monitoring.get_tool(tool) is not None for tool in range(6))
+
+
 def run() -> None:
-    """The `camsensor` command: main(), then exit at once. Every file is written and closed and
-    every worker joined by then; what is left is the interpreter freeing each object of the
-    result and each module one by one, which serves no one."""
+    """The `camsensor` command. After a successful `analyze` it exits at once: every file is
+    written and closed and every worker joined by then; what is left is the interpreter freeing
+    each object of the result and each module one by one, which serves no one. Everything else
+    exits the ordinary way, `serve` above all: its worker pool's semaphores are released by
+    multiprocessing's exit handler, which an immediate exit skips (the resource tracker then
+    reports them as leaked). So does any command under a profiler or tracer, which prints its
+    report at exit."""
     code = main()
+    if sys.argv[1:2] != ["analyze"] or code != 0 or observed():
+        raise SystemExit(code)
     if "logging" in sys.modules:   # its handlers flushed and closed, as at a normal exit
         sys.modules["logging"].shutdown()
     for stream in (sys.stdout, sys.stderr):

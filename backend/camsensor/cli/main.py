@@ -10,14 +10,18 @@ import gc
 import glob
 import json
 import os
+import signal
 import sys
 import time
 from pathlib import Path
 
 from .. import __version__
 from ..core.export_formats import FORMATS   # numpy-free: the parser (--help, --version) stays light
-from ..core.sensor_model_schema import CAMERA_DISTORTION
+from ..core.sensor_model_schema import CAMERA_DISTORTION, RANGE_FORM_EXPRESSIONS
 from . import forked
+from .output import check_outputs, write_text
+
+RANGE_FORMS = tuple(RANGE_FORM_EXPRESSIONS)
 
 EXIT_BAD_INPUT = 2
 
@@ -56,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--session", action="append", metavar="LABEL=PATH",
                      help="a session: LABEL is its range tag (60-90cm, 0.6-0.9m) or any name for an untagged "
                           "session; PATH a folder of images or a glob. Repeat for each session.")
-    src.add_argument("--corners", metavar="FILE", help="pre-detected corners JSON (schema in the README)")
+    src.add_argument("--corners", metavar="FILE", help="pre-detected corners JSON (format in docs/cli.md)")
     a.add_argument("--board", metavar="SPEC",
                    help="chessboard:COLSxROWS:SQUARE_MM (inner corners, as OpenCV counts them) or "
                         "charuco:SQUARESXxSQUARESY:SQUARE_MM:MARKER_MM:DICT; not needed with --corners")
@@ -75,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a corner's range: distance from the camera centre (default) or depth z")
     a.add_argument("--outlier-k", type=float, default=3.0, help="flag corners beyond k robust sigmas (default 3)")
     a.add_argument("--exclude", action="append", default=[], metavar="NAME", help="leave an image out (repeat)")
+    a.add_argument("--range-form", default="auto", choices=("auto", *RANGE_FORMS),
+                   help="the sigma(range) form: auto (default: the one QAIC chooses) or one to force; the others "
+                        "are reported as alternatives either way")
     a.add_argument("--folds", type=int, default=5, metavar="K",
                    help="cross-validation by image: K folds (default 5; 0 skips it, saving K calibrations)")
     a.add_argument("--bootstrap-seed", type=int, default=0, metavar="SEED",
@@ -123,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import simulate
 
     simulate.add_parser(sub)
+    from . import check
+
+    check.add_parser(sub)
     return parser
 
 
@@ -141,10 +151,9 @@ def cmd_analyze(args) -> int:
                               board_warp=args.board_warp,
                               range_bins=_parse_bins(args.range_bins), range_kind=args.range_kind,
                               outlier_k=args.outlier_k, exclude=tuple(args.exclude),
-                              validation_folds=args.folds, bootstrap_seed=args.bootstrap_seed)
-    for path in (args.out, args.result, args.report):
-        if path:
-            _check_writable(path)
+                              validation_folds=args.folds, bootstrap_seed=args.bootstrap_seed,
+                              range_form=args.range_form)
+    check_outputs({"--out": args.out, "--result": args.result, "--report": args.report}, _input_files(args))
     if args.corners:
         board, sessions, images = _inputs_from_corners(args.corners)
         if args.board and BoardSpec.parse(args.board) != board:
@@ -182,17 +191,27 @@ def cmd_analyze(args) -> int:
 
     if args.out:
         _suffix, text = export_model(result["sensor_model"], args.format, camera_name=args.camera_name, fps=args.fps)
-        _write(args.out, text)
+        write_text(args.out, text)
     if args.result:
-        _write(args.result, json.dumps(result))
+        write_text(args.result, json.dumps(result))
     if args.report:
         from ..report import render_report_html
         stem = Path(args.out or args.report).stem
-        _write(args.report, render_report_html(result, title=f"camsensor report: {stem}"))
+        write_text(args.report, render_report_html(result, title=f"camsensor report: {stem}"))
     print(format_summary(result))
     written = [p for p in (args.out, args.result, args.report) if p]
     print(f"\nwrote {', '.join(written)}")
     return 0
+
+
+def _input_files(args) -> dict[str, list[str]]:
+    """What the run reads, so that no output overwrites it: the corners file, or the images."""
+    if args.corners:
+        return {"corners file": [args.corners]}
+    from ..service.jobs.pool import IMAGE_SUFFIXES
+
+    patterns = [spec.partition("=")[2].strip() for spec in args.session or ()]
+    return {"image": [p for pattern in patterns if pattern for p in _expand(pattern, IMAGE_SUFFIXES)]}
 
 
 def _parse_bins(text: str):
@@ -210,16 +229,21 @@ def _inputs_from_images(session_args, board, detector, workers, log, dask=None, 
     from ..core.analysis import ImageInput, SessionInput
     from ..core.detection import duplicate_detection
     from ..core.groups import session_range_from_label
+    from ..core.text_policy import name_key
     from ..service.jobs.pool import IMAGE_SUFFIXES, detect_files
+    from ..worker_limits import apply_decode_limits
 
+    apply_decode_limits()   # the service's decode limits here too (the pool's workers set their own)
     sessions, files = [], []
     for spec in session_args:
         label, sep, pattern = spec.partition("=")
         if not sep or not label.strip() or not pattern.strip():
             raise UserError(f"--session {spec!r}: write LABEL=PATH, e.g. --session 60-90cm=photos/near")
         label = _check_label(label.strip())
-        if any(s.label == label for s in sessions):
-            raise UserError(f"session {label!r} is given twice; merge its paths into one folder or glob")
+        twin = next((s.label for s in sessions if name_key(s.label) == name_key(label)), None)
+        if twin is not None:
+            alike = "" if twin == label else f" (as {twin!r}, which looks the same)"
+            raise UserError(f"session {label!r} is given twice{alike}; merge its paths into one folder or glob")
         paths = _expand(pattern.strip(), IMAGE_SUFFIXES)
         if not paths:
             raise UserError(f"session {label}: no image files at {pattern!r}")
@@ -298,10 +322,13 @@ def _sha256(path: str) -> str | None:
 
 def _expand(pattern: str, suffixes) -> list[str]:
     path = Path(pattern).expanduser()
-    if path.is_dir():
-        candidates = [str(p) for p in path.iterdir() if p.is_file()]
-    else:
-        candidates = [p for p in glob.glob(str(path)) if os.path.isfile(p)]
+    try:
+        if path.is_dir():
+            candidates = [str(p) for p in path.iterdir() if p.is_file()]
+        else:
+            candidates = [p for p in glob.glob(str(path)) if os.path.isfile(p)]
+    except OSError as exc:
+        raise UserError(f"cannot read {pattern}: {exc.strerror or exc}") from None
     return sorted(p for p in candidates if p.lower().endswith(suffixes))
 
 
@@ -309,19 +336,30 @@ def _inputs_from_corners(path: str):
     from ..core.analysis import ImageInput, SessionInput
     from ..core.corners_file import detections_from_corners_json
     from ..core.groups import session_range_from_label
+    from ..core.text_policy import name_key
 
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise UserError(f"no corners file at {path}") from None
+    except OSError as exc:   # a folder, no permission ...
+        raise UserError(f"cannot read the corners file {path}: {exc.strerror or exc}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise UserError(f"{path} is not valid JSON: {exc}") from None
+    except RecursionError:   # the decoder recurses once per nested array or object
+        raise UserError(f"{path} nests its JSON arrays or objects too deeply to read (a corners file is a "
+                        "few levels deep: see the format in docs/cli.md)") from None
     board, _size, entries = detections_from_corners_json(doc)
     sessions, images = {}, []
     shown = _unique([_shown_name(name) for name, _label, _det in entries])
+    labels_by_key: dict[str, str] = {}
     for (_name, label, det), name in zip(entries, shown):
         label = _check_label(label) if label else "untagged"
         det.name = name
+        first = labels_by_key.setdefault(name_key(label), label)
+        if first != label:
+            raise UserError(f"session labels {first!r} and {label!r} look the same; give them one label or two "
+                            "that differ")
         if label not in sessions:
             sessions[label] = SessionInput(label, session_range_from_label(label))
         images.append(ImageInput(name, label, det))
@@ -329,22 +367,19 @@ def _inputs_from_corners(path: str):
 
 
 def _check_label(label: str) -> str:
-    """Session labels follow the web service's rules (core/names.py): refused, with the character named."""
-    from ..core.names import check_text, is_blank
+    """Session labels follow the web service's rule (core/text_policy.py): refused, with the reason."""
+    from ..core.text_policy import check_label
 
     try:
-        label = check_text(label)
+        return check_label(label)
     except ValueError as exc:
         raise UserError(f"session label {label!r} {exc}") from None
-    if is_blank(label):
-        raise UserError(f"session label {label!r} shows nothing (only spaces and zero-width characters)")
-    return label
 
 
 def _shown_name(file_name: str) -> str:
     """An image's name as printed and stored in the result: control and bidirectional-control
     characters removed (a name "\u202egnp.thgie" would print as "eight.png"), as the service does."""
-    from ..core.names import clean_file_name_part
+    from ..core.text_policy import clean_file_name_part
 
     return clean_file_name_part(file_name) or "unnamed"
 
@@ -366,36 +401,41 @@ def _unique(names: list[str]) -> list[str]:
     return out
 
 
-def _check_writable(path: str):
-    parent = Path(path).expanduser().resolve().parent
-    if not parent.is_dir():
-        raise UserError(f"cannot write {path}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise UserError(f"cannot write {path}: folder {parent} is not writable")
-
-
-def _write(path: str, text: str):
-    tmp = Path(f"{path}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+def verdict_lines(trust: dict | None) -> list[str]:
+    """The verdict first: ok / caution / poor, its reasons and the one next step."""
+    if not trust:
+        return []
+    out = [f"verdict: {trust['verdict'].upper()}"]
+    out += [f"  {reason}" for reason in trust.get("reasons", [])[:3]]
+    if len(trust.get("reasons", [])) > 3:
+        out.append(f"  (and {len(trust['reasons']) - 3} more below)")
+    out.append(f"next step: {trust.get('next_step', '')}")
+    return out + [""]
 
 
 def format_summary(result: dict) -> str:
-    """The table printed at the end of `analyze`: intrinsics +- std, groups, Geary verdicts, the fit."""
+    """The table printed at the end of `analyze`: the verdict, intrinsics +- std, groups, Geary
+    verdicts, the fit."""
     model = result["sensor_model"]
     cam, cal, rm = model["camera"], model["calibration"], model["range_model"]
-    lines = [f"camera model {cam['model']}, {cam['image_size_px'][0]}x{cam['image_size_px'][1]} px, "
-             f"{cal['n_images_used']} images used, {cal['n_images_rejected']} rejected, RMS {cal['rms_px']:.4f} px"]
+    lines = verdict_lines(model.get("trust"))
+    lines += [f"camera model {cam['model']}, {cam['image_size_px'][0]}x{cam['image_size_px'][1]} px, "
+              f"{cal['n_images_used']} images used, {cal['n_images_rejected']} rejected, RMS {cal['rms_px']:.4f} px"]
     if "converged" in cal:
         lines.append(f"solver: {cal.get('stop_reason') or 'converged'}, {cal['iterations']} iterations"
                      if cal["converged"] else
                      f"solver: DID NOT CONVERGE ({cal.get('stop_reason', '')}), {cal['iterations']} iterations")
-    lines += ["", f"{'parameter':<10}{'value':>14}{'std':>12}"]
+    lines += ["", f"{'parameter':<10}{'value':>14}{'std':>12}{'per-corner':>12}"]
     values = {k: cam[k] for k in ("fx", "fy", "cx", "cy")} | cam["distortion"]
     fixed = set(cal.get("fixed", ()))
+    per_corner = cam.get("std_per_corner") or cam["std"]
     for name, value in values.items():
-        std = "fixed" if cam["std"].get(name, 0.0) == 0.0 and fixed else f"{cam['std'].get(name, 0.0):.3g}"
-        lines.append(f"{name:<10}{value:>14.6g}{std:>12}")
+        if cam["std"].get(name, 0.0) == 0.0 and fixed:
+            lines.append(f"{name:<10}{value:>14.6g}{'fixed':>12}{'':>12}")
+            continue
+        lines.append(f"{name:<10}{value:>14.6g}{cam['std'].get(name, 0.0):>12.3g}{per_corner.get(name, 0.0):>12.3g}")
+    lines.append("std: what holds on images the calibration was not fitted to (the per-corner std of mrcal and "
+                 "OpenCV, or the image-clustered one where that is significantly larger)")
     if cal.get("board_warp_mm"):
         w = cal["board_warp_mm"]
         lines.append(f"board warp: x {w['x']:+.3f} +- {w['x_std']:.3f} mm, y {w['y']:+.3f} +- {w['y_std']:.3f} mm "
@@ -412,39 +452,60 @@ def format_summary(result: dict) -> str:
     lines += ["sigma_u, sigma_v: residual sigma per axis (eq. 9); noise: the corner-noise sigma after the "
               "leverage correction, which sigma(range) is fitted to; random: noise with each image's smooth "
               "field removed; syst: that field's share of the variance", "",
-              f"sigma(range) fit ({rm['form']}): {rm.get('formula', '')}".rstrip()]
-    if rm.get("a_px_per_m") is not None and rm.get("a_stderr") is not None:
+              f"sigma(range) fit ({rm['form']}, {_form_choice(rm)}): {rm.get('formula', '')}".rstrip()]
+    if rm["form"] == "linear" and rm.get("a_stderr") is not None:
         lines.append(f"  a = {rm['a_px_per_m']:.4f} +- {rm['a_stderr']:.4f} px/m, "
                      f"b = {rm['b_px']:.4f} +- {rm['b_stderr']:.4f} px, valid "
                      f"{rm['valid_range_m'][0]:.2f}-{rm['valid_range_m'][1]:.2f} m")
+    others = sorted((a for a in rm.get("alternatives", []) if "skipped" not in a and a["form"] != rm["form"]),
+                    key=lambda a: a.get("delta_qaic") if a.get("delta_qaic") is not None else float("inf"))
+    if others:
+        lines.append("  alternatives: " + ", ".join(f"{a['form']} (dQAIC {a['delta_qaic']:.1f})"
+                                                    if a.get("delta_qaic") is not None else a["form"] for a in others))
     lines += ["", *trust_lines(result)]
     for w in result.get("warnings", []):
         lines.append(f"warning: {w}")
+    for note in (model.get("trust") or {}).get("notes", []):
+        lines.append(f"note: {note}")
     return "\n".join(lines)
 
 
+def _form_choice(rm: dict) -> str:
+    fit = rm.get("fit") or {}
+    return "forced" if fit.get("forced") else "chosen by QAIC" if fit.get("form_choice") == "QAIC" else "given"
+
+
 def trust_lines(result: dict) -> list[str]:
-    """"Can I trust this R?" in a few lines: systematic share, cross-validation, intervals, projection."""
+    """"Can I trust this R?" in a few lines: model error, cross-validation, intervals, projection."""
     model = result["sensor_model"]
     rm, out = model["range_model"], ["can I trust this R?"]
-    systematic = result.get("systematic") or {}
-    if systematic.get("fraction") is not None:
-        ru, rv = systematic.get("random_sigma_px") or (float("nan"), float("nan"))
-        out.append(f"  systematic: {systematic['fraction']:.0%} of the residual variance is a smooth per-image field "
-                   f"(warning above {systematic['threshold']:.0%}); random-only sigma u/v {ru:.3f}/{rv:.3f} px")
+    parts = model.get("model_error") or {}
+    if parts.get("shares"):
+        sh = parts["shares"]
+        out.append(f"  model error: lens-model field {sh['image_field']:.0%}, target shape {sh['board_field']:.0%}, "
+                   f"square colours {sh['square_colour']:.0%}, per image {sh['per_image']:.0%}, noise {sh['noise']:.0%} "
+                   f"of the residual variance; the target's parts inflate sigma by "
+                   f"{parts['r_inflation_from_target']:.2f}x for use")
     val = model.get("validation") or {}
     if val.get("coverage95") is not None:
+        images = val.get("images") or {}
         out.append(f"  cross-validation ({val['k']}-fold by image): {val['coverage95']:.1%} of held-out corners inside "
-                   f"their predicted 95% ellipse (95% if R is right), mean NIS {val['mean_nis']:.2f} (2 if right)")
+                   f"their predicted 95% ellipse (expected {val['coverage95_expected']:.1%}), mean NIS "
+                   f"{val['mean_nis']:.2f} (expected {val['mean_nis_expected']:.2f})")
+        if images.get("chi2_ratio") is not None:
+            out.append(f"  held-out images: chi2 / dof {images['chi2_ratio']:.2f}, smooth part "
+                       f"{images['smooth_chi2_ratio']:.2f} (1 if R is right and the errors of one image independent)")
     elif val.get("skipped"):
         out.append(f"  cross-validation: skipped ({val['skipped']})")
     if rm.get("ci95_method"):
         c_hat = (rm.get("fit") or {}).get("c_hat")
-        out.append(f"  intervals: {rm['ci95_method']}" + (f"; form chosen by QAIC, c-hat {c_hat:.2f}" if c_hat else ""))
+        out.append(f"  intervals: {rm['ci95_method']}" + (f"; c-hat {c_hat:.2f}" if c_hat else ""))
     pu = model.get("projection_uncertainty") or {}
     if pu.get("median_px") is not None:
-        out.append(f"  projection uncertainty from the intrinsics: median {pu['median_px']:.2f} px, "
-                   f"max {pu['max_px']:.2f} px, centre {pu['at_center_px']:.2f} px")
+        inf = pu.get("at_infinity") or {}
+        out.append(f"  projection uncertainty (mrcal's definition, the calibration's own error, not part of R): "
+                   f"median {pu['median_px']:.3f} px at the groups' ranges"
+                   + (f", {inf['median_px']:.3f} px at infinity" if inf.get("median_px") is not None else ""))
     return out
 
 
@@ -529,6 +590,15 @@ def cmd_serve(args) -> int:
     overrides = {"demo": False} if args.no_demo else {}
     if args.dask_scheduler:
         overrides["dask_scheduler"] = args.dask_scheduler
+    # uvicorn stops gracefully on SIGTERM, then raises the signal again for its default action,
+    # which ends the process on the spot: without the interpreter's exit, where multiprocessing
+    # releases the worker pool's semaphores (the resource tracker would report them as leaked).
+    # So that SIGTERM, or one before uvicorn listens, ends the process the ordinary way instead.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     serve(host=args.host, port=args.port, data_dir=args.data_dir, **overrides)
     return 0
+
+
+def _exit_on_sigterm(signum, _frame) -> None:
+    raise SystemExit(128 + signum)   # the status a shell reports for a process ended by the signal
 

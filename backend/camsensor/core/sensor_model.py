@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import json
+import warnings
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -41,19 +42,29 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
                        range_model: RangeModel, inputs: dict, trust: dict | None = None) -> dict:
     """Assemble the sensor-model document from the pipeline's stage outputs.
 
-    trust: {"systematic_fraction", "validation", "projection_uncertainty"} (trust.py), added as
-    calibration.systematic_fraction and top-level validation / projection_uncertainty, and
-    "colour_offset" (colour_offset.py), added as calibration.colour_offset."""
+    trust: trust.py's model keys: calibration.systematic_fraction; the told precision (camera.std
+    and camera.covariance, with the per-corner ones beside them); top-level validation,
+    projection_uncertainty, model_error and the verdict `trust`; and "colour_offset"
+    (colour_offset.py), added as calibration.colour_offset."""
     camera = calibration.camera
     names = list(camera.param_names)
+    trust = trust or {}
+    per_corner_std = {name: float(calibration.params_std[name]) for name in names}
+    precision = trust.get("precision") or {}
+    told_std = {name: float(precision[name]["std"]) if name in precision else per_corner_std[name] for name in names}
+    told_cov = trust.get("told_cov")
     doc = {
         "schema": SCHEMA,
         "pixel_convention": PIXEL_CONVENTION,
         "camera_frame": CAMERA_FRAME,
         "camera": {
             **camera.to_dict(),
-            "std": {name: float(calibration.params_std[name]) for name in names},
-            "covariance": {"names": names, "matrix": np.asarray(calibration.params_cov).tolist()},
+            # the told precision: the per-corner std, or the image-clustered one where that is significantly larger
+            "std": told_std,
+            "std_per_corner": per_corner_std,
+            "covariance": {"names": names, "matrix": np.asarray(
+                calibration.params_cov if told_cov is None else told_cov).tolist()},
+            "covariance_per_corner": {"names": names, "matrix": np.asarray(calibration.params_cov).tolist()},
             "projection": {
                 "function": "cv::fisheye::projectPoints" if camera.model == "fisheye" else "cv::projectPoints",
                 "opencv_distortion_order": list(OPENCV_DISTORTION_ORDER[camera.model]),
@@ -86,15 +97,22 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
         doc["calibration"]["systematic_fraction"] = trust.get("systematic_fraction")
         if "colour_offset" in trust:
             doc["calibration"]["colour_offset"] = trust["colour_offset"]
-        for key in ("validation", "projection_uncertainty"):
+        if precision:
+            doc["camera"]["precision"] = precision
+        for key in ("trust", "validation", "projection_uncertainty", "model_error"):
             if key in trust:
                 doc[key] = trust[key]
     return doc
 
 
+class SensorModelWarning(UserWarning):
+    """A sensor model whose own verdict is "poor": R misleads a filter until it is fixed."""
+
+
 @dataclass
 class SensorModel:
-    """A loaded sensor model: `project` is h(x) (eq. 4), `R` the noise covariance (eq. 21)."""
+    """A loaded sensor model: `project` is h(x) (eq. 4), `R` the noise covariance (eq. 21), and
+    `trust` the verdict the file carries."""
 
     camera: Camera
     range_model: RangeModel
@@ -121,6 +139,12 @@ class SensorModel:
     @property
     def valid_range_m(self) -> tuple[float, float]:
         return tuple(self.range_model.valid_range_m)
+
+    @property
+    def trust(self) -> dict | None:
+        """The verdict the file carries: {"verdict": "ok" | "caution" | "poor", "reasons", "next_step",
+        "warnings", "notes"}; None for files written before it existed."""
+        return self.document.get("trust")
 
     def to_dict(self) -> dict:
         return self.document
@@ -151,7 +175,13 @@ def load_model(source) -> SensorModel:
     SensorModel
         `camera`, `range_model`, `range_definition` ("euclidean" or "depth") and the
         `document`; `project(points_cam_m)` (N, 3) -> (N, 2) px, `sigma_px(range_m)`,
-        `R(range_m)` = diag(sigma^2, sigma^2) px^2 and `R_for_point(point_cam_m)`.
+        `R(range_m)` = diag(sigma^2, sigma^2) px^2, `R_for_point(point_cam_m)` and `trust`,
+        the file's verdict ({"verdict": "ok" | "caution" | "poor", "reasons", "next_step", ...}).
+
+    Warns
+    -----
+    SensorModelWarning
+        When the file's verdict is "poor", with its reasons and next step.
 
     Raises
     ------
@@ -170,7 +200,7 @@ def load_model(source) -> SensorModel:
     >>> from camsensor.core.sensor_model import SCHEMA, load_model
     >>> cam = Camera("paper", (640, 480), 1211.787, 1255.521, 341.531, 259.232, {"k1": -0.3664})
     >>> rm = fit_range_model([GroupSigma("near", 0.75, 0.42, None, 500),
-    ...                       GroupSigma("far", 1.35, 0.15, None, 500)])
+    ...                       GroupSigma("far", 1.35, 0.15, None, 500)], form="linear")
     >>> model = load_model({"schema": SCHEMA, "camera": cam.to_dict(), "range_model": rm.to_dict()})
     >>> model.project([[0.0, 0.0, 1.0]]).round(1).tolist()   # the optical axis: the principal point
     [[341.5, 259.2]]
@@ -197,9 +227,14 @@ def load_model(source) -> SensorModel:
     for key in ("camera", "range_model"):
         if key not in doc:
             raise ValueError(f"sensor model is missing its {key!r} section")
-    return SensorModel(camera=Camera.from_dict(doc["camera"]),
-                       range_model=RangeModel.from_dict(doc["range_model"]),
-                       range_definition=doc.get("range_definition", "euclidean"), document=doc)
+    model = SensorModel(camera=Camera.from_dict(doc["camera"]), range_model=RangeModel.from_dict(doc["range_model"]),
+                        range_definition=doc.get("range_definition", "euclidean"), document=doc)
+    trust = model.trust or {}
+    if trust.get("verdict") == "poor":
+        where = f" {source}" if isinstance(source, (str, Path)) else ""
+        warnings.warn(f"sensor model{where}: verdict poor: {'; '.join(trust.get('reasons') or [])}. Next step: "
+                      f"{trust.get('next_step', '')}", SensorModelWarning, stacklevel=2)
+    return model
 
 
 def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int = 30) -> tuple[str, str]:

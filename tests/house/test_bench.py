@@ -1,0 +1,109 @@
+"""bench/ stands alone: no benchmark imports a test module or puts tests/ on its path; and
+docs/benchmarks.md is the page bench/report.py writes, every section from a benchmark there.
+
+What the benchmarks and the tests share lives in bench/ (known_truth.py, cluster.py,
+fuzz_props.py, ...) or in the package; the tests reach bench/ through pytest's `pythonpath`
+(pyproject.toml). Reading tests/data (photographs) is data, not code, and allowed.
+
+Oracle: the import statements of every bench/*.py, read with `ast`, against the module names
+tests/ defines.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import report   # bench/report.py
+from test_docs import anchor
+
+ROOT = Path(__file__).resolve().parents[2]
+BENCH = ROOT / "bench"
+
+
+def imported_top_names(path: Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def sys_path_entries(path: Path) -> list[str]:
+    """The source text of every sys.path.insert / append / slice assignment."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+    found = []
+    for node in ast.walk(tree):
+        target = None
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in ("insert", "append"):
+            target = node.func.value
+        elif isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Subscript):
+            target = node.targets[0].value
+        if target is not None and ast.unparse(target) == "sys.path":
+            found.append(ast.unparse(node))
+    return found
+
+
+def test_no_benchmark_imports_a_test_module():
+    test_modules = {p.stem for p in (ROOT / "tests").rglob("*.py")} - {"conftest", "__init__"}
+    bench_modules = {p.stem for p in BENCH.glob("*.py")}
+    offenders = {p.name: sorted((imported_top_names(p) & test_modules) - bench_modules)
+                 for p in sorted(BENCH.glob("*.py"))}
+    offenders = {name: mods for name, mods in offenders.items() if mods}
+    assert not offenders, f"bench/ imports test modules (move what they share into bench/ or the package): {offenders}"
+
+
+def test_no_benchmark_puts_tests_on_its_path():
+    offenders = {p.name: entries for p in sorted(BENCH.glob("*.py"))
+                 if (entries := [e for e in sys_path_entries(p) if "tests" in e])}
+    assert not offenders, f"bench/ puts tests/ on sys.path: {offenders}"
+
+
+def test_the_checks_see_an_offender(tmp_path):
+    script = tmp_path / "bench_x.py"
+    script.write_text('import sys\nsys.path.insert(0, str(ROOT / "tests" / "core"))\nfrom test_analysis import x\n')
+    assert "test_analysis" in imported_top_names(script)
+    assert sys_path_entries(script) == ["sys.path.insert(0, str(ROOT / 'tests' / 'core'))"]
+
+
+# ------------------------------------------------------------ docs/benchmarks.md, bench/report.py
+
+
+def _run(bench, stdout="ratio 1.00x\n", returncode=0):
+    return report.Run(bench, "2026-01-01 00:00 UTC", 1.0, 1.5, 0.4, 12.0, returncode, stdout, "boom\n")
+
+
+def test_every_benchmark_of_the_report_exists_and_links_by_its_name():
+    names = [b.name for b in report.BENCHES]
+    assert len(set(names)) == len(names)
+    for b in report.BENCHES:
+        assert (BENCH / b.script).is_file(), b.script
+        assert b.name == anchor(b.title), (b.name, b.title)   # the page's links to #name reach the heading
+        assert report.description(b), f"{b.script} has no docstring to describe its sides"
+
+
+def test_a_partial_run_keeps_the_other_sections_and_names_its_command():
+    first, second = report.BENCHES[0], report.BENCHES[1]
+    old = report.render("# Benchmarks\n", {first.name: report.section(_run(first, "old figures\n"))})
+    sections = report.old_sections(old)
+    assert set(sections) == {b.name for b in report.BENCHES}   # the others as "not run yet"
+    sections[second.name] = report.section(_run(second, "new figures\n"))
+    page = report.render("# Benchmarks\n", sections)
+    assert "old figures" in page and "new figures" in page
+    assert f"`{second.command}`, printed 2026-01-01 00:00 UTC: load average 1.0 before, 1.5 after" in page
+    never = report.BENCHES[2]
+    assert f"`{never.command}` has not been run for this page yet." in page
+    assert set(report.old_sections(page)) == {b.name for b in report.BENCHES}
+
+
+def test_a_failed_run_says_so():
+    text = report.section(_run(report.BENCHES[0], "partial\n", returncode=1))
+    assert "failed (exit 1)" in text and "partial" in text and "boom" in text
+
+
+def test_benchmarks_page_is_the_generated_one():
+    page = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8")
+    assert "<!-- Generated by `python bench/report.py`." in page.splitlines()[2]
+    assert set(report.old_sections(page)) == {b.name for b in report.BENCHES}, "rerun python bench/report.py"
