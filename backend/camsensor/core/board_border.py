@@ -13,7 +13,7 @@ from .board import BoardSpec
 from .chessboard_search import NotFound, sb_flags, why_not_found, wrong_size_message
 from .corner_grid import extend_grid, grid_square_px, id_grid, spacing_linf
 from .corner_refinement import SADDLE_WINDOW_FRACTION, refine
-from .grid_checks import measured_board_size, pattern_beyond, sample_mean
+from .grid_checks import MAX_IRREGULARITY, irregularity, measured_board_size, pattern_beyond, sample_mean
 from .opencv import cv2
 
 MIN_BORDER_CORNERS = 4
@@ -117,6 +117,8 @@ def partial_chessboard(image: np.ndarray, grid: np.ndarray | None, padded: np.nd
         return NotFound(why_not_found(padded, cols, rows))
     if larger_than_board(grid, board):
         return NotFound(wrong_size_message(cols, rows), measured_other_size(image, grid, board))
+    if irregularity(grid) > MAX_IRREGULARITY:   # not a grid of squares (SB on a heavily blurred board)
+        return NotFound(why_not_found(padded, cols, rows))
     r, c = grid.shape[:2]
     square_px = grid_square_px(grid)
     n_visible = r * c
