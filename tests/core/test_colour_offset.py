@@ -6,9 +6,6 @@ Oracles: the renderer's exact corners (core/synthetic); on real images cv2.calib
 residuals (independent of camsensor), whose colour-class means a smooth camera model cannot
 create; planted offsets in synthetic residuals."""
 
-import sys
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
@@ -21,8 +18,7 @@ from camsensor.core.corner_grid import spacing_linf
 from camsensor.core.corner_refinement import saddle_refine
 from camsensor.core.detection import Detection, detect
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
-from bench_corner_accuracy import calibration_residuals, class_offset, real_sets  # noqa: E402
+from bench_corner_accuracy import calibration_residuals, class_offset, real_sets   # bench/bench_corner_accuracy.py
 
 GOAL_PX = 0.02
 BOARD = BoardSpec.chessboard(9, 6, 25)

@@ -12,7 +12,7 @@ not linear (gamma, contrast) applied after a point spread function that is not p
 (lens coma, a smear along one axis) breaks that: its even term adds to one class's corners what
 it takes from the other's. Rendered boards (core/synthetic.py) show it: a one-sided 2 px smear
 or gamma 2.2 alone leave the classes within 0.002 px, both together offset them by 0.03-0.12 px,
-more the larger the refinement window (bench/bench_detection.py prints the table).
+more the larger the refinement window (bench/bench_corner_accuracy.py prints the table).
 
 A board's true corners are a smooth function of (i, j) (perspective and lens distortion), so a
 component that alternates with the colour class is error. `remove_colour_offset` fits each

@@ -16,15 +16,16 @@ def spacing_linf(grid: np.ndarray) -> np.ndarray:
     """(rows, cols) Chebyshev distance from each corner to its nearest grid neighbour
     (4- and 8-neighbours); NaN corners are missing (ChArUco partial views) and give inf."""
     rows, cols = grid.shape[:2]
-    padded = np.full((rows + 2, cols + 2, 2), np.nan)
-    padded[1:-1, 1:-1] = grid
     best = np.full((rows, cols), np.inf)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            if dy or dx:
-                other = padded[1 + dy: rows + 1 + dy, 1 + dx: cols + 1 + dx]
-                d = np.abs(grid - other).max(axis=2)
-                best = np.fmin(best, np.where(np.isnan(d), np.inf, d))
+    # four of the eight neighbours: each distance found serves both of its corners
+    for (dy, dx) in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = grid[:rows - dy, max(0, -dx):cols - max(0, dx)]
+        b = grid[dy:, max(0, dx):cols + min(0, dx)]
+        d = np.abs(a - b).max(axis=2)
+        d = np.where(np.isnan(d), np.inf, d)
+        ra, ca = best[:rows - dy, max(0, -dx):cols - max(0, dx)], best[dy:, max(0, dx):cols + min(0, dx)]
+        np.fmin(ra, d, out=ra)
+        np.fmin(ca, d, out=ca)
     return best
 
 
