@@ -208,7 +208,7 @@ def _input_files(args) -> dict[str, list[str]]:
     """What the run reads, so that no output overwrites it: the corners file, or the images."""
     if args.corners:
         return {"corners file": [args.corners]}
-    from ..service.jobs.pool import IMAGE_SUFFIXES
+    from ..service.jobs.file_detection import IMAGE_SUFFIXES
 
     patterns = [spec.partition("=")[2].strip() for spec in args.session or ()]
     return {"image": [p for pattern in patterns if pattern for p in _expand(pattern, IMAGE_SUFFIXES)]}
@@ -230,7 +230,7 @@ def _inputs_from_images(session_args, board, detector, workers, log, dask=None, 
     from ..core.detection import duplicate_detection
     from ..core.groups import session_range_from_label
     from ..core.text_policy import name_key
-    from ..service.jobs.pool import IMAGE_SUFFIXES, detect_files
+    from ..service.jobs.file_detection import IMAGE_SUFFIXES, detect_files
     from ..worker_limits import apply_decode_limits
 
     apply_decode_limits()   # the service's decode limits here too (the pool's workers set their own)
@@ -585,7 +585,7 @@ def cmd_schema(_args) -> int:
 
 
 def cmd_serve(args) -> int:
-    from ..service.run import serve
+    from ..api.serve import serve
 
     overrides = {"demo": False} if args.no_demo else {}
     if args.dask_scheduler:
