@@ -108,13 +108,16 @@ def test_what_a_worker_sends_is_parsed_as_json_and_checked():
     import pickle
 
     det = detect_image(board_pngs(1)[0], DEMO_BOARD, "a.png")
-    assert det["found"]
+    assert det["found"] and len(det["corner_cov_px2"]) == len(det["ids"])   # what the detector adds comes through
     assert read_detections(json.dumps([det, None]).encode(), ["a.png", "b.png"]) == [det, None]
     for payload, why in ((pickle.dumps(os.system), "not valid JSON"), (b"[NaN]", "not JSON"),
                          (json.dumps([det]).encode(), "1 detections for 2 images"),
                          (json.dumps([{**det, "corners_px": [[1, "x"]] * len(det["ids"])}, None]).encode(),
                           "not pairs of numbers"),
-                         (json.dumps([{**det, "ids": det["ids"][:-1]}, None]).encode(), "do not match")):
+                         (json.dumps([{**det, "ids": det["ids"][:-1]}, None]).encode(), "do not match"),
+                         (json.dumps([{**det, "corner_cov_px2": det["corner_cov_px2"][:-1]}, None]).encode(),
+                          "corner covariances do not match"),
+                         (json.dumps([{**det, "board_seen": [9, "x"]}, None]).encode(), "not 2 integers")):
         with pytest.raises(BadOutcome, match=why):
             read_detections(payload, ["a.png", "b.png"])
     with pytest.raises(BadOutcome, match="not bytes"):

@@ -101,9 +101,21 @@ def check_detection(det, name: str) -> dict:
         raise BadOutcome(f"a worker sent a detection of {name!r} with a square size that is not a number")
     if det["found"] and not corners:
         raise BadOutcome(f"a worker sent a detection of {name!r} that was found without corners")
+    seen = det.get("board_seen")
+    if seen is not None and not (isinstance(seen, list) and len(seen) == 2
+                                 and all(isinstance(v, int) and not isinstance(v, bool) and 0 < v < 10**4 for v in seen)):
+        raise BadOutcome(f"a worker sent a detection of {name!r} with a measured board size that is not 2 integers")
+    colour = det.get("colour_offset_px")
+    if colour is not None and not (isinstance(colour, list) and len(colour) == 2 and all(map(_finite, colour))):
+        raise BadOutcome(f"a worker sent a detection of {name!r} with a colour offset that is not 2 numbers")
+    cov = det.get("corner_cov_px2")   # a variance the worker could not compute is null (encode)
+    if cov is not None and not (isinstance(cov, list) and len(cov) == len(ids) and all(
+            isinstance(row, list) and len(row) == 3 and all(v is None or _finite(v) for v in row) for row in cov)):
+        raise BadOutcome(f"a worker sent a detection of {name!r} whose corner covariances do not match its corners")
     return {"name": name, "found": det["found"], "reason": _text(det.get("reason"), "reason"),
             "image_size_px": size, "corners_px": corners, "ids": ids,
-            "detector": _text(det.get("detector"), "detector"), "square_px": square}
+            "detector": _text(det.get("detector"), "detector"), "square_px": square,
+            "board_seen": seen, "colour_offset_px": colour, "corner_cov_px2": cov}
 
 
 def read_detections(data, names: list[str]) -> list[dict | None]:
