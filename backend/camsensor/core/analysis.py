@@ -16,7 +16,10 @@ from .special import gammaincinv   # chi2.ppf(q, dof) = 2 gammaincinv(dof / 2, q
                                       # computes it; not scipy.stats: its import costs seconds
 
 from .board import BoardSpec
+from .board_size import check_board_size, check_plausible_camera
 from .calibration import View, calibrate
+from .colour_offset import colour_offset_figure
+from .corner_uncertainty import covariance_columns
 from .detection import Detection
 from .group_stats import group_statistics
 from .normality import henze_zirkler_test
@@ -140,6 +143,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     session_index = _check_sessions(sessions, images)
 
     progress("select images", 0.0)
+    check_board_size(board, [img.detection for img in images])   # a wrong board size is refused
     image_rows, used = _select_images(images, options)
     if len(used) < MIN_IMAGES:
         raise ValueError(_too_few_images_message(image_rows, len(used)))
@@ -152,6 +156,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
                             fix_aspect_ratio=options.fix_aspect_ratio, fix=options.fix,
                             board_warp=options.board_warp,
                             progress=lambda f: progress("calibrate", 0.05 + 0.55 * float(f)))
+    check_plausible_camera(calibration.camera, board, [img.detection for img in images], options.fix_aspect_ratio)
     views = _as_calibrated(calibration, flat_views)
 
     progress("residuals", 0.6)
@@ -160,6 +165,8 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     session_of_view = np.array([session_index[img.session] for img in used])
     tagged, measured = range_groups(corners, session_of_view, sessions, options.range_bins)
     outlier = flag_outliers_by_range(corners.residual_px, [g.index for g in measured], options.outlier_k)
+    colour = colour_offset_figure(corners.residual_px, corners.corner_id, corners.view_index, board,
+                                  [img.detection.colour_offset_px for img in used])
     _fill_image_rows(image_rows, used, calibration, corners, outlier)
 
     progress("statistics", 0.7)
@@ -202,7 +209,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         calibration=calibration, options=options, images=image_rows,
         groups=[_strip_plot_data(s) for s in stats], range_model=noise.range_model,
         inputs=inputs or {"board": board.to_dict(), "sessions": [_session_dict(s) for s in sessions]},
-        trust=trust.model_keys,
+        trust={**trust.model_keys, "colour_offset": colour},
     )
     sensor_model["range_model"]["terms"] = terms
     if options.detector_noise:
@@ -224,6 +231,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         "fit_source": fit_source,
         "range_plot": _range_plot(stats, noise.sigmas, fit_source, noise.range_model, sensor_model["range_model"]),
         "warnings": warnings,
+        "colour_offset": colour,   # the corners' colour-class offset (core/colour_offset.py)
         # per-image sums of the leverage-corrected residuals of every group ("tag:<label>",
         # "measured:<label>"): what core/compare.py resamples
         "image_sums": noise.sums.to_dict(),
@@ -560,6 +568,7 @@ def _corner_columns(corners, outlier, used, rows) -> dict:
         "x_m": r6(corners.points_cam_m[:, 0]), "y_m": r6(corners.points_cam_m[:, 1]),
         "z_m": r6(corners.points_cam_m[:, 2]), "range_m": r6(corners.range_m),
         "outlier": [bool(x) for x in outlier],
+        **covariance_columns([img.detection for img in used]),   # each corner's 2x2 covariance, px^2
     }
 
 

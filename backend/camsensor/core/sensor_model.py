@@ -46,7 +46,8 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
 
     trust: trust.py's model keys: calibration.systematic_fraction; the told precision (camera.std
     and camera.covariance, with the per-corner ones beside them); top-level validation,
-    projection_uncertainty, model_error and the verdict `trust`."""
+    projection_uncertainty, model_error and the verdict `trust`; and "colour_offset"
+    (colour_offset.py), added as calibration.colour_offset."""
     camera = calibration.camera
     names = list(camera.param_names)
     trust = trust or {}
@@ -96,6 +97,8 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
     }
     if trust:
         doc["calibration"]["systematic_fraction"] = trust.get("systematic_fraction")
+        if "colour_offset" in trust:
+            doc["calibration"]["colour_offset"] = trust["colour_offset"]
         if precision:
             doc["camera"]["precision"] = precision
         for key in ("trust", "validation", "projection_uncertainty", "model_error"):

@@ -1,0 +1,70 @@
+"""Locating a chessboard's grid with OpenCV's two detectors (classic findChessboardCorners and
+findChessboardCornersSB), and saying why when none is found.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .corner_grid import grid_square_px
+from .grid_checks import canonical_grid
+from .opencv import cv2
+
+
+@dataclass(frozen=True)
+class NotFound:
+    """Why a search found no board: `reason` a sentence for the user; `board_seen` (cols, rows)
+    when a checker pattern of another size was measured in the image."""
+
+    reason: str
+    board_seen: tuple[int, int] | None = None
+
+
+DETECTORS = {"auto": ("classic", "sb"), "classic": ("classic",), "sb": ("sb",)}
+
+
+def classic_flags() -> int:   # functions, not constants: cv2 is imported on first use
+    return cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+
+
+def sb_flags() -> int:
+    return cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+
+
+def locate_grids(search: np.ndarray, scale: float, board, method: str):
+    """Yield (detector name, grid (rows, cols, 2) at full resolution in canonical order,
+    unrefined) for each of `method`'s detectors that finds a grid of the board's size in
+    `search` (the image reduced by `scale`); the checks are the caller's."""
+    cols, rows = board.cols, board.rows
+    for detector in DETECTORS[method]:
+        if detector == "classic":
+            ok, corners = cv2.findChessboardCorners(search, (cols, rows), flags=classic_flags())
+        else:
+            ok, corners = cv2.findChessboardCornersSB(search, (cols, rows), flags=sb_flags())
+        if not ok or corners is None:
+            continue
+        grid = corners.reshape(rows, cols, 2).astype(np.float64)
+        grid = canonical_grid(search, grid, grid_square_px(grid))
+        yield detector, (grid + 0.5) / scale - 0.5
+
+
+def wrong_size_message(cols, rows) -> str:
+    # One wording, without the size SB guesses (it is often off by a row): a session's images
+    # then share one reason, which the summary counts ("12 x no chessboard ...")
+    return (f"no chessboard of {cols}x{rows} inner corners found, though chessboard squares are visible: "
+            f"check the board size (inner corners, as OpenCV counts them: columns x rows) and that the whole "
+            f"board is in view")
+
+
+def why_not_found(search, cols, rows) -> str:
+    # Is there a chessboard of another size? SB with CALIB_CB_LARGER reports what it sees.
+    try:
+        ok, _, meta = cv2.findChessboardCornersSBWithMeta(search, (3, 3), flags=cv2.CALIB_CB_LARGER)
+    except cv2.error:
+        ok, meta = False, None
+    if ok and meta is not None and sorted(meta.shape) != sorted((cols, rows)):
+        return wrong_size_message(cols, rows)
+    return (f"no chessboard of {cols}x{rows} inner corners found (board not fully in view, "
+            f"blurred, too small or too oblique?)")
