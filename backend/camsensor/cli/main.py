@@ -19,6 +19,7 @@ from .. import __version__
 from ..core.export_formats import FORMATS   # numpy-free: the parser (--help, --version) stays light
 from ..core.sensor_model_schema import CAMERA_DISTORTION
 from . import forked
+from . import rig as rig_cli
 
 EXIT_BAD_INPUT = 2
 
@@ -58,6 +59,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a session: LABEL is its range tag (60-90cm, 0.6-0.9m) or any name for an untagged "
                           "session; PATH a folder of images or a glob. Repeat for each session.")
     src.add_argument("--corners", metavar="FILE", help="pre-detected corners JSON (format in docs/cli.md)")
+    src.add_argument("--rig", action="append", metavar="CAM[:SESSION]=PATH",
+                     help="a camera of a rig: CAM its name (cam0, left ...), SESSION an optional range tag or name, "
+                          "PATH a folder or a quoted glob; repeat per camera (and session): the cameras are solved "
+                          "jointly and --format writes the whole rig (docs/rigs.md)")
     a.add_argument("--board", metavar="SPEC",
                    help="chessboard:COLSxROWS:SQUARE_MM (inner corners, as OpenCV counts them) or "
                         "charuco:SQUARESXxSQUARESY:SQUARE_MM:MARKER_MM:DICT; not needed with --corners")
@@ -98,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--result", metavar="FILE", help="also write the full analysis result (JSON, all residuals)")
     a.add_argument("--report", metavar="FILE", help="also write a self-contained HTML report")
     a.add_argument("--quiet", action="store_true", help="no progress lines")
+    rig_cli.add_arguments(a)
     a.set_defaults(func=cmd_analyze)
 
     d = sub.add_parser("demo", help="write the built-in synthetic demo sessions (three range bands) to a folder")
@@ -146,6 +152,13 @@ def cmd_analyze(args) -> int:
     for path in (args.out, args.result, args.report):
         if path:
             _check_writable(path)
+    if args.rig:
+        from ..service.jobs.pool import IMAGE_SUFFIXES
+
+        return rig_cli.analyze(args, options, log, expand=lambda pattern: _expand(pattern, IMAGE_SUFFIXES),
+                               check_label=_check_label, shown_name=_shown_name, sha256=_sha256, write=_write,
+                               summary=format_summary,
+                               executor=forked.ForkExecutor() if forked.available() else None)
     if args.corners:
         board, sessions, images = _inputs_from_corners(args.corners)
         if args.board and BoardSpec.parse(args.board) != board:

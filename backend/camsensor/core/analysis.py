@@ -59,7 +59,8 @@ class ImageInput:
 
 def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[ImageInput],
                  options: AnalysisOptions | None = None, progress: Progress | None = None,
-                 inputs: dict | None = None, plot_data: bool = True, executor=None) -> dict:
+                 inputs: dict | None = None, plot_data: bool = True, executor=None,
+                 calibration=None) -> dict:
     """Analyse detected images into the result document: the whole method of the paper.
 
     Calibrate from all used images, compute each corner's residual and range, group the
@@ -91,6 +92,10 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         Anything with submit(fn) -> an object with result(): the cross-validation is submitted
         to it and runs while the statistics are computed (the result is the same; the CLI
         passes a fork of the process). None runs it in line.
+    calibration : CalibrationResult, optional
+        A calibration of exactly the images this analysis uses, in their order (one camera's
+        share of a rig's joint solve, rig_calibration.RigCalibration.camera_calibration): used
+        instead of calibrating these images alone.
 
     Returns
     -------
@@ -143,10 +148,14 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
                   img.detection.ids) for img in used]
 
     report("calibrate", 0.05)
-    calibration = calibrate(views, image_size_px, model=options.model,
-                            fix_aspect_ratio=options.fix_aspect_ratio, fix=options.fix,
-                            board_warp=options.board_warp,
-                            progress=lambda f: report("calibrate", 0.05 + 0.55 * float(f)))
+    if calibration is None:
+        calibration = calibrate(views, image_size_px, model=options.model,
+                                fix_aspect_ratio=options.fix_aspect_ratio, fix=options.fix,
+                                board_warp=options.board_warp,
+                                progress=lambda f: report("calibrate", 0.05 + 0.55 * float(f)))
+    elif len(calibration.T_cam_board) != len(views):
+        raise ValueError(f"the given calibration has {len(calibration.T_cam_board)} board poses for "
+                         f"{len(views)} usable images")
     if calibration.board_warp is not None:   # residuals against the board as calibrated (bent)
         views = [View(v.name, calibration.board_points_m(v.object_points_m), v.image_points_px, v.ids)
                  for v in views]

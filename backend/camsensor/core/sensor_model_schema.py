@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import copy
 
+from .rig_schema import rig_schema
+
 SCHEMA_ID = "camsensor.sensor_model/1"
 SCHEMA_URI = "https://camsensor.invalid/schema/sensor_model/1"   # a name, not a download location
 
@@ -271,6 +273,7 @@ _SCHEMA = {
         "validation": _validation(),
         "projection_uncertainty": _t("object", "optional: pixel uncertainty of h(x) from the intrinsics' "
                                                "covariance"),
+        "rig": rig_schema(_camera(), _range_model()),
         "provenance": _obj({
             "software_version": STR, "created_utc": STR,
             "inputs": _obj({
