@@ -109,6 +109,15 @@ export const api = {
   exportSupport: (id) => get(`/api/analyses/${id}/export-support`),
   truth: (id) => get(`/api/analyses/${id}/truth`),
   reportUrl: (id) => withToken(`/api/analyses/${id}/report`),
+  // rigs (api/rigs.py): rig sessions, and a rig analysis' views and files
+  createRigSession: (projectId, body) => post(`/api/projects/${projectId}/rig-sessions`, body),
+  rigSession: (sessionId) => get(`/api/sessions/${sessionId}/rig`),
+  rig: (id) => get(`/api/analyses/${id}/rig`),
+  rigCameraResult: (id, camera) => get(`/api/analyses/${id}/rig/cameras/${encodeURIComponent(camera)}/result`),
+  rigCameraResiduals: (id, camera) => get(`/api/analyses/${id}/rig/cameras/${encodeURIComponent(camera)}/residuals`),
+  rigCameraRangePlot: (id, camera) => get(`/api/analyses/${id}/rig/cameras/${encodeURIComponent(camera)}/range-plot`),
+  rigModelUrl: (id, format, file) => withToken(`/api/analyses/${id}/rig/model?format=${encodeURIComponent(format)}`
+    + (file ? `&file=${encodeURIComponent(file)}` : "")),
   // SLAM simulations
   simulations: () => get("/api/simulations"),
   simulation: (id) => get(`/api/simulations/${id}`),
@@ -121,10 +130,11 @@ export const api = {
  * Upload one file (an image or a zip) with progress. One request per file gives a
  * progress bar and a result per file. Resolves to the server's UploadResult.
  */
-export function uploadFile(sessionId, file, onProgress) {
+export function uploadFile(sessionId, file, onProgress, { rig = false, camera = null } = {}) {
   return new Promise((resolve, reject) => {
     const xhr = new XMLHttpRequest();
-    xhr.open("POST", `/api/sessions/${sessionId}/images`);
+    // a rig session's files go to /rig-images, an image under its camera's folder (api/rigs.py)
+    xhr.open("POST", `/api/sessions/${sessionId}/${rig ? "rig-images" : "images"}`);
     for (const [k, v] of Object.entries(authHeaders())) xhr.setRequestHeader(k, v);
     xhr.responseType = "json";
     xhr.upload.onprogress = (e) => { if (e.lengthComputable && onProgress) onProgress(e.loaded / e.total); };
@@ -138,7 +148,7 @@ export function uploadFile(sessionId, file, onProgress) {
     };
     xhr.onerror = () => reject(new ApiError(0, "the upload failed: the connection to the server was lost"));
     const form = new FormData();
-    form.append("files", file, file.name);
+    form.append("files", file, camera ? `${camera}/${file.name}` : file.name);
     xhr.send(form);
   });
 }

@@ -6,6 +6,7 @@ import { projectsView } from "./views/projects.js";
 import { projectView } from "./views/project.js";
 import { sessionView } from "./views/session.js";
 import { analysisView } from "./views/analysis.js";
+import { newRigSessionView, rigView } from "./views/rig.js";
 import { compareView } from "./views/compare.js";
 import { simulationView, simulationsView } from "./views/simulations.js";
 import { notFoundView, showServerStatus } from "./views/common.js";
@@ -15,6 +16,8 @@ const ROUTES = [
   [/^\/projects\/(\d+)\/?$/, projectView],
   [/^\/sessions\/(\d+)\/?$/, sessionView],
   [/^\/analyses\/(\d+)\/?$/, analysisView],
+  [/^\/analyses\/(\d+)\/rig\/?$/, rigView],
+  [/^\/projects\/(\d+)\/rig-sessions\/new\/?$/, newRigSessionView],
   [/^\/compare\/?$/, compareView],
   [/^\/simulations\/?$/, simulationsView],
   [/^\/simulations\/(\d+)\/?$/, simulationView],

@@ -1,6 +1,6 @@
-"""Rig inputs for the tests: known-truth rigs (exact corners plus noise of a known left/right
-correlation, or rendered image pairs) and the OpenCV left/right sample pairs with OpenCV's own
-corners (findChessboardCorners + cornerSubPix 11x11, as OpenCV's stereo_calib.cpp sample)."""
+"""Rig inputs for the tests: the OpenCV left/right sample pairs with OpenCV's own corners
+(findChessboardCorners + cornerSubPix 11x11, as OpenCV's stereo_calib.cpp sample) or camsensor's,
+and corner observations as RigImageInputs. The known-truth rigs are bench/rig_truth.py's."""
 
 from __future__ import annotations
 
@@ -15,33 +15,11 @@ from camsensor.core.calibration import View
 from camsensor.core.detection import Detection, detect_bytes
 from camsensor.core.rig_analysis import RigImageInput
 from camsensor.core.rig_calibration import RigObservation
-from camsensor.core.synthetic import DEMO_BOARD, SigmaModel
-from camsensor.core.synthetic_rig import correlated_offsets, exact_rig_corners, rig_poses, stereo_rig
+from rig_truth import synthetic_rig_observations  # noqa: F401  (bench/rig_truth.py, shared with the benchmark)
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "opencv_left_right"
 OPENCV_BOARD = BoardSpec.parse("chessboard:9x6:25")
 OPENCV_NUMBERS = ("01", "02", "03", "04", "05", "06", "07", "08", "09", "11", "12", "13", "14")
-
-
-def synthetic_rig_observations(seed: int, n_frames: int = 10, sigma_px: float = 0.25, correlation: float = 0.0,
-                               model: str = "radtan", range_m=(0.5, 0.9), rig=None):
-    """(rig truth, board, observations): exact corners of a stereo_rig plus correlated noise."""
-    rng = np.random.default_rng(seed)
-    rig = rig or stereo_rig(model)
-    board = DEMO_BOARD
-    poses = rig_poses(board, rig, range_m, n_frames, rng)
-    exact = exact_rig_corners(rig, board, poses)
-    ids = np.arange(board.n_corners)
-    obs = []
-    sigma = SigmaModel.constant(sigma_px) if sigma_px > 0 else None
-    for f, (T0, corners) in enumerate(zip(poses, exact)):
-        ranges = [np.linalg.norm((rig.T_cam_cam0[c] @ T0)[:3, :3] @ board.object_points_m().T
-                                 + (rig.T_cam_cam0[c] @ T0)[:3, 3:4], axis=0) for c in range(2)]
-        offsets = correlated_offsets(ranges, sigma, correlation, rng) if sigma_px > 0 else [0.0, 0.0]
-        for c in range(2):
-            obs.append(RigObservation(c, f, View(f"cam{c}/{f:02d}.png", board.object_points_m(ids),
-                                                 corners[c] + offsets[c], ids)))
-    return rig, board, obs
 
 
 def rig_image_inputs(observations, session: str = "rig") -> list[RigImageInput]:

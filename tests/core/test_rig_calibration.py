@@ -15,7 +15,8 @@ from camsensor.core.calibration import calibrate
 from camsensor.core.rig import rotation_vector
 from camsensor.core.rig_calibration import RigObservation, calibrate_rig
 
-from rig_helpers import opencv_pair_observations, synthetic_rig_observations
+from rig_helpers import opencv_pair_observations
+from rig_truth import synthetic_rig_observations
 
 SIZES = [(640, 480), (640, 480)]
 NAMES = ["cam0", "cam1"]

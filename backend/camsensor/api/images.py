@@ -28,6 +28,13 @@ async def upload_images(session_id: int, request: Request, store: StoreDep, sett
                         runner: RunnerDep):
     """Many images in the multipart field `files`, or one zip (folders inside are fine).
     Answers per file: stored, duplicate (same content already in this session) or rejected with the reason."""
+    return await store_upload(session_id, request, store, settings, runner,
+                              lambda conn, temp, name, limits: ingest(conn, store.files, session_id, temp, name, limits))
+
+
+async def store_upload(session_id: int, request: Request, store, settings, runner, ingest_file) -> dict:
+    """Receive a multipart upload into a session: ingest_file(conn, temp, uploaded name, limits) -> the
+    results of one file (api/rigs.py's rig upload gives its own, which records each image's camera)."""
     with store.connect() as conn:
         repo.get_session(conn, session_id)   # 404 before reading the body
     limits = UploadLimits.from_settings(settings)
@@ -38,7 +45,7 @@ async def upload_images(session_id: int, request: Request, store: StoreDep, sett
                                 f"more than {settings.max_files_per_request} files in one request "
                                 "(CAMSENSOR_MAX_FILES_PER_REQUEST); upload the rest in another request")]
         with store.connect() as conn:
-            return ingest(conn, store.files, session_id, temp, name, limits)
+            return ingest_file(conn, temp, name, limits)
 
     try:
         results = await receive_files(request, new_temp=store.files.new_temp, limit_for_head=limits.for_head,

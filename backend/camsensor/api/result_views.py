@@ -88,7 +88,8 @@ def encoded(conn, db_path, analysis_id: int, view: str, make) -> bytes:
 def summary(doc: dict) -> dict:
     """Everything but the per-corner arrays and the plot data (histograms, Q-Q, u-v scatter,
     range plot): each group's plot data comes with /groups/{index} when its tab is shown."""
-    out = {k: v for k, v in doc.items() if k not in ("corners", "range_plot", "image_sums", "systematic_field")}
+    out = {k: v for k, v in doc.items() if k not in ("corners", "range_plot", "image_sums", "systematic_field",
+                                                      "rig_cameras", "rig_plots")}   # a rig's: /rig views
     out["groups"] = [dict({k: v for k, v in g.items() if k not in _PLOT_KEYS}, index=i)
                      for i, g in enumerate(doc.get("groups", []))]
     return out

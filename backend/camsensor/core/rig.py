@@ -143,6 +143,7 @@ def load_rig(source) -> Rig:
     --------
     >>> from camsensor.core.camera import Camera
     >>> from camsensor.core.range_model import GroupSigma, fit_range_model
+    >>> from camsensor.core.rig import load_rig
     >>> from camsensor.core.sensor_model import SCHEMA
     >>> cam = Camera("paper", (640, 480), 500.0, 500.0, 320.0, 240.0, {"k1": 0.0})
     >>> rm = fit_range_model([GroupSigma("near", 0.75, 0.4, None, 500), GroupSigma("far", 1.35, 0.2, None, 500)])
@@ -152,7 +153,7 @@ def load_rig(source) -> Rig:
     ...        "rig": {"reference": "cam0", "cameras": [{"name": "cam0", **block},
     ...                                                  {"name": "cam1", **block, "T_cam_cam0": T}]}}
     >>> rig = load_rig(doc)
-    >>> rig.names, rig.T("cam0", "cam1")[0, 3]           # camera 1 sits 0.1 m right of camera 0
+    >>> rig.names, float(rig.T("cam0", "cam1")[0, 3])    # camera 1 sits 0.1 m right of camera 0
     (['cam0', 'cam1'], 0.1)
     >>> rig.project("cam1", [[0.0, 0.0, 1.0]]).round(1).tolist()   # disparity f B / Z = 50 px
     [[270.0, 240.0]]

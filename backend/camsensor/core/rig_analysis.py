@@ -28,11 +28,14 @@ from .options import AnalysisOptions
 from .rig import rotation_vector, skew, transform_name
 from .rig_calibration import RigObservation, calibrate_rig
 from .rig_checks import (check_baseline_units, check_direction, check_expected_baseline, check_rectification)
-from .rig_noise import DEPTH_FORMULA, PairGroup, depth_curve, pair_noise
+from .rig_noise import DEPTH_FORMULA, PairGroup, camera_sigma_rows, depth_curve, pair_noise
 from .rig_options import RigOptions
 from .rig_pairing import pair_images
 from .rig_rectify import epipolar_residuals, rectify_pair, summarize_across
 
+STD_NOISE_MODEL = ("1 sigma by the delta method on the joint solve's covariance under the noise as measured: "
+                   "each camera's own sigma per axis and the left/right correlation of the same corner "
+                   "(the *_independent_* values assume one sigma and no correlation, as the solve alone does)")
 RIG_CONVENTION = ("T_<to>_<from> maps points in camera <from>'s frame into camera <to>'s: p_to = R p_from + t, "
                   "metres (the direction of cv2.stereoCalibrate's R, T and Kalibr's T_cn_cnm1); camera 0 is the "
                   "reference frame")
@@ -167,7 +170,6 @@ def run_rig_analysis(board: BoardSpec, sessions: list[SessionInput], images: lis
     # 5. pair noise, rectification, checks
     report("pair noise", 0.82)
     rng = np.random.default_rng(options.bootstrap_seed)
-    baselines = [{**rc.baseline(ci), **_epipolar_matrices(rc, 0, ci)} for ci in range(1, len(cameras))]
     pair_docs, rect_docs, plots, warnings, checks = [], [], {"pairs": []}, list(rc.warnings), {}
     for ci in range(1, len(cameras)):
         if (0, ci) not in rc.corner_pairs:
@@ -192,6 +194,15 @@ def run_rig_analysis(board: BoardSpec, sessions: list[SessionInput], images: lis
             warnings += check_rectification(summary, predicted, (cameras[0], cameras[ci]))
         else:
             rect_docs.append({"pair": [cameras[0], cameras[ci]], "skipped": rect_error})
+    # the extrinsics' covariance under the noise as measured: each camera's sigma and the pairs' correlation
+    extrinsics_cov = rc.extrinsics_covariance_with(camera_sigma_rows(rc), _pair_correlation(pair_docs, cameras))
+    baselines = []
+    for ci in range(1, len(cameras)):
+        plain = rc.baseline(ci)
+        baselines.append({**rc.baseline(ci, extrinsics_cov=extrinsics_cov[ci]), **_epipolar_matrices(rc, 0, ci),
+                          "baseline_std_independent_m": plain["baseline_std_m"],
+                          "rotation_std_independent_deg": plain["rotation_std_deg"],
+                          "std_noise_model": STD_NOISE_MODEL})
     for b in baselines:
         warnings += check_baseline_units(b, board.square_m)
         finding, w = check_direction(b, (b["pair"][0], b["pair"][1]))
@@ -204,8 +215,8 @@ def run_rig_analysis(board: BoardSpec, sessions: list[SessionInput], images: lis
         warnings += w
 
     report("rig model", 0.95)
-    rig_section = _rig_section(rc, results, baselines, pair_docs, rect_docs, checks, warnings, unpaired, rules,
-                               session_of_frame, rig_options)
+    rig_section = _rig_section(rc, results, baselines, extrinsics_cov, pair_docs, rect_docs, checks, warnings,
+                               unpaired, rules, session_of_frame, rig_options)
     doc = dict(results[cameras[0]])
     doc["warnings"] = warnings + [f"{cameras[0]}: {w}" for w in doc.get("warnings", [])]
     doc["sensor_model"] = {**doc["sensor_model"], "rig": _model_rig_section(rig_section)}
@@ -244,6 +255,17 @@ def _check_inputs(sessions, images, cameras, options) -> None:
 def _camera_options(options: AnalysisOptions, imgs) -> AnalysisOptions:
     names = {img.name for img in imgs}
     return replace(options, exclude=tuple(x for x in options.exclude if x in names))
+
+
+def _pair_correlation(pair_docs: list[dict], cameras: list[str]) -> dict:
+    """{(0, c): (rho_u, rho_v)} of every pair's "all" group (0 where it has none)."""
+    out = {}
+    for pn in pair_docs:
+        g = next((g for g in pn["groups"] if g["source"] == "all"), None)
+        rho = [0.0 if (g is None or v is None) else float(np.clip(v, -0.99, 0.99)) for v in
+               (g["correlation_uv"] if g else (None, None))]
+        out[(cameras.index(pn["pair"][0]), cameras.index(pn["pair"][1]))] = tuple(rho)
+    return out
 
 
 def _pair_groups(rc, a, b, sessions, session_of_frame, options) -> list[PairGroup]:
@@ -339,8 +361,8 @@ def _pair_plot(rc, a, b, rect, noise) -> dict:
     return out
 
 
-def _rig_section(rc, results, baselines, pair_docs, rect_docs, checks, warnings, unpaired, rules, session_of_frame,
-                 rig_options) -> dict:
+def _rig_section(rc, results, baselines, extrinsics_cov, pair_docs, rect_docs, checks, warnings, unpaired, rules,
+                 session_of_frame, rig_options) -> dict:
     names = rc.camera_names
     cameras = []
     for ci, c in enumerate(names):
@@ -352,7 +374,8 @@ def _rig_section(rc, results, baselines, pair_docs, rect_docs, checks, warnings,
                  "rt_cam_cam0": [*rotation_vector(rc.T_cam_cam0[ci][:3, :3]).tolist(), *rc.T_cam_cam0[ci][:3, 3].tolist()]}
         if ci > 0:
             entry["T_cam_cam0_covariance"] = {"names": ["wx_rad", "wy_rad", "wz_rad", "tx_m", "ty_m", "tz_m"],
-                                              "matrix": np.asarray(rc.extrinsics_cov[ci]).tolist()}
+                                              "matrix": np.asarray(extrinsics_cov[ci]).tolist(),
+                                              "noise_model": STD_NOISE_MODEL}
         cameras.append(entry)
     transforms = {}
     for i in range(len(names)):

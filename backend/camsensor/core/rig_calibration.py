@@ -49,6 +49,9 @@ class HatMatrix:
     U: np.ndarray
     frame_of_row: np.ndarray     # (N,) the frame's position in Q
     slot_of_row: np.ndarray      # (N,) the row's slot within its frame
+    sv: np.ndarray               # (k,) singular values of the column-scaled projected global Jacobian
+    V: np.ndarray                # (n, k) its right singular vectors
+    scale: np.ndarray            # (n,) its column scales
 
     @property
     def two_l(self) -> int:
@@ -61,6 +64,18 @@ class HatMatrix:
         f = np.repeat(self.frame_of_row[rows], 2)
         pos = (2 * self.slot_of_row[rows][:, None] + np.array([0, 1])).ravel()
         return f, pos
+
+    def rows_u(self, rows: np.ndarray) -> np.ndarray:
+        """(n, 2, k): U of rows' u and v components."""
+        f, pos = self.components(rows)
+        return self.U[f * self.two_l + pos].reshape(len(rows), 2, -1)
+
+    def global_covariance(self, noise_cov_u: np.ndarray) -> np.ndarray:
+        """Covariance of the global parameters (intrinsics, extrinsics) under residual noise whose
+        projection U^T Sigma U is `noise_cov_u` (k, k): the first-order error of the fit is
+        G e with G = S^-1 A'^T = diag(1/scale) V diag(1/sv) U^T, so Cov = G Sigma G^T."""
+        left = self.V / self.sv / self.scale[:, None]
+        return left @ noise_cov_u @ left.T
 
     def block(self, rows: np.ndarray) -> np.ndarray:
         """Dense H among the u, v components of `rows` (all in one frame): (2n, 2n)."""
@@ -104,14 +119,14 @@ class RigCalibration:
         """T_<to>_<frm> (camera indices): maps camera `frm`'s points into camera `to`'s frame."""
         return self.T_cam_cam0[to] @ invert(self.T_cam_cam0[frm])
 
-    def baseline(self, camera: int, reference: int = 0) -> dict:
+    def baseline(self, camera: int, reference: int = 0, extrinsics_cov: np.ndarray | None = None) -> dict:
         """The distance and rotation between two cameras with their 1-sigma std (delta method on the
-        joint covariance; the reference is camera 0 unless given)."""
+        joint covariance, or on `extrinsics_cov` (6, 6) of (w, t); the reference is camera 0)."""
         if reference != 0:
             raise ValueError("baselines are given from the reference camera (camera 0)")
         T = self.T_cam_cam0[camera]
         t, w = T[:3, 3], rotation_vector(T[:3, :3])
-        cov = self.extrinsics_cov[camera]
+        cov = self.extrinsics_cov[camera] if extrinsics_cov is None else extrinsics_cov
         b = float(np.linalg.norm(t))
         angle = float(np.linalg.norm(w))
         b_std = float(math.sqrt(max(t @ cov[3:, 3:] @ t, 0.0))) / b if b > 0 else float("nan")
@@ -127,6 +142,28 @@ class RigCalibration:
                 "rotation_vector_rad": w.tolist(), "translation_m": t.tolist(),
                 "translation_std_m": np.sqrt(np.clip(np.diag(cov[3:, 3:]), 0.0, None)).tolist(),
                 "centre_in_reference_m": centre.tolist(), "centre_std_m": centre_std.tolist()}
+
+    def extrinsics_covariance_with(self, sigma_rows: np.ndarray, pair_correlation: dict) -> list[np.ndarray | None]:
+        """Per camera the (6, 6) covariance of T_cam_cam0's (w, t) under residual noise with the
+        per-row sigma `sigma_rows` (N, 2) and, for each camera pair (a, b), the correlation
+        `pair_correlation[(a, b)]` = (rho_u, rho_v) of the same corner's noise in both views (the
+        solve's own covariance assumes rho = 0 and one sigma0 for all)."""
+        hat = self.hat
+        Ur = hat.rows_u(np.arange(len(sigma_rows)))                       # (N, 2, k)
+        noise = np.einsum("nai,na,naj->ij", Ur, sigma_rows ** 2, Ur)
+        for (a, b), rho in pair_correlation.items():
+            rows_a, rows_b = self.corner_pairs[(a, b)]
+            s = sigma_rows[rows_a] * sigma_rows[rows_b] * np.asarray(rho, dtype=float)[None, :]
+            cross = np.einsum("nai,na,naj->ij", Ur[rows_a], s, Ur[rows_b])
+            noise += cross + cross.T
+        cov = hat.global_covariance(noise)
+        idx = {name: i for i, name in enumerate(self.covariance_names)}
+        out: list[np.ndarray | None] = [None]
+        for c in range(1, len(self.cameras)):
+            key = transform_name(self.camera_names[c], self.camera_names[0])
+            cols = [idx[f"{key}.{n}"] for n in ("wx", "wy", "wz", "tx", "ty", "tz")]
+            out.append(cov[np.ix_(cols, cols)])
+        return out
 
     def camera_rows(self, camera: int) -> np.ndarray:
         """Row indices of camera `camera`'s corners, in its observations' order."""
@@ -347,9 +384,9 @@ def calibrate_rig(observations: list[RigObservation], camera_names: list[str], i
 
 
 def _hat(problem: _RigProblem, projected) -> HatMatrix:
-    Q, U, sv, _, _ = projected
+    Q, U, sv, Vt, scale = projected
     keep = sv > sv[0] * 1e-12
-    return HatMatrix(Q, U if keep.all() else U[:, keep], problem.view_of_point, problem.slot_of_point)
+    return HatMatrix(Q, U[:, keep], problem.view_of_point, problem.slot_of_point, sv[keep], Vt[keep].T, scale)
 
 
 def _initial_extrinsics(pose_of: dict, n_cameras: int, names: list[str]) -> list[np.ndarray]:

@@ -52,7 +52,8 @@ def moment_terms(hat, rows_a: np.ndarray, rows_b: np.ndarray, sigma_row: np.ndar
     U U^T across frames, only pair entries are formed: for a != b,
         A_k = -(d_a + d_b) H_ab + Z_a G_f Z_b + U_a (W - W_f) U_b,   G_f = Z_f^T D Z_f,
     W = U^T D U over all rows and W_f its share of frame f; and, each row being in one pair at most,
-        B_k = s_k (1 - H_aa - H_bb) + sum_j s_j (H_a,p_j H_q_j,b + H_a,q_j H_p_j,b),   s = sigma_a sigma_b."""
+        B_k = s_k (1 - H_aa - H_bb) + sum_j s_j (H_a,p_j H_q_j,b + H_a,q_j H_p_j,b),   s = sigma_a sigma_b,
+    the sum over the frame's pairs with Z, over the other frames' with U alone."""
     K = len(rows_a)
     A, B = np.zeros((K, 2)), np.zeros((K, 2))
     n_rows = len(sigma_row)
@@ -62,6 +63,12 @@ def moment_terms(hat, rows_a: np.ndarray, rows_b: np.ndarray, sigma_row: np.ndar
     var = sigma_row ** 2
     W = np.einsum("nai,na,naj->ij", U_all, var, U_all)
     frame_a = hat.frame_of_row[rows_a]
+    # the global columns' share of H C H through other frames' pairs: U_a (V - V_f) U_b, per axis
+    s_all = sigma_row[rows_a] * sigma_row[rows_b]                         # (K, 2)
+    Ua, Ub = U_all[rows_a], U_all[rows_b]                                 # (K, 2, k)
+    pair_outer = (np.einsum("kai,ka,kaj->akij", Ua, s_all, Ub)
+                  + np.einsum("kai,ka,kaj->akij", Ub, s_all, Ua))         # (2, K, k, k)
+    V = pair_outer.sum(axis=1)
     for f in np.unique(frame_a):
         rows_f = np.flatnonzero(hat.frame_of_row == f)
         ks = np.flatnonzero(frame_a == f)
@@ -84,7 +91,9 @@ def moment_terms(hat, rows_a: np.ndarray, rows_b: np.ndarray, sigma_row: np.ndar
             H_p_b = Za @ Zb.T            # a_j and b_k: (j, k) -> H_a_q transposed in its use below
             H_q_b = Zb @ Zb.T            # b_j and b_k
             cross = (np.einsum("kj,j,jk->k", H_a_p, sk, H_q_b) + np.einsum("kj,j,jk->k", H_a_q, sk, H_p_b))
-            B[ks, axis] = sk * (1.0 - Haa - Hbb) + cross
+            far = np.einsum("ki,ij,kj->k", U_all[pa, axis], V[axis] - pair_outer[axis, ks].sum(axis=0),
+                            U_all[pb, axis])
+            B[ks, axis] = sk * (1.0 - Haa - Hbb) + cross + far
     return A, B
 
 
@@ -117,7 +126,7 @@ def pair_noise(rc, a: int, b: int, groups: list[PairGroup], session_of_frame: di
 
     # per-row noise sigma for the moment terms: the group's leverage-corrected sigma for paired
     # rows, the camera's over all its corners for the others
-    sigma_row = _camera_sigma_rows(rc)
+    sigma_row = camera_sigma_rows(rc)
     sig_groups = {}
     for g in groups:
         i = g.index
@@ -185,7 +194,7 @@ def _correlation_ci(values: np.ndarray) -> list[float] | None:
     return None if ci is None else [max(-1.0, ci[0]), min(1.0, ci[1])]
 
 
-def _camera_sigma_rows(rc) -> np.ndarray:
+def camera_sigma_rows(rc) -> np.ndarray:
     """(N, 2): each row's camera's leverage-corrected sigma per axis over all its corners."""
     out = np.empty_like(rc.residuals_px)
     for c in range(len(rc.cameras)):

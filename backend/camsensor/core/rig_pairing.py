@@ -73,6 +73,7 @@ def pair_images(names_by_camera: dict[str, list[str]], rule: str = "auto",
 
     Examples
     --------
+    >>> from camsensor.core.rig_pairing import pair_images
     >>> p = pair_images({"cam0": ["left01.jpg", "left02.jpg", "left03.jpg"],
     ...                  "cam1": ["right01.jpg", "right03.jpg"]})
     >>> p.rule, [f.images for f in p.frames if len(f.images) == 2]

@@ -81,9 +81,10 @@ def display_name(raw: str | None, keep_folders: bool = False) -> str:
 
 
 def ingest(conn, files: ImageFiles, session_id: int, temp: TempFile, uploaded_name: str | None,
-           limits: UploadLimits) -> list[dict]:
-    """Results for one uploaded file (several for a zip). Consumes `temp`."""
-    name = display_name(uploaded_name)
+           limits: UploadLimits, keep_folders: bool = False) -> list[dict]:
+    """Results for one uploaded file (several for a zip). Consumes `temp`. keep_folders: the
+    uploaded name's folders stay in the stored name (a rig's camera folders, store/rigs.py)."""
+    name = display_name(uploaded_name, keep_folders)
     try:
         kind = image_format.sniff(temp.head)
         if kind == "zip":

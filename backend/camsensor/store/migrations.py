@@ -10,6 +10,7 @@ from __future__ import annotations
 import sqlite3
 
 from .db import transaction
+from .rigs import SCHEMA_V3
 
 # AUTOINCREMENT: ids are never reused, so a shared link or a cached result never points at a new thing.
 SCHEMA_V1 = """
@@ -126,7 +127,11 @@ def _v2(conn: sqlite3.Connection) -> None:
     _run_script(conn, SCHEMA_V2)
 
 
-MIGRATIONS = [_v1, _v2]   # MIGRATIONS[i] brings the schema from version i to i + 1
+def _v3(conn: sqlite3.Connection) -> None:
+    _run_script(conn, SCHEMA_V3)   # rig sessions and each image's camera (store/rigs.py)
+
+
+MIGRATIONS = [_v1, _v2, _v3]   # MIGRATIONS[i] brings the schema from version i to i + 1
 
 
 def current_version(conn: sqlite3.Connection) -> int:

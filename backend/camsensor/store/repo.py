@@ -13,7 +13,7 @@ from collections import Counter
 from pathlib import PurePosixPath
 
 from ..core.board import BoardSpec
-from . import job_state
+from . import job_state, rigs
 from .db import transaction, utc_now
 from .job_state import TERMINAL_STATES  # noqa: F401  (repo.TERMINAL_STATES: used by the API)
 from .errors import Conflict, InvalidInput, NotFound
@@ -444,11 +444,13 @@ def _snapshot_inputs(conn, project_id: int, session_ids: list[int] | None) -> di
         raise Conflict(f"only {included} image(s) are included (need at least {MIN_IMAGES}): "
                        "upload more images or include excluded ones")
     project = conn.execute("SELECT name FROM projects WHERE id = ?", (project_id,)).fetchone()
-    return {"project_name": project["name"], "board": next(iter(boards.values())).to_dict(),
-            "sessions": [{"id": s["id"], "label": s["label"],
-                          "range_m": None if s["range_lo_m"] is None else [s["range_lo_m"], s["range_hi_m"]]}
-                         for s in sessions],
-            "images": images}
+    inputs = {"project_name": project["name"], "board": next(iter(boards.values())).to_dict(),
+              "sessions": [{"id": s["id"], "label": s["label"],
+                            "range_m": None if s["range_lo_m"] is None else [s["range_lo_m"], s["range_hi_m"]]}
+                           for s in sessions],
+              "images": images}
+    rigs.annotate_snapshot(conn, inputs)   # rig sessions: each image's camera and the rig's options
+    return inputs
 
 
 def create_analysis(conn, project_id: int, options: dict, session_ids: list[int] | None = None,

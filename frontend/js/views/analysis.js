@@ -89,8 +89,12 @@ async function renderResults(root, a, err, ctx, views) {
 
   const nav = h("nav", { class: "toc", "aria-label": "Sections" },
     [["#s-summary", "Summary"], ["#s-images", "Images"], ["#s-poses", "Poses"], ["#s-imager", "Whole imager"], ["#s-groups", "Range groups"],
-      ["#s-range", "σ(range)"], ["#s-trust", "Trust"], ["#s-downloads", "Downloads"]].map(([href, t]) => h("a", { href }, t)), rerun);
-  root.append(nav, summarySection(res, sizePx, truth), imagesSection(res, truth, a, err, ctx), posesSection(res),
+      ["#s-range", "σ(range)"], ["#s-trust", "Trust"], ["#s-downloads", "Downloads"]].map(([href, t]) => h("a", { href }, t)),
+    res.rig ? h("a", { href: `/analyses/${a.id}/rig`, "data-link": "", id: "rig-link" }, "Rig view") : null, rerun);
+  // a rig's analysis: this page is its first camera's; the rig view has the rest (views/rig.js)
+  const rigNote = res.rig ? h("div", { class: "notice info", id: "rig-notice" }, `A rig of ${res.rig.cameras.map((c) => c.name).join(", ")}: this page shows ${res.rig.cameras[0].name}. `,
+    h("a", { href: `/analyses/${a.id}/rig`, "data-link": "" }, "The rig view"), " has the baselines, the left/right noise, the depth noise, every camera and the rig's files.") : null;
+  root.append(nav, rigNote, summarySection(res, sizePx, truth), imagesSection(res, truth, a, err, ctx), posesSection(res),
     imagerSection(residuals), groupsSection(res, a, ctx), rangeSection(rangePlot, res, truth), trustSection(res), downloadsSection(a, support));
 
   // Plots are drawn once their divs are in the document (Plotly needs the size).

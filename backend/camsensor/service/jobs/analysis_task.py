@@ -73,6 +73,9 @@ def analysis_result(inputs: dict, cached: dict[int, dict], analysis_id: int, pro
     from ...core.analysis import AnalysisOptions, ImageInput, SessionInput, run_analysis
     from ...core.detection import Detection, duplicate_detection
 
+    if inputs.get("rig"):   # rig sessions (store/rigs.py): the cameras solved jointly
+        from .rig_analysis_task import rig_analysis_result
+        return rig_analysis_result(inputs, cached, analysis_id, progress, executor)
     board = BoardSpec.from_dict(inputs["board"])
     cached = {int(k): v for k, v in cached.items()}   # JSON (a Dask hop) may have made the keys strings
     sessions = [SessionInput(s["label"], tuple(s["range_m"]) if s["range_m"] else None)
