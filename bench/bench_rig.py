@@ -46,6 +46,7 @@ from rig_truth import NAMES, SIZES, rendered_rig_observations
 ROOT = Path(__file__).resolve().parents[1]
 PAIRS = ROOT / "tests" / "data" / "opencv_left_right"
 RHO = 0.5
+CHI2_6_95 = 12.5916   # the 95% quantile of chi2 with 6 degrees of freedom
 
 
 def one_seed(seed: int, frames: int) -> dict:
@@ -58,7 +59,11 @@ def one_seed(seed: int, frames: int) -> dict:
     cov = rc.extrinsics_covariance_with(camera_sigma_rows(rc), {(0, 1): tuple(g["correlation_uv"])})[1]
     b, plain = rc.baseline(1, extrinsics_cov=cov), rc.baseline(1)
     R_err = rotation_vector(rc.T_cam_cam0[1][:3, :3] @ rig.T_cam_cam0[1][:3, :3].T)
-    return {"z_baseline": (b["baseline_m"] - rig.baseline_m) / b["baseline_std_m"],
+    # the whole extrinsics error (w, t) in its 6x6 covariance: Mahalanobis^2 ~ chi2(6) if the std are right
+    w_est, w_true = rotation_vector(rc.T_cam_cam0[1][:3, :3]), rotation_vector(rig.T_cam_cam0[1][:3, :3])
+    err6 = np.r_[w_est - w_true, rc.T_cam_cam0[1][:3, 3] - rig.T_cam_cam0[1][:3, 3]]
+    maha = {name: float(err6 @ np.linalg.solve(c, err6)) for name, c in (("measured", cov), ("plain", rc.extrinsics_cov[1]))}
+    return {"maha": maha,"z_baseline": (b["baseline_m"] - rig.baseline_m) / b["baseline_std_m"],
             "z_baseline_plain": (b["baseline_m"] - rig.baseline_m) / plain["baseline_std_m"],
             "z_rotation": (b["rotation_deg"] - rig.rotation_deg) / b["rotation_std_deg"],
             "z_rotation_plain": (b["rotation_deg"] - rig.rotation_deg) / plain["rotation_std_deg"],
@@ -83,6 +88,10 @@ def accuracy(seeds: int, frames: int) -> None:
         for k, name in ((key, "measured noise"), (f"{key}_plain", "solve's own std")):
             v = z[k]
             print(f"{label + ', ' + name:<34}{np.mean(np.abs(v) < 2):>15.0%}{v.mean():>9.2f}{v.std(ddof=1):>9.2f}")
+    maha = {k: np.array([r["maha"][k] for r in rows]) for k in ("measured", "plain")}
+    print(f"extrinsics (w, t) inside their 95% ellipsoid (chi2, 6 dof, 12.59): {np.mean(maha['measured'] < CHI2_6_95):.0%} "
+          f"with the measured noise, {np.mean(maha['plain'] < CHI2_6_95):.0%} with the solve's own covariance; "
+          f"mean Mahalanobis^2 {maha['measured'].mean():.2f} | {maha['plain'].mean():.2f} (6 if right)")
     print(f"correlation 0.5 inside its 95% interval: u {hits[:, 0].mean():.0%}, v {hits[:, 1].mean():.0%}; "
           f"mean estimate u {rho[:, 0].mean():.3f}, v {rho[:, 1].mean():.3f}")
     print(f"depth noise predicted / triangulation scatter: mean {ratio.mean():.3f}, range {ratio.min():.3f}-{ratio.max():.3f}")

@@ -69,6 +69,7 @@ BENCHES = (
     Bench("Trust", "bench_trust.py", quick=True, minutes=0.3),
     Bench("Interval coverage", "bench_coverage.py", minutes=1),
     Bench("SLAM", "bench_slam.py", quick=True, minutes=0.3),
+    Bench("Rigs", "bench_rig.py", ("--seeds", "20", "--rounds", "5"), minutes=5),
 )
 BY_NAME = {b.name: b for b in BENCHES}
 
