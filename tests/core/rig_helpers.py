@@ -15,7 +15,6 @@ from camsensor.core.calibration import View
 from camsensor.core.detection import Detection, detect_bytes
 from camsensor.core.rig_analysis import RigImageInput
 from camsensor.core.rig_calibration import RigObservation
-from rig_truth import synthetic_rig_observations  # noqa: F401  (bench/rig_truth.py, shared with the benchmark)
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "opencv_left_right"
 OPENCV_BOARD = BoardSpec.parse("chessboard:9x6:25")

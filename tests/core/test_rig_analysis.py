@@ -8,14 +8,19 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from rig_helpers import opencv_pair_inputs
+import yaml
+from rig_helpers import opencv_pair_inputs, rig_image_inputs
+from rig_truth import synthetic_rig_observations
 
 from camsensor.core import rig, rig_pairing
+from camsensor.core.analysis import SessionInput
 from camsensor.core.board import BoardSpec
 from camsensor.core.options import AnalysisOptions
 from camsensor.core.rig_analysis import RigImageInput, run_rig_analysis
+from camsensor.core.rig_exports import rig_export_files
 from camsensor.core.rig_options import RigOptions
 from camsensor.core.sensor_model_schema import validate_sensor_model
+from camsensor.core.synthetic_rig import SyntheticRig, stereo_rig
 
 FAST = AnalysisOptions(model="radtan", validation_folds=0, bootstrap_resamples=199)
 
@@ -131,3 +136,25 @@ def test_docstring_examples_run(func):
     for t in tests:
         runner.run(t)
     assert tests and runner.summarize(verbose=False).failed == 0
+
+
+def test_a_three_camera_rig_and_its_camchain():
+    # oracle: known truth, a third camera 0.2 m right of camera 0 (exact corners + 0.1 px noise), each
+    # baseline within 3 std (over seeds 0-11 the z-scores have std 1.05 and 0.86; seed 9 draws a -3.0);
+    # the Kalibr chain read back (cam2 <- cam1 <- cam0) maps camera 0's points onto camera 2's pixels
+    pair = stereo_rig("radtan", baseline_m=0.1)
+    wide = stereo_rig("radtan", baseline_m=0.2, rotation_deg=(-0.5, 0.8, 0.2))
+    rig3 = SyntheticRig((*pair.cameras, wide.cameras[1]), (*pair.T_cam_cam0, wide.T_cam_cam0[1]))
+    truth, board, obs = synthetic_rig_observations(seed=1, n_frames=8, sigma_px=0.1, rig=rig3, range_m=(0.7, 1.1))
+    out = run_rig_analysis(board, [SessionInput("rig", None)], rig_image_inputs(obs), FAST,
+                           RigOptions(cameras=["cam0", "cam1", "cam2"]), plot_data=False)
+    baselines = {b["pair"][1]: b for b in out["rig"]["baselines"]}
+    for name, want in (("cam1", 0.1), ("cam2", 0.2)):
+        assert abs(baselines[name]["baseline_m"] - want) < 3 * baselines[name]["baseline_std_m"], baselines[name]
+    assert [p["pair"] for p in out["rig"]["pair_noise"]] == [["cam0", "cam1"], ["cam0", "cam2"]]
+    chain = yaml.safe_load(rig_export_files(out["sensor_model"], "kalibr")[0][0][2])
+    assert list(chain) == ["cam0", "cam1", "cam2"] and chain["cam2"]["cam_overlaps"] == [0, 1]
+    T20 = np.array(chain["cam2"]["T_cn_cnm1"]) @ np.array(chain["cam1"]["T_cn_cnm1"])
+    loaded = rig.load_rig(out["sensor_model"])
+    p0 = np.array([[0.05, 0.02, 1.0], [-0.1, 0.05, 0.8]])
+    assert np.abs(loaded.project("cam2", p0) - loaded.cameras["cam2"].project(p0 @ T20[:3, :3].T + T20[:3, 3])).max() < 1e-9

@@ -65,7 +65,7 @@ def analyze(args, options, log, *, expand, check_label, shown_name, sha256, writ
     from ..core.rig_analysis import RigImageInput, run_rig_analysis
     from ..core.rig_exports import rig_export_files
     from ..core.rig_options import RigOptions, check_camera_names
-    from ..service.jobs.pool import IMAGE_SUFFIXES, detect_files
+    from ..service.jobs.pool import detect_files
 
     if not args.board:
         raise ValueError("--board is required with --rig (e.g. --board chessboard:9x6:25)")

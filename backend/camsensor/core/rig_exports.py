@@ -28,8 +28,7 @@ import math
 import re
 
 from .export_formats import (_camera, _cv_matrix, _num, _nums, _pinhole5, _MODEL_COEFFS, kalibr_yaml,
-                             mrcal_cameramodel, noise_comment_lines, orbslam3_yaml, ros_camera_info_yaml,
-                             ros_camera_name)
+                             mrcal_cameramodel, noise_comment_lines, orbslam3_yaml, ros_camera_info_yaml)
 from .text import one_line
 
 RIG_FORMATS = ("json", "kalibr", "ros", "orbslam3", "opencv", "mrcal")
@@ -340,4 +339,4 @@ def mrcal_rig_camera(doc: dict, index: int) -> str:
     return _rig_header(doc, rig, f"mrcal camera model of {cam['name']}") + _after_header(text)
 
 
-__all__ = ["RIG_FORMATS", "rig_export_files", "rig_export_support", "ros_camera_name"]
+__all__ = ["RIG_FORMATS", "rig_export_files", "rig_export_support"]
