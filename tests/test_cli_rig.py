@@ -1,6 +1,7 @@
 """`camsensor analyze --rig` as a user runs it on the OpenCV left/right pairs: real processes,
 real files, the rig's exports and the one-line messages for a wrong spec."""
 
+import re
 import shutil
 import subprocess
 import sys
@@ -36,7 +37,11 @@ def test_the_stereo_pairs_to_a_kalibr_camchain_and_the_json_model(tmp_path):
     assert "T_cam1_cam0: baseline 83.17" in out and "+- 0.0" in out
     assert "datasheet baseline 83.6 mm: measured 83.17" in out
     assert "pairing: rig: digits, 13 frames, 0 image(s) paired with nothing" in out
-    assert "rho_u" in out and "sigma_Z" in out and "rectified cam0 - cam1 (alpha -1)" in out
+    assert "rho_u" in out and "rectified cam0 - cam1 (alpha -1)" in out
+    # the depth noise of the whole pair with its intervals: predicted | triangulated, each inside its own
+    all_depth = next(line for line in out.splitlines() if line.strip().startswith("all") and "sigma_Z" in line)
+    nums = [float(x) for x in re.findall(r"\d+\.\d+", all_depth.split("sigma_Z")[1])]
+    assert len(nums) == 6 and nums[1] <= nums[0] <= nums[2] and nums[4] <= nums[3] <= nums[5], all_depth
     parsed = yaml.safe_load(chain.read_text())
     assert list(parsed) == ["cam0", "cam1"] and len(parsed["cam1"]["T_cn_cnm1"]) == 4
     proc = camsensor("analyze", *BOARD, "--model", "radtan", *rig_args(), "--out", model, "--folds", "0")

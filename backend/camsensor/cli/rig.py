@@ -171,17 +171,22 @@ def rig_summary(result: dict) -> str:
                      f"rotation {b['rotation_deg']:.3f} +- {b['rotation_std_deg']:.3f} deg, "
                      f"t = [{t[0]:+.5f}, {t[1]:+.5f}, {t[2]:+.5f}] m")
     for pn in rig["pair_noise"]:
-        lines.append(f"  {pn['pair'][0]} - {pn['pair'][1]} noise per group (correlation u, v with 95% intervals; "
-                     "disparity sigma; depth sigma predicted | triangulated):")
+        pair = f"{pn['pair'][0]} - {pn['pair'][1]}"
+        lines.append(f"  {pair} noise correlation per group (u, v, with 95% intervals):")
         for g in pn["groups"]:
             cu, cv = g["correlation_uv"]
             ci = g["correlation_ci95_uv"]
-            text = (f"    {g['label'][:14]:<15}{g['n_pairs']:>6} pairs  rho_u {_f(cu)} {_ci(ci[0])}  "
-                    f"rho_v {_f(cv)} {_ci(ci[1])}")
-            if g.get("disparity_sigma_px") is not None:
-                text += (f"  sigma_d {g['disparity_sigma_px']:.3f} px  sigma_Z {1e3 * g['depth_sigma_m']:.3f} | "
-                         f"{1e3 * g['triangulation_sigma_m']:.3f} mm at {g['mean_depth_m']:.2f} m")
-            lines.append(text)
+            lines.append(f"    {g['label'][:14]:<15}{g['n_pairs']:>6} pairs  rho_u {_f(cu)} {_ci(ci[0])}  "
+                         f"rho_v {_f(cv)} {_ci(ci[1])}")
+        depth = [g for g in pn["groups"] if g.get("disparity_sigma_px") is not None]
+        if depth:
+            lines.append(f"  {pair} disparity and depth noise per group (95% intervals; depth sigma = Z^2 sigma_d / (f B) "
+                         "predicted | the triangulated corners' scatter):")
+        for g in depth:
+            lines.append(f"    {g['label'][:14]:<15} at {g['mean_depth_m']:.2f} m  sigma_d {g['disparity_sigma_px']:.3f} "
+                         f"{_interval(g['disparity_sigma_ci95_px'])} px  sigma_Z {1e3 * g['depth_sigma_m']:.3f} "
+                         f"{_interval(g['depth_sigma_ci95_m'], 1e3)} | {1e3 * g['triangulation_sigma_m']:.3f} "
+                         f"{_interval(g['triangulation_sigma_ci95_m'], 1e3)} mm")
     for r in rig["rectification"]:
         if r.get("skipped"):
             lines.append(f"  rectification {r['pair'][0]} - {r['pair'][1]}: {r['skipped']}")
@@ -212,3 +217,7 @@ def _f(x) -> str:
 
 def _ci(ci) -> str:
     return "[n/a]" if not ci else f"[{ci[0]:+.2f}, {ci[1]:+.2f}]"
+
+
+def _interval(ci, scale: float = 1.0) -> str:
+    return "[n/a]" if not ci else f"[{scale * ci[0]:.3f}, {scale * ci[1]:.3f}]"

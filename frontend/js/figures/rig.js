@@ -52,6 +52,13 @@ export function rigView(rigResult, board, view = DEFAULT_VIEW) {
 
 export { normaliseView };
 
+/** A legend under the x axis's title, placed in pixels (the shared layout's paper-relative place
+ * lands on the axis title in a short plot), with the bottom margin it needs for `rows` rows. */
+function legendBelow(rows = 1) {
+  return { legend: { orientation: "h", x: 0, y: 0, yref: "container", yanchor: "bottom" },
+    margin: { l: 60, r: 16, t: 40, b: 60 + 22 * rows } };
+}
+
 /** Each pair's baseline with its 95% interval (±1.96 σ under the measured noise, and the solve's own
  * independent-noise interval beside it), and the datasheet's value when one was given. */
 export function baselineInterval(rig) {
@@ -66,7 +73,7 @@ export function baselineInterval(rig) {
     { type: "scatter", mode: "markers", name: "95% interval (independent noise)",
       x: rows.map((b) => mm(b.baseline_m)), y: rows.map(label),
       error_x: { type: "data", array: rows.map((b) => 1.96 * mm(b.baseline_std_independent_m ?? b.baseline_std_m)), color: "#9ca3af", thickness: 1, width: 14 },
-      marker: { color: "rgba(0,0,0,0)", size: 1 }, hoverinfo: "skip" },
+      marker: { symbol: "line-ew", size: 14, line: { color: "#9ca3af", width: 2 } }, hoverinfo: "skip" },
   ];
   const exp = rig.checks?.expected_baseline;
   if (exp) {
@@ -78,7 +85,7 @@ export function baselineInterval(rig) {
     data,
     layout: baseLayout("rig-baseline", "Baseline with its 95% interval", {
       xaxis: axis("baseline [mm]"), yaxis: axis("", { type: "category", automargin: true }),
-      height: 120 + 60 * rows.length, margin: { l: 90, r: 16, t: 40, b: 64 },
+      ...legendBelow(), height: 150 + 60 * rows.length,
     }),
   };
 }
@@ -105,7 +112,7 @@ export function pairCorrelation(pairNoise) {
     data,
     layout: baseLayout("rig-correlation", `Left/right noise correlation, ${txt(pairNoise.pair[0])}–${txt(pairNoise.pair[1])}`
       + (all && all.correlation != null ? ` (all corners: ${all.correlation.toFixed(3)})` : ""), {
-      xaxis: axis("depth from camera 0 [m]"), yaxis: axis("correlation ρ", { range: [-1.05, 1.05] }), shapes,
+      xaxis: axis("depth from camera 0 [m]"), yaxis: axis("correlation ρ", { range: [-1.05, 1.05] }), shapes, ...legendBelow(),
     }),
   };
 }
@@ -127,7 +134,8 @@ export function epipolarResiduals(pairPlot) {
     layout: baseLayout("rig-epipolar", `After rectification: each corner's ${pairPlot.horizontal ? "vertical" : "horizontal"} disparity `
       + `(${txt(pairPlot.pair[0])} − ${txt(pairPlot.pair[1])})`, {
       xaxis: axis(`rectified ${pairPlot.horizontal ? "u" : "v"} in ${txt(pairPlot.pair[0])} [px]`),
-      yaxis: axis("disparity across the epipolar line [px]"), showlegend: frames.length <= 20,
+      yaxis: axis(`${pairPlot.horizontal ? "vertical" : "horizontal"} disparity [px]`), showlegend: frames.length <= 20,
+      ...legendBelow(Math.ceil(frames.length / 10)),
     }),
   };
 }
@@ -157,7 +165,7 @@ export function depthNoise(pairPlot) {
         marker: { color: COLORS[1], size: 9, symbol: "diamond" }, hovertemplate: "%{text}<br>measured %{y:.3f} mm<extra></extra>" },
     ],
     layout: baseLayout("rig-depth", `Depth noise of ${txt(pairPlot.pair[0])}–${txt(pairPlot.pair[1])} (f ${d.f_px.toFixed(1)} px, B ${(1e3 * d.baseline_m).toFixed(2)} mm)`, {
-      xaxis: axis("depth Z [m]"), yaxis: axis("σ_Z [mm]", { rangemode: "tozero" }),
+      xaxis: axis("depth Z [m]"), yaxis: axis("σ_Z [mm]", { rangemode: "tozero" }), ...legendBelow(),
     }),
   };
 }

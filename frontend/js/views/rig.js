@@ -69,7 +69,7 @@ function summarySection(rig, a) {
       + (jc.fixed_intrinsics ? " (each camera's intrinsics held at its own calibration)" : " (every camera's intrinsics, the extrinsics and the board poses together)") + ". ",
       h("a", { href: `/analyses/${a.id}`, "data-link": "" }, `The analysis page shows ${rig.cameras[0].name} as a single camera.`)),
     rig.warnings.length ? h("div", { class: "notice warn", id: "rig-warnings" }, h("strong", {}, "Warnings"), h("ul", {}, rig.warnings.map((w) => h("li", {}, w)))) : null,
-    h("div", { class: "grid2" }, h("div", {}, h("h3", {}, "Cameras"), cams), h("div", {}, h("h3", {}, "Extrinsics (1σ)"), bl)),
+    h("h3", {}, "Cameras"), cams, h("h3", {}, "Extrinsics (1σ)"), bl,
     h("details", { id: "rig-pairing" }, h("summary", {}, `Pairing: ${Object.entries(rig.pairing.rule).map(([s, r]) => `${s}: by ${r}`).join(", ") || "—"}; `
       + `${rig.pairing.n_frames} frames, ${unpaired.length} image(s) paired with nothing`),
       unpaired.length ? table(["Camera", "Image", "Why"], unpaired.map((u) => [u.camera, u.name, u.reason]), { class: "list", id: "rig-unpaired" })
