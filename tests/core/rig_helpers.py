@@ -31,9 +31,10 @@ def rig_image_inputs(observations, session: str = "rig") -> list[RigImageInput]:
     return out
 
 
-@lru_cache(maxsize=2)
-def opencv_pair_observations(detector: str = "opencv") -> tuple:
-    """The 13 OpenCV pairs as RigObservations: OpenCV's corners (detector="opencv") or camsensor's."""
+@lru_cache(maxsize=4)
+def opencv_pair_observations(detector: str = "opencv", window_px: int = 11) -> tuple:
+    """The 13 OpenCV pairs as RigObservations: OpenCV's corners (detector="opencv", cornerSubPix with
+    a window_px x window_px half-window, 11 as stereo_calib.cpp) or camsensor's."""
     import cv2
 
     obs = []
@@ -44,7 +45,7 @@ def opencv_pair_observations(detector: str = "opencv") -> tuple:
                 gray = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
                 found, corners = cv2.findChessboardCorners(gray, (9, 6))
                 assert found, f"{side}{n}.jpg"
-                corners = cv2.cornerSubPix(gray, corners, (11, 11), (-1, -1),
+                corners = cv2.cornerSubPix(gray, corners, (window_px, window_px), (-1, -1),
                                            (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
                 px, ids = corners.reshape(-1, 2).astype(float), np.arange(54)
             else:

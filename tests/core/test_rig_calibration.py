@@ -110,6 +110,32 @@ def test_opencv_pairs_reproduce_the_published_stereo_calibration():
           f"{1e3 * b['baseline_m']:.3f} +- {1e3 * b['baseline_std_m']:.3f} mm, rotation {b['rotation_deg']:.3f} deg")
 
 
+def test_the_reference_baseline_is_the_11x11_windows_and_smaller_windows_give_camsensors():
+    # oracle: an independent detector, OpenCV's own corners, refined with a smaller cornerSubPix window.
+    # The reference's 11x11 half-window is 23 px wide, most of a square of these boards (29-51 px at
+    # 0.26-0.46 m): RMS 0.45 px against ~0.2 with 5x5 or 7x7, and the baseline 0.4 mm and the rotation
+    # 0.2 deg away. With 5x5 and 7x7, OpenCV's corners give camsensor's rig (83.17 mm, 0.49 deg) within
+    # 0.05 mm and 0.03 deg: the reference's window, not camsensor's detector, is the odd one out.
+    import cv2
+
+    def solve(obs):
+        O, L, R = _cv_arrays(obs)
+        Ks = [cv2.calibrateCamera(O, side, SIZES[0], None, None)[1:3] for side in (L, R)]
+        rms, *_r, Rm, T, _E, _F = cv2.stereoCalibrate(O, L, R, *Ks[0], *Ks[1], SIZES[0], flags=cv2.CALIB_FIX_INTRINSIC)
+        return rms, 1e3 * float(np.linalg.norm(T)), float(np.degrees(np.linalg.norm(cv2.Rodrigues(Rm)[0])))
+
+    ours = calibrate_rig(list(opencv_pair_observations("camsensor")), NAMES, SIZES, model="opencv5").baseline(1)
+    b_ours, a_ours = 1e3 * ours["baseline_m"], ours["rotation_deg"]
+    for window in (11, 7, 5):
+        rms, b, a = solve(opencv_pair_observations("opencv", window))
+        print(f"OpenCV corners, cornerSubPix {window}x{window}: RMS {rms:.4f} px, baseline {b:.3f} mm, "
+              f"rotation {a:.3f} deg (camsensor's corners: {b_ours:.3f} mm, {a_ours:.3f} deg)")
+        if window == 11:
+            assert rms > 0.4 and b - b_ours > 0.3 and a_ours - a > 0.1
+        else:
+            assert rms < 0.25 and abs(b - b_ours) < 0.05 and abs(a - a_ours) < 0.03
+
+
 def test_the_joint_solve_is_cv2_stereocalibrate_with_free_intrinsics():
     # oracle: cv2.stereoCalibrate (CALIB_USE_INTRINSIC_GUESS, everything free) on camsensor's corners
     # of the OpenCV pairs, started from the single-camera calibrations: the same optimum
