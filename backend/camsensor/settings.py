@@ -41,6 +41,13 @@ def default_decode_mb(workers: int) -> float:
     return float(max(16, min(MAX_DECODE_MB_DEFAULT, int(total / 2 / (DECODE_PEAK_FACTOR * workers)))))
 
 
+def default_worker_memory_mb(workers: int) -> float:
+    """A worker's memory beyond its size at start (worker_limits.py): half the machine's memory
+    shared by the workers, at least 1 GB each (4 GB where the memory cannot be read)."""
+    total = total_memory_mb()
+    return 4096.0 if total is None else float(max(1024, int(total / 2 / max(1, workers))))
+
+
 def default_workers() -> int:
     """The cores this process may use (respects CPU affinity, e.g. in containers)."""
     if hasattr(os, "sched_getaffinity"):
@@ -62,14 +69,20 @@ class Settings:
     max_files_per_request: int = 2000
     max_zip_ratio: float = 100.0                   # a zip member may unpack to at most this x its packed size
     max_decode_mb: float | None = None             # decoded bytes of one image (None: default_decode_mb)
+    worker_memory_mb: float | None = None          # a worker's cap beyond its start size (None: the default above)
     project_quota_mb: float = 20000.0              # stored image bytes per project
     max_json_mb: float = 1.0                       # any request body but an image upload
     max_event_streams: int = 100                   # open /events streams, in total
     max_event_streams_per_client: int = 10         # ... and per client address
     workers: int = field(default_factory=default_workers)   # analysis / detection processes
+    preview_workers: int = 1                       # processes for previews and comparisons (a user waits for them)
+    preview_queue: int = 16                        # ... waiting for them at most; beyond, a 503 with Retry-After
+    detect_time_limit_s: float = 120.0             # a detection finishing no image for this long has its worker replaced
+    preview_time_limit_s: float = 20.0             # ... a preview or a comparison taking longer
     detect_on_upload: bool = True                  # find corners in the background right after upload
     api_token: str | None = None                   # when set, /api/* (but /api/health) needs Bearer auth
     cors_origins: tuple[str, ...] = ()             # empty = CORS off
+    allowed_hosts: tuple[str, ...] = ()            # host names served besides addresses and localhost ("*": any)
     frontend_dir: Path = DEFAULT_FRONTEND_DIR
     log_level: str = "info"
     # Run detection, analyses and simulations on a Dask cluster (docs/scaling.md); None = the local pool.
@@ -77,33 +90,42 @@ class Settings:
     dask_data: str = "auto"                        # images to workers: auto (read if visible, else send) | shared | send
     dask_data_dir: Path | None = None              # the data dir as the workers see it (default: the same path)
     dask_wait_s: float = 10.0                      # how long a job waits for the scheduler and for a worker
+    # The scheduler is a trust boundary (docs/security.md): off loopback, tls:// with these files (mutual TLS) ...
+    dask_tls_ca_file: Path | None = None           # the CA that signed the scheduler's and the workers' certificates
+    dask_tls_cert: Path | None = None              # this server's certificate (signed by that CA) ...
+    dask_tls_key: Path | None = None               # ... and its key
+    dask_private_network: bool = False             # ... or plain tcp:// on a network only trusted machines reach
 
     def __post_init__(self):
         # Accept the loose types environment variables and CLI flags arrive in.
         object.__setattr__(self, "data_dir", Path(self.data_dir).expanduser())
         object.__setattr__(self, "frontend_dir", Path(self.frontend_dir).expanduser())
-        if isinstance(self.cors_origins, str):
-            object.__setattr__(self, "cors_origins", _split_list(self.cors_origins))
-        object.__setattr__(self, "cors_origins", tuple(self.cors_origins))
+        for name in ("cors_origins", "allowed_hosts"):
+            if isinstance(getattr(self, name), str):
+                object.__setattr__(self, name, _split_list(getattr(self, name)))
+            object.__setattr__(self, name, tuple(getattr(self, name)))
         if self.api_token == "":
             object.__setattr__(self, "api_token", None)
-        for name in ("dask_scheduler", "dask_data_dir"):
+        for name in ("dask_scheduler", "dask_data_dir", "dask_tls_ca_file", "dask_tls_cert", "dask_tls_key"):
             if getattr(self, name) == "":
                 object.__setattr__(self, name, None)
-        if self.dask_data_dir is not None:
-            object.__setattr__(self, "dask_data_dir", Path(self.dask_data_dir))
+            elif name != "dask_scheduler" and getattr(self, name) is not None:
+                object.__setattr__(self, name, Path(getattr(self, name)).expanduser())
         if self.dask_data not in ("auto", "shared", "send"):
             raise ValueError(f"{ENV_PREFIX}DASK_DATA must be auto, shared or send, got {self.dask_data!r}")
         if not self.dask_wait_s >= 0:
             raise ValueError(f"{ENV_PREFIX}DASK_WAIT_S must be a number of seconds >= 0, got {self.dask_wait_s!r}")
-        for name in ("port", "max_zip_members", "max_files_per_request", "workers", "max_event_streams",
-                     "max_event_streams_per_client"):
+        for name in ("port", "max_zip_members", "max_files_per_request", "workers", "preview_workers", "preview_queue",
+                     "max_event_streams", "max_event_streams_per_client"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{ENV_PREFIX}{name.upper()} must be at least 1, got {getattr(self, name)!r}")
         if self.max_decode_mb is None:
             object.__setattr__(self, "max_decode_mb", default_decode_mb(self.workers))
+        if self.worker_memory_mb is None:
+            object.__setattr__(self, "worker_memory_mb", default_worker_memory_mb(self.workers))
         for name in ("max_upload_mb", "max_image_megapixels", "max_zip_mb", "max_zip_unpacked_mb", "max_zip_ratio",
-                     "max_decode_mb", "project_quota_mb", "max_json_mb"):
+                     "max_decode_mb", "worker_memory_mb", "project_quota_mb", "max_json_mb", "detect_time_limit_s",
+                     "preview_time_limit_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{ENV_PREFIX}{name.upper()} must be a positive number, got {getattr(self, name)!r}")
 

@@ -67,6 +67,7 @@ const del = (p) => request("DELETE", p);
 
 export const api = {
   health: () => get("/api/health"),
+  executor: () => get("/api/executor"),
   // projects
   projects: () => get("/api/projects"),
   project: (id) => get(`/api/projects/${id}`),
@@ -83,6 +84,7 @@ export const api = {
   images: (sessionId) => get(`/api/sessions/${sessionId}/images`),
   image: (id) => get(`/api/images/${id}`),
   setExcluded: (id, excluded) => patch(`/api/images/${id}`, { excluded }),
+  setExcludedMany: (projectId, imageIds, excluded) => patch(`/api/projects/${projectId}/images`, { image_ids: imageIds, excluded }),
   deleteImage: (id) => del(`/api/images/${id}`),
   imageFileUrl: (id) => withToken(`/api/images/${id}/file`),
   /** A JPEG any browser shows (TIFF, 16-bit, PGM, alpha too); size 0 = native; corners drawn if asked. */
@@ -104,6 +106,8 @@ export const api = {
   group: (id, index) => get(`/api/analyses/${id}/groups/${index}`),
   rangePlot: (id) => get(`/api/analyses/${id}/range-plot`),
   compare: (a, b) => get(`/api/compare?a=${encodeURIComponent(a)}&b=${encodeURIComponent(b)}`),
+  /** "Check a camera": a session's photos judged against this analysis' sensor model (409 while detecting). */
+  check: (id, sessionId) => get(`/api/analyses/${id}/check?session=${encodeURIComponent(sessionId)}`),
   modelUrl: (id, format, params = {}) => withToken(`/api/analyses/${id}/model?format=${encodeURIComponent(format)}` +
     Object.entries(params).filter(([, v]) => v !== "" && v != null).map(([k, v]) => `&${k}=${encodeURIComponent(v)}`).join("")),
   exportSupport: (id) => get(`/api/analyses/${id}/export-support`),

@@ -6,6 +6,7 @@ import { projectsView } from "./views/projects.js";
 import { projectView } from "./views/project.js";
 import { sessionView } from "./views/session.js";
 import { analysisView } from "./views/analysis.js";
+import { checkView } from "./views/check.js";
 import { newRigSessionView, rigView } from "./views/rig.js";
 import { compareView } from "./views/compare.js";
 import { simulationView, simulationsView } from "./views/simulations.js";
@@ -18,6 +19,7 @@ const ROUTES = [
   [/^\/analyses\/(\d+)\/?$/, analysisView],
   [/^\/analyses\/(\d+)\/rig\/?$/, rigView],
   [/^\/projects\/(\d+)\/rig-sessions\/new\/?$/, newRigSessionView],
+  [/^\/analyses\/(\d+)\/check\/?$/, checkView],
   [/^\/compare\/?$/, compareView],
   [/^\/simulations\/?$/, simulationsView],
   [/^\/simulations\/(\d+)\/?$/, simulationView],

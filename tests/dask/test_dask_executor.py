@@ -27,7 +27,7 @@ from api_helpers import project_with_demo_images, wait_for  # noqa: E402
 from fastapi.testclient import TestClient  # noqa: E402
 
 from camsensor.core.board import BoardSpec  # noqa: E402
-from camsensor.service.app import create_app  # noqa: E402
+from camsensor.api.app import create_app  # noqa: E402
 from camsensor.settings import Settings  # noqa: E402
 from camsensor.store import repo  # noqa: E402
 
@@ -36,7 +36,8 @@ OPTIONS = {"model": "opencv5"}
 
 
 def app_client(data_dir: Path, **settings) -> TestClient:
-    return TestClient(create_app(Settings(data_dir=data_dir, demo=False, detect_on_upload=False, **settings)))
+    return TestClient(create_app(Settings(data_dir=data_dir, demo=False, detect_on_upload=False, **settings)),
+                      base_url="http://127.0.0.1")
 
 
 def deadline_wait(predicate, what: str, timeout: float = DEADLINE_S):
@@ -127,12 +128,16 @@ def gate(gate_dir):
 
 # ------------------------------------------------------------------------------------ results
 
-def test_health_reports_the_dask_executor_and_its_workers(cluster, tmp_path):
-    with app_client(tmp_path / "data", dask_scheduler=cluster.address) as client:
+def test_health_reports_the_dask_executor_and_its_workers_but_not_its_address(cluster, tmp_path):
+    with app_client(tmp_path / "data", dask_scheduler=cluster.address, api_token="t0ken") as client:
         health = deadline_wait(lambda: (h := client.get("/api/health").json())["executor"]["workers"] == 2 and h,
                                "health reports both workers")
+        assert client.get("/api/executor").status_code == 401   # the address is behind the token
+        full = client.get("/api/executor", headers={"Authorization": "Bearer t0ken"}).json()
     assert health["status"] == "ok"
-    assert health["executor"] == {"kind": "dask", "workers": 2, "scheduler": cluster.address, "message": None}
+    assert health["executor"] == {"kind": "dask", "workers": 2, "scheduler": None, "message": None}
+    assert cluster.address.split("://")[1] not in str(health)
+    assert full == {"kind": "dask", "workers": 2, "scheduler": cluster.address, "message": None}
 
 
 @pytest.mark.parametrize("data_mode, mount", [
@@ -170,7 +175,7 @@ def test_shared_images_at_a_wrong_mount_fail_with_what_to_do(cluster, demo, tmp_
 
 def test_detection_after_upload_runs_on_the_cluster_and_the_analysis_reuses_it(cluster, demo, local_oracle, tmp_path):
     settings = Settings(data_dir=tmp_path / "data", demo=False, detect_on_upload=True, dask_scheduler=cluster.address)
-    with TestClient(create_app(settings)) as client:
+    with TestClient(create_app(settings), base_url="http://127.0.0.1") as client:
         project, _sessions, ids = project_with_demo_images(client, demo, "local")
         store = client.app.state.store
         key = repo.board_key(demo[1].board)
@@ -249,7 +254,11 @@ def test_an_unreachable_scheduler_fails_jobs_with_the_reason_and_the_server_keep
         health = client.get("/api/health")
         assert health.status_code == 200 and health.json()["status"] == "ok"
         executor = health.json()["executor"]
-        assert (executor["kind"], executor["workers"], executor["scheduler"]) == ("dask", 0, address)
+        assert (executor["kind"], executor["workers"], executor["scheduler"]) == ("dask", 0, None)
+        assert executor["message"].startswith("cannot reach the Dask scheduler at (its address: GET /api/executor)")
+        assert address not in health.text   # no address without the token (health needs none)
+        full = client.get("/api/executor").json()   # this server has no token: every route is open
+        assert full["scheduler"] == address and full["message"].startswith(f"cannot reach the Dask scheduler at {address}")
 
 
 # ------------------------------------------------------------------------------------ simulations and the CLI

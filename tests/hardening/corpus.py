@@ -13,13 +13,13 @@ from __future__ import annotations
 import io
 import struct
 import zipfile
-import zlib
 from dataclasses import dataclass
 from functools import lru_cache
 
 import cv2
 import numpy as np
 
+from camsensor import handmade_images
 from camsensor.core.board import BoardSpec
 from camsensor.core.synthetic import (DEMO_BOARD, default_camera, encode_png, random_poses,
                                       render_board_image)
@@ -58,12 +58,11 @@ CASES = [
          "(was stored, and only the later detection said so)", "the same per-image reason"),
     Case("truncated_png_header", "a PNG cut inside its header",
          "upload: rejected 'damaged PNG file (cannot read the image size from its header)'",
-         "per-image reason 'not a readable image (PNG/JPEG/TIFF/BMP expected)'"),
+         "the same per-image reason (one header parser for both, core/image_probe.py)"),
     Case("png_bomb", "an 850 KB PNG declaring 30000 x 30000 px (900 MB of pixels, valid zlib stream)",
          "upload: rejected 'image is 30000 x 30000 px (900.0 megapixels), the limit is 50 megapixels "
          "(CAMSENSOR_MAX_IMAGE_MEGAPIXELS)'; nothing is decoded",
-         "per-image reason 'image of 30000x30000 px (900.0 MP) exceeds the limit of 50 MP; reduce it before "
-         "uploading'; nothing is decoded"),
+         "the same per-image reason; nothing is decoded"),
     Case("png16", "a 16-bit gray PNG of a board", "upload: stored; detection found", "used"),
     Case("rgba", "an RGBA PNG of a board (transparent background)", "upload: stored; detection found", "used"),
     Case("exif_rotated", "a JPEG with EXIF Orientation = 6 (rotate 90 degrees)",
@@ -147,8 +146,8 @@ CASES = [
     Case("decode_memory_bomb", "a 7000 x 7000 16-bit RGBA PNG (49 MP, under the pixel limit; 392 MB decoded)",
          "upload: rejected 'image is 7000 x 7000 px 16-bit RGBA: 374 MB decoded, the limit is 256 MB "
          "(CAMSENSOR_MAX_DECODE_MB); ...' from its header, nothing inflated (a worker peaked at 1.48 GB)",
-         "per-image reason 'image is 7000 x 7000 px 16-bit RGBA: 374 MB decoded, over the 256 MB a decode may "
-         "use on this machine; ...' from its header, before OpenCV decodes it"),
+         "the same per-image reason (the limit is this machine's default) from its header, before OpenCV "
+         "decodes it"),
     Case("project_quota", "uploads beyond CAMSENSOR_PROJECT_QUOTA_MB",
          "upload: the file over it rejected 'project N would hold ... MB of images, the quota is ... MB "
          "(CAMSENSOR_PROJECT_QUOTA_MB); ...'; every answer says used_bytes and quota_bytes", "not applicable"),
@@ -191,6 +190,123 @@ CASES = [
     Case("disk_full", "the data dir's disk fills up during uploads",
          "507 'the server cannot store the upload (No space left on device | database or disk is full); ...' "
          "(the database error was a 500); the server stays up and keeps serving reads", "not applicable"),
+
+    # --- third round ---------------------------------------------------------------
+    Case("os2_bmp", "an OS/2 1.x BMP of a board (12-byte header: 16-bit width and height)",
+         "upload: stored as 640 x 480 (one header parser for upload and decode; the worker read 1966120 x 1572865 "
+         "px and refused it); detection found", "used (read by the same parser)"),
+    Case("jpeg_scan_bomb", "a 0.67 MB progressive 4000 x 4000 JPEG of 20,000 end-of-band scans",
+         "upload: rejected 'progressive JPEG with more than 100 scans (...): re-save it as a baseline JPEG', counted "
+         "from its markers (was stored; each decode took 34.6 s and queued every preview behind it)",
+         "the same per-image reason, before OpenCV decodes it"),
+    Case("tiff_tile_bomb", "a 250 KB TIFF declaring 1024 x 1024 px in one deflated 16000 x 16000 tile",
+         "upload: rejected 'TIFF tile of 16000 x 16000 px in a 1024 x 1024 px image: decoding it would allocate "
+         "977 MB ...' (was stored; each decode peaked at 1.1 GB)", "the same per-image reason, before OpenCV decodes it"),
+    Case("pgm_comment_bomb", "a PGM whose header holds a 45 MB comment",
+         "upload: rejected 'damaged PGM/PPM file (its header gives no width, height and maximum value within its "
+         "first 64 KB)' at once (the byte-by-byte reader spent 127 s of the web process)", "the same per-image reason"),
+    Case("decode_time_scan_bomb", "the JPEG scan bomb already in the data dir (stored before these checks)",
+         "detection not_found with the same reason: the worker's decode reads the header first", "not applicable"),
+    Case("decode_time_tile_bomb", "the TIFF tile bomb already in the data dir",
+         "detection not_found with the same reason", "not applicable"),
+    Case("worker_memory_cap", "a decode that needs more memory than a worker may have",
+         "pool workers run under RLIMIT_AS (their size at start + CAMSENSOR_WORKER_MEMORY_MB); the decode's reason "
+         "'decoding it needs more memory than this process may use (...)', the worker lives on",
+         "the same in the CLI's pool workers"),
+    Case("cross_site_origin", "with no token, an upload, rerun, cancel, exclude or delete sent with Origin: "
+                              "http://evil.example (also Origin: null, another local port, Sec-Fetch-Site: "
+                              "cross-site or same-site)",
+         "403 'refused: a page of http://evil.example may not change data here (...)'; nothing changes (the upload "
+         "was stored and the rerun and cancel ran); reads, the dashboard itself, scripts without browser headers "
+         "and CAMSENSOR_CORS_ORIGINS pass", "not applicable"),
+    Case("dns_rebinding", "any request with Host: evil.example (a name re-resolved to 127.0.0.1)",
+         "400 'this server does not answer to the host name 'evil.example' (...): open it as http://127.0.0.1:PORT/ "
+         "or add the name to CAMSENSOR_ALLOWED_HOSTS' (every Host was served); IP addresses, localhost, *.localhost "
+         "and the configured names pass", "not applicable"),
+    Case("split_label_rules", "split with label_prefix holding a newline, U+202E or NUL; or a misspelt "
+                              "{\"edges\": [100]}",
+         "422 naming the character, as POST and PATCH do (was: sessions made with them); 'edges: is not a known "
+         "field' (was ignored: an automatic split); every request body refuses unknown keys", "not applicable"),
+    Case("names_lookalike", "session labels 'near' and 'near' + U+200B / U+00AD / U+E000, or 'ｎｅａｒ' (NFKC)",
+         "invisible characters: 422 naming them; 'ｎｅａｒ' beside 'near': 409 'project N already has a session "
+         "labelled 'near' ('ｎｅａｒ' looks the same: labels are compared as shown) ...' (both were accepted and every "
+         "export wrote both as 'near')", "the same: exit 2 with the reason"),
+    Case("cli_outputs", "--out or --report naming a folder, under a file, a name too long to create, the same "
+                        "file twice, or the --corners file / an input image",
+         "not applicable", "one 'camsensor: error:' line and exit 2 before detection starts; the input unchanged; no "
+                           ".tmp (was IsADirectoryError after the whole run, a 5.4 MB .tmp left, the corners file "
+                           "overwritten)"),
+    Case("cli_corners_deep", "a corners JSON nested 100,000 deep", "not applicable",
+         "exit 2 'FILE nests its JSON arrays or objects too deeply to read (...)' (was a RecursionError, exit 1)"),
+    # --- third round: the job service (the Dask scheduler, waits, derived files) ------------------
+    # Tests: SERVICE_CASE_TESTS in test_service_cases.py names the test of each.
+    Case("dask_pickled_result", "a Dask worker patched through the scheduler (client.run) returns an object that "
+         "runs code when it is unpickled",
+         "refused unread (the server reads results as msgpack, never pickle): the analysis fails 'a Dask worker sent "
+         "a result that is not plain data, refused unread (...)'; no code runs in the server (it ran in `camsensor "
+         "serve`)", "`analyze --dask`: the same refusal in one error line, exit 2"),
+    Case("dask_hostile_progress", "progress events with progress NaN or inf, a 5 MB stage, another job's key",
+         "ignored or clamped: the row's progress stays finite in [0, 1], its stage is at most 120 characters; the "
+         "simulation succeeds (NaN failed it: 'NOT NULL constraint failed: simulations.progress'; every poll was 5 MB)",
+         "not applicable"),
+    Case("dask_plain_tcp", "CAMSENSOR_DASK_SCHEDULER=tcp://10.0.0.5:8786: plain TCP to a scheduler off this machine",
+         "`serve` refuses to start, one line, exit 2: '... is plain TCP off this machine: whoever can reach that "
+         "scheduler can run code on its workers and in this server. Use tls:// with CAMSENSOR_DASK_TLS_CA_FILE/_CERT/"
+         "_KEY (...), or, if only machines you control can reach it, state so with CAMSENSOR_DASK_PRIVATE_NETWORK=on'",
+         "`analyze --dask tcp://10.0.0.5:8786`: the same message, exit 2"),
+    Case("dask_tls_no_certificate", "a client at a TLS scheduler without a certificate of the cluster's CA, or over "
+         "plain TCP", "refused (mutual TLS: scripts/dask_tls.sh, CAMSENSOR_DASK_TLS_*); the server with its "
+         "certificate runs analyses there, equal to the local executor's", "not applicable"),
+    Case("health_scheduler_address", "GET /api/health without the token, on a server with CAMSENSOR_API_TOKEN",
+         "names no scheduler: executor.scheduler is null and the address is cut from the message; GET "
+         "/api/executor (behind the token) has it (health showed it to anyone)", "not applicable"),
+    Case("dask_scheduler_hung", "the scheduler SIGSTOPped under a running server, 45 health probes at once",
+         "every probe answers 200 (the cluster's status is kept in the background); an uncached preview is a 503 "
+         "with Retry-After; a new analysis fails within CAMSENSOR_DASK_WAIT_S: 'the Dask scheduler did not answer "
+         "... (CAMSENSOR_DASK_WAIT_S)', never 'has no workers' (health blocked 280 s, previews past 60 s, then the "
+         "whole server)", "not applicable"),
+    Case("dask_no_scheduler_preview", "a preview while no scheduler listens",
+         "503 'no worker can render previews now: cannot reach the Dask scheduler at ...' with Retry-After (was a "
+         "500 after 10 s)", "not applicable"),
+    Case("dask_previews_without_data_dir", "previews on Dask workers that do not see the data dir (auto, send)",
+         "200: the image's bytes travel with the task (was a 422 with the server's file path)", "not applicable"),
+    Case("decode_never_ends", "a stored image whose read never ends (a FIFO in place of its file: what a decode "
+         "bomb is to the watchdog, with no machine-dependent time)",
+         "its detection not_found 'its detection was stopped after N s: decoding or searching this image takes too "
+         "long; re-encode it (...); the limit is CAMSENSOR_DETECT_TIME_LIMIT_S'; its worker replaced, the images "
+         "its task had finished kept, the analysis goes on",
+         "not covered: the CLI's own pool has no watchdog (it reads the user's own files)"),
+    Case("dask_render_never_ends", "the same FIFO previewed on Dask workers that read the data dir",
+         "the worker ends itself at CAMSENSOR_PREVIEW_TIME_LIMIT_S and its nanny starts a fresh one; 422 'image N "
+         "cannot be shown: every worker that rendered it died doing it (...)'", "not applicable"),
+    Case("dask_image_kills_worker", "an image whose detection ends its Dask worker (as running out of memory does)",
+         "its chunk is tried again one image at a time, each alone, so only that image fails: 'every Dask worker "
+         "that detected this image died doing it (...)'; the analysis goes on", "not applicable"),
+    Case("preview_never_renders", "a preview whose render never ends (the same FIFO)",
+         "422 'image N cannot be shown: rendering it took longer than T s (CAMSENSOR_PREVIEW_TIME_LIMIT_S); ...' at "
+         "the limit, its worker replaced, the answer remembered (no worker taken again); /api/health and "
+         "/api/projects answer meanwhile (previews queued behind detections, and a waiting one held a thread)",
+         "not applicable"),
+    Case("previews_flood", "more uncached previews at once than the preview pool queues (CAMSENSOR_PREVIEW_QUEUE)",
+         "503 'too many previews are being rendered (...); retry shortly' with Retry-After: 2", "not applicable"),
+    Case("previews_concurrent", "30 requests at once for one uncached preview",
+         "one render and 30 identical answers; nothing kept in memory after (a lock per preview stayed forever)",
+         "not applicable"),
+    Case("preview_orphans", "deleting an image, a session or a project that has previews",
+         "their previews go too (46 JPEGs stayed, some at full resolution)", "not applicable"),
+    Case("preview_leftovers", "preview files no row refers to, temp files, after a crash",
+         "swept at the next start (*.tmp files survived restarts)", "not applicable"),
+    Case("preview_quota", "previews of a project at its quota",
+         "previews count in CAMSENSOR_PROJECT_QUOTA_MB (the upload answers' used_bytes include them); one that "
+         "would pass the quota is shown, not kept (previews were outside the quota)", "not applicable"),
+    Case("preview_disk_full", "a preview while the disk is full",
+         "507 'the server cannot store the preview (No space left on device); free disk space and retry', no temp "
+         "file left (was a 500, leaving *.tmp files)", "not applicable"),
+    Case("if_none_match_forms", "If-None-Match with W/\"...\", a list of tags, or *",
+         "304 (was a 200: only the exact tag matched)", "not applicable"),
+    Case("compare_same_names", "comparing analyses of different photos that have the same names, and of the same "
+         "photos renamed", "photos paired by content (sha256): nothing shared, all shared (paired by file name, "
+         "the intervals were off by up to 19%)", "not applicable"),
 ]
 
 
@@ -266,28 +382,8 @@ def truncated_jpeg() -> bytes:
     return data[:int(len(data) * 0.6)]
 
 
-def _png_chunk(kind: bytes, payload: bytes) -> bytes:
-    return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload))
-
-
-@lru_cache(maxsize=None)
-def png_bomb(width: int = 30000, height: int = 30000) -> bytes:
-    """A real, valid PNG: `height` rows of zeros, 8-bit gray, ~850 KB on disk, width*height px decoded.
-
-    The zlib stream is built from one compressed block of rows repeated after full flushes
-    (each block compresses the same way from an empty history), so it costs milliseconds."""
-    rows_per_block = 100
-    assert height % rows_per_block == 0
-    block_raw = b"\x00" * ((width + 1) * rows_per_block)
-    c = zlib.compressobj(9)
-    first = c.compress(block_raw) + c.flush(zlib.Z_FULL_FLUSH)
-    again = c.compress(block_raw) + c.flush(zlib.Z_FULL_FLUSH)
-    n_raw = (width + 1) * height
-    adler = ((n_raw % 65521) << 16) | 1                  # adler32 of n zero bytes
-    stream = first + again * (height // rows_per_block - 1) + b"\x03\x00" + struct.pack(">I", adler)
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", stream)
-            + _png_chunk(b"IEND", b""))
+png_chunk = handmade_images.png_chunk
+png_bomb = lru_cache(maxsize=None)(handmade_images.png_bomb)   # 30000 x 30000 px from ~850 KB
 
 
 def png_zero_padded(mb: float = 5) -> bytes:
@@ -303,21 +399,12 @@ def truncated_png(n_bytes: int = 300) -> bytes:
     return good_views()[0][:n_bytes]
 
 
-@lru_cache(maxsize=None)
-def deep_rgba_png(width: int = 7000, height: int = 7000) -> bytes:
-    """A valid 16-bit RGBA PNG of zeros: 49 MP (under the pixel limit), 392 MB decoded, ~400 KB on disk."""
-    row = 1 + width * 8
-    rows_per_block = 100
-    assert height % rows_per_block == 0
-    block_raw = b"\x00" * (row * rows_per_block)
-    c = zlib.compressobj(9)
-    first = c.compress(block_raw) + c.flush(zlib.Z_FULL_FLUSH)
-    again = c.compress(block_raw) + c.flush(zlib.Z_FULL_FLUSH)
-    adler = (((row * height) % 65521) << 16) | 1
-    stream = first + again * (height // rows_per_block - 1) + b"\x03\x00" + struct.pack(">I", adler)
-    ihdr = struct.pack(">IIBBBBB", width, height, 16, 6, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", stream)
-            + _png_chunk(b"IEND", b""))
+deep_rgba_png = lru_cache(maxsize=None)(handmade_images.deep_rgba_png)   # 49 MP, 392 MB decoded, ~400 KB
+
+
+jpeg_scan_bomb = lru_cache(maxsize=None)(handmade_images.progressive_jpeg_bomb)   # 4000 x 4000, 20,000 scans
+tiff_tile_bomb = lru_cache(maxsize=None)(handmade_images.tiff_tile_bomb)         # 1024 x 1024, one 16000 px tile
+pgm_comment_bomb = lru_cache(maxsize=None)(handmade_images.pgm_comment_bomb)     # a 45 MB comment
 
 
 HTML_AS_PNG = b"<!doctype html><html><body><script>alert(document.cookie)</script></body></html>"
@@ -382,4 +469,4 @@ def variant(png: bytes, k: int) -> bytes:
     """The same PNG picture with a tEXt chunk `k` after its header: distinct bytes (no duplicate), same pixels."""
     assert png[12:16] == b"IHDR"
     end_of_ihdr = 8 + 8 + 13 + 4
-    return png[:end_of_ihdr] + _png_chunk(b"tEXt", b"camsensor\x00" + str(k).encode()) + png[end_of_ihdr:]
+    return png[:end_of_ihdr] + png_chunk(b"tEXt", b"camsensor\x00" + str(k).encode()) + png[end_of_ihdr:]

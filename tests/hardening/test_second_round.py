@@ -87,8 +87,8 @@ def _interlaced_png(gray) -> bytes:
         if sub.size:
             raw += b"".join(b"\x00" + row.tobytes() for row in sub)
     ihdr = corpus.struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 1)
-    return (b"\x89PNG\r\n\x1a\n" + corpus._png_chunk(b"IHDR", ihdr) + corpus._png_chunk(b"IDAT", zlib.compress(raw))
-            + corpus._png_chunk(b"IEND", b""))
+    return (b"\x89PNG\r\n\x1a\n" + corpus.png_chunk(b"IHDR", ihdr) + corpus.png_chunk(b"IDAT", zlib.compress(raw))
+            + corpus.png_chunk(b"IEND", b""))
 
 
 def test_a_damaged_png_chunk_is_rejected(client, world, unchanged):
@@ -111,11 +111,11 @@ def test_the_check_inflates_in_pieces_never_the_whole_image(tmp_path):
     bomb = corpus.png_bomb(7000, 7000)
     path.write_bytes(bomb)
     code = textwrap.dedent(f"""
-        import resource, sys
-        from camsensor.store import image_check
+        import mmap, resource, sys
+        from camsensor.core import image_probe
         base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        with open({str(path)!r}, "rb") as f:
-            info = image_check.check(f, "png", {len(bomb)})
+        with open({str(path)!r}, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            info = image_probe.verify(data)
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         print(info.decoded_bytes, (peak - base) * 1024)
     """)
@@ -226,7 +226,9 @@ def test_cli_applies_the_same_name_rules(tmp_path, capsys):
     (folder / "a.png").write_bytes(corpus.good_views()[0])
     for label, reason in [("\udcff60-90cm", "is not valid Unicode text: it holds a lone surrogate U+DCFF at "
                                             "position 1 (check how the text was encoded)"),
-                          ("\u200b", "shows nothing (only spaces and zero-width characters)")]:
+                          ("\u200b", "shows nothing: it holds only spaces and invisible (zero-width) characters"),
+                          ("near\u200b", "must not contain an invisible character: U+200B (zero-width space) at "
+                                          "position 5 (names are one line of plain text)")]:
         assert cli.main(["analyze", "--board", "chessboard:9x6:20", "--session", f"{label}={folder}",
                          "--out", str(tmp_path / "m.json")]) == 2
         assert capsys.readouterr().err == f"camsensor: error: session label {label!r} {reason}\n"

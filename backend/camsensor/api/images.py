@@ -1,4 +1,4 @@
-"""/api/sessions/{id}/images (upload, list) and /api/images/{id}"""
+"""/api/sessions/{id}/images (upload, list), /api/images/{id}, and /api/projects/{id}/images (exclude many)"""
 
 from __future__ import annotations
 
@@ -7,13 +7,14 @@ import sqlite3
 from fastapi import APIRouter, HTTPException, Request, Response
 from fastapi.responses import FileResponse
 
-from ..store import image_format, organize, repo
+from ..core.image_probe import CONTENT_TYPES
+from ..store import organize, repo
 from ..store.db import storage_failure
 from ..store.ingest import UploadLimits, display_name, ingest, limit_mb, upload_item
 from .deps import Conn, RunnerDep, SettingsDep, StoreDep
 from .errors import RESPONSES
 from .multipart import FileTooLarge, receive_files
-from .schemas import Image, ImagePatch, UploadResult
+from .bodies import Image, ImagePatch, ImagesPatch, UploadResult
 
 router = APIRouter(prefix="/api", tags=["images"], responses=RESPONSES)
 
@@ -96,11 +97,11 @@ def get_image(image_id: int, conn: Conn):
 
 
 @router.get("/images/{image_id}/file", response_class=FileResponse,
-            responses={200: {"content": {t: {} for t in image_format.CONTENT_TYPES.values()}}})
+            responses={200: {"content": {t: {} for t in CONTENT_TYPES.values()}}})
 def image_file(image_id: int, conn: Conn, store: StoreDep):
     """The stored image as uploaded, with its sniffed content type."""
     file_name, fmt = repo.image_file_name(conn, image_id)
-    return FileResponse(store.files.path(file_name), media_type=image_format.CONTENT_TYPES[fmt],
+    return FileResponse(store.files.path(file_name), media_type=CONTENT_TYPES[fmt],
                         headers={"Cache-Control": "private, max-age=31536000, immutable"})
 
 
@@ -108,6 +109,13 @@ def image_file(image_id: int, conn: Conn, store: StoreDep):
 def update_image(image_id: int, body: ImagePatch, conn: Conn):
     """Exclude an image from (or include it in) the next analyses."""
     return repo.set_excluded(conn, image_id, body.excluded)
+
+
+@router.patch("/projects/{project_id}/images", response_model=list[Image])
+def update_images(project_id: int, body: ImagesPatch, conn: Conn):
+    """Exclude (or include) several images of a project at once, in one transaction: all of them or,
+    if one id is not an image of this project (422), none. Answers the images as they are now."""
+    return repo.set_excluded_many(conn, project_id, body.image_ids, body.excluded)
 
 
 @router.delete("/images/{image_id}", status_code=204)

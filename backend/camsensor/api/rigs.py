@@ -11,12 +11,12 @@ from ..core.rig_exports import DEFAULT_TH_DEPTH_BASELINES, RIG_FORMATS, rig_expo
 from ..core.rig_options import RigOptions
 from ..store import Conflict, InvalidInput, NotFound, repo, rigs
 from ..store.ingest import ingest, upload_item
-from . import result_views
+from . import result_cache, result_slices
+from .bodies import Board, RangeCm, Session, SessionLabel, UploadItem, UploadResult, _Strict
 from .deps import Conn, RunnerDep, SettingsDep, StoreDep
 from .errors import RESPONSES
 from .images import _UPLOAD_BODY, store_upload
-from .results import _attachment, _file_stem, _project_name, _view
-from .schemas import Board, RangeCm, Session, SessionLabel, UploadItem, UploadResult, _Strict
+from .result_routes import _attachment, _file_stem, _project_name, _view
 
 router = APIRouter(prefix="/api", tags=["rigs"], responses=RESPONSES)
 
@@ -146,7 +146,7 @@ def _assign_camera(conn, store, result: dict, cameras: list[str]) -> dict:
 # ---------------------------------------------------------------- a rig analysis' views and exports
 
 def _rig_doc(conn, store, analysis_id: int) -> dict:
-    doc = result_views.load(conn, store.db_path, analysis_id)
+    doc = result_cache.load(conn, store.db_path, analysis_id)
     if "rig" not in doc:
         raise Conflict(f"analysis {analysis_id} is of single-camera sessions, not a rig")
     return doc
@@ -180,19 +180,19 @@ def rig_result(analysis_id: int, request: Request, conn: Conn, store: StoreDep):
 @router.get("/analyses/{analysis_id}/rig/cameras/{camera}/result")
 def rig_camera_result(analysis_id: int, camera: str, conn: Conn, store: StoreDep):
     """One camera's analysis as /result gives a single camera's (no per-corner arrays)."""
-    return result_views.summary(_camera_doc(conn, store, analysis_id, camera))
+    return result_slices.summary(_camera_doc(conn, store, analysis_id, camera))
 
 
 @router.get("/analyses/{analysis_id}/rig/cameras/{camera}/residuals")
 def rig_camera_residuals(analysis_id: int, camera: str, conn: Conn, store: StoreDep,
                          image: str | None = Query(None, description="an image name in this analysis, or an image id")):
     """One camera's per-corner residuals, as /residuals gives a single camera's."""
-    return result_views.residuals(_camera_doc(conn, store, analysis_id, camera), analysis_id, image)
+    return result_slices.residuals(_camera_doc(conn, store, analysis_id, camera), analysis_id, image)
 
 
 @router.get("/analyses/{analysis_id}/rig/cameras/{camera}/range-plot")
 def rig_camera_range_plot(analysis_id: int, camera: str, conn: Conn, store: StoreDep):
-    return result_views.range_plot(_camera_doc(conn, store, analysis_id, camera))
+    return result_slices.range_plot(_camera_doc(conn, store, analysis_id, camera))
 
 
 def _files(model: dict) -> dict:

@@ -65,7 +65,8 @@ def analyze(args, options, log, *, expand, check_label, shown_name, sha256, writ
     from ..core.rig_analysis import RigImageInput, run_rig_analysis
     from ..core.rig_exports import rig_export_files
     from ..core.rig_options import RigOptions, check_camera_names
-    from ..service.jobs.pool import detect_files
+    from ..service.jobs.file_detection import detect_files
+    from ..worker_limits import apply_decode_limits
 
     if not args.board:
         raise ValueError("--board is required with --rig (e.g. --board chessboard:9x6:25)")
@@ -90,6 +91,7 @@ def analyze(args, options, log, *, expand, check_label, shown_name, sha256, writ
     sessions = [SessionInput(s, session_range_from_label(s)) for s in dict.fromkeys(s for _c, s, _p in files)]
     names = [f"{s}/{n}" if len(sessions) > 1 else n for n, (_c, s, _p) in zip(names, files)]
     log.line(f"detecting {board} in {len(files)} images of {len(cameras)} cameras ({', '.join(cameras)})")
+    apply_decode_limits()   # the service's decode limits here too, as for --session
 
     def on_image(done, total, det):
         if not det.found:

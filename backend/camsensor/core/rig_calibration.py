@@ -109,6 +109,7 @@ class RigCalibration:
     message: str
     fixed_intrinsics: bool = False
     fixed: tuple[str, ...] = ()
+    own_fix: tuple[str, ...] = ()             # the parameters a camera's own calibration holds (calibrate's fix)
     warnings: list[str] = field(default_factory=list)
     # (camera a, camera b), a < b -> (rows of a, rows of b): the same board corner in the same frame
     corner_pairs: dict = field(default_factory=dict, repr=False)
@@ -182,14 +183,24 @@ class RigCalibration:
         sizes = np.array([len(o.view.ids) for o in obs])
         per_view = np.sqrt(np.add.reduceat(np.sum(r * r, axis=1), np.r_[0, np.cumsum(sizes)[:-1]]) / sizes)
         cam = self.cameras[camera]
+        # the Jacobians of this camera's own problem (its intrinsics, one pose per image) at the
+        # joint optimum, for what propagates the calibration's uncertainty (calibration_state.py);
+        # with the intrinsics held, as the camera's own calibration that held them
+        M, _names = _parametrisation(cam.model, set(self.own_fix))
+        offset = np.where(M.any(axis=1), 0.0, cam.params)
+        poses = [self.T_cam_cam0[camera] @ self.T_cam0_board[o.frame] for o in obs]
+        own = _Problem(cam.model, [o.view.object_points_m for o in obs], [o.view.image_points_px for o in obs],
+                       M, offset, None)
+        theta = np.linalg.lstsq(M, cam.params - offset, rcond=None)[0]
+        jacobians = own.jacobians(theta, np.stack([T[:3, :3] for T in poses]), np.stack([T[:3, 3] for T in poses]))
         return CalibrationResult(
             camera=cam, params_std=dict(self.params_std[camera]), params_cov=self.params_cov[camera],
-            T_cam_board=[self.T_cam_cam0[camera] @ self.T_cam0_board[o.frame] for o in obs],
+            T_cam_board=poses,
             rms_px=float(np.sqrt(np.mean(np.sum(r * r, axis=1)))), per_view_rms_px=per_view,
             sigma0_px=self.sigma0_px, iterations=self.iterations, converged=self.converged,
             message=self.message, cost=0.5 * float(np.sum(r * r)), leverage=self.leverage[rows],
             fixed=self.fixed if not self.fixed_intrinsics else tuple(cam.param_names),
-            warnings=list(self.warnings))
+            warnings=list(self.warnings), jacobians=jacobians, intrinsics_basis=M, corners_per_view=sizes)
 
 
 class _RigProblem(_Problem):
@@ -378,7 +389,7 @@ def calibrate_rig(observations: list[RigObservation], camera_names: list[str], i
         residuals_px=-r, leverage=leverage, rows=rows, observation_of_row=np.repeat(np.arange(len(rows)), sizes_obs), rms_px=rms_px, per_camera_rms_px=per_cam_rms,
         sigma0_px=math.sqrt(sigma0_sq), iterations=iterations, converged=converged, message=message,
         fixed_intrinsics=fixed_cameras is not None,
-        fixed=tuple(n for n, row in zip(cameras[0].param_names, Ms[0]) if not row.any()),
+        fixed=tuple(n for n, row in zip(cameras[0].param_names, Ms[0]) if not row.any()), own_fix=tuple(sorted(fixed)),
         warnings=warnings, corner_pairs=_corner_pairs(ordered, rows, n_cameras),
         hat=_hat(problem, projected))
 

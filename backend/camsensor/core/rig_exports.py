@@ -29,7 +29,7 @@ import re
 
 from .export_formats import (_camera, _cv_matrix, _num, _nums, _pinhole5, _MODEL_COEFFS, kalibr_yaml,
                              mrcal_cameramodel, noise_comment_lines, orbslam3_yaml, ros_camera_info_yaml)
-from .text import one_line
+from .text_policy import one_line
 
 RIG_FORMATS = ("json", "kalibr", "ros", "orbslam3", "opencv", "mrcal")
 DEFAULT_TH_DEPTH_BASELINES = 40.0   # ORB-SLAM2/3's close-point threshold: 40 baselines (Mur-Artal 2017, sec. III)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import sqlite3
 
 from .db import transaction
-from .rigs import SCHEMA_V3
+from .rigs import SCHEMA_RIGS
 
 # AUTOINCREMENT: ids are never reused, so a shared link or a cached result never points at a new thing.
 SCHEMA_V1 = """
@@ -127,11 +127,29 @@ def _v2(conn: sqlite3.Connection) -> None:
     _run_script(conn, SCHEMA_V2)
 
 
+# v3: the previews cached on disk (store/previews.py), one row per file: they count in the project's
+# quota, and go with their image.
+SCHEMA_V3 = """
+CREATE TABLE previews (
+    image_id    INTEGER NOT NULL REFERENCES images(id) ON DELETE CASCADE,
+    variant     TEXT NOT NULL,            -- size and what is drawn, e.g. 320-plain
+    file_name   TEXT NOT NULL UNIQUE,     -- under previews/
+    size_bytes  INTEGER NOT NULL,
+    created_utc TEXT NOT NULL,
+    PRIMARY KEY (image_id, variant)
+);
+"""
+
+
 def _v3(conn: sqlite3.Connection) -> None:
-    _run_script(conn, SCHEMA_V3)   # rig sessions and each image's camera (store/rigs.py)
+    _run_script(conn, SCHEMA_V3)
 
 
-MIGRATIONS = [_v1, _v2, _v3]   # MIGRATIONS[i] brings the schema from version i to i + 1
+def _v4(conn: sqlite3.Connection) -> None:
+    _run_script(conn, SCHEMA_RIGS)   # rig sessions and each image's camera (store/rigs.py)
+
+
+MIGRATIONS = [_v1, _v2, _v3, _v4]   # MIGRATIONS[i] brings the schema from version i to i + 1
 
 
 def current_version(conn: sqlite3.Connection) -> int:

@@ -15,7 +15,8 @@ from ..core.rig_options import RigOptions
 from .db import transaction
 from .errors import Conflict, InvalidInput
 
-SCHEMA_V3 = """
+# migration v4 (store/migrations.py)
+SCHEMA_RIGS = """
 CREATE TABLE rig_sessions (
     session_id   INTEGER PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,
     options_json TEXT NOT NULL          -- RigOptions.to_dict(): cameras (the first is the reference), pairing ...
