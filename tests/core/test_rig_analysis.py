@@ -158,3 +158,19 @@ def test_a_three_camera_rig_and_its_camchain():
     loaded = rig.load_rig(out["sensor_model"])
     p0 = np.array([[0.05, 0.02, 1.0], [-0.1, 0.05, 0.8]])
     assert np.abs(loaded.project("cam2", p0) - loaded.cameras["cam2"].project(p0 @ T20[:3, :3].T + T20[:3, 3])).max() < 1e-9
+
+
+def test_each_cameras_trust_stage_is_its_own_calibrations():
+    # oracle: the single-camera pipeline on the same camera's images. The trust stage of a rig camera
+    # propagates the Jacobians of that camera's own problem at the joint optimum, so its projection
+    # uncertainty is the camera's calibrated alone, within the joint optimum's shift (~10% here)
+    from camsensor.core.analysis import ImageInput, run_analysis
+
+    b, sessions, imgs = opencv_pair_inputs("camsensor")
+    out = run_rig_analysis(b, sessions, imgs, FAST, RigOptions(), plot_data=False)
+    mono = run_analysis(b, sessions, [ImageInput(i.name, i.session, i.detection) for i in imgs if i.camera == "cam1"],
+                        FAST, plot_data=False)
+    rig_pu = out["rig_cameras"]["cam1"]["sensor_model"]["projection_uncertainty"]
+    mono_pu = mono["sensor_model"]["projection_uncertainty"]
+    for key in ("median_px", "max_px"):
+        assert abs(rig_pu[key] / mono_pu[key] - 1) < 0.2, (key, rig_pu[key], mono_pu[key])
