@@ -74,6 +74,7 @@ BENCHES = (
     Bench("Front-end feature noise", "bench_detector_noise.py", minutes=4),
     Bench("Estimator defaults in SLAM", "bench_front_ends.py", ("--seeds", "20", "--steps", "8225"), minutes=15,
           timeout_s=5400),
+    Bench("Rigs", "bench_rig.py", ("--seeds", "20", "--rounds", "5"), minutes=5),
 )
 BY_NAME = {b.name: b for b in BENCHES}
 

@@ -7,6 +7,7 @@ import { projectView } from "./views/project.js";
 import { sessionView } from "./views/session.js";
 import { analysisView } from "./views/analysis.js";
 import { checkView } from "./views/check.js";
+import { newRigSessionView, rigView } from "./views/rig.js";
 import { compareView } from "./views/compare.js";
 import { simulationView, simulationsView } from "./views/simulations.js";
 import { notFoundView, showServerStatus } from "./views/common.js";
@@ -16,6 +17,8 @@ const ROUTES = [
   [/^\/projects\/(\d+)\/?$/, projectView],
   [/^\/sessions\/(\d+)\/?$/, sessionView],
   [/^\/analyses\/(\d+)\/?$/, analysisView],
+  [/^\/analyses\/(\d+)\/rig\/?$/, rigView],
+  [/^\/projects\/(\d+)\/rig-sessions\/new\/?$/, newRigSessionView],
   [/^\/analyses\/(\d+)\/check\/?$/, checkView],
   [/^\/compare\/?$/, compareView],
   [/^\/simulations\/?$/, simulationsView],

@@ -19,6 +19,7 @@ from .. import __version__
 from ..core.exports.estimator_formats import FOLDER_FORMATS, FORMATS   # numpy-free: the parser stays light
 from ..core.sensor_model_schema import CAMERA_DISTORTION, RANGE_FORM_EXPRESSIONS
 from . import forked
+from . import rig as rig_cli
 from .output import check_outputs, write_text
 
 RANGE_FORMS = tuple(RANGE_FORM_EXPRESSIONS)
@@ -61,6 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a session: LABEL is its range tag (60-90cm, 0.6-0.9m) or any name for an untagged "
                           "session; PATH a folder of images or a glob. Repeat for each session.")
     src.add_argument("--corners", metavar="FILE", help="pre-detected corners JSON (format in docs/cli.md)")
+    src.add_argument("--rig", action="append", metavar="CAM[:SESSION]=PATH",
+                     help="a camera of a rig: CAM its name (cam0, left ...), SESSION an optional range tag or name, "
+                          "PATH a folder or a quoted glob; repeat per camera (and session): the cameras are solved "
+                          "jointly and --format writes the whole rig (docs/rigs.md)")
     a.add_argument("--board", metavar="SPEC",
                    help="chessboard:COLSxROWS:SQUARE_MM (inner corners, as OpenCV counts them) or "
                         "charuco:SQUARESXxSQUARESY:SQUARE_MM:MARKER_MM:DICT; not needed with --corners")
@@ -113,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--result", metavar="FILE", help="also write the full analysis result (JSON, all residuals)")
     a.add_argument("--report", metavar="FILE", help="also write a self-contained HTML report")
     a.add_argument("--quiet", action="store_true", help="no progress lines")
+    rig_cli.add_arguments(a)
     a.set_defaults(func=cmd_analyze)
 
     d = sub.add_parser("demo", help="write the built-in synthetic demo sessions (three range bands) to a folder")
@@ -165,7 +171,7 @@ def cmd_analyze(args) -> int:
                               range_form=args.range_form, detector_noise=args.detector_noise)
     check_working_range(args.working_range_m)
     out = args.out
-    if args.out and args.format in FOLDER_FORMATS:   # a folder: checked by a file it will always hold
+    if args.out and args.format in FOLDER_FORMATS and not args.rig:   # a folder: checked by a file it will always hold
         if Path(args.out).exists() and not Path(args.out).is_dir():
             raise UserError(f"--format {args.format} writes several files: --out {args.out} must be a folder, "
                             "and it is a file")
@@ -173,6 +179,13 @@ def cmd_analyze(args) -> int:
             Path(args.out).mkdir(exist_ok=True)
         out = str(Path(args.out) / folder_probe_name(args.format))
     check_outputs({"--out": out, "--result": args.result, "--report": args.report}, _input_files(args))
+    if args.rig:
+        from ..service.jobs.file_detection import IMAGE_SUFFIXES
+
+        return rig_cli.analyze(args, options, log, expand=lambda pattern: _expand(pattern, IMAGE_SUFFIXES),
+                               check_label=_check_label, shown_name=_shown_name, sha256=_sha256, write=write_text,
+                               summary=format_summary,
+                               executor=forked.ForkExecutor() if forked.available() else None)
     paths: dict[str, str] = {}
     if args.corners:
         board, sessions, images = _inputs_from_corners(args.corners)
@@ -238,7 +251,7 @@ def _input_files(args) -> dict[str, list[str]]:
         return {"corners file": [args.corners]}
     from ..service.jobs.file_detection import IMAGE_SUFFIXES
 
-    patterns = [spec.partition("=")[2].strip() for spec in args.session or ()]
+    patterns = [spec.partition("=")[2].strip() for spec in [*(args.session or ()), *(args.rig or ())]]
     return {"image": [p for pattern in patterns if pattern for p in _expand(pattern, IMAGE_SUFFIXES)]}
 
 

@@ -64,7 +64,7 @@ class ImageInput:
 def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[ImageInput],
                  options: AnalysisOptions | None = None, progress: Progress | None = None,
                  inputs: dict | None = None, plot_data: bool = True, executor=None,
-                 pixels: Callable[[str], np.ndarray] | None = None) -> dict:
+                 pixels: Callable[[str], np.ndarray] | None = None, calibration=None) -> dict:
     """Analyse detected images into the result document: the whole method of the paper.
 
     Calibrate from all used images, compute each corner's residual and range, group the
@@ -99,6 +99,10 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     pixels : callable, optional
         pixels(image name) -> (h, w) uint8 gray image: what `options.detector_noise` measures the
         front-end features on (detector_noise.py); without it that section says it was skipped.
+    calibration : CalibrationResult, optional
+        A calibration of exactly the images this analysis uses, in their order (one camera's
+        share of a rig's joint solve, rig_calibration.RigCalibration.camera_calibration): used
+        instead of calibrating these images alone.
 
     Returns
     -------
@@ -152,10 +156,14 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
                        img.detection.ids) for img in used]
 
     progress("calibrate", 0.05)
-    calibration = calibrate(flat_views, image_size_px, model=options.model,
-                            fix_aspect_ratio=options.fix_aspect_ratio, fix=options.fix,
-                            board_warp=options.board_warp,
-                            progress=lambda f: progress("calibrate", 0.05 + 0.55 * float(f)))
+    if calibration is None:
+        calibration = calibrate(flat_views, image_size_px, model=options.model,
+                                fix_aspect_ratio=options.fix_aspect_ratio, fix=options.fix,
+                                board_warp=options.board_warp,
+                                progress=lambda f: progress("calibrate", 0.05 + 0.55 * float(f)))
+    elif len(calibration.T_cam_board) != len(flat_views):
+        raise ValueError(f"the given calibration has {len(calibration.T_cam_board)} board poses for "
+                         f"{len(flat_views)} usable images")
     check_plausible_camera(calibration.camera, board, [img.detection for img in images], options.fix_aspect_ratio)
     views = _as_calibrated(calibration, flat_views)
 

@@ -20,6 +20,7 @@ import copy
 
 # the camera models and OpenCV's distortion vector of each (camera_models.py: one table, no numpy)
 from .camera_models import MODELS as CAMERA_DISTORTION, OPENCV_DISTORTION_ORDER
+from .rig_schema import rig_schema
 
 SCHEMA_ID = "camsensor.sensor_model/1"
 SCHEMA_URI = "https://camsensor.invalid/schema/sensor_model/1"   # a name, not a download location
@@ -361,6 +362,7 @@ _SCHEMA = {
                                     "(stays in use), the target's shape and square colours (absent in use), each "
                                     "image's own field, and noise"),
         "detector_noise": _detector_noise(),
+        "rig": rig_schema(_camera(), _range_model()),
         "provenance": _obj({
             "software_version": STR, "created_utc": STR,
             "inputs": _obj({

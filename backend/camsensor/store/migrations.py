@@ -10,6 +10,7 @@ from __future__ import annotations
 import sqlite3
 
 from .db import transaction
+from .rigs import SCHEMA_RIGS
 
 # AUTOINCREMENT: ids are never reused, so a shared link or a cached result never points at a new thing.
 SCHEMA_V1 = """
@@ -144,7 +145,11 @@ def _v3(conn: sqlite3.Connection) -> None:
     _run_script(conn, SCHEMA_V3)
 
 
-MIGRATIONS = [_v1, _v2, _v3]   # MIGRATIONS[i] brings the schema from version i to i + 1
+def _v4(conn: sqlite3.Connection) -> None:
+    _run_script(conn, SCHEMA_RIGS)   # rig sessions and each image's camera (store/rigs.py)
+
+
+MIGRATIONS = [_v1, _v2, _v3, _v4]   # MIGRATIONS[i] brings the schema from version i to i + 1
 
 
 def current_version(conn: sqlite3.Connection) -> int:
