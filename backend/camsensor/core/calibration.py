@@ -638,6 +638,10 @@ class _Problem:
     """All views' corners stacked (N rows), plus a padded (V, L) layout so the per-view
     blocks are batched matrix products instead of N small outer products."""
 
+    # a lagging pose's Newton step (_with_pose_curvature) projects with one camera: the problems
+    # whose views see through several (rig_calibration) take the Gauss-Newton step for it
+    pose_curvature = True
+
     def __init__(self, model, obj_list, img_list, M, offset, warp_ranges=None):
         self.model = model
         self.M, self.offset = M, offset
@@ -870,7 +874,7 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
         # poses Gauss-Newton moves only linearly: their step from their full Hessian block (the
         # Gauss-Newton step where that leaves the intrinsics' Schur complement indefinite)
         d_theta = None
-        if lagging.size:
+        if lagging.size and problem.pose_curvature:
             try:
                 with np.errstate(invalid="ignore", divide="ignore"):
                     d_theta, d_pose = _solve_step(_with_pose_curvature(problem, theta, R, t, blocks, lagging), lam)

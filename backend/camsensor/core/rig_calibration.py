@@ -208,6 +208,8 @@ class _RigProblem(_Problem):
     camera C-1 | (w, t) of camera 1 | ... | camera C-1]. The stacked rows, the per-frame padded
     layout, the normal equations, the covariance and the leverage are the base class's."""
 
+    pose_curvature = False   # a frame's views see through different cameras
+
     def __init__(self, model, obs: list[RigObservation], n_cameras: int, Ms, offsets):
         n_intr = [M.shape[1] for M in Ms]
         self.n_theta = sum(n_intr) + 6 * (n_cameras - 1)
