@@ -25,7 +25,7 @@ THIRDS_U = ("left third", "middle third (left to right)", "right third")
 THIRDS_V = ("top third", "middle third (top to bottom)", "bottom third")
 
 
-def _outer_quad(corners: np.ndarray, ids: np.ndarray, cols: int) -> np.ndarray:
+def outer_quad(corners: np.ndarray, ids: np.ndarray, cols: int) -> np.ndarray:
     """The detected grid's outer corners, up-left, up-right, down-right, down-left (4, 2)."""
     r, c = ids // cols, ids % cols
     return np.array([corners[np.argmin(r + c)], corners[np.argmin(r - c)],
@@ -39,7 +39,7 @@ def board_metrics(corners_px, ids, cols: int, image_size_px) -> dict:
     corners = np.asarray(corners_px, float).reshape(-1, 2)
     ids = np.asarray(ids, int).reshape(-1)
     w, h = image_size_px
-    ul, ur, dr, dl = _outer_quad(corners, ids, cols)
+    ul, ur, dr, dl = outer_quad(corners, ids, cols)
     a, b = ur - ul, dl - ul
     c, d = dr - ur, dr - dl
     area = abs(a[0] * b[1] - a[1] * b[0]) / 2 + abs(c[0] * d[1] - c[1] * d[0]) / 2

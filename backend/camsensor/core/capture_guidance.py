@@ -1,0 +1,271 @@
+"""Guided capture: where the next shot should go and when R(range) is known well enough (pure numpy/scipy).
+
+A capture collects shots (detected board views) into range bands. After each kept shot `plan`
+
+1. calibrates the camera from all shots (calibration.calibrate) and takes each shot's per-axis
+   RMS of the standardized residuals: that shot's sigma_px;
+2. per band: the band's sigma is the mean of its shots' sigmas, and its 95% interval the
+   Student-t interval of that mean (shots, not corners, are the independent units: corners of
+   one shot share its pose error and its blur). `half_width_rel` = half-width / sigma;
+3. the held-out check: each band's shots split in two halves (alternating); R (2x2) estimated
+   from one half predicts the 95% ellipses of the other's residuals and the other way round;
+   `coverage` is the share of corners inside (0.95 when R is right);
+4. the next shot goes to the band whose interval is widest relative to the target (one more
+   shot there shrinks the widest interval most: t(n) sd / sqrt(n + 1) falls fastest where the
+   interval is widest), at the imager cell of that band with the fewest corners and with the
+   tilt direction it lacks (spread over the imager and in tilt is what constrains the
+   intrinsics, hence the projection uncertainty in the working region);
+5. stop: every band's half_width_rel <= target (default 10%) and the coverage within 0.93-0.97.
+
+Shots here are plain data: corners, ids and the measured geometry from `view_geometry`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from .board import BoardSpec
+from .coverage import board_pose, camera_matrix, homography, mean_corner_range_m
+
+TARGET_HALF_WIDTH = 0.10        # the stop rule's relative half-width of every band's sigma interval
+COVERAGE_OK = (0.93, 0.97)      # the held-out coverage of the predicted 95% ellipses must fall here
+MIN_SHOTS_PER_BAND = 4          # two per half for the held-out check
+STILL_PX = 1.5                  # consecutive detections agree within this (max corner move, px at 640 wide)
+TILT_DEG = 30.0                 # the tilt a prompt asks for
+TILTED_DEG = 15.0               # a shot counts as tilted that way beyond this
+CELLS = 3                       # the imager is cut into CELLS x CELLS cells for "cover the top-left corner"
+CHI2_95_2DOF = float(stats.chi2.ppf(0.95, 2))
+CELL_NAMES = (("top-left corner", "top edge", "top-right corner"),
+              ("left edge", "centre", "right edge"),
+              ("bottom-left corner", "bottom edge", "bottom-right corner"))
+TILT_WORDS = {"left": "tilt the board {deg:.0f} deg to the left (left edge away from you)",
+              "right": "tilt the board {deg:.0f} deg to the right (right edge away from you)",
+              "up": "tilt the board {deg:.0f} deg back (top edge away from you)",
+              "down": "tilt the board {deg:.0f} deg forward (bottom edge away from you)"}
+
+
+@dataclass
+class Shot:
+    """One kept view: corners (N, 2) px, board ids (N,), and `view_geometry`'s numbers."""
+    corners_px: np.ndarray
+    ids: np.ndarray
+    distance_m: float
+    tilt_x_deg: float      # about the image's horizontal axis: + = the board's bottom edge farther away
+    tilt_y_deg: float      # about the vertical axis: + = the board's left edge farther away
+    name: str = ""
+
+
+def suggested_bands(lo_m: float = 0.6, hi_m: float = 1.5, n: int = 3) -> list[tuple[float, float]]:
+    """n equal bands over [lo_m, hi_m] (the demo's 60-90-120-150 cm by default)."""
+    if not (0 < lo_m < hi_m) or n < 1:
+        raise ValueError(f"bands need 0 < lo < hi metres and n >= 1, got {lo_m}, {hi_m}, {n}")
+    edges = np.linspace(lo_m, hi_m, n + 1)
+    return [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def check_bands(bands) -> list[tuple[float, float]]:
+    out = sorted((float(lo), float(hi)) for lo, hi in bands)
+    if not out:
+        raise ValueError("give at least one range band")
+    for lo, hi in out:
+        if not (0.05 <= lo < hi <= 100):
+            raise ValueError(f"range band {lo:g}-{hi:g} m: need 0.05 <= lo < hi <= 100 metres")
+    for (_, hi), (lo, _) in zip(out[:-1], out[1:]):
+        if lo < hi - 1e-9:
+            raise ValueError(f"range bands overlap at {lo:g}-{hi:g} m")
+    return out
+
+
+def band_of(distance_m: float | None, bands) -> int | None:
+    """The index of the band holding distance_m, or None."""
+    if distance_m is None:
+        return None
+    for i, (lo, hi) in enumerate(bands):
+        if lo <= distance_m < hi:
+            return i
+    return None
+
+
+def view_geometry(corners_px, ids, board: BoardSpec, K: np.ndarray) -> dict | None:
+    """The board's distance (mean camera-corner range, m), tilts (deg) and pose from its homography
+    and a pinhole K (distortion ignored: a few percent), or None with fewer than 4 corners."""
+    corners = np.asarray(corners_px, float).reshape(-1, 2)
+    ids = np.asarray(ids, int).reshape(-1)
+    pts = board.object_points_m(ids)
+    H = homography(pts[:, :2], corners)
+    if H is None:
+        return None
+    T = board_pose(H, K)
+    normal = T[:3, 2]   # the board's +z (away from the camera when it faces it)
+    return {"distance_m": mean_corner_range_m(T, pts),
+            "tilt_x_deg": math.degrees(math.atan2(-normal[1], normal[2])),
+            "tilt_y_deg": math.degrees(math.atan2(normal[0], normal[2])),
+            "T_cam_board": T}
+
+
+def guess_camera_matrix(image_size_px, hfov_deg: float = 60.0) -> np.ndarray:
+    """A pinhole K for a camera of horizontal field of view hfov_deg (a webcam's is 55-70 deg),
+    used for distances before any calibration exists."""
+    w, h = image_size_px
+    f = (w / 2) / math.tan(math.radians(hfov_deg) / 2)
+    return camera_matrix(f, f, (w - 1) / 2, (h - 1) / 2)
+
+
+def still(prev_corners, corners, tol_px: float = STILL_PX) -> bool:
+    """Two consecutive detections of the same corners agree within tol_px (the board is held still)."""
+    if prev_corners is None or corners is None:
+        return False
+    a, b = np.asarray(prev_corners, float).reshape(-1, 2), np.asarray(corners, float).reshape(-1, 2)
+    return a.shape == b.shape and len(a) > 0 and float(np.max(np.linalg.norm(a - b, axis=1))) <= tol_px
+
+
+def cell_of(point_px, image_size_px) -> tuple[int, int]:
+    w, h = image_size_px
+    return (min(CELLS - 1, max(0, int(point_px[1] / h * CELLS))), min(CELLS - 1, max(0, int(point_px[0] / w * CELLS))))
+
+
+def _cell_counts(shots: list[Shot], image_size_px) -> np.ndarray:
+    counts = np.zeros((CELLS, CELLS), int)
+    for s in shots:
+        for p in s.corners_px:
+            counts[cell_of(p, image_size_px)] += 1
+    return counts
+
+
+def _tilts(shots: list[Shot]) -> dict[str, int]:
+    return {"left": sum(s.tilt_y_deg > TILTED_DEG for s in shots), "right": sum(s.tilt_y_deg < -TILTED_DEG for s in shots),
+            "up": sum(s.tilt_x_deg < -TILTED_DEG for s in shots), "down": sum(s.tilt_x_deg > TILTED_DEG for s in shots)}
+
+
+def shot_sigmas(shots: list[Shot], board: BoardSpec, image_size_px, model: str = "opencv5"):
+    """(per-shot sigma_px (S,), standardized residuals per shot [(N_s, 2)], calibration) from one
+    calibration of all shots; (None, None, None) when it cannot be calibrated yet."""
+    from .calibration import View, calibrate
+
+    if len(shots) < 3:
+        return None, None, None
+    views = [View(s.name or f"shot{i}", board.object_points_m(s.ids), np.asarray(s.corners_px, float), s.ids)
+             for i, s in enumerate(shots)]
+    try:
+        cal = calibrate(views, tuple(image_size_px), model=model)
+    except (ValueError, np.linalg.LinAlgError):
+        return None, None, None
+    r, _, _ = cal.jacobians
+    h = cal.leverage if cal.leverage is not None else np.zeros_like(r)
+    z = r / np.sqrt(np.clip(1.0 - h, 1e-6, None))
+    ends = np.cumsum(cal.corners_per_view)
+    parts = np.split(z, ends[:-1])
+    sigmas = np.array([math.sqrt(float(np.mean(p ** 2))) for p in parts])
+    return sigmas, parts, cal
+
+
+def sigma_interval(sigmas: np.ndarray) -> dict:
+    """The band's sigma (mean of its shots') with its 95% Student-t half-width (absolute and relative)."""
+    n = len(sigmas)
+    if n == 0:
+        return {"n": 0, "sigma_px": None, "half_width_px": None, "half_width_rel": None}
+    mean = float(np.mean(sigmas))
+    if n < 2:
+        return {"n": n, "sigma_px": mean, "half_width_px": None, "half_width_rel": None}
+    hw = float(stats.t.ppf(0.975, n - 1) * np.std(sigmas, ddof=1) / math.sqrt(n))
+    return {"n": n, "sigma_px": mean, "half_width_px": hw, "half_width_rel": hw / mean if mean > 0 else None}
+
+
+def held_out_coverage(residuals_by_band: list[list[np.ndarray]]) -> dict:
+    """Share of corners inside the 95% ellipse of an R estimated from the other half of their band's
+    shots (halves alternate by shot); None until every band has MIN_SHOTS_PER_BAND shots."""
+    inside = total = 0
+    for parts in residuals_by_band:
+        if len(parts) < MIN_SHOTS_PER_BAND:
+            return {"coverage": None, "n_corners": 0}
+        halves = [np.concatenate(parts[k::2]) for k in (0, 1)]
+        for fit, test in ((halves[0], halves[1]), (halves[1], halves[0])):
+            R = np.cov(fit.T, bias=False)
+            d2 = np.einsum("ni,ij,nj->n", test, np.linalg.inv(R), test)
+            inside += int(np.sum(d2 <= CHI2_95_2DOF))
+            total += len(test)
+    return {"coverage": inside / total if total else None, "n_corners": total}
+
+
+def _distance_words(band: tuple[float, float], distance_m: float | None) -> tuple[str, str | None]:
+    lo, hi = band
+    text = f"move to {lo:.2g}-{hi:.2g} m"
+    if distance_m is None:
+        return text, None
+    if distance_m < lo:
+        return f"{text} (step back {lo - distance_m + 0.05 * (hi - lo):.2f} m)", "back"
+    if distance_m >= hi:
+        return f"{text} (come {distance_m - hi + 0.05 * (hi - lo):.2f} m closer)", "closer"
+    return f"stay at {lo:.2g}-{hi:.2g} m", None
+
+
+def plan(shots: list[Shot], bands, board: BoardSpec, image_size_px, *, target: float = TARGET_HALF_WIDTH,
+         model: str = "opencv5", distance_now_m: float | None = None) -> dict:
+    """Per band: shots, imager occupancy, tilt spread and its sigma interval; the held-out coverage;
+    the next pose (band, imager cell, tilt) with the reason; and whether the stop rule holds.
+    See the module doc for the method."""
+    bands = check_bands(bands)
+    member = [band_of(s.distance_m, bands) for s in shots]
+    sigmas, parts, cal = shot_sigmas(shots, board, image_size_px, model)
+    rows, residuals_by_band = [], []
+    for b, band in enumerate(bands):
+        idx = [i for i, m in enumerate(member) if m == b]
+        in_band = [shots[i] for i in idx]
+        counts = _cell_counts(in_band, image_size_px)
+        tilt_y = [s.tilt_y_deg for s in in_band]
+        tilt_x = [s.tilt_x_deg for s in in_band]
+        interval = sigma_interval(sigmas[idx] if sigmas is not None else np.zeros(0)) if sigmas is not None \
+            else {"n": len(idx), "sigma_px": None, "half_width_px": None, "half_width_rel": None}
+        interval["n"] = len(idx)
+        residuals_by_band.append([parts[i] for i in idx] if parts is not None else [])
+        rows.append({"lo_m": band[0], "hi_m": band[1], "label": f"{band[0] * 100:g}-{band[1] * 100:g}cm",
+                     "shots": len(idx), "occupancy": float(np.mean(counts > 0)), "cells": counts.tolist(),
+                     "tilt_spread_deg": float(max(np.ptp(tilt_y), np.ptp(tilt_x))) if in_band else 0.0,
+                     "tilts": _tilts(in_band), **interval,
+                     "done": (len(idx) >= MIN_SHOTS_PER_BAND and interval["half_width_rel"] is not None
+                              and interval["half_width_rel"] <= target)})
+    held = held_out_coverage(residuals_by_band) if parts is not None else {"coverage": None, "n_corners": 0}
+    coverage_ok = held["coverage"] is not None and COVERAGE_OK[0] <= held["coverage"] <= COVERAGE_OK[1]
+    stop = all(r["done"] for r in rows) and coverage_ok
+    return {"bands": rows, "held_out": {**held, "ok": coverage_ok, "range": list(COVERAGE_OK)},
+            "target_half_width": target, "stop": stop, "n_shots": len(shots),
+            "outside_bands": sum(m is None for m in member),
+            "camera": None if cal is None else {**cal.camera.to_dict(), "rms_px": cal.rms_px},
+            "next": None if stop else next_pose(rows, image_size_px, target, distance_now_m, held)}
+
+
+def _need(row: dict, target: float) -> float:
+    """How far a band is from done: its interval over the target, infinite while it cannot be computed."""
+    if row["shots"] < MIN_SHOTS_PER_BAND or row["half_width_rel"] is None:
+        return math.inf
+    return row["half_width_rel"] / target
+
+
+def next_pose(rows: list[dict], image_size_px, target: float, distance_now_m: float | None, held: dict) -> dict:
+    """The prompt for the next shot: the band with the widest interval relative to the target (fewest
+    shots first while some band cannot be judged), there the emptiest imager cell and the missing tilt."""
+    needs = [_need(r, target) for r in rows]
+    b = max(range(len(rows)), key=lambda i: (needs[i], -rows[i]["shots"]))
+    row = rows[b]
+    if math.isinf(needs[b]):
+        why = f"{row['label']} has {row['shots']} of the {MIN_SHOTS_PER_BAND} shots its sigma interval needs"
+    elif all(n <= 1 for n in needs):
+        why = (f"every band's interval is within ±{target:.0%} but the held-out coverage is "
+               f"{held['coverage']:.3f} (needs {COVERAGE_OK[0]}-{COVERAGE_OK[1]}): more shots where sigma is least sure")
+    else:
+        why = (f"{row['label']} has the widest sigma interval (±{row['half_width_rel']:.0%}, target ±{target:.0%}); "
+               "one more shot there shrinks it most")
+    counts = np.asarray(row["cells"])
+    cell = tuple(int(v) for v in np.unravel_index(int(np.argmin(counts)), counts.shape))
+    tilt = min(row["tilts"], key=lambda k: (row["tilts"][k], ("left", "right", "up", "down").index(k)))
+    distance_text, arrow = _distance_words((row["lo_m"], row["hi_m"]), distance_now_m)
+    words = [distance_text, TILT_WORDS[tilt].format(deg=TILT_DEG), f"cover the {CELL_NAMES[cell[0]][cell[1]]}"]
+    w, h = image_size_px
+    return {"band": b, "range_m": [row["lo_m"], row["hi_m"]], "cell": list(cell),
+            "cell_centre_px": [(cell[1] + 0.5) * w / CELLS, (cell[0] + 0.5) * h / CELLS],
+            "tilt": tilt, "tilt_deg": TILT_DEG, "arrow": arrow, "words": words, "why": why}
+
