@@ -113,6 +113,9 @@ export const api = {
   exportSupport: (id) => get(`/api/analyses/${id}/export-support`),
   truth: (id) => get(`/api/analyses/${id}/truth`),
   reportUrl: (id) => withToken(`/api/analyses/${id}/report`),
+  // live capture
+  capturePlan: (body) => post("/api/capture/plan", body),
+  captureShare: (url) => get(`/api/capture/share?url=${encodeURIComponent(url)}`),
   // SLAM simulations
   simulations: () => get("/api/simulations"),
   simulation: (id) => get(`/api/simulations/${id}`),
@@ -145,4 +148,19 @@ export function uploadFile(sessionId, file, onProgress) {
     form.append("files", file, file.name);
     xhr.send(form);
   });
+}
+
+/** One live-capture preview frame (a JPEG blob) for detection: {busy, retryAfterS} when the workers are full. */
+export async function captureFrame(query, blob) {
+  let res;
+  try {
+    res = await fetch(`/api/capture/frame?${new URLSearchParams(query)}`,
+      { method: "POST", body: blob, headers: { "Content-Type": blob.type || "image/jpeg", ...authHeaders() } });
+  } catch {
+    throw new ApiError(0, "the server cannot be reached: is `camsensor serve` running?");
+  }
+  if (res.status === 401) unauthorized();
+  if (res.status === 503) return { busy: true, retryAfterS: +res.headers.get("Retry-After") || 1 };
+  if (!res.ok) throw new ApiError(res.status, await errorMessage(res));
+  return res.json();
 }

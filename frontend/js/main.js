@@ -9,11 +9,13 @@ import { analysisView } from "./views/analysis.js";
 import { checkView } from "./views/check.js";
 import { compareView } from "./views/compare.js";
 import { simulationView, simulationsView } from "./views/simulations.js";
+import { captureView } from "./views/capture.js";
 import { notFoundView, showServerStatus } from "./views/common.js";
 
 const ROUTES = [
   [/^\/$/, projectsView],
   [/^\/projects\/(\d+)\/?$/, projectView],
+  [/^\/projects\/(\d+)\/capture\/?$/, captureView],
   [/^\/sessions\/(\d+)\/?$/, sessionView],
   [/^\/analyses\/(\d+)\/?$/, analysisView],
   [/^\/analyses\/(\d+)\/check\/?$/, checkView],

@@ -15,6 +15,8 @@ export async function projectView(root, [id], _query, ctx) {
   const err = h("div", { "aria-live": "polite" });
   root.append(crumbs([["Projects", "/"], [project.name]]),
     h("h1", {}, project.name),
+    h("p", {}, h("a", { href: `/projects/${id}/capture` + (sessions[0] ? `?board=${encodeURIComponent(sessions[0].board_text)}` : ""),
+      "data-link": "", class: "btn", id: "capture-link" }, "Capture with a camera (guided by range)")),
     project.notes ? h("p", { class: "lead notes-full" }, project.notes) : null,
     err,
     h("div", { class: "grid2 top" },
