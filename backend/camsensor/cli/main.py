@@ -120,6 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dask-scheduler", metavar="ADDR", default=None,
                    help="run detection, analyses and simulations on the Dask cluster whose scheduler is at ADDR "
                         "(default: local processes; CAMSENSOR_DASK_SCHEDULER)")
+    s.add_argument("--tls", action="store_true",
+                   help="serve https (a phone's browser gives the capture page its camera only over https): with "
+                        "--tls-cert/--tls-key, or a self-signed certificate generated once into the data dir")
+    s.add_argument("--tls-cert", metavar="PEM", default=None, help="the TLS certificate (implies --tls)")
+    s.add_argument("--tls-key", metavar="PEM", default=None, help="the TLS certificate's private key")
     s.set_defaults(func=cmd_serve)
 
     sch = sub.add_parser("schema", help="print the JSON Schema (draft 2020-12) of the sensor-model file",
@@ -133,6 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import check
 
     check.add_parser(sub)
+    from . import clip
+
+    clip.add_parser(sub)
     return parser
 
 
@@ -595,7 +603,8 @@ def cmd_serve(args) -> int:
     # releases the worker pool's semaphores (the resource tracker would report them as leaked).
     # So that SIGTERM, or one before uvicorn listens, ends the process the ordinary way instead.
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
-    serve(host=args.host, port=args.port, data_dir=args.data_dir, **overrides)
+    serve(host=args.host, port=args.port, data_dir=args.data_dir, tls=args.tls, tls_cert=args.tls_cert,
+          tls_key=args.tls_key, **overrides)
     return 0
 
 

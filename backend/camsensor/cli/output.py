@@ -70,11 +70,16 @@ def _temporary_name(target: Path) -> Path:
 
 def write_text(path: str, text: str) -> None:
     """`text` into `path`, whole or not at all (see the module docstring)."""
+    write_bytes(path, text.encode("utf-8"))
+
+
+def write_bytes(path: str, data: bytes) -> None:
+    """`data` into `path`, whole or not at all (see the module docstring)."""
     target = Path(path).expanduser()
     temporary = _temporary_name(target)
     try:
-        with open(temporary, "x", encoding="utf-8") as f:
-            f.write(text)
+        with open(temporary, "xb") as f:
+            f.write(data)
         os.replace(temporary, target)
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
