@@ -4,17 +4,21 @@ A capture collects shots (detected board views) into range bands. After each kep
 
 1. calibrates the camera from all shots (calibration.calibrate) and takes each shot's per-axis
    RMS of the standardized residuals: that shot's sigma_px;
-2. per band: the band's sigma is the mean of its shots' sigmas, and its 95% interval the
-   Student-t interval of that mean (shots, not corners, are the independent units: corners of
-   one shot share its pose error and its blur). `half_width_rel` = half-width / sigma;
+2. per band: a line sigma(range) is fitted to all shots' sigmas against their distances; the
+   band's sigma is that line at the band's centre plus the mean of its shots' departures from
+   the line, and its 95% interval the Student-t interval of that mean departure (shots, not
+   corners, are the independent units: corners of one shot share its pose error and its blur;
+   the line takes out the change of sigma across the band, which is not uncertainty).
+   `half_width_rel` = half-width / sigma;
 3. the held-out check: each band's shots split in two halves (alternating); R (2x2) estimated
    from one half predicts the 95% ellipses of the other's residuals and the other way round;
    `coverage` is the share of corners inside (0.95 when R is right);
 4. the next shot goes to the band whose interval is widest relative to the target (one more
    shot there shrinks the widest interval most: t(n) sd / sqrt(n + 1) falls fastest where the
-   interval is widest), at the imager cell of that band with the fewest corners and with the
-   tilt direction it lacks (spread over the imager and in tilt is what constrains the
-   intrinsics, hence the projection uncertainty in the working region);
+   interval is widest), at the distance within the band its shots cover least (a spread of
+   distances is what the slope of sigma(range) is fitted from), at the imager cell of that band
+   with the fewest corners and with the tilt direction it lacks (spread over the imager and in
+   tilt is what constrains the intrinsics, hence the projection uncertainty in the working region);
 5. stop: every band's half_width_rel <= target (default 10%) and the coverage within 0.93-0.97.
 
 Shots here are plain data: corners, ids and the measured geometry from `view_geometry`.
@@ -163,44 +167,61 @@ def shot_sigmas(shots: list[Shot], board: BoardSpec, image_size_px, model: str =
     return sigmas, parts, cal
 
 
-def sigma_interval(sigmas: np.ndarray) -> dict:
-    """The band's sigma (mean of its shots') with its 95% Student-t half-width (absolute and relative)."""
-    n = len(sigmas)
+def trend(sigmas: np.ndarray, distances_m: np.ndarray):
+    """sigma(range) as a least-squares line through the shots (a constant while the distances do not spread)."""
+    if len(sigmas) >= 3 and np.ptp(distances_m) > 0.05:
+        a, b = np.polyfit(distances_m, sigmas, 1)
+        return lambda r: a * np.asarray(r, float) + b
+    mean = float(np.mean(sigmas)) if len(sigmas) else 0.0
+    return lambda r: np.full_like(np.asarray(r, float), mean)
+
+
+def sigma_interval(departures: np.ndarray, at_centre_px: float) -> dict:
+    """The band's sigma (the trend at its centre plus its shots' mean departure from the trend) with its
+    95% Student-t half-width (absolute and relative to that sigma)."""
+    n = len(departures)
     if n == 0:
         return {"n": 0, "sigma_px": None, "half_width_px": None, "half_width_rel": None}
-    mean = float(np.mean(sigmas))
+    sigma = float(at_centre_px + np.mean(departures))
     if n < 2:
-        return {"n": n, "sigma_px": mean, "half_width_px": None, "half_width_rel": None}
-    hw = float(stats.t.ppf(0.975, n - 1) * np.std(sigmas, ddof=1) / math.sqrt(n))
-    return {"n": n, "sigma_px": mean, "half_width_px": hw, "half_width_rel": hw / mean if mean > 0 else None}
+        return {"n": n, "sigma_px": sigma, "half_width_px": None, "half_width_rel": None}
+    hw = float(stats.t.ppf(0.975, n - 1) * np.std(departures, ddof=1) / math.sqrt(n))
+    return {"n": n, "sigma_px": sigma, "half_width_px": hw, "half_width_rel": hw / sigma if sigma > 0 else None}
 
 
-def held_out_coverage(residuals_by_band: list[list[np.ndarray]]) -> dict:
-    """Share of corners inside the 95% ellipse of an R estimated from the other half of their band's
-    shots (halves alternate by shot); None until every band has MIN_SHOTS_PER_BAND shots."""
+def held_out_coverage(residuals: list[np.ndarray], corner_ranges_m: list[np.ndarray], sigmas: np.ndarray,
+                      distances_m: np.ndarray, member: list[int | None], n_bands: int) -> dict:
+    """Share of corners inside the 95% ellipse that R(range) fitted to the other half of the shots
+    predicts at the corner's range. Halves alternate by shot within each band; R(range) =
+    sigma(range)^2 C with sigma(range) the half's trend line and C the 2x2 shape of its residuals
+    over that line. None until every band has MIN_SHOTS_PER_BAND shots."""
+    by_band = [[i for i, m in enumerate(member) if m == b] for b in range(n_bands)]
+    if any(len(idx) < MIN_SHOTS_PER_BAND for idx in by_band):
+        return {"coverage": None, "n_corners": 0}
+    halves = [[i for idx in by_band for i in idx[k::2]] for k in (0, 1)]
     inside = total = 0
-    for parts in residuals_by_band:
-        if len(parts) < MIN_SHOTS_PER_BAND:
-            return {"coverage": None, "n_corners": 0}
-        halves = [np.concatenate(parts[k::2]) for k in (0, 1)]
-        for fit, test in ((halves[0], halves[1]), (halves[1], halves[0])):
-            R = np.cov(fit.T, bias=False)
-            d2 = np.einsum("ni,ij,nj->n", test, np.linalg.inv(R), test)
+    for fit, test in ((halves[0], halves[1]), (halves[1], halves[0])):
+        line = trend(sigmas[fit], distances_m[fit])
+        z = np.concatenate([residuals[i] / line(corner_ranges_m[i])[:, None] for i in fit])
+        C = z.T @ z / len(z)
+        for i in test:
+            R_inv = np.linalg.inv(C)
+            d2 = np.einsum("ni,ij,nj->n", residuals[i], R_inv, residuals[i]) / line(corner_ranges_m[i]) ** 2
             inside += int(np.sum(d2 <= CHI2_95_2DOF))
-            total += len(test)
+            total += len(d2)
     return {"coverage": inside / total if total else None, "n_corners": total}
 
 
-def _distance_words(band: tuple[float, float], distance_m: float | None) -> tuple[str, str | None]:
+def _distance_words(band: tuple[float, float], aim_m: float, distance_m: float | None) -> tuple[str, str | None]:
     lo, hi = band
-    text = f"move to {lo:.2g}-{hi:.2g} m"
+    text = f"move to {lo:.2g}-{hi:.2g} m (about {aim_m:.2f} m)"
     if distance_m is None:
         return text, None
     if distance_m < lo:
         return f"{text} (step back {lo - distance_m + 0.05 * (hi - lo):.2f} m)", "back"
     if distance_m >= hi:
         return f"{text} (come {distance_m - hi + 0.05 * (hi - lo):.2f} m closer)", "closer"
-    return f"stay at {lo:.2g}-{hi:.2g} m", None
+    return f"stay at {lo:.2g}-{hi:.2g} m (about {aim_m:.2f} m)", None
 
 
 def plan(shots: list[Shot], bands, board: BoardSpec, image_size_px, *, target: float = TARGET_HALF_WIDTH,
@@ -211,24 +232,29 @@ def plan(shots: list[Shot], bands, board: BoardSpec, image_size_px, *, target: f
     bands = check_bands(bands)
     member = [band_of(s.distance_m, bands) for s in shots]
     sigmas, parts, cal = shot_sigmas(shots, board, image_size_px, model)
-    rows, residuals_by_band = [], []
+    distances = np.array([s.distance_m for s in shots])
+    line = trend(sigmas, distances) if sigmas is not None else None
+    rows = []
     for b, band in enumerate(bands):
         idx = [i for i, m in enumerate(member) if m == b]
         in_band = [shots[i] for i in idx]
         counts = _cell_counts(in_band, image_size_px)
         tilt_y = [s.tilt_y_deg for s in in_band]
         tilt_x = [s.tilt_x_deg for s in in_band]
-        interval = sigma_interval(sigmas[idx] if sigmas is not None else np.zeros(0)) if sigmas is not None \
-            else {"n": len(idx), "sigma_px": None, "half_width_px": None, "half_width_rel": None}
+        interval = (sigma_interval(sigmas[idx] - line(distances[idx]), float(line(sum(band) / 2)))
+                    if sigmas is not None else {"sigma_px": None, "half_width_px": None, "half_width_rel": None})
         interval["n"] = len(idx)
-        residuals_by_band.append([parts[i] for i in idx] if parts is not None else [])
         rows.append({"lo_m": band[0], "hi_m": band[1], "label": f"{band[0] * 100:g}-{band[1] * 100:g}cm",
                      "shots": len(idx), "occupancy": float(np.mean(counts > 0)), "cells": counts.tolist(),
                      "tilt_spread_deg": float(max(np.ptp(tilt_y), np.ptp(tilt_x))) if in_band else 0.0,
-                     "tilts": _tilts(in_band), **interval,
+                     "tilts": _tilts(in_band), "distances_m": [s.distance_m for s in in_band], **interval,
                      "done": (len(idx) >= MIN_SHOTS_PER_BAND and interval["half_width_rel"] is not None
                               and interval["half_width_rel"] <= target)})
-    held = held_out_coverage(residuals_by_band) if parts is not None else {"coverage": None, "n_corners": 0}
+    held = {"coverage": None, "n_corners": 0}
+    if parts is not None:
+        ranges = [np.linalg.norm(board.object_points_m(s.ids) @ T[:3, :3].T + T[:3, 3], axis=1)
+                  for s, T in zip(shots, cal.T_cam_board)]
+        held = held_out_coverage(parts, ranges, sigmas, distances, member, len(bands))
     coverage_ok = held["coverage"] is not None and COVERAGE_OK[0] <= held["coverage"] <= COVERAGE_OK[1]
     stop = all(r["done"] for r in rows) and coverage_ok
     return {"bands": rows, "held_out": {**held, "ok": coverage_ok, "range": list(COVERAGE_OK)},
@@ -262,10 +288,13 @@ def next_pose(rows: list[dict], image_size_px, target: float, distance_now_m: fl
     counts = np.asarray(row["cells"])
     cell = tuple(int(v) for v in np.unravel_index(int(np.argmin(counts)), counts.shape))
     tilt = min(row["tilts"], key=lambda k: (row["tilts"][k], ("left", "right", "up", "down").index(k)))
-    distance_text, arrow = _distance_words((row["lo_m"], row["hi_m"]), distance_now_m)
+    quarters = row["lo_m"] + (np.arange(4) + 0.5) / 4 * (row["hi_m"] - row["lo_m"])
+    near = [sum(abs(d - q) < (row["hi_m"] - row["lo_m"]) / 8 for d in row["distances_m"]) for q in quarters]
+    aim_m = float(quarters[int(np.argmin(near))])
+    distance_text, arrow = _distance_words((row["lo_m"], row["hi_m"]), aim_m, distance_now_m)
     words = [distance_text, TILT_WORDS[tilt].format(deg=TILT_DEG), f"cover the {CELL_NAMES[cell[0]][cell[1]]}"]
     w, h = image_size_px
-    return {"band": b, "range_m": [row["lo_m"], row["hi_m"]], "cell": list(cell),
+    return {"band": b, "range_m": [row["lo_m"], row["hi_m"]], "distance_m": aim_m, "cell": list(cell),
             "cell_centre_px": [(cell[1] + 0.5) * w / CELLS, (cell[0] + 0.5) * h / CELLS],
             "tilt": tilt, "tilt_deg": TILT_DEG, "arrow": arrow, "words": words, "why": why}
 
