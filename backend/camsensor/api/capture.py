@@ -78,7 +78,9 @@ async def capture_frame(request: Request, store: StoreDep, runner: RunnerDep,
                         board: str = Query(..., description="e.g. chessboard:9x6:20 (inner corners, square mm)"),
                         project: int | None = Query(None, description="use this project's latest calibration for distances"),
                         client: str = Query("", max_length=64, description="a capture client's id (for stillness)"),
-                        width: int | None = Query(None, ge=16, le=10000, description="the frame's width in px")):
+                        width: int | None = Query(None, ge=16, le=10000, description="the frame's width in px"),
+                        hfov: float = Query(60.0, ge=10, le=170, description="horizontal field of view (deg) for "
+                                            "distances until the project has a calibration")):
     """One preview frame (JPEG or PNG bytes as the body): found, corners_px, ids, outline_px (the grid's
     outer corners), sharpness (gray levels per px), distance_m and tilts, and still (its corners agree
     with this client's previous frame within 1.5 px)."""
@@ -90,7 +92,7 @@ async def capture_frame(request: Request, store: StoreDep, runner: RunnerDep,
         raise HTTPException(413, f"a frame is at most {MAX_FRAME_BYTES // 1024 // 1024} MB; send a smaller preview")
     camera = await run_in_threadpool(_camera, store, project, width)
     prev = _last_corners.get(client) if client else None
-    out = await _run(runner, detect_frame, data, board_dict, camera, prev, priority=FRAME_PRIORITY)
+    out = await _run(runner, detect_frame, data, board_dict, camera, prev, hfov, priority=FRAME_PRIORITY)
     if client:
         _last_corners[client] = out.get("corners_px")
         _last_corners.move_to_end(client)

@@ -65,6 +65,8 @@ export async function captureView(root, [projectId], query, ctx) {
   const cameraSelect = h("select", { id: "capture-camera", "aria-label": "Camera" }, h("option", { value: "" }, "default camera"));
   const widthSelect = h("select", { id: "capture-width", "aria-label": "Resolution" },
     [640, 1280, 1920].map((w) => h("option", { value: String(w), selected: w === 1280 }, `${w} px wide`)));
+  const hfovInput = h("input", { type: "number", id: "capture-hfov", min: "10", max: "170", step: "0.1",
+    value: query.get("hfov") || "60", "aria-label": "Field of view in degrees, for distances before a calibration" });
   const keepBtn = h("button", { type: "button", class: "btn", id: "capture-keep" }, "Keep frame (Space)");
   const finishBtn = h("button", { type: "button", class: "btn primary", id: "capture-finish" }, "Finish and analyse");
   const shareBox = h("p", { class: "help", id: "capture-share" });
@@ -73,13 +75,15 @@ export async function captureView(root, [projectId], query, ctx) {
     h("p", { class: "lead" }, `Board ${boardText}; bands ${bands.map(cmLabel).join(", ")}; stops when every band's σ is known within ±${Math.round(target * 100)}% and the held-out check passes.`),
     h("div", { class: "capture-layout" },
       h("div", {}, stage, prompt, why, status,
-        h("div", { class: "row" }, cameraSelect, widthSelect, keepBtn, finishBtn)),
+        h("div", { class: "row" }, cameraSelect, widthSelect, keepBtn, finishBtn),
+        h("p", { class: "help" }, h("label", { for: "capture-hfov" }, "Field of view (deg) for distances until the first calibration: "),
+          hfovInput, " (a webcam's is 55–70°; after an analysis of this project its camera is used)")),
       section("Range bands", "Per band: shots kept, share of the imager's 3×3 cells covered, tilt spread, and the 95% interval of the band's σ (from the spread of its shots' σ). The next shot goes where the interval is widest.",
         bandsBox, heldBox, shareBox)));
   root.dataset.captureState = "starting";
 
   const state = { shots: [], sessions: {}, plan: null, frameSize: null, busy: false, lastKept: 0, stopped: false,
-    client: Math.random().toString(36).slice(2, 12), latencies: [], lastDet: null, keepNext: false, keeping: false };
+    client: Math.random().toString(36).slice(2, 12), latencies: [], frames: 0, lastDet: null, keepNext: false, keeping: false };
   const existing = await api.sessions(projectId);
   for (const s of existing) state.sessions[s.label] = s;
 
@@ -127,11 +131,12 @@ export async function captureView(root, [projectId], query, ctx) {
     const t0 = performance.now();
     try {
       const blob = await previewBlob();
-      const det = await captureFrame({ board: boardText, project: projectId, client: state.client, width: state.frameSize[0] }, blob);
+      const det = await captureFrame({ board: boardText, project: projectId, client: state.client, width: state.frameSize[0], hfov: hfovInput.value || 60 }, blob);
       if (det.busy) { await new Promise((r) => setTimeout(r, 1000 * det.retryAfterS)); return; }
       state.latencies.push(performance.now() - t0);
       if (state.latencies.length > 50) state.latencies.shift();
       state.lastDet = det;
+      state.frames += 1;
       drawOverlay(det);
       showStatus(det);
       if (det.found && (state.keepNext || shouldKeep(det))) await keep(det);
@@ -256,6 +261,7 @@ export async function captureView(root, [projectId], query, ctx) {
     heldBox.textContent = ho.coverage == null ? "Held-out check: needs 4 shots in every band." :
       `Held-out check: ${(ho.coverage * 100).toFixed(1)}% of ${ho.n_corners} corners inside the 95% ellipses predicted from the other half of their band's shots (passes within ${ho.range[0] * 100}-${ho.range[1] * 100}%).`;
     root.dataset.captureState = plan.stop ? "known" : "running";
+    root.dataset.planned = String(plan.n_shots);
   }
 
   async function finish(reason) {

@@ -13,10 +13,11 @@ from .channel import Channel
 MAX_FRAME_BYTES = 8 * 1024 * 1024   # a preview frame (JPEG) from the browser; a 4K JPEG is ~2 MB
 
 
-def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict | None, prev_corners: list | None) -> bytes:
+def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict | None, prev_corners: list | None,
+                 hfov_deg: float = 60.0) -> bytes:
     """JSON bytes: the frame's corners, board outline, sharpness and, from `camera` ({fx, fy, cx, cy}
-    of a calibration or a guess; None: a 60 deg field of view), the board's distance and tilts,
-    and whether it is still (agrees with `prev_corners`, the previous frame's corners)."""
+    of a calibration; None: a pinhole of horizontal field of view hfov_deg), the board's distance and
+    tilts, and whether it is still (agrees with `prev_corners`, the previous frame's corners)."""
     import cv2
     import numpy as np
 
@@ -32,7 +33,7 @@ def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict 
         return outcome.encode(out)
     w, h = det.image_size_px
     K = (camera_matrix(camera["fx"], camera["fy"], camera["cx"], camera["cy"]) if camera
-         else cg.guess_camera_matrix((w, h)))
+         else cg.guess_camera_matrix((w, h), hfov_deg))
     geometry = cg.view_geometry(det.corners_px, det.ids, board, K) or {}
     gray = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
     x0, y0 = np.floor(det.corners_px.min(axis=0)).astype(int)
@@ -48,7 +49,8 @@ def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict 
                 "metrics": board_metrics(det.corners_px, det.ids, board.cols, (w, h)),
                 "distance_m": geometry.get("distance_m"), "tilt_x_deg": geometry.get("tilt_x_deg"),
                 "tilt_y_deg": geometry.get("tilt_y_deg"),
-                "distance_basis": "calibration" if camera else "a 60 deg field-of-view guess",
+                "distance_basis": (f"the camera of analysis #{camera.get('analysis_id')}" if camera else
+                                   f"a {hfov_deg:g} deg field-of-view guess"),
                 "still": cg.still(prev_corners, det.corners_px)})
     return outcome.encode(out)
 
