@@ -108,7 +108,8 @@ INIT_CANVAS_CAMERA = """
   let current = null;
   window.__drawFrame = (url) => new Promise((resolve) => {
     const img = new Image(); img.onload = () => { current = img; g.drawImage(img, 0, 0); resolve(); }; img.src = url; });
-  setInterval(() => { if (current) g.drawImage(current, 0, 0); }, 100);   // keeps the stream's frames coming
+  // repaint 10 times a second: a canvas stream carries a frame only when the canvas is painted
+  setInterval(() => { if (current) g.drawImage(current, 0, 0); else g.fillRect(0, 0, 640, 480); }, 100);
   navigator.mediaDevices.getUserMedia = async () => c.captureStream(10);
 })();
 """

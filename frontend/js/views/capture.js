@@ -102,7 +102,7 @@ export async function captureView(root, [projectId], query, ctx) {
     }
     if (!ctx.alive) { stopStream(); return; }
     video.srcObject = stream;
-    await video.play().catch(() => {});
+    video.play().catch(() => {});   // not awaited: it resolves with the first frame, which may take a while
     root.dataset.captureState = "running";
     prompt.textContent = "Show the whole board to the camera.";
     try {
