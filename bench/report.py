@@ -69,6 +69,9 @@ BENCHES = (
     Bench("Trust", "bench_trust.py", quick=True, minutes=0.3),
     Bench("Interval coverage", "bench_coverage.py", minutes=1),
     Bench("SLAM", "bench_slam.py", quick=True, minutes=0.3),
+    Bench("Capture shots", "bench_capture.py", ("shots", "--seeds", "20"), minutes=8),
+    Bench("Capture latency", "bench_capture.py", ("latency", "--frames", "40"), minutes=1),
+    Bench("Capture clients", "bench_capture.py", ("clients", "--seconds", "20"), minutes=1.5),
 )
 BY_NAME = {b.name: b for b in BENCHES}
 

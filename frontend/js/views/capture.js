@@ -137,6 +137,7 @@ export async function captureView(root, [projectId], query, ctx) {
       if (state.latencies.length > 50) state.latencies.shift();
       state.lastDet = det;
       state.frames += 1;
+      if (err.firstChild && err.textContent.startsWith("frame:")) err.replaceChildren();   // the server answers again
       drawOverlay(det);
       showStatus(det);
       if (det.found && (state.keepNext || shouldKeep(det))) await keep(det);

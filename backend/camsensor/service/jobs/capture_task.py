@@ -24,10 +24,14 @@ def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict 
     from ...core import capture_guidance as cg
     from ...core.board import BoardSpec
     from ...core.coverage import outer_quad, board_metrics, camera_matrix
-    from ...core.detection import detect_bytes
+    from ...core.detection import decode_image, detect
 
     board = BoardSpec.from_dict(board_dict)
-    det = detect_bytes(data, board, name="frame", method="classic")
+    try:
+        gray = decode_image(data)   # once: the detector and the sharpness read the same pixels
+    except ValueError as exc:
+        return outcome.encode({"found": False, "reason": str(exc), "image_size_px": None})
+    det = detect(gray, board, name="frame", method="classic")
     out = {"found": bool(det.found), "reason": det.reason, "image_size_px": det.image_size_px}
     if not det.found or det.n_corners < 4:
         return outcome.encode(out)
@@ -35,7 +39,6 @@ def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict 
     K = (camera_matrix(camera["fx"], camera["fy"], camera["cx"], camera["cy"]) if camera
          else cg.guess_camera_matrix((w, h), hfov_deg))
     geometry = cg.view_geometry(det.corners_px, det.ids, board, K) or {}
-    gray = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
     x0, y0 = np.floor(det.corners_px.min(axis=0)).astype(int)
     x1, y1 = np.ceil(det.corners_px.max(axis=0)).astype(int) + 1
     patch = gray[max(0, y0):y1, max(0, x0):x1]
