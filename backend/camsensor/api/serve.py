@@ -60,8 +60,7 @@ def _tls_files(settings: Settings, tls: bool, cert: str | None, key: str | None)
         return check_pair(cert, key)
     if not tls:
         return None
-    return self_signed(settings.data_dir, [settings.host, lan_address()] if settings.host in ("0.0.0.0", "::")
-                       else [settings.host])
+    return self_signed(settings.data_dir, [lan_address()] if settings.host in ("0.0.0.0", "::") else [settings.host])
 
 
 def _print_phone_address(app, settings: Settings) -> None:
