@@ -75,6 +75,9 @@ BENCHES = (
     Bench("Estimator defaults in SLAM", "bench_front_ends.py", ("--seeds", "20", "--steps", "8225"), minutes=15,
           timeout_s=5400),
     Bench("Rigs", "bench_rig.py", ("--seeds", "20", "--rounds", "5"), minutes=5),
+    Bench("Capture shots", "bench_capture.py", ("shots", "--seeds", "20"), minutes=8),
+    Bench("Capture latency", "bench_capture.py", ("latency", "--frames", "40"), minutes=1),
+    Bench("Capture clients", "bench_capture.py", ("clients", "--seconds", "20"), minutes=1.5),
 )
 BY_NAME = {b.name: b for b in BENCHES}
 

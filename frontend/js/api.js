@@ -122,6 +122,9 @@ export const api = {
   rigCameraRangePlot: (id, camera) => get(`/api/analyses/${id}/rig/cameras/${encodeURIComponent(camera)}/range-plot`),
   rigModelUrl: (id, format, file) => withToken(`/api/analyses/${id}/rig/model?format=${encodeURIComponent(format)}`
     + (file ? `&file=${encodeURIComponent(file)}` : "")),
+  // live capture
+  capturePlan: (body) => post("/api/capture/plan", body),
+  captureShare: (url) => get(`/api/capture/share?url=${encodeURIComponent(url)}`),
   // SLAM simulations
   simulations: () => get("/api/simulations"),
   simulation: (id) => get(`/api/simulations/${id}`),
@@ -155,4 +158,19 @@ export function uploadFile(sessionId, file, onProgress, { rig = false, camera = 
     form.append("files", file, camera ? `${camera}/${file.name}` : file.name);
     xhr.send(form);
   });
+}
+
+/** One live-capture preview frame (a JPEG blob) for detection: {busy, retryAfterS} when the workers are full. */
+export async function captureFrame(query, blob) {
+  let res;
+  try {
+    res = await fetch(`/api/capture/frame?${new URLSearchParams(query)}`,
+      { method: "POST", body: blob, headers: { "Content-Type": blob.type || "image/jpeg", ...authHeaders() } });
+  } catch {
+    throw new ApiError(0, "the server cannot be reached: is `camsensor serve` running?");
+  }
+  if (res.status === 401) unauthorized();
+  if (res.status === 503) return { busy: true, retryAfterS: +res.headers.get("Retry-After") || 1 };
+  if (!res.ok) throw new ApiError(res.status, await errorMessage(res));
+  return res.json();
 }

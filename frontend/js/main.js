@@ -10,11 +10,13 @@ import { checkView } from "./views/check.js";
 import { newRigSessionView, rigView } from "./views/rig.js";
 import { compareView } from "./views/compare.js";
 import { simulationView, simulationsView } from "./views/simulations.js";
+import { captureView } from "./views/capture.js";
 import { notFoundView, showServerStatus } from "./views/common.js";
 
 const ROUTES = [
   [/^\/$/, projectsView],
   [/^\/projects\/(\d+)\/?$/, projectView],
+  [/^\/projects\/(\d+)\/capture\/?$/, captureView],
   [/^\/sessions\/(\d+)\/?$/, sessionView],
   [/^\/analyses\/(\d+)\/?$/, analysisView],
   [/^\/analyses\/(\d+)\/rig\/?$/, rigView],
