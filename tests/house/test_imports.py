@@ -124,6 +124,7 @@ def test_packages_point_one_way():
 # --- one writer: what runs in a worker never touches the store ------------------------------------
 WORKER_SIDE = ("camsensor.service.jobs.analysis_task", "camsensor.service.jobs.simulation_task",
                "camsensor.service.jobs.preview_task", "camsensor.service.jobs.compare_task",
+               "camsensor.service.jobs.check_task",
                "camsensor.service.jobs.demo_task", "camsensor.service.jobs.channel", "camsensor.service.jobs.pool",
                "camsensor.service.jobs.outcome", "camsensor.service.jobs.executors.dask_tasks")
 

@@ -1,4 +1,4 @@
-"""The web process never imports OpenCV: detection, demo rendering and analyses run in workers.
+"""The web process never imports OpenCV: detection, demo rendering, analyses and camera checks run in workers.
 
 Oracle: the server process's own memory map (/proc/PID/maps), which lists every shared
 library it loaded; OpenCV's extension module lives in site-packages/cv2/."""
@@ -49,6 +49,10 @@ def test_the_web_process_never_loads_opencv(tmp_path):
         done = _wait_for(f"{server.url}/api/analyses/{r.json()['id']}",
                          lambda a: a["state"] in ("succeeded", "failed"), "the posted analysis")
         assert done["state"] == "succeeded", done["message"]
+        session = httpx.get(f"{server.url}/api/projects/{project_id}/sessions", timeout=30).json()[0]
+        checked = httpx.get(f"{server.url}/api/analyses/{done['id']}/check", params={"session": session["id"]},
+                            timeout=DEADLINE_S)   # "Check a camera" recalibrates: in a worker too
+        assert checked.status_code == 200 and checked.json()["session"]["id"] == session["id"], checked.text
         assert not _loads_cv2(server.proc.pid), "the web process mapped OpenCV's library"
         worker_pids = [int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit()
                        and _parent(int(p.name)) == server.proc.pid]
