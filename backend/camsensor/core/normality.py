@@ -19,7 +19,7 @@ import numpy as np
 # scipy.special, not scipy.stats: importing scipy.stats costs 1.5-2.8 s on every run (it builds
 # its distributions' docstrings); the formulas below are scipy.stats' own, term for term, so
 # every number is the same (tests/core/test_normality_scipy.py compares them bit for bit).
-from .special import chdtrc, log_ndtr, ndtr, ndtri   # scipy.special's ufuncs, without its package import
+from .special import chdtrc, log_ndtr, ndtr, ndtri
 
 # Asymptotic sd of sqrt(n) * (U - 1) under normality: sqrt((pi - 3) / 2) = 0.26607...
 # The paper prints 0.2661; we use the exact value (they agree to 4 digits).
@@ -571,8 +571,9 @@ def _shapiro_wilk(x: np.ndarray) -> tuple[float, float]:
     """stats.shapiro(x): (W, p) from scipy's own compiled swilk (AS R94), called as scipy calls it.
 
     The extension is loaded from scipy.stats' folder without running scipy/stats/__init__.py
-    (which costs seconds); if that cannot be done (another scipy layout), or scipy.stats is
-    imported already, scipy.stats.shapiro itself runs."""
+    (which more than doubles a small `camsensor analyze`) and without registering it in
+    sys.modules (nothing else sees it); if that cannot be done (another scipy layout), or
+    scipy.stats is imported already, scipy.stats.shapiro itself runs."""
     global _swilk
     if _swilk is None:
         _swilk = _load_swilk() or False
