@@ -29,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import wait as futures_wait
 from pathlib import Path
 
@@ -111,9 +112,8 @@ def service_run(paths, workers: int, repeat: int):
         try:
             from camsensor.service.jobs.channel import preload_task
 
-            runner.warm_up()
-            jobs = runner.executor._pool("jobs")
-            futures_wait([jobs.submit(preload_task) for _ in range(4 * workers)])
+            with ThreadPoolExecutor(4 * workers) as preload:   # every worker has imported the pipeline
+                list(preload.map(lambda _: runner.call(preload_task), range(4 * workers)))
             with store.connect() as conn:
                 project = repo.create_project(conn, "bench")
                 for _ in range(repeat):
@@ -128,10 +128,8 @@ def service_run(paths, workers: int, repeat: int):
                                                   sha256=hashlib.sha256(f"{_}-{k}".encode()).hexdigest(), fmt="jpeg", width_px=640,
                                                   height_px=480, size_bytes=target.stat().st_size)[1]["id"])
                     t0 = time.perf_counter()
-                    runner.detect_session(session["id"])
-                    with runner._lock:   # the detections in flight (each resolves once saved)
-                        inflight = list(runner._inflight.values())
-                    _, not_done = futures_wait(inflight, timeout=300)
+                    saved = runner.detect_session_now(session["id"])   # each resolves once saved
+                    _, not_done = futures_wait(saved, timeout=300)
                     elapsed = time.perf_counter() - t0
                     key = repo.board_key(BOARD)
                     sql = (f"SELECT COUNT(*) FROM detections WHERE board_key = ? AND image_id IN "

@@ -143,7 +143,7 @@ def test_detections_go_out_in_chunks_and_every_image_gets_its_own_row(tmp_path):
                                        width_px=640, height_px=480, size_bytes=target.stat().st_size)[1]
                 images.append((image["id"], file_name, image["name"]))
         assert chunk_size(len(images), 2) == 2
-        futures = runner._detect(images, board)
+        futures = runner.detect_session_now(session["id"])   # the session's undetected images, in order
         assert len(futures) == 40 and len(set(futures)) == 20           # two images per task
         # still in flight (a fresh pool's workers take ~0.3 s to start): the same futures, nothing new
         assert runner._detect(images[:3], board)[:2] == futures[:2]

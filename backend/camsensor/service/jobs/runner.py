@@ -106,18 +106,27 @@ class JobRunner:
             for image_id in image_ids:
                 self._inflight.pop((image_id, key), None)
 
+    def _undetected(self, session_id: int) -> tuple[list, BoardSpec]:
+        with self.store.connect() as conn:
+            return list(repo.undetected_images(conn, session_id)), repo.session_board(conn, session_id)
+
     def detect_session(self, session_id: int) -> int:
         """Start corner detection for a session's new images (after an upload), in the background (a
         cluster may take CAMSENSOR_DASK_WAIT_S to say it has no worker); returns how many."""
-        with self.store.connect() as conn:
-            board = repo.session_board(conn, session_id)
-            pending = repo.undetected_images(conn, session_id)
+        pending, board = self._undetected(session_id)
         if pending:
             try:
-                self._starter.submit(self._detect_logged, session_id, list(pending), board)
+                self._starter.submit(self._detect_logged, session_id, pending, board)
             except RuntimeError:   # shutting down: the analysis will detect them
                 pass
         return len(pending)
+
+    def detect_session_now(self, session_id: int) -> list[Future]:
+        """Start corner detection for a session's images without a cached detection from this thread
+        (what detect_session does in the background): one future per image, resolved once its
+        detection is saved, for a caller that waits for them (a bench, a tool)."""
+        pending, board = self._undetected(session_id)
+        return self._detect(pending, board) if pending else []
 
     def _detect_logged(self, session_id: int, pending, board: BoardSpec) -> None:
         try:
