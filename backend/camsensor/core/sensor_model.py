@@ -1,6 +1,6 @@
 """The exported sensor model: the calibrated camera h(x) plus the noise model v ~ N(0, R(range)).
 
-The document (schema "camsensor.sensor_model/1", README "Sensor model") is JSON-safe;
+The document (schema "camsensor.sensor_model/1", docs/sensor-model.md) is JSON-safe;
 `SensorModel` is the object a SLAM user loads back with `camsensor.load_model(path)`.
 """
 

@@ -190,7 +190,7 @@ def _group() -> dict:
                     items=_pair(NUM), minItems=2, maxItems=2),
         "sigma_px": pair_px, "noise_sigma_px": pair_px, "robust_sigma_px": pair_px,
         "correlation": NUM_OR_NULL, "pooling_excess_kurtosis": NUM_OR_NULL,
-        "tests": _t("object", "normality tests per axis (u, v) and bivariate; see README 'Statistics'"),
+        "tests": _t("object", "normality tests per axis (u, v) and bivariate; see docs/statistics.md"),
         "random_sigma_px": _t(["array", "number", "null"], "optional: the random (non-systematic) part of sigma, "
                                                            "px ([u, v] or pooled)", items=NUM),
         "sigma_ci95_px": _t(["array", "null"], "optional: 95% interval [lo, hi] of sigma, px",
