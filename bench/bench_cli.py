@@ -199,7 +199,7 @@ def main() -> None:
     for n, med, skipped in results:
         ours = med["camsensor"]
 
-        def cell(key, width, ratio):
+        def cell(key, width, ratio, med=med, skipped=skipped, ours=ours):
             if key not in med:
                 return f" {'skip' if key in skipped else '-':>{width}} {'-':>{len(ratio)}}"
             return f" {med[key]:>{width}.2f} {med[key] / ours:>{len(ratio) - 1}.1f}x"

@@ -59,7 +59,7 @@ class LocalDaskCluster:
         return Security(tls_ca_file=str(self.tls_dir / "ca.pem"), tls_client_cert=str(self.tls_dir / f"{role}.pem"),
                         tls_client_key=str(self.tls_dir / f"{role}-key.pem"), require_encryption=True)
 
-    def start(self) -> "LocalDaskCluster":
+    def start(self) -> LocalDaskCluster:
         host = "tls://127.0.0.1" if self.tls_dir else "127.0.0.1"
         self.scheduler = self._spawn(["scheduler", "--host", host, "--port", "0", "--no-dashboard",
                                       "--scheduler-file", str(self.scheduler_file), *self._tls("scheduler")],
@@ -105,7 +105,7 @@ class LocalDaskCluster:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
 
-    def __enter__(self) -> "LocalDaskCluster":
+    def __enter__(self) -> LocalDaskCluster:
         try:
             return self.start()
         except BaseException:

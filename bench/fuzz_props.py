@@ -99,7 +99,7 @@ def check_corners_reader(doc) -> None:
 class FakeTemp:
     """store.files.TempFile's interface, in memory."""
 
-    instances: list["FakeTemp"] = []
+    instances: list[FakeTemp] = []
 
     def __init__(self):
         self.data, self.head, self.size_bytes, self.limit_bytes, self.discarded = b"", b"", 0, None, False

@@ -100,7 +100,7 @@ def run_bench(bench: Bench) -> Run:
     print(f"report: {bench.command} (about {bench.minutes:g} min) ...", file=sys.stderr, flush=True)
     loop = reference_loop_s()
     load_before = os.getloadavg()[0]
-    started = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    started = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     t0 = time.perf_counter()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT / "backend"), os.environ.get("PYTHONPATH")]))}
     try:
@@ -240,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     chosen = [BY_NAME[n] for n in args.names] if args.names else [b for b in BENCHES if b.quick or not args.quick]
     print(f"report: {len(chosen)} benchmarks, about {sum(b.minutes for b in chosen):g} min",
           file=sys.stderr, flush=True)
-    started = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    started = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     load0, loop0 = os.getloadavg()[0], reference_loop_s()
     runs = [run_bench(b) for b in chosen]
     load1, loop1 = os.getloadavg()[0], reference_loop_s()

@@ -18,4 +18,6 @@ if (( ${#MISSING[@]} )); then
     echo "note: ${MISSING[*]} missing; the tests that need them are skipped (apt-get install ${MISSING[*]})" >&2
   fi
 fi
+# Lint first (a second): what and where is [tool.ruff] in pyproject.toml
+.venv/bin/ruff check --quiet || { echo "test: ruff found the problems above (.venv/bin/ruff check --fix fixes the safe ones)" >&2; exit 1; }
 exec .venv/bin/python -m pytest "$@"

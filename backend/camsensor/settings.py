@@ -130,7 +130,7 @@ class Settings:
                 raise ValueError(f"{ENV_PREFIX}{name.upper()} must be a positive number, got {getattr(self, name)!r}")
 
     @classmethod
-    def from_env(cls, environ: dict[str, str] | None = None, **overrides) -> "Settings":
+    def from_env(cls, environ: dict[str, str] | None = None, **overrides) -> Settings:
         """Defaults <- CAMSENSOR_* variables <- keyword overrides (None values are ignored)."""
         environ = os.environ if environ is None else environ
         values = {}

@@ -19,7 +19,7 @@ REAL_SETS = {
 }
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def real_detections(name: str):
     """-> (board, [Detection, ...] of every image, sorted by file name)."""
     pattern, board, _ = REAL_SETS[name]

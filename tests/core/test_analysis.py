@@ -39,7 +39,7 @@ def test_truth_recovery_sigma_of_range_within_95_intervals(synthetic_result):
 
 def test_group_noise_matches_truth_after_leverage_correction(synthetic_result):
     _, result = synthetic_result
-    for group, (label, (lo, hi)) in zip(result["groups"], BANDS):
+    for group, (label, _band) in zip(result["groups"], BANDS):
         assert group["label"] == label and group["source"] == "tag"
         # oracle: the rms of the generator's sigma over the group's own corners
         ranges = np.array(result["corners"]["range_m"])[

@@ -141,7 +141,7 @@ def test_recovers_the_true_camera(model):
     assert res.rms_px == pytest.approx(res.sigma0_px * np.sqrt((2 * n_corners - n_free) / n_corners), rel=1e-12)
     assert np.sqrt(np.mean(res.per_view_rms_px ** 2)) == pytest.approx(res.rms_px, rel=1e-12)
     # oracle: the true poses; translations within 2% of the range at this noise
-    for T, (R, t) in zip(res.T_cam_board, poses):
+    for T, (_R, t) in zip(res.T_cam_board, poses):
         assert np.linalg.norm(T[:3, 3] - t) < 0.02 * np.linalg.norm(t)
         assert np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
 

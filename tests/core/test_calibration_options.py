@@ -42,8 +42,8 @@ def opencv_reference(views, flags):
 def ours_as_opencv5(res) -> tuple[np.ndarray, np.ndarray]:
     """Our result in OpenCV's 9-vector (k3 = 0 with std 0 for radtan)."""
     cam = res.camera
-    d = {**{n: 0.0 for n in PINHOLE_ORDER[:5]}, **cam.distortion}
-    s = {**{n: 0.0 for n in PINHOLE_ORDER[:5]}, **res.params_std}
+    d = {**dict.fromkeys(PINHOLE_ORDER[:5], 0.0), **cam.distortion}
+    s = {**dict.fromkeys(PINHOLE_ORDER[:5], 0.0), **res.params_std}
     return (np.r_[cam.fx, cam.fy, cam.cx, cam.cy, [d[n] for n in PINHOLE_ORDER[:5]]],
             np.array([s[n] for n in ("fx", "fy", "cx", "cy", *PINHOLE_ORDER[:5])]))
 

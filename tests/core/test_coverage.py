@@ -28,7 +28,7 @@ def test_focal_and_distance_from_homographies_match_the_truth():
     f = C.estimate_focal_px(hs, cam.image_size_px)
     assert f is not None and 0.85 * cam.fx < f < 1.15 * cam.fy, f
     K = C.camera_matrix(cam.fx, cam.fy, cam.cx, cam.cy)
-    for H, (_px, ids, T, truth) in zip(hs, views):
+    for H, (_px, ids, _T, truth) in zip(hs, views):
         measured = C.mean_corner_range_m(C.board_pose(H, K), BOARD.object_points_m(ids))
         assert abs(measured - truth) < 0.05 * truth   # k1 = -0.37 is ignored: a few percent
     # with the estimated f the distances are still within 15%

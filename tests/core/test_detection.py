@@ -194,7 +194,8 @@ def _homography(angle_deg, shift, tilt=0.0):
     return np.array([[np.cos(a), -np.sin(a), shift[0]], [np.sin(a), np.cos(a), shift[1]], [tilt, 0, 1.0]])
 
 
-def test_rendered_board_truth_and_order(rng=np.random.default_rng(7)):
+def test_rendered_board_truth_and_order():
+    rng = np.random.default_rng(7)
     image, true = render_board(9, 6, 36, _homography(8, (150, 40), 1e-4), rng=rng)
     det = detect(image, BOARD_9x6)
     assert det.found, det.reason

@@ -201,7 +201,7 @@ def test_orbslam3_settings(model, cam_type, keys):
     for n in ("fx", "fy", "cx", "cy"):
         node = fs.getNode(f"Camera1.{n}")
         assert node.isReal() and close(node.real(), c[n])
-    expected = {**{k: 0.0 for k in keys}, **COEFFS[model]}
+    expected = {**dict.fromkeys(keys, 0.0), **COEFFS[model]}
     for n in keys:
         node = fs.getNode(f"Camera1.{n}")
         assert node.isReal() and close(node.real(), expected[n])

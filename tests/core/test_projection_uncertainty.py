@@ -13,7 +13,6 @@ Oracles:
 
 import json
 import os
-import shutil
 import subprocess
 from pathlib import Path
 

@@ -122,7 +122,8 @@ def test_aic_picks_constant_for_constant_truth():
 
 def test_aic_picks_inverse_for_inverse_truth():
     # Oracle: known truth sigma = 0.05 + 0.2 / r px over 0.4-3.2 m (scale-pyramid-like).
-    inv = lambda r: 0.05 + 0.2 / r
+    def inv(r):
+        return 0.05 + 0.2 / r
     m = fit_range_model(_groups(np.random.default_rng(6), inv, centres=(0.4, 0.8, 1.6, 3.2), half_width=0.05,
                                 n=2000), form="auto")
     assert m.form == "inverse"

@@ -411,7 +411,8 @@ def test_demo_is_deterministic():
     a, _ = syn.demo_sessions(_rng(99), n_per_session=2)
     b, _ = syn.demo_sessions(_rng(99), n_per_session=2)
     c, _ = syn.demo_sessions(_rng(100), n_per_session=2)
-    pngs = lambda sessions: [png for s in sessions for _, png in s["images"]]
+    def pngs(sessions):
+        return [png for s in sessions for _, png in s["images"]]
     assert pngs(a) == pngs(b)
     assert pngs(a) != pngs(c)
 

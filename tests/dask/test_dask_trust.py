@@ -35,7 +35,6 @@ from test_dask_executor import (app_client, assert_same_as_local, deadline_wait,
                                 outcome, start_analysis)
 
 from camsensor.service.jobs.executors.dask_cluster import DESERIALIZERS, check_trust  # noqa: E402
-from camsensor.settings import Settings  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -239,7 +238,7 @@ def test_a_tls_cluster_runs_analyses_and_admits_no_one_without_a_certificate(tls
         got = outcome(client, start_analysis(client, demo, "local"))
     assert_same_as_local(got, local_oracle)
     host, port = tls_cluster.address.removeprefix("tls://").rsplit(":", 1)
-    with pytest.raises(Exception):   # plain TCP to a TLS scheduler
+    with pytest.raises(Exception):   # noqa: B017 -- plain TCP to a TLS scheduler: its error varies by version
         Client(f"tcp://{host}:{port}", timeout=3, set_as_default=False)
     context = ssl.create_default_context(cafile=str(certs / "ca.pem"))
     context.check_hostname = False

@@ -239,6 +239,6 @@ def check_canvas_marks(page):
     assert all(t["type"] != "scattergl" for t in plot_info(page, "plot-field")["traces"] + plot_info(page, "plot-scatter")["traces"])
     corner_entry = page.locator("#plot-field .legend .traces").nth(1)
     corner_entry.click()
-    page.wait_for_function("() => document.getElementById('plot-field').dataset.marks === String(%d)" % n_corners)
+    page.wait_for_function(f"() => document.getElementById('plot-field').dataset.marks === String({n_corners})")
     corner_entry.click()
-    page.wait_for_function("() => document.getElementById('plot-field').dataset.marks === String(%d)" % (2 * n_corners))
+    page.wait_for_function(f"() => document.getElementById('plot-field').dataset.marks === String({2 * n_corners})")

@@ -14,7 +14,7 @@ import io
 import struct
 import zipfile
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, cache
 
 import cv2
 import numpy as np
@@ -312,13 +312,13 @@ CASES = [
 
 # --------------------------------------------------------------------------- rendered images
 
-@lru_cache(maxsize=None)
+@cache
 def good_views(n: int = 6, seed: int = 11, band=(0.6, 0.9)) -> tuple[bytes, ...]:
     """`n` PNGs (640 x 480) of the 9x6 board at varied poses: the detector finds each."""
     return tuple(encode_png(g) for g in good_grays(n, seed, band))
 
 
-@lru_cache(maxsize=None)
+@cache
 def good_grays(n: int = 6, seed: int = 11, band=(0.6, 0.9)) -> tuple[np.ndarray, ...]:
     rng = np.random.default_rng(seed)
     camera = default_camera("paper")
@@ -326,7 +326,7 @@ def good_grays(n: int = 6, seed: int = 11, band=(0.6, 0.9)) -> tuple[np.ndarray,
     return tuple(render_board_image(camera, BOARD, T, rng, blur_px=0.5, image_noise_gray=1.5) for T in poses)
 
 
-@lru_cache(maxsize=None)
+@cache
 def one_pose_views(n: int = 4, seed: int = 3) -> tuple[bytes, ...]:
     """`n` different files of the board at one and the same pose (only the pixel noise differs)."""
     rng = np.random.default_rng(seed)

@@ -53,7 +53,7 @@ class RealServer:
         self.proc: subprocess.Popen | None = None
         self.log_path = self.data_dir.parent / f"server-{self.port}.log"
 
-    def start(self, wait: bool = True) -> "RealServer":
+    def start(self, wait: bool = True) -> RealServer:
         cmd = [sys.executable, "-m", "camsensor.cli", "serve", "--port", str(self.port),
                "--data-dir", str(self.data_dir), *self.args]
         self._log = open(self.log_path, "ab")

@@ -12,7 +12,6 @@ import asyncio
 import sqlite3
 
 import httpx
-import pytest
 
 import corpus
 import hstate

@@ -181,7 +181,7 @@ def test_decode_budget_default_accounts_for_the_workers(monkeypatch):
 def test_file_names_lose_their_control_and_bidi_characters(client, world):
     g = corpus.good_views()
     spoof = "\u202egnp.thgie"                 # shows as "eight.png"
-    files = [(spoof.encode(), corpus.variant(g[3], 1)), ("a\x1b[31mred.png".encode(), corpus.variant(g[3], 2)),
+    files = [(spoof.encode(), corpus.variant(g[3], 1)), (b"a\x1b[31mred.png", corpus.variant(g[3], 2)),
              (b"bell\x07.png", corpus.variant(g[3], 3)), ("\u200b\u200d".encode(), corpus.variant(g[3], 4)),
              ("x\u2066y\u2069.png".encode(), corpus.variant(g[3], 5)),
              (b"photos.zip", corpus.make_zip({"shots/\u202egnp.thgie": corpus.variant(g[3], 6),

@@ -199,7 +199,7 @@ def test_cors_when_configured_only_for_those_origins(make_client):
 
 def test_uploaded_names_are_never_paths(client, world, tmp_path):
     data_dir = client.app.state.settings.data_dir
-    everything_before = {p for p in tmp_path.rglob("*")}
+    everything_before = set(tmp_path.rglob("*"))
     names = [b"../../etc/passwd.png", b"/etc/passwd.png", b"..\\..\\boot.ini.png", b"images/../../x.png",
              b"%2e%2e%2fy.png", b"\x00\x00.png"]
     payload = [(n, corpus.variant(corpus.good_views()[3], k)) for k, n in enumerate(names)]
@@ -208,7 +208,7 @@ def test_uploaded_names_are_never_paths(client, world, tmp_path):
                          headers={"content-type": ct}).json()
     assert [i["name"] for i in answer["results"]] == ["passwd.png", "passwd (2).png", "boot.ini.png", "x.png",
                                                       "%2e%2e%2fy.png", ".png"]
-    created = {p for p in tmp_path.rglob("*")} - everything_before
+    created = set(tmp_path.rglob("*")) - everything_before
     new_files = sorted(p.relative_to(data_dir) for p in created if p.is_file() and "-wal" not in p.name
                        and "-shm" not in p.name)
     assert len(new_files) == len(names)

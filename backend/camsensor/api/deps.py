@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import sqlite3
-from typing import Annotated, Iterator
+from typing import Annotated
+from collections.abc import Iterator
 
 from fastapi import Depends, Request
 

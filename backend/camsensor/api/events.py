@@ -13,7 +13,7 @@ from __future__ import annotations
 import asyncio
 import logging
 from collections import Counter
-from typing import Callable
+from collections.abc import Callable
 
 from starlette.concurrency import run_in_threadpool
 
@@ -47,7 +47,7 @@ class Watcher:
         """Wait for a new status (True) or the timeout (False)."""
         try:
             await asyncio.wait_for(self.changed.wait(), timeout_s)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             return False
         self.changed.clear()
         return True

@@ -11,7 +11,7 @@ reading 700 MB to reject them is what a slow-loris upload wants.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from python_multipart.exceptions import FormParserError
 from python_multipart.multipart import MultipartParser, parse_options_header

@@ -14,14 +14,14 @@ from collections import OrderedDict
 
 from ..store import repo
 
-_cache: "OrderedDict[tuple[str, int], dict]" = OrderedDict()
+_cache: OrderedDict[tuple[str, int], dict] = OrderedDict()
 _cache_lock = threading.Lock()
-_loading: "dict[tuple[str, int], threading.Lock]" = {}   # one parse per result at a time
+_loading: dict[tuple[str, int], threading.Lock] = {}   # one parse per result at a time
 _CACHE_SIZE = 8
 # Views of the cached documents as gzip-compressed JSON, made once: the 30k-corner residuals
 # took ~150 ms of server time to encode and compress on every page load. They go when their
 # document leaves _cache.
-_encoded: "dict[tuple[str, int], tuple[dict, dict[str, bytes]]]" = {}   # key -> (the document, {view: gzip})
+_encoded: dict[tuple[str, int], tuple[dict, dict[str, bytes]]] = {}   # key -> (the document, {view: gzip})
 ENCODE_LEVEL = 6
 
 

@@ -15,7 +15,7 @@ import pickle
 import signal
 import sys
 import threading
-from typing import Callable
+from collections.abc import Callable
 
 from ..settings import default_workers
 

@@ -444,11 +444,11 @@ def format_summary(result: dict) -> str:
                   f"{'random':>8}{'syst':>6}{'Geary u':>14}{'Geary v':>14}"]
     for g in model["groups"]:
         band = g["range_m"] or [g["min_range_m"], g["max_range_m"]]
-        verdict = lambda axis: _geary_verdict(g["tests"][axis].get("geary", {}))  # noqa: E731
+        geary_u, geary_v = (_geary_verdict(g["tests"][axis].get("geary", {})) for axis in ("u", "v"))
         lines.append(f"{g['label'][:15]:<16}{g['source']:<9}{band[0]:>6.2f}-{band[1]:<6.2f}{g['n']:>7}"
                      f"{g['sigma_px'][0]:>9.4f}{g['sigma_px'][1]:>9.4f}{sum(g['noise_sigma_px']) / 2:>8.4f}"
                      f"{_mean_text(g.get('random_sigma_px'), 8, '.4f')}{_percent_text(g.get('systematic_fraction'), 6)}"
-                     f"{verdict('u'):>14}{verdict('v'):>14}")
+                     f"{geary_u:>14}{geary_v:>14}")
     lines += ["sigma_u, sigma_v: residual sigma per axis (eq. 9); noise: the corner-noise sigma after the "
               "leverage correction, which sigma(range) is fitted to; random: noise with each image's smooth "
               "field removed; syst: that field's share of the variance", "",

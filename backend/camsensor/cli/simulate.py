@@ -78,7 +78,8 @@ def _fmt(summary: dict) -> str:
     mean, (lo, hi) = summary.get("mean"), summary.get("ci95", [None, None])
     if mean is None:
         return "n/a"
-    g = lambda x: "?" if x is None else f"{x:.4g}"
+    def g(x):
+        return "?" if x is None else f"{x:.4g}"
     return f"{g(mean)} [{g(lo)}, {g(hi)}]"
 
 

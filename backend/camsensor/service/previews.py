@@ -77,7 +77,7 @@ class Previews:
         try:
             # shield: one client going away does not stop the render the others wait for
             return await asyncio.wait_for(asyncio.shield(render), self._patience_s())
-        except asyncio.TimeoutError:
+        except TimeoutError:
             raise PreviewBusy(f"the preview is still rendering after {self._patience_s():g} s; retry shortly") from None
         except PreviewFailed as exc:
             self._remember(key, str(exc))

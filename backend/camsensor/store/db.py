@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import sqlite3
 from contextlib import contextmanager
-from datetime import datetime, timezone
+from datetime import datetime, UTC
 from pathlib import Path
-from typing import Iterator
+from collections.abc import Iterator
 
 BUSY_TIMEOUT_MS = 30_000
 
@@ -58,4 +58,4 @@ def storage_failure(exc: BaseException) -> str | None:
 
 def utc_now() -> str:
     """ISO 8601 UTC with millisecond precision, e.g. 2024-05-01T12:00:00.123Z."""
-    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"

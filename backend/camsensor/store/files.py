@@ -31,10 +31,10 @@ class ImageFiles:
     def path(self, file_name: str) -> Path:
         return self.root / file_name[:2] / file_name
 
-    def new_temp(self) -> "TempFile":
+    def new_temp(self) -> TempFile:
         return TempFile(self.tmp_dir)
 
-    def commit(self, temp: "TempFile", extension: str) -> str:
+    def commit(self, temp: TempFile, extension: str) -> str:
         """Move a finished temporary file to a new generated name; returns that name."""
         file_name = uuid.uuid4().hex + extension
         target = self.path(file_name)

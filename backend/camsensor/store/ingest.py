@@ -36,7 +36,7 @@ class UploadLimits:
     project_quota_bytes: int | None = None
 
     @classmethod
-    def from_settings(cls, s) -> "UploadLimits":
+    def from_settings(cls, s) -> UploadLimits:
         return cls(int(s.max_upload_mb * MB), int(s.max_image_megapixels * 1e6), int(s.max_zip_mb * MB),
                    int(s.max_zip_unpacked_mb * MB), int(s.max_zip_members), float(s.max_zip_ratio),
                    int(s.max_decode_mb * MB), int(s.project_quota_mb * MB))

@@ -116,12 +116,14 @@ def test_stereo_projection_hand_values():
 def test_stereo_jacobians_and_triangulation(pose, lm):
     pose, lm = np.array(pose), np.array(lm)
     b = 0.05
-    h = lambda p, q: sc.observe_with_jacobians(p, q, CAM, b)[0]
+    def h(p, q):
+        return sc.observe_with_jacobians(p, q, CAM, b)[0]
     z, H_pose, H_lm, _ = sc.observe_with_jacobians(pose, lm, CAM, b)
     np.testing.assert_allclose(H_pose, central_diff(lambda p: h(p, lm), pose), rtol=1e-6, atol=1e-4)
     np.testing.assert_allclose(H_lm, central_diff(lambda q: h(pose, q), lm), rtol=1e-6, atol=1e-4)
     est, G_pose, G_z = sc.landmark_from_stereo(pose, z, CAM, b)
     np.testing.assert_allclose(est, lm, atol=1e-12)                    # oracle: identity
-    g = lambda p, q: sc.landmark_from_stereo(p, q, CAM, b)[0]
+    def g(p, q):
+        return sc.landmark_from_stereo(p, q, CAM, b)[0]
     np.testing.assert_allclose(G_pose, central_diff(lambda p: g(p, z), pose), atol=FD_TOL)
     np.testing.assert_allclose(G_z, central_diff(lambda q: g(pose, q), z, h=1e-5), atol=1e-7)

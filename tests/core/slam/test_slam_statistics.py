@@ -2,9 +2,12 @@
 
 import math
 
+import numpy as np
 import pytest
 
-from camsensor.core.slam.statistics import mean_ci95, paired_difference, paired_metric_difference, proportion_ci95
+from camsensor.core.slam.statistics import (fraction_mean_ci95, mean_ci95, metric_kind, paired_difference,
+                                            paired_metric_difference, paired_proportion_difference,
+                                            positive_mean_ci95, proportion_ci95, summarize_metric)
 
 
 def test_mean_ci95_hand_value():
@@ -35,10 +38,6 @@ def test_paired_difference():
 
 # ---- intervals that respect the range of their quantity
 
-import numpy as np
-
-from camsensor.core.slam.statistics import (fraction_mean_ci95, metric_kind, paired_metric_difference,
-                                            paired_proportion_difference, positive_mean_ci95, summarize_metric)
 
 
 def test_positive_metrics_never_get_a_negative_lower_bound():

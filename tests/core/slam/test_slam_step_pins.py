@@ -49,7 +49,7 @@ def _log_normal(v, S):
 
 def _exact(x0, Sx, lms, Pms, zs, R):
     """Posterior of the pose (information form) and log evidence of the stacked observations."""
-    Hx = np.vstack([_jac(lambda x: _h(x, m), x0) for m in lms])                 # (2k, 3)
+    Hx = np.vstack([_jac(lambda x, m=m: _h(x, m), x0) for m in lms])                 # (2k, 3)
     Hm = [_jac(lambda m: _h(x0, m), m) for m in lms]                            # k x (2, 2)
     Sm = np.zeros((2 * len(lms), 2 * len(lms)))
     for i, (H, Pm) in enumerate(zip(Hm, Pms)):

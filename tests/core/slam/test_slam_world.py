@@ -17,7 +17,7 @@ def test_observation_every_8_steps_exactly():
 
 def test_observe_period_must_be_whole_multiple():
     with pytest.raises(ValueError, match="whole multiple"):
-        WorldConfig(dt_observe_s=0.21).observe_every_steps
+        _ = WorldConfig(dt_observe_s=0.21).observe_every_steps
 
 
 def test_one_lap_length_matches_simulator():

@@ -40,7 +40,7 @@ class Channel:
     def cancelled(self) -> bool:
         return False
 
-    def scaled(self, start: float, span: float) -> "Channel":
+    def scaled(self, start: float, span: float) -> Channel:
         """This channel, from now on reporting `fraction` as start + span * fraction."""
         self.start, self.span = start, span
         return self

@@ -18,7 +18,8 @@ import threading
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Iterable
+from typing import TYPE_CHECKING
+from collections.abc import Callable, Iterable
 
 from ...core.board import BoardSpec
 from ...settings import default_workers
@@ -91,14 +92,14 @@ class DetectionPool:
         # spawn: a fresh interpreter per worker, safe beside threads (uvicorn, OpenCV's and BLAS' pools)
         self.executor = process_pool(self.workers, "spawn")
 
-    def warm(self) -> "DetectionPool":
+    def warm(self) -> DetectionPool:
         list(self.executor.map(warm_task, range(self.workers)))
         return self
 
     def close(self) -> None:
         self.executor.shutdown(wait=True, cancel_futures=True)
 
-    def __enter__(self) -> "DetectionPool":
+    def __enter__(self) -> DetectionPool:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -27,7 +27,8 @@ import traceback
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from multiprocessing import connection, get_context
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 from .channel import Cancelled, Channel
 

@@ -133,7 +133,7 @@ def on_loop(client, make_coro, timeout_s: float, what: str):
     future = asyncio.run_coroutine_threadsafe(bounded(), client.loop.asyncio_loop)
     try:
         return future.result(timeout_s + 1.0)
-    except (asyncio.TimeoutError, concurrent.futures.TimeoutError):
+    except (TimeoutError, concurrent.futures.TimeoutError):
         future.cancel()
         raise ClusterUnavailable(f"the Dask scheduler did not answer {what} within {timeout_s:g} s "
                                  "(CAMSENSOR_DASK_WAIT_S)") from None
@@ -159,7 +159,7 @@ def unwrap(envelope) -> bytes:
 
 
 class DaskJob(RunningJob):
-    def __init__(self, executor: "DaskExecutor", client, future, job: dict):
+    def __init__(self, executor: DaskExecutor, client, future, job: dict):
         self._executor, self._client, self._future, self._job = executor, client, future, job
         # Wait on a local event, not future.result(timeout=...): under load, distributed's sync() with a
         # timeout can lose the outcome (UnboundLocalError in distributed.utils.sync, seen with 2026.11).
@@ -566,7 +566,7 @@ class DaskExecutor(Executor):
         self._stop.set()
         with self._lock:
             client, self._client = self._client, None
-            keys = [key for key in self._progress]
+            keys = list(self._progress)
             self._changed.notify_all()
         if client is None:
             return
