@@ -2,8 +2,9 @@
 path: its JSON document, or the HTTP answer that says why not.
 
 The request awaits the worker's future without holding a thread; when no worker is free (the
-interactive pool's queue is full, or the task ran past its time limit) the answer is a 503 with
-Retry-After, and a task that refuses its input (a ValueError in it) is a 409 in its own words."""
+interactive pool's queue is full) or the task ran past the interactive time limit
+(CAMSENSOR_PREVIEW_TIME_LIMIT_S, shared with previews), the answer is a 503 with Retry-After; a
+task that refuses its input (a ValueError in it) is a 409 in its own words."""
 
 from __future__ import annotations
 
@@ -32,9 +33,12 @@ async def in_worker(runner, fn, *args, what: str, refused: str, priority: int = 
         if exc.kind != "invalid":
             raise HTTPException(500, f"the {what} crashed ({exc.message})") from None
         raise Conflict(f"{refused}: {exc.message}") from None
-    except (PoolFull, TimeLimitExceeded) as exc:
+    except PoolFull as exc:
         raise HTTPException(503, f"no worker is free for the {what} now ({exc}); retry shortly",
                             headers={"Retry-After": "5"}) from None
+    except TimeLimitExceeded as exc:   # a busy machine, or more work than the limit allows
+        raise HTTPException(503, f"the {what} was stopped at its time limit ({exc}; CAMSENSOR_PREVIEW_TIME_LIMIT_S); "
+                            "retry when the server is less busy, or raise the limit", headers={"Retry-After": "5"}) from None
     except (ClusterUnavailable, PoolClosed, WorkerLost, BadOutcome) as exc:
         raise HTTPException(503, f"the {what} could not run: {exc}", headers={"Retry-After": "10"}) from None
     except Exception as exc:   # a Dask worker lost mid-task (KilledWorker, a lost scheduler)
