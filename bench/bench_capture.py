@@ -134,7 +134,7 @@ def bench_latency(n_frames: int) -> None:
             _post_frame(conn, data, "warm")
             detect_bytes(data, board, method="classic")
         api_s, bare_s = [], []
-        for i, data in enumerate(frames):   # interleaved, same frame on both sides
+        for data in frames:   # interleaved, same frame on both sides
             t = time.perf_counter()
             det = _post_frame(conn, data, "bench")
             api_s.append(time.perf_counter() - t)
@@ -177,7 +177,7 @@ def bench_clients(seconds: float, rounds: int) -> None:
             idle += _health_p95(server.port, seconds / rounds)
             stop = threading.Event()
 
-            def client(k: int):
+            def client(k: int, stop: threading.Event = stop):
                 conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=30)
                 i = 0
                 while not stop.is_set():

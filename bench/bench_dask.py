@@ -193,7 +193,7 @@ def main() -> None:
         for r in range(args.rounds):
             order = sides[r % len(sides):] + sides[:r % len(sides)]
             cells = []
-            for label, n_workers, client, projects, cluster in order:
+            for label, _n_workers, client, projects, cluster in order:
                 load_before = os.getloadavg()[0]
                 elapsed, cameras, cpu = timed_batch(client, projects, cluster)
                 check(cameras)

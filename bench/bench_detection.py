@@ -147,7 +147,7 @@ def large_table(n_per_size: int = 2):
     for size in ((4000, 3000), (4608, 3456)):
         board, images = native_12mp_images(n_per_size, size=size)
         t = {s: [] for s in SIDES}
-        found = {s: 0 for s in SIDES}
+        found = dict.fromkeys(SIDES, 0)
         for im in images:
             for side in SIDES:
                 t0 = time.process_time()

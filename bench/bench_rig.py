@@ -112,7 +112,7 @@ def solver_time(rounds: int) -> None:
             det = detect_bytes(path.read_bytes(), board, name=path.name)
             obs.append(RigObservation(c, f, View(det.name, board.object_points_m(det.ids), det.corners_px, det.ids)))
     mono = [calibrate([o.view for o in obs if o.camera == c], SIZES[0]).camera for c in (0, 1)]
-    O = [o.view.object_points_m.astype(np.float32) for o in obs if o.camera == 0]
+    obj_m = [o.view.object_points_m.astype(np.float32) for o in obs if o.camera == 0]
     L = [o.view.image_points_px.astype(np.float32) for o in obs if o.camera == 0]
     R = [o.view.image_points_px.astype(np.float32) for o in obs if o.camera == 1]
 
@@ -120,7 +120,7 @@ def solver_time(rounds: int) -> None:
         return calibrate_rig(obs, NAMES, SIZES, model="opencv5").rms_px
 
     def opencv():
-        return cv2.stereoCalibrate(O, L, R, mono[0].camera_matrix(), mono[0].opencv_distortion(),
+        return cv2.stereoCalibrate(obj_m, L, R, mono[0].camera_matrix(), mono[0].opencv_distortion(),
                                    mono[1].camera_matrix(), mono[1].opencv_distortion(), SIZES[0],
                                    flags=cv2.CALIB_USE_INTRINSIC_GUESS,
                                    criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12))[0]

@@ -29,7 +29,7 @@ def synthetic_rig_observations(seed: int, n_frames: int = 10, sigma_px: float = 
     sigma = SigmaModel.constant(sigma_px) if sigma_px > 0 else None
     obs = []
     n_cam = len(rig.cameras)
-    for f, (T0, corners) in enumerate(zip(poses, exact_rig_corners(rig, board, poses))):
+    for f, (_T0, corners) in enumerate(zip(poses, exact_rig_corners(rig, board, poses))):
         offsets = (correlated_offsets([np.ones(len(ids))] * n_cam, sigma, correlation, rng) if sigma
                    else [np.zeros((len(ids), 2))] * n_cam)
         for c in range(n_cam):

@@ -190,8 +190,8 @@ def test_measured_sigma_matches_the_exact_truth_over_seeds(rendered_runs, detect
     print(f"{detector}: measured {got:.4f} px, exact truth {want:.4f} px over {n} keypoints")
     assert n > 300 and got == pytest.approx(want, rel=0.15)
     for b in range(3):     # each range band too
-        got_b, n_b = _pooled(measured, detector, lambda e: [e["bands"][b]])
-        want_b, _ = _pooled(exact, detector, lambda e: [e["bands"][b]])
+        got_b, n_b = _pooled(measured, detector, lambda e, b=b: [e["bands"][b]])
+        want_b, _ = _pooled(exact, detector, lambda e, b=b: [e["bands"][b]])
         if n_b >= 100:
             assert got_b == pytest.approx(want_b, rel=0.15), (detector, b)
 

@@ -89,9 +89,9 @@ def test_opencv_pairs_reproduce_the_published_stereo_calibration():
     import cv2
 
     obs = opencv_pair_observations("opencv")
-    O, L, R = _cv_arrays(obs)
-    _, K1, D1, _, _ = cv2.calibrateCamera(O, L, SIZES[0], None, None)
-    _, K2, D2, _, _ = cv2.calibrateCamera(O, R, SIZES[0], None, None)
+    obj_m, L, R = _cv_arrays(obs)
+    _, K1, D1, _, _ = cv2.calibrateCamera(obj_m, L, SIZES[0], None, None)
+    _, K2, D2, _, _ = cv2.calibrateCamera(obj_m, R, SIZES[0], None, None)
     from camsensor.core.camera import Camera
     cams = [Camera.from_params("opencv5", SIZES[0], [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *D.ravel()[:5]])
             for K, D in ((K1, D1), (K2, D2))]
@@ -101,7 +101,7 @@ def test_opencv_pairs_reproduce_the_published_stereo_calibration():
     assert abs(1e3 * b["baseline_m"] - 83.6) < 0.05
     assert abs(b["rotation_deg"] - 0.31) < 0.005
     rms, *_rest, Rm, T, _E, _F = cv2.stereoCalibrate(
-        O, L, R, K1, D1, K2, D2, SIZES[0], flags=cv2.CALIB_FIX_INTRINSIC,
+        obj_m, L, R, K1, D1, K2, D2, SIZES[0], flags=cv2.CALIB_FIX_INTRINSIC,
         criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12))
     assert abs(rms - rc.rms_px) < 1e-6
     assert np.abs(T.ravel() - rc.T_cam_cam0[1][:3, 3]).max() < 1e-7
@@ -119,9 +119,9 @@ def test_the_reference_baseline_is_the_11x11_windows_and_smaller_windows_give_ca
     import cv2
 
     def solve(obs):
-        O, L, R = _cv_arrays(obs)
-        Ks = [cv2.calibrateCamera(O, side, SIZES[0], None, None)[1:3] for side in (L, R)]
-        rms, *_r, Rm, T, _E, _F = cv2.stereoCalibrate(O, L, R, *Ks[0], *Ks[1], SIZES[0], flags=cv2.CALIB_FIX_INTRINSIC)
+        obj_m, L, R = _cv_arrays(obs)
+        Ks = [cv2.calibrateCamera(obj_m, side, SIZES[0], None, None)[1:3] for side in (L, R)]
+        rms, *_r, Rm, T, _E, _F = cv2.stereoCalibrate(obj_m, L, R, *Ks[0], *Ks[1], SIZES[0], flags=cv2.CALIB_FIX_INTRINSIC)
         return rms, 1e3 * float(np.linalg.norm(T)), float(np.degrees(np.linalg.norm(cv2.Rodrigues(Rm)[0])))
 
     ours = calibrate_rig(list(opencv_pair_observations("camsensor")), NAMES, SIZES, model="opencv5").baseline(1)
@@ -142,11 +142,11 @@ def test_the_joint_solve_is_cv2_stereocalibrate_with_free_intrinsics():
     import cv2
 
     obs = opencv_pair_observations("camsensor")
-    O, L, R = _cv_arrays(obs)
+    obj_m, L, R = _cv_arrays(obs)
     mono = [calibrate([o.view for o in obs if o.camera == c], SIZES[0]).camera for c in (0, 1)]
     rc = calibrate_rig(list(obs), NAMES, SIZES, model="opencv5")
     rms, K1, D1, K2, D2, Rm, T, _E, _F = cv2.stereoCalibrate(
-        O, L, R, mono[0].camera_matrix(), mono[0].opencv_distortion(), mono[1].camera_matrix(),
+        obj_m, L, R, mono[0].camera_matrix(), mono[0].opencv_distortion(), mono[1].camera_matrix(),
         mono[1].opencv_distortion(), SIZES[0], flags=cv2.CALIB_USE_INTRINSIC_GUESS,
         criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12))
     assert abs(rms - rc.rms_px) < 1e-6

@@ -96,7 +96,7 @@ def test_kalibr_camchain_round_trip(doc):
     text, _ = _file(doc, "kalibr")
     chain = yaml.safe_load(text)
     assert list(chain) == ["cam0", "cam1"]                                  # ConfigReader: every key is a camera
-    for n, cam in chain.items():
+    for cam in chain.values():
         assert {"camera_model", "intrinsics", "distortion_model", "distortion_coeffs", "resolution", "rostopic",
                 "cam_overlaps"} <= set(cam)
         assert cam["camera_model"] == "pinhole" and cam["distortion_model"] == "radtan"
@@ -206,12 +206,12 @@ def test_opencv_essential_and_fundamental_are_stereocalibrates(reference_doc, tm
     from rig_helpers import opencv_pair_observations
 
     obs = opencv_pair_observations("opencv")
-    O = [o.view.object_points_m.astype(np.float32) for o in obs if o.camera == 0]
+    obj_m = [o.view.object_points_m.astype(np.float32) for o in obs if o.camera == 0]
     L = [o.view.image_points_px.astype(np.float32) for o in obs if o.camera == 0]
     Rt = [o.view.image_points_px.astype(np.float32) for o in obs if o.camera == 1]
     fs = _read_cv(_file(reference_doc, "opencv")[0], tmp_path)
     M1, D1, M2, D2 = (fs.getNode(k).mat() for k in ("M1", "D1", "M2", "D2"))
-    *_x, E, F = cv2.stereoCalibrate(O, L, Rt, M1, D1, M2, D2, (640, 480), flags=cv2.CALIB_FIX_INTRINSIC,
+    *_x, E, F = cv2.stereoCalibrate(obj_m, L, Rt, M1, D1, M2, D2, (640, 480), flags=cv2.CALIB_FIX_INTRINSIC,
                                    criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12))
     assert np.abs(fs.getNode("E").mat() - E).max() < 1e-7
     assert np.abs(fs.getNode("F").mat() - F).max() < 1e-6 * np.abs(F).max()
