@@ -17,6 +17,8 @@ import json
 import os
 import subprocess
 
+import re
+
 import numpy as np
 import pytest
 import yaml
@@ -167,6 +169,15 @@ def test_orbslam3_stereo_settings_as_settings_cc_reads_them(doc, tmp_path):
     # ORB-SLAM3 keeps every number in float32 (~6e-8 relative): its round trip holds to its own precision
     assert err < 1e-3, err
     print(f"ORB-SLAM3 round trip: {err:.2g} px (float32 storage)")
+    # what the file holds, read in double: the convention itself round-trips exactly
+    T64 = np.array([float(x) for x in re.search(r"Stereo\.T_c1_c2:.*?data:\s*\[([^\]]*)\]", text, re.S)[1].split(",")])
+    R64 = T64.reshape(4, 4)[:3, :3].T
+    K2d = [[fs.getNode("Camera2.fx").real(), 0, fs.getNode("Camera2.cx").real()],
+           [0, fs.getNode("Camera2.fy").real(), fs.getNode("Camera2.cy").real()], [0, 0, 1]]
+    D2d = [fs.getNode(f"Camera2.{k}").real() for k in ("k1", "k2", "p1", "p2")]
+    exact = _cv_project(p0 @ R64.T - R64 @ T64.reshape(4, 4)[:3, 3], K2d, D2d)
+    err64 = np.abs(exact - load_rig(doc).project("cam1", p0)).max()
+    assert err64 < 1e-9, err64
     # the baseline ORB-SLAM3 computes (|t| of T_c1_c2) and its close-point threshold b * ThDepth
     b = float(np.linalg.norm(Tlr[:3, 3]))
     assert abs(b - doc["rig"]["baselines"][0]["baseline_m"]) < 1e-8

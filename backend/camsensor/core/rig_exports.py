@@ -260,7 +260,9 @@ def orbslam3_stereo(doc: dict, a: int, b: int, fps: int = 30,
         "# Stereo.T_c1_c2 maps points in camera 2's frame into camera 1's (camsensor's "
         f"T_{rig['cameras'][a]['name']}_{rig['cameras'][b]['name']}); ORB-SLAM3 rectifies with it (stereoRectify)",
         "Stereo.T_c1_c2: !!opencv-matrix", "   rows: 4", "   cols: 4", "   dt: f",
-        f"   data: {_nums(_float32(v) for row in T_ab for v in row)}",
+        # every digit of the double: ORB-SLAM3 rounds it to float32 as it reads (dt: f, at<float>), and a
+        # reader in double gets the exact transform
+        f"   data: {_nums(T_ab[i][j] for i in range(4) for j in range(4))}",
         f"# Stereo.ThDepth counts baselines (Tracking: close points are nearer than b * ThDepth): "
         f"{th_depth_baselines:g} x {baseline:.4g} m = {th_m:.3g} m" + _depth_note(rig, a, b, th_m),
         f"Stereo.ThDepth: {_num(th_depth_baselines)}"]
@@ -269,13 +271,6 @@ def orbslam3_stereo(doc: dict, a: int, b: int, fps: int = 30,
             f"Camera2 = {rig['cameras'][b]['name']}")
     text = "%YAML:1.0\n" + _rig_header(doc, rig, what) + _after_header(text)
     return text, warnings
-
-
-def _float32(x: float) -> float:
-    """x rounded to float32 (what cv::FileStorage stores for dt: f), written with repr: exact."""
-    import struct
-
-    return struct.unpack("f", struct.pack("f", float(x)))[0]
 
 
 def _depth_note(rig: dict, a: int, b: int, z_m: float) -> str:
