@@ -134,7 +134,7 @@ def test_wrong_grid_size_explains_every_image(left_session, tmp_path):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     last = proc.stderr.strip().splitlines()[-1]
     # a 9x6 board asked for as 8x6 must never be taken for a part of itself
-    assert last.startswith("camsensor: error: only 0 usable image(s) (need at least 3): 11 x board found but "
+    assert last.startswith("camsensor: error: only 0 usable images (need at least 3): 11 x board found but "
                            "with a different grid: it has about 9x6 inner corners, not 8x6"), last
 
 
@@ -233,3 +233,21 @@ def test_fast_exit_only_when_nothing_watches():
             sys.setprofile(None)
     finally:
         sys.settrace(previous)
+
+
+def test_quiet_run_ends_with_the_images_not_used_the_verdict_and_the_next_step(tmp_path):
+    doc = _corners_doc()
+    doc["images"].append({"name": "few.png", "session": "60-90cm", "corners_px": doc["images"][0]["corners_px"][:3],
+                          "ids": [0, 1, 2]})
+    corners = tmp_path / "corners.json"
+    corners.write_text(json.dumps(doc))
+    proc = camsensor("analyze", "--corners", corners, "--model", "paper", "--out", tmp_path / "m.json", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""   # --quiet: no progress
+    model = json.loads((tmp_path / "m.json").read_text())
+    tail = proc.stdout.rstrip("\n").splitlines()[-4:]
+    # the rejected image by name with its kind in core/failure_kinds.py's words, then the verdict and the step
+    assert tail[0] == "1 image not used:"
+    assert tail[1].startswith("  few.png: too few corners: only 3 corners given")
+    assert tail[2] == f"verdict: {model['trust']['verdict'].upper()}"
+    assert tail[3] == f"next step: {model['trust']['next_step']}" and len(tail[3]) > len("next step: ") + 10

@@ -19,7 +19,16 @@ export function sig(x, digits = 3) {
 
 export function rangeCm(range) {
   if (!range) return "untagged";
-  return `${+range[0].toFixed(1)}–${+range[1].toFixed(1)} cm`;
+  return span(+range[0].toFixed(1), +range[1].toFixed(1), " cm");
+}
+
+/** "1 image", "2 images" (nouns with a plain -s plural). */
+export const plural = (n, noun) => `${n} ${noun}${n === 1 ? "" : "s"}`;
+
+/** "63–71 cm", or "63 cm" when both ends print the same: a range is printed once when equal. */
+export function span(lo, hi, unit = "") {
+  const a = String(lo), b = String(hi);
+  return a === b ? `${a}${unit}` : `${a}–${b}${unit}`;
 }
 
 export function when(utc) {

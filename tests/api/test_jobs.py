@@ -99,7 +99,7 @@ def test_analysis_without_a_usable_image_fails_with_the_reason(client, demo):
     analysis = client.post(f"/api/projects/{project['id']}/analyses", json={}).json()
     done = wait_for(client, analysis["id"])
     assert done["state"] == "failed"
-    assert done["message"].startswith("only 0 usable image(s) (need at least 3): 3 x ")
+    assert done["message"].startswith("only 0 usable images (need at least 3): 3 x ")
     assert client.get(f"/api/analyses/{analysis['id']}/result").json() == {
         "detail": f"analysis {analysis['id']} has no result: it failed: {done['message']}"}
     images = client.get(f"/api/sessions/{session['id']}/images").json()

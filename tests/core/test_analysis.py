@@ -95,7 +95,7 @@ def test_too_few_usable_images_is_a_clear_error():
     _, sessions, images = synthetic_inputs(n_per_band=1)
     lost = Detection("bad.png", False, "no chessboard of 9x6 inner corners found", (640, 480),
                      np.zeros((0, 2)), np.zeros(0, dtype=int), None, None)
-    with pytest.raises(ValueError, match=r"only 2 usable image\(s\) \(need at least 3\): 1 x no chessboard"):
+    with pytest.raises(ValueError, match=r"only 2 usable images \(need at least 3\): 1 x no chessboard"):
         run_analysis(DEMO_BOARD, sessions, images[:2] + [ImageInput("bad.png", "60-90cm", lost)])
 
 

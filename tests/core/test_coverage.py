@@ -79,3 +79,37 @@ def test_range_clusters_split_at_gaps_and_edges():
     assert len(C.range_clusters(np.linspace(0.6, 1.5, 36))) == 1   # evenly spread: no gap to split at
     assert [g["indices"] for g in C.split_by_edges(d, [0.8, 1.2])] == [[0, 1, 2, 5], [3, 4], [6, 7]]
     assert C.band_cm(0.52, 0.63) == (50.0, 65.0)
+
+
+def test_calibrated_distances_are_the_analysis_ranges():
+    # Oracle: the synthetic generator's true median corner range. With the calibrated camera (its
+    # distortion included, k1 = -0.37 on the paper's camera) a split and the tag check after the
+    # analysis measure the same distance; the pinhole-only distance is off by a few percent.
+    cam = default_camera("paper")
+    views = _views(cam, (0.6, 0.9), 6, 5) + _views(cam, (1.2, 1.5), 6, 6)
+    session = {"id": 1, "label": "mixed", "range_cm": None, "board": BOARD.to_dict()}
+    items = [{"session": session, "image_id": i, "name": f"im{i}", "size_px": list(cam.image_size_px),
+              "detection": {"found": True, "ids": ids.tolist(), "corners_px": px.tolist(), "image_size_px": list(cam.image_size_px)}}
+             for i, (px, ids, _T, _r) in enumerate(views)]
+    truth = [float(np.median(np.linalg.norm(project_corners(cam, BOARD, T)[2], axis=1))) for _px, _ids, T, _r in views]
+    calibrated = C.coverage_report(items, {"analysis_id": 7, **cam.to_dict()})
+    assert "calibrated camera of analysis #7" in calibrated["distance_basis"]["text"]
+    got = [r["distance_m"] for r in calibrated["sessions"][0]["images"]]
+    assert max(abs(g - t) / t for g, t in zip(got, truth)) < 1e-3
+    pinhole = C.coverage_report(items, {"analysis_id": 7, "fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy})
+    off = [abs(r["distance_m"] - t) / t for r, t in zip(pinhole["sessions"][0]["images"], truth)]
+    assert max(off) > 5e-3   # distortion ignored: measurably worse, so the test above can fail
+
+
+def test_one_tag_margin_for_the_session_page_and_the_analysis():
+    from camsensor.core.analysis import SessionInput
+    from camsensor.core.quality_warnings import tag_mismatch_warnings
+
+    # 10% of each edge's distance: a 60-90 cm tag allows 54-99 cm
+    assert C.tag_limits_m((0.6, 0.9)) == pytest.approx((0.54, 0.99))
+    d = np.array([0.539, 0.541, 0.989, 0.991])
+    assert C.outside_tag(d, (0.6, 0.9)).tolist() == [True, False, False, True]
+    warned = tag_mismatch_warnings([SessionInput("60-90cm", (0.6, 0.9))], np.zeros(4, int), list("abcd"), d)
+    assert len(warned) == 1 and "2 of 4 images have" in warned[0].message and "(which allows 54-99 cm; a, d)" in warned[0].message
+    assert C.span_m(0.631, 0.634) == "0.63 m" and C.span_m(0.63, 0.71) == "0.63-0.71 m"
+    assert C.count(1, "image") == "1 image" and C.count(2, "image") == "2 images"

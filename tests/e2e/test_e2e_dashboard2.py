@@ -240,6 +240,6 @@ def test_project_form_options_and_coverage(page, server, shot):
     # coverage: three sessions with four bars each and a suggestion list or an all-good line
     expect(page.locator("#coverage-box .cov-card")).to_have_count(3)
     expect(page.locator("#coverage-box .cov-bar")).to_have_count(12)
-    assert "distances use the camera of analysis" in page.text_content("#distance-basis")
+    assert "distances use the calibrated camera of analysis" in page.text_content("#distance-basis")
     page.locator("#s-coverage").scroll_into_view_if_needed()
     shot(page, "project-coverage")

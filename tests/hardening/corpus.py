@@ -85,12 +85,12 @@ CASES = [
          "the same per-image reason"),
     Case("wrong_grid", "9x6 images in a session declared 8x6",
          "detection not_found 'no chessboard of 8x6 inner corners found, though chessboard squares are visible: "
-         "check the board size (...)'; the analysis fails 'only 0 usable image(s) (need at least 3): ...'",
+         "check the board size (...)'; the analysis fails 'only 0 usable images (need at least 3): ...'",
          "the same; exit 2"),
     Case("blurred", "a board blurred with a 12 px Gaussian", f"detection not_found '{NO_BOARD}'",
          "the same per-image reason"),
     Case("too_few_usable", "2 usable images and 1 blank one",
-         "analysis failed 'only 2 usable image(s) (need at least 3): ...'", "exit 2, the same message"),
+         "analysis failed 'only 2 usable images (need at least 3): ...'", "exit 2, the same message"),
     Case("too_few_included", "2 images in the project", "POST analyses: 409 'only 2 image(s) are included "
          "(need at least 3): ...'", "not applicable"),
     Case("one_pose", "4 images of the board at one pose (different noise)",

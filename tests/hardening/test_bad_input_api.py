@@ -292,7 +292,7 @@ def test_fewer_than_three_usable_images_fail_with_the_reason(analysed):
     done, results = analysed
     status = done["too_few_usable"]
     assert status["state"] == "failed"
-    assert status["message"] == ("only 2 usable image(s) (need at least 3): 1 x " + corpus.NO_BOARD
+    assert status["message"] == ("only 2 usable images (need at least 3): 1 x " + corpus.NO_BOARD
                                  + ". Add images that show the whole board from several angles.")
     assert results["too_few_usable"] == {"detail": f"analysis {status['id']} has no result: it failed: "
                                                    f"{status['message']}"}
@@ -308,7 +308,7 @@ def test_wrong_grid_size_fails_and_says_why(analysed):
     done, _ = analysed
     status = done["wrong_grid"]
     assert status["state"] == "failed"
-    assert status["message"].startswith("only 0 usable image(s) (need at least 3): 3 x no chessboard of 8x6 inner "
+    assert status["message"].startswith("only 0 usable images (need at least 3): 3 x no chessboard of 8x6 inner "
                                         "corners found, though chessboard squares are visible"), status["message"]
 
 

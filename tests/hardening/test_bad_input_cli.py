@@ -109,7 +109,7 @@ def test_runs_that_cannot_work_end_with_one_line_and_exit_2(tmp_path):
         "one_pose": (["--board", BOARD, "--session", f"60-90cm={one_pose}"],
                      "all images show the board at the same pose; move or tilt the board between shots"),
         "too_few_usable": (["--board", BOARD, "--session", f"60-90cm={few}"],
-                           f"only 2 usable image(s) (need at least 3): 1 x {NO_BOARD}. Add images that show the "
+                           f"only 2 usable images (need at least 3): 1 x {NO_BOARD}. Add images that show the "
                            "whole board from several angles."),
         "wrong_grid": (["--board", "chessboard:8x6:20", "--session", f"60-90cm={good}"], None),
         "range_negative": (["--board", BOARD, f"--session=-10-5cm={good}"],
@@ -136,7 +136,7 @@ def test_runs_that_cannot_work_end_with_one_line_and_exit_2(tmp_path):
         last = err.strip().splitlines()[-1]
         expected = runs[case][1]
         if expected is None:   # wrong grid: the reason per image, summed up
-            assert last.startswith("camsensor: error: only 0 usable image(s) (need at least 3): 4 x no chessboard "
+            assert last.startswith("camsensor: error: only 0 usable images (need at least 3): 4 x no chessboard "
                                    "of 8x6 inner corners found, though chessboard squares are visible"), last
         else:
             assert last == f"camsensor: error: {expected}", case

@@ -153,6 +153,9 @@ class DetectionStatus(BaseModel):
     reason: str | None
     n_corners: int
     detector: str | None
+    kind: str | None = Field(None, description="a failed detection's kind (core/failure_kinds.py): no_board, "
+                             "board_unusable, unreadable, too_large, duplicate, other")
+    phrase: str | None = Field(None, description="that kind in words, the same everywhere (e.g. \"no board found\")")
 
 
 class Image(BaseModel):
@@ -184,6 +187,7 @@ class UploadItem(BaseModel):
     status: Literal["stored", "duplicate", "rejected"]
     reason: str | None
     message: str
+    phrase: str | None = Field(None, description="a rejected file's kind of failure in words (core/failure_kinds.py)")
     image_id: int | None
     also_in: list[dict] = Field(default_factory=list, description="the same photo in other sessions of the "
                                 "project: image_id, session_id, session, name, excluded, counts (the copy the "

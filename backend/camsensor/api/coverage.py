@@ -39,8 +39,10 @@ def session_coverage(session_id: int, conn: Conn):
 
 @router.post("/sessions/{session_id}/split", status_code=201)
 def split_session(session_id: int, body: SplitBody, conn: Conn):
-    """Split an untagged session into range-tagged sessions by each image's measured distance. Images
-    without a distance (no board found, detection pending) stay in the session. Answers the new sessions."""
+    """Split an untagged session into range-tagged sessions by each image's measured distance (with
+    the latest calibration's camera, distortion included, when the project has one). Images without
+    a distance (no board found, detection pending) stay in the session. Answers the new sessions,
+    how many images stayed and the distance basis used."""
     session = repo.get_session(conn, session_id)
     organize.check_untagged(session)
     report = _report(conn, session["project_id"], session_id)
@@ -51,7 +53,7 @@ def split_session(session_id: int, body: SplitBody, conn: Conn):
     dist = [r["distance_m"] for r in rows]
     if body.edges_cm is not None:
         if not body.edges_cm or any(not (e > 0) for e in body.edges_cm):
-            raise InvalidInput("edges_cm: give one or more positive distances in cm, e.g. [90, 120]")
+            raise InvalidInput("the distances to split at must be one or more positive numbers of cm, e.g. 90, 120")
         groups = split_by_edges(dist, [e / 100 for e in body.edges_cm])
     else:
         groups = next(s["clusters"] for s in report["sessions"])
@@ -69,7 +71,7 @@ def split_session(session_id: int, body: SplitBody, conn: Conn):
         planned.append({"label": label, "range_cm": [lo, hi],
                         "image_ids": [rows[i]["image_id"] for i in g["indices"]]})
     return {"sessions": organize.split_session(conn, session_id, planned), "kept": len(report["sessions"][0]["images"])
-            - sum(len(p["image_ids"]) for p in planned)}
+            - sum(len(p["image_ids"]) for p in planned), "distance_basis": report["distance_basis"]}
 
 
 @router.get("/projects/{project_id}/duplicates")

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from .. import __version__
+from ..core.failure_kinds import PHRASES, failure_text   # numpy-free, as the next line
 from ..core.export_formats import FORMATS   # numpy-free: the parser (--help, --version) stays light
 from ..core.sensor_model_schema import CAMERA_DISTORTION, RANGE_FORM_EXPRESSIONS
 from . import forked
@@ -184,10 +185,6 @@ def cmd_analyze(args) -> int:
     finally:
         gc.enable()
     log.line(f"analysis took {time.monotonic() - started:.1f} s")
-    for row in result.get("images", []):   # left out after detection (e.g. another resolution): say why
-        if not row.get("used") and row.get("reason") and any(
-                img.name == row["name"] and img.detection.found for img in images):
-            log.line(f"  {row['name']}: {row['reason']}")
 
     if args.out:
         _suffix, text = export_model(result["sensor_model"], args.format, camera_name=args.camera_name, fps=args.fps)
@@ -201,7 +198,24 @@ def cmd_analyze(args) -> int:
     print(format_summary(result))
     written = [p for p in (args.out, args.result, args.report) if p]
     print(f"\nwrote {', '.join(written)}")
+    print("\n".join(closing_lines(result)))
     return 0
+
+
+def closing_lines(result: dict) -> list[str]:
+    """The end of `analyze`, printed even with --quiet: the images not used with their reasons
+    (in core/failure_kinds.py's words), the verdict and the one best next step."""
+    out = [""]
+    unused = [r for r in result.get("images", []) if not r.get("used")]
+    if unused:
+        out.append(f"{len(unused)} image{'s' if len(unused) != 1 else ''} not used:")
+        out += [f"  {r['name']}: {PHRASES['excluded'] if r.get('excluded') else failure_text(r.get('reason'))}"
+                for r in unused]
+    trust = result["sensor_model"].get("trust") or {}
+    if trust:
+        out.append(f"verdict: {trust['verdict'].upper()}")
+        out.append(f"next step: {trust.get('next_step', '')}")
+    return out
 
 
 def _input_files(args) -> dict[str, list[str]]:
@@ -268,7 +282,7 @@ def _inputs_from_images(session_args, board, detector, workers, log, dask=None, 
 
     def on_image(done, total, det):
         if not det.found:
-            log.line(f"  {det.name}: {det.reason}")
+            log.line(f"  {det.name}: {failure_text(det.reason)}")
         log.fraction("detect", done / total)
 
     if dask:

@@ -18,6 +18,7 @@ from .special import gammaincinv   # chi2.ppf(q, dof) = 2 gammaincinv(dof / 2, q
 from .board import BoardSpec
 from .calibration import View, calibrate
 from .detection import Detection
+from .failure_kinds import PHRASES, failure_phrase
 from .group_stats import group_statistics
 from .normality import henze_zirkler_test
 from .image_bootstrap import GROUP_CI95_KIND, ImageSums, resample_counts, studentized_group_ci95
@@ -443,6 +444,8 @@ def _select_images(images: list[ImageInput], options: AnalysisOptions):
         else:
             row["used"] = True
             used.append(img)
+        if not row["used"]:
+            row["phrase"] = PHRASES["excluded"] if row["excluded"] else failure_phrase(row["reason"])
         rows.append(row)
     return rows, used
 
@@ -450,7 +453,7 @@ def _select_images(images: list[ImageInput], options: AnalysisOptions):
 def _too_few_images_message(rows, n_used: int) -> str:
     reasons = Counter(r["reason"] for r in rows if not r["used"] and r["reason"])
     detail = "; ".join(f"{count} x {reason}" for reason, count in reasons.most_common(3))
-    return (f"only {n_used} usable image(s) (need at least {MIN_IMAGES})"
+    return (f"only {n_used} usable image{'' if n_used == 1 else 's'} (need at least {MIN_IMAGES})"
             + (f": {detail}" if detail else "") + ". Add images that show the whole board from several angles.")
 
 

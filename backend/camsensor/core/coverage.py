@@ -5,8 +5,10 @@
 - `occupancy`: a 2-D histogram of corner positions over the imager;
 - `estimate_focal_px`: a focal length from the boards' homographies (Zhang's two constraints per
   view, principal point at the image centre, square pixels), used before any calibration exists;
-- `board_pose`: the board's pose from its homography and a pinhole K (distortion ignored), and
-  from it the measured board distance of each image;
+- `board_pose`: the board's pose from its homography and a pinhole K, and from it the measured
+  board distance of each image (with a calibration: from the undistorted corners, so the distances
+  are the ones the analysis measures);
+- `outside_tag`: the one rule for "this image's distance does not fit its session's range tag";
 - `range_clusters`: images grouped by measured distance (gaps), for tag suggestions and splits;
 - `suggestions`: plain sentences about what to shoot next.
 """
@@ -23,6 +25,10 @@ BAR_GOOD = 0.6          # below this fraction of a full bar, a suggestion says w
 THIN_CELL = 0.25        # a third of the imager is thin when it holds < THIN_CELL x its fair share
 THIRDS_U = ("left third", "middle third (left to right)", "right third")
 THIRDS_V = ("top third", "middle third (top to bottom)", "bottom third")
+# A board distance fits its session's tag when it lies within the band widened by TAG_MARGIN of
+# each edge's own distance (60-90 cm: 54-99 cm): distances measured before any calibration are
+# good to about 10%, and a wrong tag is off by a whole band.
+TAG_MARGIN = 0.1
 
 
 def _outer_quad(corners: np.ndarray, ids: np.ndarray, cols: int) -> np.ndarray:
@@ -157,6 +163,38 @@ def mean_corner_range_m(T: np.ndarray, board_pts_m: np.ndarray) -> float:
     return float(np.linalg.norm(cam, axis=1).mean())
 
 
+def median_corner_range_m(T: np.ndarray, board_pts_m: np.ndarray) -> float:
+    """The median distance camera centre - corner: an image's board distance, as the tag check
+    after an analysis takes it (quality_warnings.tag_mismatch_warnings)."""
+    cam = (T[:3, :3] @ board_pts_m.T).T + T[:3, 3]
+    return float(np.median(np.linalg.norm(cam, axis=1)))
+
+
+def tag_limits_m(band_m) -> tuple[float, float]:
+    """The distances (m) an image of a session tagged band_m = (lo, hi) may lie at (TAG_MARGIN)."""
+    lo, hi = band_m
+    return lo * (1 - TAG_MARGIN), hi * (1 + TAG_MARGIN)
+
+
+def outside_tag(distance_m, band_m) -> np.ndarray:
+    """Which of the board distances (m) do not fit the range tag band_m = (lo, hi) in m."""
+    lo, hi = tag_limits_m(band_m)
+    d = np.asarray(distance_m, dtype=float)
+    return (d < lo) | (d > hi)
+
+
+def _calibrated_pose(camera, board_pts_m: np.ndarray, px: np.ndarray) -> np.ndarray | None:
+    """The board pose from corners undistorted with the calibrated camera (a Camera)."""
+    from .projection_uncertainty import unproject
+
+    xy = unproject(camera, px)[:, :2]
+    ok = np.all(np.isfinite(xy), axis=1)
+    if ok.sum() < 4:
+        return None
+    H = homography(board_pts_m[ok, :2], xy[ok])
+    return None if H is None else board_pose(H, np.eye(3))
+
+
 def camera_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
 
@@ -206,6 +244,17 @@ def band_cm(lo_m: float, hi_m: float, step_cm: float = 5.0) -> tuple[float, floa
 
 
 # --- words -------------------------------------------------------------------------------
+
+def count(n: int, noun: str) -> str:
+    """1 image, 2 images."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
+def span_m(lo_m: float, hi_m: float) -> str:
+    """0.63-0.71 m, or 0.63 m when both ends print the same."""
+    lo, hi = f"{lo_m:.2f}", f"{hi_m:.2f}"
+    return f"{lo} m" if lo == hi else f"{lo}-{hi} m"
+
 
 def thin_thirds(occ: dict) -> list[str]:
     """The thirds of the imager (left/middle/right, top/middle/bottom) holding fewer than THIN_CELL
@@ -294,13 +343,19 @@ def coverage_report(items: list[dict], camera: dict | None) -> dict:
             pts = board.object_points_m(ids)
             H = homography(pts[:, :2], px)
             if H is not None:
-                views.append((row, H, pts, tuple(size)))
+                views.append((row, H, pts, tuple(size), px))
     sizes = {v[3] for v in views}
     basis = None
+    calibrated = None
     if camera:
+        from .camera import Camera
+
         K = camera_matrix(camera["fx"], camera["fy"], camera["cx"], camera["cy"])
+        if camera.get("model") and camera.get("image_size_px"):
+            calibrated = Camera.from_dict(camera)
         basis = {"source": "calibration", "analysis_id": camera.get("analysis_id"), "f_px": camera["fx"],
-                 "text": f"distances use the camera of analysis #{camera.get('analysis_id')}"}
+                 "text": f"distances use the calibrated camera of analysis #{camera.get('analysis_id')} "
+                         f"(its distortion included{'' if calibrated else ': not stored, so ignored'})"}
     elif len(sizes) == 1 and views:
         size = next(iter(sizes))
         f = estimate_focal_px([v[1] for v in views], size)
@@ -314,8 +369,10 @@ def coverage_report(items: list[dict], camera: dict | None) -> dict:
         basis = {"source": None, "f_px": None,
                  "text": "no distances yet: they need a calibration or tilted board views to estimate the focal length"}
     else:
-        for row, H, pts, _ in views:
-            row["distance_m"] = mean_corner_range_m(board_pose(H, K), pts)
+        for row, H, pts, size, px in views:
+            same_camera = calibrated is not None and tuple(calibrated.image_size_px) == size
+            T = _calibrated_pose(calibrated, pts, px) if same_camera else None
+            row["distance_m"] = median_corner_range_m(T if T is not None else board_pose(H, K), pts)
     out = []
     for entry in sessions.values():
         metrics = [r["metrics"] for r in entry["images"] if r["metrics"]]
@@ -328,16 +385,18 @@ def coverage_report(items: list[dict], camera: dict | None) -> dict:
             idx = [dist[k][0] for k in c["indices"]]
             clusters.append({"lo_m": c["lo_m"], "hi_m": c["hi_m"], "band_cm": list(band_cm(c["lo_m"], c["hi_m"])),
                              "image_ids": [entry["images"][i]["image_id"] for i in idx],
-                             "text": f"{len(idx)} image{'s' if len(idx) != 1 else ''} lie at "
-                                     f"{c['lo_m']:.2f}-{c['hi_m']:.2f} m"})
+                             "text": f"{count(len(idx), 'image')} {'lies' if len(idx) == 1 else 'lie'} at "
+                                     f"{span_m(c['lo_m'], c['hi_m'])}"})
         tag_note = None
         if entry["range_cm"] and dist:
-            lo, hi = entry["range_cm"][0] / 100, entry["range_cm"][1] / 100
-            outside = [d for _, d in dist if d < lo - 0.1 * (hi - lo) or d > hi + 0.1 * (hi - lo)]
+            band_m = (entry["range_cm"][0] / 100, entry["range_cm"][1] / 100)
+            outside = [d for (_, d), off in zip(dist, outside_tag([d for _, d in dist], band_m)) if off]
             if outside:
-                tag_note = (f"{len(outside)} of {len(dist)} images were measured outside the tag "
-                            f"{entry['range_cm'][0]:g}-{entry['range_cm'][1]:g} cm "
-                            f"({min(outside):.2f}-{max(outside):.2f} m): check the tag or the board size")
+                lo, hi = tag_limits_m(band_m)
+                tag_note = (f"{count(len(outside), 'image')} of {len(dist)} measured outside the tag "
+                            f"{entry['range_cm'][0]:g}-{entry['range_cm'][1]:g} cm (which allows "
+                            f"{lo * 100:.0f}-{hi * 100:.0f} cm), at {span_m(min(outside), max(outside))}: "
+                            "check the tag or the board size")
         out.append({"session_id": entry["session_id"], "label": entry["label"], "range_cm": entry["range_cm"],
                     "n_images": len(entry["images"]), "n_found": len(metrics), "bars": bars, "occupancy": occ,
                     "suggestions": suggestions(_where(entry["range_cm"]), bars, occ, len(metrics)) if metrics else [],

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from .camera import Camera
+from .coverage import outside_tag, tag_limits_m
 from .projection_uncertainty import unproject
 from .validation import CHI2_P, IMAGE_CHI2_RATIO, SMOOTH_CHI2_RATIO
 from .verdict import Finding
@@ -30,7 +31,6 @@ RMS_REFERENCE_DIAGONAL_PX = math.hypot(1920, 1080)
 # (several noise sigmas) is fitted noise or extrapolation beyond the board's coverage.
 DISTORTION_REL_STD = 1.0 / 3.0
 DISTORTION_EFFECT_PX = 1.0
-TAG_TOLERANCE = 0.1   # of the band width, on either side
 
 
 def convergence_warnings(calibration) -> list[Finding]:
@@ -130,9 +130,10 @@ def distortion_warnings(camera: Camera, params_std: dict, corner_uncertainty_px:
 
 
 def tag_mismatch_warnings(sessions, session_of_view: np.ndarray, image_names: list[str],
-                          image_range_m: np.ndarray, tolerance: float = TAG_TOLERANCE) -> list[Finding]:
+                          image_range_m: np.ndarray) -> list[Finding]:
     """Per image, by its board distance (median corner range), not per corner: a tilted board
     spans a range of distances, and its far corners leaving the band is no sign of a wrong tag.
+    The margin is coverage.TAG_MARGIN, the one the session page's distance check uses.
 
     sessions: SessionInput list (label, range_m); session_of_view (V,) index into it;
     image_range_m (V,) each used image's board distance.
@@ -146,17 +147,18 @@ def tag_mismatch_warnings(sessions, session_of_view: np.ndarray, image_names: li
         if not members.size:
             continue
         lo, hi = session.range_m
-        slack = tolerance * (hi - lo)
-        r = image_range_m[members]
-        outside = members[(r < lo - slack) | (r > hi + slack)]
+        outside = members[outside_tag(image_range_m[members], session.range_m)]
         if not outside.size:
             continue
         ro = image_range_m[outside]
+        a, b = tag_limits_m(session.range_m)
+        where = f"{ro.min() * 100:.0f} cm" if f"{ro.min() * 100:.0f}" == f"{ro.max() * 100:.0f}" else f"{ro.min() * 100:.0f}-{ro.max() * 100:.0f} cm"
         names = ", ".join(image_names[i] for i in outside[:5]) + (" ..." if outside.size > 5 else "")
         out.append(Finding("tag_mismatch", "caution",
-                           f"session {session.label}: {outside.size} of {members.size} images have the board at "
-                           f"{ro.min() * 100:.0f}-{ro.max() * 100:.0f} cm (median corner range), outside its tag "
-                           f"{lo * 100:.0f}-{hi * 100:.0f} cm ({names})",
+                           f"session {session.label}: {outside.size} of {members.size} image{'s' if members.size != 1 else ''} "
+                           f"{'has' if outside.size == 1 else 'have'} the board at "
+                           f"{where} (median corner range), outside its tag {lo * 100:.0f}-{hi * 100:.0f} cm "
+                           f"(which allows {a * 100:.0f}-{b * 100:.0f} cm; {names})",
                            "check the tag, the board's square size, or move those images to the right session",
                            rank=1))
     return out

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import PurePosixPath
 
 from ..core import image_probe, text_policy
+from ..core.failure_kinds import failure_phrase
 from ..core.image_probe import limit_mb, mb_text
 from . import repo
 from .files import CHUNK_BYTES, ImageFiles, TempFile
@@ -56,6 +57,7 @@ class UploadLimits:
 
 def upload_item(name: str, status: str, reason: str | None = None, image_id: int | None = None) -> dict:
     return {"name": name, "status": status, "reason": reason, "image_id": image_id,
+            "phrase": failure_phrase(reason) if status == "rejected" else None,
             "message": status if reason is None else f"{status}: {reason}"}
 
 

@@ -33,7 +33,8 @@ def project_detections(conn, project_id: int, session_id: int | None = None) -> 
 
 
 def latest_camera(conn, project_id: int) -> dict | None:
-    """The camera of the project's latest succeeded analysis: {analysis_id, fx, fy, cx, cy, image_size_px}."""
+    """The camera of the project's latest succeeded analysis: {analysis_id, model, fx, fy, cx, cy,
+    image_size_px, distortion} (Camera.to_dict's fields)."""
     row = conn.execute(
         "SELECT a.id, json_extract(r.result_json, '$.sensor_model.camera') AS cam FROM analyses a "
         "JOIN analysis_results r ON r.analysis_id = a.id WHERE a.project_id = ? AND a.state = 'succeeded' "
@@ -42,7 +43,7 @@ def latest_camera(conn, project_id: int) -> dict | None:
         return None
     cam = json.loads(row["cam"])
     return {"analysis_id": row["id"], **{k: cam[k] for k in ("fx", "fy", "cx", "cy")},
-            "image_size_px": cam.get("image_size_px")}
+            "model": cam.get("model"), "image_size_px": cam.get("image_size_px"), "distortion": cam.get("distortion") or {}}
 
 
 def duplicate_copies(conn, project_id: int) -> dict[int, list[dict]]:

@@ -13,6 +13,7 @@ from collections import Counter
 from pathlib import PurePosixPath
 
 from ..core.board import BoardSpec
+from ..core.failure_kinds import PHRASES, failure_kind
 from ..core.text_policy import name_key
 from . import job_state
 from .db import transaction, utc_now
@@ -195,6 +196,9 @@ def _image_dict(row, detection_row=None) -> dict:
         detection = {"status": "found" if detection_row["found"] else "not_found",
                      "reason": detection_row["reason"], "n_corners": detection_row["n_corners"],
                      "detector": detection_row["detector"]}
+        if not detection_row["found"]:
+            kind = failure_kind(detection_row["reason"])
+            detection |= {"kind": kind, "phrase": PHRASES[kind]}
     return {"id": row["id"], "session_id": row["session_id"], "name": row["name"], "format": row["format"],
             "width_px": row["width_px"], "height_px": row["height_px"], "size_bytes": row["size_bytes"],
             "sha256": row["sha256"], "excluded": bool(row["excluded"]), "created_utc": row["created_utc"],

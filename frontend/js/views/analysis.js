@@ -116,19 +116,24 @@ export function verdictBlock(doc, id = "verdict") {
     h("p", { class: "next-step" }, h("strong", {}, "Next step: "), v.nextStep));
 }
 
-/** The RMS on the one scale the checks use (trust.noise_level: good, fair up to the RMS limit, high). */
-function rmsHint(cal, res, sizePx, truth) {
-  const level = res.trust?.noise_level;
-  if (!level || truth?.rendered) return judgeSigma(cal.rms_px, sizePx, { rendered: !!truth?.rendered });
-  const [lo, hi] = level.good_px;
-  const words = { good: "is good", fair: "is usable, above what good corners reach", high: "is high" }[level.level];
-  return { level: level.level, text: `${fmt(cal.rms_px)} px ${words}: good corners reach about ${lo.toFixed(2)}–${hi.toFixed(2)} px at ${sizePx[0]}×${sizePx[1]}, and the checks warn above ${level.limit_px.toFixed(2)} px.` };
+/**
+ * A noise figure in px (the RMS, a group's σ) judged on the one scale the verdict uses (the model's
+ * trust.noise_level: good up to what good corners reach, fair up to the RMS limit, high above).
+ * Results from before that scale, and rendered data, keep the older resolution-scaled hint.
+ */
+function noiseHint(valuePx, res, sizePx, truth) {
+  const scale = res.trust?.noise_level;
+  if (!scale || truth?.rendered) return judgeSigma(valuePx, sizePx, { rendered: !!truth?.rendered });
+  const [lo, hi] = scale.good_px;
+  const level = valuePx <= hi ? "good" : valuePx <= scale.limit_px ? "fair" : "high";
+  const words = { good: "is good", fair: "is usable, above what good corners reach", high: "is high" }[level];
+  return { level, text: `${fmt(valuePx)} px ${words}: good corners reach about ${lo.toFixed(2)}–${hi.toFixed(2)} px at ${sizePx[0]}×${sizePx[1]}, and the checks warn above ${scale.limit_px.toFixed(2)} px.` };
 }
 
 function summarySection(res, sizePx, truth) {
   const cal = res.sensor_model.calibration;
   const cam = res.sensor_model.camera;
-  const judged = rmsHint(cal, res, sizePx, truth);
+  const judged = noiseHint(cal.rms_px, res, sizePx, truth);
   const rejected = res.images.filter((r) => !r.used);
   const stat = (label, value, sub) => h("div", { class: "stat" }, h("div", { class: "stat-label" }, label), h("div", { class: "stat-value" }, value), sub ? h("div", { class: "stat-sub" }, sub) : null);
   const names = cam.std ? Object.keys(cam.std) : [];
@@ -453,11 +458,11 @@ async function selectGroup(res, a, index, ctx) {
   document.getElementById("group-panel").setAttribute("aria-labelledby", `group-tab-${index}`);
   const sizePx = res.sensor_model.camera.image_size_px;
   const s = Math.sqrt((g.sigma_px[0] ** 2 + g.sigma_px[1] ** 2) / 2);
-  const judged = judgeSigma(s, sizePx, { rendered: !!res.truth?.rendered });
+  const judged = noiseHint(s, res, sizePx, res.truth);
   const hints = ["u", "v"].map((ax) => normalityHint(g.tests[ax], g.pooling_excess_kurtosis)).filter(Boolean);
   clear(document.getElementById("group-hints"),
     h("p", { class: "group-meta" }, `${g.label}: ${groupBand(g)}, mean range ${fmt(g.mean_range_m, 3)} m · ${g.n} corners from ${g.n_images ?? "?"} images · ${g.n_outliers} outliers flagged (kept)`),
-    h("div", { class: "notice info" }, sigmaMeaning(s), " ", judged.text),
+    h("div", { class: `notice ${judged.level === "high" ? "warn" : "info"}`, id: "group-noise-hint", dataset: { level: judged.level } }, sigmaMeaning(s), " ", judged.text),
     hints.length ? h("div", { class: `notice ${(g.tests.u?.n_rejected || g.tests.v?.n_rejected) ? "warn" : "ok"}`, id: "normality-hint" },
       h("strong", {}, "Normality: "), h("span", {}, "u: ", hints[0] ?? ""), h("br"), h("span", {}, "v: ", hints[1] ?? "")) : null);
   render(document.getElementById("plot-hist-u"), F.histogram(g, "u"));

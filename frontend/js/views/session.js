@@ -2,7 +2,7 @@
 // result, and the session's images with their detection status and exclusion toggle.
 import { api, uploadFile } from "../api.js";
 import { clear, field, h, notice } from "../dom.js";
-import { bytes, rangeCm } from "../format.js";
+import { bytes, plural, rangeCm } from "../format.js";
 import { action, crumbs, section } from "./common.js";
 import { coverageCard, drawCoverage } from "./coverage.js";
 
@@ -30,7 +30,7 @@ export async function sessionView(root, [id], _query, ctx) {
     inFlight = Promise.all([api.images(id), api.sessionCoverage(id).catch(() => null), api.duplicates(session.project_id).catch(() => ({}))]).then(([images, cov, dups]) => {
       if (!ctx.alive) return;
       renderImages(imagesBox, images, err, cov, dups, refreshImages);
-      renderCoverage(coverageBox, session, cov, err, ctx);
+      renderCoverage(coverageBox, session, cov, err, refreshImages);
       showDetections(images);
       if (images.some((im) => im.detection.status === "pending")) refreshTimer = setTimeout(refreshImages, 1200);
     }).catch((e) => err.replaceChildren(notice("error", e.message))).finally(() => {
@@ -199,7 +199,7 @@ function imageRow(im, err, distanceM, copies, refresh) {
     h("td", {}, h("span", { class: "check" }, toggle, h("label", { for: toggle.id }, failed ? "not usable" : "use"))));
 }
 
-function renderCoverage(box, session, cov, err, ctx) {
+function renderCoverage(box, session, cov, err, refresh) {
   if (!cov || !cov.images) { clear(box, h("p", { class: "muted" }, "No coverage yet.")); return; }
   const parts = [h("p", { class: "help", id: "distance-basis" }, cov.distance_basis.text)];
   const clusters = cov.clusters || [];
@@ -211,18 +211,23 @@ function renderCoverage(box, session, cov, err, ctx) {
     const edges = h("input", { type: "text", id: "split-edges", placeholder: "e.g. 90, 120" });
     const split = h("button", { type: "button", class: "btn primary", id: "split-session" },
       clusters.length > 1 ? `Split into ${clusters.length} range sessions` : "Split into range sessions");
-    const msg = h("div", { "aria-live": "polite" });
     split.addEventListener("click", action(split, err, async () => {
       const cm = edges.value.split(/[,;\s]+/).filter(Boolean).map(Number);
       if (cm.some((x) => !Number.isFinite(x) || x <= 0)) throw new Error("split at: give distances in cm separated by commas, e.g. 90, 120");
       if (!cm.length && clusters.length < 2) throw new Error("the distances have no gap to split at: give the distances to split at in cm, e.g. 90, 120");
       const answer = await api.splitSession(session.id, cm.length ? { edges_cm: cm } : {});
-      clear(msg, notice("ok", `Created ${answer.sessions.length} sessions: `, answer.sessions.map((s, i) => [i ? ", " : "",
-        h("a", { href: `/sessions/${s.id}`, "data-link": "" }, `${s.label} (${s.n_images} images)`)]), answer.kept ? `; ${answer.kept} images without a distance stay here.` : "."));
+      const made = answer.sessions;
+      // the images moved: list what stays here, then say where the others went (the list and the
+      // coverage are redrawn, so the message goes above them, in the page's message box)
+      await refresh();
+      err.replaceChildren(notice("ok", `Created ${plural(made.length, "session")} from the distances (${answer.distance_basis?.text ?? "measured distances"}): `,
+        made.map((s, i) => [i ? ", " : "", h("a", { href: `/sessions/${s.id}`, "data-link": "" }, `${s.label} (${plural(s.n_images, "image")})`)]),
+        answer.kept ? `; ${plural(answer.kept, "image")} without a distance ${answer.kept === 1 ? "stays" : "stay"} here.` : "."));
+      err.firstChild.id = "split-message";
     }));
     parts.push(h("div", { class: "form-row", id: "split-form" },
       field("Split at [cm] (empty: at the gaps)", edges, "An untagged session becomes one tagged session per distance band; images move, their corners are kept."),
-      h("div", { class: "field end" }, split)), msg);
+      h("div", { class: "field end" }, split)));
   }
   const entry = { ...cov, session_id: session.id, label: session.label, range_cm: session.range_cm };
   parts.push(coverageCard(entry));
