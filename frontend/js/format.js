@@ -22,6 +22,13 @@ export function rangeCm(range) {
   return span(+range[0].toFixed(1), +range[1].toFixed(1), " cm");
 }
 
+/** "no board found: no chessboard of 9x6 ..." — the server's phrase for a kind of failure
+ *  (core/failure_kinds.py, the same in every table and the CLI), then its detail. */
+export const failureText = (phrase, reason) => (phrase && reason && reason.toLowerCase() !== phrase ? `${phrase}: ${reason}` : phrase || reason || "");
+
+/** Why an analysis left an image out, in those words. */
+export const whyNotUsed = (row) => (row.excluded ? "excluded by you" : failureText(row.phrase, row.reason) || "not used");
+
 /** "1 image", "2 images" (nouns with a plain -s plural). */
 export const plural = (n, noun) => `${n} ${noun}${n === 1 ? "" : "s"}`;
 

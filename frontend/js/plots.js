@@ -31,6 +31,7 @@ let pumping = false;
 export function render(el, fig) {
   rendered.add(el);
   watcher?.observe(el);
+  crossed?.observe(el);
   el._canvasMarks = fig.canvas || null;
   el._canvasAbove = !!fig.canvasAbove;
   let job = queue.get(el);
@@ -98,9 +99,73 @@ async function pump() {
   }
 }
 
+// A plot narrower than NARROW_PX (a phone: about 350 px at 390 px) keeps its drawing area: the
+// legend goes under the plot (where it costs height, not width), long titles wrap onto lines of
+// their own instead of running under the legend or off the edge, and the side margins shrink.
+// Wider plots are drawn as their figure says. Crossing the width again redraws (see below).
+const NARROW_PX = 480;
+const TITLE_CHAR_PX = 7.2;   // a 14 px system-ui character, on average
+const LEGEND_CHAR_PX = 6.6;  // a 12 px one
+const LEGEND_ROW_PX = 24;
+const TITLE_LINE_PX = 18;
+
+/** How many rows the figure's legend takes in a horizontal legend availablePx wide (0: no
+ *  legend). plotly puts the entries on one line when they fit, else in columns as wide as the
+ *  widest entry. */
+function legendRows(data, availablePx) {
+  const seen = new Set();
+  const items = data.filter((t) => t.showlegend !== false && t.name && (!t.legendgroup || !seen.has(t.legendgroup)) && (seen.add(t.legendgroup), true));
+  if (items.length < 2 && !items.some((t) => t.showlegend === true)) return 0;
+  const widths = items.map((t) => 50 + String(t.name).replace(/<[^>]*>|&\w+;/g, "x").length * LEGEND_CHAR_PX);
+  if (widths.reduce((a, b) => a + b, 0) <= availablePx) return 1;
+  return Math.ceil(items.length / Math.max(1, Math.floor(availablePx / Math.max(...widths))));
+}
+
+/** The figure's layout fitted to a plot widthPx x heightPx (pure: a new layout, the figure's untouched). */
+export function fitLayout({ data = [], layout }, widthPx, heightPx) {
+  if (!widthPx || widthPx >= NARROW_PX || !heightPx) return layout;
+  const out = { ...layout };
+  const m = layout.margin || {};
+  out.margin = { ...m, l: Math.min(m.l ?? 60, 46), r: Math.min(m.r ?? 16, 10) };
+  const lines = wrapWords(layout.title?.text || "", Math.max(20, Math.floor((widthPx - 12) / TITLE_CHAR_PX)));
+  const titlePx = lines.length * TITLE_LINE_PX;
+  const rows = layout.showlegend === false ? 0 : legendRows(data, widthPx - out.margin.l - 4);
+  const legendPx = rows * LEGEND_ROW_PX;
+  const above = rows && layout.legend?.orientation === "h" && (layout.legend?.y ?? 0) >= 1;   // a legend between the title and the plot stays there
+  out.margin.t = 10 + titlePx + (above ? legendPx + 4 : 0);
+  if (lines.length) {
+    // plotly places a title of several lines by its first line, the others below it: that line's
+    // bottom one line below the figure's top
+    out.title = { ...layout.title, text: lines.join("<br>"), yref: "container", y: 1 - (4 + TITLE_LINE_PX) / heightPx, yanchor: "bottom", pad: { b: 0, t: 0 } };
+  }
+  if (rows && !above) {
+    // under the x axis's ticks and title, in a bottom margin grown by its rows (in fixed pixels:
+    // a legend that grows the margin itself is placed before it, over the axis title)
+    const axisPx = m.b ?? 48;
+    out.margin.b = axisPx + legendPx + 8;
+    const plotH = Math.max(heightPx - out.margin.t - out.margin.b, 60);
+    out.legend = { ...(layout.legend || {}), orientation: "h", x: 0, xanchor: "left", y: -(axisPx + 4) / plotH, yanchor: "top" };
+  }
+  return out;
+}
+
+/** The words of text on lines of at most perLine characters (a longer word on a line of its own). */
+function wrapWords(text, perLine) {
+  const lines = [];
+  for (const word of text.split(" ").filter(Boolean)) {
+    const last = lines[lines.length - 1];
+    if (last !== undefined && `${last} ${word}`.replace(/&\w+;/g, "x").length <= perLine) lines[lines.length - 1] = `${last} ${word}`;
+    else lines.push(word);
+  }
+  return lines;
+}
+
 async function draw(Plotly, el, fig) {
   const t0 = performance.now();
-  await Plotly.react(el, fig.data, fig.layout, fig.canvas ? marksConfig(Plotly) : CONFIG);
+  el._fig = fig;
+  el._narrow = el.clientWidth < NARROW_PX;
+  const layout = fitLayout(fig, el.clientWidth, el.clientHeight);
+  await Plotly.react(el, fig.data, layout, fig.canvas ? marksConfig(Plotly) : CONFIG);
   if (fig.canvas && !el._marksBound) {
     el._marksBound = true;
     const redraw = () => drawCanvasLayer(el);
@@ -138,6 +203,14 @@ export function onClick(el, fn) {
   });
 }
 
+// A plot that crossed NARROW_PX (a phone turned, a window resized) is drawn again with its
+// layout fitted to the new width; plotly's own resize keeps the rest.
+const crossed = typeof ResizeObserver === "function" ? new ResizeObserver((entries) => {
+  for (const { target: el } of entries) {
+    if (el._fig && el._narrow !== undefined && (el.clientWidth < NARROW_PX) !== el._narrow && !queue.has(el)) render(el, el._fig);
+  }
+}) : null;
+
 /** Free the WebGL contexts and listeners of every plot (on navigation). */
 export function purgeAll() {
   for (const job of queue.values()) for (const [resolve] of job.waiters) resolve();   // a view that ended draws nothing more
@@ -146,6 +219,7 @@ export function purgeAll() {
     try { window.Plotly?.purge(el); } catch { /* already gone */ }
     el._marksBound = false;
     watcher?.unobserve(el);
+    crossed?.unobserve(el);
   }
   rendered.clear();
 }
@@ -156,6 +230,7 @@ export function purge(el) {
   if (rendered.delete(el)) window.Plotly?.purge(el);
   el._marksBound = false;
   watcher?.unobserve(el);
+  crossed?.unobserve(el);
 }
 
 /** Call fn(shapeIndex, shape) when the user drags an editable shape (e.g. a threshold line). */

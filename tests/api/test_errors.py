@@ -261,18 +261,18 @@ def test_analysis_request_errors(client, demo):
            f"project {pid} has no images to analyse: upload images to its sessions first", json={})
     upload(client, session["id"], demo[0][0]["images"][:2])
     expect(client, "POST", f"/api/projects/{pid}/analyses", 409,
-           "only 2 image(s) are included (need at least 3): upload more images or include excluded ones", json={})
+           "only 2 images are included (need at least 3): upload more images or include excluded ones", json={})
     expect(client, "POST", f"/api/projects/{pid}/analyses", 422,
            "unknown camera model 'pinhole': use one of paper, radtan, opencv5, rational, fisheye", json={"model": "pinhole"})
     expect(client, "POST", f"/api/projects/{pid}/analyses", 422,
            "outlier_k must be a positive number of sigmas, got -1.0", json={"outlier_k": -1})
     expect(client, "POST", f"/api/projects/{pid}/analyses", 422,
-           "session_ids: session 999 is not in project " + str(pid), json={"session_ids": [999]})
+           f"session 999 is not in project {pid}: choose among its sessions", json={"session_ids": [999]})
     create_session(client, pid, "far", [120, 150], {**BOARD, "square_mm": 30})
     upload(client, session["id"], demo[0][0]["images"][2:3])
     expect(client, "POST", f"/api/projects/{pid}/analyses", 409,
            "the sessions use different boards (chessboard:9x6:20, chessboard:9x6:30); one analysis needs one "
-           "board: fix the sessions' boards or choose sessions with session_ids", json={})
+           "board: fix the sessions' boards, or tick only the sessions of one board", json={})
     r = client.post(f"/api/projects/{pid}/analyses", json={"session_ids": [session["id"]], "model": "paper"})
     assert r.status_code == 202 and r.json()["session_ids"] == [session["id"]]
 

@@ -98,7 +98,7 @@ def test_demo_shows_every_plot(page, server, shot):
     page.locator("#sessions-table a").first.click()
     wait_ready(page)
     expect(page.locator("#images-table tbody tr")).to_have_count(12)
-    expect(page.locator("#detection-summary")).to_contain_text("12 with the board found")
+    expect(page.locator("#detection-summary")).to_have_text("12 images: 12 corners found.")
     shot(page, "demo-session")
 
 

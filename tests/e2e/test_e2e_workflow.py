@@ -48,7 +48,7 @@ def upload_and_wait(page, files, expected_rows):
         "(n) => { const r = [...document.querySelectorAll('#upload-table tr.upload-row')];"
         " return r.length === n && r.every((x) => x.dataset.status); }", arg=expected_rows, timeout=60_000)
     # Detection runs in the background; the list polls until nothing is pending.
-    expect(page.locator("#detection-summary")).to_contain_text("0 pending", timeout=60_000)
+    page.wait_for_selector("#detection-summary[data-pending='0']", timeout=60_000)
 
 
 def test_full_workflow(page, server, images, tmp_path, shot):

@@ -91,7 +91,7 @@ CASES = [
          "the same per-image reason"),
     Case("too_few_usable", "2 usable images and 1 blank one",
          "analysis failed 'only 2 usable images (need at least 3): ...'", "exit 2, the same message"),
-    Case("too_few_included", "2 images in the project", "POST analyses: 409 'only 2 image(s) are included "
+    Case("too_few_included", "2 images in the project", "POST analyses: 409 'only 2 images are included "
          "(need at least 3): ...'", "not applicable"),
     Case("one_pose", "4 images of the board at one pose (different noise)",
          "analysis failed 'all images show the board at the same pose; move or tilt the board between shots'",

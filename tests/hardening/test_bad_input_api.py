@@ -320,7 +320,7 @@ def test_fewer_than_three_included_images_is_a_409(client, world, unchanged):
     before = hstate.state(client.app.state.settings.data_dir)
     r = client.post(f"/api/projects/{pid}/analyses", json={})
     assert (r.status_code, r.json()["detail"]) == (
-        409, "only 2 image(s) are included (need at least 3): upload more images or include excluded ones")
+        409, "only 2 images are included (need at least 3): upload more images or include excluded ones")
     assert hstate.state(client.app.state.settings.data_dir) == before
     with store.connect() as conn:
         repo.set_excluded(conn, world["image_ids"][0], False)   # back as it was, for `unchanged`

@@ -76,7 +76,7 @@ def check_camera(model_doc: dict, board, detections: list) -> dict:
     findings += _drift_findings(drift)
     if len(views) < 3:
         findings.append(Finding("few_check_images", "caution",
-                                f"only {len(views)} usable image(s): the intrinsics' drift is not checked",
+                                f"only {len(views)} usable image{'' if len(views) == 1 else 's'}: the intrinsics' drift is not checked",
                                 "check with at least 3 images of the board at different tilts", rank=6))
     return {"schema": "camsensor.check/1", "model": {"camera": camera.model, "image_size_px": list(camera.image_size_px),
                                                     "created_utc": (doc.get("provenance") or {}).get("created_utc"),

@@ -316,7 +316,7 @@ def few_images_warnings(session_of_view, sessions, range_model) -> list[Finding]
     listed = ", ".join(f"{label} ({c})" for label, c in few[:5]) + (" ..." if len(few) > 5 else "")
     why = " and the images' noise differs (c-hat above 20)" if spread else ""
     return [Finding("few_images", "caution",
-                    f"{len(few)} session(s) have fewer than {need} images{why}: {listed}. With so few the 95% "
+                    f"{len(few)} session{' has' if len(few) == 1 else 's have'} fewer than {need} images{why}: {listed}. With so few the 95% "
                     f"intervals of R hold the truth less often than 93% ({INTERVAL_COVERAGE_FEW[spread]}, "
                     "bench/bench_coverage.py)",
                     f"take at least {need} images per session", rank=6)]

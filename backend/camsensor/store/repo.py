@@ -459,7 +459,7 @@ def _snapshot_inputs(conn, project_id: int, session_ids: list[int] | None) -> di
     if session_ids is not None:
         unknown = sorted(set(session_ids) - {s["id"] for s in sessions})
         if unknown:
-            raise InvalidInput(f"session_ids: session {unknown[0]} is not in project {project_id}")
+            raise InvalidInput(f"session {unknown[0]} is not in project {project_id}: choose among its sessions")
         sessions = [s for s in sessions if s["id"] in set(session_ids)]
     if not sessions:
         raise Conflict(f"project {project_id} has no sessions to analyse: create a session and upload images first")
@@ -467,7 +467,7 @@ def _snapshot_inputs(conn, project_id: int, session_ids: list[int] | None) -> di
     distinct = sorted({str(b) for b in boards.values()})
     if len(distinct) > 1:
         raise Conflict("the sessions use different boards (" + ", ".join(distinct) + "); one analysis needs one "
-                       "board: fix the sessions' boards or choose sessions with session_ids")
+                       "board: fix the sessions' boards, or tick only the sessions of one board")
     images = []
     for s in sessions:
         for r in conn.execute("SELECT id, file_name, name, excluded, sha256 FROM images WHERE session_id = ? "
@@ -492,7 +492,7 @@ def _snapshot_inputs(conn, project_id: int, session_ids: list[int] | None) -> di
     if not images:
         raise Conflict(f"project {project_id} has no images to analyse: upload images to its sessions first")
     if included < MIN_IMAGES:
-        raise Conflict(f"only {included} image(s) are included (need at least {MIN_IMAGES}): "
+        raise Conflict(f"only {included} image{' is' if included == 1 else 's are'} included (need at least {MIN_IMAGES}): "
                        "upload more images or include excluded ones")
     project = conn.execute("SELECT name FROM projects WHERE id = ?", (project_id,)).fetchone()
     return {"project_name": project["name"], "board": next(iter(boards.values())).to_dict(),

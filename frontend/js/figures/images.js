@@ -1,4 +1,5 @@
 // Per-image figures: the error bar chart and one image with its residual arrows (Fig. 5).
+import { plural } from "../format.js";
 import { axis, baseLayout, colorFor, legendProxy, txt } from "./common.js";
 
 const ARROW_COLOR = "#facc15";
@@ -35,7 +36,7 @@ export function perImageBars(images, { worstFirst = false, clickable = true, thr
         ...(threshold == null ? [] : [perImageThresholdShape(threshold)])] : [],
       annotations: rows.length ? [{ xref: "paper", x: 1, y: mean, xanchor: "right", yanchor: "bottom", text: `overall ${mean.toFixed(3)} px`, showarrow: false, font: { size: 11, color: "#374151" } },
         ...(threshold == null ? [] : [{ xref: "paper", x: 0, y: threshold, xanchor: "left", yanchor: "bottom", showarrow: false,
-          text: `exclusion threshold ${threshold.toFixed(3)} px: ${rows.filter((r) => r.rms_px > threshold).length} images above (click the red line, then drag it)`,
+          text: `exclusion threshold ${threshold.toFixed(3)} px: ${plural(rows.filter((r) => r.rms_px > threshold).length, "image")} above (click the red line, then drag it)`,
           font: { size: 11, color: "#b91c1c" }, bgcolor: "rgba(255,255,255,0.8)" }])] : [],
       legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", xanchor: "left" },
       margin: { l: 60, r: 16, t: 64, b: 40 },

@@ -50,7 +50,7 @@ export function rangeTraces(rp, { tag = "", color = COLORS[0], alternatives = tr
       name: `${pre}fit: ${fit.form}`, hovertemplate: "range %{x:.3f} m<br>σ %{y:.4f} px<extra>fit</extra>" });
   }
   if (used.length) data.push(pointTrace(used, `${pre}groups in the fit`, color, "circle"));
-  if (other.length) data.push(pointTrace(other, `${pre}other groups (${other[0].source})`, tag ? color : "#6b7280", "diamond-open", { opacity: 0.8 }));
+  if (other.length) data.push(pointTrace(other, `${pre}${other[0].source === "tag" ? "session" : "measured"} groups, not in the fit`, tag ? color : "#6b7280", "diamond-open", { opacity: 0.8 }));
   if (perAxis && used.length && used[0].sigma_u_px !== undefined) {
     for (const [ax, sym] of [["u", "triangle-right"], ["v", "triangle-up"]]) {
       data.push({ type: "scatter", mode: "markers", name: `${pre}σ_${ax} (fit groups)`, visible: "legendonly",

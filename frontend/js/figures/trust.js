@@ -2,6 +2,7 @@
 // the projection-uncertainty map, and the smooth per-image field over an image. Pure builders of
 // what the analysis computed (core/validation.py, systematic.py, projection_uncertainty.py):
 // they draw the stored numbers, never recompute them.
+import { plural } from "../format.js";
 import { axis, baseLayout, colorFor, txt } from "./common.js";
 import { imageArrows } from "./images.js";
 
@@ -137,7 +138,7 @@ export function systematicBars(images, systematic, { clickable = false } = {}) {
       ],
       annotations: [
         { xref: "paper", x: 0, y: t, xanchor: "left", yanchor: "bottom", showarrow: false, font: { size: 11, color: "#b91c1c" },
-          bgcolor: "rgba(255,255,255,0.8)", text: `warning above ${t}: ${above} of ${rows.length} images` },
+          bgcolor: "rgba(255,255,255,0.8)", text: `warning above ${t}: ${above} of ${plural(rows.length, "image")}` },
       ],
       margin: { l: 60, r: 16, t: 64, b: 40 },
     })),

@@ -4,7 +4,7 @@
 import { api } from "../api.js";
 import { clear, field, h, notice, table } from "../dom.js";
 import * as F from "../figures/index.js";
-import { fmt, judgeSigma, normalityHint, sig, sigmaMeaning } from "../format.js";
+import { fmt, judgeSigma, normalityHint, plural, sig, sigmaMeaning, span, whyNotUsed } from "../format.js";
 import { onClick, onShapeMoved, purge, render } from "../plots.js";
 import { PIXEL_PARAMS, action, crumbs, executorWords, idleWhen, plotDiv, pollJob, stateBadge } from "./common.js";
 import { drawPosesView } from "./poses.js";
@@ -42,7 +42,7 @@ function optionsText(a) {
   const o = a.options;
   const bins = Array.isArray(o.range_bins) ? `edges ${o.range_bins.map((e) => +(e * 100).toFixed(1)).join(", ")} cm` : o.range_bins;
   return [`Model ${o.model}${o.fix_aspect_ratio ? " (fx = fy)" : ""} · range bins ${bins} · ${o.range_kind} range · ` +
-    `${a.n_images} images · started `, idleWhen(a.started_utc || a.created_utc), a.rerun_of ? ` · re-run of #${a.rerun_of}` : ""];
+    `${plural(a.n_images, "image")} · started `, idleWhen(a.started_utc || a.created_utc), a.rerun_of ? ` · re-run of #${a.rerun_of}` : ""];
 }
 
 function showProgress(box, a, err) {
@@ -165,7 +165,7 @@ function summarySection(res, sizePx, truth) {
         h("p", { class: "help" }, "± is what holds on images the calibration was not fitted to: the per-corner std (mrcal's and OpenCV's, which takes the corners' errors as independent), or the image-clustered one where that is significantly larger. The per-corner column is kept beside it.")),
       h("div", {}, h("h3", {}, `Images not used (${rejected.length})`),
         rejected.length
-          ? h("div", { class: "scroll short" }, table(["Image", "Session", "Why"], rejected.map((r) => [r.name, r.session, r.excluded ? "excluded by you" : r.reason || "not used"]), { class: "list", id: "rejected-table" }))
+          ? h("div", { class: "scroll short" }, table(["Image", "Session", "Why"], rejected.map((r) => [r.name, r.session, whyNotUsed(r)]), { class: "list", id: "rejected-table" }))
           : h("p", { class: "muted" }, "Every image was usable."))));
 }
 
@@ -233,11 +233,11 @@ function perImageTable(res, sort, threshold, onSort) {
     h("tbody", {}, rows.map((r) => {
       const marked = r.used && threshold != null && r.rms_px > threshold;
       return h("tr", { dataset: { name: r.name }, class: marked ? "above" : "" },
-        h("td", {}, r.name), h("td", {}, r.session), h("td", { class: "num" }, r.range_m != null ? fmt(r.range_m, 3) : "—"),
+        h("td", { class: "name" }, r.name), h("td", {}, r.session), h("td", { class: "num" }, r.range_m != null ? fmt(r.range_m, 3) : "—"),
         h("td", { class: "num" }, r.rms_px != null ? fmt(r.rms_px, 3) : "—"), h("td", { class: "num" }, r.used ? String(r.n_outliers) : "—"),
         h("td", {}, r.detector || "—"),
         h("td", {}, r.used ? (marked ? h("span", { class: "badge det-rejected" }, "above the threshold") : "yes")
-          : h("span", { class: "muted" }, r.excluded ? "excluded by you" : r.reason || "not used")));
+          : h("span", { class: "muted" }, whyNotUsed(r))));
     })));
 }
 
@@ -254,7 +254,7 @@ async function drawImages(res, a, err, ctx) {
   const drawTable = () => tableBox.replaceChildren(perImageTable(res, sort, value(), (k) => { sort = [k, sort[0] === k ? -sort[1] : 1]; drawTable(); }));
   const draw = () => {
     const n = above().length;
-    count.textContent = value() == null ? "" : `${n} of ${used.length} images above ${fmt(value(), 3)} px`;
+    count.textContent = value() == null ? "" : `${n} of ${plural(used.length, "image")} above ${fmt(value(), 3)} px`;
     document.getElementById("exclude-above").disabled = !n;
     drawTable();
     return render(el, F.perImageBars(res.images, { worstFirst: worst.checked, threshold: value() }));
@@ -272,7 +272,7 @@ async function drawImages(res, a, err, ctx) {
   exclude.addEventListener("click", action(exclude, err, async () => {
     const rows = above().filter((r) => r.image_id != null);
     await api.setExcludedMany(a.project_id, rows.map((r) => r.image_id), true);   // one request: all or none
-    msg.replaceChildren(h("span", { class: "ok-text" }, `${rows.length} image${rows.length === 1 ? "" : "s"} excluded from the next analysis (${rows.map((r) => r.name).join(", ")}). Re-run to apply.`));
+    msg.replaceChildren(h("span", { class: "ok-text" }, `${plural(rows.length, "image")} excluded from the next analysis (${rows.map((r) => r.name).join(", ")}). Re-run to apply.`));
   }));
   const pick = document.getElementById("inspect-select");
   const open = (key) => { pick.value = String(key); openInspector(res, a, key, err, ctx); };
@@ -461,7 +461,7 @@ async function selectGroup(res, a, index, ctx) {
   const judged = noiseHint(s, res, sizePx, res.truth);
   const hints = ["u", "v"].map((ax) => normalityHint(g.tests[ax], g.pooling_excess_kurtosis)).filter(Boolean);
   clear(document.getElementById("group-hints"),
-    h("p", { class: "group-meta" }, `${g.label}: ${groupBand(g)}, mean range ${fmt(g.mean_range_m, 3)} m · ${g.n} corners from ${g.n_images ?? "?"} images · ${g.n_outliers} outliers flagged (kept)`),
+    h("p", { class: "group-meta" }, `${g.label}: ${groupBand(g)}, mean range ${fmt(g.mean_range_m, 3)} m · ${plural(g.n, "corner")} from ${g.n_images != null ? plural(g.n_images, "image") : "? images"} · ${g.n_outliers} flagged as outliers (kept)`),
     h("div", { class: `notice ${judged.level === "high" ? "warn" : "info"}`, id: "group-noise-hint", dataset: { level: judged.level } }, sigmaMeaning(s), " ", judged.text),
     hints.length ? h("div", { class: `notice ${(g.tests.u?.n_rejected || g.tests.v?.n_rejected) ? "warn" : "ok"}`, id: "normality-hint" },
       h("strong", {}, "Normality: "), h("span", {}, "u: ", hints[0] ?? ""), h("br"), h("span", {}, "v: ", hints[1] ?? "")) : null);

@@ -1,6 +1,7 @@
 // Coverage pieces the project and session pages share: ROS-style X / Y / size / skew bars, the
 // occupancy map of the imager, and the server's suggestions in words.
 import { h } from "../dom.js";
+import { plural } from "../format.js";
 import * as F from "../figures/index.js";
 import { render } from "../plots.js";
 import { plotDiv } from "./common.js";
@@ -24,7 +25,7 @@ export function coverageBars(bars, id) {
 export function coverageCard(entry) {
   const band = entry.range_cm ? `${entry.range_cm[0]}–${entry.range_cm[1]} cm` : "untagged";
   return h("div", { class: "cov-card", id: `coverage-${entry.session_id}` },
-    h("h3", {}, `${entry.label} `, h("span", { class: "muted" }, `(${band}; ${entry.n_found} of ${entry.n_images} images with the board)`)),
+    h("h3", {}, `${entry.label} `, h("span", { class: "muted" }, `(${band}; ${entry.n_found} of ${plural(entry.n_images, "image")} with the board)`)),
     entry.n_found ? coverageBars(entry.bars, `bars-${entry.session_id}`) : h("p", { class: "muted" }, "No detected board yet."),
     entry.suggestions.length ? h("ul", { class: "suggestions", id: `suggestions-${entry.session_id}` }, entry.suggestions.map((t) => h("li", {}, t[0].toUpperCase() + t.slice(1) + ".")))
       : entry.n_found ? h("p", { class: "ok-text" }, "The boards cover the image well.") : null,

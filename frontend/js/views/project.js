@@ -1,7 +1,7 @@
 // "/projects/{id}": sessions (create), the analysis form, the analyses list, compare.
 import { api } from "../api.js";
 import { confirmDialog, field, h, notice } from "../dom.js";
-import { TERMINAL, rangeCm, when } from "../format.js";
+import { TERMINAL, plural, rangeCm, when } from "../format.js";
 import { action, crumbs, section, stateBadge } from "./common.js";
 import { coverageCard, drawCoverage } from "./coverage.js";
 
@@ -56,7 +56,7 @@ function sessionsTable(sessions, err, ctx) {
     h("tbody", {}, sessions.map((s) => {
       const del = h("button", { type: "button", class: "btn small danger", "aria-label": `Delete session ${s.label}` }, "Delete");
       del.addEventListener("click", action(del, err, async () => {
-        if (!(await confirmDialog(`Delete the session “${s.label}” and its ${s.n_images} images?`))) return;
+        if (!(await confirmDialog(`Delete the session “${s.label}” and its ${plural(s.n_images, "image")}?`))) return;
         await api.deleteSession(s.id);
         ctx.navigate(location.pathname, { replace: true });
       }));

@@ -1,7 +1,7 @@
 // "/": the projects: list, create, rename, delete.
 import { api } from "../api.js";
 import { clear, confirmDialog, field, h, notice } from "../dom.js";
-import { when } from "../format.js";
+import { plural, when } from "../format.js";
 import { action, section, stateBadge } from "./common.js";
 
 export async function projectsView(root, _params, _query, ctx) {
@@ -60,7 +60,7 @@ function projectRow(p, box, err, ctx) {
     input.select();
   });
   deleteBtn.addEventListener("click", action(deleteBtn, err, async () => {
-    const ok = await confirmDialog(`Delete the project “${p.name}” with its ${p.n_sessions} sessions, ${p.n_images} images and all analyses? This cannot be undone.`);
+    const ok = await confirmDialog(`Delete the project “${p.name}” with its ${plural(p.n_sessions, "session")}, ${plural(p.n_images, "image")} and all analyses? This cannot be undone.`);
     if (!ok) return;
     await api.deleteProject(p.id);
     await refresh(box, err, ctx);

@@ -2,7 +2,7 @@
 // result, and the session's images with their detection status and exclusion toggle.
 import { api, uploadFile } from "../api.js";
 import { clear, field, h, notice } from "../dom.js";
-import { bytes, plural, rangeCm } from "../format.js";
+import { bytes, failureText, plural, rangeCm } from "../format.js";
 import { action, crumbs, section } from "./common.js";
 import { coverageCard, drawCoverage } from "./coverage.js";
 
@@ -83,7 +83,7 @@ async function uploadAll(sessionId, files, queue, summary, ctx, refresh) {
   });
   const show = () => {
     summary.textContent = `This batch: ${totals.stored} stored, ${totals.duplicate} duplicate, ${totals.rejected + totals.failed} rejected` +
-      ` — ${items.filter((i) => i.done).length} of ${items.length} files done`;
+      ` — ${items.filter((i) => i.done).length} of ${plural(items.length, "file")} done`;
   };
   let next = 0;
   const worker = async () => {
@@ -123,8 +123,8 @@ function showDetections(images) {
   for (const im of images) {
     const badge = detectionCells.get(im.id);
     if (!badge) continue;
-    badge.className = `badge det-${im.detection.status}`;
-    badge.textContent = DETECTION_WORDS[im.detection.status] || im.detection.status;
+    badge.className = `badge det-${detectionKind(im.detection)}`;
+    badge.textContent = detectionWords(im.detection);
     if (im.detection.status !== "pending") {
       if (im.detection.reason) badge.after(h("span", { class: "muted" }, ` ${im.detection.reason}`));
       detectionCells.delete(im.id);
@@ -134,19 +134,24 @@ function showDetections(images) {
 
 function resultLine(r, showName) {
   const elsewhere = (r.also_in || [])[0];
+  // a rejected file: its kind in the words every table and the CLI use (r.phrase), then the detail
+  const why = r.status === "rejected" ? failureText(r.phrase, r.reason) : r.reason || r.message;
   return h("div", { class: "result-line" }, h("span", { class: `badge status-${r.status}` }, r.status),
-    showName ? ` ${r.name}` : null, r.status !== "stored" ? ` — ${r.reason || r.message}` : null,
+    showName ? ` ${r.name}` : null, r.status !== "stored" ? ` — ${why}` : null,
     elsewhere ? h("span", { class: "badge status-duplicate also-in" }, `also in session “${elsewhere.session}” as ${elsewhere.name}`) : null,
     elsewhere ? h("span", { class: "muted" }, " — the analysis uses one copy; choose which in the images table below") : null);
 }
 
-const DETECTION_WORDS = { pending: "finding corners…", found: "corners found", not_found: "no board found", rejected: "board rejected" };
+const DETECTION_WORDS = { pending: "finding corners…", found: "corners found" };
 
-/** found | rejected (a board was found but failed a check: wrong size, irregular grid) | not_found | pending */
+/** found | pending | not_found (no board) | rejected (a board, but unusable; or the file) — by the server's kind. */
 export function detectionKind(d) {
   if (d.status !== "not_found") return d.status;
-  return /^(ChArUco )?board (found|of \d+x\d+ found)/i.test(d.reason || "") ? "rejected" : "not_found";
+  return d.kind === "no_board" || !d.kind ? "not_found" : "rejected";
 }
+
+/** The detection's badge text: the server's phrase for a failure (core/failure_kinds.py). */
+const detectionWords = (d) => DETECTION_WORDS[d.status] || d.phrase || "no board found";
 
 function renderImages(box, images, err, cov, dups, refresh) {
   if (!images.length) { clear(box, notice("info", "No images yet.")); return; }
@@ -155,7 +160,8 @@ function renderImages(box, images, err, cov, dups, refresh) {
   const distance = new Map((cov?.images || []).map((r) => [r.image_id, r.distance_m]));
   const sorted = [...images].sort((x, y) => x.name.localeCompare(y.name, undefined, { numeric: true }));
   clear(box,
-    h("p", { id: "detection-summary" }, `${images.length} images: ${counts.found} with the board found, ${counts.rejected} with a board that failed a check, ${counts.not_found} without, ${counts.pending} pending.`),
+    h("p", { id: "detection-summary", dataset: { pending: String(counts.pending) } }, `${plural(images.length, "image")}: `, [[counts.found, "corners found"], [counts.not_found, "no board found"],
+      [counts.rejected, "not usable (see why below)"], [counts.pending, "finding corners"]].filter(([n]) => n).map(([n, w]) => `${n} ${w}`).join(", "), "."),
     h("table", { class: "list", id: "images-table" },
       h("thead", {}, h("tr", {}, ["", "Image", "Size", "Detection", "Corners", "Distance", "Use"].map((c) => h("th", { scope: "col" }, c)))),
       h("tbody", {}, sorted.map((im) => imageRow(im, err, distance.get(im.id), dups[String(im.id)], refresh)))));
@@ -193,7 +199,7 @@ function imageRow(im, err, distanceM, copies, refresh) {
     h("td", { class: "thumb-cell" }, thumb),
     h("td", { class: "name" }, h("a", { href: api.imageFileUrl(im.id), target: "_blank", rel: "noopener" }, im.name), dupCell),
     h("td", { class: "muted" }, `${im.width_px}×${im.height_px}, ${bytes(im.size_bytes)}`),
-    h("td", {}, h("span", { class: `badge det-${kind}` }, DETECTION_WORDS[kind] || d.status), d.reason ? h("div", { class: "muted reason" }, d.reason) : null),
+    h("td", {}, h("span", { class: `badge det-${kind}` }, detectionWords(d)), d.reason ? h("div", { class: "muted reason" }, d.reason) : null),
     h("td", { class: "num" }, d.status === "found" ? d.n_corners : "—"),
     h("td", { class: "num distance" }, distanceM != null ? `${distanceM.toFixed(2)} m` : "—"),
     h("td", {}, h("span", { class: "check" }, toggle, h("label", { for: toggle.id }, failed ? "not usable" : "use"))));

@@ -4,7 +4,7 @@
 import { api } from "../api.js";
 import { clear, field, h, notice, table } from "../dom.js";
 import * as F from "../figures/index.js";
-import { sig, when } from "../format.js";
+import { plural, sig, when } from "../format.js";
 import { render } from "../plots.js";
 import { action, crumbs, plotDiv, pollJob, section, stateBadge } from "./common.js";
 
@@ -64,7 +64,7 @@ async function startForm(ctx, err) {
       h("option", { value: "builtin:increasing" }, "increasing: made-up far blur, 0.2 px at 1 m → 1.0 px at 30 m")),
     analyses.length
       ? h("optgroup", { label: "This analysis's fitted model" },
-        analyses.map((a) => h("option", { value: `analysis:${a.id}` }, `${a.project.name}: analysis #${a.id} (${a.options.model}, ${a.n_images} images)`)))
+        analyses.map((a) => h("option", { value: `analysis:${a.id}` }, `${a.project.name}: analysis #${a.id} (${a.options.model}, ${plural(a.n_images, "image")})`)))
       : null);
   const paperOnly = h("div", { class: "form-row", id: "sim-paper-options" },
     field("Particles", particles, "FastSLAM particles (default 100, Table 1)"),

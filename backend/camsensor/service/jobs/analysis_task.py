@@ -96,7 +96,7 @@ def analysis_result(inputs: dict, cached: dict[int, dict], analysis_id: int, pro
     result = run_analysis(board, sessions, images, options, progress=progress, inputs=provenance)
     if missing:
         result.setdefault("warnings", []).append(
-            f"{len(missing)} image(s) had no detection and were left out: {', '.join(missing[:5])}")
+            f"{len(missing)} image{'' if len(missing) == 1 else 's'} had no detection and {'was' if len(missing) == 1 else 'were'} left out: {', '.join(missing[:5])}")
     return result
 
 
