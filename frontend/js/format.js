@@ -24,7 +24,7 @@ export function rangeCm(range) {
 
 /** "no board found: no chessboard of 9x6 ..." — the server's phrase for a kind of failure
  *  (core/failure_kinds.py, the same in every table and the CLI), then its detail. */
-export const failureText = (phrase, reason) => (phrase && reason && reason.toLowerCase() !== phrase ? `${phrase}: ${reason}` : phrase || reason || "");
+export const failureText = (phrase, reason) => (phrase && reason && !reason.toLowerCase().startsWith(phrase) ? `${phrase}: ${reason}` : reason || phrase || "");
 
 /** Why an analysis left an image out, in those words. */
 export const whyNotUsed = (row) => (row.excluded ? "excluded by you" : failureText(row.phrase, row.reason) || "not used");

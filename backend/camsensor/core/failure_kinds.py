@@ -51,6 +51,8 @@ def failure_text(reason: str | None) -> str:
     """The phrase and the reason: "no board found: no chessboard of 9x6 inner corners found (...)";
     the phrase alone when the reason says no more."""
     phrase = failure_phrase(reason)
-    if not reason or reason.lower() == phrase:
+    if not reason:
         return phrase
+    if reason.lower().startswith(phrase):   # the reason opens with the phrase already
+        return reason
     return f"{phrase}: {reason}"

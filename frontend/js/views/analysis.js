@@ -236,9 +236,31 @@ function perImageTable(res, sort, threshold, onSort) {
         h("td", { class: "name" }, r.name), h("td", {}, r.session), h("td", { class: "num" }, r.range_m != null ? fmt(r.range_m, 3) : "—"),
         h("td", { class: "num" }, r.rms_px != null ? fmt(r.rms_px, 3) : "—"), h("td", { class: "num" }, r.used ? String(r.n_outliers) : "—"),
         h("td", {}, r.detector || "—"),
-        h("td", {}, r.used ? (marked ? h("span", { class: "badge det-rejected" }, "above the threshold") : "yes")
-          : h("span", { class: "muted" }, whyNotUsed(r))));
+        h("td", { class: "used" }, usedCell(r, marked)));
     })));
+}
+
+// --- what the next analysis will use ----------------------------------------------------
+// This result says which images it used; the buttons and boxes here change what the next run
+// uses. Every view that shows that (the inspector's box, the table's Used column, the threshold's
+// count and button) listens here, so one change shows everywhere at once.
+
+/** Record that the images `ids` are (not) excluded from the next analysis, and tell the views. */
+function setNextExcluded(res, ids, excluded) {
+  const set = new Set(ids.map(String));
+  for (const r of res.images) if (r.image_id != null && set.has(String(r.image_id))) r.next_excluded = excluded;
+  for (const fn of res.onExclusion || []) fn(set, excluded);
+}
+
+/** Whether the next analysis leaves the row's image out (as this result did, unless changed here). */
+const nextExcluded = (r) => r.next_excluded ?? !!r.excluded;
+
+/** This result's use of the image, and what changed for the next run. */
+function usedCell(r, marked) {
+  const now = r.used ? (marked ? h("span", { class: "badge det-rejected" }, "above the threshold") : "yes") : h("span", { class: "muted" }, whyNotUsed(r));
+  if (r.next_excluded === undefined || r.next_excluded === !!r.excluded) return now;
+  return [now, " ", h("span", { class: `badge next-run ${r.next_excluded ? "det-rejected" : "det-found"}` },
+    r.next_excluded ? "excluded from the next run" : "used in the next run")];
 }
 
 async function drawImages(res, a, err, ctx) {
@@ -250,16 +272,18 @@ async function drawImages(res, a, err, ctx) {
   const used = res.images.filter((r) => typeof r.rms_px === "number");
   let sort = ["name", 1];
   const value = () => (input.value === "" ? null : Number(input.value));
-  const above = () => used.filter((r) => value() != null && r.rms_px > value());
+  const above = () => used.filter((r) => value() != null && r.rms_px > value() && !nextExcluded(r));
   const drawTable = () => tableBox.replaceChildren(perImageTable(res, sort, value(), (k) => { sort = [k, sort[0] === k ? -sort[1] : 1]; drawTable(); }));
   const draw = () => {
     const n = above().length;
-    count.textContent = value() == null ? "" : `${n} of ${plural(used.length, "image")} above ${fmt(value(), 3)} px`;
+    count.textContent = value() == null ? "" : `${n} of ${plural(used.length, "image")} above ${fmt(value(), 3)} px` +
+      (used.some((r) => nextExcluded(r) && r.rms_px > value()) ? " still in the next run" : "");
     document.getElementById("exclude-above").disabled = !n;
     drawTable();
     return render(el, F.perImageBars(res.images, { worstFirst: worst.checked, threshold: value() }));
   };
   draw();
+  (res.onExclusion ||= []).push(() => draw(), (ids, excluded) => res.onInspector?.(ids, excluded));
   worst.addEventListener("change", draw);
   input.addEventListener("input", draw);
   onShapeMoved(el, (index, shape) => {
@@ -272,6 +296,7 @@ async function drawImages(res, a, err, ctx) {
   exclude.addEventListener("click", action(exclude, err, async () => {
     const rows = above().filter((r) => r.image_id != null);
     await api.setExcludedMany(a.project_id, rows.map((r) => r.image_id), true);   // one request: all or none
+    setNextExcluded(res, rows.map((r) => r.image_id), true);
     msg.replaceChildren(h("span", { class: "ok-text" }, `${plural(rows.length, "image")} excluded from the next analysis (${rows.map((r) => r.name).join(", ")}). Re-run to apply.`));
   }));
   const pick = document.getElementById("inspect-select");
@@ -321,12 +346,20 @@ async function openInspector(res, a, key, err, ctx) {
   const use = h("input", { type: "checkbox", id: "use-image", checked: current ? !current.excluded : true, disabled: !current });
   const useMsg = h("span", { class: "muted", "aria-live": "polite" });
   const rerun = rerunButton("inspector-rerun", "Re-run analysis", a, err, ctx);
+  const say = (included) => { useMsg.textContent = included ? "Included in the next analysis. Re-run to apply." : "Excluded from the next analysis. Re-run to apply."; };
   use.addEventListener("change", action(use, err, async () => {
     try {
       await api.setExcluded(imageId, !use.checked);
-      useMsg.textContent = use.checked ? "Included in the next analysis. Re-run to apply." : "Excluded from the next analysis. Re-run to apply.";
+      setNextExcluded(res, [imageId], !use.checked);
+      say(use.checked);
     } catch (e) { use.checked = !use.checked; throw e; }
   }));
+  // the inspector shows one image at a time: the latest one listens, the earlier ones are gone
+  res.onInspector = (ids, excluded) => {
+    if (imageId == null || !ids.has(String(imageId)) || use.checked === !excluded) return;
+    use.checked = !excluded;
+    say(!excluded);
+  };
   const withField = F.hasSmoothField(data);
   const layers = h("fieldset", { class: "layer-toggle", id: "arrow-layer" }, h("legend", {}, "Arrows show"),
     Object.entries(F.FIELD_LAYERS).map(([value, label]) => h("span", { class: "check" },
@@ -692,18 +725,32 @@ function downloadsSection(a, support) {
     const btn = h("button", { type: "button", class: "btn", id: `download-${f}`, disabled: true, title: reason, "aria-describedby": `why-${f}` }, `Model: ${label}`);
     return h("span", { class: "download disabled" }, btn, h("small", { class: "why", id: `why-${f}` }, reason));
   });
+  const problems = h("div", { id: "download-problems", "aria-live": "polite" });
+  // an option the file cannot hold: that link is switched off, with the reason, instead of a
+  // download that fails without a word
+  const invalid = {
+    ros: () => (cameraName.validity.valid && cameraName.value.trim() ? null : "The ROS camera name starts with a letter or _ and holds only letters, digits, _ and /."),
+    orbslam3: () => (fps.validity.valid && Number(fps.value) > 0 ? null : "The frame rate must be a whole number of frames per second from 1 to 1000."),
+  };
   const refresh = () => {
+    const why = [];
     for (const [f] of FORMATS) {
       const el = document.getElementById(`download-${f}`);
-      if (el && el.tagName === "A") el.href = api.modelUrl(a.id, f, f === "ros" ? { camera_name: cameraName.value.trim() } : f === "orbslam3" ? { fps: fps.value } : {});
+      if (!el || el.tagName !== "A") continue;
+      const problem = invalid[f]?.();
+      if (problem) { el.removeAttribute("href"); el.setAttribute("aria-disabled", "true"); why.push(problem); continue; }
+      el.removeAttribute("aria-disabled");
+      el.href = api.modelUrl(a.id, f, f === "ros" ? { camera_name: cameraName.value.trim() } : f === "orbslam3" ? { fps: fps.value } : {});
     }
+    problems.replaceChildren(...why.map((w) => notice("warn", w)));
   };
   cameraName.addEventListener("input", refresh);
   fps.addEventListener("input", refresh);
   return h("section", { class: "card", id: "s-downloads" },
     h("h2", {}, "Downloads"),
     h("p", { class: "intro" }, "The sensor model: the calibrated camera plus R(range). The JSON loads with camsensor.load_model; the YAML files are for the SLAM systems named; mrcal reads the .cameramodel. The report is one HTML file with the main plots and tables that opens offline."),
-    h("div", { class: "form-row" }, field("ROS camera_name", cameraName, "goes into the ROS file"), field("ORB-SLAM3 Camera.fps", fps, "the image stream's frame rate")),
+    h("div", { class: "form-row" }, field("ROS camera name", cameraName, "goes into the ROS file"), field("ORB-SLAM3 frame rate [fps]", fps, "the image stream's frame rate")),
+    problems,
     support ? null : notice("info", "Which formats fit this camera could not be checked; a download that cannot be written answers with the reason."),
     h("div", { class: "row wrap downloads" }, links,
       h("a", { class: "btn", href: api.reportUrl(a.id), download: "", id: "download-report" }, "HTML report")));

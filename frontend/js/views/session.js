@@ -1,7 +1,7 @@
 // "/sessions/{id}": upload images (drag and drop, picker, zip) with per-file progress and
 // result, and the session's images with their detection status and exclusion toggle.
 import { api, uploadFile } from "../api.js";
-import { clear, field, h, notice } from "../dom.js";
+import { clear, confirmDialog, field, h, notice } from "../dom.js";
 import { bytes, failureText, plural, rangeCm } from "../format.js";
 import { action, crumbs, section } from "./common.js";
 import { coverageCard, drawCoverage } from "./coverage.js";
@@ -177,6 +177,12 @@ function imageRow(im, err, distanceM, copies, refresh) {
     try { await api.setExcluded(im.id, !toggle.checked); } catch (e) { toggle.checked = !toggle.checked; throw e; }
     refresh();
   }));
+  const remove = h("button", { type: "button", class: "btn small danger", id: `delete-image-${im.id}`, "aria-label": `Delete ${im.name}` }, "Delete");
+  remove.addEventListener("click", action(remove, err, async () => {
+    if (!(await confirmDialog(`Delete the image “${im.name}” from this session?`))) return;
+    await api.deleteImage(im.id);
+    refresh();   // the list, the counts and the coverage without it
+  }));
   const mine = (copies || []).find((c) => c.image_id === im.id);
   const others = (copies || []).filter((c) => c.image_id !== im.id);
   let dupCell = null;
@@ -202,7 +208,7 @@ function imageRow(im, err, distanceM, copies, refresh) {
     h("td", {}, h("span", { class: `badge det-${kind}` }, detectionWords(d)), d.reason ? h("div", { class: "muted reason" }, d.reason) : null),
     h("td", { class: "num" }, d.status === "found" ? d.n_corners : "—"),
     h("td", { class: "num distance" }, distanceM != null ? `${distanceM.toFixed(2)} m` : "—"),
-    h("td", {}, h("span", { class: "check" }, toggle, h("label", { for: toggle.id }, failed ? "not usable" : "use"))));
+    h("td", {}, h("span", { class: "check" }, toggle, h("label", { for: toggle.id }, failed ? "not usable" : "use")), " ", remove));
 }
 
 function renderCoverage(box, session, cov, err, refresh) {
