@@ -5,6 +5,7 @@
 // `canvas` marks (canvas_layer.js) are drawn under the plot and redrawn on zoom, pan, resize
 // and legend clicks; its PNG button then saves plot and marks together.
 import { compositePng, drawCanvasLayer, rangesOf } from "./canvas_layer.js";
+import { canSketch, sketchFigure } from "./sketch.js";
 
 const CONFIG = { responsive: true, displaylogo: false, scrollZoom: false,
   modeBarButtonsToRemove: ["select2d", "lasso2d"], toImageButtonOptions: { format: "png", scale: 2 } };
@@ -32,6 +33,7 @@ export function render(el, fig) {
   rendered.add(el);
   watcher?.observe(el);
   crossed?.observe(el);
+  if (!window.Plotly) sketchFirst(el, fig);
   el._canvasMarks = fig.canvas || null;
   el._canvasAbove = !!fig.canvasAbove;
   let job = queue.get(el);
@@ -160,8 +162,24 @@ function wrapWords(text, perLine) {
   return lines;
 }
 
+/** A figure drawn as a still SVG (sketch.js) while plotly.js is not running yet, in page order:
+ *  the page shows its figures (the first screen's, and the first one below it) before plotly.js
+ *  can draw any. */
+function sketchFirst(el, fig) {
+  if (el.querySelector(".plot-container") || !canSketch(fig)) return;
+  const r = el.getBoundingClientRect();
+  if (!r.width || !r.height) return;
+  const t0 = performance.now();
+  el.querySelector("svg.sketch")?.remove();
+  sketchFigure(el, { data: fig.data, layout: fitLayout(fig, r.width, r.height) }, r.width, r.height);
+  el.dataset.sketch = "true";
+  performance.measure(`sketch ${el.id}`, { start: t0 });   // the bench reads these
+}
+
 async function draw(Plotly, el, fig) {
   const t0 = performance.now();
+  el.querySelector("svg.sketch")?.remove();   // the interactive plot takes the sketch's place
+  delete el.dataset.sketch;
   el._fig = fig;
   el._narrow = el.clientWidth < NARROW_PX;
   const layout = fitLayout(fig, el.clientWidth, el.clientHeight);

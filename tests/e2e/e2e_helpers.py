@@ -74,3 +74,19 @@ def write_demo_images(folder: Path, n_per_session: int = 4, seed: int = 11) -> l
             files.append(d / name)
         out.append({"label": s["label"], "range_cm": s["range_cm"], "files": files, "board": s["board"]})
     return out
+
+
+def demo_server(servers, timeout_s: float = 300):
+    """The demo server once its first analysis has finished (it must have succeeded)."""
+    import time
+
+    server = servers(True)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        projects = server.api("/api/projects")
+        latest = next((p["latest_analysis"] for p in projects if p["name"].startswith("Demo")), None)
+        if latest and latest["state"] in ("succeeded", "failed"):
+            assert latest["state"] == "succeeded"
+            return server
+        time.sleep(0.5)
+    raise AssertionError("the demo analysis did not finish in time")

@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from e2e_helpers import assert_plot_has_data, wait_for_results, wait_ready
+from e2e_helpers import assert_plot_has_data, demo_server, wait_for_results, wait_ready
 from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
 from playwright.sync_api import expect
 
@@ -17,16 +17,7 @@ pytestmark = pytest.mark.browser
 
 @pytest.fixture(scope="module")
 def server(servers):
-    server = servers(True)
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline:
-        projects = server.api("/api/projects")
-        latest = projects[0].get("latest_analysis") if projects else None
-        if latest and latest["state"] in ("succeeded", "failed"):
-            assert latest["state"] == "succeeded"
-            return server
-        time.sleep(0.5)
-    raise AssertionError("the demo analysis did not finish in time")
+    return demo_server(servers)
 
 
 def _ids(server):

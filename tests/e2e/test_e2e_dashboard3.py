@@ -5,11 +5,10 @@ exclude, include, use this copy, split, delete and re-run; plain words on every 
 from __future__ import annotations
 
 import re
-import time
 
 import pytest
 from camsensor.core.board import BoardSpec
-from e2e_helpers import wait_for_results, wait_ready, write_demo_images
+from e2e_helpers import demo_server, wait_for_results, wait_ready, write_demo_images
 from playwright.sync_api import expect
 
 pytestmark = pytest.mark.browser
@@ -33,16 +32,7 @@ def _overlap(a, b, slack=1.0) -> bool:
 
 @pytest.fixture(scope="module")
 def server(servers):
-    server = servers(True)
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline:
-        projects = server.api("/api/projects")
-        latest = next((p["latest_analysis"] for p in projects if p["name"].startswith("Demo")), None)
-        if latest and latest["state"] in ("succeeded", "failed"):
-            assert latest["state"] == "succeeded"
-            return server
-        time.sleep(0.5)
-    raise AssertionError("the demo analysis did not finish in time")
+    return demo_server(servers)
 
 
 def _demo(server):
@@ -145,6 +135,13 @@ def test_copy_split_delete_update_every_view(page, server, shot, tmp_path):
         page.wait_for_function("(n) => [...document.querySelectorAll('#upload-table tr.upload-row')].filter((r) => r.dataset.status).length === n", arg=n)
         page.wait_for_selector("#detection-summary[data-pending='0']")
 
+    try:
+        _stale_views_walk(page, server, shot, project_id, new_session, upload)
+    finally:   # the other tests see the demo project alone
+        page.evaluate(f"() => fetch('/api/projects/{project_id}', {{method: 'DELETE'}}).then((r) => r.status)")
+
+
+def _stale_views_walk(page, server, shot, project_id, new_session, upload):
     mixed = new_session("mixed", tagged=False)
     upload(near["files"] + far["files"], 8)
     expect(page.locator("#images-table tbody tr")).to_have_count(8)

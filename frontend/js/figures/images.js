@@ -38,8 +38,9 @@ export function perImageBars(images, { worstFirst = false, clickable = true, thr
         ...(threshold == null ? [] : [{ xref: "paper", x: 0, y: threshold, xanchor: "left", yanchor: "bottom", showarrow: false,
           text: `exclusion threshold ${threshold.toFixed(3)} px: ${plural(rows.filter((r) => r.rms_px > threshold).length, "image")} above (click the red line, then drag it)`,
           font: { size: 11, color: "#b91c1c" }, bgcolor: "rgba(255,255,255,0.8)" }])] : [],
+      // the legend between the title and the bars, with room for both (they never overlap)
       legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", xanchor: "left" },
-      margin: { l: 60, r: 16, t: 64, b: 40 },
+      margin: { l: 60, r: 16, t: 76, b: 40 },
     }),
   };
 }
