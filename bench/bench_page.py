@@ -25,14 +25,17 @@ click, against a restarted server. Printed with each API call's payload: decoded
 and bytes on the wire (gzip, from the Resource Timing API), and the API's gzip level 5 against
 level 9 on the residuals payload.
 
-Baseline, interleaved with the cold loads (each in a new context too, the same repeat policy):
+Baselines, interleaved with the cold loads (each in a new context too, the same repeat policy):
 "plotly.js alone", a bare HTML page (served by a plain static server in this process) that
 loads the same plotly.js from the same server and draws the page's own 10 figures (their data
 and layout as the page drew them, taken from the first load) into divs of the same sizes, one
-per task, with nothing else: no app, no API calls, no tables, no canvas marks. Its time is what
-plotly.js needs on this machine at this moment to start and draw these figures; the ratio page /
-plotly.js alone is what the dashboard adds.
-Goal: a cold direct link under 1.5 s.
+per task, with their canvas points drawn by the dashboard's own canvas_layer.js, and nothing
+else: no app, no API calls, no tables. Its time is what plotly.js needs on this machine at this
+moment to start and draw these figures; the ratio page / plotly.js alone is what the dashboard
+adds. And "the first figure alone": the same bare page with only the figure the dashboard showed
+first. The page's first plot is the first figure on screen, plotly's or the still sketch
+plots.js draws while plotly.js starts (sketch.js).
+Goals: the first plot at most 1.2x the first figure alone; all plots at most 1.1x plotly.js alone.
 """
 
 from __future__ import annotations
@@ -97,35 +100,61 @@ _PER_PLOT_JS = """(ids) => ids.map((id) => {
 
 # The page's figures as plotly.js holds them, with each plot div's size: the baseline's input.
 _FIGURES_JS = """(ids) => ids.map((id) => { const el = document.getElementById(id);
-  return {id, data: el.data, layout: el.layout, width: el.clientWidth, height: el.clientHeight}; })"""
+  return {id, data: el.data, layout: el.layout, width: el.clientWidth, height: el.clientHeight,
+          canvas: el._canvasMarks || null, canvasAbove: !!el._canvasAbove}; })"""
 
-# The baseline's criterion: every plot div drawn by plotly.js with its data.
+# The first plot of the page on screen: a figure drawn (plotly's, or the still sketch plots.js
+# draws while plotly.js starts) -> [ms since navigation start, its id].
+_FIRST_DRAWN_JS = """(ids) => { for (const id of ids) { const el = document.getElementById(id);
+    if (el && (el.querySelector('svg.sketch') || (el.querySelector('.plot-container') && (el.data || []).length))) return [performance.now(), id]; }
+  return false; }"""
+
+# The baseline's criterion: every plot div drawn by plotly.js with its data, and the figures with
+# canvas marks with their marks drawn (the page's criterion).
 _ALONE_DRAWN_JS = """(ids) => ids.every((id) => { const el = document.getElementById(id);
-  return el && el.querySelector('.plot-container') && (el.data || []).length; }) ? performance.now() : false"""
+  return el && el.querySelector('.plot-container') && (el.data || []).length && (!el._canvasMarks || Number(el.dataset.marks) > 0); })
+  ? performance.now() : false"""
 
 
 def plotly_alone_html(figures: list[dict], plotly_url: str, origin: str = "") -> str:
     """A page that loads plotly.js (async, as the dashboard does) and draws `figures` one per task,
-    with the dashboard's plot config, and nothing else. Layout images with a server-relative
-    source (the inspector's photo) are fetched from `origin`, as the page fetches them."""
+    with the dashboard's plot config, and the canvas marks of those that have them (`canvas`,
+    drawn by the dashboard's own canvas_layer.js, served beside this page), and nothing else.
+    Layout images with a server-relative source (the inspector's photo) are fetched from
+    `origin`, as the page fetches them."""
     figures = [{**f, "layout": {**f["layout"], "images": [
         {**im, "source": origin + im["source"]} if str(im.get("source", "")).startswith("/") else im
         for im in f["layout"]["images"]]}} if f["layout"].get("images") else f for f in figures]
     divs = "\n".join(f'<div id="{f["id"]}" style="width:{f["width"]}px;height:{f["height"]}px"></div>' for f in figures)
     figures_json = json.dumps(figures).replace("</", "<\\/")
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>plotly.js alone</title>
-<link rel="icon" href="data:,"><script async src="{plotly_url}"></script></head><body>
+<link rel="icon" href="data:,"><script async src="{plotly_url}"></script>
+<style>div {{ position: relative; }}</style></head><body>
 {divs}
 <script id="figures" type="application/json">{figures_json}</script>
-<script>
+<script type="module">
+import {{ drawCanvasLayer }} from "./canvas_layer.js";
 const figures = JSON.parse(document.getElementById("figures").textContent);
 const config = {{responsive: true, displaylogo: false, scrollZoom: false, modeBarButtonsToRemove: ["select2d", "lasso2d"]}};
 const nextTask = () => new Promise((resolve) => {{ const ch = new MessageChannel(); ch.port1.onmessage = () => resolve(); ch.port2.postMessage(null); }});
 (async () => {{
   while (!window.Plotly) await new Promise((resolve) => setTimeout(resolve, 2));
-  for (const f of figures) {{ Plotly.react(document.getElementById(f.id), f.data, f.layout, config); await nextTask(); }}
+  for (const f of figures) {{
+    const el = document.getElementById(f.id);
+    el._canvasMarks = f.canvas || null;
+    el._canvasAbove = !!f.canvasAbove;
+    await Plotly.react(el, f.data, f.layout, config);
+    if (f.canvas) drawCanvasLayer(el);
+    await nextTask();
+  }}
 }})();
 </script></body></html>"""
+
+
+def write_alone_page(directory: Path, name: str, figures: list[dict], plotly_url: str, origin: str) -> None:
+    """plotly_alone_html(...) as directory/name, with the dashboard's canvas_layer.js beside it."""
+    (directory / name).write_text(plotly_alone_html(figures, plotly_url, origin))
+    shutil.copy(REPO / "frontend" / "js" / "canvas_layer.js", directory / "canvas_layer.js")
 
 
 def static_server(directory: Path):
@@ -294,6 +323,7 @@ def main() -> None:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             errors, cold, plotly_ready, tables, first_screen = [], [], [], [], []
+            first_plot, first_ids, first_alone = [], [], []
             alone, alone_ready, alone_dir = [], [], Path(tempfile.mkdtemp(prefix="camsensor-bench-alone-"))
             alone_server, alone_url = static_server(alone_dir)
             for run in range(args.cold_runs):        # a new context each: an empty browser cache
@@ -305,6 +335,8 @@ def main() -> None:
                 for load in range(args.loads if run == 0 else 1):
                     page.goto("about:blank")
                     page.goto(f"{url}/analyses/{analysis_id}", wait_until="commit")
+                    first_ms, first_id = page.wait_for_function(_FIRST_DRAWN_JS, arg=PLOTS, polling="raf",
+                                                                timeout=args.timeout * 1000).json_value()
                     tables_ms = page.wait_for_function(_TABLES_JS, arg=TABLES, polling="raf",
                                                        timeout=args.timeout * 1000).json_value()
                     ms = page.wait_for_function(_ALL_DRAWN_JS, arg=PLOTS, polling="raf",
@@ -323,6 +355,8 @@ def main() -> None:
                                 api_calls.setdefault(path, []).append(e)
                     (cold if load == 0 else times).append(ms / 1000)
                     if load == 0:
+                        first_plot.append(first_ms / 1000)
+                        first_ids.append(first_id)
                         plotly_ready.append(ready_ms / 1000)
                         tables.append(tables_ms / 1000)
                         if top_ms is not None:
@@ -330,12 +364,27 @@ def main() -> None:
                     kind = "cold" if load == 0 else "warm"
                     shown = (f"first screen's {len(top)} plots {top_ms / 1000:.2f} s, " if top_ms is not None
                              else "" if top else "no plot on the first screen, ")
-                    print(f"run {run + 1} load {load + 1} ({kind}): tables {tables_ms / 1000:.2f} s, plotly.js ready "
+                    print(f"run {run + 1} load {load + 1} ({kind}): first plot ({first_id}) {first_ms / 1000:.2f} s, "
+                          f"tables {tables_ms / 1000:.2f} s, plotly.js ready "
                           f"{ready_ms / 1000:.2f} s, {shown}all {len(PLOTS)} plots drawn {ms / 1000:.2f} s after navigation "
                           f"start (load average {os.getloadavg()[0]:.1f})", flush=True)
                 if run == 0:
                     figures = page.evaluate(_FIGURES_JS, PLOTS)
-                    (alone_dir / "alone.html").write_text(plotly_alone_html(figures, f"{url}/static/vendor/plotly.min.js", url))
+                    plotly_url = f"{url}/static/vendor/plotly.min.js"
+                    write_alone_page(alone_dir, "alone.html", figures, plotly_url, url)
+                    # the page's first plot, alone: the same figure, the same plotly.js
+                    first_figure = next(f for f in figures if f["id"] == first_ids[0])
+                    write_alone_page(alone_dir, "first.html", [first_figure], plotly_url, url)
+                context.close()
+                # the first figure alone, cold, in a new context of its own
+                context = browser.new_context(viewport={"width": 1280, "height": 800})
+                page = context.new_page()
+                page.on("pageerror", lambda e: errors.append(f"first figure alone: {e}"))
+                page.goto(f"{alone_url}/first.html", wait_until="commit")
+                ms = page.wait_for_function(_ALONE_DRAWN_JS, arg=[first_ids[0]], polling="raf", timeout=args.timeout * 1000).json_value()
+                first_alone.append(ms / 1000)
+                print(f"run {run + 1} the first figure alone (cold, {first_ids[0]}): drawn {ms / 1000:.2f} s after navigation "
+                      f"start; the page's first plot / it: {first_plot[-1] / first_alone[-1]:.2f}x", flush=True)
                 context.close()
                 # the baseline, right after, in a new context of its own
                 context = browser.new_context(viewport={"width": 1280, "height": 800})
@@ -347,7 +396,7 @@ def main() -> None:
                 alone.append(ms / 1000)
                 alone_ready.append(page.evaluate("window.__plotlyReadyMs") / 1000)
                 print(f"run {run + 1} plotly.js alone (cold): plotly.js ready {alone_ready[-1]:.2f} s, the same {len(PLOTS)} "
-                      f"figures drawn {ms / 1000:.2f} s after navigation start; the page / plotly.js alone: "
+                      f"figures and canvas points drawn {ms / 1000:.2f} s after navigation start; the page / plotly.js alone: "
                       f"{cold[-1] / alone[-1]:.2f}x", flush=True)
                 context.close()
             alone_server.shutdown()
@@ -396,10 +445,14 @@ def main() -> None:
           f"(fetched, compiled, started) at median {float(np.median(plotly_ready)):.2f} s; tables and numbers at "
           f"median {float(np.median(tables)):.2f} s"
           + (f"; the first screen's plots at median {float(np.median(first_screen)):.2f} s" if first_screen else ""))
-    print(f"baseline, plotly.js alone drawing the same {len(PLOTS)} figures (cold, interleaved): "
+    ratio_first = float(np.median(first_plot)) / float(np.median(first_alone))
+    print(f"first plot (cold direct link): page median {float(np.median(first_plot)):.2f} s ({', '.join(sorted(set(first_ids)))}), "
+          f"the same first figure alone with the same plotly.js median {float(np.median(first_alone)):.2f} s: "
+          f"{ratio_first:.2f}x (per run {', '.join(f'{a / b:.2f}' for a, b in zip(first_plot, first_alone))}x; goal at most 1.2x)")
+    print(f"baseline, plotly.js alone drawing the same {len(PLOTS)} figures and canvas points (cold, interleaved): "
           f"{', '.join(f'{t:.2f}' for t in alone)} s, median {float(np.median(alone)):.2f} s; plotly.js ready at median "
           f"{float(np.median(alone_ready)):.2f} s; the page / plotly.js alone: {float(np.median(cold)) / float(np.median(alone)):.2f}x "
-          f"(medians; per run {', '.join(f'{c / a:.2f}' for c, a in zip(cold, alone))}x)")
+          f"(medians; per run {', '.join(f'{c / a:.2f}' for c, a in zip(cold, alone))}x; goal at most 1.1x)")
     print(f"all {len(PLOTS)} plots drawn: cold median {float(np.median(cold)):.2f} s, warm median "
           f"{float(np.median(times or cold)):.2f} s, in-app link {in_app:.2f} s (goal: a cold direct link under 1.5 s)")
     print(f"load average at the end {os.getloadavg()[0]:.1f}; reference loop {reference_loop_s():.2f} s")

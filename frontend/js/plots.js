@@ -123,24 +123,29 @@ function legendRows(data, availablePx) {
   return Math.ceil(items.length / Math.max(1, Math.floor(availablePx / Math.max(...widths))));
 }
 
-/** The figure's layout fitted to a plot widthPx x heightPx (pure: a new layout, the figure's untouched). */
+/** The figure's layout fitted to a plot widthPx x heightPx (pure: a new layout, the figure's untouched).
+ *  At any width a legend between the title and the plot gets the room both need; narrower than
+ *  NARROW_PX the rest of the fitting above applies. */
 export function fitLayout({ data = [], layout }, widthPx, heightPx) {
-  if (!widthPx || widthPx >= NARROW_PX || !heightPx) return layout;
+  if (!widthPx || !heightPx) return layout;
+  const narrow = widthPx < NARROW_PX;
+  const above = layout.showlegend !== false && layout.legend?.orientation === "h" && (layout.legend?.y ?? 0) >= 1;
+  if (!narrow && !above) return layout;
   const out = { ...layout };
   const m = layout.margin || {};
-  out.margin = { ...m, l: Math.min(m.l ?? 60, 46), r: Math.min(m.r ?? 16, 10) };
-  const lines = wrapWords(layout.title?.text || "", Math.max(20, Math.floor((widthPx - 12) / TITLE_CHAR_PX)));
+  out.margin = narrow ? { ...m, l: Math.min(m.l ?? 60, 46), r: Math.min(m.r ?? 16, 10) } : { ...m };
+  const perLine = narrow ? Math.max(20, Math.floor((widthPx - 12) / TITLE_CHAR_PX)) : Infinity;
+  const lines = wrapWords(layout.title?.text || "", perLine);
   const titlePx = lines.length * TITLE_LINE_PX;
   const rows = layout.showlegend === false ? 0 : legendRows(data, widthPx - out.margin.l - 4);
   const legendPx = rows * LEGEND_ROW_PX;
-  const above = rows && layout.legend?.orientation === "h" && (layout.legend?.y ?? 0) >= 1;   // a legend between the title and the plot stays there
-  out.margin.t = 10 + titlePx + (above ? legendPx + 4 : 0);
+  if (narrow || (above && rows)) out.margin.t = Math.max(narrow ? 0 : m.t ?? 0, 10 + titlePx + (above ? legendPx + 4 : 0));
   if (lines.length) {
     // plotly places a title of several lines by its first line, the others below it: that line's
     // bottom one line below the figure's top
     out.title = { ...layout.title, text: lines.join("<br>"), yref: "container", y: 1 - (4 + TITLE_LINE_PX) / heightPx, yanchor: "bottom", pad: { b: 0, t: 0 } };
   }
-  if (rows && !above) {
+  if (narrow && rows && !above) {
     // under the x axis's ticks and title, in a bottom margin grown by its rows (in fixed pixels:
     // a legend that grows the margin itself is placed before it, over the axis title)
     const axisPx = m.b ?? 48;
@@ -153,6 +158,7 @@ export function fitLayout({ data = [], layout }, widthPx, heightPx) {
 
 /** The words of text on lines of at most perLine characters (a longer word on a line of its own). */
 function wrapWords(text, perLine) {
+  if (perLine === Infinity) return text ? [text] : [];
   const lines = [];
   for (const word of text.split(" ").filter(Boolean)) {
     const last = lines[lines.length - 1];

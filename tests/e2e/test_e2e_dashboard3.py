@@ -136,12 +136,12 @@ def test_copy_split_delete_update_every_view(page, server, shot, tmp_path):
         page.wait_for_selector("#detection-summary[data-pending='0']")
 
     try:
-        _stale_views_walk(page, server, shot, project_id, new_session, upload)
+        _stale_views_walk(page, server, shot, project_id, new_session, upload, near, far)
     finally:   # the other tests see the demo project alone
         page.evaluate(f"() => fetch('/api/projects/{project_id}', {{method: 'DELETE'}}).then((r) => r.status)")
 
 
-def _stale_views_walk(page, server, shot, project_id, new_session, upload):
+def _stale_views_walk(page, server, shot, project_id, new_session, upload, near, far):
     mixed = new_session("mixed", tagged=False)
     upload(near["files"] + far["files"], 8)
     expect(page.locator("#images-table tbody tr")).to_have_count(8)

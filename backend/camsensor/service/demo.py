@@ -26,7 +26,7 @@ log = logging.getLogger("camsensor.demo")
 DEMO_PROJECT = "Demo: paper-like camera"
 DEMO_NOTES = ("Created on first start from camsensor's synthetic generator: the paper's camera (pinhole + k1), "
               "a 9x6 chessboard with 20 mm squares, three range bands, and pixel noise that shrinks with range "
-              "(sigma = 0.76 - 0.45 * range_m px). Delete it any time; CAMSENSOR_DEMO=off skips it.")
+              "(sigma = 0.76 - 0.45 r px, r the range in m). Delete it any time; CAMSENSOR_DEMO=off skips it.")
 DEMO_SEEDED_KEY = "demo_seeded_utc"
 DEMO_IMAGES_PER_SESSION = 12
 DEMO_SEED = 0

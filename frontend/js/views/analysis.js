@@ -158,7 +158,7 @@ function summarySection(res, sizePx, truth) {
     h("div", { class: `notice ${judged.level === "good" ? "ok" : judged.level === "fair" ? "info" : "warn"}`, id: "rms-hint" }, "RMS: ", judged.text),
     warnings.length ? h("div", { class: "notice warn", id: "warnings" }, h("strong", {}, "Warnings"), h("ul", {}, warnings.map((w) => h("li", {}, w)))) : null,
     truth?.rendered ? h("div", { class: "notice info", id: "rendered-note" }, h("strong", {}, "Rendered data: "),
-      `these images were rendered by camsensor's generator with a known truth (σ = ${truth.sigma_formula || "see the project notes"}, blur ${truth.blur_px} px, image noise ${truth.image_noise_gray} gray levels). `,
+      "these images were rendered by camsensor's generator with a known truth (σ: ", h("span", { class: "mono" }, truth.sigma_formula || "see the project notes"), `, blur ${truth.blur_px} px, image noise ${truth.image_noise_gray} gray levels). `,
       "The dashed curve on σ(range) is that truth; the detector adds its own small error on top. Capture advice (blur, lighting, focus) does not apply.") : null,
     h("div", { class: "grid2" },
       h("div", {}, h("h3", {}, "Intrinsics (like the paper's Table 3)"), intrinsics,
@@ -293,12 +293,14 @@ async function drawImages(res, a, err, ctx) {
   });
   const exclude = document.getElementById("exclude-above");
   const msg = document.getElementById("bulk-message");
-  exclude.addEventListener("click", action(exclude, err, async () => {
+  const excludeAbove = action(exclude, err, async () => {
     const rows = above().filter((r) => r.image_id != null);
     await api.setExcludedMany(a.project_id, rows.map((r) => r.image_id), true);   // one request: all or none
     setNextExcluded(res, rows.map((r) => r.image_id), true);
     msg.replaceChildren(h("span", { class: "ok-text" }, `${plural(rows.length, "image")} excluded from the next analysis (${rows.map((r) => r.name).join(", ")}). Re-run to apply.`));
-  }));
+  });
+  // action() enables the button again when it ends: the count decides after it
+  exclude.addEventListener("click", async (ev) => { await excludeAbove(ev); draw(); });
   const pick = document.getElementById("inspect-select");
   const open = (key) => { pick.value = String(key); openInspector(res, a, key, err, ctx); };
   onClick(el, (pt) => open(pt.customdata[0] ?? pt.customdata[1]));
@@ -561,7 +563,7 @@ function rangeSection(rp, res, truth) {
     // Warnings are problems to act on (a floored sigma); notes describe the fit (chi²/dof, QAIC) and are no alarm.
     (rm.warnings || []).length ? h("div", { class: "notice warn", id: "range-warnings" }, h("strong", {}, "Warnings"), h("ul", {}, rm.warnings.map((n) => h("li", {}, n)))) : null,
     (rm.notes || []).length ? h("div", { id: "range-notes" }, h("h3", {}, "Notes on the fit"), h("ul", { class: "notes-list" }, rm.notes.map((n) => h("li", {}, n)))) : null,
-    truth?.sigma_curve?.range_m?.length ? h("p", { class: "help", id: "truth-note" }, `Dashed: the truth these images were rendered with, ${truth.sigma_formula}. The measured σ sits a little above it where the detector's own error adds.`) : null);
+    truth?.sigma_curve?.range_m?.length ? h("p", { class: "help", id: "truth-note" }, "Dashed: the truth these images were rendered with, ", h("span", { class: "mono" }, truth.sigma_formula), ". The measured σ sits a little above it where the detector's own error adds.") : null);
 }
 
 /** "R(r) = (0.6645 - 0.3836 r)² · I₂ px²" from the model's own formula string. */
