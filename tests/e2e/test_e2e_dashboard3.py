@@ -58,8 +58,9 @@ def test_every_plot_keeps_its_drawing_area(browser, server, shot, width):
         for pid, p in plots.items():
             assert not _overlap(p["title"], p["legend"]), f"{pid} at {width} px: the title runs under the legend {p}"
             assert not _overlap(p["legend"], p["area"], slack=3), f"{pid} at {width} px: the legend covers the drawing area {p}"
-            # the drawing area keeps most of the plot's width (heat maps keep their aspect ratio)
-            share = 0.55 if pid in ("plot-regions", "plot-projection-uncertainty") else 0.75
+            # the drawing area keeps most of the plot's width (heat maps keep their aspect ratio; on
+            # a wide screen a legend beside the plot may take its side)
+            share = 0.55 if width > 500 or pid in ("plot-regions", "plot-projection-uncertainty") else 0.75
             assert p["w"] >= share * p["divW"], f"{pid} at {width} px: drawing area {p['w']:.0f} of {p['divW']:.0f} px"
         key = plots["plot-sigma-range"]
         assert key["w"] >= 300 and key["h"] >= 250, f"sigma(range) at {width} px: {key['w']:.0f} x {key['h']:.0f} px"

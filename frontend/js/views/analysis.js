@@ -15,7 +15,6 @@ export async function analysisView(root, [id], _query, ctx) {
   let a = await api.analysis(id);
   // a finished analysis: its views are asked for alongside the project, not after it
   const early = a.state === "succeeded" ? resultViews(a.id) : null;
-  early?.catch(() => {});   // handled where renderResults awaits it
   const project = await api.project(a.project_id);
   if (!ctx.alive) return;
   const err = h("div", { "aria-live": "polite" });
@@ -31,11 +30,17 @@ export async function analysisView(root, [id], _query, ctx) {
   await renderResults(root, a, err, ctx, early ?? resultViews(a.id));
 }
 
-/** Everything the result sections show, requested at once (the first group's plots are drawn too). */
+/** Everything the result sections show, requested at once (the first group's plots are drawn
+ *  too): the result and the small views first, the large residuals and the range plot apart, so
+ *  the sections that need only the result are drawn while those are still on their way. */
 function resultViews(analysisId) {
   prefetchGroup(analysisId, 0);
-  return Promise.all([api.result(analysisId), api.residuals(analysisId), api.rangePlot(analysisId),
-    api.truth(analysisId).catch(() => ({ truth: null })), api.exportSupport(analysisId).catch(() => null)]);
+  const views = {
+    first: Promise.all([api.result(analysisId), api.truth(analysisId).catch(() => ({ truth: null })), api.exportSupport(analysisId).catch(() => null)]),
+    residuals: api.residuals(analysisId), rangePlot: api.rangePlot(analysisId),
+  };
+  for (const p of Object.values(views)) p.catch(() => {});   // handled where renderResults awaits them
+  return views;
 }
 
 function optionsText(a) {
@@ -79,7 +84,7 @@ function showEnded(box, a, err, ctx) {
 }
 
 async function renderResults(root, a, err, ctx, views) {
-  const [res, residuals, rangePlot, truthAnswer, support] = await views;
+  const [res, truthAnswer, support] = await views.first;
   if (!ctx.alive) return;
   const truth = truthAnswer.truth;
   res.truth = truth;   // the group tabs read it (no capture advice on rendered data)
@@ -91,16 +96,27 @@ async function renderResults(root, a, err, ctx, views) {
   const nav = h("nav", { class: "toc", "aria-label": "Sections" },
     [["#s-summary", "Summary"], ["#s-images", "Images"], ["#s-poses", "Poses"], ["#s-imager", "Whole imager"], ["#s-groups", "Range groups"],
       ["#s-range", "σ(range)"], ["#s-trust", "Trust"], ["#s-downloads", "Downloads"]].map(([href, t]) => h("a", { href }, t)), rerun);
+  // the whole imager and sigma(range) wait for their own data, in sections already in place
+  const waiting = (id, title) => h("section", { class: "card", id, "aria-busy": "true" }, h("h2", {}, title), h("p", { class: "muted" }, "Loading…"));
+  const imagerBox = waiting("s-imager", "The whole imager"), rangeBox = waiting("s-range", "σ versus range: R(range)");
   root.append(nav, summarySection(res, sizePx, truth), imagesSection(res, truth, a, err, ctx), posesSection(res),
-    imagerSection(residuals), groupsSection(res, a, ctx), rangeSection(rangePlot, res, truth), trustSection(res), downloadsSection(a, support));
+    imagerBox, groupsSection(res, a, ctx), rangeBox, trustSection(res), downloadsSection(a, support));
 
   // Plots are drawn once their divs are in the document (Plotly needs the size).
   const inspecting = drawImages(res, a, err, ctx);
-  drawImager(residuals);
-  render(document.getElementById("plot-sigma-range"), F.sigmaVsRange(rangePlot, { truth }));
   drawPoses(res);
   drawTrust(res, a, err, ctx);
-  await Promise.all([selectGroup(res, a, 0, ctx), inspecting]);
+  const imager = views.residuals.then((residuals) => {
+    if (!ctx.alive) return;
+    imagerBox.replaceWith(imagerSection(residuals));
+    drawImager(residuals);
+  });
+  const range = views.rangePlot.then((rangePlot) => {
+    if (!ctx.alive) return;
+    rangeBox.replaceWith(rangeSection(rangePlot, res, truth));
+    render(document.getElementById("plot-sigma-range"), F.sigmaVsRange(rangePlot, { truth }));
+  });
+  await Promise.all([selectGroup(res, a, 0, ctx), inspecting, imager, range]);
 }
 
 // --- summary and intrinsics ---------------------------------------------------------

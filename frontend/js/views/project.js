@@ -24,7 +24,7 @@ export async function projectView(root, [id], _query, ctx) {
         analyseForm(project, sessions, err, ctx))),
     section("Analyses", null, analysesTable(analyses), compareForm(analyses, ctx)),
     h("section", { class: "card", id: "s-coverage" }, h("h2", {}, "Coverage"),
-      h("p", { class: "intro" }, "Per session: how far the boards spread across the image (X, Y), how big they get (Size) and how much they tilt (Skew), as ROS camera_calibration shows them; and where on the imager the corners fell. Suggestions say what to shoot next."),
+      h("p", { class: "intro" }, "Per session: how far the boards spread across the image (X, Y), how big they get (Size) and how much they tilt (Skew), as ROS's ", h("span", { class: "mono" }, "camera_calibration"), " shows them; and where on the imager the corners fell. Suggestions say what to shoot next."),
       h("div", { id: "coverage-box" }, h("p", { class: "muted" }, "Loading coverage…"))));
   api.projectCoverage(id).then((cov) => {
     if (!ctx.alive) return;
