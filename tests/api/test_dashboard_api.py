@@ -108,6 +108,8 @@ def test_coverage_distances_duplicates_and_split(client, demo):
     assert r.status_code == 201, r.text
     made = r.json()["sessions"]
     assert [s["n_images"] for s in made] == [4, 4] and r.json()["kept"] == 0
+    # the answer says which distances it used: no calibration in this project yet
+    assert r.json()["distance_basis"]["source"] == "estimate" and "no calibration yet" in r.json()["distance_basis"]["text"]
     assert made[0]["range_cm"][0] < 90 and made[1]["range_cm"][1] > 120, made
     assert client.get(f"/api/sessions/{untagged['id']}/images").json() == []
     again = client.post(f"/api/sessions/{made[0]['id']}/split", json={})
