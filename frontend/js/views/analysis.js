@@ -776,6 +776,6 @@ function downloadsSection(a, support) {
 
 // An untagged session has no band of its own: show the ranges its corners were measured at.
 function groupBand(g) {
-  if (g.range_m) return `${g.source === "tag" ? "session band" : "measured-range bin"} ${fmt(g.range_m[0], 2)}–${fmt(g.range_m[1], 2)} m`;
-  return `untagged session, corners measured at ${fmt(g.min_range_m, 2)}–${fmt(g.max_range_m, 2)} m`;
+  if (g.range_m) return `${g.source === "tag" ? "session band" : "measured-range bin"} ${span(fmt(g.range_m[0], 2), fmt(g.range_m[1], 2), " m")}`;
+  return `untagged session, corners measured at ${span(fmt(g.min_range_m, 2), fmt(g.max_range_m, 2), " m")}`;
 }
