@@ -732,8 +732,10 @@ function drawTrust(res, a, err, ctx) {
 
 // --- downloads ---------------------------------------------------------------------------------
 
+const ROS_NAME = /^[A-Za-z_][A-Za-z0-9_/]*$/;   // what a ROS camera_name may be (the input's pattern too)
+
 function downloadsSection(a, support) {
-  const cameraName = h("input", { type: "text", id: "ros-camera-name", value: "camera", maxlength: 100, pattern: "[A-Za-z_][A-Za-z0-9_/]*" });
+  const cameraName = h("input", { type: "text", id: "ros-camera-name", value: "camera", maxlength: 100, pattern: "[A-Za-z_][A-Za-z0-9_\\/]*" });
   const fps = h("input", { type: "number", id: "orbslam3-fps", value: "30", min: "1", max: "1000", step: "1" });
   const links = FORMATS.map(([f, label]) => {
     const reason = support ? support[f] : null;
@@ -747,7 +749,7 @@ function downloadsSection(a, support) {
   // an option the file cannot hold: that link is switched off, with the reason, instead of a
   // download that fails without a word
   const invalid = {
-    ros: () => (cameraName.validity.valid && cameraName.value.trim() ? null : "The ROS camera name starts with a letter or _ and holds only letters, digits, _ and /."),
+    ros: () => (ROS_NAME.test(cameraName.value.trim()) ? null : "The ROS camera name starts with a letter or _ and holds only letters, digits, _ and /."),
     orbslam3: () => (fps.validity.valid && Number(fps.value) > 0 ? null : "The frame rate must be a whole number of frames per second from 1 to 1000."),
   };
   const refresh = () => {
