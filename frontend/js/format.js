@@ -19,7 +19,23 @@ export function sig(x, digits = 3) {
 
 export function rangeCm(range) {
   if (!range) return "untagged";
-  return `${+range[0].toFixed(1)}–${+range[1].toFixed(1)} cm`;
+  return span(+range[0].toFixed(1), +range[1].toFixed(1), " cm");
+}
+
+/** "no board found: no chessboard of 9x6 ..." — the server's phrase for a kind of failure
+ *  (core/failure_kinds.py, the same in every table and the CLI), then its detail. */
+export const failureText = (phrase, reason) => (phrase && reason && !reason.toLowerCase().startsWith(phrase) ? `${phrase}: ${reason}` : reason || phrase || "");
+
+/** Why an analysis left an image out, in those words. */
+export const whyNotUsed = (row) => (row.excluded ? "excluded by you" : failureText(row.phrase, row.reason) || "not used");
+
+/** "1 image", "2 images" (nouns with a plain -s plural). */
+export const plural = (n, noun) => `${n} ${noun}${n === 1 ? "" : "s"}`;
+
+/** "63–71 cm", or "63 cm" when both ends print the same: a range is printed once when equal. */
+export function span(lo, hi, unit = "") {
+  const a = String(lo), b = String(hi);
+  return a === b ? `${a}${unit}` : `${a}–${b}${unit}`;
 }
 
 export function when(utc) {

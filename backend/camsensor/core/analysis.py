@@ -21,6 +21,7 @@ from .calibration import View, calibrate
 from .colour_offset import colour_offset_figure
 from .corner_uncertainty import covariance_columns
 from .detection import Detection
+from .failure_kinds import PHRASES, failure_phrase
 from .group_stats import group_statistics
 from .normality import henze_zirkler_test
 from .observation_model import Residuals, fit_terms, radius_x, tilt_x
@@ -521,6 +522,8 @@ def _select_images(images: list[ImageInput], options: AnalysisOptions):
         else:
             row["used"] = True
             used.append(img)
+        if not row["used"]:
+            row["phrase"] = PHRASES["excluded"] if row["excluded"] else failure_phrase(row["reason"])
         rows.append(row)
     return rows, used
 
@@ -528,7 +531,7 @@ def _select_images(images: list[ImageInput], options: AnalysisOptions):
 def _too_few_images_message(rows, n_used: int) -> str:
     reasons = Counter(r["reason"] for r in rows if not r["used"] and r["reason"])
     detail = "; ".join(f"{count} x {reason}" for reason, count in reasons.most_common(3))
-    return (f"only {n_used} usable image(s) (need at least {MIN_IMAGES})"
+    return (f"only {n_used} usable image{'' if n_used == 1 else 's'} (need at least {MIN_IMAGES})"
             + (f": {detail}" if detail else "") + ". Add images that show the whole board from several angles.")
 
 

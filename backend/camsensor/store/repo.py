@@ -14,6 +14,7 @@ from pathlib import PurePosixPath
 
 from ..core.board import BoardSpec
 from ..core.detection_format import DETECTOR_VERSION
+from ..core.failure_kinds import PHRASES, failure_kind
 from ..core.text_policy import name_key
 from . import job_state, rigs
 from .db import transaction, utc_now
@@ -197,6 +198,9 @@ def _image_dict(row, detection_row=None) -> dict:
         detection = {"status": "found" if detection_row["found"] else "not_found",
                      "reason": detection_row["reason"], "n_corners": detection_row["n_corners"],
                      "detector": detection_row["detector"]}
+        if not detection_row["found"]:
+            kind = failure_kind(detection_row["reason"])
+            detection |= {"kind": kind, "phrase": PHRASES[kind]}
     return {"id": row["id"], "session_id": row["session_id"], "name": row["name"], "format": row["format"],
             "width_px": row["width_px"], "height_px": row["height_px"], "size_bytes": row["size_bytes"],
             "sha256": row["sha256"], "excluded": bool(row["excluded"]), "created_utc": row["created_utc"],
@@ -457,7 +461,7 @@ def _snapshot_inputs(conn, project_id: int, session_ids: list[int] | None) -> di
     if session_ids is not None:
         unknown = sorted(set(session_ids) - {s["id"] for s in sessions})
         if unknown:
-            raise InvalidInput(f"session_ids: session {unknown[0]} is not in project {project_id}")
+            raise InvalidInput(f"session {unknown[0]} is not in project {project_id}: choose among its sessions")
         sessions = [s for s in sessions if s["id"] in set(session_ids)]
     if not sessions:
         raise Conflict(f"project {project_id} has no sessions to analyse: create a session and upload images first")
@@ -465,7 +469,7 @@ def _snapshot_inputs(conn, project_id: int, session_ids: list[int] | None) -> di
     distinct = sorted({str(b) for b in boards.values()})
     if len(distinct) > 1:
         raise Conflict("the sessions use different boards (" + ", ".join(distinct) + "); one analysis needs one "
-                       "board: fix the sessions' boards or choose sessions with session_ids")
+                       "board: fix the sessions' boards, or tick only the sessions of one board")
     images = []
     for s in sessions:
         for r in conn.execute("SELECT id, file_name, name, excluded, sha256 FROM images WHERE session_id = ? "
@@ -490,7 +494,7 @@ def _snapshot_inputs(conn, project_id: int, session_ids: list[int] | None) -> di
     if not images:
         raise Conflict(f"project {project_id} has no images to analyse: upload images to its sessions first")
     if included < MIN_IMAGES:
-        raise Conflict(f"only {included} image(s) are included (need at least {MIN_IMAGES}): "
+        raise Conflict(f"only {included} image{' is' if included == 1 else 's are'} included (need at least {MIN_IMAGES}): "
                        "upload more images or include excluded ones")
     project = conn.execute("SELECT name FROM projects WHERE id = ?", (project_id,)).fetchone()
     inputs = {"project_name": project["name"], "board": next(iter(boards.values())).to_dict(),

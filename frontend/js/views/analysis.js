@@ -4,7 +4,7 @@
 import { api } from "../api.js";
 import { clear, field, h, notice, table } from "../dom.js";
 import * as F from "../figures/index.js";
-import { fmt, judgeSigma, normalityHint, sig, sigmaMeaning } from "../format.js";
+import { fmt, judgeSigma, normalityHint, plural, sig, sigmaMeaning, span, whyNotUsed } from "../format.js";
 import { onClick, onShapeMoved, purge, render } from "../plots.js";
 import { PIXEL_PARAMS, action, crumbs, executorWords, idleWhen, plotDiv, pollJob, stateBadge } from "./common.js";
 import { drawPosesView } from "./poses.js";
@@ -18,7 +18,6 @@ export async function analysisView(root, [id], _query, ctx) {
   let a = await api.analysis(id);
   // a finished analysis: its views are asked for alongside the project, not after it
   const early = a.state === "succeeded" ? resultViews(a.id) : null;
-  early?.catch(() => {});   // handled where renderResults awaits it
   const project = await api.project(a.project_id);
   if (!ctx.alive) return;
   const err = h("div", { "aria-live": "polite" });
@@ -34,18 +33,24 @@ export async function analysisView(root, [id], _query, ctx) {
   await renderResults(root, a, err, ctx, early ?? resultViews(a.id));
 }
 
-/** Everything the result sections show, requested at once (the first group's plots are drawn too). */
+/** Everything the result sections show, requested at once (the first group's plots are drawn
+ *  too): the result and the small views first, the large residuals and the range plot apart, so
+ *  the sections that need only the result are drawn while those are still on their way. */
 function resultViews(analysisId) {
   prefetchGroup(analysisId, 0);
-  return Promise.all([api.result(analysisId), api.residuals(analysisId), api.rangePlot(analysisId),
-    api.truth(analysisId).catch(() => ({ truth: null })), api.exportSupport(analysisId).catch(() => null)]);
+  const views = {
+    first: Promise.all([api.result(analysisId), api.truth(analysisId).catch(() => ({ truth: null })), api.exportSupport(analysisId).catch(() => null)]),
+    residuals: api.residuals(analysisId), rangePlot: api.rangePlot(analysisId),
+  };
+  for (const p of Object.values(views)) p.catch(() => {});   // handled where renderResults awaits them
+  return views;
 }
 
 function optionsText(a) {
   const o = a.options;
   const bins = Array.isArray(o.range_bins) ? `edges ${o.range_bins.map((e) => +(e * 100).toFixed(1)).join(", ")} cm` : o.range_bins;
   return [`Model ${o.model}${o.fix_aspect_ratio ? " (fx = fy)" : ""} · range bins ${bins} · ${o.range_kind} range · ` +
-    `${a.n_images} images · started `, idleWhen(a.started_utc || a.created_utc), a.rerun_of ? ` · re-run of #${a.rerun_of}` : ""];
+    `${plural(a.n_images, "image")} · started `, idleWhen(a.started_utc || a.created_utc), a.rerun_of ? ` · re-run of #${a.rerun_of}` : ""];
 }
 
 function showProgress(box, a, err) {
@@ -82,7 +87,7 @@ function showEnded(box, a, err, ctx) {
 }
 
 async function renderResults(root, a, err, ctx, views) {
-  const [res, residuals, rangePlot, truthAnswer, support] = await views;
+  const [res, truthAnswer, support] = await views.first;
   if (!ctx.alive) return;
   const truth = truthAnswer.truth;
   res.truth = truth;   // the group tabs read it (no capture advice on rendered data)
@@ -98,16 +103,27 @@ async function renderResults(root, a, err, ctx, views) {
   // a rig's analysis: this page is its first camera's; the rig view has the rest (views/rig.js)
   const rigNote = res.rig ? h("div", { class: "notice info", id: "rig-notice" }, `A rig of ${res.rig.cameras.map((c) => c.name).join(", ")}: this page shows ${res.rig.cameras[0].name}. `,
     h("a", { href: `/analyses/${a.id}/rig`, "data-link": "" }, "The rig view"), " has the baselines, the left/right noise, the depth noise, every camera and the rig's files.") : null;
+  // the whole imager and sigma(range) wait for their own data, in sections already in place
+  const waiting = (id, title) => h("section", { class: "card", id, "aria-busy": "true" }, h("h2", {}, title), h("p", { class: "muted" }, "Loading…"));
+  const imagerBox = waiting("s-imager", "The whole imager"), rangeBox = waiting("s-range", "σ versus range: R(range)");
   root.append(nav, rigNote, summarySection(res, sizePx, truth), imagesSection(res, truth, a, err, ctx), posesSection(res),
-    imagerSection(residuals), groupsSection(res, a, ctx), rangeSection(rangePlot, res, truth), trustSection(res), downloadsSection(a, support));
+    imagerBox, groupsSection(res, a, ctx), rangeBox, trustSection(res), downloadsSection(a, support));
 
   // Plots are drawn once their divs are in the document (Plotly needs the size).
   const inspecting = drawImages(res, a, err, ctx);
-  drawImager(residuals);
-  render(document.getElementById("plot-sigma-range"), F.sigmaVsRange(rangePlot, { truth }));
   drawPoses(res);
   drawTrust(res, a, err, ctx);
-  await Promise.all([selectGroup(res, a, 0, ctx), inspecting]);
+  const imager = views.residuals.then((residuals) => {
+    if (!ctx.alive) return;
+    imagerBox.replaceWith(imagerSection(residuals));
+    drawImager(residuals);
+  });
+  const range = views.rangePlot.then((rangePlot) => {
+    if (!ctx.alive) return;
+    rangeBox.replaceWith(rangeSection(rangePlot, res, truth));
+    render(document.getElementById("plot-sigma-range"), F.sigmaVsRange(rangePlot, { truth }));
+  });
+  await Promise.all([selectGroup(res, a, 0, ctx), inspecting, imager, range]);
 }
 
 // --- summary and intrinsics ---------------------------------------------------------
@@ -123,19 +139,24 @@ export function verdictBlock(doc, id = "verdict") {
     h("p", { class: "next-step" }, h("strong", {}, "Next step: "), v.nextStep));
 }
 
-/** The RMS on the one scale the checks use (trust.noise_level: good, fair up to the RMS limit, high). */
-function rmsHint(cal, res, sizePx, truth) {
-  const level = res.trust?.noise_level;
-  if (!level || truth?.rendered) return judgeSigma(cal.rms_px, sizePx, { rendered: !!truth?.rendered });
-  const [lo, hi] = level.good_px;
-  const words = { good: "is good", fair: "is usable, above what good corners reach", high: "is high" }[level.level];
-  return { level: level.level, text: `${fmt(cal.rms_px)} px ${words}: good corners reach about ${lo.toFixed(2)}–${hi.toFixed(2)} px at ${sizePx[0]}×${sizePx[1]}, and the checks warn above ${level.limit_px.toFixed(2)} px.` };
+/**
+ * A noise figure in px (the RMS, a group's σ) judged on the one scale the verdict uses (the model's
+ * trust.noise_level: good up to what good corners reach, fair up to the RMS limit, high above).
+ * Results from before that scale, and rendered data, keep the older resolution-scaled hint.
+ */
+function noiseHint(valuePx, res, sizePx, truth) {
+  const scale = res.trust?.noise_level;
+  if (!scale || truth?.rendered) return judgeSigma(valuePx, sizePx, { rendered: !!truth?.rendered });
+  const [lo, hi] = scale.good_px;
+  const level = valuePx <= hi ? "good" : valuePx <= scale.limit_px ? "fair" : "high";
+  const words = { good: "is good", fair: "is usable, above what good corners reach", high: "is high" }[level];
+  return { level, text: `${fmt(valuePx)} px ${words}: good corners reach about ${lo.toFixed(2)}–${hi.toFixed(2)} px at ${sizePx[0]}×${sizePx[1]}, and the checks warn above ${scale.limit_px.toFixed(2)} px.` };
 }
 
 function summarySection(res, sizePx, truth) {
   const cal = res.sensor_model.calibration;
   const cam = res.sensor_model.camera;
-  const judged = rmsHint(cal, res, sizePx, truth);
+  const judged = noiseHint(cal.rms_px, res, sizePx, truth);
   const rejected = res.images.filter((r) => !r.used);
   const stat = (label, value, sub) => h("div", { class: "stat" }, h("div", { class: "stat-label" }, label), h("div", { class: "stat-value" }, value), sub ? h("div", { class: "stat-sub" }, sub) : null);
   const names = cam.std ? Object.keys(cam.std) : [];
@@ -160,14 +181,14 @@ function summarySection(res, sizePx, truth) {
     h("div", { class: `notice ${judged.level === "good" ? "ok" : judged.level === "fair" ? "info" : "warn"}`, id: "rms-hint" }, "RMS: ", judged.text),
     warnings.length ? h("div", { class: "notice warn", id: "warnings" }, h("strong", {}, "Warnings"), h("ul", {}, warnings.map((w) => h("li", {}, w)))) : null,
     truth?.rendered ? h("div", { class: "notice info", id: "rendered-note" }, h("strong", {}, "Rendered data: "),
-      `these images were rendered by camsensor's generator with a known truth (σ = ${truth.sigma_formula || "see the project notes"}, blur ${truth.blur_px} px, image noise ${truth.image_noise_gray} gray levels). `,
+      "these images were rendered by camsensor's generator with a known truth (σ: ", h("span", { class: "mono" }, truth.sigma_formula || "see the project notes"), `, blur ${truth.blur_px} px, image noise ${truth.image_noise_gray} gray levels). `,
       "The dashed curve on σ(range) is that truth; the detector adds its own small error on top. Capture advice (blur, lighting, focus) does not apply.") : null,
     h("div", { class: "grid2" },
       h("div", {}, h("h3", {}, "Intrinsics (like the paper's Table 3)"), intrinsics,
         h("p", { class: "help" }, "± is what holds on images the calibration was not fitted to: the per-corner std (mrcal's and OpenCV's, which takes the corners' errors as independent), or the image-clustered one where that is significantly larger. The per-corner column is kept beside it.")),
       h("div", {}, h("h3", {}, `Images not used (${rejected.length})`),
         rejected.length
-          ? h("div", { class: "scroll short" }, table(["Image", "Session", "Why"], rejected.map((r) => [r.name, r.session, r.excluded ? "excluded by you" : r.reason || "not used"]), { class: "list", id: "rejected-table" }))
+          ? h("div", { class: "scroll short" }, table(["Image", "Session", "Why"], rejected.map((r) => [r.name, r.session, whyNotUsed(r)]), { class: "list", id: "rejected-table" }))
           : h("p", { class: "muted" }, "Every image was usable."))));
 }
 
@@ -235,12 +256,34 @@ function perImageTable(res, sort, threshold, onSort) {
     h("tbody", {}, rows.map((r) => {
       const marked = r.used && threshold != null && r.rms_px > threshold;
       return h("tr", { dataset: { name: r.name }, class: marked ? "above" : "" },
-        h("td", {}, r.name), h("td", {}, r.session), h("td", { class: "num" }, r.range_m != null ? fmt(r.range_m, 3) : "—"),
+        h("td", { class: "name" }, r.name), h("td", {}, r.session), h("td", { class: "num" }, r.range_m != null ? fmt(r.range_m, 3) : "—"),
         h("td", { class: "num" }, r.rms_px != null ? fmt(r.rms_px, 3) : "—"), h("td", { class: "num" }, r.used ? String(r.n_outliers) : "—"),
         h("td", {}, r.detector || "—"),
-        h("td", {}, r.used ? (marked ? h("span", { class: "badge det-rejected" }, "above the threshold") : "yes")
-          : h("span", { class: "muted" }, r.excluded ? "excluded by you" : r.reason || "not used")));
+        h("td", { class: "used" }, usedCell(r, marked)));
     })));
+}
+
+// --- what the next analysis will use ----------------------------------------------------
+// This result says which images it used; the buttons and boxes here change what the next run
+// uses. Every view that shows that (the inspector's box, the table's Used column, the threshold's
+// count and button) listens here, so one change shows everywhere at once.
+
+/** Record that the images `ids` are (not) excluded from the next analysis, and tell the views. */
+function setNextExcluded(res, ids, excluded) {
+  const set = new Set(ids.map(String));
+  for (const r of res.images) if (r.image_id != null && set.has(String(r.image_id))) r.next_excluded = excluded;
+  for (const fn of res.onExclusion || []) fn(set, excluded);
+}
+
+/** Whether the next analysis leaves the row's image out (as this result did, unless changed here). */
+const nextExcluded = (r) => r.next_excluded ?? !!r.excluded;
+
+/** This result's use of the image, and what changed for the next run. */
+function usedCell(r, marked) {
+  const now = r.used ? (marked ? h("span", { class: "badge det-rejected" }, "above the threshold") : "yes") : h("span", { class: "muted" }, whyNotUsed(r));
+  if (r.next_excluded === undefined || r.next_excluded === !!r.excluded) return now;
+  return [now, " ", h("span", { class: `badge next-run ${r.next_excluded ? "det-rejected" : "det-found"}` },
+    r.next_excluded ? "excluded from the next run" : "used in the next run")];
 }
 
 async function drawImages(res, a, err, ctx) {
@@ -252,16 +295,18 @@ async function drawImages(res, a, err, ctx) {
   const used = res.images.filter((r) => typeof r.rms_px === "number");
   let sort = ["name", 1];
   const value = () => (input.value === "" ? null : Number(input.value));
-  const above = () => used.filter((r) => value() != null && r.rms_px > value());
+  const above = () => used.filter((r) => value() != null && r.rms_px > value() && !nextExcluded(r));
   const drawTable = () => tableBox.replaceChildren(perImageTable(res, sort, value(), (k) => { sort = [k, sort[0] === k ? -sort[1] : 1]; drawTable(); }));
   const draw = () => {
     const n = above().length;
-    count.textContent = value() == null ? "" : `${n} of ${used.length} images above ${fmt(value(), 3)} px`;
+    count.textContent = value() == null ? "" : `${n} of ${plural(used.length, "image")} above ${fmt(value(), 3)} px` +
+      (used.some((r) => nextExcluded(r) && r.rms_px > value()) ? " still in the next run" : "");
     document.getElementById("exclude-above").disabled = !n;
     drawTable();
     return render(el, F.perImageBars(res.images, { worstFirst: worst.checked, threshold: value() }));
   };
   draw();
+  (res.onExclusion ||= []).push(() => draw(), (ids, excluded) => res.onInspector?.(ids, excluded));
   worst.addEventListener("change", draw);
   input.addEventListener("input", draw);
   onShapeMoved(el, (index, shape) => {
@@ -271,11 +316,14 @@ async function drawImages(res, a, err, ctx) {
   });
   const exclude = document.getElementById("exclude-above");
   const msg = document.getElementById("bulk-message");
-  exclude.addEventListener("click", action(exclude, err, async () => {
+  const excludeAbove = action(exclude, err, async () => {
     const rows = above().filter((r) => r.image_id != null);
     await api.setExcludedMany(a.project_id, rows.map((r) => r.image_id), true);   // one request: all or none
-    msg.replaceChildren(h("span", { class: "ok-text" }, `${rows.length} image${rows.length === 1 ? "" : "s"} excluded from the next analysis (${rows.map((r) => r.name).join(", ")}). Re-run to apply.`));
-  }));
+    setNextExcluded(res, rows.map((r) => r.image_id), true);
+    msg.replaceChildren(h("span", { class: "ok-text" }, `${plural(rows.length, "image")} excluded from the next analysis (${rows.map((r) => r.name).join(", ")}). Re-run to apply.`));
+  });
+  // action() enables the button again when it ends: the count decides after it
+  exclude.addEventListener("click", async (ev) => { await excludeAbove(ev); draw(); });
   const pick = document.getElementById("inspect-select");
   const open = (key) => { pick.value = String(key); openInspector(res, a, key, err, ctx); };
   onClick(el, (pt) => open(pt.customdata[0] ?? pt.customdata[1]));
@@ -323,12 +371,20 @@ async function openInspector(res, a, key, err, ctx) {
   const use = h("input", { type: "checkbox", id: "use-image", checked: current ? !current.excluded : true, disabled: !current });
   const useMsg = h("span", { class: "muted", "aria-live": "polite" });
   const rerun = rerunButton("inspector-rerun", "Re-run analysis", a, err, ctx);
+  const say = (included) => { useMsg.textContent = included ? "Included in the next analysis. Re-run to apply." : "Excluded from the next analysis. Re-run to apply."; };
   use.addEventListener("change", action(use, err, async () => {
     try {
       await api.setExcluded(imageId, !use.checked);
-      useMsg.textContent = use.checked ? "Included in the next analysis. Re-run to apply." : "Excluded from the next analysis. Re-run to apply.";
+      setNextExcluded(res, [imageId], !use.checked);
+      say(use.checked);
     } catch (e) { use.checked = !use.checked; throw e; }
   }));
+  // the inspector shows one image at a time: the latest one listens, the earlier ones are gone
+  res.onInspector = (ids, excluded) => {
+    if (imageId == null || !ids.has(String(imageId)) || use.checked === !excluded) return;
+    use.checked = !excluded;
+    say(!excluded);
+  };
   const withField = F.hasSmoothField(data);
   const layers = h("fieldset", { class: "layer-toggle", id: "arrow-layer" }, h("legend", {}, "Arrows show"),
     Object.entries(F.FIELD_LAYERS).map(([value, label]) => h("span", { class: "check" },
@@ -460,11 +516,11 @@ async function selectGroup(res, a, index, ctx) {
   document.getElementById("group-panel").setAttribute("aria-labelledby", `group-tab-${index}`);
   const sizePx = res.sensor_model.camera.image_size_px;
   const s = Math.sqrt((g.sigma_px[0] ** 2 + g.sigma_px[1] ** 2) / 2);
-  const judged = judgeSigma(s, sizePx, { rendered: !!res.truth?.rendered });
+  const judged = noiseHint(s, res, sizePx, res.truth);
   const hints = ["u", "v"].map((ax) => normalityHint(g.tests[ax], g.pooling_excess_kurtosis)).filter(Boolean);
   clear(document.getElementById("group-hints"),
-    h("p", { class: "group-meta" }, `${g.label}: ${groupBand(g)}, mean range ${fmt(g.mean_range_m, 3)} m · ${g.n} corners from ${g.n_images ?? "?"} images · ${g.n_outliers} outliers flagged (kept)`),
-    h("div", { class: "notice info" }, sigmaMeaning(s), " ", judged.text),
+    h("p", { class: "group-meta" }, `${g.label}: ${groupBand(g)}, mean range ${fmt(g.mean_range_m, 3)} m · ${plural(g.n, "corner")} from ${g.n_images != null ? plural(g.n_images, "image") : "? images"} · ${g.n_outliers} flagged as outliers (kept)`),
+    h("div", { class: `notice ${judged.level === "high" ? "warn" : "info"}`, id: "group-noise-hint", dataset: { level: judged.level } }, sigmaMeaning(s), " ", judged.text),
     hints.length ? h("div", { class: `notice ${(g.tests.u?.n_rejected || g.tests.v?.n_rejected) ? "warn" : "ok"}`, id: "normality-hint" },
       h("strong", {}, "Normality: "), h("span", {}, "u: ", hints[0] ?? ""), h("br"), h("span", {}, "v: ", hints[1] ?? "")) : null);
   render(document.getElementById("plot-hist-u"), F.histogram(g, "u"));
@@ -532,7 +588,7 @@ function rangeSection(rp, res, truth) {
     // Warnings are problems to act on (a floored sigma); notes describe the fit (chi²/dof, QAIC) and are no alarm.
     (rm.warnings || []).length ? h("div", { class: "notice warn", id: "range-warnings" }, h("strong", {}, "Warnings"), h("ul", {}, rm.warnings.map((n) => h("li", {}, n)))) : null,
     (rm.notes || []).length ? h("div", { id: "range-notes" }, h("h3", {}, "Notes on the fit"), h("ul", { class: "notes-list" }, rm.notes.map((n) => h("li", {}, n)))) : null,
-    truth?.sigma_curve?.range_m?.length ? h("p", { class: "help", id: "truth-note" }, `Dashed: the truth these images were rendered with, ${truth.sigma_formula}. The measured σ sits a little above it where the detector's own error adds.`) : null);
+    truth?.sigma_curve?.range_m?.length ? h("p", { class: "help", id: "truth-note" }, "Dashed: the truth these images were rendered with, ", h("span", { class: "mono" }, truth.sigma_formula), ". The measured σ sits a little above it where the detector's own error adds.") : null);
 }
 
 /** R per observation (range_model.terms): the tilt and image-radius multipliers of σ, each kept
@@ -724,8 +780,10 @@ function drawTrust(res, a, err, ctx) {
 
 // --- downloads ---------------------------------------------------------------------------------
 
+const ROS_NAME = /^[A-Za-z_][A-Za-z0-9_/]*$/;   // what a ROS camera_name may be (the input's pattern too)
+
 function downloadsSection(a, support) {
-  const cameraName = h("input", { type: "text", id: "ros-camera-name", value: "camera", maxlength: 100, pattern: "[A-Za-z_][A-Za-z0-9_/]*" });
+  const cameraName = h("input", { type: "text", id: "ros-camera-name", value: "camera", maxlength: 100, pattern: "[A-Za-z_][A-Za-z0-9_\\/]*" });
   const fps = h("input", { type: "number", id: "orbslam3-fps", value: "30", min: "1", max: "1000", step: "1" });
   const links = FORMATS.map(([f, label]) => {
     const reason = support ? support[f] : null;
@@ -741,11 +799,25 @@ function downloadsSection(a, support) {
     ...(f === "orbslam3" || f === "kimera" ? { fps: fps.value } : {}),
     ...(NOISE_KEY_FORMATS.has(f) && workingRange.value.trim() ? { working_range_m: workingRange.value.trim() } : {}),
   });
+  const problems = h("div", { id: "download-problems", "aria-live": "polite" });
+  // an option the file cannot hold: that link is switched off, with the reason, instead of a
+  // download that fails without a word
+  const invalid = {
+    ros: () => (ROS_NAME.test(cameraName.value.trim()) ? null : "The ROS camera name starts with a letter or _ and holds only letters, digits, _ and /."),
+    orbslam3: () => (fps.validity.valid && Number(fps.value) > 0 ? null : "The frame rate must be a whole number of frames per second from 1 to 1000."),
+    kimera: () => (fps.validity.valid && Number(fps.value) > 0 ? null : "The frame rate must be a whole number of frames per second from 1 to 1000."),
+  };
   const refresh = () => {
+    const why = [];
     for (const [f] of FORMATS) {
       const el = document.getElementById(`download-${f}`);
-      if (el && el.tagName === "A") el.href = api.modelUrl(a.id, f, paramsOf(f));
+      if (!el || el.tagName !== "A") continue;
+      const problem = invalid[f]?.();
+      if (problem) { el.removeAttribute("href"); el.setAttribute("aria-disabled", "true"); why.push(problem); continue; }
+      el.removeAttribute("aria-disabled");
+      el.href = api.modelUrl(a.id, f, paramsOf(f));
     }
+    problems.replaceChildren(...why.map((w) => notice("warn", w)));
   };
   cameraName.addEventListener("input", refresh);
   fps.addEventListener("input", refresh);
@@ -753,8 +825,9 @@ function downloadsSection(a, support) {
   return h("section", { class: "card", id: "s-downloads" },
     h("h2", {}, "Downloads"),
     h("p", { class: "intro" }, "The sensor model: the calibrated camera plus R(range). The JSON loads with camsensor.load_model; the YAML files are for the SLAM systems named; mrcal reads the .cameramodel; the zips hold each estimator's own files with the measured pixel noise in its own keys. The report is one HTML file with the main plots and tables that opens offline."),
-    h("div", { class: "form-row" }, field("ROS camera_name", cameraName, "goes into the ROS file"), field("Camera.fps / rate_hz", fps, "the image stream's frame rate (ORB-SLAM3, Kimera)"),
-      field("Working range (m)", workingRange, "where a constant noise key is evaluated; empty: the largest sigma over the measured ranges")),
+    h("div", { class: "form-row" }, field("ROS camera name", cameraName, "goes into the ROS file"), field("Frame rate [fps]", fps, "the image stream's frame rate (ORB-SLAM3, Kimera)"),
+      field("Working range [m]", workingRange, "where a constant noise key is evaluated; empty: the largest sigma over the measured ranges")),
+    problems,
     support ? null : notice("info", "Which formats fit this camera could not be checked; a download that cannot be written answers with the reason."),
     h("div", { class: "row wrap downloads" }, links,
       h("a", { class: "btn", href: api.reportUrl(a.id), download: "", id: "download-report" }, "HTML report")));
@@ -762,6 +835,6 @@ function downloadsSection(a, support) {
 
 // An untagged session has no band of its own: show the ranges its corners were measured at.
 function groupBand(g) {
-  if (g.range_m) return `${g.source === "tag" ? "session band" : "measured-range bin"} ${fmt(g.range_m[0], 2)}–${fmt(g.range_m[1], 2)} m`;
-  return `untagged session, corners measured at ${fmt(g.min_range_m, 2)}–${fmt(g.max_range_m, 2)} m`;
+  if (g.range_m) return `${g.source === "tag" ? "session band" : "measured-range bin"} ${span(fmt(g.range_m[0], 2), fmt(g.range_m[1], 2), " m")}`;
+  return `untagged session, corners measured at ${span(fmt(g.min_range_m, 2), fmt(g.max_range_m, 2), " m")}`;
 }

@@ -1,7 +1,7 @@
 // "/projects/{id}": sessions (create), the analysis form, the analyses list, compare.
 import { api } from "../api.js";
 import { confirmDialog, field, h, notice } from "../dom.js";
-import { TERMINAL, rangeCm, when } from "../format.js";
+import { TERMINAL, plural, rangeCm, when } from "../format.js";
 import { action, crumbs, section, stateBadge } from "./common.js";
 import { coverageCard, drawCoverage } from "./coverage.js";
 
@@ -28,7 +28,7 @@ export async function projectView(root, [id], _query, ctx) {
         analyseForm(project, sessions, err, ctx))),
     section("Analyses", null, analysesTable(analyses), compareForm(analyses, ctx)),
     h("section", { class: "card", id: "s-coverage" }, h("h2", {}, "Coverage"),
-      h("p", { class: "intro" }, "Per session: how far the boards spread across the image (X, Y), how big they get (Size) and how much they tilt (Skew), as ROS camera_calibration shows them; and where on the imager the corners fell. Suggestions say what to shoot next."),
+      h("p", { class: "intro" }, "Per session: how far the boards spread across the image (X, Y), how big they get (Size) and how much they tilt (Skew), as ROS's ", h("span", { class: "mono" }, "camera_calibration"), " shows them; and where on the imager the corners fell. Suggestions say what to shoot next."),
       h("div", { id: "coverage-box" }, h("p", { class: "muted" }, "Loading coverage…"))));
   api.projectCoverage(id).then((cov) => {
     if (!ctx.alive) return;
@@ -60,7 +60,7 @@ function sessionsTable(sessions, err, ctx) {
     h("tbody", {}, sessions.map((s) => {
       const del = h("button", { type: "button", class: "btn small danger", "aria-label": `Delete session ${s.label}` }, "Delete");
       del.addEventListener("click", action(del, err, async () => {
-        if (!(await confirmDialog(`Delete the session “${s.label}” and its ${s.n_images} images?`))) return;
+        if (!(await confirmDialog(`Delete the session “${s.label}” and its ${plural(s.n_images, "image")}?`))) return;
         await api.deleteSession(s.id);
         ctx.navigate(location.pathname, { replace: true });
       }));

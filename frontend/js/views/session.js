@@ -1,8 +1,8 @@
 // "/sessions/{id}": upload images (drag and drop, picker, zip) with per-file progress and
 // result, and the session's images with their detection status and exclusion toggle.
 import { api, uploadFile } from "../api.js";
-import { clear, field, h, notice } from "../dom.js";
-import { bytes, rangeCm } from "../format.js";
+import { clear, confirmDialog, field, h, notice } from "../dom.js";
+import { bytes, failureText, plural, rangeCm } from "../format.js";
 import { action, crumbs, section } from "./common.js";
 import { coverageCard, drawCoverage } from "./coverage.js";
 
@@ -30,7 +30,7 @@ export async function sessionView(root, [id], _query, ctx) {
     inFlight = Promise.all([api.images(id), api.sessionCoverage(id).catch(() => null), api.duplicates(session.project_id).catch(() => ({}))]).then(([images, cov, dups]) => {
       if (!ctx.alive) return;
       renderImages(imagesBox, images, err, cov, dups, refreshImages);
-      renderCoverage(coverageBox, session, cov, err, ctx);
+      renderCoverage(coverageBox, session, cov, err, refreshImages);
       showDetections(images);
       if (images.some((im) => im.detection.status === "pending")) refreshTimer = setTimeout(refreshImages, 1200);
     }).catch((e) => err.replaceChildren(notice("error", e.message))).finally(() => {
@@ -83,7 +83,7 @@ async function uploadAll(sessionId, files, queue, summary, ctx, refresh) {
   });
   const show = () => {
     summary.textContent = `This batch: ${totals.stored} stored, ${totals.duplicate} duplicate, ${totals.rejected + totals.failed} rejected` +
-      ` — ${items.filter((i) => i.done).length} of ${items.length} files done`;
+      ` — ${items.filter((i) => i.done).length} of ${plural(items.length, "file")} done`;
   };
   let next = 0;
   const worker = async () => {
@@ -123,8 +123,8 @@ function showDetections(images) {
   for (const im of images) {
     const badge = detectionCells.get(im.id);
     if (!badge) continue;
-    badge.className = `badge det-${im.detection.status}`;
-    badge.textContent = DETECTION_WORDS[im.detection.status] || im.detection.status;
+    badge.className = `badge det-${detectionKind(im.detection)}`;
+    badge.textContent = detectionWords(im.detection);
     if (im.detection.status !== "pending") {
       if (im.detection.reason) badge.after(h("span", { class: "muted" }, ` ${im.detection.reason}`));
       detectionCells.delete(im.id);
@@ -134,19 +134,24 @@ function showDetections(images) {
 
 function resultLine(r, showName) {
   const elsewhere = (r.also_in || [])[0];
+  // a rejected file: its kind in the words every table and the CLI use (r.phrase), then the detail
+  const why = r.status === "rejected" ? failureText(r.phrase, r.reason) : r.reason || r.message;
   return h("div", { class: "result-line" }, h("span", { class: `badge status-${r.status}` }, r.status),
-    showName ? ` ${r.name}` : null, r.status !== "stored" ? ` — ${r.reason || r.message}` : null,
+    showName ? ` ${r.name}` : null, r.status !== "stored" ? ` — ${why}` : null,
     elsewhere ? h("span", { class: "badge status-duplicate also-in" }, `also in session “${elsewhere.session}” as ${elsewhere.name}`) : null,
     elsewhere ? h("span", { class: "muted" }, " — the analysis uses one copy; choose which in the images table below") : null);
 }
 
-const DETECTION_WORDS = { pending: "finding corners…", found: "corners found", not_found: "no board found", rejected: "board rejected" };
+const DETECTION_WORDS = { pending: "finding corners…", found: "corners found" };
 
-/** found | rejected (a board was found but failed a check: wrong size, irregular grid) | not_found | pending */
+/** found | pending | not_found (no board) | rejected (a board, but unusable; or the file) — by the server's kind. */
 export function detectionKind(d) {
   if (d.status !== "not_found") return d.status;
-  return /^(ChArUco )?board (found|of \d+x\d+ found)/i.test(d.reason || "") ? "rejected" : "not_found";
+  return d.kind === "no_board" || !d.kind ? "not_found" : "rejected";
 }
+
+/** The detection's badge text: the server's phrase for a failure (core/failure_kinds.py). */
+const detectionWords = (d) => DETECTION_WORDS[d.status] || d.phrase || "no board found";
 
 function renderImages(box, images, err, cov, dups, refresh) {
   if (!images.length) { clear(box, notice("info", "No images yet.")); return; }
@@ -155,7 +160,8 @@ function renderImages(box, images, err, cov, dups, refresh) {
   const distance = new Map((cov?.images || []).map((r) => [r.image_id, r.distance_m]));
   const sorted = [...images].sort((x, y) => x.name.localeCompare(y.name, undefined, { numeric: true }));
   clear(box,
-    h("p", { id: "detection-summary" }, `${images.length} images: ${counts.found} with the board found, ${counts.rejected} with a board that failed a check, ${counts.not_found} without, ${counts.pending} pending.`),
+    h("p", { id: "detection-summary", dataset: { pending: String(counts.pending) } }, `${plural(images.length, "image")}: `, [[counts.found, "corners found"], [counts.not_found, "no board found"],
+      [counts.rejected, "not usable (see why below)"], [counts.pending, "finding corners"]].filter(([n]) => n).map(([n, w]) => `${n} ${w}`).join(", "), "."),
     h("table", { class: "list", id: "images-table" },
       h("thead", {}, h("tr", {}, ["", "Image", "Size", "Detection", "Corners", "Distance", "Use"].map((c) => h("th", { scope: "col" }, c)))),
       h("tbody", {}, sorted.map((im) => imageRow(im, err, distance.get(im.id), dups[String(im.id)], refresh)))));
@@ -170,6 +176,12 @@ function imageRow(im, err, distanceM, copies, refresh) {
   toggle.addEventListener("change", action(toggle, err, async () => {
     try { await api.setExcluded(im.id, !toggle.checked); } catch (e) { toggle.checked = !toggle.checked; throw e; }
     refresh();
+  }));
+  const remove = h("button", { type: "button", class: "btn small danger", id: `delete-image-${im.id}`, "aria-label": `Delete ${im.name}` }, "Delete");
+  remove.addEventListener("click", action(remove, err, async () => {
+    if (!(await confirmDialog(`Delete the image “${im.name}” from this session?`))) return;
+    await api.deleteImage(im.id);
+    refresh();   // the list, the counts and the coverage without it
   }));
   const mine = (copies || []).find((c) => c.image_id === im.id);
   const others = (copies || []).filter((c) => c.image_id !== im.id);
@@ -193,13 +205,13 @@ function imageRow(im, err, distanceM, copies, refresh) {
     h("td", { class: "thumb-cell" }, thumb),
     h("td", { class: "name" }, h("a", { href: api.imageFileUrl(im.id), target: "_blank", rel: "noopener" }, im.name), dupCell),
     h("td", { class: "muted" }, `${im.width_px}×${im.height_px}, ${bytes(im.size_bytes)}`),
-    h("td", {}, h("span", { class: `badge det-${kind}` }, DETECTION_WORDS[kind] || d.status), d.reason ? h("div", { class: "muted reason" }, d.reason) : null),
+    h("td", {}, h("span", { class: `badge det-${kind}` }, detectionWords(d)), d.reason ? h("div", { class: "muted reason" }, d.reason) : null),
     h("td", { class: "num" }, d.status === "found" ? d.n_corners : "—"),
     h("td", { class: "num distance" }, distanceM != null ? `${distanceM.toFixed(2)} m` : "—"),
-    h("td", {}, h("span", { class: "check" }, toggle, h("label", { for: toggle.id }, failed ? "not usable" : "use"))));
+    h("td", {}, h("span", { class: "check" }, toggle, h("label", { for: toggle.id }, failed ? "not usable" : "use")), " ", remove));
 }
 
-function renderCoverage(box, session, cov, err, ctx) {
+function renderCoverage(box, session, cov, err, refresh) {
   if (!cov || !cov.images) { clear(box, h("p", { class: "muted" }, "No coverage yet.")); return; }
   const parts = [h("p", { class: "help", id: "distance-basis" }, cov.distance_basis.text)];
   const clusters = cov.clusters || [];
@@ -211,18 +223,23 @@ function renderCoverage(box, session, cov, err, ctx) {
     const edges = h("input", { type: "text", id: "split-edges", placeholder: "e.g. 90, 120" });
     const split = h("button", { type: "button", class: "btn primary", id: "split-session" },
       clusters.length > 1 ? `Split into ${clusters.length} range sessions` : "Split into range sessions");
-    const msg = h("div", { "aria-live": "polite" });
     split.addEventListener("click", action(split, err, async () => {
       const cm = edges.value.split(/[,;\s]+/).filter(Boolean).map(Number);
       if (cm.some((x) => !Number.isFinite(x) || x <= 0)) throw new Error("split at: give distances in cm separated by commas, e.g. 90, 120");
       if (!cm.length && clusters.length < 2) throw new Error("the distances have no gap to split at: give the distances to split at in cm, e.g. 90, 120");
       const answer = await api.splitSession(session.id, cm.length ? { edges_cm: cm } : {});
-      clear(msg, notice("ok", `Created ${answer.sessions.length} sessions: `, answer.sessions.map((s, i) => [i ? ", " : "",
-        h("a", { href: `/sessions/${s.id}`, "data-link": "" }, `${s.label} (${s.n_images} images)`)]), answer.kept ? `; ${answer.kept} images without a distance stay here.` : "."));
+      const made = answer.sessions;
+      // the images moved: list what stays here, then say where the others went (the list and the
+      // coverage are redrawn, so the message goes above them, in the page's message box)
+      await refresh();
+      err.replaceChildren(notice("ok", `Created ${plural(made.length, "session")} from the distances (${answer.distance_basis?.text ?? "measured distances"}): `,
+        made.map((s, i) => [i ? ", " : "", h("a", { href: `/sessions/${s.id}`, "data-link": "" }, `${s.label} (${plural(s.n_images, "image")})`)]),
+        answer.kept ? `; ${plural(answer.kept, "image")} without a distance ${answer.kept === 1 ? "stays" : "stay"} here.` : "."));
+      err.firstChild.id = "split-message";
     }));
     parts.push(h("div", { class: "form-row", id: "split-form" },
       field("Split at [cm] (empty: at the gaps)", edges, "An untagged session becomes one tagged session per distance band; images move, their corners are kept."),
-      h("div", { class: "field end" }, split)), msg);
+      h("div", { class: "field end" }, split)));
   }
   const entry = { ...cov, session_id: session.id, label: session.label, range_cm: session.range_cm };
   parts.push(coverageCard(entry));
