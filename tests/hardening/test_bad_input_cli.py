@@ -18,6 +18,7 @@ import pytest
 
 import corpus
 from camsensor import handmade_images
+from camsensor.core.failure_kinds import failure_kind, failure_text
 
 TIMEOUT_S = 300
 BOARD = "chessboard:9x6:20"
@@ -90,8 +91,11 @@ def test_a_folder_of_good_and_bad_files_gives_one_reason_per_bad_image(tmp_path)
     assert {n: (r["used"], r["reason"]) for n, r in rows.items() if n in MIXED_BAD} == {
         n: (False, reason) for n, (_, reason) in MIXED_BAD.items()}
     assert all(rows[n]["used"] for n in MIXED_GOOD), {n: rows[n]["reason"] for n in MIXED_GOOD}
-    for name, (_, reason) in MIXED_BAD.items():   # each said once on stderr as it happens
-        assert err.count(f"  {name}: {reason}\n") == 1, (name, err)
+    for name, (_, reason) in MIXED_BAD.items():
+        said = f"  {name}: {failure_text(reason)}\n"
+        assert out.count(said) == 1, (name, out)   # in the closing list of images not used
+        # and on stderr as it happens, when detection is what refused it (a size is judged later)
+        assert err.count(said) == (0 if failure_kind(reason) == "other_size" else 1), (name, err)
     assert f"{len(MIXED_GOOD)} images used, {len(MIXED_BAD)} rejected" in out
 
 

@@ -327,7 +327,7 @@ def _inputs_from_images(session_args, board, detector, workers, log, dask=None, 
     unique = [k for k in range(len(files)) if k not in duplicate_of]
     log.line(f"detecting {board} in {len(unique)} images ({len(sessions)} sessions)")
     for k, first in duplicate_of.items():
-        log.line(f"  {shown[k]}: {duplicate_detection(shown[k], shown[first]).reason}")
+        log.line(f"  {shown[k]}: {failure_text(duplicate_detection(shown[k], shown[first]).reason)}")
 
     def on_image(done, total, det):
         if not det.found:
