@@ -146,7 +146,9 @@ def test_scipy_tests_equal_scipy_directly():
     x = np.random.default_rng(8).normal(0.0, 0.3, 400)
     r = nm.normality_tests(x)
     sw = stats.shapiro(x)
-    assert r["shapiro"]["W"] == sw.statistic and r["shapiro"]["p"] == sw.pvalue
+    # Shapiro-Wilk within R94's own approximations (tests/core/test_normality_scipy.py says which)
+    assert abs(r["shapiro"]["W"] - sw.statistic) <= 1e-5 * (1 - sw.statistic)
+    assert abs(r["shapiro"]["p"] - sw.pvalue) <= 1e-5 * sw.pvalue
     k2 = stats.normaltest(x)
     assert r["dagostino"]["K2"] == k2.statistic and r["dagostino"]["p"] == k2.pvalue
     ad = stats.anderson(x, dist="norm", method="interpolate")  # scipy >= 1.17: p-value, no deprecated API

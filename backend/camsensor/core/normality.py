@@ -495,7 +495,7 @@ def pooled_kurtosis_expected(sigmas, weights=None) -> float:
 
 # ----------------------------------------------------------------- scipy.stats' formulas
 # Each is the code scipy.stats (1.17) runs for the call named, on a 1-D float sample; only the
-# import differs. Shapiro-Wilk is scipy's compiled swilk itself, loaded without scipy.stats.
+# import differs. Shapiro-Wilk is written from its paper (below).
 def _norm_sf(x):
     return ndtr(-x)                 # stats.norm.sf
 
@@ -564,54 +564,61 @@ def _anderson_norm(a: np.ndarray) -> tuple[float, float]:
     return a2, np.interp(a2, critical, _AD_SIG_NORM)
 
 
-_swilk = None
+# Royston (1995), "Remark AS R94: A remark on algorithm AS 181: The W-test for normality",
+# Applied Statistics 44(4), 547-551: the coefficients' and the p-value's polynomials.
+_SW_C1 = (0.0, 0.221157, -0.147981, -2.071190, 4.434685, -2.706056)
+_SW_C2 = (0.0, 0.042981, -0.293762, -1.752461, 5.682633, -3.582633)
+_SW_MEAN_SMALL, _SW_LOGSD_SMALL = (0.5440, -0.39978, 0.025054, -6.714e-4), (1.3822, -0.77857, 0.062767, -0.0020322)
+_SW_MEAN_LARGE, _SW_LOGSD_LARGE = (-1.5861, -0.31082, -0.083751, 0.0038915), (-0.4803, -0.082676, 0.0030302)
+_SW_GAMMA = (-2.273, 0.459)
+
+
+def _poly(c, x: float) -> float:
+    """c[0] + c[1] x + c[2] x^2 + ..."""
+    out = 0.0
+    for ci in reversed(c):
+        out = out * x + ci
+    return out
 
 
 def _shapiro_wilk(x: np.ndarray) -> tuple[float, float]:
-    """stats.shapiro(x): (W, p) from scipy's own compiled swilk (AS R94), called as scipy calls it.
-
-    The extension is loaded from scipy.stats' folder without running scipy/stats/__init__.py
-    (which more than doubles a small `camsensor analyze`) and without registering it in
-    sys.modules (nothing else sees it); if that cannot be done (another scipy layout), or
-    scipy.stats is imported already, scipy.stats.shapiro itself runs."""
-    global _swilk
-    if _swilk is None:
-        _swilk = _load_swilk() or False
-    if not _swilk:
-        from scipy import stats
-
-        res = stats.shapiro(x)
-        return float(res.statistic), float(res.pvalue)
-    x = np.ravel(x).astype(np.float64)
-    n = len(x)
-    a = np.zeros(n // 2, dtype=np.float64)
-    y = np.sort(x)
-    y -= x[n // 2]            # as scipy does (gh-15777)
-    w, pw, _ifault = _swilk(y, a, 0)
-    return float(w), float(pw)
-
-
-def _load_swilk():
-    import sys
-
-    if "scipy.stats" in sys.modules:
-        return None
-    try:
-        import importlib.machinery
-        import importlib.util
-        from pathlib import Path
-
-        import scipy
-
-        name = "scipy.stats._ansari_swilk_statistics"
-        module = sys.modules.get(name)
-        if module is None:
-            folder = Path(scipy.__file__).parent / "stats"
-            path = next(p for suffix in importlib.machinery.EXTENSION_SUFFIXES
-                        if (p := folder / f"_ansari_swilk_statistics{suffix}").is_file())
-            spec = importlib.util.spec_from_file_location(name, path)
-            module = importlib.util.module_from_spec(spec)
-            spec.loader.exec_module(module)
-        return module.swilk
-    except Exception:   # noqa: BLE001 -- any failure: scipy.stats.shapiro instead
-        return None
+    """Shapiro-Wilk (W, p) by algorithm AS R94 for 3 <= n <= 5000, as stats.shapiro computes it
+    but with the exact normal quantile and tail (scipy keeps R94's 7-digit AS 111 and AS 66
+    approximations, so the two differ by about 1e-6 relative)."""
+    y = np.sort(np.ravel(x).astype(np.float64))
+    n = y.size
+    if n == 3:
+        a = np.array([math.sqrt(0.5)])
+    else:
+        m = ndtri((np.arange(1, n // 2 + 1) - 0.375) / (n + 0.25))   # expected normal order statistics
+        summ2 = 2.0 * float(m @ m)
+        rsn = 1.0 / math.sqrt(n)
+        a1 = _poly(_SW_C1, rsn) - m[0] / math.sqrt(summ2)
+        if n > 5:   # the two outermost coefficients by polynomial, the rest scaled to unit norm
+            a2 = _poly(_SW_C2, rsn) - m[1] / math.sqrt(summ2)
+            scale = math.sqrt((summ2 - 2 * m[0] ** 2 - 2 * m[1] ** 2) / (1 - 2 * a1 ** 2 - 2 * a2 ** 2))
+            a = -m / scale
+            a[:2] = a1, a2
+        else:
+            scale = math.sqrt((summ2 - 2 * m[0] ** 2) / (1 - 2 * a1 ** 2))
+            a = -m / scale
+            a[0] = a1
+    coef = np.concatenate([-a, np.zeros(n % 2), a[::-1]])
+    xs = (y - y[n // 2]) / (y[-1] - y[0])          # centred and scaled, as R94 does before summing
+    ca, xs = coef - coef.mean(), xs - xs.mean()
+    ssa, ssx, sax = float(ca @ ca), float(xs @ xs), float(ca @ xs)
+    root = math.sqrt(ssa * ssx)
+    w1 = (root - sax) * (root + sax) / (ssa * ssx)   # 1 - W without cancellation
+    w = 1.0 - w1
+    if n == 3:   # exact; W >= 0.75 in theory
+        return (0.75, 0.0) if w < 0.75 else (w, 1.0 - 6.0 / math.pi * math.acos(math.sqrt(w)))
+    log_w1 = math.log(w1)
+    if n <= 11:
+        gamma = _poly(_SW_GAMMA, n)
+        if log_w1 >= gamma:
+            return w, 1e-19
+        z, mean, sd = -math.log(gamma - log_w1), _poly(_SW_MEAN_SMALL, n), math.exp(_poly(_SW_LOGSD_SMALL, n))
+    else:
+        ln = math.log(n)
+        z, mean, sd = log_w1, _poly(_SW_MEAN_LARGE, ln), math.exp(_poly(_SW_LOGSD_LARGE, ln))
+    return w, float(_norm_sf((z - mean) / sd))
