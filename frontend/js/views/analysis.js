@@ -605,7 +605,10 @@ function observationTermsTable(terms) {
   if (!rows.length) return null;
   return h("div", { id: "observation-terms" },
     h("h3", {}, "R per observation: tilt and image radius"),
-    h("p", { class: "help" }, "σ(r, tilt, radius) = σ_c(r) · m_tilt · m_radius, m = a x + b with x = 1/cos(tilt) (the ray against the board normal) or x = 1 + (radius/f)² (distance from the principal point); a term is kept when QAIC prefers it over range alone by more than 4. load_model(...).R(r, tilt_rad=..., radius_px=...) evaluates it."),
+    h("p", { class: "help" }, "Sigma of a corner depends on its range, and where QAIC prefers it over range alone by more than 4, on its tilt and its place in the image: ",
+      h("code", {}, "σ(r, tilt, radius) = σ_c(r) · m_tilt · m_radius"), ", each factor ", h("code", {}, "m = a x + b"),
+      " with x = 1/cos(tilt) (the ray against the board normal) or x = 1 + (radius/f)² (distance from the principal point). In Python, ",
+      h("code", {}, "camsensor.load_model(path).R(r, tilt_rad=..., radius_px=...)"), " evaluates it."),
     table(["Term", "Kept", "m(x)", "a 95% CI", "x range", "QAIC gain"], rows, { class: "list", id: "observation-terms-table" }));
 }
 
