@@ -22,12 +22,14 @@ phases alternate. Goal: loaded p95 < 3x idle p95.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import threading
 import time
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # as in the CLI and the workers, before numpy loads
+import numpy as np  # noqa: E402
 
 
 def bench_shots(seeds: int, max_shots: int) -> None:
@@ -76,7 +78,7 @@ def _frames(n: int) -> list[bytes]:
 
 
 class _Server:
-    """camsensor serve in a subprocess (whole process, as a user runs it) on a free port."""
+    """`camsensor serve` in a subprocess (whole process, as a user runs it) on a free port."""
 
     def __init__(self, workers: int = 2):
         import socket
@@ -89,10 +91,10 @@ class _Server:
             self.port = s.getsockname()[1]
         self.url = f"http://127.0.0.1:{self.port}"
         self.tmp = tempfile.TemporaryDirectory()
-        code = ("from camsensor.api.serve import serve; "
-                f"serve(host='127.0.0.1', port={self.port}, data_dir={self.tmp.name + '/data'!r}, demo=False, "
-                f"workers={workers}, log_level='warning')")
-        self.proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        env = {**os.environ, "CAMSENSOR_WORKERS": str(workers), "CAMSENSOR_LOG_LEVEL": "warning"}
+        self.proc = subprocess.Popen([sys.executable, "-m", "camsensor", "serve", "--host", "127.0.0.1", "--port",
+                                      str(self.port), "--data-dir", self.tmp.name + "/data", "--no-demo"], env=env,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             try:
@@ -109,47 +111,89 @@ class _Server:
         self.tmp.cleanup()
 
 
-def _post_frame(conn, data: bytes, client: str) -> dict:
+def _post_frame(conn, data: bytes, client: str, timing: dict | None = None) -> dict:
     import json
 
     conn.request("POST", f"/api/capture/frame?board=chessboard:9x6:20&client={client}", body=data,
                  headers={"Content-Type": "image/jpeg"})
     r = conn.getresponse()
     body = r.read()
+    if timing is not None:   # Server-Timing: decode, detect, worker (the task), server (the endpoint), ms
+        for part in (r.getheader("Server-Timing") or "").split(","):
+            name, _, dur = part.strip().partition(";dur=")
+            if dur:
+                timing[name] = float(dur) / 1e3
     return json.loads(body) if r.status == 200 else {"status": r.status}
+
+
+def _cpu_s(proc) -> float:
+    """CPU seconds (user + system) of a process and its children alive now (the server and its workers)."""
+    total = 0.0
+    for p in [proc, *proc.children(recursive=True)]:
+        try:
+            t = p.cpu_times()
+            total += t.user + t.system
+        except Exception:   # a worker replaced meanwhile
+            pass
+    return total
 
 
 def bench_latency(n_frames: int) -> None:
     import http.client
 
+    import cv2
+    import psutil
+
     from camsensor.core.board import BoardSpec
     from camsensor.core.detection import detect_bytes
 
+    cv2.setNumThreads(1)   # the detector's settings in a worker (pool.worker_init); OPENBLAS_NUM_THREADS=1 above
     frames = _frames(n_frames)
     board = BoardSpec.parse("chessboard:9x6:20")
     server = _Server()
+    served = psutil.Process(server.proc.pid)
     try:
         conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=30)
         for data in frames[:3]:   # warm the worker and the connection
             _post_frame(conn, data, "warm")
             detect_bytes(data, board, method="classic")
-        api_s, bare_s = [], []
+        api_s, bare_s, client_cpu, bare_cpu, parts = [], [], [], [], []
+        server_cpu0 = _cpu_s(served)   # the server and its workers do nothing else meanwhile
         for data in frames:   # interleaved, same frame on both sides
-            t = time.perf_counter()
-            det = _post_frame(conn, data, "bench")
+            timing = {}
+            c, t = time.process_time(), time.perf_counter()
+            det = _post_frame(conn, data, "bench", timing)
             api_s.append(time.perf_counter() - t)
+            client_cpu.append(time.process_time() - c)
+            parts.append(timing)
             assert det.get("found"), det
-            t = time.perf_counter()
+            c, t = time.process_time(), time.perf_counter()
             detect_bytes(data, board, method="classic")
             bare_s.append(time.perf_counter() - t)
+            bare_cpu.append(time.process_time() - c)
+        server_cpu = (_cpu_s(served) - server_cpu0) / len(frames)
     finally:
         server.stop()
+    med = statistics.median
+    api_cpu = med(client_cpu) + server_cpu
     ratios = [a / b for a, b in zip(api_s, bare_s)]
-    print(f"{n_frames} frames 640x480 JPEG, interleaved: frame-to-overlay (POST /api/capture/frame, worker detection) "
-          f"median {statistics.median(api_s) * 1e3:.1f} ms; bare detection (detect_bytes in-process) median "
-          f"{statistics.median(bare_s) * 1e3:.1f} ms")
-    print(f"ratio frame-to-overlay / bare detection: median {statistics.median(ratios):.2f} "
-          f"(p90 {np.percentile(ratios, 90):.2f}; goal <= 1.5)")
+    print(f"{n_frames} frames 640x480 JPEG (the same frame on both sides, interleaved; detector 'classic', one "
+          f"OpenCV and one OpenBLAS thread on both sides)")
+    print(f"frame-to-overlay (POST /api/capture/frame until its JSON is read: upload, queue, worker decode + "
+          f"detection + distance/sharpness/stillness, answer): median {med(api_s) * 1e3:.1f} ms wall, "
+          f"{api_cpu * 1e3:.1f} ms CPU (the client's median + the server's and its workers' mean)")
+    print(f"bare detection (core.detection.detect_bytes in this process: decode + detection): median "
+          f"{med(bare_s) * 1e3:.1f} ms wall, {med(bare_cpu) * 1e3:.1f} ms CPU")
+    keys = [k for k in ("decode", "detect", "worker", "server") if all(k in p for p in parts)]
+    if keys:
+        w = {k: med(p[k] for p in parts) * 1e3 for k in keys}
+        print("where the frame's time goes (medians, Server-Timing): " + ", ".join(f"{k} {v:.1f} ms" for k, v in w.items())
+              + (f"; the worker beyond decode + detection {w['worker'] - w['decode'] - w['detect']:.1f} ms"
+                 if {"worker", "decode", "detect"} <= w.keys() else "")
+              + (f"; queue + pipe {w['server'] - w['worker']:.1f} ms" if {"server", "worker"} <= w.keys() else "")
+              + (f"; HTTP outside the endpoint {med(api_s) * 1e3 - w['server']:.1f} ms" if "server" in w else ""))
+    print(f"ratio frame-to-overlay / bare detection: median per frame {med(ratios):.2f} wall (p90 "
+          f"{np.percentile(ratios, 90):.2f}), {api_cpu / med(bare_cpu):.2f} CPU; goal <= 1.5")
 
 
 def _health_p95(url_port: int, seconds: float) -> list[float]:

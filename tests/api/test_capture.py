@@ -51,6 +51,13 @@ def test_frame_gives_corners_outline_and_distance(client, frames):
                         headers={"Content-Type": "image/png"}).json()
     assert other["still"] is False
     assert det["sharpness"] > 20   # a rendered board with 0.5 px blur: sharp
+    # where the time went, in the body and as Server-Timing (ms): the parts add up within the wholes
+    t = det["worker_ms"]
+    assert 0 < t["decode"] and 0 < t["detect"] and t["decode"] + t["detect"] <= t["total"]
+    timing = dict(part.strip().split(";dur=") for part in r.headers["server-timing"].split(","))
+    assert set(timing) == {"decode", "detect", "worker", "server"}
+    assert float(timing["worker"]) <= float(timing["server"])
+    assert r.headers["x-content-type-options"] == "nosniff"
 
 
 def test_frame_bad_input_says_what_to_do(client, frames):

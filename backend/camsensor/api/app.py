@@ -31,7 +31,7 @@ from ..store.recovery import recover
 from ..vendor import plotly_bundle
 from . import ROUTERS, errors
 from .events import EventHub
-from .middleware import BodyLimit, HeadAsGet, SameOrigin, warn_if_exposed
+from .middleware import BodyLimit, HeadAsGet, NoSniff, SameOrigin, warn_if_exposed
 from .precompressed import FrontendFiles, PrecompressedFile
 
 log = logging.getLogger("camsensor")
@@ -86,11 +86,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(BodyLimit, max_bytes=int(settings.max_json_mb * 1024 * 1024))
     _install_auth(app, settings)
 
-    @app.middleware("http")
-    async def no_sniffing(request: Request, call_next):
-        response = await call_next(request)   # browsers must take each content type as sent (images stay images)
-        response.headers.setdefault("X-Content-Type-Options", "nosniff")
-        return response
+    app.add_middleware(NoSniff)
 
     # level 5: the 30k-residual payload in 63 ms and 636 KB; level 9 (the default) takes 290 ms for 620 KB
     app.add_middleware(GZipMiddleware, minimum_size=1000, compresslevel=5)

@@ -10,10 +10,12 @@ Retry-After (the pool's queue is bounded), so it adapts its rate to the server's
 from __future__ import annotations
 
 import asyncio
+import time
 from collections import OrderedDict
 from urllib.parse import urlsplit
 
 from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.concurrency import run_in_threadpool
 
@@ -59,7 +61,10 @@ def _camera(store, project_id: int | None, frame_w: int | None) -> dict | None:
 
 async def _run(runner, fn, *args, priority: int) -> dict:
     try:
-        future = await run_in_threadpool(runner.interactive, fn, *args, priority=priority)
+        if runner.executor.interactive_waits:
+            future = await run_in_threadpool(runner.interactive, fn, *args, priority=priority)
+        else:   # no thread hop for a frame the user watches
+            future = runner.interactive(fn, *args, priority=priority)
         return read_document(await asyncio.wrap_future(future), "capture answer")
     except PoolFull:
         raise HTTPException(503, "the workers are busy with other frames; send the next one shortly",
@@ -84,13 +89,14 @@ async def capture_frame(request: Request, store: StoreDep, runner: RunnerDep,
     """One preview frame (JPEG or PNG bytes as the body): found, corners_px, ids, outline_px (the grid's
     outer corners), sharpness (gray levels per px), distance_m and tilts, and still (its corners agree
     with this client's previous frame within 1.5 px)."""
+    started = time.perf_counter()
     board_dict = _board(board)
     data = await request.body()
     if not data:
         raise InvalidInput("send the frame as the request body (a JPEG or PNG)")
     if len(data) > MAX_FRAME_BYTES:
         raise HTTPException(413, f"a frame is at most {MAX_FRAME_BYTES // 1024 // 1024} MB; send a smaller preview")
-    camera = await run_in_threadpool(_camera, store, project, width)
+    camera = await run_in_threadpool(_camera, store, project, width) if project is not None else None
     prev = _last_corners.get(client) if client else None
     out = await _run(runner, detect_frame, data, board_dict, camera, prev, hfov, priority=FRAME_PRIORITY)
     if client:
@@ -99,7 +105,12 @@ async def capture_frame(request: Request, store: StoreDep, runner: RunnerDep,
         while len(_last_corners) > CLIENTS_KEPT:
             _last_corners.popitem(last=False)
     out["camera"], out["board"] = camera, board_dict
-    return out
+    worker = out.get("worker_ms") or {}
+    server_ms = (time.perf_counter() - started) * 1e3
+    timing = ", ".join(f"{k};dur={worker[k]:.1f}" for k in ("decode", "detect") if k in worker)
+    # plain JSON (json.dumps of what the worker sent): FastAPI's encoder would walk every corner again
+    return JSONResponse(out, headers={"Server-Timing": f"{timing}, worker;dur={worker.get('total', 0):.1f}, "
+                                                      f"server;dur={server_ms:.1f}".lstrip(", ")})
 
 
 class ShotIn(BaseModel):

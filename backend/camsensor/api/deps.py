@@ -1,4 +1,7 @@
-"""What routes get injected: the settings, the store, a connection, the job runner, the previews."""
+"""What routes get injected: the settings, the store, a connection, the job runner, the previews.
+
+The first four only read app.state: async, so FastAPI runs them inline instead of on its thread
+pool (a thread hop per dependency per request)."""
 
 from __future__ import annotations
 
@@ -14,19 +17,19 @@ from ..settings import Settings
 from ..store import Store
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_store(request: Request) -> Store:
+async def get_store(request: Request) -> Store:
     return request.app.state.store
 
 
-def get_runner(request: Request) -> JobRunner:
+async def get_runner(request: Request) -> JobRunner:
     return request.app.state.runner
 
 
-def get_previews(request: Request) -> Previews:
+async def get_previews(request: Request) -> Previews:
     return request.app.state.previews
 
 

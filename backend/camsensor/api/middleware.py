@@ -1,5 +1,5 @@
 """Pure ASGI middleware: requests only from this server's own pages and names, a cap on request
-bodies, and HEAD wherever GET works.
+bodies, HEAD wherever GET works, and no content sniffing.
 
 Pure ASGI (not BaseHTTPMiddleware) so that a refused request is answered before its body is
 read, and nothing is buffered beyond the cap.
@@ -105,6 +105,29 @@ class HeadAsGet:
 
 class _HeadDone(Exception):
     pass
+
+
+class NoSniff:
+    """X-Content-Type-Options: nosniff on every answer (browsers must take each content type as
+    sent: images stay images). Pure ASGI: a BaseHTTPMiddleware here cost every request a task and
+    a memory stream (a live-capture frame's answer waited for them)."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+
+        async def nosniff_send(message):
+            if message["type"] == "http.response.start":
+                headers = list(message.get("headers", []))
+                if not any(k.lower() == b"x-content-type-options" for k, _ in headers):
+                    headers.append((b"x-content-type-options", b"nosniff"))
+                message = {**message, "headers": headers}
+            await send(message)
+
+        await self.app(scope, receive, nosniff_send)
 
 
 class SameOrigin:

@@ -7,6 +7,8 @@ plan calibrates the camera from the kept shots (core/capture_guidance.py).
 
 from __future__ import annotations
 
+import time
+
 from . import outcome
 from .channel import Channel
 
@@ -26,15 +28,24 @@ def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict 
     from ...core.coverage import outer_quad, board_metrics, camera_matrix
     from ...core.detection import decode_image, detect
 
+    started = time.perf_counter()
     board = BoardSpec.from_dict(board_dict)
     try:
         gray = decode_image(data)   # once: the detector and the sharpness read the same pixels
     except ValueError as exc:
         return outcome.encode({"found": False, "reason": str(exc), "image_size_px": None})
+    decoded = time.perf_counter()
     det = detect(gray, board, name="frame", method="classic")
+    detected = time.perf_counter()
     out = {"found": bool(det.found), "reason": det.reason, "image_size_px": det.image_size_px}
-    if not det.found or det.n_corners < 4:
+
+    def answer() -> bytes:   # with where the worker's time went (the page and bench/bench_capture.py show it)
+        out["worker_ms"] = {"decode": (decoded - started) * 1e3, "detect": (detected - decoded) * 1e3,
+                            "total": (time.perf_counter() - started) * 1e3}
         return outcome.encode(out)
+
+    if not det.found or det.n_corners < 4:
+        return answer()
     w, h = det.image_size_px
     K = (camera_matrix(camera["fx"], camera["fy"], camera["cx"], camera["cy"]) if camera
          else cg.guess_camera_matrix((w, h), hfov_deg))
@@ -44,8 +55,9 @@ def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict 
     patch = gray[max(0, y0):y1, max(0, x0):x1]
     # sharpness: the 90th percentile of the gradient magnitude over the board, in gray levels per px
     # (a sharp black-white edge gives ~100; motion blur of a few px halves it)
-    gx, gy = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3) / 8, cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3) / 8
-    sharpness = float(np.percentile(np.hypot(gx, gy), 90)) if patch.size else 0.0
+    gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3, scale=1 / 8)
+    gy = cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3, scale=1 / 8)
+    sharpness = _percentile(cv2.magnitude(gx, gy).ravel(), 90) if patch.size else 0.0
     out.update({"corners_px": det.corners_px.tolist(), "ids": det.ids.tolist(),
                 "outline_px": outer_quad(det.corners_px, det.ids, board.cols).tolist(),
                 "square_px": det.square_px, "sharpness": sharpness,
@@ -55,7 +67,18 @@ def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict 
                 "distance_basis": (f"the camera of analysis #{camera.get('analysis_id')}" if camera else
                                    f"a {hfov_deg:g} deg field-of-view guess"),
                 "still": cg.still(prev_corners, det.corners_px)})
-    return outcome.encode(out)
+    return answer()
+
+
+def _percentile(values, q: float) -> float:
+    """np.percentile's linear interpolation from one np.partition (np.percentile took 5 ms of a
+    frame's 30 for a board's 100k gradients, this 0.3)."""
+    import numpy as np
+
+    k = q / 100 * (len(values) - 1)
+    lo, hi = int(k), min(int(k) + 1, len(values) - 1)
+    part = np.partition(values, [lo, hi])
+    return float(part[lo] + (k - lo) * (part[hi] - part[lo]))
 
 
 def plan_capture(_channel: Channel, shots: list[dict], bands: list, board_dict: dict, image_size_px: list,

@@ -4,7 +4,8 @@ concurrent.futures.ProcessPoolExecutor cannot stop one task: a decode that runs 
 hostile progressive JPEG) holds its worker for as long, and killing that worker breaks the whole
 pool and every task in it. Here each worker has its own pipe, and one supervisor thread
 
-- hands queued tasks to idle workers, lowest `priority` first, then in the order submitted;
+- hands queued tasks to idle workers, lowest `priority` first, then in the order submitted (submit
+  itself hands a task to a worker that is idle then);
 - passes each task's events (progress, per-image results) to its `on_event` as they come;
 - replaces a worker whose task has sent nothing for its `quiet_limit_s` (the watchdog), or that
   died, and fails only that task (TimeLimitExceeded, WorkerLost);
@@ -117,7 +118,6 @@ def _worker_main(conn, cancel, parent_pid: int, initializer) -> None:
         if message[0] == "stop":
             return
         _, task_id, fn, args = message
-        conn.send(("event", task_id, ("started",)))
         try:
             reply = ("done", task_id, fn(PipeChannel(conn, task_id, cancel), *args))
         except Cancelled:
@@ -183,10 +183,17 @@ class WorkerPool:
         self.workers, self.name, self.max_queued = max(1, workers), name, max_queued
         self._ctx, self._initializer = get_context(start_method), initializer
         self._lock = threading.Lock()
+        # who may hand tasks to workers or swap a worker: the supervisor, or submit() when it is free
+        self._dispatch_lock = threading.Lock()
         self._queue: list[_Task] = []
         self._seq = itertools.count(1)
         self._closed = False
         self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
+        # One OpenBLAS thread per worker (the processes are the parallelism), read by numpy as the
+        # spawned worker loads it: however the server was started (the CLI sets it too, uvicorn or a
+        # script need not), else a worker's small products spin threads against the other workers
+        # for the cores (a frame's 108 x 9 SVD: 150 ms instead of 0.6). A user's own setting wins.
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
         self._workers = [_Worker(self._ctx, initializer) for _ in range(self.workers)]
         self.replaced = 0   # workers replaced after a death or the watchdog (tests and /api/health read it)
         self._supervisor = threading.Thread(target=self._supervise, name=f"{name}-supervisor", daemon=True)
@@ -204,6 +211,14 @@ class WorkerPool:
             if self.max_queued is not None and len(self._queue) >= self.max_queued:
                 raise PoolFull(f"the {self.name} has {len(self._queue)} tasks waiting, its limit")
             heapq.heappush(self._queue, _Task(priority, next(self._seq), fn, args, future, on_event, quiet_limit_s))
+        # An idle worker gets the task from the caller's thread at once (a live-capture frame does not
+        # wait for the supervisor to be scheduled); if the supervisor is dispatching or swapping a
+        # worker, it hands it over. Woken either way: it watches the task's time limit from now.
+        if self._dispatch_lock.acquire(blocking=False):
+            try:
+                self._dispatch_locked()
+            finally:
+                self._dispatch_lock.release()
         self._wake()
         return future
 
@@ -270,6 +285,10 @@ class WorkerPool:
             self._watchdog()
 
     def _dispatch(self) -> None:
+        with self._dispatch_lock:
+            self._dispatch_locked()
+
+    def _dispatch_locked(self) -> None:
         for worker in self._workers:
             if worker.task is not None:
                 continue
@@ -300,7 +319,7 @@ class WorkerPool:
                     continue   # a late message of a task already given up
                 task.last_heard = time.monotonic()
                 if message[0] == "event":
-                    if task.on_event is not None and message[2][0] != "started":
+                    if task.on_event is not None:
                         try:
                             task.on_event(message[2])
                         except Exception:
@@ -332,13 +351,14 @@ class WorkerPool:
                 self._replace(worker, TimeLimitExceeded(f"the task sent nothing for {task.quiet_limit_s:g} s"))
 
     def _replace(self, worker: _Worker, why: Exception) -> None:
-        task, worker.task = worker.task, None
+        with self._dispatch_lock:   # no task is handed to it once it is out of the list
+            task, worker.task = worker.task, None
+            self.replaced += 1
+            with self._lock:
+                closed = self._closed
+            if not closed:
+                self._workers[self._workers.index(worker)] = _Worker(self._ctx, self._initializer)
         worker.kill()
-        self.replaced += 1
-        with self._lock:
-            closed = self._closed
-        if not closed:
-            self._workers[self._workers.index(worker)] = _Worker(self._ctx, self._initializer)
         if task is not None:
             _fail(task.future, why)
 

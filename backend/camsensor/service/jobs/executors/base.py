@@ -46,6 +46,7 @@ class Executor:
 
     kind = "?"
     max_jobs = 1   # jobs that may run at once (the runner's coordinator threads)
+    interactive_waits = True   # interactive() may wait (for a cluster): call it off the event loop
 
     def parallelism(self) -> int:
         """How many tasks can run at once (sizes the detection chunks); never blocks."""

@@ -38,6 +38,7 @@ class LocalJob(RunningJob):
 
 class LocalExecutor(Executor):
     kind = "local"
+    interactive_waits = False   # a queue push and a pipe write: the event loop may call it
 
     def __init__(self, workers: int, interactive_workers: int = 1, detect_time_limit_s: float = 120.0,
                  preview_time_limit_s: float = 20.0, max_interactive_queued: int = 16):
