@@ -118,6 +118,8 @@ def _worker_main(conn, cancel, parent_pid: int, initializer) -> None:
         if message[0] == "stop":
             return
         _, task_id, fn, args = message
+        # the watchdog counts from here: a fresh worker may still have been importing at the hand-over
+        conn.send(("event", task_id, ("started",)))
         try:
             reply = ("done", task_id, fn(PipeChannel(conn, task_id, cancel), *args))
         except Cancelled:
@@ -319,7 +321,7 @@ class WorkerPool:
                     continue   # a late message of a task already given up
                 task.last_heard = time.monotonic()
                 if message[0] == "event":
-                    if task.on_event is not None:
+                    if task.on_event is not None and message[2][0] != "started":
                         try:
                             task.on_event(message[2])
                         except Exception:
