@@ -6,8 +6,10 @@
 
 shots: a simulated operator (bench/capture_operator.py) follows each policy until the capture plan's
 stop rule holds (every band's sigma within +-10% and the held-out coverage in 0.93-0.97); the three
-policies run interleaved per seed (same seed, same noise stream per policy). Goal: the guided policy
-needs at least 30% fewer shots than each other, with a sigma(range) error no larger.
+policies run interleaved per seed (same seed, the same corner noise model and the same stop rule,
+evaluated by the same capture_guidance.plan). A guided shot is every pose the operator holds, kept
+or refused by the page's keep rule; random and ROS keep every photo. Goal: the guided policy needs
+at least 30% fewer shots than each other, with a sigma(range) error no larger.
 
 latency: the same rendered 640x480 JPEG frames (demo camera, noisy corners), alternately through a
 running server's POST /api/capture/frame (upload, worker detection, JSON back: what the page waits
@@ -44,9 +46,10 @@ def bench_shots(seeds: int, max_shots: int) -> None:
             r = co.run_policy(p, seed, max_shots=max_shots)
             rows[p].append(r)
             line.append(f"{r['shots']:>11}{'' if r['stopped'] else '+'} {r['sigma_range_error']:>10.3f}")
+        line.append(f"  (guided kept {rows['guided'][-1]['kept']})")
         print(" ".join(line), flush=True)
     print("(+: stopped at the cap before the stop rule held; err: RMS relative error of the fitted sigma(range) line "
-          "over 0.6-1.5 m)")
+          "over 0.6-1.5 m; guided shots count the poses the keep rule refused)")
     g = rows["guided"]
     for other in ("random", "ros"):
         o = rows[other]

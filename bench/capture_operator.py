@@ -107,18 +107,25 @@ def sigma_range_error(shots: list[cg.Shot], model: str) -> float:
 
 def run_policy(policy: str, seed: int, max_shots: int = 150, model: str = "paper",
                target: float = cg.TARGET_HALF_WIDTH) -> dict:
-    """Shots until the stop rule holds (or max_shots), with the sigma(range) error at that point."""
+    """Shots until the stop rule holds (or max_shots), with the sigma(range) error at that point.
+
+    guided: every pose the operator holds is a shot, kept only when the page's keep rule
+    (capture_guidance.keep_reason) says it adds information; random and ros keep every shot (the
+    photos a user takes with another tool), so their counts hold no refused poses."""
     rng = np.random.default_rng(seed)
-    shots, metrics = [], []
+    shots, metrics, held = [], [], 0
     plan = cg.plan(shots, BANDS_M, BOARD, CAMERA.image_size_px, target=target, model=model)
-    while len(shots) < max_shots:
+    while held < max_shots:
         if policy == "guided":
             T = prompted_pose(plan["next"], rng)
         elif policy == "random":
             T = random_pose(rng)
         else:
             T = ros_pose(metrics, rng)
-        shot, m = shoot(T, rng, f"shot{len(shots)}")
+        shot, m = shoot(T, rng, f"shot{held}")
+        held += 1
+        if policy == "guided" and cg.keep_reason(shot, shots, BANDS_M, plan["bands"], CAMERA.image_size_px[0]):
+            continue
         shots.append(shot)
         metrics.append(m)
         counts = [sum(cg.band_of(s.distance_m, BANDS_M) == b for s in shots) for b in range(len(BANDS_M))]
@@ -126,6 +133,6 @@ def run_policy(policy: str, seed: int, max_shots: int = 150, model: str = "paper
             plan = cg.plan(shots, BANDS_M, BOARD, CAMERA.image_size_px, target=target, model=model)
             if plan["stop"]:
                 break
-    return {"policy": policy, "seed": seed, "shots": len(shots), "stopped": bool(plan["stop"]),
+    return {"policy": policy, "seed": seed, "shots": held, "kept": len(shots), "stopped": bool(plan["stop"]),
             "sigma_range_error": sigma_range_error(shots, model),
             "coverage": plan["held_out"]["coverage"]}

@@ -120,3 +120,62 @@ def test_y4m_layout():
     assert len(rest) == 2 * frame and rest[:6] == b"FRAME\n" and rest[6:6 + 128] == f.tobytes()
     with pytest.raises(ValueError, match="even"):
         encode_y4m([np.zeros((7, 16), np.uint8)], 10)
+
+
+def test_pooled_intervals_of_four_shots_cover_the_known_sigma():
+    """Oracle: the demo's sigma(range) at each band's centre. With four shots a band, the interval from
+    the spread pooled over the bands must still be a 95% interval: of 15 seeds x 3 bands at most 5 miss
+    (P(> 5 misses | 95%, 45 intervals) ~ 0.04); and it is narrower than the band-alone interval's
+    t(3) would allow (pooled dof 9: t 2.26 instead of 3.18)."""
+    misses = 0
+    for seed in range(15):
+        plan = cg.plan(_shots(4, seed + 100), BANDS, DEMO_BOARD, CAMERA.image_size_px, model="paper")
+        assert plan["shot_spread"]["dof"] == 9
+        for row in plan["bands"]:
+            truth = float(DEMO_SIGMA.sigma_px((row["lo_m"] + row["hi_m"]) / 2))
+            misses += abs(row["sigma_px"] - truth) > row["half_width_px"]
+    assert misses <= 5
+    spread = plan["shot_spread"]["spread_rel"]
+    assert 0.03 < spread < 0.15   # a shot's sigma from 54 corners scatters by ~1/sqrt(2 x 108) = 7%
+
+
+def test_pooled_spread_takes_each_band_about_its_own_mean():
+    """Oracle: hand-computed: bands offset from each other add no spread."""
+    sd, dof = cg.pooled_spread([np.array([1.0, 3.0]), np.array([10.0, 12.0, 14.0]), np.array([5.0])])
+    assert dof == 3 and sd == pytest.approx(math.sqrt((2 + 8) / 3))
+    assert cg.pooled_spread([np.array([1.0])]) == (None, 0)
+
+
+def test_next_distance_is_where_the_sigma_line_is_least_fixed():
+    """Oracle: a least-squares line is fixed by the spread of its distances, so with every shot at
+    0.6-1.2 m the far band's shot goes to its far side, and the near band's to its near side when
+    every shot is at 0.9-1.5 m."""
+    near = [s for s in _shots(6, seed=5) if s.distance_m < 1.2]
+    nxt = cg.plan(near, BANDS, DEMO_BOARD, CAMERA.image_size_px, model="paper")["next"]
+    assert nxt["band"] == 2 and nxt["distance_m"] > 1.35
+    assert "narrows the sigma(range) line most" in nxt["why"]
+
+
+def test_line_uncertainty_of_two_shots():
+    """Oracle: a line through two shots at 0 and 1 m, each sigma scattering by s: the prediction at x
+    is (1 - x) y0 + x y1, variance s^2 ((1 - x)^2 + x^2), its RMS over 0-1 m sqrt(mean) (grid of 25)."""
+    x = np.linspace(0, 1, 25)
+    got = cg.line_uncertainty([0.0, 1.0], lambda r: np.ones_like(np.asarray(r, float)), 0.1, (0.0, 1.0))
+    assert got == pytest.approx(0.1 * math.sqrt(np.mean((1 - x) ** 2 + x ** 2)), rel=1e-9)
+    assert cg.line_uncertainty([0.5, 0.5], lambda r: np.ones_like(r), 0.1, (0.0, 1.0)) == math.inf
+
+
+def test_keep_rule_keeps_what_adds_information():
+    shots = _shots(4, seed=6)
+    plan = cg.plan(shots, BANDS, DEMO_BOARD, CAMERA.image_size_px, model="paper")
+    w = CAMERA.image_size_px[0]
+    first = shots[0]
+    assert cg.keep_reason(first, shots, BANDS, plan["bands"], w) == "the same view as a kept shot"
+    moved = cg.Shot(first.corners_px + 0.1 * w, first.ids, first.distance_m, first.tilt_x_deg, first.tilt_y_deg)
+    assert cg.keep_reason(moved, shots, BANDS, plan["bands"], w) in (None, f"{plan['bands'][0]['label']} is known already")
+    outside = cg.Shot(first.corners_px, first.ids, 1.7, 0.0, 0.0)
+    assert cg.keep_reason(outside, shots, BANDS, plan["bands"], w) == "outside every range band"
+    rows = [dict(r, done=(i == 0)) for i, r in enumerate(plan["bands"])]
+    assert cg.keep_reason(moved, shots, BANDS, rows, w) == f"{rows[0]['label']} is known already"
+    every = [dict(r, done=True) for r in plan["bands"]]   # the held-out check wants more: any band will do
+    assert cg.keep_reason(moved, shots, BANDS, every, w) is None

@@ -4,21 +4,28 @@ A capture collects shots (detected board views) into range bands. After each kep
 
 1. calibrates the camera from all shots (calibration.calibrate) and takes each shot's per-axis
    RMS of the standardized residuals: that shot's sigma_px;
-2. per band: a line sigma(range) is fitted to all shots' sigmas against their distances; the
-   band's sigma is that line at the band's centre plus the mean of its shots' departures from
-   the line, and its 95% interval the Student-t interval of that mean departure (shots, not
-   corners, are the independent units: corners of one shot share its pose error and its blur;
-   the line takes out the change of sigma across the band, which is not uncertainty).
+2. per band: a line sigma(range) is fitted to all shots' sigmas against their distances, and the
+   band's sigma is that line at the band's centre plus the mean of its shots' departures from the
+   line (shots, not corners, are the independent units: corners of one shot share its pose error
+   and its blur; the line takes out the change of sigma across the band, which is not uncertainty).
+   Its 95% interval is the Student-t interval of that mean departure with the spread of a shot's
+   sigma pooled over the bands, relative to the line (a shot's sigma scatters by the same share at
+   every range: it is set by the shot's corner count, ~7% for 54 corners), so four shots in a band
+   are judged with the degrees of freedom of every band's shots rather than three;
    `half_width_rel` = half-width / sigma;
 3. the held-out check: each band's shots split in two halves (alternating); R (2x2) estimated
    from one half predicts the 95% ellipses of the other's residuals and the other way round;
    `coverage` is the share of corners inside (0.95 when R is right);
-4. the next shot goes to the band whose interval is widest relative to the target (one more
-   shot there shrinks the widest interval most: t(n) sd / sqrt(n + 1) falls fastest where the
-   interval is widest), at the distance within the band its shots cover least (a spread of
-   distances is what the slope of sigma(range) is fitted from), at the imager cell of that band
-   with the fewest corners and with the tilt direction it lacks (spread over the imager and in
-   tilt is what constrains the intrinsics, hence the projection uncertainty in the working region);
+4. the next shot: the band whose interval is widest relative to the target (fewest shots first
+   while a band has fewer than MIN_SHOTS_PER_BAND): a shot elsewhere leaves that interval as it is,
+   one there shrinks it by sqrt(n / (n + 1)) and more as the pooled spread firms up. Within the
+   band, the distance whose shot most shrinks the uncertainty of the sigma(range) line over all the
+   bands (its predicted variance from the shots' distances, each shot's sigma scattering by the
+   pooled share of the line: `line_uncertainty`), kept 30% of the band inside its edges so a
+   shot held a little off still lands in it; once every band is within the target (the held-out
+   check still failing), the band and distance that most shrink that uncertainty. Then the imager
+   cell of that band with the fewest corners and the tilt direction it lacks (spread over the imager
+   and in tilt constrain the intrinsics, hence the projection uncertainty in the working region);
 5. stop: every band's half_width_rel <= target (default 10%) and the coverage within 0.93-0.97.
 
 Shots here are plain data: corners, ids and the measured geometry from `view_geometry`.
@@ -127,6 +134,30 @@ def still(prev_corners, corners, tol_px: float = STILL_PX) -> bool:
     return a.shape == b.shape and len(a) > 0 and float(np.max(np.linalg.norm(a - b, axis=1))) <= tol_px
 
 
+SAME_SHOT_SHARE = 0.04          # a view within this share of the image width of a kept shot (mean corner move) ...
+SAME_TILT_DEG = 8.0             # ... and within this tilt of it adds nothing new
+
+
+def keep_reason(shot: Shot, kept: list[Shot], bands, rows: list[dict] | None, image_width_px: float) -> str | None:
+    """None when a still, sharp view adds information and is kept; else why not. It must lie in a
+    band, a band whose interval is not yet within the target (unless every band's is: then the
+    held-out check wants more shots anywhere), and not repeat a kept shot of that band (the same
+    corners within SAME_SHOT_SHARE of the width and the same tilts within SAME_TILT_DEG). The
+    capture page applies the same rule (frontend/js/views/capture.js, shouldKeep)."""
+    b = band_of(shot.distance_m, bands)
+    if b is None:
+        return "outside every range band"
+    if rows and rows[b]["done"] and not all(r["done"] for r in rows):
+        return f"{rows[b]['label']} is known already"
+    for k in kept:
+        if (band_of(k.distance_m, bands) == b and len(k.corners_px) == len(shot.corners_px)
+                and float(np.mean(np.linalg.norm(np.asarray(k.corners_px) - shot.corners_px, axis=1)))
+                < SAME_SHOT_SHARE * image_width_px
+                and abs(k.tilt_x_deg - shot.tilt_x_deg) < SAME_TILT_DEG and abs(k.tilt_y_deg - shot.tilt_y_deg) < SAME_TILT_DEG):
+            return "the same view as a kept shot"
+    return None
+
+
 def cell_of(point_px, image_size_px) -> tuple[int, int]:
     w, h = image_size_px
     return (min(CELLS - 1, max(0, int(point_px[1] / h * CELLS))), min(CELLS - 1, max(0, int(point_px[0] / w * CELLS))))
@@ -176,17 +207,50 @@ def trend(sigmas: np.ndarray, distances_m: np.ndarray):
     return lambda r: np.full_like(np.asarray(r, float), mean)
 
 
-def sigma_interval(departures: np.ndarray, at_centre_px: float) -> dict:
+def pooled_spread(relative_departures: list[np.ndarray]) -> tuple[float | None, int]:
+    """(sd, degrees of freedom) of a shot's relative departure from the trend, pooled over the bands:
+    each band's departures about their own mean (a band's offset from the line is its sigma's
+    estimate, not scatter). (None, 0) while no band has two shots."""
+    groups = [np.asarray(g, float) for g in relative_departures if len(g) >= 2]
+    dof = sum(len(g) - 1 for g in groups)
+    if dof == 0:
+        return None, 0
+    return math.sqrt(sum(float(np.sum((g - g.mean()) ** 2)) for g in groups) / dof), dof
+
+
+def sigma_interval(departures: np.ndarray, at_centre_px: float, spread_rel: float | None = None,
+                   dof: int = 0) -> dict:
     """The band's sigma (the trend at its centre plus its shots' mean departure from the trend) with its
-    95% Student-t half-width (absolute and relative to that sigma)."""
+    95% Student-t half-width (absolute and relative to that sigma): from the pooled relative spread
+    and its dof when given, else from the band's own departures."""
     n = len(departures)
     if n == 0:
         return {"n": 0, "sigma_px": None, "half_width_px": None, "half_width_rel": None}
     sigma = float(at_centre_px + np.mean(departures))
     if n < 2:
         return {"n": n, "sigma_px": sigma, "half_width_px": None, "half_width_rel": None}
-    hw = float(stats.t.ppf(0.975, n - 1) * np.std(departures, ddof=1) / math.sqrt(n))
+    if spread_rel is not None and dof >= 1:
+        hw = float(stats.t.ppf(0.975, dof) * spread_rel * abs(sigma) / math.sqrt(n))
+    else:
+        hw = float(stats.t.ppf(0.975, n - 1) * np.std(departures, ddof=1) / math.sqrt(n))
     return {"n": n, "sigma_px": sigma, "half_width_px": hw, "half_width_rel": hw / sigma if sigma > 0 else None}
+
+
+def line_uncertainty(distances_m, line, spread_rel: float, span_m: tuple[float, float]) -> float:
+    """RMS over span_m of the predicted relative sd of the least-squares line sigma(range) fitted to
+    shots at distances_m, each shot's sigma scattering by spread_rel of the line there (inf while
+    the distances cannot fix a line)."""
+    r = np.asarray(distances_m, float)
+    if len(r) < 2 or np.ptp(r) < 1e-6:
+        return math.inf
+    X = np.c_[r, np.ones_like(r)]
+    A = np.linalg.inv(X.T @ X)
+    scatter = (spread_rel * np.clip(line(r), 1e-9, None)) ** 2
+    cov = A @ (X.T * scatter) @ X @ A
+    grid = np.linspace(span_m[0], span_m[1], 25)
+    G = np.c_[grid, np.ones_like(grid)]
+    var = np.einsum("ni,ij,nj->n", G, cov, G)
+    return float(np.sqrt(np.mean(var / np.clip(line(grid), 1e-9, None) ** 2)))
 
 
 def held_out_coverage(residuals: list[np.ndarray], corner_ranges_m: list[np.ndarray], sigmas: np.ndarray,
@@ -234,14 +298,17 @@ def plan(shots: list[Shot], bands, board: BoardSpec, image_size_px, *, target: f
     sigmas, parts, cal = shot_sigmas(shots, board, image_size_px, model)
     distances = np.array([s.distance_m for s in shots])
     line = trend(sigmas, distances) if sigmas is not None else None
+    members = [[i for i, m in enumerate(member) if m == b] for b in range(len(bands))]
+    spread_rel, dof = (pooled_spread([(sigmas[idx] - line(distances[idx])) / np.clip(line(distances[idx]), 1e-9, None)
+                                      for idx in members]) if sigmas is not None else (None, 0))
     rows = []
     for b, band in enumerate(bands):
-        idx = [i for i, m in enumerate(member) if m == b]
+        idx = members[b]
         in_band = [shots[i] for i in idx]
         counts = _cell_counts(in_band, image_size_px)
         tilt_y = [s.tilt_y_deg for s in in_band]
         tilt_x = [s.tilt_x_deg for s in in_band]
-        interval = (sigma_interval(sigmas[idx] - line(distances[idx]), float(line(sum(band) / 2)))
+        interval = (sigma_interval(sigmas[idx] - line(distances[idx]), float(line(sum(band) / 2)), spread_rel, dof)
                     if sigmas is not None else {"sigma_px": None, "half_width_px": None, "half_width_rel": None})
         interval["n"] = len(idx)
         rows.append({"lo_m": band[0], "hi_m": band[1], "label": f"{band[0] * 100:g}-{band[1] * 100:g}cm",
@@ -257,11 +324,13 @@ def plan(shots: list[Shot], bands, board: BoardSpec, image_size_px, *, target: f
         held = held_out_coverage(parts, ranges, sigmas, distances, member, len(bands))
     coverage_ok = held["coverage"] is not None and COVERAGE_OK[0] <= held["coverage"] <= COVERAGE_OK[1]
     stop = all(r["done"] for r in rows) and coverage_ok
+    spread = {"spread_rel": spread_rel, "dof": dof}
     return {"bands": rows, "held_out": {**held, "ok": coverage_ok, "range": list(COVERAGE_OK)},
             "target_half_width": target, "stop": stop, "n_shots": len(shots),
-            "outside_bands": sum(m is None for m in member),
+            "outside_bands": sum(m is None for m in member), "shot_spread": spread,
             "camera": None if cal is None else {**cal.camera.to_dict(), "rms_px": cal.rms_px},
-            "next": None if stop else next_pose(rows, image_size_px, target, distance_now_m, held)}
+            "next": None if stop else next_pose(rows, image_size_px, target, distance_now_m, held,
+                                                distances_m=distances, line=line, spread_rel=spread_rel)}
 
 
 def _need(row: dict, target: float) -> float:
@@ -271,30 +340,57 @@ def _need(row: dict, target: float) -> float:
     return row["half_width_rel"] / target
 
 
-def next_pose(rows: list[dict], image_size_px, target: float, distance_now_m: float | None, held: dict) -> dict:
-    """The prompt for the next shot: the band with the widest interval relative to the target (fewest
-    shots first while some band cannot be judged), there the emptiest imager cell and the missing tilt."""
+AIM_INSIDE = 0.3                # the aimed distance stays this share of the band's width inside its edges
+SPREAD_GUESS = 0.07             # a shot's relative sigma scatter before the shots measure it (54 corners)
+
+
+def _aim(row: dict, distances_m, line, spread_rel: float | None, span_m) -> tuple[float, float]:
+    """(distance, the line's relative uncertainty with a shot there): of candidate distances across
+    the band (AIM_INSIDE from its edges), the one whose shot most shrinks `line_uncertainty`."""
+    lo, hi = row["lo_m"], row["hi_m"]
+    # a shot held a few cm off lands in no band past the span's ends, and in a band that may be known
+    # already past an edge between two (the keep rule refuses both): the same margin at every edge
+    candidates = np.linspace(lo + AIM_INSIDE * (hi - lo), hi - AIM_INSIDE * (hi - lo), 7)
+    line = line or (lambda r: np.ones_like(np.asarray(r, float)))
+    spread = spread_rel or SPREAD_GUESS
+    scores = [line_uncertainty(np.append(distances_m, c), line, spread, span_m) for c in candidates]
+    k = int(np.argmin(scores))
+    return float(candidates[k]), scores[k]
+
+
+def next_pose(rows: list[dict], image_size_px, target: float, distance_now_m: float | None, held: dict,
+              distances_m=(), line=None, spread_rel: float | None = None) -> dict:
+    """The prompt for the next shot (the module doc, item 4): the band with the widest interval
+    relative to the target (fewest shots first while some band cannot be judged), there the distance
+    that most shrinks the sigma(range) line's uncertainty, the emptiest imager cell and the missing
+    tilt; with every band within the target, the band and distance that most shrink the line's."""
     needs = [_need(r, target) for r in rows]
-    b = max(range(len(rows)), key=lambda i: (needs[i], -rows[i]["shots"]))
+    span = (rows[0]["lo_m"], rows[-1]["hi_m"])
+    distances_m = np.asarray(distances_m, float)
+    if all(n <= 1 for n in needs):   # the held-out check fails: more shots where they fix sigma(range) most
+        aims = [_aim(r, distances_m, line, spread_rel, span) for r in rows]
+        b = int(np.argmin([a[1] for a in aims]))
+        aim_m = aims[b][0]
+    else:
+        b = max(range(len(rows)), key=lambda i: (needs[i], -rows[i]["shots"]))
+        aim_m = _aim(rows[b], distances_m, line, spread_rel, span)[0]
     row = rows[b]
     if math.isinf(needs[b]):
         why = f"{row['label']} has {row['shots']} of the {MIN_SHOTS_PER_BAND} shots its sigma interval needs"
     elif all(n <= 1 for n in needs):
         why = (f"every band's interval is within ±{target:.0%} but the held-out coverage is "
-               f"{held['coverage']:.3f} (needs {COVERAGE_OK[0]}-{COVERAGE_OK[1]}): more shots where sigma is least sure")
+               f"{held['coverage']:.3f} (needs {COVERAGE_OK[0]}-{COVERAGE_OK[1]}): more shots where they fix "
+               "sigma(range) most")
     else:
         why = (f"{row['label']} has the widest sigma interval (±{row['half_width_rel']:.0%}, target ±{target:.0%}); "
                "one more shot there shrinks it most")
+    why += f"; at {aim_m:.2f} m a shot narrows the sigma(range) line most"
     counts = np.asarray(row["cells"])
     cell = tuple(int(v) for v in np.unravel_index(int(np.argmin(counts)), counts.shape))
     tilt = min(row["tilts"], key=lambda k: (row["tilts"][k], ("left", "right", "up", "down").index(k)))
-    quarters = row["lo_m"] + (np.arange(4) + 0.5) / 4 * (row["hi_m"] - row["lo_m"])
-    near = [sum(abs(d - q) < (row["hi_m"] - row["lo_m"]) / 8 for d in row["distances_m"]) for q in quarters]
-    aim_m = float(quarters[int(np.argmin(near))])
     distance_text, arrow = _distance_words((row["lo_m"], row["hi_m"]), aim_m, distance_now_m)
     words = [distance_text, TILT_WORDS[tilt].format(deg=TILT_DEG), f"cover the {CELL_NAMES[cell[0]][cell[1]]}"]
     w, h = image_size_px
     return {"band": b, "range_m": [row["lo_m"], row["hi_m"]], "distance_m": aim_m, "cell": list(cell),
             "cell_centre_px": [(cell[1] + 0.5) * w / CELLS, (cell[0] + 0.5) * h / CELLS],
             "tilt": tilt, "tilt_deg": TILT_DEG, "arrow": arrow, "words": words, "why": why}
-

@@ -191,8 +191,10 @@ export async function captureView(root, [projectId], query, ctx) {
     if (!det.still || det.sharpness < SHARP_MIN || det.distance_m == null) return false;
     const b = bandOf(det.distance_m, bands);
     if (b == null) return false;
+    // core/capture_guidance.py keep_reason: a band already known adds nothing, unless every band is
+    // (then the held-out check wants more shots anywhere)
     const row = state.plan && state.plan.bands[b];
-    if (row && row.done) return false;
+    if (row && row.done && !state.plan.bands.every((r) => r.done)) return false;
     const w = state.frameSize[0];
     return !state.shots.some((s) => s.band === b && s.corners_px.length === det.corners_px.length &&
       meanMove(s.corners_px, det.corners_px) < SAME_SHOT_PX * w &&
