@@ -12,6 +12,9 @@ NORMALIZE_IMAGE) + cornerSubPix winSize (11, 11), what the tutorials do; "SB" =
 findChessboardCornersSB (EXHAUSTIVE | ACCURACY). The figure is each process's CPU time (user +
 system, from the OS), the median over --rounds rounds in which the sides take turns in a
 rotating order; the ratio is camsensor / classic + cornerSubPix. One OpenCV thread per side.
+camsensor's modules are byte-compiled first, as an install compiles them: from a source checkout
+run with PYTHONDONTWRITEBYTECODE=1 every process would otherwise compile them again (about 60 ms
+of CPU per process, which OpenCV and numpy, installed with their byte code, never pay).
 
 12-16 MP: native renders (the opencv5 camera's lens at 4000x3000 and 4608x3456, a 10x7 board
 of 60 mm squares at 1.0-2.0 m, 1.5 px blur, 2 gray levels of noise), in one process, each image
@@ -22,6 +25,7 @@ cornerSubPix and SB on the full image; CPU seconds per image, medians.
 from __future__ import annotations
 
 import argparse
+import compileall
 import json
 import os
 import resource
@@ -94,6 +98,14 @@ def toolbox_like_images(folder: Path, n: int = 25, seed: int = 0) -> list[Path]:
         paths.append(folder / f"toolbox_{k:02d}.png")
         cv2.imwrite(str(paths[-1]), img)
     return paths
+
+
+def byte_compile_camsensor() -> None:
+    """Write the byte code of camsensor's modules (what `pip install` does), so that each side's
+    process imports compiled modules as an installed package would."""
+    import camsensor
+
+    compileall.compile_dir(Path(camsensor.__file__).parent, quiet=1)
 
 
 def vga_table(rounds: int):
@@ -185,6 +197,7 @@ def main():
     print(f"load average {os.getloadavg()[0]:.1f} (other processes share the cores); machine: nproc={os.cpu_count()}, "
           f"cpu={cpu_model()}, OpenCV {cv2.__version__}, one OpenCV thread per side; reference loop "
           f"{reference_loop_s():.2f} s")
+    byte_compile_camsensor()
     vga_table(args.rounds)
     if not args.no_large:
         large_table()

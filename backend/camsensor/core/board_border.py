@@ -15,6 +15,7 @@ from .corner_grid import extend_grid, grid_square_px, id_grid, spacing_linf
 from .corner_refinement import SADDLE_WINDOW_FRACTION, refine
 from .grid_checks import MAX_IRREGULARITY, irregularity, measured_board_size, pattern_beyond, sample_mean
 from .opencv import cv2
+from .order_stats import median
 
 MIN_BORDER_CORNERS = 4
 
@@ -71,7 +72,7 @@ def border_message(image, corners_px, board, n_visible) -> str:
     if not math.isfinite(square):
         d = np.linalg.norm(corners_px[:, None] - corners_px[None], axis=2)
         d[d == 0] = np.inf
-        square = float(np.median(d.min(axis=1)))
+        square = median(d.min(axis=1))
     sides = image_border_sides(image.shape, corners_px, square) or ["edge"]
     verb = "leaves" if n_visible < board.n_corners else "touches"
     return (f"board {verb} the image border at the {' and '.join(sides)}; {n_visible} of {board.n_corners} "

@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from .board import BoardSpec
+from .order_stats import median
 
 __all__ = ["colour_sign", "grid_colour_offset", "remove_colour_offset", "colour_offset_figure"]
 
@@ -68,7 +69,7 @@ def grid_colour_offset(corners_px: np.ndarray, ids: np.ndarray, board: BoardSpec
     A, A_pinv = _design_and_inverse(ids, board, degree)
     coef = A_pinv @ corners_px
     residual = np.linalg.norm(corners_px - A @ coef, axis=1)
-    keep = residual <= TRIM_SIGMA * (1.4826 * np.median(residual) + 1e-9)
+    keep = residual <= TRIM_SIGMA * (1.4826 * median(residual) + 1e-9)
     if not keep.all() and keep.sum() >= A.shape[1] + n // 4:   # again without the corners far off the fit
         coef, *_ = np.linalg.lstsq(A[keep], corners_px[keep], rcond=None)
     return coef[-1]

@@ -137,16 +137,22 @@ def saddle_refine_windows(image: np.ndarray, corners_px: np.ndarray, halves: np.
     """`saddle_refine` with one window half-size per corner (`halves` (N,) ints): one call
     per distinct size (a few per image)."""
     out, ok = corners_px.astype(np.float64).copy(), np.zeros(len(corners_px), bool)
-    for half in np.unique(halves):
+    for half in _distinct(halves):
         m = halves == half
         out[m], ok[m] = saddle_refine(image, corners_px[m], int(half))
     return out, ok
 
 
+def _distinct(halves: np.ndarray) -> list[int]:
+    """The distinct window half-sizes, ascending. Not np.unique: its first call imports numpy.ma
+    (about 20 ms of CPU, a tenth of a VGA set's detection)."""
+    return sorted(set(np.asarray(halves).tolist()))
+
+
 def subpix_windows(image: np.ndarray, corners_px: np.ndarray, halves: np.ndarray) -> np.ndarray:
     """cv2.cornerSubPix with winSize (half, half), i.e. a (2 half + 1)^2 window, per corner."""
     out = corners_px.astype(np.float64).copy()
-    for half in np.unique(halves):
+    for half in _distinct(halves):
         m = halves == half
         sub = cv2.cornerSubPix(image, corners_px[m].astype(np.float32).reshape(-1, 1, 2), (int(half), int(half)),
                                (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-3))

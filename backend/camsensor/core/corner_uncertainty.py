@@ -26,6 +26,7 @@ from .board import BoardSpec
 from .corner_grid import id_grid, spacing_linf
 from .corner_refinement import bilinear_weights, saddle_operator, window_fit
 from .detection_format import COVARIANCE_COLUMNS
+from .order_stats import median
 
 __all__ = ["corner_covariances", "corner_noise_gray2", "square_noise_gray2", "widest_consistent_window",
            "covariance_columns"]
@@ -193,12 +194,12 @@ def square_noise_gray2(image: np.ndarray, grid: np.ndarray, square_px: float, li
     mean = patches.mean(axis=1)
     classes = [var[parity == k] for k in (0, 1) if (parity == k).any()]
     if len(classes) < 2:
-        return float(np.median(var))
-    dark_first = sorted(range(2), key=lambda k: np.median(mean[parity == k]))
+        return median(var)
+    dark_first = sorted(range(2), key=lambda k: median(mean[parity == k]))
     dark, light = var[parity == dark_first[0]], var[parity == dark_first[1]]
     if not light_plain:
-        return float(np.median(dark))
-    return float(0.5 * (np.median(dark) + np.median(light)))
+        return median(dark)
+    return 0.5 * (median(dark) + median(light))
 
 
 def covariance_columns(detections) -> dict:

@@ -13,6 +13,7 @@ import numpy as np
 from .corner_grid import extend_grid
 from .corner_refinement import SADDLE_WINDOW_FRACTION, refine, saddle_refine
 from .opencv import cv2
+from .order_stats import median
 
 MAX_IRREGULARITY = 0.3         # see irregularity
 
@@ -140,7 +141,7 @@ def _cells_alternate(values: np.ndarray, contrast: float) -> bool:
         return True
     parity = np.where((np.add.outer(np.arange(r), np.arange(c)) % 2) == 0, 1.0, -1.0)
     signed = (local * parity)[good]
-    signed *= np.sign(np.median(signed)) or 1.0                    # which parity is dark does not matter here
+    signed *= np.sign(median(signed)) or 1.0                    # which parity is dark does not matter here
     return bool(contrast > 0 and np.mean(signed > 0.25 * contrast) >= 0.9)
 
 
