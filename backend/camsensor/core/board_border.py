@@ -12,7 +12,7 @@ import numpy as np
 from .board import BoardSpec
 from .chessboard_search import NotFound, sb_flags, why_not_found, wrong_size_message
 from .corner_grid import extend_grid, grid_square_px, id_grid, spacing_linf
-from .corner_refinement import SADDLE_WINDOW_FRACTION, refine
+from .corner_refinement import BORDER_WINDOW_FRACTION, refine
 from .grid_checks import MAX_IRREGULARITY, irregularity, measured_board_size, pattern_beyond, sample_mean
 from .opencv import cv2
 from .order_stats import median
@@ -31,7 +31,8 @@ def padded_for_search(search: np.ndarray, scale: float) -> tuple[np.ndarray, flo
 
 def refine_near_border(image, corners_px, ids, board):
     """`refine` for corners of `board` (`ids`), keeping only those whose refinement window
-    (at least 2 px half-size) fits inside the image. Returns (corners, ids, square_px, window half-size px) or
+    (at least BORDER_WINDOW_FRACTION of the spacing, 2 px) fits inside the image, each in the largest
+    window up to the normal one that fits. Returns (corners, ids, square_px, window half-sizes (N,) px) or
     (None, None, None, None)."""
     h, w = image.shape
     grid = id_grid(corners_px, ids, board)
@@ -39,14 +40,15 @@ def refine_near_border(image, corners_px, ids, board):
     finite = np.isfinite(spacing)
     if not finite.any():
         return None, None, None, None
-    half = max(2, int(SADDLE_WINDOW_FRACTION * spacing[finite].min()))
+    smallest = max(2, int(BORDER_WINDOW_FRACTION * spacing[finite].min()))
     margin = np.minimum(np.minimum(grid[..., 0], w - 1 - grid[..., 0]), np.minimum(grid[..., 1], h - 1 - grid[..., 1]))
     with np.errstate(invalid="ignore"):
-        grid[~(margin >= half + 1)] = np.nan                    # the window must not reach past the border
+        grid[~(margin >= smallest + 1)] = np.nan                # the window must not reach past the border
+        room = np.floor(np.nan_to_num(margin, nan=0.0)) - 1     # a smaller window for corners near it
     keep = np.isfinite(grid).all(axis=2).ravel()
     if keep.sum() < MIN_BORDER_CORNERS:
         return None, None, None, None
-    refined, square_px, half = refine(image, grid)
+    refined, square_px, half = refine(image, grid, room_px=room)
     if refined is None:
         return None, None, None, None
     return refined, np.flatnonzero(keep), square_px, half

@@ -22,10 +22,20 @@ from .opencv import cv2
 
 # Window half-size as a fraction of the image's smallest corner spacing (Chebyshev distance
 # to the nearest grid neighbour; one axis-aligned square window per image, see refine).
-# Measured on the left images (residual sigma u/v, px): 0.1 -> 0.126/0.125, 0.15 -> 0.118/0.119,
-# 0.2 -> 0.116/0.117, 0.25 -> 0.115/0.116, 0.3 -> 0.116/0.116, 0.35 -> 0.117/0.117;
-# 0.2 keeps a margin from the neighbouring corners.
-SADDLE_WINDOW_FRACTION = 0.2
+# A wider window averages more noise, and reaches further from the corner, where lens curvature,
+# the neighbouring corners' blur and the colour-class offset (removed after the fit,
+# colour_offset.py) grow. Bare saddle fit on the left images (residual sigma u/v, px): 0.1 ->
+# 0.126/0.125, 0.15 -> 0.118/0.119, 0.2 -> 0.116/0.117, 0.25 -> 0.115/0.116, 0.3 -> 0.116/0.116,
+# 0.35 -> 0.117/0.117. The whole detector (colour offset removed), 0.2 -> 0.25: left
+# 0.1150/0.1157 -> 0.1146/0.1150, right 0.1196/0.1128 -> 0.1188/0.1114, studio 0.2970/0.1976 ->
+# 0.2970/0.1968; rendered boards take the wider window of corner_uncertainty either way.
+SADDLE_WINDOW_FRACTION = 0.25
+# A corner whose window would cross the image border gets the largest that fits, down to this
+# fraction of the spacing (the window the detector used before 0.25); closer ones are left out
+BORDER_WINDOW_FRACTION = 0.2
+# ChArUco: the markers fill the light squares, and a wider window reaches them (GoPro set, bare
+# saddle fit: 0.15 -> 0.2379/0.1684, 0.2 -> 0.2381/0.1686, 0.25 -> 0.2459/0.1773; see charuco.py)
+CHARUCO_WINDOW_FRACTION = 0.2
 SADDLE_COARSE_FRACTION = 0.4   # the first restart of a corner the fit rejects or moves past its window
 SUBPIX_WINDOW_FRACTION = 0.3   # the cornerSubPix restart for corners the saddle fit still rejects
 REFINE_AGREE_PX = 1.0          # saddle fit vs that cornerSubPix restart: further apart, keep cornerSubPix
@@ -65,21 +75,25 @@ def window_fit(image: np.ndarray, points_px: np.ndarray, half: int, derivatives:
     span = np.arange(-half, half + 2)                                   # the patch's rows/columns around floor(p)
     base = np.floor(points_px).astype(np.int64)
     g = points_px - base                                                # (gx, gy), the same for the whole window
-    if (base.min() >= half and (base[:, 0] + half + 1).max() < w and (base[:, 1] + half + 1).max() < h):
-        flat_offsets = (span[:, None] * w + span[None, :]).ravel()
-        patch = image.ravel()[(base[:, 1] * w + base[:, 0])[:, None] + flat_offsets[None]]
+    lo, hi = base.min(axis=0), base.max(axis=0)
+    if lo.min() >= half and hi[0] + half + 1 < w and hi[1] + half + 1 < h:
+        # each patch a block of the image's (2 half + 2)^2 windows: one gather of whole rows,
+        # 2-3x faster than indexing the flattened image pixel by pixel
+        n, (s0, s1) = 2 * half + 2, image.strides
+        blocks = np.lib.stride_tricks.as_strided(image, (h - n + 1, w - n + 1, n, n), (s0, s1, s0, s1), writeable=False)
+        patch = blocks[base[:, 1] - half, base[:, 0] - half].reshape(len(points_px), -1)
     else:   # near the border: clamp (the fit then rejects or ignores the repeated pixels)
         ys = np.clip(base[:, 1:] + span[None], 0, h - 1)[:, :, None]
         xs = np.clip(base[:, :1] + span[None], 0, w - 1)[:, None, :]
         patch = image[ys, xs].reshape(len(points_px), -1)
     shifted = _product(patch.astype(np.float64), B).reshape(len(points_px), 4, 5)
-    coef = np.einsum("nk,nkc->nc", bilinear_weights(g), shifted)
     if not derivatives:
-        return coef
-    gx, gy = g[:, 0], g[:, 1]
-    dw_du = np.stack([-(1 - gy), 1 - gy, -gy, gy], 1)
-    dw_dv = np.stack([-(1 - gx), -gx, 1 - gx, gx], 1)
-    return coef, np.einsum("nk,nkc->nc", dw_du, shifted), np.einsum("nk,nkc->nc", dw_dv, shifted)
+        return (bilinear_weights(g)[:, None, :] @ shifted)[:, 0]
+    # the four weights, and their change per pixel of shift in u and in v, in one product
+    gx, gy = g[:, :1], g[:, 1:2]
+    weights = np.concatenate([bilinear_weights(g), gy - 1, 1 - gy, -gy, gy, gx - 1, -gx, 1 - gx, gx], axis=1)
+    out = weights.reshape(-1, 3, 4) @ shifted
+    return out[:, 0], out[:, 1], out[:, 2]
 
 
 def _product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -95,8 +109,9 @@ def _product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def bilinear_weights(g: np.ndarray) -> np.ndarray:
     """(N, 4) weights of the integer patch shifted by (0,0), (0,1), (1,0), (1,1) for fractional
     positions g (N, 2) = (gx, gy): `saddle_operator`'s order."""
-    return np.stack([(1 - g[:, 0]) * (1 - g[:, 1]), g[:, 0] * (1 - g[:, 1]),
-                     (1 - g[:, 0]) * g[:, 1], g[:, 0] * g[:, 1]], 1)
+    gx, gy = g[:, :1], g[:, 1:2]
+    wx, wy = np.concatenate([1 - gx, gx], axis=1), np.concatenate([1 - gy, gy], axis=1)
+    return (wy[:, :, None] * wx[:, None, :]).reshape(-1, 4)
 
 
 def saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterations: int = 10):
@@ -160,11 +175,13 @@ def subpix_windows(image: np.ndarray, corners_px: np.ndarray, halves: np.ndarray
     return out
 
 
-def refine(image: np.ndarray, grid: np.ndarray):
+def refine(image: np.ndarray, grid: np.ndarray, fraction: float = SADDLE_WINDOW_FRACTION,
+           room_px: np.ndarray | None = None):
     """Refine a (rows, cols, 2) grid (NaN = missing) at full resolution.
 
     Each corner gets a saddle-point fit (`saddle_refine`) in a window whose half-size is
-    `SADDLE_WINDOW_FRACTION` of the image's smallest spacing (Chebyshev distance from a
+    `fraction` (chessboards `SADDLE_WINDOW_FRACTION`, ChArUco `CHARUCO_WINDOW_FRACTION`) of the
+    image's smallest spacing (Chebyshev distance from a
     corner to its nearest grid neighbour), so no window reaches a neighbouring corner.
     A corner the fit rejects, or moves by more than its half-window (the start lay
     outside the window around the true corner, so the fit may have walked to another
@@ -172,9 +189,11 @@ def refine(image: np.ndarray, grid: np.ndarray):
     in the normal one; one that still does not settle is started from cv2.cornerSubPix in a
     larger window (`SUBPIX_WINDOW_FRACTION` of the spacing) and fitted again; if the two
     still disagree by more than `REFINE_AGREE_PX` the cornerSubPix value is kept.
+    room_px (rows, cols): the largest half-size each corner's window may have (a corner near the
+    image border gets the largest window that fits inside it, at least 2 px).
 
     Returns (corners (N, 2) of the present corners in row-major order, square_px, the window
-    half-size in px), or (None, None, None) when fewer than half of the corners refine.
+    half-size of each (N,) ints px), or (None, None, None) when fewer than half of the corners refine.
     """
     present = np.isfinite(grid).all(axis=2).ravel()
     spacing = spacing_linf(grid).ravel()[present]
@@ -186,7 +205,9 @@ def refine(image: np.ndarray, grid: np.ndarray):
     # Measured against per-corner windows (0.2 x each corner's own spacing): left 0.115/0.116
     # vs 0.115/0.116, studio 0.297/0.198 vs 0.297/0.197, GoPro 0.238/0.169 vs 0.242/0.174 px.
     spacing = np.full(len(spacing), spacing[finite].min())
-    halves = np.maximum(2, (SADDLE_WINDOW_FRACTION * spacing).astype(int))
+    halves = np.maximum(2, (fraction * spacing).astype(int))
+    if room_px is not None:
+        halves = np.maximum(2, np.minimum(halves, np.asarray(room_px).ravel()[present])).astype(int)
     start = grid.reshape(-1, 2)[present]
     corners, ok = saddle_refine_windows(image, start, halves)
     redo = ~ok | (np.abs(corners - start).max(axis=1) > halves)
@@ -210,4 +231,4 @@ def refine(image: np.ndarray, grid: np.ndarray):
         fine, ok_fine = saddle_refine_windows(image, coarse, halves[redo])
         agree = ok_fine & (np.abs(fine - coarse).max(axis=1) <= REFINE_AGREE_PX)
         corners[redo] = np.where(agree[:, None], fine, coarse)
-    return corners, grid_square_px(grid), int(halves[0])
+    return corners, grid_square_px(grid), halves

@@ -32,8 +32,9 @@ __all__ = ["corner_covariances", "corner_noise_gray2", "square_noise_gray2", "wi
            "covariance_columns"]
 
 # The wider window tried, as a fraction of the smallest corner spacing (corner_refinement's is
-# 0.2), and how far beyond the image noise its corners may move before it is refused (see
-# widest_consistent_window: rendered boards score a median 4.7, the least real image 154).
+# 0.25 for chessboards, 0.2 for ChArUco), and how far beyond the image noise its corners may
+# move before it is refused (see widest_consistent_window: rendered boards score a median 4.7,
+# the least real image 154).
 WIDER_FRACTIONS = (0.4,)
 CONSISTENT_RATIO = 12.0
 MAX_NOISE_CELLS = 48     # squares whose middle the image noise is measured in
@@ -59,24 +60,31 @@ def corner_noise_gray2(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarra
     return square_noise_gray2(image, id_grid(corners_px, ids, board), square_px, light_plain=board.type == "chessboard")
 
 
-def corner_covariances(image: np.ndarray, corners_px: np.ndarray, half: int, noise_gray2: float) -> np.ndarray:
+def corner_covariances(image: np.ndarray, corners_px: np.ndarray, half, noise_gray2: float) -> np.ndarray:
     """(N, 3) [var_u, cov_uv, var_v] px^2 of each refined corner (N, 2) for the window half-size
-    `half` the refinement used (`refine` returns it) and the image noise `noise_gray2`.
+    `half` the refinement used (one, or one per corner: `refine` returns them) and the image noise
+    `noise_gray2`.
 
     J is the change of the fit's (d, e) as the window moves across one pixel (`window_fit`'s
     derivatives), not the fitted quadratic's Hessian: a corner is no quadratic, and the Hessian
     predicts 10-30% too little scatter on rendered boards."""
     corners_px = np.asarray(corners_px, dtype=float)
-    _, d_du, d_dv = window_fit(image, corners_px, half, derivatives=True)
-    return _covariances(np.stack([d_du[:, 3:5], d_dv[:, 3:5]], axis=2), corners_px, half, noise_gray2)
+    halves = np.broadcast_to(np.asarray(half, dtype=int), (len(corners_px),))
+    cov = np.empty((len(corners_px), 3))
+    for h in sorted(set(halves.tolist())):          # corners near the image border: a smaller window
+        m = halves == h
+        _, d_du, d_dv = window_fit(image, corners_px[m], h, derivatives=True)
+        cov[m] = _covariances(np.stack([d_du[:, 3:5], d_dv[:, 3:5]], axis=2), corners_px[m], h, noise_gray2)
+    return cov
 
 
 def _covariances(J: np.ndarray, corners_px: np.ndarray, half: int, noise_gray2: float) -> np.ndarray:
     """`corner_covariances` from J (N, 2, 2) = d(d, e) / d(u, v)."""
     w = bilinear_weights(corners_px - np.floor(corners_px))
-    MMt = np.einsum("nk,nl,kljm->njm", w, w, _gram(half))              # (N, 2, 2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        Jinv = np.linalg.inv(J)
+    MMt = ((w[:, :, None] * w[:, None, :]).reshape(-1, 16) @ _gram(half).reshape(16, 4)).reshape(-1, 2, 2)
+    with np.errstate(invalid="ignore", divide="ignore"):                # the 2x2 inverse, written out
+        Jinv = np.stack([J[:, 1, 1], -J[:, 0, 1], -J[:, 1, 0], J[:, 0, 0]], axis=1).reshape(-1, 2, 2) \
+            / (J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0])[:, None, None]
     cov = noise_gray2 * Jinv @ MMt @ Jinv.transpose(0, 2, 1)
     return np.column_stack([cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1]])
 

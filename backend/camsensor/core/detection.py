@@ -121,14 +121,15 @@ class Detection:
 
 
 def _found(image, name, size, board, refined, detector) -> Detection:
-    """The Detection of refined corners (corners, ids, square_px, window half-size), with the
+    """The Detection of refined corners (corners, ids, square_px, window half-sizes), with the
     colour-class offset removed (colour_offset.py), each corner's covariance and the widest window
     the noise allows (corner_uncertainty.py)."""
-    corners_px, ids, square_px, half = refined
+    corners_px, ids, square_px, halves = refined
     cov_px2, noise_gray2 = None, corner_noise_gray2(image, corners_px, ids, board, square_px)
     if noise_gray2 is not None:
-        cov_px2 = corner_covariances(image, corners_px, half, noise_gray2)
-        corners_px, cov_px2, half = widest_consistent_window(image, corners_px, ids, board, half, cov_px2, noise_gray2)
+        cov_px2 = corner_covariances(image, corners_px, halves, noise_gray2)
+        corners_px, cov_px2, _ = widest_consistent_window(image, corners_px, ids, board, int(np.max(halves)),
+                                                          cov_px2, noise_gray2)
     corners_px, colour_offset_px = remove_colour_offset(corners_px, ids, board)
     return Detection(name, True, None, size, corners_px, ids, detector, square_px,
                      colour_offset_px=colour_offset_px, corner_cov_px2=cov_px2)
@@ -317,7 +318,7 @@ def _detect_chessboard(image, search, scale, board, name, size, method) -> Detec
 
 def _checked(image, grid, board):
     """Refine a located grid (rows, cols, 2) and check it on its refined corners: (corners,
-    ids, square_px, window half-size px), or what is wrong with it (a phrase; "larger AxB" for
+    ids, square_px, window half-sizes px), or what is wrong with it (a phrase; "larger AxB" for
     a board that continues beyond the grid)."""
     # corners too close to the border for a refinement window are left out (the detection is
     # then partial, like a ChArUco one): a window cut by the border biases the fit
