@@ -117,12 +117,14 @@ def colour_offset_figure(residual_px: np.ndarray, corner_id: np.ndarray, view_in
     view_index = np.asarray(view_index, dtype=int)
     signs = colour_sign(corner_id, board.cols)
     n_views = int(view_index.max()) + 1 if view_index.size else 0
-    per_image = []
-    for v in range(n_views):
-        rows = view_index == v
-        a, b = rows & (signs > 0), rows & (signs < 0)
-        if a.sum() >= 2 and b.sum() >= 2:
-            per_image.append(residual_px[a].mean(axis=0) - residual_px[b].mean(axis=0))
+    # per image and class: counts and sums by bincount (one pass over the corners, not one per image)
+    cls = view_index * 2 + (signs < 0)
+    counts = np.bincount(cls, minlength=2 * n_views).reshape(n_views, 2)
+    sums = np.stack([np.bincount(cls, weights=residual_px[:, axis], minlength=2 * n_views)
+                     for axis in range(2)], axis=-1).reshape(n_views, 2, 2)
+    ok = (counts >= 2).all(axis=1)
+    means = sums[ok] / counts[ok][:, :, None]
+    per_image = list(means[:, 0] - means[:, 1])
     doc = {"definition": DEFINITION, "offset_px": None, "se_px": None, "variance_share": None,
            "n_images": len(per_image), "removed_px": None}
     if per_image:
