@@ -718,9 +718,13 @@ class _Problem:
         Ap, Bp = self._padded(A), self._padded(B)
         n = A.shape[2]
         Q = orthonormal_columns(Bp)                               # (V, 2L, 6)
-        A_proj = Ap - Q @ (np.transpose(Q, (0, 2, 1)) @ Ap)       # (V, 2L, n)
+        # A' = A - Q Q^T A and its column scaling in place: the (V, 2L, n) temporaries are the size
+        # of the Jacobian itself (65 MB at 5000 images), and this runs while the solver's are held
+        A_proj = Q @ (np.transpose(Q, (0, 2, 1)) @ Ap)
+        np.subtract(Ap, A_proj, out=A_proj)                       # (V, 2L, n)
         scale = np.sqrt(np.einsum("vri,vri->i", A_proj, A_proj))
-        A_s = A_proj / scale
+        A_s = A_proj
+        A_s /= scale
         # the SVD of the stacked (2N x n) A' by a two-level QR (TSQR): one small QR per view,
         # one QR of the stacked (V n x n) R factors, then the SVD of the final n x n R (the same
         # singular values and V). LAPACK's SVD of the tall matrix itself takes ~0.25 s at 70k
@@ -728,8 +732,9 @@ class _Problem:
         R1 = np.linalg.qr(A_s, mode="r")                          # (V, k, n)
         R2 = np.linalg.qr(R1.reshape(-1, n), mode="r")            # (n, n)
         _, sv, Vt = np.linalg.svd(R2)
+        U = A_s.reshape(-1, n) @ Vt.T
         with np.errstate(divide="ignore", invalid="ignore"):
-            U = (A_s.reshape(-1, n) @ Vt.T) / sv
+            U /= sv
         return Q, U, sv, Vt, scale
 
     def _padded(self, X, v0: int = 0, v1: int | None = None):
