@@ -108,6 +108,27 @@ def test_figure_reports_the_offset_left_in_residuals():
     assert doc["variance_share"][0] == pytest.approx((doc["offset_px"][0] / 2) ** 2 / residual[:, 0].var(), rel=1e-3)
 
 
+
+
+def test_figure_per_image_means_of_partial_views():
+    # oracle: each image's class means taken one image at a time with boolean masks (the
+    # definition); partial views of different sizes, one image with a single class-1 corner
+    # (left out: under 2 of a class) and views not in order; tolerance 1e-12 px (summation order)
+    rng = np.random.default_rng(4)
+    ids_list = [np.sort(rng.choice(54, size=int(rng.integers(20, 55)), replace=False)) for _ in range(7)]
+    ids_list[3] = np.array([0, 2, 4, 6, 1])                   # one class-1 corner (id 1)
+    ids = np.concatenate(ids_list)
+    view = np.concatenate([np.full(len(x), v) for v, x in enumerate(ids_list)])
+    order = rng.permutation(ids.size)
+    ids, view = ids[order], view[order]
+    residual = rng.normal(0, 0.2, (ids.size, 2))
+    signs = colour_sign(ids, 9)
+    expected = [residual[(view == v) & (signs > 0)].mean(axis=0) - residual[(view == v) & (signs < 0)].mean(axis=0)
+                for v in range(7) if v != 3]
+    doc = colour_offset_figure(residual, ids, view, BOARD)
+    assert doc["n_images"] == 6
+    assert np.allclose(doc["offset_px"], np.round(np.mean(expected, axis=0), 5), atol=1e-12)
+    assert np.allclose(doc["se_px"], np.round(np.std(expected, axis=0, ddof=1) / np.sqrt(6), 5), atol=1e-12)
 def test_analysis_reports_the_offset_in_the_result_and_the_model():
     cam, rng = syn.default_camera("paper"), np.random.default_rng(3)
     board = BoardSpec.chessboard(9, 6, 20)
