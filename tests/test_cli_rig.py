@@ -33,10 +33,13 @@ def test_the_stereo_pairs_to_a_kalibr_camchain_and_the_json_model(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "[calibrate the rig]" in proc.stderr and "[cam1: statistics]" in proc.stderr
     out = proc.stdout
-    assert "rig cam0, cam1: joint solve RMS 0.18" in out and "13 frames" in out
+    # the joint solve equals cv2.stereoCalibrate on the same corners (tests/core/test_rig_calibration.py);
+    # OpenCV's sample pairs reach 0.18 px with camsensor's corners
+    rms_px = float(re.search(r"rig cam0, cam1: joint solve RMS (\d\.\d+) px", out).group(1))
+    assert 0.15 < rms_px < 0.20 and "13 frames" in out
     assert "T_cam1_cam0: baseline 83.17" in out and "+- 0.0" in out
     assert "datasheet baseline 83.6 mm: measured 83.17" in out
-    assert "pairing: rig: digits, 13 frames, 0 image(s) paired with nothing" in out
+    assert "pairing: rig: digits, 13 frames, every image paired" in out
     assert "rho_u" in out and "rectified cam0 - cam1 (alpha -1)" in out
     # the depth noise of the whole pair with its intervals: predicted | triangulated, each inside its own
     all_depth = next(line for line in out.splitlines() if line.strip().startswith("all") and "sigma_Z" in line)

@@ -171,6 +171,10 @@ def _install_frontend(app: FastAPI, frontend_dir: Path, preload_results: bool = 
     def spa(path: str, request: Request):
         """Every other GET is a dashboard URL (/projects/3, /analyses/7 ...): reloads and shared links work."""
         if path == "api" or path.startswith("api/"):
+            allowed = errors.allowed_methods(request)   # a POST-only endpoint: GET is the wrong method there
+            if allowed:
+                return JSONResponse({"detail": "Method Not Allowed"}, status_code=405,
+                                    headers={"Allow": ", ".join(sorted(allowed))})
             return JSONResponse({"detail": f"no such endpoint: GET /{path}"}, status_code=404)
         if not index.is_file():
             return HTMLResponse(PLACEHOLDER_HTML)

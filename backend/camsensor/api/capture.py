@@ -12,11 +12,12 @@ from __future__ import annotations
 import asyncio
 import time
 from collections import OrderedDict
+from typing import Annotated
 from urllib.parse import urlsplit
 
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel, Field
+from pydantic import Field
 from starlette.concurrency import run_in_threadpool
 
 from ..core.board import BoardSpec
@@ -24,6 +25,7 @@ from ..service.jobs.capture_task import MAX_FRAME_BYTES, detect_frame, plan_capt
 from ..service.jobs.outcome import BadOutcome, read_document
 from ..service.jobs.pool import PoolClosed, PoolFull, TaskFailed, TimeLimitExceeded, WorkerLost
 from ..store import InvalidInput, organize, repo
+from .bodies import _Strict
 from .deps import RunnerDep, StoreDep
 from .errors import RESPONSES
 
@@ -113,22 +115,27 @@ async def capture_frame(request: Request, store: StoreDep, runner: RunnerDep,
                                                       f"server;dur={server_ms:.1f}".lstrip(", ")})
 
 
-class ShotIn(BaseModel):
-    corners_px: list[list[float]] = Field(..., max_length=20000)
-    ids: list[int] = Field(..., max_length=20000)
-    distance_m: float
-    tilt_x_deg: float
-    tilt_y_deg: float
+# numbers as JSON numbers: no true/false or "1" taken for one
+Number = Annotated[float, Field(strict=True)]
+Count = Annotated[int, Field(strict=True)]
+
+
+class ShotIn(_Strict):
+    corners_px: list[list[Number]] = Field(..., max_length=20000)
+    ids: list[Count] = Field(..., max_length=20000)
+    distance_m: Number
+    tilt_x_deg: Number
+    tilt_y_deg: Number
     name: str = Field("", max_length=200)
 
 
-class PlanIn(BaseModel):
+class PlanIn(_Strict):
     board: str = Field(..., max_length=200, examples=["chessboard:9x6:20"])
-    bands_m: list[tuple[float, float]] = Field(..., min_length=1, max_length=12, examples=[[[0.6, 0.9], [0.9, 1.2]]])
-    image_size_px: tuple[int, int]
+    bands_m: list[tuple[Number, Number]] = Field(..., min_length=1, max_length=12, examples=[[[0.6, 0.9], [0.9, 1.2]]])
+    image_size_px: tuple[Count, Count]
     shots: list[ShotIn] = Field(default_factory=list, max_length=400)
-    target_half_width: float = Field(0.10, gt=0.005, le=1.0)
-    distance_now_m: float | None = None
+    target_half_width: Annotated[float, Field(strict=True, gt=0.005, le=1.0)] = 0.10
+    distance_now_m: Number | None = None
 
 
 @router.post("/capture/plan")

@@ -203,7 +203,9 @@ def rig_summary(result: dict) -> str:
                      f"{exp['std_mm']:.2f} mm ({exp['difference_mm']:+.2f} mm, {exp['difference_sigmas']:.1f} sigma)")
     n_unpaired = len(rig["pairing"]["unpaired"])
     lines.append(f"  pairing: {', '.join(f'{s}: {r}' for s, r in rig['pairing']['rule'].items()) or 'none'}, "
-                 f"{rig['pairing']['n_frames']} frames, {n_unpaired} image(s) paired with nothing")
+                 f"{rig['pairing']['n_frames']} frames, "
+                 + (f"{n_unpaired} image{'s' if n_unpaired != 1 else ''} paired with nothing" if n_unpaired
+                    else "every image paired"))
     for name, res in result.get("rig_cameras", {}).items():
         rm = res["sensor_model"]["range_model"]
         lines.append(f"  {name}: RMS {res['sensor_model']['calibration']['rms_px']:.4f} px, sigma(range) "

@@ -6,7 +6,7 @@ import { api, uploadFile } from "../api.js";
 import { clear, field, h, notice, table } from "../dom.js";
 import * as F from "../figures/index.js";
 import * as R from "../figures/rig.js";
-import { fmt } from "../format.js";
+import { fmt, plural } from "../format.js";
 import { render } from "../plots.js";
 import { action, crumbs, plotDiv, section } from "./common.js";
 import { boardFields } from "./project.js";
@@ -71,7 +71,7 @@ function summarySection(rig, a) {
     rig.warnings.length ? h("div", { class: "notice warn", id: "rig-warnings" }, h("strong", {}, "Warnings"), h("ul", {}, rig.warnings.map((w) => h("li", {}, w)))) : null,
     h("h3", {}, "Cameras"), cams, h("h3", {}, "Extrinsics (1σ)"), bl,
     h("details", { id: "rig-pairing" }, h("summary", {}, `Pairing: ${Object.entries(rig.pairing.rule).map(([s, r]) => `${s}: by ${r}`).join(", ") || "—"}; `
-      + `${rig.pairing.n_frames} frames, ${unpaired.length} image(s) paired with nothing`),
+      + `${rig.pairing.n_frames} frames, ${unpaired.length ? `${plural(unpaired.length, "image")} paired with nothing` : "every image paired"}`),
       unpaired.length ? table(["Camera", "Image", "Why"], unpaired.map((u) => [u.camera, u.name, u.reason]), { class: "list", id: "rig-unpaired" })
         : h("p", { class: "muted" }, "Every image found its partner.")));
 }
