@@ -25,7 +25,12 @@ click, against a restarted server. Printed with each API call's payload: decoded
 and bytes on the wire (gzip, from the Resource Timing API), and the API's gzip level 5 against
 level 9 on the residuals payload.
 
-Baselines, interleaved with the cold loads (each in a new context too, the same repeat policy):
+A direct link carries the first screen's data in its HTML (camsensor/api/page_data.py); the
+table's last line is that HTML, on the wire and decoded.
+
+Baselines, interleaved with the cold loads (each in a new context too, the same repeat policy,
+the three sides in a rotating order from run 2 on: the page goes first in run 1, whose figures
+the baselines draw):
 "plotly.js alone", a bare HTML page (served by a plain static server in this process) that
 loads the same plotly.js from the same server and draws the page's own 10 figures (their data
 and layout as the page drew them, taken from the first load) into divs of the same sizes, one
@@ -34,7 +39,7 @@ else: no app, no API calls, no tables. Its time is what plotly.js needs on this 
 moment to start and draw these figures; the ratio page / plotly.js alone is what the dashboard
 adds. And "the first figure alone": the same bare page with only the figure the dashboard showed
 first. The page's first plot is the first figure on screen, plotly's or the still sketch
-plots.js draws while plotly.js starts (sketch.js).
+plots.js draws until plotly.js has drawn it (sketch.js).
 Goals: the first plot at most 1.2x the first figure alone; all plots at most 1.1x plotly.js alone.
 """
 
@@ -97,6 +102,11 @@ _PER_PLOT_JS = """(ids) => ids.map((id) => {
   return [id, r.top + window.scrollY < window.innerHeight, m ? m.startTime + m.duration : null];
 })"""
 
+
+# Every resource the page fetched, with its sizes and times (Resource Timing).
+_RESOURCES_JS = """() => performance.getEntriesByType('resource').concat(performance.getEntriesByType('navigation'))
+    .map((e) => ({name: e.name, transfer: e.transferSize, encoded: e.encodedBodySize, decoded: e.decodedBodySize,
+                  start: e.startTime, end: e.responseEnd}))"""
 
 # The page's figures as plotly.js holds them, with each plot div's size: the baseline's input.
 _FIGURES_JS = """(ids) => ids.map((id) => { const el = document.getElementById(id);
@@ -318,7 +328,7 @@ def main() -> None:
     with urllib.request.urlopen(url + "/static/vendor/plotly.min.js", timeout=30) as r:
         print(f"plotly.js served: {r.headers.get('X-Plotly-Bundle') or 'the plotly wheel (no X-Plotly-Bundle header)'}, "
               f"{len(r.read()) / 1e6:.1f} MB")
-    times, api_calls = [], {}     # times: warm loads
+    times, api_calls, document = [], {}, []     # times: warm loads; document: the page's HTML
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
@@ -326,7 +336,7 @@ def main() -> None:
             first_plot, first_ids, first_alone = [], [], []
             alone, alone_ready, alone_dir = [], [], Path(tempfile.mkdtemp(prefix="camsensor-bench-alone-"))
             alone_server, alone_url = static_server(alone_dir)
-            for run in range(args.cold_runs):        # a new context each: an empty browser cache
+            def page_load(run):
                 context = browser.new_context(viewport={"width": 1280, "height": 800})
                 context.add_init_script(_PLOTLY_READY_JS)
                 page = context.new_page()
@@ -345,14 +355,14 @@ def main() -> None:
                     per_plot = page.evaluate(_PER_PLOT_JS, PLOTS)
                     top = [t for _, on_top, t in per_plot if on_top]
                     top_ms = max(top) if top and None not in top else None
-                    if run == 0:
-                        entries = page.evaluate("""() => performance.getEntriesByType('resource')
-                            .map((e) => ({name: e.name, transfer: e.transferSize, encoded: e.encodedBodySize,
-                                          decoded: e.decodedBodySize, start: e.startTime, end: e.responseEnd}))""")
+                    if run == 0 and load == 0:
+                        entries = page.evaluate(_RESOURCES_JS)
                         for e in entries:
                             path = e["name"].removeprefix(url)
                             if path.startswith("/api/"):
                                 api_calls.setdefault(path, []).append(e)
+                            elif path.startswith("/analyses/"):
+                                document.append(e)
                     (cold if load == 0 else times).append(ms / 1000)
                     if load == 0:
                         first_plot.append(first_ms / 1000)
@@ -376,6 +386,8 @@ def main() -> None:
                     first_figure = next(f for f in figures if f["id"] == first_ids[0])
                     write_alone_page(alone_dir, "first.html", [first_figure], plotly_url, url)
                 context.close()
+
+            def first_alone_load(run):
                 # the first figure alone, cold, in a new context of its own
                 context = browser.new_context(viewport={"width": 1280, "height": 800})
                 page = context.new_page()
@@ -384,9 +396,11 @@ def main() -> None:
                 ms = page.wait_for_function(_ALONE_DRAWN_JS, arg=[first_ids[0]], polling="raf", timeout=args.timeout * 1000).json_value()
                 first_alone.append(ms / 1000)
                 print(f"run {run + 1} the first figure alone (cold, {first_ids[0]}): drawn {ms / 1000:.2f} s after navigation "
-                      f"start; the page's first plot / it: {first_plot[-1] / first_alone[-1]:.2f}x", flush=True)
+                      f"start", flush=True)
                 context.close()
-                # the baseline, right after, in a new context of its own
+
+            def alone_load(run):
+                # the baseline in a new context of its own
                 context = browser.new_context(viewport={"width": 1280, "height": 800})
                 context.add_init_script(_PLOTLY_READY_JS)
                 page = context.new_page()
@@ -396,9 +410,17 @@ def main() -> None:
                 alone.append(ms / 1000)
                 alone_ready.append(page.evaluate("window.__plotlyReadyMs") / 1000)
                 print(f"run {run + 1} plotly.js alone (cold): plotly.js ready {alone_ready[-1]:.2f} s, the same {len(PLOTS)} "
-                      f"figures and canvas points drawn {ms / 1000:.2f} s after navigation start; the page / plotly.js alone: "
-                      f"{cold[-1] / alone[-1]:.2f}x", flush=True)
+                      f"figures and canvas points drawn {ms / 1000:.2f} s after navigation start", flush=True)
                 context.close()
+
+            # The three sides take turns in a rotating order (the page first in run 1: the baselines
+            # draw its figures), so none always runs right after another's leftovers.
+            sides = [page_load, first_alone_load, alone_load]
+            for run in range(args.cold_runs):        # a new context each: an empty browser cache
+                for side in (sides[run % 3:] + sides[:run % 3]) if run else sides:
+                    side(run)
+                print(f"run {run + 1}: the page's first plot / the first figure alone {first_plot[-1] / first_alone[-1]:.2f}x, "
+                      f"the page / plotly.js alone {cold[-1] / alone[-1]:.2f}x", flush=True)
             alone_server.shutdown()
             shutil.rmtree(alone_dir, ignore_errors=True)
             # The usual way in: a new visitor opens the projects page, then follows a link to the
@@ -434,6 +456,9 @@ def main() -> None:
         print(f"{path:58s} {raw / 1024:8.1f} {gz / 1024:8.1f} {first['end'] - first['start']:9.0f}")
         total_raw, total_gz = total_raw + raw, total_gz + gz
     print(f"{'total':58s} {total_raw / 1024:8.1f} {total_gz / 1024:8.1f}")
+    for e in document[:1]:   # the first screen's data comes inside it (api/page_data.py)
+        print(f"{'the page itself (HTML with the first screen data)':58s} {e['decoded'] / 1024:8.1f} "
+              f"{e['transfer'] / 1024:8.1f} {e['end'] - e['start']:9.0f}")
     # The API's gzip level (app.py) against the default level 9, on the largest payload
     for level in (5, 9):
         t0 = time.perf_counter()

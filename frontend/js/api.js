@@ -43,7 +43,24 @@ async function errorMessage(res) {
   }
 }
 
+// A direct link to a finished analysis carries its first screen's data in the HTML
+// (camsensor/api/page_data.py): the first GET of each of those URLs is answered from it, without
+// a request. It describes the page as it was served, so it serves the first view only.
+let pageData = (() => {
+  const tag = document.getElementById("page-data");
+  if (!tag) return null;
+  try { return new Map(Object.entries(JSON.parse(tag.textContent))); } catch { return null; } finally { tag.remove(); }
+})();
+
+/** The data served with the page is for the first view only: later views ask the server. */
+export function dropPageData() { pageData = null; }
+
 async function request(method, path, body) {
+  if (method === "GET" && pageData?.has(path)) {
+    const value = pageData.get(path);
+    pageData.delete(path);
+    return value;
+  }
   const init = { method, headers: { ...authHeaders() } };
   if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";

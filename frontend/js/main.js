@@ -1,5 +1,5 @@
 // Bootstrap and the router: history API, one view per route, links marked data-link.
-import { getToken, setToken } from "./api.js";
+import { dropPageData, getToken, setToken } from "./api.js";
 import { clear, h, notice } from "./dom.js";
 import { purgeAll } from "./plots.js";
 import { projectsView } from "./views/projects.js";
@@ -51,7 +51,7 @@ export function navigate(path, { replace = false } = {}) {
 }
 
 async function route() {
-  if (current) current.end();
+  if (current) { current.end(); dropPageData(); }
   purgeAll();
   const ctx = (current = makeContext());
   const url = new URL(location.href);

@@ -33,7 +33,8 @@ export function render(el, fig) {
   rendered.add(el);
   watcher?.observe(el);
   crossed?.observe(el);
-  if (!window.Plotly) sketchFirst(el, fig);
+  el._sketchFig = window.Plotly ? null : fig;   // sketched when it comes on screen before plotly.js runs
+  if (!window.Plotly || !firstTried) sketchFirst(el, fig);
   el._canvasMarks = fig.canvas || null;
   el._canvasAbove = !!fig.canvasAbove;
   let job = queue.get(el);
@@ -49,7 +50,13 @@ export function render(el, fig) {
 // its box before every plot made the browser lay the page out again each time.
 const seen = new WeakSet();
 const watcher = typeof IntersectionObserver === "function"
-  ? new IntersectionObserver((entries) => { for (const e of entries) (e.isIntersecting ? seen.add(e.target) : seen.delete(e.target)); })
+  ? new IntersectionObserver((entries) => {
+    for (const e of entries) {
+      if (!e.isIntersecting) { seen.delete(e.target); continue; }
+      seen.add(e.target);
+      if (e.target._sketchFig && !window.Plotly) sketchAt(e.target, e.target._sketchFig, e.boundingClientRect);
+    }
+  })
   : null;
 const onScreen = watcher ? (el) => seen.has(el) : (el) => {
   const r = el.getBoundingClientRect();
@@ -88,6 +95,9 @@ async function pump() {
       queue.clear();
       return;
     }
+    // a sketch just drawn is painted before plotly's first draw, which holds the main thread (a
+    // second on a busy machine)
+    if (sketchUnpainted) { await afterPaint(); sketchUnpainted = false; }
     while (queue.size) {
       const el = nextPlot();
       const { fig, waiters } = queue.get(el);
@@ -168,13 +178,32 @@ function wrapWords(text, perLine) {
   return lines;
 }
 
-/** A figure drawn as a still SVG (sketch.js) while plotly.js is not running yet, in page order:
- *  the page shows its figures (the first screen's, and the first one below it) before plotly.js
- *  can draw any. */
+/** A figure drawn as a still SVG (sketch.js) until plotly.js draws it: a view's first figure at
+ *  once (painted before plotly's first draw, the longest, even when plotly.js is running); while
+ *  plotly.js is not running yet, the others as they come on screen (the watcher above, which knows
+ *  their boxes without a layout of the page). Measuring each plot as it was given cost a layout
+ *  of the page per plot, and sketching every one SVG work plotly.js then did again, before anyone
+ *  scrolled there. */
+let firstTried = false;   // the view's first figure was given (since the last purgeAll)
+let sketchUnpainted = false;
+
+/** Resolves once the browser has painted what is in the page now (at once in a hidden tab, which
+ *  paints nothing). */
+export function afterPaint() {
+  if (document.visibilityState === "hidden") return Promise.resolve();
+  return new Promise((resolve) => requestAnimationFrame(() => setTimeout(resolve, 0)));
+}
+
 function sketchFirst(el, fig) {
-  if (el.querySelector(".plot-container") || !canSketch(fig)) return;
-  const r = el.getBoundingClientRect();
-  if (!r.width || !r.height) return;
+  if (firstTried && watcher && !el.dataset.sketch) return;   // a sketch shown is redrawn with the new figure
+  firstTried = true;
+  if (!el.querySelector(".plot-container") && canSketch(fig)) sketchAt(el, fig, el.getBoundingClientRect());
+}
+
+function sketchAt(el, fig, r) {
+  el._sketchFig = null;
+  if (el.querySelector(".plot-container") || !canSketch(fig) || !r.width || !r.height) return;
+  sketchUnpainted = true;
   const t0 = performance.now();
   el.querySelector("svg.sketch")?.remove();
   sketchFigure(el, { data: fig.data, layout: fitLayout(fig, r.width, r.height) }, r.width, r.height);
@@ -184,6 +213,7 @@ function sketchFirst(el, fig) {
 
 async function draw(Plotly, el, fig) {
   const t0 = performance.now();
+  el._sketchFig = null;
   el.querySelector("svg.sketch")?.remove();   // the interactive plot takes the sketch's place
   delete el.dataset.sketch;
   el._fig = fig;
@@ -237,6 +267,7 @@ const crossed = typeof ResizeObserver === "function" ? new ResizeObserver((entri
 
 /** Free the WebGL contexts and listeners of every plot (on navigation). */
 export function purgeAll() {
+  firstTried = false;
   for (const job of queue.values()) for (const [resolve] of job.waiters) resolve();   // a view that ended draws nothing more
   queue.clear();
   for (const el of rendered) {

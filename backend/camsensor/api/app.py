@@ -15,7 +15,7 @@ from pathlib import Path
 from fastapi import FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.middleware.gzip import GZipMiddleware
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 
 from .._version import __version__
@@ -29,7 +29,7 @@ from ..store.db import storage_failure
 from ..store.lock import DataDirLock
 from ..store.recovery import recover
 from ..vendor import plotly_bundle
-from . import ROUTERS, errors
+from . import ROUTERS, errors, page_data
 from .events import EventHub
 from .middleware import BodyLimit, HeadAsGet, SameOrigin, warn_if_exposed
 from .precompressed import FrontendFiles, PrecompressedFile
@@ -125,30 +125,11 @@ def _install_auth(app: FastAPI, settings: Settings) -> None:
         return await call_next(request)
 
 
-# Where index.html takes a finished analysis' preload links (see _result_preloads).
-PRELOADS_MARK = "<!-- result preloads -->"
 _ANALYSIS_PAGE = re.compile(r"analyses/(\d+)/?")
-# What the analysis page asks for first (frontend/js/views/analysis.js): with these in the HTML
-# the browser requests them at once, while it compiles plotly.js and loads the app's modules.
-_RESULT_VIEWS = ("", "/result", "/residuals", "/range-plot", "/truth", "/export-support", "/groups/0")
-
-
-def _result_preloads(store: Store, analysis_id: int) -> str:
-    """<link rel=preload> for a succeeded analysis' data and its project; "" for any other id."""
-    try:
-        with store.connect() as conn:
-            analysis = repo.get_analysis(conn, analysis_id)
-    except (repo.NotFound, sqlite3.Error):   # no such analysis, or the store cannot answer: the page asks itself
-        return ""
-    if analysis["state"] != "succeeded":
-        return ""
-    base = f"/api/analyses/{analysis_id}"
-    hrefs = [base + view for view in _RESULT_VIEWS] + [f"/api/projects/{analysis['project_id']}"]
-    return "".join(f'<link rel="preload" as="fetch" crossorigin="anonymous" href="{h}">' for h in hrefs)
 
 
 def _install_frontend(app: FastAPI, frontend_dir: Path, preload_results: bool = True) -> None:
-    """preload_results: False with an API token (a preload cannot send it)."""
+    """preload_results: False with an API token (api/page_data.py: the HTML is served without one)."""
     index = frontend_dir / "index.html"
 
     # the slim bundle when scripts/setup.sh could build it, else the wheel's full one (camsensor/vendor.py)
@@ -181,6 +162,14 @@ def _install_frontend(app: FastAPI, frontend_dir: Path, preload_results: bool = 
         page = _ANALYSIS_PAGE.fullmatch(path)
         if not (preload_results and page):
             return FileResponse(index, media_type="text/html", headers={"Cache-Control": "no-cache"})
-        html = index.read_text(encoding="utf-8").replace(
-            PRELOADS_MARK, _result_preloads(request.app.state.store, int(page.group(1))), 1)
-        return HTMLResponse(html, headers={"Cache-Control": "no-cache"})
+        head, mark, tail = index.read_text(encoding="utf-8").partition(page_data.MARK)
+        store, analysis_id = request.app.state.store, int(page.group(1))
+
+        def parts():
+            # the head (plotly.js, the stylesheet, the modules) goes out before the data is read:
+            # the browser fetches them while the server parses the result (seconds on a cold cache)
+            yield head
+            yield page_data.page_extras(store, analysis_id) if mark else ""
+            yield tail
+
+        return StreamingResponse(parts(), media_type="text/html; charset=utf-8", headers={"Cache-Control": "no-cache"})

@@ -112,13 +112,21 @@ def download_model(analysis_id: int, conn: Conn, store: StoreDep,
 @router.get("/{analysis_id}/export-support")
 def model_export_support(analysis_id: int, request: Request, conn: Conn, store: StoreDep):
     """{format: null | reason}: which model formats can express this analysis' camera, and why not."""
-    return _view(request, conn, store, analysis_id, "export support", lambda doc: export_support(doc["sensor_model"]))
+    return _view(request, conn, store, analysis_id, "export support", export_support_view)
+
+
+def export_support_view(doc: dict) -> dict:
+    return export_support(doc["sensor_model"])
 
 
 @router.get("/{analysis_id}/truth")
 def known_truth(analysis_id: int, conn: Conn, store: StoreDep):
     """The known truth of a rendered project (the demo): its sigma(range) sampled over this analysis'
     plotted ranges, or {"truth": null} for real photos."""
+    return truth_body(conn, store, analysis_id)
+
+
+def truth_body(conn, store, analysis_id: int) -> dict:
     from ..store import organize
 
     project_id = repo.get_analysis(conn, analysis_id)["project_id"]

@@ -2,10 +2,10 @@
 // with the residual arrows over each image, the whole imager, the range groups with their
 // tests, sigma(range) with R(range), and the downloads.
 import { api } from "../api.js";
-import { clear, field, h, notice, table } from "../dom.js";
+import { append, clear, field, h, notice, table } from "../dom.js";
 import * as F from "../figures/index.js";
 import { fmt, judgeSigma, normalityHint, plural, sig, sigmaMeaning, span, whyNotUsed } from "../format.js";
-import { onClick, onShapeMoved, purge, render } from "../plots.js";
+import { afterPaint, onClick, onShapeMoved, purge, render } from "../plots.js";
 import { PIXEL_PARAMS, action, crumbs, executorWords, idleWhen, plotDiv, pollJob, stateBadge } from "./common.js";
 import { drawPosesView } from "./poses.js";
 
@@ -106,11 +106,14 @@ async function renderResults(root, a, err, ctx, views) {
   // the whole imager and sigma(range) wait for their own data, in sections already in place
   const waiting = (id, title) => h("section", { class: "card", id, "aria-busy": "true" }, h("h2", {}, title), h("p", { class: "muted" }, "Loading…"));
   const imagerBox = waiting("s-imager", "The whole imager"), rangeBox = waiting("s-range", "σ versus range: R(range)");
-  root.append(nav, rigNote, summarySection(res, sizePx, truth), imagesSection(res, truth, a, err, ctx), posesSection(res),
-    imagerBox, groupsSection(res, a, ctx), rangeBox, trustSection(res), downloadsSection(a, support));
-
-  // Plots are drawn once their divs are in the document (Plotly needs the size).
+  // The summary and the images' figure first, painted before the rest of the page is built (its
+  // ~6000 elements took a second of the main thread on a busy machine, before the first figure's
+  // sketch could show). Plots are drawn once their divs are in the document (Plotly needs the size).
+  append(root, [nav, rigNote, summarySection(res, sizePx, truth), imagesSection(res, truth, a, err, ctx)]);   // rigNote may be null
   const inspecting = drawImages(res, a, err, ctx);
+  await afterPaint();
+  if (!ctx.alive) return;
+  root.append(posesSection(res), imagerBox, groupsSection(res, a, ctx), rangeBox, trustSection(res), downloadsSection(a, support));
   drawPoses(res);
   drawTrust(res, a, err, ctx);
   const imager = views.residuals.then((residuals) => {
@@ -124,6 +127,12 @@ async function renderResults(root, a, err, ctx, views) {
     render(document.getElementById("plot-sigma-range"), F.sigmaVsRange(rangePlot, { truth }));
   });
   await Promise.all([selectGroup(res, a, 0, ctx), inspecting, imager, range]);
+}
+
+/** Resolves when the browser is idle (its queued work, the plots' draws included, done), or after
+ *  timeoutMs at the latest. */
+function whenIdle(timeoutMs = 10_000) {
+  return new Promise((resolve) => (window.requestIdleCallback ? requestIdleCallback(() => resolve(), { timeout: timeoutMs }) : setTimeout(resolve, 200)));
 }
 
 // --- summary and intrinsics ---------------------------------------------------------
@@ -297,18 +306,22 @@ async function drawImages(res, a, err, ctx) {
   const value = () => (input.value === "" ? null : Number(input.value));
   const above = () => used.filter((r) => value() != null && r.rms_px > value() && !nextExcluded(r));
   const drawTable = () => tableBox.replaceChildren(perImageTable(res, sort, value(), (k) => { sort = [k, sort[0] === k ? -sort[1] : 1]; drawTable(); }));
-  const draw = () => {
+  let tableDrawn = false;
+  const draw = (first = false) => {
     const n = above().length;
     count.textContent = value() == null ? "" : `${n} of ${plural(used.length, "image")} above ${fmt(value(), 3)} px` +
       (used.some((r) => nextExcluded(r) && r.rms_px > value()) ? " still in the next run" : "");
     document.getElementById("exclude-above").disabled = !n;
-    drawTable();
+    if (!first) { tableDrawn = true; drawTable(); }
     return render(el, F.perImageBars(res.images, { worstFirst: worst.checked, threshold: value() }));
   };
-  draw();
+  draw(true);
+  // the table (a row per image, below the plot) once the plots are drawn: the first figure and
+  // the plots do not wait for its elements
+  const table = whenIdle().then(() => { if (!tableDrawn && ctx.alive) drawTable(); });
   (res.onExclusion ||= []).push(() => draw(), (ids, excluded) => res.onInspector?.(ids, excluded));
-  worst.addEventListener("change", draw);
-  input.addEventListener("input", draw);
+  worst.addEventListener("change", () => draw());
+  input.addEventListener("input", () => draw());
   onShapeMoved(el, (index, shape) => {
     if (!shape || shape.name !== "threshold") return;
     input.value = String(Number(((Number(shape.y0) + Number(shape.y1)) / 2).toPrecision(3)));
@@ -330,7 +343,7 @@ async function drawImages(res, a, err, ctx) {
   pick.addEventListener("change", () => pick.value && openInspector(res, a, pick.value, err, ctx));
   // Start with the worst image, so the arrows plot shows without a click.
   const worstRow = used.sort((x, y) => y.rms_px - x.rms_px)[0];
-  if (worstRow) return open(worstRow.image_id ?? worstRow.name);
+  return Promise.all([table, worstRow ? open(worstRow.image_id ?? worstRow.name) : null]);
 }
 
 // --- board poses --------------------------------------------------------------------------
@@ -605,7 +618,8 @@ function observationTermsTable(terms) {
   if (!rows.length) return null;
   return h("div", { id: "observation-terms" },
     h("h3", {}, "R per observation: tilt and image radius"),
-    h("p", { class: "help" }, "σ(r, tilt, radius) = σ_c(r) · m_tilt · m_radius, m = a x + b with x = 1/cos(tilt) (the ray against the board normal) or x = 1 + (radius/f)² (distance from the principal point); a term is kept when QAIC prefers it over range alone by more than 4. load_model(...).R(r, tilt_rad=..., radius_px=...) evaluates it."),
+    h("p", { class: "help" }, h("span", { class: "mono" }, "σ(r, tilt, radius) = σ_c(r) · m_tilt · m_radius"), ", m = a x + b with x = 1/cos(tilt) (the ray against the board normal) or x = 1 + (radius/f)² (distance from the principal point); a term is kept when QAIC prefers it over range alone by more than 4. In Python, ",
+      h("code", {}, "load_model(...).R(r, tilt_rad=..., radius_px=...)"), " evaluates it."),
     table(["Term", "Kept", "m(x)", "a 95% CI", "x range", "QAIC gain"], rows, { class: "list", id: "observation-terms-table" }));
 }
 
