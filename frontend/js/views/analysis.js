@@ -129,12 +129,6 @@ async function renderResults(root, a, err, ctx, views) {
   await Promise.all([selectGroup(res, a, 0, ctx), inspecting, imager, range]);
 }
 
-/** Resolves when the browser is idle (its queued work, the plots' draws included, done), or after
- *  timeoutMs at the latest. */
-function whenIdle(timeoutMs = 10_000) {
-  return new Promise((resolve) => (window.requestIdleCallback ? requestIdleCallback(() => resolve(), { timeout: timeoutMs }) : setTimeout(resolve, 200)));
-}
-
 // --- summary and intrinsics ---------------------------------------------------------
 
 /** The verdict first: ok / caution / poor, its reasons and the one next step (a result or a check). */
@@ -316,9 +310,9 @@ async function drawImages(res, a, err, ctx) {
     return render(el, F.perImageBars(res.images, { worstFirst: worst.checked, threshold: value() }));
   };
   draw(true);
-  // the table (a row per image, below the plot) once the plots are drawn: the first figure and
-  // the plots do not wait for its elements
-  const table = whenIdle().then(() => { if (!tableDrawn && ctx.alive) drawTable(); });
+  // the table (a row per image, below the plot) once the first figure is painted: its elements
+  // do not hold the first paint
+  const table = afterPaint().then(() => { if (!tableDrawn && ctx.alive) drawTable(); });
   (res.onExclusion ||= []).push(() => draw(), (ids, excluded) => res.onInspector?.(ids, excluded));
   worst.addEventListener("change", () => draw());
   input.addEventListener("input", () => draw());
