@@ -219,6 +219,7 @@ async function draw(Plotly, el, fig) {
   el._fig = fig;
   el._narrow = el.clientWidth < NARROW_PX;
   const layout = fitLayout(fig, el.clientWidth, el.clientHeight);
+  el._fittedPx = layout !== fig.layout ? el.clientWidth : null;   // a layout fitted to this width
   await Plotly.react(el, fig.data, layout, fig.canvas ? marksConfig(Plotly) : CONFIG);
   if (fig.canvas && !el._marksBound) {
     el._marksBound = true;
@@ -257,11 +258,15 @@ export function onClick(el, fn) {
   });
 }
 
-// A plot that crossed NARROW_PX (a phone turned, a window resized) is drawn again with its
-// layout fitted to the new width; plotly's own resize keeps the rest.
+// A plot that crossed NARROW_PX (a phone turned, a window resized), or whose layout was fitted to
+// another width, is drawn again with its layout fitted to the new width; plotly's own resize keeps
+// the rest.
 const crossed = typeof ResizeObserver === "function" ? new ResizeObserver((entries) => {
   for (const { target: el } of entries) {
-    if (el._fig && el._narrow !== undefined && (el.clientWidth < NARROW_PX) !== el._narrow && !queue.has(el)) render(el, el._fig);
+    if (!el._fig || el._narrow === undefined || queue.has(el)) continue;
+    // a layout fitted to another width (the page grew a scroll bar as its sections came in)
+    const refit = el._fittedPx != null && Math.abs(el.clientWidth - el._fittedPx) >= 1;
+    if ((el.clientWidth < NARROW_PX) !== el._narrow || refit) render(el, el._fig);
   }
 }) : null;
 

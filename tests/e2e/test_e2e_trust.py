@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 
 import pytest
@@ -203,8 +204,7 @@ def test_an_older_result_asks_for_a_rerun(page, server, shot):
     """A result from before the trust checks: the keys are stripped on the way to the page."""
     aid = _analysis_id(server)
 
-    def strip_result(route):
-        body = route.fetch().json()
+    def strip(body):
         for key in ("validation", "systematic", "projection_uncertainty", "model_error", "trust", "precision"):
             body.pop(key, None)
             body["sensor_model"].pop(key, None)
@@ -214,7 +214,19 @@ def test_an_older_result_asks_for_a_rerun(page, server, shot):
         for row in body["images"] + body["groups"]:
             row.pop("systematic_fraction", None)
             row.pop("random_sigma_px", None)
-        route.fulfill(status=200, content_type="application/json", body=json.dumps(body))
+        return body
+
+    def strip_result(route):
+        route.fulfill(status=200, content_type="application/json", body=json.dumps(strip(route.fetch().json())))
+
+    def strip_page_data(route):
+        # a direct link carries the result in its HTML (api/page_data.py): strip it there too
+        html = route.fetch().text()
+        found = re.search(r'(<script type="application/json" id="page-data">)(.*?)(</script>)', html, re.S)
+        data = json.loads(found.group(2))
+        data[f"/api/analyses/{aid}/result"] = strip(data[f"/api/analyses/{aid}/result"])
+        html = html[:found.start(2)] + json.dumps(data).replace("<", "\\u003c") + html[found.end(2):]
+        route.fulfill(status=200, content_type="text/html; charset=utf-8", body=html)
 
     def strip_residuals(route):
         body = route.fetch().json()
@@ -223,6 +235,7 @@ def test_an_older_result_asks_for_a_rerun(page, server, shot):
         route.fulfill(status=200, content_type="application/json", body=json.dumps(body))
 
     page.route(f"**/api/analyses/{aid}/result", strip_result)
+    page.route(f"{server.url}/analyses/{aid}", strip_page_data)
     page.route(f"**/api/analyses/{aid}/residuals?image=*", strip_residuals)
     page.goto(f"{server.url}/analyses/{aid}")
     wait_for_results(page)
