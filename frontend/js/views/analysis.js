@@ -2,10 +2,10 @@
 // with the residual arrows over each image, the whole imager, the range groups with their
 // tests, sigma(range) with R(range), and the downloads.
 import { api } from "../api.js";
-import { clear, field, h, notice, table } from "../dom.js";
+import { append, clear, field, h, notice, table } from "../dom.js";
 import * as F from "../figures/index.js";
 import { fmt, judgeSigma, normalityHint, plural, sig, sigmaMeaning, span, whyNotUsed } from "../format.js";
-import { onClick, onShapeMoved, purge, render } from "../plots.js";
+import { afterPaint, onClick, onShapeMoved, purge, render } from "../plots.js";
 import { PIXEL_PARAMS, action, crumbs, executorWords, idleWhen, plotDiv, pollJob, stateBadge } from "./common.js";
 import { drawPosesView } from "./poses.js";
 
@@ -106,11 +106,14 @@ async function renderResults(root, a, err, ctx, views) {
   // the whole imager and sigma(range) wait for their own data, in sections already in place
   const waiting = (id, title) => h("section", { class: "card", id, "aria-busy": "true" }, h("h2", {}, title), h("p", { class: "muted" }, "Loading…"));
   const imagerBox = waiting("s-imager", "The whole imager"), rangeBox = waiting("s-range", "σ versus range: R(range)");
-  root.append(nav, rigNote, summarySection(res, sizePx, truth), imagesSection(res, truth, a, err, ctx), posesSection(res),
-    imagerBox, groupsSection(res, a, ctx), rangeBox, trustSection(res), downloadsSection(a, support));
-
-  // Plots are drawn once their divs are in the document (Plotly needs the size).
+  // The summary and the images' figure first, painted before the rest of the page is built (its
+  // ~6000 elements took a second of the main thread on a busy machine, before the first figure's
+  // sketch could show). Plots are drawn once their divs are in the document (Plotly needs the size).
+  append(root, [nav, rigNote, summarySection(res, sizePx, truth), imagesSection(res, truth, a, err, ctx)]);   // rigNote may be null
   const inspecting = drawImages(res, a, err, ctx);
+  await afterPaint();
+  if (!ctx.alive) return;
+  root.append(posesSection(res), imagerBox, groupsSection(res, a, ctx), rangeBox, trustSection(res), downloadsSection(a, support));
   drawPoses(res);
   drawTrust(res, a, err, ctx);
   const imager = views.residuals.then((residuals) => {
@@ -297,18 +300,22 @@ async function drawImages(res, a, err, ctx) {
   const value = () => (input.value === "" ? null : Number(input.value));
   const above = () => used.filter((r) => value() != null && r.rms_px > value() && !nextExcluded(r));
   const drawTable = () => tableBox.replaceChildren(perImageTable(res, sort, value(), (k) => { sort = [k, sort[0] === k ? -sort[1] : 1]; drawTable(); }));
-  const draw = () => {
+  let tableDrawn = false;
+  const draw = (first = false) => {
     const n = above().length;
     count.textContent = value() == null ? "" : `${n} of ${plural(used.length, "image")} above ${fmt(value(), 3)} px` +
       (used.some((r) => nextExcluded(r) && r.rms_px > value()) ? " still in the next run" : "");
     document.getElementById("exclude-above").disabled = !n;
-    drawTable();
+    if (!first) { tableDrawn = true; drawTable(); }
     return render(el, F.perImageBars(res.images, { worstFirst: worst.checked, threshold: value() }));
   };
-  draw();
+  draw(true);
+  // the table (a row per image, below the plot) once the first figure is painted: its elements
+  // do not hold the first paint
+  const table = afterPaint().then(() => { if (!tableDrawn && ctx.alive) drawTable(); });
   (res.onExclusion ||= []).push(() => draw(), (ids, excluded) => res.onInspector?.(ids, excluded));
-  worst.addEventListener("change", draw);
-  input.addEventListener("input", draw);
+  worst.addEventListener("change", () => draw());
+  input.addEventListener("input", () => draw());
   onShapeMoved(el, (index, shape) => {
     if (!shape || shape.name !== "threshold") return;
     input.value = String(Number(((Number(shape.y0) + Number(shape.y1)) / 2).toPrecision(3)));
@@ -330,7 +337,7 @@ async function drawImages(res, a, err, ctx) {
   pick.addEventListener("change", () => pick.value && openInspector(res, a, pick.value, err, ctx));
   // Start with the worst image, so the arrows plot shows without a click.
   const worstRow = used.sort((x, y) => y.rms_px - x.rms_px)[0];
-  if (worstRow) return open(worstRow.image_id ?? worstRow.name);
+  return Promise.all([table, worstRow ? open(worstRow.image_id ?? worstRow.name) : null]);
 }
 
 // --- board poses --------------------------------------------------------------------------
