@@ -75,3 +75,20 @@ def test_a_board_failing_its_checks_is_searched_on_and_the_size_is_not_blamed(mo
                                  "detector); also tried: "), det.reason
     assert "(sb detector)" in det.reason and "padded copy" in det.reason and "partial-board search" in det.reason
     assert "check the board size" not in det.reason
+
+
+def test_a_cut_board_is_found_whatever_ran_before():
+    # findChessboardCornersSB draws its starts from OpenCV's random generator, which every earlier
+    # call moves on: before seeding, this board cut by the top edge was found after 5 of 12 seeds.
+    board, cam = BoardSpec.chessboard(9, 6, 25), syn.default_camera("opencv5")
+    T = syn.random_poses(board, cam, (0.45, 0.6), 1, np.random.default_rng(13))[0]
+    square_px = np.linalg.norm(np.diff(syn.project_corners(cam, board, T)[0][:2], axis=0))
+    T = syn.pose_at_border(cam, board, T, ("top",), -1.5 * square_px)
+    image = syn.render_board_image(cam, board, T, np.random.default_rng(0), blur_px=0.8, image_noise_gray=2.0)
+    results = []
+    for seed in range(6):
+        cv2.setRNGSeed(seed)
+        det = detect(image, board)
+        assert det.found, (seed, det.reason)
+        results.append(det.corners_px)
+    assert all(np.array_equal(r, results[0]) for r in results)   # identity: the same answer every time

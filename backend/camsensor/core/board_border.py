@@ -11,7 +11,7 @@ import numpy as np
 
 from .board import BoardSpec
 from .chessboard_search import NotFound, sb_flags, why_not_found, wrong_size_message
-from .corner_grid import extend_grid, grid_square_px, id_grid, spacing_linf
+from .corner_grid import grid_square_px, id_grid, spacing_linf
 from .corner_refinement import BORDER_WINDOW_FRACTION, refine
 from .grid_checks import MAX_IRREGULARITY, irregularity, measured_board_size, pattern_beyond, sample_mean
 from .opencv import cv2
@@ -81,18 +81,32 @@ def border_message(image, corners_px, board, n_visible) -> str:
             f"corners visible")
 
 
+# findChessboardCornersSB(CALIB_CB_LARGER) grows its grid from starts drawn from OpenCV's random
+# generator: from one start it often stops at 3x3 where another start grows over the whole visible
+# board. Each try is seeded, so a result never depends on what ran before in the process.
+VISIBLE_GRID_SEEDS = tuple(range(6))
+
+
 def visible_grid(padded: np.ndarray, scale: float, offset: float) -> np.ndarray | None:
     """The chessboard grid (r, c, 2) findChessboardCornersSB(CALIB_CB_LARGER) sees in `padded`
     (`padded_for_search`'s copy, `offset` its padding), at full resolution: the largest grid of
-    any size it finds, part of the board when the board leaves the image; None when none."""
-    try:
-        ok, corners, meta = cv2.findChessboardCornersSBWithMeta(padded, (3, 3), flags=cv2.CALIB_CB_LARGER | sb_flags())
-    except cv2.error:
-        return None
-    if not ok or meta is None or corners is None:
-        return None
-    r, c = meta.shape
-    return (corners.reshape(r, c, 2).astype(np.float64) + 0.5) / scale - 0.5 - offset
+    any size it finds over `VISIBLE_GRID_SEEDS`' starts, part of the board when the board leaves
+    the image; None when none."""
+    best = None
+    for seed in VISIBLE_GRID_SEEDS:
+        cv2.setRNGSeed(seed)
+        try:
+            ok, corners, meta = cv2.findChessboardCornersSBWithMeta(padded, (3, 3), flags=cv2.CALIB_CB_LARGER | sb_flags())
+        except cv2.error:
+            ok = False
+        if not ok or meta is None or corners is None:
+            if best is None:
+                return None   # no checker pattern at all: another start will not find one
+            continue
+        r, c = meta.shape
+        if best is None or r * c > best.shape[0] * best.shape[1]:
+            best = (corners.reshape(r, c, 2).astype(np.float64) + 0.5) / scale - 0.5 - offset
+    return best
 
 
 def larger_than_board(grid: np.ndarray | None, board: BoardSpec) -> bool:

@@ -42,6 +42,7 @@ def locate_grids(search: np.ndarray, scale: float, board, method: str):
         if detector == "classic":
             ok, corners = cv2.findChessboardCorners(search, (cols, rows), flags=classic_flags())
         else:
+            cv2.setRNGSeed(0)   # SB draws from OpenCV's generator: the same image gives the same answer
             ok, corners = cv2.findChessboardCornersSB(search, (cols, rows), flags=sb_flags())
         if not ok or corners is None:
             continue
@@ -60,6 +61,7 @@ def wrong_size_message(cols, rows) -> str:
 
 def why_not_found(search, cols, rows) -> str:
     # Is there a chessboard of another size? SB with CALIB_CB_LARGER reports what it sees.
+    cv2.setRNGSeed(0)
     try:
         ok, _, meta = cv2.findChessboardCornersSBWithMeta(search, (3, 3), flags=cv2.CALIB_CB_LARGER)
     except cv2.error:
