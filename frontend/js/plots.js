@@ -149,7 +149,9 @@ export function fitLayout({ data = [], layout }, widthPx, heightPx) {
   const titlePx = lines.length * TITLE_LINE_PX;
   const rows = layout.showlegend === false ? 0 : legendRows(data, widthPx - out.margin.l - 4);
   const legendPx = rows * LEGEND_ROW_PX;
-  if (narrow || (above && rows)) out.margin.t = Math.max(narrow ? 0 : m.t ?? 0, 10 + titlePx + (above ? legendPx + 4 : 0));
+  // a legend above the plot: its rows (plotly pads each to about 29 px) and its 2% lift over the plot
+  const abovePx = above && rows ? legendPx + 6 * rows + 4 + 0.02 * heightPx : 0;
+  if (narrow || abovePx) out.margin.t = Math.max(narrow ? 0 : m.t ?? 0, Math.ceil(10 + titlePx + abovePx));
   if (lines.length) {
     // plotly places a title of several lines by its first line, the others below it: that line's
     // bottom one line below the figure's top

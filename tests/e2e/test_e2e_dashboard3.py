@@ -79,7 +79,8 @@ def test_exclude_and_include_update_every_view(page, server, shot):
     worst = page.text_content("#inspector h3")
     rms = page.evaluate("() => document.getElementById('plot-per-image').data.flatMap((t) => t.y)")
     page.fill("#rms-threshold", f"{max(rms) * 0.999:.4f}")
-    expect(page.locator("#threshold-count")).to_contain_text("1 of 36 images above")
+    n = len(rms)   # the analysis' images (the shared demo project may have been re-run by other tests)
+    expect(page.locator("#threshold-count")).to_contain_text(f"1 of {n} images above")
     expect(page.locator("#use-image")).to_be_checked()
     with page.expect_response(lambda r: r.request.method == "PATCH" and r.url.endswith("/images")) as answer:
         page.click("#exclude-above")
@@ -90,14 +91,14 @@ def test_exclude_and_include_update_every_view(page, server, shot):
         expect(page.locator("#use-image")).not_to_be_checked()
         row = page.locator(f"#per-image-table tr[data-name='{worst}'] td.used")
         expect(row).to_contain_text("excluded from the next run")
-        expect(page.locator("#threshold-count")).to_contain_text("0 of 36 images above")
+        expect(page.locator("#threshold-count")).to_contain_text(f"0 of {n} images above")
         expect(page.locator("#exclude-above")).to_be_disabled()
         shot(page, "exclude-updates-inspector")
         # include it again from the inspector: the table follows
         with page.expect_response(lambda r: r.request.method == "PATCH" and "/api/images/" in r.url):
             page.check("#use-image")
         expect(row).not_to_contain_text("excluded from the next run")
-        expect(page.locator("#threshold-count")).to_contain_text("1 of 36 images above")
+        expect(page.locator("#threshold-count")).to_contain_text(f"1 of {n} images above")
         assert server.api(f"/api/images/{excluded_ids[0]}")["excluded"] is False
     finally:
         page.evaluate(f"""() => fetch('/api/projects/{project_id}/images', {{method: 'PATCH',
