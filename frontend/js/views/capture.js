@@ -45,6 +45,17 @@ async function openCamera(deviceId, width) {
   return navigator.mediaDevices.getUserMedia({ video, audio: false });
 }
 
+/** What a failed getUserMedia means for the user, and what to do about it. */
+function cameraProblem(e) {
+  const name = e && e.name;
+  if (name === "NotFoundError" || name === "OverconstrainedError") {
+    return "No camera found on this device: connect one and choose it above, or open this page on a phone with the QR code.";
+  }
+  if (name === "NotAllowedError") return "The browser was not allowed to use the camera: allow it for this page (the icon in the address bar), then reload.";
+  if (name === "NotReadableError") return "The camera is in use by another program: close it there, then choose the camera again.";
+  return (e && e.message) || String(e);
+}
+
 export async function captureView(root, [projectId], query, ctx) {
   const project = await api.project(projectId);
   if (!ctx.alive) return;
@@ -96,7 +107,7 @@ export async function captureView(root, [projectId], query, ctx) {
       stream = await openCamera(cameraSelect.value, +widthSelect.value);
     } catch (e) {
       prompt.textContent = "";
-      err.replaceChildren(notice("error", e.message || String(e)));
+      err.replaceChildren(notice("error", cameraProblem(e)));
       root.dataset.captureState = "no-camera";
       return;
     }
