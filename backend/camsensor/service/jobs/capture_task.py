@@ -27,6 +27,7 @@ def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict 
     from ...core.board import BoardSpec
     from ...core.coverage import outer_quad, board_metrics, camera_matrix
     from ...core.detection import decode_image, detect
+    from ...core.order_stats import percentile
 
     started = time.perf_counter()
     board = BoardSpec.from_dict(board_dict)
@@ -57,7 +58,7 @@ def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict 
     # (a sharp black-white edge gives ~100; motion blur of a few px halves it)
     gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3, scale=1 / 8)
     gy = cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3, scale=1 / 8)
-    sharpness = _percentile(cv2.magnitude(gx, gy).ravel(), 90) if patch.size else 0.0
+    sharpness = percentile(cv2.magnitude(gx, gy), 90) if patch.size else 0.0
     out.update({"corners_px": det.corners_px.tolist(), "ids": det.ids.tolist(),
                 "outline_px": outer_quad(det.corners_px, det.ids, board.cols).tolist(),
                 "square_px": det.square_px, "sharpness": sharpness,
@@ -68,17 +69,6 @@ def detect_frame(_channel: Channel, data: bytes, board_dict: dict, camera: dict 
                                    f"a {hfov_deg:g} deg field-of-view guess"),
                 "still": cg.still(prev_corners, det.corners_px)})
     return answer()
-
-
-def _percentile(values, q: float) -> float:
-    """np.percentile's linear interpolation from one np.partition (np.percentile took 5 ms of a
-    frame's 30 for a board's 100k gradients, this 0.3)."""
-    import numpy as np
-
-    k = q / 100 * (len(values) - 1)
-    lo, hi = int(k), min(int(k) + 1, len(values) - 1)
-    part = np.partition(values, [lo, hi])
-    return float(part[lo] + (k - lo) * (part[hi] - part[lo]))
 
 
 def plan_capture(_channel: Channel, shots: list[dict], bands: list, board_dict: dict, image_size_px: list,
