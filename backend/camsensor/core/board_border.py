@@ -83,15 +83,16 @@ def border_message(image, corners_px, board, n_visible) -> str:
 
 # findChessboardCornersSB(CALIB_CB_LARGER) grows its grid from starts drawn from OpenCV's random
 # generator: from one start it often stops at 3x3 where another start grows over the whole visible
-# board. Each try is seeded, so a result never depends on what ran before in the process.
+# board. Each try is seeded, so a result never depends on what ran before in the process; the
+# first that grows is kept.
 VISIBLE_GRID_SEEDS = tuple(range(6))
 
 
 def visible_grid(padded: np.ndarray, scale: float, offset: float) -> np.ndarray | None:
     """The chessboard grid (r, c, 2) findChessboardCornersSB(CALIB_CB_LARGER) sees in `padded`
     (`padded_for_search`'s copy, `offset` its padding), at full resolution: the largest grid of
-    any size it finds over `VISIBLE_GRID_SEEDS`' starts, part of the board when the board leaves
-    the image; None when none."""
+    any size it finds over `VISIBLE_GRID_SEEDS`' starts (the first grown beyond 3x3), part of the
+    board when the board leaves the image; None when none."""
     best = None
     for seed in VISIBLE_GRID_SEEDS:
         cv2.setRNGSeed(seed)
@@ -106,6 +107,8 @@ def visible_grid(padded: np.ndarray, scale: float, offset: float) -> np.ndarray 
         r, c = meta.shape
         if best is None or r * c > best.shape[0] * best.shape[1]:
             best = (corners.reshape(r, c, 2).astype(np.float64) + 0.5) / scale - 0.5 - offset
+        if r * c > 9:   # it grew beyond the 3x3 it starts from: over the whole pattern in view
+            break
     return best
 
 
