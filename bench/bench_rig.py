@@ -51,6 +51,7 @@ CHI2_6_95 = 12.5916   # the 95% quantile of chi2 with 6 degrees of freedom
 
 def one_seed(seed: int, frames: int) -> dict:
     rig, _board, obs = rendered_rig_observations(seed=1000 + seed, n_frames=frames, correlation=RHO)
+    dropped = frames - len({o.frame for o in obs})
     rc = calibrate_rig(obs, NAMES, SIZES, model="radtan")
     rows_a, _ = rc.corner_pairs[(0, 1)]
     rect = rectify_pair(rc.cameras[0], rc.cameras[1], rc.T(1, 0))
@@ -69,7 +70,7 @@ def one_seed(seed: int, frames: int) -> dict:
             "z_rotation_plain": (b["rotation_deg"] - rig.rotation_deg) / plain["rotation_std_deg"],
             "rotation_error_deg": math.degrees(float(np.linalg.norm(R_err))),
             "rho_hit": [lo <= RHO <= hi for lo, hi in g["correlation_ci95_uv"]], "rho": g["correlation_uv"],
-            "depth_ratio": g["depth_sigma_m"] / g["triangulation_sigma_m"]}
+            "depth_ratio": g["depth_sigma_m"] / g["triangulation_sigma_m"], "dropped": dropped}
 
 
 def accuracy(seeds: int, frames: int) -> None:
@@ -82,7 +83,8 @@ def accuracy(seeds: int, frames: int) -> None:
     rho = np.array([r["rho"] for r in rows])
     ratio = np.array([r["depth_ratio"] for r in rows])
     print(f"rendered rigs: {seeds} seeds, {frames} frames each, baseline 0.12 m, rotation "
-          f"{math.degrees(np.linalg.norm(np.radians([0.6, -1.2, 0.4]))):.3f} deg, corner noise 0.3 px, correlation {RHO}")
+          f"{math.degrees(np.linalg.norm(np.radians([0.6, -1.2, 0.4]))):.3f} deg, corner noise 0.3 px, correlation {RHO}; "
+          f"{sum(r['dropped'] for r in rows)} of {seeds * frames} pairs left out (an image the detector refused)")
     print(f"{'quantity':<34}{'within 2 sigma':>15}{'mean z':>9}{'sd of z':>9}   (std with the measured correlation | solve's own)")
     for key, label in (("z_baseline", "baseline"), ("z_rotation", "rotation angle")):
         for k, name in ((key, "measured noise"), (f"{key}_plain", "solve's own std")):

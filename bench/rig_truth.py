@@ -41,7 +41,10 @@ def synthetic_rig_observations(seed: int, n_frames: int = 10, sigma_px: float = 
 def rendered_rig_observations(seed: int, n_frames: int = 8, sigma_px: float = 0.3, correlation: float = 0.5,
                               model: str = "radtan", range_m=(0.5, 0.9)):
     """(rig truth, board, observations): rendered image pairs (each corner drawn at exact + offset,
-    the offsets correlated as above), detected by camsensor's detector."""
+    the offsets correlated as above), detected by camsensor's detector. A pair with an image the
+    detector refuses is left out, as the analysis leaves out a frame one camera missed (with 0.3 px
+    drawn into 11 px squares a grid can fail the regularity check); the frames kept are numbered
+    0, 1, ... (n_frames minus their count: the pairs left out)."""
     rng = np.random.default_rng(seed)
     rig = stereo_rig(model)
     board = DEMO_BOARD
@@ -49,9 +52,12 @@ def rendered_rig_observations(seed: int, n_frames: int = 8, sigma_px: float = 0.
     images, _truth = render_rig_frames(rig, board, poses, SigmaModel.constant(sigma_px), correlation, rng)
     obs = []
     for f, pair in enumerate(images):
-        for c, png in enumerate(pair):
-            det = detect_bytes(png, board, name=f"cam{c}/{f:02d}.png")
-            if not det.found:
-                raise RuntimeError(f"the board was not found in a rendered image ({det.reason})")
-            obs.append(RigObservation(c, f, View(det.name, board.object_points_m(det.ids), det.corners_px, det.ids)))
+        dets = [detect_bytes(png, board, name=f"cam{c}/{f:02d}.png") for c, png in enumerate(pair)]
+        if not all(det.found for det in dets):
+            continue
+        kept = len(obs) // len(pair)
+        obs += [RigObservation(c, kept, View(det.name, board.object_points_m(det.ids), det.corners_px, det.ids))
+                for c, det in enumerate(dets)]
+    if not obs:
+        raise RuntimeError("the board was not found in any rendered pair")
     return rig, board, obs

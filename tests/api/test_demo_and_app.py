@@ -15,7 +15,10 @@ def test_demo_project_is_created_and_analysed_on_a_fresh_data_dir(make_client):
         deadline = time.monotonic() + WAIT_S
         project = None
         while time.monotonic() < deadline:
+            creating = client.get("/api/health").json()["demo_creating"]
             projects = client.get("/api/projects").json()
+            # no demo project yet, so it was still being created when health answered (just before)
+            assert projects or creating, "an empty project list while health says no demo is being created"
             if projects and projects[0]["latest_analysis"]:
                 project = projects[0]
                 break
@@ -28,6 +31,7 @@ def test_demo_project_is_created_and_analysed_on_a_fresh_data_dir(make_client):
         done = wait_for(client, project["latest_analysis"]["id"])
         assert done["state"] == "succeeded", done
         assert done["options"]["model"] == "paper"
+        assert client.get("/api/health").json()["demo_creating"] is False   # the seeding thread ended with its analysis queued
         # Deleting the demo is final: a restart on the same data dir does not bring it back.
         assert client.delete(f"/api/projects/{project['id']}").status_code == 204
     with make_client(demo=True) as client:
@@ -36,7 +40,7 @@ def test_demo_project_is_created_and_analysed_on_a_fresh_data_dir(make_client):
 
 def test_health_and_openapi(client):
     assert client.get("/api/health").json() == {   # workers: the suite's client_settings (tests/api/conftest.py)
-        "status": "ok", "version": "0.1.0", "db": "ok",
+        "status": "ok", "version": "0.1.0", "db": "ok", "demo_creating": False,
         "executor": {"kind": "local", "workers": 2, "scheduler": None, "message": None}}
     paths = client.get("/openapi.json").json()["paths"]
     for path in ("/api/projects", "/api/projects/{project_id}/sessions", "/api/sessions/{session_id}/images",

@@ -60,8 +60,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         except (sqlite3.Error, OSError) as exc:   # e.g. a full disk: serve reads (and 507s) rather than crash-loop
             log.error("could not finish the previous server's work (%s); unfinished analyses stay as they are "
                       "until a restart with free disk space", storage_failure(exc) or exc)
-        if settings.demo:
-            start_demo_seeding(store, runner, settings)
+        app.state.demo_seeding = start_demo_seeding(store, runner, settings) if settings.demo else None
         yield
         await app.state.events.stop()
         runner.shutdown()

@@ -375,3 +375,4 @@ class Health(BaseModel):
     version: str
     db: str
     executor: ExecutorHealth | None = None
+    demo_creating: bool = False   # the demo project is being rendered (a fresh data dir's first minute)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sqlite3
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
 from .._version import __version__
@@ -29,13 +29,15 @@ def public(executor: dict) -> dict:
 
 
 @router.get("/health", response_model=Health, responses={503: {"model": Health}})
-def health(store: StoreDep, runner: RunnerDep):
+def health(request: Request, store: StoreDep, runner: RunnerDep):
     # A cluster without workers is not a failed health check: the server still serves, and jobs say why.
     executor = public(runner.executor.describe())
     try:
         with store.connect() as conn:
             conn.execute("SELECT version FROM schema_version").fetchone()
-        return {"status": "ok", "version": __version__, "db": "ok", "executor": executor}
+        seeding = getattr(request.app.state, "demo_seeding", None)   # the thread, while it renders the demo
+        return {"status": "ok", "version": __version__, "db": "ok", "executor": executor,
+                "demo_creating": bool(seeding and seeding.is_alive())}
     except (sqlite3.Error, OSError) as exc:
         return JSONResponse({"status": "error", "version": __version__, "db": str(exc), "executor": executor},
                             status_code=503)

@@ -30,7 +30,12 @@ async function refresh(box, err, ctx) {
   const projects = await api.projects();
   if (!ctx.alive) return;
   if (!projects.length) {
-    clear(box, notice("info", "No projects yet. Create one above; a fresh server starts with a demo project."));
+    const { demo_creating: creating } = await api.health().catch(() => ({}));
+    if (!ctx.alive) return;
+    clear(box, notice("info", creating
+      ? "The demo project is being created: its photos are rendered on this first start (about a minute). It appears here by itself."
+      : "No projects yet. Create one above."));
+    if (creating) setTimeout(() => { if (ctx.alive) refresh(box, err, ctx).catch(() => {}); }, 3000);
     return;
   }
   const rows = projects.map((p) => projectRow(p, box, err, ctx));
