@@ -30,7 +30,12 @@ from .order_stats import median
 
 __all__ = ["colour_sign", "grid_colour_offset", "remove_colour_offset", "colour_offset_figure"]
 
-MAX_DEGREE = 4           # of the smooth part of the grid model, in (i, j)
+# Degree of the smooth part of the grid model, in (i, j). A wide lens bends a board's rows more
+# than a quartic follows, and the alternating term then takes up the rest: on the GoPro ChArUco
+# set (calibrateCamera, rational model; residual sigma u/v px, class offset left in u) degree 4
+# gives 0.23798 / 0.16834 (+0.0077), 5 gives 0.23785 / 0.16829 (+0.0023), 6 the same as 5; the
+# chessboard sets move by at most 0.00006 px (left 0.11464 -> 0.11469, studio unchanged).
+MAX_DEGREE = 5
 TRIM_SIGMA = 4.0         # corners further off the grid model than this many robust sigmas are left out of the fit
 DEFINITION = ("mean position (or residual) of the corners whose dark squares lie on the board's +x+y diagonal "
               "(corner id k = j * cols + i with i + j even) minus that of the others, in px; per image, "

@@ -5,9 +5,9 @@ Measured on OpenCV's 13 left images with cv2.calibrateCamera(FIX_ASPECT_RATIO) a
 residual sigma per axis (u, v): classic corners unrefined 0.247/0.233 px, cornerSubPix with the
 tutorials' fixed (11, 11) half-window 0.210/0.351 (two corners jump to a neighbouring edge),
 cornerSubPix with a half-window of 0.3 x square 0.124/0.126, the detector (this fit, colour
-offset removed) 0.115/0.115. On every chessboard set in tests/data the result is no higher than
-the best of cornerSubPix over full windows 3x3..31x31 (winSize (1, 1)..(15, 15)) and of the bare
-saddle fit over window fractions 0.1..0.4, on the ChArUco set 0.03% above the best on u
+offset removed) 0.115/0.115. On every set in tests/data (chessboards and
+ChArUco) the result is no higher than the best of cornerSubPix over full windows 3x3..31x31
+(winSize (1, 1)..(15, 15)) and of the bare saddle fit over window fractions 0.1..0.4
 (bench/bench_corner_accuracy.py prints the table; tests/core/test_detection_accuracy.py checks
 it). A corner whose start is further off than the window (classic's corner 50 of right12.jpg
 starts 4.3 px away) is restarted from cornerSubPix in a larger window, see `refine`.
