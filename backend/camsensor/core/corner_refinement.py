@@ -73,28 +73,41 @@ def window_fit(image: np.ndarray, points_px: np.ndarray, half: int, derivatives:
     bilinear sampling's own slope (the window moved across one pixel)."""
     B = saddle_operator(half)
     h, w = image.shape
-    span = np.arange(-half, half + 2)                                   # the patch's rows/columns around floor(p)
     base = np.floor(points_px).astype(np.int64)
     g = points_px - base                                                # (gx, gy), the same for the whole window
-    lo, hi = base.min(axis=0), base.max(axis=0)
-    if lo.min() >= half and hi[0] + half + 1 < w and hi[1] + half + 1 < h:
-        # each patch a block of the image's (2 half + 2)^2 windows: one gather of whole rows,
-        # 2-3x faster than indexing the flattened image pixel by pixel
-        n, (s0, s1) = 2 * half + 2, image.strides
-        blocks = np.lib.stride_tricks.as_strided(image, (h - n + 1, w - n + 1, n, n), (s0, s1, s0, s1), writeable=False)
-        patch = blocks[base[:, 1] - half, base[:, 0] - half].reshape(len(points_px), -1)
+    x, y = base[:, 0] - half, base[:, 1] - half                         # each patch's top-left pixel
+    n = 2 * half + 2
+    if len(base) and x.min() >= 0 and y.min() >= 0 and x.max() + n <= w and y.max() + n <= h:
+        # each patch a block of the image's n x n windows: one gather of whole rows, 2-3x faster
+        # than indexing the flattened image pixel by pixel
+        patch = _blocks(image, n)[y, x].reshape(len(points_px), -1)
     else:   # near the border: clamp (the fit then rejects or ignores the repeated pixels)
-        ys = np.clip(base[:, 1:] + span[None], 0, h - 1)[:, :, None]
-        xs = np.clip(base[:, :1] + span[None], 0, w - 1)[:, None, :]
+        span = np.arange(n)
+        ys = np.clip(y[:, None] + span[None], 0, h - 1)[:, :, None]
+        xs = np.clip(x[:, None] + span[None], 0, w - 1)[:, None, :]
         patch = image[ys, xs].reshape(len(points_px), -1)
     shifted = _product(patch.astype(np.float64), B).reshape(len(points_px), 4, 5)
     if not derivatives:
-        return (bilinear_weights(g)[:, None, :] @ shifted)[:, 0]
+        return np.einsum("nk,nkc->nc", bilinear_weights(g), shifted)
     # the four weights, and their change per pixel of shift in u and in v, in one product
     gx, gy = g[:, :1], g[:, 1:2]
     weights = np.concatenate([bilinear_weights(g), gy - 1, 1 - gy, -gy, gy, gx - 1, -gx, 1 - gx, gx], axis=1)
     out = weights.reshape(-1, 3, 4) @ shifted
     return out[:, 0], out[:, 1], out[:, 2]
+
+
+def _blocks(image: np.ndarray, n: int) -> np.ndarray:
+    """The read-only view (h - n + 1, w - n + 1, n, n) of every n x n block of a 2-D image: block
+    [y, x] is image[y:y + n, x:x + n]. Built directly on a C-contiguous image's buffer (np.ndarray:
+    a few us; as_strided, the general way, costs about 20 us, per window fit)."""
+    h, w = image.shape
+    s0, s1 = image.strides
+    shape, strides = (h - n + 1, w - n + 1, n, n), (s0, s1, s0, s1)
+    if not image.flags.c_contiguous:
+        return np.lib.stride_tricks.as_strided(image, shape, strides, writeable=False)
+    view = np.ndarray(shape, image.dtype, image, 0, strides)
+    view.flags.writeable = False
+    return view
 
 
 def _product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -110,9 +123,9 @@ def _product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def bilinear_weights(g: np.ndarray) -> np.ndarray:
     """(N, 4) weights of the integer patch shifted by (0,0), (0,1), (1,0), (1,1) for fractional
     positions g (N, 2) = (gx, gy): `saddle_operator`'s order."""
-    gx, gy = g[:, :1], g[:, 1:2]
-    wx, wy = np.concatenate([1 - gx, gx], axis=1), np.concatenate([1 - gy, gy], axis=1)
-    return (wy[:, :, None] * wx[:, None, :]).reshape(-1, 4)
+    gx, gy = g[:, 0], g[:, 1]
+    hx, hy = 1 - gx, 1 - gy
+    return np.stack([hx * hy, gx * hy, hx * gy, gx * gy], axis=1)
 
 
 def saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterations: int = 10):
