@@ -26,7 +26,7 @@ from camsensor.service.jobs.analysis_task import analyse, detect_image
 from camsensor.service.jobs.channel import Cancelled, Channel, progress_event
 from camsensor.service.jobs.executors.base import Executor, RunningJob
 from camsensor.service.jobs.executors.local import LocalExecutor
-from camsensor.service.jobs.outcome import BadOutcome, read_analysis_result, read_detections, read_document
+from camsensor.service.jobs.outcome import BadOutcome, encode, read_analysis_result, read_detections, read_document
 from camsensor.store import Store, job_state, repo
 
 BOARD = BoardSpec.chessboard(9, 6, 20)
@@ -124,6 +124,15 @@ def test_what_a_worker_sends_is_parsed_as_json_and_checked():
         read_document({"a": 1})
     with pytest.raises(BadOutcome, match="without its 'sensor_model'"):
         read_analysis_result(b'{"images": []}')
+
+
+def test_a_result_is_strict_json_with_nan_and_infinity_as_null():
+    # oracle: the standard parser in its strictest mode, and the values written by hand
+    value = {"a": [1.5, float("nan"), (2, float("inf"))], "b": {"c": -float("inf"), "d": "x"}, "e": np.float64(0.25)}
+    assert json.loads(encode(value), parse_constant=pytest.fail) == {"a": [1.5, None, [2, None]],
+                                                                     "b": {"c": None, "d": "x"}, "e": 0.25}
+    plain = {"corners_px": [[0.1, 2.0]] * 3, "ids": [0, 1, 2], "found": True, "reason": None}
+    assert json.loads(encode(plain)) == plain and b" " not in encode(plain)
 
 
 def board_pngs(n: int) -> list[bytes]:

@@ -26,8 +26,13 @@ class BadOutcome(ValueError):
 
 
 def encode(value) -> bytes:
-    """The worker's side: strict JSON bytes (NaN and inf become null)."""
-    return json.dumps(json_safe(value), allow_nan=False, separators=(",", ":")).encode()
+    """The worker's side: strict JSON bytes (NaN and inf become null). Most values hold neither, and
+    are written as they are; only one that does is walked to replace them (the walk visits every
+    number: 2 ms of a live-capture frame's 20)."""
+    try:
+        return json.dumps(value, allow_nan=False, separators=(",", ":")).encode()
+    except ValueError:   # a NaN or an infinity somewhere
+        return json.dumps(json_safe(value), allow_nan=False, separators=(",", ":")).encode()
 
 
 def _reject_constant(name: str):
