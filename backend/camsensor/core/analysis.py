@@ -118,6 +118,15 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
         When it cannot run: duplicate session labels, images of unknown sessions,
         fewer than 3 usable images, or a calibration that fails (see `calibrate`).
 
+    References
+    ----------
+    .. [1] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and Robot Vision (CRV), 2007: the reprojection errors (eq. 4-6), Geary's test (eq. 7-9) and R
+       against range (eq. 20-21); docs/method.md lists the errata followed.
+    .. [2] Zhang, Z., "A flexible new technique for camera calibration", IEEE Transactions on
+       Pattern Analysis and Machine Intelligence 22(11), 1330-1334, 2000 (the calibration).
+    .. [3] Geary, R. C., "The ratio of the mean deviation to the standard deviation as a test of
+       normality", Biometrika 27(3/4), 310-332, 1935.
+
     Examples
     --------
     Six images, two per range band, of exact corners plus 0.3 px noise:

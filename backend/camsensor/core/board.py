@@ -80,7 +80,36 @@ class BoardSpec:
 
     @classmethod
     def parse(cls, text: str) -> "BoardSpec":
-        """Parse `chessboard:COLSxROWS:SQUARE_MM` or `charuco:SQXxSQY:SQUARE_MM:MARKER_MM[:DICT]`."""
+        """A board from its text form.
+
+        Parameters
+        ----------
+        text : str
+            ``chessboard:COLSxROWS:SQUARE_MM`` (inner corners, as OpenCV counts them) or
+            ``charuco:SQXxSQY:SQUARE_MM:MARKER_MM[:DICT]`` (squares, cv2.aruco's dictionary name).
+
+        Returns
+        -------
+        BoardSpec
+
+        Raises
+        ------
+        ValueError
+            With the expected form, for text that is not a board or sizes out of range.
+
+        References
+        ----------
+        .. [1] Garrido-Jurado, S. et al., "Automatic generation and detection of highly reliable
+           fiducial markers under occlusion", Pattern Recognition 47(6), 2014 (ArUco, ChArUco's
+           markers).
+
+        Examples
+        --------
+        >>> from camsensor.core.board import BoardSpec
+        >>> b = BoardSpec.parse("chessboard:9x6:25")
+        >>> b.cols, b.rows, b.n_corners, b.square_m
+        (9, 6, 54, 0.025)
+        """
         parts = text.strip().split(":")
         kind = parts[0].lower()
         usage = ("use chessboard:COLSxROWS:SQUARE_MM (inner corners, e.g. chessboard:9x6:25) or "

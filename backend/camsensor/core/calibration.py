@@ -254,6 +254,17 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         For unusable input (too few views or corners, mismatched shapes), degenerate
         geometry (e.g. all views parallel), a diverged solve, or a `fix` name the model lacks.
 
+    References
+    ----------
+    .. [1] Zhang, Z., "A flexible new technique for camera calibration", IEEE Transactions on
+       Pattern Analysis and Machine Intelligence 22(11), 1330-1334, 2000 (the start from
+       homographies, and the model).
+    .. [2] Triggs, B., McLauchlan, P., Hartley, R. and Fitzgibbon, A., "Bundle adjustment - a modern
+       synthesis", Vision Algorithms: Theory and Practice, 2000 (the poses eliminated by their Schur
+       complement in each Levenberg-Marquardt step).
+    .. [3] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and
+       Robot Vision (CRV), 2007, eq. 4-6: the residuals.
+
     Examples
     --------
     Six noisy views of a 9 x 6 board by the paper's camera (fx = 1211.8 px, k1 = -0.366):

@@ -179,6 +179,17 @@ def detect_bytes(data: bytes, board: BoardSpec, name: str = "", method: str = "a
     ValueError
         If `board` is not a BoardSpec or `method` is unknown (checked once the data decode).
 
+    References
+    ----------
+    .. [1] Bradski, G., "The OpenCV Library", Dr. Dobb's Journal of Software Tools, 2000:
+       cv2.findChessboardCorners and cv2.findChessboardCornersSB locate the grid.
+    .. [2] Duda, A. and Frese, U., "Accurate detection and localization of checkerboard corners
+       for calibration", British Machine Vision Conference (BMVC), 2018 (the SB detector).
+    .. [3] Lucchese, L. and Mitra, S. K., "Using saddle points for subpixel feature detection in
+       camera calibration targets", Asia-Pacific Conference on Circuits and Systems, 2002: the
+       saddle-point refinement (corner_refinement.py); docs/corners.md compares it with
+       cv2.cornerSubPix and mrgingham.
+
     Examples
     --------
     A flat, sharp 10 x 7-square board (9 x 6 inner corners), 30 px squares:

@@ -27,7 +27,35 @@ class Group:
 
 
 def parse_range_tag(text: str | None) -> tuple[float, float] | None:
-    """`"60-90cm"` -> (0.6, 0.9); `"0.6-0.9m"` -> (0.6, 0.9); empty/None -> None (untagged)."""
+    """The range band a session's tag names.
+
+    Parameters
+    ----------
+    text : str or None
+        A tag such as "60-90cm", "0.6-0.9m" or "600-900mm"; empty or None for an untagged session.
+
+    Returns
+    -------
+    (float, float) or None
+        (lo, hi) in metres, or None (untagged).
+
+    Raises
+    ------
+    ValueError
+        With what a tag looks like, for text that is not one, or a far limit not above the near one.
+
+    References
+    ----------
+    .. [1] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and
+       Robot Vision (CRV), 2007, section 4: images taken in bands of
+       known distance, each band's residuals one group.
+
+    Examples
+    --------
+    >>> from camsensor.core.groups import parse_range_tag
+    >>> parse_range_tag("60-90cm"), parse_range_tag("0.6-0.9m"), parse_range_tag("")
+    ((0.6, 0.9), (0.6, 0.9), None)
+    """
     if text is None or not str(text).strip():
         return None
     match = _TAG_RE.match(str(text))

@@ -55,12 +55,37 @@ def stored_covariance(doc: dict) -> np.ndarray:
 
 
 def check_camera(model_doc: dict, board, detections: list) -> dict:
-    """Judge `detections` (core.detection.Detection, fresh photos of `board`) against the sensor
-    model document `model_doc` -> the JSON-safe check document: "images" (one row per image),
-    "held_out" (validation.held_out_summary of the fresh images), "drift", and the verdict
-    ("verdict", "reasons", "next_step", "warnings", "notes", "findings").
+    """Judge fresh photos of a board against a stored sensor model (`camsensor check`).
 
-    ValueError when no image is usable (none found, other resolution, too few corners)."""
+    Parameters
+    ----------
+    model_doc : dict
+        The sensor-model document.
+    board : BoardSpec
+        The board in the photos.
+    detections : list of Detection
+        The fresh photos' detections (core.detection).
+
+    Returns
+    -------
+    dict
+        The JSON-safe check document: "images" (one row per image), "held_out"
+        (validation.held_out_summary of the fresh images), "drift" (the intrinsics' change as a
+        chi-square against the stored covariance, and a focal-scale z-test), and the verdict
+        ("verdict", "reasons", "next_step", "warnings", "notes", "findings").
+
+    Raises
+    ------
+    ValueError
+        When no image is usable (none found, another resolution, too few corners).
+
+    References
+    ----------
+    .. [1] Kleinbeck, D., "mrcal: camera calibration", https://mrcal.secretsauce.net (projection
+       uncertainty, and checking a calibration on data it did not see).
+    .. [2] Bonferroni's correction, as in Dunn, O. J., "Multiple comparisons among means",
+       Journal of the American Statistical Association 56(293), 1961 (the combined p).
+    """
     model = load_model(model_doc)
     camera, doc = model.camera, model.document
     rows, used = _usable(detections, camera.image_size_px)

@@ -129,6 +129,13 @@ def geary(x, alpha: float = 0.05, *, method: str = "asymptotic",
         If `x` contains NaN or inf, `alpha` is outside (0, 1), `method` is unknown or
         `n_mc` < 100.
 
+    References
+    ----------
+    .. [1] Geary, R. C., "The ratio of the mean deviation to the standard deviation as a test of
+       normality", Biometrika 27(3/4), 310-332, 1935.
+    .. [2] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and
+       Robot Vision (CRV), 2007, eq. 7-9 (docs/method.md: the errata).
+
     Examples
     --------
     >>> from camsensor.core.normality import geary

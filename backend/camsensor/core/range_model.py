@@ -472,6 +472,13 @@ def fit_range_model(groups: list[GroupSigma], form: str = "auto", *, error_scale
         For no groups, a non-positive or non-finite sigma or range, a group of fewer than
         2 corners, or an unknown `form` or `error_scale`.
 
+    References
+    ----------
+    .. [1] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and
+       Robot Vision (CRV), 2007, eq. 20-21: sigma linear in the range.
+    .. [2] Birge, R. T., "The calculation of errors by the method of least squares", Physical
+       Review 40(2), 207-227, 1932 (the Birge ratio that scales the fit's errors).
+
     Examples
     --------
     The paper's three bands (sec. 4.3: R1..R3, mean of the u and v sigmas):

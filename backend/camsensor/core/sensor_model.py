@@ -123,15 +123,49 @@ class SensorModel:
     detector_noise: DetectorNoise | None = None   # the front-end features' noise, when measured
 
     def project(self, points_cam_m) -> np.ndarray:
-        """(N, 3) points in the camera frame (metres) -> (N, 2) pixels."""
+        """The observation model h(x): camera-frame points to pixels.
+
+        Parameters
+        ----------
+        points_cam_m : array_like, (N, 3) or (3,)
+            Points in the camera frame, metres (z along the optical axis).
+
+        Returns
+        -------
+        numpy.ndarray, (N, 2)
+            Pixels (0, 0 = the centre of the top-left pixel), through the calibrated lens model.
+
+        References
+        ----------
+        .. [1] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and
+           Robot Vision (CRV), 2007, eq. 4.
+        """
         return self.camera.project(np.atleast_2d(np.asarray(points_cam_m, dtype=float)))
 
     def sigma_px(self, range_m, tilt_rad=None, radius_px=None):
-        """Pixel noise sigma at `range_m` (metres, as `range_definition` says: euclidean or depth);
-        with `tilt_rad` (the angle between the ray and the surface normal) and `radius_px` (the
-        point's distance from the principal point), R per observation: the file's kept tilt and
-        radius terms with their own sigma(r) (range_model.terms, observation_model.py); a term
-        left out, or whose variable is not given, counts as 1."""
+        """Per-axis pixel noise sigma at a range, optionally per observation.
+
+        Parameters
+        ----------
+        range_m : float or array_like
+            Range in metres, as `range_definition` says (euclidean or depth).
+        tilt_rad, radius_px : float or array_like, optional
+            The angle between the ray and the board's normal, and the distance from the principal
+            point in px: R per observation, with the file's kept tilt and radius terms and their
+            own sigma(r) (range_model.terms, observation_model.py). A term left out, or whose
+            variable is not given, counts as 1.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            sigma in px, the shape of the broadcast inputs.
+
+        References
+        ----------
+        .. [1] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and
+           Robot Vision (CRV), 2007, eq. 20-21 (sigma linear in the range);
+           docs/sensor-model.md for the forms and the per-observation terms.
+        """
         terms = self.document.get("range_model", {}).get("terms") or {}
         if (tilt_rad is None and radius_px is None) or not terms.get("range_model"):
             return self.range_model.sigma_px(range_m)
@@ -142,8 +176,25 @@ class SensorModel:
         return np.maximum(joint.sigma_px(range_m) * m, joint.floor_px)
 
     def R(self, range_m, tilt_rad=None, radius_px=None) -> np.ndarray:
-        """Measurement-noise covariance in px^2: (2, 2) for a scalar range, (..., 2, 2) for arrays;
-        `tilt_rad` and `radius_px` as in `sigma_px` (R per observation)."""
+        """The measurement-noise covariance R at a range.
+
+        Parameters
+        ----------
+        range_m : float or array_like
+            Range in metres, as `range_definition` says.
+        tilt_rad, radius_px : float or array_like, optional
+            As in `sigma_px` (R per observation).
+
+        Returns
+        -------
+        numpy.ndarray
+            R in px^2: (2, 2) for a scalar range, (..., 2, 2) for arrays; diag(sigma^2, sigma^2).
+
+        References
+        ----------
+        .. [1] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and
+           Robot Vision (CRV), 2007, eq. 21.
+        """
         if tilt_rad is None and radius_px is None:
             return self.range_model.R_px2(range_m)
         s = np.asarray(self.sigma_px(range_m, tilt_rad, radius_px), dtype=float)
@@ -152,13 +203,54 @@ class SensorModel:
         return out
 
     def R_for_point(self, point_cam_m) -> np.ndarray:
-        """R for a 3D point in the camera frame, using this model's range definition."""
+        """R for a camera-frame point, its range taken as this model's range definition says.
+
+        Parameters
+        ----------
+        point_cam_m : array_like, (3,) or (N, 3)
+            The point in the camera frame, metres.
+
+        Returns
+        -------
+        numpy.ndarray
+            R in px^2, (2, 2) or (N, 2, 2).
+
+        References
+        ----------
+        .. [1] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and
+           Robot Vision (CRV), 2007, eq. 21.
+        """
         kind = "depth" if self.range_definition == "depth" else "euclidean"   # anything else: euclidean
         return self.R(corner_range_m(np.asarray(point_cam_m, dtype=float), kind))
 
     def detector_sigma_px(self, detector: str, range_m: float, level: int | None = None) -> float:
-        """Per-axis sigma (px) of a front end's `detector` (orb, fast, klt, sift) at `range_m`, for
-        ORB at a pyramid `level`; ValueError when the model does not carry that detector."""
+        """Per-axis noise sigma of a SLAM front end's features, when the model measured them.
+
+        Parameters
+        ----------
+        detector : {"orb", "fast", "klt", "sift"}
+            The front end's feature detector.
+        range_m : float
+            Range in metres.
+        level : int, optional
+            ORB's pyramid level (sigma grows with the level's scale).
+
+        Returns
+        -------
+        float
+            sigma in px (per axis).
+
+        Raises
+        ------
+        ValueError
+            When the model does not carry that detector (`camsensor analyze --detector-noise`).
+
+        References
+        ----------
+        .. [1] Mur-Artal, R. and Tardos, J. D., "ORB-SLAM2: an open-source SLAM system for
+           monocular, stereo and RGB-D cameras", IEEE Transactions on Robotics 33(5), 2017 (the
+           per-level scale of ORB's noise); docs/estimators.md for how each detector is measured.
+        """
         if self.detector_noise is None:
             raise ValueError("this model carries no detector noise (camsensor analyze --detector-noise orb,klt)")
         return self.detector_noise.sigma_px(detector, range_m, level)
@@ -216,6 +308,13 @@ def load_model(source) -> SensorModel:
         If the file is missing or not JSON, the schema is not a camsensor sensor model,
         or the camera or range_model section is missing or malformed.
 
+    References
+    ----------
+    .. [1] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and
+       Robot Vision (CRV), 2007: the observation h(x) (eq. 4) and the
+       noise covariance R(range) (eq. 20-21).
+    .. [2] docs/sensor-model.md: the file's fields, and R(range) evaluated without camsensor.
+
     Examples
     --------
     Usually ``load_model("sensor_model.json")`` or ``load_model(result["sensor_model"])``
@@ -268,14 +367,38 @@ def load_model(source) -> SensorModel:
 
 def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int = 30,
                  working_range_m: float | None = None) -> tuple[str, str | bytes]:
-    """(file-name suffix, content) of the model in `fmt`: the text of json, ros, opencv, orbslam3,
-    kalibr or mrcal; the zip bytes of the estimator formats openvins, basalt, kimera and vins
-    (their files one by one: `camsensor.core.exports.estimator_formats.export_files`).
+    """The sensor model in one of the formats SLAM systems and calibration tools read.
 
-    camera_name: the ROS camera_name (made a valid ROS name); fps: ORB-SLAM3's Camera.fps and
-    Kimera's rate_hz; working_range_m: where an estimator's constant noise key is evaluated
-    (default: the largest sigma over the valid range). ValueError with a reason when the format
-    cannot express the camera (see `export_support`).
+    Parameters
+    ----------
+    doc : dict
+        A sensor-model document (`run_analysis(...)["sensor_model"]`, or a loaded file).
+    fmt : str
+        json, ros, opencv, orbslam3, kalibr or mrcal (text), or the estimator formats openvins,
+        basalt, kimera and vins (a zip of their files; one by one:
+        `camsensor.core.exports.estimator_formats.export_files`).
+    camera_name : str, optional
+        The ROS camera_name (made a valid ROS name).
+    fps : int, optional
+        ORB-SLAM3's Camera.fps and Kimera's rate_hz.
+    working_range_m : float, optional
+        Where an estimator's constant noise key is evaluated (default: the largest sigma over
+        the valid range).
+
+    Returns
+    -------
+    (str, str or bytes)
+        The file-name suffix (e.g. "-ros.yaml") and the content.
+
+    Raises
+    ------
+    ValueError
+        With a reason when the format cannot express the camera (see `export_support`).
+
+    References
+    ----------
+    .. [1] docs/exports.md and docs/estimators.md: each format's keys, where the noise goes in
+       each estimator's own configuration, and how each file was read back by its tool.
     """
     from .exports.estimator_formats import export_download
 

@@ -40,15 +40,43 @@ Progress = Callable[[float, str], None] | None
 
 def run_experiment(name: str, config: dict | None = None, seeds: Sequence[int] = tuple(range(20)),
                    progress: Progress = None) -> dict:
-    """Run an experiment over paired seeds; progress(fraction, message) is called as it goes.
+    """Run a SLAM experiment over paired seeds (the paper's section 2 study, and its extensions).
 
-    config keys: any WorldConfig / FilterConfig field (e.g. n_steps, n_particles,
-    association, landmark_stride, estimate), plus filter ("fastslam2" | "ekf"),
-    reference_ekf (bool), diverge_error_m, n_series_points, n_path_points; for `visual`
-    also sensor_model (a sensor-model dict, or "paper-bands" / "increasing") and visual
-    (VisualConfig fields); for `front-ends` sensor_model (a sensor-model dict with a
-    detector_noise section), visual, and systems (default: all of front_ends.SYSTEM_DEFAULTS).
-    ValueError on unknown names or bad values.
+    Parameters
+    ----------
+    name : str
+        One of EXPERIMENTS (e.g. "visual", "front-ends").
+    config : dict, optional
+        Any WorldConfig / FilterConfig field (e.g. n_steps, n_particles, association,
+        landmark_stride, estimate), plus filter ("fastslam2" | "ekf"), reference_ekf (bool),
+        diverge_error_m, n_series_points, n_path_points; for "visual" also sensor_model (a
+        sensor-model dict, or "paper-bands" / "increasing") and visual (VisualConfig fields); for
+        "front-ends" sensor_model (a sensor-model dict with a detector_noise section), visual,
+        and systems (default: all of front_ends.SYSTEM_DEFAULTS).
+    seeds : sequence of int, optional
+        The seeds; every configuration runs on the same ones (paired).
+    progress : callable, optional
+        progress(fraction, message), called as it goes.
+
+    Returns
+    -------
+    dict
+        The JSON-safe experiment document (docs/slam.md): per configuration the errors per seed
+        and their paired comparison.
+
+    Raises
+    ------
+    ValueError
+        On unknown names or bad values.
+
+    References
+    ----------
+    .. [1] Wu, J. and Zhang, H., "Camera Sensor Model for Visual SLAM", Canadian Conference on Computer and
+       Robot Vision (CRV), 2007, section 2.2: the sensitivity of SLAM to
+       its measurement noise.
+    .. [2] Montemerlo, M., Thrun, S., Koller, D. and Wegbreit, B., "FastSLAM 2.0: an improved
+       particle filtering algorithm for simultaneous localization and mapping that provably
+       converges", IJCAI, 2003.
     """
     if name not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
