@@ -11,8 +11,12 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, asdict
+from typing import Any, cast
 
 import numpy as np
+import numpy.typing as npt
+
+__all__ = ["BoardSpec", "square_colour_class"]
 
 BOARD_TYPES = ("chessboard", "charuco")
 
@@ -38,7 +42,7 @@ class BoardSpec:
     marker_mm: float | None = None
     dictionary: str | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.type not in BOARD_TYPES:
             raise ValueError(f"unknown board type {self.type!r}: use one of {', '.join(BOARD_TYPES)}")
         for name in ("cols", "rows"):
@@ -57,6 +61,7 @@ class BoardSpec:
         if self.type == "charuco":
             if not _positive_finite(self.marker_mm):
                 raise ValueError(f"a ChArUco board needs a positive marker size in mm, got {self.marker_mm!r}")
+            assert self.marker_mm is not None   # _positive_finite(None) is False
             if self.marker_mm >= self.square_mm:
                 raise ValueError(
                     f"ChArUco marker ({self.marker_mm} mm) must be smaller than the square ({self.square_mm} mm)"
@@ -67,19 +72,19 @@ class BoardSpec:
                 )
 
     @classmethod
-    def chessboard(cls, cols: int, rows: int, square_mm: float) -> "BoardSpec":
+    def chessboard(cls, cols: int, rows: int, square_mm: float) -> BoardSpec:
         return cls("chessboard", cols, rows, float(square_mm))
 
     @classmethod
     def charuco(cls, squares_x: int, squares_y: int, square_mm: float, marker_mm: float,
-                dictionary: str = "DICT_4X4_250") -> "BoardSpec":
+                dictionary: str = "DICT_4X4_250") -> BoardSpec:
         if not isinstance(squares_x, (int, np.integer)) or not isinstance(squares_y, (int, np.integer)):
             raise ValueError(f"ChArUco squares must be whole numbers, got {squares_x!r} x {squares_y!r}")
         return cls("charuco", int(squares_x) - 1, int(squares_y) - 1, float(square_mm),
                    float(marker_mm), dictionary)
 
     @classmethod
-    def parse(cls, text: str) -> "BoardSpec":
+    def parse(cls, text: str) -> BoardSpec:
         """Parse `chessboard:COLSxROWS:SQUARE_MM` or `charuco:SQXxSQY:SQUARE_MM:MARKER_MM[:DICT]`."""
         parts = text.strip().split(":")
         kind = parts[0].lower()
@@ -100,7 +105,7 @@ class BoardSpec:
         raise ValueError(f"cannot read board {text!r}: {usage}")
 
     @classmethod
-    def from_user_dict(cls, data) -> "BoardSpec":
+    def from_user_dict(cls, data: object) -> BoardSpec:
         """from_dict for what a user wrote (an API body, a corners file): an unknown key is a
         ValueError naming it, since from_dict would silently ignore a typo ("colls")."""
         if isinstance(data, dict):
@@ -111,7 +116,7 @@ class BoardSpec:
         return cls.from_dict(data)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "BoardSpec":
+    def from_dict(cls, data: object) -> BoardSpec:
         """From the JSON shape {"type", "cols", "rows", "square_mm"[, "marker_mm", "dictionary"]}.
 
         For ChArUco, `squares_x`/`squares_y` may be given instead of cols/rows.
@@ -122,15 +127,16 @@ class BoardSpec:
         if kind == "charuco" and "squares_x" in data:
             if "squares_y" not in data:
                 raise ValueError("board is missing squares_y")
-            return cls.charuco(data["squares_x"], data["squares_y"], data.get("square_mm"),
-                               data.get("marker_mm"), data.get("dictionary", "DICT_4X4_250"))
+            # a missing size is None here: charuco's float() rejects it
+            return cls.charuco(data["squares_x"], data["squares_y"], cast(float, data.get("square_mm")),
+                               cast(float, data.get("marker_mm")), data.get("dictionary", "DICT_4X4_250"))
         missing = [k for k in ("type", "cols", "rows", "square_mm") if k not in data]
         if missing:
             raise ValueError(f"board is missing {', '.join(missing)}")
-        return cls(kind, data["cols"], data["rows"], data["square_mm"], data.get("marker_mm"),
+        return cls(cast(str, kind), data["cols"], data["rows"], data["square_mm"], data.get("marker_mm"),
                    data.get("dictionary"))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         out = {k: v for k, v in asdict(self).items() if v is not None}
         if self.type == "charuco":
             out["squares_x"], out["squares_y"] = self.squares_x, self.squares_y
@@ -168,20 +174,21 @@ class BoardSpec:
         return pts
 
 
-def square_colour_class(ids, cols: int) -> np.ndarray:
+def square_colour_class(ids: npt.ArrayLike, cols: int) -> np.ndarray:
     """(N,) 0 or 1 per inner corner `ids` of a board with `cols` inner corners per row: the colour
     class of the square to the corner's upper left (board square (row, col) of corner row * cols +
     col), 0 for the colour of the board's first square. Neighbouring corners alternate, so the
     two classes see the pattern's two colours on opposite diagonals: a detector biased towards
     one colour moves the classes apart."""
-    ids = np.asarray(ids, dtype=int)
-    return ((ids // int(cols)) + (ids % int(cols))) % 2
+    ids_ = np.asarray(ids, dtype=int)
+    colour: np.ndarray = ((ids_ // int(cols)) + (ids_ % int(cols))) % 2
+    return colour
 
 
-def _positive_finite(value) -> bool:
+def _positive_finite(value: object) -> bool:
     if not isinstance(value, (int, float, np.floating, np.integer)) or isinstance(value, bool):
         return False
     try:
-        return math.isfinite(value) and value > 0
+        return bool(math.isfinite(value) and value > 0)
     except OverflowError:   # a JSON integer beyond float range: not a usable size
         return False

@@ -10,12 +10,17 @@ import math
 import numpy as np
 
 from .board import BoardSpec
-from .chessboard_search import NotFound, sb_flags, why_not_found, wrong_size_message
+from .chessboard_search import Found, NotFound, sb_flags, why_not_found, wrong_size_message
 from .corner_grid import grid_square_px, id_grid, spacing_linf
 from .corner_refinement import BORDER_WINDOW_FRACTION, refine
 from .grid_checks import MAX_IRREGULARITY, irregularity, measured_board_size, pattern_beyond, sample_mean
 from .opencv import cv2
 from .order_stats import median
+
+__all__ = [
+    "border_message", "image_border_sides", "larger_than_board", "measured_other_size", "padded_for_search",
+    "partial_chessboard", "place_partial_grid", "refine_near_border", "visible_grid",
+]
 
 MIN_BORDER_CORNERS = 4
 
@@ -26,10 +31,12 @@ def padded_for_search(search: np.ndarray, scale: float) -> tuple[np.ndarray, flo
     the image border cuts is closed again by the padding."""
     pad = max(8, round(0.04 * max(search.shape)))
     light = int(np.percentile(search[::4, ::4], 99))
-    return cv2.copyMakeBorder(search, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=light), pad / scale
+    padded: np.ndarray = cv2.copyMakeBorder(search, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=light)
+    return padded, pad / scale
 
 
-def refine_near_border(image, corners_px, ids, board):
+def refine_near_border(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarray,
+                       board: BoardSpec) -> Found | tuple[None, None, None, None]:
     """`refine` for corners of `board` (`ids`), keeping only those whose refinement window
     (at least BORDER_WINDOW_FRACTION of the spacing, 2 px) fits inside the image, each in the largest
     window up to the normal one that fits. Returns (corners, ids, square_px, window half-sizes (N,) px) or
@@ -48,13 +55,14 @@ def refine_near_border(image, corners_px, ids, board):
     keep = np.isfinite(grid).all(axis=2).ravel()
     if keep.sum() < MIN_BORDER_CORNERS:
         return None, None, None, None
-    refined, square_px, half = refine(image, grid, room_px=room)
-    if refined is None:
+    result = refine(image, grid, room_px=room)
+    if result[0] is None:
         return None, None, None, None
+    refined, square_px, half = result
     return refined, np.flatnonzero(keep), square_px, half
 
 
-def image_border_sides(image_shape, corners_px: np.ndarray, square_px: float) -> list[str]:
+def image_border_sides(image_shape: tuple[int, ...], corners_px: np.ndarray, square_px: float) -> list[str]:
     """Which image borders ("top", "bottom", "left", "right") the board reaches: a corner
     within one square of that border."""
     h, w = image_shape
@@ -67,7 +75,7 @@ def image_border_sides(image_shape, corners_px: np.ndarray, square_px: float) ->
     return out
 
 
-def border_message(image, corners_px, board, n_visible) -> str:
+def border_message(image: np.ndarray, corners_px: np.ndarray, board: BoardSpec, n_visible: int) -> str:
     corners_px = np.asarray(corners_px, np.float64).reshape(-1, 2)
     square = grid_square_px(id_grid(corners_px[:board.n_corners], np.arange(len(corners_px[:board.n_corners])), board)) \
         if len(corners_px) == board.n_corners else float("nan")
@@ -124,10 +132,11 @@ def measured_other_size(image: np.ndarray, grid: np.ndarray | None, board: Board
     """The size of the whole checker pattern around the visible grid when that grid is larger
     than the board and refines into a clean checkerboard grid (then the board size is wrong),
     else None."""
-    return measured_board_size(image, grid, board) if larger_than_board(grid, board) else None
+    return measured_board_size(image, grid, board) if grid is not None and larger_than_board(grid, board) else None
 
 
-def partial_chessboard(image: np.ndarray, grid: np.ndarray | None, padded: np.ndarray, board: BoardSpec):
+def partial_chessboard(image: np.ndarray, grid: np.ndarray | None, padded: np.ndarray,
+                       board: BoardSpec) -> Found | NotFound:
     """A chessboard partly out of frame, from its visible grid (`visible_grid`): placed on the
     board when exactly one placement fits (see `place_partial_grid`). Returns (corners (N, 2),
     ids (N,), square_px, window half-size px), or NotFound (with the whole pattern's size when the visible grid is
@@ -162,13 +171,14 @@ def partial_chessboard(image: np.ndarray, grid: np.ndarray | None, padded: np.nd
                         f"{symmetric if (cols + rows) % 2 == 0 else ''}: keep the whole board in view")
     flat, ids = placed
     order = np.argsort(ids)
-    corners_px, ids_kept, square_px, half = refine_near_border(image, flat[order], ids[order], board)
-    if corners_px is None:
+    refined = refine_near_border(image, flat[order], ids[order], board)
+    if refined[0] is None:
         return NotFound(f"{where}; its corners could not be refined")
-    return corners_px, ids_kept, square_px, half
+    return refined
 
 
-def place_partial_grid(image, grid, square_px, board):
+def place_partial_grid(image: np.ndarray, grid: np.ndarray, square_px: float,
+                       board: BoardSpec) -> tuple[np.ndarray, np.ndarray] | int:
     """(corners (r * c, 2), board ids (r * c,)) of a visible (r, c, 2) grid (image order) of a
     board partly out of frame when exactly one placement fits, else the number that fit
     (0: the grid is no border-cut view of this board; 2 or more: ambiguous).

@@ -12,29 +12,35 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .board import BoardSpec
 
-__all__ = ["check_board_size", "check_plausible_camera", "likely_board_size"]
+if TYPE_CHECKING:
+    from .camera import Camera
+    from .detection import Detection
+
+__all__ = ["check_board_size", "check_plausible_camera", "likely_board_size", "folds_inside_image"]
 
 OTHER_SIZE_SHARE = 0.25     # images showing another board size, of those with a board: more stops the analysis
 MIN_OTHER_SIZE_IMAGES = 2
 MAX_ASPECT = 1.15           # fx / fy beyond 1.15 (or below 1 / 1.15): no camera with square pixels fits that
 
 
-def likely_board_size(detections) -> tuple[tuple[int, int], int] | None:
+def likely_board_size(detections: Sequence[Detection]) -> tuple[tuple[int, int], int] | None:
     """((cols, rows), number of images) of the board size most images measured beside the one
     asked for (Detection.board_seen), or None when none did."""
-    seen = Counter(tuple(d.board_seen) for d in detections if getattr(d, "board_seen", None))
+    seen = Counter(tuple(seen_size) for d in detections if (seen_size := getattr(d, "board_seen", None)))
     if not seen:
         return None
     size, count = seen.most_common(1)[0]
     return size, count
 
 
-def _size_hint(board: BoardSpec, detections) -> str:
+def _size_hint(board: BoardSpec, detections: Sequence[Detection]) -> str:
     likely = likely_board_size(detections)
     if likely is None:
         return ("check the board size: count the inner corners (where four squares meet), columns x rows, "
@@ -44,7 +50,7 @@ def _size_hint(board: BoardSpec, detections) -> str:
             f"not {board.cols}x{board.rows}: run again with that size")
 
 
-def check_board_size(board: BoardSpec, detections) -> None:
+def check_board_size(board: BoardSpec, detections: Sequence[Detection]) -> None:
     """Raise ValueError when the images disagree on the board size: at least
     MIN_OTHER_SIZE_IMAGES and more than OTHER_SIZE_SHARE of the images with a board in them show
     a board of another size. The images accepted with the size asked for are then most likely
@@ -66,7 +72,8 @@ def check_board_size(board: BoardSpec, detections) -> None:
                          f"continuation out of view); run again with {cols}x{rows}")
 
 
-def check_plausible_camera(camera, board: BoardSpec, detections, fix_aspect_ratio: bool = False) -> None:
+def check_plausible_camera(camera: Camera, board: BoardSpec, detections: Sequence[Detection],
+                           fix_aspect_ratio: bool = False) -> None:
     """Raise ValueError, one line naming the likely board size, when no real camera has the
     calibrated intrinsics: an aspect ratio fx / fy far from 1 (square pixels), or a distortion
     that folds the image over itself (`folds_inside_image`). A wrong board size gives both."""
@@ -85,7 +92,7 @@ def check_plausible_camera(camera, board: BoardSpec, detections, fix_aspect_rati
                          f"{_size_hint(board, detections)}. No model was written")
 
 
-def folds_inside_image(camera, reach_px: float | None = None, n: int = 400) -> bool:
+def folds_inside_image(camera: Camera, reach_px: float | None = None, n: int = 400) -> bool:
     """Does the lens model fold inside the image: along the ray towards one of the image corners
     (or edge midpoints), does the projected distance from the principal point stop growing
     before it reaches that point (or 0.9 `reach_px` from the principal point, when nearer: most
@@ -99,7 +106,7 @@ def folds_inside_image(camera, reach_px: float | None = None, n: int = 400) -> b
     centre = np.array([camera.cx, camera.cy])
     for target in targets:
         direction = (target - centre) / np.array([camera.fx, camera.fy])      # pinhole guess of the ray
-        reach = min(np.linalg.norm(target - centre), 0.9 * reach_px if reach_px else np.inf)
+        reach = min(float(np.linalg.norm(target - centre)), 0.9 * reach_px if reach_px else np.inf)
         if not np.isfinite(direction).all() or reach < 1 or not np.linalg.norm(direction) > 0:
             continue
         # rays from the axis out to 89 degrees, evenly in angle

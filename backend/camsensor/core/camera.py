@@ -17,11 +17,16 @@ caller can flag them; the solver treats a NaN as an infinitely bad step.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any, Literal, cast, overload
 
 import numpy as np
+import numpy.typing as npt
 
 from .camera_models import MODELS, OPENCV_DISTORTION_ORDER, check_model
+
+__all__ = ["Camera", "MODELS", "check_model", "project"]
 
 _PINHOLE_FULL = MODELS["rational"]
 _SMALL_R = 1e-8  # below this normalised radius the fisheye scale is 1 (as cv2.fisheye does)
@@ -37,7 +42,7 @@ class Camera:
     cy: float
     distortion: dict[str, float] = field(default_factory=dict)  # keys exactly MODELS[model]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         check_model(self.model)
         names = MODELS[self.model]
         missing = [n for n in names if n not in self.distortion]
@@ -63,13 +68,14 @@ class Camera:
         return np.array([self.fx, self.fy, self.cx, self.cy, *self.distortion.values()], dtype=float)
 
     @classmethod
-    def from_params(cls, model: str, image_size_px, vec) -> "Camera":
+    def from_params(cls, model: str, image_size_px: Sequence[int], vec: npt.ArrayLike) -> Camera:
         check_model(model)
         vec = np.asarray(vec, dtype=float).ravel()
         names = MODELS[model]
         if vec.size != 4 + len(names):
             raise ValueError(f"model {model!r} has {4 + len(names)} parameters, got {vec.size}")
-        return cls(model, tuple(image_size_px), vec[0], vec[1], vec[2], vec[3],
+        # (w, h): __post_init__ reads two ints from it
+        return cls(model, cast("tuple[int, int]", tuple(image_size_px)), vec[0], vec[1], vec[2], vec[3],
                    dict(zip(names, vec[4:].tolist())))
 
     def camera_matrix(self) -> np.ndarray:
@@ -80,13 +86,13 @@ class Camera:
         cv2 accepts), 8 for rational, 4 for fisheye (cv2.fisheye's)."""
         return np.array([self.distortion.get(n, 0.0) for n in OPENCV_DISTORTION_ORDER[self.model]])
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"model": self.model, "image_size_px": list(self.image_size_px),
                 "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
                 "distortion": dict(self.distortion)}
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Camera":
+    def from_dict(cls, data: dict[str, Any]) -> Camera:
         if not isinstance(data, dict):
             raise ValueError("camera must be an object with model, image_size_px, fx, fy, cx, cy, distortion")
         missing = [k for k in ("model", "image_size_px", "fx", "fy", "cx", "cy") if k not in data]
@@ -100,12 +106,24 @@ class Camera:
         """(N, 3) camera-frame points -> (N, 2) pixels; NaN rows for z <= 0."""
         return project(self.model, self.params, points_cam_m)[0]
 
-    def project_with_jacobians(self, points_cam_m: np.ndarray):
+    def project_with_jacobians(self, points_cam_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """-> uv (N, 2), J_params (N, 2, P) over `param_names`, J_point (N, 2, 3)."""
         return project(self.model, self.params, points_cam_m, jacobians=True)
 
 
-def project(model: str, params: np.ndarray, points_cam_m: np.ndarray, jacobians: bool = False):
+@overload
+def project(model: str, params: np.ndarray, points_cam_m: np.ndarray,
+            jacobians: Literal[False] = False) -> tuple[np.ndarray, None, None]: ...
+@overload
+def project(model: str, params: np.ndarray, points_cam_m: np.ndarray,
+            jacobians: Literal[True]) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+@overload
+def project(model: str, params: np.ndarray, points_cam_m: np.ndarray,
+            jacobians: bool) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]: ...
+
+
+def project(model: str, params: np.ndarray, points_cam_m: np.ndarray,
+            jacobians: bool = False) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Project (N, 3) camera-frame points with parameter vector `params` (Camera.param_names order).
 
     Returns (uv, J_params, J_point); the Jacobians are None unless `jacobians`.
@@ -132,6 +150,7 @@ def project(model: str, params: np.ndarray, points_cam_m: np.ndarray, jacobians:
     uv = np.stack([fx * xd + cx, fy * yd + cy], axis=1)
     if not jacobians:
         return uv, None, None
+    assert dxy_dk is not None and dxyd_dxy is not None   # computed with jacobians
 
     n = pts.shape[0]
     J_params = np.zeros((n, 2, params.size))
@@ -154,7 +173,11 @@ def project(model: str, params: np.ndarray, points_cam_m: np.ndarray, jacobians:
     return uv, J_params, J_point
 
 
-def _pinhole(k: np.ndarray, x, y, jacobians: bool, columns=None):
+_Distorted = tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]   # xd, yd, dk, dxyd
+
+
+def _pinhole(k: np.ndarray, x: np.ndarray, y: np.ndarray, jacobians: bool,
+             columns: Sequence[int] | None = None) -> _Distorted:
     """OpenCV rational model with all 8 coefficients (paper/radtan/opencv5 are k with zeros).
 
     Returns xd, yd, d(xd,yd)/dk (N,2,len(columns)) for the coefficients `columns` (indices into
@@ -201,7 +224,7 @@ def _pinhole(k: np.ndarray, x, y, jacobians: bool, columns=None):
     return xd, yd, dk, dxyd
 
 
-def _fisheye(k: np.ndarray, a, b, jacobians: bool):
+def _fisheye(k: np.ndarray, a: np.ndarray, b: np.ndarray, jacobians: bool) -> _Distorted:
     """cv2.fisheye: theta = atan(r), theta_d = theta (1 + k1 t^2 + k2 t^4 + k3 t^6 + k4 t^8),
     (xd, yd) = theta_d / r * (a, b).  Same outputs as `_pinhole` (dk is (N,2,4))."""
     k1, k2, k3, k4 = k

@@ -7,6 +7,8 @@ No numpy here: the schema module and the CLI's `schema` command load this cheapl
 
 from __future__ import annotations
 
+__all__ = ["MODELS", "OPENCV_DISTORTION_ORDER", "check_model"]
+
 # Distortion coefficient names per model, in OpenCV's order (camera.py documents each model).
 MODELS: dict[str, tuple[str, ...]] = {
     "paper": ("k1",),

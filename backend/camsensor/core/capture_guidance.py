@@ -34,13 +34,28 @@ Shots here are plain data: corners, ids and the measured geometry from `view_geo
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy import stats
 
 from .board import BoardSpec
 from .coverage import board_pose, camera_matrix, homography, mean_corner_range_m
+
+if TYPE_CHECKING:
+    from .calibration import CalibrationResult
+
+__all__ = [
+    "Line", "MIN_SHOTS_PER_BAND", "Shot", "TARGET_HALF_WIDTH", "band_of", "cell_of", "check_bands",
+    "guess_camera_matrix", "held_out_coverage", "keep_reason", "line_uncertainty", "next_pose", "plan",
+    "pooled_spread", "shot_sigmas", "sigma_interval", "still", "suggested_bands", "trend", "view_geometry",
+]
+
+# sigma(range) px at the ranges (m) given, `trend`'s line
+Line = Callable[[npt.ArrayLike], np.ndarray]
 
 TARGET_HALF_WIDTH = 0.10        # the stop rule's relative half-width of every band's sigma interval
 COVERAGE_OK = (0.93, 0.97)      # the held-out coverage of the predicted 95% ellipses must fall here
@@ -78,7 +93,7 @@ def suggested_bands(lo_m: float = 0.6, hi_m: float = 1.5, n: int = 3) -> list[tu
     return [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
-def check_bands(bands) -> list[tuple[float, float]]:
+def check_bands(bands: Iterable[Sequence[float]]) -> list[tuple[float, float]]:
     out = sorted((float(lo), float(hi)) for lo, hi in bands)
     if not out:
         raise ValueError("give at least one range band")
@@ -91,7 +106,7 @@ def check_bands(bands) -> list[tuple[float, float]]:
     return out
 
 
-def band_of(distance_m: float | None, bands) -> int | None:
+def band_of(distance_m: float | None, bands: Sequence[tuple[float, float]]) -> int | None:
     """The index of the band holding distance_m, or None."""
     if distance_m is None:
         return None
@@ -101,7 +116,8 @@ def band_of(distance_m: float | None, bands) -> int | None:
     return None
 
 
-def view_geometry(corners_px, ids, board: BoardSpec, K: np.ndarray) -> dict | None:
+def view_geometry(corners_px: npt.ArrayLike, ids: npt.ArrayLike, board: BoardSpec,
+                  K: np.ndarray) -> dict[str, Any] | None:
     """The board's distance (mean camera-corner range, m), tilts (deg) and pose from its homography
     and a pinhole K (distortion ignored: a few percent), or None with fewer than 4 corners."""
     corners = np.asarray(corners_px, float).reshape(-1, 2)
@@ -118,7 +134,7 @@ def view_geometry(corners_px, ids, board: BoardSpec, K: np.ndarray) -> dict | No
             "T_cam_board": T}
 
 
-def guess_camera_matrix(image_size_px, hfov_deg: float = 60.0) -> np.ndarray:
+def guess_camera_matrix(image_size_px: Sequence[int], hfov_deg: float = 60.0) -> np.ndarray:
     """A pinhole K for a camera of horizontal field of view hfov_deg (a webcam's is 55-70 deg),
     used for distances before any calibration exists."""
     w, h = image_size_px
@@ -126,7 +142,7 @@ def guess_camera_matrix(image_size_px, hfov_deg: float = 60.0) -> np.ndarray:
     return camera_matrix(f, f, (w - 1) / 2, (h - 1) / 2)
 
 
-def still(prev_corners, corners, tol_px: float = STILL_PX) -> bool:
+def still(prev_corners: npt.ArrayLike | None, corners: npt.ArrayLike | None, tol_px: float = STILL_PX) -> bool:
     """Two consecutive detections of the same corners agree within tol_px (the board is held still)."""
     if prev_corners is None or corners is None:
         return False
@@ -138,7 +154,8 @@ SAME_SHOT_SHARE = 0.04          # a view within this share of the image width of
 SAME_TILT_DEG = 8.0             # ... and within this tilt of it adds nothing new
 
 
-def keep_reason(shot: Shot, kept: list[Shot], bands, rows: list[dict] | None, image_width_px: float) -> str | None:
+def keep_reason(shot: Shot, kept: list[Shot], bands: Sequence[tuple[float, float]], rows: list[dict[str, Any]] | None,
+                image_width_px: float) -> str | None:
     """None when a still, sharp view adds information and is kept; else why not. It must lie in a
     band, a band whose interval is not yet within the target (unless every band's is: then the
     held-out check wants more shots anywhere), and not repeat a kept shot of that band (the same
@@ -158,12 +175,12 @@ def keep_reason(shot: Shot, kept: list[Shot], bands, rows: list[dict] | None, im
     return None
 
 
-def cell_of(point_px, image_size_px) -> tuple[int, int]:
+def cell_of(point_px: Sequence[float] | np.ndarray, image_size_px: Sequence[int]) -> tuple[int, int]:
     w, h = image_size_px
     return (min(CELLS - 1, max(0, int(point_px[1] / h * CELLS))), min(CELLS - 1, max(0, int(point_px[0] / w * CELLS))))
 
 
-def _cell_counts(shots: list[Shot], image_size_px) -> np.ndarray:
+def _cell_counts(shots: list[Shot], image_size_px: Sequence[int]) -> np.ndarray:
     counts = np.zeros((CELLS, CELLS), int)
     for s in shots:
         for p in s.corners_px:
@@ -176,7 +193,8 @@ def _tilts(shots: list[Shot]) -> dict[str, int]:
             "up": sum(s.tilt_x_deg < -TILTED_DEG for s in shots), "down": sum(s.tilt_x_deg > TILTED_DEG for s in shots)}
 
 
-def shot_sigmas(shots: list[Shot], board: BoardSpec, image_size_px, model: str = "opencv5"):
+def shot_sigmas(shots: list[Shot], board: BoardSpec, image_size_px: Sequence[int], model: str = "opencv5"
+                ) -> tuple[np.ndarray, list[np.ndarray], CalibrationResult] | tuple[None, None, None]:
     """(per-shot sigma_px (S,), standardized residuals per shot [(N_s, 2)], calibration) from one
     calibration of all shots; (None, None, None) when it cannot be calibrated yet."""
     from .calibration import View, calibrate
@@ -189,6 +207,7 @@ def shot_sigmas(shots: list[Shot], board: BoardSpec, image_size_px, model: str =
         cal = calibrate(views, tuple(image_size_px), model=model)
     except (ValueError, np.linalg.LinAlgError):
         return None, None, None
+    assert cal.jacobians is not None and cal.corners_per_view is not None   # calibrate keeps both
     r, _, _ = cal.jacobians
     h = cal.leverage if cal.leverage is not None else np.zeros_like(r)
     z = r / np.sqrt(np.clip(1.0 - h, 1e-6, None))
@@ -198,7 +217,7 @@ def shot_sigmas(shots: list[Shot], board: BoardSpec, image_size_px, model: str =
     return sigmas, parts, cal
 
 
-def trend(sigmas: np.ndarray, distances_m: np.ndarray):
+def trend(sigmas: np.ndarray, distances_m: np.ndarray) -> Line:
     """sigma(range) as a least-squares line through the shots (a constant while the distances do not spread)."""
     if len(sigmas) >= 3 and np.ptp(distances_m) > 0.05:
         a, b = np.polyfit(distances_m, sigmas, 1)
@@ -219,7 +238,7 @@ def pooled_spread(relative_departures: list[np.ndarray]) -> tuple[float | None, 
 
 
 def sigma_interval(departures: np.ndarray, at_centre_px: float, spread_rel: float | None = None,
-                   dof: int = 0) -> dict:
+                   dof: int = 0) -> dict[str, Any]:
     """The band's sigma (the trend at its centre plus its shots' mean departure from the trend) with its
     95% Student-t half-width (absolute and relative to that sigma): from the pooled relative spread
     and its dof when given, else from the band's own departures."""
@@ -236,7 +255,7 @@ def sigma_interval(departures: np.ndarray, at_centre_px: float, spread_rel: floa
     return {"n": n, "sigma_px": sigma, "half_width_px": hw, "half_width_rel": hw / sigma if sigma > 0 else None}
 
 
-def line_uncertainty(distances_m, line, spread_rel: float, span_m: tuple[float, float]) -> float:
+def line_uncertainty(distances_m: npt.ArrayLike, line: Line, spread_rel: float, span_m: tuple[float, float]) -> float:
     """RMS over span_m of the predicted relative sd of the least-squares line sigma(range) fitted to
     shots at distances_m, each shot's sigma scattering by spread_rel of the line there (inf while
     the distances cannot fix a line)."""
@@ -254,7 +273,7 @@ def line_uncertainty(distances_m, line, spread_rel: float, span_m: tuple[float, 
 
 
 def held_out_coverage(residuals: list[np.ndarray], corner_ranges_m: list[np.ndarray], sigmas: np.ndarray,
-                      distances_m: np.ndarray, member: list[int | None], n_bands: int) -> dict:
+                      distances_m: np.ndarray, member: list[int | None], n_bands: int) -> dict[str, Any]:
     """Share of corners inside the 95% ellipse that R(range) fitted to the other half of the shots
     predicts at the corner's range. Halves alternate by shot within each band; R(range) =
     sigma(range)^2 C with sigma(range) the half's trend line and C the 2x2 shape of its residuals
@@ -288,28 +307,31 @@ def _distance_words(band: tuple[float, float], aim_m: float, distance_m: float |
     return f"stay at {lo:.2g}-{hi:.2g} m (about {aim_m:.2f} m)", None
 
 
-def plan(shots: list[Shot], bands, board: BoardSpec, image_size_px, *, target: float = TARGET_HALF_WIDTH,
-         model: str = "opencv5", distance_now_m: float | None = None) -> dict:
+def plan(shots: list[Shot], bands: Iterable[Sequence[float]], board: BoardSpec, image_size_px: Sequence[int], *,
+         target: float = TARGET_HALF_WIDTH, model: str = "opencv5",
+         distance_now_m: float | None = None) -> dict[str, Any]:
     """Per band: shots, imager occupancy, tilt spread and its sigma interval; the held-out coverage;
     the next pose (band, imager cell, tilt) with the reason; and whether the stop rule holds.
     See the module doc for the method."""
-    bands = check_bands(bands)
-    member = [band_of(s.distance_m, bands) for s in shots]
+    bands_m = check_bands(bands)
+    member = [band_of(s.distance_m, bands_m) for s in shots]
     sigmas, parts, cal = shot_sigmas(shots, board, image_size_px, model)
     distances = np.array([s.distance_m for s in shots])
     line = trend(sigmas, distances) if sigmas is not None else None
-    members = [[i for i, m in enumerate(member) if m == b] for b in range(len(bands))]
+    members = [[i for i, m in enumerate(member) if m == b] for b in range(len(bands_m))]
     spread_rel, dof = (pooled_spread([(sigmas[idx] - line(distances[idx])) / np.clip(line(distances[idx]), 1e-9, None)
-                                      for idx in members]) if sigmas is not None else (None, 0))
+                                      for idx in members]) if sigmas is not None and line is not None else (None, 0))
     rows = []
-    for b, band in enumerate(bands):
+    for b, band in enumerate(bands_m):
         idx = members[b]
         in_band = [shots[i] for i in idx]
         counts = _cell_counts(in_band, image_size_px)
         tilt_y = [s.tilt_y_deg for s in in_band]
         tilt_x = [s.tilt_x_deg for s in in_band]
-        interval = (sigma_interval(sigmas[idx] - line(distances[idx]), float(line(sum(band) / 2)), spread_rel, dof)
-                    if sigmas is not None else {"sigma_px": None, "half_width_px": None, "half_width_rel": None})
+        interval: dict[str, Any] = (
+            sigma_interval(sigmas[idx] - line(distances[idx]), float(line(sum(band) / 2)), spread_rel, dof)
+            if sigmas is not None and line is not None
+            else {"sigma_px": None, "half_width_px": None, "half_width_rel": None})
         interval["n"] = len(idx)
         rows.append({"lo_m": band[0], "hi_m": band[1], "label": f"{band[0] * 100:g}-{band[1] * 100:g}cm",
                      "shots": len(idx), "occupancy": float(np.mean(counts > 0)), "cells": counts.tolist(),
@@ -317,11 +339,12 @@ def plan(shots: list[Shot], bands, board: BoardSpec, image_size_px, *, target: f
                      "tilts": _tilts(in_band), "distances_m": [s.distance_m for s in in_band], **interval,
                      "done": (len(idx) >= MIN_SHOTS_PER_BAND and interval["half_width_rel"] is not None
                               and interval["half_width_rel"] <= target)})
-    held = {"coverage": None, "n_corners": 0}
+    held: dict[str, Any] = {"coverage": None, "n_corners": 0}
     if parts is not None:
+        assert cal is not None and sigmas is not None   # shot_sigmas gives all three or none
         ranges = [np.linalg.norm(board.object_points_m(s.ids) @ T[:3, :3].T + T[:3, 3], axis=1)
                   for s, T in zip(shots, cal.T_cam_board)]
-        held = held_out_coverage(parts, ranges, sigmas, distances, member, len(bands))
+        held = held_out_coverage(parts, ranges, sigmas, distances, member, len(bands_m))
     coverage_ok = held["coverage"] is not None and COVERAGE_OK[0] <= held["coverage"] <= COVERAGE_OK[1]
     stop = all(r["done"] for r in rows) and coverage_ok
     spread = {"spread_rel": spread_rel, "dof": dof}
@@ -333,18 +356,19 @@ def plan(shots: list[Shot], bands, board: BoardSpec, image_size_px, *, target: f
                                                 distances_m=distances, line=line, spread_rel=spread_rel)}
 
 
-def _need(row: dict, target: float) -> float:
+def _need(row: dict[str, Any], target: float) -> float:
     """How far a band is from done: its interval over the target, infinite while it cannot be computed."""
     if row["shots"] < MIN_SHOTS_PER_BAND or row["half_width_rel"] is None:
         return math.inf
-    return row["half_width_rel"] / target
+    return float(row["half_width_rel"] / target)
 
 
 AIM_INSIDE = 0.3                # the aimed distance stays this share of the band's width inside its edges
 SPREAD_GUESS = 0.07             # a shot's relative sigma scatter before the shots measure it (54 corners)
 
 
-def _aim(row: dict, distances_m, line, spread_rel: float | None, span_m) -> tuple[float, float]:
+def _aim(row: dict[str, Any], distances_m: np.ndarray, line: Line | None, spread_rel: float | None,
+         span_m: tuple[float, float]) -> tuple[float, float]:
     """(distance, the line's relative uncertainty with a shot there): of candidate distances across
     the band (AIM_INSIDE from its edges), the one whose shot most shrinks `line_uncertainty`."""
     lo, hi = row["lo_m"], row["hi_m"]
@@ -358,8 +382,9 @@ def _aim(row: dict, distances_m, line, spread_rel: float | None, span_m) -> tupl
     return float(candidates[k]), scores[k]
 
 
-def next_pose(rows: list[dict], image_size_px, target: float, distance_now_m: float | None, held: dict,
-              distances_m=(), line=None, spread_rel: float | None = None) -> dict:
+def next_pose(rows: list[dict[str, Any]], image_size_px: Sequence[int], target: float, distance_now_m: float | None,
+              held: dict[str, Any], distances_m: npt.ArrayLike = (), line: Line | None = None,
+              spread_rel: float | None = None) -> dict[str, Any]:
     """The prompt for the next shot (the module doc, item 4): the band with the widest interval
     relative to the target (fewest shots first while some band cannot be judged), there the distance
     that most shrinks the sigma(range) line's uncertainty, the emptiest imager cell and the missing

@@ -23,6 +23,9 @@ an analysis' residuals (the trust figure: an offset the noise model would count 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import Any
+
 import numpy as np
 
 from .board import BoardSpec
@@ -45,7 +48,8 @@ DEFINITION = ("mean position (or residual) of the corners whose dark squares lie
 def colour_sign(ids: np.ndarray, cols: int) -> np.ndarray:
     """(N,) +1 for colour class 0 (i + j even), -1 for class 1."""
     ids = np.asarray(ids, dtype=int)
-    return 1.0 - 2.0 * ((ids % cols + ids // cols) % 2)
+    sign: np.ndarray = 1.0 - 2.0 * ((ids % cols + ids // cols) % 2)
+    return sign
 
 
 def _design(ids: np.ndarray, board: BoardSpec, degree: int) -> np.ndarray:
@@ -77,10 +81,11 @@ def grid_colour_offset(corners_px: np.ndarray, ids: np.ndarray, board: BoardSpec
     keep = residual <= TRIM_SIGMA * (1.4826 * median(residual) + 1e-9)
     if not keep.all() and keep.sum() >= A.shape[1] + n // 4:   # again without the corners far off the fit
         coef, *_ = np.linalg.lstsq(A[keep], corners_px[keep], rcond=None)
-    return coef[-1]
+    offset: np.ndarray = coef[-1]
+    return offset
 
 
-_PINV_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_PINV_CACHE: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}   # by (cols, rows, degree)
 
 
 def _design_and_inverse(ids: np.ndarray, board: BoardSpec, degree: int) -> tuple[np.ndarray, np.ndarray]:
@@ -110,7 +115,8 @@ def remove_colour_offset(corners_px: np.ndarray, ids: np.ndarray,
 
 
 def colour_offset_figure(residual_px: np.ndarray, corner_id: np.ndarray, view_index: np.ndarray,
-                         board: BoardSpec, removed_px: list | None = None) -> dict:
+                         board: BoardSpec,
+                         removed_px: list[tuple[float, float] | None] | None = None) -> dict[str, Any]:
     """The colour-class offset left in an analysis' residuals (the trust figure).
 
     residual_px (N, 2), corner_id (N,), view_index (N,) of every used corner; removed_px: each
@@ -131,7 +137,7 @@ def colour_offset_figure(residual_px: np.ndarray, corner_id: np.ndarray, view_in
     ok = (counts >= 2).all(axis=1)
     means = sums[ok] / counts[ok][:, :, None]
     per_image = list(means[:, 0] - means[:, 1])
-    doc = {"definition": DEFINITION, "offset_px": None, "se_px": None, "variance_share": None,
+    doc: dict[str, Any] = {"definition": DEFINITION, "offset_px": None, "se_px": None, "variance_share": None,
            "n_images": len(per_image), "removed_px": None}
     if per_image:
         offsets = np.array(per_image)
@@ -146,5 +152,5 @@ def colour_offset_figure(residual_px: np.ndarray, corner_id: np.ndarray, view_in
     return doc
 
 
-def _pair(values) -> list[float | None]:
+def _pair(values: Iterable[float]) -> list[float | None]:
     return [round(float(x), 5) if np.isfinite(x) else None for x in values]

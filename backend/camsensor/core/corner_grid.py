@@ -11,6 +11,8 @@ import numpy as np
 
 from .board import BoardSpec
 
+__all__ = ["extend_grid", "grid_square_px", "grids_square_px", "id_grid", "spacing_linf"]
+
 
 def spacing_linf(grid: np.ndarray) -> np.ndarray:
     """(rows, cols) Chebyshev distance from each corner to its nearest grid neighbour
@@ -54,7 +56,7 @@ def extend_grid(grid: np.ndarray, n: int) -> np.ndarray:
     """Add n rings of virtual corners around a (rows, cols, 2) grid, one ring at a time
     by quadratic extrapolation from the outermost three rows/columns (linear with two),
     which follows lens distortion better than one homography for the whole board."""
-    def grow(g):                                   # one new row above and below
+    def grow(g: np.ndarray) -> np.ndarray:                                # one new row above and below
         if len(g) >= 3:
             top, bottom = 3 * g[0] - 3 * g[1] + g[2], 3 * g[-1] - 3 * g[-2] + g[-3]
         else:

@@ -15,10 +15,17 @@ starts 4.3 px away) is restarted from cornerSubPix in a larger window, see `refi
 
 from __future__ import annotations
 
+from typing import Literal, overload
+
 import numpy as np
 
 from .corner_grid import grid_square_px, spacing_linf
 from .opencv import cv2
+
+__all__ = [
+    "BORDER_WINDOW_FRACTION", "CHARUCO_WINDOW_FRACTION", "SADDLE_WINDOW_FRACTION", "bilinear_weights", "refine",
+    "saddle_operator", "saddle_refine", "saddle_refine_windows", "subpix_windows", "window_fit",
+]
 
 
 # Window half-size as a fraction of the image's smallest corner spacing (Chebyshev distance
@@ -66,7 +73,16 @@ def saddle_operator(half: int) -> np.ndarray:
     return _FIT_CACHE[half]
 
 
-def window_fit(image: np.ndarray, points_px: np.ndarray, half: int, derivatives: bool = False):
+@overload
+def window_fit(image: np.ndarray, points_px: np.ndarray, half: int,
+               derivatives: Literal[False] = False) -> np.ndarray: ...
+@overload
+def window_fit(image: np.ndarray, points_px: np.ndarray, half: int,
+               derivatives: Literal[True]) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+def window_fit(image: np.ndarray, points_px: np.ndarray, half: int,
+               derivatives: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(N, 5) coefficients (a, b, c, d, e) of the quadratic fitted (`saddle_operator`) to the
     (2 half + 1)^2 window sampled bilinearly around each point (N, 2); offsets from the point.
     derivatives: also their change per pixel of window shift in u and in v ((N, 5) each), the
@@ -89,7 +105,8 @@ def window_fit(image: np.ndarray, points_px: np.ndarray, half: int, derivatives:
         patch = image[ys, xs].reshape(len(points_px), -1)
     shifted = _product(patch.astype(np.float64), B).reshape(len(points_px), 4, 5)
     if not derivatives:
-        return (bilinear_weights(g)[:, None, :] @ shifted)[:, 0]
+        coef: np.ndarray = (bilinear_weights(g)[:, None, :] @ shifted)[:, 0]
+        return coef
     # the four weights, and their change per pixel of shift in u and in v, in one product
     gx, gy = g[:, :1], g[:, 1:2]
     weights = np.concatenate([bilinear_weights(g), gy - 1, 1 - gy, -gy, gy, gx - 1, -gx, 1 - gx, gx], axis=1)
@@ -103,7 +120,8 @@ def _product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     became 26 ms for 156 corners in a 15x15 window at load 10)."""
     rows = max(1, 250_000 // max(1, b.shape[0] * b.shape[1]))
     if len(a) <= rows:
-        return a @ b
+        ab: np.ndarray = a @ b
+        return ab
     return np.concatenate([a[i:i + rows] @ b for i in range(0, len(a), rows)])
 
 
@@ -112,10 +130,12 @@ def bilinear_weights(g: np.ndarray) -> np.ndarray:
     positions g (N, 2) = (gx, gy): `saddle_operator`'s order."""
     gx, gy = g[:, :1], g[:, 1:2]
     wx, wy = np.concatenate([1 - gx, gx], axis=1), np.concatenate([1 - gy, gy], axis=1)
-    return (wy[:, :, None] * wx[:, None, :]).reshape(-1, 4)
+    weights: np.ndarray = (wy[:, :, None] * wx[:, None, :]).reshape(-1, 4)
+    return weights
 
 
-def saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iterations: int = 10):
+def saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int,
+                  iterations: int = 10) -> tuple[np.ndarray, np.ndarray]:
     """Move each corner to the saddle point of a quadratic fitted to the image around it.
 
     A chessboard corner is a saddle of the intensity surface, and the surface is even
@@ -149,7 +169,8 @@ def saddle_refine(image: np.ndarray, corners_px: np.ndarray, half: int, iteratio
     return p, ok & inside
 
 
-def saddle_refine_windows(image: np.ndarray, corners_px: np.ndarray, halves: np.ndarray):
+def saddle_refine_windows(image: np.ndarray, corners_px: np.ndarray,
+                          halves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """`saddle_refine` with one window half-size per corner (`halves` (N,) ints): one call
     per distinct size (a few per image)."""
     out, ok = corners_px.astype(np.float64).copy(), np.zeros(len(corners_px), bool)
@@ -177,7 +198,7 @@ def subpix_windows(image: np.ndarray, corners_px: np.ndarray, halves: np.ndarray
 
 
 def refine(image: np.ndarray, grid: np.ndarray, fraction: float = SADDLE_WINDOW_FRACTION,
-           room_px: np.ndarray | None = None):
+           room_px: np.ndarray | None = None) -> tuple[np.ndarray, float, np.ndarray] | tuple[None, None, None]:
     """Refine a (rows, cols, 2) grid (NaN = missing) at full resolution.
 
     Each corner gets a saddle-point fit (`saddle_refine`) in a window whose half-size is

@@ -20,6 +20,9 @@ error the image noise explains, not all of it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any, Protocol
+
 import numpy as np
 
 from .board import BoardSpec
@@ -28,8 +31,10 @@ from .corner_refinement import bilinear_weights, saddle_operator, window_fit
 from .detection_format import COVARIANCE_COLUMNS
 from .order_stats import median
 
-__all__ = ["corner_covariances", "corner_noise_gray2", "square_noise_gray2", "widest_consistent_window",
-           "covariance_columns"]
+__all__ = [
+    "corner_covariances", "corner_noise_gray2", "square_noise_gray2", "widest_consistent_window",
+    "covariance_columns",
+]
 
 # The wider window tried, as a fraction of the smallest corner spacing (corner_refinement's is
 # 0.25 for chessboards, 0.2 for ChArUco), and how far beyond the image noise its corners may
@@ -60,7 +65,8 @@ def corner_noise_gray2(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarra
     return square_noise_gray2(image, id_grid(corners_px, ids, board), square_px, light_plain=board.type == "chessboard")
 
 
-def corner_covariances(image: np.ndarray, corners_px: np.ndarray, half, noise_gray2: float) -> np.ndarray:
+def corner_covariances(image: np.ndarray, corners_px: np.ndarray, half: int | np.ndarray,
+                       noise_gray2: float) -> np.ndarray:
     """(N, 3) [var_u, cov_uv, var_v] px^2 of each refined corner (N, 2) for the window half-size
     `half` the refinement used (one, or one per corner: `refine` returns them) and the image noise
     `noise_gray2`.
@@ -90,7 +96,8 @@ def _covariances(J: np.ndarray, corners_px: np.ndarray, half: int, noise_gray2: 
 
 
 def widest_consistent_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarray, board: BoardSpec,
-                             half: int, cov_px2: np.ndarray, noise_gray2: float):
+                             half: int, cov_px2: np.ndarray,
+                             noise_gray2: float) -> tuple[np.ndarray, np.ndarray, int]:
     """(corners, covariances, half) in the widest window whose corners agree with the narrower
     ones within the image noise.
 
@@ -210,7 +217,16 @@ def square_noise_gray2(image: np.ndarray, grid: np.ndarray, square_px: float, li
     return 0.5 * (median(dark) + median(light))
 
 
-def covariance_columns(detections) -> dict:
+class _WithCovariances(Protocol):
+    """What covariance_columns reads of a detection (detection.Detection)."""
+
+    @property
+    def corner_cov_px2(self) -> np.ndarray | None: ...
+    @property
+    def n_corners(self) -> int: ...
+
+
+def covariance_columns(detections: Sequence[_WithCovariances]) -> dict[str, Any]:
     """{"cov_uu_px2", "cov_uv_px2", "cov_vv_px2": [per corner]} over the detections' corners in
     order (an analysis' corner columns), None for corners without one; {} when none has any."""
     if not any(d.corner_cov_px2 is not None for d in detections):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 
@@ -17,7 +18,8 @@ MIN_GIVEN_CORNERS = 4
 MAX_SIDE_PX = 1_000_000   # a corners file's image side: far beyond any sensor, well inside float range
 
 
-def detections_from_corners_json(doc: dict) -> tuple[BoardSpec, tuple[int, int], list[tuple[str, str | None, Detection]]]:
+def detections_from_corners_json(
+        doc: dict[str, Any]) -> tuple[BoardSpec, tuple[int, int], list[tuple[str, str | None, Detection]]]:
     """Read the pre-detected corner file.
 
     Schema: {"image_size_px": [w, h],
@@ -96,7 +98,7 @@ _PAIR_TYPES = {list, tuple}
 _NUMBER_TYPES = {float, int}
 
 
-def _corner_array(value, where) -> np.ndarray:
+def _corner_array(value: object, where: str) -> np.ndarray:
     if not isinstance(value, list):
         raise ValueError(f"{where}: corners_px must be a list of [u, v] pixel pairs")
     # fast path: a list of pairs of plain floats / ints (what json.loads gives), checked with one
@@ -124,7 +126,7 @@ def _corner_array(value, where) -> np.ndarray:
     return arr
 
 
-def _id_array(value, where, board) -> np.ndarray:
+def _id_array(value: object, where: str, board: BoardSpec) -> np.ndarray:
     if not isinstance(value, list) or not (set(map(type, value)) <= {int} or all(
             isinstance(i, int) and not isinstance(i, bool) for i in value)):
         raise ValueError(f"{where}: ids must be a list of whole numbers")

@@ -16,8 +16,21 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from .camera import Camera
+
+__all__ = [
+    "band_cm", "board_metrics", "board_pose", "camera_matrix", "count", "coverage_bars", "coverage_report",
+    "edge_share", "estimate_focal_px", "homography", "mean_corner_range_m", "median_corner_range_m", "occupancy",
+    "outer_quad", "outside_tag", "range_clusters", "span_m", "split_by_edges", "suggestions", "tag_limits_m",
+    "thin_thirds",
+]
 
 # ROS camera_calibration's ranges: a bar is full when the images span this much of each parameter.
 BAR_SPAN = {"x": 0.7, "y": 0.7, "size": 0.4, "skew": 0.5}
@@ -38,7 +51,8 @@ def outer_quad(corners: np.ndarray, ids: np.ndarray, cols: int) -> np.ndarray:
                      corners[np.argmax(r + c)], corners[np.argmax(r - c)]])
 
 
-def board_metrics(corners_px, ids, cols: int, image_size_px) -> dict:
+def board_metrics(corners_px: npt.ArrayLike, ids: npt.ArrayLike, cols: int,
+                  image_size_px: Sequence[int]) -> dict[str, Any]:
     """ROS camera_calibration's parameters of one view, each in 0..1: x and y (board centre across
     and down the image, allowing for its size), size (sqrt of its area over the image's) and skew
     (how far the top-left corner's angle is from 90 degrees, doubled, capped at 1)."""
@@ -60,7 +74,7 @@ def board_metrics(corners_px, ids, cols: int, image_size_px) -> dict:
     return {"x": px, "y": py, "size": size, "skew": skew}
 
 
-def coverage_bars(metrics: list[dict]) -> dict:
+def coverage_bars(metrics: list[dict[str, Any]]) -> dict[str, Any]:
     """{param: {"lo", "hi", "fill"}}: the span of each parameter over the views and how full its bar
     is (span / BAR_SPAN, capped at 1; like ROS, size counts from 0 so only big boards fill it)."""
     out = {}
@@ -75,7 +89,7 @@ def coverage_bars(metrics: list[dict]) -> dict:
     return out
 
 
-def occupancy(points_px: np.ndarray, image_size_px, nx: int = 12, ny: int = 9) -> dict:
+def occupancy(points_px: np.ndarray, image_size_px: Sequence[int], nx: int = 12, ny: int = 9) -> dict[str, Any]:
     """Corner counts in an nx x ny grid over the imager: {"nx", "ny", "counts": [row][col], "n"}."""
     w, h = image_size_px
     pts = np.asarray(points_px, float).reshape(-1, 2)
@@ -94,7 +108,7 @@ def homography(board_xy: np.ndarray, image_xy: np.ndarray) -> np.ndarray | None:
     if len(board_xy) < 4:
         return None
 
-    def norm(p):
+    def norm(p: np.ndarray) -> np.ndarray:
         m = p.mean(axis=0)
         s = math.sqrt(2) / max(np.sqrt(((p - m) ** 2).sum(axis=1)).mean(), 1e-12)
         return np.array([[s, 0, -s * m[0]], [0, s, -s * m[1]], [0, 0, 1]])
@@ -113,7 +127,8 @@ def homography(board_xy: np.ndarray, image_xy: np.ndarray) -> np.ndarray | None:
         return None
     hn = vt[-1].reshape(3, 3)
     H = np.linalg.inv(tb) @ hn @ ta
-    return H / np.linalg.norm(H)
+    H_unit: np.ndarray = H / np.linalg.norm(H)
+    return H_unit
 
 
 def _focal_one(H: np.ndarray, shift: np.ndarray, scale: float, w: int) -> float | None:
@@ -131,7 +146,7 @@ def _focal_one(H: np.ndarray, shift: np.ndarray, scale: float, w: int) -> float 
     return f if 0.2 * w < f < 20 * w else None
 
 
-def estimate_focal_px(homographies: list[np.ndarray], image_size_px) -> float | None:
+def estimate_focal_px(homographies: list[np.ndarray], image_size_px: Sequence[int]) -> float | None:
     """f (px) from Zhang's constraints h1' w h2 = 0 and h1' w h1 = h2' w h2 with w = diag(1/f², 1/f², 1)
     (principal point at the centre, square pixels): the median of the views' own estimates (one view
     with a distant or nearly frontal board is unreliable; the median is not pulled by it). None when
@@ -172,20 +187,20 @@ def median_corner_range_m(T: np.ndarray, board_pts_m: np.ndarray) -> float:
     return float(np.median(np.linalg.norm(cam, axis=1)))
 
 
-def tag_limits_m(band_m) -> tuple[float, float]:
+def tag_limits_m(band_m: Sequence[float]) -> tuple[float, float]:
     """The distances (m) an image of a session tagged band_m = (lo, hi) may lie at (TAG_MARGIN)."""
     lo, hi = band_m
     return lo * (1 - TAG_MARGIN), hi * (1 + TAG_MARGIN)
 
 
-def outside_tag(distance_m, band_m) -> np.ndarray:
+def outside_tag(distance_m: npt.ArrayLike, band_m: Sequence[float]) -> np.ndarray:
     """Which of the board distances (m) do not fit the range tag band_m = (lo, hi) in m."""
     lo, hi = tag_limits_m(band_m)
     d = np.asarray(distance_m, dtype=float)
     return (d < lo) | (d > hi)
 
 
-def _calibrated_pose(camera, board_pts_m: np.ndarray, px: np.ndarray) -> np.ndarray | None:
+def _calibrated_pose(camera: Camera, board_pts_m: np.ndarray, px: np.ndarray) -> np.ndarray | None:
     """The board pose from corners undistorted with the calibrated camera (a Camera)."""
     from .projection_uncertainty import unproject
 
@@ -203,7 +218,8 @@ def camera_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
 
 # --- ranges ------------------------------------------------------------------------------
 
-def range_clusters(distances_m: list[float], min_gap_m: float = 0.1, spacing_factor: float = 2.5) -> list[dict]:
+def range_clusters(distances_m: list[float], min_gap_m: float = 0.1,
+                   spacing_factor: float = 2.5) -> list[dict[str, Any]]:
     """Images grouped where the sorted distances jump by more than max(min_gap_m, spacing_factor x the
     mean spacing (max - min) / (n - 1)): [{"lo_m", "hi_m", "indices": [...]}] in increasing distance.
     Evenly spread distances give one group (then split at chosen edges, `split_by_edges`)."""
@@ -223,7 +239,7 @@ def range_clusters(distances_m: list[float], min_gap_m: float = 0.1, spacing_fac
     return [{"lo_m": float(d[g].min()), "hi_m": float(d[g].max()), "indices": sorted(g)} for g in groups]
 
 
-def split_by_edges(distances_m: list[float], edges_m: list[float]) -> list[dict]:
+def split_by_edges(distances_m: list[float], edges_m: list[float]) -> list[dict[str, Any]]:
     """Images binned by the given edges (metres, increasing); images outside go to the end bins."""
     d = np.asarray(distances_m, float)
     edges = sorted(float(e) for e in edges_m)
@@ -258,7 +274,7 @@ def span_m(lo_m: float, hi_m: float) -> str:
     return f"{lo} m" if lo == hi else f"{lo}-{hi} m"
 
 
-def thin_thirds(occ: dict) -> list[str]:
+def thin_thirds(occ: dict[str, Any]) -> list[str]:
     """The thirds of the imager (left/middle/right, top/middle/bottom) holding fewer than THIN_CELL
     x their fair share of the corners."""
     counts = np.asarray(occ["counts"], float)
@@ -276,7 +292,7 @@ def thin_thirds(occ: dict) -> list[str]:
     return out
 
 
-def edge_share(occ: dict) -> float:
+def edge_share(occ: dict[str, Any]) -> float:
     """The fraction of the corners in the outer ring of occupancy cells (where distortion is largest)."""
     counts = np.asarray(occ["counts"], float)
     total = counts.sum()
@@ -289,7 +305,7 @@ def edge_share(occ: dict) -> float:
 EDGE_SHARE_MIN = 0.5   # x the ring's share of the cells: below it the image edges are thin
 
 
-def suggestions(where: str, bars: dict, occ: dict, n_images: int) -> list[str]:
+def suggestions(where: str, bars: dict[str, Any], occ: dict[str, Any], n_images: int) -> list[str]:
     """Plain sentences for one session (`where`, e.g. "at 90-120 cm"): what to shoot next."""
     out = []
     ny, nx = np.asarray(occ["counts"]).shape
@@ -312,11 +328,11 @@ def suggestions(where: str, bars: dict, occ: dict, n_images: int) -> list[str]:
 
 # --- one call for the API ------------------------------------------------------------------
 
-def _where(range_cm) -> str:
+def _where(range_cm: Sequence[float] | None) -> str:
     return f"at {range_cm[0]:g}-{range_cm[1]:g} cm" if range_cm else "in this session"
 
 
-def coverage_report(items: list[dict], camera: dict | None) -> dict:
+def coverage_report(items: list[dict[str, Any]], camera: dict[str, Any] | None) -> dict[str, Any]:
     """Coverage of a project's detected images, per session.
 
     items: [{"session": {id, label, range_cm, board}, "image_id", "name", "size_px", "detection"}]
@@ -326,7 +342,7 @@ def coverage_report(items: list[dict], camera: dict | None) -> dict:
     and that pinhole camera (distortion ignored: a few percent)."""
     from .board import BoardSpec
 
-    sessions: dict[int, dict] = {}
+    sessions: dict[int, dict[str, Any]] = {}
     views = []
     for it in items:
         s = it["session"]
@@ -373,7 +389,7 @@ def coverage_report(items: list[dict], camera: dict | None) -> dict:
     else:
         for row, H, pts, size, px in views:
             same_camera = calibrated is not None and tuple(calibrated.image_size_px) == size
-            T = _calibrated_pose(calibrated, pts, px) if same_camera else None
+            T = _calibrated_pose(calibrated, pts, px) if same_camera and calibrated is not None else None
             row["distance_m"] = median_corner_range_m(T if T is not None else board_pose(H, K), pts)
     out = []
     for entry in sessions.values():

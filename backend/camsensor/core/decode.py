@@ -38,7 +38,7 @@ def limits() -> image_probe.Limits:
     return _limits
 
 
-def image_size_px(data) -> tuple[int, int] | None:
+def image_size_px(data: object) -> tuple[int, int] | None:
     """(w, h) from the header, None if it cannot be read."""
     return image_probe.size_px(data) if isinstance(data, (bytes, bytearray, memoryview)) else None
 

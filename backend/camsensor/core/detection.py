@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numpy as np
 
@@ -31,7 +32,7 @@ from camsensor.core.decode import MAX_PIXELS, decode_image, image_size_px, to_gr
 
 from .board_border import measured_other_size, padded_for_search, partial_chessboard, refine_near_border, visible_grid
 from .charuco import find_charuco
-from .chessboard_search import NotFound, locate_grids
+from .chessboard_search import Found, NotFound, locate_grids
 from .colour_offset import remove_colour_offset
 from .corner_grid import id_grid
 from .corner_uncertainty import corner_covariances, corner_noise_gray2, widest_consistent_window
@@ -39,8 +40,8 @@ from .grid_checks import MAX_IRREGULARITY, chessboard_grid_problem, irregularity
 from .opencv import cv2
 
 __all__ = [
-    "Detection", "decode_image", "to_gray8", "detect", "detect_bytes",
-    "MAX_PIXELS", "LARGE_IMAGE_PX", "FIND_IMAGE_PX", "METHODS",
+    "Detection", "decode_image", "to_gray8", "detect", "detect_bytes", "MAX_PIXELS", "LARGE_IMAGE_PX",
+    "FIND_IMAGE_PX", "METHODS", "duplicate_detection",
 ]
 
 LARGE_IMAGE_PX = 2_500_000     # above this, find the board on a reduced image
@@ -68,7 +69,7 @@ class Detection:
     # None when not estimated (given corners, no measurable noise)
     corner_cov_px2: np.ndarray | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.corners_px = np.asarray(self.corners_px, dtype=np.float64).reshape(-1, 2)
         self.ids = np.asarray(self.ids, dtype=int).reshape(-1)
         if self.board_seen is not None:
@@ -84,7 +85,7 @@ class Detection:
     def n_corners(self) -> int:
         return int(self.ids.size)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "found": bool(self.found),
@@ -102,7 +103,7 @@ class Detection:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Detection":
+    def from_dict(cls, d: dict[str, Any]) -> Detection:
         if not isinstance(d, dict) or "found" not in d:
             raise ValueError("a cached detection must be an object with at least 'found'")
         corners = np.asarray(d.get("corners_px") or [], dtype=np.float64).reshape(-1, 2)
@@ -120,7 +121,8 @@ class Detection:
                    None if cov is None else np.asarray(cov, dtype=np.float64).reshape(-1, 3))
 
 
-def _found(image, name, size, board, refined, detector) -> Detection:
+def _found(image: np.ndarray, name: str, size: tuple[int, int], board: BoardSpec, refined: Found,
+           detector: str) -> Detection:
     """The Detection of refined corners (corners, ids, square_px, window half-sizes), with the
     colour-class offset removed (colour_offset.py), each corner's covariance and the widest window
     the noise allows (corner_uncertainty.py)."""
@@ -135,7 +137,8 @@ def _found(image, name, size, board, refined, detector) -> Detection:
                      colour_offset_px=colour_offset_px, corner_cov_px2=cov_px2)
 
 
-def _failed(name, reason, size=None, detector=None, board_seen=None) -> Detection:
+def _failed(name: str, reason: str, size: tuple[int, int] | None = None, detector: str | None = None,
+            board_seen: tuple[int, int] | None = None) -> Detection:
     return Detection(name, False, reason, size, detector=detector, board_seen=board_seen)
 
 
@@ -283,7 +286,8 @@ def detect(image: np.ndarray, board: BoardSpec, name: str = "", method: str = "a
     return _detect_chessboard(image, search, scale, board, name, size, method)
 
 
-def _detect_chessboard(image, search, scale, board, name, size, method) -> Detection:
+def _detect_chessboard(image: np.ndarray, search: np.ndarray, scale: float, board: BoardSpec, name: str,
+                       size: tuple[int, int], method: str) -> Detection:
     """Each of `method`'s detectors on the image, then on a copy padded with the board's light
     colour (outer squares cut by the image border close again), then the partial-board search:
     the first grid that refines and passes the checks on its refined corners wins. A grid that
@@ -291,7 +295,8 @@ def _detect_chessboard(image, search, scale, board, name, size, method) -> Detec
     than a pixel off on a board whose outer squares touch the border, while the board is fine);
     only a measured larger board does, and the reason then names its size."""
     tried = _Tried(board)
-    padded, offset, visible = None, 0.0, None
+    padded: np.ndarray | None = None
+    offset, visible = 0.0, None
     for stage in ("image", "padded"):
         if stage == "padded":
             padded, offset = padded_for_search(search, scale)
@@ -301,30 +306,34 @@ def _detect_chessboard(image, search, scale, board, name, size, method) -> Detec
                 visible = visible_grid(padded, scale, offset)
                 if measured_other_size(image, visible, board) is not None:
                     break
-        for detector, grid in locate_grids(search if stage == "image" else padded, scale, board, method):
+        # padded is set for the "padded" stage
+        for detector, grid in locate_grids(search if stage == "image" else cast(np.ndarray, padded), scale, board,
+                                           method):
             found = _checked(image, grid - offset, board)
             if not isinstance(found, str):
                 return _found(image, name, size, board, found, detector)
             tried.failed(detector, stage, found)
             if tried.board_seen:                     # the pattern goes on beyond the grid: wrong size
                 return _failed(name, tried.reason(), size, board_seen=tried.board_seen)
+    assert padded is not None   # the "padded" stage ran
     if visible is None:
         visible = visible_grid(padded, scale, offset)
-    found = partial_chessboard(image, visible, padded, board)
-    if isinstance(found, NotFound):
-        return _failed(name, tried.reason(found.reason, found.board_seen), size, board_seen=found.board_seen)
-    return _found(image, name, size, board, found, "sb-partial")
+    partial = partial_chessboard(image, visible, padded, board)
+    if isinstance(partial, NotFound):
+        return _failed(name, tried.reason(partial.reason, partial.board_seen), size, board_seen=partial.board_seen)
+    return _found(image, name, size, board, partial, "sb-partial")
 
 
-def _checked(image, grid, board):
+def _checked(image: np.ndarray, grid: np.ndarray, board: BoardSpec) -> Found | str:
     """Refine a located grid (rows, cols, 2) and check it on its refined corners: (corners,
     ids, square_px, window half-sizes px), or what is wrong with it (a phrase; "larger AxB" for
     a board that continues beyond the grid)."""
     # corners too close to the border for a refinement window are left out (the detection is
     # then partial, like a ChArUco one): a window cut by the border biases the fit
-    corners, ids, square_px, half = refine_near_border(image, grid.reshape(-1, 2), np.arange(board.n_corners), board)
-    if corners is None:
+    found = refine_near_border(image, grid.reshape(-1, 2), np.arange(board.n_corners), board)
+    if found[0] is None:
         return "its corners could not be refined"
+    corners, ids, square_px, half = found
     refined = id_grid(corners, ids, board)
     irregular = irregularity(refined)
     if irregular > MAX_IRREGULARITY:
@@ -341,11 +350,14 @@ class _Tried:
     """What the chessboard search tried and why each grid failed, for the reason of a board not found."""
 
     def __init__(self, board: BoardSpec):
-        self.board, self.failures, self.board_seen = board, [], None
+        self.board = board
+        self.failures: list[str] = []
+        self.board_seen: tuple[int, int] | None = None
 
     def failed(self, detector: str, stage: str, problem: str) -> None:
         if problem.startswith("larger "):
-            self.board_seen = tuple(int(v) for v in problem.split()[1].split("x"))
+            # "larger AxB": (cols, rows)
+            self.board_seen = cast("tuple[int, int]", tuple(int(v) for v in problem.split()[1].split("x")))
         where = " on a padded copy" if stage == "padded" else ""
         self.failures.append(f"{problem} ({detector} detector{where})")
 

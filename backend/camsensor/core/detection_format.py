@@ -2,6 +2,8 @@
 detector's version (the store keys its cached detections by it) and the names of the
 per-corner covariance columns of an analysis result."""
 
+__all__ = ["COVARIANCE_COLUMNS", "DETECTOR_VERSION"]
+
 # Bumped when the corners a detection gives change, so that the store finds an older detector's
 # again instead of reusing them: 2 = grid checks on refined corners, colour-offset removal,
 # per-corner covariances.

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import re
 
+__all__ = ["PHRASES", "failure_kind", "failure_phrase", "failure_text"]
+
 PHRASES = {
     "unreadable": "not a readable image",
     "too_large": "file too large",

@@ -6,14 +6,19 @@ canonical ordering, see `detection.detect`).
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 
+from .board import BoardSpec
 from .corner_grid import extend_grid
 from .corner_refinement import SADDLE_WINDOW_FRACTION, refine, saddle_refine
 from .opencv import cv2
 from .order_stats import median
+
+__all__ = [
+    "MAX_IRREGULARITY", "canonical_grid", "chessboard_grid_problem", "grid_extension", "irregularity",
+    "measured_board_size", "pattern_beyond", "sample_mean",
+]
 
 MAX_IRREGULARITY = 0.3         # see irregularity
 
@@ -47,7 +52,7 @@ def sample_mean(image: np.ndarray, points_px: np.ndarray, radius_px: float) -> n
     safe = np.where(inside[..., None], pts, 0.0).astype(np.float32)
     vals = cv2.remap(image, safe[..., 0], safe[..., 1], cv2.INTER_LINEAR).astype(np.float64)
     with np.errstate(invalid="ignore"):
-        out = np.where(inside, vals, 0.0).sum(axis=1) / inside.sum(axis=1)
+        out: np.ndarray = np.where(inside, vals, 0.0).sum(axis=1) / inside.sum(axis=1)
     out[~inside[:, 4]] = np.nan                      # offset 4 is the centre
     return out
 
@@ -76,13 +81,14 @@ def canonical_grid(image: np.ndarray, grid: np.ndarray, square_px: float) -> np.
         t = grid.transpose(1, 0, 2)                          # 90-degree turns keep handedness
         candidates += [t[:, ::-1], t[::-1, :]]
     # Symmetric board: rows closest to running left-to-right in the image.
-    def row_angle(g):
+    def row_angle(g: np.ndarray) -> float:
         v = g[:, -1].mean(axis=0) - g[:, 0].mean(axis=0)
         return abs(math.atan2(v[1], v[0]))
     return np.ascontiguousarray(min(candidates, key=row_angle))
 
 
-def chessboard_grid_problem(image: np.ndarray, grid: np.ndarray, square_px: float) -> tuple[str | None, tuple | None]:
+def chessboard_grid_problem(image: np.ndarray, grid: np.ndarray,
+                            square_px: float) -> tuple[str | None, tuple[int, int] | None]:
     """(what is wrong with a grid (rows, cols, 2) of refined corners as a whole chessboard's inner
     corners, or None; (extra cols, extra rows) when the checker pattern continues beyond it).
 
@@ -162,7 +168,7 @@ def _contrast_under(image: np.ndarray, grid: np.ndarray) -> float:
     return float(part[hi]) - float(part[lo])
 
 
-def grid_extension(image: np.ndarray, grid: np.ndarray, square_px: float, sides=None,
+def grid_extension(image: np.ndarray, grid: np.ndarray, square_px: float, sides: list[str] | None = None,
                    max_extra: int = 200) -> tuple[int, int] | None:
     """If the grid (refined corners; `square_px`: its grid_square_px) is part of a larger
     chessboard, (extra cols, extra rows): how far the checker pattern continues; else None.
@@ -201,7 +207,8 @@ def pattern_beyond(image: np.ndarray, grid: np.ndarray, square_px: float) -> dic
     rings = {side: _rings_of(ext, side) for side in _SIDES}
     values = sample_mean(image, np.concatenate([np.concatenate(rings[side]) for side in _SIDES]),
                          RING_SAMPLE_RADIUS * square_px)
-    out, offset = {}, 0
+    out: dict[str, bool | None] = {}
+    offset = 0
     for side in _SIDES:
         n = len(rings[side][0])
         ring1, ring2 = values[offset:offset + n], values[offset + n:offset + 2 * n]
@@ -213,7 +220,7 @@ def pattern_beyond(image: np.ndarray, grid: np.ndarray, square_px: float) -> dic
     return out
 
 
-def measured_board_size(image: np.ndarray, grid: np.ndarray, board) -> tuple[int, int] | None:
+def measured_board_size(image: np.ndarray, grid: np.ndarray, board: BoardSpec) -> tuple[int, int] | None:
     """(cols, rows) inner corners of the whole checker pattern around a grid (rows, cols, 2) of
     real corners that is larger than `board` (e.g. findChessboardCornersSB(CALIB_CB_LARGER)'s),
     in the orientation that matches the board's (cols >= rows when board.cols >= board.rows); None
@@ -222,9 +229,10 @@ def measured_board_size(image: np.ndarray, grid: np.ndarray, board) -> tuple[int
     grid = grid.copy()
     inside = (grid[..., 0] >= 2) & (grid[..., 0] <= w - 3) & (grid[..., 1] >= 2) & (grid[..., 1] <= h - 3)
     grid[~inside] = np.nan
-    corners, square_px, _ = refine(image, grid)
-    if corners is None:
+    result = refine(image, grid)
+    if result[0] is None:
         return None
+    corners, square_px, _ = result
     refined = np.full_like(grid, np.nan)
     refined.reshape(-1, 2)[inside.ravel()] = corners
     if irregularity(refined) > MAX_IRREGULARITY:

@@ -30,11 +30,22 @@ check that the pixel data is all there (the PNG stream inflated in 1 MB pieces, 
 
 from __future__ import annotations
 
+import mmap
 import re
 import struct
 import zlib
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "ByteData", "CONTENT_TYPES", "Damaged", "EXTENSIONS", "ImageInfo", "KINDS", "Limits", "MAX_JPEG_SCANS",
+    "NOT_AN_IMAGE", "SNIFF_BYTES", "limit_mb", "mb_text", "probe", "refusal", "size_px", "sniff", "verify",
+]
+
+# what the readers take: a bytes-like buffer (an mmap the caller opened too)
+ByteData = bytes | bytearray | memoryview | mmap.mmap
 
 MB = 1024 * 1024
 KINDS = ("png", "jpeg", "tiff", "bmp", "pnm")
@@ -98,7 +109,7 @@ class Limits:
     name_settings: bool = False
 
 
-def sniff(head) -> str | None:
+def sniff(head: ByteData) -> str | None:
     """'png' | 'jpeg' | 'tiff' | 'bmp' | 'pnm' | 'zip' from the first bytes, None for anything else."""
     head = bytes(head[:SNIFF_BYTES])
     if head.startswith(b"\x89PNG\r\n\x1a\n"):
@@ -116,17 +127,17 @@ def sniff(head) -> str | None:
     return None
 
 
-def probe(data) -> ImageInfo:
+def probe(data: ByteData) -> ImageInfo:
     """The header and the decode-cost facts of an image file; `Damaged` with the user's reason."""
     return _parse(data, full=False)
 
 
-def verify(data) -> ImageInfo:
+def verify(data: ByteData) -> ImageInfo:
     """`probe`, and the pixel data checked to be all there (the upload's check, before storing)."""
     return _parse(data, full=True)
 
 
-def size_px(data) -> tuple[int, int] | None:
+def size_px(data: ByteData) -> tuple[int, int] | None:
     """(width, height) from the header, or None if it cannot be read."""
     try:
         info = probe(data)
@@ -170,7 +181,7 @@ def limit_mb(limit_bytes: int) -> str:
 
 # --- reading -------------------------------------------------------------------------------
 
-def _parse(data, full: bool) -> ImageInfo:
+def _parse(data: ByteData, full: bool) -> ImageInfo:
     kind = sniff(data)
     if kind is None or kind == "zip":
         raise Damaged(NOT_AN_IMAGE)
@@ -181,7 +192,7 @@ def _parse(data, full: bool) -> ImageInfo:
                       "re-export it)") from None
 
 
-def _unpack(fmt: str, data, offset: int) -> tuple:
+def _unpack(fmt: str, data: memoryview, offset: int) -> tuple[Any, ...]:
     if offset < 0:
         raise _Truncated
     try:
@@ -191,7 +202,7 @@ def _unpack(fmt: str, data, offset: int) -> tuple:
 
 
 @contextmanager
-def _header(kind: str):
+def _header(kind: str) -> Iterator[None]:
     """Inside it, a file cut short is one whose size cannot be read."""
     try:
         yield
@@ -208,7 +219,7 @@ _ADAM7 = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4), 
 _PNG_DAMAGED = "damaged PNG file ({})"
 
 
-def _png_chunks(data, at: int = 8):
+def _png_chunks(data: memoryview, at: int = 8) -> Iterator[tuple[int, int, bytes]]:
     """(offset of the payload, length, type) of each chunk, checked to be a chunk header."""
     for _ in range(MAX_PNG_CHUNKS):
         length, kind = _unpack(">I4s", data, at)
@@ -221,7 +232,7 @@ def _png_chunks(data, at: int = 8):
     raise Damaged(_PNG_DAMAGED.format(f"more than {MAX_PNG_CHUNKS} chunks"))
 
 
-def _png(data, full: bool) -> ImageInfo:
+def _png(data: memoryview, full: bool) -> ImageInfo:
     with _header("PNG"):
         length, kind = _unpack(">I4s", data, 8)
         if kind != b"IHDR" or length != 13:
@@ -264,13 +275,13 @@ def _png_raw_bytes(w: int, h: int, bits_per_pixel: int, interlaced: bool) -> tup
     return total, None
 
 
-def _png_pixels(data, w: int, h: int, bits_per_pixel: int, interlaced: bool) -> None:
+def _png_pixels(data: memoryview, w: int, h: int, bits_per_pixel: int, interlaced: bool) -> None:
     """Every chunk's CRC, IEND present, and the IDAT stream inflated (in 1 MB pieces, never kept) to
     exactly the rows the header promises, with valid row filters."""
     expected, row = _png_raw_bytes(w, h, bits_per_pixel, interlaced)
     inflate, produced, seen_idat = zlib.decompressobj(), 0, False
 
-    def feed(piece) -> None:
+    def feed(piece: bytes | memoryview) -> None:
         nonlocal produced
         while True:
             out = inflate.decompress(piece, PIECE_BYTES)
@@ -313,7 +324,7 @@ _JPEG_NEXT_MARKER = re.compile(rb"\xff+[^\x00\xd0-\xd7\xff]")
 _JPEG_DAMAGED = "damaged JPEG file ({})"
 
 
-def _jpeg(data, full: bool) -> ImageInfo:
+def _jpeg(data: memoryview, full: bool) -> ImageInfo:
     at, info, markers = 2, None, 0
     try:
         while True:                                     # segments up to the first scan
@@ -359,7 +370,7 @@ def _jpeg(data, full: bool) -> ImageInfo:
     return ImageInfo("jpeg", w, h, channels, depth, what, n_scans=n_scans)
 
 
-def _jpeg_scans(data, at: int, markers: int) -> int:
+def _jpeg_scans(data: memoryview, at: int, markers: int) -> int:
     """Scans from the first one at `at` to the end-of-image marker (counting stops past the limit)."""
     scans = 0
     while True:
@@ -389,9 +400,10 @@ _TIFF_TYPES = {1: "B", 3: "H", 4: "I", 16: "Q"}
 _TIFF_DAMAGED = "damaged TIFF file ({})"
 
 
-def _tiff(data, full: bool) -> ImageInfo:
+def _tiff(data: memoryview, full: bool) -> ImageInfo:
     with _header("TIFF"):
-        order = "<" if data[:2] == b"II" else ">"
+        # a memoryview equals the bytes it holds (the stubs see no overlap)
+        order = "<" if data[:2] == b"II" else ">"   # type: ignore[comparison-overlap]
         (magic, ifd) = _unpack(order + "HI", data, 2)
         (n_entries,) = _unpack(order + "H", data, ifd)
         tags = {}
@@ -444,7 +456,7 @@ def _tiff(data, full: bool) -> ImageInfo:
 _BMP_DAMAGED = "damaged BMP file ({})"
 
 
-def _bmp(data, full: bool) -> ImageInfo:
+def _bmp(data: memoryview, full: bool) -> ImageInfo:
     with _header("BMP"):
         pixels_at, dib = _unpack("<II", data, 10)
         if dib == 12:                                    # OS/2 1.x BITMAPCOREHEADER: 16-bit sizes
@@ -481,7 +493,7 @@ def _bmp(data, full: bool) -> ImageInfo:
     return info
 
 
-def _colour_palette(data, at: int, colours_used: int, bpp: int) -> bool:
+def _colour_palette(data: memoryview, at: int, colours_used: int, bpp: int) -> bool:
     n = colours_used if 0 < colours_used <= 1 << bpp else 1 << bpp
     palette = bytes(data[at:at + 4 * n])
     return palette[0::4] != palette[1::4] or palette[1::4] != palette[2::4]
@@ -496,7 +508,7 @@ _PNM_HEADER = re.compile(rb"P([2356])" + (_PNM_SEP + rb"(\d{1,9})") * 3 + rb"\s"
 _PNM_NUMBER = re.compile(rb"\d+")
 
 
-def _pnm(data, full: bool) -> ImageInfo:
+def _pnm(data: memoryview, full: bool) -> ImageInfo:
     header = _PNM_HEADER.match(data[:MAX_PNM_HEADER_BYTES])
     if header is None:
         raise Damaged("damaged PGM/PPM file (its header gives no width, height and maximum value"
