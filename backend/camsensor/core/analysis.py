@@ -8,16 +8,18 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Protocol, cast
 
 import numpy as np
+import numpy.typing as npt
 from .special import gammaincinv   # chi2.ppf(q, dof) = 2 gammaincinv(dof / 2, q), as scipy.stats
                                       # computes it; not scipy.stats: its import costs seconds
 
 from .board import BoardSpec
 from .board_size import check_board_size, check_plausible_camera
-from .calibration import View, calibrate
+from .calibration import CalibrationResult, Initial, View, calibrate
 from .colour_offset import colour_offset_figure
 from .corner_uncertainty import covariance_columns
 from .detection import Detection
@@ -29,14 +31,17 @@ from .image_bootstrap import GROUP_CI95_KIND, ImageSums, resample_counts, studen
 from .groups import (Group, bin_edges_m, measured_groups, parse_range_tag, tag_groups,
                      validate_range_m)
 from .options import AnalysisOptions
-from .range_model import GroupSigma, fit_range_model
-from .residuals import compute_residuals, flag_outliers_by_range
+from .range_model import GroupSigma, RangeModel, fit_range_model
+from .residuals import CornerResiduals, compute_residuals, flag_outliers_by_range
 from .sensor_model import build_sensor_model
 from .trust import trust_analysis
 from .validation import METHOD as VALIDATION_METHOD
 from .validation import cross_validate
 
-__all__ = ["SessionInput", "ImageInput", "AnalysisOptions", "run_analysis", "parse_range_tag"]
+__all__ = [
+    "SessionInput", "ImageInput", "AnalysisOptions", "run_analysis", "parse_range_tag", "Executor",
+    "FOLD_STEP_TOL_STD", "NoiseFit", "Pending", "group_and_fit", "range_groups",
+]
 
 MIN_IMAGES = 3
 FOLD_STEP_TOL_STD = (0.05, 0.3)   # the cross-validation folds' convergence: calibrate(step_tol_std=...)
@@ -45,12 +50,24 @@ RESULT_SCHEMA = "camsensor.analysis/1"
 Progress = Callable[[str, float], None]
 
 
+class Pending(Protocol):
+    """A submitted call: its result() waits for it."""
+
+    def result(self) -> Any: ...
+
+
+class Executor(Protocol):
+    """What run_analysis submits the cross-validation to (concurrent.futures' executors, the CLI's fork)."""
+
+    def submit(self, fn: Callable[[], Any], /) -> Pending: ...
+
+
 @dataclass
 class SessionInput:
     label: str
     range_m: tuple[float, float] | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.range_m is not None:
             self.range_m = validate_range_m(self.range_m, f"of session {self.label}")
 
@@ -64,8 +81,9 @@ class ImageInput:
 
 def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[ImageInput],
                  options: AnalysisOptions | None = None, progress: Progress | None = None,
-                 inputs: dict | None = None, plot_data: bool = True, executor=None,
-                 pixels: Callable[[str], np.ndarray] | None = None, calibration=None) -> dict:
+                 inputs: dict[str, Any] | None = None, plot_data: bool = True, executor: Executor | None = None,
+                 pixels: Callable[[str], np.ndarray] | None = None,
+                 calibration: CalibrationResult | None = None) -> dict[str, Any]:
     """Analyse detected images into the result document: the whole method of the paper.
 
     Calibrate from all used images, compute each corner's residual and range, group the
@@ -152,7 +170,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
     image_rows, used = _select_images(images, options)
     if len(used) < MIN_IMAGES:
         raise ValueError(_too_few_images_message(image_rows, len(used)))
-    image_size_px = used[0].detection.image_size_px
+    image_size_px = cast("tuple[int, int]", used[0].detection.image_size_px)   # found: it has its size
     flat_views = [View(img.name, board.object_points_m(img.detection.ids), img.detection.corners_px,
                        img.detection.ids) for img in used]
 
@@ -197,6 +215,7 @@ def run_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[Im
                               images=([img.name for img in used], [img.session for img in used]),
                               n_resamples=options.bootstrap_resamples, rng=boot_rng)
         # the image is the unit of replication: the group intervals use the fit's image resamples
+        assert noise.sums is not None and noise.weights is not None   # group_and_fit with images keeps both
         _add_group_intervals(stats, ImageSums.from_residuals(corners.residual_px, corners.range_m, corners.view_index,
                                                              *noise.image_args), noise.sums, noise.weights)
         # R per observation: tilt and image radius, each kept only where QAIC prefers it over range alone
@@ -252,7 +271,9 @@ def _no_progress(stage: str, fraction: float) -> None:
     pass
 
 
-def _detector_noise(board, calibration, used, corners, stats, options: AnalysisOptions, pixels, progress) -> dict:
+def _detector_noise(board: BoardSpec, calibration: CalibrationResult, used: list[ImageInput], corners: CornerResiduals,
+                    stats: list[dict[str, Any]], options: AnalysisOptions, pixels: Callable[[str], np.ndarray] | None,
+                    progress: Callable[[float], None]) -> dict[str, Any]:
     """The detector_noise section: options.detector_noise measured on the used images with the
     calibration's camera and poses, in the measured-range bins, beside the corners' sigma there."""
     if pixels is None:
@@ -270,8 +291,9 @@ def _detector_noise(board, calibration, used, corners, stats, options: AnalysisO
         return {"skipped": "none of the images could be read again", "detectors": {}}
     edges = bin_edges_m(corners.range_m, options.range_bins)
     measured = [s for s in stats if s["source"] == "measured"]
-    corner_sigma = [float(np.sqrt(np.mean(np.square(s["noise_sigma_px"])))) for s in measured] \
-        if len(measured) == len(edges) - 1 else None
+    corner_sigma: list[float | None] | None = (
+        [float(np.sqrt(np.mean(np.square(s["noise_sigma_px"])))) for s in measured]
+        if len(measured) == len(edges) - 1 else None)
     section = measure_detector_noise(calibration.camera, board, views, options.detector_noise, list(edges),
                                      options.range_kind, corner_sigma, seed=options.bootstrap_seed, progress=progress)
     if missing:
@@ -279,7 +301,8 @@ def _detector_noise(board, calibration, used, corners, stats, options: AnalysisO
     return section
 
 
-def _observation_terms(calibration, corners, groups, fit_source, used, options: AnalysisOptions, rng) -> dict:
+def _observation_terms(calibration: CalibrationResult, corners: CornerResiduals, groups: list[Group], fit_source: str,
+                       used: list[ImageInput], options: AnalysisOptions, rng: np.random.Generator) -> dict[str, Any]:
     """observation_model.fit_terms on the corners: tilt from each view's board normal, image radius
     from the principal point, sigma(range) refitted as the analysis fits it (its groups and form)."""
     cam = calibration.camera
@@ -287,16 +310,17 @@ def _observation_terms(calibration, corners, groups, fit_source, used, options: 
     variables = {"tilt": tilt_x(corners.points_cam_m, T[corners.view_index, :3, 2]),
                  "radius": radius_x(corners.observed_px, cam.cx, cam.cy, math.sqrt(cam.fx * cam.fy))}
 
-    def range_fit(scaled_px):
+    def range_fit(scaled_px: np.ndarray) -> RangeModel:
         return group_and_fit(Residuals(scaled_px, corners.range_m, corners.view_index), groups, fit_source,
                              options.range_form, per_axis=False).range_model
 
-    return fit_terms(corners.standardized_px(), corners.range_m, variables, corners.view_index,
+    terms: dict[str, Any] = fit_terms(corners.standardized_px(), corners.range_m, variables, corners.view_index,
                      ([img.name for img in used], [img.session for img in used]), range_fit, group_and_fit,
                      options.bootstrap_resamples, rng)
+    return terms
 
 
-def _as_calibrated(calibration, views: list[View]) -> list[View]:
+def _as_calibrated(calibration: CalibrationResult, views: list[View]) -> list[View]:
     """The views with the board as calibrated: bent by the estimated warp (residuals are taken
     against it), unchanged without one."""
     if calibration.board_warp is None:
@@ -304,7 +328,8 @@ def _as_calibrated(calibration, views: list[View]) -> list[View]:
     return [View(v.name, calibration.board_points_m(v.object_points_m), v.image_points_px, v.ids) for v in views]
 
 
-def range_groups(corners, session_of_view, sessions, range_bins) -> tuple[list[Group], list[Group]]:
+def range_groups(corners: CornerResiduals, session_of_view: npt.ArrayLike, sessions: Sequence[SessionInput],
+                 range_bins: str | int | list[float]) -> tuple[list[Group], list[Group]]:
     """-> (one group per tagged session, the measured-range bins) of the corners."""
     tagged = tag_groups(np.asarray(session_of_view)[corners.view_index], sessions)
     return tagged, measured_groups(corners.range_m, bin_edges_m(corners.range_m, range_bins))
@@ -314,15 +339,17 @@ def range_groups(corners, session_of_view, sessions, range_bins) -> tuple[list[G
 class NoiseFit:
     """group_and_fit's result: a GroupSigma per group (None under 2 corners), the fit and, with
     images, the per-image sums and the image-resample counts every interval of the analysis uses."""
-    sigmas: list
-    fit_input: list
-    range_model: object
+    sigmas: list[GroupSigma | None]
+    fit_input: list[GroupSigma]
+    range_model: RangeModel
     sums: ImageSums | None = None
     weights: np.ndarray | None = None
-    image_args: tuple = ()
+    # ImageSums.from_residuals' group_index, group_labels, image_names, image_stratum
+    image_args: tuple[list[np.ndarray], list[str], list[str], list[str]] | tuple[()] = ()
 
 
-def group_and_fit(corners, groups: list[Group], fit_source: str, form: str, images: tuple | None = None,
+def group_and_fit(corners: CornerResiduals | Residuals, groups: list[Group], fit_source: str, form: str,
+                  images: tuple[list[str], list[str]] | None = None,
                   n_resamples: int = 999, rng: np.random.Generator | None = None, per_axis: bool = True) -> NoiseFit:
     """sigma(range) from grouped residuals: each group's noise sigma (the leverage-corrected
     residuals: sigma(range) describes the corner noise) and the range model fitted to the groups
@@ -333,11 +360,11 @@ def group_and_fit(corners, groups: list[Group], fit_source: str, form: str, imag
     sigmas = [GroupSigma.from_residuals(g.label, noise_px[g.index], corners.range_m[g.index])
               if g.index.size >= 2 else None for g in groups]
     chosen = [i for i, (g, s) in enumerate(zip(groups, sigmas)) if g.source == fit_source and s is not None]
-    fit_input = [sigmas[i] for i in chosen]
+    fit_input = cast("list[GroupSigma]", [sigmas[i] for i in chosen])   # chosen: those not None
     if images is None:
         return NoiseFit(sigmas, fit_input, fit_range_model(fit_input, form=form, per_axis=per_axis))
     keys = [f"{g.source}:{g.label}" for g in groups]
-    image_args = ([g.index for g in groups], keys, *images)
+    image_args = ([g.index for g in groups], keys, images[0], images[1])
     sums = ImageSums.from_residuals(noise_px, corners.range_m, corners.view_index, *image_args)
     weights = resample_counts(sums.stratum, n_resamples, rng if rng is not None else np.random.default_rng(0))
     model = fit_range_model(fit_input, form=form, n_resamples=n_resamples, weights=weights, per_axis=per_axis,
@@ -345,7 +372,8 @@ def group_and_fit(corners, groups: list[Group], fit_source: str, form: str, imag
     return NoiseFit(sigmas, fit_input, model, sums, weights, image_args)
 
 
-def _group_stats(groups, corners, outlier, alpha, plot_data, offloaded, progress) -> list[dict]:
+def _group_stats(groups: list[Group], corners: CornerResiduals, outlier: np.ndarray, alpha: float, plot_data: bool,
+                 offloaded: list[int], progress: Progress) -> list[dict[str, Any]]:
     """group_statistics of every group (the Henze-Zirkler test left out of the `offloaded` ones)."""
     noise_px = corners.standardized_px()
     stats = []
@@ -363,36 +391,39 @@ class _Beside:
     (A group too small for the test gets None from henze_zirkler_test and its "skipped" entry from
     group_statistics.)"""
 
-    def __init__(self, executor, validation_job: Callable[[], dict], corners, groups, alpha: float):
-        self._job, self._hz = validation_job, []
+    def __init__(self, executor: Executor | None, validation_job: Callable[[], dict[str, Any]],
+                 corners: CornerResiduals, groups: list[Group], alpha: float) -> None:
+        self._job = validation_job
+        self._hz: list[dict[str, Any] | None] = []
         self.offloaded = [i for i, g in enumerate(groups) if g.source == "tag"] if executor is not None else []
         residual = corners.residual_px
         indices = [groups[i].index for i in self.offloaded]
 
-        def work():
+        def work() -> tuple[dict[str, Any], list[dict[str, Any] | None]]:
             return validation_job(), [henze_zirkler_test(residual[index], alpha) for index in indices]
 
         self._pending = executor.submit(work) if executor is not None else None
 
-    def validation(self) -> dict:
+    def validation(self) -> dict[str, Any]:
         if self._pending is None:
             return self._job()
-        doc, self._hz = self._pending.result()
+        doc, self._hz = cast("tuple[dict[str, Any], list[dict[str, Any] | None]]", self._pending.result())   # work()'s
         return doc
 
     def cancel(self) -> None:
         if self._pending is not None and hasattr(self._pending, "cancel"):   # nobody will read it: stop it
             self._pending.cancel()
 
-    def merge_henze_zirkler(self, stats: list[dict]) -> None:
+    def merge_henze_zirkler(self, stats: list[dict[str, Any]]) -> None:
         """The offloaded tests where group_statistics would have put them."""
         for i, hz in zip(self.offloaded, self._hz):
             if hz is not None and "skipped" not in stats[i]["tests"]["bivariate"]:
                 stats[i]["tests"]["bivariate"]["henze_zirkler"] = hz
 
 
-def _validation_job(calibration, views, session_of_view, sessions, groups, fit_source, image_size_px,
-                    options: AnalysisOptions) -> Callable[[], dict]:
+def _validation_job(calibration: CalibrationResult, views: list[View], session_of_view: np.ndarray,
+                    sessions: list[SessionInput], groups: list[Group], fit_source: str, image_size_px: tuple[int, int],
+                    options: AnalysisOptions) -> Callable[[], dict[str, Any]]:
     """A call that returns the cross-validation document (validation.py) of this analysis.
     views: the flat board's views (with a board warp, each fold estimates its own)."""
     k = options.validation_folds
@@ -407,13 +438,15 @@ class _Folds:
     """How the cross-validation fits a fold: the pipeline's own calibration and noise model on
     the fold's images, started from the all-images solution."""
 
-    def __init__(self, calibration, views, session_of_view, sessions, fit_source, image_size_px, options):
+    def __init__(self, calibration: CalibrationResult, views: list[View], session_of_view: np.ndarray,
+                 sessions: list[SessionInput], fit_source: str, image_size_px: tuple[int, int],
+                 options: AnalysisOptions) -> None:
         self.full, self.sessions, self.fit_source = calibration, sessions, fit_source
         self.session_of_view, self.image_size_px, self.options = session_of_view, image_size_px, options
         bounds = np.concatenate([[0], np.cumsum([len(v.ids) for v in views])])
         self.rows_of_view = {v.name: (i, int(bounds[i]), int(bounds[i + 1])) for i, v in enumerate(views)}
 
-    def calibrate(self, train_views):
+    def calibrate(self, train_views: list[View]) -> CalibrationResult:
         # each fold starts from the all-images solution and stops when the step left is below
         # 0.05 std in the intrinsics (0.3 in every pose), no polishing: one Gauss-Newton step from ~1 std
         # away at 405 images (two below ~50), 0.02 std from the fold's optimum at most. The fold
@@ -433,7 +466,8 @@ class _Folds:
             fold.leverage = self.full.leverage[_corner_rows(self.rows_of_view, train_views)]
         return fold
 
-    def noise_model(self, fold_calibration, train_views, view_index):
+    def noise_model(self, fold_calibration: CalibrationResult, train_views: list[View],
+                    view_index: np.ndarray) -> RangeModel:
         """R(range) of the fold: its residuals grouped and fitted as run_analysis does."""
         corners = compute_residuals(fold_calibration.camera, _as_calibrated(fold_calibration, train_views),
                                     fold_calibration.T_cam_board, self.options.range_kind,
@@ -444,7 +478,7 @@ class _Folds:
                              self.options.range_form).range_model
 
 
-def _fold_start(calibration, rows_of_view: dict, views) -> tuple:
+def _fold_start(calibration: CalibrationResult, rows_of_view: dict[str, Any], views: list[View]) -> Initial:
     """calibrate(initial=...) for a fold's views: the all-images intrinsics, these views' poses and
     their rows of its residuals and Jacobians (the fold's first normal equations, not recomputed)."""
     poses = [calibration.T_cam_board[rows_of_view[v.name][0]] for v in views]
@@ -454,15 +488,17 @@ def _fold_start(calibration, rows_of_view: dict, views) -> tuple:
     return calibration.camera.params, poses, tuple(x[rows] for x in calibration.jacobians)
 
 
-def _corner_rows(rows_of_view: dict, views) -> np.ndarray:
+def _corner_rows(rows_of_view: dict[str, Any], views: list[View]) -> np.ndarray:
     """The all-images calibration's corner rows of these views, in their order."""
     bounds = np.array([rows_of_view[v.name][1:] for v in views]).reshape(-1, 2)
     sizes = bounds[:, 1] - bounds[:, 0]
     # each view's first row repeated over its corners, plus the corner's place within the view
-    return np.repeat(bounds[:, 0] - np.concatenate([[0], np.cumsum(sizes)[:-1]]), sizes) + np.arange(sizes.sum())
+    rows: np.ndarray = (np.repeat(bounds[:, 0] - np.concatenate([[0], np.cumsum(sizes)[:-1]]), sizes)
+                        + np.arange(sizes.sum()))
+    return rows
 
 
-def _add_group_intervals(stats: list[dict], raw: ImageSums, noise: ImageSums, weights: np.ndarray) -> None:
+def _add_group_intervals(stats: list[dict[str, Any]], raw: ImageSums, noise: ImageSums, weights: np.ndarray) -> None:
     """Image-bootstrap 95% intervals of each group's sigma_px (per axis, eq. 9, ddof 0) and of
     its pooled noise sigma (what sigma(range) is fitted to); None for one-image groups.
     weights: (B, M) image-resample counts (resample_counts)."""
@@ -478,7 +514,7 @@ def _add_group_intervals(stats: list[dict], raw: ImageSums, noise: ImageSums, we
         s["sigma_ci95_method"] = method
 
 
-def _check_sessions(sessions, images) -> dict[str, int]:
+def _check_sessions(sessions: list[SessionInput], images: list[ImageInput]) -> dict[str, int]:
     labels = [s.label for s in sessions]
     duplicated = [label for label, count in Counter(labels).items() if count > 1]
     if duplicated:
@@ -494,18 +530,22 @@ def _check_sessions(sessions, images) -> dict[str, int]:
     return index
 
 
-def _select_images(images: list[ImageInput], options: AnalysisOptions):
+def _select_images(images: list[ImageInput],
+                   options: AnalysisOptions) -> tuple[list[dict[str, Any]], list[ImageInput]]:
     """One row per image with why it is (not) used; the used images share one image size."""
     unknown_excludes = set(options.exclude) - {img.name for img in images}
     if unknown_excludes:
         raise ValueError(f"cannot exclude unknown image(s): {', '.join(sorted(unknown_excludes))}")
-    sizes = Counter(tuple(img.detection.image_size_px) for img in images
+    # (a found detection has its image size)
+    sizes = Counter(tuple(cast("tuple[int, int]", img.detection.image_size_px)) for img in images
                     if img.detection.found and img.name not in options.exclude)
     common_size = sizes.most_common(1)[0][0] if sizes else None
-    rows, used = [], []
+    rows: list[dict[str, Any]] = []
+    used: list[ImageInput] = []
     for img in images:
         det = img.detection
-        row = {"name": img.name, "session": img.session, "found": bool(det.found), "reason": det.reason,
+        size = cast("tuple[int, int]", det.image_size_px)   # None only when not found
+        row: dict[str, Any] = {"name": img.name, "session": img.session, "found": bool(det.found), "reason": det.reason,
                "used": False, "excluded": img.name in options.exclude, "detector": det.detector,
                "n_corners": int(len(det.ids)) if det.found else 0, "rms_px": None, "range_m": None,
                "n_outliers": 0, "image_size_px": list(det.image_size_px) if det.image_size_px else None}
@@ -513,8 +553,9 @@ def _select_images(images: list[ImageInput], options: AnalysisOptions):
             row["reason"] = "excluded by the user"
         elif not det.found:
             pass
-        elif tuple(det.image_size_px) != common_size:
-            w, h = det.image_size_px
+        elif tuple(size) != common_size:
+            w, h = size
+            assert common_size is not None   # the found images' most common size
             row["reason"] = (f"image size {w}x{h} differs from the other images' {common_size[0]}x{common_size[1]}; "
                              "one analysis calibrates one camera at one resolution")
         elif len(det.ids) < 6:
@@ -528,14 +569,15 @@ def _select_images(images: list[ImageInput], options: AnalysisOptions):
     return rows, used
 
 
-def _too_few_images_message(rows, n_used: int) -> str:
+def _too_few_images_message(rows: list[dict[str, Any]], n_used: int) -> str:
     reasons = Counter(r["reason"] for r in rows if not r["used"] and r["reason"])
     detail = "; ".join(f"{count} x {reason}" for reason, count in reasons.most_common(3))
     return (f"only {n_used} usable image{'' if n_used == 1 else 's'} (need at least {MIN_IMAGES})"
             + (f": {detail}" if detail else "") + ". Add images that show the whole board from several angles.")
 
 
-def _fill_image_rows(rows, used, calibration, corners, outlier):
+def _fill_image_rows(rows: list[dict[str, Any]], used: list[ImageInput], calibration: CalibrationResult,
+                     corners: CornerResiduals, outlier: np.ndarray) -> None:
     by_name = {r["name"]: r for r in rows}
     # per image sums in one pass (bincount), not one mask over all corners per image (quadratic)
     m = len(used)
@@ -551,7 +593,7 @@ def _fill_image_rows(rows, used, calibration, corners, outlier):
         row["T_cam_board"] = np.round(np.asarray(calibration.T_cam_board[view_index], float)[:3], 6).tolist()
 
 
-def _fit_source(choice: str, sessions, tagged: list[Group]) -> str:
+def _fit_source(choice: str, sessions: list[SessionInput], tagged: list[Group]) -> str:
     n_tagged = sum(1 for g in tagged if g.range_m is not None)
     if choice == "auto":
         return "tag" if n_tagged >= 2 else "measured"
@@ -560,18 +602,22 @@ def _fit_source(choice: str, sessions, tagged: list[Group]) -> str:
     return choice
 
 
-def _strip_plot_data(stats: dict) -> dict:
+def _strip_plot_data(stats: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in stats.items() if k not in ("qq", "hist", "scatter")}
 
 
-def _session_dict(s: SessionInput) -> dict:
+def _session_dict(s: SessionInput) -> dict[str, Any]:
     return {"label": s.label, "range_m": list(s.range_m) if s.range_m else None}
 
 
-def _corner_columns(corners, outlier, used, rows) -> dict:
+def _corner_columns(corners: CornerResiduals, outlier: np.ndarray, used: list[ImageInput],
+                    rows: list[dict[str, Any]]) -> dict[str, Any]:
     row_of_used = {name: i for i, name in enumerate(r["name"] for r in rows)}
     image_index = np.array([row_of_used[used[v].name] for v in range(len(used))])[corners.view_index]
-    r6 = lambda a: [round(float(x), 6) for x in a]  # noqa: E731  -- micro-pixel precision is plenty
+
+    def r6(a: np.ndarray) -> list[float]:   # micro-pixel precision is plenty
+        return [round(float(x), 6) for x in a]
+
     return {
         "image": image_index.tolist(), "id": corners.corner_id.tolist(),
         "u_px": r6(corners.observed_px[:, 0]), "v_px": r6(corners.observed_px[:, 1]),
@@ -587,7 +633,8 @@ def _chi2_ppf(q: float, dof: int) -> float:
     return float(2.0 * gammaincinv(dof / 2, q))
 
 
-def _range_plot(stats, sigmas, fit_source, range_model, model_dict: dict) -> dict:
+def _range_plot(stats: list[dict[str, Any]], sigmas: list[GroupSigma | None], fit_source: str,
+                range_model: RangeModel, model_dict: dict[str, Any]) -> dict[str, Any]:
     """model_dict: range_model.to_dict(), as the sensor model already holds it.
 
     Every curve is sampled here, by the RangeModel itself, so a plot (dashboard or report) only
@@ -623,7 +670,7 @@ def _range_plot(stats, sigmas, fit_source, range_model, model_dict: dict) -> dic
     }
 
 
-def _fit_curves(range_model, grid: np.ndarray) -> list[dict]:
+def _fit_curves(range_model: RangeModel, grid: np.ndarray) -> list[dict[str, Any]]:
     """sigma(r) and the 95% band of the chosen fit (first) and of every fitted alternative on grid,
     each evaluated as a RangeModel of that form would be (same valid range, clamp and floor), so an
     alternative's curve is what choosing it would put in the model file."""

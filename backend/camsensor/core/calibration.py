@@ -38,14 +38,21 @@ calobject_warp) are columns removed from / added to the same block-sparse proble
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Literal, cast, overload
 
 import numpy as np
+import numpy.typing as npt
 
 from .camera import MODELS, Camera, check_model, project
 from .pose_fit import cross_rows, orthonormal_columns, pose_jacobians
 from .projection_uncertainty import unproject
+
+__all__ = [
+    "BoardWarp", "CalibrationResult", "Initial", "LAMBDA0", "View", "calibrate", "check_fix", "fixable_names",
+    "initial_poses", "warp_shape",
+]
 
 MAX_ITERATIONS = 300       # the rational model can need ~100 in its curved valley; past 300 the result says so
 STEP_STD_TOL = 1e-4        # converged when the Gauss-Newton step left is < 1e-4 std in the intrinsics
@@ -99,7 +106,8 @@ class BoardWarp:
     def offset_z_m(self, points_board_m: np.ndarray) -> np.ndarray:
         """(N,) z offset of board points (N, 2 or 3), metres."""
         shape = warp_shape(points_board_m, self.x_range_m, self.y_range_m)
-        return shape @ np.array([self.x_m, self.y_m])
+        dz: np.ndarray = shape @ np.array([self.x_m, self.y_m])
+        return dz
 
     def apply(self, points_board_m: np.ndarray) -> np.ndarray:
         """(N, 3) flat board points -> the bent board's points, to project with the calibrated camera."""
@@ -107,11 +115,12 @@ class BoardWarp:
         out[:, 2] += self.offset_z_m(out)
         return out
 
-    def to_mm_dict(self) -> dict:
+    def to_mm_dict(self) -> dict[str, Any]:
         return {"x": 1e3 * self.x_m, "y": 1e3 * self.y_m, "x_std": 1e3 * self.x_std_m, "y_std": 1e3 * self.y_std_m}
 
 
-def warp_shape(points_board_m, x_range_m, y_range_m) -> np.ndarray:
+def warp_shape(points_board_m: npt.ArrayLike, x_range_m: tuple[float, float],
+               y_range_m: tuple[float, float]) -> np.ndarray:
     """(N, 2) columns (1 - u^2, 1 - v^2) of BoardWarp's formula at board points (N, >= 2)."""
     p = np.asarray(points_board_m, dtype=float)
     u = 2.0 * (p[:, 0] - x_range_m[0]) / (x_range_m[1] - x_range_m[0]) - 1.0
@@ -139,13 +148,13 @@ class CalibrationResult:
     # (residuals (N, 2), d r / d free intrinsics (N, 2, n), d r / d pose (N, 2, 6)) at the returned
     # optimum: a warm start of a subset of the views (calibrate(initial=...)) reuses their rows;
     # the free intrinsics are followed by the board warp's 2 columns when it is estimated
-    jacobians: tuple | None = field(default=None, repr=False, compare=False)
+    jacobians: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
     # camera params = intrinsics_basis @ free intrinsics + fixed values: (P, n_intrinsics)
     intrinsics_basis: np.ndarray | None = field(default=None, repr=False, compare=False)
     corners_per_view: np.ndarray | None = field(default=None, repr=False, compare=False)   # (V,)
 
     @property
-    def board_warp_mm(self) -> dict | None:
+    def board_warp_mm(self) -> dict[str, Any] | None:
         """{"x", "y", "x_std", "y_std"} in mm (BoardWarp's formula and sign), None without board_warp."""
         return None if self.board_warp is None else self.board_warp.to_mm_dict()
 
@@ -163,7 +172,7 @@ def fixable_names(model: str) -> tuple[str, ...]:
             "principal_point", "aspect_ratio")
 
 
-def check_fix(model: str, fix) -> tuple[str, ...]:
+def check_fix(model: str, fix: str | Iterable[str]) -> tuple[str, ...]:
     """Validated, de-duplicated `fix` names; ValueError naming the valid ones for `model`."""
     if isinstance(fix, str):
         fix = (fix,)
@@ -181,10 +190,17 @@ def check_fix(model: str, fix) -> tuple[str, ...]:
     return tuple(dict.fromkeys(fix))
 
 
-def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspect_ratio: bool = False,
+# calibrate(initial=...): camera parameters and one 4x4 T_cam_board per view[, these views' rows
+# of a calibration's `jacobians`]
+Initial = (tuple[npt.ArrayLike, Sequence[np.ndarray]]
+           | tuple[npt.ArrayLike, Sequence[np.ndarray], tuple[np.ndarray, ...] | None])
+
+
+def calibrate(views: list[View], image_size_px: Sequence[int], model: str = "opencv5", fix_aspect_ratio: bool = False,
               fix_principal_point: bool = False, fix: tuple[str, ...] = (), board_warp: bool = False,
-              progress: Callable[[float], None] | None = None, initial=None,
-              polish: bool = True, step_tol_std=None, leverage: bool = True) -> CalibrationResult:
+              progress: Callable[[float], None] | None = None, initial: Initial | None = None,
+              polish: bool = True, step_tol_std: float | tuple[float, float] | None = None,
+              leverage: bool = True) -> CalibrationResult:
     """Calibrate `model` from planar-board views (paper sec. 4.1, Table 3).
 
     Zhang's closed-form start, then Levenberg-Marquardt over the intrinsics and every
@@ -291,7 +307,7 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
         intrinsics0, R0, t0 = _warm_start(initial[:2], M.shape[0], len(views))
     offset = np.where(M.any(axis=1), 0.0, intrinsics0)   # fixed parameters: their initial value
     theta0 = np.linalg.lstsq(M, intrinsics0 - offset, rcond=None)[0]
-    warp_ranges = None
+    warp_ranges: tuple[tuple[float, float], ...] | None = None
     if board_warp:
         allpts = np.concatenate(obj_list)
         warp_ranges = tuple((float(allpts[:, k].min()), float(allpts[:, k].max())) for k in (0, 1))
@@ -307,7 +323,7 @@ def calibrate(views: list[View], image_size_px, model: str = "opencv5", fix_aspe
                 len(r0), 2, 6):
             blocks0 = problem.blocks_from(r0, A0, B0)   # the same numbers normal_equations would give
     tol = ((STEP_STD_TOL, POSE_STEP_STD_TOL) if step_tol_std is None
-           else tuple(float(v) for v in np.broadcast_to(step_tol_std, 2)))
+           else cast("tuple[float, float]", tuple(float(v) for v in np.broadcast_to(step_tol_std, 2))))
     theta, R, t, iterations, converged, message, blocks = _levenberg_marquardt(
         problem, theta0, R0, t0, progress, lam0=LAMBDA0 if initial is None else 1e-8, polish=polish, blocks=blocks0,
         tol=tol)
@@ -405,7 +421,7 @@ def initial_poses(camera: Camera, views: list[View]) -> list[np.ndarray]:
 
 # ---- input checks ----------------------------------------------------------------------------
 
-def _check_image_size(image_size_px) -> tuple[int, int]:
+def _check_image_size(image_size_px: Sequence[int]) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in image_size_px)
     except (TypeError, ValueError):
@@ -415,13 +431,14 @@ def _check_image_size(image_size_px) -> tuple[int, int]:
     return w, h
 
 
-def _check_views(views) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def _check_views(views: Sequence[View]) -> tuple[list[np.ndarray], list[np.ndarray]]:
     if len(views) < 3:
         raise ValueError(
             f"calibration needs at least 3 images with a detected board, got {len(views)}; "
             "take more photos of the board at different tilts"
         )
-    obj_list, img_list = [], []
+    obj_list: list[np.ndarray] = []
+    img_list: list[np.ndarray] = []
     for view in views:
         obj = np.asarray(view.object_points_m, dtype=float)
         img = np.asarray(view.image_points_px, dtype=float)
@@ -449,7 +466,7 @@ def _check_views(views) -> tuple[list[np.ndarray], list[np.ndarray]]:
     return obj_list, img_list
 
 
-def _homographies(obj_list, img_list) -> np.ndarray:
+def _homographies(obj_list: list[np.ndarray], img_list: list[np.ndarray]) -> np.ndarray:
     """(V, 3, 3) board-plane (x, y in metres) -> pixel homographies, H[2, 2] = 1.
 
     Normalised DLT (Hartley), batched over views with the same corner count: one small SVD
@@ -475,7 +492,8 @@ def _homographies(obj_list, img_list) -> np.ndarray:
         H_all[idx] = np.linalg.solve(T_dst, h @ T_src)
     if not np.all(np.isfinite(H_all)) or np.any(np.abs(H_all[:, 2, 2]) < 1e-12 * np.abs(H_all).max()):
         raise ValueError("the corners of an image are collinear or repeated; check the detections")
-    return H_all / H_all[:, 2:, 2:]
+    H_unit: np.ndarray = H_all / H_all[:, 2:, 2:]
+    return H_unit
 
 
 def _hartley(points: np.ndarray) -> np.ndarray:
@@ -490,7 +508,7 @@ def _hartley(points: np.ndarray) -> np.ndarray:
     return T
 
 
-def _check_distinct_poses(obj_list, H_all, image_size_px) -> None:
+def _check_distinct_poses(obj_list: list[np.ndarray], H_all: np.ndarray, image_size_px: Sequence[int]) -> None:
     """Zhang's method needs the board at different orientations: identical homographies
     (up to noise) leave the focal length unobservable."""
     extent = np.concatenate(obj_list)[:, :2]
@@ -525,7 +543,8 @@ def _check_observable(S: np.ndarray, free_names: list[str]) -> None:
 
 # ---- parametrisation and initial guess ---------------------------------------------------------
 
-def _warm_start(initial, n_params: int, n_views: int):
+def _warm_start(initial: tuple[npt.ArrayLike, Sequence[np.ndarray]], n_params: int,
+                n_views: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """calibrate(initial=(params, poses)) -> (intrinsics0, R0 (V, 3, 3), t0 (V, 3))."""
     params, poses = initial
     params = np.array(params, dtype=float).ravel()
@@ -537,7 +556,7 @@ def _warm_start(initial, n_params: int, n_views: int):
     return params, T[:, :3, :3].copy(), T[:, :3, 3].copy()
 
 
-def _parametrisation(model: str, fixed: set[str]):
+def _parametrisation(model: str, fixed: set[str]) -> tuple[np.ndarray, list[str]]:
     """-> (M (P, n), free names): full_params = M @ theta + offset, with one column per free
     parameter; "aspect_ratio" ties fx and fy to one focal f, a fixed parameter has a zero row."""
     names = ("fx", "fy", "cx", "cy", *MODELS[model])
@@ -554,7 +573,9 @@ def _parametrisation(model: str, fixed: set[str]):
     return M, [name for name, _ in columns]
 
 
-def _initial_guess(obj_list, img_list, H_all, image_size_px, model, fix_aspect_ratio):
+def _initial_guess(obj_list: list[np.ndarray], img_list: list[np.ndarray], H_all: np.ndarray,
+                   image_size_px: Sequence[int], model: str,
+                   fix_aspect_ratio: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Zhang's closed form: principal point at the image centre ((w-1)/2, (h-1)/2, as
     cv2.initCameraMatrix2D), focal lengths from the homographies, zero distortion, and
     each pose from its homography.
@@ -575,7 +596,8 @@ def _initial_guess(obj_list, img_list, H_all, image_size_px, model, fix_aspect_r
     return intrinsics, R, t
 
 
-def _focal_from_homographies(H_all, cx, cy, fix_aspect_ratio, image_size_px):
+def _focal_from_homographies(H_all: np.ndarray, cx: float, cy: float, fix_aspect_ratio: bool,
+                             image_size_px: Sequence[int]) -> tuple[float, float]:
     """Least squares on h1' w h2 = 0 and h1' w h1 = h2' w h2 with w = diag(1/fx^2, 1/fy^2, 1)."""
     T_inv = np.array([[1, 0, -cx], [0, 1, -cy], [0, 0, 1.0]])
     Hc = T_inv @ H_all
@@ -596,7 +618,7 @@ def _focal_from_homographies(H_all, cx, cy, fix_aspect_ratio, image_size_px):
     return f, f
 
 
-def _poses_from_homographies(H_all, K):
+def _poses_from_homographies(H_all: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """H ~ K [r1 r2 t]: scale, orthonormalise (SVD) and put the board in front of the camera."""
     M = np.linalg.solve(K, H_all)                                 # (V, 3, 3) ~ [r1 r2 t]
     scale = 2.0 / (np.linalg.norm(M[:, :, 0], axis=1) + np.linalg.norm(M[:, :, 1], axis=1))
@@ -611,13 +633,14 @@ def _poses_from_homographies(H_all, K):
     return R, M[:, :, 2].copy()
 
 
-def _equidistant_unwarp(img_px, fx, fy, cx, cy):
+def _equidistant_unwarp(img_px: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     """Pixels of an ideal equidistant lens (k = 0) -> pixels of the pinhole with the same K."""
     xd = np.c_[(img_px[:, 0] - cx) / fx, (img_px[:, 1] - cy) / fy]
     theta = np.minimum(np.linalg.norm(xd, axis=1), 1.4)  # keep tan() finite near 90 degrees
     gain = np.where(theta > 1e-9, np.tan(theta) / np.maximum(theta, 1e-12), 1.0)
     x = xd * gain[:, None]
-    return np.c_[x[:, 0] * fx + cx, x[:, 1] * fy + cy]
+    unwarped: np.ndarray = np.c_[x[:, 0] * fx + cx, x[:, 1] * fy + cy]
+    return unwarped
 
 
 # ---- the block-structured least-squares problem -------------------------------------------------
@@ -634,6 +657,10 @@ class _Blocks:
     B: np.ndarray          # (N, 2, 6) d r / d pose
 
 
+# projected_intrinsics' (Q, U, sv, Vt, scale)
+_Projected = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
 class _Problem:
     """All views' corners stacked (N rows), plus a padded (V, L) layout so the per-view
     blocks are batched matrix products instead of N small outer products."""
@@ -642,7 +669,8 @@ class _Problem:
     # whose views see through several (rig_calibration) take the Gauss-Newton step for it
     pose_curvature = True
 
-    def __init__(self, model, obj_list, img_list, M, offset, warp_ranges=None):
+    def __init__(self, model: str, obj_list: list[np.ndarray], img_list: list[np.ndarray], M: np.ndarray,
+                 offset: np.ndarray, warp_ranges: tuple[tuple[float, float], ...] | None = None) -> None:
         self.model = model
         self.M, self.offset = M, offset
         self.n_intr = M.shape[1]
@@ -659,17 +687,18 @@ class _Problem:
         self.warp_shape = None if warp_ranges is None else warp_shape(self.points_board_m, *warp_ranges)
         self.dof = 2 * int(sizes.sum()) - (self.n_intr + (0 if warp_ranges is None else 2) + 6 * self.n_views)
 
-    def camera_params(self, theta) -> np.ndarray:
-        return self.M @ theta[:self.n_intr] + self.offset
+    def camera_params(self, theta: np.ndarray) -> np.ndarray:
+        params: np.ndarray = self.M @ theta[:self.n_intr] + self.offset
+        return params
 
-    def _board(self, theta) -> np.ndarray:
+    def _board(self, theta: np.ndarray) -> np.ndarray:
         if self.warp_shape is None:
             return self.points_board_m
         pts = self.points_board_m.copy()
         pts[:, 2] += self.warp_shape @ theta[self.n_intr:]
         return pts
 
-    def points_cam(self, theta, R, t):
+    def points_cam(self, theta: np.ndarray, R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) camera-frame corners; -> also R X_board (N, 3)."""
         X = self._board(theta)
         if self.uniform:
@@ -678,11 +707,13 @@ class _Problem:
         rotated = np.einsum("nij,nj->ni", R[self.view_of_point], X)
         return rotated + t[self.view_of_point], rotated
 
-    def residuals(self, theta, R, t):
+    def residuals(self, theta: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
         uv, _, _ = project(self.model, self.camera_params(theta), self.points_cam(theta, R, t)[0])
-        return uv - self.observed_px
+        r: np.ndarray = uv - self.observed_px
+        return r
 
-    def intrinsics_covariance(self, theta, R, t, projected=None) -> np.ndarray:
+    def intrinsics_covariance(self, theta: np.ndarray, R: np.ndarray, t: np.ndarray,
+                              projected: _Projected | None = None) -> np.ndarray:
         """(J^T J)^-1 of the intrinsics with the poses eliminated, without forming J^T J.
 
         Per view, the intrinsics columns are projected onto the complement of the pose
@@ -691,9 +722,11 @@ class _Problem:
         the number of views, and accurate even for the rational model.
         """
         _, _, sv, Vt, scale = projected or self.projected_intrinsics(theta, R, t)
-        return (Vt.T / sv ** 2) @ Vt / np.outer(scale, scale)
+        cov: np.ndarray = (Vt.T / sv ** 2) @ Vt / np.outer(scale, scale)
+        return cov
 
-    def leverage(self, theta, R, t, projected=None) -> np.ndarray:
+    def leverage(self, theta: np.ndarray, R: np.ndarray, t: np.ndarray,
+                 projected: _Projected | None = None) -> np.ndarray:
         """(N, 2) diagonal of the hat matrix J (J^T J)^-1 J^T: the share of each residual the fit absorbs.
 
         col(J) splits orthogonally into the pose columns of each view (projector Q Q^T) and the
@@ -705,10 +738,13 @@ class _Problem:
         Uk = U if keep.all() else U[:, keep]
         h = np.einsum("vri,vri->vr", Q, Q) + np.einsum("ri,ri->r", Uk, Uk).reshape(self.n_views, -1)
         if self.uniform:
-            return h.reshape(-1, 2)
-        return h.reshape(self.n_views, self.max_points, 2)[self.view_of_point, self.slot_of_point]
+            h_flat: np.ndarray = h.reshape(-1, 2)
+            return h_flat
+        h_rows: np.ndarray = h.reshape(self.n_views, self.max_points, 2)[self.view_of_point, self.slot_of_point]
+        return h_rows
 
-    def projected_intrinsics(self, theta, R, t, blocks: "_Blocks | None" = None):
+    def projected_intrinsics(self, theta: np.ndarray, R: np.ndarray, t: np.ndarray,
+                             blocks: _Blocks | None = None) -> _Projected:
         """-> (Q, U, sv, Vt, scale): per-view pose bases Q and the SVD of the projected,
         column-scaled intrinsics Jacobian; shared by the covariance and the leverage."""
         if blocks is not None:   # the Jacobians at this same point
@@ -729,26 +765,28 @@ class _Problem:
         # one QR of the stacked (V n x n) R factors, then the SVD of the final n x n R (the same
         # singular values and V). LAPACK's SVD of the tall matrix itself takes ~0.25 s at 70k
         # corners; this ~10 ms. U = A' V / sv (its columns for sv below 1e-12 sv_0 are not used).
-        R1 = np.linalg.qr(A_s, mode="r")                          # (V, k, n)
-        R2 = np.linalg.qr(R1.reshape(-1, n), mode="r")            # (n, n)
+        # (numpy's stubs: qr(mode="r") gives R alone, no QRResult)
+        R1 = cast(np.ndarray, np.linalg.qr(A_s, mode="r"))                      # (V, k, n)
+        R2 = cast(np.ndarray, np.linalg.qr(R1.reshape(-1, n), mode="r"))        # (n, n)
         _, sv, Vt = np.linalg.svd(R2)
         U = A_s.reshape(-1, n) @ Vt.T
         with np.errstate(divide="ignore", invalid="ignore"):
             U /= sv
         return Q, U, sv, Vt, scale
 
-    def _padded(self, X, v0: int = 0, v1: int | None = None):
+    def _padded(self, X: np.ndarray, v0: int = 0, v1: int | None = None) -> np.ndarray:
         """(N, 2, k) -> (V, 2L, k) with zero rows for absent corners; with v0, v1 X holds the
         corners of views v0..v1-1 only, and so does the result."""
         v1 = self.n_views if v1 is None else v1
         if self.uniform:
-            return X.reshape(v1 - v0, 2 * self.max_points, X.shape[2])
+            padded: np.ndarray = X.reshape(v1 - v0, 2 * self.max_points, X.shape[2])
+            return padded
         a = self.starts[v0]
         out = np.zeros((v1 - v0, self.max_points, 2, X.shape[2]))
         out[self.view_of_point[a:a + len(X)] - v0, self.slot_of_point[a:a + len(X)]] = X
         return out.reshape(v1 - v0, 2 * self.max_points, X.shape[2])
 
-    def jacobians(self, theta, R, t):
+    def jacobians(self, theta: np.ndarray, R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """-> residuals (N, 2), d r / d theta (N, 2, n), d r / d pose (N, 2, 6)."""
         points_cam_m, rotated = self.points_cam(theta, R, t)   # and R X_board
         uv, J_full, J_point = project(self.model, self.camera_params(theta), points_cam_m, jacobians=True)
@@ -764,10 +802,10 @@ class _Problem:
         B = np.concatenate([cross_rows(rotated, J_point), J_point], axis=2)  # (N, 2, 6)
         return r, A, B
 
-    def normal_equations(self, theta, R, t) -> _Blocks:
+    def normal_equations(self, theta: np.ndarray, R: np.ndarray, t: np.ndarray) -> _Blocks:
         return self.blocks_from(*self.jacobians(theta, R, t))
 
-    def blocks_from(self, r, A, B) -> _Blocks:
+    def blocks_from(self, r: np.ndarray, A: np.ndarray, B: np.ndarray) -> _Blocks:
         """The normal-equation blocks of residuals r (N, 2) and Jacobians A (N, 2, n), B (N, 2, 6)."""
         n = A.shape[2]
         # every block from one batched Gram matrix per view of [A | B | r] (V, 2L, n + 7):
@@ -790,14 +828,14 @@ class _Problem:
         )
 
 
-def _damped(U, V, lam):
+def _damped(U: np.ndarray, V: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
     """Marquardt damping: scale the diagonal by (1 + lam), so each parameter is damped in its own units."""
     Ud = U + lam * np.diag(np.diag(U))
     Vd = V + lam * np.einsum("vii->vi", V)[:, :, None] * np.eye(6)
     return Ud, Vd
 
 
-def _eliminate_poses(b: _Blocks, lam: float):
+def _eliminate_poses(b: _Blocks, lam: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Damp and eliminate the poses -> (Vd^-1 W^T (V, 6, n), Vd^-1 g_pose (V, 6), Schur complement S (n, n)).
 
     One batched solve for both right-hand sides."""
@@ -811,7 +849,14 @@ def _schur(b: _Blocks, lam: float) -> np.ndarray:
     return _eliminate_poses(b, lam)[2]
 
 
-def _solve_step(b: _Blocks, lam: float, with_schur: bool = False):
+@overload
+def _solve_step(b: _Blocks, lam: float, with_schur: Literal[False] = False) -> tuple[np.ndarray, np.ndarray]: ...
+@overload
+def _solve_step(b: _Blocks, lam: float, with_schur: Literal[True]) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+def _solve_step(b: _Blocks, lam: float,
+                with_schur: bool = False) -> tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(J^T J + lam diag) delta = -J^T r with the poses eliminated. -> (d_theta, d_pose (V,6)[, S])."""
     Vinv_Wt, Vinv_g, S = _eliminate_poses(b, lam)
     rhs = b.g_theta - np.einsum("vij,vj->i", b.W, Vinv_g)
@@ -831,11 +876,14 @@ def _exp_so3(w: np.ndarray) -> np.ndarray:
     K = np.zeros((len(w), 3, 3))
     K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
     K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    return np.eye(3) + s[:, None, None] * K + c[:, None, None] * (K @ K)
+    rotations: np.ndarray = np.eye(3) + s[:, None, None] * K + c[:, None, None] * (K @ K)
+    return rotations
 
 
-def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float = LAMBDA0, polish: bool = True,
-                         blocks: _Blocks | None = None, tol: tuple[float, float] = (STEP_STD_TOL, POSE_STEP_STD_TOL)):
+def _levenberg_marquardt(problem: _Problem, theta: np.ndarray, R: np.ndarray, t: np.ndarray,
+                         progress: Callable[[float], None] | None, lam0: float = LAMBDA0, polish: bool = True,
+                         blocks: _Blocks | None = None, tol: tuple[float, float] = (STEP_STD_TOL, POSE_STEP_STD_TOL)
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool, str, _Blocks]:
     """LM with Marquardt (diagonal) damping and Nielsen's lambda update.
 
     Each trial point gets its residuals and Jacobians in one projection (a rejected step,
@@ -863,7 +911,7 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
     n_corners = blocks.residuals.shape[0]
     grad_cos = _gradient_cosine(blocks)
     lam, nu = lam0, 2.0
-    gn_std = _gauss_newton_std(problem, blocks, cost)
+    gn_std: _StepStd = _gauss_newton_std(problem, blocks, cost)
     lagging = np.zeros(0, dtype=int)
     for iteration in range(1, MAX_ITERATIONS + 1):
         if progress is not None:
@@ -918,7 +966,7 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
             lam *= max(0.1, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
         else:
-            blocks_new = None   # the rejected point's Jacobians: not held through the next evaluation
+            del blocks_new   # the rejected point's Jacobians: not held through the next evaluation
             lam *= nu
             nu *= 2.0
             if lam > 1e16:
@@ -929,7 +977,8 @@ def _levenberg_marquardt(problem: _Problem, theta, R, t, progress, lam0: float =
         f"stopped after {MAX_ITERATIONS} iterations, {gn_std[1]:.2g} std from the optimum"), blocks
 
 
-def _polish(problem: _Problem, theta, R, t, blocks: _Blocks, cost: float, gn_std, steps: int = 2):
+def _polish(problem: _Problem, theta: np.ndarray, R: np.ndarray, t: np.ndarray, blocks: _Blocks, cost: float,
+            gn_std: _StepStd, steps: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray, _Blocks, _StepStd]:
     """A few undamped Gauss-Newton steps from a converged point. This close to the optimum the
     cost cannot tell better from worse in float64 (LM would crawl), but Newton's quadratic
     convergence takes the step left from ~1e-5 std to ~1e-9: kept while it shrinks."""
@@ -949,6 +998,10 @@ def _polish(problem: _Problem, theta, R, t, blocks: _Blocks, cost: float, gn_std
             break
         theta, R, t, blocks, cost, gn_std = theta_new, R_new, t_new, blocks_new, cost_new, std_new
     return theta, R, t, blocks, gn_std
+
+
+# the Gauss-Newton step left in std: (intrinsics, the farthest pose, each pose (V,) or None when not computed)
+_StepStd = tuple[float, float, np.ndarray | None]
 
 
 def _gauss_newton_std(problem: _Problem, b: _Blocks, cost: float) -> tuple[float, float, np.ndarray]:
@@ -976,7 +1029,7 @@ def _gauss_newton_std(problem: _Problem, b: _Blocks, cost: float) -> tuple[float
     return math.sqrt(max(quad_theta, 0.0) / sigma0_sq), float(per_pose.max(initial=0.0)), per_pose
 
 
-def _lagging_poses(before, after, tol: float) -> np.ndarray:
+def _lagging_poses(before: np.ndarray | None, after: np.ndarray | None, tol: float) -> np.ndarray:
     """The poses whose step left is above tol and shrank by less than half in the last step, where
     Gauss-Newton converges quadratically."""
     if before is None or after is None or not (np.all(np.isfinite(before)) and np.all(np.isfinite(after))):
@@ -987,14 +1040,15 @@ def _lagging_poses(before, after, tol: float) -> np.ndarray:
 class _HeldCamera:
     """The camera at fixed intrinsics, as pose_fit projects with it."""
 
-    def __init__(self, model: str, params: np.ndarray):
+    def __init__(self, model: str, params: np.ndarray) -> None:
         self.model, self.params = model, params
 
-    def project_with_jacobians(self, points_cam_m):
+    def project_with_jacobians(self, points_cam_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return project(self.model, self.params, points_cam_m, jacobians=True)
 
 
-def _with_pose_curvature(problem: _Problem, theta, R, t, b: _Blocks, views: np.ndarray) -> _Blocks:
+def _with_pose_curvature(problem: _Problem, theta: np.ndarray, R: np.ndarray, t: np.ndarray, b: _Blocks,
+                         views: np.ndarray) -> _Blocks:
     """b with the pose blocks V_v of `views` (the farthest _MAX_CURVED_POSES of them) replaced by
     their full Hessian, J_v^T J_v + sum_i r_i d^2 r_i / d pose^2, where that is positive definite.
 
@@ -1015,7 +1069,8 @@ def _with_pose_curvature(problem: _Problem, theta, R, t, b: _Blocks, views: np.n
         Rk = _exp_so3(steps[:, :3]) @ R[v]
         tk = t[v] + steps[:, 3:]
         pts = np.broadcast_to(board[rows], (12,) + board[rows].shape)
-        uv, B, _ = pose_jacobians(camera, Rk, tk, np.ascontiguousarray(pts))
+        # (pose_jacobians calls only project_with_jacobians, which _HeldCamera has)
+        uv, B, _ = pose_jacobians(cast(Camera, camera), Rk, tk, np.ascontiguousarray(pts))
         r = uv - problem.observed_px[rows]
         g = np.einsum("klij,kli->kj", B, r)                               # (12, 6) J^T r
         H = (g[:6] - g[6:]).T / (2.0 * h)                                 # columns: d g / d p_k

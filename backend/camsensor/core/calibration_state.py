@@ -19,13 +19,31 @@ returns (`CalibrationResult.jacobians`), nothing is projected again. Used for:
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
+from typing import Protocol
+
 import numpy as np
+
+__all__ = ["CalibrationState"]
+
+
+class _Calibrated(Protocol):
+    """What CalibrationState reads of a calibration (calibration.CalibrationResult)."""
+
+    @property
+    def jacobians(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None: ...
+    @property
+    def corners_per_view(self) -> np.ndarray | None: ...
+    @property
+    def sigma0_px(self) -> float: ...
+    @property
+    def intrinsics_basis(self) -> np.ndarray | None: ...
 
 
 class CalibrationState:
     """J^T J of a CalibrationResult, factored for solves (see the module docstring)."""
 
-    def __init__(self, calibration):
+    def __init__(self, calibration: _Calibrated) -> None:
         if calibration.jacobians is None or calibration.corners_per_view is None:
             raise ValueError("the calibration carries no Jacobians to propagate its uncertainty with")
         r, A, B = (np.asarray(a, dtype=float) for a in calibration.jacobians)
@@ -51,7 +69,7 @@ class CalibrationState:
     def _per_view(self, per_corner: np.ndarray) -> np.ndarray:
         return np.add.reduceat(per_corner, self.starts, axis=0)
 
-    def _by_size(self):
+    def _by_size(self) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
         """(views, their corner rows (flat)) for each corner count: the views of one count are one batch."""
         for size in np.unique(self.sizes):
             views = np.flatnonzero(self.sizes == size)
@@ -94,7 +112,8 @@ class CalibrationState:
         gf = np.moveaxis(g, 0, 1).reshape(-1, K, V * 6)
         hf = np.moveaxis(h, 0, 1).reshape(-1, K, V * 6)
         quad = y @ self.S_inv @ np.transpose(y, (0, 2, 1)) + gf @ np.transpose(hf, (0, 2, 1))
-        return (self.sigma0_px ** 2 * quad).reshape(*lead, K, K)
+        cov: np.ndarray = (self.sigma0_px ** 2 * quad).reshape(*lead, K, K)
+        return cov
 
     def mean_pose_covariance(self, g_theta: np.ndarray, J_point: np.ndarray, lever: np.ndarray,
                              t_views_m: np.ndarray | None) -> np.ndarray:
@@ -119,7 +138,8 @@ class CalibrationState:
             mid = mid - LE - np.transpose(LE, (0, 2, 1)) + F
         y = g_theta - J_point @ Lt / V                                       # g_theta - sum_v W_v V_v^-1 g_v
         quad = y @ self.S_inv @ np.transpose(y, (0, 2, 1)) + J_point @ mid @ np.transpose(J_point, (0, 2, 1)) / V ** 2
-        return self.sigma0_px ** 2 * quad
+        cov: np.ndarray = self.sigma0_px ** 2 * quad
+        return cov
 
     def absorbed(self, X: np.ndarray) -> np.ndarray:
         """J (J^T J)^-1 J^T X: the part of residual patterns X (N, 2, k) the calibration's own
@@ -131,7 +151,7 @@ class CalibrationState:
         """The row after view v's last corner."""
         return int(self.starts[v] + self.sizes[v])
 
-    def absorbed_coefficients(self, runs) -> tuple[np.ndarray, np.ndarray]:
+    def absorbed_coefficients(self, runs: Iterable[tuple[int, int, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
         """(J^T J)^-1 J^T X -> (z_theta (n, k), z_pose (V, 6, k)), X given as runs of whole views:
         (first view, last view + 1, X of their corners (rows, 2, k)), covering every view in order
         (an iterable: one run at a time need be held)."""
@@ -147,12 +167,12 @@ class CalibrationState:
         z_theta = self.S_inv @ (b_theta - (self.W @ h).sum(axis=0))
         return z_theta, h - self.V_inv @ (np.transpose(self.W, (0, 2, 1)) @ z_theta)
 
-    def absorbed_rows(self, z, lo: int, hi: int) -> np.ndarray:
+    def absorbed_rows(self, z: tuple[np.ndarray, np.ndarray], lo: int, hi: int) -> np.ndarray:
         """J z at the corners of views lo..hi-1: (rows, 2, k) for absorbed_coefficients' z."""
         z_theta, z_pose = z
         a, b = int(self.starts[lo]), self.stop(hi - 1)
         k = z_theta.shape[1]
-        out = (self.A[a:b].reshape(-1, self.n) @ z_theta).reshape(b - a, 2, k)
+        out: np.ndarray = (self.A[a:b].reshape(-1, self.n) @ z_theta).reshape(b - a, 2, k)
         sizes = self.sizes[lo:hi]
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         for size in np.unique(sizes):
@@ -182,7 +202,8 @@ class CalibrationState:
         S_inv = self.S_inv
         cov_free = S_inv @ (g.T @ g) @ S_inv
         k = self.basis.shape[1]
-        return self.basis @ cov_free[:k, :k] @ self.basis.T
+        cov: np.ndarray = self.basis @ cov_free[:k, :k] @ self.basis.T
+        return cov
 
 
 def _gram_by_view(P: np.ndarray, Q: np.ndarray, sizes: np.ndarray) -> np.ndarray:
@@ -212,4 +233,5 @@ def _rotation_lever(a: np.ndarray) -> np.ndarray:
 def _scaled_inverse(S: np.ndarray) -> np.ndarray:
     """S^-1 with Jacobi scaling (focal ~1e2 px and k6 ~1e-2 in one matrix)."""
     d = 1.0 / np.sqrt(np.diag(S))
-    return d[:, None] * np.linalg.inv(S * np.outer(d, d)) * d[None, :]
+    S_inv: np.ndarray = d[:, None] * np.linalg.inv(S * np.outer(d, d)) * d[None, :]
+    return S_inv

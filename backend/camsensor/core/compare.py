@@ -13,23 +13,27 @@ and 95% percentile interval over resamples, and delta / sd.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .image_bootstrap import (DEFAULT_N_RESAMPLES, DEFAULT_SEED, ImageSums, group_moments, group_sigma_px,
                               resample_counts)
 from .range_model import _FORMS, wls_batch
 
+__all__ = ["compare_analyses"]
+
 METHOD = ("paired image bootstrap: each session's photos resampled with replacement, a photo both analyses "
           "used (paired by {pairing}) drawn alike in both, {n} resamples; interval: percentile")
 
 
-def _sums(result: dict, which: str) -> ImageSums:
+def _sums(result: dict[str, Any], which: str) -> ImageSums:
     if not result.get("image_sums"):
         raise ValueError(f"analysis {which} has no per-image sums (it predates them); re-run it to compare")
     return ImageSums.from_dict(result["image_sums"])
 
 
-def _fit_keys(result: dict) -> list[str]:
+def _fit_keys(result: dict[str, Any]) -> list[str]:
     src = result.get("fit_source")
     return [f"{g['source']}:{g['label']}" for g in result.get("groups", []) if g["source"] == src]
 
@@ -45,7 +49,7 @@ def _range_fit(sums: ImageSums, weights: np.ndarray, keys: list[str], form: str)
     return wls_batch(form, m["range_m"], s, se)[0]
 
 
-def _summary(a: np.ndarray, b: np.ndarray, a_b: np.ndarray, b_b: np.ndarray) -> dict:
+def _summary(a: np.ndarray, b: np.ndarray, a_b: np.ndarray, b_b: np.ndarray) -> dict[str, Any]:
     d = b_b - a_b
     d = d[np.isfinite(d)]
     sd = float(np.std(d, ddof=1)) if d.size > 1 else None
@@ -55,7 +59,7 @@ def _summary(a: np.ndarray, b: np.ndarray, a_b: np.ndarray, b_b: np.ndarray) -> 
             "ci95_delta": [float(np.percentile(d, 2.5)), float(np.percentile(d, 97.5))] if d.size > 1 else None}
 
 
-def _pairing_keys(sums: ImageSums, photo: dict | None, which: str) -> list[str]:
+def _pairing_keys(sums: ImageSums, photo: dict[str, Any] | None, which: str) -> list[str]:
     """The key each image of an analysis is paired by: its photo's content hash when `photo` (image name
     -> sha256) knows it, else a key of its own (never paired). A hash seen twice counts once."""
     keys, seen = [], set()
@@ -68,9 +72,9 @@ def _pairing_keys(sums: ImageSums, photo: dict | None, which: str) -> list[str]:
     return keys
 
 
-def compare_analyses(result_a: dict, result_b: dict, n_resamples: int = DEFAULT_N_RESAMPLES,
-                     rng: np.random.Generator | None = None, photo_a: dict | None = None,
-                     photo_b: dict | None = None) -> dict:
+def compare_analyses(result_a: dict[str, Any], result_b: dict[str, Any], n_resamples: int = DEFAULT_N_RESAMPLES,
+                     rng: np.random.Generator | None = None, photo_a: dict[str, Any] | None = None,
+                     photo_b: dict[str, Any] | None = None) -> dict[str, Any]:
     """JSON-safe comparison of two analysis results (run_analysis documents). See the module doc.
 
     photo_a, photo_b: image name -> the photo's sha256, for each analysis; photos are paired by it

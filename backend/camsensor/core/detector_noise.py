@@ -36,8 +36,9 @@ band) cell, and per kind of designed point. The section format is detector_noise
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -46,6 +47,12 @@ from .board import BoardSpec
 from .camera import Camera
 from .detector_noise_model import DETECTORS, EVALUATION, MIN_CELL_KEYPOINTS, ORB_LEVELS, ORB_SCALE_FACTOR
 from .unproject import unproject_px
+
+__all__ = [
+    "Errors", "ImageView", "KINDS", "associate", "band_edges", "board_mask", "board_outline_m", "designed_points",
+    "detect", "fit_landmarks", "klt_errors", "measure_detector_noise", "rays_to_board", "redetected_errors",
+    "summarize", "to_camera",
+]
 
 GATE_SQUARES = 0.25            # chessboard: a keypoint within 0.25 square (board plane) of a designed point
 GATE_SQUARES_CHARUCO = 0.09    # ChArUco: marker corners sit 0.18 square from each junction
@@ -117,11 +124,13 @@ def board_outline_m(board: BoardSpec, margin_squares: float = 0.5) -> np.ndarray
     """(4, 2) corners of the checker pattern plus a margin, board plane (metres)."""
     s = board.square_m
     lo, hx, hy = -1 - margin_squares, board.cols + margin_squares, board.rows + margin_squares
-    return np.array([[lo, lo], [hx, lo], [hx, hy], [lo, hy]]) * s
+    outline: np.ndarray = np.array([[lo, lo], [hx, lo], [hx, hy], [lo, hy]]) * s
+    return outline
 
 
 def to_camera(T: np.ndarray, xy_m: np.ndarray) -> np.ndarray:
-    return xy_m @ T[:3, :2].T + T[:3, 3]
+    points_cam: np.ndarray = xy_m @ T[:3, :2].T + T[:3, 3]
+    return points_cam
 
 
 def rays_to_board(T: np.ndarray, rays_xy: np.ndarray) -> np.ndarray:
@@ -132,10 +141,11 @@ def rays_to_board(T: np.ndarray, rays_xy: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = (n @ T[:3, 3]) / (d @ n)
     lam = np.where(lam > 0, lam, np.nan)
-    return ((d * lam[:, None] - T[:3, 3]) @ T[:3, :3])[:, :2]
+    board_xy: np.ndarray = ((d * lam[:, None] - T[:3, 3]) @ T[:3, :3])[:, :2]
+    return board_xy
 
 
-def board_mask(camera: Camera, board: BoardSpec, T: np.ndarray, shape) -> np.ndarray:
+def board_mask(camera: Camera, board: BoardSpec, T: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     """uint8 mask (255 inside) of the pattern and half a square around it, as imaged."""
     outline = board_outline_m(board)
     t = np.linspace(0, 1, 33)[:-1, None]
@@ -165,15 +175,17 @@ def detect(detector: str, gray: np.ndarray, mask: np.ndarray) -> tuple[np.ndarra
 
 def _detect(detector: str, gray: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if detector == "fast":
-        kps = cv2.FastFeatureDetector_create(FAST_THRESHOLD, True).detect(gray, mask)
+        # cv2's stubs lack the *_create factories
+        kps = cv2.FastFeatureDetector_create(FAST_THRESHOLD, True).detect(gray, mask)   # type: ignore[attr-defined]
         level = np.zeros(len(kps), int)
     elif detector == "orb":
-        orb = cv2.ORB_create(nfeatures=ORB_MAX_KEYPOINTS, scaleFactor=ORB_SCALE_FACTOR, nlevels=ORB_LEVELS, edgeThreshold=19,
-                             fastThreshold=FAST_THRESHOLD)
+        orb = cv2.ORB_create(  # type: ignore[attr-defined]
+            nfeatures=ORB_MAX_KEYPOINTS, scaleFactor=ORB_SCALE_FACTOR, nlevels=ORB_LEVELS, edgeThreshold=19,
+            fastThreshold=FAST_THRESHOLD)
         kps = orb.detect(gray, mask)
         level = np.array([k.octave for k in kps], int)
     elif detector == "sift":
-        kps = cv2.SIFT_create().detect(gray, mask)
+        kps = cv2.SIFT_create().detect(gray, mask)   # type: ignore[attr-defined]
         level = np.array([((k.octave & 255) ^ 128) - 128 for k in kps], int)   # octave: a signed byte
     else:
         raise ValueError(f"unknown detector {detector!r}")
@@ -261,7 +273,10 @@ def redetected_errors(detector: str, camera: Camera, board: BoardSpec, views: li
             obs_uv.append(uv[kp])
         if progress:
             progress((i + 1) / len(views))
-    cat = (lambda parts, dtype: np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype))
+
+    def cat(parts: list[np.ndarray], dtype: type) -> np.ndarray:
+        return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)
+
     image, point, level, uv = cat(obs_image, int), cat(obs_point, int), cat(obs_level, int), \
         (np.vstack(obs_uv) if obs_uv else np.zeros((0, 2)))
     # a landmark needs keypoints in MIN_VIEWS images (its own fit takes 2 of their coordinates)
@@ -290,7 +305,7 @@ def _pair_partner(views: list[ImageView], b: int) -> int | None:
             continue
         R = view.T_cam_board[:3, :3].T @ Tb[:3, :3]
         angle = math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(R) - 1) / 2))))
-        dist = np.linalg.norm(view.T_cam_board[:3, 3] - Tb[:3, 3]) / max(np.linalg.norm(Tb[:3, 3]), 1e-9)
+        dist = np.linalg.norm(view.T_cam_board[:3, 3] - Tb[:3, 3]) / max(float(np.linalg.norm(Tb[:3, 3])), 1e-9)
         score = angle + 100.0 * dist + (0.0 if view.session == views[b].session else 1000.0)
         if score < best_score:
             best, best_score = a, score
@@ -318,7 +333,9 @@ def klt_errors(camera: Camera, board: BoardSpec, views: list[ImageView], rng: np
         src[~np.isfinite(src).all(axis=1)] = -1.0
         warped = cv2.remap(views[a].gray, src[:, 0].reshape(h, w), src[:, 1].reshape(h, w), cv2.INTER_CUBIC,
                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        found = cv2.goodFeaturesToTrack(views[a].gray, mask=board_mask(camera, board, Ta, (h, w)), **SHI_TOMASI)
+        # (the stubs' overloads cannot match keywords passed as a dict)
+        mask_a = board_mask(camera, board, Ta, (h, w))
+        found = cv2.goodFeaturesToTrack(views[a].gray, mask=mask_a, **SHI_TOMASI)   # type: ignore[call-overload]
         if found is None:
             continue
         det_a = found.reshape(-1, 2).astype(float)
@@ -335,8 +352,9 @@ def klt_errors(camera: Camera, board: BoardSpec, views: list[ImageView], rng: np
         start = truth.astype(np.float32)                  # the feature in the warped image
         init = (truth + rng.uniform(-KLT_INIT_OFFSET_PX, KLT_INIT_OFFSET_PX, truth.shape)).astype(np.float32)
         flow = dict(winSize=KLT_WINDOW, maxLevel=KLT_LEVELS, criteria=criteria, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-        nxt, st, _ = cv2.calcOpticalFlowPyrLK(warped, view_b.gray, start, init, **flow)
-        back, st2, _ = cv2.calcOpticalFlowPyrLK(view_b.gray, warped, nxt, start.copy(), **flow)
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(warped, view_b.gray, start, init, **flow)   # type: ignore[call-overload]
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(view_b.gray, warped, nxt, start.copy(),  # type: ignore[call-overload]
+                                                **flow)
         good = (st.ravel() == 1) & (st2.ravel() == 1) & (np.linalg.norm(back - start, axis=1) < KLT_FB_PX)
         if good.sum() >= 4:
             _, inl = cv2.findHomography(start[good], nxt[good], cv2.RANSAC, KLT_RANSAC_PX)
@@ -366,12 +384,13 @@ def _plane_motion_residuals(camera: Camera, start_px: np.ndarray, tracked_px: np
     mapped = np.column_stack([xs, np.ones(len(xs))]) @ H.T
     predicted = camera.project(np.column_stack([mapped[:, :2] / mapped[:, 2:], np.ones(len(xs))]))
     n = len(start_px)
-    return (tracked_px - predicted) * math.sqrt(2 * n / (2 * n - 8))
+    residual_px: np.ndarray = (tracked_px - predicted) * math.sqrt(2 * n / (2 * n - 8))
+    return residual_px
 
 
 # ------------------------------------------------------------------ statistics
 
-def _stats(error_px: np.ndarray, gate_px: np.ndarray | None = None) -> dict:
+def _stats(error_px: np.ndarray, gate_px: np.ndarray | None = None) -> dict[str, Any]:
     """sigma (spread about the mean after the outlier gate), robust sigma, mean, RMS and the
     outlier fraction of (N, 2) errors; with the association gate, its median in pixels and
     whether it limits the errors (3 robust sigmas beyond it: the errors are cut, sigma reads low)."""
@@ -382,22 +401,23 @@ def _stats(error_px: np.ndarray, gate_px: np.ndarray | None = None) -> dict:
     robust = 1.4826 * float(np.median(np.abs(centred)))
     inlier = (np.abs(centred) <= OUTLIER_K * robust).all(axis=1) if robust > 0 else np.ones(n, bool)
     e = error_px[inlier]
-    out = {"n": int(n), "sigma_px": float(np.sqrt(np.mean((e - e.mean(axis=0)) ** 2))), "robust_sigma_px": robust,
-           "mean_px": [float(m) for m in e.mean(axis=0)], "rms_px": float(np.sqrt(np.mean(e ** 2))),
-           "outlier_fraction": float(1 - inlier.mean())}
+    out: dict[str, Any] = {
+        "n": int(n), "sigma_px": float(np.sqrt(np.mean((e - e.mean(axis=0)) ** 2))), "robust_sigma_px": robust,
+        "mean_px": [float(m) for m in e.mean(axis=0)], "rms_px": float(np.sqrt(np.mean(e ** 2))),
+        "outlier_fraction": float(1 - inlier.mean())}
     if gate_px is not None:
         out["gate_px"] = float(np.median(gate_px))
         out["gate_limited"] = bool(OUTLIER_K * robust > out["gate_px"])
     return out
 
 
-def summarize(errors: Errors, band_edges_m: list[float]) -> dict:
+def summarize(errors: Errors, band_edges_m: list[float]) -> dict[str, Any]:
     """The detector's entry of the detector_noise section: overall, per level, per band, per
     (level, band) and per kind of designed point."""
     e = errors.error_px
     which = np.clip(np.digitize(errors.range_m, band_edges_m) - 1, 0, len(band_edges_m) - 2)
 
-    def stats(sel):
+    def stats(sel: np.ndarray) -> dict[str, Any]:
         return _stats(e[sel], None if errors.gate_px is None else errors.gate_px[sel])
 
     n_bands = len(band_edges_m) - 1
@@ -423,10 +443,10 @@ def band_edges(range_m: np.ndarray, edges: list[float] | None = None, n_bands: i
     return [float(x) for x in q]
 
 
-def measure_detector_noise(camera: Camera, board: BoardSpec, views: list[ImageView], detectors,
+def measure_detector_noise(camera: Camera, board: BoardSpec, views: list[ImageView], detectors: Iterable[str],
                            band_edges_m: list[float] | None = None, range_kind: str = "euclidean",
                            corner_sigma_px: list[float | None] | None = None, seed: int = 0,
-                           progress: Progress | None = None) -> dict:
+                           progress: Progress | None = None) -> dict[str, Any]:
     """The detector_noise section (detector_noise_model.py) for `detectors` (orb, fast, klt, sift)
     measured on `views` (the calibration's images and poses). band_edges_m: the range bands
     (metres; default: three equal-count bands of the measured landmark ranges); corner_sigma_px:

@@ -12,7 +12,14 @@ No numpy, no OpenCV: the exports, the web process and `load_model` read it cheap
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "DETECTORS", "DetectorNoise", "EVALUATION", "GATE_NOTE", "MIN_CELL_KEYPOINTS", "ORB_LEVELS", "ORB_SCALE_FACTOR",
+    "parse_detectors", "sigma_text", "summary_table",
+]
 
 DETECTORS = ("orb", "fast", "klt", "sift")
 ORB_SCALE_FACTOR = 1.2       # ORB-SLAM3's ORBextractor.scaleFactor (its EuRoC settings), OpenCV's ORB default
@@ -27,7 +34,7 @@ EVALUATION = ("sigma_px(detector, range_m, level): take the band whose range_m [
               "subtract (ORB's level offset) or add in quadrature (rms_px)")
 
 
-def parse_detectors(text) -> tuple[str, ...]:
+def parse_detectors(text: str | Iterable[object] | None) -> tuple[str, ...]:
     """"orb,klt" (or a list) -> ("orb", "klt") in DETECTORS order; ValueError naming a bad one."""
     items = text.split(",") if isinstance(text, str) else list(text or ())
     names = [str(s).strip().lower() for s in items if str(s).strip()]
@@ -41,10 +48,10 @@ def parse_detectors(text) -> tuple[str, ...]:
 class DetectorNoise:
     """A loaded detector_noise section (see the module docstring)."""
 
-    section: dict
+    section: dict[str, Any]
 
     @classmethod
-    def from_dict(cls, section: dict) -> "DetectorNoise":
+    def from_dict(cls, section: dict[str, Any]) -> DetectorNoise:
         if not isinstance(section, dict) or not isinstance(section.get("detectors"), dict):
             raise ValueError("detector_noise must be an object with a 'detectors' object")
         return cls(section)
@@ -53,8 +60,8 @@ class DetectorNoise:
     def detectors(self) -> tuple[str, ...]:
         return tuple(d for d, v in self.section["detectors"].items() if v.get("bands"))
 
-    def _entry(self, detector: str) -> dict:
-        entry = self.section["detectors"].get(detector)
+    def _entry(self, detector: str) -> dict[str, Any]:
+        entry: dict[str, Any] = self.section["detectors"].get(detector)
         if not entry or not entry.get("bands"):
             raise ValueError(f"detector {detector!r} was not measured in this model (measured: "
                              f"{', '.join(self.detectors) or 'none'})")
@@ -86,7 +93,7 @@ class DetectorNoise:
         return [[s * s, 0.0], [0.0, s * s]]
 
 
-def summary_table(section: dict) -> tuple[list[str], list[list[str]]]:
+def summary_table(section: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     """(header, rows) of the section as text: per-axis sigma (px) per range band, the
     checkerboard corners first (for comparison), then each detector; for the CLI and the report."""
     edges = section.get("band_edges_m") or []
@@ -101,7 +108,7 @@ def summary_table(section: dict) -> tuple[list[str], list[list[str]]]:
     return header, rows
 
 
-def sigma_text(row: dict) -> str:
+def sigma_text(row: dict[str, Any]) -> str:
     """A row's sigma_px as text; ">=" when the association gate limits it (a lower bound)."""
     value = row.get("sigma_px")
     if value is None:

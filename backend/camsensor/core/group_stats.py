@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from .groups import Group
 from .normality import bivariate_normality, normality_tests, pooled_kurtosis_expected, qq_data
 from .residuals import CornerResiduals, robust_sigma_px
+
+__all__ = ["covariance_px2", "group_statistics"]
 
 HIST_BINS_MAX = 60
 SCATTER_MAX_POINTS = 4000   # the u-v scatter is thinned for the browser; statistics use every corner
@@ -17,11 +20,13 @@ SCATTER_MAX_POINTS = 4000   # the u-v scatter is thinned for the browser; statis
 def covariance_px2(residual_px: np.ndarray) -> np.ndarray:
     """The paper's eq. 9: R = 1/N sum (x - mean)(x - mean)^T over the group's (N, 2) residuals."""
     centred = residual_px - residual_px.mean(axis=0)
-    return centred.T @ centred / len(residual_px)
+    cov: np.ndarray = centred.T @ centred / len(residual_px)
+    return cov
 
 
 def group_statistics(group: Group, corners: CornerResiduals, outlier: np.ndarray, alpha: float = 0.05,
-                     noise_px: np.ndarray | None = None, plot_data: bool = True, henze_zirkler: bool = True) -> dict:
+                     noise_px: np.ndarray | None = None, plot_data: bool = True,
+                     henze_zirkler: bool = True) -> dict[str, Any]:
     """Everything the sensor model and the plots need about one group (JSON-safe).
 
     noise_px: (N, 2) leverage-corrected residuals (CornerResiduals.standardized_px) for
@@ -89,14 +94,14 @@ def _per_view_sigma(view_index: np.ndarray, res: np.ndarray) -> dict[int, float]
     return {int(v): float(sigma[v]) for v in np.flatnonzero(n >= 4)}
 
 
-def _histogram(x: np.ndarray) -> dict:
+def _histogram(x: np.ndarray) -> dict[str, Any]:
     bins = int(np.clip(math.ceil(2 * len(x) ** (1 / 3)), 5, HIST_BINS_MAX))   # Rice rule
     counts, edges = np.histogram(x, bins=bins)
     return {"edges": edges.tolist(), "counts": counts.tolist(),
             "mean": float(x.mean()), "sigma": float(x.std())}
 
 
-def _thinned_scatter(res: np.ndarray) -> dict:
+def _thinned_scatter(res: np.ndarray) -> dict[str, Any]:
     step = max(1, math.ceil(len(res) / SCATTER_MAX_POINTS))
     sub = res[::step]
     return {"du_px": np.round(sub[:, 0], 5).tolist(), "dv_px": np.round(sub[:, 1], 5).tolist(), "step": step}

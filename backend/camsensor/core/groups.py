@@ -8,9 +8,16 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol, cast
 
 import numpy as np
+
+__all__ = [
+    "Group", "bin_edges_m", "format_range_label", "measured_groups", "parse_range_tag", "session_range_from_label",
+    "tag_groups", "validate_range_m",
+]
 
 _TAG_RE = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*(?:-|–|to|\.\.)\s*([0-9]*\.?[0-9]+)\s*(mm|cm|m)\s*$", re.I)
 _UNIT_M = {"mm": 0.001, "cm": 0.01, "m": 1.0}
@@ -46,7 +53,7 @@ def session_range_from_label(label: str) -> tuple[float, float] | None:
     return None
 
 
-def validate_range_m(range_m, what=None) -> tuple[float, float]:
+def validate_range_m(range_m: Iterable[Any], what: object = None) -> tuple[float, float]:
     """Check a (lo, hi) band in metres: finite, 0 <= lo < hi <= MAX_RANGE_M."""
     what = what if what is not None else range_m
     try:
@@ -69,7 +76,16 @@ def format_range_label(range_m: tuple[float, float]) -> str:
     return f"{lo * 100:.0f}-{hi * 100:.0f}cm"
 
 
-def tag_groups(session_of_corner: np.ndarray, sessions) -> list[Group]:
+class _Session(Protocol):
+    """What tag_groups reads of a session (analysis.SessionInput)."""
+
+    @property
+    def label(self) -> str: ...
+    @property
+    def range_m(self) -> tuple[float, float] | None: ...
+
+
+def tag_groups(session_of_corner: np.ndarray, sessions: Sequence[_Session]) -> list[Group]:
     """One group per session that has corners. `sessions`: SessionInput list; corner session = index."""
     groups = []
     for index, session in enumerate(sessions):
@@ -79,7 +95,7 @@ def tag_groups(session_of_corner: np.ndarray, sessions) -> list[Group]:
     return groups
 
 
-def bin_edges_m(range_m: np.ndarray, bins="auto") -> np.ndarray:
+def bin_edges_m(range_m: np.ndarray, bins: str | int | Iterable[float] = "auto") -> np.ndarray:
     """Edges of measured-range bins: "auto" (equal-count bins, each >= MIN_CORNERS_PER_BIN corners,
     1 to 6 of them), an int count (equal-count), or explicit edges in metres (increasing)."""
     r = np.asarray(range_m, dtype=float)
@@ -95,7 +111,8 @@ def bin_edges_m(range_m: np.ndarray, bins="auto") -> np.ndarray:
             raise ValueError(f"range bin count must be between 1 and 50, got {bins}")
         return _equal_count_edges(r, int(bins))
     try:
-        edges = np.asarray([float(e) for e in bins])
+        # a bool gets here (it is no count) and fails to iterate: the ValueError below
+        edges = np.asarray([float(e) for e in cast("Iterable[float]", bins)])
     except (TypeError, ValueError):
         raise ValueError(f"range bin edges must be numbers in metres, got {bins!r}") from None
     if edges.size < 2 or not np.all(np.isfinite(edges)) or np.any(np.diff(edges) <= 0) or edges[0] < 0:

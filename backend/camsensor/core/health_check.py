@@ -24,6 +24,9 @@ Three questions, each with the stored model's own numbers:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, cast
+
 import numpy as np
 
 from .calibration import View, calibrate, check_fix, initial_poses
@@ -35,13 +38,20 @@ from .trust import told_precision
 from .validation import held_out_summary
 from .verdict import Finding, verdict
 
+if TYPE_CHECKING:
+    from .board import BoardSpec
+    from .camera import Camera
+    from .detection import Detection
+
+__all__ = ["check_camera", "stored_covariance"]
+
 DRIFT_POOR_P = 0.001
 DRIFT_CAUTION_P = 0.01
 FOCAL_Z_CAUTION = 2.807   # two-sided z at p = 0.005: the focal test's share of DRIFT_CAUTION_P (Bonferroni)
 MIN_CORNERS = 6
 
 
-def stored_covariance(doc: dict) -> np.ndarray:
+def stored_covariance(doc: dict[str, Any]) -> np.ndarray:
     """(P, P) told covariance of the camera parameters a model file carries (camera.covariance,
     reordered to the camera's parameter order); zeros when it has none."""
     cam = doc["camera"]
@@ -54,7 +64,7 @@ def stored_covariance(doc: dict) -> np.ndarray:
     return out
 
 
-def check_camera(model_doc: dict, board, detections: list) -> dict:
+def check_camera(model_doc: dict[str, Any], board: BoardSpec, detections: Sequence[Detection]) -> dict[str, Any]:
     """Judge `detections` (core.detection.Detection, fresh photos of `board`) against the sensor
     model document `model_doc` -> the JSON-safe check document: "images" (one row per image),
     "held_out" (validation.held_out_summary of the fresh images), "drift", and the verdict
@@ -70,6 +80,7 @@ def check_camera(model_doc: dict, board, detections: list) -> dict:
     stored_cov = stored_covariance(doc)
     held = judge_images(camera, stored_cov, [v.object_points_m for v in views], [v.image_points_px for v in views],
                         initial_poses(camera, views), model.range_model, model.range_definition)
+    assert held.fits is not None   # judge_images keeps its pose fits
     by_name = {r["name"]: r for r in rows}
     for j, v in enumerate(views):
         row = by_name[v.name]
@@ -91,14 +102,17 @@ def check_camera(model_doc: dict, board, detections: list) -> dict:
             "board": board.to_dict(), "images": rows, "held_out": summary, "drift": drift, **verdict(findings)}
 
 
-def _usable(detections, image_size_px):
-    rows, used = [], []
+def _usable(detections: Sequence[Detection],
+            image_size_px: tuple[int, int]) -> tuple[list[dict[str, Any]], list[Detection]]:
+    rows: list[dict[str, Any]] = []
+    used: list[Detection] = []
     for d in detections:
         row = {"name": d.name, "found": bool(d.found), "used": False, "reason": d.reason}
+        size = cast("tuple[int, int]", d.image_size_px)   # None only when not found
         if not d.found:
             pass
-        elif tuple(d.image_size_px) != tuple(image_size_px):
-            w, h = d.image_size_px
+        elif tuple(size) != tuple(image_size_px):
+            w, h = size
             row["reason"] = (f"image size {w}x{h} differs from the model's {image_size_px[0]}x{image_size_px[1]}: "
                              "another camera or resolution")
         elif len(d.ids) < MIN_CORNERS:
@@ -109,7 +123,7 @@ def _usable(detections, image_size_px):
     return rows, used
 
 
-def _drift(doc: dict, camera, stored_cov: np.ndarray, views: list[View]) -> dict:
+def _drift(doc: dict[str, Any], camera: Camera, stored_cov: np.ndarray, views: list[View]) -> dict[str, Any]:
     """The fresh calibration against the stored camera (module docstring, 2)."""
     if len(views) < 3:
         return {"skipped": f"needs at least 3 images (have {len(views)})"}
@@ -146,7 +160,7 @@ def _drift(doc: dict, camera, stored_cov: np.ndarray, views: list[View]) -> dict
                           "smaller of the two (Bonferroni)"}
 
 
-def _focal_scale(params: np.ndarray, d: np.ndarray, U: np.ndarray, w: np.ndarray) -> dict:
+def _focal_scale(params: np.ndarray, d: np.ndarray, U: np.ndarray, w: np.ndarray) -> dict[str, Any]:
     """The relative focal change s (d ~ s v, v = (fx, fy, 0 ...)) by GLS against the covariance
     U diag(w) U^T (its kept eigenpairs), its std, z, two-sided p and the change z = 2.81 flags."""
     v = np.zeros_like(params)
@@ -161,7 +175,7 @@ def _focal_scale(params: np.ndarray, d: np.ndarray, U: np.ndarray, w: np.ndarray
             "smallest_focal_change": FOCAL_Z_CAUTION * sd}
 
 
-def _relative_to_model(f: Finding, summary: dict, doc: dict) -> Finding:
+def _relative_to_model(f: Finding, summary: dict[str, Any], doc: dict[str, Any]) -> Finding:
     """Errors correlated within an image are a property of the target and the lens the model
     already saw (its own cross-validation measured them): only a clearly larger smooth part in the
     fresh images is news, else it is a note."""
@@ -177,7 +191,7 @@ def _relative_to_model(f: Finding, summary: dict, doc: dict) -> Finding:
                    "look at the check images' residuals: a new pattern (focus, a bent board, a moved lens)", f.rank)
 
 
-def _drift_findings(drift: dict) -> list[Finding]:
+def _drift_findings(drift: dict[str, Any]) -> list[Finding]:
     if "chi2" not in drift:
         return []
     p = drift["p_value"]

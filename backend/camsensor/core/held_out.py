@@ -25,6 +25,7 @@ Cov(r')^+ y = y - G Sigma (I + G^T G Sigma)^-1 G^T y. Per image:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +34,11 @@ from .pose_fit import PoseFits, fit_poses, orthonormal_columns
 from .residuals import corner_range_m
 from .systematic import DEFAULT_DEGREE, _degree_for, board_basis
 from .special import chdtrc
+
+if TYPE_CHECKING:
+    from .range_model import RangeModel
+
+__all__ = ["CHI2_2_95", "HeldOut", "chi2_sf", "chi2_sf_each", "coverage_expected", "judge_images"]
 
 CHI2_2_95 = 5.991464547107979   # chi2.ppf(0.95, 2) = -2 ln 0.05
 
@@ -49,21 +55,21 @@ class HeldOut:
     smooth_dof: np.ndarray        # (M,)
     image_of_corner: np.ndarray   # (N,)
 
-    def select(self, images: np.ndarray) -> "HeldOut":
+    def select(self, images: np.ndarray) -> HeldOut:
         """The rows of these images (indices into M), in their order."""
         images = np.asarray(images, dtype=int)
         # each image's corners are one run (image_of_corner does not decrease)
         bounds = np.searchsorted(self.image_of_corner, np.arange(len(self.image_chi2) + 1))
-        runs = [np.arange(bounds[i], bounds[i + 1]) for i in images]
+        runs = [np.arange(int(bounds[i]), int(bounds[i + 1])) for i in images]
         corners = np.concatenate(runs) if runs else np.zeros(0, dtype=int)
         return HeldOut(None, self.nis[corners], self.nis_expected[corners], self.image_chi2[images],
                        self.image_dof[images], self.smooth_chi2[images], self.smooth_dof[images],
                        np.repeat(np.arange(len(images)), [len(r) for r in runs]))
 
 
-def judge_images(camera: Camera, params_cov: np.ndarray, points_board_m: list, observed_px: list,
-                 T_start: list, range_model, range_kind: str = "euclidean",
-                 degree: int = DEFAULT_DEGREE) -> HeldOut:
+def judge_images(camera: Camera, params_cov: np.ndarray, points_board_m: list[np.ndarray],
+                 observed_px: list[np.ndarray], T_start: list[np.ndarray], range_model: RangeModel,
+                 range_kind: str = "euclidean", degree: int = DEFAULT_DEGREE) -> HeldOut:
     """Fit each image's pose with `camera` held and judge its residuals (the module docstring).
 
     params_cov: (P, P) covariance of the camera's parameters (Camera.param_names; the fold's or the
@@ -90,7 +96,8 @@ def judge_images(camera: Camera, params_cov: np.ndarray, points_board_m: list, o
     return HeldOut(fits, nis, nis_expected, image_of_corner=np.repeat(np.arange(M), sizes), **out)
 
 
-def _judge_batch(Sigma, obj_list, fits: PoseFits, idx, starts, R_diag, degree: int) -> dict:
+def _judge_batch(Sigma: np.ndarray, obj_list: list[np.ndarray], fits: PoseFits, idx: np.ndarray, starts: np.ndarray,
+                 R_diag: np.ndarray, degree: int) -> dict[str, Any]:
     """The image statistics of images idx, padded to their largest corner count (zero rows
     change none of the products)."""
     sizes = np.array([len(o) for o in obj_list])
@@ -101,19 +108,28 @@ def _judge_batch(Sigma, obj_list, fits: PoseFits, idx, starts, R_diag, degree: i
     obj = np.empty((G_, L, 3))
     for g, o in enumerate(obj_list):
         obj[g, :len(o)], obj[g, len(o):] = o, o[0]
+    assert fits.pose_jacobian is not None and fits.intrinsics_jacobian is not None   # fit_poses fills them
     B, J = fits.pose_jacobian[idx, :L], fits.intrinsics_jacobian[idx, :L]               # (G, L, 2, 6 | P)
     s = np.sqrt(R_diag[rows]) * w + (1.0 - w)                                           # sigma per row, 1 on pads
     r = fits.residual_px[rows] * w                                                      # (G, L, 2)
-    flat = lambda X: X.reshape(G_, 2 * L, -1)  # noqa: E731
+
+    def flat(X: np.ndarray) -> np.ndarray:
+        return X.reshape(G_, 2 * L, -1)
+
     Bw, Jw, rw = flat(B * w[..., None] / s[..., None]), flat(J * w[..., None] / s[..., None]), flat((r / s)[..., None])
     Q = orthonormal_columns(Bw)                                                         # (G, 2L, 6)
-    perp = lambda X: X - Q @ (np.transpose(Q, (0, 2, 1)) @ X)  # noqa: E731
+
+    def perp(X: np.ndarray) -> np.ndarray:
+        P_X: np.ndarray = X - Q @ (np.transpose(Q, (0, 2, 1)) @ X)
+        return P_X
+
     Gm = perp(Jw)                                                                       # (G, 2L, P)
     GtG = np.transpose(Gm, (0, 2, 1)) @ Gm
     core = Sigma @ np.linalg.inv(np.eye(Sigma.shape[0]) + GtG @ Sigma)   # Sigma (I + G^T G Sigma)^-1
 
-    def cov_pinv(Y):   # Cov(r')^+ Y for Y in the range of P_w
-        return Y - Gm @ (core @ (np.transpose(Gm, (0, 2, 1)) @ Y))
+    def cov_pinv(Y: np.ndarray) -> np.ndarray:   # Cov(r')^+ Y for Y in the range of P_w
+        K_Y: np.ndarray = Y - Gm @ (core @ (np.transpose(Gm, (0, 2, 1)) @ Y))
+        return K_Y
 
     r_p = perp(rw)
     k_r = cov_pinv(r_p)
@@ -156,7 +172,8 @@ def _judge_batch(Sigma, obj_list, fits: PoseFits, idx, starts, R_diag, degree: i
 def coverage_expected(nis_expected: np.ndarray) -> np.ndarray:
     """P(NIS <= 5.991) per corner when E[NIS] = nis_expected, taking the two axes alike
     (NIS / (E/2) ~ chi2_2): 1 - exp(-5.991 / E). 0.95 at E = 2."""
-    return 1.0 - np.exp(-CHI2_2_95 / np.maximum(np.asarray(nis_expected, dtype=float), 1e-12))
+    coverage: np.ndarray = 1.0 - np.exp(-CHI2_2_95 / np.maximum(np.asarray(nis_expected, dtype=float), 1e-12))
+    return coverage
 
 
 def chi2_sf(x: float, dof: float) -> float:

@@ -18,10 +18,20 @@ vectors; `group_sigma_px` turns weights into group sigmas.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
+
 from .special import ndtr, stdtrit   # scipy.special's functions (not scipy.stats: its import costs seconds)
+
+__all__ = [
+    "CI95_KIND", "DEFAULT_N_RESAMPLES", "DEFAULT_SEED", "GROUP_CI95_KIND", "ImageSums", "STUDENTIZED_MIN_IMAGES",
+    "expanded_levels", "expanded_percentile_ci95", "group_moments", "group_sigma_px", "resample_counts",
+    "studentized_group_ci95",
+]
 
 DEFAULT_N_RESAMPLES = 999
 DEFAULT_SEED = 0           # analyses are reproducible: the same inputs give the same intervals
@@ -47,15 +57,16 @@ class ImageSums:
     ss_v: np.ndarray
     s_r: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for f in _FIELDS:
             setattr(self, f, np.asarray(getattr(self, f), dtype=float).reshape(len(self.image), len(self.groups)))
         if len(self.stratum) != len(self.image):
             raise ValueError("ImageSums needs one stratum per image")
 
     @classmethod
-    def from_residuals(cls, residual_px, range_m, image_index, group_index: list, group_labels: list[str],
-                       image_names: list[str], image_stratum: list[str]) -> "ImageSums":
+    def from_residuals(cls, residual_px: npt.ArrayLike, range_m: npt.ArrayLike, image_index: npt.ArrayLike,
+                       group_index: Sequence[npt.ArrayLike], group_labels: list[str],
+                       image_names: list[str], image_stratum: list[str]) -> ImageSums:
         """residual_px (N, 2), range_m (N,), image_index (N,) in 0..M-1; group_index: G
         arrays of corner indices (a corner may be in several groups, e.g. tag and bin)."""
         res = np.asarray(residual_px, dtype=float)
@@ -75,25 +86,26 @@ class ImageSums:
                 out[f][:, g] = np.bincount(img[members], weights=cols[f][members], minlength=M)
         return cls(list(image_names), [str(s) for s in image_stratum], list(group_labels), **out)
 
-    def select(self, keys: list[str], labels: list[str] | None = None) -> "ImageSums":
+    def select(self, keys: list[str], labels: list[str] | None = None) -> ImageSums:
         """The same images, only the groups named by keys (in that order), renamed to labels."""
         idx = [self.groups.index(key) for key in keys]
         return ImageSums(self.image, self.stratum, list(labels) if labels is not None else [self.groups[i] for i in idx],
                          **{f: getattr(self, f)[:, idx] for f in _FIELDS})
 
     def images_per_group(self) -> np.ndarray:
-        return np.count_nonzero(self.n > 0, axis=0)
+        count: np.ndarray = np.count_nonzero(self.n > 0, axis=0)
+        return count
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"image": list(self.image), "stratum": list(self.stratum), "groups": list(self.groups),
                 **{f: getattr(self, f).tolist() for f in _FIELDS}}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ImageSums":
+    def from_dict(cls, d: dict[str, Any]) -> ImageSums:
         return cls(d["image"], d["stratum"], d["groups"], **{f: d[f] for f in _FIELDS})
 
 
-def resample_counts(stratum, n_resamples: int, rng: np.random.Generator) -> np.ndarray:
+def resample_counts(stratum: npt.ArrayLike, n_resamples: int, rng: np.random.Generator) -> np.ndarray:
     """(B, M) counts: in each resample, each stratum's m images are drawn m times with replacement
     (m uniform draws counted with one bincount per stratum: the multinomial(m, 1/m) counts, ~7x
     faster than numpy's per-row multinomial)."""
@@ -110,7 +122,7 @@ def resample_counts(stratum, n_resamples: int, rng: np.random.Generator) -> np.n
     return counts
 
 
-def group_moments(sums: ImageSums, weights: np.ndarray, ddof: int = 1) -> dict:
+def group_moments(sums: ImageSums, weights: np.ndarray, ddof: int = 1) -> dict[str, Any]:
     """Group statistics under image weights (..., M): n, mean range, variance per axis
     (about the group mean, with ddof). Empty or single-corner groups give NaN."""
     n, s_r, s_u, ss_u, s_v, ss_v = _weighted(weights, sums.n, sums.s_r, sums.s_u, sums.ss_u, sums.s_v, sums.ss_v)
@@ -122,7 +134,7 @@ def group_moments(sums: ImageSums, weights: np.ndarray, ddof: int = 1) -> dict:
     return out
 
 
-def _weighted(weights, *columns: np.ndarray) -> list[np.ndarray]:
+def _weighted(weights: npt.ArrayLike, *columns: np.ndarray) -> list[np.ndarray]:
     """[weights @ c for c in columns] as one matrix product: (..., M) @ (M, k G) reads the (B, M)
     weights once (5 ms instead of 27 for six (1281, 9) sums under 999 resamples)."""
     w = np.asarray(weights, dtype=float)
@@ -135,9 +147,8 @@ def group_sigma_px(sums: ImageSums, weights: np.ndarray, axis: str = "", ddof: i
     """(..., G) group sigma under image weights (..., M). axis "" -> sqrt((var_u + var_v) / 2)
     (as GroupSigma.sigma_px), "_u" / "_v" -> that axis."""
     m = group_moments(sums, weights, ddof)
-    if axis == "":
-        return np.sqrt(0.5 * (m["var_u"] + m["var_v"]))
-    return np.sqrt(m["var" + axis])
+    sigma: np.ndarray = np.sqrt(0.5 * (m["var_u"] + m["var_v"])) if axis == "" else np.sqrt(m["var" + axis])
+    return sigma
 
 
 CI95_KIND = "expanded percentile"
@@ -145,7 +156,7 @@ GROUP_CI95_KIND = "studentized on the log scale (expanded percentile below 8 ima
 STUDENTIZED_MIN_IMAGES = 8
 
 
-def _log_sigma_se(sums: "ImageSums", weights: np.ndarray, axis: str) -> np.ndarray:
+def _log_sigma_se(sums: ImageSums, weights: np.ndarray, axis: str) -> np.ndarray:
     """(..., G) delta-method standard error of log(group sigma) under image weights (..., M): the
     group variance is a ratio V = sum(ss) / sum(n) over images, so var(V) ~ sum w (ss - V n)^2 /
     (sum w n)^2, times m / (m - 1) for m images; se(log sigma) = se(V) / (2 V). Corner means are
@@ -159,11 +170,12 @@ def _log_sigma_se(sums: "ImageSums", weights: np.ndarray, axis: str) -> np.ndarr
         resid2 = w_ss2 - 2.0 * V * w_ssn + V * V * w_n2
         m = np.count_nonzero(sums.n > 0, axis=0).astype(float)
         var_V = np.maximum(resid2, 0.0) / (nw * nw) * m / np.maximum(m - 1.0, 1.0)
-        return 0.5 * np.sqrt(var_V) / V
+        se: np.ndarray = 0.5 * np.sqrt(var_V) / V
+        return se
 
 
-def studentized_group_ci95(sums: "ImageSums", weights: np.ndarray, axis: str = "", ddof: int = 1,
-                           estimate=None) -> np.ndarray:
+def studentized_group_ci95(sums: ImageSums, weights: np.ndarray, axis: str = "", ddof: int = 1,
+                           estimate: npt.ArrayLike | None = None) -> np.ndarray:
     """(2, G) 95% intervals of each group's sigma (axis "", "_u" or "_v" as group_sigma_px): a
     bootstrap-t on log(sigma) (Efron & Tibshirani 1993, ch. 12), its quantiles widened by
     sqrt(m / (m - 1)) for m images as in expanded_levels. A group sigma's sampling distribution is
@@ -197,7 +209,7 @@ def studentized_group_ci95(sums: "ImageSums", weights: np.ndarray, axis: str = "
     return out
 
 
-def expanded_levels(n_clusters, dof=None) -> np.ndarray:
+def expanded_levels(n_clusters: npt.ArrayLike, dof: npt.ArrayLike | None = None) -> np.ndarray:
     """Percentile levels (in %) of the expanded percentile interval (Hesterberg 2015, "What
     teachers should know about the bootstrap", sec. 4.3): the plain 2.5/97.5 percentiles
     of a bootstrap over n clusters are too narrow for small n (the bootstrap variance is
@@ -208,10 +220,12 @@ def expanded_levels(n_clusters, dof=None) -> np.ndarray:
     n = np.maximum(np.asarray(n_clusters, dtype=float), 2.0)
     dof = n - 1.0 if dof is None else np.maximum(np.asarray(dof, dtype=float), 1.0)
     z = np.sqrt(n / (n - 1.0)) * stdtrit(dof, 0.975)
-    return 100.0 * np.stack([ndtr(-z), ndtr(z)])
+    levels: np.ndarray = 100.0 * np.stack([ndtr(-z), ndtr(z)])
+    return levels
 
 
-def expanded_percentile_ci95(samples: np.ndarray, n_clusters, dof=None) -> np.ndarray:
+def expanded_percentile_ci95(samples: np.ndarray, n_clusters: npt.ArrayLike,
+                             dof: npt.ArrayLike | None = None) -> np.ndarray:
     """(2, k) interval of each column of samples (B, k) (NaN rows ignored), the expanded
     percentile interval with n_clusters (scalar or (k,)) resampled units per stratum behind
     each column (and dof, see expanded_levels)."""

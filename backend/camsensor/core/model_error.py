@@ -27,13 +27,23 @@ residuals that hold them, so sigma is inflated by 1 / sqrt(1 - target share).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .board import square_colour_class
 from .calibration_state import CalibrationState
 from .systematic import DEFAULT_DEGREE, SystematicBasis, board_basis
+
+if TYPE_CHECKING:
+    from .calibration import CalibrationResult, View
+    from .camera import Camera
+    from .residuals import CornerResiduals
+
+__all__ = ["ModelError", "PART_THRESHOLD", "image_basis", "model_error", "shared_columns"]
 
 IMAGE_DEGREE = 3
 BOARD_DEGREE = 2
@@ -52,14 +62,15 @@ def _view_runs(state: CalibrationState, corners_per_run: int) -> list[tuple[int,
     return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
 
 
-def image_basis(uv_px: np.ndarray, image_size_px, degree: int = IMAGE_DEGREE) -> np.ndarray:
+def image_basis(uv_px: np.ndarray, image_size_px: Sequence[int], degree: int = IMAGE_DEGREE) -> np.ndarray:
     """(N, p) monomials of the pixel coordinates scaled to [-1, 1] over the image."""
     w, h = image_size_px
     s = np.c_[2.0 * uv_px[:, 0] / max(w - 1, 1) - 1.0, 2.0 * uv_px[:, 1] / max(h - 1, 1) - 1.0]
     return np.stack([s[:, 0] ** i * s[:, 1] ** (d - i) for d in range(degree + 1) for i in range(d + 1)], axis=1)
 
 
-def shared_columns(camera, T_cam_board, views, corners, board_cols: int, image_size_px) -> dict[str, np.ndarray]:
+def shared_columns(camera: Camera, T_cam_board: npt.ArrayLike, views: Sequence[View], corners: CornerResiduals,
+                   board_cols: int, image_size_px: Sequence[int]) -> dict[str, np.ndarray]:
     """The shared fields' regressors, (N, 2, k) each, at the corners (views in order).
 
     views: the views as calibrated (their board points, bent by a warp if one was estimated)."""
@@ -72,7 +83,8 @@ class _Regressors:
     """shared_columns' matrix, made for any run of corner rows: the model error streams over the
     views instead of holding the (N, 2, 42) matrix and its projection (~180 MB each at 270k corners)."""
 
-    def __init__(self, camera, T_cam_board, views, corners, board_cols: int, image_size_px):
+    def __init__(self, camera: Camera, T_cam_board: npt.ArrayLike, views: Sequence[View], corners: CornerResiduals,
+                 board_cols: int, image_size_px: Sequence[int]) -> None:
         self.camera, self.image_size_px = camera, image_size_px
         # where the calibrated camera puts each corner (the observed pixel would carry the residual
         # into the regressors, and a linear term would then fit the noise itself)
@@ -122,7 +134,7 @@ class ModelError:
         """How much the target's parts inflate sigma (R fitted to residuals that hold them)."""
         return 1.0 / math.sqrt(max(1.0 - max(self.target_share, 0.0), 1e-9))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "shares": {k: float(v) for k, v in self.shares.items()}, "dof": dict(self.dof),
             "target_share": float(self.target_share), "r_inflation_from_target": float(self.r_inflation),
@@ -138,7 +150,8 @@ class ModelError:
         }
 
 
-def model_error(calibration, views, corners, board_cols: int, image_size_px, degree: int = DEFAULT_DEGREE,
+def model_error(calibration: CalibrationResult, views: Sequence[View], corners: CornerResiduals, board_cols: int,
+                image_size_px: Sequence[int], degree: int = DEFAULT_DEGREE,
                 state: CalibrationState | None = None, systematic: SystematicBasis | None = None) -> ModelError:
     """The decomposition of the module docstring. calibration: the CalibrationResult whose residuals
     `corners` (CornerResiduals, views in order) are; views: as calibrated; systematic: these views'

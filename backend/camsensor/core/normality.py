@@ -14,12 +14,20 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
+from typing import Any, SupportsFloat
 
 import numpy as np
+import numpy.typing as npt
 # scipy.special, not scipy.stats: importing scipy.stats costs 1.5-2.8 s on every run (it builds
 # its distributions' docstrings); the formulas below are scipy.stats' own, term for term, so
 # every number is the same (tests/core/test_normality_scipy.py compares them bit for bit).
 from .special import chdtrc, log_ndtr, ndtr, ndtri
+
+__all__ = [
+    "GEARY_SD", "HZ_FLOAT32_N", "HZ_MAX_N", "anderson_crit_5pct", "bivariate_normality", "geary",
+    "henze_zirkler_test", "normality_tests", "pooled_kurtosis_expected", "qq_data",
+]
 
 # Asymptotic sd of sqrt(n) * (U - 1) under normality: sqrt((pi - 3) / 2) = 0.26607...
 # The paper prints 0.2661; we use the exact value (they agree to 4 digits).
@@ -47,7 +55,7 @@ _AD_CRIT_5PCT = 0.752
 
 
 # ----------------------------------------------------------------- helpers
-def _as_1d(x) -> np.ndarray:
+def _as_1d(x: npt.ArrayLike) -> np.ndarray:
     a = np.asarray(x, dtype=float).ravel()
     if not np.all(np.isfinite(a)):
         raise ValueError("residuals contain NaN or infinite values; remove them before testing")
@@ -74,23 +82,24 @@ def _skip_reason(a: np.ndarray, need: int) -> str | None:
     return None
 
 
-def _f(v) -> float:
+def _f(v: SupportsFloat) -> float:
     """Plain float; callers guarantee finiteness (we never hand out NaN)."""
-    v = float(v)
-    if not math.isfinite(v):
+    out = float(v)
+    if not math.isfinite(out):
         raise FloatingPointError("internal: non-finite statistic")
-    return v
+    return out
 
 
 def _geary_u(a: np.ndarray) -> np.ndarray:
     """U along the last axis (eq. 7): sqrt(pi/2) * mean|x - xbar| / sqrt(mean (x - xbar)^2)."""
     d = a - a.mean(axis=-1, keepdims=True)
-    return math.sqrt(math.pi / 2.0) * np.abs(d).mean(axis=-1) / np.sqrt((d * d).mean(axis=-1))
+    u: np.ndarray = math.sqrt(math.pi / 2.0) * np.abs(d).mean(axis=-1) / np.sqrt((d * d).mean(axis=-1))
+    return u
 
 
 # ----------------------------------------------------------------- Geary
-def geary(x, alpha: float = 0.05, *, method: str = "asymptotic",
-          rng: np.random.Generator | None = None, n_mc: int = 5000) -> dict:
+def geary(x: npt.ArrayLike, alpha: float = 0.05, *, method: str = "asymptotic",
+          rng: np.random.Generator | None = None, n_mc: int = 5000) -> dict[str, Any]:
     """Geary's test of normality (paper eq. 7-8) with the correct two-sided rule.
 
     U = sqrt(pi/2) * mean|x - xbar| / sqrt(mean (x - xbar)^2) is 1 for a normal sample
@@ -152,7 +161,7 @@ def geary(x, alpha: float = 0.05, *, method: str = "asymptotic",
     u = float(_geary_u(a))
     z = (u - 1.0) / (GEARY_SD / math.sqrt(n))
     z_crit = float(_norm_isf(alpha / 2.0))
-    out = {"n": n, "U": _f(u), "Z": _f(z), "z_crit": z_crit, "method": method}
+    out: dict[str, Any] = {"n": n, "U": _f(u), "Z": _f(z), "z_crit": z_crit, "method": method}
 
     if method == "asymptotic":
         out["p"] = _f(2.0 * _norm_sf(abs(z)))
@@ -187,11 +196,11 @@ def geary(x, alpha: float = 0.05, *, method: str = "asymptotic",
 
 
 # ----------------------------------------------------------------- scipy tests
-def _shapiro(a: np.ndarray, alpha: float) -> dict:
+def _shapiro(a: np.ndarray, alpha: float) -> dict[str, Any]:
     reason = _skip_reason(a, _MIN_N["shapiro"])
     if reason:
         return {"skipped": reason}
-    out: dict = {}
+    out: dict[str, Any] = {}
     sample = a
     if a.size > SHAPIRO_MAX_N:
         # scipy's p is unreliable above 5000 points: test a fixed random subsample
@@ -209,14 +218,14 @@ def _shapiro(a: np.ndarray, alpha: float) -> dict:
     return out
 
 
-def _dagostino(a: np.ndarray, alpha: float) -> dict:
+def _dagostino(a: np.ndarray, alpha: float) -> dict[str, Any]:
     reason = _skip_reason(a, _MIN_N["dagostino"])
     if reason:
         return {"skipped": reason}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")        # scipy warns for n < 20; we say it in "note"
         k2, pk = _normaltest(a)
-    out = {"K2": _f(k2), "p": _f(pk), "reject": bool(pk < alpha)}
+    out: dict[str, Any] = {"K2": _f(k2), "p": _f(pk), "reject": bool(pk < alpha)}
     if a.size < 20:
         out["note"] = "the kurtosis part of K^2 is only approximate for n < 20"
     return out
@@ -229,7 +238,7 @@ def anderson_crit_5pct(n: int) -> float:
     return float(np.around(_AD_CRIT_5PCT / (1.0 + 0.75 / n + 2.25 / n / n), 3))
 
 
-def _anderson(a: np.ndarray, alpha: float) -> dict:
+def _anderson(a: np.ndarray, alpha: float) -> dict[str, Any]:
     reason = _skip_reason(a, _MIN_N["anderson"])
     if reason:
         return {"skipped": reason}
@@ -254,9 +263,9 @@ def _shape_phrase(skew: float, exkurt: float, n: int) -> str:
     return ", ".join(parts)
 
 
-def normality_tests(x, alpha: float = 0.05, *, geary_method: str = "asymptotic",
+def normality_tests(x: npt.ArrayLike, alpha: float = 0.05, *, geary_method: str = "asymptotic",
                     rng: np.random.Generator | None = None,
-                    expected_excess_kurtosis: float | None = None) -> dict:
+                    expected_excess_kurtosis: float | None = None) -> dict[str, Any]:
     """Geary + Shapiro-Wilk + D'Agostino K^2 + Anderson-Darling, skewness, excess kurtosis.
 
     Returns {"n", "alpha", "geary", "shapiro", "dagostino", "anderson", "skew",
@@ -268,7 +277,7 @@ def normality_tests(x, alpha: float = 0.05, *, geary_method: str = "asymptotic",
     alpha = _check_alpha(alpha)
     a = _as_1d(x)
     n = int(a.size)
-    out: dict = {"n": n, "alpha": alpha,
+    out: dict[str, Any] = {"n": n, "alpha": alpha,
                  "geary": geary(a, alpha, method=geary_method, rng=rng),
                  "shapiro": _shapiro(a, alpha),
                  "dagostino": _dagostino(a, alpha),
@@ -309,7 +318,8 @@ def _whiten(xy: np.ndarray) -> np.ndarray | None:
     w, v = np.linalg.eigh(s)
     if w[0] <= 1e-12 * max(w[-1], 1e-300):
         return None
-    return d @ v / np.sqrt(w)        # rows y_i with y_i . y_j = d_i^T S^-1 d_j
+    y: np.ndarray = d @ v / np.sqrt(w)        # rows y_i with y_i . y_j = d_i^T S^-1 d_j
+    return y
 
 
 def _hz_pair_sum(y: np.ndarray, b2: float, block: int = 64) -> float:
@@ -344,7 +354,7 @@ def _hz_pair_sum(y: np.ndarray, b2: float, block: int = 64) -> float:
     return total
 
 
-def _henze_zirkler(y: np.ndarray, alpha: float) -> dict:
+def _henze_zirkler(y: np.ndarray, alpha: float) -> dict[str, Any]:
     """Henze-Zirkler (1990) with the usual optimal beta and the log-normal approximation
     of the null distribution (as in R's MVN package, covariance with divisor n).
     y: whitened (n, p)."""
@@ -352,11 +362,12 @@ def _henze_zirkler(y: np.ndarray, alpha: float) -> dict:
     note = None
     if n > HZ_MAX_N:
         idx = np.random.default_rng(_SUBSAMPLE_SEED).choice(n, HZ_MAX_N, replace=False)
-        y = _whiten(y[np.sort(idx)])
+        y_sub = _whiten(y[np.sort(idx)])
         note = f"computed on a fixed random subsample of {HZ_MAX_N} of {n} points (the test is O(n^2))"
         n = HZ_MAX_N
-        if y is None:
+        if y_sub is None:
             return {"skipped": "covariance of the subsample is singular"}
+        y = y_sub
     beta = (1.0 / math.sqrt(2.0)) * ((2 * p + 1) / 4.0) ** (1.0 / (p + 4)) * n ** (1.0 / (p + 4))
     b2 = beta * beta
     sq = np.sum(y * y, axis=1)                       # Mahalanobis^2 to the mean
@@ -373,14 +384,14 @@ def _henze_zirkler(y: np.ndarray, alpha: float) -> dict:
     log_mu = math.log(math.sqrt(mu ** 4 / (var + mu * mu)))
     log_sd = math.sqrt(math.log((var + mu * mu) / (mu * mu)))
     pval = float(ndtr(-(np.log(hz / math.exp(log_mu)) / log_sd)))   # scipy's lognorm.sf
-    out = {"statistic": _f(hz), "p": _f(pval), "reject": bool(pval < alpha), "beta": _f(beta),
+    out: dict[str, Any] = {"statistic": _f(hz), "p": _f(pval), "reject": bool(pval < alpha), "beta": _f(beta),
            "n_used": int(n)}
     if note:
         out["note"] = note
     return out
 
 
-def bivariate_normality(xy, alpha: float = 0.05, henze_zirkler: bool = True) -> dict:
+def bivariate_normality(xy: npt.ArrayLike, alpha: float = 0.05, henze_zirkler: bool = True) -> dict[str, Any]:
     """Mardia's multivariate skewness and kurtosis tests and Henze-Zirkler for (n, 2) residuals.
 
     Returns {"n", "mardia_skew": {"b1", "statistic", "df", "p", "reject"},
@@ -396,6 +407,7 @@ def bivariate_normality(xy, alpha: float = 0.05, henze_zirkler: bool = True) -> 
     y, skipped = _whitened_pairs(xy)
     if skipped:
         return skipped
+    assert y is not None   # None only with a skipped answer
     n, p = y.shape
     # sum_ij (y_i . y_j)^3 = n^2 * sum_{abc} (mean_i y_ia y_ib y_ic)^2: O(n) instead of O(n^2).
     m3 = np.einsum("ia,ib,ic->abc", y, y, y) / n
@@ -417,14 +429,17 @@ def bivariate_normality(xy, alpha: float = 0.05, henze_zirkler: bool = True) -> 
     }
 
 
-def henze_zirkler_test(xy, alpha: float = 0.05) -> dict | None:
+def henze_zirkler_test(xy: npt.ArrayLike, alpha: float = 0.05) -> dict[str, Any] | None:
     """bivariate_normality's "henze_zirkler" entry on its own; None where it skips the test."""
     alpha = _check_alpha(alpha)
     y, skipped = _whitened_pairs(xy)
-    return None if skipped else _henze_zirkler(y, alpha)
+    if skipped:
+        return None
+    assert y is not None   # None only with a skipped answer
+    return _henze_zirkler(y, alpha)
 
 
-def _whitened_pairs(xy) -> tuple[np.ndarray | None, dict | None]:
+def _whitened_pairs(xy: npt.ArrayLike) -> tuple[np.ndarray | None, dict[str, Any] | None]:
     """-> (whitened (n, 2) residuals, None), or (None, bivariate_normality's "skipped" answer)."""
     a = np.asarray(xy, dtype=float)
     if a.ndim != 2 or a.shape[1] != 2:
@@ -442,7 +457,7 @@ def _whitened_pairs(xy) -> tuple[np.ndarray | None, dict | None]:
 
 
 # ----------------------------------------------------------------- Q-Q and pooling
-def qq_data(x, max_points: int = 200, n_tail: int = 5) -> dict:
+def qq_data(x: npt.ArrayLike, max_points: int = 200, n_tail: int = 5) -> dict[str, Any]:
     """Normal Q-Q data: standardized sorted sample vs Blom plotting positions
     Phi^-1((i - 3/8) / (n + 1/4)), i = 1..n.
 
@@ -466,13 +481,13 @@ def qq_data(x, max_points: int = 200, n_tail: int = 5) -> dict:
         middle = np.round(np.linspace(k, n - 1 - k, max_points - 2 * k)).astype(int)
         idx = np.unique(np.concatenate([np.arange(k), middle, np.arange(n - k, n)]))
         theo, z = theo[idx], z[idx]
-    out = {"n": n, "theoretical": [float(v) for v in theo], "sample": [float(v) for v in z]}
+    out: dict[str, Any] = {"n": n, "theoretical": [float(v) for v in theo], "sample": [float(v) for v in z]}
     if constant:
         out["note"] = "constant input (sigma = 0): the standardized sample is shown as 0"
     return out
 
 
-def pooled_kurtosis_expected(sigmas, weights=None) -> float:
+def pooled_kurtosis_expected(sigmas: npt.ArrayLike, weights: npt.ArrayLike | None = None) -> float:
     """Excess kurtosis of a zero-mean Gaussian scale mixture: 3 E[s^4] / E[s^2]^2 - 3.
 
     Pooling corners whose sigmas differ (different ranges, blur, image regions) gives
@@ -496,29 +511,33 @@ def pooled_kurtosis_expected(sigmas, weights=None) -> float:
 # ----------------------------------------------------------------- scipy.stats' formulas
 # Each is the code scipy.stats (1.17) runs for the call named, on a 1-D float sample; only the
 # import differs. Shapiro-Wilk is written from its paper (below).
-def _norm_sf(x):
-    return ndtr(-x)                 # stats.norm.sf
+def _norm_sf(x: float) -> float:
+    sf: float = ndtr(-x)            # stats.norm.sf
+    return sf
 
 
-def _norm_isf(q):
-    return -ndtri(q)                # stats.norm.isf
+def _norm_isf(q: float) -> float:
+    isf: float = -ndtri(q)          # stats.norm.isf
+    return isf
 
 
-def _moments(a: np.ndarray) -> tuple[float, np.ndarray]:
+def _moments(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     d = a - np.mean(a, axis=0, keepdims=True)
     return d, np.mean(d ** 2, axis=0)
 
 
-def _skew(a: np.ndarray):
+def _skew(a: np.ndarray) -> np.floating[Any]:
     """stats.skew(a) (bias=True): m3 / m2**1.5."""
     d, m2 = _moments(a)
-    return np.mean(d ** 2 * d, axis=0) / m2 ** 1.5
+    skew: np.floating[Any] = np.mean(d ** 2 * d, axis=0) / m2 ** 1.5
+    return skew
 
 
-def _kurtosis(a: np.ndarray):
+def _kurtosis(a: np.ndarray) -> np.floating[Any]:
     """stats.kurtosis(a, fisher=False): m4 / m2**2."""
     d, m2 = _moments(a)
-    return np.mean((d ** 2) ** 2, axis=0) / m2 ** 2.0
+    kurtosis: np.floating[Any] = np.mean((d ** 2) ** 2, axis=0) / m2 ** 2.0
+    return kurtosis
 
 
 def _normaltest(a: np.ndarray) -> tuple[float, float]:
@@ -573,7 +592,7 @@ _SW_MEAN_LARGE, _SW_LOGSD_LARGE = (-1.5861, -0.31082, -0.083751, 0.0038915), (-0
 _SW_GAMMA = (-2.273, 0.459)
 
 
-def _poly(c, x: float) -> float:
+def _poly(c: Sequence[float], x: float) -> float:
     """c[0] + c[1] x + c[2] x^2 + ..."""
     out = 0.0
     for ci in reversed(c):
