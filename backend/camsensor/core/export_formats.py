@@ -26,11 +26,19 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Iterable
+from typing import Any
 
 from .detector_noise_model import ORB_LEVELS, ORB_SCALE_FACTOR
 from .exports.command_lines import kalibr_command_comment, mrcal_command_comment, orbslam3_level_comment
-from .sensor_model_schema import CAMERA_DISTORTION
+from .camera_models import MODELS as CAMERA_DISTORTION
 from .text_policy import one_line, yaml_double_quoted
+
+__all__ = [
+    "DEFAULT_CAMERA_NAME", "DEFAULT_FPS", "FORMATS", "export_text", "kalibr_camera_block", "kalibr_yaml",
+    "mrcal_cameramodel", "noise_comment_lines", "noise_formula", "noise_params", "opencv_yaml",
+    "optimal_new_camera_matrix_alpha0", "orbslam3_yaml", "ros_camera_info_yaml", "ros_camera_name",
+]
 
 # Distortion names per model, OpenCV order (numpy-free, like this module: the CLI reads FORMATS).
 _MODEL_COEFFS = CAMERA_DISTORTION
@@ -57,7 +65,7 @@ MRCAL_LENSMODELS = {"paper": ("LENSMODEL_OPENCV4", ("k1", "k2", "p1", "p2")),
                     "rational": ("LENSMODEL_OPENCV8", ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"))}
 
 
-def export_text(doc: dict, fmt: str, *, camera_name: str = DEFAULT_CAMERA_NAME,
+def export_text(doc: dict[str, Any], fmt: str, *, camera_name: str = DEFAULT_CAMERA_NAME,
                 fps: int = DEFAULT_FPS, working_range_m: float | None = None) -> tuple[str, str]:
     """(file name suffix, text) of the sensor model `doc` in format `fmt` (one of FORMATS).
 
@@ -87,7 +95,7 @@ def export_text(doc: dict, fmt: str, *, camera_name: str = DEFAULT_CAMERA_NAME,
 # ---------------------------------------------------------------- the camera and the noise model
 
 
-def _camera(doc: dict) -> tuple[str, int, int, dict[str, float], dict[str, float]]:
+def _camera(doc: dict[str, Any]) -> tuple[str, int, int, dict[str, float], dict[str, float]]:
     """(model, w, h, intrinsics {fx, fy, cx, cy}, distortion {name: value}) with checks."""
     try:
         cam = doc["camera"]
@@ -122,7 +130,7 @@ def _num(x: float) -> str:
     return s
 
 
-def _nums(values) -> str:
+def _nums(values: Iterable[float]) -> str:
     return "[" + ", ".join(_num(v) for v in values) + "]"
 
 
@@ -130,7 +138,7 @@ def _signed(x: float, digits: int) -> str:
     return f"- {abs(x):.{digits}g}" if x < 0 else f"+ {x:.{digits}g}"
 
 
-def noise_formula(range_model: dict | None) -> str:
+def noise_formula(range_model: dict[str, Any] | None) -> str:
     """The fitted sigma(r) as one line of text, e.g. "sigma(r) = 0.764 - 0.458 r px"."""
     if not range_model:
         return "no range model was fitted"
@@ -148,7 +156,7 @@ def noise_formula(range_model: dict | None) -> str:
     return one_line(formula).replace('"', "'")
 
 
-def noise_comment_lines(doc: dict) -> list[str]:
+def noise_comment_lines(doc: dict[str, Any]) -> list[str]:
     """The noise-model header: R(range) (eq. 21), where it is valid, and the per-group sigmas."""
     rm = doc.get("range_model")
     lines = [f"camsensor sensor model ({doc.get('schema', 'camsensor.sensor_model/1')}), camera "
@@ -178,11 +186,11 @@ def noise_comment_lines(doc: dict) -> list[str]:
             for i, line in enumerate(lines)]
 
 
-def _header(doc: dict) -> str:
+def _header(doc: dict[str, Any]) -> str:
     return "".join(f"# {line}\n" for line in noise_comment_lines(doc))
 
 
-def noise_params(range_model: dict) -> tuple[str, dict[str, float]]:
+def noise_params(range_model: dict[str, Any]) -> tuple[str, dict[str, float]]:
     """(form, {parameter name: value}) of the form the range model evaluates: its `params`; for
     a file with only the paper's a, b, the linear a_px_per_m and b_px."""
     form = str(range_model.get("form", "linear"))
@@ -207,7 +215,7 @@ def noise_params(range_model: dict) -> tuple[str, dict[str, float]]:
 # ---------------------------------------------------------------- the formats
 
 
-def ros_camera_info_yaml(doc: dict, camera_name: str = DEFAULT_CAMERA_NAME) -> str:
+def ros_camera_info_yaml(doc: dict[str, Any], camera_name: str = DEFAULT_CAMERA_NAME) -> str:
     """ROS camera_info YAML, the keys camera_calibration_parsers reads, with P as ROS's
     camera_calibration writes it for a monocular camera (MonoCalibrator.set_alpha(0.0)):
     pinhole models P = [K' | 0] with K' = cv2.getOptimalNewCameraMatrix(K, D, size, alpha=0);
@@ -227,7 +235,7 @@ def ros_camera_info_yaml(doc: dict, camera_name: str = DEFAULT_CAMERA_NAME) -> s
     P = [fx1, 0.0, cx1, 0.0, 0.0, fy1, cy1, 0.0, 0.0, 0.0, 1.0, 0.0]
     name = ros_camera_name(camera_name)
 
-    def matrix(key, rows, cols, data):
+    def matrix(key: str, rows: int, cols: int, data: Iterable[float]) -> str:
         return f"{key}:\n  rows: {rows}\n  cols: {cols}\n  data: {_nums(data)}\n"
 
     return (
@@ -241,7 +249,7 @@ def ros_camera_info_yaml(doc: dict, camera_name: str = DEFAULT_CAMERA_NAME) -> s
     )
 
 
-def ros_camera_name(camera_name) -> str:
+def ros_camera_name(camera_name: str) -> str:
     """camera_info_manager's name rule: letters, digits and '_', starting with a letter."""
     name = re.sub(r"[^A-Za-z0-9_]", "_", one_line(camera_name)) or DEFAULT_CAMERA_NAME
     return name if name[0].isalpha() else "camera_" + name
@@ -291,11 +299,11 @@ def optimal_new_camera_matrix_alpha0(k: dict[str, float], d: list[float], w: int
     return fx0, fy0, -fx0 * ix0, -fy0 * iy0
 
 
-def _cv_matrix(key: str, rows: int, cols: int, data) -> str:
+def _cv_matrix(key: str, rows: int, cols: int, data: Iterable[float]) -> str:
     return f"{key}: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: d\n   data: {_nums(data)}\n"
 
 
-def opencv_yaml(doc: dict) -> str:
+def opencv_yaml(doc: dict[str, Any]) -> str:
     """OpenCV FileStorage YAML: camera_matrix, distortion_coefficients (OpenCV order and length;
     cv2.fisheye's 4 for fisheye), the std of each parameter, and the noise model as keys."""
     model, w, h, k, dist = _camera(doc)
@@ -334,7 +342,7 @@ def opencv_yaml(doc: dict) -> str:
     return "".join(out)
 
 
-def orbslam3_yaml(doc: dict, fps: int = DEFAULT_FPS) -> str:
+def orbslam3_yaml(doc: dict[str, Any], fps: int = DEFAULT_FPS) -> str:
     """ORB-SLAM3 settings (File.version "1.0"): PinHole or KannalaBrandt8 camera, image info
     with Camera.fps = `fps` (Settings.cc reads an int; default 30), and the ORB extractor and
     viewer defaults of the EuRoC example."""
@@ -374,14 +382,14 @@ def orbslam3_yaml(doc: dict, fps: int = DEFAULT_FPS) -> str:
     )
 
 
-def kalibr_yaml(doc: dict, working_range_m: float | None = None) -> str:
+def kalibr_yaml(doc: dict[str, Any], working_range_m: float | None = None) -> str:
     """Kalibr camchain YAML with one camera: pinhole + radtan [k1 k2 p1 p2] or equidistant [k1..k4],
     and kalibr_calibrate_imu_camera's command line with --reprojection-sigma from the model."""
     note, block = kalibr_camera_block(doc, "Kalibr")
     return _header(doc) + kalibr_command_comment(doc, working_range_m) + note + "cam0:\n" + block
 
 
-def kalibr_camera_block(doc: dict, consumer: str) -> tuple[str, str]:
+def kalibr_camera_block(doc: dict[str, Any], consumer: str) -> tuple[str, str]:
     """(comment, the cam0 keys indented two spaces) of a Kalibr-style camera: pinhole + radtan
     [k1 k2 p1 p2] or equidistant [k1..k4] (Kalibr's camchain; OpenVINS reads the same keys).
     `consumer` names the reader in the refusal messages."""
@@ -424,7 +432,7 @@ def _k3_shift_px(k3: float, w: int, h: int, k: dict[str, float]) -> float:
     return abs(k3) * r2 ** 3 * math.sqrt(r2) * max(k["fx"], k["fy"])
 
 
-def mrcal_cameramodel(doc: dict, working_range_m: float | None = None) -> str:
+def mrcal_cameramodel(doc: dict[str, Any], working_range_m: float | None = None) -> str:
     """mrcal .cameramodel (read by mrcal.cameramodel(path), a Python literal with '#' comments):
     paper and radtan as LENSMODEL_OPENCV4 (the paper's k2 = p1 = p2 = 0 exactly), opencv5 as
     LENSMODEL_OPENCV5, rational as LENSMODEL_OPENCV8; extrinsics identity (rt_fromref = 0: the

@@ -26,9 +26,12 @@ from __future__ import annotations
 
 import json
 import math
+from typing import Any
 
 from ..export_formats import noise_comment_lines
 from .constant_sigma import constant_sigma
+
+__all__ = ["FILES", "KB4_MAX_RMS_PX", "files", "kb4_fit"]
 
 FILES = ("basalt_calib.json", "basalt_config.json")
 FRONT_END_DETECTOR = "klt"           # Basalt tracks patches by optical flow (KLT-like)
@@ -62,7 +65,7 @@ _IMU_DEFAULTS = {"imu_update_rate": 200.0, "accel_noise_std": [0.016] * 3, "gyro
                  "accel_bias_std": [0.001] * 3, "gyro_bias_std": [0.0001] * 3}
 
 
-def kb4_fit(camera_dict: dict) -> tuple[dict[str, float], dict[str, float]]:
+def kb4_fit(camera_dict: dict[str, Any]) -> tuple[dict[str, float], dict[str, float]]:
     """({fx fy cx cy k1..k4}, {rms_px, p95_px, max_px}): Basalt's kb4 fitted to the camera's
     projection over the image (the rays of a grid of pixels through the calibrated model). With
     cx, cy and fy/fx kept, u - cx = fx' dir_x theta_d(theta) is linear in (fx', fx' k1..fx' k4),
@@ -95,7 +98,7 @@ def kb4_fit(camera_dict: dict) -> tuple[dict[str, float], dict[str, float]]:
                     "max_px": float(err.max())}
 
 
-def _camera(doc: dict) -> tuple[dict, list[str]]:
+def _camera(doc: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
     """(Basalt's intrinsics entry, note lines) for the model's camera; ValueError if kb4 cannot
     express it within KB4_MAX_DEVIATION_PX."""
     cam = doc.get("camera") or {}
@@ -120,7 +123,7 @@ def _camera(doc: dict) -> tuple[dict, list[str]]:
         f"{dev['max_px']:.2g} px at most (the image corners) from it"]
 
 
-def files(doc: dict, *, working_range_m: float | None = None) -> dict[str, str]:
+def files(doc: dict[str, Any], *, working_range_m: float | None = None) -> dict[str, str]:
     """{file name: text} of Basalt's calibration and VIO config for this camera."""
     intrinsics, camera_note = _camera(doc)
     w, h = (int(v) for v in doc["camera"]["image_size_px"])

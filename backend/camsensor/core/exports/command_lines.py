@@ -7,15 +7,20 @@ Pure Python: these lines go into the ROS/OpenCV-style text exports (export_forma
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import Any
+
 from ..detector_noise_model import GATE_NOTE, ORB_LEVELS, ORB_SCALE_FACTOR, sigma_text
 from .constant_sigma import constant_sigma, corner_sigma_px, detector_bands
 
+__all__ = ["kalibr_command_comment", "mrcal_command_comment", "orbslam3_level_comment"]
 
-def _lines(text_lines) -> str:
+
+def _lines(text_lines: Iterable[str]) -> str:
     return "".join(f"# {line}\n" for line in text_lines)
 
 
-def kalibr_command_comment(doc: dict, working_range_m: float | None = None) -> str:
+def kalibr_command_comment(doc: dict[str, Any], working_range_m: float | None = None) -> str:
     """kalibr_calibrate_imu_camera's command line with --reprojection-sigma: Kalibr weighs the
     target's corners with it (kalibr_calibrate_imu_camera, IccSensors.py: IccCamera
     reprojectionSigma), so the checkerboard corners' own sigma is the measured value."""
@@ -31,7 +36,7 @@ def kalibr_command_comment(doc: dict, working_range_m: float | None = None) -> s
     ])
 
 
-def mrcal_command_comment(doc: dict, working_range_m: float | None = None) -> str:
+def mrcal_command_comment(doc: dict[str, Any], working_range_m: float | None = None) -> str:
     """mrcal-triangulate's command line with --q-observation-stdev (the noise of the matched
     feature; mrcal-triangulate matches it by template correlation, mrcal.match_feature)."""
     if not doc.get("range_model"):
@@ -47,7 +52,7 @@ def mrcal_command_comment(doc: dict, working_range_m: float | None = None) -> st
     ])
 
 
-def orbslam3_level_comment(doc: dict) -> str:
+def orbslam3_level_comment(doc: dict[str, Any]) -> str:
     """ORB-SLAM3's assumed sigma per pyramid level (ORBextractor.cc: mvLevelSigma2[i] =
     mvScaleFactor[i]^2, i.e. 1 px at level 0 times scaleFactor^i, in level-0 pixels; no settings
     key) beside the measured ORB sigma per level when the model has it."""

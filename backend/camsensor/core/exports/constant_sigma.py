@@ -24,8 +24,14 @@ from __future__ import annotations
 import ast
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from ..sensor_model_schema import RANGE_FORM_EXPRESSIONS
+
+__all__ = [
+    "ConstantSigma", "check_working_range", "constant_sigma", "corner_sigma_px", "detector_bands",
+    "evaluate_expression", "terms_largest", "valid_range",
+]
 
 TERMS = ("tilt", "radius")     # range_model.terms' multipliers (observation_model.TERMS; numpy-free here)
 
@@ -51,7 +57,7 @@ class ConstantSigma:
 
 def evaluate_expression(expression: str, names: dict[str, float]) -> float:
     """`expression` (the schema's arithmetic: + - * / on names and numbers) with `names` bound."""
-    def ev(node):
+    def ev(node: ast.AST) -> float:
         if isinstance(node, ast.Expression):
             return ev(node.body)
         if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult, ast.Div)):
@@ -68,7 +74,7 @@ def evaluate_expression(expression: str, names: dict[str, float]) -> float:
     return ev(ast.parse(expression, mode="eval"))
 
 
-def corner_sigma_px(range_model: dict, range_m: float) -> float:
+def corner_sigma_px(range_model: dict[str, Any], range_m: float) -> float:
     """sigma(r) of the document's range_model as the schema says: clamp, form, floor."""
     form = str(range_model.get("form", "linear"))
     if form not in RANGE_FORM_EXPRESSIONS:
@@ -81,7 +87,7 @@ def corner_sigma_px(range_model: dict, range_m: float) -> float:
     return max(raw, float(range_model.get("floor_px") or DEFAULT_FLOOR_PX))
 
 
-def valid_range(range_model: dict) -> tuple[float, float]:
+def valid_range(range_model: dict[str, Any]) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in range_model["valid_range_m"])
     except (KeyError, TypeError, ValueError):
@@ -91,7 +97,7 @@ def valid_range(range_model: dict) -> tuple[float, float]:
     return lo, hi
 
 
-def detector_bands(doc: dict, detector: str) -> list[dict] | None:
+def detector_bands(doc: dict[str, Any], detector: str) -> list[dict[str, Any]] | None:
     """The measured range bands of `detector` in the model's detector_noise section (bands with
     a sigma), or None when that detector was not measured."""
     section = (doc.get("detector_noise") or {}).get("detectors", {}).get(detector)
@@ -101,7 +107,7 @@ def detector_bands(doc: dict, detector: str) -> list[dict] | None:
     return bands or None
 
 
-def terms_largest(terms: dict | None) -> float:
+def terms_largest(terms: dict[str, Any] | None) -> float:
     """The largest product of the kept tilt and radius multipliers (range_model.terms) over their
     valid x: each is linear there, so at one of the ends."""
     out = 1.0
@@ -113,7 +119,7 @@ def terms_largest(terms: dict | None) -> float:
     return out
 
 
-def _band_at(bands: list[dict], range_m: float) -> dict:
+def _band_at(bands: list[dict[str, Any]], range_m: float) -> dict[str, Any]:
     for band in bands:
         lo, hi = band["range_m"]
         if lo <= range_m < hi:
@@ -123,7 +129,7 @@ def _band_at(bands: list[dict], range_m: float) -> dict:
 
 # ------------------------------------------------------------------ the choice
 
-def check_working_range(working_range_m) -> float | None:
+def check_working_range(working_range_m: float | str | None) -> float | None:
     if working_range_m is None:
         return None
     try:
@@ -135,7 +141,7 @@ def check_working_range(working_range_m) -> float | None:
     return r
 
 
-def constant_sigma(doc: dict, *, working_range_m: float | None = None, detector: str | None = None,
+def constant_sigma(doc: dict[str, Any], *, working_range_m: float | None = None, detector: str | None = None,
                    key: str = "the noise key") -> ConstantSigma:
     """The sigma (px, per axis) to write into a constant noise key, with the comment lines saying
     which value it is and why. `detector`: the front end's feature (orb, fast, klt, sift) whose
@@ -147,7 +153,7 @@ def constant_sigma(doc: dict, *, working_range_m: float | None = None, detector:
                          "an estimator's noise key cannot be filled")
     lo, hi = valid_range(rm)
     bands = detector_bands(doc, detector) if detector else None
-    if bands:
+    if bands and detector:   # bands only with a detector
         source = f"detector {detector}"
         b_lo, b_hi = bands[0]["range_m"][0], bands[-1]["range_m"][1]
         if working is not None:

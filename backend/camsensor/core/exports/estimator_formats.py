@@ -11,10 +11,16 @@ from __future__ import annotations
 
 import io
 import zipfile
+from typing import Any
 
 from ..export_formats import DEFAULT_CAMERA_NAME, DEFAULT_FPS, FORMATS as FILE_FORMATS, export_text
 from . import basalt, kimera, openvins, vins
 from .constant_sigma import check_working_range
+
+__all__ = [
+    "FOLDER_FORMATS", "FORMATS", "export_download", "export_files", "export_support", "folder_probe_name",
+    "zip_bytes",
+]
 
 ESTIMATOR_FORMATS = {"openvins": openvins, "basalt": basalt, "kimera": kimera, "vins": vins}
 FOLDER_FORMATS = tuple(ESTIMATOR_FORMATS)
@@ -23,7 +29,7 @@ FORMATS: dict[str, str] = {**FILE_FORMATS, **{fmt: f"-{fmt}.zip" for fmt in ESTI
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)     # fixed: the same model gives the same bytes
 
 
-def export_files(doc: dict, fmt: str, *, camera_name: str = DEFAULT_CAMERA_NAME, fps: int = DEFAULT_FPS,
+def export_files(doc: dict[str, Any], fmt: str, *, camera_name: str = DEFAULT_CAMERA_NAME, fps: int = DEFAULT_FPS,
                  working_range_m: float | None = None) -> dict[str, str]:
     """{file name: text} of the model in `fmt`: one file for the single-file formats (named
     "model" + its suffix), the estimator's own file names for the folder formats.
@@ -36,7 +42,8 @@ def export_files(doc: dict, fmt: str, *, camera_name: str = DEFAULT_CAMERA_NAME,
     if fmt in ESTIMATOR_FORMATS:
         if fmt == "kimera":
             return kimera.files(doc, working_range_m=working, fps=fps)
-        return ESTIMATOR_FORMATS[fmt].files(doc, working_range_m=working)
+        files: dict[str, str] = ESTIMATOR_FORMATS[fmt].files(doc, working_range_m=working)
+        return files
     suffix, text = export_text(doc, fmt, camera_name=camera_name, fps=fps, working_range_m=working)
     return {"model" + suffix: text}
 
@@ -59,7 +66,7 @@ def zip_bytes(files: dict[str, str]) -> bytes:
     return buf.getvalue()
 
 
-def export_download(doc: dict, fmt: str, **options) -> tuple[str, str | bytes]:
+def export_download(doc: dict[str, Any], fmt: str, **options: Any) -> tuple[str, str | bytes]:
     """(file-name suffix, content) for a download: the text of a single-file format, the zip
     bytes of an estimator format (options as export_files)."""
     files = export_files(doc, fmt, **options)
@@ -68,7 +75,7 @@ def export_download(doc: dict, fmt: str, **options) -> tuple[str, str | bytes]:
     return FORMATS[fmt], next(iter(files.values()))
 
 
-def export_support(doc: dict) -> dict[str, str | None]:
+def export_support(doc: dict[str, Any]) -> dict[str, str | None]:
     """{format: None if `doc` can be written in it, else the reason it cannot}, for every format
     (the same reason text as export_files' ValueError: the CLI and the dashboard show it)."""
     out: dict[str, str | None] = {}

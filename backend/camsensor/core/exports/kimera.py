@@ -16,8 +16,12 @@ The camera's distortion coefficients go to cv::undistortPoints / cv::initUndisto
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..export_formats import _camera, _num, _nums, noise_comment_lines
 from .constant_sigma import constant_sigma
+
+__all__ = ["FILES", "files"]
 
 FILES = ("LeftCameraParams.yaml", "BackendParams.yaml")
 FRONT_END_DETECTOR = "klt"          # Kimera's frontend: GFTT (Shi-Tomasi) corners tracked by KLT
@@ -50,7 +54,7 @@ def _distortion(model: str, dist: dict[str, float]) -> tuple[str, list[float]]:
     return "radtan", [dist.get(n, 0.0) for n in names]
 
 
-def files(doc: dict, *, working_range_m: float | None = None, fps: int = 30) -> dict[str, str]:
+def files(doc: dict[str, Any], *, working_range_m: float | None = None, fps: int = 30) -> dict[str, str]:
     """{file name: text}: Kimera's left-camera and backend parameters for this camera; `fps` is
     the camera's rate_hz (a positive whole number)."""
     if isinstance(fps, bool) or not isinstance(fps, int) or fps < 1:

@@ -12,8 +12,12 @@ measures the camera alone, so T_imu_cam is the identity and the comment says to 
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..export_formats import _num, kalibr_camera_block, noise_comment_lines
 from .constant_sigma import constant_sigma
+
+__all__ = ["FILES", "files"]
 
 FILES = ("estimator_config.yaml", "kalibr_imucam_chain.yaml")
 IMU_FILE = "kalibr_imu_chain.yaml"   # the user's (OpenVINS's example name)
@@ -46,7 +50,7 @@ _EXAMPLE = [
 ]
 
 
-def files(doc: dict, *, working_range_m: float | None = None) -> dict[str, str]:
+def files(doc: dict[str, Any], *, working_range_m: float | None = None) -> dict[str, str]:
     """{file name: text} of the OpenVINS configuration for this camera (ValueError when OpenVINS's
     radtan/equidistant models cannot express it)."""
     note, block = kalibr_camera_block(doc, "OpenVINS")

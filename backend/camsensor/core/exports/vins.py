@@ -19,8 +19,12 @@ each the calibration exactly.
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..export_formats import _camera, _num, noise_comment_lines
 from .constant_sigma import constant_sigma
+
+__all__ = ["FACTORS", "PATCH_FILE", "camera_file_name", "camodocal_yaml", "files", "patch_text", "sqrt_info_line"]
 
 PATCH_FILE = "vins_sqrt_info.patch"
 FRONT_END_DETECTOR = "klt"            # VINS' feature tracker: goodFeaturesToTrack + KLT
@@ -40,7 +44,7 @@ def camera_file_name(model: str) -> str:
             "rational": "cam0_pinhole_full.yaml"}.get(model, "cam0_pinhole.yaml")
 
 
-def camodocal_yaml(doc: dict) -> str:
+def camodocal_yaml(doc: dict[str, Any]) -> str:
     model, w, h, k, dist = _camera(doc)
     if model == "fisheye":
         kind = "KANNALA_BRANDT"
@@ -64,7 +68,7 @@ def sqrt_info_line(factor: str, fx: float, fy: float, sigma_px: float) -> str:
     return f"    {factor}::sqrt_info = Eigen::Vector2d({_num(fx)} / {_num(sigma_px)}, {_num(fy)} / {_num(sigma_px)}).asDiagonal();"
 
 
-def patch_text(doc: dict, *, working_range_m: float | None = None) -> str:
+def patch_text(doc: dict[str, Any], *, working_range_m: float | None = None) -> str:
     """A unified diff of estimator.cpp that puts the measured sigma into the three sqrt_info lines,
     with how to apply it and what to set in the VINS config before it."""
     model, w, h, k, _dist = _camera(doc)
@@ -77,7 +81,7 @@ def patch_text(doc: dict, *, working_range_m: float | None = None) -> str:
         f"(the camera file beside this patch), image_width: {w}, image_height: {h}.",
         "2. From the VINS-Fusion checkout: patch -p1 < " + PATCH_FILE + ", then rebuild (catkin_make).",
         "",
-        f"VINS sets sqrt_info = FOCAL_LENGTH / 1.5 (FOCAL_LENGTH = 460): its residuals are on the normalised image",
+        "VINS sets sqrt_info = FOCAL_LENGTH / 1.5 (FOCAL_LENGTH = 460): its residuals are on the normalised image",
         f"plane, so that is 1.5 px at f = 460 px, {1.5 * k['fx'] / 460:.3g} px at this camera's fx = {k['fx']:.1f} px. "
         f"The patch puts diag(fx, fy) / sigma_px there:",
         *c.lines,
@@ -97,7 +101,7 @@ def patch_text(doc: dict, *, working_range_m: float | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def files(doc: dict, *, working_range_m: float | None = None) -> dict[str, str]:
+def files(doc: dict[str, Any], *, working_range_m: float | None = None) -> dict[str, str]:
     """{file name: text}: the camodocal camera YAML and the sqrt_info patch."""
     model = _camera(doc)[0]
     return {camera_file_name(model): camodocal_yaml(doc), PATCH_FILE: patch_text(doc, working_range_m=working_range_m)}
