@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .groups import Group
+
+__all__ = ["Residuals", "fit_terms", "kept", "multiplier", "radius_x", "terms_multiplier", "tilt_x"]
 # A term is kept when QAIC drops by more than this: Burnham & Anderson's "considerably less support"
 # for the simpler model (delta > 4). Two terms are tested against range alone, so the range model's
 # own parsimony of 2 (chi2_1 > 4, 4.6% each) would keep a spurious term in about 1 run in 11.

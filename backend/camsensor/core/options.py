@@ -19,6 +19,8 @@ from .image_bootstrap import DEFAULT_N_RESAMPLES, DEFAULT_SEED
 from .range_model import FORMS
 from .residuals import RANGE_KINDS
 
+__all__ = ["AnalysisOptions"]
+
 FIT_GROUPS = ("auto", "tag", "measured")
 
 
@@ -81,7 +83,7 @@ class AnalysisOptions:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> "AnalysisOptions":
+    def from_dict(cls, data: dict) -> AnalysisOptions:
         known = set(cls.__dataclass_fields__)
         unknown = set(data) - known
         if unknown:

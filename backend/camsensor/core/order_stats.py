@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["median", "percentile"]
+
 
 def median(values) -> float:
     """np.median of `values` (flattened): NaN when empty or when any value is NaN."""

@@ -18,6 +18,11 @@ import numpy as np
 
 from .camera import Camera
 
+__all__ = [
+    "PoseFit", "PoseFits", "cross_rows", "fit_pose", "fit_poses", "hat_diagonal", "hat_diagonals",
+    "orthonormal_columns", "pose_jacobian", "pose_jacobians",
+]
+
 _MAX_ITERATIONS = 50
 _STEP_TOL = 1e-12
 

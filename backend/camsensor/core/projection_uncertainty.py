@@ -31,6 +31,10 @@ import numpy as np
 from .calibration_state import CalibrationState, _rotation_lever
 from .camera import Camera
 
+__all__ = [
+    "pixel_grid", "projection_uncertainty", "reference_projection_cov", "unproject", "worst_axis_sigma_px",
+]
+
 DEFAULT_GRID = (16, 12)   # (columns, rows) over the image
 METHOD = ("mrcal's: the point fixed in the reference frame, re-fitted as the mean over the board poses "
           "(mean-pcam), the full covariance of intrinsics and poses")

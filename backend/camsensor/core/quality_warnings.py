@@ -19,6 +19,13 @@ from .projection_uncertainty import unproject
 from .validation import CHI2_P, IMAGE_CHI2_RATIO, SMOOTH_CHI2_RATIO
 from .verdict import Finding
 
+__all__ = [
+    "convergence_warnings", "distortion_effect_px", "distortion_warnings", "few_images_warnings",
+    "good_sigma_px", "image_rms_warnings", "loose_distortion", "model_error_warnings", "noise_level",
+    "precision_warnings", "projection_warnings", "rms_limit_px", "rms_warnings", "tag_mismatch_warnings",
+    "validation_warnings",
+]
+
 # RMS rule: 1 px for images up to 2 MP (1920 x 1080, diagonal 2203 px), scaled with the image
 # diagonal above. Sharp corners are located to 0.05-0.5 px by subpixel refinement, so a 1 px
 # calibration RMS at HD means blur, a wrong board spec, misdetections or a camera model that

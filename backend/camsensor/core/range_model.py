@@ -53,6 +53,8 @@ from .image_bootstrap import (CI95_KIND, DEFAULT_N_RESAMPLES, DEFAULT_SEED, GROU
                               STUDENTIZED_MIN_IMAGES, ImageSums, _log_sigma_se, expanded_percentile_ci95,
                               group_moments, resample_counts, studentized_group_ci95)
 
+__all__ = ["FORMS", "GroupSigma", "RangeModel", "fit_range_model", "wls_batch"]
+
 PARAM_STUDENTIZED_KIND = "bootstrap-t (studentized by each resample's image-level error)"
 
 DEFAULT_MIN_FLOOR_PX = 0.01
@@ -113,7 +115,7 @@ class GroupSigma:
     sigma_v_stderr_px: float | None = None
 
     @classmethod
-    def from_residuals(cls, label: str, residuals_px, range_m, stderr: str = "gaussian") -> "GroupSigma":
+    def from_residuals(cls, label: str, residuals_px, range_m, stderr: str = "gaussian") -> GroupSigma:
         """From (n, 2) residuals (u, v) and the (n,) ranges of their corners.
 
         stderr="gaussian": se(sigma) = sigma / sqrt(2 dof), dof = n - 1 per axis and
@@ -155,7 +157,7 @@ class GroupSigma:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "GroupSigma":
+    def from_dict(cls, d: dict) -> GroupSigma:
         return cls(**d)
 
 
@@ -300,7 +302,7 @@ class RangeModel:
     notes: list[str] = field(default_factory=list)
     fit: dict = field(default_factory=dict)     # chi2, dof, error_scale, criterion, ...
     groups: list[dict] = field(default_factory=list)
-    per_axis: dict[str, "RangeModel"] | None = None
+    per_axis: dict[str, RangeModel] | None = None
     ci95_method: str = _CI95_METHODS["birge"]   # how ci95, the stderrs and cov were made
     bootstrap: dict | None = None               # image bootstrap: resamples, strata, selection frequency
 
@@ -358,7 +360,7 @@ class RangeModel:
     # --- construction from published or hand-picked parameters
     @classmethod
     def from_params(cls, form: str, params: dict[str, float], valid_range_m: tuple[float, float],
-                    floor_px: float = DEFAULT_MIN_FLOOR_PX, cov=None) -> "RangeModel":
+                    floor_px: float = DEFAULT_MIN_FLOOR_PX, cov=None) -> RangeModel:
         """A model from given parameters (e.g. the paper's a = -0.31 px/m, b = 0.3671 px),
         with the same positivity rule and warnings as a fitted one."""
         if form not in _FORMS:
@@ -388,7 +390,7 @@ class RangeModel:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "RangeModel":
+    def from_dict(cls, d: dict) -> RangeModel:
         per_axis = d.get("per_axis")
         return cls(
             form=d["form"], a_px_per_m=float(d.get("a_px_per_m", 0.0)), b_px=float(d.get("b_px", 0.0)),
@@ -547,7 +549,7 @@ class _FitData:
     floor: float
 
     @classmethod
-    def of(cls, groups: list[GroupSigma], axis: str, floor_px: float | None) -> "_FitData":
+    def of(cls, groups: list[GroupSigma], axis: str, floor_px: float | None) -> _FitData:
         s = np.array([getattr(g, f"sigma{axis}_px") for g in groups], dtype=float)
         if not np.all(np.isfinite(s) & (s > 0)):
             raise ValueError(f"every group needs sigma{axis}_px > 0 for the per-axis fit")
@@ -653,8 +655,8 @@ def _image_se(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, sd_group:
     return np.sqrt(np.clip(np.einsum("bii->bi", bread @ meat @ bread), 0.0, None))
 
 
-def _studentized_ci95(a: dict, coef_b: np.ndarray, ok: np.ndarray, d: "_FitData", boot: dict,
-                      od: "_Overdispersion", axis: str) -> np.ndarray | None:
+def _studentized_ci95(a: dict, coef_b: np.ndarray, ok: np.ndarray, d: _FitData, boot: dict,
+                      od: _Overdispersion, axis: str) -> np.ndarray | None:
     """(2, k) bootstrap-t intervals of a form's coefficients (Efron & Tibshirani 1993, ch. 12):
     each resample's coefficients studentized by its own image-level standard error (_image_se of
     the groups' delta-method errors, image_bootstrap._log_sigma_se), the t quantiles widened by
@@ -681,7 +683,7 @@ def _studentized_ci95(a: dict, coef_b: np.ndarray, ok: np.ndarray, d: "_FitData"
     return np.stack([coef_hat - widen * q_hi * se_hat, coef_hat - widen * q_lo * se_hat])
 
 
-def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, boot: dict, d: "_FitData", axis: str) -> dict:
+def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, boot: dict, d: _FitData, axis: str) -> dict:
     """Refit every form on each image resample (in place: bootstrap-t intervals, or expanded
     percentile ones with few images, stderr, cov and how often the fit's own rule picks it) -> the
     result's `bootstrap` section."""

@@ -13,6 +13,11 @@ import numpy as np
 
 from .camera import Camera
 
+__all__ = [
+    "CornerResiduals", "RANGE_KINDS", "compute_residuals", "corner_range_m", "flag_outliers",
+    "flag_outliers_by_range", "robust_sigma_px", "transform_points",
+]
+
 RANGE_KINDS = ("euclidean", "depth")
 
 

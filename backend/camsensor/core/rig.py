@@ -18,6 +18,11 @@ import numpy as np
 
 from .sensor_model import SensorModel, load_model
 
+__all__ = [
+    "Rig", "invert", "left_jacobian", "load_rig", "make_transform", "rotation_matrix", "rotation_vector",
+    "skew", "transform_name", "transform_points",
+]
+
 REFERENCE = "cam0"
 
 

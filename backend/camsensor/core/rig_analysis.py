@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable
 
 import numpy as np
 
@@ -405,7 +405,7 @@ def _model_rig_section(rig: dict) -> dict:
             "checks", "warnings")
     out = {k: rig[k] for k in keep}
     jc = rig["joint_calibration"]
-    out["joint_calibration"] = {k: v for k, v in jc.items()}
+    out["joint_calibration"] = dict(jc.items())
     out["pairing"] = {"rule": rig["pairing"]["rule"], "n_frames": rig["pairing"]["n_frames"],
                       "n_unpaired": len(rig["pairing"]["unpaired"])}
     return out

@@ -17,8 +17,8 @@ solver's per-frame blocks need.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -27,6 +27,8 @@ from .calibration import (LAMBDA0, CalibrationResult, View, _check_image_size, _
 from .camera import Camera, check_model, project
 from .pose_fit import cross_rows
 from .rig import invert, left_jacobian, make_transform, rotation_matrix, rotation_vector, transform_name
+
+__all__ = ["HatMatrix", "RigCalibration", "RigObservation", "calibrate_rig"]
 
 MIN_SHARED_FRAMES = 1     # frames two cameras must share to place one relative to the other
 
@@ -113,7 +115,7 @@ class RigCalibration:
     warnings: list[str] = field(default_factory=list)
     # (camera a, camera b), a < b -> (rows of a, rows of b): the same board corner in the same frame
     corner_pairs: dict = field(default_factory=dict, repr=False)
-    hat: "HatMatrix | None" = field(default=None, repr=False)
+    hat: HatMatrix | None = field(default=None, repr=False)
 
     # ---- what the rig is -------------------------------------------------------------
     def T(self, to: int, frm: int) -> np.ndarray:

@@ -16,6 +16,10 @@ from __future__ import annotations
 import math
 import re
 
+__all__ = [
+    "check_baseline_units", "check_direction", "check_expected_baseline", "check_rectification", "side_of",
+]
+
 MIN_BASELINE_M = 0.002      # two lenses closer than 2 mm: the same camera twice, or a unit slip
 MAX_BASELINE_M = 20.0       # a rig wider than 20 m calibrated with one board: a unit slip
 SIGNIFICANT_SIGMAS = 3.0    # a datasheet difference beyond 3 std is real

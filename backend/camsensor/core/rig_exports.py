@@ -334,4 +334,7 @@ def mrcal_rig_camera(doc: dict, index: int) -> str:
     return _rig_header(doc, rig, f"mrcal camera model of {cam['name']}") + _after_header(text)
 
 
-__all__ = ["RIG_FORMATS", "rig_export_files", "rig_export_support"]
+__all__ = [
+    "DEFAULT_TH_DEPTH_BASELINES", "RIG_FORMATS", "camera_document", "kalibr_camchain", "mrcal_rig_camera",
+    "opencv_stereo", "orbslam3_stereo", "rig_export_files", "rig_export_support", "rig_section", "ros_stereo",
+]

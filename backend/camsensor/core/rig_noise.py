@@ -31,6 +31,11 @@ from .camera import Camera
 from .image_bootstrap import resample_counts
 from .rig import transform_points
 
+__all__ = [
+    "DEPTH_FORMULA", "PairGroup", "camera_sigma_rows", "depth_curve", "moment_terms", "pair_noise",
+    "triangulate",
+]
+
 CI_METHOD = "frame bootstrap (frames resampled within sessions), percentile 95%"
 DEPTH_FORMULA = "sigma_Z(Z) = Z^2 sigma_d / (f B)"
 DISPARITY_FORMULA = "sigma_d^2 = sigma_a^2 + sigma_b^2 - 2 rho sigma_a sigma_b (rectified u, px)"
@@ -145,7 +150,8 @@ def pair_noise(rc, a: int, b: int, groups: list[PairGroup], session_of_frame: di
     out = []
     for g in groups:
         i = g.index
-        fs = lambda v: _frame_sums(v, frame_of_pair[i], frames)            # noqa: E731
+        def fs(v: np.ndarray, frame_of_row: np.ndarray = frame_of_pair[i]) -> np.ndarray:
+            return _frame_sums(v, frame_of_row, frames)
         S_f, A_f, B_f = fs(prod[i]), fs(A[i]), fs(B[i])                   # (F, 2)
         rho = (S_f.sum(0) - A_f.sum(0)) / B_f.sum(0)
         rho_pooled = float((S_f.sum() - A_f.sum()) / B_f.sum())

@@ -9,6 +9,8 @@ from dataclasses import asdict, dataclass, field
 
 from .rig_pairing import DEFAULT_MAX_SKEW_S, PAIR_RULES
 
+__all__ = ["RigOptions", "check_camera_names"]
+
 CAMERA_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}$")
 MAX_CAMERAS = 8
 
@@ -60,7 +62,7 @@ class RigOptions:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "RigOptions":
+    def from_dict(cls, data: dict) -> RigOptions:
         unknown = set(data) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"unknown rig option(s): {', '.join(sorted(unknown))}")

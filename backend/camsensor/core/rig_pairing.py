@@ -22,6 +22,8 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import PurePosixPath
 
+__all__ = ["DEFAULT_MAX_SKEW_S", "Frame", "PAIR_RULES", "Pairing", "pair_images"]
+
 PAIR_RULES = ("auto", "name", "digits", "timestamp")
 DEFAULT_MAX_SKEW_S = 0.005   # hardware-triggered cameras agree to well under a millisecond
 

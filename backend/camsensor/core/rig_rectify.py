@@ -18,6 +18,8 @@ import numpy as np
 
 from .camera import Camera
 
+__all__ = ["epipolar_residuals", "rectified_px", "rectify_pair", "summarize_across"]
+
 _UNDISTORT_CRITERIA = (3, 100, 1e-12)   # cv2.TERM_CRITERIA_COUNT + EPS: converged, not OpenCV's 5 steps
 DEFAULT_ALPHA = -1.0
 

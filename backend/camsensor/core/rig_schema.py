@@ -7,6 +7,8 @@ baselines, the pair noise and the rectification. No numpy (the schema command lo
 
 from __future__ import annotations
 
+__all__ = ["rig_schema"]
+
 _NUM = {"type": "number"}
 _NUM_OR_NULL = {"type": ["number", "null"]}
 _STR = {"type": "string"}

@@ -10,7 +10,7 @@ import copy
 import json
 import warnings
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import datetime, UTC
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,10 @@ from .range_model import RangeModel
 from .residuals import corner_range_m
 from .sensor_model_schema import (CAMERA_FRAME, OPENCV_DISTORTION_ORDER, PIXEL_CONVENTION, RANGE_FORM_EXPRESSIONS,
                                   range_form_evaluation)
+
+__all__ = [
+    "SensorModel", "SensorModelWarning", "build_sensor_model", "export_model", "export_support", "load_model",
+]
 
 SCHEMA = "camsensor.sensor_model/1"
 
@@ -91,7 +95,7 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
         "range_definition": options.range_kind,
         "provenance": {
             "software_version": __version__,
-            "created_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "inputs": {**inputs, "options": options.to_dict()},
         },
     }

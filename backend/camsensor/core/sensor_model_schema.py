@@ -22,6 +22,11 @@ import copy
 from .camera_models import MODELS as CAMERA_DISTORTION, OPENCV_DISTORTION_ORDER
 from .rig_schema import rig_schema
 
+__all__ = [
+    "CAMERA_DISTORTION", "CAMERA_FRAME", "OPENCV_DISTORTION_ORDER", "PIXEL_CONVENTION",
+    "RANGE_FORM_EXPRESSIONS", "range_form_evaluation", "sensor_model_schema", "validate_sensor_model",
+]
+
 SCHEMA_ID = "camsensor.sensor_model/1"
 SCHEMA_URI = "https://camsensor.invalid/schema/sensor_model/1"   # a name, not a download location
 
@@ -98,7 +103,7 @@ SQUARE_MATRIX = _t("array", items=_t("array", items=NUM))
 def _camera() -> dict:
     distortion_rules = [
         {"if": {"properties": {"model": {"const": model}}, "required": ["model"]},
-         "then": {"properties": {"distortion": _obj({n: NUM for n in names}, required=names,
+         "then": {"properties": {"distortion": _obj(dict.fromkeys(names, NUM), required=names,
                                                     additionalProperties=False)}}}
         for model, names in CAMERA_DISTORTION.items()
     ]
@@ -190,7 +195,7 @@ def _group() -> dict:
 def _range_model(nested: bool = True) -> dict:
     form_rules = [
         {"if": {"properties": {"form": {"const": form}}, "required": ["form"]},
-         "then": {"properties": {"params": _obj({n: NUM for n in units}, required=tuple(units))}}}
+         "then": {"properties": {"params": _obj(dict.fromkeys(units, NUM), required=tuple(units))}}}
         for form, (_, units) in RANGE_FORM_EXPRESSIONS.items()
     ]
     forms_text = "; ".join(f"{form}: sigma(r) = {expr}" for form, (expr, _) in RANGE_FORM_EXPRESSIONS.items())

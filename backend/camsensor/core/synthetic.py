@@ -23,8 +23,8 @@ Pure: functions return arrays and PNG bytes; nothing touches the file system.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Callable
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -32,6 +32,13 @@ import numpy as np
 from camsensor.core.board import BoardSpec
 from camsensor.core.camera import Camera
 from camsensor.core.camera_models import MODELS
+
+__all__ = [
+    "BLACK_GRAY", "DEMO_BANDS", "DEMO_BLUR_PX", "DEMO_BOARD", "DEMO_IMAGE_NOISE_GRAY", "DEMO_SIGMA",
+    "DemoTruth", "ImageTruth", "QUIET_ZONE_SQUARES", "SigmaModel", "SyntheticCamera", "WHITE_GRAY",
+    "bent_board_points_m", "default_camera", "demo_sessions", "encode_png", "exact_views", "noisy_corners",
+    "one_sided_smear", "pose_at_border", "project_corners", "random_poses", "render_board_image",
+]
 
 # Corner offsets move the pattern rigidly within this many squares of each corner (see _plateau).
 DISPLACEMENT_PLATEAU = 0.35
@@ -244,7 +251,7 @@ def pose_at_border(camera: SyntheticCamera, board: BoardSpec, T_cam_board: np.nd
     for side in sides:
         axis, sign = {"left": (0, -1), "right": (0, 1), "top": (1, -1), "bottom": (1, 1)}[side]
 
-        def gap(shift: float) -> float:                # pixels between the pattern's edge and the border
+        def gap(shift: float, axis: int = axis, sign: int = sign) -> float:   # px from pattern edge to border
             moved = T.copy()
             moved[axis, 3] += shift
             px = camera.project(_transform(moved, outline_b))[:, axis]
@@ -333,15 +340,15 @@ class SigmaModel:
             raise ValueError("sigma floor must be positive")
 
     @classmethod
-    def linear(cls, a_px_per_m: float, b_px: float, floor_px: float = 0.01) -> "SigmaModel":
+    def linear(cls, a_px_per_m: float, b_px: float, floor_px: float = 0.01) -> SigmaModel:
         return cls("linear", float(b_px), a_px_per_m=float(a_px_per_m), floor_px=floor_px)
 
     @classmethod
-    def inverse(cls, c0_px: float, c1_px_m: float, floor_px: float = 0.01) -> "SigmaModel":
+    def inverse(cls, c0_px: float, c1_px_m: float, floor_px: float = 0.01) -> SigmaModel:
         return cls("inverse", float(c0_px), c1_px_m=float(c1_px_m), floor_px=floor_px)
 
     @classmethod
-    def constant(cls, sigma_px: float) -> "SigmaModel":
+    def constant(cls, sigma_px: float) -> SigmaModel:
         return cls("constant", float(sigma_px), floor_px=min(0.01, float(sigma_px)))
 
     def sigma_px(self, range_m) -> np.ndarray:
@@ -674,12 +681,15 @@ def _supersample(sub: np.ndarray, ray_x: np.ndarray, ray_y: np.ndarray, labels: 
         for a in range(0, jv_all.size, per_chunk):
             jv, iu = jv_all[a:a + per_chunk], iu_all[a:a + per_chunk]
 
-            def interpolate(r: np.ndarray) -> np.ndarray:
-                r00, r01 = r[jv, iu][:, None], r[jv, iu + 1][:, None]
-                r10, r11 = r[jv + 1, iu][:, None], r[jv + 1, iu + 1][:, None]
-                return (1 - fy) * (r00 + fx * (r01 - r00)) + fy * (r10 + fx * (r11 - r10))
+            x, y = _bilinear(ray_x, jv, iu, fx, fy), _bilinear(ray_y, jv, iu, fx, fy)
+            sub[jv, iu] = value_of_label[labels(x, y)].mean(axis=1)
 
-            sub[jv, iu] = value_of_label[labels(interpolate(ray_x), interpolate(ray_y))].mean(axis=1)
+
+def _bilinear(r: np.ndarray, jv: np.ndarray, iu: np.ndarray, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
+    """(n, samples) values of `r` at fractions (fx, fy) inside the pixels (jv, iu), from their 4 corners."""
+    r00, r01 = r[jv, iu][:, None], r[jv, iu + 1][:, None]
+    r10, r11 = r[jv + 1, iu][:, None], r[jv + 1, iu + 1][:, None]
+    return (1 - fy) * (r00 + fx * (r01 - r00)) + fy * (r10 + fx * (r11 - r10))
 
 
 def _to_linear(gray: np.ndarray, gamma: float) -> np.ndarray:

@@ -15,6 +15,8 @@ from .board import BoardSpec
 from .synthetic import (DEMO_BLUR_PX, DEMO_IMAGE_NOISE_GRAY, DEMO_SIGMA, SigmaModel, SyntheticCamera, default_camera,
                         noisy_corners, project_corners, random_poses, render_board_image)
 
+__all__ = ["board_clip", "encode_y4m"]
+
 Y4M_CHROMA_GRAY = 128
 
 

@@ -16,12 +16,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
 from .image_bootstrap import ImageSums
 from .range_model import GroupSigma
+
+__all__ = ["ModelErrorSample", "OverdispersedSample", "model_error_views", "overdispersed_residuals"]
 
 
 @dataclass

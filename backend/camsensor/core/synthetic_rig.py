@@ -21,6 +21,11 @@ from .board import BoardSpec
 from .synthetic import (QUIET_ZONE_SQUARES, SigmaModel, SyntheticCamera, default_camera, encode_png,
                         project_corners, random_poses, render_board_image)
 
+__all__ = [
+    "RigFrameTruth", "SyntheticRig", "correlated_offsets", "exact_rig_corners", "render_rig_frames",
+    "rig_poses", "stereo_rig",
+]
+
 DEFAULT_BASELINE_M = 0.12
 DEFAULT_ROTATION_DEG = (0.6, -1.2, 0.4)     # about x, y, z: a slight toe-in, as real rigs have
 

@@ -34,6 +34,11 @@ import numpy as np
 from .camera import Camera
 from .pose_fit import pose_jacobians
 
+__all__ = [
+    "DEFAULT_DEGREE", "SYSTEMATIC_THRESHOLD", "SystematicBasis", "SystematicSplit", "board_basis",
+    "systematic_split",
+]
+
 DEFAULT_DEGREE = 3
 _BATCH_VIEWS = 256   # views per batched QR and SVD
 _MIN_FREE = 0.05   # 1 - leverage below this: a corner the fits pin down; do not blow its residual up

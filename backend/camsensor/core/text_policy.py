@@ -32,6 +32,12 @@ from __future__ import annotations
 import re
 import unicodedata
 
+__all__ = [
+    "BREAK_RANGES", "INVISIBLE_RANGES", "REMOVED_RANGES", "char_name", "character_class", "check_label",
+    "check_name", "check_text", "clean_file_name_part", "is_blank", "name_key", "one_line",
+    "yaml_double_quoted",
+]
+
 BREAK_RANGES = ((0x0000, 0x001F), (0x007F, 0x009F), (0x2028, 0x2029))
 BIDI_CONTROLS = "\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069"
 INVISIBLE_RANGES = (

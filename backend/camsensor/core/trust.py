@@ -10,8 +10,8 @@ run_analysis adds to its result and to the sensor-model file.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -37,6 +37,8 @@ from .quality_warnings import (
 )
 from .systematic import DEFAULT_DEGREE, SYSTEMATIC_THRESHOLD, SystematicBasis
 from .verdict import Finding, verdict
+
+__all__ = ["TrustResult", "precision_std", "told_precision", "trust_analysis"]
 
 
 @dataclass

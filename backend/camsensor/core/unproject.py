@@ -11,6 +11,8 @@ import numpy as np
 
 from .camera import Camera
 
+__all__ = ["unproject_px"]
+
 _ITERATIONS = 20
 _TOL_PX = 1e-9
 

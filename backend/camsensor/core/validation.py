@@ -28,6 +28,11 @@ import numpy as np
 
 from .held_out import CHI2_2_95, HeldOut, chi2_sf, chi2_sf_each, coverage_expected, judge_images
 
+__all__ = [
+    "CHI2_2_95", "CHI2_P", "IMAGE_CHI2_RATIO", "METHOD", "SMOOTH_CHI2_RATIO", "assign_folds",
+    "cross_validate", "held_out_summary",
+]
+
 DEFAULT_K = 5
 METHOD = "k-fold by image"
 # Bands outside which the checks warn (quality_warnings.validation_warnings), and why:

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+__all__ = ["Finding", "NEXT_STEP_NONE", "verdict"]
+
 SEVERITIES = ("ok", "caution", "poor")
 _ORDER = {"note": 0, "caution": 1, "poor": 2}
 NEXT_STEP_NONE = "none needed: the checks found nothing to fix"

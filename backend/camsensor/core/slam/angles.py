@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["wrap_angle"]
+
 
 def wrap_angle(angle_rad):
     """Wrap angles to [-pi, pi) (the simulator's pi_to_pi); works on scalars and arrays."""

@@ -17,6 +17,8 @@ from camsensor.core.slam.range_bearing import landmark_from_observation, observe
 from camsensor.core.slam.vehicle import motion_jacobians, move
 from camsensor.core.slam.world import WorldConfig, WorldRun
 
+__all__ = ["run_ekf_slam"]
+
 
 class _Ekf:
     def __init__(self, capacity: int):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -25,6 +25,8 @@ from camsensor.core.slam.sensor_adapter import CameraNoiseModel, builtin_noise_m
 from camsensor.core.slam.visual_ekf import run_visual_ekf
 from camsensor.core.slam.visual_world import VisualConfig, landmark_layout, scaled_world_config, simulate_visual
 from camsensor.core.slam.world import WorldConfig, dead_reckoning, simulate_world
+
+__all__ = ["EXPERIMENTS", "run_experiment"]
 
 EXPERIMENTS = ("paper-table2", "visual", "front-ends")
 # sigma_range_m, sigma_bearing_deg of the filter's R (the truth is always the accurate one)

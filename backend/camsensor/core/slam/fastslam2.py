@@ -25,6 +25,8 @@ from camsensor.core.slam.resampling import normalize_log_weights, stratified_res
 from camsensor.core.slam.vehicle import motion_jacobians, move
 from camsensor.core.slam.world import WorldConfig, WorldRun
 
+__all__ = ["run_fastslam2"]
+
 NEW = -1        # association code: the measurement starts a new landmark
 DISCARD = -2    # between the gates: neither associated nor new (unknown association only)
 

@@ -14,12 +14,14 @@ arrays, and draws an ORB observation's pyramid level from the levels measured in
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from camsensor.core.detector_noise_model import ORB_SCALE_FACTOR, DetectorNoise
+
+__all__ = ["MeasuredNoise", "SYSTEM_DEFAULTS"]
 
 FOCAL_LENGTH_VINS = 460.0
 

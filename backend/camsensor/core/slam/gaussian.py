@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["LOG_2PI", "log_density", "log_density_2d", "solve_2x2", "sqrt_psd", "symmetrize"]
+
 LOG_2PI = float(np.log(2.0 * np.pi))
 
 

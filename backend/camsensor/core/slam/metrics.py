@@ -13,6 +13,8 @@ import numpy as np
 from camsensor.core.slam.angles import wrap_angle
 from camsensor.core.slam.estimate import SlamEstimate
 
+__all__ = ["landmark_errors", "nees_series", "pose_errors", "run_metrics"]
+
 CHI2_3_95 = 7.814727903251178   # chi-square(3) 95% quantile (scipy.stats.chi2.ppf(0.95, 3))
 
 

@@ -10,6 +10,8 @@ import numpy as np
 
 from camsensor.core.slam.angles import wrap_angle
 
+__all__ = ["landmark_from_observation", "observe", "observe_with_jacobians", "visible_mask"]
+
 
 def observe(pose, landmark_m) -> np.ndarray:
     """Noise-free observation: pose (..., 3), landmark (..., 2) -> z (..., 2), bearing wrapped."""

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["effective_sample_size", "normalize_log_weights", "stratified_resample"]
+
 
 def normalize_log_weights(log_w: np.ndarray) -> np.ndarray:
     """Shift-and-normalise so that sum(exp(log_w)) == 1 (no under/overflow)."""

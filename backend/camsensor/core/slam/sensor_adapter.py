@@ -15,6 +15,8 @@ import numpy as np
 
 from ..range_model import RangeModel
 
+__all__ = ["CameraNoiseModel", "builtin_noise_model", "noise_model_from_sensor_dict"]
+
 SIGMA_FLOOR_PX = 0.01
 # The paper's printed per-band sigmas (sec. 4.3, R1..R3; u and v) at band centres 0.75, 1.05, 1.35 m
 PAPER_BAND_CENTRES_M = (0.75, 1.05, 1.35)

@@ -22,6 +22,12 @@ import math
 import numpy as np
 from scipy import stats
 
+__all__ = [
+    "chi2_band_95", "fraction_mean_ci95", "mean_ci95", "metric_kind", "nonnegative_mean_ci95",
+    "paired_difference", "paired_fraction_difference", "paired_metric_difference",
+    "paired_proportion_difference", "positive_mean_ci95", "proportion_ci95", "summarize_metric",
+]
+
 
 def mean_ci95(values) -> dict:
     """{"mean", "ci95": [lo, hi], "sd", "n"}: Student-t interval of the mean (None when undefined)."""

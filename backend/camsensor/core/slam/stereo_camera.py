@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["camera_point", "in_view", "landmark_from_stereo", "observe_with_jacobians", "project"]
+
 
 def _rotation_world_from_cam(phi):
     """A(phi) with world = t + A p_cam; shape (..., 3, 3)."""
@@ -86,7 +88,9 @@ def landmark_from_stereo(pose, z, cam, baseline_m):
 
 def in_view(z, p_cam, cam, max_range_m) -> np.ndarray:
     """Both pixels inside the image, the point in front, and within the sensor range: (...,) bool."""
-    inside = lambda u: (u >= 0) & (u <= cam.width_px - 1)
+    def inside(u: np.ndarray) -> np.ndarray:
+        return (u >= 0) & (u <= cam.width_px - 1)
+
     return ((p_cam[..., 2] > 0) & inside(z[..., 0]) & inside(z[..., 2])
             & (z[..., 1] >= 0) & (z[..., 1] <= cam.height_px - 1)
             & (np.linalg.norm(p_cam, axis=-1) < max_range_m))

@@ -12,6 +12,8 @@ import numpy as np
 
 from camsensor.core.slam.angles import wrap_angle
 
+__all__ = ["motion_jacobians", "move", "steer_toward_waypoint"]
+
 
 def move(pose, speed_mps: float, steer_rad: float, wheelbase_m: float, dt_s: float) -> np.ndarray:
     """Bicycle model, one control step: pose (..., 3) -> (..., 3).

@@ -9,7 +9,7 @@ range, so consistency can be read per range band.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -18,6 +18,8 @@ from camsensor.core.slam.angles import wrap_angle
 from camsensor.core.slam.stereo_camera import landmark_from_stereo, observe_with_jacobians
 from camsensor.core.slam.vehicle import motion_jacobians, move
 from camsensor.core.slam.world import WorldConfig, WorldRun
+
+__all__ = ["run_visual_ekf"]
 
 
 def run_visual_ekf(run: WorldRun, world: WorldConfig, cam, baseline_m: float,

@@ -11,14 +11,16 @@ camera's vertical view.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable
 
 import numpy as np
 
 from camsensor.core.slam.sensor_adapter import CameraNoiseModel
 from camsensor.core.slam.stereo_camera import camera_point, in_view, project
 from camsensor.core.slam.world import LANDMARKS_M, WAYPOINTS_M, WorldConfig, WorldRun, drive, true_path
+
+__all__ = ["VisualConfig", "VisualRun", "landmark_layout", "scaled_world_config", "simulate_visual"]
 
 TABLE1_RANGE_M = 30.0
 

@@ -17,6 +17,11 @@ import numpy as np
 from camsensor.core.slam.range_bearing import observe, visible_mask
 from camsensor.core.slam.vehicle import steer_toward_waypoint
 
+__all__ = [
+    "LANDMARKS_M", "WAYPOINTS_M", "WorldConfig", "WorldRun", "dead_reckoning", "drive", "simulate_world",
+    "true_controls", "true_path",
+]
+
 WAYPOINTS_M = np.array([
     (12.649533, -41.588785), (44.736760, -54.984424), (85.546729, -45.015576),
     (93.646417, -17.289720), (64.985981, 5.763240), (71.839564, 31.619938),
@@ -92,7 +97,7 @@ class WorldConfig:
         return np.asarray(self.landmarks_m, dtype=float)[:: self.landmark_stride]
 
     def validate(self) -> None:
-        self.observe_every_steps
+        _ = self.observe_every_steps    # raises unless dt_observe_s is a whole multiple of dt_control_s
         if self.n_steps is not None and self.n_steps < 1:
             raise ValueError("n_steps must be >= 1")
         for name in ("speed_mps", "wheelbase_m", "dt_control_s", "max_range_m"):
