@@ -21,14 +21,14 @@ __all__ = ["run_ekf_slam"]
 
 
 class _Ekf:
-    def __init__(self, capacity: int):
+    def __init__(self, capacity: int) -> None:
         n = 3 + 2 * capacity
         self.x = np.zeros(n)
         self.P = np.zeros((n, n))
         self.n = 3                       # active state size
-        self.slot_id = []                # true landmark id per slot (-1 when unknown association)
+        self.slot_id: list[int] = []     # true landmark id per slot (-1 when unknown association)
 
-    def predict(self, speed, steer, Q, world: WorldConfig):
+    def predict(self, speed: float, steer: float, Q: np.ndarray, world: WorldConfig) -> None:
         n = self.n
         G_pose, G_u = motion_jacobians(self.x[:3], speed, steer, world.wheelbase_m, world.dt_control_s)
         self.x[:3] = move(self.x[:3], speed, steer, world.wheelbase_m, world.dt_control_s)
@@ -38,12 +38,12 @@ class _Ekf:
             P[:3, 3:n] = G_pose @ P[:3, 3:n]
             P[3:n, :3] = P[:3, 3:n].T
 
-    def predict_observation(self, slot):
+    def predict_observation(self, slot: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         i = 3 + 2 * slot
         z_hat, H_pose, H_lm = observe_with_jacobians(self.x[:3], self.x[i:i + 2])
         return z_hat, H_pose, H_lm, i
 
-    def update(self, z, slots, R):
+    def update(self, z: np.ndarray, slots: list[int], R: np.ndarray) -> None:
         """Batch EKF update with measurements z (k, 2) of landmark slots (k,)."""
         n, k = self.n, len(slots)
         H = np.zeros((2 * k, n))
@@ -63,7 +63,7 @@ class _Ekf:
         P -= K @ PHt.T                       # K S K^T = K (P H^T)^T; P is a view of self.P
         P[...] = 0.5 * (P + P.T)
 
-    def augment(self, zi, R, landmark_id):
+    def augment(self, zi: np.ndarray, R: np.ndarray, landmark_id: int) -> None:
         n = self.n
         lm, G_pose, G_z = landmark_from_observation(self.x[:3], zi)
         self.x[n:n + 2] = lm
@@ -74,7 +74,7 @@ class _Ekf:
         self.n = n + 2
         self.slot_id.append(landmark_id)
 
-    def nis_all(self, zi, R):
+    def nis_all(self, zi: np.ndarray, R: np.ndarray) -> np.ndarray:
         """NIS of measurement zi against every landmark in the state: (n_landmarks,), all slots at once."""
         L = len(self.slot_id)
         z_hat, H_pose, H_lm = observe_with_jacobians(self.x[:3], self.x[3:3 + 2 * L].reshape(L, 2))
@@ -83,7 +83,8 @@ class _Ekf:
         S = H @ self.P[idx[:, :, None], idx[:, None, :]] @ np.swapaxes(H, -1, -2) + R
         v = zi - z_hat
         v[:, 1] = wrap_angle(v[:, 1])
-        return (v[:, None, :] @ np.linalg.solve(S, v[:, :, None]))[:, 0, 0]
+        nis: np.ndarray = (v[:, None, :] @ np.linalg.solve(S, v[:, :, None]))[:, 0, 0]
+        return nis
 
 
 def run_ekf_slam(run: WorldRun, world: WorldConfig, cfg: FilterConfig) -> SlamEstimate:
@@ -93,7 +94,7 @@ def run_ekf_slam(run: WorldRun, world: WorldConfig, cfg: FilterConfig) -> SlamEs
     known = cfg.association == "known"
     capacity = L if known else (cfg.landmark_capacity or 3 * L + 10)
     ekf = _Ekf(capacity)
-    slot_of_id = {}
+    slot_of_id: dict[int, int] = {}
     Q, R = cfg.Q(world.Q), cfg.R
     pose = np.zeros((N + 1, 3))
     cov = np.zeros((N + 1, 3, 3))
@@ -132,7 +133,7 @@ def run_ekf_slam(run: WorldRun, world: WorldConfig, cfg: FilterConfig) -> SlamEs
     lm[:n_lm] = ekf.x[3:3 + 2 * n_lm].reshape(-1, 2)
     valid = np.zeros(capacity, dtype=bool)
     valid[:n_lm] = True
-    ids = None
+    slot_ids: np.ndarray | None = None
     if known:
         # re-index the slots by true landmark id so the map compares slot by slot
         by_id = np.full((L, 2), np.nan)
@@ -140,5 +141,5 @@ def run_ekf_slam(run: WorldRun, world: WorldConfig, cfg: FilterConfig) -> SlamEs
         for lid, slot in slot_of_id.items():
             by_id[lid] = lm[slot]
             valid[lid] = True
-        lm, ids = by_id, np.arange(L)
-    return SlamEstimate(pose, pose, cov, cov, lm, lm.copy(), valid, ids)
+        lm, slot_ids = by_id, np.arange(L)
+    return SlamEstimate(pose, pose, cov, cov, lm, lm.copy(), valid, slot_ids)

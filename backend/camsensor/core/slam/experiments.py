@@ -12,11 +12,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from camsensor.core.slam import statistics as st
 from camsensor.core.slam.ekf_slam import run_ekf_slam
+from camsensor.core.slam.estimate import SlamEstimate
 from camsensor.core.slam.fastslam2 import run_fastslam2
 from camsensor.core.slam.filter_config import FilterConfig
 from camsensor.core.slam.front_ends import SYSTEM_DEFAULTS, MeasuredNoise
@@ -24,7 +26,7 @@ from camsensor.core.slam.metrics import run_metrics
 from camsensor.core.slam.sensor_adapter import CameraNoiseModel, builtin_noise_model, noise_model_from_sensor_dict
 from camsensor.core.slam.visual_ekf import run_visual_ekf
 from camsensor.core.slam.visual_world import VisualConfig, landmark_layout, scaled_world_config, simulate_visual
-from camsensor.core.slam.world import WorldConfig, dead_reckoning, simulate_world
+from camsensor.core.slam.world import WorldConfig, WorldRun, dead_reckoning, simulate_world
 
 __all__ = ["EXPERIMENTS", "run_experiment"]
 
@@ -40,8 +42,8 @@ _FRONT_END_KEYS = _VISUAL_KEYS | {"systems"}
 Progress = Callable[[float, str], None] | None
 
 
-def run_experiment(name: str, config: dict | None = None, seeds: Sequence[int] = tuple(range(20)),
-                   progress: Progress = None) -> dict:
+def run_experiment(name: str, config: dict[str, Any] | None = None, seeds: Sequence[int] = tuple(range(20)),
+                   progress: Progress = None) -> dict[str, Any]:
     """Run an experiment over paired seeds; progress(fraction, message) is called as it goes.
 
     config keys: any WorldConfig / FilterConfig field (e.g. n_steps, n_particles,
@@ -86,21 +88,22 @@ def run_experiment(name: str, config: dict | None = None, seeds: Sequence[int] =
     return _visual(world, fcfg, opts, config, seeds, progress)
 
 
-def _streams(seed: int):
+def _streams(seed: int) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
     world_ss, filter_ss = np.random.SeedSequence(seed).spawn(2)
     return world_ss, filter_ss
 
 
 # ---------------------------------------------------------------------------- paper-table2
 
-def _paper_table2(world: WorldConfig, fcfg: FilterConfig, opts: dict, seeds, progress) -> dict:
+def _paper_table2(world: WorldConfig, fcfg: FilterConfig, opts: dict[str, Any], seeds: list[int],
+                  progress: Progress) -> dict[str, Any]:
     settings = {k: dataclasses.replace(fcfg, sigma_range_m=r, sigma_bearing_rad=math.radians(b))
                 for k, (r, b) in PAPER_SETTINGS.items()}
     filters = [opts["filter"]] + (["ekf"] if opts["reference_ekf"] and opts["filter"] != "ekf" else [])
     cost = {"fastslam2": 1.0, "ekf": 0.25}
     total = len(seeds) * len(settings) * sum(cost[f] for f in filters)
     done = 0.0
-    trials = {f: {s: [] for s in settings} for f in filters}
+    trials: dict[str, dict[str, list[dict[str, Any]]]] = {f: {s: [] for s in settings} for f in filters}
     for i, seed in enumerate(seeds):
         world_ss, filter_ss = _streams(seed)
         run = simulate_world(world, np.random.default_rng(world_ss))
@@ -145,7 +148,8 @@ def _paper_table2(world: WorldConfig, fcfg: FilterConfig, opts: dict, seeds, pro
 
 # ---------------------------------------------------------------------------- visual
 
-def _visual_world(model: CameraNoiseModel, config: dict, world_base: WorldConfig, fcfg: FilterConfig):
+def _visual_world(model: CameraNoiseModel, config: dict[str, Any], world_base: WorldConfig, fcfg: FilterConfig
+                  ) -> tuple[VisualConfig, WorldConfig, np.ndarray, float, np.ndarray]:
     """(VisualConfig, the scaled world, landmarks, stereo baseline, Q) of a camera experiment."""
     vdict = config.get("visual") or {}
     if not isinstance(vdict, dict):
@@ -158,16 +162,18 @@ def _visual_world(model: CameraNoiseModel, config: dict, world_base: WorldConfig
     return vcfg, world, landmark_layout(world, vcfg), vcfg.baseline_fraction * world.max_range_m, fcfg.Q(world.Q)
 
 
-def _camera_head(name: str, seeds) -> dict:
+def _camera_head(name: str, seeds: list[int]) -> dict[str, Any]:
     return {"experiment": name, "filter": "ekf-stereo-pixels", "estimate_scored": "mean", "seeds": seeds}
 
 
-def _world_keys(world, vcfg, model, baseline_m, landmarks) -> dict:
+def _world_keys(world: WorldConfig, vcfg: VisualConfig, model: CameraNoiseModel, baseline_m: float,
+                landmarks: np.ndarray) -> dict[str, Any]:
     return {"world": _jsonable(dataclasses.asdict(world)), "visual": _jsonable(dataclasses.asdict(vcfg)),
             "sensor_model": model.to_dict(), "baseline_m": baseline_m, "n_landmarks": len(landmarks)}
 
 
-def _visual(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dict, seeds, progress) -> dict:
+def _visual(world_base: WorldConfig, fcfg: FilterConfig, opts: dict[str, Any], config: dict[str, Any],
+            seeds: list[int], progress: Progress) -> dict[str, Any]:
     model = _noise_model(config.get("sensor_model", "paper-bands"))
     vcfg, world, landmarks, baseline_m, Q = _visual_world(model, config, world_base, fcfg)
     # the constant a user would get by pooling residuals at the ranges this run observes:
@@ -185,7 +191,7 @@ def _visual(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dic
     lo, hi = model.valid_range_m
     bins = np.linspace(lo, hi, 5)
     bins[0], bins[-1] = 0.0, np.inf
-    trials = {s: [] for s in settings}
+    trials: dict[str, list[dict[str, Any]]] = {s: [] for s in settings}
     total, done = len(seeds) * len(settings), 0
     for i, seed in enumerate(seeds):
         world_ss, _ = _streams(seed)
@@ -226,7 +232,8 @@ def _visual(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dic
 
 # ---------------------------------------------------------------------------- front-ends
 
-def _front_ends(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config: dict, seeds, progress) -> dict:
+def _front_ends(world_base: WorldConfig, fcfg: FilterConfig, opts: dict[str, Any], config: dict[str, Any],
+                seeds: list[int], progress: Progress) -> dict[str, Any]:
     """Per front end (front_ends.SYSTEM_DEFAULTS): the truth's pixel noise is the measured noise of
     the feature it tracks (per range band; ORB per level too, each observation's level drawn
     from the measured level frequencies of its band); the EKF runs once with that measured R
@@ -249,7 +256,7 @@ def _front_ends(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config:
     vcfg, world, landmarks, baseline_m, Q = _visual_world(model, config, world_base, fcfg)
     groups = {d: ["measured"] + [x for x in systems if SYSTEM_DEFAULTS[x][0] == d] for d in detectors}
     total, done = len(seeds) * sum(len(g) for g in groups.values()), 0
-    trials = {d: {s: [] for s in g} for d, g in groups.items()}
+    trials: dict[str, dict[str, list[dict[str, Any]]]] = {d: {s: [] for s in g} for d, g in groups.items()}
     bands = measured.edges
     for i, seed in enumerate(seeds):
         world_ss, _ = _streams(seed)
@@ -257,7 +264,8 @@ def _front_ends(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config:
             level_rng = np.random.default_rng([seed, 3])       # the observations' ORB levels, per seed
             levels: list[np.ndarray] = []
 
-            def truth_noise(j, ids, r, det=det, levels=levels, level_rng=level_rng):
+            def truth_noise(j: int, ids: np.ndarray, r: np.ndarray, det: str = det, levels: list[np.ndarray] = levels,
+                            level_rng: np.random.Generator = level_rng) -> np.ndarray:
                 levels.append(measured.draw_levels(det, r, level_rng))
                 return measured.sigma_px(det, r, levels[-1])
 
@@ -297,11 +305,11 @@ def _front_ends(world_base: WorldConfig, fcfg: FilterConfig, opts: dict, config:
     }
 
 
-def _const(sigma_px: float):
+def _const(sigma_px: float) -> Callable[[np.ndarray], np.ndarray]:
     return lambda r: np.full(np.shape(r), sigma_px)
 
 
-def _noise_model(spec) -> CameraNoiseModel:
+def _noise_model(spec: CameraNoiseModel | str | dict[str, Any]) -> CameraNoiseModel:
     if isinstance(spec, CameraNoiseModel):
         return spec
     if isinstance(spec, str):
@@ -315,7 +323,8 @@ def _subsample(n: int, k: int) -> np.ndarray:
     return np.unique(np.linspace(0, n - 1, max(2, min(k, n))).round().astype(int))
 
 
-def _trial(seed, metrics, series, run, est, which, opts) -> dict:
+def _trial(seed: int, metrics: dict[str, float], series: dict[str, np.ndarray], run: WorldRun, est: SlamEstimate,
+           which: str, opts: dict[str, Any]) -> dict[str, Any]:
     n = len(run.true_pose)
     ts = _subsample(n, opts["n_series_points"])
     tp = _subsample(n, opts["n_path_points"])
@@ -328,16 +337,17 @@ def _trial(seed, metrics, series, run, est, which, opts) -> dict:
     }
 
 
-def _aggregate(trials: dict, reference: str, landmarks_true: np.ndarray, opts: dict) -> dict:
+def _aggregate(trials: dict[str, Any], reference: str, landmarks_true: np.ndarray, opts: dict[str, Any]) -> dict[str, Any]:
     names = list(trials)
     n_seeds = len(trials[reference])
     metric_names = list(trials[reference][0]["metrics"])
     per_seed = {s: {m: [t["metrics"][m] for t in trials[s]] for m in metric_names} for s in names}
-    settings = {s: {"metrics": {m: st.summarize_metric(m, per_seed[s][m]) for m in metric_names},
-                    "per_seed": per_seed[s]} for s in names}
+    settings: dict[str, dict[str, Any]] = {
+        s: {"metrics": {m: st.summarize_metric(m, per_seed[s][m]) for m in metric_names}, "per_seed": per_seed[s]}
+        for s in names}
     for s in names:
         settings[s]["metrics"]["diverged_fraction"] = settings[s]["metrics"].pop("diverged")
-    diffs = {}
+    diffs: dict[str, dict[str, Any]] = {}
     for s in names:
         if s == reference:
             continue
@@ -348,24 +358,27 @@ def _aggregate(trials: dict, reference: str, landmarks_true: np.ndarray, opts: d
     acc = np.array(per_seed[reference]["path_error_accum_m"])
     rep = int(np.argsort(acc)[len(acc) // 2])
     steps = trials[reference][0]["series_steps"]
-    timeseries = {"step": steps.tolist(), "nees_chi2_band95": st.chi2_band_95(3, n_seeds), "settings": {}}
+    timeseries: dict[str, Any] = {"step": steps.tolist(), "nees_chi2_band95": st.chi2_band_95(3, n_seeds),
+                                  "settings": {}}
     for s in names:
         err = np.array([t["position_error_m"] for t in trials[s]])
         nees = np.array([t["nees"] for t in trials[s]])
         timeseries["settings"][s] = {"position_error_m_mean": err.mean(0).tolist(),
                                      "nees_mean": nees.mean(0).tolist(),
                                      "nees_median": np.median(nees, 0).tolist()}
-    trajectories = {"seed": trials[reference][rep]["seed"], "landmarks_true_m": landmarks_true.tolist(),
-                    "true_path_m": trials[reference][rep]["true_path_m"].tolist(), "settings": {}}
+    trajectories: dict[str, Any] = {"seed": trials[reference][rep]["seed"],
+                                    "landmarks_true_m": landmarks_true.tolist(),
+                                    "true_path_m": trials[reference][rep]["true_path_m"].tolist(), "settings": {}}
     for s in names:
         t = trials[s][rep]
         trajectories["settings"][s] = {"est_path_m": t["est_path_m"].tolist(),
                                        "landmarks_est_m": t["landmarks_est_m"].tolist()}
-    return _jsonable({"settings": settings, "paired_differences": diffs,
-                      "timeseries": timeseries, "trajectories": trajectories})
+    summary: dict[str, Any] = _jsonable({"settings": settings, "paired_differences": diffs,
+                                         "timeseries": timeseries, "trajectories": trajectories})
+    return summary
 
 
-def _jsonable(obj):
+def _jsonable(obj: object) -> Any:
     """Plain JSON types; NaN/inf -> None."""
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}

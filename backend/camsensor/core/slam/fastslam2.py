@@ -31,14 +31,14 @@ NEW = -1        # association code: the measurement starts a new landmark
 DISCARD = -2    # between the gates: neither associated nor new (unknown association only)
 
 
-def _tr(A):
+def _tr(A: np.ndarray) -> np.ndarray:
     return np.swapaxes(A, -1, -2)
 
 
 class _Particles:
     """The particle set as arrays, so every operation is one numpy call over all particles."""
 
-    def __init__(self, M: int, C: int, jitter: float):
+    def __init__(self, M: int, C: int, jitter: float) -> None:
         self.pose = np.zeros((M, 3))
         self.pose_cov = np.tile(np.eye(3) * jitter, (M, 1, 1))
         self.log_w = np.full(M, -np.log(M))
@@ -80,7 +80,8 @@ def run_fastslam2(run: WorldRun, world: WorldConfig, cfg: FilterConfig, rng: np.
     return out.finish(P, known, n_resamples, neff_min)
 
 
-def _observe(P: _Particles, z, ids, cfg: FilterConfig, R, log_p0, known, rng):
+def _observe(P: _Particles, z: np.ndarray, ids: np.ndarray, cfg: FilterConfig, R: np.ndarray, log_p0: float,
+             known: bool, rng: np.random.Generator) -> tuple[int, float]:
     M = len(P.pose)
     n = len(z)
     rows = np.arange(M)
@@ -169,7 +170,7 @@ def _observe(P: _Particles, z, ids, cfg: FilterConfig, R, log_p0, known, rng):
     return resampled, neff
 
 
-def _associate(P: _Particles, z_i, used, R, cfg: FilterConfig) -> np.ndarray:
+def _associate(P: _Particles, z_i: np.ndarray, used: np.ndarray, R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     """Per particle nearest landmark by NIS (pose uncertainty included); NEW or DISCARD codes."""
     M = len(P.pose)
     C = max(1, int(P.n_lm.max()))            # slots fill from 0: look only at the used ones
@@ -182,14 +183,15 @@ def _associate(P: _Particles, z_i, used, R, cfg: FilterConfig) -> np.ndarray:
     nis = np.where(P.lm_valid[:, :C] & ~used[:, :C], nis, np.inf)
     best = np.argmin(nis, axis=1)
     best_nis = nis[np.arange(M), best]
-    return np.where(best_nis < cfg.gate_associate_nis, best,
-                    np.where(best_nis > cfg.gate_new_nis, NEW, DISCARD))
+    codes: np.ndarray = np.where(best_nis < cfg.gate_associate_nis, best,
+                                 np.where(best_nis > cfg.gate_new_nis, NEW, DISCARD))
+    return codes
 
 
 class _Recorder:
     """Per-step estimates: weighted mean (circular heading) and best particle, with cloud moments."""
 
-    def __init__(self, N: int):
+    def __init__(self, N: int) -> None:
         self.pose_mean = np.zeros((N + 1, 3))
         self.pose_best = np.zeros((N + 1, 3))
         self.cov_mean = np.zeros((N + 1, 3, 3))

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -41,9 +42,9 @@ SYSTEM_DEFAULTS: dict[str, tuple[str, str, Callable[[float, np.ndarray], np.ndar
 class MeasuredNoise:
     """A detector_noise section as lookup tables: sigma[level index, band] per detector."""
 
-    section: dict
+    section: dict[str, Any]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.model = DetectorNoise.from_dict(self.section)
         self.edges = np.asarray(self.section["band_edges_m"], float)
 
@@ -62,10 +63,12 @@ class MeasuredNoise:
         b = self.band(range_m)
         if level is None or detector != "orb":
             table = np.array([self.model.sigma_px(detector, m) for m in mids])
-            return table[b]
+            sigma: np.ndarray = table[b]
+            return sigma
         levels = self.levels(detector)
         table = np.array([[self.model.sigma_px(detector, m, lv) for m in mids] for lv in levels])
-        return table[np.searchsorted(levels, np.asarray(level)), b]
+        sigma_of_level: np.ndarray = table[np.searchsorted(levels, np.asarray(level)), b]
+        return sigma_of_level
 
     def draw_levels(self, detector: str, range_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """ORB: each observation's pyramid level, drawn with the frequencies the levels were

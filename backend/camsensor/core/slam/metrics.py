@@ -8,6 +8,8 @@ consistent filter gives E[NEES] = 3 (pose x, y, phi).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from camsensor.core.slam.angles import wrap_angle
@@ -18,7 +20,7 @@ __all__ = ["landmark_errors", "nees_series", "pose_errors", "run_metrics"]
 CHI2_3_95 = 7.814727903251178   # chi-square(3) 95% quantile (scipy.stats.chi2.ppf(0.95, 3))
 
 
-def pose_errors(true_pose: np.ndarray, est_pose: np.ndarray):
+def pose_errors(true_pose: np.ndarray, est_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Position error (N,) in metres and heading error (N,) in radians, wrapped."""
     d = est_pose - true_pose
     return np.hypot(d[:, 0], d[:, 1]), wrap_angle(d[:, 2])
@@ -30,10 +32,12 @@ def nees_series(true_pose: np.ndarray, est_pose: np.ndarray, cov: np.ndarray) ->
     d[:, 2] = wrap_angle(d[:, 2])
     lam, V = np.linalg.eigh(0.5 * (cov + np.swapaxes(cov, -1, -2)))
     proj = np.einsum("nji,nj->ni", V, d)
-    return np.sum(proj * proj / np.clip(lam, 1e-300, None), axis=-1)
+    nees: np.ndarray = np.sum(proj * proj / np.clip(lam, 1e-300, None), axis=-1)
+    return nees
 
 
-def landmark_errors(true_landmarks_m: np.ndarray, est: SlamEstimate, which: str, seen_ids: np.ndarray) -> dict:
+def landmark_errors(true_landmarks_m: np.ndarray, est: SlamEstimate, which: str,
+                    seen_ids: np.ndarray) -> dict[str, Any]:
     """RMS distance of the final map to the truth over the landmarks the vehicle saw.
 
     Known association compares slot = id; unknown association matches each seen true
@@ -59,7 +63,7 @@ def landmark_errors(true_landmarks_m: np.ndarray, est: SlamEstimate, which: str,
 
 def run_metrics(true_pose: np.ndarray, est: SlamEstimate, which: str, true_landmarks_m: np.ndarray,
                 seen_ids: np.ndarray, first_obs_step: int, diverge_error_m: float,
-                dead_reckoning_pose: np.ndarray | None = None) -> tuple[dict, dict]:
+                dead_reckoning_pose: np.ndarray | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
     """(scalar metrics, per-step series) of one run. NEES counts steps after the first observation."""
     pos_err, head_err = pose_errors(true_pose, est.pose(which))
     nees = nees_series(true_pose, est.pose(which), est.cov(which))

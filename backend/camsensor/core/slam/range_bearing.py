@@ -7,13 +7,16 @@ All functions broadcast over leading axes (particles, landmarks).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from camsensor.core.slam.angles import wrap_angle
+
+from ..typing_aliases import BoolArray, FloatArray
 
 __all__ = ["landmark_from_observation", "observe", "observe_with_jacobians", "visible_mask"]
 
 
-def observe(pose, landmark_m) -> np.ndarray:
+def observe(pose: npt.ArrayLike, landmark_m: npt.ArrayLike) -> FloatArray:
     """Noise-free observation: pose (..., 3), landmark (..., 2) -> z (..., 2), bearing wrapped."""
     pose = np.asarray(pose, dtype=float)
     landmark_m = np.asarray(landmark_m, dtype=float)
@@ -22,7 +25,8 @@ def observe(pose, landmark_m) -> np.ndarray:
     return np.stack([np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - pose[..., 2])], axis=-1)
 
 
-def observe_with_jacobians(pose, landmark_m):
+def observe_with_jacobians(pose: npt.ArrayLike, landmark_m: npt.ArrayLike
+                           ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """z_hat (..., 2), H_pose (..., 2, 3) wrt [x, y, phi], H_landmark (..., 2, 2) wrt [lx, ly]."""
     pose = np.asarray(pose, dtype=float)
     landmark_m = np.asarray(landmark_m, dtype=float)
@@ -43,7 +47,7 @@ def observe_with_jacobians(pose, landmark_m):
     return z_hat, H_pose, H_landmark
 
 
-def landmark_from_observation(pose, z):
+def landmark_from_observation(pose: npt.ArrayLike, z: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Inverse model: landmark (..., 2) and its Jacobians G_pose (..., 2, 3), G_z (..., 2, 2)."""
     pose = np.asarray(pose, dtype=float)
     z = np.asarray(z, dtype=float)
@@ -64,9 +68,10 @@ def landmark_from_observation(pose, z):
     return landmark, G_pose, G_z
 
 
-def visible_mask(pose, landmarks_m: np.ndarray, max_range_m: float) -> np.ndarray:
+def visible_mask(pose: FloatArray, landmarks_m: FloatArray, max_range_m: float) -> BoolArray:
     """Landmarks in the forward half-plane and within range: (L,) bool (the simulator's rule)."""
     dx = landmarks_m[:, 0] - pose[0]
     dy = landmarks_m[:, 1] - pose[1]
     ahead = dx * np.cos(pose[2]) + dy * np.sin(pose[2]) > 0.0
-    return ahead & (dx * dx + dy * dy < max_range_m ** 2)
+    visible: BoolArray = ahead & (dx * dx + dy * dy < max_range_m ** 2)
+    return visible

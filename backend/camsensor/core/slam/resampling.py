@@ -4,23 +4,26 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..typing_aliases import FloatArray, IntArray
+
 __all__ = ["effective_sample_size", "normalize_log_weights", "stratified_resample"]
 
 
-def normalize_log_weights(log_w: np.ndarray) -> np.ndarray:
+def normalize_log_weights(log_w: FloatArray) -> FloatArray:
     """Shift-and-normalise so that sum(exp(log_w)) == 1 (no under/overflow)."""
     m = np.max(log_w)
     shifted = log_w - m          # subtract first: m + log(sum) would round away bits at large |m|
-    return shifted - np.log(np.sum(np.exp(shifted)))
+    normalized: FloatArray = shifted - np.log(np.sum(np.exp(shifted)))
+    return normalized
 
 
-def effective_sample_size(log_w: np.ndarray) -> float:
+def effective_sample_size(log_w: FloatArray) -> float:
     """Neff = 1 / sum(w^2) of the normalised weights."""
     w = np.exp(normalize_log_weights(log_w))
     return float(1.0 / np.sum(w * w))
 
 
-def stratified_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def stratified_resample(weights: FloatArray, rng: np.random.Generator) -> IntArray:
     """Indices (M,) drawn with one uniform per stratum [(i + u_i) / M]: low variance, unbiased."""
     M = len(weights)
     cdf = np.cumsum(weights)

@@ -10,8 +10,10 @@ floored above 0): a model read from a sensor-model dict hands off to its RangeMo
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ..range_model import RangeModel
 
@@ -38,16 +40,17 @@ class CameraNoiseModel:
     source: str = "built-in"
     range_model: RangeModel | None = field(default=None, compare=False, repr=False)
 
-    def sigma_px(self, range_m) -> np.ndarray:
+    def sigma_px(self, range_m: npt.ArrayLike) -> np.ndarray:
         """Pixel noise sd at a range, clamped to the valid range's edges; floored at the
         range model's floor_px when there is one, else at SIGMA_FLOOR_PX (0.01 px)."""
         if self.range_model is not None:       # a calibrated model: every fitted form, its own floor
             return np.asarray(self.range_model.sigma_px(range_m), dtype=float)
         r = np.clip(np.asarray(range_m, dtype=float), *self.valid_range_m)
         a = self.a_px_per_m if self.form == "linear" else 0.0
-        return np.maximum(a * r + self.b_px, SIGMA_FLOOR_PX)
+        sigma: np.ndarray = np.maximum(a * r + self.b_px, SIGMA_FLOOR_PX)
+        return sigma
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["valid_range_m"] = list(self.valid_range_m)
         d.pop("range_model", None)
@@ -72,7 +75,7 @@ def builtin_noise_model(name: str = "paper-bands") -> CameraNoiseModel:
                             source=f"built-in:{name}")
 
 
-def noise_model_from_sensor_dict(doc: dict) -> CameraNoiseModel:
+def noise_model_from_sensor_dict(doc: dict[str, Any]) -> CameraNoiseModel:
     """Read a camsensor sensor-model JSON dict; ValueError naming the missing or bad field."""
     if not isinstance(doc, dict):
         raise ValueError("sensor model must be a JSON object with 'camera' and 'range_model'")

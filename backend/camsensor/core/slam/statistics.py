@@ -18,8 +18,11 @@ Each summary names its method in `ci95_method`."""
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy import stats
 
 __all__ = [
@@ -29,7 +32,7 @@ __all__ = [
 ]
 
 
-def mean_ci95(values) -> dict:
+def mean_ci95(values: Iterable[float | None]) -> dict[str, Any]:
     """{"mean", "ci95": [lo, hi], "sd", "n"}: Student-t interval of the mean (None when undefined)."""
     x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
     n = len(x)
@@ -63,11 +66,11 @@ def metric_kind(name: str) -> str:
     return "real"
 
 
-def _finite(values) -> np.ndarray:
+def _finite(values: Iterable[float | None]) -> np.ndarray:
     return np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
 
 
-def positive_mean_ci95(values) -> dict:
+def positive_mean_ci95(values: Iterable[float | None]) -> dict[str, Any]:
     """Mean of a positive quantity with Cox's log-normal interval (module doc): the
     interval is > 0. Falls back to the t interval cut at 0 when a value is <= 0."""
     x = _finite(values)
@@ -88,7 +91,7 @@ def positive_mean_ci95(values) -> dict:
     return out
 
 
-def nonnegative_mean_ci95(values) -> dict:
+def nonnegative_mean_ci95(values: Iterable[float | None]) -> dict[str, Any]:
     out = mean_ci95(values)
     if out["ci95"][0] is not None:
         out["ci95"] = [max(0.0, out["ci95"][0]), out["ci95"][1]]
@@ -113,7 +116,7 @@ def _hybrid_score(p1: float, l1: float, u1: float, p2: float, l2: float, u2: flo
     return [max(-1.0, lo), min(1.0, hi)]
 
 
-def fraction_mean_ci95(values) -> dict:
+def fraction_mean_ci95(values: Iterable[float | None]) -> dict[str, Any]:
     """Mean over seeds of a per-seed fraction in [0, 1], interval inside [0, 1] (module doc)."""
     x = _finite(values)
     if np.any((x < 0) | (x > 1)):
@@ -131,7 +134,7 @@ def fraction_mean_ci95(values) -> dict:
     return out
 
 
-def proportion_ci95(successes: int, n: int) -> dict:
+def proportion_ci95(successes: int, n: int) -> dict[str, Any]:
     """Wilson score interval (better than the t interval for 0/1 outcomes at small n)."""
     if n == 0:
         return {"mean": None, "ci95": [None, None], "n": 0}
@@ -139,7 +142,7 @@ def proportion_ci95(successes: int, n: int) -> dict:
     return {"mean": p, "ci95": _wilson(p, n, Z95), "n": n, "ci95_method": "Wilson score"}
 
 
-def paired_proportion_difference(a, b) -> dict:
+def paired_proportion_difference(a: npt.ArrayLike, b: npt.ArrayLike) -> dict[str, Any]:
     """Paired 0/1 outcomes a, b (one pair per seed): the difference of proportions
     p_a - p_b with Newcombe's hybrid score interval (method 10), inside [-1, 1]."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -158,12 +161,13 @@ def paired_proportion_difference(a, b) -> dict:
     p1, p2 = (e + f) / n, (e + g) / n
     denom = (e + f) * (g + h) * (e + g) * (f + h)
     phi = (e * h - f * g) / math.sqrt(denom) if denom > 0 else 0.0
-    ci = _hybrid_score(p1, *_wilson(p1, n, Z95), p2, *_wilson(p2, n, Z95), phi)
+    (l1, u1), (l2, u2) = _wilson(p1, n, Z95), _wilson(p2, n, Z95)
+    ci = _hybrid_score(p1, l1, u1, p2, l2, u2, phi)
     return {"mean": p1 - p2, "ci95": ci, "n": n, "fraction_positive": f / n,
             "discordant": [f, g], "ci95_method": "Newcombe paired (method 10)"}
 
 
-def paired_fraction_difference(a, b) -> dict:
+def paired_fraction_difference(a: npt.ArrayLike, b: npt.ArrayLike) -> dict[str, Any]:
     """Paired per-seed fractions a, b in [0, 1]: the mean difference with the hybrid score interval
     (module doc) on each mean's Wilson interval at its design-effect n_eff, inside [-1, 1]."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -176,12 +180,13 @@ def paired_fraction_difference(a, b) -> dict:
     fa, fb = fraction_mean_ci95(a), fraction_mean_ci95(b)
     sa, sb = float(a.std()), float(b.std())
     phi = float(np.corrcoef(a, b)[0, 1]) if sa > 0 and sb > 0 else 0.0
-    out["ci95"] = _hybrid_score(fa["mean"], *fa["ci95"], fb["mean"], *fb["ci95"], phi)
+    (la, ua), (lb, ub) = fa["ci95"], fb["ci95"]
+    out["ci95"] = _hybrid_score(fa["mean"], la, ua, fb["mean"], lb, ub, phi)
     out["ci95_method"] = method
     return out
 
 
-def paired_difference(a, b) -> dict:
+def paired_difference(a: npt.ArrayLike, b: npt.ArrayLike) -> dict[str, Any]:
     """Per-seed differences a - b summarised with a t interval, plus the share of seeds with a > b."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     ok = np.isfinite(a) & np.isfinite(b)
@@ -192,7 +197,7 @@ def paired_difference(a, b) -> dict:
     return out
 
 
-def paired_metric_difference(name: str, a, b) -> dict:
+def paired_metric_difference(name: str, a: npt.ArrayLike, b: npt.ArrayLike) -> dict[str, Any]:
     """Paired difference a - b of one metric: Newcombe for 0/1 outcomes, the hybrid score for
     per-seed fractions (both inside [-1, 1]), else the t interval."""
     kind = metric_kind(name)
@@ -203,7 +208,7 @@ def paired_metric_difference(name: str, a, b) -> dict:
     return paired_difference(a, b)
 
 
-def summarize_metric(name: str, values) -> dict:
+def summarize_metric(name: str, values: Iterable[float | None]) -> dict[str, Any]:
     """The JSON summary of one metric over seeds, its interval by metric_kind(name)."""
     kind = metric_kind(name)
     if kind == "proportion":

@@ -10,12 +10,20 @@ Landmarks are 3D world points [X_m, Y_m, Z_m] (Z up, relative to the camera heig
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+import numpy.typing as npt
+
+from ..typing_aliases import BoolArray, FloatArray
+
+if TYPE_CHECKING:
+    from .sensor_adapter import CameraNoiseModel
 
 __all__ = ["camera_point", "in_view", "landmark_from_stereo", "observe_with_jacobians", "project"]
 
 
-def _rotation_world_from_cam(phi):
+def _rotation_world_from_cam(phi: float | FloatArray) -> FloatArray:
     """A(phi) with world = t + A p_cam; shape (..., 3, 3)."""
     s, c = np.sin(phi), np.cos(phi)
     A = np.zeros(np.shape(phi) + (3, 3))
@@ -25,7 +33,7 @@ def _rotation_world_from_cam(phi):
     return A
 
 
-def camera_point(pose, landmark_m):
+def camera_point(pose: npt.ArrayLike, landmark_m: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """p_cam (..., 3) and its Jacobians wrt the pose (..., 3, 3) and the landmark (..., 3, 3)."""
     pose = np.asarray(pose, dtype=float)
     landmark_m = np.asarray(landmark_m, dtype=float)
@@ -42,7 +50,8 @@ def camera_point(pose, landmark_m):
     return p, J_pose, At
 
 
-def project(p_cam, fx, fy, cx, cy, baseline_m):
+def project(p_cam: FloatArray, fx: float, fy: float, cx: float, cy: float,
+            baseline_m: float) -> tuple[FloatArray, FloatArray]:
     """z (..., 3) and dz/dp_cam (..., 3, 3)."""
     x, y, z = p_cam[..., 0], p_cam[..., 1], p_cam[..., 2]
     out = np.stack([fx * x / z + cx, fy * y / z + cy, fx * (x - baseline_m) / z + cx], axis=-1)
@@ -56,14 +65,16 @@ def project(p_cam, fx, fy, cx, cy, baseline_m):
     return out, J
 
 
-def observe_with_jacobians(pose, landmark_m, cam, baseline_m):
+def observe_with_jacobians(pose: npt.ArrayLike, landmark_m: npt.ArrayLike, cam: CameraNoiseModel, baseline_m: float
+                           ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """z_hat (..., 3), H_pose (..., 3, 3), H_landmark (..., 3, 3), range_m (...,) camera-landmark distance."""
     p, J_pose, J_lm = camera_point(pose, landmark_m)
     z, J = project(p, cam.fx, cam.fy, cam.cx, cam.cy, baseline_m)
     return z, J @ J_pose, J @ J_lm, np.linalg.norm(p, axis=-1)
 
 
-def landmark_from_stereo(pose, z, cam, baseline_m):
+def landmark_from_stereo(pose: npt.ArrayLike, z: FloatArray, cam: CameraNoiseModel, baseline_m: float
+                         ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Triangulate one measurement: landmark (3,), G_pose (3, 3), G_z (3, 3)."""
     pose = np.asarray(pose, dtype=float)
     u, v, ur = z
@@ -86,11 +97,12 @@ def landmark_from_stereo(pose, z, cam, baseline_m):
     return lm, G_pose, A @ J_z
 
 
-def in_view(z, p_cam, cam, max_range_m) -> np.ndarray:
+def in_view(z: FloatArray, p_cam: FloatArray, cam: CameraNoiseModel, max_range_m: float) -> BoolArray:
     """Both pixels inside the image, the point in front, and within the sensor range: (...,) bool."""
-    def inside(u: np.ndarray) -> np.ndarray:
+    def inside(u: FloatArray) -> BoolArray:
         return (u >= 0) & (u <= cam.width_px - 1)
 
-    return ((p_cam[..., 2] > 0) & inside(z[..., 0]) & inside(z[..., 2])
-            & (z[..., 1] >= 0) & (z[..., 1] <= cam.height_px - 1)
-            & (np.linalg.norm(p_cam, axis=-1) < max_range_m))
+    visible: BoolArray = ((p_cam[..., 2] > 0) & inside(z[..., 0]) & inside(z[..., 2])
+                          & (z[..., 1] >= 0) & (z[..., 1] <= cam.height_px - 1)
+                          & (np.linalg.norm(p_cam, axis=-1) < max_range_m))
+    return visible

@@ -9,13 +9,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 from camsensor.core.slam.angles import wrap_angle
+
+from ..typing_aliases import FloatArray
 
 __all__ = ["motion_jacobians", "move", "steer_toward_waypoint"]
 
 
-def move(pose, speed_mps: float, steer_rad: float, wheelbase_m: float, dt_s: float) -> np.ndarray:
+def move(pose: npt.ArrayLike, speed_mps: float, steer_rad: float, wheelbase_m: float, dt_s: float) -> FloatArray:
     """Bicycle model, one control step: pose (..., 3) -> (..., 3).
 
     phi advances by V dt sin(G) / WHEELBASE (not sin(G / WHEELBASE), a known port bug).
@@ -33,7 +36,8 @@ def move(pose, speed_mps: float, steer_rad: float, wheelbase_m: float, dt_s: flo
     )
 
 
-def motion_jacobians(pose, speed_mps: float, steer_rad: float, wheelbase_m: float, dt_s: float):
+def motion_jacobians(pose: npt.ArrayLike, speed_mps: float, steer_rad: float, wheelbase_m: float,
+                     dt_s: float) -> tuple[FloatArray, FloatArray]:
     """Jacobians of `move`: G_pose (..., 3, 3) wrt the pose, G_u (..., 3, 2) wrt [speed, steer]."""
     pose = np.asarray(pose, dtype=float)
     heading = steer_rad + pose[..., 2]
@@ -56,7 +60,7 @@ def motion_jacobians(pose, speed_mps: float, steer_rad: float, wheelbase_m: floa
 
 
 def steer_toward_waypoint(
-    pose, waypoints_m: np.ndarray, i_waypoint: int, steer_rad: float,
+    pose: FloatArray, waypoints_m: FloatArray, i_waypoint: int, steer_rad: float,
     at_waypoint_m: float, max_steer_rate_radps: float, max_steer_rad: float, dt_s: float,
 ) -> tuple[float, int]:
     """The truth controller: returns (new steer angle, waypoint index); index -1 when the lap is done.

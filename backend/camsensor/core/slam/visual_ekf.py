@@ -10,6 +10,7 @@ range, so consistency can be read per range band.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,17 +20,22 @@ from camsensor.core.slam.stereo_camera import landmark_from_stereo, observe_with
 from camsensor.core.slam.vehicle import motion_jacobians, move
 from camsensor.core.slam.world import WorldConfig, WorldRun
 
+if TYPE_CHECKING:
+    from camsensor.core.slam.sensor_adapter import CameraNoiseModel
+
 __all__ = ["run_visual_ekf"]
 
 
-def run_visual_ekf(run: WorldRun, world: WorldConfig, cam, baseline_m: float,
-                   sigma_px_of_range: Callable[[np.ndarray], np.ndarray], Q: np.ndarray,
-                   sigma_px_of_obs: Callable[[int, np.ndarray, np.ndarray], np.ndarray] | None = None):
+def run_visual_ekf(run: WorldRun, world: WorldConfig, cam: CameraNoiseModel, baseline_m: float,
+                   sigma_px_of_range: Callable[[np.ndarray], np.ndarray] | None, Q: np.ndarray,
+                   sigma_px_of_obs: Callable[[int, np.ndarray, np.ndarray], np.ndarray] | None = None
+                   ) -> tuple[SlamEstimate, np.ndarray, np.ndarray]:
     """Returns (SlamEstimate, nis (K_meas,), predicted range (K_meas,)).
 
     sigma_px_of_obs(observation index, rows of that observation, predicted ranges), when given,
     replaces sigma_px_of_range: a front end's R that also depends on the observation (ORB's level)."""
     if sigma_px_of_obs is None:
+        assert sigma_px_of_range is not None, "run_visual_ekf needs sigma_px_of_range or sigma_px_of_obs"
         sigma_px_of_obs = lambda j, rows, r: sigma_px_of_range(r)   # noqa: E731
     L, N = len(run.landmarks_m), run.n_steps
     n_max = 3 + 3 * L
@@ -39,7 +45,8 @@ def run_visual_ekf(run: WorldRun, world: WorldConfig, cam, baseline_m: float,
     slot_of_id: dict[int, int] = {}
     pose = np.zeros((N + 1, 3))
     cov = np.zeros((N + 1, 3, 3))
-    nis_all, range_all = [], []
+    nis_all: list[float] = []
+    range_all: list[float] = []
     n_updates = 0
     obs_at = {int(k): j for j, k in enumerate(run.obs_step)}
     for k in range(N):
@@ -80,15 +87,15 @@ def run_visual_ekf(run: WorldRun, world: WorldConfig, cam, baseline_m: float,
                 n_updates += 1
                 if n_updates % 50 == 0:
                     Pn[...] = 0.5 * (Pn + Pn.T)
-            for r in np.flatnonzero(~old):
-                lm, G_p, G_z = landmark_from_stereo(x[:3], z[r], cam, baseline_m)
+            for row in np.flatnonzero(~old):
+                lm, G_p, G_z = landmark_from_stereo(x[:3], z[row], cam, baseline_m)
                 p_range = np.linalg.norm(lm - np.array([x[0], x[1], 0.0]))
-                s2 = float(sigma_px_of_obs(j, np.array([r]), np.array([p_range]))[0]) ** 2
+                s2 = float(sigma_px_of_obs(j, np.array([row]), np.array([p_range]))[0]) ** 2
                 x[n:n + 3] = lm
                 P[n:n + 3, n:n + 3] = G_p @ P[:3, :3] @ G_p.T + s2 * (G_z @ G_z.T)
                 P[n:n + 3, :n] = G_p @ P[:3, :n]
                 P[:n, n:n + 3] = P[n:n + 3, :n].T
-                slot_of_id[int(ids[r])] = (n - 3) // 3
+                slot_of_id[int(ids[row])] = (n - 3) // 3
                 n += 3
         pose[k + 1] = x[:3]
         cov[k + 1] = P[:3, :3]

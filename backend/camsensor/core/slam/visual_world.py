@@ -31,7 +31,7 @@ class VisualConfig:
     baseline_fraction: float = 1.0 / 30.0      # stereo baseline / max range (1 m at a 30 m range)
     height_fraction: float = 0.12              # landmark heights uniform in +-0.12 max range
     spacing_fraction: float = 0.1              # one extra landmark per max_range / 10 of route
-    lateral_fraction: tuple = (0.15, 0.6)      # its lateral offset range, alternating sides
+    lateral_fraction: tuple[float, float] = (0.15, 0.6)   # its lateral offset range, alternating sides
     layout_seed: int = 1
     under_factor: float = 0.5                  # the under/over constants, times the constant mean sigma
     over_factor: float = 6.0
@@ -69,7 +69,9 @@ def landmark_layout(world: WorldConfig, vcfg: VisualConfig) -> np.ndarray:
 
 @dataclass
 class VisualRun(WorldRun):
-    obs_range_m: list = None     # K arrays (n_j,) true camera-landmark distances
+    # K arrays (n_j,) true camera-landmark distances; simulate_visual always gives it (the None
+    # default is there only because a field without one cannot follow WorldRun's defaulted fields)
+    obs_range_m: list[np.ndarray] = None  # type: ignore[assignment]
 
 
 def simulate_visual(world: WorldConfig, landmarks_m: np.ndarray, model: CameraNoiseModel,
@@ -78,7 +80,9 @@ def simulate_visual(world: WorldConfig, landmarks_m: np.ndarray, model: CameraNo
     """Truth, odometry and stereo pixel observations with noise sd = sigma_px(true range), or
     noise_px(observation index, landmark ids, true ranges) when given (a front end's noise)."""
     true_pose, odometry, obs_step = drive(world, rng)
-    obs_ids, obs_z, obs_r = [], [], []
+    obs_ids: list[np.ndarray] = []
+    obs_z: list[np.ndarray] = []
+    obs_r: list[np.ndarray] = []
     for k in obs_step:
         p, _, _ = camera_point(true_pose[k + 1], landmarks_m)
         ahead = p[:, 2] > 1e-9

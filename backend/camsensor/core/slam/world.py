@@ -65,8 +65,8 @@ class WorldConfig:
     n_loops: int = 2
     n_steps: int | None = 8225     # None: run until the laps are done (about 17,560 steps)
     landmark_stride: int = 1       # keep every k-th landmark of the map (sparser maps)
-    waypoints_m: tuple = field(default_factory=lambda: tuple(map(tuple, WAYPOINTS_M)))
-    landmarks_m: tuple = field(default_factory=lambda: tuple(map(tuple, LANDMARKS_M)))
+    waypoints_m: tuple[tuple[float, ...], ...] = field(default_factory=lambda: tuple(map(tuple, WAYPOINTS_M)))
+    landmarks_m: tuple[tuple[float, ...], ...] = field(default_factory=lambda: tuple(map(tuple, LANDMARKS_M)))
 
     @property
     def observe_every_steps(self) -> int:
@@ -117,8 +117,8 @@ class WorldRun:
     true_pose: np.ndarray              # (N+1, 3) [x_m, y_m, phi_rad]; row 0 is the start (0, 0, 0)
     odometry: np.ndarray               # (N, 2) noisy [speed_mps, steer_rad] the filters receive
     obs_step: np.ndarray               # (K,) step index k after which observation j is taken
-    obs_ids: list                      # K arrays (n_j,) of true landmark indices
-    obs_z: list                        # K arrays (n_j, 2) noisy [range_m, bearing_rad]
+    obs_ids: list[np.ndarray]          # K arrays (n_j,) of true landmark indices
+    obs_z: list[np.ndarray]            # K arrays (n_j, 2) noisy [range_m, bearing_rad]
     landmarks_m: np.ndarray            # (L, 2) true landmarks
 
     @property
@@ -132,7 +132,7 @@ def true_controls(cfg: WorldConfig) -> np.ndarray:
     pose = np.zeros(3)
     steer, i_wp, loops_left = 0.0, 0, cfg.n_loops
     max_steps = cfg.n_steps if cfg.n_steps is not None else 10 ** 7
-    controls = []
+    controls: list[tuple[float, float]] = []
     while len(controls) < max_steps:
         steer, i_wp = steer_toward_waypoint(
             pose, waypoints, i_wp, steer, cfg.at_waypoint_m,
@@ -148,7 +148,7 @@ def true_controls(cfg: WorldConfig) -> np.ndarray:
     return np.asarray(controls, dtype=float).reshape(-1, 2)
 
 
-def _move_scalar(pose, speed, steer, cfg: WorldConfig):
+def _move_scalar(pose: np.ndarray, speed: float, steer: float, cfg: WorldConfig) -> np.ndarray:
     # math-module version of vehicle.move: the truth loop is scalar and runs ~10^4 times
     d = speed * cfg.dt_control_s
     phi = pose[2] + d * math.sin(steer) / cfg.wheelbase_m
