@@ -22,6 +22,7 @@ model (a point whose tilt and radius are not known); sigma_c goes with the terms
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -99,7 +100,7 @@ def _normalised(fit, x: np.ndarray) -> tuple[float, float, float]:
 
 
 def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np.ndarray], view_index: np.ndarray,
-              images: tuple, range_fit, group_and_fit, n_resamples: int, rng: np.random.Generator) -> dict:
+              images: tuple, range_fit, group_and_fit, n_resamples: int, rng: np.random.Generator) -> dict[str, Any]:
     """{"tilt": term, "radius": term, "range_model": sigma(r) with the kept terms}: the joint fit
     sigma(r, x_t, x_r) = sigma_c(r) * m_t(x_t) * m_r(x_r), by backfitting (ITERATIONS rounds of
     sigma_c on noise / (m_t m_r), then each m on noise / (sigma_c * the other m), each m scaled to
@@ -136,7 +137,7 @@ def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np
     return terms
 
 
-def _decide(name, x, noise_px, sigma, m, names, view_index, images, group_and_fit, n_resamples, rng) -> dict:
+def _decide(name, x, noise_px, sigma, m, names, view_index, images, group_and_fit, n_resamples, rng) -> dict[str, Any]:
     """A term's entry: its bootstrap fit given sigma_c and the other terms, scaled to RMS 1, and
     whether QAIC keeps the linear multiplier over the constant one."""
     entry = {"variable": VARIABLES[name], "kept": False, "form": "linear"}
@@ -162,7 +163,7 @@ def _decide(name, x, noise_px, sigma, m, names, view_index, images, group_and_fi
     return entry
 
 
-def multiplier(term: dict | None, x) -> np.ndarray:
+def multiplier(term: dict[str, Any] | None, x) -> np.ndarray:
     """m(x) of a term as EVALUATION says (1 where it is not kept)."""
     x = np.asarray(x, float)
     if not term or not term.get("kept"):
@@ -172,7 +173,7 @@ def multiplier(term: dict | None, x) -> np.ndarray:
     return np.maximum(p["a"] * np.clip(x, lo, hi) + p["b"], term["floor"])
 
 
-def terms_multiplier(terms: dict | None, *, tilt_rad=None, radius_px=None, cx: float = 0.0, cy: float = 0.0,
+def terms_multiplier(terms: dict[str, Any] | None, *, tilt_rad=None, radius_px=None, cx: float = 0.0, cy: float = 0.0,
                      f_px: float = 1.0) -> np.ndarray | float:
     """The product of the kept terms for a point at `tilt_rad` and `radius_px` (either None:
     that term left out); radius_px is the distance from the principal point in pixels."""
@@ -190,6 +191,6 @@ def terms_multiplier(terms: dict | None, *, tilt_rad=None, radius_px=None, cx: f
     return m
 
 
-def kept(terms: dict | None) -> list[str]:
+def kept(terms: dict[str, Any] | None) -> list[str]:
     return [name for name in TERMS if (terms or {}).get(name, {}).get("kept")]
 

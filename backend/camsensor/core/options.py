@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
 from .calibration import check_fix
-from .camera import MODELS
+from .camera_models import MODELS
 from .detector_noise_model import parse_detectors
 from .groups import bin_edges_m
 from .image_bootstrap import DEFAULT_N_RESAMPLES, DEFAULT_SEED
@@ -42,7 +43,7 @@ class AnalysisOptions:
     validation_folds: int = 5      # k of the cross-validation by image (trust.py); 0 skips it
     detector_noise: tuple[str, ...] = ()   # front-end features to measure on the images: orb, fast, klt, sift
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise ValueError(f"unknown camera model {self.model!r}: use one of {', '.join(MODELS)}")
         if self.range_kind not in RANGE_KINDS:
@@ -75,7 +76,7 @@ class AnalysisOptions:
             self.range_bins = [float(e) for e in self.range_bins]
         bin_edges_m(np.ones(1), self.range_bins)   # "auto", a count 1..50, or increasing non-negative edges
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out["exclude"] = list(self.exclude)
         out["fix"] = list(self.fix)
@@ -83,7 +84,7 @@ class AnalysisOptions:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> AnalysisOptions:
+    def from_dict(cls, data: dict[str, Any]) -> AnalysisOptions:
         known = set(cls.__dataclass_fields__)
         unknown = set(data) - known
         if unknown:

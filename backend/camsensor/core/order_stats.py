@@ -7,11 +7,12 @@ took 5 ms of a live frame's 30 for a board's 100k gradients, a partition 0.3). P
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["median", "percentile"]
 
 
-def median(values) -> float:
+def median(values: npt.ArrayLike) -> float:
     """np.median of `values` (flattened): NaN when empty or when any value is NaN."""
     x = np.asarray(values, dtype=np.float64).ravel()
     n = x.size
@@ -24,7 +25,7 @@ def median(values) -> float:
     return float(0.5 * (part[k - 1] + part[k]))
 
 
-def percentile(values, q: float) -> float:
+def percentile(values: npt.ArrayLike, q: float) -> float:
     """np.percentile(values, q) (linear interpolation) of finite `values` (flattened, at least one)."""
     x = np.asarray(values).ravel()
     k = q / 100 * (x.size - 1)

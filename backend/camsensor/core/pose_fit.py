@@ -12,9 +12,11 @@ iteration (2-4 for Gauss-Newton from a good start), not per view. `fit_pose` is 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from .camera import Camera
 
@@ -85,20 +87,23 @@ def orthonormal_columns(B: np.ndarray) -> np.ndarray:
         return np.linalg.qr(B)[0]
     if not np.all(np.isfinite(Q)):
         return np.linalg.qr(B)[0]
-    return Q
+    basis: np.ndarray = Q
+    return basis
 
 
 def hat_diagonal(B: np.ndarray) -> np.ndarray:
     """(N, 2) diagonal of the pose fit's hat matrix B (B^T B)^-1 B^T, B the (N, 2, 6) Jacobian."""
     Q = np.linalg.qr(B.reshape(-1, B.shape[2]))[0]
-    return np.sum(Q * Q, axis=1).reshape(B.shape[0], 2)
+    h: np.ndarray = np.sum(Q * Q, axis=1).reshape(B.shape[0], 2)
+    return h
 
 
 def hat_diagonals(B: np.ndarray) -> np.ndarray:
     """Batched hat_diagonal: B (V, L, 2, 6) (zero rows for absent corners) -> (V, L, 2)."""
     V, L = B.shape[:2]
     Q = orthonormal_columns(B.reshape(V, 2 * L, 6))
-    return np.sum(Q * Q, axis=2).reshape(V, L, 2)
+    h: np.ndarray = np.sum(Q * Q, axis=2).reshape(V, L, 2)
+    return h
 
 
 @dataclass
@@ -112,7 +117,8 @@ class PoseFit:
 
     def standardized_px(self) -> np.ndarray:
         """Residuals over sqrt(1 - h): unbiased for the corner noise (the pose absorbs 6 dof)."""
-        return self.residual_px / np.sqrt(np.clip(1.0 - self.leverage, 1e-6, None))
+        standardized: np.ndarray = self.residual_px / np.sqrt(np.clip(1.0 - self.leverage, 1e-6, None))
+        return standardized
 
 
 @dataclass
@@ -130,7 +136,8 @@ class PoseFits:
     intrinsics_jacobian: np.ndarray | None = None
 
     def standardized_px(self) -> np.ndarray:
-        return self.residual_px / np.sqrt(np.clip(1.0 - self.leverage, 1e-6, None))
+        standardized: np.ndarray = self.residual_px / np.sqrt(np.clip(1.0 - self.leverage, 1e-6, None))
+        return standardized
 
 
 def fit_pose(camera: Camera, points_board_m: np.ndarray, observed_px: np.ndarray,
@@ -144,7 +151,8 @@ def fit_pose(camera: Camera, points_board_m: np.ndarray, observed_px: np.ndarray
                    int(fits.iterations[0]), bool(fits.converged[0]))
 
 
-def fit_poses(camera: Camera, points_board_m, observed_px, T_init) -> PoseFits:
+def fit_poses(camera: Camera, points_board_m: Sequence[np.ndarray], observed_px: Sequence[np.ndarray],
+              T_init: npt.ArrayLike) -> PoseFits:
     """fit_pose for each view (lists of (N_v, 3) board points, (N_v, 2) pixels, 4x4 starts), batched.
 
     Each view runs fit_pose's own Levenberg-Marquardt (lambda from 1e-6, /10 on a success,
@@ -165,7 +173,8 @@ def fit_poses(camera: Camera, points_board_m, observed_px, T_init) -> PoseFits:
     T0 = np.asarray(T_init, dtype=float).reshape(V, 4, 4)
     R, t = T0[:, :3, :3].copy(), T0[:, :3, 3].copy()
 
-    def evaluate(idx, R_, t_):
+    def evaluate(idx: np.ndarray, R_: np.ndarray, t_: np.ndarray
+                 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
         uv, B, cam, J = pose_jacobians(camera, R_, t_, pts[idx], with_intrinsics=True)
         r = (obs[idx] - uv) * w[idx]
         B = B * w[idx][:, :, :, None]

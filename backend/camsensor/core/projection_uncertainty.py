@@ -26,6 +26,8 @@ which a filter takes as independent noise per measurement and frame. The cross-v
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .calibration_state import CalibrationState, _rotation_lever
@@ -117,14 +119,14 @@ def _map(calibration, state, rays: np.ndarray, shape, range_m: float | None, ran
     return worst_axis_sigma_px(cov).reshape(shape)
 
 
-def _stats(m: np.ndarray, centre: float) -> dict:
+def _stats(m: np.ndarray, centre: float) -> dict[str, Any]:
     finite = m[np.isfinite(m)]
     return {"median_px": float(np.median(finite)) if finite.size else None,
             "max_px": float(np.max(finite)) if finite.size else None, "at_center_px": centre}
 
 
 def projection_uncertainty(calibration, ranges_m, grid=DEFAULT_GRID, range_kind: str = "euclidean",
-                           state: CalibrationState | None = None) -> tuple[dict, dict]:
+                           state: CalibrationState | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
     """-> (summary for the sensor-model file, full maps for the analysis result).
 
     calibration: a CalibrationResult (its Jacobians, poses and sigma0); ranges_m: the ranges (m)

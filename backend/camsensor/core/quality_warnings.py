@@ -10,14 +10,21 @@ field is seen), so the findings of one analysis never disagree.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .camera import Camera
 from .coverage import outside_tag, tag_limits_m
 from .projection_uncertainty import unproject
 from .validation import CHI2_P, IMAGE_CHI2_RATIO, SMOOTH_CHI2_RATIO
 from .verdict import Finding
+
+if TYPE_CHECKING:
+    from .analysis import SessionInput
+    from .range_model import RangeModel
 
 __all__ = [
     "convergence_warnings", "distortion_effect_px", "distortion_warnings", "few_images_warnings",
@@ -40,7 +47,7 @@ DISTORTION_REL_STD = 1.0 / 3.0
 DISTORTION_EFFECT_PX = 1.0
 
 
-def convergence_warnings(calibration) -> list[Finding]:
+def convergence_warnings(calibration: object) -> list[Finding]:
     """The solver stopped before converging (works with results that lack `converged`)."""
     if getattr(calibration, "converged", True):
         return []
@@ -54,17 +61,17 @@ def convergence_warnings(calibration) -> list[Finding]:
                     rank=0)]
 
 
-def rms_limit_px(image_size_px) -> float:
+def rms_limit_px(image_size_px: Sequence[int]) -> float:
     return RMS_LIMIT_PX * max(1.0, math.hypot(*image_size_px) / RMS_REFERENCE_DIAGONAL_PX)
 
 
-def good_sigma_px(image_size_px) -> tuple[float, float]:
+def good_sigma_px(image_size_px: Sequence[int]) -> tuple[float, float]:
     """What good corners reach: 0.1-0.2 px at VGA (diagonal 800 px), scaled by the image diagonal."""
     scale = math.hypot(*image_size_px) / 800.0
     return 0.1 * scale, 0.2 * scale
 
 
-def noise_level(sigma_px: float, image_size_px) -> dict:
+def noise_level(sigma_px: float, image_size_px: Sequence[int]) -> dict[str, Any]:
     """One judgement of a noise sigma (or RMS) at this resolution, on one scale with the RMS check:
     good up to the top of what good corners reach, fair up to the RMS limit, high above it."""
     lo, hi = good_sigma_px(image_size_px)
@@ -73,7 +80,7 @@ def noise_level(sigma_px: float, image_size_px) -> dict:
     return {"level": level, "sigma_px": float(sigma_px), "good_px": [lo, hi], "limit_px": limit}
 
 
-def rms_warnings(rms_px: float, image_size_px, richer_model_helps: bool = False) -> list[Finding]:
+def rms_warnings(rms_px: float, image_size_px: Sequence[int], richer_model_helps: bool = False) -> list[Finding]:
     """richer_model_helps: a field shared by all images in image coordinates was seen and the
     distortion is pinned down (trust.py decides): only then is a richer camera model advised."""
     limit = rms_limit_px(image_size_px)
@@ -103,7 +110,7 @@ def distortion_effect_px(camera: Camera, name: str) -> float:
     return float(np.nanmax(shift))
 
 
-def loose_distortion(camera: Camera, params_std: dict) -> list[str]:
+def loose_distortion(camera: Camera, params_std: dict[str, Any]) -> list[str]:
     """The coefficients with std > |value| / 3 whose own effect at the image corners exceeds 1 px."""
     loose = []
     for name, value in camera.distortion.items():
@@ -116,7 +123,7 @@ def loose_distortion(camera: Camera, params_std: dict) -> list[str]:
     return loose
 
 
-def distortion_warnings(camera: Camera, params_std: dict, corner_uncertainty_px: float | None = None,
+def distortion_warnings(camera: Camera, params_std: dict[str, Any], corner_uncertainty_px: float | None = None,
                         rms_ok: bool = True, loose: list[str] | None = None) -> list[Finding]:
     """One finding naming every loosely determined coefficient (loose_distortion);
     corner_uncertainty_px (e.g. projection_uncertainty's max_px) says what the correlated
@@ -136,7 +143,7 @@ def distortion_warnings(camera: Camera, params_std: dict, corner_uncertainty_px:
                     "down", action, rank=1)]
 
 
-def tag_mismatch_warnings(sessions, session_of_view: np.ndarray, image_names: list[str],
+def tag_mismatch_warnings(sessions: Sequence[SessionInput], session_of_view: np.ndarray, image_names: list[str],
                           image_range_m: np.ndarray) -> list[Finding]:
     """Per image, by its board distance (median corner range), not per corner: a tilted board
     spans a range of distances, and its far corners leaving the band is no sign of a wrong tag.
@@ -171,7 +178,7 @@ def tag_mismatch_warnings(sessions, session_of_view: np.ndarray, image_names: li
     return out
 
 
-def image_rms_warnings(rows) -> list[Finding]:
+def image_rms_warnings(rows: Sequence[dict[str, Any]]) -> list[Finding]:
     """Images whose RMS is far above the others' (a misdetection, blur, a moved board)."""
     rms = np.array([r["rms_px"] for r in rows if r["used"]])
     if rms.size < 3:
@@ -183,7 +190,7 @@ def image_rms_warnings(rows) -> list[Finding]:
             for r in rows if r["used"] and r["rms_px"] > 3 * median and r["rms_px"] > 0.2]
 
 
-def model_error_warnings(parts: dict, distortion_loose: bool, threshold: float) -> list[Finding]:
+def model_error_warnings(parts: dict[str, Any], distortion_loose: bool, threshold: float) -> list[Finding]:
     """The model-error parts (model_error.py) worth acting on: the target's (R is inflated by them
     for use), the shared lens-model field (it stays in use)."""
     shares = parts["shares"]
@@ -209,7 +216,7 @@ def model_error_warnings(parts: dict, distortion_loose: bool, threshold: float) 
     return out
 
 
-def validation_warnings(doc: dict, parts: dict | None, distortion_loose: bool) -> list[Finding]:
+def validation_warnings(doc: dict[str, Any], parts: dict[str, Any] | None, distortion_loose: bool) -> list[Finding]:
     """What the cross-validation (validation.py) says against R, each outside the band it carries
     (coverage, mean NIS) or beyond the pooled chi2's 0.1% point and an effect size (the images' chi2
     ratios); and a finding whenever it did not run."""
@@ -225,6 +232,7 @@ def validation_warnings(doc: dict, parts: dict | None, distortion_loose: bool) -
     cov, lo_hi = doc.get("coverage95"), doc.get("coverage95_band")
     scale = math.sqrt(doc["mean_nis"] / doc["mean_nis_expected"]) if doc.get("mean_nis_expected") else None
     if cov is not None and lo_hi and cov < lo_hi[0]:
+        assert scale is not None   # cross_validate gives mean_nis_expected with every coverage95
         out.append(Finding(
             "coverage_low", "poor",
             f"held-out corners fall inside their predicted 95% ellipse {cov:.1%} of the time (expected "
@@ -264,7 +272,7 @@ def validation_warnings(doc: dict, parts: dict | None, distortion_loose: bool) -
     return out
 
 
-def projection_warnings(summary: dict, sigma_at_ranges_px) -> list[Finding]:
+def projection_warnings(summary: dict[str, Any], sigma_at_ranges_px: npt.ArrayLike) -> list[Finding]:
     """The calibration's own error of where a point lands (projection_uncertainty.py) next to the
     pixel noise at the same ranges: a note above 0.3 of it. Only a note: the point is held fixed in
     the calibration's frame, while a filter estimates the pose with the same camera, which takes up
@@ -283,7 +291,7 @@ def projection_warnings(summary: dict, sigma_at_ranges_px) -> list[Finding]:
         "add images that cover the ranges and image areas the camera will be used at", rank=6)]
 
 
-def precision_warnings(precision: dict, ratio: float = 2.0) -> list[Finding]:
+def precision_warnings(precision: dict[str, Any], ratio: float = 2.0) -> list[Finding]:
     """A note when the told std of an intrinsic (the image-clustered one, where significantly larger) is well above
     the per-corner std that mrcal and OpenCV report."""
     loose = [(name, p["std"] / p["std_per_corner"]) for name, p in precision.items()
@@ -309,7 +317,8 @@ INTERVAL_COVERAGE_FEW = {False: "91% for the group sigmas at 5 images per sessio
                          True: "83-90% at 5 images per session, 92% for the group sigmas at 10"}
 
 
-def few_images_warnings(session_of_view, sessions, range_model) -> list[Finding]:
+def few_images_warnings(session_of_view: npt.ArrayLike, sessions: Sequence[SessionInput],
+                        range_model: RangeModel) -> list[Finding]:
     """The range model's intervals with too few images per session to be honest (the module's
     INTERVAL_* figures)."""
     if range_model.bootstrap is None:

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 from .special import chdtrc, ndtri, stdtrit   # scipy.special's functions (not scipy.stats: its import costs seconds)
@@ -153,11 +154,11 @@ class GroupSigma:
                    sigma_u_px=su, sigma_v_px=sv,
                    sigma_u_stderr_px=se(d[:, 0], su), sigma_v_stderr_px=se(d[:, 1], sv))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> GroupSigma:
+    def from_dict(cls, d: dict[str, Any]) -> GroupSigma:
         return cls(**d)
 
 
@@ -185,7 +186,7 @@ def _stderr(g: GroupSigma, axis: str = "") -> float:
 
 
 # ----------------------------------------------------------------- WLS
-def _wls(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, error_scale: str, lo: float, hi: float) -> dict:
+def _wls(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, error_scale: str, lo: float, hi: float) -> dict[str, Any]:
     names = _FORMS[form][0]
     k = len(names)
     X = _design(form, r)
@@ -290,21 +291,21 @@ class RangeModel:
     b_px: float
     a_stderr: float | None                      # None with one range (slope unknown)
     b_stderr: float | None
-    ci95: dict                                  # {"a": [lo, hi] | None, "b": [lo, hi] | None}
+    ci95: dict[str, Any]                                  # {"a": [lo, hi] | None, "b": [lo, hi] | None}
     r2: float | None                            # weighted R^2 of the linear fit
     valid_range_m: tuple[float, float]          # observed ranges; outside, the edge value holds
     params: dict[str, float]                    # of `form`
     cov: list[list[float]] | None = None        # of `params` (for band95)
     ci_quantile: float = 1.959963984540054
     floor_px: float = DEFAULT_MIN_FLOOR_PX
-    alternatives: list[dict] = field(default_factory=list)
+    alternatives: list[dict[str, Any]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
-    fit: dict = field(default_factory=dict)     # chi2, dof, error_scale, criterion, ...
-    groups: list[dict] = field(default_factory=list)
+    fit: dict[str, Any] = field(default_factory=dict)     # chi2, dof, error_scale, criterion, ...
+    groups: list[dict[str, Any]] = field(default_factory=list)
     per_axis: dict[str, RangeModel] | None = None
     ci95_method: str = _CI95_METHODS["birge"]   # how ci95, the stderrs and cov were made
-    bootstrap: dict | None = None               # image bootstrap: resamples, strata, selection frequency
+    bootstrap: dict[str, Any] | None = None               # image bootstrap: resamples, strata, selection frequency
 
     def __post_init__(self):
         if self.form not in _FORMS:
@@ -379,7 +380,7 @@ class RangeModel:
         return m
 
     # --- serialization
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in (
             "form", "a_px_per_m", "b_px", "a_stderr", "b_stderr", "ci95", "r2", "params", "cov",
             "ci_quantile", "floor_px", "alternatives", "warnings", "notes", "fit", "groups",
@@ -390,7 +391,7 @@ class RangeModel:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> RangeModel:
+    def from_dict(cls, d: dict[str, Any]) -> RangeModel:
         per_axis = d.get("per_axis")
         return cls(
             form=d["form"], a_px_per_m=float(d.get("a_px_per_m", 0.0)), b_px=float(d.get("b_px", 0.0)),
@@ -525,7 +526,7 @@ def fit_range_model(groups: list[GroupSigma], form: str = "auto", *, error_scale
     return model
 
 
-def _resampled(boot: dict, axis: str, s: np.ndarray, se: np.ndarray, n: np.ndarray):
+def _resampled(boot: dict[str, Any], axis: str, s: np.ndarray, se: np.ndarray, n: np.ndarray):
     """Group sigmas, ranges and stated errors (B, G) of each resample. The stated error
     keeps its ratio to sigma and scales with 1/sqrt(n - 1) of the resample's corners."""
     m = boot["moments"]
@@ -589,7 +590,7 @@ class _Overdispersion:
         return max(1.0, self.c_hat_raw)
 
 
-def _fit_alternatives(d: _FitData, error_scale: str) -> list[dict]:
+def _fit_alternatives(d: _FitData, error_scale: str) -> list[dict[str, Any]]:
     """Every form fitted by weighted least squares, or skipped with the reason (too few groups)."""
     out = []
     for f in ("constant", "inverse", "quadratic", "linear"):
@@ -602,7 +603,7 @@ def _fit_alternatives(d: _FitData, error_scale: str) -> list[dict]:
     return out
 
 
-def _overdispersion(d: _FitData, fitted: list[dict], boot: dict | None, axis: str) -> _Overdispersion:
+def _overdispersion(d: _FitData, fitted: list[dict[str, Any]], boot: dict[str, Any] | None, axis: str) -> _Overdispersion:
     """c-hat: from the image bootstrap (the groups' resample variance over their stated variance)
     when given, else chi2/dof of the most general fitted form with dof > 0."""
     if boot is None:
@@ -631,7 +632,7 @@ def _overdispersion(d: _FitData, fitted: list[dict], boot: dict | None, axis: st
         param_dof=max(n_img - n_strata, 1))
 
 
-def _rank_by_qaic(fitted: list[dict], c_hat: float) -> tuple[str, str]:
+def _rank_by_qaic(fitted: list[dict[str, Any]], c_hat: float) -> tuple[str, str]:
     """QAIC = chi2 / c-hat + 2k, its rank, delta and Akaike weight on each fitted form (in place)
     -> (the preferred form by the parsimony rule, the form plain AIC prefers)."""
     for a in fitted:
@@ -655,7 +656,7 @@ def _image_se(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, sd_group:
     return np.sqrt(np.clip(np.einsum("bii->bi", bread @ meat @ bread), 0.0, None))
 
 
-def _studentized_ci95(a: dict, coef_b: np.ndarray, ok: np.ndarray, d: _FitData, boot: dict,
+def _studentized_ci95(a: dict[str, Any], coef_b: np.ndarray, ok: np.ndarray, d: _FitData, boot: dict[str, Any],
                       od: _Overdispersion, axis: str) -> np.ndarray | None:
     """(2, k) bootstrap-t intervals of a form's coefficients (Efron & Tibshirani 1993, ch. 12):
     each resample's coefficients studentized by its own image-level standard error (_image_se of
@@ -683,7 +684,7 @@ def _studentized_ci95(a: dict, coef_b: np.ndarray, ok: np.ndarray, d: _FitData, 
     return np.stack([coef_hat - widen * q_hi * se_hat, coef_hat - widen * q_lo * se_hat])
 
 
-def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, boot: dict, d: _FitData, axis: str) -> dict:
+def _bootstrap_forms(fitted: list[dict[str, Any]], od: _Overdispersion, boot: dict[str, Any], d: _FitData, axis: str) -> dict[str, Any]:
     """Refit every form on each image resample (in place: bootstrap-t intervals, or expanded
     percentile ones with few images, stderr, cov and how often the fit's own rule picks it) -> the
     result's `bootstrap` section."""
@@ -716,7 +717,7 @@ def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, boot: dict, d: _Fi
             "selection_rule": f"QAIC with the fit's c-hat, simplest form within {QAIC_PARSIMONY:g}"}
 
 
-def _chosen_form(form: str, preferred: str, d: _FitData, by_form: dict, notes: list[str]) -> str:
+def _chosen_form(form: str, preferred: str, d: _FitData, by_form: dict[str, Any], notes: list[str]) -> str:
     """The form sigma_px evaluates: QAIC's preference for "auto", else the one asked for;
     constant when all groups sit at one range."""
     chosen = preferred if form == "auto" else form
@@ -729,7 +730,7 @@ def _chosen_form(form: str, preferred: str, d: _FitData, by_form: dict, notes: l
     return chosen
 
 
-def _paper_linear(by_form: dict) -> dict:
+def _paper_linear(by_form: dict[str, Any]) -> dict[str, Any]:
     """The paper's a, b with their errors, always reported (a = 0 and b the constant with one range)."""
     lin = by_form["linear"]
     if "skipped" in lin:
@@ -741,7 +742,7 @@ def _paper_linear(by_form: dict) -> dict:
             "ci95": {"a": lin["ci95"]["a_px_per_m"], "b": lin["ci95"]["b_px"]}, "r2": lin["r2"]}
 
 
-def _fit_notes(c: dict, chosen: str, why_form: str, preferred: str, aic_best: str, od: _Overdispersion,
+def _fit_notes(c: dict[str, Any], chosen: str, why_form: str, preferred: str, aic_best: str, od: _Overdispersion,
                d: _FitData, error_scale: str, bootstrapped: bool) -> list[str]:
     notes = []
     if c["dof"] == 0 and chosen != "constant":
@@ -768,7 +769,7 @@ def _fit_notes(c: dict, chosen: str, why_form: str, preferred: str, aic_best: st
 
 
 def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float | None, axis: str,
-         boot: dict | None = None, form_choice: str | None = None) -> RangeModel:
+         boot: dict[str, Any] | None = None, form_choice: str | None = None) -> RangeModel:
     """One axis' fit (axis "", "_u" or "_v"): every form, c-hat, the QAIC ranking, the image
     bootstrap of every form when `boot` is given, the chosen form and its notes.
 

@@ -7,11 +7,16 @@ The corner's range is its Euclidean distance from the camera centre by default
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .camera import Camera
+
+if TYPE_CHECKING:
+    from .calibration import View
 
 __all__ = [
     "CornerResiduals", "RANGE_KINDS", "compute_residuals", "corner_range_m", "flag_outliers",
@@ -46,12 +51,14 @@ class CornerResiduals:
         """
         if self.leverage is None:
             return self.residual_px
-        return self.residual_px / np.sqrt(np.clip(1.0 - self.leverage, 1e-6, None))
+        standardized: np.ndarray = self.residual_px / np.sqrt(np.clip(1.0 - self.leverage, 1e-6, None))
+        return standardized
 
 
 def transform_points(T_cam_board: np.ndarray, points_board_m: np.ndarray) -> np.ndarray:
     """Map (N, 3) board-frame points into the camera frame with a 4x4 transform."""
-    return points_board_m @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
+    points_cam_m: np.ndarray = points_board_m @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
+    return points_cam_m
 
 
 def _check_range_kind(range_kind: str) -> None:
@@ -63,11 +70,12 @@ def corner_range_m(points_cam_m: np.ndarray, range_kind: str = "euclidean") -> n
     """Range of (..., 3) camera-frame points by `range_kind`: (...,) distance or depth z."""
     _check_range_kind(range_kind)
     if range_kind == "euclidean":
-        return np.linalg.norm(points_cam_m, axis=-1)
+        distance_m: np.ndarray = np.linalg.norm(points_cam_m, axis=-1)
+        return distance_m
     return points_cam_m[..., 2].copy()
 
 
-def compute_residuals(camera: Camera, views, T_cam_board: list[np.ndarray],
+def compute_residuals(camera: Camera, views: Sequence[View], T_cam_board: list[np.ndarray],
                       range_kind: str = "euclidean", leverage: np.ndarray | None = None) -> CornerResiduals:
     """Residuals of every corner of every view, given the calibrated camera and poses.
 
@@ -122,7 +130,8 @@ def flag_outliers(residual_px: np.ndarray, k: float = 3.0) -> np.ndarray:
         return np.zeros(0, dtype=bool)
     centre, sigma = _median_and_robust_sigma_px(residual_px)
     sigma = np.where(sigma > 0, sigma, np.inf)
-    return np.any(np.abs(residual_px - centre) > k * sigma, axis=1)
+    outlier: np.ndarray = np.any(np.abs(residual_px - centre) > k * sigma, axis=1)
+    return outlier
 
 
 def flag_outliers_by_range(residual_px: np.ndarray, index_groups: list[np.ndarray], k: float = 3.0) -> np.ndarray:

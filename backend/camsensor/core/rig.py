@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -117,7 +118,7 @@ class Rig:
 
     cameras: dict[str, SensorModel]
     T_cam_cam0: dict[str, np.ndarray]
-    document: dict
+    document: dict[str, Any]
 
     @property
     def names(self) -> list[str]:

@@ -16,6 +16,7 @@ import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -59,8 +60,8 @@ Progress = Callable[[str, float], None]
 
 def run_rig_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[RigImageInput],
                      options: AnalysisOptions | None = None, rig_options: RigOptions | None = None,
-                     progress: Progress | None = None, inputs: dict | None = None, plot_data: bool = True,
-                     executor=None) -> dict:
+                     progress: Progress | None = None, inputs: dict[str, Any] | None = None, plot_data: bool = True,
+                     executor=None) -> dict[str, Any]:
     """Analyse a rig's detected images: the whole single-camera method per camera, on the joint solve.
 
     Parameters
@@ -92,7 +93,7 @@ def run_rig_analysis(board: BoardSpec, sessions: list[SessionInput], images: lis
     # 1. frames: pairing within each session
     report("pair images", 0.0)
     frame_of: dict[str, int] = {}
-    unpaired: list[dict] = []
+    unpaired: list[dict[str, Any]] = []
     session_of_frame: dict[int, str] = {}
     rules = {}
     for s in sessions:
@@ -257,7 +258,7 @@ def _camera_options(options: AnalysisOptions, imgs) -> AnalysisOptions:
     return replace(options, exclude=tuple(x for x in options.exclude if x in names))
 
 
-def _pair_correlation(pair_docs: list[dict], cameras: list[str]) -> dict:
+def _pair_correlation(pair_docs: list[dict[str, Any]], cameras: list[str]) -> dict[str, Any]:
     """{(0, c): (rho_u, rho_v)} of every pair's "all" group (0 where it has none)."""
     out = {}
     for pn in pair_docs:
@@ -305,7 +306,7 @@ def _across(rc, a, b, rect) -> np.ndarray:
     return epipolar_residuals(rect, rc.cameras[a], rc.cameras[b], _observed(rc, rows_a), _observed(rc, rows_b))["across_px"]
 
 
-def _predicted_across(noise: dict) -> float | None:
+def _predicted_across(noise: dict[str, Any]) -> float | None:
     """RMS disparity across the epipolar lines the corners' own noise gives: the across-axis
     sigma_a^2 + sigma_b^2 - 2 rho sigma_a sigma_b of the whole set of pairs."""
     g = next((g for g in noise["groups"] if g["source"] == "all"), None)
@@ -318,7 +319,7 @@ def _predicted_across(noise: dict) -> float | None:
     return float(math.sqrt(max(sa[1] ** 2 + sb[1] ** 2 - 2 * rho * sa[1] * sb[1], 0.0)))
 
 
-def _epipolar_matrices(rc, a, b) -> dict:
+def _epipolar_matrices(rc, a, b) -> dict[str, Any]:
     """OpenCV's essential and fundamental matrices of the pair (x_b^T E x_a = 0 in normalised
     coordinates, u_b^T F u_a = 0 in undistorted pixels): E = [t]x R, F = K_b^-T E K_a^-1."""
     T = rc.T(b, a)
@@ -327,7 +328,7 @@ def _epipolar_matrices(rc, a, b) -> dict:
     return {"E": E.tolist(), "F": (F / F[2, 2] if abs(F[2, 2]) > 1e-12 else F).tolist()}
 
 
-def _pair_plot(rc, a, b, rect, noise) -> dict:
+def _pair_plot(rc, a, b, rect, noise) -> dict[str, Any]:
     """The dashboard's data of a pair: rectified corners with their disparity across the epipolar
     lines (or raw pixels without a rectification) and the depth-noise curve with its group points."""
     rows_a, rows_b = rc.corner_pairs[(a, b)]
@@ -362,7 +363,7 @@ def _pair_plot(rc, a, b, rect, noise) -> dict:
 
 
 def _rig_section(rc, results, baselines, extrinsics_cov, pair_docs, rect_docs, checks, warnings, unpaired, rules,
-                 session_of_frame, rig_options) -> dict:
+                 session_of_frame, rig_options) -> dict[str, Any]:
     names = rc.camera_names
     cameras = []
     for ci, c in enumerate(names):
@@ -399,7 +400,7 @@ def _rig_section(rc, results, baselines, extrinsics_cov, pair_docs, rect_docs, c
     }
 
 
-def _model_rig_section(rig: dict) -> dict:
+def _model_rig_section(rig: dict[str, Any]) -> dict[str, Any]:
     """The rig section of the sensor-model file: everything a consumer needs, no plot data."""
     keep = ("reference", "convention", "cameras", "transforms", "baselines", "pair_noise", "rectification",
             "checks", "warnings")

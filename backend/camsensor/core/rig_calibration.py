@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -114,7 +115,7 @@ class RigCalibration:
     own_fix: tuple[str, ...] = ()             # the parameters a camera's own calibration holds (calibrate's fix)
     warnings: list[str] = field(default_factory=list)
     # (camera a, camera b), a < b -> (rows of a, rows of b): the same board corner in the same frame
-    corner_pairs: dict = field(default_factory=dict, repr=False)
+    corner_pairs: dict[str, Any] = field(default_factory=dict, repr=False)
     hat: HatMatrix | None = field(default=None, repr=False)
 
     # ---- what the rig is -------------------------------------------------------------
@@ -122,7 +123,7 @@ class RigCalibration:
         """T_<to>_<frm> (camera indices): maps camera `frm`'s points into camera `to`'s frame."""
         return self.T_cam_cam0[to] @ invert(self.T_cam_cam0[frm])
 
-    def baseline(self, camera: int, reference: int = 0, extrinsics_cov: np.ndarray | None = None) -> dict:
+    def baseline(self, camera: int, reference: int = 0, extrinsics_cov: np.ndarray | None = None) -> dict[str, Any]:
         """The distance and rotation between two cameras with their 1-sigma std (delta method on the
         joint covariance, or on `extrinsics_cov` (6, 6) of (w, t); the reference is camera 0)."""
         if reference != 0:
@@ -146,7 +147,7 @@ class RigCalibration:
                 "translation_std_m": np.sqrt(np.clip(np.diag(cov[3:, 3:]), 0.0, None)).tolist(),
                 "centre_in_reference_m": centre.tolist(), "centre_std_m": centre_std.tolist()}
 
-    def extrinsics_covariance_with(self, sigma_rows: np.ndarray, pair_correlation: dict) -> list[np.ndarray | None]:
+    def extrinsics_covariance_with(self, sigma_rows: np.ndarray, pair_correlation: dict[str, Any]) -> list[np.ndarray | None]:
         """Per camera the (6, 6) covariance of T_cam_cam0's (w, t) under residual noise with the
         per-row sigma `sigma_rows` (N, 2) and, for each camera pair (a, b), the correlation
         `pair_correlation[(a, b)]` = (rho_u, rho_v) of the same corner's noise in both views (the
@@ -404,7 +405,7 @@ def _hat(problem: _RigProblem, projected) -> HatMatrix:
     return HatMatrix(Q, U[:, keep], problem.view_of_point, problem.slot_of_point, sv[keep], Vt[keep].T, scale)
 
 
-def _initial_extrinsics(pose_of: dict, n_cameras: int, names: list[str]) -> list[np.ndarray]:
+def _initial_extrinsics(pose_of: dict[str, Any], n_cameras: int, names: list[str]) -> list[np.ndarray]:
     """T_cam_cam0 of every camera from the single-camera board poses of shared frames: the chordal
     mean of the rotations and the mean translation, chaining through cameras already placed."""
     placed = {0: np.eye(4)}
@@ -433,12 +434,12 @@ def _initial_extrinsics(pose_of: dict, n_cameras: int, names: list[str]) -> list
     return [placed[c] for c in range(n_cameras)]
 
 
-def _corner_pairs(ordered, rows, n_cameras: int) -> dict:
+def _corner_pairs(ordered, rows, n_cameras: int) -> dict[str, Any]:
     """(a, b) -> (rows of camera a, rows of camera b) of the same board corner in the same frame."""
     by_frame: dict[int, list[int]] = {}
     for k, o in enumerate(ordered):
         by_frame.setdefault(o.frame, []).append(k)
-    out: dict = {}
+    out: dict[str, Any] = {}
     for a in range(n_cameras):
         for b in range(a + 1, n_cameras):
             ra, rb = [], []

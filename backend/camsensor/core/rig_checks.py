@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Any
 
 __all__ = [
     "check_baseline_units", "check_direction", "check_expected_baseline", "check_rectification", "side_of",
@@ -29,7 +30,7 @@ _LEFT = ("left", "l", "links", "gauche", "izq", "izquierda")
 _RIGHT = ("right", "r", "rechts", "droite", "der", "derecha")
 
 
-def check_expected_baseline(baseline: dict, expected_mm: float | None) -> tuple[dict | None, list[str]]:
+def check_expected_baseline(baseline: dict[str, Any], expected_mm: float | None) -> tuple[dict[str, Any] | None, list[str]]:
     """(finding, warnings) for a datasheet baseline in mm against the measured one."""
     if expected_mm is None:
         return None, []
@@ -59,7 +60,7 @@ def check_expected_baseline(baseline: dict, expected_mm: float | None) -> tuple[
     return finding, warnings
 
 
-def check_baseline_units(baseline: dict, square_m: float) -> list[str]:
+def check_baseline_units(baseline: dict[str, Any], square_m: float) -> list[str]:
     """Warnings for a zero, tiny or huge baseline (a unit slip or the same camera twice)."""
     b = baseline["baseline_m"]
     pair = " - ".join(baseline["pair"])
@@ -73,19 +74,19 @@ def check_baseline_units(baseline: dict, square_m: float) -> list[str]:
     return []
 
 
-def side_of(baseline: dict) -> str:
+def side_of(baseline: dict[str, Any]) -> str:
     """Where the camera sits relative to camera 0, by its centre in camera 0's frame."""
     x, y, z = baseline["centre_in_reference_m"]
     axis = max(range(3), key=lambda k: abs((x, y, z)[k]))
     return [("right" if x > 0 else "left"), ("below" if y > 0 else "above"), ("in front" if z > 0 else "behind")][axis]
 
 
-def check_direction(baseline: dict, names: tuple[str, str]) -> tuple[dict, list[str]]:
+def check_direction(baseline: dict[str, Any], names: tuple[str, str]) -> tuple[dict[str, Any], list[str]]:
     """(finding, warnings): the side camera b is on, and a warning when names say the opposite."""
     side = side_of(baseline)
     finding = {"pair": baseline["pair"], "side": side, "centre_m": baseline["centre_in_reference_m"]}
 
-    def says(name, words):
+    def says(name: str, words: tuple[str, ...]) -> bool:
         return any(token in words for token in re.split(r"[^a-z]+", name.lower()))
 
     a, b = names
@@ -101,7 +102,7 @@ def check_direction(baseline: dict, names: tuple[str, str]) -> tuple[dict, list[
     return finding, warnings
 
 
-def check_rectification(summary: dict, sigma_across_px: float | None, pair) -> list[str]:
+def check_rectification(summary: dict[str, Any], sigma_across_px: float | None, pair: tuple[str, str]) -> list[str]:
     """A warning when the corners' disparity across the epipolar lines after rectification is more
     than RECTIFICATION_FACTOR times what their own noise gives (sigma_across_px: the predicted RMS)."""
     rms = summary.get("rms_px")

@@ -26,6 +26,9 @@ from __future__ import annotations
 import json
 import math
 import re
+from functools import partial
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 from .export_formats import (_camera, _cv_matrix, _num, _nums, _pinhole5, _MODEL_COEFFS, kalibr_yaml,
                              mrcal_cameramodel, noise_comment_lines, orbslam3_yaml, ros_camera_info_yaml)
@@ -35,15 +38,15 @@ RIG_FORMATS = ("json", "kalibr", "ros", "orbslam3", "opencv", "mrcal")
 DEFAULT_TH_DEPTH_BASELINES = 40.0   # ORB-SLAM2/3's close-point threshold: 40 baselines (Mur-Artal 2017, sec. III)
 
 
-def rig_section(doc: dict) -> dict:
-    rig = doc.get("rig") if isinstance(doc, dict) else None
+def rig_section(doc: dict[str, Any]) -> dict[str, Any]:
+    rig: dict[str, Any] | None = doc.get("rig") if isinstance(doc, dict) else None
     if not rig or len(rig.get("cameras") or []) < 2:
         raise ValueError("this sensor model is of one camera, not a rig: analyse the cameras together "
                          "(camsensor analyze --rig cam0=... --rig cam1=...)")
     return rig
 
 
-def camera_document(doc: dict, index: int) -> dict:
+def camera_document(doc: dict[str, Any], index: int) -> dict[str, Any]:
     """Camera `index` of the rig as a single-camera sensor model (what export_formats writes)."""
     rig = rig_section(doc)
     cam = rig["cameras"][index]
@@ -52,7 +55,7 @@ def camera_document(doc: dict, index: int) -> dict:
             "calibration": cam.get("calibration", {}), "groups": []}
 
 
-def rig_export_files(doc: dict, fmt: str, *, fps: int = 30, th_depth_baselines: float = DEFAULT_TH_DEPTH_BASELINES,
+def rig_export_files(doc: dict[str, Any], fmt: str, *, fps: int = 30, th_depth_baselines: float = DEFAULT_TH_DEPTH_BASELINES,
                      pair: tuple[int, int] = (0, 1)) -> tuple[list[tuple[str, str, str]], list[str]]:
     """The files of the rig `doc` in `fmt` and the warnings its consumer's conventions call for.
 
@@ -79,12 +82,12 @@ def rig_export_files(doc: dict, fmt: str, *, fps: int = 30, th_depth_baselines: 
     return [("stereo", "-stereo-opencv.yaml", opencv_stereo(doc, a, b))], []
 
 
-def rig_export_support(doc: dict) -> dict[str, str | None]:
+def rig_export_support(doc: dict[str, Any]) -> dict[str, str | None]:
     """{format: None | the reason it cannot express this rig}."""
-    return {fmt: _why_not(lambda fmt=fmt: rig_export_files(doc, fmt)) for fmt in RIG_FORMATS}
+    return {fmt: _why_not(partial(rig_export_files, doc, fmt)) for fmt in RIG_FORMATS}
 
 
-def _why_not(write) -> str | None:
+def _why_not(write: Callable[[], object]) -> str | None:
     try:
         write()
     except ValueError as exc:
@@ -94,7 +97,7 @@ def _why_not(write) -> str | None:
 
 # ---------------------------------------------------------------- helpers
 
-def _check_pair(rig: dict, pair) -> tuple[int, int]:
+def _check_pair(rig: dict[str, Any], pair: Sequence[int]) -> tuple[int, int]:
     a, b = (int(v) for v in pair)
     n = len(rig["cameras"])
     if not (0 <= a < n and 0 <= b < n and a != b):
@@ -102,32 +105,34 @@ def _check_pair(rig: dict, pair) -> tuple[int, int]:
     return a, b
 
 
-def _T(rig: dict, to: int, frm: int) -> list[list[float]]:
+def _T(rig: dict[str, Any], to: int, frm: int) -> list[list[float]]:
     names = [c["name"] for c in rig["cameras"]]
     key = f"T_{names[to]}_{names[frm]}"
     try:
-        return rig["transforms"][key]
+        T: list[list[float]] = rig["transforms"][key]
+        return T
     except KeyError:
         raise ValueError(f"the rig section lacks {key}: re-run the analysis") from None
 
 
-def _rectification(rig: dict, a: int, b: int) -> dict:
+def _rectification(rig: dict[str, Any], a: int, b: int) -> dict[str, Any]:
     names = [rig["cameras"][a]["name"], rig["cameras"][b]["name"]]
     for r in rig.get("rectification", []):
         if r.get("pair") == names:
             if r.get("skipped"):
                 raise ValueError(f"{names[0]} - {names[1]} has no rectification ({r['skipped']})")
-            return r
+            rectification: dict[str, Any] = r
+            return rectification
     raise ValueError(f"the rig has no rectification of {names[0]} - {names[1]} (rectification is computed for "
                      f"pairs with camera {rig['cameras'][0]['name']})")
 
 
-def _baseline(rig: dict, a: int, b: int) -> dict | None:
+def _baseline(rig: dict[str, Any], a: int, b: int) -> dict[str, Any] | None:
     names = [rig["cameras"][a]["name"], rig["cameras"][b]["name"]]
     return next((x for x in rig.get("baselines", []) if x.get("pair") == names), None)
 
 
-def _rig_header(doc: dict, rig: dict, what: str) -> str:
+def _rig_header(doc: dict[str, Any], rig: dict[str, Any], what: str) -> str:
     """Comment lines: what the file holds, the transform convention, each camera's noise model,
     the baselines and the pair noise."""
     lines = [f"camsensor rig model ({doc.get('schema', 'camsensor.sensor_model/1')}): {what}",
@@ -159,13 +164,13 @@ def _after_header(text: str) -> str:
     return "".join(lines[k:])
 
 
-def _matrix_rows(M) -> str:
+def _matrix_rows(M: Iterable[Iterable[float]]) -> str:
     return "[" + ", ".join(_nums(row) for row in M) + "]"
 
 
 # ---------------------------------------------------------------- Kalibr
 
-def kalibr_camchain(doc: dict) -> str:
+def kalibr_camchain(doc: dict[str, Any]) -> str:
     """Kalibr camchain: cam0..camN (in rig order), camN's T_cn_cnm1 = T_camn_camn-1."""
     rig = rig_section(doc)
     n = len(rig["cameras"])
@@ -196,7 +201,7 @@ def _replace_block(text: str, key: str, block: str) -> str:
     return pattern.sub(lambda _m: block, text, count=1)
 
 
-def ros_stereo(doc: dict, a: int, b: int) -> tuple[str, str, list[str]]:
+def ros_stereo(doc: dict[str, Any], a: int, b: int) -> tuple[str, str, list[str]]:
     """The pair's two camera_info files, rectified (R1, P1 / R2, P2 of cv2.stereoRectify)."""
     rig = rig_section(doc)
     rect = _rectification(rig, a, b)
@@ -225,7 +230,7 @@ def ros_stereo(doc: dict, a: int, b: int) -> tuple[str, str, list[str]]:
 
 # ---------------------------------------------------------------- ORB-SLAM3
 
-def orbslam3_stereo(doc: dict, a: int, b: int, fps: int = 30,
+def orbslam3_stereo(doc: dict[str, Any], a: int, b: int, fps: int = 30,
                     th_depth_baselines: float = DEFAULT_TH_DEPTH_BASELINES) -> tuple[str, list[str]]:
     """ORB-SLAM3 stereo settings: Camera1 = camera a, Camera2 = camera b, Stereo.T_c1_c2 = T_a_b."""
     rig = rig_section(doc)
@@ -273,11 +278,11 @@ def orbslam3_stereo(doc: dict, a: int, b: int, fps: int = 30,
     return text, warnings
 
 
-def _depth_note(rig: dict, a: int, b: int, z_m: float) -> str:
+def _depth_note(rig: dict[str, Any], a: int, b: int, z_m: float) -> str:
     names = [rig["cameras"][a]["name"], rig["cameras"][b]["name"]]
     pn = next((p for p in rig.get("pair_noise", []) if p.get("pair") == names), None)
     g = next((g for g in (pn or {}).get("groups", []) if g.get("source") == "all"), None) if pn else None
-    if not g or g.get("disparity_sigma_px") is None:
+    if not pn or not g or g.get("disparity_sigma_px") is None:   # (no pn: no g)
         return ""
     sigma_z = z_m * z_m * g["disparity_sigma_px"] / (pn["f_px"] * pn["baseline_m"])
     return f", where camsensor's depth noise Z^2 sigma_d / (f B) is {sigma_z:.3g} m ({100 * sigma_z / z_m:.2g}%)"
@@ -285,7 +290,7 @@ def _depth_note(rig: dict, a: int, b: int, z_m: float) -> str:
 
 # ---------------------------------------------------------------- OpenCV
 
-def opencv_stereo(doc: dict, a: int, b: int) -> str:
+def opencv_stereo(doc: dict[str, Any], a: int, b: int) -> str:
     """FileStorage YAML with stereo_calib.cpp's keys (M1 D1 M2 D2 R T R1 R2 P1 P2 Q) and E, F."""
     rig = rig_section(doc)
     out = ["%YAML:1.0\n---\n", _rig_header(doc, rig, "OpenCV stereo calibration (cv2.stereoCalibrate's R, T, E, F; "
@@ -318,7 +323,7 @@ def opencv_stereo(doc: dict, a: int, b: int) -> str:
 
 # ---------------------------------------------------------------- mrcal
 
-def mrcal_rig_camera(doc: dict, index: int) -> str:
+def mrcal_rig_camera(doc: dict[str, Any], index: int) -> str:
     """Camera `index`'s .cameramodel with its extrinsics rt_fromref: camera 0's frame -> this camera's."""
     rig = rig_section(doc)
     cam = rig["cameras"][index]

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -111,7 +112,7 @@ def _frame_sums(values: np.ndarray, frame_of_pair: np.ndarray, frames: np.ndarra
 
 
 def pair_noise(rc, a: int, b: int, groups: list[PairGroup], session_of_frame: dict[int, str],
-               rect: dict | None, n_resamples: int = 999, rng: np.random.Generator | None = None) -> dict:
+               rect: dict[str, Any] | None, n_resamples: int = 999, rng: np.random.Generator | None = None) -> dict[str, Any]:
     """Correlation, disparity noise and depth noise of cameras a and b, per group of pairs.
 
     rc: a RigCalibration; groups index the pairs rc.corner_pairs[(a, b)]; session_of_frame: the
@@ -230,7 +231,7 @@ def triangulate(cam_a: Camera, cam_b: Camera, T_b_a: np.ndarray, uv_a: np.ndarra
     return X
 
 
-def _stereo_geometry(rc, a, b, rows_a, rows_b, rect, rectified_px) -> dict:
+def _stereo_geometry(rc, a, b, rows_a, rows_b, rect, rectified_px) -> dict[str, Any]:
     """Rectified residuals, depths and triangulation errors of every pair of corners."""
     cam_a, cam_b = rc.cameras[a], rc.cameras[b]
     obs_a = np.concatenate([o.view.image_points_px for o in rc.observations])[rows_a]
@@ -254,7 +255,7 @@ def _stereo_geometry(rc, a, b, rows_a, rows_b, rect, rectified_px) -> dict:
             "f_px": float(rect["f_px"]), "baseline_m": float(rect["baseline_m"])}
 
 
-def _depth_entry(geo: dict, i: np.ndarray, frame_of_pair, frames, weights, rho: float, rho_boot: np.ndarray) -> dict:
+def _depth_entry(geo: dict[str, Any], i: np.ndarray, frame_of_pair, frames, weights, rho: float, rho_boot: np.ndarray) -> dict[str, Any]:
     """Disparity sigma (rectified px), sigma_Z predicted at the group's corners and the measured
     triangulation scatter, each with its frame-bootstrap interval."""
     fs = lambda v: _frame_sums(v, frame_of_pair[i], frames)                # noqa: E731

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from .rig_pairing import DEFAULT_MAX_SKEW_S, PAIR_RULES
 
@@ -15,7 +17,7 @@ CAMERA_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}$")
 MAX_CAMERAS = 8
 
 
-def check_camera_names(names) -> list[str]:
+def check_camera_names(names: Iterable[str]) -> list[str]:
     """2..MAX_CAMERAS distinct names like cam0, left, cam_front (letters, digits, _ and -, at most 32)."""
     names = list(names)
     if not 2 <= len(names) <= MAX_CAMERAS:
@@ -38,7 +40,7 @@ class RigOptions:
     fix_intrinsics: bool = False             # hold each camera at its own calibration (cv2.stereoCalibrate's
                                              # CALIB_FIX_INTRINSIC); default: all solved jointly
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.cameras = check_camera_names(self.cameras)
         if self.pair_by not in PAIR_RULES:
             raise ValueError(f"unknown pairing rule {self.pair_by!r}: use one of {', '.join(PAIR_RULES)}")
@@ -58,11 +60,11 @@ class RigOptions:
         if not isinstance(self.fix_intrinsics, bool):
             raise ValueError(f"fix_intrinsics must be true or false, got {self.fix_intrinsics!r}")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> RigOptions:
+    def from_dict(cls, data: dict[str, Any]) -> RigOptions:
         unknown = set(data) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"unknown rig option(s): {', '.join(sorted(unknown))}")

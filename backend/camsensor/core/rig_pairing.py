@@ -21,6 +21,7 @@ import re
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import PurePosixPath
+from typing import Any
 
 __all__ = ["DEFAULT_MAX_SKEW_S", "Frame", "PAIR_RULES", "Pairing", "pair_images"]
 
@@ -46,14 +47,14 @@ class Pairing:
     rule: str                                   # the rule that made the frames
     cameras: list[str]                          # in rig order (the first is the reference)
     frames: list[Frame]
-    unpaired: list[dict] = field(default_factory=list)   # {"camera", "name", "reason"}
+    unpaired: list[dict[str, Any]] = field(default_factory=list)   # {"camera", "name", "reason"}
 
     @property
     def n_paired(self) -> int:
         """Frames seen by two or more cameras."""
         return sum(1 for f in self.frames if len(f.images) >= 2)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"rule": self.rule, "cameras": list(self.cameras), "n_frames": len(self.frames),
                 "n_paired": self.n_paired,
                 "frames": [{"key": f.key, "images": dict(f.images)} for f in self.frames],
@@ -112,7 +113,7 @@ def _stem(name: str) -> str:
     return PurePosixPath(_base(name)).stem
 
 
-def _natural(text: str) -> list:
+def _natural(text: str) -> list[int | str]:
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
 
 
@@ -134,7 +135,7 @@ def _digit_keys(names: list[str]) -> dict[str, str | None]:
 def _by_key(names_by_camera: dict[str, list[str]], rule: str) -> Pairing:
     cameras = list(names_by_camera)
     keyed: dict[str, dict[str, list[str]]] = {}   # key -> camera -> names
-    unpaired: list[dict] = []
+    unpaired: list[dict[str, Any]] = []
     what = "the same name" if rule == "name" else "the number {key}"
     for cam in cameras:
         keys = ({n: _base(n) for n in names_by_camera[cam]} if rule == "name"
@@ -196,14 +197,14 @@ def _timestamp_s(name: str) -> float | None:
     return int(run) * scale
 
 
-def _all_timestamps(names_by_camera) -> bool:
+def _all_timestamps(names_by_camera: dict[str, list[str]]) -> bool:
     return all(_timestamp_s(n) is not None for names in names_by_camera.values() for n in names)
 
 
 def _by_timestamp(names_by_camera: dict[str, list[str]], max_skew_s: float) -> Pairing:
     cameras = list(names_by_camera)
     ref = cameras[0]
-    unpaired: list[dict] = []
+    unpaired: list[dict[str, Any]] = []
     times: dict[str, list[tuple[float, str]]] = {}
     for cam in cameras:
         ok = []

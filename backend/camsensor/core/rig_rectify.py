@@ -14,7 +14,10 @@ OpenCV is imported here only when called (analyses run in worker processes).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+import numpy.typing as npt
 
 from .camera import Camera
 
@@ -24,7 +27,7 @@ _UNDISTORT_CRITERIA = (3, 100, 1e-12)   # cv2.TERM_CRITERIA_COUNT + EPS: converg
 DEFAULT_ALPHA = -1.0
 
 
-def rectify_pair(cam_a: Camera, cam_b: Camera, T_b_a: np.ndarray, alpha: float = DEFAULT_ALPHA) -> dict:
+def rectify_pair(cam_a: Camera, cam_b: Camera, T_b_a: np.ndarray, alpha: float = DEFAULT_ALPHA) -> dict[str, Any]:
     """cv2.stereoRectify of the pair -> {"R1", "R2", "P1", "P2", "Q" (lists), "alpha", "horizontal",
     "f_px" (the rectified focal length), "baseline_m", "Tx_px_m" (P2's [0|1, 3])}.
 
@@ -51,7 +54,7 @@ def rectify_pair(cam_a: Camera, cam_b: Camera, T_b_a: np.ndarray, alpha: float =
             "Tx_px_m": float(P2[0, 3] if horizontal else P2[1, 3]), "image_size_px": list(cam_a.image_size_px)}
 
 
-def rectified_px(camera: Camera, uv_px: np.ndarray, R_rect, P) -> np.ndarray:
+def rectified_px(camera: Camera, uv_px: np.ndarray, R_rect: npt.ArrayLike, P: npt.ArrayLike) -> np.ndarray:
     """(N, 2) pixels of `camera` -> (N, 2) pixels of its rectified image (R_rect, P of rectify_pair)."""
     import cv2
 
@@ -63,7 +66,7 @@ def rectified_px(camera: Camera, uv_px: np.ndarray, R_rect, P) -> np.ndarray:
     return out.reshape(-1, 2)
 
 
-def epipolar_residuals(rect: dict, cam_a: Camera, cam_b: Camera, uv_a: np.ndarray, uv_b: np.ndarray) -> dict:
+def epipolar_residuals(rect: dict[str, Any], cam_a: Camera, cam_b: Camera, uv_a: np.ndarray, uv_b: np.ndarray) -> dict[str, Any]:
     """The same corners (N, 2) in both images -> their rectified pixels and the disparity across the
     epipolar lines (px): v_a - v_b for a horizontal pair, u_a - u_b for a vertical one."""
     ra = rectified_px(cam_a, uv_a, rect["R1"], rect["P1"])
@@ -73,7 +76,7 @@ def epipolar_residuals(rect: dict, cam_a: Camera, cam_b: Camera, uv_a: np.ndarra
             "disparity_px": ra[:, 1 - across] - rb[:, 1 - across]}
 
 
-def summarize_across(across_px: np.ndarray) -> dict:
+def summarize_across(across_px: np.ndarray) -> dict[str, Any]:
     """RMS, median |.|, 95th percentile |.| and max |.| of the disparity across the epipolar lines, px."""
     a = np.abs(np.asarray(across_px, dtype=float))
     if a.size == 0:

@@ -7,6 +7,8 @@ baselines, the pair noise and the rectification. No numpy (the schema command lo
 
 from __future__ import annotations
 
+from typing import Any
+
 __all__ = ["rig_schema"]
 
 _NUM = {"type": "number"}
@@ -20,7 +22,7 @@ _PAIR_NAMES = {"type": "array", "items": _STR, "minItems": 2, "maxItems": 2, "de
 _CI = {"type": ["array", "null"], "items": _NUM, "minItems": 2, "maxItems": 2, "description": "95% interval [lo, hi]"}
 
 
-def rig_schema(camera_schema: dict, range_model_schema: dict) -> dict:
+def rig_schema(camera_schema: dict[str, Any], range_model_schema: dict[str, Any]) -> dict[str, Any]:
     """The "rig" property; camera and range-model blocks use the file's own schemas."""
     camera_block = {
         "type": "object",

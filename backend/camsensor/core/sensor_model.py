@@ -12,6 +12,7 @@ import warnings
 from dataclasses import dataclass
 from datetime import datetime, UTC
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,7 @@ __all__ = [
 SCHEMA = "camsensor.sensor_model/1"
 
 
-def _range_model_section(range_model: RangeModel) -> dict:
+def _range_model_section(range_model: RangeModel) -> dict[str, Any]:
     """range_model.to_dict() with, as data, how to evaluate it (`evaluation`; alternatives get
     their `expression`)."""
     d = copy.deepcopy(range_model.to_dict())
@@ -44,8 +45,8 @@ def _range_model_section(range_model: RangeModel) -> dict:
     return d
 
 
-def build_sensor_model(*, calibration, options, images: list[dict], groups: list[dict],
-                       range_model: RangeModel, inputs: dict, trust: dict | None = None) -> dict:
+def build_sensor_model(*, calibration, options, images: list[dict[str, Any]], groups: list[dict[str, Any]],
+                       range_model: RangeModel, inputs: dict[str, Any], trust: dict[str, Any] | None = None) -> dict[str, Any]:
     """Assemble the sensor-model document from the pipeline's stage outputs.
 
     trust: trust.py's model keys: calibration.systematic_fraction; the told precision (camera.std
@@ -123,7 +124,7 @@ class SensorModel:
     camera: Camera
     range_model: RangeModel
     range_definition: str
-    document: dict
+    document: dict[str, Any]
     detector_noise: DetectorNoise | None = None   # the front-end features' noise, when measured
 
     def project(self, points_cam_m) -> np.ndarray:
@@ -172,12 +173,12 @@ class SensorModel:
         return tuple(self.range_model.valid_range_m)
 
     @property
-    def trust(self) -> dict | None:
+    def trust(self) -> dict[str, Any] | None:
         """The verdict the file carries: {"verdict": "ok" | "caution" | "poor", "reasons", "next_step",
         "warnings", "notes"}; None for files written before it existed."""
         return self.document.get("trust")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return self.document
 
 
@@ -270,7 +271,7 @@ def load_model(source) -> SensorModel:
     return model
 
 
-def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int = 30,
+def export_model(doc: dict[str, Any], fmt: str, *, camera_name: str = "camera", fps: int = 30,
                  working_range_m: float | None = None) -> tuple[str, str | bytes]:
     """(file-name suffix, content) of the model in `fmt`: the text of json, ros, opencv, orbslam3,
     kalibr or mrcal; the zip bytes of the estimator formats openvins, basalt, kimera and vins
@@ -286,7 +287,7 @@ def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int =
     return export_download(doc, fmt, camera_name=camera_name, fps=fps, working_range_m=working_range_m)
 
 
-def export_support(doc: dict) -> dict[str, str | None]:
+def export_support(doc: dict[str, Any]) -> dict[str, str | None]:
     """{format: None | reason}: whether each export format can express this model."""
     from .exports.estimator_formats import export_support as support
 

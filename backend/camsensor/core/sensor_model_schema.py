@@ -17,6 +17,8 @@ No numpy here: the CLI's `schema` command and the web process load this module c
 from __future__ import annotations
 
 import copy
+from collections.abc import Iterable
+from typing import Any
 
 # the camera models and OpenCV's distortion vector of each (camera_models.py: one table, no numpy)
 from .camera_models import MODELS as CAMERA_DISTORTION, OPENCV_DISTORTION_ORDER
@@ -51,7 +53,7 @@ RANGE_CLAMPING = ("r = min(max(range_m, valid_range_m[0]), valid_range_m[1]): th
 SIGMA_FLOOR = "sigma_px = max(expression(r), floor_px), also inside valid_range_m"
 R_FROM_SIGMA = "R_px2 = [[sigma_px^2, 0], [0, sigma_px^2]] (eq. 21): u and v independent, equal variance"
 
-def range_form_evaluation(form: str) -> dict:
+def range_form_evaluation(form: str) -> dict[str, Any]:
     """How to evaluate sigma(r) and R(r) of a range model of `form`, as data (the file's
     range_model.evaluation)."""
     if form not in RANGE_FORM_EXPRESSIONS:
@@ -70,8 +72,8 @@ def range_form_evaluation(form: str) -> dict:
 
 # ------------------------------------------------------------------------------------ the schema
 
-def _t(types, description: str | None = None, **more) -> dict:
-    d = {"type": types}
+def _t(types: str | list[str], description: str | None = None, **more: Any) -> dict[str, Any]:
+    d: dict[str, Any] = {"type": types}
     if description:
         d["description"] = description
     d.update(more)
@@ -82,13 +84,14 @@ NUM, INT, STR, BOOL = _t("number"), _t("integer"), _t("string"), _t("boolean")
 NUM_OR_NULL, STR_OR_NULL, INT_OR_NULL = _t(["number", "null"]), _t(["string", "null"]), _t(["integer", "null"])
 
 
-def _pair(item=None, description: str | None = None, nullable: bool = False) -> dict:
+def _pair(item: dict[str, Any] | None = None, description: str | None = None, nullable: bool = False) -> dict[str, Any]:
     d = _t(["array", "null"] if nullable else "array", description, items=item or NUM, minItems=2, maxItems=2)
     return d
 
 
-def _obj(properties: dict, required=(), description: str | None = None, **more) -> dict:
-    d = {"type": "object", "properties": properties}
+def _obj(properties: dict[str, Any], required: Iterable[str] = (), description: str | None = None,
+         **more: Any) -> dict[str, Any]:
+    d: dict[str, Any] = {"type": "object", "properties": properties}
     if required:
         d["required"] = list(required)
     if description:
@@ -100,7 +103,7 @@ def _obj(properties: dict, required=(), description: str | None = None, **more) 
 SQUARE_MATRIX = _t("array", items=_t("array", items=NUM))
 
 
-def _camera() -> dict:
+def _camera() -> dict[str, Any]:
     distortion_rules = [
         {"if": {"properties": {"model": {"const": model}}, "required": ["model"]},
          "then": {"properties": {"distortion": _obj(dict.fromkeys(names, NUM), required=names,
@@ -144,7 +147,7 @@ def _camera() -> dict:
         description="h(x): the calibrated camera (pixel_convention, camera_frame)", allOf=distortion_rules)
 
 
-def _calibration() -> dict:
+def _calibration() -> dict[str, Any]:
     image = _obj({
         "name": STR, "session": STR_OR_NULL, "found": BOOL, "reason": STR_OR_NULL,
         "rms_px": NUM_OR_NULL, "range_m": NUM_OR_NULL, "used": BOOL,
@@ -170,7 +173,7 @@ def _calibration() -> dict:
     }, required=("rms_px", "n_images_used", "n_images_rejected", "images"))
 
 
-def _group() -> dict:
+def _group() -> dict[str, Any]:
     pair_px = _pair(NUM, "[u, v] in px")
     return _obj({
         "label": STR,
@@ -192,7 +195,7 @@ def _group() -> dict:
     }, required=("label", "source", "n", "sigma_px"))
 
 
-def _range_model(nested: bool = True) -> dict:
+def _range_model(nested: bool = True) -> dict[str, Any]:
     form_rules = [
         {"if": {"properties": {"form": {"const": form}}, "required": ["form"]},
          "then": {"properties": {"params": _obj(dict.fromkeys(units, NUM), required=tuple(units))}}}
@@ -245,7 +248,7 @@ TERM_EVALUATION = ("m = 1 for a term with kept false (or whose variable is not k
                    "without tilt and radius, or no term kept: the range model alone")
 
 
-def _terms() -> dict:
+def _terms() -> dict[str, Any]:
     """R per observation: the tilt and image-radius multipliers (observation_model.py)."""
     term = _obj({
         "variable": _t("string", "what x is: tilt: x = 1 / cos(tilt_rad); radius: x = 1 + (radius_px / f_px)^2, "
@@ -268,7 +271,7 @@ def _terms() -> dict:
                             + TERM_EVALUATION)
 
 
-def _validation() -> dict:
+def _validation() -> dict[str, Any]:
     images = _obj({
         "n": INT, "chi2_ratio": NUM_OR_NULL, "dof": NUM, "p_value": NUM_OR_NULL, "share_beyond_95": NUM_OR_NULL,
         "smooth_chi2_ratio": NUM_OR_NULL, "smooth_dof": NUM, "smooth_p_value": NUM_OR_NULL,
@@ -289,7 +292,7 @@ def _validation() -> dict:
                    "included) and band; per held-out image the chi2 ratios")
 
 
-def _trust() -> dict:
+def _trust() -> dict[str, Any]:
     return _obj({
         "verdict": _t("string", "ok: every check passed; caution: usable with the care the reasons say; poor: a "
                                 "filter using this model is misled (e.g. held-out corners fall outside R's ellipses)",
@@ -302,7 +305,7 @@ def _trust() -> dict:
         description="what a consumer must know before trusting R: load_model exposes it and warns when poor")
 
 
-def _detector_noise() -> dict:
+def _detector_noise() -> dict[str, Any]:
     """The noise of a SLAM front end's features (detector_noise.py, detector_noise_model.py)."""
     stats = {"n": INT, "sigma_px": _t(["number", "null"], "per-axis spread about mean_px, px, after the outlier gate"),
              "robust_sigma_px": _t(["number", "null"], "1.4826 MAD, px"), "rms_px": NUM_OR_NULL,
@@ -332,7 +335,7 @@ def _detector_noise() -> dict:
                                             "tracks (ORB per pyramid level, FAST, Shi-Tomasi + KLT, SIFT)")
 
 
-def sensor_model_schema() -> dict:
+def sensor_model_schema() -> dict[str, Any]:
     """JSON Schema (draft 2020-12) of a camsensor.sensor_model/1 document (a fresh copy)."""
     return copy.deepcopy(_SCHEMA)
 
@@ -385,7 +388,7 @@ _SCHEMA = {
 }
 
 
-def validate_sensor_model(doc) -> None:
+def validate_sensor_model(doc: object) -> None:
     """Raise ValueError listing every way `doc` breaks the schema (needs the `jsonschema` package)."""
     import jsonschema
 

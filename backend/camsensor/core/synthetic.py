@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -371,7 +372,7 @@ class SigmaModel:
             return f"sigma_px = max({self.b_px:g} + {self.c1_px_m:g} / range_m, {self.floor_px:g})"
         return f"sigma_px = {self.b_px:g}"
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"form": self.form, "a_px_per_m": self.a_px_per_m, "b_px": self.b_px,
                 "c1_px_m": self.c1_px_m, "floor_px": self.floor_px, "formula": self.formula}
 
@@ -763,7 +764,7 @@ class DemoTruth:
     image_noise_gray: float
     images: dict[str, ImageTruth]  # by image name
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-safe summary (no per-corner arrays)."""
         return {"camera": self.camera.to_dict(), "board": self.board.to_dict(),
                 "sigma_model": self.sigma_model.to_dict(), "blur_px": self.blur_px,
@@ -774,7 +775,7 @@ def demo_sessions(rng: np.random.Generator, n_per_session: int = 12, camera: Syn
                   board: BoardSpec = DEMO_BOARD, sigma_model: SigmaModel = DEMO_SIGMA,
                   bands: tuple[tuple[str, tuple[float, float]], ...] = DEMO_BANDS,
                   blur_px: float = DEMO_BLUR_PX, image_noise_gray: float = DEMO_IMAGE_NOISE_GRAY,
-                  ) -> tuple[list[dict], DemoTruth]:
+                  ) -> tuple[list[dict[str, Any]], DemoTruth]:
     """The built-in demo: three range-tagged sessions of rendered VGA images with a known sigma(range).
 
     Camera: the paper's Table 3 camera (model "paper"). Board: chessboard 9x6 inner corners,

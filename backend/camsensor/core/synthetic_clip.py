@@ -9,6 +9,8 @@ corner noise of a known sigma(range). Pure: returns bytes and the truth; the CLI
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .board import BoardSpec
@@ -38,12 +40,13 @@ def encode_y4m(frames: list[np.ndarray], fps: int) -> bytes:
 
 def board_clip(board: BoardSpec, bands_m: list[tuple[float, float]], poses_per_band: int, hold_frames: int,
                rng: np.random.Generator, camera: SyntheticCamera | None = None,
-               sigma_model: SigmaModel = DEMO_SIGMA) -> tuple[list[np.ndarray], list[dict]]:
+               sigma_model: SigmaModel = DEMO_SIGMA) -> tuple[list[np.ndarray], list[dict[str, Any]]]:
     """(frames, truth per pose: {T_cam_board, range_m (mean corner range), first_frame}); the bands' poses
     interleaved (near, middle, far, near, ...) so that a looped clip visits every band early."""
     camera = camera or default_camera("paper")
     per_band = [random_poses(board, camera, band, poses_per_band, rng) for band in bands_m]
-    frames, truth = [], []
+    frames: list[np.ndarray] = []
+    truth: list[dict[str, Any]] = []
     for k in range(poses_per_band):
         for poses in per_band:
             T = poses[k]

@@ -14,14 +14,20 @@ difference, a^2 w^2 / (6 sigma), is below 1e-4 px for the slopes used here).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from .image_bootstrap import ImageSums
 from .range_model import GroupSigma
+
+if TYPE_CHECKING:
+    from .board import BoardSpec
+    from .calibration import View
 
 __all__ = ["ModelErrorSample", "OverdispersedSample", "model_error_views", "overdispersed_residuals"]
 
@@ -47,7 +53,8 @@ class OverdispersedSample:
                                         self.group_labels, self.image_names, self.image_stratum)
 
 
-def overdispersed_residuals(sigma_of_range: Callable[[np.ndarray], np.ndarray], centres_m, rng: np.random.Generator,
+def overdispersed_residuals(sigma_of_range: Callable[[np.ndarray], np.ndarray], centres_m: npt.ArrayLike,
+                            rng: np.random.Generator,
                             images_per_group: int = 10, corners_per_image: int = 48, spread: float = 0.2,
                             half_width_m: float = 0.05, prefix: str = "") -> OverdispersedSample:
     """See the module doc. prefix: prepended to image names (to build two analyses that share some)."""
@@ -73,16 +80,17 @@ def overdispersed_residuals(sigma_of_range: Callable[[np.ndarray], np.ndarray], 
 @dataclass
 class ModelErrorSample:
     """Views of a board with each part of model_error.py injected on its own (known truth)."""
-    views: list                      # calibration.View list: the flat board's points, the corrupted pixels
+    views: list[View]                # the flat board's points, the corrupted pixels
     image_size_px: tuple[int, int]
-    board: object                    # BoardSpec
+    board: BoardSpec
     parts_px: dict[str, np.ndarray]  # part -> (N, 2) the pixel displacement it put on the corners
     noise_px: np.ndarray             # (N, 2)
     session_of_view: np.ndarray      # (V,)
 
 
 def model_error_views(rng: np.random.Generator, *, n_per_band: int = 10, camera_model: str = "opencv5",
-                      board=None, bands=((0.45, 0.6), (0.6, 0.75), (0.75, 0.9)), noise_px: float = 0.2,
+                      board: BoardSpec | None = None,
+                      bands: Sequence[tuple[float, float]] = ((0.45, 0.6), (0.6, 0.75), (0.75, 0.9)), noise_px: float = 0.2,
                       image_field_px: float = 0.0, board_bow_mm: float = 0.0, colour_offset_px: float = 0.0,
                       per_image_field_px: float = 0.0) -> ModelErrorSample:
     """Noisy corners of a board seen by a known camera, with these parts added:
@@ -114,8 +122,10 @@ def model_error_views(rng: np.random.Generator, *, n_per_band: int = 10, camera_
     bent[:, 2] += board_bow_mm / 1000.0 * 0.5 * ((1.0 - u_b ** 2) + (1.0 - v_b ** 2))
     colour = 2.0 * square_colour_class(ids, board.cols) - 1.0
     phi = board_basis(obj, 2)
-    views, parts, noise, sessions = [], {k: [] for k in ("image_field", "board_field", "square_colour",
-                                                       "per_image")}, [], []
+    views: list[View] = []
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("image_field", "board_field", "square_colour", "per_image")}
+    noise: list[np.ndarray] = []
+    sessions: list[int] = []
     for s, band in enumerate(bands):
         for T in random_poses(board, camera, band, n_per_band, rng):
             flat_px = camera.project(obj @ T[:3, :3].T + T[:3, 3])

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -43,14 +44,14 @@ class SyntheticRig:
     def rotation_deg(self) -> float:
         return float(np.degrees(np.linalg.norm(cv2.Rodrigues(self.T_cam_cam0[1][:3, :3])[0])))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"cameras": [c.to_dict() for c in self.cameras],
                 "T_cam_cam0": [np.asarray(T).tolist() for T in self.T_cam_cam0],
                 "baseline_m": self.baseline_m, "rotation_deg": self.rotation_deg}
 
 
 def stereo_rig(model: str = "radtan", baseline_m: float = DEFAULT_BASELINE_M,
-               rotation_deg=DEFAULT_ROTATION_DEG) -> SyntheticRig:
+               rotation_deg: tuple[float, float, float] = DEFAULT_ROTATION_DEG) -> SyntheticRig:
     """Two cameras of `model`: camera 1 `baseline_m` to the right of camera 0 (its centre at
     (baseline_m, 0, 0) in camera 0's frame), rotated by `rotation_deg` about x, y, z; camera 1's
     intrinsics differ a little from camera 0's, as two units of one product do."""
@@ -81,7 +82,7 @@ def _inside(camera: SyntheticCamera, points_cam_m: np.ndarray, margin_px: float)
 
 
 def rig_poses(board: BoardSpec, rig: SyntheticRig, range_m: tuple[float, float], n: int,
-              rng: np.random.Generator, margin_px: float = 8.0, **pose_options) -> list[np.ndarray]:
+              rng: np.random.Generator, margin_px: float = 8.0, **pose_options: float) -> list[np.ndarray]:
     """`n` board poses T_cam0_board at ranges in `range_m` (from camera 0) that every camera of
     the rig sees whole, quiet zone included (random_poses' rules, tried until all see it)."""
     outline = _outline_board_m(board)

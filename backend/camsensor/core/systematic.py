@@ -27,12 +27,18 @@ left out of both sums alike: h and X' use the image's own pose columns only, so 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from .camera import Camera
 from .pose_fit import pose_jacobians
+
+if TYPE_CHECKING:
+    from .calibration import View
 
 __all__ = [
     "DEFAULT_DEGREE", "SYSTEMATIC_THRESHOLD", "SystematicBasis", "SystematicSplit", "board_basis",
@@ -77,19 +83,21 @@ class SystematicSplit:
     degree: np.ndarray         # (V,) degree used per image (-1: too few corners, no field)
     field_dof: np.ndarray      # (V,) q = rank of the field after the pose
 
-    def fraction(self, index: np.ndarray | None = None) -> float:
+    def fraction(self, index: np.ndarray | slice | None = None) -> float:
         """Systematic share of the residual variance over the corners `index` (all when None)."""
         t = self.total_px2 if index is None else self.total_px2[index]
         r = self.random_px2 if index is None else self.random_px2[index]
         total = float(np.sum(t))
         return 1.0 - float(np.sum(r)) / total if total > 0 else 0.0
 
-    def random_sigma_px(self, index: np.ndarray | None = None) -> list[float]:
+    def random_sigma_px(self, index: np.ndarray | slice | None = None) -> list[float]:
         r = self.random_px2 if index is None else self.random_px2[index]
-        return np.sqrt(np.mean(r, axis=0)).tolist()
+        sigma_px: list[float] = np.sqrt(np.mean(r, axis=0)).tolist()
+        return sigma_px
 
 
-def systematic_split(camera: Camera, views, T_cam_board, residual_px: np.ndarray, leverage: np.ndarray | None,
+def systematic_split(camera: Camera, views: Sequence[View], T_cam_board: npt.ArrayLike, residual_px: np.ndarray,
+                     leverage: np.ndarray | None,
                      degree: int = DEFAULT_DEGREE, pose_jacobian: np.ndarray | None = None) -> SystematicSplit:
     """Fit the smooth field per image. views: calibration.View list; residual_px (N, 2) observed -
     reprojected over the views in order; leverage (N, 2) the calibration's hat diagonal (None: pose only);
@@ -104,8 +112,8 @@ class SystematicBasis:
     splits any residuals of the same views (the analysis splits its residuals, and model_error.py
     what the shared fields leave of them)."""
 
-    def __init__(self, camera: Camera, views, T_cam_board, degree: int = DEFAULT_DEGREE,
-                 pose_jacobian: np.ndarray | None = None):
+    def __init__(self, camera: Camera, views: Sequence[View], T_cam_board: npt.ArrayLike,
+                 degree: int = DEFAULT_DEGREE, pose_jacobian: np.ndarray | None = None) -> None:
         sizes = np.array([len(v.ids) for v in views])
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         self.n_corners = int(sizes.sum())
@@ -161,7 +169,7 @@ class SystematicBasis:
         return SystematicSplit(field, total, random, self.degrees, self.dofs.copy())
 
 
-def _stack_points(views, idx, L, sizes) -> np.ndarray:
+def _stack_points(views: Sequence[View], idx: np.ndarray, L: int, sizes: np.ndarray) -> np.ndarray:
     """(G, L, 3) board points of views idx, each padded with copies of its first point."""
     out = np.empty((len(idx), L, 3))
     for g, i in enumerate(idx):

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import re
 import unicodedata
+from collections.abc import Callable, Iterable
 
 __all__ = [
     "BREAK_RANGES", "INVISIBLE_RANGES", "REMOVED_RANGES", "char_name", "character_class", "check_label",
@@ -64,7 +65,7 @@ _NAMES = {"\x00": "NUL", "\x07": "BEL", "\x08": "backspace", "\t": "tab", "\n": 
           "\ufeff": "zero-width no-break space, BOM", "\u00ad": "soft hyphen", "\u3164": "Hangul filler"}
 
 
-def character_class(ranges, escape) -> str:
+def character_class(ranges: Iterable[tuple[int, int]], escape: Callable[[int], str]) -> str:
     """A regular-expression character class of `ranges`, each code point written by `escape`."""
     return "[" + "".join(escape(a) if a == b else f"{escape(a)}-{escape(b)}" for a, b in ranges) + "]"
 
@@ -146,7 +147,7 @@ def clean_file_name_part(text: str) -> str:
     return "" if is_blank(text) else text.strip()
 
 
-def one_line(text, max_chars: int | None = None) -> str:
+def one_line(text: object, max_chars: int | None = None) -> str:
     """`text` (str() of anything) as one printable line: breaks and runs of whitespace become one
     space, invisible characters go; no leading or trailing space. With `max_chars`, longer text
     is cut and ends in "..."."""
@@ -162,7 +163,7 @@ def name_key(text: str) -> str:
     return one_line(unicodedata.normalize("NFKC", one_line(text)))
 
 
-def yaml_double_quoted(text) -> str:
+def yaml_double_quoted(text: object) -> str:
     """`text` as a one-line YAML double-quoted scalar that PyYAML and cv2.FileStorage both read
     back as `one_line(text)`: backslash and double quote escaped."""
     s = one_line(text)

@@ -10,8 +10,9 @@ run_analysis adds to its result and to the sensor-model file.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,17 +39,26 @@ from .quality_warnings import (
 from .systematic import DEFAULT_DEGREE, SYSTEMATIC_THRESHOLD, SystematicBasis
 from .verdict import Finding, verdict
 
+if TYPE_CHECKING:
+    from .analysis import SessionInput
+    from .board import BoardSpec
+    from .calibration import CalibrationResult, View
+    from .groups import Group
+    from .options import AnalysisOptions
+    from .range_model import GroupSigma, RangeModel
+    from .residuals import CornerResiduals
+
 __all__ = ["TrustResult", "precision_std", "told_precision", "trust_analysis"]
 
 
 @dataclass
 class TrustResult:
     warnings: list[str] = field(default_factory=list)
-    result_keys: dict = field(default_factory=dict)   # top-level keys of the analysis result
-    model_keys: dict = field(default_factory=dict)    # build_sensor_model(trust=...)
+    result_keys: dict[str, Any] = field(default_factory=dict)   # top-level keys of the analysis result
+    model_keys: dict[str, Any] = field(default_factory=dict)    # build_sensor_model(trust=...)
 
 
-def told_precision(calibration, state: CalibrationState) -> tuple[dict, np.ndarray]:
+def told_precision(calibration: CalibrationResult, state: CalibrationState) -> tuple[dict[str, Any], np.ndarray]:
     """The intrinsics' stds a user is told: the per-corner std (the least-squares covariance,
     mrcal's and OpenCV's, which takes corner errors as independent), or the image-clustered one
     (calibration_state.py: it rests on how much the images disagree) where that is significantly
@@ -76,9 +86,12 @@ def told_precision(calibration, state: CalibrationState) -> tuple[dict, np.ndarr
              for i, n in enumerate(names)}, cov)
 
 
-def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, used_names, sessions,
-                   session_of_view, fit_groups, range_model, board, image_size_px, validation: Callable[[], dict],
-                   options, degree: int = DEFAULT_DEGREE, field_at_corners: bool = True) -> TrustResult:
+def trust_analysis(*, calibration: CalibrationResult, views: Sequence[View], corners: CornerResiduals,
+                   groups: Sequence[Group], stats: Sequence[dict[str, Any]], image_rows: Sequence[dict[str, Any]],
+                   used_names: Sequence[str], sessions: Sequence[SessionInput], session_of_view: np.ndarray,
+                   fit_groups: Sequence[GroupSigma], range_model: RangeModel, board: BoardSpec,
+                   image_size_px: tuple[int, int], validation: Callable[[], dict[str, Any]],
+                   options: AnalysisOptions, degree: int = DEFAULT_DEGREE, field_at_corners: bool = True) -> TrustResult:
     """Adds systematic_fraction / random_sigma_px to `image_rows` (used rows) and `stats` (in place),
     and returns the warnings and the result / model keys.
 
@@ -137,17 +150,18 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
                    rank=5) for w in range_model.warnings])
     trust = verdict(findings)
     trust["noise_level"] = noise_level(float(np.mean([g.sigma_px for g in fit_groups])), image_size_px)
-    systematic = {"fraction": fraction, "threshold": SYSTEMATIC_THRESHOLD, "degree": int(degree),
-                  "random_sigma_px": split.random_sigma_px(),
-                  "definition": "share of the residual variance explained by a smooth per-image field "
-                                "(polynomial in board coordinates, u and v separately) beyond what it "
-                                "explains on pure noise after the pose fit; ~0 for pure noise"}
-    result_keys = {"systematic": systematic, "validation": validation_doc, "projection_uncertainty": full_map,
+    systematic_doc = {"fraction": fraction, "threshold": SYSTEMATIC_THRESHOLD, "degree": int(degree),
+                      "random_sigma_px": split.random_sigma_px(),
+                      "definition": "share of the residual variance explained by a smooth per-image field "
+                                    "(polynomial in board coordinates, u and v separately) beyond what it "
+                                    "explains on pure noise after the pose fit; ~0 for pure noise"}
+    result_keys: dict[str, Any] = {"systematic": systematic_doc, "validation": validation_doc, "projection_uncertainty": full_map,
                    "model_error": parts, "precision": precision, "trust": trust}
     if field_at_corners:
         # the fitted field at each corner, in the order of the result's "corners" columns (the
         # dashboard draws it over the image beside the residual arrows)
-        r4 = lambda a: [round(float(x), 4) for x in a]  # noqa: E731  -- 0.1 mpx: far below any residual
+        # rounded to 0.1 mpx: far below any residual
+        r4: Callable[[np.ndarray], list[float]] = lambda a: [round(float(x), 4) for x in a]  # noqa: E731
         result_keys["systematic_field"] = {"du_px": r4(split.field_px[:, 0]), "dv_px": r4(split.field_px[:, 1])}
     model_trust = {k: trust[k] for k in ("verdict", "reasons", "next_step", "warnings", "notes")}
     return TrustResult(
@@ -158,6 +172,6 @@ def trust_analysis(*, calibration, views, corners, groups, stats, image_rows, us
     )
 
 
-def precision_std(precision: dict) -> dict[str, float]:
+def precision_std(precision: dict[str, Any]) -> dict[str, float]:
     """{name: told std} of told_precision's table."""
     return {n: p["std"] for n, p in precision.items()}

@@ -8,6 +8,7 @@ reach (distortion folding back) comes out as NaN rather than as a wrong ray.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from .camera import Camera
 
@@ -17,7 +18,7 @@ _ITERATIONS = 20
 _TOL_PX = 1e-9
 
 
-def unproject_px(camera: Camera, uv_px, tol_px: float = 1e-6) -> np.ndarray:
+def unproject_px(camera: Camera, uv_px: npt.ArrayLike, tol_px: float = 1e-6) -> np.ndarray:
     """(N, 2) pixels -> (N, 2) normalised rays (x, y) with camera.project([x, y, 1]) = uv within
     `tol_px`; NaN rows where it does not converge."""
     uv = np.atleast_2d(np.asarray(uv_px, dtype=float))

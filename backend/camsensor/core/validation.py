@@ -22,11 +22,17 @@ sqrt((k-1)/k * sum_i (theta_i - mean)^2), an independent check of the reported s
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .held_out import CHI2_2_95, HeldOut, chi2_sf, chi2_sf_each, coverage_expected, judge_images
+
+if TYPE_CHECKING:
+    from .calibration import CalibrationResult, View
+    from .groups import Group
+    from .range_model import RangeModel
 
 __all__ = [
     "CHI2_2_95", "CHI2_P", "IMAGE_CHI2_RATIO", "METHOD", "SMOOTH_CHI2_RATIO", "assign_folds",
@@ -54,8 +60,11 @@ def assign_folds(session_of_view: np.ndarray, k: int, rng: np.random.Generator) 
     return fold
 
 
-def cross_validate(views, session_of_view, full_calibration, calibrate_fn: Callable, noise_fn: Callable,
-                   range_kind: str = "euclidean", groups=(), k: int = DEFAULT_K, seed: int = 0) -> dict:
+def cross_validate(views: list[View], session_of_view: np.ndarray, full_calibration: CalibrationResult,
+                   calibrate_fn: Callable[[list[View]], CalibrationResult],
+                   noise_fn: Callable[[CalibrationResult, list[View], np.ndarray], RangeModel],
+                   range_kind: str = "euclidean", groups: Iterable[Group] = (), k: int = DEFAULT_K,
+                   seed: int = 0) -> dict[str, Any]:
     """k-fold cross-validation by image (see the module docstring).
 
     views: calibration.View list with the flat board's points (the analysis' used images, in corner
@@ -67,14 +76,15 @@ def cross_validate(views, session_of_view, full_calibration, calibrate_fn: Calla
     """
     n_views = len(views)
     k = int(min(k, n_views))
-    out = {"method": METHOD, "k": k, "seed": int(seed), "chi2_2_95": CHI2_2_95}
+    out: dict[str, Any] = {"method": METHOD, "k": k, "seed": int(seed), "chi2_2_95": CHI2_2_95}
     if k < 2 or n_views - math.ceil(n_views / k) < 3:
         return {**out, "skipped": f"needs at least 4 images for 2 folds (have {n_views})"}
     fold = assign_folds(session_of_view, k, np.random.default_rng(seed))
     sizes = np.array([len(v.ids) for v in views])
     starts = np.concatenate([[0], np.cumsum(sizes)])
     judged: list[tuple[np.ndarray, HeldOut]] = []
-    estimates, failed = [], []
+    estimates: list[dict[str, Any]] = []
+    failed: list[dict[str, Any]] = []
     for f in range(k):
         train = np.flatnonzero(fold != f)
         test = np.flatnonzero(fold == f)
@@ -122,7 +132,7 @@ def cross_validate(views, session_of_view, full_calibration, calibrate_fn: Calla
     return out
 
 
-def _in_view_order(judged) -> tuple[np.ndarray, HeldOut]:
+def _in_view_order(judged: list[tuple[np.ndarray, HeldOut]]) -> tuple[np.ndarray, HeldOut]:
     """The folds' judgements stacked in the order of the views -> (the views judged, sorted; their
     HeldOut). Views of failed folds are left out."""
     order = np.concatenate([test for test, _ in judged])
@@ -146,7 +156,7 @@ def _images_of(index: np.ndarray, view_of_corner: np.ndarray, sizes: np.ndarray)
     return [int(i) for i in np.flatnonzero(counts * 2 >= sizes) if counts[i] > 0]
 
 
-def held_out_summary(held: HeldOut, corners: np.ndarray | None = None, images: np.ndarray | None = None) -> dict:
+def held_out_summary(held: HeldOut, corners: np.ndarray | None = None, images: np.ndarray | None = None) -> dict[str, Any]:
     """The JSON-safe figures of judged images (all, or some corners and images): per corner the
     coverage and mean NIS with their expected values and bands, per image the pooled chi2 ratios
     with their p-values."""
@@ -156,8 +166,9 @@ def held_out_summary(held: HeldOut, corners: np.ndarray | None = None, images: n
     corner_image = held.image_of_corner if corners is None else held.image_of_corner[corners]
     inside = nis <= CHI2_2_95
     cov_exp = coverage_expected(expected)
-    out = {"n": int(nis.size), "coverage95": float(np.mean(inside)), "coverage95_expected": float(np.mean(cov_exp)),
-           "mean_nis": float(np.mean(nis)), "mean_nis_expected": float(np.mean(expected))}
+    out: dict[str, Any] = {
+        "n": int(nis.size), "coverage95": float(np.mean(inside)), "coverage95_expected": float(np.mean(cov_exp)),
+        "mean_nis": float(np.mean(nis)), "mean_nis_expected": float(np.mean(expected))}
     # bands: the image is the unit of replication, so the standard errors come from per-image means
     # (one bincount per figure over the images present, not one mask over all corners per image)
     present, image_row = np.unique(corner_image, return_inverse=True)
@@ -184,10 +195,10 @@ def held_out_summary(held: HeldOut, corners: np.ndarray | None = None, images: n
     return out
 
 
-def _intrinsics_spread(estimates: list[dict], full_calibration) -> dict:
+def _intrinsics_spread(estimates: list[dict[str, Any]], full_calibration: CalibrationResult) -> dict[str, Any]:
     """Grouped-jackknife std of each intrinsic over the fold fits, beside the reported std."""
     m = len(estimates)
-    out = {}
+    out: dict[str, dict[str, float | None]] = {}
     for name, reported in full_calibration.params_std.items():
         values = np.array([e[name] for e in estimates if name in e])
         spread = float(math.sqrt((m - 1) / m * np.sum((values - values.mean()) ** 2))) if m >= 2 else None

@@ -13,6 +13,7 @@ then the noise model, then the amount of data).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any
 
 __all__ = ["Finding", "NEXT_STEP_NONE", "verdict"]
 
@@ -32,11 +33,11 @@ class Finding:
     def text(self) -> str:
         return f"{self.message}; {self.action}" if self.action else self.message
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-def verdict(findings: list[Finding]) -> dict:
+def verdict(findings: list[Finding]) -> dict[str, Any]:
     """-> {"verdict", "reasons", "next_step", "warnings", "notes", "findings"} (JSON-safe).
 
     reasons: the messages of the findings at the verdict's own severity, most fundamental first;
