@@ -21,12 +21,17 @@ model (a point whose tilt and radius are not known); sigma_c goes with the terms
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 from .groups import Group
+
+if TYPE_CHECKING:
+    from .range_model import RangeModel
 
 __all__ = ["Residuals", "fit_terms", "kept", "multiplier", "radius_x", "terms_multiplier", "tilt_x"]
 # A term is kept when QAIC drops by more than this: Burnham & Anderson's "considerably less support"
@@ -61,17 +66,30 @@ class Residuals:
         return self.residual_px
 
 
+class _FitResult(Protocol):
+    """What fit_terms reads of group_and_fit's result (analysis.NoiseFit)."""
+
+    @property
+    def range_model(self) -> RangeModel: ...
+
+
+# analysis.group_and_fit(corners, groups, fit_source, form, images=, n_resamples=, rng=, per_axis=)
+_GroupAndFit = Callable[..., _FitResult]
+
+
 def tilt_x(points_cam_m: np.ndarray, normals_cam: np.ndarray) -> np.ndarray:
     """x_t = 1 / cos(tilt) of (N, 3) camera-frame points on surfaces with (N, 3) unit normals."""
     p = np.asarray(points_cam_m, float)
     cos = np.abs(np.einsum("ij,ij->i", p, np.asarray(normals_cam, float))) / np.linalg.norm(p, axis=1)
-    return 1.0 / np.clip(cos, 1e-6, 1.0)
+    x_t: np.ndarray = 1.0 / np.clip(cos, 1e-6, 1.0)
+    return x_t
 
 
 def radius_x(uv_px: np.ndarray, cx: float, cy: float, f_px: float) -> np.ndarray:
     """x_r = 1 + (radius / f)^2 of (N, 2) pixels."""
     uv = np.asarray(uv_px, float)
-    return 1.0 + ((uv[:, 0] - cx) ** 2 + (uv[:, 1] - cy) ** 2) / f_px ** 2
+    x_r: np.ndarray = 1.0 + ((uv[:, 0] - cx) ** 2 + (uv[:, 1] - cy) ** 2) / f_px ** 2
+    return x_r
 
 
 def _bins(x: np.ndarray, n_bins: int) -> list[Group]:
@@ -82,8 +100,9 @@ def _bins(x: np.ndarray, n_bins: int) -> list[Group]:
                   np.flatnonzero(which == b)) for b in range(len(edges) - 1) if np.sum(which == b) >= 2]
 
 
-def _linear(name: str, x: np.ndarray, scaled_px: np.ndarray, view_index: np.ndarray, group_and_fit,
-            images: tuple | None = None, n_resamples: int = 0, rng=None):
+def _linear(name: str, x: np.ndarray, scaled_px: np.ndarray, view_index: np.ndarray, group_and_fit: _GroupAndFit,
+            images: tuple[list[str], list[str]] | None = None, n_resamples: int = 0,
+            rng: np.random.Generator | None = None) -> RangeModel | None:
     """The linear multiplier's fit (a RangeModel over x), with the image bootstrap when `images`."""
     groups = _bins(x, N_BINS)
     if len(groups) < 3 or np.ptp(x) <= 1e-9:
@@ -92,7 +111,7 @@ def _linear(name: str, x: np.ndarray, scaled_px: np.ndarray, view_index: np.ndar
                          n_resamples=n_resamples, rng=rng, per_axis=False).range_model   # a multiplier of both axes
 
 
-def _normalised(fit, x: np.ndarray) -> tuple[float, float, float]:
+def _normalised(fit: RangeModel, x: np.ndarray) -> tuple[float, float, float]:
     """(a, b, s): the fit's a x + b divided by s, its root mean square over the corners' x."""
     a, b = float(fit.params["a_px_per_m"]), float(fit.params["b_px"])
     s = float(np.sqrt(np.mean(np.maximum(a * np.clip(x, *fit.valid_range_m) + b, fit.floor_px) ** 2)))
@@ -100,7 +119,8 @@ def _normalised(fit, x: np.ndarray) -> tuple[float, float, float]:
 
 
 def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np.ndarray], view_index: np.ndarray,
-              images: tuple, range_fit, group_and_fit, n_resamples: int, rng: np.random.Generator) -> dict[str, Any]:
+              images: tuple[list[str], list[str]], range_fit: Callable[[np.ndarray], RangeModel],
+              group_and_fit: _GroupAndFit, n_resamples: int, rng: np.random.Generator) -> dict[str, Any]:
     """{"tilt": term, "radius": term, "range_model": sigma(r) with the kept terms}: the joint fit
     sigma(r, x_t, x_r) = sigma_c(r) * m_t(x_t) * m_r(x_r), by backfitting (ITERATIONS rounds of
     sigma_c on noise / (m_t m_r), then each m on noise / (sigma_c * the other m), each m scaled to
@@ -109,7 +129,8 @@ def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np
     fits sigma(range) to scaled noise residuals as the analysis does (its groups and form);
     `variables` = {"tilt": x_t, "radius": x_r} per corner; `images` = (names, sessions)."""
     names = [n for n in TERMS if n in variables]
-    active, dropped_entries = list(names), {}
+    active = list(names)
+    dropped_entries: dict[str, dict[str, Any]] = {}
     for _round in range(len(names) + 1):
         m = {n: np.ones(len(range_m)) for n in names}
         for _ in range(ITERATIONS):
@@ -122,7 +143,7 @@ def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np
                     continue
                 a, b, _s = _normalised(fit, variables[n])
                 m[n] = np.maximum(a * np.clip(variables[n], *fit.valid_range_m) + b, fit.floor_px / _s)
-        terms = {}
+        terms: dict[str, Any] = {}
         for n in names:    # a term dropped in an earlier round keeps the entry that dropped it
             terms[n] = dropped_entries.get(n) or _decide(n, variables[n], noise_px, sigma, m, names, view_index,
                                                          images, group_and_fit, n_resamples, rng)
@@ -137,21 +158,25 @@ def fit_terms(noise_px: np.ndarray, range_m: np.ndarray, variables: dict[str, np
     return terms
 
 
-def _decide(name, x, noise_px, sigma, m, names, view_index, images, group_and_fit, n_resamples, rng) -> dict[str, Any]:
+def _decide(name: str, x: np.ndarray, noise_px: np.ndarray, sigma: np.ndarray, m: dict[str, np.ndarray],
+            names: list[str], view_index: np.ndarray, images: tuple[list[str], list[str]], group_and_fit: _GroupAndFit,
+            n_resamples: int, rng: np.random.Generator) -> dict[str, Any]:
     """A term's entry: its bootstrap fit given sigma_c and the other terms, scaled to RMS 1, and
     whether QAIC keeps the linear multiplier over the constant one."""
-    entry = {"variable": VARIABLES[name], "kept": False, "form": "linear"}
+    entry: dict[str, Any] = {"variable": VARIABLES[name], "kept": False, "form": "linear"}
     others = np.prod([m[o] for o in names if o != name], axis=0)
     fit = _linear(name, x, noise_px / (sigma * others)[:, None], view_index, group_and_fit, images, n_resamples, rng)
     if fit is None:
         return {**entry, "reason": f"the {name} varies too little over the corners to fit a term"}
     qaic = {alt["form"]: alt.get("qaic") for alt in fit.alternatives if "skipped" not in alt}
-    if qaic.get("linear") is None or qaic.get("constant") is None:
+    qaic_linear, qaic_constant = qaic.get("linear"), qaic.get("constant")
+    if qaic_linear is None or qaic_constant is None:
         return {**entry, "reason": "the constant and linear multipliers could not both be fitted"}
     a, b, s = _normalised(fit, x)
     ci = fit.ci95 or {}
-    scaled = lambda pair: [float(v) / s for v in pair] if pair else None   # noqa: E731
-    gain = float(qaic["constant"] - qaic["linear"])
+    scaled: Callable[[list[float] | None], list[float] | None] = (
+        lambda pair: [float(v) / s for v in pair] if pair else None)   # noqa: E731
+    gain = float(qaic_constant - qaic_linear)
     entry.update({
         "params": {"a": a, "b": b}, "ci95": {"a": scaled(ci.get("a")), "b": scaled(ci.get("b"))},
         "valid_x": [float(v) for v in fit.valid_range_m], "floor": float(fit.floor_px) / s,
@@ -163,17 +188,20 @@ def _decide(name, x, noise_px, sigma, m, names, view_index, images, group_and_fi
     return entry
 
 
-def multiplier(term: dict[str, Any] | None, x) -> np.ndarray:
+def multiplier(term: dict[str, Any] | None, x: npt.ArrayLike) -> np.ndarray:
     """m(x) of a term as EVALUATION says (1 where it is not kept)."""
     x = np.asarray(x, float)
     if not term or not term.get("kept"):
-        return np.ones_like(x)
+        ones: np.ndarray = np.ones_like(x)
+        return ones
     lo, hi = term["valid_x"]
     p = term["params"]
-    return np.maximum(p["a"] * np.clip(x, lo, hi) + p["b"], term["floor"])
+    m: np.ndarray = np.maximum(p["a"] * np.clip(x, lo, hi) + p["b"], term["floor"])
+    return m
 
 
-def terms_multiplier(terms: dict[str, Any] | None, *, tilt_rad=None, radius_px=None, cx: float = 0.0, cy: float = 0.0,
+def terms_multiplier(terms: dict[str, Any] | None, *, tilt_rad: npt.ArrayLike | None = None,
+                     radius_px: npt.ArrayLike | None = None, cx: float = 0.0, cy: float = 0.0,
                      f_px: float = 1.0) -> np.ndarray | float:
     """The product of the kept terms for a point at `tilt_rad` and `radius_px` (either None:
     that term left out); radius_px is the distance from the principal point in pixels."""

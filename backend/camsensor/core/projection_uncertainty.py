@@ -26,12 +26,17 @@ which a filter takes as independent noise per measurement and frame. The cross-v
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .calibration_state import CalibrationState, _rotation_lever
 from .camera import Camera
+
+if TYPE_CHECKING:
+    from .calibration import CalibrationResult
 
 __all__ = [
     "pixel_grid", "projection_uncertainty", "reference_projection_cov", "unproject", "worst_axis_sigma_px",
@@ -73,7 +78,7 @@ def unproject(camera: Camera, uv_px: np.ndarray, iterations: int = 30) -> np.nda
     return P
 
 
-def pixel_grid(image_size_px, grid=DEFAULT_GRID) -> tuple[np.ndarray, np.ndarray]:
+def pixel_grid(image_size_px: Sequence[int], grid: tuple[int, int] = DEFAULT_GRID) -> tuple[np.ndarray, np.ndarray]:
     """Cell centres of a (cols x rows) grid over the image: u (cols,), v (rows,) in px."""
     w, h = image_size_px
     cols, rows = grid
@@ -83,10 +88,11 @@ def pixel_grid(image_size_px, grid=DEFAULT_GRID) -> tuple[np.ndarray, np.ndarray
 def worst_axis_sigma_px(cov: np.ndarray) -> np.ndarray:
     """sqrt of the largest eigenvalue of each (..., 2, 2) covariance (NaN stays NaN)."""
     a, b, c = cov[..., 0, 0], 0.5 * (cov[..., 0, 1] + cov[..., 1, 0]), cov[..., 1, 1]
-    return np.sqrt(np.clip((a + c) / 2 + np.sqrt((a - c) ** 2 / 4 + b * b), 0.0, None))
+    sigma_px: np.ndarray = np.sqrt(np.clip((a + c) / 2 + np.sqrt((a - c) ** 2 / 4 + b * b), 0.0, None))
+    return sigma_px
 
 
-def reference_projection_cov(calibration, points_ref_m: np.ndarray, at_infinity: bool = False,
+def reference_projection_cov(calibration: CalibrationResult, points_ref_m: np.ndarray, at_infinity: bool = False,
                              state: CalibrationState | None = None) -> np.ndarray:
     """(N, 2, 2) covariance of projecting points fixed in the calibration's reference frame (the
     module docstring). points_ref_m (N, 3): metres; with at_infinity, directions (any scale).
@@ -110,7 +116,8 @@ def reference_projection_cov(calibration, points_ref_m: np.ndarray, at_infinity:
     return out
 
 
-def _map(calibration, state, rays: np.ndarray, shape, range_m: float | None, range_kind: str) -> np.ndarray:
+def _map(calibration: CalibrationResult, state: CalibrationState, rays: np.ndarray, shape: tuple[int, ...],
+         range_m: float | None, range_kind: str) -> np.ndarray:
     if range_m is None:
         cov = reference_projection_cov(calibration, rays, at_infinity=True, state=state)
     else:
@@ -125,7 +132,8 @@ def _stats(m: np.ndarray, centre: float) -> dict[str, Any]:
             "max_px": float(np.max(finite)) if finite.size else None, "at_center_px": centre}
 
 
-def projection_uncertainty(calibration, ranges_m, grid=DEFAULT_GRID, range_kind: str = "euclidean",
+def projection_uncertainty(calibration: CalibrationResult, ranges_m: npt.ArrayLike, grid: tuple[int, int] = DEFAULT_GRID,
+                           range_kind: str = "euclidean",
                            state: CalibrationState | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
     """-> (summary for the sensor-model file, full maps for the analysis result).
 
@@ -160,7 +168,10 @@ def projection_uncertainty(calibration, ranges_m, grid=DEFAULT_GRID, range_kind:
         "per_range": [{"range_m": r, **_stats(m, c)} for r, m, c in zip(ranges, maps, centres)],
         "at_infinity": _stats(at_infinity, infinity_centre),
     }
-    r6 = lambda m: np.where(np.isfinite(m), np.round(m, 6), None).tolist()  # noqa: E731
+    def r6(m: np.ndarray) -> list[Any]:
+        # None where not finite: numpy's stubs take no None in np.where (it makes an object array)
+        return np.where(np.isfinite(m), np.round(m, 6), None).tolist()  # type: ignore[call-overload, no-any-return]
+
     full = {**summary, "u_px": u.tolist(), "v_px": v.tolist(), "sigma_px": [r6(m) for m in maps],
             "sigma_at_infinity_px": r6(at_infinity)}
     return summary, full

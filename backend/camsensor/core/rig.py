@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .sensor_model import SensorModel, load_model
 
@@ -35,17 +37,19 @@ def skew(w: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def rotation_matrix(w) -> np.ndarray:
+def rotation_matrix(w: npt.ArrayLike) -> np.ndarray:
     """Rotation vector (axis * angle, rad) -> 3x3 rotation (Rodrigues' formula, series near 0)."""
     w = np.asarray(w, dtype=float)
     angle = float(np.linalg.norm(w))
     K = skew(w)
     if angle < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + math.sin(angle) / angle * K + (1.0 - math.cos(angle)) / angle ** 2 * K @ K
+        R_series: np.ndarray = np.eye(3) + K + 0.5 * K @ K
+        return R_series
+    R: np.ndarray = np.eye(3) + math.sin(angle) / angle * K + (1.0 - math.cos(angle)) / angle ** 2 * K @ K
+    return R
 
 
-def rotation_vector(R) -> np.ndarray:
+def rotation_vector(R: npt.ArrayLike) -> np.ndarray:
     """3x3 rotation -> rotation vector (rad), through the unit quaternion (accurate at any angle)."""
     R = np.asarray(R, dtype=float)
     m00, m11, m22 = R[0, 0], R[1, 1], R[2, 2]
@@ -70,38 +74,43 @@ def rotation_vector(R) -> np.ndarray:
     v = q[1:]
     n = float(np.linalg.norm(v))
     if n < 1e-15:
-        return 2.0 * v   # angle ~ 2 |v| for tiny rotations
-    return v * (2.0 * math.atan2(n, q[0]) / n)
+        w_tiny: np.ndarray = 2.0 * v   # angle ~ 2 |v| for tiny rotations
+        return w_tiny
+    w: np.ndarray = v * (2.0 * math.atan2(n, q[0]) / n)
+    return w
 
 
-def left_jacobian(w) -> np.ndarray:
+def left_jacobian(w: npt.ArrayLike) -> np.ndarray:
     """SO(3)'s left Jacobian J_l(w): exp(w + dw) = exp(J_l(w) dw) exp(w) to first order, so
     d(R(w) p)/dw = -[R(w) p]x J_l(w)."""
     w = np.asarray(w, dtype=float)
     angle = float(np.linalg.norm(w))
     K = skew(w)
     if angle < 1e-6:
-        return np.eye(3) + 0.5 * K + K @ K / 6.0
-    return (np.eye(3) + (1.0 - math.cos(angle)) / angle ** 2 * K
-            + (angle - math.sin(angle)) / angle ** 3 * K @ K)
+        J_series: np.ndarray = np.eye(3) + 0.5 * K + K @ K / 6.0
+        return J_series
+    J: np.ndarray = (np.eye(3) + (1.0 - math.cos(angle)) / angle ** 2 * K
+                     + (angle - math.sin(angle)) / angle ** 3 * K @ K)
+    return J
 
 
-def make_transform(R, t) -> np.ndarray:
+def make_transform(R: npt.ArrayLike, t: npt.ArrayLike) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = np.asarray(R, dtype=float), np.asarray(t, dtype=float).ravel()
     return T
 
 
-def invert(T) -> np.ndarray:
+def invert(T: npt.ArrayLike) -> np.ndarray:
     """The inverse of a rigid 4x4 transform (T_b_a from T_a_b)."""
     T = np.asarray(T, dtype=float)
     return make_transform(T[:3, :3].T, -T[:3, :3].T @ T[:3, 3])
 
 
-def transform_points(T, points_m) -> np.ndarray:
+def transform_points(T: npt.ArrayLike, points_m: npt.ArrayLike) -> np.ndarray:
     """(N, 3) points through a 4x4 transform."""
     T = np.asarray(T, dtype=float)
-    return np.atleast_2d(np.asarray(points_m, dtype=float)) @ T[:3, :3].T + T[:3, 3]
+    points_out_m: np.ndarray = np.atleast_2d(np.asarray(points_m, dtype=float)) @ T[:3, :3].T + T[:3, 3]
+    return points_out_m
 
 
 def transform_name(to: str, frm: str) -> str:
@@ -133,14 +142,15 @@ class Rig:
         for name in (to, frm):
             if name not in self.cameras:
                 raise ValueError(f"the rig has no camera {name!r}: it has {', '.join(self.names)}")
-        return self.T_cam_cam0[to] @ invert(self.T_cam_cam0[frm])
+        T_to_frm: np.ndarray = self.T_cam_cam0[to] @ invert(self.T_cam_cam0[frm])
+        return T_to_frm
 
-    def project(self, camera: str, points_cam0_m) -> np.ndarray:
+    def project(self, camera: str, points_cam0_m: npt.ArrayLike) -> np.ndarray:
         """(N, 3) points in the reference camera's frame -> (N, 2) pixels of `camera`."""
         return self.cameras[camera].project(transform_points(self.T(camera, self.reference), points_cam0_m))
 
 
-def load_rig(source) -> Rig:
+def load_rig(source: str | Path | dict[str, Any]) -> Rig:
     """Load a rig from its sensor-model file (path or parsed document).
 
     A file with a "rig" section gives every camera of it; a single camera's file gives a rig of one.

@@ -16,9 +16,11 @@ import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .analysis import ImageInput, SessionInput, _select_images, run_analysis
 from .board import BoardSpec
@@ -27,7 +29,7 @@ from .detection import Detection
 from .groups import bin_edges_m, measured_groups
 from .options import AnalysisOptions
 from .rig import rotation_vector, skew, transform_name
-from .rig_calibration import RigObservation, calibrate_rig
+from .rig_calibration import RigCalibration, RigObservation, calibrate_rig
 from .rig_checks import (check_baseline_units, check_direction, check_expected_baseline, check_rectification)
 from .rig_noise import DEPTH_FORMULA, PairGroup, camera_sigma_rows, depth_curve, pair_noise
 from .rig_options import RigOptions
@@ -50,7 +52,7 @@ class RigImageInput:
     detection: Detection
     pair_name: str = ""    # the name pairing compares (default: the last part of `name`)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not self.pair_name:
             self.pair_name = self.name.replace("\\", "/").rsplit("/", 1)[-1]
 
@@ -61,7 +63,7 @@ Progress = Callable[[str, float], None]
 def run_rig_analysis(board: BoardSpec, sessions: list[SessionInput], images: list[RigImageInput],
                      options: AnalysisOptions | None = None, rig_options: RigOptions | None = None,
                      progress: Progress | None = None, inputs: dict[str, Any] | None = None, plot_data: bool = True,
-                     executor=None) -> dict[str, Any]:
+                     executor: Any = None) -> dict[str, Any]:   # executor: run_analysis's (submit(fn) -> future)
     """Analyse a rig's detected images: the whole single-camera method per camera, on the joint solve.
 
     Parameters
@@ -164,14 +166,18 @@ def run_rig_analysis(board: BoardSpec, sessions: list[SessionInput], images: lis
         start, span = 0.3 + 0.5 * ci / len(cameras), 0.5 / len(cameras)
         results[c] = run_analysis(
             board, cam_sessions, imgs, _camera_options(options, imgs),
-            progress=lambda stage, f, start=start, span=span, c=c: report(f"{c}: {stage}", start + span * f),
+            progress=partial(_camera_progress, report, c, start, span),
             inputs={**(inputs or {}), "camera": c}, plot_data=plot_data, executor=executor,
             calibration=rc.camera_calibration(ci))
 
     # 5. pair noise, rectification, checks
     report("pair noise", 0.82)
     rng = np.random.default_rng(options.bootstrap_seed)
-    pair_docs, rect_docs, plots, warnings, checks = [], [], {"pairs": []}, list(rc.warnings), {}
+    pair_docs: list[dict[str, Any]] = []
+    rect_docs: list[dict[str, Any]] = []
+    plots: dict[str, Any] = {"pairs": []}
+    warnings = list(rc.warnings)
+    checks: dict[str, Any] = {}
     for ci in range(1, len(cameras)):
         if (0, ci) not in rc.corner_pairs:
             warnings.append(f"{cameras[ci]} never saw a board corner at the same instant as {cameras[0]}: "
@@ -210,9 +216,9 @@ def run_rig_analysis(board: BoardSpec, sessions: list[SessionInput], images: lis
         checks.setdefault("direction", []).append(finding)
         warnings += w
     if baselines:
-        finding, w = check_expected_baseline(baselines[0], rig_options.expected_baseline_mm)
-        if finding:
-            checks["expected_baseline"] = finding
+        expected, w = check_expected_baseline(baselines[0], rig_options.expected_baseline_mm)
+        if expected:
+            checks["expected_baseline"] = expected
         warnings += w
 
     report("rig model", 0.95)
@@ -232,7 +238,13 @@ def run_rig_analysis(board: BoardSpec, sessions: list[SessionInput], images: lis
     return doc
 
 
-def _check_inputs(sessions, images, cameras, options) -> None:
+def _camera_progress(report: Progress, camera: str, start: float, span: float, stage: str, f: float) -> None:
+    """A camera's run_analysis progress as its share [start, start + span] of the rig's."""
+    report(f"{camera}: {stage}", start + span * f)
+
+
+def _check_inputs(sessions: list[SessionInput], images: list[RigImageInput], cameras: list[str],
+                  options: AnalysisOptions) -> None:
     labels = [s.label for s in sessions]
     if len(set(labels)) < len(labels):
         raise ValueError("session labels must be unique")
@@ -253,14 +265,15 @@ def _check_inputs(sessions, images, cameras, options) -> None:
         raise ValueError(f"cannot exclude unknown image(s): {', '.join(unknown_ex)}")
 
 
-def _camera_options(options: AnalysisOptions, imgs) -> AnalysisOptions:
+def _camera_options(options: AnalysisOptions, imgs: list[ImageInput]) -> AnalysisOptions:
     names = {img.name for img in imgs}
     return replace(options, exclude=tuple(x for x in options.exclude if x in names))
 
 
-def _pair_correlation(pair_docs: list[dict[str, Any]], cameras: list[str]) -> dict[str, Any]:
+def _pair_correlation(pair_docs: list[dict[str, Any]], cameras: list[str]
+                      ) -> dict[tuple[int, int], npt.ArrayLike]:
     """{(0, c): (rho_u, rho_v)} of every pair's "all" group (0 where it has none)."""
-    out = {}
+    out: dict[tuple[int, int], npt.ArrayLike] = {}
     for pn in pair_docs:
         g = next((g for g in pn["groups"] if g["source"] == "all"), None)
         rho = [0.0 if (g is None or v is None) else float(np.clip(v, -0.99, 0.99)) for v in
@@ -269,7 +282,8 @@ def _pair_correlation(pair_docs: list[dict[str, Any]], cameras: list[str]) -> di
     return out
 
 
-def _pair_groups(rc, a, b, sessions, session_of_frame, options) -> list[PairGroup]:
+def _pair_groups(rc: RigCalibration, a: int, b: int, sessions: list[SessionInput], session_of_frame: dict[int, str],
+                 options: AnalysisOptions) -> list[PairGroup]:
     """The pairs grouped as each camera's corners are: by session tag (tagged sessions), by
     measured range from camera a (options.range_bins), and all together."""
     rows_a, _ = rc.corner_pairs[(a, b)]
@@ -285,25 +299,28 @@ def _pair_groups(rc, a, b, sessions, session_of_frame, options) -> list[PairGrou
     return [g for g in groups if len(g.index) >= 3]
 
 
-def _fitted_points(rc, a, rows) -> np.ndarray:
+def _fitted_points(rc: RigCalibration, a: int, rows: np.ndarray) -> np.ndarray:
     """The fitted board corners of these rows, in camera a's frame."""
     board_m = np.concatenate([o.view.object_points_m for o in rc.observations])[rows]
     obs_k = rc.observation_of_row[rows]
     out = np.empty((len(rows), 3))
     for k in np.unique(obs_k):
         sel = obs_k == k
-        T = rc.T_cam_cam0[a] @ rc.T_cam0_board[rc.observations[k].frame]
+        T = rc.T_cam_cam0[a] @ rc.frame_pose(rc.observations[k].frame)
         out[sel] = board_m[sel] @ T[:3, :3].T + T[:3, 3]
     return out
 
 
-def _observed(rc, rows) -> np.ndarray:
-    return np.concatenate([o.view.image_points_px for o in rc.observations])[rows]
+def _observed(rc: RigCalibration, rows: np.ndarray) -> np.ndarray:
+    observed_px: np.ndarray = np.concatenate([o.view.image_points_px for o in rc.observations])[rows]
+    return observed_px
 
 
-def _across(rc, a, b, rect) -> np.ndarray:
+def _across(rc: RigCalibration, a: int, b: int, rect: dict[str, Any]) -> np.ndarray:
     rows_a, rows_b = rc.corner_pairs[(a, b)]
-    return epipolar_residuals(rect, rc.cameras[a], rc.cameras[b], _observed(rc, rows_a), _observed(rc, rows_b))["across_px"]
+    ep = epipolar_residuals(rect, rc.cameras[a], rc.cameras[b], _observed(rc, rows_a), _observed(rc, rows_b))
+    across_px: np.ndarray = ep["across_px"]
+    return across_px
 
 
 def _predicted_across(noise: dict[str, Any]) -> float | None:
@@ -319,7 +336,7 @@ def _predicted_across(noise: dict[str, Any]) -> float | None:
     return float(math.sqrt(max(sa[1] ** 2 + sb[1] ** 2 - 2 * rho * sa[1] * sb[1], 0.0)))
 
 
-def _epipolar_matrices(rc, a, b) -> dict[str, Any]:
+def _epipolar_matrices(rc: RigCalibration, a: int, b: int) -> dict[str, Any]:
     """OpenCV's essential and fundamental matrices of the pair (x_b^T E x_a = 0 in normalised
     coordinates, u_b^T F u_a = 0 in undistorted pixels): E = [t]x R, F = K_b^-T E K_a^-1."""
     T = rc.T(b, a)
@@ -328,13 +345,13 @@ def _epipolar_matrices(rc, a, b) -> dict[str, Any]:
     return {"E": E.tolist(), "F": (F / F[2, 2] if abs(F[2, 2]) > 1e-12 else F).tolist()}
 
 
-def _pair_plot(rc, a, b, rect, noise) -> dict[str, Any]:
+def _pair_plot(rc: RigCalibration, a: int, b: int, rect: dict[str, Any] | None, noise: dict[str, Any]) -> dict[str, Any]:
     """The dashboard's data of a pair: rectified corners with their disparity across the epipolar
     lines (or raw pixels without a rectification) and the depth-noise curve with its group points."""
     rows_a, rows_b = rc.corner_pairs[(a, b)]
     frame = [int(rc.observations[k].frame) for k in rc.observation_of_row[rows_a]]
-    out = {"pair": [rc.camera_names[a], rc.camera_names[b]], "frame": frame}
-    r6 = lambda x: [round(float(v), 6) for v in x]  # noqa: E731
+    out: dict[str, Any] = {"pair": [rc.camera_names[a], rc.camera_names[b]], "frame": frame}
+    r6: Callable[[np.ndarray], list[float]] = lambda x: [round(float(v), 6) for v in x]  # noqa: E731
     if rect is not None:
         ep = epipolar_residuals(rect, rc.cameras[a], rc.cameras[b], _observed(rc, rows_a), _observed(rc, rows_b))
         out.update({"rect_u_px": r6(ep["rect_a_px"][:, 0]), "rect_v_px": r6(ep["rect_a_px"][:, 1]),
@@ -362,8 +379,11 @@ def _pair_plot(rc, a, b, rect, noise) -> dict[str, Any]:
     return out
 
 
-def _rig_section(rc, results, baselines, extrinsics_cov, pair_docs, rect_docs, checks, warnings, unpaired, rules,
-                 session_of_frame, rig_options) -> dict[str, Any]:
+def _rig_section(rc: RigCalibration, results: dict[str, dict[str, Any]], baselines: list[dict[str, Any]],
+                 extrinsics_cov: list[np.ndarray | None], pair_docs: list[dict[str, Any]],
+                 rect_docs: list[dict[str, Any]], checks: dict[str, Any], warnings: list[str],
+                 unpaired: list[dict[str, Any]], rules: dict[str, str], session_of_frame: dict[int, str],
+                 rig_options: RigOptions) -> dict[str, Any]:
     names = rc.camera_names
     cameras = []
     for ci, c in enumerate(names):

@@ -17,21 +17,24 @@ solver's per-frame blocks need.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .calibration import (LAMBDA0, CalibrationResult, View, _check_image_size, _levenberg_marquardt,
                           _parametrisation, _Problem, calibrate, check_fix)
-from .camera import Camera, check_model, project
+from .camera import Camera, project
+from .camera_models import check_model
 from .pose_fit import cross_rows
 from .rig import invert, left_jacobian, make_transform, rotation_matrix, rotation_vector, transform_name
 
 __all__ = ["HatMatrix", "RigCalibration", "RigObservation", "calibrate_rig"]
 
 MIN_SHARED_FRAMES = 1     # frames two cameras must share to place one relative to the other
+_UV = np.array([0, 1])    # the u and v rows of a corner in the Jacobians
 
 
 @dataclass
@@ -58,7 +61,7 @@ class HatMatrix:
 
     @property
     def two_l(self) -> int:
-        return self.Q.shape[1]
+        return int(self.Q.shape[1])
 
     def components(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Padded indices (frame, component) of rows' u and v components: (2n,) frames and (2n,)
@@ -71,21 +74,24 @@ class HatMatrix:
     def rows_u(self, rows: np.ndarray) -> np.ndarray:
         """(n, 2, k): U of rows' u and v components."""
         f, pos = self.components(rows)
-        return self.U[f * self.two_l + pos].reshape(len(rows), 2, -1)
+        U_rows: np.ndarray = self.U[f * self.two_l + pos].reshape(len(rows), 2, -1)
+        return U_rows
 
     def global_covariance(self, noise_cov_u: np.ndarray) -> np.ndarray:
         """Covariance of the global parameters (intrinsics, extrinsics) under residual noise whose
         projection U^T Sigma U is `noise_cov_u` (k, k): the first-order error of the fit is
         G e with G = S^-1 A'^T = diag(1/scale) V diag(1/sv) U^T, so Cov = G Sigma G^T."""
         left = self.V / self.sv / self.scale[:, None]
-        return left @ noise_cov_u @ left.T
+        cov: np.ndarray = left @ noise_cov_u @ left.T
+        return cov
 
     def block(self, rows: np.ndarray) -> np.ndarray:
         """Dense H among the u, v components of `rows` (all in one frame): (2n, 2n)."""
         f, pos = self.components(rows)
         Qr = self.Q[f, pos]
         Ur = self.U[f * self.two_l + pos]
-        return Qr @ Qr.T + Ur @ Ur.T
+        H: np.ndarray = Qr @ Qr.T + Ur @ Ur.T
+        return H
 
 
 @dataclass
@@ -98,7 +104,7 @@ class RigCalibration:
     extrinsics_cov: list[np.ndarray | None]   # per camera (6, 6) over (w rad, t m) of T_cam_cam0; None for cam 0
     covariance: np.ndarray                    # over covariance_names: every free intrinsic and extrinsic
     covariance_names: list[str]
-    T_cam0_board: list[np.ndarray]            # per frame 4x4
+    T_cam0_board: list[np.ndarray | None]     # per frame 4x4; None for a frame no camera saw
     observations: list[RigObservation]        # in row order (frame by frame)
     residuals_px: np.ndarray                  # (N, 2) observed - projected, rows in observation order
     leverage: np.ndarray                      # (N, 2) hat-matrix diagonal of the joint fit
@@ -115,13 +121,20 @@ class RigCalibration:
     own_fix: tuple[str, ...] = ()             # the parameters a camera's own calibration holds (calibrate's fix)
     warnings: list[str] = field(default_factory=list)
     # (camera a, camera b), a < b -> (rows of a, rows of b): the same board corner in the same frame
-    corner_pairs: dict[str, Any] = field(default_factory=dict, repr=False)
+    corner_pairs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict, repr=False)
     hat: HatMatrix | None = field(default=None, repr=False)
 
     # ---- what the rig is -------------------------------------------------------------
     def T(self, to: int, frm: int) -> np.ndarray:
         """T_<to>_<frm> (camera indices): maps camera `frm`'s points into camera `to`'s frame."""
-        return self.T_cam_cam0[to] @ invert(self.T_cam_cam0[frm])
+        T_to_frm: np.ndarray = self.T_cam_cam0[to] @ invert(self.T_cam_cam0[frm])
+        return T_to_frm
+
+    def frame_pose(self, frame: int) -> np.ndarray:
+        """T_cam0_board of a frame some camera saw (every observation's frame)."""
+        T = self.T_cam0_board[frame]
+        assert T is not None, f"no camera saw frame {frame}"
+        return T
 
     def baseline(self, camera: int, reference: int = 0, extrinsics_cov: np.ndarray | None = None) -> dict[str, Any]:
         """The distance and rotation between two cameras with their 1-sigma std (delta method on the
@@ -131,6 +144,7 @@ class RigCalibration:
         T = self.T_cam_cam0[camera]
         t, w = T[:3, 3], rotation_vector(T[:3, :3])
         cov = self.extrinsics_cov[camera] if extrinsics_cov is None else extrinsics_cov
+        assert cov is not None, "camera 0 is the reference: it has no extrinsics covariance"
         b = float(np.linalg.norm(t))
         angle = float(np.linalg.norm(w))
         b_std = float(math.sqrt(max(t @ cov[3:, 3:] @ t, 0.0))) / b if b > 0 else float("nan")
@@ -147,12 +161,14 @@ class RigCalibration:
                 "translation_std_m": np.sqrt(np.clip(np.diag(cov[3:, 3:]), 0.0, None)).tolist(),
                 "centre_in_reference_m": centre.tolist(), "centre_std_m": centre_std.tolist()}
 
-    def extrinsics_covariance_with(self, sigma_rows: np.ndarray, pair_correlation: dict[str, Any]) -> list[np.ndarray | None]:
+    def extrinsics_covariance_with(self, sigma_rows: np.ndarray, pair_correlation: dict[tuple[int, int], npt.ArrayLike]
+                                   ) -> list[np.ndarray | None]:
         """Per camera the (6, 6) covariance of T_cam_cam0's (w, t) under residual noise with the
         per-row sigma `sigma_rows` (N, 2) and, for each camera pair (a, b), the correlation
         `pair_correlation[(a, b)]` = (rho_u, rho_v) of the same corner's noise in both views (the
         solve's own covariance assumes rho = 0 and one sigma0 for all)."""
         hat = self.hat
+        assert hat is not None, "calibrate_rig always keeps the hat matrix"
         Ur = hat.rows_u(np.arange(len(sigma_rows)))                       # (N, 2, k)
         noise = np.einsum("nai,na,naj->ij", Ur, sigma_rows ** 2, Ur)
         for (a, b), rho in pair_correlation.items():
@@ -191,7 +207,7 @@ class RigCalibration:
         # with the intrinsics held, as the camera's own calibration that held them
         M, _names = _parametrisation(cam.model, set(self.own_fix))
         offset = np.where(M.any(axis=1), 0.0, cam.params)
-        poses = [self.T_cam_cam0[camera] @ self.T_cam0_board[o.frame] for o in obs]
+        poses = [self.T_cam_cam0[camera] @ self.frame_pose(o.frame) for o in obs]
         own = _Problem(cam.model, [o.view.object_points_m for o in obs], [o.view.image_points_px for o in obs],
                        M, offset, None)
         theta = np.linalg.lstsq(M, cam.params - offset, rcond=None)[0]
@@ -213,7 +229,8 @@ class _RigProblem(_Problem):
 
     pose_curvature = False   # a frame's views see through different cameras
 
-    def __init__(self, model, obs: list[RigObservation], n_cameras: int, Ms, offsets):
+    def __init__(self, model: str, obs: list[RigObservation], n_cameras: int, Ms: list[np.ndarray],
+                 offsets: list[np.ndarray]) -> None:
         n_intr = [M.shape[1] for M in Ms]
         self.n_theta = sum(n_intr) + 6 * (n_cameras - 1)
         frames = sorted({o.frame for o in obs})
@@ -227,19 +244,25 @@ class _RigProblem(_Problem):
         self.Ms, self.offsets = Ms, offsets
         starts = np.r_[0, np.cumsum(n_intr)]
         self.intr_cols = [np.arange(starts[c], starts[c + 1]) for c in range(n_cameras)]
-        self.extr_cols = [None] + [np.arange(starts[-1] + 6 * (c - 1), starts[-1] + 6 * c) for c in range(1, n_cameras)]
+        self.extr_cols: list[np.ndarray | None] = [None] + [np.arange(starts[-1] + 6 * (c - 1), starts[-1] + 6 * c) for c in range(1, n_cameras)]
         self.n_cameras = n_cameras
 
-    def camera_params_of(self, theta, c) -> np.ndarray:
-        return self.Ms[c] @ theta[self.intr_cols[c]] + self.offsets[c]
+    def camera_params_of(self, theta: np.ndarray, c: int) -> np.ndarray:
+        params: np.ndarray = self.Ms[c] @ theta[self.intr_cols[c]] + self.offsets[c]
+        return params
 
-    def extrinsics_of(self, theta, c) -> tuple[np.ndarray, np.ndarray]:
+    def _extr_cols(self, c: int) -> np.ndarray:
+        cols = self.extr_cols[c]
+        assert cols is not None, "camera 0 is the reference: it has no extrinsics"
+        return cols
+
+    def extrinsics_of(self, theta: np.ndarray, c: int) -> tuple[np.ndarray, np.ndarray]:
         if c == 0:
             return np.zeros(3), np.zeros(3)
-        cols = self.extr_cols[c]
+        cols = self._extr_cols(c)
         return theta[cols[:3]], theta[cols[3:]]
 
-    def jacobians(self, theta, R, t):
+    def jacobians(self, theta: np.ndarray, R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """-> residuals (N, 2), d r / d theta (N, 2, n_theta), d r / d frame pose (N, 2, 6)."""
         points_rig_m, rotated = self.points_cam(theta, R, t)    # camera 0's frame, and R_f X
         n = len(points_rig_m)
@@ -257,17 +280,17 @@ class _RigProblem(_Problem):
                                           jacobians=True)
             r[rows] = uv - self.observed_px[rows]
             if self.intr_cols[c].size:
-                A[np.ix_(rows, (0, 1), self.intr_cols[c])] = J_full @ self.Ms[c]
+                A[np.ix_(rows, _UV, self.intr_cols[c])] = J_full @ self.Ms[c]
             if c > 0:
                 # d p_c / d w = -[R_c p]x J_l(w): row @ (-[a]x) = a x row, then @ J_l
                 dw = cross_rows(rotated_rig, J_point) @ left_jacobian(w)
-                A[np.ix_(rows, (0, 1), self.extr_cols[c])] = np.concatenate([dw, J_point], axis=2)
+                A[np.ix_(rows, _UV, self._extr_cols(c))] = np.concatenate([dw, J_point], axis=2)
             JR = J_point @ Rc                                      # d uv / d p_cam0
             B[rows] = np.concatenate([cross_rows(rotated[rows], JR), JR], axis=2)
         return r, A, B
 
 
-def calibrate_rig(observations: list[RigObservation], camera_names: list[str], image_sizes_px,
+def calibrate_rig(observations: list[RigObservation], camera_names: list[str], image_sizes_px: Sequence[Sequence[int]],
                   model: str = "opencv5", fix_aspect_ratio: bool = False, fix: tuple[str, ...] = (),
                   fixed_cameras: list[Camera] | None = None, progress: Callable[[float], None] | None = None,
                   ) -> RigCalibration:
@@ -312,12 +335,16 @@ def calibrate_rig(observations: list[RigObservation], camera_names: list[str], i
     mono = []
     for c in range(n_cameras):
         views = [o.view for o in obs_of[c]]
+
+        def camera_progress(f: float, c: int = c) -> None:
+            report(0.3 * (c + f) / n_cameras)
+
         mono.append(calibrate(views, sizes[c], model=model, fix_aspect_ratio=fix_aspect_ratio, fix=tuple(fix),
-                              leverage=False, progress=lambda f, c=c: report(0.3 * (c + f) / n_cameras)))
+                              leverage=False, progress=camera_progress))
     pose_of = {(o.camera, o.frame): mono[o.camera].T_cam_board[obs_of[o.camera].index(o)] for o in observations}
     T_cam_cam0 = _initial_extrinsics(pose_of, n_cameras, camera_names)
     frames = sorted({o.frame for o in observations})
-    T_cam0_board = {}
+    T_cam0_board: dict[int, np.ndarray] = {}
     for f in frames:
         cams = sorted(c for (c, ff) in pose_of if ff == f)
         T_cam0_board[f] = invert(T_cam_cam0[cams[0]]) @ pose_of[(cams[0], f)]
@@ -328,7 +355,7 @@ def calibrate_rig(observations: list[RigObservation], camera_names: list[str], i
             raise ValueError(f"fixed_cameras must be {n_cameras} cameras of model {model}")
         Ms = [np.zeros((len(cam.params), 0)) for cam in cams0]
         offsets = [cam.params for cam in cams0]
-        free_names = [[] for _ in cams0]
+        free_names: list[list[str]] = [[] for _ in cams0]
     else:
         parts = [_parametrisation(model, fixed) for _ in range(n_cameras)]
         Ms = [M for M, _ in parts]
@@ -370,7 +397,7 @@ def calibrate_rig(observations: list[RigObservation], camera_names: list[str], i
         names += [f"{camera_names[c]}.{n}" for n in free_names[c]]
         w, tc = problem.extrinsics_of(theta, c)
         T_out.append(make_transform(rotation_matrix(w), tc))
-        ext_cov.append(None if c == 0 else cov[np.ix_(problem.extr_cols[c], problem.extr_cols[c])])
+        ext_cov.append(None if c == 0 else cov[np.ix_(problem._extr_cols(c), problem._extr_cols(c))])
     for c in range(1, n_cameras):
         key = transform_name(camera_names[c], camera_names[0])
         names += [f"{key}.{n}" for n in ("wx", "wy", "wz", "tx", "ty", "tz")]
@@ -399,13 +426,15 @@ def calibrate_rig(observations: list[RigObservation], camera_names: list[str], i
         hat=_hat(problem, projected))
 
 
-def _hat(problem: _RigProblem, projected) -> HatMatrix:
+def _hat(problem: _RigProblem, projected: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+         ) -> HatMatrix:
     Q, U, sv, Vt, scale = projected
     keep = sv > sv[0] * 1e-12
     return HatMatrix(Q, U[:, keep], problem.view_of_point, problem.slot_of_point, sv[keep], Vt[keep].T, scale)
 
 
-def _initial_extrinsics(pose_of: dict[str, Any], n_cameras: int, names: list[str]) -> list[np.ndarray]:
+def _initial_extrinsics(pose_of: dict[tuple[int, int], np.ndarray], n_cameras: int, names: list[str]
+                        ) -> list[np.ndarray]:
     """T_cam_cam0 of every camera from the single-camera board poses of shared frames: the chordal
     mean of the rotations and the mean translation, chaining through cameras already placed."""
     placed = {0: np.eye(4)}
@@ -434,15 +463,17 @@ def _initial_extrinsics(pose_of: dict[str, Any], n_cameras: int, names: list[str
     return [placed[c] for c in range(n_cameras)]
 
 
-def _corner_pairs(ordered, rows, n_cameras: int) -> dict[str, Any]:
+def _corner_pairs(ordered: list[RigObservation], rows: list[slice], n_cameras: int
+                  ) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]:
     """(a, b) -> (rows of camera a, rows of camera b) of the same board corner in the same frame."""
     by_frame: dict[int, list[int]] = {}
     for k, o in enumerate(ordered):
         by_frame.setdefault(o.frame, []).append(k)
-    out: dict[str, Any] = {}
+    out: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
     for a in range(n_cameras):
         for b in range(a + 1, n_cameras):
-            ra, rb = [], []
+            ra: list[int] = []
+            rb: list[int] = []
             for ks in by_frame.values():
                 ka = [k for k in ks if ordered[k].camera == a]
                 kb = [k for k in ks if ordered[k].camera == b]

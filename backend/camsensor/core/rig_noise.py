@@ -23,14 +23,19 @@ compared with the fitted board corner's: that scatter, per group, is what sigma_
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .camera import Camera
 from .image_bootstrap import resample_counts
 from .rig import transform_points
+
+if TYPE_CHECKING:
+    from .rig_calibration import HatMatrix, RigCalibration
 
 __all__ = [
     "DEPTH_FORMULA", "PairGroup", "camera_sigma_rows", "depth_curve", "moment_terms", "pair_noise",
@@ -50,7 +55,7 @@ class PairGroup:
     index: np.ndarray                    # indices into the pair list
 
 
-def moment_terms(hat, rows_a: np.ndarray, rows_b: np.ndarray, sigma_row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def moment_terms(hat: HatMatrix, rows_a: np.ndarray, rows_b: np.ndarray, sigma_row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per pair k and axis: A_k = [(I-H) D (I-H)]_(a_k, b_k) and B_k = [(I-H) C (I-H)]_(a_k, b_k),
     (K, 2) each. sigma_row: (N, 2) the noise sigma of every residual row (D = diag(sigma^2)).
 
@@ -111,7 +116,7 @@ def _frame_sums(values: np.ndarray, frame_of_pair: np.ndarray, frames: np.ndarra
     return out
 
 
-def pair_noise(rc, a: int, b: int, groups: list[PairGroup], session_of_frame: dict[int, str],
+def pair_noise(rc: RigCalibration, a: int, b: int, groups: list[PairGroup], session_of_frame: dict[int, str],
                rect: dict[str, Any] | None, n_resamples: int = 999, rng: np.random.Generator | None = None) -> dict[str, Any]:
     """Correlation, disparity noise and depth noise of cameras a and b, per group of pairs.
 
@@ -141,6 +146,7 @@ def pair_noise(rc, a: int, b: int, groups: list[PairGroup], session_of_frame: di
         sig_groups[g.label] = (sa, sb)
         sigma_row[rows_a[i]] = sa
         sigma_row[rows_b[i]] = sb
+    assert rc.hat is not None, "calibrate_rig always keeps the hat matrix"
     A, B = moment_terms(rc.hat, rows_a, rows_b, sigma_row)
     prod = r_a * r_b
 
@@ -170,7 +176,7 @@ def pair_noise(rc, a: int, b: int, groups: list[PairGroup], session_of_frame: di
             "plain_correlation_uv": plain,
             "sigma_px": {rc.camera_names[a]: sa.tolist(), rc.camera_names[b]: sb.tolist()},
         }
-        if geometry is not None:
+        if geometry is not None and rect is not None:   # (a geometry only with a rect)
             entry.update(_depth_entry(geometry, i, frame_of_pair, frames, weights, rho[0 if rect["horizontal"] else 1],
                                       boot[:, 0 if rect["horizontal"] else 1]))
         out.append(entry)
@@ -183,7 +189,7 @@ def pair_noise(rc, a: int, b: int, groups: list[PairGroup], session_of_frame: di
     return doc
 
 
-def _clip(x) -> float | None:
+def _clip(x: float) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None
 
@@ -201,14 +207,15 @@ def _correlation_ci(values: np.ndarray) -> list[float] | None:
     return None if ci is None else [max(-1.0, ci[0]), min(1.0, ci[1])]
 
 
-def camera_sigma_rows(rc) -> np.ndarray:
+def camera_sigma_rows(rc: RigCalibration) -> np.ndarray:
     """(N, 2): each row's camera's leverage-corrected sigma per axis over all its corners."""
     out = np.empty_like(rc.residuals_px)
     for c in range(len(rc.cameras)):
         rows = rc.camera_rows(c)
         s = np.sqrt(np.sum(rc.residuals_px[rows] ** 2, axis=0) / np.sum(1 - rc.leverage[rows], axis=0))
         out[rows] = s
-    return out
+    sigma_rows: np.ndarray = out
+    return sigma_rows
 
 
 def triangulate(cam_a: Camera, cam_b: Camera, T_b_a: np.ndarray, uv_a: np.ndarray, uv_b: np.ndarray,
@@ -231,7 +238,9 @@ def triangulate(cam_a: Camera, cam_b: Camera, T_b_a: np.ndarray, uv_a: np.ndarra
     return X
 
 
-def _stereo_geometry(rc, a, b, rows_a, rows_b, rect, rectified_px) -> dict[str, Any]:
+def _stereo_geometry(rc: RigCalibration, a: int, b: int, rows_a: np.ndarray, rows_b: np.ndarray, rect: dict[str, Any],
+                     rectified_px: Callable[[Camera, np.ndarray, npt.ArrayLike, npt.ArrayLike], np.ndarray]
+                     ) -> dict[str, Any]:
     """Rectified residuals, depths and triangulation errors of every pair of corners."""
     cam_a, cam_b = rc.cameras[a], rc.cameras[b]
     obs_a = np.concatenate([o.view.image_points_px for o in rc.observations])[rows_a]
@@ -246,7 +255,7 @@ def _stereo_geometry(rc, a, b, rows_a, rows_b, rect, rectified_px) -> dict[str, 
     fitted = np.empty((len(rows_a), 3))
     for k in np.unique(obs_k):
         sel = obs_k == k
-        fitted[sel] = transform_points(T_a0 @ rc.T_cam0_board[rc.observations[k].frame], board_m[sel])
+        fitted[sel] = transform_points(T_a0 @ rc.frame_pose(rc.observations[k].frame), board_m[sel])
     T_b_a = rc.T(b, a)
     tri = triangulate(cam_a, cam_b, T_b_a, obs_a, obs_b, fitted)
     along = 0 if rect["horizontal"] else 1
@@ -255,16 +264,17 @@ def _stereo_geometry(rc, a, b, rows_a, rows_b, rect, rectified_px) -> dict[str, 
             "f_px": float(rect["f_px"]), "baseline_m": float(rect["baseline_m"])}
 
 
-def _depth_entry(geo: dict[str, Any], i: np.ndarray, frame_of_pair, frames, weights, rho: float, rho_boot: np.ndarray) -> dict[str, Any]:
+def _depth_entry(geo: dict[str, Any], i: np.ndarray, frame_of_pair: np.ndarray, frames: np.ndarray, weights: np.ndarray,
+                 rho: float, rho_boot: np.ndarray) -> dict[str, Any]:
     """Disparity sigma (rectified px), sigma_Z predicted at the group's corners and the measured
     triangulation scatter, each with its frame-bootstrap interval."""
-    fs = lambda v: _frame_sums(v, frame_of_pair[i], frames)                # noqa: E731
+    fs: Callable[[np.ndarray], np.ndarray] = lambda v: _frame_sums(v, frame_of_pair[i], frames)   # noqa: E731
     ss = fs(np.stack([geo["rect_res_a"][i] ** 2, 1 - geo["h_a"][i], geo["rect_res_b"][i] ** 2, 1 - geo["h_b"][i],
                       geo["tri_error_m"][i] ** 2, 1 - 0.5 * (geo["h_a"][i] + geo["h_b"][i]),
                       geo["depth_m"][i] ** 4, np.ones(len(i))], axis=1))   # (F, 8)
     fB = geo["f_px"] * geo["baseline_m"]
 
-    def stats(tot, rho_):
+    def stats(tot: np.ndarray, rho_: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sa2, sb2 = tot[..., 0] / tot[..., 1], tot[..., 2] / tot[..., 3]
         sd = np.sqrt(np.maximum(sa2 + sb2 - 2 * rho_ * np.sqrt(sa2 * sb2), 0.0))
         z4 = tot[..., 6] / tot[..., 7]                                       # mean Z^4 over the corners
@@ -285,4 +295,5 @@ def _depth_entry(geo: dict[str, Any], i: np.ndarray, frame_of_pair, frames, weig
 def depth_curve(f_px: float, baseline_m: float, disparity_sigma_px: float, depth_m: np.ndarray) -> np.ndarray:
     """sigma_Z at depths Z: Z^2 sigma_d / (f B), metres."""
     z = np.asarray(depth_m, dtype=float)
-    return z * z * disparity_sigma_px / (f_px * baseline_m)
+    sigma_z_m: np.ndarray = z * z * disparity_sigma_px / (f_px * baseline_m)
+    return sigma_z_m

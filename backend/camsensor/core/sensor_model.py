@@ -12,9 +12,10 @@ import warnings
 from dataclasses import dataclass
 from datetime import datetime, UTC
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .._version import __version__
 from .camera import Camera
@@ -22,6 +23,10 @@ from .detector_noise_model import DetectorNoise
 from .observation_model import terms_multiplier
 from .range_model import RangeModel
 from .residuals import corner_range_m
+
+if TYPE_CHECKING:
+    from .calibration import CalibrationResult
+    from .options import AnalysisOptions
 from .sensor_model_schema import (CAMERA_FRAME, OPENCV_DISTORTION_ORDER, PIXEL_CONVENTION, RANGE_FORM_EXPRESSIONS,
                                   range_form_evaluation)
 
@@ -45,7 +50,7 @@ def _range_model_section(range_model: RangeModel) -> dict[str, Any]:
     return d
 
 
-def build_sensor_model(*, calibration, options, images: list[dict[str, Any]], groups: list[dict[str, Any]],
+def build_sensor_model(*, calibration: CalibrationResult, options: AnalysisOptions, images: list[dict[str, Any]], groups: list[dict[str, Any]],
                        range_model: RangeModel, inputs: dict[str, Any], trust: dict[str, Any] | None = None) -> dict[str, Any]:
     """Assemble the sensor-model document from the pipeline's stage outputs.
 
@@ -60,7 +65,7 @@ def build_sensor_model(*, calibration, options, images: list[dict[str, Any]], gr
     precision = trust.get("precision") or {}
     told_std = {name: float(precision[name]["std"]) if name in precision else per_corner_std[name] for name in names}
     told_cov = trust.get("told_cov")
-    doc = {
+    doc: dict[str, Any] = {
         "schema": SCHEMA,
         "pixel_convention": PIXEL_CONVENTION,
         "camera_frame": CAMERA_FRAME,
@@ -127,11 +132,12 @@ class SensorModel:
     document: dict[str, Any]
     detector_noise: DetectorNoise | None = None   # the front-end features' noise, when measured
 
-    def project(self, points_cam_m) -> np.ndarray:
+    def project(self, points_cam_m: npt.ArrayLike) -> np.ndarray:
         """(N, 3) points in the camera frame (metres) -> (N, 2) pixels."""
         return self.camera.project(np.atleast_2d(np.asarray(points_cam_m, dtype=float)))
 
-    def sigma_px(self, range_m, tilt_rad=None, radius_px=None):
+    def sigma_px(self, range_m: npt.ArrayLike, tilt_rad: npt.ArrayLike | None = None,
+                 radius_px: npt.ArrayLike | None = None) -> np.ndarray:
         """Pixel noise sigma at `range_m` (metres, as `range_definition` says: euclidean or depth);
         with `tilt_rad` (the angle between the ray and the surface normal) and `radius_px` (the
         point's distance from the principal point), R per observation: the file's kept tilt and
@@ -144,9 +150,11 @@ class SensorModel:
         cam = self.camera
         m = terms_multiplier(terms, tilt_rad=tilt_rad, radius_px=radius_px, cx=cam.cx, cy=cam.cy,
                              f_px=float(np.sqrt(cam.fx * cam.fy)))
-        return np.maximum(joint.sigma_px(range_m) * m, joint.floor_px)
+        sigma_px: np.ndarray = np.maximum(joint.sigma_px(range_m) * m, joint.floor_px)
+        return sigma_px
 
-    def R(self, range_m, tilt_rad=None, radius_px=None) -> np.ndarray:
+    def R(self, range_m: npt.ArrayLike, tilt_rad: npt.ArrayLike | None = None,
+          radius_px: npt.ArrayLike | None = None) -> np.ndarray:
         """Measurement-noise covariance in px^2: (2, 2) for a scalar range, (..., 2, 2) for arrays;
         `tilt_rad` and `radius_px` as in `sigma_px` (R per observation)."""
         if tilt_rad is None and radius_px is None:
@@ -156,7 +164,7 @@ class SensorModel:
         out[..., 0, 0] = out[..., 1, 1] = s * s
         return out
 
-    def R_for_point(self, point_cam_m) -> np.ndarray:
+    def R_for_point(self, point_cam_m: npt.ArrayLike) -> np.ndarray:
         """R for a 3D point in the camera frame, using this model's range definition."""
         kind = "depth" if self.range_definition == "depth" else "euclidean"   # anything else: euclidean
         return self.R(corner_range_m(np.asarray(point_cam_m, dtype=float), kind))
@@ -170,7 +178,8 @@ class SensorModel:
 
     @property
     def valid_range_m(self) -> tuple[float, float]:
-        return tuple(self.range_model.valid_range_m)
+        lo, hi = self.range_model.valid_range_m
+        return (lo, hi)
 
     @property
     def trust(self) -> dict[str, Any] | None:
@@ -193,7 +202,7 @@ def _export_hint(path: Path) -> str:
             "camsensor's JSON sensor model (`camsensor analyze --out model.json`, or the JSON download)")
 
 
-def load_model(source) -> SensorModel:
+def load_model(source: str | Path | dict[str, Any]) -> SensorModel:
     """Load a sensor model: h(x) (`project`) and the noise R(range) (`R`, `sigma_px`).
 
     Parameters
