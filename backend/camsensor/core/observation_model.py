@@ -174,8 +174,8 @@ def _decide(name: str, x: np.ndarray, noise_px: np.ndarray, sigma: np.ndarray, m
         return {**entry, "reason": "the constant and linear multipliers could not both be fitted"}
     a, b, s = _normalised(fit, x)
     ci = fit.ci95 or {}
-    scaled: Callable[[list[float] | None], list[float] | None] = (
-        lambda pair: [float(v) / s for v in pair] if pair else None)   # noqa: E731
+    def scaled(pair: list[float] | None) -> list[float] | None:
+        return [float(v) / s for v in pair] if pair else None
     gain = float(qaic_constant - qaic_linear)
     entry.update({
         "params": {"a": a, "b": b}, "ci95": {"a": scaled(ci.get("a")), "b": scaled(ci.get("b"))},

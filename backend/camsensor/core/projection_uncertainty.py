@@ -132,8 +132,8 @@ def _stats(m: np.ndarray, centre: float) -> dict[str, Any]:
             "max_px": float(np.max(finite)) if finite.size else None, "at_center_px": centre}
 
 
-def projection_uncertainty(calibration: CalibrationResult, ranges_m: npt.ArrayLike, grid: tuple[int, int] = DEFAULT_GRID,
-                           range_kind: str = "euclidean",
+def projection_uncertainty(calibration: CalibrationResult, ranges_m: npt.ArrayLike,
+                           grid: tuple[int, int] = DEFAULT_GRID, range_kind: str = "euclidean",
                            state: CalibrationState | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
     """-> (summary for the sensor-model file, full maps for the analysis result).
 

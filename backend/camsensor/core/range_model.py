@@ -44,10 +44,12 @@ the paper's, form). Plain AIC (`aic`, `delta_aic`) is still reported.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from .special import chdtrc, ndtri, stdtrit   # scipy.special's functions (not scipy.stats: its import costs seconds)
 
 from .image_bootstrap import (CI95_KIND, DEFAULT_N_RESAMPLES, DEFAULT_SEED, GROUP_CI95_KIND,
@@ -66,7 +68,7 @@ _CI95_METHODS = {"birge": "normal quantiles, stated errors inflated by the Birge
                  "chi2": "t quantiles, covariance scaled by chi2/dof"}
 
 # form -> (parameter names, basis functions of r, minimum number of groups)
-_FORMS: dict[str, tuple[tuple[str, ...], object, int]] = {
+_FORMS: dict[str, tuple[tuple[str, ...], Callable[[np.ndarray], list[np.ndarray]], int]] = {
     "constant": (("c0_px",), lambda r: [np.ones_like(r)], 1),
     "inverse": (("c0_px", "c1_px_m"), lambda r: [np.ones_like(r), 1.0 / r], 2),
     "linear": (("a_px_per_m", "b_px"), lambda r: [r, np.ones_like(r)], 2),
@@ -95,7 +97,8 @@ def _formula(form: str, p: dict[str, float]) -> str:
 
 def _eval_raw(form: str, params: dict[str, float], r: np.ndarray) -> np.ndarray:
     coef = np.array([params[k] for k in _FORMS[form][0]], dtype=float)
-    return _design(form, r) @ coef
+    sigma_px: np.ndarray = _design(form, r) @ coef
+    return sigma_px
 
 
 # ----------------------------------------------------------------- groups
@@ -116,7 +119,8 @@ class GroupSigma:
     sigma_v_stderr_px: float | None = None
 
     @classmethod
-    def from_residuals(cls, label: str, residuals_px, range_m, stderr: str = "gaussian") -> GroupSigma:
+    def from_residuals(cls, label: str, residuals_px: npt.ArrayLike, range_m: npt.ArrayLike,
+                       stderr: str = "gaussian") -> GroupSigma:
         """From (n, 2) residuals (u, v) and the (n,) ranges of their corners.
 
         stderr="gaussian": se(sigma) = sigma / sqrt(2 dof), dof = n - 1 per axis and
@@ -229,13 +233,14 @@ def _wls(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, error_scale: s
     }
 
 
-def _curve_se(se, s, fitted):
+def _curve_se(se: np.ndarray, s: np.ndarray, fitted: np.ndarray) -> np.ndarray:
     """A group's standard error is proportional to its sigma (se = sigma / sqrt(2 n)); taken from
     its own noisy sigma, the weights favour groups that came out low and bias the fit down.
     Scaled to the fitted curve instead (one reweighting step), where the curve is positive."""
     # bounded to [0.5, 2]: a curve far from a group (a bad form, a degenerate resample) must not
     # give it all or none of the weight
-    return se * np.clip(np.where(fitted > 0, fitted / s, 1.0), 0.5, 2.0)
+    scaled_se: np.ndarray = se * np.clip(np.where(fitted > 0, fitted / s, 1.0), 0.5, 2.0)
+    return scaled_se
 
 
 def wls_batch(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -258,6 +263,7 @@ def wls_batch(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray) -> tuple[
         solvable = np.abs(np.linalg.det(xtwx)) > 0   # a resample whose groups collapse onto one range
         xtwx[~solvable] = np.eye(k)
         c = np.where(solvable[:, None], np.linalg.solve(xtwx, xtws[..., None])[..., 0], np.nan)
+    assert c is not None   # (the loop ran)
     resid = s[ok] - np.einsum("bgi,bi->bg", X, c)
     coef[ok], chi2[ok] = c, np.sum(w * resid ** 2, axis=1)
     return coef, chi2
@@ -280,7 +286,8 @@ def _preferred_rows(qaic: np.ndarray, forms: list[str]) -> np.ndarray:
     is_linear = np.array([f == "linear" for f in forms])
     linear_there = (candidate & is_linear).any(axis=1, keepdims=True)
     candidate &= ~linear_there | is_linear                                          # then the linear form
-    return np.argmin(np.where(candidate, q, np.inf), axis=1)                        # then the lower QAIC
+    best: np.ndarray = np.argmin(np.where(candidate, q, np.inf), axis=1)             # then the lower QAIC
+    return best
 
 
 # ----------------------------------------------------------------- the model
@@ -307,7 +314,7 @@ class RangeModel:
     ci95_method: str = _CI95_METHODS["birge"]   # how ci95, the stderrs and cov were made
     bootstrap: dict[str, Any] | None = None               # image bootstrap: resamples, strata, selection frequency
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.form not in _FORMS:
             raise ValueError(f"unknown range-model form {self.form!r}; use one of {', '.join(FORMS)}")
         lo, hi = (float(v) for v in self.valid_range_m)
@@ -322,18 +329,20 @@ class RangeModel:
         self.valid_range_m = (lo, hi)
 
     # --- evaluation
-    def _clamped(self, range_m) -> np.ndarray:
+    def _clamped(self, range_m: npt.ArrayLike) -> np.ndarray:
         r = np.asarray(range_m, dtype=float)
         if not np.all(np.isfinite(r)):
             raise ValueError("range_m must be finite")
-        return np.clip(r, *self.valid_range_m)
+        clamped: np.ndarray = np.clip(r, *self.valid_range_m)
+        return clamped
 
-    def sigma_px(self, range_m) -> np.ndarray:
+    def sigma_px(self, range_m: npt.ArrayLike) -> np.ndarray:
         """Per-axis sigma in px at range_m (m): > 0 everywhere. Ranges outside
         valid_range_m are clamped to its edges; values are floored at floor_px."""
-        return np.maximum(_eval_raw(self.form, self.params, self._clamped(range_m)), self.floor_px)
+        sigma: np.ndarray = np.maximum(_eval_raw(self.form, self.params, self._clamped(range_m)), self.floor_px)
+        return sigma
 
-    def R_px2(self, range_m, per_axis: bool = False) -> np.ndarray:
+    def R_px2(self, range_m: npt.ArrayLike, per_axis: bool = False) -> np.ndarray:
         """(..., 2, 2) covariance in px^2 (eq. 21): diag(sigma^2, sigma^2); with
         per_axis=True and per-axis fits available, diag(sigma_u^2, sigma_v^2)."""
         if per_axis and self.per_axis:
@@ -345,7 +354,7 @@ class RangeModel:
         out[..., 1, 1] = sv ** 2
         return out
 
-    def band95(self, range_m) -> tuple[np.ndarray, np.ndarray]:
+    def band95(self, range_m: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """95% confidence band of the fitted curve (not of single residuals), from the
         parameter covariance, at range_m clamped like sigma_px. The lower edge is cut
         at 0 px (sigma cannot be negative); the floor is not applied to the band."""
@@ -361,7 +370,7 @@ class RangeModel:
     # --- construction from published or hand-picked parameters
     @classmethod
     def from_params(cls, form: str, params: dict[str, float], valid_range_m: tuple[float, float],
-                    floor_px: float = DEFAULT_MIN_FLOOR_PX, cov=None) -> RangeModel:
+                    floor_px: float = DEFAULT_MIN_FLOOR_PX, cov: list[list[float]] | None = None) -> RangeModel:
         """A model from given parameters (e.g. the paper's a = -0.31 px/m, b = 0.3671 px),
         with the same positivity rule and warnings as a fitted one."""
         if form not in _FORMS:
@@ -372,7 +381,8 @@ class RangeModel:
         params = {k: float(params[k]) for k in _FORMS[form][0]}
         a, b = (params["a_px_per_m"], params["b_px"]) if form == "linear" else (0.0, 0.0)
         m = cls(form=form, a_px_per_m=a, b_px=b, a_stderr=None, b_stderr=None,
-                ci95={"a": None, "b": None}, r2=None, valid_range_m=tuple(valid_range_m),
+                # tuple() of a pair is typed tuple[float, ...]; __post_init__ checks it is a pair
+                ci95={"a": None, "b": None}, r2=None, valid_range_m=tuple(valid_range_m),  # type: ignore[arg-type]
                 params=params, cov=cov, floor_px=float(floor_px))
         m.warnings = _floor_warnings(m)
         m.notes.append("parameters given, not fitted")
@@ -494,7 +504,7 @@ def fit_range_model(groups: list[GroupSigma], form: str = "auto", *, error_scale
         raise ValueError(f"unknown range-model form {form!r}; use one of {', '.join(FORMS + ('auto',))}")
     if error_scale not in ERROR_SCALES:
         raise ValueError(f"unknown error_scale {error_scale!r}; use one of {', '.join(ERROR_SCALES)}")
-    boot = None
+    boot: dict[str, Any] | None = None
     if images is not None:
         if list(images.groups) != [g.label for g in groups]:
             raise ValueError("images must hold the sums of the same groups, in the same order "
@@ -526,7 +536,8 @@ def fit_range_model(groups: list[GroupSigma], form: str = "auto", *, error_scale
     return model
 
 
-def _resampled(boot: dict[str, Any], axis: str, s: np.ndarray, se: np.ndarray, n: np.ndarray):
+def _resampled(boot: dict[str, Any], axis: str, s: np.ndarray, se: np.ndarray, n: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Group sigmas, ranges and stated errors (B, G) of each resample. The stated error
     keeps its ratio to sigma and scales with 1/sqrt(n - 1) of the resample's corners."""
     m = boot["moments"]
@@ -576,7 +587,8 @@ class _Overdispersion:
     """c-hat and, with the image bootstrap, the resampled group values it came from."""
     c_hat_raw: float
     source: str
-    resampled: tuple | None = None        # (s_b, r_b, se_b) of the valid resamples, (B', G) each
+    # (s_b, r_b, se_b) of the valid resamples, (B', G) each
+    resampled: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     n_valid: int = 0
     valid: np.ndarray | None = None       # (B,) which resamples those are
     group_ci: np.ndarray | None = None    # (G, 2) studentized group intervals
@@ -653,7 +665,8 @@ def _image_se(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, sd_group:
     w = 1.0 / se ** 2
     bread = np.linalg.inv(np.einsum("bgi,bg,bgj->bij", X, w, X))
     meat = np.einsum("bgi,bg,bgj->bij", X, w * w * sd_group ** 2, X)
-    return np.sqrt(np.clip(np.einsum("bii->bi", bread @ meat @ bread), 0.0, None))
+    se_coef: np.ndarray = np.sqrt(np.clip(np.einsum("bii->bi", bread @ meat @ bread), 0.0, None))
+    return se_coef
 
 
 def _studentized_ci95(a: dict[str, Any], coef_b: np.ndarray, ok: np.ndarray, d: _FitData, boot: dict[str, Any],
@@ -669,6 +682,7 @@ def _studentized_ci95(a: dict[str, Any], coef_b: np.ndarray, ok: np.ndarray, d: 
     if m < STUDENTIZED_MIN_IMAGES:
         return None
     sums, weights = boot["sums"], boot["weights"][od.valid]
+    assert od.resampled is not None   # the image bootstrap's c-hat keeps its resamples
     s_b, r_b, se_b = od.resampled
     sd_b = s_b * _log_sigma_se(sums, weights, axis)
     sd_hat = d.s * _log_sigma_se(sums, np.ones((1, len(sums.image))), axis)[0]
@@ -688,6 +702,7 @@ def _bootstrap_forms(fitted: list[dict[str, Any]], od: _Overdispersion, boot: di
     """Refit every form on each image resample (in place: bootstrap-t intervals, or expanded
     percentile ones with few images, stderr, cov and how often the fit's own rule picks it) -> the
     result's `bootstrap` section."""
+    assert od.resampled is not None   # the image bootstrap's c-hat keeps its resamples
     s_b, r_b, se_b = od.resampled
     qaic_b = {}
     for a in fitted:
@@ -785,7 +800,7 @@ def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float 
     preferred, aic_best = _rank_by_qaic(fitted, od.c_hat)
     bootstrap = _bootstrap_forms(fitted, od, boot, d, axis) if boot is not None else None
     kind = next((a.get("ci95_kind") for a in fitted if a["form"] == (preferred if form == "auto" else form)), CI95_KIND)
-    ci95_method = _CI95_METHODS[error_scale] if boot is None else (
+    ci95_method = _CI95_METHODS[error_scale] if bootstrap is None else (   # (bootstrap: with boot)
         f"image bootstrap, {bootstrap['n_resamples']} resamples within sessions; parameters: {kind}"
         + (f" (Hesterberg 2015; {od.param_dof} image degrees of freedom)" if kind == CI95_KIND else "")
         + f"; group sigmas: {GROUP_CI95_KIND}")
@@ -800,6 +815,7 @@ def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float 
         gd = {"label": g.label, "range_m": float(g.range_m), "sigma_px": float(sv), "sigma_stderr_px": float(e),
               "n": int(g.n)}
         if od.group_ci is not None:
+            assert od.several is not None and boot is not None   # group intervals come from the bootstrap
             gd["sigma_ci95_px"] = [float(od.group_ci[j, 0]), float(od.group_ci[j, 1])] if od.several[j] else None
             gd["n_images"] = int(boot["sums"].images_per_group()[j])
         group_dicts.append(gd)

@@ -345,7 +345,8 @@ def _epipolar_matrices(rc: RigCalibration, a: int, b: int) -> dict[str, Any]:
     return {"E": E.tolist(), "F": (F / F[2, 2] if abs(F[2, 2]) > 1e-12 else F).tolist()}
 
 
-def _pair_plot(rc: RigCalibration, a: int, b: int, rect: dict[str, Any] | None, noise: dict[str, Any]) -> dict[str, Any]:
+def _pair_plot(rc: RigCalibration, a: int, b: int, rect: dict[str, Any] | None,
+               noise: dict[str, Any]) -> dict[str, Any]:
     """The dashboard's data of a pair: rectified corners with their disparity across the epipolar
     lines (or raw pixels without a rectification) and the depth-noise curve with its group points."""
     rows_a, rows_b = rc.corner_pairs[(a, b)]

@@ -244,7 +244,8 @@ class _RigProblem(_Problem):
         self.Ms, self.offsets = Ms, offsets
         starts = np.r_[0, np.cumsum(n_intr)]
         self.intr_cols = [np.arange(starts[c], starts[c + 1]) for c in range(n_cameras)]
-        self.extr_cols: list[np.ndarray | None] = [None] + [np.arange(starts[-1] + 6 * (c - 1), starts[-1] + 6 * c) for c in range(1, n_cameras)]
+        self.extr_cols: list[np.ndarray | None] = [None] + [np.arange(starts[-1] + 6 * (c - 1), starts[-1] + 6 * c)
+                                                             for c in range(1, n_cameras)]
         self.n_cameras = n_cameras
 
     def camera_params_of(self, theta: np.ndarray, c: int) -> np.ndarray:

@@ -50,8 +50,9 @@ def _range_model_section(range_model: RangeModel) -> dict[str, Any]:
     return d
 
 
-def build_sensor_model(*, calibration: CalibrationResult, options: AnalysisOptions, images: list[dict[str, Any]], groups: list[dict[str, Any]],
-                       range_model: RangeModel, inputs: dict[str, Any], trust: dict[str, Any] | None = None) -> dict[str, Any]:
+def build_sensor_model(*, calibration: CalibrationResult, options: AnalysisOptions, images: list[dict[str, Any]],
+                       groups: list[dict[str, Any]], range_model: RangeModel, inputs: dict[str, Any],
+                       trust: dict[str, Any] | None = None) -> dict[str, Any]:
     """Assemble the sensor-model document from the pipeline's stage outputs.
 
     trust: trust.py's model keys: calibration.systematic_fraction; the told precision (camera.std

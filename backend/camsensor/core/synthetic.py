@@ -29,6 +29,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from camsensor.core.board import BoardSpec
 from camsensor.core.camera import Camera
@@ -67,13 +68,13 @@ class SyntheticCamera(Camera):
     OpenCV's projection and its inverse, so the truth does not depend on camsensor's own
     projection code (camera.project is what the tests check against it)."""
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         super().__post_init__()
         w, h = self.image_size_px
         if w < 16 or h < 16:
             raise ValueError(f"image size {w}x{h} px is too small")
 
-    def _key(self) -> tuple:
+    def _key(self) -> tuple[object, ...]:
         return (self.model, tuple(self.image_size_px), self.fx, self.fy, self.cx, self.cy,
                 tuple(sorted(self.distortion.items())))
 
@@ -131,7 +132,7 @@ def default_camera(model: str = "paper") -> SyntheticCamera:
     raise ValueError(f"unknown camera model {model!r}: use one of {', '.join(MODELS)}")
 
 
-_RAY_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_RAY_CACHE: dict[tuple[object, ...], tuple[np.ndarray, np.ndarray]] = {}
 
 
 def _pixel_corner_rays(camera: SyntheticCamera) -> tuple[np.ndarray, np.ndarray]:
@@ -154,7 +155,8 @@ def _pixel_corner_rays(camera: SyntheticCamera) -> tuple[np.ndarray, np.ndarray]
         if not np.isfinite(err) or err > 1e-4:
             raise ValueError(f"the lens model of this {camera.model} camera cannot be inverted over the whole "
                              f"image (re-projection error {err:.2g} px): reduce the distortion")
-        rays = tuple(np.ascontiguousarray(xy[:, k].reshape(h + 1, w + 1), dtype=np.float32) for k in (0, 1))
+        ray_x, ray_y = (np.ascontiguousarray(xy[:, k].reshape(h + 1, w + 1), dtype=np.float32) for k in (0, 1))
+        rays = (ray_x, ray_y)
         if len(_RAY_CACHE) >= 4:
             _RAY_CACHE.pop(next(iter(_RAY_CACHE)))
         _RAY_CACHE[key] = rays
@@ -163,8 +165,9 @@ def _pixel_corner_rays(camera: SyntheticCamera) -> tuple[np.ndarray, np.ndarray]
 
 # --------------------------------------------------------------------------- poses and corners
 
-def _rotation(axis: np.ndarray, angle_rad: float) -> np.ndarray:
-    return cv2.Rodrigues(np.asarray(axis, dtype=float) * angle_rad)[0]
+def _rotation(axis: npt.ArrayLike, angle_rad: float) -> np.ndarray:
+    R: np.ndarray = cv2.Rodrigues(np.asarray(axis, dtype=float) * angle_rad)[0]
+    return R
 
 
 def _quiet_zone_outline_m(board: BoardSpec, per_edge: int = 16) -> np.ndarray:
@@ -179,7 +182,8 @@ def _quiet_zone_outline_m(board: BoardSpec, per_edge: int = 16) -> np.ndarray:
 
 
 def _transform(T_cam_board: np.ndarray, points_board_m: np.ndarray) -> np.ndarray:
-    return points_board_m @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
+    points_cam_m: np.ndarray = points_board_m @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
+    return points_cam_m
 
 
 def random_poses(board: BoardSpec, camera: SyntheticCamera, range_m: tuple[float, float], n: int,
@@ -334,7 +338,7 @@ class SigmaModel:
     c1_px_m: float = 0.0
     floor_px: float = 0.01
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.form not in ("linear", "inverse", "constant"):
             raise ValueError(f"unknown sigma form {self.form!r}: use linear, inverse or constant")
         if not self.floor_px > 0:
@@ -352,7 +356,7 @@ class SigmaModel:
     def constant(cls, sigma_px: float) -> SigmaModel:
         return cls("constant", float(sigma_px), floor_px=min(0.01, float(sigma_px)))
 
-    def sigma_px(self, range_m) -> np.ndarray:
+    def sigma_px(self, range_m: npt.ArrayLike) -> np.ndarray:
         r = np.asarray(range_m, dtype=float)
         if self.form == "linear":
             s = self.a_px_per_m * r + self.b_px
@@ -360,7 +364,8 @@ class SigmaModel:
             s = self.b_px + self.c1_px_m / r
         else:
             s = np.full_like(r, self.b_px)
-        return np.maximum(s, self.floor_px)
+        sigma: np.ndarray = np.maximum(s, self.floor_px)
+        return sigma
 
     __call__ = sigma_px
 
@@ -388,7 +393,8 @@ def noisy_corners(corners_px: np.ndarray, range_m: np.ndarray,
     sigma_px = np.broadcast_to(np.asarray(sigma_of_range(range_m), dtype=float), range_m.shape)
     if not np.all(np.isfinite(sigma_px)) or (sigma_px < 0).any():
         raise ValueError("sigma(range) must be finite and >= 0 for every corner")
-    return corners_px + rng.standard_normal(corners_px.shape) * sigma_px[:, None]
+    noisy_px: np.ndarray = corners_px + rng.standard_normal(corners_px.shape) * sigma_px[:, None]
+    return noisy_px
 
 
 # --------------------------------------------------------------------------- rendering
@@ -424,7 +430,8 @@ def _plateau(t: np.ndarray) -> np.ndarray:
     see a shrunken offset; with the plateau the pattern near each corner moves rigidly.
     """
     u = np.clip((t - DISPLACEMENT_PLATEAU) / (1 - 2 * DISPLACEMENT_PLATEAU), 0, 1)
-    return u * u * (3 - 2 * u)
+    weight: np.ndarray = u * u * (3 - 2 * u)
+    return weight
 
 
 def _displacement(nodes: np.ndarray, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -505,6 +512,7 @@ def _charuco_texture(board: BoardSpec) -> np.ndarray:
     """OpenCV's own ChArUco image (so cv2.aruco detects it as it expects), as 0/1 texels."""
     texture = _TEXTURE_CACHE.get(board)
     if texture is None:
+        assert board.dictionary is not None and board.marker_mm is not None   # a ChArUco board names both
         dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, board.dictionary))
         cb = cv2.aruco.CharucoBoard((board.squares_x, board.squares_y), board.square_m,
                                     board.marker_mm / 1000.0, dictionary)
@@ -583,7 +591,8 @@ def render_board_image(camera: SyntheticCamera, board: BoardSpec, T_cam_board: n
     return _expose(img, blur_px, gamma, image_noise_gray, rng, psf)
 
 
-def _corner_warp(camera: SyntheticCamera, board: BoardSpec, T: np.ndarray, corner_noise_px, bend_mm):
+def _corner_warp(camera: SyntheticCamera, board: BoardSpec, T: np.ndarray, corner_noise_px: npt.ArrayLike | None,
+                 bend_mm: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
     """(node displacements (rows + 2, cols + 2, 2) in square units, offsets (N, 2) px) of the
     texture warp that puts each imaged inner corner at exact + offset (+ the bow's shift)."""
     n = board.n_corners
@@ -610,7 +619,7 @@ class _TextureLabels:
     """labels(ray_x, ray_y): the board's label (see `_labels`) seen along each ray, through the
     texture warp; `offsets_px` (N, 2): the warp's corner offsets."""
 
-    def __init__(self, board: BoardSpec, T: np.ndarray, warp):
+    def __init__(self, board: BoardSpec, T: np.ndarray, warp: tuple[np.ndarray, np.ndarray]) -> None:
         self.board, (self.nodes, self.offsets_px) = board, warp
         self.Hinv = _board_homography_inv(board, T)
         self.warped = bool(np.any(self.nodes != 0))
@@ -690,7 +699,8 @@ def _bilinear(r: np.ndarray, jv: np.ndarray, iu: np.ndarray, fx: np.ndarray, fy:
     """(n, samples) values of `r` at fractions (fx, fy) inside the pixels (jv, iu), from their 4 corners."""
     r00, r01 = r[jv, iu][:, None], r[jv, iu + 1][:, None]
     r10, r11 = r[jv + 1, iu][:, None], r[jv + 1, iu + 1][:, None]
-    return (1 - fy) * (r00 + fx * (r01 - r00)) + fy * (r10 + fx * (r11 - r10))
+    values: np.ndarray = (1 - fy) * (r00 + fx * (r01 - r00)) + fy * (r10 + fx * (r11 - r10))
+    return values
 
 
 def _to_linear(gray: np.ndarray, gamma: float) -> np.ndarray:
@@ -708,8 +718,10 @@ def _expose(linear: np.ndarray, blur_px: float, gamma: float, image_noise_gray: 
     if gamma != 1.0:
         img = 255.0 * (np.maximum(img, 0.0) / 255.0) ** (1.0 / gamma)
     if image_noise_gray > 0:
+        assert rng is not None, "gray noise needs a generator"
         img = img + rng.normal(0.0, float(image_noise_gray), img.shape)
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    gray: np.ndarray = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    return gray
 
 
 def one_sided_smear(tail_px: float, axis: int = 1) -> np.ndarray:

@@ -90,7 +90,8 @@ class ModelErrorSample:
 
 def model_error_views(rng: np.random.Generator, *, n_per_band: int = 10, camera_model: str = "opencv5",
                       board: BoardSpec | None = None,
-                      bands: Sequence[tuple[float, float]] = ((0.45, 0.6), (0.6, 0.75), (0.75, 0.9)), noise_px: float = 0.2,
+                      bands: Sequence[tuple[float, float]] = ((0.45, 0.6), (0.6, 0.75), (0.75, 0.9)),
+                      noise_px: float = 0.2,
                       image_field_px: float = 0.0, board_bow_mm: float = 0.0, colour_offset_px: float = 0.0,
                       per_image_field_px: float = 0.0) -> ModelErrorSample:
     """Noisy corners of a board seen by a known camera, with these parts added:

@@ -91,7 +91,8 @@ def trust_analysis(*, calibration: CalibrationResult, views: Sequence[View], cor
                    used_names: Sequence[str], sessions: Sequence[SessionInput], session_of_view: np.ndarray,
                    fit_groups: Sequence[GroupSigma], range_model: RangeModel, board: BoardSpec,
                    image_size_px: tuple[int, int], validation: Callable[[], dict[str, Any]],
-                   options: AnalysisOptions, degree: int = DEFAULT_DEGREE, field_at_corners: bool = True) -> TrustResult:
+                   options: AnalysisOptions, degree: int = DEFAULT_DEGREE,
+                   field_at_corners: bool = True) -> TrustResult:
     """Adds systematic_fraction / random_sigma_px to `image_rows` (used rows) and `stats` (in place),
     and returns the warnings and the result / model keys.
 
@@ -155,8 +156,9 @@ def trust_analysis(*, calibration: CalibrationResult, views: Sequence[View], cor
                       "definition": "share of the residual variance explained by a smooth per-image field "
                                     "(polynomial in board coordinates, u and v separately) beyond what it "
                                     "explains on pure noise after the pose fit; ~0 for pure noise"}
-    result_keys: dict[str, Any] = {"systematic": systematic_doc, "validation": validation_doc, "projection_uncertainty": full_map,
-                   "model_error": parts, "precision": precision, "trust": trust}
+    result_keys: dict[str, Any] = {"systematic": systematic_doc, "validation": validation_doc,
+                                   "projection_uncertainty": full_map,
+                                   "model_error": parts, "precision": precision, "trust": trust}
     if field_at_corners:
         # the fitted field at each corner, in the order of the result's "corners" columns (the
         # dashboard draws it over the image beside the residual arrows)
