@@ -130,10 +130,11 @@ def run_rig_analysis(board: BoardSpec, sessions: list[SessionInput], images: lis
         imgs = [ImageInput(img.name, img.session, img.detection) for img in images if img.camera == c]
         rows, used = _select_images(imgs, _camera_options(options, imgs))
         per_cam_rows[c] = rows
-        for img in used:
-            observations.append(RigObservation(ci, frame_of[f"{c}\0{img.name}"],
-                                               View(img.name, board.object_points_m(img.detection.ids),
-                                                    img.detection.corners_px, img.detection.ids)))
+        for used_img in used:
+            det = used_img.detection
+            observations.append(RigObservation(ci, frame_of[f"{c}\0{used_img.name}"],
+                                               View(used_img.name, board.object_points_m(det.ids),
+                                                    det.corners_px, det.ids)))
     sizes = []
     for ci, c in enumerate(cameras):
         obs = [o for o in observations if o.camera == ci]
