@@ -27,7 +27,7 @@ which a filter takes as independent noise per measurement and frame. The cross-v
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -35,8 +35,8 @@ import numpy.typing as npt
 from .calibration_state import CalibrationState, _rotation_lever
 from .camera import Camera
 
-if TYPE_CHECKING:
-    from .calibration import CalibrationResult
+# `calibration` below is a calibration.CalibrationResult, typed Any: calibration.py imports this
+# module, and an import back (even for the type alone) would be an import cycle
 
 __all__ = [
     "pixel_grid", "projection_uncertainty", "reference_projection_cov", "unproject", "worst_axis_sigma_px",
@@ -92,7 +92,7 @@ def worst_axis_sigma_px(cov: np.ndarray) -> np.ndarray:
     return sigma_px
 
 
-def reference_projection_cov(calibration: CalibrationResult, points_ref_m: np.ndarray, at_infinity: bool = False,
+def reference_projection_cov(calibration: Any, points_ref_m: np.ndarray, at_infinity: bool = False,
                              state: CalibrationState | None = None) -> np.ndarray:
     """(N, 2, 2) covariance of projecting points fixed in the calibration's reference frame (the
     module docstring). points_ref_m (N, 3): metres; with at_infinity, directions (any scale).
@@ -116,7 +116,7 @@ def reference_projection_cov(calibration: CalibrationResult, points_ref_m: np.nd
     return out
 
 
-def _map(calibration: CalibrationResult, state: CalibrationState, rays: np.ndarray, shape: tuple[int, ...],
+def _map(calibration: Any, state: CalibrationState, rays: np.ndarray, shape: tuple[int, ...],
          range_m: float | None, range_kind: str) -> np.ndarray:
     if range_m is None:
         cov = reference_projection_cov(calibration, rays, at_infinity=True, state=state)
@@ -132,7 +132,7 @@ def _stats(m: np.ndarray, centre: float) -> dict[str, Any]:
             "max_px": float(np.max(finite)) if finite.size else None, "at_center_px": centre}
 
 
-def projection_uncertainty(calibration: CalibrationResult, ranges_m: npt.ArrayLike,
+def projection_uncertainty(calibration: Any, ranges_m: npt.ArrayLike,
                            grid: tuple[int, int] = DEFAULT_GRID, range_kind: str = "euclidean",
                            state: CalibrationState | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
     """-> (summary for the sensor-model file, full maps for the analysis result).

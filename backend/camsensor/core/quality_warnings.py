@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -23,11 +23,10 @@ from .validation import CHI2_P, IMAGE_CHI2_RATIO, SMOOTH_CHI2_RATIO
 from .verdict import Finding
 
 if TYPE_CHECKING:
-    from .analysis import SessionInput
     from .range_model import RangeModel
 
 __all__ = [
-    "convergence_warnings", "distortion_effect_px", "distortion_warnings", "few_images_warnings",
+    "TaggedSession", "convergence_warnings", "distortion_effect_px", "distortion_warnings", "few_images_warnings",
     "good_sigma_px", "image_rms_warnings", "loose_distortion", "model_error_warnings", "noise_level",
     "precision_warnings", "projection_warnings", "rms_limit_px", "rms_warnings", "tag_mismatch_warnings",
     "validation_warnings",
@@ -45,6 +44,17 @@ RMS_REFERENCE_DIAGONAL_PX = math.hypot(1920, 1080)
 # (several noise sigmas) is fitted noise or extrapolation beyond the board's coverage.
 DISTORTION_REL_STD = 1.0 / 3.0
 DISTORTION_EFFECT_PX = 1.0
+
+
+class TaggedSession(Protocol):
+    """What the warnings read of a session (analysis.SessionInput, which cannot be imported here:
+    analysis imports this module): its label and range tag."""
+
+    @property
+    def label(self) -> str: ...
+
+    @property
+    def range_m(self) -> tuple[float, float] | None: ...
 
 
 def convergence_warnings(calibration: object) -> list[Finding]:
@@ -143,7 +153,7 @@ def distortion_warnings(camera: Camera, params_std: dict[str, Any], corner_uncer
                     "down", action, rank=1)]
 
 
-def tag_mismatch_warnings(sessions: Sequence[SessionInput], session_of_view: np.ndarray, image_names: list[str],
+def tag_mismatch_warnings(sessions: Sequence[TaggedSession], session_of_view: np.ndarray, image_names: list[str],
                           image_range_m: np.ndarray) -> list[Finding]:
     """Per image, by its board distance (median corner range), not per corner: a tilted board
     spans a range of distances, and its far corners leaving the band is no sign of a wrong tag.
@@ -317,7 +327,7 @@ INTERVAL_COVERAGE_FEW = {False: "91% for the group sigmas at 5 images per sessio
                          True: "83-90% at 5 images per session, 92% for the group sigmas at 10"}
 
 
-def few_images_warnings(session_of_view: npt.ArrayLike, sessions: Sequence[SessionInput],
+def few_images_warnings(session_of_view: npt.ArrayLike, sessions: Sequence[TaggedSession],
                         range_model: RangeModel) -> list[Finding]:
     """The range model's intervals with too few images per session to be honest (the module's
     INTERVAL_* figures)."""

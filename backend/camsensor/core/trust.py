@@ -22,6 +22,7 @@ from .calibration_state import CalibrationState
 from .model_error import PART_THRESHOLD, model_error
 from .projection_uncertainty import projection_uncertainty
 from .quality_warnings import (
+    TaggedSession,
     convergence_warnings,
     distortion_warnings,
     few_images_warnings,
@@ -40,7 +41,6 @@ from .systematic import DEFAULT_DEGREE, SYSTEMATIC_THRESHOLD, SystematicBasis
 from .verdict import Finding, verdict
 
 if TYPE_CHECKING:
-    from .analysis import SessionInput
     from .board import BoardSpec
     from .calibration import CalibrationResult, View
     from .groups import Group
@@ -88,7 +88,7 @@ def told_precision(calibration: CalibrationResult, state: CalibrationState) -> t
 
 def trust_analysis(*, calibration: CalibrationResult, views: Sequence[View], corners: CornerResiduals,
                    groups: Sequence[Group], stats: Sequence[dict[str, Any]], image_rows: Sequence[dict[str, Any]],
-                   used_names: Sequence[str], sessions: Sequence[SessionInput], session_of_view: np.ndarray,
+                   used_names: Sequence[str], sessions: Sequence[TaggedSession], session_of_view: np.ndarray,
                    fit_groups: Sequence[GroupSigma], range_model: RangeModel, board: BoardSpec,
                    image_size_px: tuple[int, int], validation: Callable[[], dict[str, Any]],
                    options: AnalysisOptions, degree: int = DEFAULT_DEGREE,
