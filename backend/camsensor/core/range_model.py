@@ -44,14 +44,19 @@ the paper's, form). Plain AIC (`aic`, `delta_aic`) is still reported.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from .special import chdtrc, ndtri, stdtrit   # scipy.special's functions (not scipy.stats: its import costs seconds)
 
 from .image_bootstrap import (CI95_KIND, DEFAULT_N_RESAMPLES, DEFAULT_SEED, GROUP_CI95_KIND,
                               STUDENTIZED_MIN_IMAGES, ImageSums, _log_sigma_se, expanded_percentile_ci95,
                               group_moments, resample_counts, studentized_group_ci95)
+
+__all__ = ["FORMS", "GroupSigma", "RangeModel", "fit_range_model", "wls_batch"]
 
 PARAM_STUDENTIZED_KIND = "bootstrap-t (studentized by each resample's image-level error)"
 
@@ -63,7 +68,7 @@ _CI95_METHODS = {"birge": "normal quantiles, stated errors inflated by the Birge
                  "chi2": "t quantiles, covariance scaled by chi2/dof"}
 
 # form -> (parameter names, basis functions of r, minimum number of groups)
-_FORMS: dict[str, tuple[tuple[str, ...], object, int]] = {
+_FORMS: dict[str, tuple[tuple[str, ...], Callable[[np.ndarray], list[np.ndarray]], int]] = {
     "constant": (("c0_px",), lambda r: [np.ones_like(r)], 1),
     "inverse": (("c0_px", "c1_px_m"), lambda r: [np.ones_like(r), 1.0 / r], 2),
     "linear": (("a_px_per_m", "b_px"), lambda r: [r, np.ones_like(r)], 2),
@@ -92,7 +97,8 @@ def _formula(form: str, p: dict[str, float]) -> str:
 
 def _eval_raw(form: str, params: dict[str, float], r: np.ndarray) -> np.ndarray:
     coef = np.array([params[k] for k in _FORMS[form][0]], dtype=float)
-    return _design(form, r) @ coef
+    sigma_px: np.ndarray = _design(form, r) @ coef
+    return sigma_px
 
 
 # ----------------------------------------------------------------- groups
@@ -113,7 +119,8 @@ class GroupSigma:
     sigma_v_stderr_px: float | None = None
 
     @classmethod
-    def from_residuals(cls, label: str, residuals_px, range_m, stderr: str = "gaussian") -> "GroupSigma":
+    def from_residuals(cls, label: str, residuals_px: npt.ArrayLike, range_m: npt.ArrayLike,
+                       stderr: str = "gaussian") -> GroupSigma:
         """From (n, 2) residuals (u, v) and the (n,) ranges of their corners.
 
         stderr="gaussian": se(sigma) = sigma / sqrt(2 dof), dof = n - 1 per axis and
@@ -151,11 +158,11 @@ class GroupSigma:
                    sigma_u_px=su, sigma_v_px=sv,
                    sigma_u_stderr_px=se(d[:, 0], su), sigma_v_stderr_px=se(d[:, 1], sv))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "GroupSigma":
+    def from_dict(cls, d: dict[str, Any]) -> GroupSigma:
         return cls(**d)
 
 
@@ -183,7 +190,7 @@ def _stderr(g: GroupSigma, axis: str = "") -> float:
 
 
 # ----------------------------------------------------------------- WLS
-def _wls(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, error_scale: str, lo: float, hi: float) -> dict:
+def _wls(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, error_scale: str, lo: float, hi: float) -> dict[str, Any]:
     names = _FORMS[form][0]
     k = len(names)
     X = _design(form, r)
@@ -226,13 +233,14 @@ def _wls(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, error_scale: s
     }
 
 
-def _curve_se(se, s, fitted):
+def _curve_se(se: np.ndarray, s: np.ndarray, fitted: np.ndarray) -> np.ndarray:
     """A group's standard error is proportional to its sigma (se = sigma / sqrt(2 n)); taken from
     its own noisy sigma, the weights favour groups that came out low and bias the fit down.
     Scaled to the fitted curve instead (one reweighting step), where the curve is positive."""
     # bounded to [0.5, 2]: a curve far from a group (a bad form, a degenerate resample) must not
     # give it all or none of the weight
-    return se * np.clip(np.where(fitted > 0, fitted / s, 1.0), 0.5, 2.0)
+    scaled_se: np.ndarray = se * np.clip(np.where(fitted > 0, fitted / s, 1.0), 0.5, 2.0)
+    return scaled_se
 
 
 def wls_batch(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -255,6 +263,7 @@ def wls_batch(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray) -> tuple[
         solvable = np.abs(np.linalg.det(xtwx)) > 0   # a resample whose groups collapse onto one range
         xtwx[~solvable] = np.eye(k)
         c = np.where(solvable[:, None], np.linalg.solve(xtwx, xtws[..., None])[..., 0], np.nan)
+    assert c is not None   # (the loop ran)
     resid = s[ok] - np.einsum("bgi,bi->bg", X, c)
     coef[ok], chi2[ok] = c, np.sum(w * resid ** 2, axis=1)
     return coef, chi2
@@ -277,7 +286,8 @@ def _preferred_rows(qaic: np.ndarray, forms: list[str]) -> np.ndarray:
     is_linear = np.array([f == "linear" for f in forms])
     linear_there = (candidate & is_linear).any(axis=1, keepdims=True)
     candidate &= ~linear_there | is_linear                                          # then the linear form
-    return np.argmin(np.where(candidate, q, np.inf), axis=1)                        # then the lower QAIC
+    best: np.ndarray = np.argmin(np.where(candidate, q, np.inf), axis=1)             # then the lower QAIC
+    return best
 
 
 # ----------------------------------------------------------------- the model
@@ -288,23 +298,23 @@ class RangeModel:
     b_px: float
     a_stderr: float | None                      # None with one range (slope unknown)
     b_stderr: float | None
-    ci95: dict                                  # {"a": [lo, hi] | None, "b": [lo, hi] | None}
+    ci95: dict[str, Any]                                  # {"a": [lo, hi] | None, "b": [lo, hi] | None}
     r2: float | None                            # weighted R^2 of the linear fit
     valid_range_m: tuple[float, float]          # observed ranges; outside, the edge value holds
     params: dict[str, float]                    # of `form`
     cov: list[list[float]] | None = None        # of `params` (for band95)
     ci_quantile: float = 1.959963984540054
     floor_px: float = DEFAULT_MIN_FLOOR_PX
-    alternatives: list[dict] = field(default_factory=list)
+    alternatives: list[dict[str, Any]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
-    fit: dict = field(default_factory=dict)     # chi2, dof, error_scale, criterion, ...
-    groups: list[dict] = field(default_factory=list)
-    per_axis: dict[str, "RangeModel"] | None = None
+    fit: dict[str, Any] = field(default_factory=dict)     # chi2, dof, error_scale, criterion, ...
+    groups: list[dict[str, Any]] = field(default_factory=list)
+    per_axis: dict[str, RangeModel] | None = None
     ci95_method: str = _CI95_METHODS["birge"]   # how ci95, the stderrs and cov were made
-    bootstrap: dict | None = None               # image bootstrap: resamples, strata, selection frequency
+    bootstrap: dict[str, Any] | None = None               # image bootstrap: resamples, strata, selection frequency
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.form not in _FORMS:
             raise ValueError(f"unknown range-model form {self.form!r}; use one of {', '.join(FORMS)}")
         lo, hi = (float(v) for v in self.valid_range_m)
@@ -319,18 +329,20 @@ class RangeModel:
         self.valid_range_m = (lo, hi)
 
     # --- evaluation
-    def _clamped(self, range_m) -> np.ndarray:
+    def _clamped(self, range_m: npt.ArrayLike) -> np.ndarray:
         r = np.asarray(range_m, dtype=float)
         if not np.all(np.isfinite(r)):
             raise ValueError("range_m must be finite")
-        return np.clip(r, *self.valid_range_m)
+        clamped: np.ndarray = np.clip(r, *self.valid_range_m)
+        return clamped
 
-    def sigma_px(self, range_m) -> np.ndarray:
+    def sigma_px(self, range_m: npt.ArrayLike) -> np.ndarray:
         """Per-axis sigma in px at range_m (m): > 0 everywhere. Ranges outside
         valid_range_m are clamped to its edges; values are floored at floor_px."""
-        return np.maximum(_eval_raw(self.form, self.params, self._clamped(range_m)), self.floor_px)
+        sigma: np.ndarray = np.maximum(_eval_raw(self.form, self.params, self._clamped(range_m)), self.floor_px)
+        return sigma
 
-    def R_px2(self, range_m, per_axis: bool = False) -> np.ndarray:
+    def R_px2(self, range_m: npt.ArrayLike, per_axis: bool = False) -> np.ndarray:
         """(..., 2, 2) covariance in px^2 (eq. 21): diag(sigma^2, sigma^2); with
         per_axis=True and per-axis fits available, diag(sigma_u^2, sigma_v^2)."""
         if per_axis and self.per_axis:
@@ -342,7 +354,7 @@ class RangeModel:
         out[..., 1, 1] = sv ** 2
         return out
 
-    def band95(self, range_m) -> tuple[np.ndarray, np.ndarray]:
+    def band95(self, range_m: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """95% confidence band of the fitted curve (not of single residuals), from the
         parameter covariance, at range_m clamped like sigma_px. The lower edge is cut
         at 0 px (sigma cannot be negative); the floor is not applied to the band."""
@@ -358,7 +370,7 @@ class RangeModel:
     # --- construction from published or hand-picked parameters
     @classmethod
     def from_params(cls, form: str, params: dict[str, float], valid_range_m: tuple[float, float],
-                    floor_px: float = DEFAULT_MIN_FLOOR_PX, cov=None) -> "RangeModel":
+                    floor_px: float = DEFAULT_MIN_FLOOR_PX, cov: list[list[float]] | None = None) -> RangeModel:
         """A model from given parameters (e.g. the paper's a = -0.31 px/m, b = 0.3671 px),
         with the same positivity rule and warnings as a fitted one."""
         if form not in _FORMS:
@@ -369,7 +381,8 @@ class RangeModel:
         params = {k: float(params[k]) for k in _FORMS[form][0]}
         a, b = (params["a_px_per_m"], params["b_px"]) if form == "linear" else (0.0, 0.0)
         m = cls(form=form, a_px_per_m=a, b_px=b, a_stderr=None, b_stderr=None,
-                ci95={"a": None, "b": None}, r2=None, valid_range_m=tuple(valid_range_m),
+                # tuple() of a pair is typed tuple[float, ...]; __post_init__ checks it is a pair
+                ci95={"a": None, "b": None}, r2=None, valid_range_m=tuple(valid_range_m),  # type: ignore[arg-type]
                 params=params, cov=cov, floor_px=float(floor_px))
         m.warnings = _floor_warnings(m)
         m.notes.append("parameters given, not fitted")
@@ -377,7 +390,7 @@ class RangeModel:
         return m
 
     # --- serialization
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in (
             "form", "a_px_per_m", "b_px", "a_stderr", "b_stderr", "ci95", "r2", "params", "cov",
             "ci_quantile", "floor_px", "alternatives", "warnings", "notes", "fit", "groups",
@@ -388,7 +401,7 @@ class RangeModel:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "RangeModel":
+    def from_dict(cls, d: dict[str, Any]) -> RangeModel:
         per_axis = d.get("per_axis")
         return cls(
             form=d["form"], a_px_per_m=float(d.get("a_px_per_m", 0.0)), b_px=float(d.get("b_px", 0.0)),
@@ -498,7 +511,7 @@ def fit_range_model(groups: list[GroupSigma], form: str = "auto", *, error_scale
         raise ValueError(f"unknown range-model form {form!r}; use one of {', '.join(FORMS + ('auto',))}")
     if error_scale not in ERROR_SCALES:
         raise ValueError(f"unknown error_scale {error_scale!r}; use one of {', '.join(ERROR_SCALES)}")
-    boot = None
+    boot: dict[str, Any] | None = None
     if images is not None:
         if list(images.groups) != [g.label for g in groups]:
             raise ValueError("images must hold the sums of the same groups, in the same order "
@@ -530,7 +543,8 @@ def fit_range_model(groups: list[GroupSigma], form: str = "auto", *, error_scale
     return model
 
 
-def _resampled(boot: dict, axis: str, s: np.ndarray, se: np.ndarray, n: np.ndarray):
+def _resampled(boot: dict[str, Any], axis: str, s: np.ndarray, se: np.ndarray, n: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Group sigmas, ranges and stated errors (B, G) of each resample. The stated error
     keeps its ratio to sigma and scales with 1/sqrt(n - 1) of the resample's corners."""
     m = boot["moments"]
@@ -554,7 +568,7 @@ class _FitData:
     floor: float
 
     @classmethod
-    def of(cls, groups: list[GroupSigma], axis: str, floor_px: float | None) -> "_FitData":
+    def of(cls, groups: list[GroupSigma], axis: str, floor_px: float | None) -> _FitData:
         s = np.array([getattr(g, f"sigma{axis}_px") for g in groups], dtype=float)
         if not np.all(np.isfinite(s) & (s > 0)):
             raise ValueError(f"every group needs sigma{axis}_px > 0 for the per-axis fit")
@@ -580,7 +594,8 @@ class _Overdispersion:
     """c-hat and, with the image bootstrap, the resampled group values it came from."""
     c_hat_raw: float
     source: str
-    resampled: tuple | None = None        # (s_b, r_b, se_b) of the valid resamples, (B', G) each
+    # (s_b, r_b, se_b) of the valid resamples, (B', G) each
+    resampled: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     n_valid: int = 0
     valid: np.ndarray | None = None       # (B,) which resamples those are
     group_ci: np.ndarray | None = None    # (G, 2) studentized group intervals
@@ -594,7 +609,7 @@ class _Overdispersion:
         return max(1.0, self.c_hat_raw)
 
 
-def _fit_alternatives(d: _FitData, error_scale: str) -> list[dict]:
+def _fit_alternatives(d: _FitData, error_scale: str) -> list[dict[str, Any]]:
     """Every form fitted by weighted least squares, or skipped with the reason (too few groups)."""
     out = []
     for f in ("constant", "inverse", "quadratic", "linear"):
@@ -607,7 +622,7 @@ def _fit_alternatives(d: _FitData, error_scale: str) -> list[dict]:
     return out
 
 
-def _overdispersion(d: _FitData, fitted: list[dict], boot: dict | None, axis: str) -> _Overdispersion:
+def _overdispersion(d: _FitData, fitted: list[dict[str, Any]], boot: dict[str, Any] | None, axis: str) -> _Overdispersion:
     """c-hat: from the image bootstrap (the groups' resample variance over their stated variance)
     when given, else chi2/dof of the most general fitted form with dof > 0."""
     if boot is None:
@@ -636,7 +651,7 @@ def _overdispersion(d: _FitData, fitted: list[dict], boot: dict | None, axis: st
         param_dof=max(n_img - n_strata, 1))
 
 
-def _rank_by_qaic(fitted: list[dict], c_hat: float) -> tuple[str, str]:
+def _rank_by_qaic(fitted: list[dict[str, Any]], c_hat: float) -> tuple[str, str]:
     """QAIC = chi2 / c-hat + 2k, its rank, delta and Akaike weight on each fitted form (in place)
     -> (the preferred form by the parsimony rule, the form plain AIC prefers)."""
     for a in fitted:
@@ -657,11 +672,12 @@ def _image_se(form: str, r: np.ndarray, s: np.ndarray, se: np.ndarray, sd_group:
     w = 1.0 / se ** 2
     bread = np.linalg.inv(np.einsum("bgi,bg,bgj->bij", X, w, X))
     meat = np.einsum("bgi,bg,bgj->bij", X, w * w * sd_group ** 2, X)
-    return np.sqrt(np.clip(np.einsum("bii->bi", bread @ meat @ bread), 0.0, None))
+    se_coef: np.ndarray = np.sqrt(np.clip(np.einsum("bii->bi", bread @ meat @ bread), 0.0, None))
+    return se_coef
 
 
-def _studentized_ci95(a: dict, coef_b: np.ndarray, ok: np.ndarray, d: "_FitData", boot: dict,
-                      od: "_Overdispersion", axis: str) -> np.ndarray | None:
+def _studentized_ci95(a: dict[str, Any], coef_b: np.ndarray, ok: np.ndarray, d: _FitData, boot: dict[str, Any],
+                      od: _Overdispersion, axis: str) -> np.ndarray | None:
     """(2, k) bootstrap-t intervals of a form's coefficients (Efron & Tibshirani 1993, ch. 12):
     each resample's coefficients studentized by its own image-level standard error (_image_se of
     the groups' delta-method errors, image_bootstrap._log_sigma_se), the t quantiles widened by
@@ -673,6 +689,7 @@ def _studentized_ci95(a: dict, coef_b: np.ndarray, ok: np.ndarray, d: "_FitData"
     if m < STUDENTIZED_MIN_IMAGES:
         return None
     sums, weights = boot["sums"], boot["weights"][od.valid]
+    assert od.resampled is not None   # the image bootstrap's c-hat keeps its resamples
     s_b, r_b, se_b = od.resampled
     sd_b = s_b * _log_sigma_se(sums, weights, axis)
     sd_hat = d.s * _log_sigma_se(sums, np.ones((1, len(sums.image))), axis)[0]
@@ -688,10 +705,11 @@ def _studentized_ci95(a: dict, coef_b: np.ndarray, ok: np.ndarray, d: "_FitData"
     return np.stack([coef_hat - widen * q_hi * se_hat, coef_hat - widen * q_lo * se_hat])
 
 
-def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, boot: dict, d: "_FitData", axis: str) -> dict:
+def _bootstrap_forms(fitted: list[dict[str, Any]], od: _Overdispersion, boot: dict[str, Any], d: _FitData, axis: str) -> dict[str, Any]:
     """Refit every form on each image resample (in place: bootstrap-t intervals, or expanded
     percentile ones with few images, stderr, cov and how often the fit's own rule picks it) -> the
     result's `bootstrap` section."""
+    assert od.resampled is not None   # the image bootstrap's c-hat keeps its resamples
     s_b, r_b, se_b = od.resampled
     qaic_b = {}
     for a in fitted:
@@ -721,7 +739,7 @@ def _bootstrap_forms(fitted: list[dict], od: _Overdispersion, boot: dict, d: "_F
             "selection_rule": f"QAIC with the fit's c-hat, simplest form within {QAIC_PARSIMONY:g}"}
 
 
-def _chosen_form(form: str, preferred: str, d: _FitData, by_form: dict, notes: list[str]) -> str:
+def _chosen_form(form: str, preferred: str, d: _FitData, by_form: dict[str, Any], notes: list[str]) -> str:
     """The form sigma_px evaluates: QAIC's preference for "auto", else the one asked for;
     constant when all groups sit at one range."""
     chosen = preferred if form == "auto" else form
@@ -734,7 +752,7 @@ def _chosen_form(form: str, preferred: str, d: _FitData, by_form: dict, notes: l
     return chosen
 
 
-def _paper_linear(by_form: dict) -> dict:
+def _paper_linear(by_form: dict[str, Any]) -> dict[str, Any]:
     """The paper's a, b with their errors, always reported (a = 0 and b the constant with one range)."""
     lin = by_form["linear"]
     if "skipped" in lin:
@@ -746,7 +764,7 @@ def _paper_linear(by_form: dict) -> dict:
             "ci95": {"a": lin["ci95"]["a_px_per_m"], "b": lin["ci95"]["b_px"]}, "r2": lin["r2"]}
 
 
-def _fit_notes(c: dict, chosen: str, why_form: str, preferred: str, aic_best: str, od: _Overdispersion,
+def _fit_notes(c: dict[str, Any], chosen: str, why_form: str, preferred: str, aic_best: str, od: _Overdispersion,
                d: _FitData, error_scale: str, bootstrapped: bool) -> list[str]:
     notes = []
     if c["dof"] == 0 and chosen != "constant":
@@ -773,7 +791,7 @@ def _fit_notes(c: dict, chosen: str, why_form: str, preferred: str, aic_best: st
 
 
 def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float | None, axis: str,
-         boot: dict | None = None, form_choice: str | None = None) -> RangeModel:
+         boot: dict[str, Any] | None = None, form_choice: str | None = None) -> RangeModel:
     """One axis' fit (axis "", "_u" or "_v"): every form, c-hat, the QAIC ranking, the image
     bootstrap of every form when `boot` is given, the chosen form and its notes.
 
@@ -789,7 +807,7 @@ def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float 
     preferred, aic_best = _rank_by_qaic(fitted, od.c_hat)
     bootstrap = _bootstrap_forms(fitted, od, boot, d, axis) if boot is not None else None
     kind = next((a.get("ci95_kind") for a in fitted if a["form"] == (preferred if form == "auto" else form)), CI95_KIND)
-    ci95_method = _CI95_METHODS[error_scale] if boot is None else (
+    ci95_method = _CI95_METHODS[error_scale] if bootstrap is None else (   # (bootstrap: with boot)
         f"image bootstrap, {bootstrap['n_resamples']} resamples within sessions; parameters: {kind}"
         + (f" (Hesterberg 2015; {od.param_dof} image degrees of freedom)" if kind == CI95_KIND else "")
         + f"; group sigmas: {GROUP_CI95_KIND}")
@@ -804,6 +822,7 @@ def _fit(groups: list[GroupSigma], form: str, error_scale: str, floor_px: float 
         gd = {"label": g.label, "range_m": float(g.range_m), "sigma_px": float(sv), "sigma_stderr_px": float(e),
               "n": int(g.n)}
         if od.group_ci is not None:
+            assert od.several is not None and boot is not None   # group intervals come from the bootstrap
             gd["sigma_ci95_px"] = [float(od.group_ci[j, 0]), float(od.group_ci[j, 1])] if od.several[j] else None
             gd["n_images"] = int(boot["sums"].images_per_group()[j])
         group_dicts.append(gd)

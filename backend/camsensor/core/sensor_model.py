@@ -10,10 +10,12 @@ import copy
 import json
 import warnings
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import datetime, UTC
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .._version import __version__
 from .camera import Camera
@@ -21,13 +23,21 @@ from .detector_noise_model import DetectorNoise
 from .observation_model import terms_multiplier
 from .range_model import RangeModel
 from .residuals import corner_range_m
+
+if TYPE_CHECKING:
+    from .calibration import CalibrationResult
+    from .options import AnalysisOptions
 from .sensor_model_schema import (CAMERA_FRAME, OPENCV_DISTORTION_ORDER, PIXEL_CONVENTION, RANGE_FORM_EXPRESSIONS,
                                   range_form_evaluation)
+
+__all__ = [
+    "SensorModel", "SensorModelWarning", "build_sensor_model", "export_model", "export_support", "load_model",
+]
 
 SCHEMA = "camsensor.sensor_model/1"
 
 
-def _range_model_section(range_model: RangeModel) -> dict:
+def _range_model_section(range_model: RangeModel) -> dict[str, Any]:
     """range_model.to_dict() with, as data, how to evaluate it (`evaluation`; alternatives get
     their `expression`)."""
     d = copy.deepcopy(range_model.to_dict())
@@ -40,8 +50,9 @@ def _range_model_section(range_model: RangeModel) -> dict:
     return d
 
 
-def build_sensor_model(*, calibration, options, images: list[dict], groups: list[dict],
-                       range_model: RangeModel, inputs: dict, trust: dict | None = None) -> dict:
+def build_sensor_model(*, calibration: CalibrationResult, options: AnalysisOptions, images: list[dict[str, Any]],
+                       groups: list[dict[str, Any]], range_model: RangeModel, inputs: dict[str, Any],
+                       trust: dict[str, Any] | None = None) -> dict[str, Any]:
     """Assemble the sensor-model document from the pipeline's stage outputs.
 
     trust: trust.py's model keys: calibration.systematic_fraction; the told precision (camera.std
@@ -55,7 +66,7 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
     precision = trust.get("precision") or {}
     told_std = {name: float(precision[name]["std"]) if name in precision else per_corner_std[name] for name in names}
     told_cov = trust.get("told_cov")
-    doc = {
+    doc: dict[str, Any] = {
         "schema": SCHEMA,
         "pixel_convention": PIXEL_CONVENTION,
         "camera_frame": CAMERA_FRAME,
@@ -91,7 +102,7 @@ def build_sensor_model(*, calibration, options, images: list[dict], groups: list
         "range_definition": options.range_kind,
         "provenance": {
             "software_version": __version__,
-            "created_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "inputs": {**inputs, "options": options.to_dict()},
         },
     }
@@ -119,10 +130,10 @@ class SensorModel:
     camera: Camera
     range_model: RangeModel
     range_definition: str
-    document: dict
+    document: dict[str, Any]
     detector_noise: DetectorNoise | None = None   # the front-end features' noise, when measured
 
-    def project(self, points_cam_m) -> np.ndarray:
+    def project(self, points_cam_m: npt.ArrayLike) -> np.ndarray:
         """The observation model h(x): camera-frame points to pixels.
 
         Parameters
@@ -142,7 +153,8 @@ class SensorModel:
         """
         return self.camera.project(np.atleast_2d(np.asarray(points_cam_m, dtype=float)))
 
-    def sigma_px(self, range_m, tilt_rad=None, radius_px=None):
+    def sigma_px(self, range_m: npt.ArrayLike, tilt_rad: npt.ArrayLike | None = None,
+                 radius_px: npt.ArrayLike | None = None) -> np.ndarray:
         """Per-axis pixel noise sigma at a range, optionally per observation.
 
         Parameters
@@ -173,9 +185,11 @@ class SensorModel:
         cam = self.camera
         m = terms_multiplier(terms, tilt_rad=tilt_rad, radius_px=radius_px, cx=cam.cx, cy=cam.cy,
                              f_px=float(np.sqrt(cam.fx * cam.fy)))
-        return np.maximum(joint.sigma_px(range_m) * m, joint.floor_px)
+        sigma_px: np.ndarray = np.maximum(joint.sigma_px(range_m) * m, joint.floor_px)
+        return sigma_px
 
-    def R(self, range_m, tilt_rad=None, radius_px=None) -> np.ndarray:
+    def R(self, range_m: npt.ArrayLike, tilt_rad: npt.ArrayLike | None = None,
+          radius_px: npt.ArrayLike | None = None) -> np.ndarray:
         """The measurement-noise covariance R at a range.
 
         Parameters
@@ -202,7 +216,7 @@ class SensorModel:
         out[..., 0, 0] = out[..., 1, 1] = s * s
         return out
 
-    def R_for_point(self, point_cam_m) -> np.ndarray:
+    def R_for_point(self, point_cam_m: npt.ArrayLike) -> np.ndarray:
         """R for a camera-frame point, its range taken as this model's range definition says.
 
         Parameters
@@ -257,15 +271,16 @@ class SensorModel:
 
     @property
     def valid_range_m(self) -> tuple[float, float]:
-        return tuple(self.range_model.valid_range_m)
+        lo, hi = self.range_model.valid_range_m
+        return (lo, hi)
 
     @property
-    def trust(self) -> dict | None:
+    def trust(self) -> dict[str, Any] | None:
         """The verdict the file carries: {"verdict": "ok" | "caution" | "poor", "reasons", "next_step",
         "warnings", "notes"}; None for files written before it existed."""
         return self.document.get("trust")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return self.document
 
 
@@ -280,7 +295,7 @@ def _export_hint(path: Path) -> str:
             "camsensor's JSON sensor model (`camsensor analyze --out model.json`, or the JSON download)")
 
 
-def load_model(source) -> SensorModel:
+def load_model(source: str | Path | dict[str, Any]) -> SensorModel:
     """Load a sensor model: h(x) (`project`) and the noise R(range) (`R`, `sigma_px`).
 
     Parameters
@@ -365,7 +380,7 @@ def load_model(source) -> SensorModel:
     return model
 
 
-def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int = 30,
+def export_model(doc: dict[str, Any], fmt: str, *, camera_name: str = "camera", fps: int = 30,
                  working_range_m: float | None = None) -> tuple[str, str | bytes]:
     """The sensor model in one of the formats SLAM systems and calibration tools read.
 
@@ -405,7 +420,7 @@ def export_model(doc: dict, fmt: str, *, camera_name: str = "camera", fps: int =
     return export_download(doc, fmt, camera_name=camera_name, fps=fps, working_range_m=working_range_m)
 
 
-def export_support(doc: dict) -> dict[str, str | None]:
+def export_support(doc: dict[str, Any]) -> dict[str, str | None]:
     """{format: None | reason}: whether each export format can express this model."""
     from .exports.estimator_formats import export_support as support
 

@@ -14,12 +14,15 @@ arrays, and draws an ORB observation's pyramid level from the levels measured in
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any
 
 import numpy as np
 
 from camsensor.core.detector_noise_model import ORB_SCALE_FACTOR, DetectorNoise
+
+__all__ = ["MeasuredNoise", "SYSTEM_DEFAULTS"]
 
 FOCAL_LENGTH_VINS = 460.0
 
@@ -39,9 +42,9 @@ SYSTEM_DEFAULTS: dict[str, tuple[str, str, Callable[[float, np.ndarray], np.ndar
 class MeasuredNoise:
     """A detector_noise section as lookup tables: sigma[level index, band] per detector."""
 
-    section: dict
+    section: dict[str, Any]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.model = DetectorNoise.from_dict(self.section)
         self.edges = np.asarray(self.section["band_edges_m"], float)
 
@@ -60,10 +63,12 @@ class MeasuredNoise:
         b = self.band(range_m)
         if level is None or detector != "orb":
             table = np.array([self.model.sigma_px(detector, m) for m in mids])
-            return table[b]
+            sigma: np.ndarray = table[b]
+            return sigma
         levels = self.levels(detector)
         table = np.array([[self.model.sigma_px(detector, m, lv) for m in mids] for lv in levels])
-        return table[np.searchsorted(levels, np.asarray(level)), b]
+        sigma_of_level: np.ndarray = table[np.searchsorted(levels, np.asarray(level)), b]
+        return sigma_of_level
 
     def draw_levels(self, detector: str, range_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """ORB: each observation's pyramid level, drawn with the frequencies the levels were
