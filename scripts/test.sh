@@ -23,4 +23,6 @@ if (( ${#MISSING[@]} )); then
 fi
 # Lint first (a second): what and where is [tool.ruff] in pyproject.toml
 .venv/bin/ruff check --quiet || { echo "test: ruff found the problems above (.venv/bin/ruff check --fix fixes the safe ones)" >&2; exit 1; }
+# Types (about 10 s from cold): the core, strictly ([tool.mypy] in pyproject.toml)
+.venv/bin/mypy || { echo "test: mypy found the type errors above in backend/camsensor/core" >&2; exit 1; }
 exec .venv/bin/python -m pytest "$@"
