@@ -693,16 +693,20 @@ def cmd_serve(args) -> int:
     overrides = {"demo": False} if args.no_demo else {}
     if args.dask_scheduler:
         overrides["dask_scheduler"] = args.dask_scheduler
-    # uvicorn stops gracefully on SIGTERM, then raises the signal again for its default action,
-    # which ends the process on the spot: without the interpreter's exit, where multiprocessing
-    # releases the worker pool's semaphores (the resource tracker would report them as leaked).
-    # So that SIGTERM, or one before uvicorn listens, ends the process the ordinary way instead.
-    signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    # uvicorn stops gracefully on SIGTERM or SIGINT, then raises the signal again for the handler it
+    # found. SIGTERM's default action ends the process on the spot: without the interpreter's exit,
+    # where multiprocessing releases the worker pool's semaphores (the resource tracker would report
+    # them as leaked). SIGINT's default, KeyboardInterrupt, is raised at the end of asyncio.run's
+    # task, which asyncio may or may not turn into KeyboardInterrupt (exit status 130 or 0, by
+    # timing). So both, or one before uvicorn listens, end the process the ordinary way with the
+    # status a shell gives a command stopped by that signal.
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, _exit_on_signal)
     serve(host=args.host, port=args.port, data_dir=args.data_dir, tls=args.tls, tls_cert=args.tls_cert,
           tls_key=args.tls_key, **overrides)
     return 0
 
 
-def _exit_on_sigterm(signum, _frame) -> None:
+def _exit_on_signal(signum, _frame) -> None:
     raise SystemExit(128 + signum)   # the status a shell reports for a process ended by the signal
 

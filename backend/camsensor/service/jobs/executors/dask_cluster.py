@@ -53,6 +53,7 @@ MIN_GATHER_S = 60.0           # a result is fetched within max(this, CAMSENSOR_D
 INTERACTIVE_PRIORITY = 100    # Dask runs higher priorities first: a user waits for these
 INTERACTIVE_PATIENCE_S = 2.0  # how long a preview or a comparison waits for the cluster to have a worker
 DESERIALIZERS = ("msgpack",)  # what this client accepts from the cluster as data: plain data, never pickle
+ALONE_RETRIES = 1             # an image alone on the cluster whose workers died is tried once more before it is blamed
 
 
 def unreachable_message(address: str) -> str:
@@ -423,7 +424,7 @@ class DaskExecutor(Executor):
                     return
                 image = alone["queue"].pop(0)
             self._detect_round(client, store, board_dict, [image], self.data_mode, found, started, ended,
-                               then=next_alone, retry_alone=retry_alone)
+                               then=next_alone, retry_alone=retry_alone, tries_left=ALONE_RETRIES)
 
         self._detect_round(client, store, board_dict, images, self.data_mode, found, started, ended,
                            retry_alone=retry_alone)
@@ -436,9 +437,11 @@ class DaskExecutor(Executor):
         return str(Path(self.worker_data_dir) / path.relative_to(Path(store.data_dir).resolve()))
 
     def _detect_round(self, client, store, board_dict, images, mode, found, started, ended, then=None,
-                      retry_alone=None) -> None:
+                      retry_alone=None, tries_left: int = 0) -> None:
         """One task detecting `images`; then() once they all have a detection (the next image retried
-        alone); retry_alone(images) when the task's workers all died running it."""
+        alone); retry_alone(images) when the task's workers all died running it. An image alone whose
+        workers died is tried again `tries_left` more times before it is blamed: a worker that dies
+        the moment it is handed a task (a neighbour's death, its restart) takes that task with it."""
         started()
         items, ids = [], []
         for image_id, file_name, name in images:
@@ -469,7 +472,10 @@ class DaskExecutor(Executor):
                 try:
                     dets = read_detections(unwrap(self.gather(client, f)), [name for name, _, _ in items])
                 except KilledWorker:
-                    if then is not None:   # it ran alone, and its worker died: this image is why
+                    if then is not None and tries_left > 0:   # alone, and its workers died: once more
+                        self._detect_round(client, store, board_dict, [by_id[ids[0]]], self.data_mode, found,
+                                           started, ended, then, retry_alone, tries_left - 1)
+                    elif then is not None:   # alone, and its workers died every time: this image is why
                         found[ids[0]] = failed_detection(items[0][0], self._killed_reason())
                         then()
                     else:   # which image kills its worker? each alone, one after the other
