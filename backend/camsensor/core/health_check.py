@@ -91,7 +91,7 @@ def check_camera(model_doc: dict[str, Any], board: BoardSpec, detections: Sequen
 
     References
     ----------
-    .. [1] Kleinbeck, D., "mrcal: camera calibration", https://mrcal.secretsauce.net (projection
+    .. [1] Kogan, D., "mrcal: camera calibration", https://mrcal.secretsauce.net (projection
        uncertainty, and checking a calibration on data it did not see).
     .. [2] Bonferroni's correction, as in Dunn, O. J., "Multiple comparisons among means",
        Journal of the American Statistical Association 56(293), 1961 (the combined p).
