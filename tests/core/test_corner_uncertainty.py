@@ -23,10 +23,12 @@ BOARD = BoardSpec.chessboard(9, 6, 25)
 SEEDS = 16
 
 
-@pytest.mark.parametrize("blur,noise,gamma", [(0.8, 2.0, 1.0), (1.5, 3.0, 2.2)])
-def test_predicted_covariance_matches_the_scatter_over_noise_seeds(blur, noise, gamma):
+# the last case is a pose whose wider-window score sits where a hard switch between the two windows
+# used to be: the seeds split between them and the scatter was 1.27 / 1.60 times the prediction
+@pytest.mark.parametrize("blur,noise,gamma,pose", [(0.8, 2.0, 1.0, 0), (1.5, 3.0, 2.2, 0), (0.5, 1.0, 1.0, 3)])
+def test_predicted_covariance_matches_the_scatter_over_noise_seeds(blur, noise, gamma, pose):
     cam = syn.default_camera("opencv5")
-    T = syn.random_poses(BOARD, cam, (0.4, 0.9), 1, np.random.default_rng(3))[0]
+    T = syn.random_poses(BOARD, cam, (0.4, 0.9), 4, np.random.default_rng(3))[pose]
     dets = [detect(syn.render_board_image(cam, BOARD, T, np.random.default_rng(s), blur_px=blur,
                                           image_noise_gray=noise, gamma=gamma), BOARD) for s in range(SEEDS)]
     assert all(d.found and d.n_corners == 54 for d in dets)

@@ -32,20 +32,21 @@ from .detection_format import COVARIANCE_COLUMNS
 from .order_stats import median
 
 __all__ = [
-    "corner_covariances", "corner_noise_gray2", "square_noise_gray2", "widest_consistent_window",
+    "blend_wider_window", "corner_covariances", "corner_noise_gray2", "square_noise_gray2",
     "covariance_columns",
 ]
 
 # The wider window tried, as a fraction of the smallest corner spacing (corner_refinement's is
-# 0.25 for chessboards, 0.2 for ChArUco), and how far beyond the image noise its corners may
-# move before it is refused (see widest_consistent_window: rendered boards score a median 4.7,
-# the least real image 154).
-WIDER_FRACTIONS = (0.4,)
-CONSISTENT_RATIO = 12.0
+# 0.25 for chessboards, 0.2 for ChArUco), and the scores (its corners' move against the image
+# noise's share of it) over which its weight falls from 1 to 0 (see blend_wider_window: rendered
+# boards score 0.8-15, the least real image in tests/data 61).
+WIDER_FRACTION = 0.4
+BLEND_SCORES = (3.0, 30.0)
 MAX_NOISE_CELLS = 48     # squares whose middle the image noise is measured in
 MAX_NOISE_PATCH_HALF = 6  # px: a 13x13 patch in each holds plenty of samples
 MAX_WIDENED_HALF = 12     # px: a base window this large already averages the noise (12-16 MP images)
 _GRAM_CACHE: dict[int, np.ndarray] = {}
+_CROSS_GRAM_CACHE: dict[tuple[int, int, int, int], np.ndarray] = {}
 
 
 def _gram(half: int) -> np.ndarray:
@@ -66,85 +67,150 @@ def corner_noise_gray2(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarra
 
 
 def corner_covariances(image: np.ndarray, corners_px: np.ndarray, half: int | np.ndarray,
-                       noise_gray2: float) -> np.ndarray:
-    """(N, 3) [var_u, cov_uv, var_v] px^2 of each refined corner (N, 2) for the window half-size
-    `half` the refinement used (one, or one per corner: `refine` returns them) and the image noise
-    `noise_gray2`.
+                       noise_gray2: float) -> tuple[np.ndarray, np.ndarray]:
+    """((N, 3) [var_u, cov_uv, var_v] px^2, J (N, 2, 2)) of each refined corner (N, 2) for the
+    window half-size `half` the refinement used (one, or one per corner: `refine` returns them) and
+    the image noise `noise_gray2`.
 
     J is the change of the fit's (d, e) as the window moves across one pixel (`window_fit`'s
     derivatives), not the fitted quadratic's Hessian: a corner is no quadratic, and the Hessian
     predicts 10-30% too little scatter on rendered boards."""
     corners_px = np.asarray(corners_px, dtype=float)
     halves = np.broadcast_to(np.asarray(half, dtype=int), (len(corners_px),))
-    cov = np.empty((len(corners_px), 3))
+    cov, J = np.empty((len(corners_px), 3)), np.empty((len(corners_px), 2, 2))
     for h in sorted(set(halves.tolist())):          # corners near the image border: a smaller window
         m = halves == h
-        _, d_du, d_dv = window_fit(image, corners_px[m], h, derivatives=True)
-        cov[m] = _covariances(np.stack([d_du[:, 3:5], d_dv[:, 3:5]], axis=2), corners_px[m], h, noise_gray2)
-    return cov
+        J[m] = _jacobian(image, corners_px[m], h)[1]
+        cov[m] = _covariances(J[m], corners_px[m], h, noise_gray2)
+    return cov, J
 
 
 def _covariances(J: np.ndarray, corners_px: np.ndarray, half: int, noise_gray2: float) -> np.ndarray:
     """`corner_covariances` from J (N, 2, 2) = d(d, e) / d(u, v)."""
     w = bilinear_weights(corners_px - np.floor(corners_px))
     MMt = ((w[:, :, None] * w[:, None, :]).reshape(-1, 16) @ _gram(half).reshape(16, 4)).reshape(-1, 2, 2)
-    with np.errstate(invalid="ignore", divide="ignore"):                # the 2x2 inverse, written out
-        Jinv = np.stack([J[:, 1, 1], -J[:, 0, 1], -J[:, 1, 0], J[:, 0, 0]], axis=1).reshape(-1, 2, 2) \
+    Jinv = _inverse(J)
+    return _columns(noise_gray2 * Jinv @ MMt @ Jinv.transpose(0, 2, 1))
+
+
+def _inverse(J: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) inverses, written out (NaN where singular)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inverse: np.ndarray = np.stack([J[:, 1, 1], -J[:, 0, 1], -J[:, 1, 0], J[:, 0, 0]], axis=1).reshape(-1, 2, 2) \
             / (J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0])[:, None, None]
-    cov = noise_gray2 * Jinv @ MMt @ Jinv.transpose(0, 2, 1)
+    return inverse
+
+
+def _columns(cov: np.ndarray) -> np.ndarray:
+    """(N, 3) [var_u, cov_uv, var_v] of (N, 2, 2) matrices, the off-diagonal symmetrised."""
     return np.column_stack([cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1]])
 
 
-def widest_consistent_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarray, board: BoardSpec,
-                             half: int, cov_px2: np.ndarray,
-                             noise_gray2: float) -> tuple[np.ndarray, np.ndarray, int]:
-    """(corners, covariances, half) in the widest window whose corners agree with the narrower
-    ones within the image noise.
+def _jacobian(image: np.ndarray, corners_px: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
+    """(the fit's coefficients (N, 5), J (N, 2, 2) = d(d, e) / d(u, v)) at each corner."""
+    coef, d_du, d_dv = window_fit(image, corners_px, half, derivatives=True)
+    return coef, np.stack([d_du[:, 3:5], d_dv[:, 3:5]], axis=2)
+
+
+def _cross_gram(narrow_half: int, wider_half: int, ox: int, oy: int) -> np.ndarray:
+    """(16, 4): `_gram` across two windows, the narrower patch's top-left pixel at (ox, oy) in the
+    wider one's: sum over the pixels they share of B_n[:, k, j] B_w[:, l, j'] for the four shifted
+    operators k, l of each and the (d, e) columns j, j'."""
+    key = (narrow_half, wider_half, ox, oy)
+    if key not in _CROSS_GRAM_CACHE:
+        nn, nw = 2 * narrow_half + 2, 2 * wider_half + 2
+        Bn = saddle_operator(narrow_half).reshape(nn, nn, 4, 5)[..., 3:5]
+        Bw = saddle_operator(wider_half).reshape(nw, nw, 4, 5)[..., 3:5]
+        x0, x1, y0, y1 = max(ox, 0), min(ox + nn, nw), max(oy, 0), min(oy + nn, nw)
+        gram = np.zeros((4, 4, 2, 2))
+        if x0 < x1 and y0 < y1:
+            gram = np.einsum("yxkj,yxlm->kljm", Bn[y0 - oy:y1 - oy, x0 - ox:x1 - ox], Bw[y0:y1, x0:x1])
+        _CROSS_GRAM_CACHE[key] = gram.reshape(16, 4)
+    return _CROSS_GRAM_CACHE[key]
+
+
+def _cross_covariances(narrow_px: np.ndarray, narrow_half: int, J_narrow: np.ndarray, wider_px: np.ndarray,
+                       wider_half: int, J_wider: np.ndarray, noise_gray2: float) -> np.ndarray:
+    """(N, 2, 2) E[error_narrow error_wider^T] px^2 of two fits of the same corners in two windows:
+    s2 J_n^-1 (M_n M_w^T) J_w^-T, M M^T summed over the pixels the two windows share."""
+    base_n, base_w = np.floor(narrow_px).astype(np.int64), np.floor(wider_px).astype(np.int64)
+    pairs = (bilinear_weights(narrow_px - base_n)[:, :, None] * bilinear_weights(wider_px - base_w)[:, None, :])
+    pairs = pairs.reshape(-1, 16)
+    offset = (base_n - narrow_half) - (base_w - wider_half)        # the narrower patch's place in the wider one
+    MMt = np.empty((len(offset), 4))
+    for ox, oy in sorted(set(map(tuple, offset.tolist()))):        # a few distinct offsets per image
+        m = (offset[:, 0] == ox) & (offset[:, 1] == oy)
+        MMt[m] = pairs[m] @ _cross_gram(narrow_half, wider_half, ox, oy)
+    cross: np.ndarray = noise_gray2 * _inverse(J_narrow) @ MMt.reshape(-1, 2, 2) @ _inverse(J_wider).transpose(0, 2, 1)
+    return cross
+
+
+def blend_wider_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarray, board: BoardSpec,
+                       halves: np.ndarray, cov_px2: np.ndarray, J: np.ndarray,
+                       noise_gray2: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(corners, covariances, weight): the corners moved toward a wider window's fit by as much as
+    its agreement with the narrower window allows, and their covariances. halves, cov_px2, J: each
+    corner's window half-size, covariance and J in it (`corner_covariances`).
 
     A wider window averages more noise away, and reaches further from the corner, where the
     pattern stops being a clean X (neighbouring edges, lens curvature, JPEG, the colour-class
-    offset that grows with the window). The wider window (WIDER_FRACTIONS of the spacing) refits
+    offset that grows with the window). The wider window (WIDER_FRACTION of the spacing) refits
     the corners (two steps of the fit from the narrower corners: they start within the noise of
-    its fixed point) and is kept while sum |moved|^2 over the corners stays within
-    CONSISTENT_RATIO times the variance the noise gives the move (about the narrower window's
-    variance minus the wider one's). At 0.4 of the spacing rendered boards (pure noise) score a
-    median 4.7, and most take it; every image of every real set in tests/data scores 154 or more
-    (medians 570-51000) and keeps the base window: its corners are limited by the image's
-    departures from a clean corner, not by its noise. A base window of MAX_WIDENED_HALF px or
-    more (large images) averages hundreds of pixels already and is kept as it is.
+    its fixed point). Its score is sum |moved|^2 over the corners against the variance the image
+    noise alone gives the move (C_n + C_w - C_nw - C_nw^T, with the two fits' cross-covariance
+    C_nw from the pixels their windows share; about 1 where the two windows see the same clean
+    corner). The corners become (1 - w) narrow + w wider, w falling from 1 to 0 as the score grows
+    across BLEND_SCORES, linearly in its logarithm; their covariance is
+    (1 - w)^2 C_n + w^2 C_w + w (1 - w) (C_nw + C_nw^T). A hard switch at one score made the
+    corners of a pose whose score sits near it take one window or the other by the noise seed, and
+    their scatter over seeds then carried the two windows' difference (1.27 / 1.60 times the
+    prediction on one rendered pose).
+
+    Rendered boards (pure noise) score 0.8-15 and take the wider window wholly or in part; every
+    image of every real set in tests/data scores 61 or more (medians 122-5200) and keeps the base
+    window: its corners are limited by the image's departures from a clean corner, not by its
+    noise. A base window of MAX_WIDENED_HALF px or more (large images) averages hundreds of pixels
+    already and is kept as it is.
     """
     spacing = spacing_linf(id_grid(corners_px, ids, board))
     finite = np.isfinite(spacing)
-    if not finite.any():
-        return corners_px, cov_px2, half
-    smallest = float(spacing[finite].min())
-    if half >= MAX_WIDENED_HALF:
-        return corners_px, cov_px2, half
-    for fraction in WIDER_FRACTIONS:
-        wider = max(2, int(fraction * smallest))
-        if wider <= half:
-            continue
-        # Two steps of the wider fit from the narrower corners (they start within the noise of
-        # its fixed point, so two suffice), each with the wider window's covariance from the same
-        # window fit; most real images fail after the first.
-        # corners whose wider window would leave the image keep the narrower one (a window cut by
-        # the border biases the fit)
-        h, w = image.shape
-        margin = np.minimum(np.minimum(corners_px[:, 0], w - 1 - corners_px[:, 0]),
-                            np.minimum(corners_px[:, 1], h - 1 - corners_px[:, 1]))
-        inside = margin >= wider + 1
-        if inside.mean() < 0.5:
-            break
-        moved, moved_cov = corners_px[inside], None
-        for _ in range(2):
-            coef, d_du, d_dv = window_fit(image, moved, wider, derivatives=True)
-            moved_cov = _covariances(np.stack([d_du[:, 3:5], d_dv[:, 3:5]], axis=2), moved, wider, noise_gray2)
-            moved = moved + _saddle_step(coef)
-            if not _consistent(moved - corners_px[inside], cov_px2[inside], moved_cov):
-                return corners_px, cov_px2, half
-        corners_px, cov_px2 = corners_px.copy(), cov_px2.copy()
-        corners_px[inside], cov_px2[inside], half = moved, moved_cov, wider
-    return corners_px, cov_px2, half
+    half = int(np.max(halves))
+    if not finite.any() or half >= MAX_WIDENED_HALF:
+        return corners_px, cov_px2, 0.0
+    wider = max(2, int(WIDER_FRACTION * float(spacing[finite].min())))
+    # corners whose wider window would leave the image keep the narrower one (a window cut by
+    # the border biases the fit), as do those the border already narrowed
+    h, w = image.shape
+    margin = np.minimum(np.minimum(corners_px[:, 0], w - 1 - corners_px[:, 0]),
+                        np.minimum(corners_px[:, 1], h - 1 - corners_px[:, 1]))
+    inside = (margin >= wider + 1) & (np.asarray(halves) == half)
+    if wider <= half or inside.mean() < 0.5:
+        return corners_px, cov_px2, 0.0
+    narrow, J_narrow = corners_px[inside], J[inside]
+    moved, weight, J_wider = narrow.copy(), 0.0, np.full((len(narrow), 2, 2), np.nan)
+    good = np.ones(len(narrow), bool)
+    for _ in range(2):
+        coef, J_wider[good] = _jacobian(image, moved[good], wider)
+        moved[good] += _saddle_step(coef)
+        good = np.isfinite(moved).all(axis=1)
+        if good.mean() < 0.9:             # more than a tenth of the corners no saddle: not this window
+            return corners_px, cov_px2, 0.0
+        cross = _cross_covariances(narrow[good], half, J_narrow[good], moved[good], wider, J_wider[good], noise_gray2)
+        cov_n, cov_w = _matrices(cov_px2[inside][good]), _matrices(_covariances(J_wider[good], moved[good], wider, noise_gray2))
+        both = cross + cross.transpose(0, 2, 1)
+        weight = _wider_weight(moved[good] - narrow[good], cov_n + cov_w - both)
+        if weight == 0.0:                 # most real images stop after the first step
+            return corners_px, cov_px2, 0.0
+    keep, fitted = 1.0 - weight, np.flatnonzero(inside)[good]   # a corner the wider fit lost keeps the narrower one
+    corners_px, cov_px2 = corners_px.copy(), cov_px2.copy()
+    corners_px[fitted] = keep * narrow[good] + weight * moved[good]
+    cov_px2[fitted] = _columns(keep ** 2 * cov_n + weight ** 2 * cov_w + keep * weight * both)
+    return corners_px, cov_px2, weight
+
+
+def _matrices(cov: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) of (N, 3) [var_u, cov_uv, var_v]."""
+    return cov[:, [0, 1, 1, 2]].reshape(-1, 2, 2)
 
 
 def _saddle_step(coef: np.ndarray) -> np.ndarray:
@@ -158,15 +224,12 @@ def _saddle_step(coef: np.ndarray) -> np.ndarray:
     return step
 
 
-def _consistent(moved: np.ndarray, cov: np.ndarray, wider_cov: np.ndarray) -> bool:
-    """Is sum |moved|^2 over the corners (NaN: not refined) within CONSISTENT_RATIO times the
-    variance the noise gives the move, about the narrower window's variance minus the wider one's?"""
-    good = np.isfinite(moved).all(axis=1)
-    if good.mean() < 0.9:
-        return False
-    trace, wider_trace = cov[:, 0] + cov[:, 2], wider_cov[:, 0] + wider_cov[:, 2]
-    noise = np.maximum(trace - wider_trace, 0.2 * trace)[good]
-    return bool(np.sum(moved[good] ** 2) <= CONSISTENT_RATIO * np.sum(noise))
+def _wider_weight(moved: np.ndarray, move_cov: np.ndarray) -> float:
+    """The wider window's weight in [0, 1] from the score: sum |moved|^2 over the corners against
+    the sum of the traces of the move's covariance (N, 2, 2) under the image noise alone."""
+    score = float(np.sum(moved ** 2) / np.sum(move_cov[:, 0, 0] + move_cov[:, 1, 1]))
+    low, high = BLEND_SCORES
+    return float(np.clip(np.log(high / max(score, 1e-12)) / np.log(high / low), 0.0, 1.0))
 
 
 _PLANE_CACHE: dict[int, np.ndarray] = {}

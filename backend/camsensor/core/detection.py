@@ -35,7 +35,7 @@ from .charuco import find_charuco
 from .chessboard_search import Found, NotFound, locate_grids
 from .colour_offset import remove_colour_offset
 from .corner_grid import id_grid
-from .corner_uncertainty import corner_covariances, corner_noise_gray2, widest_consistent_window
+from .corner_uncertainty import blend_wider_window, corner_covariances, corner_noise_gray2
 from .grid_checks import MAX_IRREGULARITY, chessboard_grid_problem, irregularity
 from .opencv import cv2
 
@@ -124,14 +124,13 @@ class Detection:
 def _found(image: np.ndarray, name: str, size: tuple[int, int], board: BoardSpec, refined: Found,
            detector: str) -> Detection:
     """The Detection of refined corners (corners, ids, square_px, window half-sizes), with the
-    colour-class offset removed (colour_offset.py), each corner's covariance and the widest window
-    the noise allows (corner_uncertainty.py)."""
+    colour-class offset removed (colour_offset.py), each corner's covariance and the wider window
+    in as far as the noise allows (corner_uncertainty.py)."""
     corners_px, ids, square_px, halves = refined
     cov_px2, noise_gray2 = None, corner_noise_gray2(image, corners_px, ids, board, square_px)
     if noise_gray2 is not None:
-        cov_px2 = corner_covariances(image, corners_px, halves, noise_gray2)
-        corners_px, cov_px2, _ = widest_consistent_window(image, corners_px, ids, board, int(np.max(halves)),
-                                                          cov_px2, noise_gray2)
+        cov_px2, J = corner_covariances(image, corners_px, halves, noise_gray2)
+        corners_px, cov_px2, _ = blend_wider_window(image, corners_px, ids, board, halves, cov_px2, J, noise_gray2)
     corners_px, colour_offset_px = remove_colour_offset(corners_px, ids, board)
     return Detection(name, True, None, size, corners_px, ids, detector, square_px,
                      colour_offset_px=colour_offset_px, corner_cov_px2=cov_px2)
