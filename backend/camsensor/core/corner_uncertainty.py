@@ -45,17 +45,7 @@ BLEND_SCORES = (3.0, 30.0)
 MAX_NOISE_CELLS = 48     # squares whose middle the image noise is measured in
 MAX_NOISE_PATCH_HALF = 6  # px: a 13x13 patch in each holds plenty of samples
 MAX_WIDENED_HALF = 12     # px: a base window this large already averages the noise (12-16 MP images)
-_GRAM_CACHE: dict[int, np.ndarray] = {}
-_CROSS_GRAM_CACHE: dict[tuple[int, int, int, int], np.ndarray] = {}
-
-
-def _gram(half: int) -> np.ndarray:
-    """(4, 4, 2, 2): sum over the patch of B[:, k, j] B[:, l, j'] for the (d, e) columns j, j' of
-    the four shifted operators k, l (`saddle_operator`)."""
-    if half not in _GRAM_CACHE:
-        B = saddle_operator(half).reshape(-1, 4, 5)[:, :, 3:5]
-        _GRAM_CACHE[half] = np.einsum("pkj,plm->kljm", B, B)
-    return _GRAM_CACHE[half]
+_GRAM_CACHE: dict[tuple[int, int, int, int], np.ndarray] = {}
 
 
 def corner_noise_gray2(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarray, board: BoardSpec,
@@ -87,17 +77,24 @@ def corner_covariances(image: np.ndarray, corners_px: np.ndarray, half: int | np
 
 def _covariances(J: np.ndarray, corners_px: np.ndarray, half: int, noise_gray2: float) -> np.ndarray:
     """`corner_covariances` from J (N, 2, 2) = d(d, e) / d(u, v)."""
-    w = bilinear_weights(corners_px - np.floor(corners_px))
-    MMt = ((w[:, :, None] * w[:, None, :]).reshape(-1, 16) @ _gram(half).reshape(16, 4)).reshape(-1, 2, 2)
     Jinv = _inverse(J)
-    return _columns(noise_gray2 * Jinv @ MMt @ Jinv.transpose(0, 2, 1))
+    return _columns(_propagate(_shared_gram(corners_px, half, corners_px, half), Jinv, Jinv, noise_gray2))
+
+
+def _propagate(gram: np.ndarray, Ainv: np.ndarray, Binv: np.ndarray, noise_gray2: float) -> np.ndarray:
+    """(N, 2, 2) E[error_a error_b^T] px^2 of two fits with (d, e) = M g and J^-1 Ainv, Binv, from
+    gram = M_a M_b^T: white noise n moves the corners by -J^-1 M n."""
+    cov: np.ndarray = noise_gray2 * Ainv @ gram @ Binv.transpose(0, 2, 1)
+    return cov
 
 
 def _inverse(J: np.ndarray) -> np.ndarray:
     """(N, 2, 2) inverses, written out (NaN where singular)."""
+    inverse = np.empty_like(J)
+    inverse[:, 0, 0], inverse[:, 1, 1] = J[:, 1, 1], J[:, 0, 0]
+    inverse[:, 0, 1], inverse[:, 1, 0] = -J[:, 0, 1], -J[:, 1, 0]
     with np.errstate(invalid="ignore", divide="ignore"):
-        inverse: np.ndarray = np.stack([J[:, 1, 1], -J[:, 0, 1], -J[:, 1, 0], J[:, 0, 0]], axis=1).reshape(-1, 2, 2) \
-            / (J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0])[:, None, None]
+        inverse /= (J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0])[:, None, None]
     return inverse
 
 
@@ -106,43 +103,57 @@ def _columns(cov: np.ndarray) -> np.ndarray:
     return np.column_stack([cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1]])
 
 
+def _matrices(cov: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) of (N, 3) [var_u, cov_uv, var_v]."""
+    return cov[:, [0, 1, 1, 2]].reshape(-1, 2, 2)
+
+
 def _jacobian(image: np.ndarray, corners_px: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
     """(the fit's coefficients (N, 5), J (N, 2, 2) = d(d, e) / d(u, v)) at each corner."""
     coef, d_du, d_dv = window_fit(image, corners_px, half, derivatives=True)
     return coef, np.stack([d_du[:, 3:5], d_dv[:, 3:5]], axis=2)
 
 
-def _cross_gram(narrow_half: int, wider_half: int, ox: int, oy: int) -> np.ndarray:
-    """(16, 4): `_gram` across two windows, the narrower patch's top-left pixel at (ox, oy) in the
-    wider one's: sum over the pixels they share of B_n[:, k, j] B_w[:, l, j'] for the four shifted
-    operators k, l of each and the (d, e) columns j, j'."""
-    key = (narrow_half, wider_half, ox, oy)
-    if key not in _CROSS_GRAM_CACHE:
-        nn, nw = 2 * narrow_half + 2, 2 * wider_half + 2
-        Bn = saddle_operator(narrow_half).reshape(nn, nn, 4, 5)[..., 3:5]
-        Bw = saddle_operator(wider_half).reshape(nw, nw, 4, 5)[..., 3:5]
-        x0, x1, y0, y1 = max(ox, 0), min(ox + nn, nw), max(oy, 0), min(oy + nn, nw)
+def _gram(a_half: int, b_half: int, ox: int, oy: int) -> np.ndarray:
+    """(16, 4): over the pixels two windows share, sum of B_a[:, k, j] B_b[:, l, j'] for the four
+    shifted operators k, l of each (`saddle_operator`) and the (d, e) columns j, j'; window a's
+    patch has its top-left pixel at (ox, oy) in window b's."""
+    key = (a_half, b_half, ox, oy)
+    if key not in _GRAM_CACHE:
+        na, nb = 2 * a_half + 2, 2 * b_half + 2
+        Ba = saddle_operator(a_half).reshape(na, na, 4, 5)[..., 3:5]
+        Bb = saddle_operator(b_half).reshape(nb, nb, 4, 5)[..., 3:5]
+        x0, x1, y0, y1 = max(ox, 0), min(ox + na, nb), max(oy, 0), min(oy + na, nb)
         gram = np.zeros((4, 4, 2, 2))
         if x0 < x1 and y0 < y1:
-            gram = np.einsum("yxkj,yxlm->kljm", Bn[y0 - oy:y1 - oy, x0 - ox:x1 - ox], Bw[y0:y1, x0:x1])
-        _CROSS_GRAM_CACHE[key] = gram.reshape(16, 4)
-    return _CROSS_GRAM_CACHE[key]
+            gram = np.einsum("yxkj,yxlm->kljm", Ba[y0 - oy:y1 - oy, x0 - ox:x1 - ox], Bb[y0:y1, x0:x1])
+        _GRAM_CACHE[key] = gram.reshape(16, 4)
+    return _GRAM_CACHE[key]
 
 
-def _cross_covariances(narrow_px: np.ndarray, narrow_half: int, J_narrow: np.ndarray, wider_px: np.ndarray,
-                       wider_half: int, J_wider: np.ndarray, noise_gray2: float) -> np.ndarray:
-    """(N, 2, 2) E[error_narrow error_wider^T] px^2 of two fits of the same corners in two windows:
-    s2 J_n^-1 (M_n M_w^T) J_w^-T, M M^T summed over the pixels the two windows share."""
-    base_n, base_w = np.floor(narrow_px).astype(np.int64), np.floor(wider_px).astype(np.int64)
-    pairs = (bilinear_weights(narrow_px - base_n)[:, :, None] * bilinear_weights(wider_px - base_w)[:, None, :])
-    pairs = pairs.reshape(-1, 16)
-    offset = (base_n - narrow_half) - (base_w - wider_half)        # the narrower patch's place in the wider one
-    MMt = np.empty((len(offset), 4))
-    for ox, oy in sorted(set(map(tuple, offset.tolist()))):        # a few distinct offsets per image
-        m = (offset[:, 0] == ox) & (offset[:, 1] == oy)
-        MMt[m] = pairs[m] @ _cross_gram(narrow_half, wider_half, ox, oy)
-    cross: np.ndarray = noise_gray2 * _inverse(J_narrow) @ MMt.reshape(-1, 2, 2) @ _inverse(J_wider).transpose(0, 2, 1)
-    return cross
+def _shared_gram(a_px: np.ndarray, a_half: int, b_px: np.ndarray, b_half: int) -> np.ndarray:
+    """(N, 2, 2) M_a M_b^T of each corner's fits in two windows (the same window twice: M M^T),
+    summed over the pixels the windows share, each sampled bilinearly at its corner (`_gram` of
+    the integer patches, weighted by both corners' bilinear weights)."""
+    base_a = np.floor(a_px).astype(np.int64)
+    weights_a = bilinear_weights(a_px - base_a)
+    if b_px is a_px and b_half == a_half:                           # one window: M M^T, one offset
+        pairs = (weights_a[:, :, None] * weights_a[:, None, :]).reshape(-1, 16)
+        same: np.ndarray = (pairs @ _gram(a_half, a_half, 0, 0)).reshape(-1, 2, 2)
+        return same
+    base_b = np.floor(b_px).astype(np.int64)
+    pairs = (weights_a[:, :, None] * bilinear_weights(b_px - base_b)[:, None, :]).reshape(-1, 16)
+    offset = (base_a - a_half) - (base_b - b_half)                  # window a's patch in window b's
+    # grouped by offset (a few per image) through a sort: np.unique's first call imports numpy.ma
+    key = (offset[:, 0] - offset[:, 0].min()) * (1 + int(np.ptp(offset[:, 1]))) + offset[:, 1] - offset[:, 1].min()
+    order = np.argsort(key, kind="stable")
+    starts = np.flatnonzero(np.diff(key[order], prepend=-1))
+    gram = np.empty((len(offset), 4))
+    for start, stop in zip(starts, [*starts[1:], len(order)], strict=True):
+        rows = order[start:stop]
+        ox, oy = offset[rows[0]]
+        gram[rows] = pairs[rows] @ _gram(a_half, b_half, int(ox), int(oy))
+    return gram.reshape(-1, 2, 2)
 
 
 def blend_wider_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarray, board: BoardSpec,
@@ -186,8 +197,8 @@ def blend_wider_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarra
     inside = (margin >= wider + 1) & (np.asarray(halves) == half)
     if wider <= half or inside.mean() < 0.5:
         return corners_px, cov_px2, 0.0
-    narrow, J_narrow = corners_px[inside], J[inside]
-    moved, weight, J_wider = narrow.copy(), 0.0, np.full((len(narrow), 2, 2), np.nan)
+    narrow, narrow_inv, narrow_cov = corners_px[inside], _inverse(J[inside]), _matrices(cov_px2[inside])
+    moved, J_wider = narrow.copy(), np.full((len(narrow), 2, 2), np.nan)
     good = np.ones(len(narrow), bool)
     for _ in range(2):
         coef, J_wider[good] = _jacobian(image, moved[good], wider)
@@ -195,22 +206,19 @@ def blend_wider_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarra
         good = np.isfinite(moved).all(axis=1)
         if good.mean() < 0.9:             # more than a tenth of the corners no saddle: not this window
             return corners_px, cov_px2, 0.0
-        cross = _cross_covariances(narrow[good], half, J_narrow[good], moved[good], wider, J_wider[good], noise_gray2)
-        cov_n, cov_w = _matrices(cov_px2[inside][good]), _matrices(_covariances(J_wider[good], moved[good], wider, noise_gray2))
+        n_px, w_px, n_inv, w_inv = narrow[good], moved[good], narrow_inv[good], _inverse(J_wider[good])
+        cov_n = narrow_cov[good]
+        cov_w = _propagate(_shared_gram(w_px, wider, w_px, wider), w_inv, w_inv, noise_gray2)
+        cross = _propagate(_shared_gram(n_px, half, w_px, wider), n_inv, w_inv, noise_gray2)
         both = cross + cross.transpose(0, 2, 1)
-        weight = _wider_weight(moved[good] - narrow[good], cov_n + cov_w - both)
+        weight = _wider_weight(w_px - n_px, cov_n + cov_w - both)
         if weight == 0.0:                 # most real images stop after the first step
             return corners_px, cov_px2, 0.0
     keep, fitted = 1.0 - weight, np.flatnonzero(inside)[good]   # a corner the wider fit lost keeps the narrower one
     corners_px, cov_px2 = corners_px.copy(), cov_px2.copy()
-    corners_px[fitted] = keep * narrow[good] + weight * moved[good]
+    corners_px[fitted] = keep * n_px + weight * w_px
     cov_px2[fitted] = _columns(keep ** 2 * cov_n + weight ** 2 * cov_w + keep * weight * both)
     return corners_px, cov_px2, weight
-
-
-def _matrices(cov: np.ndarray) -> np.ndarray:
-    """(N, 2, 2) of (N, 3) [var_u, cov_uv, var_v]."""
-    return cov[:, [0, 1, 1, 2]].reshape(-1, 2, 2)
 
 
 def _saddle_step(coef: np.ndarray) -> np.ndarray:
