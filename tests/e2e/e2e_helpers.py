@@ -77,16 +77,28 @@ def write_demo_images(folder: Path, n_per_session: int = 4, seed: int = 11) -> l
 
 
 def demo_server(servers, timeout_s: float = 300):
-    """The demo server once its first analysis has finished (it must have succeeded)."""
+    """The demo server once the demo project has a succeeded analysis. The server is shared by the
+    tests of a session: others add analyses to the demo project and cancel some, so its latest
+    analysis need not be the demo's own (`demo_analysis_id` gives a succeeded one)."""
     import time
 
     server = servers(True)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        projects = server.api("/api/projects")
-        latest = next((p["latest_analysis"] for p in projects if p["name"].startswith("Demo")), None)
-        if latest and latest["state"] in ("succeeded", "failed"):
-            assert latest["state"] == "succeeded"
+        project = _demo_project(server)          # None until the demo is seeded
+        states = [a["state"] for a in server.api(f"/api/projects/{project['id']}/analyses")] if project else []
+        if "succeeded" in states:
             return server
+        assert states[:1] != ["failed"], "the demo analysis failed"
         time.sleep(0.5)
     raise AssertionError("the demo analysis did not finish in time")
+
+
+def _demo_project(server) -> dict | None:
+    return next((p for p in server.api("/api/projects") if p["name"].startswith("Demo")), None)
+
+
+def demo_analysis_id(server) -> int:
+    """The demo project's newest succeeded analysis."""
+    analyses = server.api(f"/api/projects/{_demo_project(server)['id']}/analyses")
+    return [a for a in analyses if a["state"] == "succeeded"][-1]["id"]

@@ -3,10 +3,9 @@
 
 from __future__ import annotations
 
-import time
 
 import pytest
-from e2e_helpers import ANALYSIS_PLOTS, assert_plot_has_data, wait_for_results, wait_ready
+from e2e_helpers import ANALYSIS_PLOTS, assert_plot_has_data, demo_server, wait_for_results, wait_ready
 from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
 from playwright.sync_api import expect
 
@@ -16,16 +15,7 @@ DEMO = "Demo: paper-like camera"
 
 @pytest.fixture(scope="module")
 def server(servers):
-    server = servers(True)
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline:   # the demo is seeded and analysed in the background
-        projects = server.api("/api/projects")
-        latest = projects[0].get("latest_analysis") if projects else None
-        if latest and latest["state"] in ("succeeded", "failed"):
-            assert latest["state"] == "succeeded", server.api(f"/api/analyses/{latest['id']}")
-            return server
-        time.sleep(0.5)
-    raise AssertionError("the demo analysis did not finish in time")
+    return demo_server(servers, timeout_s=240)
 
 
 def test_demo_shows_every_plot(page, server, shot):

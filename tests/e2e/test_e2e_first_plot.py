@@ -8,7 +8,7 @@ from __future__ import annotations
 from urllib.parse import urlparse
 
 import pytest
-from e2e_helpers import demo_server, wait_ready
+from e2e_helpers import demo_analysis_id, demo_server, wait_ready
 
 pytestmark = pytest.mark.browser
 
@@ -20,7 +20,7 @@ def server(servers):
 
 def test_the_first_figure_is_drawn_before_plotly_js(page, server):
     project = next(p for p in server.api("/api/projects") if p["name"].startswith("Demo"))
-    analysis_id = project["latest_analysis"]["id"]
+    analysis_id = demo_analysis_id(server)
     used = [r for r in server.api(f"/api/analyses/{analysis_id}/result")["images"] if isinstance(r.get("rms_px"), (int, float))]
     held, api_paths = [], []
     page.route("**/static/vendor/plotly.min.js", held.append)   # answered only when the test says so

@@ -8,10 +8,9 @@ from __future__ import annotations
 import json
 import math
 import re
-import time
 
 import pytest
-from e2e_helpers import wait_for_results, wait_ready
+from e2e_helpers import demo_analysis_id, demo_server, wait_for_results, wait_ready
 from playwright.sync_api import expect
 
 pytestmark = pytest.mark.browser
@@ -19,21 +18,7 @@ pytestmark = pytest.mark.browser
 
 @pytest.fixture(scope="module")
 def server(servers):
-    server = servers(True)
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline:   # the server is shared: other tests add (and cancel) analyses
-        projects = server.api("/api/projects")
-        states = [a["state"] for a in server.api(f"/api/projects/{projects[0]['id']}/analyses")] if projects else []
-        if "succeeded" in states:
-            return server
-        assert "failed" not in states[-1:], "the demo analysis failed"
-        time.sleep(0.5)
-    raise AssertionError("the demo analysis did not finish in time")
-
-
-def _analysis_id(server) -> int:
-    project = server.api("/api/projects")[0]   # the demo project, the first created (ORDER BY id)
-    return [a for a in server.api(f"/api/projects/{project['id']}/analyses") if a["state"] == "succeeded"][-1]["id"]
+    return demo_server(servers, timeout_s=240)
 
 
 def _wait_plot(page, plot_id):
@@ -46,7 +31,7 @@ _BARS_JS = """(id) => (document.getElementById(id).data || []).filter((t) => t.t
 
 
 def test_trust_section_draws_the_api_numbers(page, server, shot):
-    aid = _analysis_id(server)
+    aid = demo_analysis_id(server)
     res = server.api(f"/api/analyses/{aid}/result")
     page.goto(f"{server.url}/analyses/{aid}")
     wait_for_results(page)
@@ -117,7 +102,7 @@ _ARROWS_JS = """() => { const el = document.getElementById('plot-image-arrows');
 
 
 def test_inspector_toggles_the_smooth_field(page, server, shot):
-    aid = _analysis_id(server)
+    aid = demo_analysis_id(server)
     page.goto(f"{server.url}/analyses/{aid}")
     wait_for_results(page)
     image = page.evaluate("document.getElementById('plot-image-arrows').layout.title.text")
@@ -159,7 +144,7 @@ def test_inspector_toggles_the_smooth_field(page, server, shot):
 
 def test_check_a_camera_view(page, server, shot):
     """The demo's own photos checked against its analysis: the page shows the API's verdict first."""
-    aid = _analysis_id(server)
+    aid = demo_analysis_id(server)
     project = server.api("/api/projects")[0]
     session = server.api(f"/api/projects/{project['id']}/sessions")[0]
     doc = server.api(f"/api/analyses/{aid}/check?session={session['id']}")
@@ -180,7 +165,7 @@ def test_check_a_camera_view(page, server, shot):
 
 
 def test_header_shows_the_executor_on_every_page(page, server):
-    aid = _analysis_id(server)
+    aid = demo_analysis_id(server)
     health = server.api("/api/health")
     ex = health["executor"]
     assert ex["kind"] == "local"
@@ -202,7 +187,7 @@ def test_header_shows_the_executor_on_every_page(page, server):
 
 def test_an_older_result_asks_for_a_rerun(page, server, shot):
     """A result from before the trust checks: the keys are stripped on the way to the page."""
-    aid = _analysis_id(server)
+    aid = demo_analysis_id(server)
 
     def strip(body):
         for key in ("validation", "systematic", "projection_uncertainty", "model_error", "trust", "precision"):
