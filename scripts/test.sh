@@ -25,4 +25,10 @@ fi
 .venv/bin/ruff check --quiet || { echo "test: ruff found the problems above (.venv/bin/ruff check --fix fixes the safe ones)" >&2; exit 1; }
 # Types (about 10 s from cold): the core, strictly ([tool.mypy] in pyproject.toml)
 .venv/bin/mypy || { echo "test: mypy found the type errors above in backend/camsensor/core" >&2; exit 1; }
-exec .venv/bin/python -m pytest "$@"
+# Two test processes by default (pytest-xdist, an idle process takes tests queued for the other):
+# CI on 2 cores takes about 14 minutes instead of 20.
+# CAMSENSOR_TEST_WORKERS=0 runs them in this process; a -n of your own wins.
+WORKERS=${CAMSENSOR_TEST_WORKERS:-2}
+XDIST=()
+[[ $WORKERS != 0 ]] && XDIST=(-n "$WORKERS" --dist worksteal)
+exec .venv/bin/python -m pytest "${XDIST[@]}" "$@"
