@@ -46,8 +46,10 @@ if [[ ! -x .venv/bin/python ]]; then
   "$PYTHON" -m venv .venv
 fi
 echo "setup: installing camsensor${EXTRAS:+ with its $EXTRAS tools} into .venv (first run: about a minute) ..." >&2
-.venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -e "$TARGET"
+.venv/bin/python -m pip install --quiet --disable-pip-version-check --no-compile --upgrade pip
+.venv/bin/python -m pip install --quiet --disable-pip-version-check --no-compile -e "$TARGET"
+# byte-compile what pip installed on every core at once (pip compiles file by file: 35 s, this 20 s on 2 cores)
+.venv/bin/python -m compileall -q -j 0 .venv/lib >/dev/null 2>&1 || true
 echo "$WANT" > "$STAMP"
 build_plotly
 echo "setup: done" >&2

@@ -23,12 +23,23 @@ if (( ${#MISSING[@]} )); then
 fi
 # Lint first (a second): what and where is [tool.ruff] in pyproject.toml
 .venv/bin/ruff check --quiet || { echo "test: ruff found the problems above (.venv/bin/ruff check --fix fixes the safe ones)" >&2; exit 1; }
-# Types (about 10 s from cold): the core, strictly ([tool.mypy] in pyproject.toml)
-.venv/bin/mypy || { echo "test: mypy found the type errors above in backend/camsensor/core" >&2; exit 1; }
+# Types: the core, strictly ([tool.mypy] in pyproject.toml). About 30 s from cold, so it runs beside
+# the tests and its verdict comes after theirs.
+MYPY_LOG=$(mktemp)
+trap 'rm -f "$MYPY_LOG"' EXIT
+.venv/bin/mypy >"$MYPY_LOG" 2>&1 &
+MYPY_PID=$!
 # Two test processes by default (pytest-xdist, an idle process takes tests queued for the other):
 # CI on 2 cores takes about 14 minutes instead of 20.
 # CAMSENSOR_TEST_WORKERS=0 runs them in this process; a -n of your own wins.
 WORKERS=${CAMSENSOR_TEST_WORKERS:-2}
 XDIST=()
 [[ $WORKERS != 0 ]] && XDIST=(-n "$WORKERS" --dist worksteal)
-exec .venv/bin/python -m pytest "${XDIST[@]}" "$@"
+STATUS=0
+.venv/bin/python -m pytest "${XDIST[@]}" "$@" || STATUS=$?
+if ! wait "$MYPY_PID"; then
+  cat "$MYPY_LOG" >&2
+  echo "test: mypy found the type errors above in backend/camsensor/core" >&2
+  exit 1
+fi
+exit "$STATUS"
