@@ -30,7 +30,7 @@ trap 'rm -f "$MYPY_LOG"' EXIT
 .venv/bin/mypy >"$MYPY_LOG" 2>&1 &
 MYPY_PID=$!
 # Two test processes by default (pytest-xdist, an idle process takes tests queued for the other):
-# CI on 2 cores takes about 14 minutes instead of 20.
+# CI on 2 cores takes about 15 minutes instead of 20-22.
 # CAMSENSOR_TEST_WORKERS=0 runs them in this process; a -n of your own wins.
 WORKERS=${CAMSENSOR_TEST_WORKERS:-2}
 XDIST=()

@@ -79,7 +79,7 @@ def write_demo_images(folder: Path, n_per_session: int = 4, seed: int = 11) -> l
 def demo_server(servers, timeout_s: float = 300):
     """The demo server once the demo project has a succeeded analysis. The server is shared by the
     tests of a session: others add analyses to the demo project and cancel some, so its latest
-    analysis need not be the demo's own (`demo_analysis_id` gives a succeeded one)."""
+    analysis need not be the demo's own (`demo_analysis_id` gives the demo's own)."""
     import time
 
     server = servers(True)
@@ -89,7 +89,7 @@ def demo_server(servers, timeout_s: float = 300):
         states = [a["state"] for a in server.api(f"/api/projects/{project['id']}/analyses")] if project else []
         if "succeeded" in states:
             return server
-        assert states[:1] != ["failed"], "the demo analysis failed"
+        assert states[-1:] != ["failed"], "the demo analysis failed"   # newest first: the last is the demo's own
         time.sleep(0.5)
     raise AssertionError("the demo analysis did not finish in time")
 
@@ -99,6 +99,6 @@ def _demo_project(server) -> dict | None:
 
 
 def demo_analysis_id(server) -> int:
-    """The demo project's newest succeeded analysis."""
+    """The demo project's oldest succeeded analysis (the list is newest first): the demo's own."""
     analyses = server.api(f"/api/projects/{_demo_project(server)['id']}/analyses")
     return [a for a in analyses if a["state"] == "succeeded"][-1]["id"]

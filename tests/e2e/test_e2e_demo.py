@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-
 import pytest
 from e2e_helpers import ANALYSIS_PLOTS, assert_plot_has_data, demo_server, wait_for_results, wait_ready
 from playwright.sync_api import TimeoutError as PlaywrightTimeoutError

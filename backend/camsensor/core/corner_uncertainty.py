@@ -158,8 +158,8 @@ def _shared_gram(a_px: np.ndarray, a_half: int, b_px: np.ndarray, b_half: int) -
 
 def blend_wider_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarray, board: BoardSpec,
                        halves: np.ndarray, cov_px2: np.ndarray, J: np.ndarray,
-                       noise_gray2: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """(corners, covariances, weight): the corners moved toward a wider window's fit by as much as
+                       noise_gray2: float) -> tuple[np.ndarray, np.ndarray]:
+    """(corners, covariances): the corners moved toward a wider window's fit by as much as
     its agreement with the narrower window allows, and their covariances. halves, cov_px2, J: each
     corner's window half-size, covariance and J in it (`corner_covariances`).
 
@@ -187,7 +187,7 @@ def blend_wider_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarra
     finite = np.isfinite(spacing)
     half = int(np.max(halves))
     if not finite.any() or half >= MAX_WIDENED_HALF:
-        return corners_px, cov_px2, 0.0
+        return corners_px, cov_px2
     wider = max(2, int(WIDER_FRACTION * float(spacing[finite].min())))
     # corners whose wider window would leave the image keep the narrower one (a window cut by
     # the border biases the fit), as do those the border already narrowed
@@ -196,7 +196,7 @@ def blend_wider_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarra
                         np.minimum(corners_px[:, 1], h - 1 - corners_px[:, 1]))
     inside = (margin >= wider + 1) & (np.asarray(halves) == half)
     if wider <= half or inside.mean() < 0.5:
-        return corners_px, cov_px2, 0.0
+        return corners_px, cov_px2
     narrow, narrow_inv, narrow_cov = corners_px[inside], _inverse(J[inside]), _matrices(cov_px2[inside])
     moved, J_wider = narrow.copy(), np.full((len(narrow), 2, 2), np.nan)
     good = np.ones(len(narrow), bool)
@@ -205,7 +205,7 @@ def blend_wider_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarra
         moved[good] += _saddle_step(coef)
         good = np.isfinite(moved).all(axis=1)
         if good.mean() < 0.9:             # more than a tenth of the corners no saddle: not this window
-            return corners_px, cov_px2, 0.0
+            return corners_px, cov_px2
         n_px, w_px, n_inv, w_inv = narrow[good], moved[good], narrow_inv[good], _inverse(J_wider[good])
         cov_n = narrow_cov[good]
         cov_w = _propagate(_shared_gram(w_px, wider, w_px, wider), w_inv, w_inv, noise_gray2)
@@ -213,12 +213,12 @@ def blend_wider_window(image: np.ndarray, corners_px: np.ndarray, ids: np.ndarra
         both = cross + cross.transpose(0, 2, 1)
         weight = _wider_weight(w_px - n_px, cov_n + cov_w - both)
         if weight == 0.0:                 # most real images stop after the first step
-            return corners_px, cov_px2, 0.0
+            return corners_px, cov_px2
     keep, fitted = 1.0 - weight, np.flatnonzero(inside)[good]   # a corner the wider fit lost keeps the narrower one
     corners_px, cov_px2 = corners_px.copy(), cov_px2.copy()
     corners_px[fitted] = keep * n_px + weight * w_px
     cov_px2[fitted] = _columns(keep ** 2 * cov_n + weight ** 2 * cov_w + keep * weight * both)
-    return corners_px, cov_px2, weight
+    return corners_px, cov_px2
 
 
 def _saddle_step(coef: np.ndarray) -> np.ndarray:

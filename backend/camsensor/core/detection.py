@@ -130,7 +130,7 @@ def _found(image: np.ndarray, name: str, size: tuple[int, int], board: BoardSpec
     cov_px2, noise_gray2 = None, corner_noise_gray2(image, corners_px, ids, board, square_px)
     if noise_gray2 is not None:
         cov_px2, J = corner_covariances(image, corners_px, halves, noise_gray2)
-        corners_px, cov_px2, _ = blend_wider_window(image, corners_px, ids, board, halves, cov_px2, J, noise_gray2)
+        corners_px, cov_px2 = blend_wider_window(image, corners_px, ids, board, halves, cov_px2, J, noise_gray2)
     corners_px, colour_offset_px = remove_colour_offset(corners_px, ids, board)
     return Detection(name, True, None, size, corners_px, ids, detector, square_px,
                      colour_offset_px=colour_offset_px, corner_cov_px2=cov_px2)
